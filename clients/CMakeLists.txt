@@ -1,0 +1,4 @@
+# Command-line clients. They call the same library functions as the service.
+add_executable(flexinv flexinv_main.cpp commands.cpp)
+target_link_libraries(flexinv PRIVATE flexinv_solvers flexinv_service CLI11::CLI11
+                      nlohmann_json::nlohmann_json flexinv_warnings)

@@ -1,0 +1,222 @@
+#include "clients/commands.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "problems/errors.hpp"
+#include "problems/flexible_link.hpp"
+#include "problems/model_io.hpp"
+#include "problems/modes.hpp"
+#include "problems/signal.hpp"
+#include "solvers/inversion.hpp"
+#include "solvers/simulate.hpp"
+
+namespace flexinv::cli {
+
+using nlohmann::json;
+
+namespace {
+
+// Runs a command body, turning the library's exceptions into messages and exit codes.
+template <class F>
+int guarded(F&& body) {
+  try {
+    return body();
+  } catch (const InputError& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 2;
+  } catch (const InfeasibleError& e) {
+    std::cerr << "infeasible: " << e.what() << "\n";
+    return 1;
+  } catch (const SolverError& e) {
+    std::cerr << "solver failed: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "internal error: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+json summary_json(const Summary& s) {
+  json j;
+  j["method"] = s.method;
+  j["status"] = s.status;
+  j["message"] = s.message;
+  j["outputs"] = s.outputs;
+  j["grid"] = {{"t_start", s.t_start}, {"t_end", s.t_end}, {"sample_rate_hz", s.sample_rate_hz},
+               {"samples", s.samples}};
+  j["timings"] = {{"solve_s", s.solve_time_s}, {"replay_s", s.replay_time_s}};
+  j["residual_max"] = s.residual_max;
+  j["path_error_max"] = s.path_error_max;
+  j["replay_error_max"] = s.replay_error_max < 0 ? json(nullptr) : json(s.replay_error_max);
+  j["peak_inputs"] = s.peak_inputs;
+  j["rms_inputs"] = s.rms_inputs;
+  for (const auto& [k, v] : s.extra) j["extra"][k] = v;
+  return j;
+}
+
+void print_summary(const Summary& s, const std::vector<std::string>& inputs) {
+  std::printf("method          %s\n", s.method.c_str());
+  std::printf("status          %s%s%s\n", s.status.c_str(), s.message.empty() ? "" : ": ",
+              s.message.c_str());
+  std::printf("grid            %.6g .. %.6g s at %.6g Hz (%ld samples)\n", s.t_start, s.t_end,
+              s.sample_rate_hz, static_cast<long>(s.samples));
+  std::printf("solve time      %.3f ms\n", 1e3 * s.solve_time_s);
+  std::printf("residual max    %.3e\n", s.residual_max);
+  std::printf("path error max  %.3e\n", s.path_error_max);
+  if (s.replay_error_max >= 0)
+    std::printf("replay error    %.3e  (%.3f ms)\n", s.replay_error_max, 1e3 * s.replay_time_s);
+  for (size_t i = 0; i < s.peak_inputs.size(); ++i)
+    std::printf("input %-9s peak %.6g  rms %.6g\n", inputs[i].c_str(), s.peak_inputs[i],
+                s.rms_inputs[i]);
+}
+
+// Smallest mode count whose quasi-static truncation error meets `accuracy` at every sensor.
+int modes_needed(const FlexibleLinkParams& base, double accuracy) {
+  for (int m = 1; m <= 30; ++m) {
+    FlexibleLinkParams p = base;
+    p.modes = m;
+    p.beam.elements = std::max(base.beam.elements, 4 * m);
+    FlexibleLink link(p);
+    bool ok = true;
+    for (const auto& e : link.truncation()) ok &= e.rel_error <= accuracy;
+    if (ok) return m;
+  }
+  return -1;
+}
+
+}  // namespace
+
+int run_modes(const ModesArgs& a) {
+  return guarded([&] {
+    auto model = load_model_file(a.model);
+    auto modes = modal_analysis(*model, model->initial_q());
+    json j;
+    j["model"] = model->name();
+    j["type"] = model->type();
+    json jm = json::array();
+    for (size_t i = 0; i < modes.size(); ++i) {
+      const ModeInfo& m = modes[i];
+      json e = {{"mode", i + 1}, {"frequency_hz", m.freq_hz}, {"damping_ratio", m.damping_ratio},
+                {"rigid", m.rigid}};
+      for (int s = 0; s < model->ny(); ++s)
+        if (model->sensors()[s].level == Level::position)
+          e["sensors"][model->sensors()[s].name] = m.sensor_values[s];
+      jm.push_back(e);
+    }
+    j["modes"] = jm;
+    std::string warning;
+    if (auto* link = dynamic_cast<const FlexibleLink*>(model.get())) {
+      json tr = json::array();
+      bool ok = true;
+      double worst = 0;
+      for (const auto& e : link->truncation()) {
+        tr.push_back({{"sensor", e.sensor}, {"full_fe", e.full}, {"kept_modes", e.reduced},
+                      {"rel_error", e.rel_error}});
+        ok &= e.rel_error <= a.accuracy;
+        worst = std::max(worst, e.rel_error);
+      }
+      int need = ok ? link->params().modes : modes_needed(link->params(), a.accuracy);
+      j["truncation"] = {{"accuracy", a.accuracy}, {"ok", ok}, {"modes", link->params().modes},
+                         {"modes_needed", need}, {"sensors", tr}};
+      if (!ok) {
+        char buf[256];
+        std::snprintf(buf, sizeof buf,
+                      "modes: %d is too few for accuracy %g: quasi-static truncation error %.3g; "
+                      "%d modes needed",
+                      link->params().modes, a.accuracy, worst, need);
+        warning = buf;
+        j["warning"] = warning;
+      }
+    }
+    if (a.json) {
+      std::cout << j.dump(2) << "\n";
+    } else {
+      std::printf("%s (%s): %d coordinates, %d inputs\n", model->name().c_str(),
+                  model->type().c_str(), model->nq(), model->nu());
+      std::printf("%4s %12s %10s", "mode", "f [Hz]", "zeta");
+      for (const Sensor& s : model->sensors())
+        if (s.level == Level::position) std::printf(" %12s", s.name.c_str());
+      std::printf("\n");
+      for (size_t i = 0; i < modes.size(); ++i) {
+        const ModeInfo& m = modes[i];
+        std::printf("%4zu %12.5f %10.4f", i + 1, m.freq_hz, m.damping_ratio);
+        for (int s = 0; s < model->ny(); ++s)
+          if (model->sensors()[s].level == Level::position)
+            std::printf(" %12.4e", m.sensor_values[s]);
+        std::printf("%s\n", m.rigid ? "  (rigid)" : "");
+      }
+      if (!warning.empty()) std::printf("WARNING: %s\n", warning.c_str());
+    }
+    return 0;
+  });
+}
+
+int run_simulate(const SimulateArgs& a) {
+  return guarded([&] {
+    auto model = load_model_file(a.model);
+    Table in = read_csv(a.input);
+    const int tc = in.require("t");
+    Mat U(in.data.rows(), model->nu());
+    for (int i = 0; i < model->nu(); ++i) U.col(i) = in.data.col(in.require(model->inputs()[i]));
+    Vec tin = in.data.col(tc);
+    SampledSignal sig(tin, U, parse_interpolation(a.interp), a.input);
+    Vec tout = tin;
+    if (a.rate > 0) {
+      const Eigen::Index N =
+          static_cast<Eigen::Index>(std::floor((tin[tin.size() - 1] - tin[0]) * a.rate + 1e-9)) + 1;
+      tout.resize(N);
+      for (Eigen::Index k = 0; k < N; ++k) tout[k] = tin[0] + static_cast<double>(k) / a.rate;
+    }
+    SimulationOptions opt;
+    opt.rtol = a.rtol;
+    opt.atol = a.rtol * 1e-2;
+    opt.stop_at_outputs = a.rate <= 0 && a.interp != "cubic";
+    InputFunction u = [&](double t, double* out) { sig.eval(t, out); };
+    SimulationResult r = simulate(*model, u, model->initial_q(), model->initial_v(), tout, opt);
+    Trajectory tr = Trajectory::for_model(*model, r.t.size());
+    tr.t = r.t;
+    tr.u = r.u;
+    tr.q = r.q;
+    tr.v = r.v;
+    tr.y = r.y;
+    write_csv(a.output, tr.columns(), tr.table());
+    if (a.json) {
+      json j = {{"status", r.ok ? "ok" : "failed"}, {"message", r.message},
+                {"samples", r.t.size()},            {"steps", r.steps},
+                {"residual_evals", r.residual_evals}, {"jacobian_evals", r.jacobian_evals},
+                {"wall_time_s", r.wall_time_s},     {"output", a.output}};
+      std::cout << j.dump(2) << "\n";
+    } else {
+      std::printf("simulated %s: %ld samples, %ld steps, %.3f ms -> %s\n", model->name().c_str(),
+                  static_cast<long>(r.t.size()), r.steps, 1e3 * r.wall_time_s, a.output.c_str());
+    }
+    if (!r.ok) {
+      std::cerr << "simulation failed: " << r.message << " (samples up to there were written)\n";
+      return 1;
+    }
+    return 0;
+  });
+}
+
+int run_solve(const SolveArgs& a) {
+  return guarded([&] {
+    Request req = load_request_file(a.request);
+    InversionResult res = invert(req);
+    if (!a.output.empty())
+      write_csv(a.output, res.trajectory.columns(), res.trajectory.table());
+    if (a.json)
+      std::cout << summary_json(res.summary).dump(2) << "\n";
+    else
+      print_summary(res.summary, req.model->inputs());
+    if (!res.summary.ok()) {
+      std::cerr << "error: " << res.summary.message << "\n";
+      return 1;
+    }
+    return 0;
+  });
+}
+
+}  // namespace flexinv::cli

@@ -1,0 +1,30 @@
+// Errors that teach: every rejection of user input names the file, the field, the value and what
+// was expected, e.g. "arm.yaml: parameters.E = -3e9: must be > 0 [Pa]".
+#pragma once
+
+#include <stdexcept>
+#include <string>
+
+namespace flexinv {
+
+/// Bad user input (model, request, path, data file). The message is complete and user-facing.
+class InputError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// A well-formed request that has no solution (path outside the workspace, singular
+/// configuration, non-minimum-phase output for a causal method, ...). The message gives the time
+/// and the reason.
+class InfeasibleError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// A numerical method that failed to deliver (integrator error test failures, Newton divergence).
+class SolverError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+}  // namespace flexinv

@@ -1,0 +1,172 @@
+#include "problems/flexible_link.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <cmath>
+#include <stdexcept>
+
+namespace flexinv {
+
+FlexibleLink::FlexibleLink(FlexibleLinkParams p) : p_(std::move(p)), fe_(p_.beam) {
+  const int n = p_.modes;
+  const BeamAttachments att{p_.J_hub, p_.m_tip, p_.J_tip};
+  Phi_ = fe_.pinned_mode_shapes(att, n);
+  Mat Mf, Kf;
+  fe_.pinned_matrices(att, Mf, Kf);
+  Mat T = Mat::Zero(fe_.ndof() + 1, n + 1);
+  T(0, 0) = 1.0;
+  T.bottomRightCorner(fe_.ndof(), n) = Phi_;
+  M_ = T.transpose() * Mf * T;
+  K_ = T.transpose() * Kf * T;
+  M_ = 0.5 * (M_ + M_.transpose());
+  K_ = 0.5 * (K_ + K_.transpose());
+  K_.row(0).setZero();  // the rigid rotation is exactly stiffness-free
+  K_.col(0).setZero();
+
+  Eigen::GeneralizedSelfAdjointEigenSolver<Mat> es(K_, M_);
+  const Mat& V = es.eigenvectors();  // M-orthonormal
+  omega_ = es.eigenvalues().tail(n).cwiseMax(0.0).cwiseSqrt();
+  Vec c = Vec::Zero(n + 1);
+  c.tail(n) = 2.0 * p_.zeta * omega_;
+  D_ = M_ * V * c.asDiagonal() * V.transpose() * M_;
+  D_ = 0.5 * (D_ + D_.transpose());
+
+  name_ = p_.name;
+  type_ = "flexible_link";
+  coordinates_ = {"theta"};
+  coordinate_units_ = {"rad"};
+  for (int i = 1; i <= n; ++i) {
+    coordinates_.push_back("eta" + std::to_string(i));
+    coordinate_units_.push_back("m");
+  }
+  inputs_ = {p_.input};
+  input_units_ = {"N m"};
+  sensors_ = p_.sensors;
+  q0_ = Vec::Zero(n + 1);
+  v0_ = Vec::Zero(n + 1);
+
+  const int ns = static_cast<int>(sensors_.size());
+  Cq_ = Mat::Zero(ns, n + 1);
+  Cv_ = Mat::Zero(ns, n + 1);
+  Ca_ = Mat::Zero(ns, n + 1);
+  const double L = p_.beam.L;
+  Eigen::RowVectorXd wL = deflection_row(L, 0);
+  for (int s = 0; s < ns; ++s) {
+    Sensor& S = sensors_[s];
+    if (S.kind == "hub_angle") {
+      Cq_(s, 0) = 1.0;
+      S.unit = "rad";
+      S.level = Level::position;
+    } else if (S.kind == "hub_velocity") {
+      Cv_(s, 0) = 1.0;
+      S.unit = "rad/s";
+      S.level = Level::velocity;
+    } else if (S.kind == "tip_deflection") {
+      Cq_.block(s, 1, 1, n) = wL;
+      S.unit = "m";
+      S.level = Level::position;
+    } else if (S.kind == "tip_angle") {
+      Cq_(s, 0) = 1.0;
+      Cq_.block(s, 1, 1, n) = wL / L;
+      S.unit = "rad";
+      S.level = Level::position;
+    } else if (S.kind == "strain") {
+      Cq_.block(s, 1, 1, n) = 0.5 * p_.h * deflection_row(S.x, 2);
+      S.unit = "1";
+      S.level = Level::position;
+    } else if (S.kind == "tip_acceleration") {
+      Ca_(s, 0) = L;
+      Ca_.block(s, 1, 1, n) = wL;
+      S.unit = "m/s^2";
+      S.level = Level::acceleration;
+    } else {
+      throw std::invalid_argument("FlexibleLink: unknown sensor kind " + S.kind);
+    }
+  }
+}
+
+Eigen::RowVectorXd FlexibleLink::deflection_row(double x, int k) const {
+  return fe_.shape(x, k) * Phi_;
+}
+
+template <class S>
+void FlexibleLink::residual_t(double, const S* q, const S* v, const S* a, const S* u,
+                              S* r) const {
+  const int n = static_cast<int>(M_.rows());
+  for (int i = 0; i < n; ++i) {
+    S acc(0.0);
+    for (int j = 0; j < n; ++j) acc += M_(i, j) * a[j] + D_(i, j) * v[j] + K_(i, j) * q[j];
+    r[i] = acc;
+  }
+  r[0] -= u[0];
+}
+
+template <class S>
+void FlexibleLink::outputs_t(const S* q, const S* v, const S* a, S* y) const {
+  const int n = static_cast<int>(M_.rows());
+  for (int s = 0; s < Cq_.rows(); ++s) {
+    S acc(0.0);
+    for (int j = 0; j < n; ++j) {
+      if (Cq_(s, j) != 0.0) acc += Cq_(s, j) * q[j];
+      if (Cv_(s, j) != 0.0) acc += Cv_(s, j) * v[j];
+      if (Ca_(s, j) != 0.0) acc += Ca_(s, j) * a[j];
+    }
+    y[s] = acc;
+  }
+}
+
+double FlexibleLink::kinetic_energy(const Vec&, const Vec& v) const {
+  return 0.5 * v.dot(M_ * v);
+}
+double FlexibleLink::potential_energy(const Vec& q) const { return 0.5 * q.dot(K_ * q); }
+double FlexibleLink::elastic_energy(const Vec& q) const { return potential_energy(q); }
+
+Mat FlexibleLink::rigid_embedding() const {
+  Mat T = Mat::Zero(nq(), 1);
+  T(0, 0) = 1.0;
+  return T;
+}
+
+std::vector<TruncationEntry> FlexibleLink::truncation() const {
+  // Steady angular acceleration α = 1 rad/s² with the hub driven: the elastic coordinates see the
+  // inertial load −M_eθ α and deflect statically, K_ee e = −M_eθ.
+  const BeamAttachments att{p_.J_hub, p_.m_tip, p_.J_tip};
+  Mat Mf, Kf;
+  fe_.pinned_matrices(att, Mf, Kf);
+  const int nd = fe_.ndof(), n = p_.modes;
+  Vec w_full = Kf.bottomRightCorner(nd, nd).ldlt().solve(-Mf.block(1, 0, nd, 1));
+  Vec eta = K_.bottomRightCorner(n, n).ldlt().solve(-M_.block(1, 0, n, 1));
+  std::vector<TruncationEntry> out;
+  for (const Sensor& S : sensors_) {
+    int k;
+    double x;
+    if (S.kind == "tip_deflection" || S.kind == "tip_angle") {
+      k = 0;
+      x = p_.beam.L;
+    } else if (S.kind == "strain") {
+      k = 2;
+      x = S.x;
+    } else {
+      continue;
+    }
+    TruncationEntry e;
+    e.sensor = S.name;
+    e.full = fe_.shape(x, k).dot(w_full);
+    e.reduced = deflection_row(x, k).dot(eta);
+    e.rel_error = std::abs(e.reduced - e.full) / std::max(std::abs(e.full), 1e-300);
+    out.push_back(e);
+  }
+  return out;
+}
+
+template void FlexibleLink::residual_t<double>(double, const double*, const double*,
+                                               const double*, const double*, double*) const;
+template void FlexibleLink::residual_t<Dual1>(double, const Dual1*, const Dual1*, const Dual1*,
+                                              const Dual1*, Dual1*) const;
+template void FlexibleLink::outputs_t<double>(const double*, const double*, const double*,
+                                              double*) const;
+template void FlexibleLink::outputs_t<Dual1>(const Dual1*, const Dual1*, const Dual1*,
+                                             Dual1*) const;
+template void FlexibleLink::outputs_t<Dual2>(const Dual2*, const Dual2*, const Dual2*,
+                                             Dual2*) const;
+
+}  // namespace flexinv

@@ -1,0 +1,166 @@
+#include "problems/model.hpp"
+
+#include <stdexcept>
+
+namespace flexinv {
+
+int Model::sensor_index(const std::string& n) const {
+  for (int i = 0; i < ny(); ++i)
+    if (sensors_[i].name == n) return i;
+  return -1;
+}
+
+int Model::input_index(const std::string& n) const {
+  for (int i = 0; i < nu(); ++i)
+    if (inputs_[i] == n) return i;
+  return -1;
+}
+
+Vec Model::residual(double t, const Vec& q, const Vec& v, const Vec& a, const Vec& u) const {
+  Vec r(nq());
+  residual(t, q.data(), v.data(), a.data(), u.data(), r.data());
+  return r;
+}
+
+Vec Model::outputs(const Vec& q, const Vec& v, const Vec& a) const {
+  Vec y(ny());
+  outputs(q.data(), v.data(), a.data(), y.data());
+  return y;
+}
+
+namespace {
+std::vector<Dual1> lift(const Vec& x) {
+  std::vector<Dual1> d(x.size());
+  for (int i = 0; i < x.size(); ++i) d[i] = Dual1(x[i], 0.0);
+  return d;
+}
+}  // namespace
+
+void Model::residual_jacobians(double t, const Vec& q, const Vec& v, const Vec& a, const Vec& u,
+                               Mat* dq, Mat* dv, Mat* da, Mat* du) const {
+  const int n = nq(), m = nu();
+  std::vector<Dual1> Q = lift(q), V = lift(v), A = lift(a), U = lift(u), R(n);
+  // One forward pass per seeded column: cheap for the sizes of these models and exact.
+  auto sweep = [&](std::vector<Dual1>& X, Mat* J, int cols) {
+    if (!J) return;
+    J->resize(n, cols);
+    for (int j = 0; j < cols; ++j) {
+      X[j].d = 1.0;
+      residual(t, Q.data(), V.data(), A.data(), U.data(), R.data());
+      X[j].d = 0.0;
+      for (int i = 0; i < n; ++i) (*J)(i, j) = R[i].d;
+    }
+  };
+  sweep(Q, dq, n);
+  sweep(V, dv, n);
+  sweep(A, da, n);
+  sweep(U, du, m);
+}
+
+Mat Model::mass_matrix(const Vec& q) const {
+  Mat M;
+  Vec z = Vec::Zero(nq()), uz = Vec::Zero(nu());
+  residual_jacobians(0.0, q, z, z, uz, nullptr, nullptr, &M, nullptr);
+  return M;
+}
+
+Vec Model::accelerations(double t, const Vec& q, const Vec& v, const Vec& u) const {
+  Vec z = Vec::Zero(nq());
+  Vec r0 = residual(t, q, v, z, u);
+  return mass_matrix(q).ldlt().solve(-r0);
+}
+
+void Model::output_jacobians(const Vec& q, const Vec& v, const Vec& a, Mat* dq, Mat* dv,
+                             Mat* da) const {
+  const int n = nq(), p = ny();
+  std::vector<Dual1> Q = lift(q), V = lift(v), A = lift(a), Y(p);
+  auto sweep = [&](std::vector<Dual1>& X, Mat* J) {
+    if (!J) return;
+    J->resize(p, n);
+    for (int j = 0; j < n; ++j) {
+      X[j].d = 1.0;
+      outputs(Q.data(), V.data(), A.data(), Y.data());
+      X[j].d = 0.0;
+      for (int i = 0; i < p; ++i) (*J)(i, j) = Y[i].d;
+    }
+  };
+  sweep(Q, dq);
+  sweep(V, dv);
+  sweep(A, da);
+}
+
+// ------------------------------------------------------------------------------------------------
+
+RigidModel::RigidModel(std::shared_ptr<const Model> flexible) : flex_(std::move(flexible)) {
+  T_ = flex_->rigid_embedding();
+  name_ = flex_->name() + " (rigid)";
+  type_ = flex_->type();
+  for (int j = 0; j < T_.cols(); ++j) {
+    int i = 0;
+    while (i < T_.rows() && T_(i, j) == 0.0) ++i;
+    if (i == T_.rows()) throw std::invalid_argument("rigid embedding has a zero column");
+    coordinates_.push_back(flex_->coordinates()[i]);
+    coordinate_units_.push_back(flex_->coordinate_units()[i]);
+  }
+  inputs_ = flex_->inputs();
+  input_units_ = flex_->input_units();
+  sensors_ = flex_->sensors();
+  // Least-squares projection of the flexible initial state onto the rigid coordinates.
+  Mat pinv = (T_.transpose() * T_).ldlt().solve(T_.transpose());
+  q0_ = pinv * flex_->initial_q();
+  v0_ = pinv * flex_->initial_v();
+}
+
+template <class S>
+void RigidModel::residual_t(double t, const S* q, const S* v, const S* a, const S* u,
+                            S* r) const {
+  const int n = static_cast<int>(T_.rows()), k = static_cast<int>(T_.cols());
+  std::vector<S> Q(n, S(0.0)), V(n, S(0.0)), A(n, S(0.0)), R(n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < k; ++j) {
+      if (T_(i, j) == 0.0) continue;
+      Q[i] += T_(i, j) * q[j];
+      V[i] += T_(i, j) * v[j];
+      A[i] += T_(i, j) * a[j];
+    }
+  flex_->residual(t, Q.data(), V.data(), A.data(), u, R.data());
+  for (int j = 0; j < k; ++j) {
+    r[j] = S(0.0);
+    for (int i = 0; i < n; ++i)
+      if (T_(i, j) != 0.0) r[j] += T_(i, j) * R[i];
+  }
+}
+
+template <class S>
+void RigidModel::outputs_t(const S* q, const S* v, const S* a, S* y) const {
+  const int n = static_cast<int>(T_.rows()), k = static_cast<int>(T_.cols());
+  std::vector<S> Q(n, S(0.0)), V(n, S(0.0)), A(n, S(0.0));
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < k; ++j) {
+      if (T_(i, j) == 0.0) continue;
+      Q[i] += T_(i, j) * q[j];
+      V[i] += T_(i, j) * v[j];
+      A[i] += T_(i, j) * a[j];
+    }
+  flex_->outputs(Q.data(), V.data(), A.data(), y);
+}
+
+double RigidModel::kinetic_energy(const Vec& q, const Vec& v) const {
+  return flex_->kinetic_energy(T_ * q, T_ * v);
+}
+double RigidModel::potential_energy(const Vec& q) const { return flex_->potential_energy(T_ * q); }
+double RigidModel::elastic_energy(const Vec& q) const { return flex_->elastic_energy(T_ * q); }
+Mat RigidModel::rigid_embedding() const { return Mat::Identity(T_.cols(), T_.cols()); }
+
+template void RigidModel::residual_t<double>(double, const double*, const double*, const double*,
+                                             const double*, double*) const;
+template void RigidModel::residual_t<Dual1>(double, const Dual1*, const Dual1*, const Dual1*,
+                                            const Dual1*, Dual1*) const;
+template void RigidModel::outputs_t<double>(const double*, const double*, const double*,
+                                            double*) const;
+template void RigidModel::outputs_t<Dual1>(const Dual1*, const Dual1*, const Dual1*,
+                                           Dual1*) const;
+template void RigidModel::outputs_t<Dual2>(const Dual2*, const Dual2*, const Dual2*,
+                                           Dual2*) const;
+
+}  // namespace flexinv

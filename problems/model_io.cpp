@@ -1,0 +1,270 @@
+#include "problems/model_io.hpp"
+
+#include <set>
+
+#include "problems/flexible_link.hpp"
+#include "problems/serial_arm.hpp"
+#include "problems/spring_chain.hpp"
+
+namespace flexinv {
+
+const std::vector<std::string>& model_types() {
+  static const std::vector<std::string> t = {"flexible_link", "serial_arm", "spring_chain"};
+  return t;
+}
+
+namespace {
+
+// A sensor entry: name, kind, and the kind-specific fields allowed by `extra`.
+Sensor parse_sensor(const Field& f, const std::vector<std::string>& kinds,
+                    std::set<std::string>& seen) {
+  Sensor s;
+  s.name = f.required("name").text();
+  if (s.name.empty() || s.name == "t") f["name"].fail("sensor names must be non-empty and not 't'");
+  if (!seen.insert(s.name).second) f["name"].fail("duplicate sensor name");
+  s.kind = f.required("kind").one_of(kinds);
+  return s;
+}
+
+void check_effects(const Field& root) {
+  Field e = root["effects"];
+  if (!e.defined()) return;
+  if (!e.is_sequence()) e.fail("expected a list of effects");
+  if (e.size() > 0)
+    e.at(0)["type"].fail(
+        "effects are not available in this build yet (the list must be empty); they arrive "
+        "with the diagnosis features");
+}
+
+std::vector<std::string> parse_inputs(const Field& root, size_t count,
+                                      const std::vector<std::string>& defaults) {
+  if (!root.has("inputs")) return defaults;
+  std::vector<std::string> in = root["inputs"].texts();
+  if (in.size() != count)
+    root["inputs"].fail("expected " + std::to_string(count) + " input name(s), one per actuator");
+  std::set<std::string> seen;
+  for (const auto& s : in)
+    if (s.empty() || s == "t" || !seen.insert(s).second)
+      root["inputs"].fail("input names must be unique, non-empty and not 't'");
+  return in;
+}
+
+std::shared_ptr<Model> load_flexible_link(const Field& root) {
+  root.only_keys({"name", "type", "parameters", "modes", "elements", "inputs", "sensors",
+                  "effects", "notes"});
+  FlexibleLinkParams p;
+  p.name = root.has("name") ? root["name"].text() : "flexible_link";
+  Field par = root.required("parameters");
+  par.only_keys({"E", "I", "rho", "L", "J_hub", "m_tip", "J_tip", "zeta", "h"});
+  p.beam.E = par.required("E").positive("Pa");
+  p.beam.I = par.required("I").positive("m^4");
+  p.beam.rho = par.required("rho").positive("kg/m");
+  p.beam.L = par.required("L").positive("m");
+  p.J_hub = par.required("J_hub").non_negative("kg m^2");
+  p.m_tip = par.non_negative_or("m_tip", 0.0, "kg");
+  p.J_tip = par.non_negative_or("J_tip", 0.0, "kg m^2");
+  p.zeta = par.has("zeta") ? par["zeta"].in_range(0.0, 1.0, "-") : 0.0;
+  p.h = par.non_negative_or("h", 0.0, "m");
+  p.modes = root.required("modes").integer_at_least(1);
+  p.beam.elements = std::max(24, 4 * p.modes);
+  if (root.has("elements")) {
+    p.beam.elements = root["elements"].integer_at_least(1);
+    if (p.beam.elements < 2 * p.modes + 2)
+      root["elements"].fail("too few beam elements to resolve " + std::to_string(p.modes) +
+                            " modes: need at least " + std::to_string(2 * p.modes + 2));
+  }
+  if (p.modes > 30) root["modes"].fail("at most 30 flexible modes are supported");
+  p.input = parse_inputs(root, 1, {"tau"})[0];
+  const std::vector<std::string> kinds = {"hub_angle",  "hub_velocity", "tip_deflection",
+                                          "tip_angle",  "strain",       "tip_acceleration"};
+  std::set<std::string> seen;
+  if (root.has("sensors")) {
+    for (const Field& f : root["sensors"].items()) {
+      Sensor s = parse_sensor(f, kinds, seen);
+      if (s.kind == "strain") {
+        f.only_keys({"name", "kind", "x"});
+        s.x = f.required("x").in_range(0.0, p.beam.L, "m");
+        if (!(p.h > 0))
+          f["kind"].fail("a strain sensor needs parameters.h (beam thickness [m]) > 0");
+      } else {
+        f.only_keys({"name", "kind"});
+      }
+      p.sensors.push_back(s);
+    }
+  }
+  check_effects(root);
+  return std::make_shared<FlexibleLink>(p);
+}
+
+std::shared_ptr<Model> load_serial_arm(const Field& root) {
+  root.only_keys({"name", "type", "gravity", "links", "joints", "payload", "inputs", "sensors",
+                  "initial", "effects", "notes"});
+  SerialArmParams p;
+  p.name = root.has("name") ? root["name"].text() : "serial_arm";
+  p.gravity = root.has("gravity") ? root["gravity"].non_negative("m/s^2") : 0.0;
+  std::vector<Field> links = root.required("links").items();
+  std::vector<Field> joints = root.required("joints").items();
+  if (links.empty()) root["links"].fail("at least one link is required");
+  if (joints.size() != links.size())
+    root["joints"].fail("expected one joint per link (" + std::to_string(links.size()) + ")");
+  for (const Field& f : links) {
+    ArmLink L;
+    L.length = f.required("length").positive("m");
+    if (f.has("flexible")) {
+      f.only_keys({"length", "flexible"});
+      Field b = f["flexible"];
+      b.only_keys({"E", "I", "rho", "modes", "zeta", "h", "elements"});
+      L.flexible = true;
+      L.beam.E = b.required("E").positive("Pa");
+      L.beam.I = b.required("I").positive("m^4");
+      L.beam.rho = b.required("rho").positive("kg/m");
+      L.beam.L = L.length;
+      L.modes = b.required("modes").integer_at_least(1);
+      if (L.modes > 30) b["modes"].fail("at most 30 flexible modes are supported");
+      L.beam.elements = b.has("elements") ? b["elements"].integer_at_least(2 * L.modes + 2)
+                                          : std::max(16, 4 * L.modes);
+      L.zeta = b.has("zeta") ? b["zeta"].in_range(0.0, 1.0, "-") : 0.0;
+      L.h = b.non_negative_or("h", 0.0, "m");
+    } else {
+      f.only_keys({"length", "mass", "com", "inertia"});
+      L.mass = f.required("mass").positive("kg");
+      L.com = f.has("com") ? f["com"].in_range(0.0, L.length, "m") : 0.5 * L.length;
+      L.inertia = f.non_negative_or("inertia", L.mass * L.length * L.length / 12.0, "kg m^2");
+    }
+    p.links.push_back(L);
+  }
+  for (const Field& f : joints) {
+    ArmJoint J;
+    std::string type = f.required("type").one_of({"rigid", "elastic"});
+    J.elastic = type == "elastic";
+    if (J.elastic) {
+      f.only_keys({"type", "stiffness", "damping", "motor_inertia", "motor_viscous",
+                   "gear_ratio", "mass"});
+      J.stiffness = f.required("stiffness").positive("N m/rad");
+      J.damping = f.non_negative_or("damping", 0.0, "N m s/rad");
+      J.motor_inertia = f.required("motor_inertia").positive("kg m^2");
+    } else {
+      f.only_keys({"type", "motor_inertia", "motor_viscous", "gear_ratio", "mass"});
+      J.motor_inertia = f.non_negative_or("motor_inertia", 0.0, "kg m^2");
+    }
+    J.motor_viscous = f.non_negative_or("motor_viscous", 0.0, "N m s/rad");
+    J.gear_ratio = f.positive_or("gear_ratio", 1.0, "-");
+    J.mass = f.non_negative_or("mass", 0.0, "kg");
+    p.joints.push_back(J);
+  }
+  if (root.has("payload")) {
+    Field pl = root["payload"];
+    pl.only_keys({"mass", "inertia"});
+    p.payload_mass = pl.non_negative_or("mass", 0.0, "kg");
+    p.payload_inertia = pl.non_negative_or("inertia", 0.0, "kg m^2");
+  }
+  std::vector<std::string> def;
+  for (size_t i = 1; i <= links.size(); ++i) def.push_back("tau" + std::to_string(i));
+  p.inputs = parse_inputs(root, links.size(), def);
+  const std::vector<std::string> kinds = {
+      "joint_angle", "joint_velocity", "motor_angle", "motor_velocity", "spring_torque",
+      "tip_x",       "tip_y",          "tip_angle",   "link_deflection", "strain"};
+  std::set<std::string> seen;
+  const int n = static_cast<int>(links.size());
+  if (root.has("sensors")) {
+    for (const Field& f : root["sensors"].items()) {
+      Sensor s = parse_sensor(f, kinds, seen);
+      const std::string& k = s.kind;
+      if (k == "tip_x" || k == "tip_y" || k == "tip_angle") {
+        f.only_keys({"name", "kind"});
+      } else if (k == "link_deflection" || k == "strain") {
+        f.only_keys(k == "strain" ? std::set<std::string>{"name", "kind", "link", "x"}
+                                  : std::set<std::string>{"name", "kind", "link"});
+        Field lf = f.required("link");
+        s.index = lf.integer_at_least(1) - 1;
+        if (s.index >= n) lf.fail("there are only " + std::to_string(n) + " links");
+        if (!p.links[s.index].flexible) lf.fail("this link is rigid; the sensor needs a flexible one");
+        if (k == "strain") {
+          s.x = f.required("x").in_range(0.0, p.links[s.index].length, "m");
+          if (!(p.links[s.index].h > 0))
+            f["kind"].fail("a strain sensor needs the link's flexible.h (thickness [m]) > 0");
+        }
+      } else {
+        f.only_keys({"name", "kind", "joint"});
+        Field jf = f.required("joint");
+        s.index = jf.integer_at_least(1) - 1;
+        if (s.index >= n) jf.fail("there are only " + std::to_string(n) + " joints");
+        if ((k == "motor_angle" || k == "motor_velocity" || k == "spring_torque") &&
+            !p.joints[s.index].elastic)
+          jf.fail("this joint is rigid; " + k + " needs an elastic joint");
+      }
+      p.sensors.push_back(s);
+    }
+  }
+  check_effects(root);
+  if (root.has("initial")) {
+    Field ini = root["initial"];
+    if (!ini.is_map()) ini.fail("expected a map coordinate: value, e.g. {theta1: 0.2}");
+    // Coordinate names depend on the structure: build once without initial values to know them.
+    SerialArm probe(p);
+    std::set<std::string> names(probe.coordinates().begin(), probe.coordinates().end());
+    ini.only_keys(names);
+    for (const std::string& c : probe.coordinates())
+      if (ini.has(c)) p.initial.emplace_back(c, ini[c].number());
+  }
+  return std::make_shared<SerialArm>(p);
+}
+
+std::shared_ptr<Model> load_spring_chain(const Field& root) {
+  root.only_keys({"name", "type", "masses", "springs", "dampers", "inputs", "sensors", "effects",
+                  "notes"});
+  SpringChainParams p;
+  p.name = root.has("name") ? root["name"].text() : "spring_chain";
+  Field mf = root.required("masses");
+  p.masses = mf.numbers("kg");
+  for (size_t i = 0; i < p.masses.size(); ++i) mf.at(i).positive("kg");
+  if (p.masses.size() < 1) mf.fail("at least one mass is required");
+  const size_t n = p.masses.size();
+  Field kf = root["springs"];
+  if (n > 1 || kf.defined()) {
+    p.springs = root.required("springs").numbers("N/m");
+    if (p.springs.size() != n - 1)
+      kf.fail("expected " + std::to_string(n - 1) + " springs (one between each pair of masses)");
+    for (size_t i = 0; i < p.springs.size(); ++i) kf.at(i).positive("N/m");
+  }
+  if (root.has("dampers")) {
+    Field df = root["dampers"];
+    p.dampers = df.numbers("N s/m");
+    if (p.dampers.size() != n - 1) df.fail("expected " + std::to_string(n - 1) + " dampers");
+    for (size_t i = 0; i < p.dampers.size(); ++i) df.at(i).non_negative("N s/m");
+  }
+  p.input = parse_inputs(root, 1, {"F"})[0];
+  std::set<std::string> seen;
+  if (root.has("sensors")) {
+    for (const Field& f : root["sensors"].items()) {
+      Sensor s = parse_sensor(f, {"position", "velocity", "acceleration"}, seen);
+      f.only_keys({"name", "kind", "mass"});
+      Field m = f.required("mass");
+      s.index = m.integer_at_least(1) - 1;
+      if (s.index >= static_cast<int>(n)) m.fail("there are only " + std::to_string(n) + " masses");
+      p.sensors.push_back(s);
+    }
+  }
+  check_effects(root);
+  return std::make_shared<SpringChain>(p);
+}
+
+}  // namespace
+
+std::shared_ptr<Model> load_model(const Field& root) {
+  if (!root.is_map()) root.fail("a model must be a YAML map with a 'type' field");
+  std::string type = root.required("type").one_of(model_types());
+  if (type == "flexible_link") return load_flexible_link(root);
+  if (type == "serial_arm") return load_serial_arm(root);
+  return load_spring_chain(root);
+}
+
+std::shared_ptr<Model> load_model_file(const std::string& path) {
+  return load_model(Field::load_file(path));
+}
+
+std::shared_ptr<Model> load_model_text(const std::string& text, const std::string& origin) {
+  return load_model(Field::load_string(text, origin));
+}
+
+}  // namespace flexinv

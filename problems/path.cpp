@@ -1,0 +1,910 @@
+#include "problems/path.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <numbers>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+#include "problems/jet.hpp"
+
+namespace flexinv {
+
+namespace {
+
+using J = Jet<kPathMaxOrder>;
+
+const std::vector<std::string> kPathTypes = {"rest_to_rest", "waypoints",    "line",
+                                             "circle",       "figure_eight", "samples"};
+
+std::string fmt(double x) {
+  std::ostringstream os;
+  os.precision(4);
+  os << x;
+  return os.str();
+}
+
+std::string fmt_list(const std::vector<double>& v) {
+  std::ostringstream os;
+  os.precision(12);
+  os << "[";
+  for (size_t i = 0; i < v.size(); ++i) os << (i ? ", " : "") << v[i];
+  os << "]";
+  return os.str();
+}
+
+std::string join(const std::vector<std::string>& v) {
+  std::string s;
+  for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + v[i];
+  return s;
+}
+
+void check_order(int max_order) {
+  if (max_order < 0 || max_order > kPathMaxOrder)
+    throw std::invalid_argument("Path::eval: max_order " + std::to_string(max_order) +
+                                " outside 0.." + std::to_string(kPathMaxOrder));
+}
+
+// A point with one coordinate per output. The message quotes the list itself, since
+// value_text() would only say "(a list of 3)".
+Eigen::VectorXd read_point(const Field& f, int dim, const std::string& unit = "") {
+  std::vector<double> v = f.numbers(unit);
+  if (static_cast<int>(v.size()) != dim) {
+    throw InputError(f.where() + " = " + fmt_list(v) + ": expected " + std::to_string(dim) +
+                     " numbers (one per output), got " + std::to_string(v.size()));
+  }
+  return Eigen::Map<Eigen::VectorXd>(v.data(), dim);
+}
+
+int read_step_order(const Field& f) {
+  if (!f.has("order")) return 9;
+  Field o = f["order"];
+  int k = o.integer();
+  if (k != 7 && k != 9)
+    o.fail("must be 7 or 9 (degree of the smooth-step polynomial; 9 is smoother)");
+  return k;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Polynomial smooth steps (coefficients low to high, see path.hpp).
+
+constexpr std::array<double, 8> kStep7 = {0, 0, 0, 0, 35, -84, 70, -20};
+constexpr std::array<double, 10> kStep9 = {0, 0, 0, 0, 0, 126, -420, 540, -315, 70};
+// ∫₀^τ σ9: the distance covered while the speed ramps up; equals 1/2 at τ = 1 by symmetry.
+constexpr std::array<double, 11> kStep9Integral = {0, 0, 0, 0, 0, 0, 21, -60, 67.5, -35, 7};
+
+template <size_t M>
+J horner(const std::array<double, M>& a, const J& x) {
+  J r(a[M - 1]);
+  for (size_t i = M - 1; i-- > 0;) r = r * x + a[i];
+  return r;
+}
+
+J smooth_step(int order, const J& tau) {
+  return order == 7 ? horner(kStep7, tau) : horner(kStep9, tau);
+}
+
+// Internal base: lets require_continuity phrase advice specific to the path type.
+class PathBase : public Path {
+ public:
+  virtual std::string type_name() const = 0;
+  virtual std::string smoothness_hint(int needed) const = 0;
+};
+
+std::string step_hint(int order, int needed) {
+  if (order == 7 && needed <= 4) return "choose order: 9, which is continuous up to derivative 4";
+  return "order: 9 is the smoothest step, continuous up to derivative 4; line, circle and "
+         "figure_eight paths are continuous up to derivative 5";
+}
+
+// ---------------------------------------------------------------------------------------------
+
+class RestToRest : public PathBase {
+ public:
+  RestToRest(Eigen::VectorXd start, Eigen::VectorXd end, double duration, int order)
+      : start_(std::move(start)), end_(std::move(end)), T_(duration), order_(order) {}
+
+  int dim() const override { return static_cast<int>(start_.size()); }
+  double duration() const override { return T_; }
+  int continuity() const override { return order_ == 7 ? 3 : 4; }
+  std::string type_name() const override { return "rest_to_rest"; }
+  std::string smoothness_hint(int needed) const override { return step_hint(order_, needed); }
+  std::string describe() const override {
+    return "rest_to_rest of " + std::to_string(dim()) + " coordinates over " + fmt(T_) +
+           " s (order " + std::to_string(order_) + ")";
+  }
+
+  void eval(double t, int max_order, Eigen::MatrixXd& out) const override {
+    check_order(max_order);
+    out.setZero(dim(), max_order + 1);
+    if (t <= 0) {
+      out.col(0) = start_;
+    } else if (t >= T_) {
+      out.col(0) = end_;
+    } else {
+      J s = smooth_step(order_, J::variable(t) / T_);
+      Eigen::VectorXd delta = end_ - start_;
+      for (int k = 0; k <= max_order; ++k) out.col(k) = s.derivative(k) * delta;
+      out.col(0) += start_;
+    }
+  }
+
+ private:
+  Eigen::VectorXd start_, end_;
+  double T_;
+  int order_;
+};
+
+class Waypoints : public PathBase {
+ public:
+  Waypoints(std::vector<Eigen::VectorXd> points, std::vector<double> durations, double dwell,
+            int order)
+      : points_(std::move(points)), durations_(std::move(durations)), dwell_(dwell), order_(order) {
+    double t = 0;
+    for (double d : durations_) {
+      starts_.push_back(t);
+      t += d + dwell_;
+    }
+    total_ = t - dwell_;  // no dwell after the last point: the path simply ends there
+  }
+
+  int dim() const override { return static_cast<int>(points_[0].size()); }
+  double duration() const override { return total_; }
+  int continuity() const override { return order_ == 7 ? 3 : 4; }
+  std::string type_name() const override { return "waypoints"; }
+  std::string smoothness_hint(int needed) const override { return step_hint(order_, needed); }
+  std::string describe() const override {
+    return "waypoints: " + std::to_string(points_.size()) + " points, " +
+           std::to_string(durations_.size()) + " segments, " + fmt(total_) + " s (order " +
+           std::to_string(order_) + ", dwell " + fmt(dwell_) + " s)";
+  }
+
+  void eval(double t, int max_order, Eigen::MatrixXd& out) const override {
+    check_order(max_order);
+    out.setZero(dim(), max_order + 1);
+    if (t <= 0) {
+      out.col(0) = points_.front();
+      return;
+    }
+    if (t >= total_) {
+      out.col(0) = points_.back();
+      return;
+    }
+    size_t i = std::upper_bound(starts_.begin(), starts_.end(), t) - starts_.begin() - 1;
+    double local = t - starts_[i];
+    if (local >= durations_[i]) {  // dwelling at point i+1
+      out.col(0) = points_[i + 1];
+      return;
+    }
+    J s = smooth_step(order_, J::variable(local) / durations_[i]);
+    Eigen::VectorXd delta = points_[i + 1] - points_[i];
+    for (int k = 0; k <= max_order; ++k) out.col(k) = s.derivative(k) * delta;
+    out.col(0) += points_[i];
+  }
+
+ private:
+  std::vector<Eigen::VectorXd> points_;
+  std::vector<double> durations_;
+  double dwell_;
+  int order_;
+  std::vector<double> starts_;  // start time of every segment
+  double total_ = 0;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Distance profile s(t) from 0 to L: smooth speed ramp up, cruise, mirrored ramp down.
+
+class SpeedProfile {
+ public:
+  SpeedProfile(double length, double max_speed, double accel_time) : L_(length), Ta_(accel_time) {
+    if (L_ >= max_speed * Ta_) {
+      vc_ = max_speed;
+      Tc_ = L_ / max_speed - Ta_;
+    } else {  // too short to reach max_speed: lower the cruise speed, keep the ramp time
+      vc_ = L_ / Ta_;
+      Tc_ = 0;
+    }
+    T_ = 2 * Ta_ + Tc_;
+  }
+  static double default_accel_time(double length, double max_speed) {
+    return std::min(0.5, length / (3 * max_speed));
+  }
+
+  double duration() const { return T_; }
+  double cruise_speed() const { return vc_; }
+  double accel_time() const { return Ta_; }
+
+  J at(double t) const {
+    if (t <= 0) return J(0.0);
+    if (t >= T_) return J(L_);
+    if (t < Ta_) return (vc_ * Ta_) * horner(kStep9Integral, J::variable(t) / Ta_);
+    if (t <= Ta_ + Tc_) return 0.5 * vc_ * Ta_ + vc_ * (J::variable(t) - Ta_);
+    // Ramp down: s(t) = L - s_up(T - t), seeded with slope -1 so the jet carries the signs.
+    return L_ - (vc_ * Ta_) * horner(kStep9Integral, J::affine(T_ - t, -1.0) / Ta_);
+  }
+
+ private:
+  double L_, Ta_;
+  double vc_ = 0, Tc_ = 0, T_ = 0;
+};
+
+// Common part of the planar curves: a profile and a curve p(s) evaluated on jets.
+class ProfiledCurve : public PathBase {
+ public:
+  explicit ProfiledCurve(SpeedProfile profile) : profile_(profile) {}
+  int dim() const override { return 2; }
+  double duration() const override { return profile_.duration(); }
+  int continuity() const override { return 5; }
+  std::string smoothness_hint(int) const override {
+    return "no path type is continuous beyond derivative " + std::to_string(kPathMaxOrder);
+  }
+  void eval(double t, int max_order, Eigen::MatrixXd& out) const override {
+    check_order(max_order);
+    out.resize(2, max_order + 1);
+    J x, y;
+    curve(profile_.at(t), x, y);
+    for (int k = 0; k <= max_order; ++k) {
+      out(0, k) = x.derivative(k);
+      out(1, k) = y.derivative(k);
+    }
+  }
+
+ protected:
+  virtual void curve(const J& s, J& x, J& y) const = 0;
+  SpeedProfile profile_;
+};
+
+class Line : public ProfiledCurve {
+ public:
+  Line(Eigen::Vector2d start, Eigen::Vector2d end, double max_speed, double accel_time)
+      : ProfiledCurve(SpeedProfile((end - start).norm(), max_speed, accel_time)),
+        start_(start),
+        end_(end),
+        dir_((end - start).normalized()) {}
+  std::string type_name() const override { return "line"; }
+  std::string describe() const override {
+    return "line from (" + fmt(start_.x()) + ", " + fmt(start_.y()) + ") to (" + fmt(end_.x()) +
+           ", " + fmt(end_.y()) + "): " + fmt((end_ - start_).norm()) + " m at up to " +
+           fmt(profile_.cruise_speed()) + " m/s, ramps " + fmt(profile_.accel_time()) + " s, " +
+           fmt(duration()) + " s";
+  }
+
+ protected:
+  void curve(const J& s, J& x, J& y) const override {
+    x = start_.x() + dir_.x() * s;
+    y = start_.y() + dir_.y() * s;
+  }
+
+ private:
+  Eigen::Vector2d start_, end_, dir_;
+};
+
+class Circle : public ProfiledCurve {
+ public:
+  Circle(Eigen::Vector2d center, double radius, double start_angle, double sweep, double max_speed,
+         double accel_time)
+      : ProfiledCurve(SpeedProfile(radius * std::abs(sweep), max_speed, accel_time)),
+        c_(center),
+        r_(radius),
+        a0_(start_angle),
+        sweep_(sweep) {}
+  std::string type_name() const override { return "circle"; }
+  std::string describe() const override {
+    return "circle of radius " + fmt(r_) + " m around (" + fmt(c_.x()) + ", " + fmt(c_.y()) +
+           "): sweep " + fmt(sweep_) + " rad at up to " + fmt(profile_.cruise_speed()) +
+           " m/s, ramps " + fmt(profile_.accel_time()) + " s, " + fmt(duration()) + " s";
+  }
+
+ protected:
+  void curve(const J& s, J& x, J& y) const override {
+    J angle = a0_ + (sweep_ < 0 ? -1.0 : 1.0) / r_ * s;
+    J sn, cs;
+    sincos(angle, sn, cs);
+    x = c_.x() + r_ * cs;
+    y = c_.y() + r_ * sn;
+  }
+
+ private:
+  Eigen::Vector2d c_;
+  double r_, a0_, sweep_;
+};
+
+class FigureEight : public ProfiledCurve {
+ public:
+  // The profile runs in the curve parameter φ: length 2π·loops, peak rate max_speed/(√2·a).
+  FigureEight(Eigen::Vector2d center, double a, double loops, double max_speed, double accel_time)
+      : ProfiledCurve(SpeedProfile(2 * std::numbers::pi * loops,
+                                   max_speed / (std::numbers::sqrt2 * a), accel_time)),
+        c_(center),
+        a_(a),
+        loops_(loops),
+        max_speed_(max_speed) {}
+  std::string type_name() const override { return "figure_eight"; }
+  std::string describe() const override {
+    return "figure_eight of size " + fmt(a_) + " m around (" + fmt(c_.x()) + ", " + fmt(c_.y()) +
+           "): " + fmt(loops_) + " loop(s) at up to " +
+           fmt(std::min(max_speed_, profile_.cruise_speed() * std::numbers::sqrt2 * a_)) +
+           " m/s, ramps " + fmt(profile_.accel_time()) + " s, " + fmt(duration()) + " s";
+  }
+
+ protected:
+  void curve(const J& phi, J& x, J& y) const override {
+    x = c_.x() + a_ * sin(phi);
+    y = c_.y() + 0.5 * a_ * sin(2.0 * phi);
+  }
+
+ private:
+  Eigen::Vector2d c_;
+  double a_, loops_, max_speed_;
+};
+
+// ---------------------------------------------------------------------------------------------
+// CSV reading: header row, comma separated, '#' comment lines and blank lines skipped.
+
+struct CsvTable {
+  std::vector<std::string> header;
+  std::vector<std::vector<std::string>> rows;
+  std::vector<int> line;  // file line number (1-based) of every row
+};
+
+std::string trim(const std::string& s) {
+  size_t b = s.find_first_not_of(" \t\r");
+  if (b == std::string::npos) return "";
+  size_t e = s.find_last_not_of(" \t\r");
+  std::string r = s.substr(b, e - b + 1);
+  if (r.size() >= 2 && r.front() == '"' && r.back() == '"') r = r.substr(1, r.size() - 2);
+  return r;
+}
+
+std::vector<std::string> split(const std::string& line) {
+  std::vector<std::string> out;
+  std::stringstream ss(line);
+  std::string cell;
+  while (std::getline(ss, cell, ',')) out.push_back(trim(cell));
+  if (!line.empty() && line.back() == ',') out.push_back("");
+  return out;
+}
+
+// `file_field` is the YAML field that named the file: every message starts with it.
+CsvTable read_csv(const std::string& path, const std::string& shown, const Field& file_field) {
+  std::ifstream in(path);
+  if (!in) {
+    file_field.fail("cannot open the data file '" + path +
+                    "' (relative names are resolved against the directory of the request file)");
+  }
+  CsvTable t;
+  std::string text;
+  int lineno = 0;
+  while (std::getline(in, text)) {
+    ++lineno;
+    std::string s = trim(text);
+    if (s.empty() || s[0] == '#') continue;
+    std::vector<std::string> cells = split(text);
+    if (t.header.empty()) {
+      t.header = cells;
+      continue;
+    }
+    if (cells.size() != t.header.size()) {
+      file_field.fail(shown + " line " + std::to_string(lineno) + " has " +
+                      std::to_string(cells.size()) + " cells but the header has " +
+                      std::to_string(t.header.size()) + " (" + join(t.header) + ")");
+    }
+    t.rows.push_back(std::move(cells));
+    t.line.push_back(lineno);
+  }
+  if (t.header.empty()) file_field.fail(shown + " is empty (expected a header row of names)");
+  return t;
+}
+
+// ---------------------------------------------------------------------------------------------
+// P-spline on uniform knots (degree 7). Knots t0 + (j - 7)h, j = 0..nseg+14, give
+// n = nseg + 7 basis functions; on knot interval l the nonzero ones are B_l..B_{l+7}.
+
+constexpr int kDeg = 7;
+constexpr int kMaxCoefficients = 400;
+
+// The 8 nonzero uniform B-spline basis values at local coordinate u in [0, 1] of an interval
+// (Cox–de Boor triangle; on uniform knots every denominator equals the current degree j).
+// Templated so that a jet u gives exact derivatives of the basis.
+template <class T>
+std::array<T, kDeg + 1> uniform_basis(const T& u) {
+  std::array<T, kDeg + 1> N;
+  std::array<T, kDeg + 1> left, right;
+  N[0] = T(1.0);
+  for (int j = 1; j <= kDeg; ++j) {
+    left[j] = u + double(j - 1);
+    right[j] = double(j) - u;
+    T saved(0.0);
+    for (int r = 0; r < j; ++r) {
+      T temp = N[r] / double(j);
+      N[r] = saved + right[r + 1] * temp;
+      saved = left[j - r] * temp;
+    }
+    N[j] = saved;
+  }
+  return N;
+}
+
+struct SplineGrid {
+  double t0, h;
+  int nseg;
+  int n() const { return nseg + kDeg; }
+  // Interval index and local coordinate of x (clamped to the fitted range).
+  void locate(double x, int& l, double& u) const {
+    double v = (x - t0) / h;
+    l = std::clamp(static_cast<int>(std::floor(v)), 0, nseg - 1);
+    u = v - l;
+  }
+};
+
+// Banded LDLᵀ of a symmetric matrix with half-bandwidth b (only the band of A is read).
+// Returns false if a pivot is not positive.
+bool banded_ldlt(const Eigen::MatrixXd& A, int b, Eigen::MatrixXd& L, Eigen::VectorXd& d) {
+  const int n = static_cast<int>(A.rows());
+  L.setIdentity(n, n);
+  d.resize(n);
+  for (int j = 0; j < n; ++j) {
+    double dj = A(j, j);
+    for (int k = std::max(0, j - b); k < j; ++k) dj -= L(j, k) * L(j, k) * d(k);
+    if (!(dj > 0)) return false;
+    d(j) = dj;
+    for (int i = j + 1; i <= std::min(j + b, n - 1); ++i) {
+      double s = A(i, j);
+      for (int k = std::max(0, i - b); k < j; ++k) s -= L(i, k) * L(j, k) * d(k);
+      L(i, j) = s / dj;
+    }
+  }
+  return true;
+}
+
+// Σ_{|i-j|<=b} (A⁻¹)_ij G_ij from the banded factors, via the Takahashi recurrence
+//   S_ij = δ_ij/d_i - Σ_{k=i+1..i+b} L_ki S_kj  (j >= i),
+// which needs only entries of S = A⁻¹ inside the band: O(n b²) instead of O(n³).
+double band_trace_inverse_times(const Eigen::MatrixXd& L, const Eigen::VectorXd& d, int b,
+                                const Eigen::MatrixXd& G) {
+  const int n = static_cast<int>(d.size());
+  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(n, n);
+  for (int i = n - 1; i >= 0; --i) {
+    const int kmax = std::min(i + b, n - 1);
+    for (int j = kmax; j >= i; --j) {
+      double s = (i == j) ? 1.0 / d(i) : 0.0;
+      for (int k = i + 1; k <= kmax; ++k) s -= L(k, i) * (k <= j ? S(k, j) : S(j, k));
+      S(i, j) = s;
+    }
+  }
+  double tr = 0;
+  for (int i = 0; i < n; ++i) {
+    tr += S(i, i) * G(i, i);
+    for (int j = i + 1; j <= std::min(i + b, n - 1); ++j) tr += 2 * S(i, j) * G(i, j);
+  }
+  return tr;
+}
+
+void banded_solve(const Eigen::MatrixXd& L, const Eigen::VectorXd& d, int b, Eigen::VectorXd& x) {
+  const int n = static_cast<int>(d.size());
+  for (int i = 0; i < n; ++i)
+    for (int k = std::max(0, i - b); k < i; ++k) x(i) -= L(i, k) * x(k);
+  for (int i = 0; i < n; ++i) x(i) /= d(i);
+  for (int i = n - 1; i >= 0; --i)
+    for (int k = i + 1; k <= std::min(i + b, n - 1); ++k) x(i) -= L(k, i) * x(k);
+}
+
+struct SplineFit {
+  SplineGrid grid;
+  Eigen::MatrixXd coef;        // n × dim
+  std::vector<double> lambda;  // per coordinate
+  std::vector<double> edf;     // effective degrees of freedom tr H, per coordinate
+};
+
+// Fits every column of Y (m × dim) at times t. lambda < 0 means "choose by GCV".
+SplineFit fit_pspline(const std::vector<double>& t, const Eigen::MatrixXd& Y, double lambda,
+                      const Field& where) {
+  const int m = static_cast<int>(t.size());
+  const int dim = static_cast<int>(Y.cols());
+  SplineFit fit;
+  int nseg = static_cast<int>(std::lround(m / 4.0));
+  nseg = std::clamp(nseg, 1, kMaxCoefficients - kDeg);
+  fit.grid = {t.front(), (t.back() - t.front()) / nseg, nseg};
+  const int n = fit.grid.n();
+  const int band = kDeg;  // BᵀB has half-bandwidth 7, DᵀD (4th differences) only 4
+
+  // Basis rows, the Gram matrix BᵀB and Bᵀy, accumulated sample by sample (B stays implicit,
+  // so memory is O(m) even for long recordings).
+  std::vector<int> first(m);
+  std::vector<std::array<double, kDeg + 1>> rows(m);
+  Eigen::MatrixXd G = Eigen::MatrixXd::Zero(n, n);
+  Eigen::MatrixXd Bty = Eigen::MatrixXd::Zero(n, dim);
+  for (int s = 0; s < m; ++s) {
+    double u;
+    fit.grid.locate(t[s], first[s], u);
+    rows[s] = uniform_basis(u);
+    for (int a = 0; a <= kDeg; ++a) {
+      for (int b = 0; b <= kDeg; ++b) G(first[s] + a, first[s] + b) += rows[s][a] * rows[s][b];
+      Bty.row(first[s] + a) += rows[s][a] * Y.row(s);
+    }
+  }
+  // Penalty DᵀD with D the 4th-difference operator (rows 1, -4, 6, -4, 1).
+  const std::array<double, 5> d4 = {1, -4, 6, -4, 1};
+  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(n, n);
+  for (int r = 0; r + 4 < n; ++r)
+    for (int a = 0; a < 5; ++a)
+      for (int b = 0; b < 5; ++b) P(r + a, r + b) += d4[a] * d4[b];
+  // A ridge far below rounding of the data term keeps the factorisation defined when the
+  // samples leave a basis function (almost) unsupported and λ = 0.
+  const double ridge = 1e-12 * G.trace() / n;
+
+  std::vector<double> lambdas;
+  if (lambda >= 0) {
+    lambdas = {lambda};
+  } else {
+    // Relative to the natural scale trace(BᵀB)/trace(DᵀD) the optimum lies far inside
+    // 1e-8..1e12 for any realistic data; 8 points per decade resolve the flat GCV minimum.
+    const double scale = G.trace() / std::max(P.trace(), 1.0);
+    for (int e = -64; e <= 96; ++e) lambdas.push_back(scale * std::pow(10.0, e / 8.0));
+  }
+
+  fit.coef.resize(n, dim);
+  fit.lambda.assign(dim, 0.0);
+  fit.edf.assign(dim, 0.0);
+  std::vector<double> best(dim, std::numeric_limits<double>::infinity());
+  Eigen::MatrixXd A, L;
+  Eigen::VectorXd d, c;
+  for (double lam : lambdas) {
+    A = G + lam * P;
+    A.diagonal().array() += ridge;
+    if (!banded_ldlt(A, band, L, d)) continue;
+    const double trH = lambdas.size() > 1 ? band_trace_inverse_times(L, d, band, G) : 0.0;
+    if (lambdas.size() > 1 && m - trH < 1e-6 * m) continue;  // interpolation: GCV undefined
+    for (int col = 0; col < dim; ++col) {
+      c = Bty.col(col);
+      banded_solve(L, d, band, c);
+      double score = 0;
+      if (lambdas.size() > 1) {
+        // Residuals summed directly: yᵀy - 2cᵀBᵀy + cᵀGc would cancel catastrophically for
+        // data with a large offset and small noise.
+        double rss = 0;
+        for (int s = 0; s < m; ++s) {
+          double f = 0;
+          for (int a = 0; a <= kDeg; ++a) f += rows[s][a] * c(first[s] + a);
+          rss += (Y(s, col) - f) * (Y(s, col) - f);
+        }
+        score = m * rss / ((m - trH) * (m - trH));
+      }
+      if (score < best[col]) {
+        best[col] = score;
+        fit.coef.col(col) = c;
+        fit.lambda[col] = lam;
+        fit.edf[col] = trH;
+      }
+    }
+  }
+  for (int col = 0; col < dim; ++col) {
+    if (!std::isfinite(best[col])) {
+      where.fail("the samples do not determine a smooth fit (too few distinct times for the " +
+                 std::to_string(n) + " spline coefficients); give smoothing: > 0");
+    }
+  }
+  return fit;
+}
+
+class Samples : public PathBase {
+ public:
+  Samples(SplineFit fit, double duration, std::string file, std::vector<std::string> columns,
+          int rows, bool gcv, double amplitude)
+      : fit_(std::move(fit)),
+        T_(duration),
+        file_(std::move(file)),
+        columns_(std::move(columns)),
+        rows_(rows),
+        gcv_(gcv) {
+    start_ = spline(fit_.grid.t0);
+    end_ = spline(fit_.grid.t0 + T_);
+    // The hold before and after is at rest, so derivative k is continuous only if the fit's
+    // derivatives 1..k vanish at both ends (to a tolerance relative to the data's size).
+    continuity_ = 0;
+    for (int k = 1; k <= kPathMaxOrder; ++k) {
+      const double tol = 1e-9 * amplitude / std::pow(T_, k);
+      bool rest = true;
+      for (int i = 0; i < dim(); ++i)
+        rest = rest && std::abs(start_[i].derivative(k)) <= tol &&
+               std::abs(end_[i].derivative(k)) <= tol;
+      if (!rest) break;
+      continuity_ = k;
+    }
+  }
+
+  int dim() const override { return static_cast<int>(fit_.coef.cols()); }
+  double duration() const override { return T_; }
+  int continuity() const override { return continuity_; }
+  std::string type_name() const override { return "samples"; }
+  std::string smoothness_hint(int) const override {
+    return "the fitted data does not start and end at rest; extend the data with constant "
+           "samples at both ends, or use a synthetic path type";
+  }
+  std::string describe() const override {
+    std::string lam;
+    std::string edf;
+    for (size_t i = 0; i < fit_.lambda.size(); ++i) {
+      lam += (i ? ", " : "") + fmt(fit_.lambda[i]);
+      edf += (i ? ", " : "") + fmt(fit_.edf[i]);
+    }
+    return "samples from " + file_ + ": " + std::to_string(rows_) + " rows of " + join(columns_) +
+           " over " + fmt(T_) + " s, " + std::to_string(fit_.grid.n()) +
+           " spline coefficients, smoothing " + lam +
+           (gcv_ ? " (GCV; effective parameters " + edf + ")" : "");
+  }
+
+  void eval(double t, int max_order, Eigen::MatrixXd& out) const override {
+    check_order(max_order);
+    out.setZero(dim(), max_order + 1);
+    if (t < 0 || t > T_) {
+      const std::vector<J>& hold = t < 0 ? start_ : end_;
+      for (int i = 0; i < dim(); ++i) out(i, 0) = hold[i].value();
+      return;
+    }
+    std::vector<J> y = spline(fit_.grid.t0 + t);
+    for (int i = 0; i < dim(); ++i)
+      for (int k = 0; k <= max_order; ++k) out(i, k) = y[i].derivative(k);
+  }
+
+ private:
+  std::vector<J> spline(double x) const {
+    int l;
+    double u;
+    fit_.grid.locate(x, l, u);
+    // du/dt = 1/h, so seeding the jet with that slope turns basis derivatives into time ones.
+    std::array<J, kDeg + 1> N = uniform_basis(J::affine(u, 1.0 / fit_.grid.h));
+    std::vector<J> y(dim(), J(0.0));
+    for (int i = 0; i < dim(); ++i)
+      for (int a = 0; a <= kDeg; ++a) y[i] += fit_.coef(l + a, i) * N[a];
+    return y;
+  }
+
+  SplineFit fit_;
+  double T_;
+  std::string file_;
+  std::vector<std::string> columns_;
+  int rows_;
+  bool gcv_;
+  std::vector<J> start_, end_;
+  int continuity_ = 0;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Parsers.
+
+double accel_time_or_default(const Field& f, double length, double max_speed) {
+  return f.has("accel_time") ? f["accel_time"].positive("s")
+                             : SpeedProfile::default_accel_time(length, max_speed);
+}
+
+void require_planar(const Field& f, int dim) {
+  if (dim != 2) {
+    f.required("type").fail(
+        "is a planar path (x, y) and needs a request with 2 outputs; this "
+        "request has " +
+        std::to_string(dim));
+  }
+}
+
+std::unique_ptr<Path> parse_rest_to_rest(const Field& f, int dim) {
+  f.only_keys({"type", "start", "end", "duration", "order"});
+  Eigen::VectorXd start = read_point(f.required("start"), dim);
+  Eigen::VectorXd end = read_point(f.required("end"), dim);
+  double T = f.required("duration").positive("s");
+  return std::make_unique<RestToRest>(start, end, T, read_step_order(f));
+}
+
+std::unique_ptr<Path> parse_waypoints(const Field& f, int dim) {
+  f.only_keys({"type", "points", "durations", "duration", "dwell", "order"});
+  Field pf = f.required("points");
+  std::vector<Field> items = pf.items();
+  if (items.size() < 2) pf.fail("needs at least 2 points (start and end)");
+  std::vector<Eigen::VectorXd> points;
+  for (const Field& item : items) points.push_back(read_point(item, dim));
+  const size_t segments = points.size() - 1;
+
+  std::vector<double> durations;
+  if (f.has("durations") && f.has("duration"))
+    f["duration"].fail("give either durations: (one per segment) or duration:, not both");
+  if (f.has("durations")) {
+    Field df = f["durations"];
+    for (const Field& item : df.items()) durations.push_back(item.positive("s"));
+    if (durations.size() != segments) {
+      throw InputError(df.where() + " = " + fmt_list(durations) + ": expected " +
+                       std::to_string(segments) + " durations (one per segment between the " +
+                       std::to_string(points.size()) + " points), got " +
+                       std::to_string(durations.size()));
+    }
+  } else if (f.has("duration")) {
+    durations.assign(segments, f["duration"].positive("s"));
+  } else {
+    throw InputError(f.where() +
+                     ": missing durations: [..] (one per segment) or duration: "
+                     "(the same for every segment) [s]");
+  }
+  double dwell = f.non_negative_or("dwell", 0.0, "s");
+  return std::make_unique<Waypoints>(points, durations, dwell, read_step_order(f));
+}
+
+std::unique_ptr<Path> parse_line(const Field& f, int dim) {
+  require_planar(f, dim);
+  f.only_keys({"type", "start", "end", "max_speed", "accel_time"});
+  Eigen::Vector2d start = read_point(f.required("start"), 2, "m");
+  Field ef = f.required("end");
+  Eigen::Vector2d end = read_point(ef, 2, "m");
+  if ((end - start).norm() == 0) {
+    throw InputError(ef.where() + " = " + fmt_list({end.x(), end.y()}) +
+                     ": coincides with start; a line needs two distinct points");
+  }
+  double vmax = f.required("max_speed").positive("m/s");
+  double Ta = accel_time_or_default(f, (end - start).norm(), vmax);
+  return std::make_unique<Line>(start, end, vmax, Ta);
+}
+
+std::unique_ptr<Path> parse_circle(const Field& f, int dim) {
+  require_planar(f, dim);
+  f.only_keys(
+      {"type", "center", "radius", "start_angle", "turns", "angle", "max_speed", "accel_time"});
+  Eigen::Vector2d center = read_point(f.required("center"), 2, "m");
+  double r = f.required("radius").positive("m");
+  double a0 = f.number_or("start_angle", 0.0, "rad");
+  double sweep = 2 * std::numbers::pi;
+  if (f.has("turns") && f.has("angle")) f["angle"].fail("give either turns: or angle:, not both");
+  if (f.has("turns")) sweep = 2 * std::numbers::pi * f["turns"].positive();
+  if (f.has("angle")) {
+    Field af = f["angle"];
+    sweep = af.number("rad");
+    if (sweep == 0) af.fail("must not be 0 (total swept angle; negative means clockwise) [rad]");
+  }
+  double vmax = f.required("max_speed").positive("m/s");
+  double Ta = accel_time_or_default(f, r * std::abs(sweep), vmax);
+  return std::make_unique<Circle>(center, r, a0, sweep, vmax, Ta);
+}
+
+std::unique_ptr<Path> parse_figure_eight(const Field& f, int dim) {
+  require_planar(f, dim);
+  f.only_keys({"type", "center", "a", "loops", "max_speed", "accel_time"});
+  Eigen::Vector2d center = read_point(f.required("center"), 2, "m");
+  double a = f.required("a").positive("m");
+  double loops = f.positive_or("loops", 1.0);
+  double vmax = f.required("max_speed").positive("m/s");
+  // accel_time defaults from the parameter profile (length 2π·loops, rate v_max/(√2 a)).
+  double Ta =
+      accel_time_or_default(f, 2 * std::numbers::pi * loops, vmax / (std::numbers::sqrt2 * a));
+  return std::make_unique<FigureEight>(center, a, loops, vmax, Ta);
+}
+
+std::unique_ptr<Path> parse_samples(const Field& f, int dim) {
+  f.only_keys({"type", "file", "columns", "smoothing", "time_column"});
+  Field file_field = f.required("file");
+  const std::string name = file_field.text();
+  std::filesystem::path path(name);
+  const std::string& origin = f.file();
+  if (path.is_relative() && !origin.empty() && origin.front() != '<')
+    path = std::filesystem::path(origin).parent_path() / path;
+  CsvTable table = read_csv(path.string(), name, file_field);
+
+  auto column_index = [&](const std::string& col) -> int {
+    auto it = std::find(table.header.begin(), table.header.end(), col);
+    return it == table.header.end() ? -1 : static_cast<int>(it - table.header.begin());
+  };
+  std::string time_name = "t";
+  if (f.has("time_column")) time_name = f["time_column"].text();
+  const int time_col = column_index(time_name);
+  if (time_col < 0) {
+    std::string msg = "no time column '" + time_name + "' in " + name +
+                      " (columns present: " + join(table.header) + ")";
+    if (f.has("time_column")) f["time_column"].fail(msg);
+    throw InputError(f.where() + ": " + msg + "; name it with time_column:");
+  }
+
+  std::vector<std::string> names;
+  std::vector<int> cols;
+  if (f.has("columns")) {
+    Field cf = f["columns"];
+    std::vector<Field> items = cf.is_sequence() ? cf.items() : std::vector<Field>{cf};
+    for (const Field& item : items) {
+      std::string col = item.text();
+      int idx = column_index(col);
+      if (idx < 0)
+        item.fail("no such column in " + name + " (columns present: " + join(table.header) + ")");
+      names.push_back(col);
+      cols.push_back(idx);
+    }
+    if (static_cast<int>(cols.size()) != dim) {
+      throw InputError(cf.where() + " = [" + join(names) + "]: expected " + std::to_string(dim) +
+                       " column names (one per output), got " + std::to_string(cols.size()));
+    }
+  } else {
+    for (int i = 0; i < static_cast<int>(table.header.size()); ++i) {
+      if (i == time_col) continue;
+      names.push_back(table.header[i]);
+      cols.push_back(i);
+    }
+    if (static_cast<int>(cols.size()) != dim) {
+      throw InputError(f.where() + ": " + name + " has " + std::to_string(cols.size()) +
+                       " data columns (" + join(names) + ") but the request has " +
+                       std::to_string(dim) + " outputs; choose them with columns: [..]");
+    }
+  }
+
+  const int m = static_cast<int>(table.rows.size());
+  if (m < 10) {
+    file_field.fail(name + " has " + std::to_string(m) +
+                    " data rows; at least 10 samples are needed to fit a smooth path");
+  }
+  auto cell = [&](int row, int col) {
+    const std::string& s = table.rows[row][col];
+    size_t used = 0;
+    double x = 0;
+    try {
+      x = std::stod(s, &used);
+    } catch (...) {
+      used = 0;
+    }
+    if (s.empty() || used != s.size() || !std::isfinite(x)) {
+      file_field.fail(name + " line " + std::to_string(table.line[row]) + " (data row " +
+                      std::to_string(row + 1) + "), column '" + table.header[col] + "': '" + s +
+                      "' is not a finite number");
+    }
+    return x;
+  };
+  std::vector<double> t(m);
+  Eigen::MatrixXd Y(m, dim);
+  double amplitude = 0;
+  for (int r = 0; r < m; ++r) {
+    t[r] = cell(r, time_col);
+    if (r > 0 && !(t[r] > t[r - 1])) {
+      file_field.fail(name + " line " + std::to_string(table.line[r]) + " (data row " +
+                      std::to_string(r + 1) + "): " + time_name + " = " + table.rows[r][time_col] +
+                      " is not greater than the previous time " + table.rows[r - 1][time_col] +
+                      "; time must increase strictly");
+    }
+    for (int i = 0; i < dim; ++i) {
+      Y(r, i) = cell(r, cols[i]);
+      amplitude = std::max(amplitude, std::abs(Y(r, i)));
+    }
+  }
+
+  double lambda = -1;  // GCV
+  if (f.has("smoothing")) lambda = f["smoothing"].non_negative();
+  SplineFit fit = fit_pspline(t, Y, lambda, file_field);
+  return std::make_unique<Samples>(std::move(fit), t.back() - t.front(), name, names, m, lambda < 0,
+                                   std::max(amplitude, 1e-300));
+}
+
+}  // namespace
+
+std::unique_ptr<Path> parse_path(const Field& field, int dim) {
+  if (dim < 1) throw std::invalid_argument("parse_path: dim must be >= 1");
+  if (!field.is_map()) field.fail("expected a map with type: (one of: " + join(kPathTypes) + ")");
+  const std::string type = field.required("type").one_of(kPathTypes);
+  if (type == "rest_to_rest") return parse_rest_to_rest(field, dim);
+  if (type == "waypoints") return parse_waypoints(field, dim);
+  if (type == "line") return parse_line(field, dim);
+  if (type == "circle") return parse_circle(field, dim);
+  if (type == "figure_eight") return parse_figure_eight(field, dim);
+  return parse_samples(field, dim);
+}
+
+void require_continuity(const Path& p, int needed, const std::string& where,
+                        const std::string& why) {
+  const int have = p.continuity();
+  if (have >= needed) return;
+  const auto* known = dynamic_cast<const PathBase*>(&p);
+  const std::string type = known ? known->type_name() : "'" + p.describe() + "'";
+  std::string hint = known ? known->smoothness_hint(needed) : "choose a smoother path";
+  if (needed > kPathMaxOrder)
+    hint = "no path type delivers derivatives beyond " + std::to_string(kPathMaxOrder);
+  throw InputError(where + ": path of type " + type + " is continuous only up to derivative " +
+                   std::to_string(have) + "; " + (why.empty() ? "the method" : why) +
+                   " needs derivative " + std::to_string(needed) + " (" + hint + ")");
+}
+
+}  // namespace flexinv

@@ -1,0 +1,339 @@
+#include "problems/serial_arm.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <cmath>
+#include <stdexcept>
+
+namespace flexinv {
+
+SerialArm::SerialArm(SerialArmParams p) : p_(std::move(p)) {
+  const int n = links();
+  if (n < 1 || static_cast<int>(p_.joints.size()) != n)
+    throw std::invalid_argument("SerialArm: need as many joints as links");
+  name_ = p_.name;
+  type_ = "serial_arm";
+  idx_theta_.assign(n, -1);
+  idx_motor_.assign(n, -1);
+  idx_eta_.assign(n, -1);
+  flex_.resize(n);
+  auto add = [&](const std::string& nm, const std::string& unit) {
+    coordinates_.push_back(nm);
+    coordinate_units_.push_back(unit);
+    return static_cast<int>(coordinates_.size()) - 1;
+  };
+  // Mass outboard of each link's tip: lumped there for the link's mode shapes.
+  std::vector<double> outboard(n, p_.payload_mass);
+  for (int i = n - 2; i >= 0; --i) {
+    const ArmLink& L = p_.links[i + 1];
+    outboard[i] = outboard[i + 1] + p_.joints[i + 1].mass +
+                  (L.flexible ? L.beam.rho * L.beam.L : L.mass);
+  }
+  for (int i = 0; i < n; ++i) {
+    const std::string s = std::to_string(i + 1);
+    idx_theta_[i] = add("theta" + s, "rad");
+    if (p_.joints[i].elastic) idx_motor_[i] = add("theta_m" + s, "rad");
+    const ArmLink& L = p_.links[i];
+    if (!L.flexible) continue;
+    Flex& F = flex_[i];
+    F.fe = std::make_shared<BeamFE>(L.beam);
+    BeamAttachments att{0.0, outboard[i], i == n - 1 ? p_.payload_inertia : 0.0};
+    F.Phi = F.fe->pinned_mode_shapes(att, L.modes);
+    F.m = F.fe->mass();
+    F.c1 = F.fe->first_moment();
+    F.J0 = F.fe->J0();
+    F.a = F.Phi.transpose() * F.fe->a();
+    F.b = F.Phi.transpose() * F.fe->b();
+    F.M = F.Phi.transpose() * F.fe->M_ww() * F.Phi;
+    F.K = F.Phi.transpose() * F.fe->K_ww() * F.Phi;
+    F.wL = F.fe->shape(L.beam.L, 0) * F.Phi;
+    F.sL = F.fe->shape(L.beam.L, 1) * F.Phi;
+    // Modal damping on the clamped-frame modes of the link with its tip load.
+    Mat Mc = F.M + att.m_tip * F.wL.transpose() * F.wL + att.J_tip * F.sL.transpose() * F.sL;
+    Eigen::GeneralizedSelfAdjointEigenSolver<Mat> es(F.K, Mc);
+    F.omega = es.eigenvalues().cwiseMax(0.0).cwiseSqrt();
+    Vec c = 2.0 * L.zeta * F.omega;
+    F.D = Mc * es.eigenvectors() * c.asDiagonal() * es.eigenvectors().transpose() * Mc;
+    F.D = 0.5 * (F.D + F.D.transpose());
+    idx_eta_[i] = static_cast<int>(coordinates_.size());
+    for (int k = 1; k <= L.modes; ++k) add("eta" + s + "_" + std::to_string(k), "m");
+  }
+  inputs_ = p_.inputs;
+  input_units_.assign(n, "N m");
+  B_ = Mat::Zero(nq(), n);
+  for (int i = 0; i < n; ++i) {
+    if (p_.joints[i].elastic)
+      B_(idx_motor_[i], i) = 1.0;
+    else
+      B_(idx_theta_[i], i) = p_.joints[i].gear_ratio;
+  }
+  sensors_ = p_.sensors;
+  for (Sensor& S : sensors_) {
+    const std::string& k = S.kind;
+    auto need = [&](bool ok, const char* what) {
+      if (!ok) throw std::invalid_argument("SerialArm: sensor " + S.name + " needs " + what);
+    };
+    if (k == "joint_angle" || k == "joint_velocity" || k == "spring_torque" ||
+        k == "motor_angle" || k == "motor_velocity") {
+      need(S.index >= 0 && S.index < n, "a joint number");
+      if (k != "joint_angle" && k != "joint_velocity")
+        need(p_.joints[S.index].elastic, "an elastic joint");
+      S.level = (k == "joint_velocity" || k == "motor_velocity") ? Level::velocity
+                                                                  : Level::position;
+      S.unit = k == "spring_torque" ? "N m" : (S.level == Level::velocity ? "rad/s" : "rad");
+    } else if (k == "tip_x" || k == "tip_y") {
+      S.level = Level::position, S.unit = "m";
+    } else if (k == "tip_angle") {
+      S.level = Level::position, S.unit = "rad";
+    } else if (k == "link_deflection" || k == "strain") {
+      need(S.index >= 0 && S.index < n && p_.links[S.index].flexible, "a flexible link number");
+      S.level = Level::position, S.unit = k == "strain" ? "1" : "m";
+    } else {
+      throw std::invalid_argument("SerialArm: unknown sensor kind " + k);
+    }
+  }
+  q0_ = Vec::Zero(nq());
+  v0_ = Vec::Zero(nq());
+  std::vector<bool> motor_set(n, false);
+  for (const auto& [nm, val] : p_.initial) {
+    int j = -1;
+    for (int c = 0; c < nq(); ++c)
+      if (coordinates_[c] == nm) j = c;
+    if (j < 0) throw std::invalid_argument("SerialArm: unknown initial coordinate " + nm);
+    q0_[j] = val;
+    for (int i = 0; i < n; ++i)
+      if (idx_motor_[i] == j) motor_set[i] = true;
+  }
+  for (int i = 0; i < n; ++i)  // an unset motor starts with its spring relaxed
+    if (idx_motor_[i] >= 0 && !motor_set[i])
+      q0_[idx_motor_[i]] = p_.joints[i].gear_ratio * q0_[idx_theta_[i]];
+}
+
+template <class S>
+SerialArm::Frame<S> SerialArm::walk(const S* q, const S* v, S* T, S* Vg) const {
+  using std::cos, std::sin;
+  const double g = p_.gravity;
+  Frame<S> f{S(0.0), S(0.0), S(0.0), S(0.0), S(0.0), S(0.0)};
+  S kin(0.0), pot(0.0);
+  for (int i = 0; i < links(); ++i) {
+    const ArmLink& L = p_.links[i];
+    const ArmJoint& J = p_.joints[i];
+    if (T) kin += 0.5 * J.mass * (f.vx * f.vx + f.vy * f.vy);
+    if (Vg) pot += J.mass * g * f.py;
+    f.phi += q[idx_theta_[i]];
+    f.om += v[idx_theta_[i]];
+    const S c = cos(f.phi), s = sin(f.phi);
+    S w_tip(0.0), wd_tip(0.0), slope(0.0), sloped(0.0);
+    if (!L.flexible) {
+      // centre of mass velocity: ṗ + ω R S (c, 0)
+      if (T) {
+        S vcx = f.vx - f.om * L.com * s, vcy = f.vy + f.om * L.com * c;
+        kin += 0.5 * L.mass * (vcx * vcx + vcy * vcy) + 0.5 * L.inertia * f.om * f.om;
+      }
+      if (Vg) pot += L.mass * g * (f.py + L.com * s);
+    } else {
+      const Flex& F = flex_[i];
+      const int e = idx_eta_[i], nm = L.modes;
+      S wa(0.0), wad(0.0), bd(0.0), mdd(0.0);
+      for (int k = 0; k < nm; ++k) {
+        wa += F.a[k] * q[e + k];
+        wad += F.a[k] * v[e + k];
+        bd += F.b[k] * v[e + k];
+        w_tip += F.wL[k] * q[e + k];
+        wd_tip += F.wL[k] * v[e + k];
+        slope += F.sL[k] * q[e + k];
+        sloped += F.sL[k] * v[e + k];
+        if (T)
+          for (int j = 0; j < nm; ++j) mdd += F.M(k, j) * v[e + k] * v[e + j];
+      }
+      if (T) {
+        // origin velocity in the body frame
+        S ux = c * f.vx + s * f.vy, uy = -s * f.vx + c * f.vy;
+        kin += 0.5 * F.m * (ux * ux + uy * uy) - ux * f.om * wa + 0.5 * F.J0 * f.om * f.om +
+               0.5 * mdd + uy * f.om * F.c1 + uy * wad + f.om * bd;
+      }
+      if (Vg) pot += g * (F.m * f.py + s * F.c1 + c * wa);
+    }
+    // origin of the next frame: p + R (L, w_tip), velocity ṗ + R (−ω w_tip, ω L + ẇ_tip)
+    const double Ln = L.length;
+    S lx = S(Ln), ly = w_tip;
+    S dx = -f.om * w_tip, dy = f.om * Ln + wd_tip;
+    f.px += c * lx - s * ly;
+    f.py += s * lx + c * ly;
+    f.vx += c * dx - s * dy;
+    f.vy += s * dx + c * dy;
+    f.phi += slope;
+    f.om += sloped;
+  }
+  if (T) {
+    kin += 0.5 * p_.payload_mass * (f.vx * f.vx + f.vy * f.vy) +
+           0.5 * p_.payload_inertia * f.om * f.om;
+    for (int i = 0; i < links(); ++i) {
+      const ArmJoint& J = p_.joints[i];
+      if (J.elastic) {
+        const S& wm = v[idx_motor_[i]];
+        kin += 0.5 * J.motor_inertia * wm * wm;
+      } else {
+        const S& w = v[idx_theta_[i]];
+        kin += 0.5 * J.motor_inertia * J.gear_ratio * J.gear_ratio * w * w;
+      }
+    }
+    *T = kin;
+  }
+  if (Vg) *Vg = pot + p_.payload_mass * g * f.py;
+  return f;
+}
+
+template <class S>
+void SerialArm::energy_t(const S* q, const S* v, S& T, S& Vg) const {
+  walk(q, v, &T, &Vg);
+}
+
+template <class S>
+S SerialArm::elastic_t(const S* q) const {
+  S V(0.0);
+  for (int i = 0; i < links(); ++i) {
+    const ArmJoint& J = p_.joints[i];
+    if (J.elastic) {
+      S d = q[idx_motor_[i]] / J.gear_ratio - q[idx_theta_[i]];
+      V += 0.5 * J.stiffness * d * d;
+    }
+    if (p_.links[i].flexible) {
+      const Flex& F = flex_[i];
+      const int e = idx_eta_[i];
+      for (int k = 0; k < F.K.rows(); ++k)
+        for (int j = 0; j < F.K.cols(); ++j) V += 0.5 * F.K(k, j) * q[e + k] * q[e + j];
+    }
+  }
+  return V;
+}
+
+template <class S>
+S SerialArm::dissipation_t(const S*, const S* v) const {
+  S R(0.0);
+  for (int i = 0; i < links(); ++i) {
+    const ArmJoint& J = p_.joints[i];
+    if (J.elastic) {
+      S d = v[idx_motor_[i]] / J.gear_ratio - v[idx_theta_[i]];
+      R += 0.5 * J.damping * d * d + 0.5 * J.motor_viscous * v[idx_motor_[i]] * v[idx_motor_[i]];
+    } else {
+      R += 0.5 * J.motor_viscous * J.gear_ratio * J.gear_ratio * v[idx_theta_[i]] *
+           v[idx_theta_[i]];
+    }
+    if (p_.links[i].flexible) {
+      const Flex& F = flex_[i];
+      const int e = idx_eta_[i];
+      for (int k = 0; k < F.D.rows(); ++k)
+        for (int j = 0; j < F.D.cols(); ++j) R += 0.5 * F.D(k, j) * v[e + k] * v[e + j];
+    }
+  }
+  return R;
+}
+
+template <class S>
+void SerialArm::residual_t(double, const S* q, const S* v, const S* a, const S* u, S* r) const {
+  using D = Dual<S>;
+  using DD = Dual<D>;
+  const int n = nq();
+  std::vector<DD> Q2(n), V2(n);
+  std::vector<D> Q1(n), V1(n);
+  for (int i = 0; i < n; ++i) {
+    // d/dt ∂T/∂v_i: mixed derivative of T(q + β v, v + α e_i + β a) in α and β.
+    for (int j = 0; j < n; ++j) {
+      Q2[j] = DD(D(q[j], v[j]), D(S(0.0), S(0.0)));
+      V2[j] = DD(D(v[j], a[j]), D(S(j == i ? 1.0 : 0.0), S(0.0)));
+    }
+    DD T2;
+    walk<DD>(Q2.data(), V2.data(), &T2, nullptr);
+    // ∂(T − V)/∂q_i
+    for (int j = 0; j < n; ++j) {
+      Q1[j] = D(q[j], S(j == i ? 1.0 : 0.0));
+      V1[j] = D(v[j], S(0.0));
+    }
+    D T1, G1;
+    walk<D>(Q1.data(), V1.data(), &T1, &G1);
+    D E1 = elastic_t<D>(Q1.data());
+    // ∂R/∂v_i
+    for (int j = 0; j < n; ++j) {
+      Q1[j].d = S(0.0);
+      V1[j].d = S(j == i ? 1.0 : 0.0);
+    }
+    D R1 = dissipation_t<D>(Q1.data(), V1.data());
+    S bu(0.0);
+    for (int k = 0; k < nu(); ++k)
+      if (B_(i, k) != 0.0) bu += B_(i, k) * u[k];
+    r[i] = T2.d.d - T1.d + G1.d + E1.d + R1.d - bu;
+  }
+}
+
+template <class S>
+void SerialArm::outputs_t(const S* q, const S* v, const S*, S* y) const {
+  Frame<S> f = walk<S>(q, v, nullptr, nullptr);
+  for (size_t s = 0; s < sensors_.size(); ++s) {
+    const Sensor& Sn = sensors_[s];
+    const std::string& k = Sn.kind;
+    const int i = Sn.index;
+    if (k == "joint_angle") {
+      y[s] = q[idx_theta_[i]];
+    } else if (k == "joint_velocity") {
+      y[s] = v[idx_theta_[i]];
+    } else if (k == "motor_angle") {
+      y[s] = q[idx_motor_[i]];
+    } else if (k == "motor_velocity") {
+      y[s] = v[idx_motor_[i]];
+    } else if (k == "spring_torque") {
+      const ArmJoint& J = p_.joints[i];
+      y[s] = J.stiffness * (q[idx_motor_[i]] / J.gear_ratio - q[idx_theta_[i]]);
+    } else if (k == "tip_x") {
+      y[s] = f.px;
+    } else if (k == "tip_y") {
+      y[s] = f.py;
+    } else if (k == "tip_angle") {
+      y[s] = f.phi;
+    } else if (k == "link_deflection" || k == "strain") {
+      const Flex& F = flex_[i];
+      Eigen::RowVectorXd row =
+          k == "strain" ? Eigen::RowVectorXd(0.5 * p_.links[i].h * F.fe->shape(Sn.x, 2) * F.Phi)
+                        : Eigen::RowVectorXd(F.wL);
+      S acc(0.0);
+      for (int m = 0; m < row.size(); ++m) acc += row[m] * q[idx_eta_[i] + m];
+      y[s] = acc;
+    }
+  }
+}
+
+double SerialArm::kinetic_energy(const Vec& q, const Vec& v) const {
+  double T = 0, Vg = 0;
+  walk<double>(q.data(), v.data(), &T, &Vg);
+  return T;
+}
+
+double SerialArm::potential_energy(const Vec& q) const {
+  double T = 0, Vg = 0;
+  Vec z = Vec::Zero(nq());
+  walk<double>(q.data(), z.data(), &T, &Vg);
+  return Vg + elastic_t<double>(q.data());
+}
+
+double SerialArm::elastic_energy(const Vec& q) const { return elastic_t<double>(q.data()); }
+
+Mat SerialArm::rigid_embedding() const {
+  Mat T = Mat::Zero(nq(), links());
+  for (int i = 0; i < links(); ++i) {
+    T(idx_theta_[i], i) = 1.0;
+    if (idx_motor_[i] >= 0) T(idx_motor_[i], i) = p_.joints[i].gear_ratio;
+  }
+  return T;
+}
+
+template void SerialArm::residual_t<double>(double, const double*, const double*, const double*,
+                                            const double*, double*) const;
+template void SerialArm::residual_t<Dual1>(double, const Dual1*, const Dual1*, const Dual1*,
+                                           const Dual1*, Dual1*) const;
+template void SerialArm::outputs_t<double>(const double*, const double*, const double*,
+                                           double*) const;
+template void SerialArm::outputs_t<Dual1>(const Dual1*, const Dual1*, const Dual1*,
+                                          Dual1*) const;
+template void SerialArm::outputs_t<Dual2>(const Dual2*, const Dual2*, const Dual2*,
+                                          Dual2*) const;
+
+}  // namespace flexinv

@@ -1,0 +1,121 @@
+// Planar serial arm with n links; each link rigid or flexible, each joint rigid or elastic.
+//
+// State layout, joint by joint i = 1..n:
+//   θ_i        joint angle, link side, relative to the previous link's tip frame [rad]
+//   θ_m,i      motor angle, motor side [rad]             (elastic joints only)
+//   η_i,1..k   modal coordinates of link i [m]          (flexible links only)
+// v = q̇. The frame of link i has angle φ_i = Σ_{j≤i} θ_j + Σ_{j<i} w_j'(L_j) and its origin at the tip
+// of link i−1, so tip slopes of flexible links rotate everything outboard.
+//
+// Equations of motion from Lagrange's equations, evaluated by automatic differentiation of the
+// energies (problems/dual.hpp):
+//   r_i = d/dt ∂T/∂v_i − ∂T/∂q_i + ∂V/∂q_i + ∂R/∂v_i − (B u)_i,
+// T kinetic energy, V = elastic + gravity potential, R Rayleigh dissipation function.
+//   * rigid link: mass m, centre of mass at distance c on the link axis, inertia I_c about it;
+//   * flexible link: Euler–Bernoulli beam in its floating frame (problems/beam_fe.hpp), shapes of
+//     the pinned-free beam with everything outboard lumped at its tip; terms of second order in
+//     the deflection are dropped from T (linear beam theory, no geometric stiffening);
+//   * elastic joint (Spong): motor rotor with inertia J_m and viscous friction B_m, gear ratio N
+//     (motor angle / link angle), spring k and damper d on the deflection θ_m/N − θ: the rotor's
+//     kinetic energy is ½ J_m θ̇_m² alone (its mass belongs to the links);
+//   * rigid joint: a motor of inertia J_m through gear N adds ½ J_m N² θ̇², torque N τ on θ;
+//   * payload point mass m_p with inertia J_p at the arm tip; gravity g along −y (0 = horizontal).
+// Input u_i is the motor torque of joint i [N m] (motor side).
+#pragma once
+
+#include <memory>
+
+#include "problems/beam_fe.hpp"
+#include "problems/model.hpp"
+
+namespace flexinv {
+
+struct ArmLink {
+  double length = 1;
+  bool flexible = false;
+  // rigid link
+  double mass = 0;     ///< [kg]
+  double com = 0;      ///< distance of the centre of mass from the joint [m]
+  double inertia = 0;  ///< about the centre of mass [kg m^2]
+  // flexible link
+  BeamProperties beam;
+  int modes = 0;
+  double zeta = 0;
+  double h = 0;  ///< thickness, for strain [m]
+};
+
+struct ArmJoint {
+  bool elastic = false;
+  double stiffness = 0;      ///< [N m/rad]
+  double damping = 0;        ///< spring damper [N m s/rad]
+  double motor_inertia = 0;  ///< rotor [kg m^2]
+  double motor_viscous = 0;  ///< rotor viscous friction [N m s/rad]
+  double gear_ratio = 1;     ///< motor angle / link angle
+  double mass = 0;           ///< point mass at the joint (actuator housing) [kg]
+};
+
+struct SerialArmParams {
+  std::string name = "serial_arm";
+  double gravity = 0;  ///< [m/s^2] along −y
+  std::vector<ArmLink> links;
+  std::vector<ArmJoint> joints;
+  double payload_mass = 0, payload_inertia = 0;
+  std::vector<std::string> inputs;
+  std::vector<Sensor> sensors;
+  std::vector<std::pair<std::string, double>> initial;  ///< coordinate name → value
+};
+
+class SerialArm : public ModelT<SerialArm> {
+ public:
+  explicit SerialArm(SerialArmParams p);
+  const SerialArmParams& params() const { return p_; }
+  int links() const { return static_cast<int>(p_.links.size()); }
+  int theta_index(int i) const { return idx_theta_[i]; }
+  int motor_index(int i) const { return idx_motor_[i]; }  ///< −1 for rigid joints
+  int eta_index(int i) const { return idx_eta_[i]; }      ///< −1 for rigid links
+  /// Natural frequencies [rad/s] of the clamped modes of flexible link i (empty for rigid).
+  const Vec& link_omega(int i) const { return flex_[i].omega; }
+
+  template <class S>
+  void residual_t(double t, const S* q, const S* v, const S* a, const S* u, S* r) const;
+  template <class S>
+  void outputs_t(const S* q, const S* v, const S* a, S* y) const;
+
+  double kinetic_energy(const Vec& q, const Vec& v) const override;
+  double potential_energy(const Vec& q) const override;
+  double elastic_energy(const Vec& q) const override;
+  Mat rigid_embedding() const override;
+
+  /// Kinetic energy and gravity potential (templated core shared by dynamics and sensors).
+  template <class S>
+  void energy_t(const S* q, const S* v, S& T, S& Vg) const;
+  template <class S>
+  S elastic_t(const S* q) const;
+  template <class S>
+  S dissipation_t(const S* q, const S* v) const;
+
+ private:
+  struct Flex {  // modal invariants of a flexible link (empty for rigid links)
+    std::shared_ptr<BeamFE> fe;
+    Mat Phi;                 // nodal shapes
+    double m = 0, c1 = 0, J0 = 0;
+    Vec a, b;                // ∫ρφ, ∫ρxφ
+    Mat M, K, D;             // ∫ρφφᵀ, ∫EIφ''φ''ᵀ, modal damping
+    Eigen::RowVectorXd wL, sL;  // tip deflection and slope rows
+    Vec omega;
+  };
+  template <class S>
+  struct Frame {  // kinematics at a point of the chain
+    S px, py, vx, vy, phi, om;
+  };
+  /// Walks the chain; returns the tip frame, and optionally the energies.
+  template <class S>
+  Frame<S> walk(const S* q, const S* v, S* T, S* Vg) const;
+
+  SerialArmParams p_;
+  std::vector<int> idx_theta_, idx_motor_, idx_eta_;
+  std::vector<Flex> flex_;
+  Mat B_;
+};
+
+}  // namespace flexinv

@@ -1,0 +1,159 @@
+#include "problems/signal.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "problems/errors.hpp"
+
+namespace flexinv {
+
+namespace {
+std::string trim(const std::string& s) {
+  size_t a = s.find_first_not_of(" \t\r"), b = s.find_last_not_of(" \t\r");
+  return a == std::string::npos ? "" : s.substr(a, b - a + 1);
+}
+std::vector<std::string> split(const std::string& line) {
+  std::vector<std::string> out;
+  std::stringstream ss(line);
+  std::string cell;
+  while (std::getline(ss, cell, ',')) out.push_back(trim(cell));
+  if (!line.empty() && line.back() == ',') out.push_back("");
+  return out;
+}
+}  // namespace
+
+int Table::find(const std::string& name) const {
+  for (size_t i = 0; i < columns.size(); ++i)
+    if (columns[i] == name) return static_cast<int>(i);
+  return -1;
+}
+
+int Table::require(const std::string& name) const {
+  int i = find(name);
+  if (i >= 0) return i;
+  std::string present;
+  for (size_t k = 0; k < columns.size(); ++k) present += (k ? ", " : "") + columns[k];
+  throw InputError(origin + ": no column '" + name + "' (columns present: " + present + ")");
+}
+
+Table read_csv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open file (does it exist and is it readable?)");
+  Table t;
+  t.origin = path;
+  std::string line;
+  int lineno = 0;
+  std::vector<std::vector<double>> rows;
+  while (std::getline(in, line)) {
+    ++lineno;
+    std::string s = trim(line);
+    if (s.empty() || s[0] == '#') continue;
+    std::vector<std::string> cells = split(s);
+    if (t.columns.empty()) {
+      t.columns = cells;
+      for (const auto& c : cells)
+        if (c.empty()) throw InputError(path + ": line " + std::to_string(lineno) +
+                                        ": empty column name in the header");
+      continue;
+    }
+    if (cells.size() != t.columns.size())
+      throw InputError(path + ": line " + std::to_string(lineno) + ": " +
+                       std::to_string(cells.size()) + " values, header has " +
+                       std::to_string(t.columns.size()) + " columns");
+    std::vector<double> r(cells.size());
+    for (size_t c = 0; c < cells.size(); ++c) {
+      char* end = nullptr;
+      r[c] = std::strtod(cells[c].c_str(), &end);
+      if (cells[c].empty() || *end != '\0' || !std::isfinite(r[c]))
+        throw InputError(path + ": line " + std::to_string(lineno) + ", column '" + t.columns[c] +
+                         "' = '" + cells[c] + "': expected a finite number");
+    }
+    rows.push_back(std::move(r));
+  }
+  if (t.columns.empty()) throw InputError(path + ": empty file (expected a header row)");
+  t.data.resize(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(t.columns.size()));
+  for (size_t i = 0; i < rows.size(); ++i)
+    for (size_t c = 0; c < rows[i].size(); ++c) t.data(i, c) = rows[i][c];
+  return t;
+}
+
+void write_csv(const std::string& path, const std::vector<std::string>& columns,
+               const Eigen::MatrixXd& data) {
+  FILE* f = std::fopen(path.c_str(), "w");
+  if (!f) throw InputError(path + ": cannot write file");
+  for (size_t c = 0; c < columns.size(); ++c)
+    std::fprintf(f, "%s%s", c ? "," : "", columns[c].c_str());
+  std::fprintf(f, "\n");
+  for (Eigen::Index i = 0; i < data.rows(); ++i) {
+    for (Eigen::Index c = 0; c < data.cols(); ++c)
+      std::fprintf(f, "%s%.17g", c ? "," : "", data(i, c));
+    std::fprintf(f, "\n");
+  }
+  if (std::fclose(f) != 0) throw InputError(path + ": write failed (disk full?)");
+}
+
+Interpolation parse_interpolation(const std::string& s) {
+  if (s == "zoh") return Interpolation::zoh;
+  if (s == "linear") return Interpolation::linear;
+  if (s == "cubic") return Interpolation::cubic;
+  throw InputError("interpolation '" + s + "': expected one of zoh, linear, cubic");
+}
+
+SampledSignal::SampledSignal(Eigen::VectorXd t, Eigen::MatrixXd values, Interpolation kind,
+                             const std::string& origin)
+    : t_(std::move(t)), u_(std::move(values)), kind_(kind) {
+  if (t_.size() < 2 || u_.rows() != t_.size())
+    throw InputError(origin + ": a sampled signal needs at least 2 samples");
+  for (Eigen::Index i = 1; i < t_.size(); ++i)
+    if (!(t_[i] > t_[i - 1]))
+      throw InputError(origin + ": time must increase strictly; sample " + std::to_string(i + 1) +
+                       " has t = " + std::to_string(t_[i]) + " after " + std::to_string(t_[i - 1]));
+  if (kind_ == Interpolation::cubic) {
+    // Monotone (Fritsch–Carlson) Hermite slopes: no overshoot between samples.
+    const Eigen::Index n = t_.size();
+    m_.resize(n, u_.cols());
+    for (Eigen::Index c = 0; c < u_.cols(); ++c) {
+      std::vector<double> d(n - 1);
+      for (Eigen::Index i = 0; i + 1 < n; ++i) d[i] = (u_(i + 1, c) - u_(i, c)) / (t_[i + 1] - t_[i]);
+      m_(0, c) = d[0];
+      m_(n - 1, c) = d[n - 2];
+      for (Eigen::Index i = 1; i + 1 < n; ++i)
+        m_(i, c) = (d[i - 1] * d[i] <= 0) ? 0.0 : 2.0 / (1.0 / d[i - 1] + 1.0 / d[i]);
+    }
+  }
+}
+
+void SampledSignal::eval(double t, double* out) const {
+  const Eigen::Index n = t_.size();
+  if (t <= t_[0]) {
+    for (Eigen::Index c = 0; c < u_.cols(); ++c) out[c] = u_(0, c);
+    return;
+  }
+  if (t >= t_[n - 1]) {
+    for (Eigen::Index c = 0; c < u_.cols(); ++c) out[c] = u_(n - 1, c);
+    return;
+  }
+  Eigen::Index i = std::upper_bound(t_.data(), t_.data() + n, t) - t_.data() - 1;
+  const double h = t_[i + 1] - t_[i], s = (t - t_[i]) / h;
+  for (Eigen::Index c = 0; c < u_.cols(); ++c) {
+    switch (kind_) {
+      case Interpolation::zoh:
+        out[c] = u_(i, c);
+        break;
+      case Interpolation::linear:
+        out[c] = (1 - s) * u_(i, c) + s * u_(i + 1, c);
+        break;
+      case Interpolation::cubic: {
+        double h00 = (1 + 2 * s) * (1 - s) * (1 - s), h10 = s * (1 - s) * (1 - s);
+        double h01 = s * s * (3 - 2 * s), h11 = s * s * (s - 1);
+        out[c] = h00 * u_(i, c) + h10 * h * m_(i, c) + h01 * u_(i + 1, c) + h11 * h * m_(i + 1, c);
+        break;
+      }
+    }
+  }
+}
+
+}  // namespace flexinv

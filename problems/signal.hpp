@@ -1,0 +1,49 @@
+// Time series in CSV files: reading with row/column-precise errors, writing at full precision, and
+// interpolation of sampled inputs for forward simulation.
+//
+// File format: a header row of column names, comma-separated numbers below it, one row per
+// sample; lines starting with '#' are comments. The time column is named `t` [s].
+#pragma once
+
+#include <Eigen/Dense>
+#include <string>
+#include <vector>
+
+namespace flexinv {
+
+struct Table {
+  std::string origin;                ///< file name, for messages
+  std::vector<std::string> columns;  ///< header
+  Eigen::MatrixXd data;              ///< rows × columns
+  /// Column index by name, −1 if absent.
+  int find(const std::string& name) const;
+  /// Column index by name; throws InputError listing the present columns.
+  int require(const std::string& name) const;
+};
+
+Table read_csv(const std::string& path);
+/// Writes a header and rows with 17 significant digits (round-trips doubles exactly).
+void write_csv(const std::string& path, const std::vector<std::string>& columns,
+               const Eigen::MatrixXd& data);
+
+enum class Interpolation { zoh, linear, cubic };
+Interpolation parse_interpolation(const std::string& s);  ///< "zoh" | "linear" | "cubic"
+
+/// A sampled vector signal u(t); outside the sampled range it holds the end values.
+class SampledSignal {
+ public:
+  SampledSignal() = default;
+  /// t strictly increasing (throws InputError naming `origin` otherwise); values: samples × dim.
+  SampledSignal(Eigen::VectorXd t, Eigen::MatrixXd values, Interpolation kind,
+                const std::string& origin = "signal");
+  int dim() const { return static_cast<int>(u_.cols()); }
+  const Eigen::VectorXd& times() const { return t_; }
+  void eval(double t, double* out) const;
+
+ private:
+  Eigen::VectorXd t_;
+  Eigen::MatrixXd u_, m_;  // samples and (cubic) Hermite slopes
+  Interpolation kind_ = Interpolation::linear;
+};
+
+}  // namespace flexinv

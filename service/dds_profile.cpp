@@ -1,0 +1,53 @@
+#include "service/dds_profile.hpp"
+
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+#include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
+#include <fastrtps/utils/IPLocator.h>
+
+#include <memory>
+
+namespace flexinv::service {
+
+using eprosima::fastdds::dds::DomainParticipantQos;
+using eprosima::fastdds::rtps::SharedMemTransportDescriptor;
+using eprosima::fastdds::rtps::UDPv4TransportDescriptor;
+using eprosima::fastrtps::rtps::IPLocator;
+using eprosima::fastrtps::rtps::Locator_t;
+
+DomainParticipantQos loopback_participant_qos(const std::string& name) {
+  DomainParticipantQos qos;
+  qos.name(name);
+  qos.transport().use_builtin_transports = false;
+  auto shm = std::make_shared<SharedMemTransportDescriptor>();
+  shm->segment_size(kShmSegmentBytes);
+  shm->max_message_size(kShmSegmentBytes);
+  auto udp = std::make_shared<UDPv4TransportDescriptor>();
+  udp->interfaceWhiteList.emplace_back("127.0.0.1");
+  udp->receiveBufferSize = kUdpReceiveBufferBytes;
+  qos.transport().user_transports.push_back(shm);
+  qos.transport().user_transports.push_back(udp);
+  qos.transport().send_socket_buffer_size = 0;  // system default: raise receive buffers only
+
+  Locator_t peer;
+  peer.kind = LOCATOR_KIND_UDPv4;
+  IPLocator::setIPv4(peer, 127, 0, 0, 1);
+  auto& builtin = qos.wire_protocol().builtin;
+  builtin.initialPeersList.clear();
+  builtin.initialPeersList.push_back(peer);
+  // Unicast-only discovery on loopback: no multicast locator is announced or listened on.
+  builtin.metatrafficMulticastLocatorList.clear();
+  Locator_t meta;
+  meta.kind = LOCATOR_KIND_UDPv4;
+  IPLocator::setIPv4(meta, 127, 0, 0, 1);
+  builtin.metatrafficUnicastLocatorList.clear();
+  builtin.metatrafficUnicastLocatorList.push_back(meta);
+  qos.wire_protocol().default_multicast_locator_list.clear();
+  Locator_t user;
+  user.kind = LOCATOR_KIND_UDPv4;
+  IPLocator::setIPv4(user, 127, 0, 0, 1);
+  qos.wire_protocol().default_unicast_locator_list.clear();
+  qos.wire_protocol().default_unicast_locator_list.push_back(user);
+  return qos;
+}
+
+}  // namespace flexinv::service

@@ -1,0 +1,10 @@
+# Numerics: integrators, inversions, BVP and optimisation. Talks to models only through
+# problems/model.hpp.
+add_library(flexinv_solvers STATIC
+  simulate.cpp trajectory.cpp replay.cpp rigid.cpp inversion.cpp)
+target_link_libraries(flexinv_solvers
+  PUBLIC flexinv_problems
+         SUNDIALS::idas SUNDIALS::cvodes SUNDIALS::kinsol SUNDIALS::nvecserial
+         SUNDIALS::sunmatrixdense SUNDIALS::sunlinsoldense SUNDIALS::sunmatrixsparse
+         SUNDIALS::sunlinsolklu NLopt::nlopt_cxx PkgConfig::IPOPT
+  PRIVATE flexinv_warnings)

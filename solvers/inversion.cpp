@@ -1,0 +1,13 @@
+#include "solvers/inversion.hpp"
+
+#include "problems/errors.hpp"
+#include "solvers/rigid.hpp"
+
+namespace flexinv {
+
+InversionResult invert(const Request& req) {
+  if (req.method == "rigid") return invert_rigid(req);
+  throw InputError(req.origin + ": method = " + req.method + ": not available in this build");
+}
+
+}  // namespace flexinv

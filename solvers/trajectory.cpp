@@ -1,0 +1,48 @@
+#include "solvers/trajectory.hpp"
+
+namespace flexinv {
+
+Trajectory Trajectory::for_model(const Model& model, Eigen::Index N) {
+  Trajectory tr;
+  tr.t.resize(N);
+  tr.u.resize(N, model.nu());
+  tr.q.resize(N, model.nq());
+  tr.v.resize(N, model.nq());
+  tr.y.resize(N, model.ny());
+  tr.input_names = model.inputs();
+  tr.input_units = model.input_units();
+  tr.coordinate_names = model.coordinates();
+  tr.coordinate_units = model.coordinate_units();
+  for (const Sensor& s : model.sensors()) {
+    tr.sensor_names.push_back(s.name);
+    tr.sensor_units.push_back(s.unit);
+  }
+  return tr;
+}
+
+std::vector<std::string> Trajectory::columns() const {
+  std::vector<std::string> c = {"t"};
+  c.insert(c.end(), input_names.begin(), input_names.end());
+  c.insert(c.end(), coordinate_names.begin(), coordinate_names.end());
+  for (const auto& n : coordinate_names) c.push_back(n + "_dot");
+  c.insert(c.end(), sensor_names.begin(), sensor_names.end());
+  return c;
+}
+
+std::vector<std::string> Trajectory::units() const {
+  std::vector<std::string> c = {"s"};
+  c.insert(c.end(), input_units.begin(), input_units.end());
+  c.insert(c.end(), coordinate_units.begin(), coordinate_units.end());
+  for (const auto& u : coordinate_units) c.push_back(u + "/s");
+  c.insert(c.end(), sensor_units.begin(), sensor_units.end());
+  return c;
+}
+
+Mat Trajectory::table() const {
+  const Eigen::Index N = t.size();
+  Mat T(N, 1 + u.cols() + 2 * q.cols() + y.cols());
+  T << t, u, q, v, y;
+  return T;
+}
+
+}  // namespace flexinv
