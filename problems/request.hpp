@@ -33,10 +33,10 @@ struct Request {
   double sample_rate = 1000;                     ///< [Hz]
   // options:
   bool replay = true;          ///< simulate the result forward and report the path deviation
-  double replay_rtol = 1e-10;  ///< integrator tolerance of the replay
+  double replay_rtol = 1e-12;  ///< integrator tolerance of the replay
   /// Number of samples of the uniform grid from −pre to duration + post.
   Eigen::Index samples() const;
-  double t_start() const { return -pre_actuation; }
+  double t_start() const { return pre_actuation > 0 ? -pre_actuation : 0.0; }
   double t_end() const { return path->duration() + post_actuation; }
 };
 

@@ -1,0 +1,139 @@
+// The `flexinv` executable as a user runs it: commands, files, exit codes and messages.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "problems/signal.hpp"
+
+namespace {
+
+struct CliRun {
+  int code;
+  std::string out;  // stdout and stderr together
+};
+
+CliRun run(const std::string& args) {
+  std::string cmd = std::string(FLEXINV_BINARY) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  int st = pclose(p);
+  return {WEXITSTATUS(st), out};
+}
+
+std::string ex(const std::string& rel) { return std::string(FLEXINV_SOURCE_DIR) + "/examples/" + rel; }
+std::string tmp(const std::string& name) {
+  auto d = std::filesystem::temp_directory_path() / "flexinv_cli_test";
+  std::filesystem::create_directories(d);
+  return (d / name).string();
+}
+
+}  // namespace
+
+TEST(Cli, HelpForEveryCommand) {
+  for (const char* c : {"", "modes ", "simulate ", "solve "}) {
+    CliRun r = run(std::string(c) + "--help");
+    EXPECT_EQ(r.code, 0) << c;
+    EXPECT_NE(r.out.find("Usage"), std::string::npos) << r.out;
+  }
+}
+
+TEST(Cli, UnknownOptionAndMissingFileAreErrorsWithAHint) {
+  CliRun r = run("solve " + ex("requests/temsrad_rigid.yaml") + " --jsn");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("--jsn"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("hint: run 'flexinv --help'"), std::string::npos) << r.out;
+  r = run("modes /nonexistent/arm.yaml");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("/nonexistent/arm.yaml"), std::string::npos) << r.out;
+  r = run("frobnicate");
+  EXPECT_EQ(r.code, 2);
+}
+
+TEST(Cli, ModesJsonGivesTheFrequencies) {
+  CliRun r = run("modes " + ex("models/temsrad_arm.yaml") + " --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["modes"].size(), 4u);
+  EXPECT_TRUE(j["modes"][0]["rigid"].get<bool>());
+  // DESIGN.md: about 4.9 / 24.7 / 77 Hz for seed 004's parameters on a pinned hub
+  EXPECT_NEAR(j["modes"][1]["frequency_hz"].get<double>(), 4.9, 0.05);
+  EXPECT_NEAR(j["modes"][2]["frequency_hz"].get<double>(), 24.7, 0.1);
+  EXPECT_NEAR(j["modes"][3]["frequency_hz"].get<double>(), 77.5, 0.5);
+  EXPECT_TRUE(j["modes"][1]["sensors"].contains("eps_base"));
+}
+
+TEST(Cli, ModesReportsTooFewModesForTheRequestedAccuracy) {
+  CliRun r = run("modes " + ex("models/temsrad_arm.yaml") + " --accuracy 1e-4");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("WARNING: modes: 3 is too few for accuracy 0.0001"), std::string::npos)
+      << r.out;
+  CliRun j = run("modes " + ex("models/temsrad_arm.yaml") + " --accuracy 1e-4 --json");
+  auto js = nlohmann::json::parse(j.out);
+  EXPECT_FALSE(js["truncation"]["ok"].get<bool>());
+  EXPECT_GT(js["truncation"]["modes_needed"].get<int>(), 3);
+}
+
+TEST(Cli, SolveWritesTheDocumentedCsvAndJson) {
+  const std::string out = tmp("spong.csv");
+  CliRun r = run("solve " + ex("requests/spong_rigid.yaml") + " -o " + out + " --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["method"], "rigid");
+  EXPECT_EQ(j["status"], "ok");
+  EXPECT_LT(j["replay_error_max"].get<double>(), 1e-8);
+  flexinv::Table t = flexinv::read_csv(out);
+  std::vector<std::string> expect = {"t", "tau1", "tau2", "theta1", "theta_m1", "theta2",
+                                     "theta_m2", "theta1_dot", "theta_m1_dot", "theta2_dot",
+                                     "theta_m2_dot", "x_tip", "y_tip"};
+  for (size_t i = 0; i < expect.size(); ++i) EXPECT_EQ(t.columns[i], expect[i]);
+  EXPECT_EQ(t.data.rows(), 2501);
+  EXPECT_DOUBLE_EQ(t.data(0, 0), 0.0);
+  EXPECT_NEAR(t.data(t.data.rows() - 1, 0), 2.5, 1e-12);
+  EXPECT_NEAR(t.data(t.data.rows() - 1, t.find("x_tip")), 1.0, 1e-12);
+}
+
+TEST(Cli, SolveInfeasibleAndBadRequestExitCodes) {
+  const std::string req = tmp("far.yaml");
+  std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
+                     << "method: rigid\noutput: [x_tip, y_tip]\n"
+                     << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [3, 0], duration: 1}\n";
+  CliRun r = run("solve " + req);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("infeasible: path leaves the workspace at t = "), std::string::npos) << r.out;
+  std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
+                     << "method: dae\noutput: [x_tip, y_tip]\n"
+                     << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1, 0], duration: 1}\n";
+  r = run("solve " + req);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("method = dae"), std::string::npos) << r.out;
+}
+
+TEST(Cli, SimulateRoundTripsTheRigidInverse) {
+  // Drive the model with the torques of `solve` and read the same motion back.
+  const std::string traj = tmp("temsrad.csv"), u = tmp("u.csv"), y = tmp("y.csv");
+  ASSERT_EQ(run("solve " + ex("requests/temsrad_rigid.yaml") + " -o " + traj).code, 0);
+  flexinv::Table t = flexinv::read_csv(traj);
+  Eigen::MatrixXd U(t.data.rows(), 2);
+  U << t.data.col(0), t.data.col(t.find("tau"));
+  flexinv::write_csv(u, {"t", "tau"}, U);
+  CliRun r = run("simulate " + ex("models/temsrad_arm.yaml") + " --input " + u + " -o " + y +
+              " --interp cubic --rtol 1e-10");
+  ASSERT_EQ(r.code, 0) << r.out;
+  flexinv::Table s = flexinv::read_csv(y);
+  ASSERT_EQ(s.data.rows(), t.data.rows());
+  // The hub follows the rigid motion closely (the flexible link deflects, so not exactly).
+  const int h = s.find("theta_hub");
+  EXPECT_NEAR(s.data(s.data.rows() / 2, h), t.data(t.data.rows() / 2, t.find("theta_hub")), 0.02);
+  // missing input column
+  flexinv::write_csv(u, {"t", "torque"}, U);
+  r = run("simulate " + ex("models/temsrad_arm.yaml") + " --input " + u + " -o " + y);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("no column 'tau' (columns present: t, torque)"), std::string::npos) << r.out;
+}

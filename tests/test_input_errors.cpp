@@ -1,0 +1,164 @@
+// Bad model and request files are rejected with messages that name the file, the field, the value
+// and what was expected (the documented messages of docs/models.md and docs/requests.md).
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "problems/errors.hpp"
+#include "problems/model_io.hpp"
+#include "problems/request.hpp"
+
+using namespace flexinv;
+
+namespace {
+
+const char* kLink = R"(name: t
+type: flexible_link
+parameters: {E: 6.4e9, I: 2.95e-11, rho: 0.09, L: 0.387, J_hub: 0.0016, m_tip: 0.155, h: 0.0015}
+modes: 3
+sensors:
+  - {name: theta_tip, kind: tip_angle}
+  - {name: eps, kind: strain, x: 0.02}
+)";
+
+std::string replace(std::string s, const std::string& from, const std::string& to) {
+  size_t p = s.find(from);
+  EXPECT_NE(p, std::string::npos) << from;
+  return s.replace(p, from.size(), to);
+}
+
+std::string model_error(const std::string& yaml) {
+  try {
+    load_model_text(yaml, "arm.yaml");
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "no error for:\n" << yaml;
+  return "";
+}
+
+std::string request_error(const std::string& yaml) {
+  auto dir = std::filesystem::temp_directory_path() / "flexinv_req_test";
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "link.yaml") << kLink;
+  std::ofstream(dir / "req.yaml") << yaml;
+  try {
+    load_request_file((dir / "req.yaml").string());
+  } catch (const InputError& e) {
+    std::string m = e.what();
+    auto p = m.find((dir / "").string());
+    if (p != std::string::npos) m.erase(p, (dir / "").string().size());
+    return m;
+  }
+  ADD_FAILURE() << "no error for:\n" << yaml;
+  return "";
+}
+
+const char* kReq = R"(model: link.yaml
+method: rigid
+output: theta_tip
+path: {type: rest_to_rest, start: [0], end: [0.5], duration: 1.0}
+sample_rate: 1000
+)";
+
+}  // namespace
+
+TEST(ModelErrors, ValidFileLoads) { EXPECT_NO_THROW(load_model_text(kLink, "arm.yaml")); }
+
+TEST(ModelErrors, NegativeLength) {
+  EXPECT_EQ(model_error(replace(kLink, "L: 0.387", "L: -0.387")),
+            "arm.yaml: parameters.L = -0.387: must be > 0 [m]");
+}
+
+TEST(ModelErrors, UnknownSensorKind) {
+  std::string m = model_error(replace(kLink, "kind: tip_angle", "kind: tip_angel"));
+  EXPECT_EQ(m.rfind("arm.yaml: sensors[0].kind = tip_angel: expected one of: hub_angle, ", 0), 0u)
+      << m;
+}
+
+TEST(ModelErrors, ZeroModes) {
+  EXPECT_EQ(model_error(replace(kLink, "modes: 3", "modes: 0")),
+            "arm.yaml: modes = 0: must be a whole number >= 1");
+}
+
+TEST(ModelErrors, MissingParameter) {
+  EXPECT_EQ(model_error(replace(kLink, "E: 6.4e9, ", "")),
+            "arm.yaml: parameters: missing required field 'E'");
+}
+
+TEST(ModelErrors, WrongUnitsType) {
+  std::string m = model_error(replace(kLink, "L: 0.387", "L: 387 mm"));
+  EXPECT_EQ(m.rfind("arm.yaml: parameters.L = 387 mm: expected a number [m]", 0), 0u) << m;
+}
+
+TEST(ModelErrors, MisspeltField) {
+  std::string m = model_error(replace(kLink, "J_hub:", "Jhub:"));
+  EXPECT_EQ(m.rfind("arm.yaml: parameters: unknown field 'Jhub' (known: ", 0), 0u) << m;
+}
+
+TEST(ModelErrors, StrainOutsideTheBeamAndWithoutThickness) {
+  EXPECT_EQ(model_error(replace(kLink, "x: 0.02", "x: 0.5")),
+            "arm.yaml: sensors[1].x = 0.5: must be between 0 and 0.387 [m]");
+  std::string m = model_error(replace(kLink, ", h: 0.0015", ""));
+  EXPECT_NE(m.find("sensors[1].kind = strain: a strain sensor needs parameters.h"),
+            std::string::npos)
+      << m;
+}
+
+TEST(ModelErrors, UnknownTypeSyntaxAndDuplicates) {
+  EXPECT_EQ(model_error("type: flexible_lnk\n").rfind("arm.yaml: type = flexible_lnk: expected one of: flexible_link, serial_arm, spring_chain", 0), 0u);
+  std::string m = model_error("type: [flexible_link\n");
+  EXPECT_EQ(m.rfind("arm.yaml: YAML syntax error at line ", 0), 0u) << m;
+  m = model_error(replace(kLink, "name: eps", "name: theta_tip"));
+  EXPECT_EQ(m, "arm.yaml: sensors[1].name = theta_tip: duplicate sensor name");
+}
+
+TEST(ModelErrors, SerialArmStructure) {
+  const char* arm = R"(type: serial_arm
+links: [{length: 1, mass: 1}, {length: 1, mass: 1}]
+joints: [{type: elastic, stiffness: 500, motor_inertia: 2e-4}, {type: rigid}]
+sensors: [{name: s, kind: spring_torque, joint: 2}]
+)";
+  EXPECT_EQ(model_error(arm),
+            "arm.yaml: sensors[0].joint = 2: this joint is rigid; spring_torque needs an elastic joint");
+  EXPECT_EQ(model_error(replace(arm, ", {type: rigid}]", "]")),
+            "arm.yaml: joints = (a list of 1): expected one joint per link (2)");
+  EXPECT_EQ(model_error(replace(arm, "stiffness: 500", "stiffness: 0")),
+            "arm.yaml: joints[0].stiffness = 0: must be > 0 [N m/rad]");
+}
+
+TEST(RequestErrors, ValidRequestLoads) {
+  auto dir = std::filesystem::temp_directory_path() / "flexinv_req_ok";
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "link.yaml") << kLink;
+  std::ofstream(dir / "req.yaml") << kReq;
+  Request r = load_request_file((dir / "req.yaml").string());
+  EXPECT_EQ(r.samples(), 1001);
+  EXPECT_EQ(r.output_index, std::vector<int>{0});
+}
+
+TEST(RequestErrors, UnknownMethodAndLaterMethods) {
+  EXPECT_EQ(request_error(replace(kReq, "method: rigid", "method: magic")),
+            "req.yaml: method = magic: unknown method (expected rigid, dae, bvp or optimal)");
+}
+
+TEST(RequestErrors, OutputMustBeAPositionSensorOfTheModel) {
+  std::string m = request_error(replace(kReq, "output: theta_tip", "output: theta_top"));
+  EXPECT_EQ(m, "req.yaml: output = theta_top: 'theta_top' is not a sensor of the model "
+               "(position sensors: theta_tip, eps)");
+  m = request_error(replace(kReq, "output: theta_tip", "output: [theta_tip, eps]"));
+  EXPECT_EQ(m, "req.yaml: output = (a list of 2): the path must prescribe as many outputs as the "
+               "model has inputs (1)");
+}
+
+TEST(RequestErrors, MissingModelFileAndBadGrid) {
+  EXPECT_EQ(request_error(replace(kReq, "model: link.yaml", "model: nolink.yaml")),
+            "nolink.yaml: cannot open file (does it exist and is it readable?)");
+  EXPECT_EQ(request_error(replace(kReq, "sample_rate: 1000", "sample_rate: -5")),
+            "req.yaml: sample_rate = -5: must be > 0 [Hz]");
+  EXPECT_EQ(request_error(replace(kReq, "duration: 1.0", "duration: -1")),
+            "req.yaml: path.duration = -1: must be > 0 [s]");
+  std::string m = request_error(replace(kReq, "end: [0.5]", "end: [0.5, 1]"));
+  EXPECT_NE(m.find("req.yaml: path.end"), std::string::npos) << m;
+}

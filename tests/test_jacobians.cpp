@@ -1,0 +1,128 @@
+// Every model's automatic-differentiation Jacobians against central finite differences, the mass
+// matrix against the kinetic energy, and the second directional derivatives of the sensors.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "model_fixtures.hpp"
+#include "problems/model.hpp"
+
+using namespace flexinv;
+
+namespace {
+
+struct State {
+  Vec q, v, a, u;
+};
+
+State random_state(const Model& m, unsigned seed) {
+  std::mt19937 g(seed);
+  std::uniform_real_distribution<double> d(-1, 1);
+  State s{m.initial_q(), Vec(m.nq()), Vec(m.nq()), Vec(m.nu())};
+  for (int i = 0; i < m.nq(); ++i) {
+    // modal coordinates are deflections [m]: keep them small, angles O(1)
+    const double scale = m.coordinate_units()[i] == "m" && m.type() != "spring_chain" ? 0.01 : 0.5;
+    s.q[i] += scale * d(g);
+    s.v[i] = 2 * scale * d(g);
+    s.a[i] = 5 * scale * d(g);
+  }
+  for (int i = 0; i < m.nu(); ++i) s.u[i] = d(g);
+  return s;
+}
+
+// Max |J_ad − J_fd| relative to the Jacobian's size.
+double fd_error(const Mat& Jad, const std::function<Vec(const Vec&)>& f, const Vec& x) {
+  Mat Jfd(Jad.rows(), x.size());
+  for (Eigen::Index j = 0; j < x.size(); ++j) {
+    const double h = 1e-6 * std::max(1.0, std::abs(x[j]));
+    Vec xp = x, xm = x;
+    xp[j] += h, xm[j] -= h;
+    Jfd.col(j) = (f(xp) - f(xm)) / (2 * h);
+  }
+  return (Jad - Jfd).cwiseAbs().maxCoeff() / std::max(1.0, Jad.cwiseAbs().maxCoeff());
+}
+
+void check_model(const Model& m) {
+  for (unsigned seed : {1u, 2u, 3u}) {
+    State s = random_state(m, seed);
+    const double t = 0.3;
+    Mat Jq, Jv, Ja, Ju;
+    m.residual_jacobians(t, s.q, s.v, s.a, s.u, &Jq, &Jv, &Ja, &Ju);
+    EXPECT_LT(fd_error(Jq, [&](const Vec& x) { return m.residual(t, x, s.v, s.a, s.u); }, s.q), 1e-7)
+        << m.name() << " dr/dq";
+    EXPECT_LT(fd_error(Jv, [&](const Vec& x) { return m.residual(t, s.q, x, s.a, s.u); }, s.v), 1e-7)
+        << m.name() << " dr/dv";
+    EXPECT_LT(fd_error(Ja, [&](const Vec& x) { return m.residual(t, s.q, s.v, x, s.u); }, s.a), 1e-7)
+        << m.name() << " dr/da";
+    EXPECT_LT(fd_error(Ju, [&](const Vec& x) { return m.residual(t, s.q, s.v, s.a, x); }, s.u), 1e-7)
+        << m.name() << " dr/du";
+    // The mass matrix is symmetric positive definite and is the Hessian of T in v.
+    EXPECT_LT((Ja - Ja.transpose()).cwiseAbs().maxCoeff(), 1e-12 * Ja.cwiseAbs().maxCoeff());
+    EXPECT_EQ(Ja.ldlt().info(), Eigen::Success);
+    EXPECT_GT(Eigen::SelfAdjointEigenSolver<Mat>(Ja).eigenvalues().minCoeff(), 0.0) << m.name();
+    const double T = m.kinetic_energy(s.q, s.v);
+    EXPECT_NEAR(0.5 * s.v.dot(Ja * s.v), T, 1e-12 * std::max(1.0, std::abs(T))) << m.name();
+    // Sensor Jacobians.
+    Mat Yq, Yv, Ya;
+    m.output_jacobians(s.q, s.v, s.a, &Yq, &Yv, &Ya);
+    EXPECT_LT(fd_error(Yq, [&](const Vec& x) { return m.outputs(x, s.v, s.a); }, s.q), 1e-7);
+    EXPECT_LT(fd_error(Yv, [&](const Vec& x) { return m.outputs(s.q, x, s.a); }, s.v), 1e-7);
+    EXPECT_LT(fd_error(Ya, [&](const Vec& x) { return m.outputs(s.q, s.v, x); }, s.a), 1e-7);
+    // Second directional derivative y''[v, v] from nested duals vs a central second difference.
+    std::vector<Dual2> Q(m.nq()), V(m.nq()), A(m.nq()), Y(m.ny());
+    for (int j = 0; j < m.nq(); ++j) {
+      Q[j] = Dual2(Dual1(s.q[j], s.v[j]), Dual1(s.v[j], 0.0));
+      V[j] = Dual2(s.v[j]);
+      A[j] = Dual2(s.a[j]);
+    }
+    m.outputs(Q.data(), V.data(), A.data(), Y.data());
+    const double h = 1e-4;
+    Vec yp = m.outputs(s.q + h * s.v, s.v, s.a), y0 = m.outputs(s.q, s.v, s.a),
+        ym = m.outputs(s.q - h * s.v, s.v, s.a);
+    for (int i = 0; i < m.ny(); ++i) {
+      const double fd = (yp[i] - 2 * y0[i] + ym[i]) / (h * h);
+      EXPECT_NEAR(Y[i].d.d, fd, 1e-5 * std::max(1.0, std::abs(fd))) << m.sensors()[i].name;
+      EXPECT_NEAR(Y[i].v.v, y0[i], 1e-12 * std::max(1.0, std::abs(y0[i])));
+    }
+  }
+}
+
+}  // namespace
+
+TEST(Jacobians, FlexibleLinkTemsrad) { check_model(*test::example_model("temsrad_arm")); }
+TEST(Jacobians, FlexibleLinkOsu) { check_model(*test::example_model("osu_arm")); }
+TEST(Jacobians, SpongTwoLinkElasticJoints) { check_model(*test::example_model("spong_2link")); }
+TEST(Jacobians, FlexibleTwoLink) { check_model(*test::example_model("flexible_2link")); }
+TEST(Jacobians, SpringChain) { check_model(*test::example_model("chain3")); }
+TEST(Jacobians, MixedArmWithGravityPayloadAndDamping) { check_model(*test::mixed_arm()); }
+TEST(Jacobians, RigidModelsOfEveryExample) {
+  for (const char* n : {"temsrad_arm", "spong_2link", "flexible_2link", "chain3"})
+    check_model(RigidModel(test::example_model(n)));
+  check_model(RigidModel(test::mixed_arm()));
+}
+
+TEST(SerialArm, OneFlexibleLinkEqualsTheSingleLinkModel) {
+  // Same beam, same tip mass, no hub inertia: both models use the same mode basis, so their
+  // linearisations at rest must agree exactly (the serial arm's Lagrangian route vs the linear
+  // single-link matrices).
+  auto arm = load_model_text(R"(
+type: serial_arm
+links: [{length: 0.5, flexible: {E: 7e10, I: 2e-11, rho: 0.3, modes: 3, elements: 20}}]
+joints: [{type: rigid}]
+payload: {mass: 0.2, inertia: 1e-4}
+)", "<arm>");
+  auto link = load_model_text(R"(
+type: flexible_link
+parameters: {E: 7e10, I: 2e-11, rho: 0.3, L: 0.5, J_hub: 0, m_tip: 0.2, J_tip: 1e-4}
+modes: 3
+elements: 20
+)", "<link>");
+  const int n = link->nq();
+  ASSERT_EQ(arm->nq(), n);
+  Vec z = Vec::Zero(n), u = Vec::Zero(1);
+  Mat Ka, Ma, Kl, Ml;
+  arm->residual_jacobians(0, z, z, z, u, &Ka, nullptr, &Ma, nullptr);
+  link->residual_jacobians(0, z, z, z, u, &Kl, nullptr, &Ml, nullptr);
+  EXPECT_LT((Ma - Ml).cwiseAbs().maxCoeff(), 1e-12 * Ml.cwiseAbs().maxCoeff());
+  EXPECT_LT((Ka - Kl).cwiseAbs().maxCoeff(), 1e-9 * Kl.cwiseAbs().maxCoeff());
+}
