@@ -1,0 +1,5 @@
+# Benchmarks: numbers and ratios against baselines measured in the same run (never timed
+# assertions in the test suite). Run with scripts/bench.sh.
+add_executable(flexinv_bench bench_models.cpp)
+target_compile_definitions(flexinv_bench PRIVATE FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(flexinv_bench PRIVATE flexinv_solvers benchmark::benchmark)

@@ -1,0 +1,109 @@
+// Model evaluation (residual, residual + full Jacobian) and forward simulation.
+//
+// Baselines in the same run: the plain residual evaluation of each model (a Jacobian costs
+// `jac_per_residual` residuals), and real time for the simulation (`realtime_factor` = simulated
+// seconds per wall-clock second).
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cmath>
+#include <map>
+
+#include "problems/model_io.hpp"
+#include "solvers/simulate.hpp"
+
+using namespace flexinv;
+
+namespace {
+
+std::shared_ptr<Model> model(const std::string& name) {
+  static std::map<std::string, std::shared_ptr<Model>> cache;
+  auto& m = cache[name];
+  if (!m) m = load_model_file(std::string(FLEXINV_SOURCE_DIR) + "/examples/models/" + name + ".yaml");
+  return m;
+}
+
+struct Point {
+  Vec q, v, a, u;
+};
+Point point(const Model& m) {
+  Point p{m.initial_q(), Vec::Constant(m.nq(), 0.3), Vec::Constant(m.nq(), -0.2),
+          Vec::Constant(m.nu(), 0.1)};
+  for (int i = 0; i < m.nq(); ++i)
+    if (m.coordinate_units()[i] == "m") p.q[i] += 1e-3;
+  return p;
+}
+
+void BM_Residual(benchmark::State& st, const char* name) {
+  auto m = model(name);
+  Point p = point(*m);
+  Vec r(m->nq());
+  for (auto _ : st) {
+    m->residual(0.0, p.q.data(), p.v.data(), p.a.data(), p.u.data(), r.data());
+    benchmark::DoNotOptimize(r.data());
+  }
+  st.counters["nq"] = m->nq();
+}
+
+void BM_ResidualJacobian(benchmark::State& st, const char* name) {
+  auto m = model(name);
+  Point p = point(*m);
+  Mat Jq, Jv, Ja, Ju;
+  Vec r(m->nq());
+  // Same-run baseline: time one plain residual here.
+  const int reps = 20000;
+  auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < reps; ++i) {
+    m->residual(0.0, p.q.data(), p.v.data(), p.a.data(), p.u.data(), r.data());
+    benchmark::DoNotOptimize(r.data());
+  }
+  const double res_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / reps;
+  auto t1 = std::chrono::steady_clock::now();
+  for (auto _ : st) {
+    m->residual_jacobians(0.0, p.q, p.v, p.a, p.u, &Jq, &Jv, &Ja, &Ju);
+    benchmark::DoNotOptimize(Jq.data());
+  }
+  const double jac_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count() /
+                       static_cast<double>(st.iterations());
+  st.counters["nq"] = m->nq();
+  st.counters["residual_ns"] = res_s * 1e9;
+  st.counters["jac_per_residual"] = jac_s / res_s;
+}
+
+// Single flexible link, 4 modes (OSU arm), 20 s at 1 kHz output, smooth torque.
+void BM_SimulateSingleLink(benchmark::State& st) {
+  auto m = model("osu_arm");
+  const double T = 20.0, rate = 1000.0;
+  Vec t = Vec::LinSpaced(static_cast<Eigen::Index>(T * rate) + 1, 0.0, T);
+  InputFunction u = [](double tt, double* out) {
+    out[0] = 0.05 * std::sin(2 * M_PI * 0.5 * tt) + 0.02 * std::sin(2 * M_PI * 3.1 * tt);
+  };
+  SimulationResult r;
+  for (auto _ : st) {
+    r = simulate(*m, u, m->initial_q(), m->initial_v(), t, {});
+    benchmark::DoNotOptimize(r.q.data());
+  }
+  st.counters["modes"] = m->nq() - 1;
+  st.counters["steps"] = static_cast<double>(r.steps);
+  st.counters["jac_evals"] = static_cast<double>(r.jacobian_evals);
+  st.counters["realtime_factor"] =
+      benchmark::Counter(T, benchmark::Counter::kIsIterationInvariantRate);
+  if (!r.ok) st.SkipWithError(r.message.c_str());
+}
+
+}  // namespace
+
+BENCHMARK_CAPTURE(BM_Residual, temsrad_3modes, "temsrad_arm");
+BENCHMARK_CAPTURE(BM_Residual, osu_4modes, "osu_arm");
+BENCHMARK_CAPTURE(BM_Residual, spong_2link, "spong_2link");
+BENCHMARK_CAPTURE(BM_Residual, flexible_2link, "flexible_2link");
+BENCHMARK_CAPTURE(BM_Residual, chain3, "chain3");
+BENCHMARK_CAPTURE(BM_ResidualJacobian, temsrad_3modes, "temsrad_arm");
+BENCHMARK_CAPTURE(BM_ResidualJacobian, osu_4modes, "osu_arm");
+BENCHMARK_CAPTURE(BM_ResidualJacobian, spong_2link, "spong_2link");
+BENCHMARK_CAPTURE(BM_ResidualJacobian, flexible_2link, "flexible_2link");
+BENCHMARK_CAPTURE(BM_ResidualJacobian, chain3, "chain3");
+BENCHMARK(BM_SimulateSingleLink)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+BENCHMARK_MAIN();

@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# Builds and runs the benchmarks (not part of the test suite); prints Google Benchmark's table.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install-deps.sh
+bash scripts/build.sh -DFLEXINV_BUILD_BENCH=ON
+build/bench/flexinv_bench --benchmark_counters_tabular=true "$@"
