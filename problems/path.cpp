@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "problems/jet.hpp"
+#include "problems/signal.hpp"
 
 namespace flexinv {
 
@@ -352,24 +353,6 @@ struct CsvTable {
   std::vector<int> line;  // file line number (1-based) of every row
 };
 
-std::string trim(const std::string& s) {
-  size_t b = s.find_first_not_of(" \t\r");
-  if (b == std::string::npos) return "";
-  size_t e = s.find_last_not_of(" \t\r");
-  std::string r = s.substr(b, e - b + 1);
-  if (r.size() >= 2 && r.front() == '"' && r.back() == '"') r = r.substr(1, r.size() - 2);
-  return r;
-}
-
-std::vector<std::string> split(const std::string& line) {
-  std::vector<std::string> out;
-  std::stringstream ss(line);
-  std::string cell;
-  while (std::getline(ss, cell, ',')) out.push_back(trim(cell));
-  if (!line.empty() && line.back() == ',') out.push_back("");
-  return out;
-}
-
 // `file_field` is the YAML field that named the file: every message starts with it.
 CsvTable read_csv(const std::string& path, const std::string& shown, const Field& file_field) {
   std::ifstream in(path);
@@ -382,9 +365,9 @@ CsvTable read_csv(const std::string& path, const std::string& shown, const Field
   int lineno = 0;
   while (std::getline(in, text)) {
     ++lineno;
-    std::string s = trim(text);
+    std::string s = trim_csv_cell(text);
     if (s.empty() || s[0] == '#') continue;
-    std::vector<std::string> cells = split(text);
+    std::vector<std::string> cells = split_csv_line(text);
     if (t.header.empty()) {
       t.header = cells;
       continue;

@@ -10,20 +10,22 @@
 
 namespace flexinv {
 
-namespace {
-std::string trim(const std::string& s) {
+std::string trim_csv_cell(const std::string& s) {
   size_t a = s.find_first_not_of(" \t\r"), b = s.find_last_not_of(" \t\r");
-  return a == std::string::npos ? "" : s.substr(a, b - a + 1);
+  if (a == std::string::npos) return "";
+  std::string r = s.substr(a, b - a + 1);
+  if (r.size() >= 2 && r.front() == '"' && r.back() == '"') r = r.substr(1, r.size() - 2);
+  return r;
 }
-std::vector<std::string> split(const std::string& line) {
+
+std::vector<std::string> split_csv_line(const std::string& line) {
   std::vector<std::string> out;
   std::stringstream ss(line);
   std::string cell;
-  while (std::getline(ss, cell, ',')) out.push_back(trim(cell));
+  while (std::getline(ss, cell, ',')) out.push_back(trim_csv_cell(cell));
   if (!line.empty() && line.back() == ',') out.push_back("");
   return out;
 }
-}  // namespace
 
 int Table::find(const std::string& name) const {
   for (size_t i = 0; i < columns.size(); ++i)
@@ -49,9 +51,9 @@ Table read_csv(const std::string& path) {
   std::vector<std::vector<double>> rows;
   while (std::getline(in, line)) {
     ++lineno;
-    std::string s = trim(line);
+    std::string s = trim_csv_cell(line);
     if (s.empty() || s[0] == '#') continue;
-    std::vector<std::string> cells = split(s);
+    std::vector<std::string> cells = split_csv_line(s);
     if (t.columns.empty()) {
       t.columns = cells;
       for (const auto& c : cells)

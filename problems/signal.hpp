@@ -22,6 +22,9 @@ struct Table {
 };
 
 Table read_csv(const std::string& path);
+/// One CSV line split at commas, each cell trimmed of blanks and of surrounding double quotes.
+std::vector<std::string> split_csv_line(const std::string& line);
+std::string trim_csv_cell(const std::string& cell);
 /// Writes a header and rows with 17 significant digits (round-trips doubles exactly).
 void write_csv(const std::string& path, const std::vector<std::string>& columns,
                const Eigen::MatrixXd& data);

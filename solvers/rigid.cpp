@@ -165,6 +165,10 @@ InversionResult invert_rigid(const Request& req) {
     s.rms_inputs.push_back(std::sqrt(tr.u.col(i).squaredNorm() / static_cast<double>(N)));
   }
   s.status = "ok";
+  if (req.path->continuity() < 2)
+    s.message = "the path is continuous only up to derivative " +
+                std::to_string(req.path->continuity()) +
+                ": the rigid input jumps where the path's acceleration does";
   if (req.replay) {
     // Replay on the rigid model with the exact (continuous) inverse as input, warm-started from
     // the nearest grid sample, from the computed initial state.
