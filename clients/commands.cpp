@@ -100,7 +100,8 @@ int run_modes(const ModesArgs& a) {
     for (size_t i = 0; i < modes.size(); ++i) {
       const ModeInfo& m = modes[i];
       json e = {{"mode", i + 1}, {"frequency_hz", m.freq_hz}, {"damping_ratio", m.damping_ratio},
-                {"rigid", m.rigid}};
+                {"rigid", m.rigid}, {"unstable", m.unstable}};
+      if (m.unstable) e["growth_rate"] = m.growth_rate;
       for (int s = 0; s < model->ny(); ++s)
         if (model->sensors()[s].level == Level::position)
           e["sensors"][model->sensors()[s].name] = m.sensor_values[s];
@@ -146,7 +147,10 @@ int run_modes(const ModesArgs& a) {
         for (int s = 0; s < model->ny(); ++s)
           if (model->sensors()[s].level == Level::position)
             std::printf(" %12.4e", m.sensor_values[s]);
-        std::printf("%s\n", m.rigid ? "  (rigid)" : "");
+        if (m.unstable)
+          std::printf("  (unstable at this pose: growth rate %.4g 1/s)\n", m.growth_rate);
+        else
+          std::printf("%s\n", m.rigid ? "  (rigid)" : "");
       }
       if (!warning.empty()) std::printf("WARNING: %s\n", warning.c_str());
     }

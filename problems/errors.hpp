@@ -27,4 +27,15 @@ class SolverError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// The caller cancelled the computation, or its time limit passed (`timed_out()`).
+class CancelledError : public std::runtime_error {
+ public:
+  CancelledError(const std::string& what, bool timed_out)
+      : std::runtime_error(what), timed_out_(timed_out) {}
+  bool timed_out() const { return timed_out_; }
+
+ private:
+  bool timed_out_;
+};
+
 }  // namespace flexinv

@@ -138,10 +138,11 @@ std::vector<TruncationEntry> FlexibleLink::truncation() const {
   std::vector<TruncationEntry> out;
   for (const Sensor& S : sensors_) {
     int k;
-    double x;
+    double x, scale = 1.0;
     if (S.kind == "tip_deflection" || S.kind == "tip_angle") {
       k = 0;
       x = p_.beam.L;
+      if (S.kind == "tip_angle") scale = 1.0 / p_.beam.L;  // elastic part w(L)/L
     } else if (S.kind == "strain") {
       k = 2;
       x = S.x;
@@ -150,8 +151,8 @@ std::vector<TruncationEntry> FlexibleLink::truncation() const {
     }
     TruncationEntry e;
     e.sensor = S.name;
-    e.full = fe_.shape(x, k).dot(w_full);
-    e.reduced = deflection_row(x, k).dot(eta);
+    e.full = scale * fe_.shape(x, k).dot(w_full);
+    e.reduced = scale * deflection_row(x, k).dot(eta);
     e.rel_error = std::abs(e.reduced - e.full) / std::max(std::abs(e.full), 1e-300);
     out.push_back(e);
   }

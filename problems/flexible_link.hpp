@@ -35,7 +35,7 @@ struct FlexibleLinkParams {
 /// acceleration computed with the kept modes vs the full FE model.
 struct TruncationEntry {
   std::string sensor;
-  double full = 0;       ///< full FE value per unit angular acceleration
+  double full = 0;       ///< full FE value per unit angular acceleration (elastic part)
   double reduced = 0;    ///< with the kept modes
   double rel_error = 0;  ///< |reduced − full| / |full|
 };

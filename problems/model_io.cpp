@@ -251,12 +251,28 @@ std::shared_ptr<Model> load_spring_chain(const Field& root) {
 
 }  // namespace
 
+// Trajectory files have one column per input, coordinate, velocity and sensor: names must differ.
+void check_unique_columns(const Model& m, const Field& root) {
+  std::set<std::string> taken(m.inputs().begin(), m.inputs().end());
+  for (const auto& c : m.coordinates()) {
+    taken.insert(c);
+    taken.insert(c + "_dot");
+  }
+  for (int i = 0; i < m.ny(); ++i)
+    if (taken.count(m.sensors()[i].name))
+      root["sensors"].at(i)["name"].fail(
+          "clashes with an input or coordinate name of the model (trajectory columns must be "
+          "unique); choose another sensor name");
+}
+
 std::shared_ptr<Model> load_model(const Field& root) {
   if (!root.is_map()) root.fail("a model must be a YAML map with a 'type' field");
   std::string type = root.required("type").one_of(model_types());
-  if (type == "flexible_link") return load_flexible_link(root);
-  if (type == "serial_arm") return load_serial_arm(root);
-  return load_spring_chain(root);
+  std::shared_ptr<Model> m = type == "flexible_link" ? load_flexible_link(root)
+                             : type == "serial_arm"  ? load_serial_arm(root)
+                                                     : load_spring_chain(root);
+  check_unique_columns(*m, root);
+  return m;
 }
 
 std::shared_ptr<Model> load_model_file(const std::string& path) {

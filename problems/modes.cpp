@@ -22,13 +22,15 @@ std::vector<ModeInfo> modal_analysis(const Model& model, const Vec& q) {
   for (int i = 0; i < n; ++i) {
     ModeInfo m;
     const double w = std::sqrt(std::max(lam[i], 0.0));
-    m.rigid = w < 1e-6 * scale;
-    m.freq_hz = m.rigid ? 0.0 : w / (2 * M_PI);
+    m.unstable = lam[i] < -1e-12 * scale * scale;
+    m.rigid = !m.unstable && w < 1e-6 * scale;
+    if (m.unstable) m.growth_rate = std::sqrt(-lam[i]);
+    m.freq_hz = (m.rigid || m.unstable) ? 0.0 : w / (2 * M_PI);
     m.shape = es.eigenvectors().col(i);
     Eigen::Index k;
     m.shape.cwiseAbs().maxCoeff(&k);
     if (m.shape[k] < 0) m.shape = -m.shape;
-    m.damping_ratio = m.rigid ? 0.0 : m.shape.dot(D * m.shape) / (2 * w);
+    m.damping_ratio = (m.rigid || m.unstable) ? 0.0 : m.shape.dot(D * m.shape) / (2 * w);
     m.sensor_values = Yq * m.shape;
     for (int s = 0; s < model.ny(); ++s)
       if (model.sensors()[s].level != Level::position)

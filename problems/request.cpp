@@ -40,7 +40,12 @@ Request load_request(const Field& root) {
     if (p.is_relative() && root.file() != "<request>")
       p = std::filesystem::path(root.file()).parent_path() / p;
     r.model_origin = p.string();
-    r.model_text = read_text(r.model_origin);
+    try {
+      r.model_text = read_text(r.model_origin);
+    } catch (const InputError&) {
+      mf.fail(std::string("cannot read the model file ") + r.model_origin +
+              " (relative names are resolved against the request file's directory)");
+    }
     r.model = load_model_text(r.model_text, r.model_origin);
   } else if (mf.is_map()) {
     YAML::Emitter em;

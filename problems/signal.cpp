@@ -53,7 +53,7 @@ Table read_csv(const std::string& path) {
     ++lineno;
     std::string s = trim_csv_cell(line);
     if (s.empty() || s[0] == '#') continue;
-    std::vector<std::string> cells = split_csv_line(s);
+    std::vector<std::string> cells = split_csv_line(line);
     if (t.columns.empty()) {
       t.columns = cells;
       for (const auto& c : cells)

@@ -133,7 +133,7 @@ InversionResult invert_rigid(const Request& req) {
   s.method = "rigid";
   s.outputs = req.outputs;
   s.t_start = req.t_start();
-  s.t_end = req.t_end();
+  s.t_end = req.t_start() + static_cast<double>(N - 1) / req.sample_rate;
   s.sample_rate_hz = req.sample_rate;
   s.samples = N;
   Mat qr(N, R.nq());
@@ -186,7 +186,7 @@ InversionResult invert_rigid(const Request& req) {
     s.replay_time_s = rep.wall_time_s;
     if (!rep.ok) {
       s.status = "failed";
-      s.message = "replay failed: " + rep.message;
+      s.message = "replay failed: " + rep.message + (s.message.empty() ? "" : "; " + s.message);
     }
   }
   return res;

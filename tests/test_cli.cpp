@@ -80,6 +80,17 @@ TEST(Cli, ModesReportsTooFewModesForTheRequestedAccuracy) {
   EXPECT_GT(js["truncation"]["modes_needed"].get<int>(), 3);
 }
 
+TEST(Cli, ModesMarksGravityUnstableDirections) {
+  // The Spong arm's initial pose is not an equilibrium under gravity: one direction falls.
+  CliRun r = run("modes " + ex("models/spong_2link.yaml") + " --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_TRUE(j["modes"][0]["unstable"].get<bool>());
+  EXPECT_FALSE(j["modes"][0]["rigid"].get<bool>());
+  EXPECT_GT(j["modes"][0]["growth_rate"].get<double>(), 0.1);
+  EXPECT_GT(j["modes"][3]["frequency_hz"].get<double>(), 200.0);  // motor-spring modes
+}
+
 TEST(Cli, SolveWritesTheDocumentedCsvAndJson) {
   const std::string out = tmp("spong.csv");
   CliRun r = run("solve " + ex("requests/spong_rigid.yaml") + " -o " + out + " --json");

@@ -8,6 +8,7 @@
 #include "problems/errors.hpp"
 #include "problems/model_io.hpp"
 #include "problems/request.hpp"
+#include "problems/signal.hpp"
 
 using namespace flexinv;
 
@@ -47,8 +48,8 @@ std::string request_error(const std::string& yaml) {
     load_request_file((dir / "req.yaml").string());
   } catch (const InputError& e) {
     std::string m = e.what();
-    auto p = m.find((dir / "").string());
-    if (p != std::string::npos) m.erase(p, (dir / "").string().size());
+    const std::string d = (dir / "").string();
+    for (auto p = m.find(d); p != std::string::npos; p = m.find(d)) m.erase(p, d.size());
     return m;
   }
   ADD_FAILURE() << "no error for:\n" << yaml;
@@ -128,6 +129,12 @@ sensors: [{name: s, kind: spring_torque, joint: 2}]
             "arm.yaml: joints[0].stiffness = 0: must be > 0 [N m/rad]");
 }
 
+TEST(ModelErrors, SensorNamesMustNotClashWithTrajectoryColumns) {
+  EXPECT_EQ(model_error(replace(kLink, "name: eps", "name: theta_dot")),
+            "arm.yaml: sensors[1].name = theta_dot: clashes with an input or coordinate name of the "
+            "model (trajectory columns must be unique); choose another sensor name");
+}
+
 TEST(RequestErrors, ValidRequestLoads) {
   auto dir = std::filesystem::temp_directory_path() / "flexinv_req_ok";
   std::filesystem::create_directories(dir);
@@ -154,11 +161,27 @@ TEST(RequestErrors, OutputMustBeAPositionSensorOfTheModel) {
 
 TEST(RequestErrors, MissingModelFileAndBadGrid) {
   EXPECT_EQ(request_error(replace(kReq, "model: link.yaml", "model: nolink.yaml")),
-            "nolink.yaml: cannot open file (does it exist and is it readable?)");
+            "req.yaml: model = nolink.yaml: cannot read the model file nolink.yaml (relative "
+            "names are resolved against the request file's directory)");
   EXPECT_EQ(request_error(replace(kReq, "sample_rate: 1000", "sample_rate: -5")),
             "req.yaml: sample_rate = -5: must be > 0 [Hz]");
   EXPECT_EQ(request_error(replace(kReq, "duration: 1.0", "duration: -1")),
             "req.yaml: path.duration = -1: must be > 0 [s]");
   std::string m = request_error(replace(kReq, "end: [0.5]", "end: [0.5, 1]"));
   EXPECT_NE(m.find("req.yaml: path.end"), std::string::npos) << m;
+}
+
+TEST(CsvFiles, QuotedHeadersAndRowErrors) {
+  auto p = std::filesystem::temp_directory_path() / "flexinv_quoted.csv";
+  std::ofstream(p) << "# comment\n\"t\", \"tau\"\n0, 1\n0.1, 2\n";
+  Table t = read_csv(p.string());
+  EXPECT_EQ(t.columns, (std::vector<std::string>{"t", "tau"}));
+  EXPECT_EQ(t.data(1, 1), 2.0);
+  std::ofstream(p) << "t,tau\n0,1\n0.1,x\n";
+  try {
+    read_csv(p.string());
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()), p.string() + ": line 3, column 'tau' = 'x': expected a finite number");
+  }
 }

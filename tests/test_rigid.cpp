@@ -58,7 +58,7 @@ TEST(Rigid, SpringChainForceIsTotalMassTimesAcceleration) {
   Request req = request(R"(
 model: ../models/chain3.yaml
 method: rigid
-output: x3
+output: p3
 path: {type: rest_to_rest, start: [0], end: [0.2], duration: 1.5}
 sample_rate: 200
 )");

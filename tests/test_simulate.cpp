@@ -75,7 +75,7 @@ type: spring_chain
 masses: [1.0, 0.5, 2.0, 1.0]
 springs: [120, 80, 200]
 dampers: [0.3, 0.1, 0.5]
-sensors: [{name: x4, kind: position, mass: 4}]
+sensors: [{name: p4, kind: position, mass: 4}]
 )", "<chain>");
   auto& c = dynamic_cast<const SpringChain&>(*m);
   check_against_expm(*m, c.M(), c.D(), c.K(), 5.0, 1.0, 1e-7);

@@ -7,6 +7,6 @@ springs: [100.0, 100.0]
 dampers: [0.0, 0.0]
 inputs: [F]
 sensors:
-  - {name: x1, kind: position, mass: 1}
-  - {name: x3, kind: position, mass: 3}
+  - {name: p1, kind: position, mass: 1}
+  - {name: p3, kind: position, mass: 3}
   - {name: a3, kind: acceleration, mass: 3}

@@ -20,8 +20,8 @@ sensors:
   - {name: y_tip, kind: tip_y}
   - {name: q1, kind: joint_angle, joint: 1}
   - {name: q2, kind: joint_angle, joint: 2}
-  - {name: theta_m1, kind: motor_angle, joint: 1}
-  - {name: theta_m2, kind: motor_angle, joint: 2}
+  - {name: motor1, kind: motor_angle, joint: 1}
+  - {name: motor2, kind: motor_angle, joint: 2}
   - {name: tau_s1, kind: spring_torque, joint: 1}
   - {name: tau_s2, kind: spring_torque, joint: 2}
 initial: {theta1: -0.5, theta2: 1.2}   # elbow-up pose; sets the inverse-kinematics branch
