@@ -12,16 +12,13 @@
 #include "problems/signal.hpp"
 #include "solvers/inversion.hpp"
 #include "solvers/simulate.hpp"
+#include "solvers/summary_json.hpp"
 
 namespace flexinv::cli {
 
 using nlohmann::json;
 
-namespace {
-
-// Runs a command body, turning the library's exceptions into messages and exit codes.
-template <class F>
-int guarded(F&& body) {
+int guarded(const std::function<int()>& body) {
   try {
     return body();
   } catch (const InputError& e) {
@@ -39,24 +36,6 @@ int guarded(F&& body) {
   }
 }
 
-json summary_json(const Summary& s) {
-  json j;
-  j["method"] = s.method;
-  j["status"] = s.status;
-  j["message"] = s.message;
-  j["outputs"] = s.outputs;
-  j["grid"] = {{"t_start", s.t_start}, {"t_end", s.t_end}, {"sample_rate_hz", s.sample_rate_hz},
-               {"samples", s.samples}};
-  j["timings"] = {{"solve_s", s.solve_time_s}, {"replay_s", s.replay_time_s}};
-  j["residual_max"] = s.residual_max;
-  j["path_error_max"] = s.path_error_max;
-  j["replay_error_max"] = s.replay_error_max < 0 ? json(nullptr) : json(s.replay_error_max);
-  j["peak_inputs"] = s.peak_inputs;
-  j["rms_inputs"] = s.rms_inputs;
-  for (const auto& [k, v] : s.extra) j["extra"][k] = v;
-  return j;
-}
-
 void print_summary(const Summary& s, const std::vector<std::string>& inputs) {
   std::printf("method          %s\n", s.method.c_str());
   std::printf("status          %s%s%s\n", s.status.c_str(), s.message.empty() ? "" : ": ",
@@ -72,6 +51,8 @@ void print_summary(const Summary& s, const std::vector<std::string>& inputs) {
     std::printf("input %-9s peak %.6g  rms %.6g\n", inputs[i].c_str(), s.peak_inputs[i],
                 s.rms_inputs[i]);
 }
+
+namespace {
 
 // Smallest mode count whose quasi-static truncation error meets `accuracy` at every sensor.
 int modes_needed(const FlexibleLinkParams& base, double accuracy) {
@@ -212,7 +193,7 @@ int run_solve(const SolveArgs& a) {
     if (!a.output.empty())
       write_csv(a.output, res.trajectory.columns(), res.trajectory.table());
     if (a.json)
-      std::cout << summary_json(res.summary).dump(2) << "\n";
+      std::cout << summary_to_json(res.summary).dump(2) << "\n";
     else
       print_summary(res.summary, req.model->inputs());
     if (!res.summary.ok()) {

@@ -3,7 +3,11 @@
 //   2 bad usage or bad input (message names the file, field and value).
 #pragma once
 
+#include <functional>
 #include <string>
+#include <vector>
+
+#include "solvers/trajectory.hpp"
 
 namespace flexinv::cli {
 
@@ -24,7 +28,39 @@ struct SolveArgs {
   bool json = false;
 };
 
+struct ServeArgs {
+  int domain = 0, workers = 1, queue = 64;
+  std::string store, profile, id;
+  double time_limit = 600;
+  std::vector<std::string> models;  ///< NAME=FILE
+  bool quiet = false;
+};
+struct RequestArgs {
+  std::string request, output, profile, trajectory_id;
+  int domain = 0;
+  double timeout = 600;
+  bool json = false, quiet = false;
+};
+struct BatchArgs {
+  std::string jobs, store, profile;
+  int domain = 0;
+  double timeout = 3600;
+  bool json = false;
+};
+struct ExportArgs {
+  std::string store, id, format = "csv", output;
+  bool list = false;
+};
+
+/// Runs a command body, turning the library's exceptions into messages and exit codes.
+int guarded(const std::function<int()>& body);
+void print_summary(const Summary& s, const std::vector<std::string>& inputs);
+
 int run_modes(const ModesArgs& a);
+int run_serve(const ServeArgs& a);
+int run_request(const RequestArgs& a);
+int run_batch(const BatchArgs& a);
+int run_export(const ExportArgs& a);
 int run_simulate(const SimulateArgs& a);
 int run_solve(const SolveArgs& a);
 

@@ -45,6 +45,53 @@ int main(int argc, char** argv) {
   solve->add_option("-o,--output", so.output, "write the trajectory as CSV");
   solve->add_flag("--json", so.json, "print the summary as JSON");
 
+  ServeArgs sv;
+  auto* serve = app.add_subcommand("serve", "serve trajectories over DDS (docs/service.md)");
+  serve->add_option("--domain", sv.domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
+  serve->add_option("--workers", sv.workers, "solver threads")->capture_default_str()->check(CLI::Range(1, 256));
+  serve->add_option("--queue", sv.queue, "queue capacity (a full queue answers busy)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  serve->add_option("--store", sv.store, "SQLite trajectory store (cache and archive)");
+  serve->add_option("--profile", sv.profile, "Fast DDS XML profile file (default: loopback only)")
+      ->check(CLI::ExistingFile);
+  serve->add_option("--id", sv.id, "server id (default: <hostname>-<pid>)");
+  serve->add_option("--time-limit", sv.time_limit, "default per-request time limit [s]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  serve->add_option("--model", sv.models, "register a model: NAME=FILE (repeatable)");
+  serve->add_flag("--quiet", sv.quiet, "no log lines");
+
+  RequestArgs rq;
+  auto* request = app.add_subcommand("request", "send a request to a server over DDS");
+  request->add_option("REQUEST", rq.request, "request file (YAML)")->required()->check(CLI::ExistingFile);
+  request->add_option("--domain", rq.domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
+  request->add_option("--profile", rq.profile, "Fast DDS XML profile file")->check(CLI::ExistingFile);
+  request->add_option("-o,--output", rq.output, "write the trajectory as CSV (as solve -o)");
+  request->add_option("--trajectory-id", rq.trajectory_id, "key on the trajectory topic");
+  request->add_option("--timeout", rq.timeout, "give up after [s]")->capture_default_str();
+  request->add_flag("--json", rq.json, "print the summary as JSON");
+  request->add_flag("--quiet", rq.quiet, "no progress display");
+
+  BatchArgs ba;
+  auto* batch = app.add_subcommand("batch", "precompute a list or grid of requests into a store");
+  batch->add_option("JOBS", ba.jobs, "jobs file (YAML, docs/service.md)")->required()->check(CLI::ExistingFile);
+  batch->add_option("--store", ba.store, "SQLite trajectory store")->required();
+  batch->add_option("--domain", ba.domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
+  batch->add_option("--profile", ba.profile, "Fast DDS XML profile file")->check(CLI::ExistingFile);
+  batch->add_option("--timeout", ba.timeout, "give up after [s] (a rerun resumes)")->capture_default_str();
+  batch->add_flag("--json", ba.json, "print the result as JSON");
+
+  ExportArgs ea;
+  auto* exp = app.add_subcommand("export", "export a stored trajectory (csv, hdf5, mat)");
+  exp->add_option("STORE", ea.store, "SQLite trajectory store")->required();
+  exp->add_option("--id", ea.id, "trajectory id or request hash");
+  exp->add_option("--format", ea.format, "csv | hdf5 | mat")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"csv", "hdf5", "mat"}));
+  exp->add_option("-o,--output", ea.output, "output file (default: ID.csv/.h5/.mat)");
+  exp->add_flag("--list", ea.list, "list the stored trajectories");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -57,5 +104,9 @@ int main(int argc, char** argv) {
   }
   if (*modes) return run_modes(ma);
   if (*sim) return run_simulate(sa);
+  if (*serve) return run_serve(sv);
+  if (*request) return run_request(rq);
+  if (*batch) return run_batch(ba);
+  if (*exp) return run_export(ea);
   return run_solve(so);
 }

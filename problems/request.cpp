@@ -1,6 +1,7 @@
 #include "problems/request.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -26,36 +27,26 @@ std::string read_text(const std::string& path) {
   ss << in.rdbuf();
   return ss.str();
 }
-}  // namespace
 
-Request load_request(const Field& root) {
-  if (!root.is_map()) root.fail("a request must be a YAML map");
+YAML::Node parse_part(const std::string& text, const std::string& origin, const std::string& what) {
+  try {
+    return YAML::Load(text);
+  } catch (const YAML::ParserException& e) {
+    throw InputError(origin + ": " + what + ": YAML syntax error at line " +
+                     std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+}
+
+// Everything but the model: method, outputs, path, grid, options.
+Request load_request_core(const Field& root, const std::string& model_text,
+                          const std::string& model_origin) {
   root.only_keys({"model", "method", "output", "path", "pre_actuation", "post_actuation",
                   "sample_rate", "options", "notes"});
   Request r;
   r.origin = root.file();
-  Field mf = root.required("model");
-  if (mf.is_scalar()) {
-    std::filesystem::path p(mf.text());
-    if (p.is_relative() && root.file() != "<request>")
-      p = std::filesystem::path(root.file()).parent_path() / p;
-    r.model_origin = p.string();
-    try {
-      r.model_text = read_text(r.model_origin);
-    } catch (const InputError&) {
-      mf.fail(std::string("cannot read the model file ") + r.model_origin +
-              " (relative names are resolved against the request file's directory)");
-    }
-    r.model = load_model_text(r.model_text, r.model_origin);
-  } else if (mf.is_map()) {
-    YAML::Emitter em;
-    em << mf.node();
-    r.model_text = em.c_str();
-    r.model_origin = root.file() + ": model";
-    r.model = load_model(mf);
-  } else {
-    mf.fail("expected a model file name or an inline model map");
-  }
+  r.model_text = model_text;
+  r.model_origin = model_origin;
+  r.model = load_model_text(model_text, model_origin);
   Field meth = root.required("method");
   std::string m = meth.text();
   bool known = false;
@@ -94,12 +85,99 @@ Request load_request(const Field& root) {
                              " samples; at most 20 million are allowed");
   if (root.has("options")) {
     Field o = root["options"];
-    o.only_keys({"replay", "replay_rtol"});
+    o.only_keys({"replay", "replay_rtol", "time_limit"});
+    if (o.has("time_limit")) r.time_limit = o["time_limit"].non_negative("s");
     if (o.has("replay")) r.replay = o["replay"].boolean();
     if (o.has("replay_rtol")) r.replay_rtol = o["replay_rtol"].in_range(1e-14, 1e-3);
   }
   return r;
 }
+
+}  // namespace
+
+RequestParts request_parts(const Field& root) {
+  if (!root.is_map()) root.fail("a request must be a YAML map");
+  root.only_keys({"model", "method", "output", "path", "pre_actuation", "post_actuation",
+                  "sample_rate", "options", "notes"});
+  RequestParts p;
+  const std::filesystem::path dir =
+      root.file().empty() || root.file()[0] == '<' ? std::filesystem::path()
+                                                   : std::filesystem::path(root.file()).parent_path();
+  Field mf = root.required("model");
+  if (mf.is_scalar()) {
+    std::filesystem::path mp(mf.text());
+    if (mp.is_relative() && !dir.empty()) mp = dir / mp;
+    p.model_origin = mp.string();
+    try {
+      p.model_yaml = read_text(p.model_origin);
+    } catch (const InputError&) {
+      mf.fail(std::string("cannot read the model file ") + p.model_origin +
+              " (relative names are resolved against the request file's directory)");
+    }
+  } else if (mf.is_map()) {
+    YAML::Emitter em;
+    em << mf.node();
+    p.model_yaml = em.c_str();
+    p.model_origin = root.file() + ": model";
+  } else {
+    mf.fail("expected a model file name or an inline model map");
+  }
+  p.method = root.required("method").text();
+  p.outputs = root.required("output").texts();
+  Field pf = root.required("path");
+  if (!pf.is_map()) pf.fail("expected a map with a 'type' field");
+  YAML::Node path = YAML::Clone(pf.node());
+  // A samples file named relative to the request is made absolute so that the request means the
+  // same wherever it is parsed (a server on this host, the store).
+  if (path["file"] && path["file"].IsScalar() && !dir.empty()) {
+    std::filesystem::path f(path["file"].Scalar());
+    if (f.is_relative()) path["file"] = (std::filesystem::absolute(dir / f)).lexically_normal().string();
+  }
+  YAML::Emitter pe;
+  pe << path;
+  p.path_yaml = pe.c_str();
+  p.pre_actuation = root.number_or("pre_actuation", 0.0, "s");
+  p.post_actuation = root.number_or("post_actuation", 0.0, "s");
+  p.sample_rate = root.number_or("sample_rate", 1000.0, "Hz");
+  if (root.has("options")) {
+    YAML::Emitter oe;
+    oe << root["options"].node();
+    p.options_yaml = oe.c_str();
+  }
+  return p;
+}
+
+Request load_request_parts(const RequestParts& p, const std::string& origin) {
+  YAML::Node root(YAML::NodeType::Map);
+  root["method"] = p.method;
+  if (p.outputs.size() == 1) {
+    root["output"] = p.outputs[0];
+  } else {
+    for (const auto& o : p.outputs) root["output"].push_back(o);
+  }
+  root["path"] = parse_part(p.path_yaml, origin, "path");
+  root["pre_actuation"] = p.pre_actuation;
+  root["post_actuation"] = p.post_actuation;
+  root["sample_rate"] = p.sample_rate;
+  if (!p.options_yaml.empty()) root["options"] = parse_part(p.options_yaml, origin, "options");
+  return load_request_core(Field(root, origin), p.model_yaml, p.model_origin);
+}
+
+std::string canonical_text(const RequestParts& p) {
+  // Numbers with 17 significant digits: equal requests give equal text, and vice versa.
+  char num[3][40];
+  std::snprintf(num[0], sizeof num[0], "%.17g", p.pre_actuation);
+  std::snprintf(num[1], sizeof num[1], "%.17g", p.post_actuation);
+  std::snprintf(num[2], sizeof num[2], "%.17g", p.sample_rate);
+  std::string s = "flexinv-request-v1\nmodel:\n" + p.model_yaml + "\nmethod: " + p.method +
+                  "\noutputs:";
+  for (const auto& o : p.outputs) s += " " + o;
+  s += "\npath:\n" + p.path_yaml + "\npre: " + num[0] + "\npost: " + num[1] + "\nrate: " +
+       num[2] + "\noptions:\n" + p.options_yaml + "\n";
+  return s;
+}
+
+Request load_request(const Field& root) { return load_request_parts(request_parts(root), root.file()); }
 
 Request load_request_file(const std::string& path) { return load_request(Field::load_file(path)); }
 

@@ -33,6 +33,7 @@ struct Request {
   double sample_rate = 1000;                     ///< [Hz]
   // options:
   bool replay = true;          ///< simulate the result forward and report the path deviation
+  double time_limit = 0;       ///< [s], 0 = none (the service applies its default)
   double replay_rtol = 1e-12;  ///< integrator tolerance of the replay
   /// Number of samples of the uniform grid from −pre to duration + post.
   Eigen::Index samples() const;
@@ -40,8 +41,28 @@ struct Request {
   double t_end() const { return path->duration() + post_actuation; }
 };
 
+/// A request as text and numbers: what travels over DDS, what the store hashes, and what both
+/// `flexinv solve` and the service turn into a Request through the same function (so both give
+/// bit-identical trajectories).
+struct RequestParts {
+  std::string model_yaml;    ///< the model as YAML text
+  std::string model_origin;  ///< where it came from, for messages
+  std::string method;
+  std::vector<std::string> outputs;
+  std::string path_yaml;  ///< the `path:` map as YAML text (samples files made absolute)
+  double pre_actuation = 0, post_actuation = 0, sample_rate = 1000;
+  std::string options_yaml;  ///< the `options:` map as YAML text, or ""
+};
+
 /// Methods this build can run.
 const std::vector<std::string>& known_methods();
+
+/// Splits a request document into its parts (reads the model file a `model:` path names).
+RequestParts request_parts(const Field& root);
+/// Validates the parts and builds the request; `origin` names the request in messages.
+Request load_request_parts(const RequestParts& parts, const std::string& origin);
+/// Canonical text of the parts (the store's hash input).
+std::string canonical_text(const RequestParts& parts);
 
 Request load_request(const Field& root);
 Request load_request_file(const std::string& path);

@@ -5,8 +5,8 @@
 
 namespace flexinv {
 
-InversionResult invert(const Request& req) {
-  if (req.method == "rigid") return invert_rigid(req);
+InversionResult invert(const Request& req, const SolveControl& control) {
+  if (req.method == "rigid") return invert_rigid(req, control);
   throw InputError(req.origin + ": method = " + req.method + ": not available in this build");
 }
 

@@ -6,8 +6,10 @@ namespace flexinv {
 
 ReplayReport replay(const Model& model, const InputFunction& input, const Vec& q0, const Vec& v0,
                     const Vec& t, const Path& path, const std::vector<int>& outputs,
-                    double rtol) {
+                    double rtol, const SolveControl* control) {
   SimulationOptions opt;
+  opt.control = control;
+  opt.stage = "replay";
   opt.rtol = rtol;
   opt.atol = rtol * 1e-2;
   ReplayReport rep;

@@ -18,6 +18,6 @@ struct ReplayReport {
 
 ReplayReport replay(const Model& model, const InputFunction& input, const Vec& q0, const Vec& v0,
                     const Vec& t, const Path& path, const std::vector<int>& outputs,
-                    double rtol);
+                    double rtol, const SolveControl* control = nullptr);
 
 }  // namespace flexinv

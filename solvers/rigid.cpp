@@ -120,7 +120,7 @@ RigidPoint RigidInverse::at(double t, const Vec& guess) const {
   return {q, v, a, u};
 }
 
-InversionResult invert_rigid(const Request& req) {
+InversionResult invert_rigid(const Request& req, const SolveControl& control) {
   auto t0 = std::chrono::steady_clock::now();
   RigidInverse inv(req.model, req.output_index, req.path);
   const RigidModel& R = inv.rigid();
@@ -142,6 +142,10 @@ InversionResult invert_rigid(const Request& req) {
   double res_max = 0, path_err = 0;
   Mat Yd;
   for (Eigen::Index k = 0; k < N; ++k) {
+    if (k % 256 == 0) {
+      control.check();
+      control.report("rigid", static_cast<double>(k) / static_cast<double>(N));
+    }
     const double t = req.t_start() + static_cast<double>(k) / req.sample_rate;
     RigidPoint p = inv.at(t, guess);
     guess = p.q_r;
@@ -181,7 +185,7 @@ InversionResult invert_rigid(const Request& req) {
     };
     RigidPoint p0 = inv.at(req.t_start(), qr.row(0).transpose());
     ReplayReport rep = replay(R, u_of_t, p0.q_r, p0.v_r, tr.t, *req.path, req.output_index,
-                              req.replay_rtol);
+                              req.replay_rtol, &control);
     s.replay_error_max = rep.error_max;
     s.replay_time_s = rep.wall_time_s;
     if (!rep.ok) {

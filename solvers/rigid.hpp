@@ -14,6 +14,7 @@
 
 #include "problems/path.hpp"
 #include "problems/request.hpp"
+#include "solvers/control.hpp"
 #include "solvers/trajectory.hpp"
 
 namespace flexinv {
@@ -39,6 +40,6 @@ class RigidInverse {
 
 /// `method: rigid` for a request: the trajectory on the request's grid, its residuals and (if
 /// requested) its replay on the rigid model.
-InversionResult invert_rigid(const Request& req);
+InversionResult invert_rigid(const Request& req, const SolveControl& control = {});
 
 }  // namespace flexinv

@@ -152,6 +152,10 @@ SimulationResult simulate(const Model& model, const InputFunction& input, const 
     if (!opt.stop_at_outputs && N > 1) IDASetStopTime(mem, t_out[N - 1]);
     res.ok = true;
     for (Eigen::Index k = 1; k < N; ++k) {
+      if (opt.control && k % 128 == 0) {
+        opt.control->check();
+        opt.control->report(opt.stage, static_cast<double>(k) / static_cast<double>(N));
+      }
       if (opt.stop_at_outputs) IDASetStopTime(mem, t_out[k]);
       sunrealtype tret = 0;
       int flag = IDASolve(mem, t_out[k], &tret, yy, yp, IDA_NORMAL);

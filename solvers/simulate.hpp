@@ -13,6 +13,7 @@
 #include <string>
 
 #include "problems/model.hpp"
+#include "solvers/control.hpp"
 
 namespace flexinv {
 
@@ -27,6 +28,9 @@ struct SimulationOptions {
   /// Stop the integrator at every output time: needed when the input has kinks there (sampled
   /// inputs interpolated piecewise); unnecessary for smooth input functions.
   bool stop_at_outputs = false;
+  /// Progress, cancellation and time limit; may be null.
+  const SolveControl* control = nullptr;
+  const char* stage = "simulate";  ///< stage name in progress reports
   std::string validate() const;  ///< empty if valid, else which option is out of range
 };
 

@@ -1,0 +1,123 @@
+#include "service/bus.hpp"
+
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/topic/TypeSupport.hpp>
+#include <fastdds/rtps/common/InstanceHandle.h>
+#include <sstream>
+#include <stdexcept>
+
+#include "flexinvPubSubTypes.h"
+#include "flexinvTypeObject.h"
+#include "service/dds_profile.hpp"
+
+namespace flexinv::service {
+
+using namespace eprosima::fastdds::dds;
+using eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE;
+
+DataWriterQos writer_qos(bool keep_all, int depth, Durability d) {
+  DataWriterQos q = DATAWRITER_QOS_DEFAULT;
+  q.reliability().kind = RELIABLE_RELIABILITY_QOS;
+  q.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(10, 0);
+  q.durability().kind =
+      d == Durability::transient_local ? TRANSIENT_LOCAL_DURABILITY_QOS : VOLATILE_DURABILITY_QOS;
+  q.history().kind = keep_all ? KEEP_ALL_HISTORY_QOS : KEEP_LAST_HISTORY_QOS;
+  q.history().depth = depth;
+  q.endpoint().history_memory_policy = DYNAMIC_REUSABLE_MEMORY_MODE;
+  q.publish_mode().kind = SYNCHRONOUS_PUBLISH_MODE;
+  return q;
+}
+
+DataReaderQos reader_qos(bool keep_all, int depth, Durability d) {
+  DataReaderQos q = DATAREADER_QOS_DEFAULT;
+  q.reliability().kind = RELIABLE_RELIABILITY_QOS;
+  q.durability().kind =
+      d == Durability::transient_local ? TRANSIENT_LOCAL_DURABILITY_QOS : VOLATILE_DURABILITY_QOS;
+  q.history().kind = keep_all ? KEEP_ALL_HISTORY_QOS : KEEP_LAST_HISTORY_QOS;
+  q.history().depth = depth;
+  q.endpoint().history_memory_policy = DYNAMIC_REUSABLE_MEMORY_MODE;
+  return q;
+}
+
+Bus::Bus(int domain, const std::string& profile_xml, const std::string& name) {
+  auto* f = DomainParticipantFactory::get_instance();
+  if (profile_xml.empty()) {
+    participant_ = f->create_participant(domain, loopback_participant_qos(name));
+  } else {
+    if (f->load_XML_profiles_file(profile_xml) != ReturnCode_t::RETCODE_OK)
+      throw std::runtime_error(profile_xml + ": cannot load the DDS XML profile file");
+    DomainParticipantQos q = f->get_default_participant_qos();
+    q.name(name);
+    participant_ = f->create_participant(domain, q);
+  }
+  if (!participant_)
+    throw std::runtime_error("cannot create a DDS participant on domain " + std::to_string(domain));
+  // Type objects make content filters possible (and are why every flexinv process must use code
+  // generated with -typeobject).
+  static const bool type_objects = [] {
+    registerflexinvTypes();
+    return true;
+  }();
+  (void)type_objects;
+  TypeSupport(new flexinv_msgs::RequestPubSubType()).register_type(participant_);
+  TypeSupport(new flexinv_msgs::ReplyPubSubType()).register_type(participant_);
+  TypeSupport(new flexinv_msgs::ProgressPubSubType()).register_type(participant_);
+  TypeSupport(new flexinv_msgs::CancelPubSubType()).register_type(participant_);
+  TypeSupport(new flexinv_msgs::ServerStatusPubSubType()).register_type(participant_);
+  TypeSupport(new flexinv_msgs::TrajectoryPubSubType()).register_type(participant_);
+  auto topic = [&](const char* n, const char* type) {
+    Topic* t = participant_->create_topic(n, type, TOPIC_QOS_DEFAULT);
+    if (!t) throw std::runtime_error(std::string("cannot create topic ") + n);
+    return t;
+  };
+  request_ = topic(kRequestTopic, "flexinv_msgs::Request");
+  reply_ = topic(kReplyTopic, "flexinv_msgs::Reply");
+  progress_ = topic(kProgressTopic, "flexinv_msgs::Progress");
+  cancel_ = topic(kCancelTopic, "flexinv_msgs::Cancel");
+  status_ = topic(kStatusTopic, "flexinv_msgs::ServerStatus");
+  trajectory_ = topic(kTrajectoryTopic, "flexinv_msgs::Trajectory");
+  pub_ = participant_->create_publisher(PUBLISHER_QOS_DEFAULT);
+  sub_ = participant_->create_subscriber(SUBSCRIBER_QOS_DEFAULT);
+  if (!pub_ || !sub_) throw std::runtime_error("cannot create the DDS publisher/subscriber");
+}
+
+Bus::~Bus() {
+  if (!participant_) return;
+  participant_->delete_contained_entities();
+  DomainParticipantFactory::get_instance()->delete_participant(participant_);
+}
+
+std::string Bus::guid_prefix() const {
+  std::ostringstream os;
+  os << participant_->guid().guidPrefix;
+  return os.str();
+}
+
+DataWriter* Bus::writer(Topic* t, const DataWriterQos& q, DataWriterListener* l) {
+  DataWriter* w = pub_->create_datawriter(t, q, l);
+  if (!w) throw std::runtime_error("cannot create a writer on " + t->get_name());
+  return w;
+}
+
+DataReader* Bus::reader(TopicDescription* t, const DataReaderQos& q, DataReaderListener* l) {
+  DataReader* r = sub_->create_datareader(t, q, l);
+  if (!r) throw std::runtime_error("cannot create a reader on " + t->get_name());
+  return r;
+}
+
+ContentFilteredTopic* Bus::filtered(Topic* t, const std::string& name, const std::string& expr,
+                                    const std::vector<std::string>& params) {
+  ContentFilteredTopic* c = participant_->create_contentfilteredtopic(name, t, expr, params);
+  if (!c) throw std::runtime_error("cannot create the content filter " + expr);
+  return c;
+}
+
+std::string guid_prefix_of(const InstanceHandle_t& h) {
+  eprosima::fastrtps::rtps::GUID_t g;
+  eprosima::fastrtps::rtps::iHandle2GUID(g, h);
+  std::ostringstream os;
+  os << g.guidPrefix;
+  return os.str();
+}
+
+}  // namespace flexinv::service

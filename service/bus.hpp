@@ -1,0 +1,85 @@
+// One DDS participant with every flexinv topic (docs/service.md):
+//
+//   flexinv/request     Request       client → servers   RELIABLE, KEEP_ALL, volatile
+//   flexinv/reply       Reply         server → client    RELIABLE, KEEP_ALL, volatile; readers
+//                                                         filter on their client_id
+//   flexinv/progress    Progress      server → client    RELIABLE, KEEP_LAST 64
+//   flexinv/cancel      Cancel        client → servers   RELIABLE, KEEP_ALL
+//   flexinv/status      ServerStatus  server → all       RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1 per
+//                                                         server (keyed): a new client sees every
+//                                                         server at once
+//   flexinv/trajectory  Trajectory    server → all       RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1
+//                                                         per trajectory id (keyed)
+//
+// The participant uses the loopback-only profile (service/dds_profile.hpp) unless an XML profile
+// file is given; large samples use dynamically sized history payloads.
+#pragma once
+
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/DataWriterListener.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/ContentFilteredTopic.hpp>
+#include <fastdds/dds/topic/Topic.hpp>
+#include <string>
+
+namespace flexinv::service {
+
+namespace dds = eprosima::fastdds::dds;
+
+inline constexpr const char* kRequestTopic = "flexinv/request";
+inline constexpr const char* kReplyTopic = "flexinv/reply";
+inline constexpr const char* kProgressTopic = "flexinv/progress";
+inline constexpr const char* kCancelTopic = "flexinv/cancel";
+inline constexpr const char* kStatusTopic = "flexinv/status";
+inline constexpr const char* kTrajectoryTopic = "flexinv/trajectory";
+
+enum class Durability { volatile_, transient_local };
+
+dds::DataWriterQos writer_qos(bool keep_all, int depth, Durability d);
+dds::DataReaderQos reader_qos(bool keep_all, int depth, Durability d);
+
+class Bus {
+ public:
+  /// Creates the participant on `domain` (profile_xml empty: the loopback profile; else the
+  /// file's default participant profile) and every topic. Throws std::runtime_error on failure.
+  Bus(int domain, const std::string& profile_xml, const std::string& name);
+  ~Bus();
+  Bus(const Bus&) = delete;
+  Bus& operator=(const Bus&) = delete;
+
+  dds::DomainParticipant* participant() const { return participant_; }
+  dds::Topic* request_topic() const { return request_; }
+  dds::Topic* reply_topic() const { return reply_; }
+  dds::Topic* progress_topic() const { return progress_; }
+  dds::Topic* cancel_topic() const { return cancel_; }
+  dds::Topic* status_topic() const { return status_; }
+  dds::Topic* trajectory_topic() const { return trajectory_; }
+  /// Text form of this participant's GUID prefix (the key of matching checks).
+  std::string guid_prefix() const;
+
+  dds::DataWriter* writer(dds::Topic* t, const dds::DataWriterQos& q,
+                          dds::DataWriterListener* l = nullptr);
+  dds::DataReader* reader(dds::TopicDescription* t, const dds::DataReaderQos& q,
+                          dds::DataReaderListener* l = nullptr);
+  /// A content-filtered view of `t` (e.g. replies for one client).
+  dds::ContentFilteredTopic* filtered(dds::Topic* t, const std::string& name,
+                                      const std::string& expr,
+                                      const std::vector<std::string>& params);
+
+ private:
+  dds::DomainParticipant* participant_ = nullptr;
+  dds::Publisher* pub_ = nullptr;
+  dds::Subscriber* sub_ = nullptr;
+  dds::Topic *request_ = nullptr, *reply_ = nullptr, *progress_ = nullptr, *cancel_ = nullptr,
+             *status_ = nullptr, *trajectory_ = nullptr;
+};
+
+/// GUID prefix text of a remote endpoint given its instance handle (from matched statuses).
+std::string guid_prefix_of(const dds::InstanceHandle_t& h);
+
+}  // namespace flexinv::service

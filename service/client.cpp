@@ -1,0 +1,259 @@
+#include "service/client.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <mutex>
+#include <set>
+#include <stdexcept>
+#include <thread>
+
+#include "service/bus.hpp"
+
+namespace flexinv::service {
+
+using namespace eprosima::fastdds::dds;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+std::atomic<int> g_client_counter{0};
+std::string default_client_id() {
+  char host[256] = "host";
+  gethostname(host, sizeof host - 1);
+  return std::string(host) + "-" + std::to_string(getpid()) + "-" +
+         std::to_string(g_client_counter++);
+}
+}  // namespace
+
+struct Client::Impl : public DataReaderListener, public DataWriterListener {
+  ClientOptions o;
+  std::unique_ptr<Bus> bus;
+  DataWriter* req_w = nullptr;
+  DataWriter* cancel_w = nullptr;
+  DataReader* reply_r = nullptr;
+  DataReader* progress_r = nullptr;
+  DataReader* status_r = nullptr;
+
+  mutable std::mutex mu;
+  mutable std::condition_variable cv;
+  struct Known {
+    flexinv_msgs::ServerStatus status;
+    Clock::time_point seen;
+  };
+  std::map<std::string, Known> known;               // by server id
+  std::multiset<std::string> req_matched;            // participant prefixes of matched readers
+  std::multiset<std::string> reply_matched;          // ... of matched reply writers
+  std::deque<flexinv_msgs::Reply> replies;
+  std::deque<flexinv_msgs::Progress> progress;
+  std::set<std::string> answered;                    // request ids already returned
+  std::atomic<long> counter{0};
+
+  explicit Impl(ClientOptions opt) : o(std::move(opt)) {
+    if (o.client_id.empty()) o.client_id = default_client_id();
+    bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-client-" + o.client_id);
+    req_w = bus->writer(bus->request_topic(), writer_qos(true, 1, Durability::volatile_), this);
+    cancel_w = bus->writer(bus->cancel_topic(), writer_qos(true, 1, Durability::volatile_));
+    const std::vector<std::string> me = {"'" + o.client_id + "'"};
+    auto* rf = bus->filtered(bus->reply_topic(), "replies-" + o.client_id, "client_id = %0", me);
+    auto* pf =
+        bus->filtered(bus->progress_topic(), "progress-" + o.client_id, "client_id = %0", me);
+    reply_r = bus->reader(rf, reader_qos(true, 1, Durability::volatile_), this);
+    progress_r = bus->reader(pf, reader_qos(false, 64, Durability::volatile_), this);
+    status_r = bus->reader(bus->status_topic(), reader_qos(false, 1, Durability::transient_local), this);
+  }
+
+  // Listeners fire during entity creation (a server may already be there), before the entity
+  // pointers are assigned: endpoints are told apart by their type, not by pointer.
+  static bool is(const DataWriter* w, const char* type) { return w->get_type().get_type_name() == type; }
+  static bool is(DataReader* r, const char* type) { return r->type().get_type_name() == type; }
+
+  void on_publication_matched(DataWriter* w, const PublicationMatchedStatus& s) override {
+    if (!is(w, "flexinv_msgs::Request")) return;
+    std::lock_guard<std::mutex> lk(mu);
+    const std::string p = guid_prefix_of(s.last_subscription_handle);
+    if (s.current_count_change > 0) {
+      req_matched.insert(p);
+    } else if (s.current_count_change < 0) {
+      auto it = req_matched.find(p);
+      if (it != req_matched.end()) req_matched.erase(it);
+    }
+    cv.notify_all();
+  }
+
+  void on_subscription_matched(DataReader* r, const SubscriptionMatchedStatus& s) override {
+    if (!is(r, "flexinv_msgs::Reply")) return;
+    std::lock_guard<std::mutex> lk(mu);
+    const std::string p = guid_prefix_of(s.last_publication_handle);
+    if (s.current_count_change > 0) {
+      reply_matched.insert(p);
+    } else if (s.current_count_change < 0) {
+      auto it = reply_matched.find(p);
+      if (it != reply_matched.end()) reply_matched.erase(it);
+    }
+    cv.notify_all();
+  }
+
+  void on_data_available(DataReader* r) override {
+    SampleInfo info;
+    if (is(r, "flexinv_msgs::ServerStatus")) {
+      flexinv_msgs::ServerStatus s;
+      while (r->take_next_sample(&s, &info) == ReturnCode_t::RETCODE_OK) {
+        if (!info.valid_data) continue;
+        std::lock_guard<std::mutex> lk(mu);
+        known[s.server_id()] = {s, Clock::now()};
+        cv.notify_all();
+      }
+    } else if (is(r, "flexinv_msgs::Reply")) {
+      flexinv_msgs::Reply m;
+      while (r->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
+        if (!info.valid_data) continue;
+        std::lock_guard<std::mutex> lk(mu);
+        replies.push_back(std::move(m));
+        cv.notify_all();
+      }
+    } else if (is(r, "flexinv_msgs::Progress")) {
+      flexinv_msgs::Progress m;
+      while (r->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
+        if (!info.valid_data) continue;
+        std::lock_guard<std::mutex> lk(mu);
+        progress.push_back(m);
+        if (progress.size() > 256) progress.pop_front();
+        cv.notify_all();
+      }
+    }
+  }
+
+  // Requires mu.
+  std::vector<ServerView> usable() const {
+    std::vector<ServerView> out;
+    const auto now = Clock::now();
+    for (const auto& [id, k] : known) {
+      ServerView v;
+      v.id = id;
+      v.guid = k.status.participant_guid();
+      v.queue_length = k.status.queue_length();
+      v.queue_capacity = k.status.queue_capacity();
+      v.busy_workers = k.status.busy_workers();
+      v.workers = k.status.workers();
+      v.served = k.status.served();
+      v.age_s = std::chrono::duration<double>(now - k.seen).count();
+      v.reachable = req_matched.count(v.guid) > 0 && reply_matched.count(v.guid) > 0;
+      if (v.reachable && v.age_s < o.server_timeout_s && !k.status.shutting_down())
+        out.push_back(v);
+    }
+    std::sort(out.begin(), out.end(), [](const ServerView& a, const ServerView& b) {
+      const double la = double(a.queue_length + a.busy_workers) / std::max(1u, a.workers);
+      const double lb = double(b.queue_length + b.busy_workers) / std::max(1u, b.workers);
+      return la < lb;
+    });
+    return out;
+  }
+};
+
+Client::Client(ClientOptions opt) : impl_(std::make_unique<Impl>(std::move(opt))) {}
+Client::~Client() = default;
+const std::string& Client::id() const { return impl_->o.client_id; }
+
+std::string Client::new_request_id() {
+  return impl_->o.client_id + "-" + std::to_string(++impl_->counter);
+}
+
+std::vector<ServerView> Client::servers() const {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  return impl_->usable();
+}
+
+bool Client::wait_for_servers(size_t n, double timeout_s) const {
+  std::unique_lock<std::mutex> lk(impl_->mu);
+  const auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(timeout_s));
+  while (impl_->usable().size() < n) {
+    if (impl_->cv.wait_until(lk, std::min(until, Clock::now() + std::chrono::milliseconds(100))) ==
+            std::cv_status::timeout &&
+        Clock::now() >= until)
+      return impl_->usable().size() >= n;
+  }
+  return true;
+}
+
+void Client::send(flexinv_msgs::Request& req, const std::string& server_id) {
+  req.client_id(impl_->o.client_id);
+  req.target_server(server_id);
+  if (req.request_id().empty()) req.request_id(new_request_id());
+  if (!impl_->req_w->write(&req))
+    throw std::runtime_error("could not send request " + req.request_id());
+}
+
+void Client::cancel(const std::string& request_id) {
+  flexinv_msgs::Cancel c;
+  c.request_id(request_id);
+  c.client_id(impl_->o.client_id);
+  impl_->cancel_w->write(&c);
+}
+
+std::optional<flexinv_msgs::Reply> Client::next_reply(double timeout_s,
+                                                      const ProgressFn& on_progress) {
+  Impl& s = *impl_;
+  const auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(timeout_s));
+  std::unique_lock<std::mutex> lk(s.mu);
+  for (;;) {
+    while (!s.progress.empty()) {
+      flexinv_msgs::Progress p = std::move(s.progress.front());
+      s.progress.pop_front();
+      if (on_progress && !s.answered.count(p.request_id())) {
+        lk.unlock();
+        on_progress(p);
+        lk.lock();
+      }
+    }
+    while (!s.replies.empty()) {
+      flexinv_msgs::Reply r = std::move(s.replies.front());
+      s.replies.pop_front();
+      if (s.answered.count(r.request_id())) continue;  // a duplicate after a failover
+      // busy/shutdown are not final answers: the caller retries elsewhere
+      if (r.status() != "busy" && r.status() != "shutdown") s.answered.insert(r.request_id());
+      return r;
+    }
+    if (Clock::now() >= until) return std::nullopt;
+    s.cv.wait_until(lk, std::min(until, Clock::now() + std::chrono::milliseconds(100)));
+  }
+}
+
+flexinv_msgs::Reply Client::solve(flexinv_msgs::Request req, double timeout_s,
+                                  const ProgressFn& on_progress) {
+  if (req.request_id().empty()) req.request_id(new_request_id());
+  const auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(timeout_s));
+  auto left = [&] { return std::chrono::duration<double>(until - Clock::now()).count(); };
+  std::string server;
+  for (;;) {
+    if (server.empty()) {
+      if (!wait_for_servers(1, std::max(0.0, left())))
+        throw std::runtime_error("no flexinv server answered on domain " +
+                                 std::to_string(impl_->o.domain) + " within " +
+                                 std::to_string(timeout_s) + " s (is `flexinv serve` running?)");
+      server = servers().front().id;
+      send(req, server);
+    }
+    auto r = next_reply(std::min(0.25, std::max(0.0, left())), on_progress);
+    if (r && r->request_id() == req.request_id()) {
+      if (r->status() != "busy" && r->status() != "shutdown") return *r;
+      server.clear();  // try another server (or the same one later)
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      continue;
+    }
+    // Failover: our server is gone (no heartbeat, unmatched, or shutting down).
+    auto live = servers();
+    if (std::none_of(live.begin(), live.end(), [&](const ServerView& v) { return v.id == server; }))
+      server.clear();
+    if (left() <= 0)
+      throw std::runtime_error("request " + req.request_id() + ": no reply within " +
+                               std::to_string(timeout_s) + " s");
+  }
+}
+
+}  // namespace flexinv::service

@@ -1,0 +1,70 @@
+// Client side of the flexinv DDS service: server discovery, requests, replies, progress,
+// cancellation, and failover.
+//
+// Work-sharing policy (docs/service.md): a client addresses each request to one server, the
+// least loaded of those it can reach (heartbeat younger than `server_timeout_s`, both the request
+// and the reply path matched, not shutting down). If that server disappears before answering, or
+// answers busy/shutdown, the same request (same id) goes to another server. A computation is
+// therefore done once, or — after a failover — again idempotently: results are keyed by the
+// request hash, so the store keeps one row, and the client takes the first reply per request id.
+#pragma once
+
+#include <chrono>
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "flexinv.h"
+
+namespace flexinv::service {
+
+struct ClientOptions {
+  int domain = 0;
+  std::string profile_xml;
+  std::string client_id;  ///< "" = "<hostname>-<pid>-<n>"
+  double server_timeout_s = 2.0;  ///< a server whose heartbeat is older is taken as gone
+};
+
+struct ServerView {
+  std::string id, guid;
+  unsigned queue_length = 0, queue_capacity = 0, busy_workers = 0, workers = 0;
+  unsigned long long served = 0;
+  bool reachable = false;  ///< request and reply paths both matched
+  double age_s = 0;        ///< since its last heartbeat
+};
+
+using ProgressFn = std::function<void(const flexinv_msgs::Progress&)>;
+
+class Client {
+ public:
+  explicit Client(ClientOptions opt);
+  ~Client();
+  Client(const Client&) = delete;
+  Client& operator=(const Client&) = delete;
+
+  const std::string& id() const;
+  /// Live, reachable, not shutting down; least loaded first.
+  std::vector<ServerView> servers() const;
+  /// Waits until at least n servers are usable; false on timeout.
+  bool wait_for_servers(size_t n, double timeout_s) const;
+  /// Sends `req` to `server_id` (fills client_id and target_server).
+  void send(flexinv_msgs::Request& req, const std::string& server_id);
+  void cancel(const std::string& request_id);
+  /// Next reply for this client (duplicates of an already returned request id are skipped).
+  std::optional<flexinv_msgs::Reply> next_reply(double timeout_s, const ProgressFn& on_progress = {});
+  /// Solves one request with failover; throws std::runtime_error when no server answers within
+  /// `timeout_s`.
+  flexinv_msgs::Reply solve(flexinv_msgs::Request req, double timeout_s,
+                            const ProgressFn& on_progress = {});
+  /// A fresh request id ("<client id>-<n>").
+  std::string new_request_id();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace flexinv::service

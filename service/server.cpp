@@ -1,0 +1,470 @@
+#include "service/server.hpp"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdio>
+#include <deque>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+#include <thread>
+#include <vector>
+
+#include "flexinv.h"
+#include "problems/errors.hpp"
+#include "service/bus.hpp"
+#include "service/codec.hpp"
+#include "service/store.hpp"
+#include "solvers/inversion.hpp"
+#include "solvers/summary_json.hpp"
+
+namespace flexinv::service {
+
+using namespace eprosima::fastdds::dds;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+std::string default_server_id() {
+  char host[256] = "host";
+  gethostname(host, sizeof host - 1);
+  return std::string(host) + "-" + std::to_string(getpid());
+}
+
+struct Job {
+  flexinv_msgs::Request req;
+  std::string client_prefix;  // GUID prefix of the requesting participant
+  std::atomic<bool> cancel{false};
+  std::mutex mu;
+  std::string stage = "queued";
+  double fraction = 0;
+};
+using JobPtr = std::shared_ptr<Job>;
+
+}  // namespace
+
+struct Server::Impl : public DataReaderListener, public DataWriterListener {
+  ServerOptions o;
+  std::string id;
+  std::unique_ptr<Bus> bus;
+  std::unique_ptr<TrajectoryStore> store;
+  DataReader* req_reader = nullptr;
+  DataReader* cancel_reader = nullptr;
+  DataWriter* reply_w = nullptr;
+  DataWriter* progress_w = nullptr;
+  DataWriter* status_w = nullptr;
+  DataWriter* traj_w = nullptr;
+
+  std::mutex mu;
+  std::condition_variable cv;
+  std::deque<JobPtr> queue;
+  std::vector<JobPtr> running;
+  std::set<std::pair<std::string, std::string>> active;  // (client, request) queued or running
+  bool stopping = false;
+  std::atomic<unsigned long long> served{0};
+  std::vector<std::thread> workers;
+  std::thread ticker;
+  std::mutex traj_mu;
+  std::deque<flexinv_msgs::Trajectory> published_keys;  // key-only samples, oldest first
+  std::mutex match_mu;
+  std::condition_variable match_cv;
+  std::multiset<std::string> reply_readers;  // participant prefixes of matched reply readers
+  std::mutex stop_mu;
+  std::condition_variable stop_cv;
+  bool stop_requested = false;
+
+  explicit Impl(ServerOptions opt) : o(std::move(opt)) {
+    id = o.server_id.empty() ? default_server_id() : o.server_id;
+    if (o.workers < 1) throw InputError("serve: --workers must be >= 1");
+    if (o.queue_capacity < 1) throw InputError("serve: --queue must be >= 1");
+    if (!o.store_path.empty()) store = std::make_unique<TrajectoryStore>(o.store_path);
+    bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-server-" + id);
+    req_reader = bus->reader(bus->request_topic(),
+                             reader_qos(true, 1, Durability::volatile_), this);
+    cancel_reader = bus->reader(bus->cancel_topic(), reader_qos(true, 1, Durability::volatile_),
+                                this);
+    reply_w = bus->writer(bus->reply_topic(), writer_qos(true, 1, Durability::volatile_), this);
+    progress_w = bus->writer(bus->progress_topic(), writer_qos(false, 64, Durability::volatile_));
+    status_w = bus->writer(bus->status_topic(), writer_qos(false, 1, Durability::transient_local));
+    DataWriterQos tq = writer_qos(false, 1, Durability::transient_local);
+    tq.resource_limits().max_instances = o.max_published_trajectories + 4;
+    tq.resource_limits().max_samples_per_instance = 1;
+    tq.resource_limits().max_samples = o.max_published_trajectories + 4;
+    traj_w = bus->writer(bus->trajectory_topic(), tq);
+  }
+
+  void log(const std::string& s) {
+    if (!o.quiet) std::fprintf(stderr, "[%s] %s\n", id.c_str(), s.c_str());
+  }
+
+  // --- incoming ---------------------------------------------------------------------------
+  // Called on a DDS thread, possibly while the readers are still being created: tell them apart
+  // by type, not by pointer.
+  void on_data_available(DataReader* r) override {
+    const std::string type = r->type().get_type_name();
+    if (type == "flexinv_msgs::Request")
+      take_requests(r);
+    else if (type == "flexinv_msgs::Cancel")
+      take_cancels(r);
+  }
+
+  void take_requests(DataReader* reader) {
+    flexinv_msgs::Request m;
+    SampleInfo info;
+    while (reader->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      if (!m.target_server().empty() && m.target_server() != id) continue;
+      if (m.client_id().empty()) {
+        log("dropped a request without client_id (cannot address a reply)");
+        continue;
+      }
+      if (m.request_id().empty()) {
+        reply_error(m, "invalid", "request_id is empty", prefix_of_writer(info));
+        continue;
+      }
+      std::unique_lock<std::mutex> lk(mu);
+      auto key = std::make_pair(m.client_id(), m.request_id());
+      if (active.count(key)) continue;  // a retry of a request already queued or running here
+      if (stopping) {
+        lk.unlock();
+        reply_error(m, "shutdown", "server " + id + " is shutting down", prefix_of_writer(info));
+        continue;
+      }
+      if (static_cast<int>(queue.size()) >= o.queue_capacity) {
+        lk.unlock();
+        reply_error(m, "busy",
+                    "server " + id + " queue is full (" + std::to_string(o.queue_capacity) +
+                        " requests); retry later or on another server",
+                    prefix_of_writer(info));
+        continue;
+      }
+      auto j = std::make_shared<Job>();
+      j->req = m;
+      j->client_prefix = prefix_of_writer(info);
+      active.insert(key);
+      queue.push_back(j);
+      cv.notify_one();
+    }
+  }
+
+  void take_cancels(DataReader* reader) {
+    flexinv_msgs::Cancel c;
+    SampleInfo info;
+    while (reader->take_next_sample(&c, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data) continue;
+      JobPtr dropped;
+      {
+        std::lock_guard<std::mutex> lk(mu);
+        for (auto it = queue.begin(); it != queue.end(); ++it) {
+          if ((*it)->req.request_id() == c.request_id() && (*it)->req.client_id() == c.client_id()) {
+            dropped = *it;
+            queue.erase(it);
+            active.erase({c.client_id(), c.request_id()});
+            break;
+          }
+        }
+        for (auto& j : running)
+          if (j->req.request_id() == c.request_id() && j->req.client_id() == c.client_id())
+            j->cancel = true;
+      }
+      if (dropped)
+        reply_error(dropped->req, "cancelled", "cancelled before it started",
+                    dropped->client_prefix);
+    }
+  }
+
+  // --- outgoing ---------------------------------------------------------------------------
+  void fill_ids(const flexinv_msgs::Request& m, flexinv_msgs::Reply& r) {
+    r.request_id(m.request_id());
+    r.client_id(m.client_id());
+    r.server_id(id);
+    r.trajectory_id(m.trajectory_id().empty() ? m.request_id() : m.trajectory_id());
+  }
+
+  static std::string prefix_of_writer(const SampleInfo& info) {
+    std::ostringstream os;
+    os << info.sample_identity.writer_guid().guidPrefix;
+    return os.str();
+  }
+
+  void on_publication_matched(DataWriter* w, const PublicationMatchedStatus& s) override {
+    if (w->get_type().get_type_name() != "flexinv_msgs::Reply") return;
+    const std::string p = guid_prefix_of(s.last_subscription_handle);
+    std::lock_guard<std::mutex> lk(match_mu);
+    if (s.current_count_change > 0) {
+      reply_readers.insert(p);
+    } else if (s.current_count_change < 0) {
+      auto it = reply_readers.find(p);
+      if (it != reply_readers.end()) reply_readers.erase(it);
+    }
+    match_cv.notify_all();
+  }
+
+  // A volatile reply reaches only readers the writer has already matched: wait (bounded) until
+  // the requesting participant's reply reader is known to our writer.
+  void wait_reader_of(const std::string& prefix) {
+    if (prefix.empty()) return;
+    std::unique_lock<std::mutex> lk(match_mu);
+    match_cv.wait_for(lk, std::chrono::seconds(5), [&] { return reply_readers.count(prefix) > 0; });
+  }
+
+  void send_reply(flexinv_msgs::Reply& r, const std::string& prefix) {
+    wait_reader_of(prefix);
+    reply_w->write(&r);
+  }
+
+  void reply_error(const flexinv_msgs::Request& m, const std::string& status,
+                   const std::string& message, const std::string& prefix) {
+    flexinv_msgs::Reply r;
+    fill_ids(m, r);
+    r.status(status);
+    r.message(message);
+    send_reply(r, prefix);
+    log("request " + m.request_id() + " from " + m.client_id() + ": " + status + ": " + message);
+  }
+
+  void publish_trajectory(const flexinv_msgs::Reply& r, const std::string& method,
+                          const std::string& model_name) {
+    flexinv_msgs::Trajectory t;
+    t.trajectory_id(r.trajectory_id());
+    t.request_hash(r.request_hash());
+    t.method(method);
+    t.model_name(model_name);
+    t.data(r.trajectory());
+    std::lock_guard<std::mutex> lk(traj_mu);
+    traj_w->write(&t);
+    flexinv_msgs::Trajectory key;
+    key.trajectory_id(r.trajectory_id());
+    for (auto it = published_keys.begin(); it != published_keys.end(); ++it)
+      if (it->trajectory_id() == key.trajectory_id()) {
+        published_keys.erase(it);
+        break;
+      }
+    published_keys.push_back(key);
+    while (static_cast<int>(published_keys.size()) > o.max_published_trajectories) {
+      traj_w->unregister_instance(&published_keys.front(), HANDLE_NIL);
+      published_keys.pop_front();
+    }
+  }
+
+  // --- work -------------------------------------------------------------------------------
+  void work() {
+    for (;;) {
+      JobPtr j;
+      {
+        std::unique_lock<std::mutex> lk(mu);
+        cv.wait(lk, [&] { return stopping || !queue.empty(); });
+        if (stopping) return;  // queued jobs are answered by stop()
+        j = queue.front();
+        queue.pop_front();
+        running.push_back(j);
+      }
+      process(*j);
+      std::lock_guard<std::mutex> lk(mu);
+      running.erase(std::find(running.begin(), running.end(), j));
+      active.erase({j->req.client_id(), j->req.request_id()});
+    }
+  }
+
+  void process(Job& j) {
+    const flexinv_msgs::Request& m = j.req;
+    const auto t0 = Clock::now();
+    flexinv_msgs::Reply r;
+    fill_ids(m, r);
+    std::string method = m.method(), model_name;
+    try {
+      RequestParts parts = from_msg(m);
+      if (parts.model_yaml.empty()) {
+        if (m.model_name().empty())
+          throw InputError("request " + m.request_id() + ": neither model_yaml nor model_name given");
+        auto it = o.models.find(m.model_name());
+        if (it == o.models.end()) {
+          std::string known;
+          for (const auto& [n, t] : o.models) known += (known.empty() ? "" : ", ") + n;
+          throw InputError("request " + m.request_id() + ": model_name = " + m.model_name() +
+                           ": not registered on server " + id +
+                           (known.empty() ? " (it has none)" : " (registered: " + known + ")"));
+        }
+        parts.model_yaml = it->second;
+        parts.model_origin = "model " + m.model_name();
+        model_name = m.model_name();
+      }
+      const std::string hash = request_hash(parts);
+      r.request_hash(hash);
+      if (store) {
+        if (auto st = store->find_by_hash(hash)) {
+          r.cache_hit(true);
+          Summary s = summary_from_json(nlohmann::json::parse(st->summary_json));
+          r.status("ok");
+          to_msg(s, r.summary());
+          to_msg(st->table, "trajectory", r.trajectory());
+          send_reply(r, j.client_prefix);
+          publish_trajectory(r, st->method, st->model_name);
+          ++served;
+          log("request " + m.request_id() + " from " + m.client_id() + ": ok (from the store)");
+          return;
+        }
+      }
+      Request req = load_request_parts(parts, "request " + m.request_id());
+      if (model_name.empty()) model_name = req.model->name();
+      SolveControl ctl;
+      ctl.cancel = &j.cancel;
+      const double limit = m.time_limit_s() > 0   ? m.time_limit_s()
+                           : req.time_limit > 0   ? req.time_limit
+                                                  : o.default_time_limit_s;
+      ctl.deadline = t0 + std::chrono::duration_cast<Clock::duration>(
+                              std::chrono::duration<double>(limit));
+      ctl.progress = [&j](const char* stage, double f) {
+        std::lock_guard<std::mutex> lk(j.mu);
+        j.stage = stage;
+        j.fraction = f;
+      };
+      {
+        std::lock_guard<std::mutex> lk(j.mu);
+        j.stage = "start";
+      }
+      InversionResult res = invert(req, ctl);
+      r.status(res.summary.ok() ? "ok" : "failed");
+      r.message(res.summary.message);
+      Table2D table = table_of(res.trajectory);
+      to_msg(res.summary, r.summary());
+      to_msg(table, "trajectory", r.trajectory());
+      if (res.summary.ok() && store) {
+        StoredTrajectory st;
+        st.id = m.trajectory_id().empty() ? hash.substr(0, 16) : m.trajectory_id();
+        st.request_hash = hash;
+        st.method = req.method;
+        st.model_name = model_name;
+        st.model_hash = sha256_hex(parts.model_yaml);
+        st.model_yaml = parts.model_yaml;
+        st.request_text = canonical_text(parts);
+        st.summary_json = summary_to_json(res.summary).dump();
+        st.table = std::move(table);
+        if (!store->insert(st) && !store->contains_hash(hash)) {
+          // the id was taken by another request: keep both, disambiguated by the hash
+          st.id += "-" + hash.substr(0, 8);
+          store->insert(st);
+        }
+      }
+      send_reply(r, j.client_prefix);
+      if (res.summary.ok()) publish_trajectory(r, req.method, model_name);
+      ++served;
+      log("request " + m.request_id() + " from " + m.client_id() + ": " + r.status() + " (" +
+          std::to_string(std::chrono::duration<double, std::milli>(Clock::now() - t0).count()) +
+          " ms)");
+    } catch (const InputError& e) {
+      reply_error(m, "invalid", e.what(), j.client_prefix);
+    } catch (const InfeasibleError& e) {
+      reply_error(m, "infeasible", e.what(), j.client_prefix);
+    } catch (const CancelledError& e) {
+      bool shutting;
+      {
+        std::lock_guard<std::mutex> lk(mu);
+        shutting = stopping;
+      }
+      reply_error(m, e.timed_out() ? "timeout" : shutting ? "shutdown" : "cancelled",
+                  shutting && !e.timed_out() ? "server " + id + " shut down during the solve"
+                                             : e.what(),
+                  j.client_prefix);
+    } catch (const SolverError& e) {
+      reply_error(m, "failed", e.what(), j.client_prefix);
+    } catch (const std::exception& e) {
+      reply_error(m, "failed", std::string("internal error: ") + e.what(), j.client_prefix);
+    }
+  }
+
+  void publish_status(bool shutting_down) {
+    flexinv_msgs::ServerStatus s;
+    s.server_id(id);
+    s.version("0.1.0");
+    s.participant_guid(bus->guid_prefix());
+    std::vector<std::string> names;
+    for (const auto& [n, t] : o.models) names.push_back(n);
+    s.models(names);
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      s.queue_length(static_cast<uint32_t>(queue.size()));
+      s.busy_workers(static_cast<uint32_t>(running.size()));
+    }
+    s.queue_capacity(static_cast<uint32_t>(o.queue_capacity));
+    s.workers(static_cast<uint32_t>(o.workers));
+    s.served(served.load());
+    s.shutting_down(shutting_down);
+    status_w->write(&s);
+  }
+
+  void tick() {
+    int n = 0;
+    for (;;) {
+      {
+        std::unique_lock<std::mutex> lk(stop_mu);
+        if (stop_cv.wait_for(lk, std::chrono::milliseconds(250), [&] { return stop_requested; }))
+          return;
+      }
+      std::vector<JobPtr> now;
+      {
+        std::lock_guard<std::mutex> lk(mu);
+        now = running;
+      }
+      for (auto& j : now) {
+        flexinv_msgs::Progress p;
+        p.request_id(j->req.request_id());
+        p.client_id(j->req.client_id());
+        p.server_id(id);
+        {
+          std::lock_guard<std::mutex> lk(j->mu);
+          p.stage(j->stage);
+          p.fraction(j->fraction);
+        }
+        progress_w->write(&p);
+      }
+      if (n++ % 2 == 0) publish_status(false);
+    }
+  }
+};
+
+Server::Server(ServerOptions opt) : impl_(std::make_unique<Impl>(std::move(opt))) {}
+Server::~Server() = default;
+const std::string& Server::id() const { return impl_->id; }
+
+void Server::run() {
+  Impl& s = *impl_;
+  s.publish_status(false);
+  for (int i = 0; i < s.o.workers; ++i) s.workers.emplace_back([&s] { s.work(); });
+  s.ticker = std::thread([&s] { s.tick(); });
+  s.log("serving on domain " + std::to_string(s.o.domain) + " with " +
+        std::to_string(s.o.workers) + " worker(s)" +
+        (s.store ? ", store " + s.store->path() : std::string(", no store")));
+  {
+    std::unique_lock<std::mutex> lk(s.stop_mu);
+    s.stop_cv.wait(lk, [&] { return s.stop_requested; });
+  }
+  // Shut down: refuse new work, answer the queue, cancel and answer running solves.
+  std::deque<JobPtr> left;
+  {
+    std::lock_guard<std::mutex> lk(s.mu);
+    s.stopping = true;
+    left.swap(s.queue);
+    for (auto& j : s.running) j->cancel = true;
+  }
+  s.cv.notify_all();
+  for (auto& j : left)
+    s.reply_error(j->req, "shutdown", "server " + s.id + " shut down before the solve started",
+                  j->client_prefix);
+  for (auto& w : s.workers) w.join();
+  s.ticker.join();
+  s.publish_status(true);
+  s.log("stopped after serving " + std::to_string(s.served.load()) + " request(s)");
+}
+
+void Server::stop() {
+  std::lock_guard<std::mutex> lk(impl_->stop_mu);
+  impl_->stop_requested = true;
+  impl_->stop_cv.notify_all();
+}
+
+}  // namespace flexinv::service
