@@ -1,5 +1,6 @@
 #include "problems/model.hpp"
 
+#include <array>
 #include <stdexcept>
 
 namespace flexinv {
@@ -115,7 +116,8 @@ template <class S>
 void RigidModel::residual_t(double t, const S* q, const S* v, const S* a, const S* u,
                             S* r) const {
   const int n = static_cast<int>(T_.rows()), k = static_cast<int>(T_.cols());
-  std::vector<S> Q(n, S(0.0)), V(n, S(0.0)), A(n, S(0.0)), R(n);
+  std::array<S, kMaxCoordinates> Q, V, A, R;
+  Q.fill(S(0.0)), V.fill(S(0.0)), A.fill(S(0.0));
   for (int i = 0; i < n; ++i)
     for (int j = 0; j < k; ++j) {
       if (T_(i, j) == 0.0) continue;
@@ -134,7 +136,8 @@ void RigidModel::residual_t(double t, const S* q, const S* v, const S* a, const 
 template <class S>
 void RigidModel::outputs_t(const S* q, const S* v, const S* a, S* y) const {
   const int n = static_cast<int>(T_.rows()), k = static_cast<int>(T_.cols());
-  std::vector<S> Q(n, S(0.0)), V(n, S(0.0)), A(n, S(0.0));
+  std::array<S, kMaxCoordinates> Q, V, A;
+  Q.fill(S(0.0)), V.fill(S(0.0)), A.fill(S(0.0));
   for (int i = 0; i < n; ++i)
     for (int j = 0; j < k; ++j) {
       if (T_(i, j) == 0.0) continue;

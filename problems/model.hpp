@@ -22,6 +22,10 @@
 
 namespace flexinv {
 
+/// Upper bound on generalized coordinates: model terms use fixed-size stack buffers, so that
+/// evaluating a model never allocates (real-time loops call them).
+constexpr int kMaxCoordinates = 64;
+
 using Vec = Eigen::VectorXd;
 using Mat = Eigen::MatrixXd;
 

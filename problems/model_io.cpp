@@ -152,6 +152,13 @@ std::shared_ptr<Model> load_serial_arm(const Field& root) {
     J.mass = f.non_negative_or("mass", 0.0, "kg");
     p.joints.push_back(J);
   }
+  int ncoord = 0;
+  for (size_t i = 0; i < p.links.size(); ++i)
+    ncoord += 1 + (p.joints[i].elastic ? 1 : 0) + (p.links[i].flexible ? p.links[i].modes : 0);
+  if (ncoord > kMaxCoordinates)
+    root["links"].fail("the arm would have " + std::to_string(ncoord) +
+                       " coordinates; at most " + std::to_string(kMaxCoordinates) +
+                       " are supported (fewer links or modes)");
   if (root.has("payload")) {
     Field pl = root["payload"];
     pl.only_keys({"mass", "inertia"});
@@ -219,6 +226,8 @@ std::shared_ptr<Model> load_spring_chain(const Field& root) {
   p.masses = mf.numbers("kg");
   for (size_t i = 0; i < p.masses.size(); ++i) mf.at(i).positive("kg");
   if (p.masses.size() < 1) mf.fail("at least one mass is required");
+  if (p.masses.size() > static_cast<size_t>(kMaxCoordinates))
+    mf.fail("at most " + std::to_string(kMaxCoordinates) + " masses are supported");
   const size_t n = p.masses.size();
   Field kf = root["springs"];
   if (n > 1 || kf.defined()) {

@@ -1,6 +1,7 @@
 #include "problems/serial_arm.hpp"
 
 #include <Eigen/Eigenvalues>
+#include <array>
 #include <cmath>
 #include <stdexcept>
 
@@ -90,6 +91,18 @@ SerialArm::SerialArm(SerialArmParams p) : p_(std::move(p)) {
     } else {
       throw std::invalid_argument("SerialArm: unknown sensor kind " + k);
     }
+  }
+  if (nq() > kMaxCoordinates)
+    throw std::invalid_argument("SerialArm: " + std::to_string(nq()) + " coordinates; at most " +
+                                std::to_string(kMaxCoordinates) + " are supported");
+  sensor_rows_.resize(sensors_.size());
+  for (size_t s = 0; s < sensors_.size(); ++s) {
+    const Sensor& Sn = sensors_[s];
+    if (Sn.kind == "strain")
+      sensor_rows_[s] = 0.5 * p_.links[Sn.index].h * flex_[Sn.index].fe->shape(Sn.x, 2) *
+                        flex_[Sn.index].Phi;
+    else if (Sn.kind == "link_deflection")
+      sensor_rows_[s] = flex_[Sn.index].wL;
   }
   q0_ = Vec::Zero(nq());
   v0_ = Vec::Zero(nq());
@@ -234,8 +247,8 @@ void SerialArm::residual_t(double, const S* q, const S* v, const S* a, const S* 
   using D = Dual<S>;
   using DD = Dual<D>;
   const int n = nq();
-  std::vector<DD> Q2(n), V2(n);
-  std::vector<D> Q1(n), V1(n);
+  std::array<DD, kMaxCoordinates> Q2, V2;
+  std::array<D, kMaxCoordinates> Q1, V1;
   for (int i = 0; i < n; ++i) {
     // d/dt ∂T/∂v_i: mixed derivative of T(q + β v, v + α e_i + β a) in α and β.
     for (int j = 0; j < n; ++j) {
@@ -290,10 +303,7 @@ void SerialArm::outputs_t(const S* q, const S* v, const S*, S* y) const {
     } else if (k == "tip_angle") {
       y[s] = f.phi;
     } else if (k == "link_deflection" || k == "strain") {
-      const Flex& F = flex_[i];
-      Eigen::RowVectorXd row =
-          k == "strain" ? Eigen::RowVectorXd(0.5 * p_.links[i].h * F.fe->shape(Sn.x, 2) * F.Phi)
-                        : Eigen::RowVectorXd(F.wL);
+      const Eigen::RowVectorXd& row = sensor_rows_[s];
       S acc(0.0);
       for (int m = 0; m < row.size(); ++m) acc += row[m] * q[idx_eta_[i] + m];
       y[s] = acc;

@@ -115,6 +115,7 @@ class SerialArm : public ModelT<SerialArm> {
   SerialArmParams p_;
   std::vector<int> idx_theta_, idx_motor_, idx_eta_;
   std::vector<Flex> flex_;
+  std::vector<Eigen::RowVectorXd> sensor_rows_;  // strain / deflection sensors: y = row · η
   Mat B_;
 };
 

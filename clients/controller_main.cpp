@@ -1,0 +1,320 @@
+// flexinv-controller — an example real-time client.
+//
+// Subscribes to one trajectory id on flexinv/trajectory (TRANSIENT_LOCAL: it may start after the
+// trajectory was published), then plays it out at a fixed rate with PD feedback around the
+// feedforward, against a plant simulation of the model (or of a different "truth" model):
+//
+//   u_i(t) = u_ff,i(t) + k_p (q_ref,j − q_j) + k_d (v_ref,j − v_j),   j = collocated coordinate
+//
+// (the coordinate input i acts on, from ∂r/∂u). The plant is integrated by classical RK4 in
+// substeps of the control period, with M(q) assembled from residual evaluations (r is affine in
+// the accelerations) and factorised in place. Everything the loop touches is allocated before it
+// starts; a counting operator new proves it (`allocations_in_loop` must be 0). It reports the
+// tracking error of every sensor the trajectory carries and the loop-timing jitter.
+#include <time.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <new>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "flexinv.h"
+#include "problems/errors.hpp"
+#include "problems/model_io.hpp"
+#include "service/bus.hpp"
+#include "service/codec.hpp"
+
+// --- allocation counter ----------------------------------------------------------------------
+// Counts the allocations of the control-loop thread only (DDS threads allocate on their own).
+static thread_local bool g_count_allocs = false;
+static std::atomic<long> g_allocs{0};
+void* operator new(std::size_t n) {
+  if (g_count_allocs) g_allocs.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) { return operator new(n); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+namespace {
+
+using namespace flexinv;
+using namespace flexinv::service;
+using Clock = std::chrono::steady_clock;
+
+struct Args {
+  int domain = 0;
+  std::string profile, trajectory_id, model, plant;
+  double rate = 1000, bandwidth = 5, kp = -1, kd = -1, wait = 30;
+  int substeps = 4;
+  bool json = false;
+};
+
+// Plant integrator with preallocated workspace.
+struct Plant {
+  const Model& m;
+  int n, nu;
+  Vec q, v, u, a, zero, r0, col, k1q, k1v, k2q, k2v, k3q, k3v, k4q, k4v, tq, tv, y;
+  Mat M;
+  Eigen::LDLT<Mat> ldlt;
+  explicit Plant(const Model& model)
+      : m(model), n(model.nq()), nu(model.nu()), q(n), v(n), u(nu), a(n), zero(Vec::Zero(n)),
+        r0(n), col(n), k1q(n), k1v(n), k2q(n), k2v(n), k3q(n), k3v(n), k4q(n), k4v(n), tq(n),
+        tv(n), y(model.ny()), M(n, n), ldlt(n) {}
+  // a = M(q)⁻¹ (−r(q, v, 0, u)), M column j = r(q, v, e_j, u) − r(q, v, 0, u)
+  void accel(const Vec& qq, const Vec& vv, Vec& out) {
+    m.residual(0.0, qq.data(), vv.data(), zero.data(), u.data(), r0.data());
+    for (int j = 0; j < n; ++j) {
+      zero[j] = 1.0;
+      m.residual(0.0, qq.data(), vv.data(), zero.data(), u.data(), col.data());
+      zero[j] = 0.0;
+      M.col(j) = col - r0;
+    }
+    ldlt.compute(M);
+    out = -r0;
+    ldlt.solveInPlace(out);
+  }
+  void step(double h) {
+    accel(q, v, k1v);
+    k1q = v;
+    tq = q + 0.5 * h * k1q, tv = v + 0.5 * h * k1v;
+    accel(tq, tv, k2v);
+    k2q = tv;
+    tq = q + 0.5 * h * k2q, tv = v + 0.5 * h * k2v;
+    accel(tq, tv, k3v);
+    k3q = tv;
+    tq = q + h * k3q, tv = v + h * k3v;
+    accel(tq, tv, k4v);
+    k4q = tv;
+    q += (h / 6.0) * (k1q + 2 * k2q + 2 * k3q + k4q);
+    v += (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v);
+  }
+};
+
+int find_col(const Table2D& t, const std::string& name) {
+  for (size_t i = 0; i < t.columns.size(); ++i)
+    if (t.columns[i] == name) return static_cast<int>(i);
+  return -1;
+}
+
+int run(const Args& a) {
+  auto model = load_model_file(a.model);
+  auto plant_model = a.plant.empty() ? model : load_model_file(a.plant);
+  if (plant_model->inputs() != model->inputs())
+    throw InputError(a.plant + ": the plant's inputs must be those of " + a.model);
+
+  // 1. Wait for the trajectory (TRANSIENT_LOCAL: also one published before we started).
+  Bus bus(a.domain, a.profile, "flexinv-controller");
+  auto* cft = bus.filtered(bus.trajectory_topic(), "trajectory-" + a.trajectory_id,
+                           "trajectory_id = %0", {"'" + a.trajectory_id + "'"});
+  auto* reader = bus.reader(cft, reader_qos(false, 1, Durability::transient_local));
+  flexinv_msgs::Trajectory msg;
+  eprosima::fastdds::dds::SampleInfo info;
+  const auto wait_until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                             std::chrono::duration<double>(a.wait));
+  bool got = false;
+  while (!got && Clock::now() < wait_until) {
+    if (reader->wait_for_unread_message(eprosima::fastrtps::Duration_t(0, 200000000)))
+      got = reader->take_next_sample(&msg, &info) == ReturnCode_t::RETCODE_OK && info.valid_data;
+  }
+  if (!got) {
+    std::cerr << "error: no trajectory '" << a.trajectory_id << "' on domain " << a.domain
+              << " within " << a.wait << " s\n";
+    return 1;
+  }
+  Table2D tr = from_msg(msg.data());
+  const Eigen::Index N = tr.data.rows();
+  const int ct = find_col(tr, "t");
+  if (ct < 0 || N < 2) throw InputError("trajectory " + a.trajectory_id + ": no time column");
+  const double t0 = tr.data(0, ct), t1 = tr.data(N - 1, ct), dt_tr = (t1 - t0) / double(N - 1);
+
+  // 2. Column maps.
+  Plant P(*plant_model);
+  const int n = P.n, nu = P.nu;
+  std::vector<int> cu(nu);
+  for (int i = 0; i < nu; ++i) {
+    cu[i] = find_col(tr, model->inputs()[i]);
+    if (cu[i] < 0)
+      throw InputError("trajectory " + a.trajectory_id + " has no column '" + model->inputs()[i] +
+                       "': was it computed for " + a.model + "?");
+  }
+  // collocated coordinate per input, from ∂r/∂u of the plant
+  Mat Ru;
+  Vec z = Vec::Zero(n), uz = Vec::Zero(nu);
+  plant_model->residual_jacobians(0, plant_model->initial_q(), z, z, uz, nullptr, nullptr,
+                                  nullptr, &Ru);
+  std::vector<int> jq(nu), cq(nu), cv(nu);
+  for (int i = 0; i < nu; ++i) {
+    Ru.col(i).cwiseAbs().maxCoeff(&jq[i]);
+    const std::string& cn = plant_model->coordinates()[jq[i]];
+    cq[i] = find_col(tr, cn);
+    cv[i] = find_col(tr, cn + "_dot");
+    if (cq[i] < 0 || cv[i] < 0)
+      throw InputError("trajectory " + a.trajectory_id + " has no column '" + cn +
+                       "' (the coordinate input " + model->inputs()[i] + " acts on)");
+  }
+  // Default gains from the inertia of the collocated coordinate (the motor rotor for an elastic
+  // joint, the whole link for a direct-drive hub): k_p = J ω², k_d = 2 ζ J ω with ζ = 0.7. Gains
+  // tuned on the rigid inertia would make the loop around a light rotor stiff beyond what the
+  // explicit plant integrator (and a real drive) can follow.
+  Mat Mp = plant_model->mass_matrix(plant_model->initial_q());
+  std::vector<double> kp(nu), kd(nu);
+  const double w = 2 * M_PI * a.bandwidth;
+  for (int i = 0; i < nu; ++i) {
+    const double b = std::max(1e-300, std::abs(Ru(jq[i], i)));
+    const double J = Mp(jq[i], jq[i]) / (b * b);
+    kp[i] = a.kp >= 0 ? a.kp : J * w * w;
+    kd[i] = a.kd >= 0 ? a.kd : 2 * 0.7 * J * w;
+  }
+  // initial plant state from the trajectory where names agree
+  for (int j = 0; j < n; ++j) {
+    const int c = find_col(tr, plant_model->coordinates()[j]);
+    const int cd = find_col(tr, plant_model->coordinates()[j] + "_dot");
+    P.q[j] = c >= 0 ? tr.data(0, c) : 0.0;
+    P.v[j] = cd >= 0 ? tr.data(0, cd) : 0.0;
+  }
+  // sensors compared: position-level sensors of the plant present in the trajectory
+  std::vector<int> ys, yc;
+  for (int s = 0; s < plant_model->ny(); ++s) {
+    if (plant_model->sensors()[s].level != Level::position) continue;
+    const int c = find_col(tr, plant_model->sensors()[s].name);
+    if (c >= 0) ys.push_back(s), yc.push_back(c);
+  }
+  std::vector<double> err_max(ys.size(), 0.0), err_sq(ys.size(), 0.0);
+
+  // 3. The loop: nothing below allocates.
+  const double period = 1.0 / a.rate;
+  const long ticks = static_cast<long>(std::floor((t1 - t0) / period)) + 1;
+  std::vector<double> jitter_us(static_cast<size_t>(ticks), 0.0);
+  std::vector<double> ff(nu), ref_q(nu), ref_v(nu);
+  long overruns = 0;
+  g_allocs = 0;
+  g_count_allocs = true;
+  timespec next;
+  clock_gettime(CLOCK_MONOTONIC, &next);
+  const timespec start = next;
+  for (long k = 0; k < ticks; ++k) {
+    const double t = t0 + k * period;
+    // feedforward and references, linearly interpolated on the trajectory grid
+    const double x = std::clamp((t - t0) / dt_tr, 0.0, double(N - 1));
+    const Eigen::Index i0 = std::min<Eigen::Index>(static_cast<Eigen::Index>(x), N - 2);
+    const double f = x - double(i0);
+    for (int i = 0; i < nu; ++i) {
+      ff[i] = (1 - f) * tr.data(i0, cu[i]) + f * tr.data(i0 + 1, cu[i]);
+      ref_q[i] = (1 - f) * tr.data(i0, cq[i]) + f * tr.data(i0 + 1, cq[i]);
+      ref_v[i] = (1 - f) * tr.data(i0, cv[i]) + f * tr.data(i0 + 1, cv[i]);
+      P.u[i] = ff[i] + kp[i] * (ref_q[i] - P.q[jq[i]]) + kd[i] * (ref_v[i] - P.v[jq[i]]);
+    }
+    // compare the plant's sensors with the trajectory at this tick
+    P.accel(P.q, P.v, P.a);
+    plant_model->outputs(P.q.data(), P.v.data(), P.a.data(), P.y.data());
+    for (size_t s = 0; s < ys.size(); ++s) {
+      const double ref = (1 - f) * tr.data(i0, yc[s]) + f * tr.data(i0 + 1, yc[s]);
+      const double e = std::abs(P.y[ys[s]] - ref);
+      err_max[s] = std::max(err_max[s], e);
+      err_sq[s] += e * e;
+    }
+    for (int sub = 0; sub < a.substeps; ++sub) P.step(period / a.substeps);
+    // wait for the next tick
+    next.tv_nsec += static_cast<long>(period * 1e9);
+    while (next.tv_nsec >= 1000000000L) next.tv_nsec -= 1000000000L, ++next.tv_sec;
+    timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    if (now.tv_sec > next.tv_sec || (now.tv_sec == next.tv_sec && now.tv_nsec > next.tv_nsec))
+      ++overruns;
+    else
+      clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    jitter_us[static_cast<size_t>(k)] =
+        ((now.tv_sec - next.tv_sec) * 1e9 + (now.tv_nsec - next.tv_nsec)) / 1e3;
+  }
+  g_count_allocs = false;
+  timespec end;
+  clock_gettime(CLOCK_MONOTONIC, &end);
+  const double wall = (end.tv_sec - start.tv_sec) + (end.tv_nsec - start.tv_nsec) / 1e9;
+
+  // 4. Report.
+  std::vector<double> js = jitter_us;
+  std::sort(js.begin(), js.end());
+  double mean = 0;
+  for (double j : js) mean += j;
+  mean /= double(js.size());
+  nlohmann::json j;
+  j["trajectory_id"] = a.trajectory_id;
+  j["ticks"] = ticks;
+  j["rate_hz"] = a.rate;
+  j["wall_time_s"] = wall;
+  j["overruns"] = overruns;
+  j["jitter_us"] = {{"mean", mean},
+                    {"p99", js[static_cast<size_t>(0.99 * double(js.size() - 1))]},
+                    {"max", js.back()}};
+  j["allocations_in_loop"] = g_allocs.load();
+  j["gains"] = {{"kp", kp}, {"kd", kd}};
+  for (size_t s = 0; s < ys.size(); ++s)
+    j["tracking_error"][plant_model->sensors()[ys[s]].name] = {
+        {"max", err_max[s]}, {"rms", std::sqrt(err_sq[s] / double(ticks))}};
+  if (a.json) {
+    std::cout << j.dump(2) << "\n";
+  } else {
+    std::printf("played %s: %ld ticks at %g Hz in %.3f s, %ld overruns\n", a.trajectory_id.c_str(),
+                ticks, a.rate, wall, overruns);
+    std::printf("jitter [us]: mean %.1f  p99 %.1f  max %.1f;  allocations in loop: %ld\n", mean,
+                j["jitter_us"]["p99"].get<double>(), js.back(), g_allocs.load());
+    for (size_t s = 0; s < ys.size(); ++s)
+      std::printf("tracking %-12s max %.3e  rms %.3e\n", plant_model->sensors()[ys[s]].name.c_str(),
+                  err_max[s], std::sqrt(err_sq[s] / double(ticks)));
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"flexinv-controller: play a trajectory from the DDS service with PD feedback"};
+  Args a;
+  app.add_option("--trajectory", a.trajectory_id, "trajectory id to subscribe to")->required();
+  app.add_option("--model", a.model, "model the trajectory was computed for (YAML)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app.add_option("--plant", a.plant, "truth model to simulate (default: --model)")
+      ->check(CLI::ExistingFile);
+  app.add_option("--domain", a.domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
+  app.add_option("--profile", a.profile, "Fast DDS XML profile file")->check(CLI::ExistingFile);
+  app.add_option("--rate", a.rate, "control rate [Hz]")->capture_default_str()->check(CLI::Range(10.0, 20000.0));
+  app.add_option("--bandwidth", a.bandwidth, "PD bandwidth for the default gains [Hz]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--kp", a.kp, "proportional gain (overrides --bandwidth)");
+  app.add_option("--kd", a.kd, "derivative gain (overrides --bandwidth)");
+  app.add_option("--substeps", a.substeps, "RK4 substeps of the plant per tick")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100));
+  app.add_option("--wait", a.wait, "wait this long for the trajectory [s]")->capture_default_str();
+  app.add_flag("--json", a.json, "print the report as JSON");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    int code = app.exit(e);
+    if (code != 0) std::cerr << "hint: run 'flexinv-controller --help'\n";
+    return code ? 2 : 0;
+  }
+  try {
+    return run(a);
+  } catch (const flexinv::InputError& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 1;
+  }
+}
