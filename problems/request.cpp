@@ -85,7 +85,8 @@ Request load_request_core(const Field& root, const std::string& model_text,
                              " samples; at most 20 million are allowed");
   if (root.has("options")) {
     Field o = root["options"];
-    o.only_keys({"replay", "replay_rtol", "time_limit"});
+    o.only_keys({"replay", "replay_rtol", "replay_max_steps", "time_limit"});
+    if (o.has("replay_max_steps")) r.replay_max_steps = o["replay_max_steps"].integer_at_least(1);
     if (o.has("time_limit")) r.time_limit = o["time_limit"].non_negative("s");
     if (o.has("replay")) r.replay = o["replay"].boolean();
     if (o.has("replay_rtol")) r.replay_rtol = o["replay_rtol"].in_range(1e-14, 1e-3);

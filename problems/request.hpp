@@ -35,6 +35,7 @@ struct Request {
   bool replay = true;          ///< simulate the result forward and report the path deviation
   double time_limit = 0;       ///< [s], 0 = none (the service applies its default)
   double replay_rtol = 1e-12;  ///< integrator tolerance of the replay
+  long replay_max_steps = 500000;  ///< integrator step budget per output interval of the replay
   /// Number of samples of the uniform grid from −pre to duration + post.
   Eigen::Index samples() const;
   double t_start() const { return pre_actuation > 0 ? -pre_actuation : 0.0; }

@@ -25,6 +25,12 @@ DataWriterQos writer_qos(bool keep_all, int depth, Durability d) {
   q.history().depth = depth;
   q.endpoint().history_memory_policy = DYNAMIC_REUSABLE_MEMORY_MODE;
   q.publish_mode().kind = SYNCHRONOUS_PUBLISH_MODE;
+  // Content filters are evaluated by the readers. Writer-side filtering in Fast DDS 2.9 crashes
+  // when several threads write to a topic with many filtered readers (seen in
+  // ContentFilterInfo::cdr_serialize and DynamicData::clean_members under 4 clients x 50
+  // requests); 0 filter slots turns it off.
+  q.writer_resource_limits().reader_filters_allocation =
+      eprosima::fastrtps::ResourceLimitedContainerConfig::fixed_size_configuration(0);
   return q;
 }
 

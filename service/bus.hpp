@@ -1,8 +1,8 @@
 // One DDS participant with every flexinv topic (docs/service.md):
 //
 //   flexinv/request     Request       client → servers   RELIABLE, KEEP_ALL, volatile
-//   flexinv/reply       Reply         server → client    RELIABLE, KEEP_ALL, volatile; readers
-//                                                         filter on their client_id
+//   flexinv/reply       Reply         server → client    RELIABLE, KEEP_ALL, volatile; clients
+//                                                         keep those with their client_id
 //   flexinv/progress    Progress      server → client    RELIABLE, KEEP_LAST 64
 //   flexinv/cancel      Cancel        client → servers   RELIABLE, KEEP_ALL
 //   flexinv/status      ServerStatus  server → all       RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1 per

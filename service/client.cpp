@@ -56,12 +56,12 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
     bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-client-" + o.client_id);
     req_w = bus->writer(bus->request_topic(), writer_qos(true, 1, Durability::volatile_), this);
     cancel_w = bus->writer(bus->cancel_topic(), writer_qos(true, 1, Durability::volatile_));
-    const std::vector<std::string> me = {"'" + o.client_id + "'"};
-    auto* rf = bus->filtered(bus->reply_topic(), "replies-" + o.client_id, "client_id = %0", me);
-    auto* pf =
-        bus->filtered(bus->progress_topic(), "progress-" + o.client_id, "client_id = %0", me);
-    reply_r = bus->reader(rf, reader_qos(true, 1, Durability::volatile_), this);
-    progress_r = bus->reader(pf, reader_qos(false, 64, Durability::volatile_), this);
+    // Replies and progress for other clients are dropped here rather than by DDS content
+    // filters: Fast DDS 2.9's SQL filters corrupt the heap when several filtered readers in one
+    // process evaluate concurrently (seen with 4 clients in one test process).
+    reply_r = bus->reader(bus->reply_topic(), reader_qos(true, 1, Durability::volatile_), this);
+    progress_r =
+        bus->reader(bus->progress_topic(), reader_qos(false, 64, Durability::volatile_), this);
     status_r = bus->reader(bus->status_topic(), reader_qos(false, 1, Durability::transient_local), this);
   }
 
@@ -109,7 +109,7 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
     } else if (is(r, "flexinv_msgs::Reply")) {
       flexinv_msgs::Reply m;
       while (r->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
-        if (!info.valid_data) continue;
+        if (!info.valid_data || m.client_id() != o.client_id) continue;
         std::lock_guard<std::mutex> lk(mu);
         replies.push_back(std::move(m));
         cv.notify_all();
@@ -117,7 +117,7 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
     } else if (is(r, "flexinv_msgs::Progress")) {
       flexinv_msgs::Progress m;
       while (r->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
-        if (!info.valid_data) continue;
+        if (!info.valid_data || m.client_id() != o.client_id) continue;
         std::lock_guard<std::mutex> lk(mu);
         progress.push_back(m);
         if (progress.size() > 256) progress.pop_front();

@@ -20,10 +20,12 @@ DomainParticipantQos loopback_participant_qos(const std::string& name) {
   qos.transport().use_builtin_transports = false;
   auto shm = std::make_shared<SharedMemTransportDescriptor>();
   shm->segment_size(kShmSegmentBytes);
-  shm->max_message_size(kShmSegmentBytes);
+  // The default message size (one UDP datagram) is kept on purpose: a reader whose shared-memory
+  // port vanished (a killed process) is then served over UDP, and fragments sized for shared
+  // memory would not fit there (Fast DDS 2.9 loops on "Buffer too small" and stalls the writer).
   auto udp = std::make_shared<UDPv4TransportDescriptor>();
   udp->interfaceWhiteList.emplace_back("127.0.0.1");
-  udp->receiveBufferSize = kUdpReceiveBufferBytes;
+  udp->receiveBufferSize = kUdpReceiveBufferBytes;  // raise receive buffers only
   qos.transport().user_transports.push_back(shm);
   qos.transport().user_transports.push_back(udp);
   qos.transport().send_socket_buffer_size = 0;  // system default: raise receive buffers only
@@ -32,6 +34,9 @@ DomainParticipantQos loopback_participant_qos(const std::string& name) {
   peer.kind = LOCATOR_KIND_UDPv4;
   IPLocator::setIPv4(peer, 127, 0, 0, 1);
   auto& builtin = qos.wire_protocol().builtin;
+  // A crashed peer is forgotten after 3 s (default 20 s): failover and cleanup depend on it.
+  builtin.discovery_config.leaseDuration = eprosima::fastrtps::Duration_t(3, 0);
+  builtin.discovery_config.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(1, 0);
   builtin.initialPeersList.clear();
   builtin.initialPeersList.push_back(peer);
   // Unicast-only discovery on loopback: no multicast locator is announced or listened on.

@@ -97,8 +97,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     traj_w = bus->writer(bus->trajectory_topic(), tq);
   }
 
-  void log(const std::string& s) {
-    if (!o.quiet) std::fprintf(stderr, "[%s] %s\n", id.c_str(), s.c_str());
+  void log(const std::string& s, bool always = false) {
+    if (!o.quiet || always) std::fprintf(stderr, "[%s] %s\n", id.c_str(), s.c_str());
   }
 
   // --- incoming ---------------------------------------------------------------------------
@@ -438,7 +438,8 @@ void Server::run() {
   s.ticker = std::thread([&s] { s.tick(); });
   s.log("serving on domain " + std::to_string(s.o.domain) + " with " +
         std::to_string(s.o.workers) + " worker(s)" +
-        (s.store ? ", store " + s.store->path() : std::string(", no store")));
+        (s.store ? ", store " + s.store->path() : std::string(", no store")),
+        true);
   {
     std::unique_lock<std::mutex> lk(s.stop_mu);
     s.stop_cv.wait(lk, [&] { return s.stop_requested; });
@@ -458,7 +459,7 @@ void Server::run() {
   for (auto& w : s.workers) w.join();
   s.ticker.join();
   s.publish_status(true);
-  s.log("stopped after serving " + std::to_string(s.served.load()) + " request(s)");
+  s.log("stopped after serving " + std::to_string(s.served.load()) + " request(s)", true);
 }
 
 void Server::stop() {

@@ -145,6 +145,9 @@ SimulationResult simulate(const Model& model, const InputFunction& input, const 
     IDAInit(mem, residual_cb, t_out[0], yy, yp);
     IDASStolerances(mem, opt.rtol, opt.atol);
     IDASetUserData(mem, &c);
+    // Failures are reported in the result's message; keep IDAS from printing to stderr.
+    IDASetErrHandlerFn(
+        mem, [](int, const char*, const char*, char*, void*) {}, nullptr);
     IDASetLinearSolver(mem, LS, A);
     IDASetJacFn(mem, jacobian_cb);
     IDASetMaxNumSteps(mem, opt.max_steps);

@@ -9,3 +9,18 @@ target_link_libraries(flexinv_tests PRIVATE flexinv_solvers flexinv_service GTes
                       nlohmann_json::nlohmann_json)
 add_dependencies(flexinv_tests flexinv)
 gtest_discover_tests(flexinv_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# Integration tests of the DDS service: real server, client and controller processes on loopback,
+# each test on its own domain id (101..).
+find_package(HDF5 REQUIRED COMPONENTS C)
+pkg_check_modules(MATIO_T REQUIRED IMPORTED_TARGET matio)
+add_executable(flexinv_service_tests test_service.cpp)
+target_compile_definitions(flexinv_service_tests PRIVATE
+  FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FLEXINV_BINARY="$<TARGET_FILE:flexinv>"
+  FLEXINV_CONTROLLER="$<TARGET_FILE:flexinv-controller>")
+target_include_directories(flexinv_service_tests SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
+target_link_libraries(flexinv_service_tests PRIVATE flexinv_service GTest::gtest_main
+                      ${HDF5_C_LIBRARIES} PkgConfig::MATIO_T)
+add_dependencies(flexinv_service_tests flexinv flexinv-controller)
+gtest_discover_tests(flexinv_service_tests DISCOVERY_TIMEOUT 60
+                     PROPERTIES TIMEOUT 400 LABELS service)

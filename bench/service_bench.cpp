@@ -1,0 +1,180 @@
+// Service benchmark (real `flexinv serve` processes on loopback, domain 120+):
+//   1. request→reply overhead beyond the solve for 10 KB, 1 MB and 8 MB trajectories: the round
+//      trip minus the server's own solve time, and the same request solved locally in this run as
+//      the baseline;
+//   2. sustained requests/s for small single-link requests with 1 and 2 workers (pipelined, two
+//      requests per worker in flight);
+//   3. server RSS before and after 10 000 requests.
+// Usage: flexinv_service_bench FLEXINV_BINARY [--requests N]
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <fcntl.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "problems/request.hpp"
+#include "service/client.hpp"
+#include "service/codec.hpp"
+#include "solvers/inversion.hpp"
+
+using namespace flexinv;
+using namespace flexinv::service;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+pid_t spawn_server(const std::string& bin, int domain, int workers) {
+  pid_t p = fork();
+  if (p == 0) {
+    int fd = open("/dev/null", O_WRONLY);
+    dup2(fd, 2);
+    dup2(fd, 1);
+    execl(bin.c_str(), bin.c_str(), "serve", "--domain", std::to_string(domain).c_str(),
+          "--workers", std::to_string(workers).c_str(), "--queue", "1000", "--quiet", nullptr);
+    _exit(127);
+  }
+  return p;
+}
+
+void stop(pid_t p) {
+  kill(p, SIGTERM);
+  waitpid(p, nullptr, 0);
+}
+
+long rss_kb(pid_t p) {
+  std::ifstream in("/proc/" + std::to_string(p) + "/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
+  return -1;
+}
+
+RequestParts temsrad(long rows, double end = 0.5) {
+  std::ostringstream y;
+  y.precision(17);
+  y << "model: " << FLEXINV_SOURCE_DIR << "/examples/models/temsrad_arm.yaml\nmethod: rigid\n"
+    << "output: theta_tip\npath: {type: rest_to_rest, start: [0], end: [" << end
+    << "], duration: 1.0}\nsample_rate: " << (rows - 1) << "\noptions: {replay: false}\n";
+  return request_parts(Field::load_string(y.str(), "<bench>"));
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    std::fprintf(stderr, "usage: %s FLEXINV_BINARY [--requests N]\n", argv[0]);
+    return 2;
+  }
+  const std::string bin = argv[1];
+  long n_rss = 10000;
+  if (argc >= 4 && std::strcmp(argv[2], "--requests") == 0) n_rss = std::stol(argv[3]);
+
+  // 1. overhead vs size
+  std::printf("## request -> reply overhead beyond the solve (1 worker, loopback)\n\n");
+  std::printf("| trajectory | rows | local solve [ms] | round trip [ms] | server solve [ms] | overhead [ms] |\n|---|---|---|---|---|---|\n");
+  {
+    pid_t s = spawn_server(bin, 120, 1);
+    ClientOptions co;
+    co.domain = 120;
+    Client cl(co);
+    cl.wait_for_servers(1, 20);
+    const long bytes_per_row = 17 * 8;
+    for (long target : {10'000L, 1'000'000L, 8'000'000L}) {
+      const long rows = target / bytes_per_row;
+      std::vector<double> rt, srv, local, over;
+      for (int rep = 0; rep < 5; ++rep) {
+        RequestParts p = temsrad(rows, 0.5 + 1e-6 * rep);  // distinct requests
+        auto t0 = Clock::now();
+        InversionResult lr = invert(load_request_parts(p, "<bench>"));
+        local.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+        flexinv_msgs::Request m;
+        to_msg(p, m);
+        t0 = Clock::now();
+        flexinv_msgs::Reply r = cl.solve(m, 60);
+        const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+        rt.push_back(ms);
+        srv.push_back(1e3 * r.summary().solve_time_s());
+        over.push_back(ms - 1e3 * r.summary().solve_time_s());
+      }
+      std::printf("| %.2f MB | %ld | %.3f | %.3f | %.3f | %.3f |\n", rows * bytes_per_row / 1e6, rows,
+                  median(local), median(rt), median(srv), median(over));
+    }
+    stop(s);
+  }
+
+  // 2. sustained throughput
+  std::printf("\n## sustained small requests (TEMSRAD, 101 samples, no replay)\n\n| workers | requests | wall [s] | requests/s |\n|---|---|---|---|\n");
+  std::map<int, double> rate;
+  for (int workers : {1, 2}) {
+    pid_t s = spawn_server(bin, 121 + workers, workers);
+    ClientOptions co;
+    co.domain = 121 + workers;
+    Client cl(co);
+    cl.wait_for_servers(1, 20);
+    const std::string sid = cl.servers().front().id;
+    const int N = 2000;
+    int sent = 0, done = 0;
+    auto t0 = Clock::now();
+    while (done < N) {
+      while (sent < N && sent - done < 2 * workers) {
+        flexinv_msgs::Request m;
+        to_msg(temsrad(101, 0.1 + 1e-7 * sent), m);
+        cl.send(m, sid);
+        ++sent;
+      }
+      if (auto r = cl.next_reply(5.0)) ++done;
+    }
+    const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+    rate[workers] = N / wall;
+    std::printf("| %d | %d | %.2f | %.0f |\n", workers, N, wall, N / wall);
+    stop(s);
+  }
+  std::printf("\nratio 2 workers / 1 worker: %.2f\n", rate[2] / rate[1]);
+
+  // 3. RSS before/after
+  {
+    pid_t s = spawn_server(bin, 125, 2);
+    ClientOptions co;
+    co.domain = 125;
+    Client cl(co);
+    cl.wait_for_servers(1, 20);
+    const std::string sid = cl.servers().front().id;
+    auto run = [&](long n, long offset) {
+      long sent = 0, done = 0;
+      while (done < n) {
+        while (sent < n && sent - done < 4) {
+          flexinv_msgs::Request m;
+          to_msg(temsrad(101, 0.2 + 1e-8 * (offset + sent)), m);
+          cl.send(m, sid);
+          ++sent;
+        }
+        if (cl.next_reply(5.0)) ++done;
+      }
+    };
+    run(200, 0);  // warm up: pools and caches reach their working size
+    const long before = rss_kb(s);
+    run(n_rss, 1000000);
+    const long after = rss_kb(s);
+    std::printf("\n## server RSS\n\nafter warm-up (200 requests): %ld kB; after %ld more requests: %ld kB "
+                "(growth %+ld kB, %.2f bytes/request)\n",
+                before, n_rss, after, after - before, 1024.0 * (after - before) / double(n_rss));
+    stop(s);
+  }
+  return 0;
+}

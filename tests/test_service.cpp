@@ -1,0 +1,442 @@
+// The DDS service with real processes on loopback, each test on its own domain id: bit-identical
+// results, late-joining controllers, large trajectories, concurrency, error replies, killed
+// clients and servers, crash safety of the store.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "problems/errors.hpp"
+#include "problems/request.hpp"
+#include "problems/signal.hpp"
+#include "solvers/inversion.hpp"
+#include "process.hpp"
+#include "service/client.hpp"
+#include "service/codec.hpp"
+#include "service/export.hpp"
+#include "service/store.hpp"
+
+#include <hdf5.h>
+#include <matio.h>
+
+using namespace flexinv;
+using namespace flexinv::service;
+using flexinv::test::Process;
+
+namespace {
+
+const std::string kBin = FLEXINV_BINARY;
+const std::string kController = FLEXINV_CONTROLLER;
+
+std::string ex(const std::string& rel) { return std::string(FLEXINV_SOURCE_DIR) + "/examples/" + rel; }
+
+std::string tmp(const std::string& test, const std::string& name) {
+  auto d = std::filesystem::temp_directory_path() / ("flexinv_service_" + test);
+  std::filesystem::create_directories(d);
+  return (d / name).string();
+}
+
+std::string slurp(const std::string& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+Process server(int domain, const std::string& log, std::vector<std::string> extra = {}) {
+  std::vector<std::string> a = {kBin, "serve", "--domain", std::to_string(domain)};
+  a.insert(a.end(), extra.begin(), extra.end());
+  Process p(a, log);
+  EXPECT_TRUE(p.wait_for_output("serving on domain", 20)) << p.output();
+  return p;
+}
+
+Process run(const std::vector<std::string>& args, const std::string& log) {
+  std::vector<std::string> a = {kBin};
+  a.insert(a.end(), args.begin(), args.end());
+  return Process(a, log);
+}
+
+// A temsrad request moving the tip to `end` (small and fast: 100 Hz, no replay).
+flexinv_msgs::Request small_request(double end) {
+  std::ostringstream y;
+  y.precision(17);
+  y << "model: " << ex("models/temsrad_arm.yaml") << "\nmethod: rigid\noutput: theta_tip\n"
+    << "path: {type: rest_to_rest, start: [0], end: [" << end << "], duration: 0.5}\n"
+    << "sample_rate: 100\noptions: {replay: false}\n";
+  RequestParts parts = request_parts(Field::load_string(y.str(), "<test>"));
+  flexinv_msgs::Request m;
+  to_msg(parts, m);
+  return m;
+}
+
+double last_value(const flexinv_msgs::Reply& r, const std::string& column) {
+  Table2D t = from_msg(r.trajectory());
+  for (size_t c = 0; c < t.columns.size(); ++c)
+    if (t.columns[c] == column) return t.data(t.data.rows() - 1, static_cast<Eigen::Index>(c));
+  return NAN;
+}
+
+}  // namespace
+
+TEST(Service, RequestOverDdsIsBitIdenticalToSolveAndCached) {
+  const int dom = 101;
+  for (const char* f : {"lab.db", "lab.db-wal", "lab.db-shm"}) std::filesystem::remove(tmp("ident", f));
+  Process srv = server(dom, tmp("ident", "server.log"), {"--store", tmp("ident", "lab.db"), "--workers", "2"});
+  const std::string a = tmp("ident", "request.csv"), b = tmp("ident", "solve.csv"),
+                    c = tmp("ident", "cached.csv");
+  Process r1 = run({"request", ex("requests/spong_rigid.yaml"), "--domain", std::to_string(dom),
+                    "-o", a, "--json", "--quiet"},
+                   tmp("ident", "r1.log"));
+  ASSERT_EQ(r1.wait(60), 0) << r1.output();
+  Process s = run({"solve", ex("requests/spong_rigid.yaml"), "-o", b}, tmp("ident", "s.log"));
+  ASSERT_EQ(s.wait(60), 0) << s.output();
+  EXPECT_EQ(slurp(a), slurp(b)) << "the DDS trajectory differs from flexinv solve";
+  EXPECT_GT(slurp(a).size(), 100000u);
+  Process r2 = run({"request", ex("requests/spong_rigid.yaml"), "--domain", std::to_string(dom),
+                    "-o", c, "--json", "--quiet"},
+                   tmp("ident", "r2.log"));
+  ASSERT_EQ(r2.wait(60), 0) << r2.output();
+  EXPECT_NE(r2.output().find("\"cache_hit\": true"), std::string::npos) << r2.output();
+  EXPECT_NE(r1.output().find("\"cache_hit\": false"), std::string::npos) << r1.output();
+  EXPECT_EQ(slurp(c), slurp(b)) << "the stored trajectory differs from flexinv solve";
+  srv.kill(SIGTERM);
+  EXPECT_EQ(srv.wait(20), 0) << srv.output();
+}
+
+TEST(Service, LateControllerReceivesThePublishedTrajectoryAndPlaysIt) {
+  const int dom = 102;
+  Process srv = server(dom, tmp("late", "server.log"));
+  Process r = run({"request", ex("requests/temsrad_rigid.yaml"), "--domain", std::to_string(dom),
+                   "--trajectory-id", "temsrad-late", "--quiet"},
+                  tmp("late", "r.log"));
+  ASSERT_EQ(r.wait(60), 0) << r.output();
+  // The controller starts only now, after the trajectory was published.
+  Process ctl({kController, "--domain", std::to_string(dom), "--trajectory", "temsrad-late",
+               "--model", ex("models/temsrad_arm.yaml"), "--rate", "1000", "--json"},
+              tmp("late", "ctl.log"));
+  ASSERT_EQ(ctl.wait(60), 0) << ctl.output();
+  auto j = nlohmann::json::parse(ctl.output().substr(ctl.output().find('{')));
+  EXPECT_EQ(j["ticks"].get<long>(), 2001);  // 2 s of trajectory at 1 kHz
+  EXPECT_EQ(j["allocations_in_loop"].get<long>(), 0);
+  // Rigid feedforward on the flexible link: the hub follows closely, the tip rings.
+  EXPECT_LT(j["tracking_error"]["theta_hub"]["max"].get<double>(), 0.05);
+  EXPECT_GT(j["tracking_error"]["w_tip"]["max"].get<double>(), 1e-5);
+  // An unknown trajectory id is a clear error after the wait.
+  Process none({kController, "--domain", std::to_string(dom), "--trajectory", "nope", "--model",
+                ex("models/temsrad_arm.yaml"), "--wait", "1"},
+               tmp("late", "none.log"));
+  EXPECT_EQ(none.wait(30), 1);
+  EXPECT_NE(none.output().find("no trajectory 'nope' on domain 102"), std::string::npos);
+}
+
+TEST(Service, EightMegabyteTrajectoryArrivesIntactWithProgress) {
+  const int dom = 103;
+  Process srv = server(dom, tmp("big", "server.log"));
+  const std::string req = tmp("big", "big.yaml");
+  std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
+                     << "method: rigid\noutput: [x_tip, y_tip]\n"
+                     << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 10.0}\n"
+                     << "post_actuation: 1.0\nsample_rate: 5000\noptions: {replay: false}\n";
+  ClientOptions co;
+  co.domain = dom;
+  Client client(co);
+  RequestParts parts = request_parts(Field::load_file(req));
+  flexinv_msgs::Request m;
+  to_msg(parts, m);
+  std::vector<double> progress_times;
+  const auto t0 = std::chrono::steady_clock::now();
+  flexinv_msgs::Reply r = client.solve(m, 120, [&](const flexinv_msgs::Progress&) {
+    progress_times.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  });
+  ASSERT_EQ(r.status(), "ok") << r.message();
+  const size_t bytes = r.trajectory().data().size() * sizeof(double);
+  EXPECT_GT(bytes, 8u * 1000 * 1000);
+  // compare with the local computation, value by value
+  InversionResult local = invert(load_request_file(req));
+  Table2D t = from_msg(r.trajectory());
+  Table2D l = table_of(local.trajectory);
+  ASSERT_EQ(t.data.rows(), l.data.rows());
+  ASSERT_EQ(t.columns, l.columns);
+  EXPECT_EQ((t.data - l.data).cwiseAbs().maxCoeff(), 0.0);
+  // progress at least every 0.5 s while it was solving
+  ASSERT_GE(progress_times.size(), 2u) << "a long solve must report progress";
+  for (size_t i = 1; i < progress_times.size(); ++i)
+    EXPECT_LT(progress_times[i] - progress_times[i - 1], 0.5);
+}
+
+TEST(Service, TwoHundredConcurrentRequestsFromFourClientsAllAnsweredOnce) {
+  const int dom = 104;
+  Process srv = server(dom, tmp("conc", "server.log"), {"--workers", "2", "--queue", "32", "--quiet"});
+  std::atomic<int> wrong{0}, dup{0}, ok{0};
+  auto client_thread = [&](int c) {
+    ClientOptions co;
+    co.domain = dom;
+    Client cl(co);
+    ASSERT_TRUE(cl.wait_for_servers(1, 20));
+    std::map<std::string, double> expect;  // request id → requested end angle
+    std::map<std::string, flexinv_msgs::Request> sent;
+    const std::string sid = cl.servers().front().id;
+    for (int i = 0; i < 50; ++i) {
+      const double end = 0.01 * (c * 50 + i + 1);
+      flexinv_msgs::Request m = small_request(end);
+      m.request_id(cl.new_request_id());
+      cl.send(m, sid);  // all at once: the queue overflows and answers busy
+      expect[m.request_id()] = end;
+      sent[m.request_id()] = m;
+    }
+    std::set<std::string> done;
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+    while (done.size() < 50 && std::chrono::steady_clock::now() < until) {
+      auto r = cl.next_reply(1.0);
+      if (!r) continue;
+      if (r->status() == "busy") {  // retry later
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        cl.send(sent[r->request_id()], sid);
+        continue;
+      }
+      if (done.count(r->request_id())) ++dup;
+      done.insert(r->request_id());
+      if (r->status() != "ok" ||
+          std::abs(last_value(*r, "theta_tip") - expect[r->request_id()]) > 1e-12)
+        ++wrong;
+      else
+        ++ok;
+    }
+  };
+  std::vector<std::thread> ts;
+  for (int c = 0; c < 4; ++c) ts.emplace_back(client_thread, c);
+  for (auto& t : ts) t.join();
+  EXPECT_EQ(ok.load(), 200);
+  EXPECT_EQ(wrong.load(), 0);
+  EXPECT_EQ(dup.load(), 0);
+  EXPECT_TRUE(srv.alive());
+}
+
+TEST(Service, ErrorRepliesForBadRequestsAndTheServerKeepsServing) {
+  const int dom = 105;
+  Process srv = server(dom, tmp("err", "server.log"),
+                       {"--model", "temsrad=" + ex("models/temsrad_arm.yaml")});
+  ClientOptions co;
+  co.domain = dom;
+  Client cl(co);
+  auto ask = [&](flexinv_msgs::Request m) { return cl.solve(m, 60); };
+  // malformed: the path is not YAML
+  flexinv_msgs::Request bad = small_request(0.2);
+  bad.path_yaml("{type: rest_to_rest, start: [0");
+  auto r = ask(bad);
+  EXPECT_EQ(r.status(), "invalid");
+  EXPECT_NE(r.message().find("path: YAML syntax error"), std::string::npos) << r.message();
+  // unknown model name
+  flexinv_msgs::Request unk = small_request(0.2);
+  unk.model_yaml("");
+  unk.model_name("osu");
+  r = ask(unk);
+  EXPECT_EQ(r.status(), "invalid");
+  EXPECT_NE(r.message().find("model_name = osu: not registered on server"), std::string::npos)
+      << r.message();
+  EXPECT_NE(r.message().find("registered: temsrad"), std::string::npos) << r.message();
+  // a registered model works
+  flexinv_msgs::Request reg = small_request(0.3);
+  reg.model_yaml("");
+  reg.model_name("temsrad");
+  r = ask(reg);
+  EXPECT_EQ(r.status(), "ok") << r.message();
+  // infeasible path
+  RequestParts far = request_parts(Field::load_string(
+      "model: " + ex("models/spong_2link.yaml") +
+          "\nmethod: rigid\noutput: [x_tip, y_tip]\npath: {type: rest_to_rest, start: [1.5, 0.2], "
+          "end: [3, 0], duration: 1}\n",
+      "<far>"));
+  flexinv_msgs::Request fm;
+  to_msg(far, fm);
+  r = ask(fm);
+  EXPECT_EQ(r.status(), "infeasible");
+  EXPECT_NE(r.message().find("path leaves the workspace at t = "), std::string::npos);
+  // solver failure: the replay runs out of its step budget
+  flexinv_msgs::Request sf = small_request(0.2);
+  sf.options_yaml("{replay_max_steps: 2}");
+  r = ask(sf);
+  EXPECT_EQ(r.status(), "failed");
+  EXPECT_NE(r.message().find("IDA_TOO_MUCH_WORK"), std::string::npos) << r.message();
+  // and the server still serves
+  r = ask(small_request(0.25));
+  EXPECT_EQ(r.status(), "ok");
+  EXPECT_NEAR(last_value(r, "theta_tip"), 0.25, 1e-12);
+  EXPECT_TRUE(srv.alive());
+}
+
+TEST(Service, AClientKilledMidRequestDoesNotDisturbTheServer) {
+  const int dom = 106;
+  Process srv = server(dom, tmp("kill", "server.log"));
+  const std::string req = tmp("kill", "long.yaml");
+  std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
+                     << "method: rigid\noutput: [x_tip, y_tip]\n"
+                     << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 6.0}\n"
+                     << "sample_rate: 4000\n";
+  Process victim = run({"request", req, "--domain", std::to_string(dom)}, tmp("kill", "victim.log"));
+  ASSERT_TRUE(victim.wait_for_output("%", 30)) << victim.output();  // progress shown: solving
+  victim.kill(SIGKILL);
+  victim.wait(10);
+  Process next = run({"request", ex("requests/temsrad_rigid.yaml"), "--domain", std::to_string(dom),
+                      "--quiet"},
+                     tmp("kill", "next.log"));
+  EXPECT_EQ(next.wait(90), 0) << next.output();
+  EXPECT_TRUE(srv.alive());
+  srv.kill(SIGINT);
+  EXPECT_EQ(srv.wait(30), 0);
+  EXPECT_NE(srv.output().find("stopped after serving"), std::string::npos) << srv.output();
+}
+
+TEST(Service, ShutdownAnswersTheRequestInFlight) {
+  const int dom = 107;
+  Process srv = server(dom, tmp("shut", "server.log"));
+  const std::string req = tmp("shut", "long.yaml");
+  std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
+                     << "method: rigid\noutput: [x_tip, y_tip]\n"
+                     << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 20.0}\n"
+                     << "sample_rate: 4000\n";
+  Process cl = run({"request", req, "--domain", std::to_string(dom)}, tmp("shut", "cl.log"));
+  ASSERT_TRUE(cl.wait_for_output("%", 30)) << cl.output();
+  srv.kill(SIGTERM);
+  EXPECT_EQ(srv.wait(30), 0);
+  // the client was told, explicitly (and, with no server left, gives up)
+  EXPECT_TRUE(srv.output().find(": shutdown: server ") != std::string::npos) << srv.output();
+}
+
+namespace {
+std::string grid_jobs(const std::string& dir, int n, int rate = 1000) {
+  const std::string p = dir + "/jobs.yaml";
+  std::ofstream f(p);
+  f << "request:\n  model: " << ex("models/spong_2link.yaml") << "\n  method: rigid\n"
+    << "  output: [x_tip, y_tip]\n"
+    << "  path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 2.0}\n"
+    << "  sample_rate: " << rate << "\ngrid:\n  path.duration: [";
+  for (int i = 0; i < n; ++i) f << (i ? ", " : "") << 1.0 + 0.05 * i;
+  f << "]\n";
+  return p;
+}
+}  // namespace
+
+TEST(Service, TwoServersOneKilledDuringABatchOfFifty) {
+  const int dom = 108;
+  const std::string dir = std::filesystem::path(tmp("two", "x")).parent_path();
+  std::filesystem::remove(dir + "/lab.db");
+  Process a = server(dom, dir + "/a.log", {"--id", "srv-a"});
+  Process b = server(dom, dir + "/b.log", {"--id", "srv-b"});
+  Process batch = run({"batch", grid_jobs(dir, 50), "--store", dir + "/lab.db", "--domain",
+                       std::to_string(dom), "--json"},
+                      dir + "/batch.log");
+  // let both servers take work, then kill one
+  ASSERT_TRUE(a.wait_for_output("ok (", 60)) << a.output();
+  ASSERT_TRUE(b.wait_for_output("ok (", 60)) << b.output();
+  a.kill(SIGKILL);
+  ASSERT_EQ(batch.wait(300), 0) << batch.output();
+  auto j = nlohmann::json::parse(batch.output().substr(batch.output().find('{')));
+  EXPECT_EQ(j["computed"].get<int>(), 50);
+  EXPECT_EQ(j["failed"].get<int>(), 0);
+  TrajectoryStore store(dir + "/lab.db");
+  EXPECT_EQ(store.count(), 50);
+  std::set<std::string> hashes;
+  for (const auto& r : store.list()) hashes.insert(r.request_hash);
+  EXPECT_EQ(hashes.size(), 50u);
+  std::string why;
+  EXPECT_TRUE(store.verify(&why)) << why;
+}
+
+TEST(Service, StoreSurvivesKill9AndTheBatchResumes) {
+  const int dom = 109;
+  const std::string dir = std::filesystem::path(tmp("resume", "x")).parent_path();
+  std::filesystem::remove(dir + "/lab.db");
+  std::filesystem::remove(dir + "/lab.db-wal");
+  std::filesystem::remove(dir + "/lab.db-shm");
+  Process srv = server(dom, dir + "/server.log", {"--workers", "2"});
+  const std::string jobs = grid_jobs(dir, 30, 3000);
+  Process batch = run({"batch", jobs, "--store", dir + "/lab.db", "--domain", std::to_string(dom)},
+                      dir + "/batch1.log");
+  // kill -9 the batch while it writes results
+  for (int i = 0; i < 600; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    if (std::filesystem::exists(dir + "/lab.db")) {
+      TrajectoryStore s(dir + "/lab.db");
+      if (s.count() >= 8) break;
+    }
+  }
+  batch.kill(SIGKILL);
+  batch.wait(10);
+  long before;
+  {
+    TrajectoryStore s(dir + "/lab.db");
+    std::string why;
+    EXPECT_TRUE(s.verify(&why)) << why;
+    before = s.count();
+  }
+  ASSERT_GE(before, 8);
+  ASSERT_LT(before, 30);
+  Process again = run({"batch", jobs, "--store", dir + "/lab.db", "--domain", std::to_string(dom),
+                       "--json"},
+                      dir + "/batch2.log");
+  ASSERT_EQ(again.wait(300), 0) << again.output();
+  auto j = nlohmann::json::parse(again.output().substr(again.output().find('{')));
+  EXPECT_EQ(j["already_stored"].get<long>(), before);
+  EXPECT_EQ(j["computed"].get<long>(), 30 - before);
+  TrajectoryStore s(dir + "/lab.db");
+  EXPECT_EQ(s.count(), 30);
+}
+
+TEST(Store, ExportRoundTripsCsvHdf5AndMat) {
+  const std::string dir = std::filesystem::path(tmp("export", "x")).parent_path();
+  std::filesystem::remove(dir + "/lab.db");
+  TrajectoryStore store(dir + "/lab.db");
+  Request req = load_request_file(ex("requests/temsrad_rigid.yaml"));
+  InversionResult res = invert(req);
+  StoredTrajectory st;
+  st.id = "temsrad";
+  st.request_hash = "abc";
+  st.method = "rigid";
+  st.summary_json = "{}";
+  st.table = table_of(res.trajectory);
+  ASSERT_TRUE(store.insert(st));
+  EXPECT_FALSE(store.insert(st)) << "the same request hash is stored once";
+  auto back = store.find_by_id("temsrad");
+  ASSERT_TRUE(back);
+  EXPECT_EQ((back->table.data - st.table.data).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ(back->table.columns, st.table.columns);
+  // csv
+  export_trajectory(*back, "csv", dir + "/t.csv");
+  Table csv = read_csv(dir + "/t.csv");
+  EXPECT_EQ((csv.data - st.table.data).cwiseAbs().maxCoeff(), 0.0);
+  // hdf5: read /columns/tau back
+  export_trajectory(*back, "hdf5", dir + "/t.h5");
+  hid_t f = H5Fopen((dir + "/t.h5").c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  hid_t d = H5Dopen2(f, "/columns/tau", H5P_DEFAULT);
+  ASSERT_GE(d, 0);
+  std::vector<double> tau(static_cast<size_t>(st.table.data.rows()));
+  H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, tau.data());
+  H5Dclose(d);
+  H5Fclose(f);
+  const int ct = 1;  // tau follows t
+  for (size_t i = 0; i < tau.size(); ++i) EXPECT_EQ(tau[i], st.table.data(i, ct));
+  // mat: trajectory.theta_tip
+  export_trajectory(*back, "mat", dir + "/t.mat");
+  mat_t* mat = Mat_Open((dir + "/t.mat").c_str(), MAT_ACC_RDONLY);
+  ASSERT_NE(mat, nullptr);
+  matvar_t* v = Mat_VarRead(mat, "trajectory");
+  ASSERT_NE(v, nullptr);
+  matvar_t* th = Mat_VarGetStructFieldByName(v, "theta_tip", 0);
+  ASSERT_NE(th, nullptr);
+  const double* thd = static_cast<const double*>(th->data);
+  const Eigen::Index last = st.table.data.rows() - 1;
+  const auto col = std::find(st.table.columns.begin(), st.table.columns.end(), "theta_tip") -
+                   st.table.columns.begin();
+  EXPECT_EQ(thd[last], st.table.data(last, col));
+  EXPECT_NEAR(thd[last], 0.5, 1e-12);
+  Mat_VarFree(v);
+  Mat_Close(mat);
+  EXPECT_THROW(export_trajectory(*back, "xls", dir + "/t.xls"), InputError);
+}
