@@ -440,3 +440,62 @@ TEST(Store, ExportRoundTripsCsvHdf5AndMat) {
   Mat_Close(mat);
   EXPECT_THROW(export_trajectory(*back, "xls", dir + "/t.xls"), InputError);
 }
+
+TEST(Service, CancelAndTimeLimitAreAnsweredExplicitly) {
+  const int dom = 110;
+  Process srv = server(dom, tmp("cancel", "server.log"), {"--workers", "1"});
+  ClientOptions co;
+  co.domain = dom;
+  Client cl(co);
+  ASSERT_TRUE(cl.wait_for_servers(1, 20));
+  const std::string sid = cl.servers().front().id;
+  RequestParts big = request_parts(Field::load_string(
+      "model: " + ex("models/spong_2link.yaml") +
+          "\nmethod: rigid\noutput: [x_tip, y_tip]\npath: {type: rest_to_rest, start: [1.5, 0.2], "
+          "end: [1.0, 0.8], duration: 30}\nsample_rate: 4000\n",
+      "<big>"));
+  flexinv_msgs::Request m;
+  to_msg(big, m);
+  m.request_id("long-1");
+  cl.send(m, sid);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  cl.cancel("long-1");
+  auto r = cl.next_reply(30);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->request_id(), "long-1");
+  EXPECT_EQ(r->status(), "cancelled") << r->message();
+  // a time limit of 0.3 s on the same work
+  m.request_id("long-2");
+  m.time_limit_s(0.3);
+  const auto t0 = std::chrono::steady_clock::now();
+  cl.send(m, sid);
+  r = cl.next_reply(30);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status(), "timeout") << r->message();
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 5.0);
+  EXPECT_TRUE(srv.alive());
+}
+
+TEST(Service, AClientWhoseServerDiesGetsTheAnswerFromAnother) {
+  const int dom = 111;
+  const std::string dir = std::filesystem::path(tmp("failover", "x")).parent_path();
+  Process a = server(dom, dir + "/a.log", {"--id", "srv-a"});
+  Process b = server(dom, dir + "/b.log", {"--id", "srv-b"});
+  const std::string req = dir + "/long.yaml";
+  std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
+                     << "method: rigid\noutput: [x_tip, y_tip]\n"
+                     << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 8.0}\n"
+                     << "sample_rate: 3000\n";
+  Process cl = run({"request", req, "--domain", std::to_string(dom), "--json"}, dir + "/cl.log");
+  // progress lines name the server doing the work: kill that one
+  ASSERT_TRUE(cl.wait_for_output("[srv-", 30)) << cl.output();
+  const bool on_a = cl.output().find("[srv-a]") != std::string::npos;
+  (on_a ? a : b).kill(SIGKILL);
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_EQ(cl.wait(120), 0) << cl.output();
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_NE(cl.output().find(on_a ? "\"server\": \"srv-b\"" : "\"server\": \"srv-a\""),
+            std::string::npos)
+      << cl.output();
+  EXPECT_LT(took, 60.0);  // lease (3 s) + heartbeat timeout (2 s) + one solve
+}
