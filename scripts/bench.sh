@@ -5,3 +5,4 @@ cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 bash scripts/build.sh -DFLEXINV_BUILD_BENCH=ON
 build/bench/flexinv_bench --benchmark_counters_tabular=true "$@"
+build/bench/flexinv_service_bench build/clients/flexinv

@@ -17,4 +17,18 @@ echo; echo "== flexinv solve examples/requests/temsrad_rigid.yaml -o out/temsrad
 $FX solve examples/requests/temsrad_rigid.yaml -o out/temsrad_rigid.csv
 echo; echo "== flexinv solve examples/requests/flexible_2link_circle.yaml -o out/flexible_2link_circle.csv"
 $FX solve examples/requests/flexible_2link_circle.yaml -o out/flexible_2link_circle.csv
-echo; echo "demo done: trajectories in out/"
+echo; echo "== the DDS service on this host (domain 42): serve, request, a late controller"
+rm -f out/lab.db out/lab.db-wal out/lab.db-shm
+build/clients/flexinv serve --domain 42 --workers 2 --store out/lab.db --quiet &
+SERVER=$!
+trap 'kill $SERVER 2>/dev/null || true' EXIT
+timeout 120 $FX request examples/requests/temsrad_rigid.yaml --domain 42 --trajectory-id temsrad-demo \
+  -o out/temsrad_rigid_dds.csv
+cmp out/temsrad_rigid.csv out/temsrad_rigid_dds.csv && echo "DDS trajectory is bit-identical to flexinv solve"
+timeout 120 build/clients/flexinv-controller --domain 42 --trajectory temsrad-demo \
+  --model examples/models/temsrad_arm.yaml --rate 1000
+timeout 300 $FX batch examples/batch/temsrad_grid.yaml --store out/lab.db --domain 42
+$FX export out/lab.db --list
+kill -TERM $SERVER; wait $SERVER || true
+trap - EXIT
+echo; echo "demo done: trajectories in out/, store out/lab.db"
