@@ -32,14 +32,6 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-std::string read_file(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw InputError(path + ": cannot open file (does it exist and is it readable?)");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 int exit_code_of(const std::string& status) {
   if (status == "ok") return 0;
   if (status == "invalid") return 2;
@@ -84,7 +76,7 @@ int run_serve(const ServeArgs& a) {
       auto eq = nm.find('=');
       if (eq == std::string::npos || eq == 0)
         throw InputError("--model " + nm + ": expected NAME=FILE");
-      o.models[nm.substr(0, eq)] = read_file(nm.substr(eq + 1));
+      o.models[nm.substr(0, eq)] = read_text_file(nm.substr(eq + 1));
     }
     // SIGINT/SIGTERM are taken by one thread (sigwait), so DDS threads never see them.
     sigset_t set;

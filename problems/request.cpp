@@ -20,14 +20,6 @@ Eigen::Index Request::samples() const {
 }
 
 namespace {
-std::string read_text(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw InputError(path + ": cannot open file (does it exist and is it readable?)");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 YAML::Node parse_part(const std::string& text, const std::string& origin, const std::string& what) {
   try {
     return YAML::Load(text);
@@ -110,7 +102,7 @@ RequestParts request_parts(const Field& root) {
     if (mp.is_relative() && !dir.empty()) mp = dir / mp;
     p.model_origin = mp.string();
     try {
-      p.model_yaml = read_text(p.model_origin);
+      p.model_yaml = read_text_file(p.model_origin);
     } catch (const InputError&) {
       mf.fail(std::string("cannot read the model file ") + p.model_origin +
               " (relative names are resolved against the request file's directory)");

@@ -21,13 +21,15 @@ std::string fmt_num(double x) {
 }
 }  // namespace
 
-Field Field::load_file(const std::string& file) {
-  std::ifstream in(file);
-  if (!in) throw InputError(file + ": cannot open file (does it exist and is it readable?)");
+std::string read_text_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open file (does it exist and is it readable?)");
   std::stringstream ss;
   ss << in.rdbuf();
-  return load_string(ss.str(), file);
+  return ss.str();
 }
+
+Field Field::load_file(const std::string& file) { return load_string(read_text_file(file), file); }
 
 Field Field::load_string(const std::string& text, const std::string& origin) {
   try {

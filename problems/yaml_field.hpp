@@ -13,6 +13,9 @@
 
 namespace flexinv {
 
+/// The whole file as text; throws InputError naming the file when it cannot be read.
+std::string read_text_file(const std::string& path);
+
 class Field {
  public:
   Field(YAML::Node node, std::string file, std::string path = "")

@@ -126,4 +126,15 @@ std::string guid_prefix_of(const InstanceHandle_t& h) {
   return os.str();
 }
 
+void track_match(std::multiset<std::string>& matched, const InstanceHandle_t& remote,
+                 int32_t count_change) {
+  const std::string p = guid_prefix_of(remote);
+  if (count_change > 0) {
+    matched.insert(p);
+  } else if (count_change < 0) {
+    auto it = matched.find(p);
+    if (it != matched.end()) matched.erase(it);
+  }
+}
+
 }  // namespace flexinv::service

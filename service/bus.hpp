@@ -25,6 +25,7 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/ContentFilteredTopic.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
+#include <set>
 #include <string>
 
 namespace flexinv::service {
@@ -81,5 +82,10 @@ class Bus {
 
 /// GUID prefix text of a remote endpoint given its instance handle (from matched statuses).
 std::string guid_prefix_of(const dds::InstanceHandle_t& h);
+
+/// Keeps `matched` (participant prefixes of matched remote endpoints, one entry per endpoint)
+/// up to date from a matched-status callback.
+void track_match(std::multiset<std::string>& matched, const dds::InstanceHandle_t& remote,
+                 int32_t count_change);
 
 }  // namespace flexinv::service

@@ -73,26 +73,14 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
   void on_publication_matched(DataWriter* w, const PublicationMatchedStatus& s) override {
     if (!is(w, "flexinv_msgs::Request")) return;
     std::lock_guard<std::mutex> lk(mu);
-    const std::string p = guid_prefix_of(s.last_subscription_handle);
-    if (s.current_count_change > 0) {
-      req_matched.insert(p);
-    } else if (s.current_count_change < 0) {
-      auto it = req_matched.find(p);
-      if (it != req_matched.end()) req_matched.erase(it);
-    }
+    track_match(req_matched, s.last_subscription_handle, s.current_count_change);
     cv.notify_all();
   }
 
   void on_subscription_matched(DataReader* r, const SubscriptionMatchedStatus& s) override {
     if (!is(r, "flexinv_msgs::Reply")) return;
     std::lock_guard<std::mutex> lk(mu);
-    const std::string p = guid_prefix_of(s.last_publication_handle);
-    if (s.current_count_change > 0) {
-      reply_matched.insert(p);
-    } else if (s.current_count_change < 0) {
-      auto it = reply_matched.find(p);
-      if (it != reply_matched.end()) reply_matched.erase(it);
-    }
+    track_match(reply_matched, s.last_publication_handle, s.current_count_change);
     cv.notify_all();
   }
 

@@ -193,14 +193,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
 
   void on_publication_matched(DataWriter* w, const PublicationMatchedStatus& s) override {
     if (w->get_type().get_type_name() != "flexinv_msgs::Reply") return;
-    const std::string p = guid_prefix_of(s.last_subscription_handle);
     std::lock_guard<std::mutex> lk(match_mu);
-    if (s.current_count_change > 0) {
-      reply_readers.insert(p);
-    } else if (s.current_count_change < 0) {
-      auto it = reply_readers.find(p);
-      if (it != reply_readers.end()) reply_readers.erase(it);
-    }
+    track_match(reply_readers, s.last_subscription_handle, s.current_count_change);
     match_cv.notify_all();
   }
 
