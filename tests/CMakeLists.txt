@@ -22,5 +22,7 @@ target_include_directories(flexinv_service_tests SYSTEM PRIVATE ${HDF5_INCLUDE_D
 target_link_libraries(flexinv_service_tests PRIVATE flexinv_service GTest::gtest_main
                       ${HDF5_C_LIBRARIES} PkgConfig::MATIO_T)
 add_dependencies(flexinv_service_tests flexinv flexinv-controller)
+# One at a time (RESOURCE_LOCK): they start servers, kill processes and time progress messages,
+# and share the 2 cores with each other badly; the unit tests still run alongside.
 gtest_discover_tests(flexinv_service_tests DISCOVERY_TIMEOUT 60
-                     PROPERTIES TIMEOUT 400 LABELS service)
+                     PROPERTIES TIMEOUT 400 LABELS service RESOURCE_LOCK dds)

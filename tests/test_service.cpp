@@ -295,17 +295,34 @@ TEST(Service, AClientKilledMidRequestDoesNotDisturbTheServer) {
 TEST(Service, ShutdownAnswersTheRequestInFlight) {
   const int dom = 107;
   Process srv = server(dom, tmp("shut", "server.log"));
-  const std::string req = tmp("shut", "long.yaml");
-  std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
-                     << "method: rigid\noutput: [x_tip, y_tip]\n"
-                     << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 20.0}\n"
-                     << "sample_rate: 4000\n";
-  Process cl = run({"request", req, "--domain", std::to_string(dom)}, tmp("shut", "cl.log"));
-  ASSERT_TRUE(cl.wait_for_output("%", 30)) << cl.output();
-  srv.kill(SIGTERM);
-  EXPECT_EQ(srv.wait(30), 0);
-  // the client was told, explicitly (and, with no server left, gives up)
-  EXPECT_TRUE(srv.output().find(": shutdown: server ") != std::string::npos) << srv.output();
+  ClientOptions co;
+  co.domain = dom;
+  Client cl(co);
+  ASSERT_TRUE(cl.wait_for_servers(1, 20));
+  RequestParts big = request_parts(Field::load_string(
+      "model: " + ex("models/spong_2link.yaml") +
+          "\nmethod: rigid\noutput: [x_tip, y_tip]\npath: {type: rest_to_rest, start: [1.5, 0.2], "
+          "end: [1.0, 0.8], duration: 30}\nsample_rate: 4000\n",
+      "<big>"));
+  flexinv_msgs::Request m;
+  to_msg(big, m);
+  m.request_id("in-flight");
+  cl.send(m, cl.servers().front().id);
+  // wait until it is being solved, then stop the server
+  bool solving = false;
+  auto r = cl.next_reply(30, [&](const flexinv_msgs::Progress& p) {
+    if (!solving && p.request_id() == "in-flight") {
+      solving = true;
+      srv.kill(SIGTERM);
+    }
+  });
+  while (!r && solving) r = cl.next_reply(30);
+  ASSERT_TRUE(solving) << "no progress from the server";
+  ASSERT_TRUE(r) << "no answer after SIGTERM";
+  EXPECT_EQ(r->request_id(), "in-flight");
+  EXPECT_EQ(r->status(), "shutdown") << r->message();
+  EXPECT_NE(r->message().find("shut down during the solve"), std::string::npos) << r->message();
+  EXPECT_EQ(srv.wait(30), 0) << srv.output();
 }
 
 namespace {
