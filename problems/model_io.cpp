@@ -262,11 +262,16 @@ std::shared_ptr<Model> load_spring_chain(const Field& root) {
 
 // Trajectory files have one column per input, coordinate, velocity and sensor: names must differ.
 void check_unique_columns(const Model& m, const Field& root) {
-  std::set<std::string> taken(m.inputs().begin(), m.inputs().end());
+  std::set<std::string> taken;
   for (const auto& c : m.coordinates()) {
     taken.insert(c);
     taken.insert(c + "_dot");
   }
+  for (const auto& u : m.inputs())
+    if (taken.count(u))
+      root["inputs"].fail("input name '" + u + "' clashes with a coordinate name of the model "
+                          "(trajectory columns must be unique)");
+  taken.insert(m.inputs().begin(), m.inputs().end());
   for (int i = 0; i < m.ny(); ++i)
     if (taken.count(m.sensors()[i].name))
       root["sensors"].at(i)["name"].fail(

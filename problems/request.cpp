@@ -122,9 +122,9 @@ RequestParts request_parts(const Field& root) {
   YAML::Node path = YAML::Clone(pf.node());
   // A samples file named relative to the request is made absolute so that the request means the
   // same wherever it is parsed (a server on this host, the store).
-  if (path["file"] && path["file"].IsScalar() && !dir.empty()) {
+  if (path["file"] && path["file"].IsScalar() && !root.file().empty() && root.file()[0] != '<') {
     std::filesystem::path f(path["file"].Scalar());
-    if (f.is_relative()) path["file"] = (std::filesystem::absolute(dir / f)).lexically_normal().string();
+    if (f.is_relative()) path["file"] = std::filesystem::absolute(dir / f).lexically_normal().string();
   }
   YAML::Emitter pe;
   pe << path;

@@ -186,7 +186,7 @@ InversionResult invert_rigid(const Request& req, const SolveControl& control) {
     RigidPoint p0 = inv.at(req.t_start(), qr.row(0).transpose());
     ReplayReport rep = replay(R, u_of_t, p0.q_r, p0.v_r, tr.t, *req.path, req.output_index,
                               req.replay_rtol, &control, req.replay_max_steps);
-    s.replay_error_max = rep.error_max;
+    s.replay_error_max = rep.ok ? rep.error_max : -1.0;  // −1: not available
     s.replay_time_s = rep.wall_time_s;
     if (!rep.ok) {
       s.status = "failed";

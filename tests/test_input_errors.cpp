@@ -185,3 +185,9 @@ TEST(CsvFiles, QuotedHeadersAndRowErrors) {
     EXPECT_EQ(std::string(e.what()), p.string() + ": line 3, column 'tau' = 'x': expected a finite number");
   }
 }
+
+TEST(ModelErrors, InputNamesMustNotClashWithCoordinates) {
+  EXPECT_EQ(model_error(std::string(kLink) + "inputs: [theta]\n"),
+            "arm.yaml: inputs = (a list of 1): input name 'theta' clashes with a coordinate name of "
+            "the model (trajectory columns must be unique)");
+}
