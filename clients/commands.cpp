@@ -30,6 +30,9 @@ int guarded(const std::function<int()>& body) {
   } catch (const SolverError& e) {
     std::cerr << "solver failed: " << e.what() << "\n";
     return 1;
+  } catch (const UnavailableError& e) {
+    std::cerr << "unavailable: " << e.what() << "\n";
+    return 1;
   } catch (const std::exception& e) {
     std::cerr << "internal error: " << e.what() << "\n";
     return 1;

@@ -260,7 +260,8 @@ int run_batch(const BatchArgs& a) {
       co.profile_xml = a.profile;
       Client client(co);
       if (!client.wait_for_servers(1, std::min(a.timeout, 30.0)))
-        throw std::runtime_error("no flexinv server on domain " + std::to_string(a.domain));
+        throw UnavailableError("no flexinv server on domain " + std::to_string(a.domain) +
+                               " (is `flexinv serve` running, with the same --domain?)");
       struct Out {
         size_t job;
         std::string server;
@@ -273,7 +274,7 @@ int run_batch(const BatchArgs& a) {
       const size_t total = pending.size();
       while (!pending.empty() || !outstanding.empty()) {
         if (std::chrono::duration<double>(Clock::now() - t0).count() > a.timeout)
-          throw std::runtime_error("batch: time limit reached with " +
+          throw UnavailableError("batch: time limit reached with " +
                                    std::to_string(pending.size() + outstanding.size()) +
                                    " jobs left (run again to resume)");
         auto servers = client.servers();

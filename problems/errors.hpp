@@ -27,6 +27,12 @@ class SolverError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// A service the command needs did not answer (no server on the domain, no reply in time).
+class UnavailableError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
 /// The caller cancelled the computation, or its time limit passed (`timed_out()`).
 class CancelledError : public std::runtime_error {
  public:

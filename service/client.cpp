@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <atomic>
 #include <condition_variable>
 #include <deque>
@@ -11,6 +12,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "problems/errors.hpp"
 #include "service/bus.hpp"
 
 namespace flexinv::service {
@@ -20,6 +22,11 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 std::atomic<int> g_client_counter{0};
+std::string seconds(double s) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%g s", s);
+  return b;
+}
 std::string default_client_id() {
   char host[256] = "host";
   gethostname(host, sizeof host - 1);
@@ -221,9 +228,9 @@ flexinv_msgs::Reply Client::solve(flexinv_msgs::Request req, double timeout_s,
   for (;;) {
     if (server.empty()) {
       if (!wait_for_servers(1, std::max(0.0, left())))
-        throw std::runtime_error("no flexinv server answered on domain " +
-                                 std::to_string(impl_->o.domain) + " within " +
-                                 std::to_string(timeout_s) + " s (is `flexinv serve` running?)");
+        throw UnavailableError("no flexinv server answered on domain " +
+                               std::to_string(impl_->o.domain) + " within " + seconds(timeout_s) +
+                               " (is `flexinv serve` running, with the same --domain?)");
       server = servers().front().id;
       send(req, server);
     }
@@ -239,8 +246,8 @@ flexinv_msgs::Reply Client::solve(flexinv_msgs::Request req, double timeout_s,
     if (std::none_of(live.begin(), live.end(), [&](const ServerView& v) { return v.id == server; }))
       server.clear();
     if (left() <= 0)
-      throw std::runtime_error("request " + req.request_id() + ": no reply within " +
-                               std::to_string(timeout_s) + " s");
+      throw UnavailableError("request " + req.request_id() + ": no reply within " +
+                             seconds(timeout_s));
   }
 }
 

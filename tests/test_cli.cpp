@@ -148,3 +148,12 @@ TEST(Cli, SimulateRoundTripsTheRigidInverse) {
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.out.find("no column 'tau' (columns present: t, torque)"), std::string::npos) << r.out;
 }
+
+TEST(Cli, RequestWithoutAServerSaysSo) {
+  // domain 198 has no server in any test
+  CliRun r = run("request " + ex("requests/temsrad_rigid.yaml") + " --domain 198 --timeout 1");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("unavailable: no flexinv server answered on domain 198 within 1 s"),
+            std::string::npos)
+      << r.out;
+}
