@@ -64,11 +64,11 @@ struct Args {
 struct Plant {
   const Model& m;
   int n, nu;
-  Vec q, v, u, a, zero, r0, col, k1q, k1v, k2q, k2v, k3q, k3v, k4q, k4v, tq, tv, y;
+  Vec q, v, u, zero, r0, col, k1q, k1v, k2q, k2v, k3q, k3v, k4q, k4v, tq, tv, y;
   Mat M;
   Eigen::LDLT<Mat> ldlt;
   explicit Plant(const Model& model)
-      : m(model), n(model.nq()), nu(model.nu()), q(n), v(n), u(nu), a(n), zero(Vec::Zero(n)),
+      : m(model), n(model.nq()), nu(model.nu()), q(n), v(n), u(nu), zero(Vec::Zero(n)),
         r0(n), col(n), k1q(n), k1v(n), k2q(n), k2v(n), k3q(n), k3v(n), k4q(n), k4v(n), tq(n),
         tv(n), y(model.ny()), M(n, n), ldlt(n) {}
   // a = M(q)⁻¹ (−r(q, v, 0, u)), M column j = r(q, v, e_j, u) − r(q, v, 0, u)
@@ -215,9 +215,9 @@ int run(const Args& a) {
       ref_v[i] = (1 - f) * tr.data(i0, cv[i]) + f * tr.data(i0 + 1, cv[i]);
       P.u[i] = ff[i] + kp[i] * (ref_q[i] - P.q[jq[i]]) + kd[i] * (ref_v[i] - P.v[jq[i]]);
     }
-    // compare the plant's sensors with the trajectory at this tick
-    P.accel(P.q, P.v, P.a);
-    plant_model->outputs(P.q.data(), P.v.data(), P.a.data(), P.y.data());
+    // compare the plant's position sensors with the trajectory at this tick (they do not depend
+    // on the accelerations, so none are computed for them)
+    plant_model->outputs(P.q.data(), P.v.data(), P.zero.data(), P.y.data());
     for (size_t s = 0; s < ys.size(); ++s) {
       const double ref = (1 - f) * tr.data(i0, yc[s]) + f * tr.data(i0 + 1, yc[s]);
       const double e = std::abs(P.y[ys[s]] - ref);

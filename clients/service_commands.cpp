@@ -44,19 +44,6 @@ void write_reply_csv(const flexinv_msgs::Reply& r, const std::string& path) {
   write_csv(path, t.columns, t.data);
 }
 
-StoredTrajectory stored_from_reply(const flexinv_msgs::Reply& r, const RequestParts& parts,
-                                   const std::string& id) {
-  StoredTrajectory st;
-  st.id = id.empty() ? r.request_hash().substr(0, 16) : id;
-  st.request_hash = r.request_hash();
-  st.method = parts.method;
-  st.model_hash = sha256_hex(parts.model_yaml);
-  st.model_yaml = parts.model_yaml;
-  st.request_text = canonical_text(parts);
-  st.summary_json = summary_to_json(summary_of(r, parts.outputs)).dump();
-  st.table = from_msg(r.trajectory());
-  return st;
-}
 
 }  // namespace
 
@@ -164,6 +151,7 @@ void set_dotted(YAML::Node root, const std::string& key, const YAML::Node& value
 
 struct BatchJob {
   std::string name;
+  std::string model_name;
   RequestParts parts;
   std::string hash;
 };
@@ -228,7 +216,8 @@ std::vector<BatchJob> expand_jobs(const std::string& jobs_file) {
     BatchJob job;
     job.name = variants[i].first;
     job.parts = request_parts(Field(n, origin));
-    load_request_parts(job.parts, origin + " (job " + std::to_string(i + 1) + ")");  // validate
+    Request checked = load_request_parts(job.parts, origin + " (job " + std::to_string(i + 1) + ")");
+    job.model_name = checked.model->name();
     job.hash = request_hash(job.parts);
     if (seen.insert(job.hash).second) out.push_back(std::move(job));
   }
@@ -314,7 +303,9 @@ int run_batch(const BatchArgs& a) {
             if (r->status() == "busy" || r->status() == "shutdown") {
               pending.push_back(j);
             } else if (r->status() == "ok") {
-              store.insert(stored_from_reply(*r, jobs[j].parts, jobs[j].name));
+              store.insert(make_stored(jobs[j].parts, r->request_hash(), jobs[j].name,
+                                       jobs[j].model_name, summary_of(*r, jobs[j].parts.outputs),
+                                       from_msg(r->trajectory())));
               ++done;
               cache_hits += r->cache_hit();
               ++per_server[r->server_id()];

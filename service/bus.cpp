@@ -3,6 +3,8 @@
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 #include <fastdds/rtps/common/InstanceHandle.h>
+#include <unistd.h>
+
 #include <sstream>
 #include <stdexcept>
 
@@ -116,6 +118,12 @@ ContentFilteredTopic* Bus::filtered(Topic* t, const std::string& name, const std
   ContentFilteredTopic* c = participant_->create_contentfilteredtopic(name, t, expr, params);
   if (!c) throw std::runtime_error("cannot create the content filter " + expr);
   return c;
+}
+
+std::string host_process_id() {
+  char host[256] = "host";
+  gethostname(host, sizeof host - 1);
+  return std::string(host) + "-" + std::to_string(getpid());
 }
 
 std::string guid_prefix_of(const InstanceHandle_t& h) {

@@ -80,6 +80,9 @@ class Bus {
              *status_ = nullptr, *trajectory_ = nullptr;
 };
 
+/// "<hostname>-<pid>": the default id of servers and (with a counter) of clients.
+std::string host_process_id();
+
 /// GUID prefix text of a remote endpoint given its instance handle (from matched statuses).
 std::string guid_prefix_of(const dds::InstanceHandle_t& h);
 

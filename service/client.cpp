@@ -1,7 +1,5 @@
 #include "service/client.hpp"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cstdio>
 #include <atomic>
@@ -28,10 +26,7 @@ std::string seconds(double s) {
   return b;
 }
 std::string default_client_id() {
-  char host[256] = "host";
-  gethostname(host, sizeof host - 1);
-  return std::string(host) + "-" + std::to_string(getpid()) + "-" +
-         std::to_string(g_client_counter++);
+  return host_process_id() + "-" + std::to_string(g_client_counter++);
 }
 }  // namespace
 
@@ -40,9 +35,6 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
   std::unique_ptr<Bus> bus;
   DataWriter* req_w = nullptr;
   DataWriter* cancel_w = nullptr;
-  DataReader* reply_r = nullptr;
-  DataReader* progress_r = nullptr;
-  DataReader* status_r = nullptr;
 
   mutable std::mutex mu;
   mutable std::condition_variable cv;
@@ -66,10 +58,9 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
     // Replies and progress for other clients are dropped here rather than by DDS content
     // filters: Fast DDS 2.9's SQL filters corrupt the heap when several filtered readers in one
     // process evaluate concurrently (seen with 4 clients in one test process).
-    reply_r = bus->reader(bus->reply_topic(), reader_qos(true, 1, Durability::volatile_), this);
-    progress_r =
-        bus->reader(bus->progress_topic(), reader_qos(false, 64, Durability::volatile_), this);
-    status_r = bus->reader(bus->status_topic(), reader_qos(false, 1, Durability::transient_local), this);
+    bus->reader(bus->reply_topic(), reader_qos(true, 1, Durability::volatile_), this);
+    bus->reader(bus->progress_topic(), reader_qos(false, 64, Durability::volatile_), this);
+    bus->reader(bus->status_topic(), reader_qos(false, 1, Durability::transient_local), this);
   }
 
   // Listeners fire during entity creation (a server may already be there), before the entity

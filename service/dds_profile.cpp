@@ -14,6 +14,15 @@ using eprosima::fastdds::rtps::UDPv4TransportDescriptor;
 using eprosima::fastrtps::rtps::IPLocator;
 using eprosima::fastrtps::rtps::Locator_t;
 
+namespace {
+Locator_t loopback_udp() {
+  Locator_t l;
+  l.kind = LOCATOR_KIND_UDPv4;
+  IPLocator::setIPv4(l, 127, 0, 0, 1);
+  return l;
+}
+}  // namespace
+
 DomainParticipantQos loopback_participant_qos(const std::string& name) {
   DomainParticipantQos qos;
   qos.name(name);
@@ -28,30 +37,21 @@ DomainParticipantQos loopback_participant_qos(const std::string& name) {
   udp->receiveBufferSize = kUdpReceiveBufferBytes;  // raise receive buffers only
   qos.transport().user_transports.push_back(shm);
   qos.transport().user_transports.push_back(udp);
-  qos.transport().send_socket_buffer_size = 0;  // system default: raise receive buffers only
+  qos.transport().send_socket_buffer_size = 0;  // system default
 
-  Locator_t peer;
-  peer.kind = LOCATOR_KIND_UDPv4;
-  IPLocator::setIPv4(peer, 127, 0, 0, 1);
   auto& builtin = qos.wire_protocol().builtin;
   // A crashed peer is forgotten after 3 s (default 20 s): failover and cleanup depend on it.
   builtin.discovery_config.leaseDuration = eprosima::fastrtps::Duration_t(3, 0);
   builtin.discovery_config.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(1, 0);
   builtin.initialPeersList.clear();
-  builtin.initialPeersList.push_back(peer);
+  builtin.initialPeersList.push_back(loopback_udp());
   // Unicast-only discovery on loopback: no multicast locator is announced or listened on.
   builtin.metatrafficMulticastLocatorList.clear();
-  Locator_t meta;
-  meta.kind = LOCATOR_KIND_UDPv4;
-  IPLocator::setIPv4(meta, 127, 0, 0, 1);
   builtin.metatrafficUnicastLocatorList.clear();
-  builtin.metatrafficUnicastLocatorList.push_back(meta);
+  builtin.metatrafficUnicastLocatorList.push_back(loopback_udp());
   qos.wire_protocol().default_multicast_locator_list.clear();
-  Locator_t user;
-  user.kind = LOCATOR_KIND_UDPv4;
-  IPLocator::setIPv4(user, 127, 0, 0, 1);
   qos.wire_protocol().default_unicast_locator_list.clear();
-  qos.wire_protocol().default_unicast_locator_list.push_back(user);
+  qos.wire_protocol().default_unicast_locator_list.push_back(loopback_udp());
   return qos;
 }
 

@@ -1,13 +1,12 @@
 // Participant QoS that keeps DDS traffic on this host (the project's default).
 //
-// Fast DDS's built-in transports send discovery multicast out of every interface. The default
-// profile uses the shared-memory transport alone (16 MiB segments and messages: multi-megabyte
-// trajectories go in one piece) for discovery and data, so nothing is ever sent to a network
-// address, and a 3 s participant lease so that crashed peers are forgotten quickly (failover).
-// A UDPv4 transport restricted to 127.0.0.1 was tried and dropped: when a reader's process dies,
-// Fast DDS 2.9 falls back to its UDP locator and loops on "Buffer too small" for messages larger
-// than a datagram, stalling the writer. Reaching other hosts is an explicit choice: an XML profile
-// file (`--profile`).
+// Fast DDS's built-in transports send discovery multicast out of every interface. The loopback
+// profile replaces them with shared memory (16 MiB segments) plus UDPv4 restricted to 127.0.0.1,
+// with 127.0.0.1 as the only initial peer, no multicast locators, and a 3 s participant lease so
+// that crashed peers are forgotten quickly (failover). Messages keep the default size of one UDP
+// datagram (see dds_profile.cpp). Shared memory alone was tried and dropped: after a kill -9,
+// stale shared-memory ports stopped new participants from discovering the others. Reaching other
+// hosts is an explicit choice: an XML profile file (`--profile`).
 #pragma once
 
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>

@@ -1,7 +1,5 @@
 #include "service/server.hpp"
 
-#include <unistd.h>
-
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -29,12 +27,6 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-std::string default_server_id() {
-  char host[256] = "host";
-  gethostname(host, sizeof host - 1);
-  return std::string(host) + "-" + std::to_string(getpid());
-}
-
 struct Job {
   flexinv_msgs::Request req;
   std::string client_prefix;  // GUID prefix of the requesting participant
@@ -52,8 +44,6 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   std::string id;
   std::unique_ptr<Bus> bus;
   std::unique_ptr<TrajectoryStore> store;
-  DataReader* req_reader = nullptr;
-  DataReader* cancel_reader = nullptr;
   DataWriter* reply_w = nullptr;
   DataWriter* progress_w = nullptr;
   DataWriter* status_w = nullptr;
@@ -78,15 +68,13 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   bool stop_requested = false;
 
   explicit Impl(ServerOptions opt) : o(std::move(opt)) {
-    id = o.server_id.empty() ? default_server_id() : o.server_id;
+    id = o.server_id.empty() ? host_process_id() : o.server_id;
     if (o.workers < 1) throw InputError("serve: --workers must be >= 1");
     if (o.queue_capacity < 1) throw InputError("serve: --queue must be >= 1");
     if (!o.store_path.empty()) store = std::make_unique<TrajectoryStore>(o.store_path);
     bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-server-" + id);
-    req_reader = bus->reader(bus->request_topic(),
-                             reader_qos(true, 1, Durability::volatile_), this);
-    cancel_reader = bus->reader(bus->cancel_topic(), reader_qos(true, 1, Durability::volatile_),
-                                this);
+    bus->reader(bus->request_topic(), reader_qos(true, 1, Durability::volatile_), this);
+    bus->reader(bus->cancel_topic(), reader_qos(true, 1, Durability::volatile_), this);
     reply_w = bus->writer(bus->reply_topic(), writer_qos(true, 1, Durability::volatile_), this);
     progress_w = bus->writer(bus->progress_topic(), writer_qos(false, 64, Durability::volatile_));
     status_w = bus->writer(bus->status_topic(), writer_qos(false, 1, Durability::transient_local));
@@ -328,16 +316,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       to_msg(res.summary, r.summary());
       to_msg(table, "trajectory", r.trajectory());
       if (res.summary.ok() && store) {
-        StoredTrajectory st;
-        st.id = m.trajectory_id().empty() ? hash.substr(0, 16) : m.trajectory_id();
-        st.request_hash = hash;
-        st.method = req.method;
-        st.model_name = model_name;
-        st.model_hash = sha256_hex(parts.model_yaml);
-        st.model_yaml = parts.model_yaml;
-        st.request_text = canonical_text(parts);
-        st.summary_json = summary_to_json(res.summary).dump();
-        st.table = std::move(table);
+        StoredTrajectory st =
+            make_stored(parts, hash, m.trajectory_id(), model_name, res.summary, std::move(table));
         if (!store->insert(st) && !store->contains_hash(hash)) {
           // the id was taken by another request: keep both, disambiguated by the hash
           st.id += "-" + hash.substr(0, 8);

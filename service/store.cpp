@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "problems/errors.hpp"
+#include "solvers/summary_json.hpp"
 
 namespace flexinv::service {
 
@@ -48,6 +49,22 @@ std::string now_utc() {
 }
 
 }  // namespace
+
+StoredTrajectory make_stored(const RequestParts& parts, const std::string& hash,
+                             const std::string& id, const std::string& model_name,
+                             const Summary& summary, Table2D table) {
+  StoredTrajectory st;
+  st.id = id.empty() ? hash.substr(0, 16) : id;
+  st.request_hash = hash;
+  st.method = parts.method;
+  st.model_name = model_name;
+  st.model_hash = sha256_hex(parts.model_yaml);
+  st.model_yaml = parts.model_yaml;
+  st.request_text = canonical_text(parts);
+  st.summary_json = summary_to_json(summary).dump();
+  st.table = std::move(table);
+  return st;
+}
 
 TrajectoryStore::TrajectoryStore(const std::string& path) : path_(path) {
   if (sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE |

@@ -34,6 +34,12 @@ struct StoredTrajectory {
   Table2D table;
 };
 
+/// The row for a computed request: id ("" = first 16 hex digits of the hash), hashes, canonical
+/// request text, summary as JSON, and the table.
+StoredTrajectory make_stored(const RequestParts& parts, const std::string& hash,
+                             const std::string& id, const std::string& model_name,
+                             const Summary& summary, Table2D table);
+
 struct StoredInfo {  ///< a row without its data
   std::string id, request_hash, created_utc, method, model_name;
   long rows = 0, cols = 0;

@@ -15,6 +15,17 @@ namespace {
 Request request(const std::string& yaml) {
   return load_request_text(yaml, std::string(FLEXINV_SOURCE_DIR) + "/examples/requests/x.yaml");
 }
+
+// The message of the InfeasibleError the request must raise.
+std::string infeasible_message(const Request& req) {
+  try {
+    invert(req);
+  } catch (const InfeasibleError& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "expected InfeasibleError";
+  return "";
+}
 }  // namespace
 
 TEST(Rigid, TwoLinkFlexibleJointArmReplaysToOneNanometre) {
@@ -78,15 +89,10 @@ output: [x_tip, y_tip]
 path: {type: rest_to_rest, start: [1.5, 0.2], end: [2.5, 0.2], duration: 1.0}
 sample_rate: 100
 )");
-  try {
-    invert(req);
-    FAIL() << "expected InfeasibleError";
-  } catch (const InfeasibleError& e) {
-    std::string msg = e.what();
-    EXPECT_NE(msg.find("path leaves the workspace at t = "), std::string::npos) << msg;
-    // The reach is 2 m: |(x, 0.2)| = 2 at x = 1.99; the failure must come after the start.
-    EXPECT_EQ(msg.find("at t = 0 s"), std::string::npos) << msg;
-  }
+  const std::string msg = infeasible_message(req);
+  EXPECT_NE(msg.find("path leaves the workspace at t = "), std::string::npos) << msg;
+  // The reach is 2 m: |(x, 0.2)| = 2 at x = 1.99; the failure must come after the start.
+  EXPECT_EQ(msg.find("at t = 0 s"), std::string::npos) << msg;
 }
 
 TEST(Rigid, SingularConfigurationIsRejected) {
@@ -98,15 +104,10 @@ output: [x_tip, y_tip]
 path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.98256, 0.26434], duration: 1.0}
 sample_rate: 1000
 )");
-  try {
-    invert(req);
-    FAIL() << "expected InfeasibleError";
-  } catch (const InfeasibleError& e) {
-    std::string msg = e.what();
-    EXPECT_TRUE(msg.find("singular configuration at t = ") != std::string::npos ||
-                msg.find("singular configuration") != std::string::npos)
-        << msg;
-  }
+  // Either the conditioning test fires on the way in, or Newton ends on the stretched arm:
+  // both messages must say it is the singular configuration.
+  const std::string msg = infeasible_message(req);
+  EXPECT_NE(msg.find("singular configuration"), std::string::npos) << msg;
 }
 
 TEST(Rigid, FlexibleTwoLinkCircle) {

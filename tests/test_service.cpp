@@ -74,6 +74,17 @@ flexinv_msgs::Request small_request(double end) {
   return m;
 }
 
+// A Spong-arm request whose size (and solve time) grows with duration × rate.
+std::string spong_request(const std::string& path, double duration_s, int rate_hz,
+                          bool replay = true) {
+  std::ofstream(path) << "model: " << ex("models/spong_2link.yaml") << "\n"
+                      << "method: rigid\noutput: [x_tip, y_tip]\n"
+                      << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: "
+                      << duration_s << "}\npost_actuation: 1.0\nsample_rate: " << rate_hz << "\n"
+                      << (replay ? "" : "options: {replay: false}\n");
+  return path;
+}
+
 double last_value(const flexinv_msgs::Reply& r, const std::string& column) {
   Table2D t = from_msg(r.trajectory());
   for (size_t c = 0; c < t.columns.size(); ++c)
@@ -137,11 +148,7 @@ TEST(Service, LateControllerReceivesThePublishedTrajectoryAndPlaysIt) {
 TEST(Service, EightMegabyteTrajectoryArrivesIntactWithProgress) {
   const int dom = 103;
   Process srv = server(dom, tmp("big", "server.log"));
-  const std::string req = tmp("big", "big.yaml");
-  std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
-                     << "method: rigid\noutput: [x_tip, y_tip]\n"
-                     << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 10.0}\n"
-                     << "post_actuation: 1.0\nsample_rate: 5000\noptions: {replay: false}\n";
+  const std::string req = spong_request(tmp("big", "big.yaml"), 10.0, 5000, false);
   ClientOptions co;
   co.domain = dom;
   Client client(co);
@@ -273,11 +280,7 @@ TEST(Service, ErrorRepliesForBadRequestsAndTheServerKeepsServing) {
 TEST(Service, AClientKilledMidRequestDoesNotDisturbTheServer) {
   const int dom = 106;
   Process srv = server(dom, tmp("kill", "server.log"));
-  const std::string req = tmp("kill", "long.yaml");
-  std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
-                     << "method: rigid\noutput: [x_tip, y_tip]\n"
-                     << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 6.0}\n"
-                     << "sample_rate: 4000\n";
+  const std::string req = spong_request(tmp("kill", "long.yaml"), 6.0, 4000);
   Process victim = run({"request", req, "--domain", std::to_string(dom)}, tmp("kill", "victim.log"));
   ASSERT_TRUE(victim.wait_for_output("%", 30)) << victim.output();  // progress shown: solving
   victim.kill(SIGKILL);
@@ -498,11 +501,7 @@ TEST(Service, AClientWhoseServerDiesGetsTheAnswerFromAnother) {
   const std::string dir = std::filesystem::path(tmp("failover", "x")).parent_path();
   Process a = server(dom, dir + "/a.log", {"--id", "srv-a"});
   Process b = server(dom, dir + "/b.log", {"--id", "srv-b"});
-  const std::string req = dir + "/long.yaml";
-  std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
-                     << "method: rigid\noutput: [x_tip, y_tip]\n"
-                     << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 8.0}\n"
-                     << "sample_rate: 3000\n";
+  const std::string req = spong_request(dir + "/long.yaml", 8.0, 3000);
   Process cl = run({"request", req, "--domain", std::to_string(dom), "--json"}, dir + "/cl.log");
   // progress lines name the server doing the work: kill that one
   ASSERT_TRUE(cl.wait_for_output("[srv-", 30)) << cl.output();
