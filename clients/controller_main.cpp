@@ -32,6 +32,9 @@
 #include "service/codec.hpp"
 
 // --- allocation counter ----------------------------------------------------------------------
+// The replaced global operators pair malloc with free; GCC's -Wmismatched-new-delete cannot see
+// that the pair is consistent once they are inlined into callers, so it is silenced here only.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 // Counts the allocations of the control-loop thread only (DDS threads allocate on their own).
 static thread_local bool g_count_allocs = false;
 static std::atomic<long> g_allocs{0};
