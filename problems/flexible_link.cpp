@@ -159,15 +159,8 @@ std::vector<TruncationEntry> FlexibleLink::truncation() const {
   return out;
 }
 
-template void FlexibleLink::residual_t<double>(double, const double*, const double*,
-                                               const double*, const double*, double*) const;
-template void FlexibleLink::residual_t<Dual1>(double, const Dual1*, const Dual1*, const Dual1*,
-                                              const Dual1*, Dual1*) const;
-template void FlexibleLink::outputs_t<double>(const double*, const double*, const double*,
-                                              double*) const;
-template void FlexibleLink::outputs_t<Dual1>(const Dual1*, const Dual1*, const Dual1*,
-                                             Dual1*) const;
-template void FlexibleLink::outputs_t<Dual2>(const Dual2*, const Dual2*, const Dual2*,
-                                             Dual2*) const;
+
+#define FLEXINV_MODEL_CLASS FlexibleLink
+#include "problems/model_instantiate.inc"
 
 }  // namespace flexinv

@@ -155,15 +155,8 @@ double RigidModel::potential_energy(const Vec& q) const { return flex_->potentia
 double RigidModel::elastic_energy(const Vec& q) const { return flex_->elastic_energy(T_ * q); }
 Mat RigidModel::rigid_embedding() const { return Mat::Identity(T_.cols(), T_.cols()); }
 
-template void RigidModel::residual_t<double>(double, const double*, const double*, const double*,
-                                             const double*, double*) const;
-template void RigidModel::residual_t<Dual1>(double, const Dual1*, const Dual1*, const Dual1*,
-                                            const Dual1*, Dual1*) const;
-template void RigidModel::outputs_t<double>(const double*, const double*, const double*,
-                                            double*) const;
-template void RigidModel::outputs_t<Dual1>(const Dual1*, const Dual1*, const Dual1*,
-                                           Dual1*) const;
-template void RigidModel::outputs_t<Dual2>(const Dual2*, const Dual2*, const Dual2*,
-                                           Dual2*) const;
+
+#define FLEXINV_MODEL_CLASS RigidModel
+#include "problems/model_instantiate.inc"
 
 }  // namespace flexinv

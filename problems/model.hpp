@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "problems/dual.hpp"
+#include "problems/jet.hpp"
 
 namespace flexinv {
 
@@ -28,6 +29,24 @@ constexpr int kMaxCoordinates = 64;
 
 using Vec = Eigen::VectorXd;
 using Mat = Eigen::MatrixXd;
+
+// Taylor jets in time (problems/jet.hpp) and their directional derivatives: the servo-constraint
+// inversion (solvers/servo.hpp) evaluates the model on them to get the output derivatives
+// y, ẏ, …, y^(r) along the motion and their exact Jacobians. Degree 2 (equations of motion) with
+// degree 4 (sensors) serves relative degrees up to 4 (rigid and flexible-joint arms), degree 8
+// up to 8 (spring chains).
+using Taylor2 = Jet<2>;
+using Taylor4 = Jet<4>;
+using Taylor8 = Jet<8>;
+using DTaylor2 = Dual<Taylor2>;
+using DTaylor4 = Dual<Taylor4>;
+using DTaylor8 = Dual<Taylor8>;
+
+// Every scalar the residual, and every scalar the sensors, are instantiated for.
+#define FLEXINV_RESIDUAL_SCALARS(X) \
+  X(double) X(Dual1) X(Taylor2) X(Taylor8) X(DTaylor2) X(DTaylor8)
+#define FLEXINV_OUTPUT_SCALARS(X) \
+  X(double) X(Dual1) X(Dual2) X(Taylor4) X(Taylor8) X(DTaylor4) X(DTaylor8)
 
 /// Whether a sensor depends on positions only, or also on velocities / accelerations.
 enum class Level { position = 0, velocity = 1, acceleration = 2 };
@@ -64,15 +83,16 @@ class Model {
   const Vec& initial_q() const { return q0_; }
   const Vec& initial_v() const { return v0_; }
 
-  // --- equations of motion ---------------------------------------------------------------------
-  virtual void residual(double t, const double* q, const double* v, const double* a,
-                        const double* u, double* r) const = 0;
-  virtual void residual(double t, const Dual1* q, const Dual1* v, const Dual1* a, const Dual1* u,
-                        Dual1* r) const = 0;
-  // --- sensors ---------------------------------------------------------------------------------
-  virtual void outputs(const double* q, const double* v, const double* a, double* y) const = 0;
-  virtual void outputs(const Dual1* q, const Dual1* v, const Dual1* a, Dual1* y) const = 0;
-  virtual void outputs(const Dual2* q, const Dual2* v, const Dual2* a, Dual2* y) const = 0;
+  // --- equations of motion, and sensors (one overload per scalar in the lists above) ---------
+#define FLEXINV_DECLARE_RESIDUAL(S)                                                      \
+  virtual void residual(double t, const S* q, const S* v, const S* a, const S* u, S* r) \
+      const = 0;
+#define FLEXINV_DECLARE_OUTPUTS(S) \
+  virtual void outputs(const S* q, const S* v, const S* a, S* y) const = 0;
+  FLEXINV_RESIDUAL_SCALARS(FLEXINV_DECLARE_RESIDUAL)
+  FLEXINV_OUTPUT_SCALARS(FLEXINV_DECLARE_OUTPUTS)
+#undef FLEXINV_DECLARE_RESIDUAL
+#undef FLEXINV_DECLARE_OUTPUTS
   // --- energy ----------------------------------------------------------------------------------
   virtual double kinetic_energy(const Vec& q, const Vec& v) const = 0;
   /// Potential energy: elastic (springs, beam bending) plus gravity.
@@ -112,29 +132,29 @@ class Model {
 template <class Derived>
 class ModelT : public Model {
  public:
-  void residual(double t, const double* q, const double* v, const double* a, const double* u,
-                double* r) const override {
-    self().residual_t(t, q, v, a, u, r);
+#define FLEXINV_OVERRIDE_RESIDUAL(S)                                                    \
+  void residual(double t, const S* q, const S* v, const S* a, const S* u, S* r) const \
+      override {                                                                       \
+    self().residual_t(t, q, v, a, u, r);                                               \
   }
-  void residual(double t, const Dual1* q, const Dual1* v, const Dual1* a, const Dual1* u,
-                Dual1* r) const override {
-    self().residual_t(t, q, v, a, u, r);
+#define FLEXINV_OVERRIDE_OUTPUTS(S)                                           \
+  void outputs(const S* q, const S* v, const S* a, S* y) const override { \
+    self().outputs_t(q, v, a, y);                                            \
   }
-  void outputs(const double* q, const double* v, const double* a, double* y) const override {
-    self().outputs_t(q, v, a, y);
-  }
-  void outputs(const Dual1* q, const Dual1* v, const Dual1* a, Dual1* y) const override {
-    self().outputs_t(q, v, a, y);
-  }
-  void outputs(const Dual2* q, const Dual2* v, const Dual2* a, Dual2* y) const override {
-    self().outputs_t(q, v, a, y);
-  }
+  FLEXINV_RESIDUAL_SCALARS(FLEXINV_OVERRIDE_RESIDUAL)
+  FLEXINV_OUTPUT_SCALARS(FLEXINV_OVERRIDE_OUTPUTS)
+#undef FLEXINV_OVERRIDE_RESIDUAL
+#undef FLEXINV_OVERRIDE_OUTPUTS
   using Model::outputs;
   using Model::residual;
 
  private:
   const Derived& self() const { return static_cast<const Derived&>(*this); }
 };
+
+/// A model's .cpp instantiates its templated terms for every scalar with
+///   #define FLEXINV_MODEL_CLASS Name
+///   #include "problems/model_instantiate.inc"
 
 /// The model with every elastic coordinate frozen: q = T q_r. Its residual is the projection
 /// Tᵀ r(t, T q_r, T v_r, T a_r, u) (virtual power with the elastic coordinates locked), so it is

@@ -66,16 +66,32 @@ int read_step_order(const Field& f) {
   if (!f.has("order")) return 9;
   Field o = f["order"];
   int k = o.integer();
-  if (k != 7 && k != 9)
-    o.fail("must be 7 or 9 (degree of the smooth-step polynomial; 9 is smoother)");
+  if (k < 7 || k > 2 * kPathMaxOrder + 1 || k % 2 == 0)
+    o.fail("must be an odd degree 7.." + std::to_string(2 * kPathMaxOrder + 1) +
+           " (degree 2p+1 of the smooth-step polynomial, continuous up to derivative p)");
   return k;
 }
 
 // ---------------------------------------------------------------------------------------------
 // Polynomial smooth steps (coefficients low to high, see path.hpp).
 
-constexpr std::array<double, 8> kStep7 = {0, 0, 0, 0, 35, -84, 70, -20};
-constexpr std::array<double, 10> kStep9 = {0, 0, 0, 0, 0, 126, -420, 540, -315, 70};
+// σ of degree 2p+1 (continuity p): σ(τ) = τ^{p+1} Σ_{j=0..p} C(p+j, j) (1−τ)^j, whose derivatives
+// 1..p vanish at τ = 0 and τ = 1; p = 3 gives σ7, p = 4 gives σ9.
+std::vector<double> step_coefficients(int degree) {
+  const int p = (degree - 1) / 2;
+  std::vector<double> c(degree + 1, 0.0);
+  double binom_pj = 1.0;  // C(p+j, j)
+  for (int j = 0; j <= p; ++j) {
+    if (j > 0) binom_pj = binom_pj * (p + j) / j;
+    // τ^{p+1} (1−τ)^j = Σ_i C(j, i) (−1)^i τ^{p+1+i}
+    double binom_ji = 1.0;
+    for (int i = 0; i <= j; ++i) {
+      if (i > 0) binom_ji = binom_ji * (j - i + 1) / i;
+      c[p + 1 + i] += binom_pj * binom_ji * (i % 2 ? -1.0 : 1.0);
+    }
+  }
+  return c;
+}
 // ∫₀^τ σ9: the distance covered while the speed ramps up; equals 1/2 at τ = 1 by symmetry.
 constexpr std::array<double, 11> kStep9Integral = {0, 0, 0, 0, 0, 0, 21, -60, 67.5, -35, 7};
 
@@ -87,7 +103,15 @@ J horner(const std::array<double, M>& a, const J& x) {
 }
 
 J smooth_step(int order, const J& tau) {
-  return order == 7 ? horner(kStep7, tau) : horner(kStep9, tau);
+  static const std::array<std::vector<double>, kPathMaxOrder + 1> table = [] {
+    std::array<std::vector<double>, kPathMaxOrder + 1> t;
+    for (int p = 3; p <= kPathMaxOrder; ++p) t[p] = step_coefficients(2 * p + 1);
+    return t;
+  }();
+  const std::vector<double>& a = table[(order - 1) / 2];
+  J r(a.back());
+  for (size_t i = a.size() - 1; i-- > 0;) r = r * tau + a[i];
+  return r;
 }
 
 // Internal base: lets require_continuity phrase advice specific to the path type.
@@ -97,10 +121,9 @@ class PathBase : public Path {
   virtual std::string smoothness_hint(int needed) const = 0;
 };
 
-std::string step_hint(int order, int needed) {
-  if (order == 7 && needed <= 4) return "choose order: 9, which is continuous up to derivative 4";
-  return "order: 9 is the smoothest step, continuous up to derivative 4; line, circle and "
-         "figure_eight paths are continuous up to derivative 5";
+std::string step_hint(int, int needed) {
+  return "choose order: " + std::to_string(2 * needed + 1) +
+         ", whose smooth step is continuous up to derivative " + std::to_string(needed);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -112,7 +135,7 @@ class RestToRest : public PathBase {
 
   int dim() const override { return static_cast<int>(start_.size()); }
   double duration() const override { return T_; }
-  int continuity() const override { return order_ == 7 ? 3 : 4; }
+  int continuity() const override { return (order_ - 1) / 2; }
   std::string type_name() const override { return "rest_to_rest"; }
   std::string smoothness_hint(int needed) const override { return step_hint(order_, needed); }
   std::string describe() const override {
@@ -156,7 +179,7 @@ class Waypoints : public PathBase {
 
   int dim() const override { return static_cast<int>(points_[0].size()); }
   double duration() const override { return total_; }
-  int continuity() const override { return order_ == 7 ? 3 : 4; }
+  int continuity() const override { return (order_ - 1) / 2; }
   std::string type_name() const override { return "waypoints"; }
   std::string smoothness_hint(int needed) const override { return step_hint(order_, needed); }
   std::string describe() const override {
@@ -241,8 +264,10 @@ class ProfiledCurve : public PathBase {
   int dim() const override { return 2; }
   double duration() const override { return profile_.duration(); }
   int continuity() const override { return 5; }
-  std::string smoothness_hint(int) const override {
-    return "no path type is continuous beyond derivative " + std::to_string(kPathMaxOrder);
+  std::string smoothness_hint(int needed) const override {
+    return "line, circle and figure_eight are continuous up to derivative 5; rest_to_rest and "
+           "waypoints with order: " + std::to_string(2 * needed + 1) +
+           " are continuous up to derivative " + std::to_string(needed);
   }
   void eval(double t, int max_order, Eigen::MatrixXd& out) const override {
     check_order(max_order);

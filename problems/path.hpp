@@ -10,7 +10,10 @@
 //  rest_to_rest  y(t) = y0 + (y1 - y0)·σ(t/T) with the polynomial smooth step
 //                  σ7(τ) = 35τ⁴ - 84τ⁵ + 70τ⁶ - 20τ⁷                 (σ' = 140 τ³(1-τ)³)
 //                  σ9(τ) = 126τ⁵ - 420τ⁶ + 540τ⁷ - 315τ⁸ + 70τ⁹      (σ' = 630 τ⁴(1-τ)⁴)
-//                whose derivatives 1..3 resp. 1..4 vanish at τ = 0 and 1: C³ resp. C⁴ on ℝ.
+//                whose derivatives 1..3 resp. 1..4 vanish at τ = 0 and 1: C³ resp. C⁴ on ℝ;
+//                in general `order: 2p+1` (p = 3..8) is the step
+//                  σ(τ) = τ^{p+1} Σ_{j=0..p} C(p+j, j)(1−τ)^j,  C^p on ℝ,
+//                for inversions whose relative degree exceeds 4 (spring chains).
 //  waypoints     rest-to-rest segments through a list of points, with an optional dwell.
 //  line, circle, figure_eight (planar, 2 outputs)
 //                the arc length (for figure_eight the curve parameter φ) follows a speed
@@ -46,7 +49,7 @@
 
 namespace flexinv {
 
-constexpr int kPathMaxOrder = 5;  // derivatives 0..5 are available from every path
+constexpr int kPathMaxOrder = 8;  // derivatives 0..8 are available from every path
 
 class Path {
  public:

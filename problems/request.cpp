@@ -11,7 +11,7 @@
 namespace flexinv {
 
 const std::vector<std::string>& known_methods() {
-  static const std::vector<std::string> m = {"rigid"};
+  static const std::vector<std::string> m = {"rigid", "dae"};
   return m;
 }
 
@@ -44,8 +44,8 @@ Request load_request_core(const Field& root, const std::string& model_text,
   bool known = false;
   for (const auto& k : known_methods()) known |= (k == m);
   if (!known) {
-    if (m == "dae" || m == "bvp" || m == "optimal")
-      meth.fail("this method is not available in this build yet (available: rigid)");
+    if (m == "bvp" || m == "optimal")
+      meth.fail("this method is not available in this build yet (available: rigid, dae)");
     meth.fail("unknown method (expected rigid, dae, bvp or optimal)");
   }
   r.method = m;

@@ -335,15 +335,8 @@ Mat SerialArm::rigid_embedding() const {
   return T;
 }
 
-template void SerialArm::residual_t<double>(double, const double*, const double*, const double*,
-                                            const double*, double*) const;
-template void SerialArm::residual_t<Dual1>(double, const Dual1*, const Dual1*, const Dual1*,
-                                           const Dual1*, Dual1*) const;
-template void SerialArm::outputs_t<double>(const double*, const double*, const double*,
-                                           double*) const;
-template void SerialArm::outputs_t<Dual1>(const Dual1*, const Dual1*, const Dual1*,
-                                          Dual1*) const;
-template void SerialArm::outputs_t<Dual2>(const Dual2*, const Dual2*, const Dual2*,
-                                          Dual2*) const;
+
+#define FLEXINV_MODEL_CLASS SerialArm
+#include "problems/model_instantiate.inc"
 
 }  // namespace flexinv

@@ -71,15 +71,8 @@ double SpringChain::potential_energy(const Vec& q) const { return 0.5 * q.dot(K_
 double SpringChain::elastic_energy(const Vec& q) const { return potential_energy(q); }
 Mat SpringChain::rigid_embedding() const { return Mat::Ones(nq(), 1); }
 
-template void SpringChain::residual_t<double>(double, const double*, const double*, const double*,
-                                              const double*, double*) const;
-template void SpringChain::residual_t<Dual1>(double, const Dual1*, const Dual1*, const Dual1*,
-                                             const Dual1*, Dual1*) const;
-template void SpringChain::outputs_t<double>(const double*, const double*, const double*,
-                                             double*) const;
-template void SpringChain::outputs_t<Dual1>(const Dual1*, const Dual1*, const Dual1*,
-                                            Dual1*) const;
-template void SpringChain::outputs_t<Dual2>(const Dual2*, const Dual2*, const Dual2*,
-                                            Dual2*) const;
+
+#define FLEXINV_MODEL_CLASS SpringChain
+#include "problems/model_instantiate.inc"
 
 }  // namespace flexinv

@@ -1,7 +1,8 @@
 # Numerics: integrators, inversions, BVP and optimisation. Talks to models only through
 # problems/model.hpp.
 add_library(flexinv_solvers STATIC
-  simulate.cpp trajectory.cpp summary_json.cpp replay.cpp rigid.cpp inversion.cpp)
+  simulate.cpp trajectory.cpp summary_json.cpp replay.cpp rigid.cpp servo.cpp dae.cpp
+  inversion.cpp)
 target_link_libraries(flexinv_solvers
   PUBLIC flexinv_problems
          SUNDIALS::idas SUNDIALS::cvodes SUNDIALS::kinsol SUNDIALS::nvecserial

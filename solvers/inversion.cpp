@@ -1,12 +1,14 @@
 #include "solvers/inversion.hpp"
 
 #include "problems/errors.hpp"
+#include "solvers/dae.hpp"
 #include "solvers/rigid.hpp"
 
 namespace flexinv {
 
 InversionResult invert(const Request& req, const SolveControl& control) {
   if (req.method == "rigid") return invert_rigid(req, control);
+  if (req.method == "dae") return invert_dae(req, control);
   throw InputError(req.origin + ": method = " + req.method + ": not available in this build");
 }
 

@@ -47,15 +47,17 @@ void expect_contains(const std::string& msg, const std::vector<std::string>& par
 // Derivative k+1 returned by eval must match the central difference of derivative k, k < 5,
 // relative to the size of derivative k+1 over the whole path.
 void expect_fd_consistent(const Path& p, const std::vector<double>& times, double h = 1e-5) {
-  Eigen::VectorXd scale = Eigen::VectorXd::Zero(kPathMaxOrder + 1);
+  constexpr int kChecked = 5;
+  Eigen::VectorXd scale = Eigen::VectorXd::Zero(kChecked + 1);
   for (int i = 0; i <= 1000; ++i) {
-    Eigen::MatrixXd d = at(p, p.duration() * i / 1000.0);
-    for (int k = 0; k <= kPathMaxOrder; ++k)
+    Eigen::MatrixXd d = at(p, p.duration() * i / 1000.0, kChecked);
+    for (int k = 0; k <= kChecked; ++k)
       scale(k) = std::max(scale(k), d.col(k).cwiseAbs().maxCoeff());
   }
   for (double t : times) {
-    Eigen::MatrixXd plus = at(p, t + h), minus = at(p, t - h), mid = at(p, t);
-    for (int k = 0; k < kPathMaxOrder; ++k) {
+    Eigen::MatrixXd plus = at(p, t + h, kChecked), minus = at(p, t - h, kChecked),
+                    mid = at(p, t, kChecked);
+    for (int k = 0; k < kChecked; ++k) {
       for (int i = 0; i < p.dim(); ++i) {
         double fd = (plus(i, k) - minus(i, k)) / (2 * h);
         EXPECT_NEAR(mid(i, k + 1), fd, 1e-6 * scale(k + 1))
@@ -228,7 +230,7 @@ TEST(Line, SpeedLimitEndpointsAndSmoothness) {
   // Derivatives 0..5 are continuous across the joins (rest/ramp, ramp/cruise, ...): over
   // 2e-12 s derivative 5 may only move by about its rate, the (bounded) 6th derivative ~1e5.
   for (double tj : {0.0, Ta, p->duration() - Ta, p->duration()}) {
-    Eigen::MatrixXd a = at(*p, tj - 1e-12), b = at(*p, tj + 1e-12);
+    Eigen::MatrixXd a = at(*p, tj - 1e-12, 5), b = at(*p, tj + 1e-12, 5);
     EXPECT_LT((a - b).cwiseAbs().maxCoeff(), 1e-6) << "join at " << tj;
   }
 }

@@ -1,0 +1,474 @@
+#include "solvers/dae.hpp"
+
+#include <idas/idas.h>
+#include <nvector/nvector_serial.h>
+#include <sunlinsol/sunlinsol_dense.h>
+#include <sunmatrix/sunmatrix_dense.h>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <limits>
+#include <sstream>
+
+#include "problems/errors.hpp"
+#include "problems/path.hpp"
+#include "solvers/replay.hpp"
+
+namespace flexinv {
+
+namespace {
+
+std::string num(double x, int precision = 6) {
+  std::ostringstream os;
+  os.precision(precision);
+  os << x;
+  return os.str();
+}
+
+std::string eigen_text(const std::complex<double>& z) {
+  if (std::abs(z.imag()) <= 1e-9 * std::abs(z)) return num(z.real(), 5);
+  return num(z.real(), 5) + (z.imag() < 0 ? " - " : " + ") + num(std::abs(z.imag()), 5) + "i";
+}
+
+std::string output_names(const Model& m, const std::vector<int>& out) {
+  std::string s;
+  for (size_t i = 0; i < out.size(); ++i) s += (i ? ", " : "") + m.sensors()[out[i]].name;
+  return s;
+}
+
+}  // namespace
+
+DaeInverse::DaeInverse(std::shared_ptr<const Model> model, std::vector<int> outputs,
+                       std::shared_ptr<const Path> path, double t0, const std::string& origin)
+    : model_(std::move(model)), out_(std::move(outputs)), path_(std::move(path)) {
+  const Model& M = *model_;
+  const int n = M.nq(), nx = 2 * n;
+  Mat Yd;
+  path_->eval(t0, 0, Yd);
+  RestState rest = rest_state(M, out_, t0, Yd.col(0), M.initial_q());
+  x0_ = Vec::Zero(nx);
+  x0_.head(n) = rest.q;
+  u0_ = rest.u;
+  servo_ = std::make_unique<ServoConstraints>(model_, out_, x0_, u0_);
+  const ServoConstraints& sv = *servo_;
+  std::string rd;
+  for (int i = 0; i < sv.m(); ++i) rd += (i ? ", " : "") + std::to_string(sv.relative_degrees()[i]);
+  require_continuity(*path_, sv.max_relative_degree(), origin + ": path",
+                     "dae inversion of " + M.name() + " with output " + output_names(M, out_) +
+                         " (relative degree " + rd + ")");
+  // Partition: the p best-conditioned state components of ∂φ/∂x become algebraic.
+  const int p = sv.p();
+  S_.clear();
+  N_.clear();
+  if (p > 0) {
+    Mat Phi = sv.jacobian(x0_, u0_).topLeftCorner(p, nx);
+    Eigen::ColPivHouseholderQR<Mat> qr(Phi);
+    qr.setThreshold(1e-10);
+    if (qr.rank() < p)
+      throw InfeasibleError("the servo constraints of output " + output_names(M, out_) +
+                            " are dependent at the start of the path (rank " +
+                            std::to_string(qr.rank()) + " of " + std::to_string(p) + ")");
+    for (int j = 0; j < p; ++j) S_.push_back(qr.colsPermutation().indices()[j]);
+    std::sort(S_.begin(), S_.end());
+  }
+  for (int i = 0; i < nx; ++i)
+    if (!std::binary_search(S_.begin(), S_.end(), i)) N_.push_back(i);
+  if (N_.empty()) return;
+  // Zero dynamics, linearised at the rest state: rows/columns of ẋ_N vs the algebraic rest.
+  const int nz = this->nz(), nN = static_cast<int>(N_.size()), nW = nz - nN;
+  Vec z0 = Vec::Zero(nz);
+  z0.head(nx) = x0_;
+  z0.tail(sv.m()) = u0_;
+  Mat G;
+  dae_jacobian(t0, z0, 0.0, G);
+  std::vector<int> W;
+  for (int c = 0; c < nz; ++c)
+    if (std::find(N_.begin(), N_.end(), c) == N_.end()) W.push_back(c);
+  Mat GNN(nN, nN), GNW(nN, nW), GAN(nW, nN), GAW(nW, nW);
+  for (int r = 0; r < nN; ++r) {
+    for (int c = 0; c < nN; ++c) GNN(r, c) = G(r, N_[c]);
+    for (int c = 0; c < nW; ++c) GNW(r, c) = G(r, W[c]);
+  }
+  for (int r = 0; r < nW; ++r) {
+    for (int c = 0; c < nN; ++c) GAN(r, c) = G(nN + r, N_[c]);
+    for (int c = 0; c < nW; ++c) GAW(r, c) = G(nN + r, W[c]);
+  }
+  Mat Azd = -(GNN - GNW * GAW.fullPivLu().solve(GAN));
+  zd_ = Eigen::EigenSolver<Mat>(Azd, false).eigenvalues();
+  std::vector<std::complex<double>> unstable;
+  double rho = 0;
+  for (Eigen::Index i = 0; i < zd_.size(); ++i) rho = std::max(rho, std::abs(zd_[i]));
+  for (Eigen::Index i = 0; i < zd_.size(); ++i)
+    if (zd_[i].real() > 1e-6 * std::abs(zd_[i]) + 1e-9 * rho)
+      unstable.push_back(zd_[i]);
+  if (!unstable.empty()) {
+    std::sort(unstable.begin(), unstable.end(),
+              [](auto a, auto b) { return a.real() < b.real(); });
+    std::string ev;
+    for (size_t i = 0; i < unstable.size(); ++i) ev += (i ? ", " : "") + eigen_text(unstable[i]);
+    throw InfeasibleError(
+        "output " + output_names(M, out_) + " of " + M.name() + " is non-minimum phase: its " +
+        "zero dynamics (the internal dynamics while the output follows the path) have " +
+        std::to_string(unstable.size()) + " unstable eigenvalue" +
+        (unstable.size() > 1 ? "s " : " ") + ev + " [1/s], so integrating them forward in time diverges; use method: bvp (stable inversion: "
+        "the input starts before the motion)");
+  }
+}
+
+int DaeInverse::derivative_column(int i) const {
+  const int n = model_->nq();
+  return i < n ? n + i : 2 * n + (i - n);
+}
+
+void DaeInverse::dae_residual(double t, const Vec& z, const Vec& zp, Vec& F) const {
+  const Model& M = *model_;
+  const int n = M.nq(), m = M.nu(), nx = 2 * n, nN = static_cast<int>(N_.size());
+  F.resize(nz());
+  for (int j = 0; j < nN; ++j) F[j] = zp[N_[j]] - z[derivative_column(N_[j])];
+  M.residual(t, z.data(), z.data() + n, z.data() + nx, z.data() + 3 * n, F.data() + nN);
+  Mat Yd;
+  path_->eval(t, servo_->max_relative_degree(), Yd);
+  F.tail(servo_->p() + m) = servo_->residual(Yd, z.head(nx), z.tail(m));
+}
+
+void DaeInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J) const {
+  const Model& M = *model_;
+  const int n = M.nq(), m = M.nu(), nx = 2 * n, nN = static_cast<int>(N_.size());
+  J.setZero(nz(), nz());
+  for (int j = 0; j < nN; ++j) {
+    J(j, N_[j]) = cj;
+    J(j, derivative_column(N_[j])) = -1.0;
+  }
+  Vec q = z.head(n), v = z.segment(n, n), a = z.segment(nx, n), u = z.tail(m);
+  Mat Rq, Rv, Ra, Ru;
+  M.residual_jacobians(t, q, v, a, u, &Rq, &Rv, &Ra, &Ru);
+  J.block(nN, 0, n, n) = Rq;
+  J.block(nN, n, n, n) = Rv;
+  J.block(nN, nx, n, n) = Ra;
+  J.block(nN, 3 * n, n, m) = Ru;
+  Mat Js = servo_->jacobian(z.head(nx), u);
+  const int ns = servo_->p() + m;
+  J.block(nN + n, 0, ns, nx) = Js.leftCols(nx);
+  J.block(nN + n, 3 * n, ns, m) = Js.rightCols(m);
+}
+
+void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w) const {
+  const int m = servo_->m(), nS = servo_->p();
+  Mat Yd;
+  path_->eval(t, servo_->max_relative_degree(), Yd);
+  auto refresh = [&] {
+    Mat J = servo_->jacobian(x, u), A(nS + m, nS + m);
+    for (int c = 0; c < nS; ++c) A.col(c) = J.col(S_[c]);
+    A.rightCols(m) = J.rightCols(m);
+    w.H = A.fullPivLu().inverse();
+    w.have = w.H.allFinite();
+  };
+  auto apply = [&](const Vec& d) {
+    for (int c = 0; c < nS; ++c) x[S_[c]] += d[c];
+    u += d.tail(m);
+  };
+  // Quasi-Newton (Broyden's update of the inverse Jacobian, carried from sample to sample): the
+  // exact Jacobian is computed only when the steps stop contracting. The high derivative rows
+  // (e.g. the 4th derivative of a flexible-joint arm's tip, sums of terms of size k/J_m) carry
+  // round-off far above the others, so convergence is judged on the steps: below 1e-13 relative,
+  // or no longer contracting at a size below 1e-8 relative (the residual is at its round-off).
+  Vec F = servo_->residual(Yd, x, u);
+  bool fresh = false;
+  double prev = std::numeric_limits<double>::infinity();
+  for (int it = 0; it < 40 && F.allFinite(); ++it) {
+    if (!w.have) refresh(), fresh = true;
+    const Vec d = -w.H * F;
+    if (!d.allFinite()) break;
+    apply(d);
+    double size = 0;
+    for (int c = 0; c < nS; ++c)
+      size = std::max(size, std::abs(d[c]) / (1 + std::abs(x[S_[c]])));
+    size = std::max(size, d.tail(m).cwiseAbs().maxCoeff() / (1 + u.cwiseAbs().maxCoeff()));
+    if (size <= 1e-13) return;
+    if (size > 0.5 * prev) {
+      if (size <= 1e-8) return;
+      if (!fresh) {
+        apply(-d);  // back to the last point, with an exact Jacobian there
+        w.have = false;
+        prev = std::numeric_limits<double>::infinity();
+        continue;
+      }
+    }
+    prev = size;
+    const Vec Fn = servo_->residual(Yd, x, u);
+    const Vec y = Fn - F, Hy = w.H * y;
+    const double den = d.dot(Hy);
+    if (std::abs(den) > 1e-300) w.H += ((d - Hy) / den) * (d.transpose() * w.H);
+    F = Fn;
+    fresh = false;
+  }
+  w.have = false;
+  F = servo_->residual(Yd, x, u);
+  std::ostringstream os;
+  os.precision(6);
+  os << "the servo constraints have no solution near the previous sample at t = " << t
+     << " s (the path leaves the workspace, passes a singular configuration, or needs more "
+        "than the actuators can deliver there; constraint residual "
+     << F.cwiseAbs().maxCoeff() << ")";
+  throw InfeasibleError(os.str());
+}
+
+namespace {
+
+struct IdaCtx {
+  const DaeInverse* inv;
+  Vec z, zp, F;
+  Mat J;
+  std::exception_ptr error;
+};
+
+int dae_residual_cb(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr, void* ud) {
+  IdaCtx& c = *static_cast<IdaCtx*>(ud);
+  try {
+    const int nz = c.inv->nz();
+    c.z = Eigen::Map<const Vec>(N_VGetArrayPointer(yy), nz);
+    c.zp = Eigen::Map<const Vec>(N_VGetArrayPointer(yp), nz);
+    c.inv->dae_residual(t, c.z, c.zp, c.F);
+    if (!c.F.allFinite()) return 1;
+    Eigen::Map<Vec>(N_VGetArrayPointer(rr), nz) = c.F;
+    return 0;
+  } catch (...) {
+    c.error = std::current_exception();
+    return -1;
+  }
+}
+
+int dae_jacobian_cb(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector, N_Vector, SUNMatrix J,
+                    void* ud, N_Vector, N_Vector, N_Vector) {
+  IdaCtx& c = *static_cast<IdaCtx*>(ud);
+  try {
+    const int nz = c.inv->nz();
+    c.z = Eigen::Map<const Vec>(N_VGetArrayPointer(yy), nz);
+    c.inv->dae_jacobian(t, c.z, cj, c.J);
+    Eigen::Map<Mat>(SUNDenseMatrix_Data(J), nz, nz) = c.J;
+    return 0;
+  } catch (...) {
+    c.error = std::current_exception();
+    return -1;
+  }
+}
+
+// The IDAS objects of one integration, freed in every case.
+struct Ida {
+  SUNContext ctx = nullptr;
+  N_Vector yy = nullptr, yp = nullptr, id = nullptr;
+  SUNMatrix A = nullptr;
+  SUNLinearSolver LS = nullptr;
+  void* mem = nullptr;
+  explicit Ida(int nz) {
+    SUNContext_Create(nullptr, &ctx);
+    yy = N_VNew_Serial(nz, ctx);
+    yp = N_VNew_Serial(nz, ctx);
+    id = N_VNew_Serial(nz, ctx);
+    A = SUNDenseMatrix(nz, nz, ctx);
+    LS = SUNLinSol_Dense(yy, A, ctx);
+    mem = IDACreate(ctx);
+  }
+  ~Ida() {
+    IDAFree(&mem);
+    SUNLinSolFree(LS);
+    SUNMatDestroy(A);
+    N_VDestroy(yy);
+    N_VDestroy(yp);
+    N_VDestroy(id);
+    SUNContext_Free(&ctx);
+  }
+  Ida(const Ida&) = delete;
+  Ida& operator=(const Ida&) = delete;
+};
+
+// Cubic Hermite interpolation on [0, h] at θ h.
+Vec hermite(const Vec& y0, const Vec& d0, const Vec& y1, const Vec& d1, double h, double th) {
+  const double h00 = (1 + 2 * th) * (1 - th) * (1 - th), h10 = th * (1 - th) * (1 - th);
+  const double h01 = th * th * (3 - 2 * th), h11 = th * th * (th - 1);
+  return h00 * y0 + h10 * h * d0 + h01 * y1 + h11 * h * d1;
+}
+
+}  // namespace
+
+InversionResult invert_dae(const Request& req, const SolveControl& control) {
+  auto wall0 = std::chrono::steady_clock::now();
+  const Model& M = *req.model;
+  const int n = M.nq(), m = M.nu(), nx = 2 * n;
+  const double t0 = req.t_start();
+  DaeInverse inv(req.model, req.output_index, req.path, t0, req.origin);
+  const std::vector<int>& Nd = inv.differential();
+  const int nN = static_cast<int>(Nd.size());
+  const Eigen::Index N = req.samples();
+  const double h = 1.0 / req.sample_rate;
+
+  InversionResult res;
+  Trajectory& tr = res.trajectory;
+  tr = Trajectory::for_model(M, N);
+  Summary& s = res.summary;
+  s.method = "dae";
+  s.outputs = req.outputs;
+  s.t_start = t0;
+  s.t_end = t0 + static_cast<double>(N - 1) * h;
+  s.sample_rate_hz = req.sample_rate;
+  s.samples = N;
+
+  Mat X(N, nx), dXN(N, nN);  // states, and derivatives of the internal ones (for interpolation)
+  DaeInverse::Work work;
+  Vec x = inv.x0(), u = inv.u0();
+  auto record = [&](Eigen::Index k, double t) {
+    inv.solve_algebraic(t, x, u, work);
+    Vec q = x.head(n), v = x.tail(n);
+    Vec a = M.accelerations(t, q, v, u);
+    tr.t[k] = t;
+    tr.q.row(k) = q.transpose();
+    tr.v.row(k) = v.transpose();
+    tr.u.row(k) = u.transpose();
+    tr.y.row(k) = M.outputs(q, v, a).transpose();
+    X.row(k) = x.transpose();
+    for (int j = 0; j < nN; ++j) dXN(k, j) = Nd[j] < n ? v[Nd[j]] : a[Nd[j] - n];
+  };
+  long ida_steps = 0;
+  if (nN == 0) {
+    // Flat output: the algebraic equations at every sample, started from an extrapolation.
+    Mat U(N, m);
+    for (Eigen::Index k = 0; k < N; ++k) {
+      if (k % 256 == 0) {
+        control.check();
+        control.report("dae", static_cast<double>(k) / static_cast<double>(N));
+      }
+      if (k >= 4) {  // cubic extrapolation
+        x = 4 * X.row(k - 1) - 6 * X.row(k - 2) + 4 * X.row(k - 3) - X.row(k - 4);
+        u = 4 * U.row(k - 1) - 6 * U.row(k - 2) + 4 * U.row(k - 3) - U.row(k - 4);
+      }
+      record(k, t0 + static_cast<double>(k) * h);
+      U.row(k) = u.transpose();
+    }
+  } else {
+    // Internal dynamics by IDAS on the index-1 system; algebraic variables excluded from the
+    // error test (they follow from x_N through equations solved to round-off).
+    const int nz = inv.nz();
+    Ida ida(nz);
+    IdaCtx c{&inv, Vec(nz), Vec(nz), Vec(nz), Mat(nz, nz), nullptr};
+    Eigen::Map<Vec> z(N_VGetArrayPointer(ida.yy), nz), zp(N_VGetArrayPointer(ida.yp), nz),
+        id(N_VGetArrayPointer(ida.id), nz);
+    z.setZero();
+    zp.setZero();
+    id.setZero();
+    record(0, t0);
+    z.head(nx) = x;
+    z.tail(m) = u;
+    for (int i : Nd) id[i] = 1.0;
+    IDAInit(ida.mem, dae_residual_cb, t0, ida.yy, ida.yp);
+    IDASStolerances(ida.mem, 1e-10, 1e-12);
+    IDASetUserData(ida.mem, &c);
+    IDASetErrHandlerFn(
+        ida.mem, [](int, const char*, const char*, char*, void*) {}, nullptr);
+    IDASetLinearSolver(ida.mem, ida.LS, ida.A);
+    IDASetJacFn(ida.mem, dae_jacobian_cb);
+    IDASetId(ida.mem, ida.id);
+    IDASetSuppressAlg(ida.mem, SUNTRUE);
+    IDASetMaxNumSteps(ida.mem, 100000);
+    if (N > 1) IDASetStopTime(ida.mem, t0 + static_cast<double>(N - 1) * h);
+    for (Eigen::Index k = 1; k < N; ++k) {
+      if (k % 256 == 0) {
+        control.check();
+        control.report("dae", static_cast<double>(k) / static_cast<double>(N));
+      }
+      const double t = t0 + static_cast<double>(k) * h;
+      sunrealtype tret = 0;
+      int flag = IDASolve(ida.mem, t, &tret, ida.yy, ida.yp, IDA_NORMAL);
+      if (c.error) std::rethrow_exception(c.error);
+      if (flag < 0) {
+        const char* name = IDAGetReturnFlagName(flag);
+        std::string why = name ? name : "unknown";
+        std::free(const_cast<char*>(name));
+        throw SolverError("dae: IDAS stopped integrating the internal dynamics at t = " +
+                          num(tret) + " s (" + why + ")");
+      }
+      x = z.head(nx);  // x_N from IDAS; x_S and u are projected onto the constraints
+      u = z.tail(m);
+      record(k, t);
+    }
+    IDAGetNumSteps(ida.mem, &ida_steps);
+  }
+
+  // Residuals on the returned grid.
+  double res_max = 0, path_err = 0, servo_max = 0;
+  Mat Yd;
+  for (Eigen::Index k = 0; k < N; ++k) {
+    Vec q = tr.q.row(k).transpose(), v = tr.v.row(k).transpose(), uk = tr.u.row(k).transpose();
+    Vec a = M.accelerations(tr.t[k], q, v, uk);
+    res_max = std::max(res_max, M.residual(tr.t[k], q, v, a, uk).cwiseAbs().maxCoeff());
+    req.path->eval(tr.t[k], inv.servo().max_relative_degree(), Yd);
+    for (int i = 0; i < m; ++i)
+      path_err = std::max(path_err, std::abs(tr.y(k, req.output_index[i]) - Yd(i, 0)));
+    servo_max = std::max(
+        servo_max, inv.servo().residual(Yd, X.row(k).transpose(), uk).cwiseAbs().maxCoeff());
+  }
+  s.residual_max = res_max;
+  s.path_error_max = path_err;
+  s.extra["servo_residual_max"] = servo_max;
+  s.extra["relative_degree"] = inv.servo().max_relative_degree();
+  s.extra["internal_dynamics_dim"] = nN;
+  if (nN > 0) {
+    double re_max = -1e300;
+    for (Eigen::Index i = 0; i < inv.zero_dynamics().size(); ++i)
+      re_max = std::max(re_max, inv.zero_dynamics()[i].real());
+    s.extra["zero_dynamics_max_real"] = re_max;
+    s.extra["ida_steps"] = static_cast<double>(ida_steps);
+  }
+  for (int i = 0; i < m; ++i) {
+    s.peak_inputs.push_back(tr.u.col(i).cwiseAbs().maxCoeff());
+    s.rms_inputs.push_back(std::sqrt(tr.u.col(i).squaredNorm() / static_cast<double>(N)));
+  }
+  s.solve_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  s.status = "ok";
+  s.message = nN == 0 ? "flat output: no internal dynamics"
+                      : "internal dynamics of dimension " + std::to_string(nN) +
+                            " (stable zero dynamics, slowest decay rate " +
+                            num(-s.extra["zero_dynamics_max_real"], 4) + " 1/s)";
+
+  if (req.replay) {
+    // The exact input at any t: x_N by cubic Hermite interpolation of the samples (flat: none),
+    // then the algebraic equations solved for x_S and u.
+    DaeInverse::Work rw;
+    double cached_t = NAN;
+    Vec cached_u(m);
+    InputFunction u_of_t = [&](double t, double* out) {
+      if (t != cached_t) {
+        Eigen::Index k = static_cast<Eigen::Index>(std::floor((t - t0) / h));
+        k = std::clamp<Eigen::Index>(k, 0, std::max<Eigen::Index>(N - 2, 0));
+        const double th = N > 1 ? std::clamp((t - tr.t[k]) / h, 0.0, 1.0) : 0.0;
+        const Eigen::Index k1 = std::min(k + 1, N - 1);
+        Vec xg = (1 - th) * X.row(k).transpose() + th * X.row(k1).transpose();
+        Vec ug = (1 - th) * tr.u.row(k).transpose() + th * tr.u.row(k1).transpose();
+        if (nN > 0) {
+          Vec y0(nN), y1(nN);
+          for (int j = 0; j < nN; ++j) y0[j] = X(k, Nd[j]), y1[j] = X(k1, Nd[j]);
+          Vec xn = hermite(y0, dXN.row(k).transpose(), y1, dXN.row(k1).transpose(), h, th);
+          for (int j = 0; j < nN; ++j) xg[Nd[j]] = xn[j];
+        }
+        inv.solve_algebraic(t, xg, ug, rw);
+        cached_t = t;
+        cached_u = ug;
+      }
+      for (int i = 0; i < m; ++i) out[i] = cached_u[i];
+    };
+    ReplayReport rep = replay(M, u_of_t, inv.x0().head(n), inv.x0().tail(n), tr.t, *req.path,
+                              req.output_index, req.replay_rtol, &control, req.replay_max_steps);
+    s.replay_error_max = rep.ok ? rep.error_max : -1.0;
+    s.replay_time_s = rep.wall_time_s;
+    if (!rep.ok) {
+      s.status = "failed";
+      s.message = "replay failed: " + rep.message + "; " + s.message;
+    }
+  }
+  return res;
+}
+
+}  // namespace flexinv

@@ -1,0 +1,84 @@
+// Servo-constraint inversion (`method: dae`) for minimum-phase outputs.
+//
+// The DAE  M(q) v̇ = f(q, v) + B u,  q̇ = v,  y_sel(q) = y_d(t)  has index r + 1 for relative degree
+// r (3 for rigid arms and collocated outputs, 5 for flexible-joint arms), beyond what IDAS
+// solves. Index reduction used here: the derivative array of the servo constraint up to the
+// relative degree (solvers/servo.hpp) with coordinate partitioning — a "minimal extension" in the
+// state x = [q; v]:
+//   * the p = Σ r_i hidden constraints φ(t, x) = 0 determine p state components x_S (chosen by
+//     column-pivoted QR of ∂φ/∂x at the start: the best-conditioned ones); they become algebraic;
+//   * the remaining 2n − p components x_N are the internal dynamics, integrated by IDAS;
+//   * ψ(t, x, u) = 0 determines u (its Jacobian in u, the decoupling matrix, is invertible).
+// The reduced system, unknowns z = [x; a; u], a = v̇,
+//     ẋ_N = (v or a)_N,   r(t, q, v, a, u) = 0,   φ(t, x) = 0,   ψ(t, x, u) = 0,
+// has index 1 and exact Jacobians (dual numbers on the model and on the Taylor jets). If p = 2n
+// the output is flat (rigid arms, flexible-joint arms, undamped spring chains): there are no
+// internal dynamics and the same algebraic equations are solved by Newton at each sample.
+//
+// Consistent initial conditions are computed: the arm rests on the path's start (paths rest
+// before t = 0), so z(t_start) is the rest state r(q, 0, 0, u) = 0, y_sel(q) = y_d (Newton), and
+// ż = 0. Every returned sample is projected back onto the constraints (Newton on x_S, u with x_N
+// from IDAS), so constraint residuals are at round-off.
+//
+// Non-minimum phase is detected before integrating: the zero dynamics (the internal dynamics with
+// the output held) are linearised at the start, and an eigenvalue with positive real part stops
+// the solve with the eigenvalues and the advice to use `bvp`.
+#pragma once
+
+#include <complex>
+#include <memory>
+
+#include "problems/request.hpp"
+#include "solvers/control.hpp"
+#include "solvers/servo.hpp"
+#include "solvers/trajectory.hpp"
+
+namespace flexinv {
+
+class DaeInverse {
+ public:
+  /// Rest state at t0, relative degrees, partition, zero dynamics. Throws InfeasibleError for a
+  /// non-minimum-phase output, InputError for a path too rough for the relative degree.
+  DaeInverse(std::shared_ptr<const Model> model, std::vector<int> outputs,
+             std::shared_ptr<const Path> path, double t0, const std::string& origin);
+
+  const ServoConstraints& servo() const { return *servo_; }
+  const Vec& x0() const { return x0_; }
+  const Vec& u0() const { return u0_; }
+  /// State components of the internal dynamics (empty: flat output).
+  const std::vector<int>& differential() const { return N_; }
+  const std::vector<int>& algebraic() const { return S_; }
+  /// Eigenvalues of the linearised zero dynamics at the start [1/s].
+  const Eigen::VectorXcd& zero_dynamics() const { return zd_; }
+
+  /// Quasi-Newton workspace: the inverse Jacobian, updated by Broyden's formula.
+  struct Work {
+    Mat H;
+    bool have = false;
+  };
+  /// Solves φ = 0, ψ = 0 at t for x_S and u, x_N = x[differential()] fixed; x and u hold the
+  /// guess on entry. Throws InfeasibleError (out of reach, singular) with the time.
+  void solve_algebraic(double t, Vec& x, Vec& u, Work& w) const;
+
+  // The index-1 system for IDAS, z = [x; a; u] (3n + m), rows [ẋ_N; r; φ; ψ].
+  int nz() const { return 3 * model_->nq() + model_->nu(); }
+  void dae_residual(double t, const Vec& z, const Vec& zp, Vec& F) const;
+  /// ∂F/∂z + cj ∂F/∂ż.
+  void dae_jacobian(double t, const Vec& z, double cj, Mat& J) const;
+  /// Column of z holding the derivative of state component i (v_i or a_i).
+  int derivative_column(int i) const;
+
+ private:
+  std::shared_ptr<const Model> model_;
+  std::vector<int> out_;
+  std::shared_ptr<const Path> path_;
+  std::unique_ptr<ServoConstraints> servo_;
+  Vec x0_, u0_;
+  std::vector<int> N_, S_;
+  Eigen::VectorXcd zd_;
+};
+
+/// `method: dae` for a request.
+InversionResult invert_dae(const Request& req, const SolveControl& control = {});
+
+}  // namespace flexinv
