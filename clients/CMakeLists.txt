@@ -1,5 +1,5 @@
 # Command-line clients. They call the same library functions as the service.
-add_executable(flexinv flexinv_main.cpp commands.cpp service_commands.cpp)
+add_executable(flexinv flexinv_main.cpp commands.cpp compare_command.cpp service_commands.cpp)
 target_link_libraries(flexinv PRIVATE flexinv_solvers flexinv_service CLI11::CLI11
                       nlohmann_json::nlohmann_json flexinv_warnings)
 

@@ -28,6 +28,12 @@ struct SolveArgs {
   bool json = false;
 };
 
+struct CompareArgs {
+  std::string request, methods = "rigid,dae", plant, csv;
+  double settle = 1.0;
+  bool json = false;
+};
+
 struct ServeArgs {
   int domain = 0, workers = 1, queue = 64;
   std::string store, profile, id;
@@ -63,5 +69,6 @@ int run_batch(const BatchArgs& a);
 int run_export(const ExportArgs& a);
 int run_simulate(const SimulateArgs& a);
 int run_solve(const SolveArgs& a);
+int run_compare(const CompareArgs& a);
 
 }  // namespace flexinv::cli

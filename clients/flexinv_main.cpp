@@ -45,6 +45,21 @@ int main(int argc, char** argv) {
   solve->add_option("-o,--output", so.output, "write the trajectory as CSV");
   solve->add_flag("--json", so.json, "print the summary as JSON");
 
+  CompareArgs ca;
+  auto* cmp = app.add_subcommand(
+      "compare", "run several methods on one request and drive the plant with each input");
+  cmp->add_option("REQUEST", ca.request, "request file (YAML, docs/requests.md)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmp->add_option("--methods", ca.methods, "comma-separated methods")->capture_default_str();
+  cmp->add_option("--plant", ca.plant, "\"truth\" model driven by the inputs (default: the request's)")
+      ->check(CLI::ExistingFile);
+  cmp->add_option("--settle", ca.settle, "simulated time after the grid, last input held [s]")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmp->add_option("--csv", ca.csv, "write the signals of every method as one CSV");
+  cmp->add_flag("--json", ca.json, "print JSON instead of a table");
+
   ServeArgs sv;
   auto* serve = app.add_subcommand("serve", "serve trajectories over DDS (docs/service.md)");
   serve->add_option("--domain", sv.domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
@@ -108,5 +123,6 @@ int main(int argc, char** argv) {
   if (*request) return run_request(rq);
   if (*batch) return run_batch(ba);
   if (*exp) return run_export(ea);
+  if (*cmp) return run_compare(ca);
   return run_solve(so);
 }

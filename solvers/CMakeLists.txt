@@ -1,7 +1,7 @@
 # Numerics: integrators, inversions, BVP and optimisation. Talks to models only through
 # problems/model.hpp.
 add_library(flexinv_solvers STATIC
-  simulate.cpp trajectory.cpp summary_json.cpp replay.cpp rigid.cpp servo.cpp dae.cpp
+  simulate.cpp trajectory.cpp summary_json.cpp replay.cpp rigid.cpp servo.cpp dae.cpp compare.cpp
   inversion.cpp)
 target_link_libraries(flexinv_solvers
   PUBLIC flexinv_problems

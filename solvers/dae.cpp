@@ -175,7 +175,8 @@ void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w) const {
   // exact Jacobian is computed only when the steps stop contracting. The high derivative rows
   // (e.g. the 4th derivative of a flexible-joint arm's tip, sums of terms of size k/J_m) carry
   // round-off far above the others, so convergence is judged on the steps: below 1e-13 relative,
-  // or no longer contracting at a size below 1e-8 relative (the residual is at its round-off).
+  // or no longer contracting at a size below 1e-10 relative (1e-8 with a fresh Jacobian): the
+  // residual is at its round-off floor.
   Vec F = servo_->residual(Yd, x, u);
   bool fresh = false;
   double prev = std::numeric_limits<double>::infinity();
@@ -188,9 +189,9 @@ void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w) const {
     for (int c = 0; c < nS; ++c)
       size = std::max(size, std::abs(d[c]) / (1 + std::abs(x[S_[c]])));
     size = std::max(size, d.tail(m).cwiseAbs().maxCoeff() / (1 + u.cwiseAbs().maxCoeff()));
-    if (size <= 1e-13) return;
+    if (size <= 1e-13) break;
     if (size > 0.5 * prev) {
-      if (size <= 1e-8) return;
+      if (size <= 1e-10 || (fresh && size <= 1e-8)) break;
       if (!fresh) {
         apply(-d);  // back to the last point, with an exact Jacobian there
         w.have = false;
@@ -206,8 +207,15 @@ void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w) const {
     F = Fn;
     fresh = false;
   }
-  w.have = false;
+  // Whatever the iteration did, the result must satisfy the position-level constraint (a path
+  // out of reach ends with steps that no longer contract but a residual that does not vanish).
   F = servo_->residual(Yd, x, u);
+  double pos = 0;
+  for (int i = 0, row = 0; i < m; row += servo_->relative_degrees()[i], ++i)
+    pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? F[row] : 0.0) /
+                            (1 + std::abs(Yd(i, 0))));
+  if (F.allFinite() && pos <= 1e-9) return;
+  w.have = false;
   std::ostringstream os;
   os.precision(6);
   os << "the servo constraints have no solution near the previous sample at t = " << t
@@ -398,7 +406,8 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
   }
 
   // Residuals on the returned grid.
-  double res_max = 0, path_err = 0, servo_max = 0;
+  double res_max = 0, path_err = 0;
+  std::vector<double> servo_max(inv.servo().max_relative_degree() + 1, 0.0);
   Mat Yd;
   for (Eigen::Index k = 0; k < N; ++k) {
     Vec q = tr.q.row(k).transpose(), v = tr.v.row(k).transpose(), uk = tr.u.row(k).transpose();
@@ -407,12 +416,21 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
     req.path->eval(tr.t[k], inv.servo().max_relative_degree(), Yd);
     for (int i = 0; i < m; ++i)
       path_err = std::max(path_err, std::abs(tr.y(k, req.output_index[i]) - Yd(i, 0)));
-    servo_max = std::max(
-        servo_max, inv.servo().residual(Yd, X.row(k).transpose(), uk).cwiseAbs().maxCoeff());
+    const Vec F = inv.servo().residual(Yd, X.row(k).transpose(), uk);
+    for (int i = 0, row = 0; i < m; ++i) {
+      const int r = inv.servo().relative_degrees()[i];
+      for (int o = 0; o < r; ++o, ++row) servo_max[o] = std::max(servo_max[o], std::abs(F[row]));
+    }
+    for (int i = 0; i < m; ++i) {
+      const int r = inv.servo().relative_degrees()[i];
+      servo_max[r] = std::max(servo_max[r], std::abs(F[inv.servo().p() + i]));
+    }
   }
   s.residual_max = res_max;
   s.path_error_max = path_err;
-  s.extra["servo_residual_max"] = servo_max;
+  // Residuals of the servo constraint and its derivatives, per order k in output units / s^k.
+  for (size_t o = 0; o < servo_max.size(); ++o)
+    s.extra["servo_residual_d" + std::to_string(o)] = servo_max[o];
   s.extra["relative_degree"] = inv.servo().max_relative_degree();
   s.extra["internal_dynamics_dim"] = nN;
   if (nN > 0) {

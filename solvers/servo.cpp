@@ -57,7 +57,7 @@ std::string vec_text(const Vec& x) {
 // the dual part lacks the term of M's own derivative, which the second pass's residual supplies
 // (the residual is linear in α_k, so two Newton steps are exact).
 //
-// Cost: order 0 uses plain numbers, orders 1..depth−1 jets of the low degree SR (coefficient k of
+// Cost: M(q_0) once, order 0 in plain numbers, orders 1..depth−1 jets of the low degree SR (coefficient k of
 // the residual needs only coefficients <= k), and only the sensors see the full degree SO.
 template <class SR, class SO>
 void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y) const {
@@ -84,16 +84,9 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
   auto seed_u = [&](int j) { return du ? (*du)[j] : 0.0; };
   Mat av = Mat::Zero(n, std::max(depth_, 1)), ad = av;  // α_k: value, dual part
   if (depth_ > 0) {
-    // M(q_0): the residual is affine in a, so M e_j = r(a = e_j) − r(a = 0).
-    const Vec q0 = x.head(n), v0 = x.tail(n), zero = Vec::Zero(n);
-    const Vec r0 = M.residual(0.0, q0, v0, zero, u);
-    Mat Mq(n, n);
-    Vec e = zero;
-    for (int j = 0; j < n; ++j) {
-      e[j] = 1.0;
-      Mq.col(j) = M.residual(0.0, q0, v0, e, u) - r0;
-      e[j] = 0.0;
-    }
+    // M(q_0) by automatic differentiation: a difference r(a = e_j) − r(a = 0) would carry the
+    // round-off of the large static terms (k/J_m of a stiff joint) into every coefficient.
+    const Mat Mq = M.mass_matrix(x.head(n));
     Eigen::PartialPivLU<Mat> lu(Mq);
     Vec rv(n), rd(n);
     auto correct = [&](int k) {

@@ -119,11 +119,11 @@ TEST(Cli, SolveInfeasibleAndBadRequestExitCodes) {
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.out.find("infeasible: path leaves the workspace at t = "), std::string::npos) << r.out;
   std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
-                     << "method: dae\noutput: [x_tip, y_tip]\n"
+                     << "method: bvp\noutput: [x_tip, y_tip]\n"
                      << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1, 0], duration: 1}\n";
   r = run("solve " + req);
   EXPECT_EQ(r.code, 2);
-  EXPECT_NE(r.out.find("method = dae"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("method = bvp"), std::string::npos) << r.out;
 }
 
 TEST(Cli, SimulateRoundTripsTheRigidInverse) {
@@ -156,4 +156,26 @@ TEST(Cli, RequestWithoutAServerSaysSo) {
   EXPECT_NE(r.out.find("unavailable: no flexinv server answered on domain 198 within 1 s"),
             std::string::npos)
       << r.out;
+}
+
+TEST(Cli, CompareReportsEveryMethodAndWritesTheSignals) {
+  const std::string csv = tmp("compare.csv");
+  CliRun r = run("compare " + ex("requests/temsrad_rigid.yaml") +
+                 " --methods rigid,dae --settle 0.2 --json --csv " + csv);
+  EXPECT_EQ(r.code, 1) << r.out;  // dae refuses the non-minimum-phase tip
+  nlohmann::json j = nlohmann::json::parse(r.out.substr(0, r.out.rfind('}') + 1));
+  ASSERT_EQ(j["methods"].size(), 2u);
+  EXPECT_EQ(j["methods"][0]["status"], "ok");
+  EXPECT_GT(j["methods"][0]["residual_vibration"].get<double>(), 1e-4);
+  EXPECT_EQ(j["methods"][1]["status"], "failed");
+  EXPECT_NE(j["methods"][1]["message"].get<std::string>().find("method: bvp"), std::string::npos);
+  flexinv::Table t = flexinv::read_csv(csv);
+  EXPECT_GE(t.find("rigid_tau"), 0);
+  EXPECT_GE(t.find("rigid_theta_tip"), 0);
+  EXPECT_GE(t.find("rigid_elastic_energy"), 0);
+  EXPECT_LT(t.find("dae_tau"), 0);
+  EXPECT_EQ(t.data.rows(), 2001 + 200);  // the request grid plus the settling window
+  r = run("compare " + ex("requests/temsrad_rigid.yaml") + " --methods rigid,optimal");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("method optimal is not available"), std::string::npos) << r.out;
 }

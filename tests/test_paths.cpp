@@ -405,7 +405,7 @@ TEST(PathErrors, NameFileFieldAndValue) {
                         "order: 8}",
                         1);
                   }),
-                  {"req.yaml", "path.order", "8", "7 or 9"});
+                  {"req.yaml", "path.order", "8", "odd degree 7..17"});
   expect_contains(error_of([] {
                     parse("path: {type: waypoints, points: [[0], [1], [2]], durations: [1]}", 1);
                   }),

@@ -1,4 +1,5 @@
-# Servo-constraint (DAE) inversion of seed 001's flexible-joint 2-link arm: the tip moves 0.7 m in 2 s, rest to rest.
+# Servo-constraint (DAE) inversion of seed 001's flexible-joint 2-link arm (vertical plane):
+# the tip moves 0.7 m in 2 s, rest to rest.
 model: ../models/spong_2link.yaml
 method: dae
 output: [x_tip, y_tip]

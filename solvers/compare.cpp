@@ -1,0 +1,141 @@
+#include "solvers/compare.hpp"
+
+#include <cmath>
+
+#include "problems/errors.hpp"
+#include "problems/signal.hpp"
+#include "solvers/inversion.hpp"
+#include "solvers/servo.hpp"
+
+namespace flexinv {
+
+namespace {
+
+int index_of(const std::vector<std::string>& v, const std::string& name) {
+  for (size_t i = 0; i < v.size(); ++i)
+    if (v[i] == name) return static_cast<int>(i);
+  return -1;
+}
+
+}  // namespace
+
+Comparison compare(const Request& req, const CompareOptions& opt, const SolveControl& control) {
+  if (opt.methods.empty()) throw InputError("compare: no methods given");
+  for (const std::string& m : opt.methods)
+    if (index_of(known_methods(), m) < 0) {
+      std::string known;
+      for (const auto& k : known_methods()) known += (known.empty() ? "" : ", ") + k;
+      throw InputError("compare: method " + m + " is not available (available: " + known + ")");
+    }
+  if (!(opt.settle >= 0)) throw InputError("compare: --settle must be >= 0 [s]");
+  const Model& plant = opt.plant ? *opt.plant : *req.model;
+  const std::string plant_origin = opt.plant ? opt.plant_origin : req.model_origin;
+  // The plant is driven through the request model's input names and observed through its
+  // output names.
+  std::vector<int> plant_in, plant_out;
+  for (const std::string& name : req.model->inputs()) {
+    const int i = plant.input_index(name);
+    if (i < 0)
+      throw InputError(plant_origin + ": the plant has no input " + name +
+                       " (the request's model drives inputs by name)");
+    plant_in.push_back(i);
+  }
+  for (const std::string& name : req.outputs) {
+    const int i = plant.sensor_index(name);
+    if (i < 0)
+      throw InputError(plant_origin + ": the plant has no sensor " + name +
+                       " (the request's outputs are compared by name)");
+    plant_out.push_back(i);
+  }
+  if (plant.nu() != req.model->nu())
+    throw InputError(plant_origin + ": the plant has " + std::to_string(plant.nu()) +
+                     " inputs, the request's model " + std::to_string(req.model->nu()));
+
+  Comparison cmp;
+  cmp.plant_name = plant.name();
+  cmp.outputs = req.outputs;
+  cmp.inputs = req.model->inputs();
+  cmp.path_end = req.path->duration();
+  const Eigen::Index N = req.samples();
+  const Eigen::Index Ns = static_cast<Eigen::Index>(std::llround(opt.settle * req.sample_rate));
+  const int m = static_cast<int>(req.outputs.size());
+  cmp.t.resize(N + Ns);
+  for (Eigen::Index k = 0; k < N + Ns; ++k)
+    cmp.t[k] = req.t_start() + static_cast<double>(k) / req.sample_rate;
+  cmp.yd.resize(N + Ns, m);
+  Mat Yd;
+  for (Eigen::Index k = 0; k < N + Ns; ++k) {
+    req.path->eval(cmp.t[k], 0, Yd);
+    cmp.yd.row(k) = Yd.col(0).transpose();
+  }
+  // The plant rests on the path's start.
+  RestState rest = rest_state(plant, plant_out, cmp.t[0], cmp.yd.row(0).transpose(),
+                              plant.initial_q());
+
+  for (const std::string& method : opt.methods) {
+    MethodComparison row;
+    row.method = method;
+    Request r = req;
+    r.method = method;
+    r.replay = false;  // the plant run below is the test
+    try {
+      InversionResult inv = invert(r, control);
+      row.summary = inv.summary;
+      row.inversion = inv.trajectory;
+      if (!inv.summary.ok()) throw SolverError(inv.summary.message);
+    } catch (const InfeasibleError& e) {
+      row.message = e.what();
+    } catch (const SolverError& e) {
+      row.message = e.what();
+    } catch (const InputError& e) {
+      row.message = e.what();
+    }
+    if (!row.message.empty()) {
+      cmp.methods.push_back(std::move(row));
+      continue;
+    }
+    const Trajectory& tr = row.inversion;
+    row.peak_input = row.summary.peak_inputs;
+    row.rms_input = row.summary.rms_inputs;
+    Mat U = Mat::Zero(tr.samples(), plant.nu());
+    for (int i = 0; i < req.model->nu(); ++i) U.col(plant_in[i]) = tr.u.col(i);
+    SampledSignal sig(tr.t, U, Interpolation::cubic, method + " input");
+    InputFunction u = [&](double t, double* out) { sig.eval(t, out); };
+    SimulationOptions so;
+    so.rtol = opt.rtol;
+    so.atol = opt.rtol * 1e-2;
+    so.control = &control;
+    so.stage = "compare";
+    row.plant_run = simulate(plant, u, rest.q, Vec::Zero(plant.nq()), cmp.t, so);
+    const SimulationResult& sim = row.plant_run;
+    if (!sim.ok) {
+      row.message = "plant simulation under the " + method + " input failed: " + sim.message;
+      cmp.methods.push_back(std::move(row));
+      continue;
+    }
+    row.y_plant.resize(sim.t.size(), m);
+    row.elastic.resize(sim.t.size());
+    for (int i = 0; i < m; ++i) row.y_plant.col(i) = sim.y.col(plant_out[i]);
+    double se = 0, ee = 0;
+    for (Eigen::Index k = 0; k < sim.t.size(); ++k) {
+      const double e = (row.y_plant.row(k) - cmp.yd.row(k)).norm();
+      const double E = plant.elastic_energy(sim.q.row(k).transpose());
+      row.elastic[k] = E;
+      if (k < N) {
+        row.track_max = std::max(row.track_max, e);
+        se += e * e;
+        ee += E;
+      }
+      row.elastic_peak = std::max(row.elastic_peak, E);
+      if (cmp.t[k] > cmp.path_end)
+        row.residual_vibration = std::max(row.residual_vibration, e);
+    }
+    row.track_rms = std::sqrt(se / static_cast<double>(N));
+    row.elastic_mean = ee / static_cast<double>(N);
+    row.ok = true;
+    cmp.methods.push_back(std::move(row));
+  }
+  return cmp;
+}
+
+}  // namespace flexinv

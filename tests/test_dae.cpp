@@ -1,0 +1,326 @@
+// Servo-constraint inversion (`method: dae`): closed-form inverses, exact Jacobians of the servo
+// constraints, replay of every inversion by forward simulation, the zero dynamics, and the
+// failures that must be reported (non-minimum phase, out of reach, path too rough). Plus the
+// rigid-vs-flexible comparison.
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+
+#include "model_fixtures.hpp"
+#include "problems/errors.hpp"
+#include "problems/flexible_link.hpp"
+#include "problems/request.hpp"
+#include "solvers/compare.hpp"
+#include "solvers/dae.hpp"
+#include "solvers/inversion.hpp"
+
+using namespace flexinv;
+
+namespace {
+
+Request request(const std::string& yaml) {
+  return load_request_text(yaml, test::example("requests/x.yaml"));
+}
+
+template <class E>
+std::string error_of(const Request& req) {
+  try {
+    invert(req);
+  } catch (const E& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "expected an error";
+  return "";
+}
+
+void expect_contains(const std::string& msg, const std::vector<std::string>& parts) {
+  for (const auto& p : parts) EXPECT_NE(msg.find(p), std::string::npos) << msg << "\nlacks: " << p;
+}
+
+const char* kChain = R"(
+model:
+  name: chain3
+  type: spring_chain
+  masses: [1.0, 2.0, 0.5]
+  springs: [100.0, 40.0]
+  dampers: [DAMP, DAMP]
+  inputs: [F]
+  sensors:
+    - {name: p3, kind: position, mass: 3}
+method: dae
+output: p3
+path: {type: rest_to_rest, start: [0.0], end: [1.0], duration: 3.0, order: 13}
+pre_actuation: 0.2
+post_actuation: 1.0
+sample_rate: 500
+)";
+
+std::string chain(double damping) {
+  std::string s = kChain;
+  for (size_t p; (p = s.find("DAMP")) != std::string::npos;) s.replace(p, 4, std::to_string(damping));
+  return s;
+}
+
+}  // namespace
+
+// The undamped chain is flat: every position and the force follow from y = x3 and its
+// derivatives up to order 6 by walking the chain backwards (m3 ẍ3 = k2 (x2 − x3), ...).
+TEST(Dae, SpringChainMatchesTheClosedFormInverse) {
+  Request req = request(chain(0.0));
+  InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  EXPECT_EQ(r.summary.extra.at("relative_degree"), 6);
+  EXPECT_EQ(r.summary.extra.at("internal_dynamics_dim"), 0);
+  const double m1 = 1, m2 = 2, m3 = 0.5, k1 = 100, k2 = 40;
+  double err_u = 0, err_q = 0, u_max = 0;
+  Eigen::MatrixXd Y;
+  for (Eigen::Index k = 0; k < r.trajectory.samples(); ++k) {
+    req.path->eval(r.trajectory.t[k], 6, Y);
+    Eigen::VectorXd x3 = Y.row(0).transpose();  // derivatives 0..6
+    Eigen::VectorXd x2 = x3.head(5) + m3 / k2 * x3.segment(2, 5);
+    Eigen::VectorXd x1 = x2.head(3) + (m2 * x2.segment(2, 3) - k2 * (x3.head(3) - x2.head(3))) / k1;
+    const double F = m1 * x1[2] - k1 * (x2[0] - x1[0]);
+    err_u = std::max(err_u, std::abs(r.trajectory.u(k, 0) - F));
+    u_max = std::max(u_max, std::abs(F));
+    err_q = std::max({err_q, std::abs(r.trajectory.q(k, 0) - x1[0]),
+                      std::abs(r.trajectory.q(k, 1) - x2[0]), std::abs(r.trajectory.q(k, 2) - x3[0]),
+                      std::abs(r.trajectory.v(k, 0) - x1[1])});
+  }
+  EXPECT_LT(err_u / u_max, 1e-8);
+  EXPECT_LT(err_q, 1e-8);
+  EXPECT_LT(r.summary.replay_error_max, 1e-8);
+}
+
+// Dampers lower the relative degree (4 here) and leave internal dynamics of dimension 2, which
+// IDAS integrates; the replay of the input must still track.
+TEST(Dae, DampedChainIntegratesItsStableInternalDynamics) {
+  Request req = request(chain(0.5));
+  InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  EXPECT_EQ(r.summary.extra.at("relative_degree"), 4);
+  EXPECT_EQ(r.summary.extra.at("internal_dynamics_dim"), 2);
+  EXPECT_LT(r.summary.extra.at("zero_dynamics_max_real"), 0.0);
+  EXPECT_LT(r.summary.path_error_max, 1e-10);
+  EXPECT_LT(r.summary.extra.at("servo_residual_d0"), 1e-10);
+  EXPECT_LT(r.summary.extra.at("servo_residual_d1"), 1e-8);
+  EXPECT_GE(r.summary.replay_error_max, 0.0);
+  EXPECT_LT(r.summary.replay_error_max, 1e-7);
+}
+
+// Seed 001's flexible-joint arm: relative degree 4 per output, flat. Acceptance: replayed tip
+// within 1e-6 m of the 2 s path, constraint residuals on the grid below 1e-8.
+TEST(Dae, FlexibleJointArmReplaysWithinOneMicrometre) {
+  Request req = load_request_file(test::example("requests/spong_dae.yaml"));
+  InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  EXPECT_EQ(r.summary.extra.at("relative_degree"), 4);
+  EXPECT_EQ(r.summary.extra.at("internal_dynamics_dim"), 0);
+  EXPECT_LT(r.summary.path_error_max, 1e-8);
+  // The servo constraint and its derivatives on the returned grid, order by order [m/s^k].
+  EXPECT_LT(r.summary.extra.at("servo_residual_d0"), 1e-8);
+  EXPECT_LT(r.summary.extra.at("servo_residual_d1"), 1e-8);
+  EXPECT_LT(r.summary.extra.at("servo_residual_d2"), 1e-6);
+  EXPECT_LT(r.summary.residual_max, 1e-8);
+  EXPECT_GE(r.summary.replay_error_max, 0.0);
+  EXPECT_LT(r.summary.replay_error_max, 1e-6);
+  // The springs deflect (unlike the rigid inverse): the motor leads the link by τ_s / k.
+  const Model& m = *req.model;
+  const int s1 = m.sensor_index("tau_s1");
+  EXPECT_GT(r.trajectory.y.col(s1).cwiseAbs().maxCoeff(), 1.0);
+  // At rest at the end the motor torques equal the static gravity torques.
+  Request rig = req;
+  rig.method = "rigid";
+  rig.replay = false;
+  InversionResult rr = invert(rig);
+  const Eigen::Index last = r.trajectory.samples() - 1;
+  EXPECT_NEAR(r.trajectory.u(last, 0), rr.trajectory.u(last, 0), 1e-9);
+  EXPECT_NEAR(r.trajectory.u(last, 1), rr.trajectory.u(last, 1), 1e-9);
+}
+
+// For a rigid arm the servo-constraint DAE and the rigid inverse are the same problem.
+TEST(Dae, RigidArmEqualsTheRigidInverse) {
+  const char* yaml = R"(
+model:
+  name: rigid2
+  type: serial_arm
+  gravity: 9.81
+  links: [{length: 0.5, mass: 1.2, com: 0.2, inertia: 0.03}, {length: 0.4, mass: 0.6, com: 0.2, inertia: 0.01}]
+  joints: [{type: rigid, motor_inertia: 1e-4, gear_ratio: 10}, {type: rigid}]
+  inputs: [tau1, tau2]
+  sensors: [{name: x, kind: tip_x}, {name: y, kind: tip_y}]
+  initial: {theta1: 0.2, theta2: 1.0}
+method: dae
+output: [x, y]
+path: {type: circle, center: [0.45, 0.3], radius: 0.1, max_speed: 0.5}
+sample_rate: 200
+options: {replay: false}
+)";
+  Request req = request(yaml);
+  InversionResult d = invert(req);
+  ASSERT_TRUE(d.summary.ok()) << d.summary.message;
+  req.method = "rigid";
+  InversionResult r = invert(req);
+  ASSERT_EQ(d.trajectory.samples(), r.trajectory.samples());
+  EXPECT_LT((d.trajectory.u - r.trajectory.u).cwiseAbs().maxCoeff(), 1e-8);
+  EXPECT_LT((d.trajectory.q - r.trajectory.q).cwiseAbs().maxCoeff(), 1e-9);
+}
+
+// Hub-angle output of the single link: collocated, minimum phase. The zero dynamics are the
+// beam with its hub held: eigenvalues of M_ηη η̈ + D_ηη η̇ + K_ηη η = 0.
+TEST(Dae, HubAngleOfTheFlexibleLinkHasTheClampedBeamAsZeroDynamics) {
+  Request req = load_request_file(test::example("requests/temsrad_hub_dae.yaml"));
+  InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  EXPECT_EQ(r.summary.extra.at("internal_dynamics_dim"), 6);
+  EXPECT_LT(r.summary.replay_error_max, 1e-8);
+  const auto& link = dynamic_cast<const FlexibleLink&>(*req.model);
+  const int n = link.nq() - 1;
+  Eigen::MatrixXd Mee = link.M().bottomRightCorner(n, n), Dee = link.D().bottomRightCorner(n, n),
+                  Kee = link.K().bottomRightCorner(n, n);
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(2 * n, 2 * n);
+  A.topRightCorner(n, n).setIdentity();
+  A.bottomLeftCorner(n, n) = -Mee.lu().solve(Kee);
+  A.bottomRightCorner(n, n) = -Mee.lu().solve(Dee);
+  Eigen::VectorXcd expected = Eigen::EigenSolver<Eigen::MatrixXd>(A).eigenvalues();
+  DaeInverse inv(req.model, req.output_index, req.path, 0.0, req.origin);
+  Eigen::VectorXcd got = inv.zero_dynamics();
+  ASSERT_EQ(got.size(), expected.size());
+  auto key = [](const std::complex<double>& a, const std::complex<double>& b) {
+    return a.imag() != b.imag() ? a.imag() < b.imag() : a.real() < b.real();
+  };
+  std::vector<std::complex<double>> g(got.data(), got.data() + got.size()),
+      e(expected.data(), expected.data() + expected.size());
+  std::sort(g.begin(), g.end(), key);
+  std::sort(e.begin(), e.end(), key);
+  for (size_t i = 0; i < g.size(); ++i) EXPECT_LT(std::abs(g[i] - e[i]), 1e-8 * std::abs(e[i])) << i;
+}
+
+TEST(Dae, NonMinimumPhaseTipIsRejectedWithItsUnstableZerosAndPointsToBvp) {
+  Request req = load_request_file(test::example("requests/temsrad_tip_dae.yaml"));
+  std::string msg = error_of<InfeasibleError>(req);
+  expect_contains(msg, {"theta_tip", "non-minimum phase", "3 unstable eigenvalues", "[1/s]",
+                        "method: bvp"});
+}
+
+TEST(Dae, PathOutOfReachIsRejectedWithTheTime) {
+  Request req = load_request_file(test::example("requests/spong_dae.yaml"));
+  Request far = request(R"(
+model: ../models/spong_2link.yaml
+method: dae
+output: [x_tip, y_tip]
+path: {type: rest_to_rest, start: [1.5, 0.2], end: [2.4, 0.2], duration: 1.0}
+sample_rate: 200
+)");
+  std::string msg = error_of<InfeasibleError>(far);
+  expect_contains(msg, {"t = ", "leaves the workspace"});
+}
+
+TEST(Dae, PathTooRoughForTheRelativeDegreeIsRejected) {
+  Request req = request(R"(
+model: ../models/spong_2link.yaml
+method: dae
+output: [x_tip, y_tip]
+path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 1.0, order: 7}
+)");
+  std::string msg = error_of<InputError>(req);
+  expect_contains(msg, {"x.yaml: path", "continuous only up to derivative 3", "relative degree 4",
+                        "needs derivative 4", "order: 9"});
+}
+
+// The Jacobian of [φ; ψ] from dual jets against central differences of the Taylor values.
+TEST(Dae, ServoJacobiansMatchCentralDifferences) {
+  for (const char* name : {"spong_2link", "temsrad_arm"}) {
+    auto model = test::example_model(name);
+    std::vector<int> out = std::string(name) == "spong_2link"
+                               ? std::vector<int>{model->sensor_index("x_tip"), model->sensor_index("y_tip")}
+                               : std::vector<int>{model->sensor_index("theta_hub")};
+    const int n = model->nq(), m = model->nu();
+    Eigen::VectorXd x(2 * n), u(m);
+    for (int i = 0; i < 2 * n; ++i) x[i] = (i < n ? model->initial_q()[i] : 0.0) + 0.05 * std::sin(1.0 + i);
+    for (int j = 0; j < m; ++j) u[j] = 0.3 + 0.1 * j;
+    ServoConstraints sc(model, out, x, u);
+    Eigen::MatrixXd J = sc.jacobian(x, u);
+    Eigen::MatrixXd Yd = Eigen::MatrixXd::Zero(m, sc.max_relative_degree() + 1);
+    const Eigen::VectorXd F0 = sc.residual(Yd, x, u);
+    for (int c = 0; c < 2 * n + m; ++c) {
+      const double h = 1e-6;
+      Eigen::VectorXd xp = x, xm = x, up = u, um = u;
+      if (c < 2 * n) xp[c] += h, xm[c] -= h;
+      else up[c - 2 * n] += h, um[c - 2 * n] -= h;
+      Eigen::VectorXd fd = (sc.residual(Yd, xp, up) - sc.residual(Yd, xm, um)) / (2 * h);
+      // Truncation plus the round-off of the difference quotient (the 4th-derivative rows of
+      // the flexible-joint arm are of size k/J_m times the state).
+      for (Eigen::Index r = 0; r < J.rows(); ++r)
+        EXPECT_NEAR(J(r, c), fd[r], 1e-7 * (1 + std::abs(J(r, c))) + 1e-15 * std::abs(F0[r]) / h)
+            << name << " row " << r << " column " << c;
+    }
+  }
+}
+
+// Seed 002's Fig. 2 as a test: on the flexible-joint arm the rigid input leaves the springs
+// ringing after the motion; the flexible (dae) input does not.
+TEST(Compare, RigidInputLeavesResidualVibrationThatTheDaeInputRemoves) {
+  Request req = load_request_file(test::example("requests/spong_compare.yaml"));
+  CompareOptions opt;
+  opt.methods = {"rigid", "dae"};
+  opt.settle = 0.5;
+  Comparison c = compare(req, opt);
+  ASSERT_EQ(c.methods.size(), 2u);
+  const MethodComparison &rigid = c.methods[0], &dae = c.methods[1];
+  ASSERT_TRUE(rigid.ok) << rigid.message;
+  ASSERT_TRUE(dae.ok) << dae.message;
+  EXPECT_GT(rigid.residual_vibration, 1e-5);
+  EXPECT_LT(dae.residual_vibration, 1e-7);
+  EXPECT_GT(rigid.residual_vibration, 100 * dae.residual_vibration);
+  EXPECT_LT(dae.track_max, 1e-7);
+  EXPECT_EQ(c.t.size(), rigid.y_plant.rows());
+}
+
+TEST(Compare, AFailingMethodIsReportedAndTheOthersStillRun) {
+  Request req = load_request_file(test::example("requests/temsrad_rigid.yaml"));
+  CompareOptions opt;
+  opt.methods = {"rigid", "dae"};
+  opt.settle = 0.2;
+  Comparison c = compare(req, opt);
+  ASSERT_EQ(c.methods.size(), 2u);
+  EXPECT_TRUE(c.methods[0].ok) << c.methods[0].message;
+  EXPECT_FALSE(c.methods[1].ok);
+  expect_contains(c.methods[1].message, {"non-minimum phase", "bvp"});
+  // The rigid input excites the beam: the tip rings after the path ends.
+  EXPECT_GT(c.methods[0].residual_vibration, 1e-4);
+}
+
+TEST(Compare, APlantWithoutTheRequestsSensorsIsRejected) {
+  Request req = load_request_file(test::example("requests/spong_compare.yaml"));
+  CompareOptions opt;
+  opt.plant = test::example_model("chain3");
+  opt.plant_origin = "chain3.yaml";
+  try {
+    compare(req, opt);
+    ADD_FAILURE() << "expected InputError";
+  } catch (const InputError& e) {
+    expect_contains(e.what(), {"chain3.yaml", "no input tau1"});
+  }
+}
+
+TEST(Paths, HighOrderSmoothStepIsContinuousToItsOrder) {
+  Request req = request(chain(0.0));
+  EXPECT_EQ(req.path->continuity(), 6);
+  Eigen::MatrixXd a, b;
+  req.path->eval(1e-12, 8, a);
+  for (int k = 1; k <= 6; ++k) EXPECT_LT(std::abs(a(0, k)), 1e-6) << k;
+  req.path->eval(1.5, 0, b);
+  EXPECT_NEAR(b(0, 0), 0.5, 1e-15);  // symmetric step
+  try {
+    request(R"(
+model: ../models/chain3.yaml
+method: dae
+output: p3
+path: {type: rest_to_rest, start: [0], end: [1], duration: 1, order: 8}
+)");
+    ADD_FAILURE() << "expected InputError";
+  } catch (const InputError& e) {
+    expect_contains(e.what(), {"path.order = 8", "odd degree 7..17"});
+  }
+}
