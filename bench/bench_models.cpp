@@ -1,8 +1,9 @@
-// Model evaluation (residual, residual + full Jacobian) and forward simulation.
+// Model evaluation (residual, residual + full Jacobian), forward simulation and inversion.
 //
 // Baselines in the same run: the plain residual evaluation of each model (a Jacobian costs
-// `jac_per_residual` residuals), and real time for the simulation (`realtime_factor` = simulated
-// seconds per wall-clock second).
+// `jac_per_residual` residuals), real time for the simulation (`realtime_factor` = simulated
+// seconds per wall-clock second), and the rigid inversion of the same request for `dae`
+// (`per_rigid` = dae time / rigid time, both measured here).
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -10,6 +11,8 @@
 #include <map>
 
 #include "problems/model_io.hpp"
+#include "problems/request.hpp"
+#include "solvers/inversion.hpp"
 #include "solvers/simulate.hpp"
 
 using namespace flexinv;
@@ -92,6 +95,39 @@ void BM_SimulateSingleLink(benchmark::State& st) {
   if (!r.ok) st.SkipWithError(r.message.c_str());
 }
 
+// Inversion of seed 001's flexible-joint arm: 2 s path at 1 kHz output (2501 samples with the
+// 0.5 s post-actuation), no replay. The rigid inverse of the same request is the baseline.
+Request spong_request(const std::string& method) {
+  Request r = load_request_file(std::string(FLEXINV_SOURCE_DIR) + "/examples/requests/spong_dae.yaml");
+  r.method = method;
+  r.replay = false;
+  return r;
+}
+double seconds_per_solve(const Request& req, int reps) {
+  auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < reps; ++i) benchmark::DoNotOptimize(invert(req).trajectory.u.data());
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / reps;
+}
+void BM_InvertFlexibleJointArm(benchmark::State& st, const std::string& method) {
+  Request req = spong_request(method);
+  InversionResult r;
+  auto t0 = std::chrono::steady_clock::now();
+  for (auto _ : st) {
+    r = invert(req);
+    benchmark::DoNotOptimize(r.trajectory.u.data());
+  }
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() /
+                   static_cast<double>(st.iterations());
+  st.counters["samples"] = static_cast<double>(r.trajectory.samples());
+  st.counters["path_error_max"] = r.summary.path_error_max;
+  if (method != "rigid") {
+    const double rigid_s = seconds_per_solve(spong_request("rigid"), 5);
+    st.counters["rigid_ms"] = rigid_s * 1e3;
+    st.counters["per_rigid"] = s / rigid_s;
+  }
+  if (!r.summary.ok()) st.SkipWithError(r.summary.message.c_str());
+}
+
 }  // namespace
 
 BENCHMARK_CAPTURE(BM_Residual, temsrad_3modes, "temsrad_arm");
@@ -105,5 +141,7 @@ BENCHMARK_CAPTURE(BM_ResidualJacobian, spong_2link, "spong_2link");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, flexible_2link, "flexible_2link");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, chain3, "chain3");
 BENCHMARK(BM_SimulateSingleLink)->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, rigid, "rigid")->Unit(benchmark::kMillisecond)->Iterations(5);
+BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, dae, "dae")->Unit(benchmark::kMillisecond)->Iterations(5);
 
 BENCHMARK_MAIN();

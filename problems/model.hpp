@@ -110,7 +110,9 @@ class Model {
   /// Jacobians of the residual; any pointer may be null.
   void residual_jacobians(double t, const Vec& q, const Vec& v, const Vec& a, const Vec& u,
                           Mat* dq, Mat* dv, Mat* da, Mat* du) const;
-  Mat mass_matrix(const Vec& q) const;
+  /// M(q) = ∂r/∂a. Default: automatic differentiation of the residual; models with a cheaper
+  /// route (the Hessian of the kinetic energy) override it.
+  virtual Mat mass_matrix(const Vec& q) const;
   /// Accelerations for given state and input: solves M(q) a = −r(t, q, v, 0, u).
   Vec accelerations(double t, const Vec& q, const Vec& v, const Vec& u) const;
   /// Jacobians of the sensors with respect to q, v, a (ny × nq each); pointers may be null.

@@ -311,6 +311,25 @@ void SerialArm::outputs_t(const S* q, const S* v, const S*, S* y) const {
   }
 }
 
+Mat SerialArm::mass_matrix(const Vec& q) const {
+  using D = Dual<double>;
+  using DD = Dual<D>;
+  const int n = nq();
+  Mat M(n, n);
+  std::array<DD, kMaxCoordinates> Q, V;
+  for (int i = 0; i < n; ++i) Q[i] = DD(q[i]);
+  // T is quadratic in v: T(v = α e_i + β e_j) has the mixed coefficient M_ij.
+  for (int i = 0; i < n; ++i)
+    for (int j = i; j < n; ++j) {
+      for (int k = 0; k < n; ++k)
+        V[k] = DD(D(0.0, k == i ? 1.0 : 0.0), D(k == j ? 1.0 : 0.0, 0.0));
+      DD T;
+      walk<DD>(Q.data(), V.data(), &T, nullptr);
+      M(i, j) = M(j, i) = T.d.d;
+    }
+  return M;
+}
+
 double SerialArm::kinetic_energy(const Vec& q, const Vec& v) const {
   double T = 0, Vg = 0;
   walk<double>(q.data(), v.data(), &T, &Vg);

@@ -81,6 +81,8 @@ class SerialArm : public ModelT<SerialArm> {
   template <class S>
   void outputs_t(const S* q, const S* v, const S* a, S* y) const;
 
+  /// M_ij = ∂²T/∂v_i∂v_j by nested duals of the kinetic energy (n(n+1)/2 walks of the chain).
+  Mat mass_matrix(const Vec& q) const override;
   double kinetic_energy(const Vec& q, const Vec& v) const override;
   double potential_energy(const Vec& q) const override;
   double elastic_energy(const Vec& q) const override;

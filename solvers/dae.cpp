@@ -156,7 +156,7 @@ void DaeInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J) const {
   J.block(nN + n, 3 * n, ns, m) = Js.rightCols(m);
 }
 
-void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w) const {
+void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout) const {
   const int m = servo_->m(), nS = servo_->p();
   Mat Yd;
   path_->eval(t, servo_->max_relative_degree(), Yd);
@@ -214,7 +214,10 @@ void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w) const {
   for (int i = 0, row = 0; i < m; row += servo_->relative_degrees()[i], ++i)
     pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? F[row] : 0.0) /
                             (1 + std::abs(Yd(i, 0))));
-  if (F.allFinite() && pos <= 1e-9) return;
+  if (F.allFinite() && pos <= 1e-9) {
+    if (Fout) *Fout = F;
+    return;
+  }
   w.have = false;
   std::ostringstream os;
   os.precision(6);
@@ -326,12 +329,16 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
   s.samples = N;
 
   Mat X(N, nx), dXN(N, nN);  // states, and derivatives of the internal ones (for interpolation)
+  Mat A(N, n), Fs(N, inv.servo().p() + m);  // accelerations and servo residuals per sample
   DaeInverse::Work work;
   Vec x = inv.x0(), u = inv.u0();
   auto record = [&](Eigen::Index k, double t) {
-    inv.solve_algebraic(t, x, u, work);
+    Vec F;
+    inv.solve_algebraic(t, x, u, work, &F);
     Vec q = x.head(n), v = x.tail(n);
     Vec a = M.accelerations(t, q, v, u);
+    A.row(k) = a.transpose();
+    Fs.row(k) = F.transpose();
     tr.t[k] = t;
     tr.q.row(k) = q.transpose();
     tr.v.row(k) = v.transpose();
@@ -411,19 +418,18 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
   Mat Yd;
   for (Eigen::Index k = 0; k < N; ++k) {
     Vec q = tr.q.row(k).transpose(), v = tr.v.row(k).transpose(), uk = tr.u.row(k).transpose();
-    Vec a = M.accelerations(tr.t[k], q, v, uk);
+    Vec a = A.row(k).transpose();
     res_max = std::max(res_max, M.residual(tr.t[k], q, v, a, uk).cwiseAbs().maxCoeff());
-    req.path->eval(tr.t[k], inv.servo().max_relative_degree(), Yd);
+    req.path->eval(tr.t[k], 0, Yd);
     for (int i = 0; i < m; ++i)
       path_err = std::max(path_err, std::abs(tr.y(k, req.output_index[i]) - Yd(i, 0)));
-    const Vec F = inv.servo().residual(Yd, X.row(k).transpose(), uk);
     for (int i = 0, row = 0; i < m; ++i) {
       const int r = inv.servo().relative_degrees()[i];
-      for (int o = 0; o < r; ++o, ++row) servo_max[o] = std::max(servo_max[o], std::abs(F[row]));
+      for (int o = 0; o < r; ++o, ++row) servo_max[o] = std::max(servo_max[o], std::abs(Fs(k, row)));
     }
     for (int i = 0; i < m; ++i) {
       const int r = inv.servo().relative_degrees()[i];
-      servo_max[r] = std::max(servo_max[r], std::abs(F[inv.servo().p() + i]));
+      servo_max[r] = std::max(servo_max[r], std::abs(Fs(k, inv.servo().p() + i)));
     }
   }
   s.residual_max = res_max;

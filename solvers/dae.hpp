@@ -57,8 +57,9 @@ class DaeInverse {
     bool have = false;
   };
   /// Solves φ = 0, ψ = 0 at t for x_S and u, x_N = x[differential()] fixed; x and u hold the
-  /// guess on entry. Throws InfeasibleError (out of reach, singular) with the time.
-  void solve_algebraic(double t, Vec& x, Vec& u, Work& w) const;
+  /// guess on entry. Throws InfeasibleError (out of reach, singular) with the time. If F is
+  /// given it receives the final residual [φ; ψ].
+  void solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* F = nullptr) const;
 
   // The index-1 system for IDAS, z = [x; a; u] (3n + m), rows [ẋ_N; r; φ; ψ].
   int nz() const { return 3 * model_->nq() + model_->nu(); }

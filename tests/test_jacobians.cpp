@@ -126,3 +126,18 @@ elements: 20
   EXPECT_LT((Ma - Ml).cwiseAbs().maxCoeff(), 1e-12 * Ml.cwiseAbs().maxCoeff());
   EXPECT_LT((Ka - Kl).cwiseAbs().maxCoeff(), 1e-9 * Kl.cwiseAbs().maxCoeff());
 }
+
+// The serial arm's mass matrix from the Hessian of T equals ∂r/∂a of the Lagrange residual.
+TEST(SerialArm, MassMatrixOverrideEqualsTheResidualsAccelerationJacobian) {
+  for (auto model : {test::example_model("spong_2link"), test::example_model("flexible_2link"),
+                     test::mixed_arm()}) {
+    const int n = model->nq();
+    Eigen::VectorXd q = model->initial_q(), z = Eigen::VectorXd::Zero(n),
+                    u = Eigen::VectorXd::Zero(model->nu());
+    for (int i = 0; i < n; ++i) q[i] += 0.1 * std::cos(2.0 + i);
+    Eigen::MatrixXd Ma;
+    model->residual_jacobians(0.0, q, z, z, u, nullptr, nullptr, &Ma, nullptr);
+    Eigen::MatrixXd M = model->mass_matrix(q);
+    EXPECT_LT((M - Ma).cwiseAbs().maxCoeff(), 1e-13 * Ma.cwiseAbs().maxCoeff()) << model->name();
+  }
+}
