@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The demo: install, build, then invert seed 001's 2-link flexible-joint arm and the TEMSRAD
-# flexible link (rigid baseline), and show their modes. Results go to out/.
+# flexible link (rigid baseline and servo-constraint DAE), compare rigid and flexible inputs on
+# the arm, show the modes, and run the DDS service. Results go to out/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
@@ -15,6 +16,14 @@ echo; echo "== flexinv solve examples/requests/spong_rigid.yaml -o out/spong_rig
 $FX solve examples/requests/spong_rigid.yaml -o out/spong_rigid.csv
 echo; echo "== flexinv solve examples/requests/temsrad_rigid.yaml -o out/temsrad_rigid.csv"
 $FX solve examples/requests/temsrad_rigid.yaml -o out/temsrad_rigid.csv
+echo; echo "== flexinv solve examples/requests/spong_dae.yaml -o out/spong_dae.csv   (servo-constraint DAE)"
+$FX solve examples/requests/spong_dae.yaml -o out/spong_dae.csv
+echo; echo "== flexinv solve examples/requests/temsrad_hub_dae.yaml -o out/temsrad_hub_dae.csv"
+$FX solve examples/requests/temsrad_hub_dae.yaml -o out/temsrad_hub_dae.csv
+echo; echo "== flexinv solve examples/requests/temsrad_tip_dae.yaml   (non-minimum phase: refused)"
+$FX solve examples/requests/temsrad_tip_dae.yaml || true
+echo; echo "== flexinv compare examples/requests/spong_compare.yaml --csv out/spong_compare.csv"
+$FX compare examples/requests/spong_compare.yaml --csv out/spong_compare.csv
 echo; echo "== flexinv solve examples/requests/flexible_2link_circle.yaml -o out/flexible_2link_circle.csv"
 $FX solve examples/requests/flexible_2link_circle.yaml -o out/flexible_2link_circle.csv
 echo; echo "== the DDS service on this host (domain 42): serve, request, a late controller"
