@@ -1,0 +1,257 @@
+// The two-point BVP solver against the problems of scipy's solve_bvp tests and the Cash–Mazzia
+// test set, with their reference values from ../shared/data/testsets/ (skipped with a message
+// if the folder is absent); plus the convergence order and the reported failures.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "problems/signal.hpp"
+#include "solvers/bvp.hpp"
+
+using namespace flexinv;
+
+namespace {
+
+const std::string kData = std::string(FLEXINV_SOURCE_DIR) + "/../shared/data/testsets/";
+
+struct RefPoint {
+  double x, y1, y2;
+};
+// Reference rows of `problem` (and `lambda` if given) from a testset CSV with columns
+// problem, [lambda,] x|t, y1|z, y2|dz_dt.
+std::vector<RefPoint> reference(const std::string& file, const std::string& problem,
+                                double lambda = NAN) {
+  std::vector<RefPoint> out;
+  std::ifstream in(file);
+  std::string line;
+  std::getline(in, line);
+  const bool has_lambda = line.find("lambda") != std::string::npos;
+  while (std::getline(in, line)) {
+    std::vector<std::string> c = split_csv_line(line);
+    if (c.size() < 4 || c[0] != problem) continue;
+    int j = 1;
+    if (has_lambda) {
+      if (!std::isnan(lambda) && std::abs(std::stod(c[1]) - lambda) > 1e-12 * lambda) continue;
+      j = 2;
+    }
+    out.push_back({std::stod(c[j]), std::stod(c[j + 1]), c[j + 2].empty() ? NAN : std::stod(c[j + 2])});
+  }
+  return out;
+}
+
+#define REQUIRE_DATA(file)                                                          \
+  if (!std::filesystem::exists(file)) GTEST_SKIP() << "reference data absent: " << file
+
+// z'' = φ(t, z, z') as a first-order system with two-point Dirichlet conditions.
+BvpProblem second_order(std::function<double(double, double, double)> rhs, double za, double zb) {
+  BvpProblem P;
+  P.n = 2;
+  P.f = [rhs](double t, const double* y, const double*, double* f) {
+    f[0] = y[1];
+    f[1] = rhs(t, y[0], y[1]);
+  };
+  P.bc = [za, zb](const double* ya, const double* yb, const double*, double* g) {
+    g[0] = ya[0] - za;
+    g[1] = yb[0] - zb;
+  };
+  return P;
+}
+
+Vec mesh(double a, double b, int m) { return Vec::LinSpaced(m, a, b); }
+
+double max_error(const BvpSolution& s, const std::vector<RefPoint>& ref, bool derivative = false) {
+  double e = 0;
+  for (const auto& r : ref) {
+    Vec y = s.eval(r.x);
+    e = std::max(e, std::abs(y[0] - r.y1));
+    if (derivative && !std::isnan(r.y2)) e = std::max(e, std::abs(y[1] - r.y2));
+  }
+  return e;
+}
+
+}  // namespace
+
+TEST(Bvp, ScipyExpKeepsItsFiveNodesAndMatchesTheClosedForm) {
+  const std::string file = kData + "scipy_solve_bvp_tests/reference_values.csv";
+  REQUIRE_DATA(file);
+  BvpProblem P = second_order([](double, double z, double) { return z; }, 1.0, 0.0);
+  BvpSolution s = solve_bvp(P, mesh(0, 1, 5), Mat::Zero(2, 5), Vec());
+  ASSERT_TRUE(s.ok()) << s.message;
+  EXPECT_EQ(s.x.size(), 5);
+  EXPECT_LT(s.rms_residuals.maxCoeff(), 1e-3);
+  EXPECT_LT(max_error(s, reference(file, "exp")), 1e-5);
+}
+
+// Fourth order: halving h divides the error at the nodes by 16.
+TEST(Bvp, CollocationIsFourthOrder) {
+  BvpProblem P = second_order([](double, double z, double) { return z; }, 1.0, 0.0);
+  auto exact = [](double x) { return (std::exp(-x) - std::exp(x - 2)) / (1 - std::exp(-2.0)); };
+  BvpOptions loose;
+  loose.tol = 1.0;  // no refinement: the error of the fixed mesh
+  std::vector<double> err;
+  for (int m : {6, 11, 21, 41}) {
+    BvpSolution s = solve_bvp(P, mesh(0, 1, m), Mat::Zero(2, m), Vec(), loose);
+    ASSERT_TRUE(s.ok()) << s.message;
+    double e = 0;
+    for (int i = 0; i < m; ++i) e = std::max(e, std::abs(s.y(0, i) - exact(s.x[i])));
+    err.push_back(e);
+  }
+  for (size_t i = 1; i < err.size(); ++i) EXPECT_NEAR(std::log2(err[i - 1] / err[i]), 4.0, 0.15) << i;
+}
+
+TEST(Bvp, ScipySturmLiouvilleFindsTheEigenvalueParameter) {
+  BvpProblem P;
+  P.n = 2;
+  P.k = 1;
+  P.f = [](double, const double* y, const double* p, double* f) {
+    f[0] = y[1];
+    f[1] = -p[0] * p[0] * y[0];
+  };
+  P.bc = [](const double* ya, const double* yb, const double* p, double* g) {
+    g[0] = ya[0];
+    g[1] = yb[0];
+    g[2] = ya[1] - p[0];
+  };
+  Vec x = mesh(0, M_PI, 5);
+  Mat y(2, 5);
+  for (int i = 0; i < 5; ++i) y(0, i) = x[i] * (M_PI - x[i]) / 2, y(1, i) = (M_PI - 2 * x[i]) / 2;
+  Vec p(1);
+  p << 0.5;
+  BvpSolution s = solve_bvp(P, x, y, p);
+  ASSERT_TRUE(s.ok()) << s.message;
+  EXPECT_NEAR(s.p[0], 1.0, 1e-4);
+  EXPECT_LT(s.x.size(), 10);
+}
+
+TEST(Bvp, ScipyNonlinearButlerVolmerBoundaryConditions) {
+  const double kappa = 1.64, ioA = 0.01, ioC = 1e-4, V = 0.5, fr = 38.9;
+  BvpProblem P;
+  P.n = 2;
+  P.f = [](double, const double* y, const double*, double* f) { f[0] = y[1], f[1] = 0; };
+  P.bc = [=](const double* ya, const double* yb, const double*, double* g) {
+    const double hA = -ya[0], hC = V - yb[0] - 1.0;
+    g[0] = ioA * (std::exp(fr * hA) - std::exp(-fr * hA)) + kappa * ya[1];
+    g[1] = ioC * (std::exp(fr * hC) - std::exp(-fr * hC)) - kappa * yb[1];
+  };
+  BvpOptions o;
+  o.tol = 1e-8;
+  BvpSolution s = solve_bvp(P, mesh(0, 0.1, 5), Mat::Zero(2, 5), Vec(), o);
+  ASSERT_TRUE(s.ok()) << s.message;
+  EXPECT_NEAR(s.y(0, 0), -0.13426437448537159, 1e-10);
+  EXPECT_NEAR(s.y(1, 0), -1.1308716060662071, 1e-9);
+}
+
+TEST(Bvp, BratuHasTwoSolutionsAndTheGuessPicksOne) {
+  BvpProblem P = second_order([](double, double z, double) { return -std::exp(z); }, 0.0, 0.0);
+  BvpOptions o;
+  o.tol = 1e-8;
+  BvpSolution lo = solve_bvp(P, mesh(0, 1, 5), Mat::Zero(2, 5), Vec(), o);
+  Mat g3 = Mat::Zero(2, 5);
+  g3.row(0).setConstant(3.0);
+  BvpSolution hi = solve_bvp(P, mesh(0, 1, 5), g3, Vec(), o);
+  ASSERT_TRUE(lo.ok()) << lo.message;
+  ASSERT_TRUE(hi.ok()) << hi.message;
+  EXPECT_NEAR(lo.y(1, 0), 0.54935272877527082, 1e-7);
+  EXPECT_NEAR(lo.eval(0.5)[0], 0.14053921440047180, 1e-8);
+  EXPECT_NEAR(hi.y(1, 0), 10.846899019389452, 1e-6);
+  EXPECT_NEAR(hi.eval(0.5)[0], 4.0914672461892603, 1e-7);
+}
+
+TEST(Bvp, LargeSystemOfSixtyEquations) {
+  BvpProblem P;
+  P.n = 60;
+  P.f = [](double, const double* y, const double*, double* f) {
+    for (int i = 0; i < 30; ++i) f[2 * i] = y[2 * i + 1], f[2 * i + 1] = 0;
+  };
+  P.bc = [](const double* ya, const double* yb, const double*, double* g) {
+    for (int i = 0; i < 30; ++i) g[2 * i] = ya[2 * i], g[2 * i + 1] = yb[2 * i] - 1;
+  };
+  BvpSolution s = solve_bvp(P, mesh(0, 1, 5), Mat::Zero(60, 5), Vec());
+  ASSERT_TRUE(s.ok()) << s.message;
+  for (int i = 0; i < 30; ++i) {
+    EXPECT_NEAR(s.eval(0.3)[2 * i], 0.3, 1e-9);
+    EXPECT_NEAR(s.eval(0.3)[2 * i + 1], 1.0, 1e-9);
+  }
+}
+
+TEST(Bvp, FailuresAreStatusesNotExceptions) {
+  // y1' = 0, y2' = 0 with y1(0) = 0, y1(1) = 1: no solution, the Jacobian is singular.
+  BvpProblem U2;
+  U2.n = 2;
+  U2.f = [](double, const double*, const double*, double* f) { f[0] = 0, f[1] = 0; };
+  U2.bc = [](const double* ya, const double* yb, const double*, double* g) { g[0] = ya[0], g[1] = yb[0] - 1; };
+  BvpSolution s = solve_bvp(U2, mesh(0, 1, 5), Mat::Zero(2, 5), Vec());
+  EXPECT_EQ(s.status, BvpStatus::singular_jacobian) << s.message;
+  // Too few nodes allowed for the tolerance.
+  BvpProblem P = second_order([](double, double z, double) { return z; }, 1.0, 0.0);
+  BvpOptions o;
+  o.tol = 1e-5;
+  o.max_nodes = 5;
+  s = solve_bvp(P, mesh(0, 1, 5), Mat::Zero(2, 5), Vec(), o);
+  EXPECT_EQ(s.status, BvpStatus::mesh_limit);
+  EXPECT_NE(s.message.find("5 nodes"), std::string::npos) << s.message;
+}
+
+// Cash–Mazzia T1 (boundary layer of width √λ at t = 0) and T6 (interior shock = scipy's shock
+// test): mesh refinement from a coarse uniform mesh.
+TEST(Bvp, CashMazziaLayersNeedMeshRefinement) {
+  const std::string file = kData + "bvp_testset_cash_mazzia/reference_values_closed_form.csv";
+  REQUIRE_DATA(file);
+  BvpOptions o;
+  o.tol = 1e-6;
+  {
+    const double lam = 1e-4;
+    BvpProblem P = second_order([=](double, double z, double) { return z / lam; }, 1.0, 0.0);
+    BvpSolution s = solve_bvp(P, mesh(0, 1, 11), Mat::Zero(2, 11), Vec(), o);
+    ASSERT_TRUE(s.ok()) << s.message;
+    EXPECT_GT(s.x.size(), 11);
+    auto ref = reference(file, "bvpT1", lam);
+    ASSERT_FALSE(ref.empty());
+    EXPECT_LT(max_error(s, ref), 1e-6);
+  }
+  {
+    const double lam = 1e-3;
+    BvpProblem P = second_order(
+        [=](double t, double, double dz) {
+          return (-t * dz - lam * M_PI * M_PI * std::cos(M_PI * t) - M_PI * t * std::sin(M_PI * t)) / lam;
+        },
+        -2.0, 0.0);
+    BvpSolution s = solve_bvp(P, mesh(-1, 1, 11), Mat::Zero(2, 11), Vec(), o);
+    ASSERT_TRUE(s.ok()) << s.message;
+    auto ref = reference(file, "bvpT6", lam);
+    ASSERT_FALSE(ref.empty());
+    EXPECT_LT(max_error(s, ref), 1e-5);
+  }
+}
+
+// Troesch's problem (Cash–Mazzia T23), z'' = λ sinh(λ z), z(0) = 0, z(1) = 1: reached at λ = 5 by
+// continuation from λ = 1, checked against the test set's verified numerical reference.
+TEST(Bvp, TroeschByContinuation) {
+  const std::string file = kData + "bvp_testset_cash_mazzia/reference_values_numerical_selfcomputed.csv";
+  REQUIRE_DATA(file);
+  auto family = [](double lam) {
+    return second_order([lam](double, double z, double) { return lam * std::sinh(lam * z); }, 0.0, 1.0);
+  };
+  Mat guess(2, 11);
+  Vec x = mesh(0, 1, 11);
+  guess.row(0) = x.transpose();
+  guess.row(1).setOnes();
+  BvpOptions o;
+  o.tol = 1e-7;
+  BvpSolution s = solve_bvp_continuation(family, 1.0, 5.0, 4, x, guess, Vec(), o);
+  ASSERT_TRUE(s.ok()) << s.message;
+  auto ref = reference(file, "bvpT23", 5.0);
+  ASSERT_FALSE(ref.empty());
+  EXPECT_LT(max_error(s, ref, true), 1e-5);
+  // At λ = 10 the layer at t = 1 is too thin for Newton from the straight-line guess; the
+  // continuation 1 → 10 reaches the classical value z'(0) = 3.5833778e-4.
+  BvpSolution direct = solve_bvp(family(10.0), x, guess, Vec(), o);
+  EXPECT_EQ(direct.status, BvpStatus::newton_failure) << direct.message;
+  BvpSolution c = solve_bvp_continuation(family, 1.0, 10.0, 6, x, guess, Vec(), o);
+  ASSERT_TRUE(c.ok()) << c.message;
+  EXPECT_NEAR(c.y(1, 0), 3.5833778e-4, 1e-10);
+}
