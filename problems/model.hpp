@@ -113,6 +113,8 @@ class Model {
   /// M(q) = ∂r/∂a. Default: automatic differentiation of the residual; models with a cheaper
   /// route (the Hessian of the kinetic energy) override it.
   virtual Mat mass_matrix(const Vec& q) const;
+  /// True if the residual is affine in (q, v, a, u) (solvers may then linearise once).
+  virtual bool is_linear() const { return false; }
   /// Accelerations for given state and input: solves M(q) a = −r(t, q, v, 0, u).
   Vec accelerations(double t, const Vec& q, const Vec& v, const Vec& u) const;
   /// Jacobians of the sensors with respect to q, v, a (ny × nq each); pointers may be null.

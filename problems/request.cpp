@@ -11,7 +11,7 @@
 namespace flexinv {
 
 const std::vector<std::string>& known_methods() {
-  static const std::vector<std::string> m = {"rigid", "dae"};
+  static const std::vector<std::string> m = {"rigid", "dae", "bvp"};
   return m;
 }
 
@@ -44,8 +44,8 @@ Request load_request_core(const Field& root, const std::string& model_text,
   bool known = false;
   for (const auto& k : known_methods()) known |= (k == m);
   if (!known) {
-    if (m == "bvp" || m == "optimal")
-      meth.fail("this method is not available in this build yet (available: rigid, dae)");
+    if (m == "optimal")
+      meth.fail("this method is not available in this build yet (available: rigid, dae, bvp)");
     meth.fail("unknown method (expected rigid, dae, bvp or optimal)");
   }
   r.method = m;

@@ -263,6 +263,8 @@ BvpSolution solve_bvp(const BvpProblem& P, const Vec& x0, const Mat& y0, const V
   Vec x = x0;
   Mat Y = y0;
   Vec p = p0;
+  double best = INFINITY;
+  int stalled = 0;
   for (int refinement = 0;; ++refinement) {
     std::string why;
     BvpStatus st = newton(P, x, Y, p, opt, sol.newton_iterations, why);
@@ -285,6 +287,18 @@ BvpSolution solve_bvp(const BvpProblem& P, const Vec& x0, const Mat& y0, const V
     sol.rms_residuals = rms;
     if (rms.maxCoeff() <= opt.tol && sol.bc_residual <= bc_tol) {
       sol.status = BvpStatus::converged;
+      return sol;
+    }
+    // Refinement that no longer lowers the residual: the right-hand side is at its round-off
+    // (its noise divided by ever smaller intervals grows) — stop instead of exhausting the mesh.
+    if (rms.maxCoeff() < 0.5 * best) best = rms.maxCoeff(), stalled = 0;
+    else if (++stalled >= 4) {
+      sol.status = BvpStatus::mesh_limit;
+      std::ostringstream os;
+      os.precision(3);
+      os << "the residual stagnates at " << best << " > tol " << opt.tol << " ("
+         << x.size() << " nodes): the right-hand side is not accurate enough for this tolerance";
+      sol.message = os.str();
       return sol;
     }
     // Refine: one node in intervals above tol, two above 100·tol.

@@ -65,7 +65,16 @@ DaeInverse::DaeInverse(std::shared_ptr<const Model> model, std::vector<int> outp
   S_.clear();
   N_.clear();
   if (p > 0) {
+    // Rigid coordinates (and their velocities) are preferred as algebraic ones: elastic
+    // coordinates are small, and making them carry the large motion (a modal coordinate solving
+    // the tip constraint while the hub angle is internal) is legal but badly scaled.
     Mat Phi = sv.jacobian(x0_, u0_).topLeftCorner(p, nx);
+    const Mat T = M.rigid_embedding();
+    for (int i = 0; i < n; ++i) {
+      const double w = T.row(i).cwiseAbs().maxCoeff() > 0 ? 1.0 : 1e-3;
+      Phi.col(i) *= w;
+      Phi.col(n + i) *= w;
+    }
     Eigen::ColPivHouseholderQR<Mat> qr(Phi);
     qr.setThreshold(1e-10);
     if (qr.rank() < p)
@@ -78,13 +87,21 @@ DaeInverse::DaeInverse(std::shared_ptr<const Model> model, std::vector<int> outp
   for (int i = 0; i < nx; ++i)
     if (!std::binary_search(S_.begin(), S_.end(), i)) N_.push_back(i);
   if (N_.empty()) return;
-  // Zero dynamics, linearised at the rest state: rows/columns of ẋ_N vs the algebraic rest.
-  const int nz = this->nz(), nN = static_cast<int>(N_.size()), nW = nz - nN;
+  // Zero dynamics, linearised at the rest state.
+  const int nz = this->nz();
   Vec z0 = Vec::Zero(nz);
   z0.head(nx) = x0_;
   z0.tail(sv.m()) = u0_;
+  Azd_ = internal_jacobian(t0, z0);
+  zd_ = Eigen::EigenSolver<Mat>(Azd_, false).eigenvalues();
+}
+
+Mat DaeInverse::internal_jacobian(double t, const Vec& z) const {
+  // Rows/columns of ẋ_N against the algebraic rest: ẋ_N = −(G_NN x_N + G_NW w) with
+  // G_AN x_N + G_AW w = 0.
+  const int nz = this->nz(), nN = static_cast<int>(N_.size()), nW = nz - nN;
   Mat G;
-  dae_jacobian(t0, z0, 0.0, G);
+  dae_jacobian(t, z, 0.0, G);
   std::vector<int> W;
   for (int c = 0; c < nz; ++c)
     if (std::find(N_.begin(), N_.end(), c) == N_.end()) W.push_back(c);
@@ -97,26 +114,31 @@ DaeInverse::DaeInverse(std::shared_ptr<const Model> model, std::vector<int> outp
     for (int c = 0; c < nN; ++c) GAN(r, c) = G(nN + r, N_[c]);
     for (int c = 0; c < nW; ++c) GAW(r, c) = G(nN + r, W[c]);
   }
-  Mat Azd = -(GNN - GNW * GAW.fullPivLu().solve(GAN));
-  zd_ = Eigen::EigenSolver<Mat>(Azd, false).eigenvalues();
+  return -(GNN - GNW * GAW.fullPivLu().solve(GAN));
+}
+
+std::vector<std::complex<double>> DaeInverse::unstable_zero_dynamics() const {
   std::vector<std::complex<double>> unstable;
   double rho = 0;
   for (Eigen::Index i = 0; i < zd_.size(); ++i) rho = std::max(rho, std::abs(zd_[i]));
   for (Eigen::Index i = 0; i < zd_.size(); ++i)
-    if (zd_[i].real() > 1e-6 * std::abs(zd_[i]) + 1e-9 * rho)
-      unstable.push_back(zd_[i]);
-  if (!unstable.empty()) {
-    std::sort(unstable.begin(), unstable.end(),
-              [](auto a, auto b) { return a.real() < b.real(); });
-    std::string ev;
-    for (size_t i = 0; i < unstable.size(); ++i) ev += (i ? ", " : "") + eigen_text(unstable[i]);
-    throw InfeasibleError(
-        "output " + output_names(M, out_) + " of " + M.name() + " is non-minimum phase: its " +
-        "zero dynamics (the internal dynamics while the output follows the path) have " +
-        std::to_string(unstable.size()) + " unstable eigenvalue" +
-        (unstable.size() > 1 ? "s " : " ") + ev + " [1/s], so integrating them forward in time diverges; use method: bvp (stable inversion: "
-        "the input starts before the motion)");
-  }
+    if (zd_[i].real() > 1e-6 * std::abs(zd_[i]) + 1e-9 * rho) unstable.push_back(zd_[i]);
+  std::sort(unstable.begin(), unstable.end(), [](auto a, auto b) { return a.real() < b.real(); });
+  return unstable;
+}
+
+void DaeInverse::require_minimum_phase() const {
+  const auto unstable = unstable_zero_dynamics();
+  if (unstable.empty()) return;
+  const Model& M = *model_;
+  std::string ev;
+  for (size_t i = 0; i < unstable.size(); ++i) ev += (i ? ", " : "") + eigen_text(unstable[i]);
+  throw InfeasibleError(
+      "output " + output_names(M, out_) + " of " + M.name() + " is non-minimum phase: its " +
+      "zero dynamics (the internal dynamics while the output follows the path) have " +
+      std::to_string(unstable.size()) + " unstable eigenvalue" +
+      (unstable.size() > 1 ? "s " : " ") + ev + " [1/s], so integrating them forward in time " +
+      "diverges; use method: bvp (stable inversion: the input starts before the motion)");
 }
 
 int DaeInverse::derivative_column(int i) const {
@@ -306,51 +328,147 @@ Vec hermite(const Vec& y0, const Vec& d0, const Vec& y1, const Vec& d1, double h
 
 }  // namespace
 
+ServoGrid::ServoGrid(const Request& req, const DaeInverse& inv, const char* method)
+    : req_(req), inv_(inv), wall0_(std::chrono::steady_clock::now()) {
+  const Model& M = *req.model;
+  const int n = M.nq(), m = M.nu();
+  const Eigen::Index N = req.samples();
+  const int nN = static_cast<int>(inv.differential().size());
+  res_.trajectory = Trajectory::for_model(M, N);
+  Summary& s = res_.summary;
+  s.method = method;
+  s.outputs = req.outputs;
+  s.t_start = req.t_start();
+  s.t_end = req.t_start() + static_cast<double>(N - 1) / req.sample_rate;
+  s.sample_rate_hz = req.sample_rate;
+  s.samples = N;
+  X.resize(N, 2 * n);
+  dXN.resize(N, nN);
+  A_.resize(N, n);
+  Fs_.resize(N, inv.servo().p() + m);
+}
+
+void ServoGrid::record(Eigen::Index k, double t, Vec& x, Vec& u) {
+  const Model& M = *req_.model;
+  const int n = M.nq();
+  const std::vector<int>& Nd = inv_.differential();
+  Trajectory& tr = res_.trajectory;
+  Vec F;
+  inv_.solve_algebraic(t, x, u, work_, &F);
+  Vec q = x.head(n), v = x.tail(n);
+  Vec a = M.accelerations(t, q, v, u);
+  A_.row(k) = a.transpose();
+  Fs_.row(k) = F.transpose();
+  tr.t[k] = t;
+  tr.q.row(k) = q.transpose();
+  tr.v.row(k) = v.transpose();
+  tr.u.row(k) = u.transpose();
+  tr.y.row(k) = M.outputs(q, v, a).transpose();
+  X.row(k) = x.transpose();
+  for (size_t j = 0; j < Nd.size(); ++j) dXN(k, j) = Nd[j] < n ? v[Nd[j]] : a[Nd[j] - n];
+}
+
+InversionResult ServoGrid::finish(const SolveControl& control) {
+  const Request& req = req_;
+  const DaeInverse& inv = inv_;
+  const Model& M = *req.model;
+  const int n = M.nq(), m = M.nu();
+  const std::vector<int>& Nd = inv.differential();
+  const int nN = static_cast<int>(Nd.size());
+  const Eigen::Index N = req.samples();
+  const double t0 = req.t_start(), h = 1.0 / req.sample_rate;
+  Trajectory& tr = res_.trajectory;
+  Summary& s = res_.summary;
+  // Residuals on the returned grid.
+  double res_max = 0, path_err = 0;
+  std::vector<double> servo_max(inv.servo().max_relative_degree() + 1, 0.0);
+  Mat Yd;
+  for (Eigen::Index k = 0; k < N; ++k) {
+    Vec q = tr.q.row(k).transpose(), v = tr.v.row(k).transpose(), uk = tr.u.row(k).transpose();
+    Vec a = A_.row(k).transpose();
+    res_max = std::max(res_max, M.residual(tr.t[k], q, v, a, uk).cwiseAbs().maxCoeff());
+    req.path->eval(tr.t[k], 0, Yd);
+    for (int i = 0; i < m; ++i)
+      path_err = std::max(path_err, std::abs(tr.y(k, req.output_index[i]) - Yd(i, 0)));
+    for (int i = 0, row = 0; i < m; ++i) {
+      const int r = inv.servo().relative_degrees()[i];
+      for (int o = 0; o < r; ++o, ++row) servo_max[o] = std::max(servo_max[o], std::abs(Fs_(k, row)));
+    }
+    for (int i = 0; i < m; ++i) {
+      const int r = inv.servo().relative_degrees()[i];
+      servo_max[r] = std::max(servo_max[r], std::abs(Fs_(k, inv.servo().p() + i)));
+    }
+  }
+  s.residual_max = res_max;
+  s.path_error_max = path_err;
+  // Residuals of the servo constraint and its derivatives, per order k in output units / s^k.
+  for (size_t o = 0; o < servo_max.size(); ++o)
+    s.extra["servo_residual_d" + std::to_string(o)] = servo_max[o];
+  s.extra["relative_degree"] = inv.servo().max_relative_degree();
+  s.extra["internal_dynamics_dim"] = nN;
+  for (int i = 0; i < m; ++i) {
+    s.peak_inputs.push_back(tr.u.col(i).cwiseAbs().maxCoeff());
+    s.rms_inputs.push_back(std::sqrt(tr.u.col(i).squaredNorm() / static_cast<double>(N)));
+  }
+  s.solve_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0_).count();
+  s.status = "ok";
+  if (req.replay) {
+    // The exact input at any t: x_N by cubic Hermite interpolation of the samples (flat: none),
+    // then the algebraic equations solved for x_S and u.
+    DaeInverse::Work rw;
+    double cached_t = NAN;
+    Vec cached_u(m);
+    InputFunction u_of_t = [&](double t, double* out) {
+      if (t != cached_t) {
+        Eigen::Index k = static_cast<Eigen::Index>(std::floor((t - t0) / h));
+        k = std::clamp<Eigen::Index>(k, 0, std::max<Eigen::Index>(N - 2, 0));
+        const double th = N > 1 ? std::clamp((t - tr.t[k]) / h, 0.0, 1.0) : 0.0;
+        const Eigen::Index k1 = std::min(k + 1, N - 1);
+        Vec xg = (1 - th) * X.row(k).transpose() + th * X.row(k1).transpose();
+        Vec ug = (1 - th) * tr.u.row(k).transpose() + th * tr.u.row(k1).transpose();
+        if (nN > 0) {
+          Vec y0(nN), y1(nN);
+          for (int j = 0; j < nN; ++j) y0[j] = X(k, Nd[j]), y1[j] = X(k1, Nd[j]);
+          Vec xn = hermite(y0, dXN.row(k).transpose(), y1, dXN.row(k1).transpose(), h, th);
+          for (int j = 0; j < nN; ++j) xg[Nd[j]] = xn[j];
+        }
+        inv.solve_algebraic(t, xg, ug, rw);
+        cached_t = t;
+        cached_u = ug;
+      }
+      for (int i = 0; i < m; ++i) out[i] = cached_u[i];
+    };
+    // From the computed initial state (for bvp: on the unstable manifold, not at rest).
+    const Vec x0 = X.row(0).transpose();
+    ReplayReport rep = replay(M, u_of_t, x0.head(n), x0.tail(n), tr.t, *req.path,
+                              req.output_index, req.replay_rtol, &control, req.replay_max_steps);
+    s.replay_error_max = rep.ok ? rep.error_max : -1.0;
+    s.replay_time_s = rep.wall_time_s;
+    if (!rep.ok) {
+      s.status = "failed";
+      s.message = "replay failed: " + rep.message;
+    }
+  }
+  return std::move(res_);
+}
+
 InversionResult invert_dae(const Request& req, const SolveControl& control) {
-  auto wall0 = std::chrono::steady_clock::now();
   const Model& M = *req.model;
   const int n = M.nq(), m = M.nu(), nx = 2 * n;
   const double t0 = req.t_start();
   DaeInverse inv(req.model, req.output_index, req.path, t0, req.origin);
+  inv.require_minimum_phase();
+  ServoGrid grid(req, inv, "dae");
   const std::vector<int>& Nd = inv.differential();
   const int nN = static_cast<int>(Nd.size());
   const Eigen::Index N = req.samples();
   const double h = 1.0 / req.sample_rate;
-
-  InversionResult res;
-  Trajectory& tr = res.trajectory;
-  tr = Trajectory::for_model(M, N);
-  Summary& s = res.summary;
-  s.method = "dae";
-  s.outputs = req.outputs;
-  s.t_start = t0;
-  s.t_end = t0 + static_cast<double>(N - 1) * h;
-  s.sample_rate_hz = req.sample_rate;
-  s.samples = N;
-
-  Mat X(N, nx), dXN(N, nN);  // states, and derivatives of the internal ones (for interpolation)
-  Mat A(N, n), Fs(N, inv.servo().p() + m);  // accelerations and servo residuals per sample
-  DaeInverse::Work work;
   Vec x = inv.x0(), u = inv.u0();
-  auto record = [&](Eigen::Index k, double t) {
-    Vec F;
-    inv.solve_algebraic(t, x, u, work, &F);
-    Vec q = x.head(n), v = x.tail(n);
-    Vec a = M.accelerations(t, q, v, u);
-    A.row(k) = a.transpose();
-    Fs.row(k) = F.transpose();
-    tr.t[k] = t;
-    tr.q.row(k) = q.transpose();
-    tr.v.row(k) = v.transpose();
-    tr.u.row(k) = u.transpose();
-    tr.y.row(k) = M.outputs(q, v, a).transpose();
-    X.row(k) = x.transpose();
-    for (int j = 0; j < nN; ++j) dXN(k, j) = Nd[j] < n ? v[Nd[j]] : a[Nd[j] - n];
-  };
   long ida_steps = 0;
   if (nN == 0) {
     // Flat output: the algebraic equations at every sample, started from an extrapolation.
     Mat U(N, m);
+    const Mat& X = grid.X;
     for (Eigen::Index k = 0; k < N; ++k) {
       if (k % 256 == 0) {
         control.check();
@@ -360,7 +478,7 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
         x = 4 * X.row(k - 1) - 6 * X.row(k - 2) + 4 * X.row(k - 3) - X.row(k - 4);
         u = 4 * U.row(k - 1) - 6 * U.row(k - 2) + 4 * U.row(k - 3) - U.row(k - 4);
       }
-      record(k, t0 + static_cast<double>(k) * h);
+      grid.record(k, t0 + static_cast<double>(k) * h, x, u);
       U.row(k) = u.transpose();
     }
   } else {
@@ -374,7 +492,7 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
     z.setZero();
     zp.setZero();
     id.setZero();
-    record(0, t0);
+    grid.record(0, t0, x, u);
     z.head(nx) = x;
     z.tail(m) = u;
     for (int i : Nd) id[i] = 1.0;
@@ -407,38 +525,12 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
       }
       x = z.head(nx);  // x_N from IDAS; x_S and u are projected onto the constraints
       u = z.tail(m);
-      record(k, t);
+      grid.record(k, t, x, u);
     }
     IDAGetNumSteps(ida.mem, &ida_steps);
   }
-
-  // Residuals on the returned grid.
-  double res_max = 0, path_err = 0;
-  std::vector<double> servo_max(inv.servo().max_relative_degree() + 1, 0.0);
-  Mat Yd;
-  for (Eigen::Index k = 0; k < N; ++k) {
-    Vec q = tr.q.row(k).transpose(), v = tr.v.row(k).transpose(), uk = tr.u.row(k).transpose();
-    Vec a = A.row(k).transpose();
-    res_max = std::max(res_max, M.residual(tr.t[k], q, v, a, uk).cwiseAbs().maxCoeff());
-    req.path->eval(tr.t[k], 0, Yd);
-    for (int i = 0; i < m; ++i)
-      path_err = std::max(path_err, std::abs(tr.y(k, req.output_index[i]) - Yd(i, 0)));
-    for (int i = 0, row = 0; i < m; ++i) {
-      const int r = inv.servo().relative_degrees()[i];
-      for (int o = 0; o < r; ++o, ++row) servo_max[o] = std::max(servo_max[o], std::abs(Fs(k, row)));
-    }
-    for (int i = 0; i < m; ++i) {
-      const int r = inv.servo().relative_degrees()[i];
-      servo_max[r] = std::max(servo_max[r], std::abs(Fs(k, inv.servo().p() + i)));
-    }
-  }
-  s.residual_max = res_max;
-  s.path_error_max = path_err;
-  // Residuals of the servo constraint and its derivatives, per order k in output units / s^k.
-  for (size_t o = 0; o < servo_max.size(); ++o)
-    s.extra["servo_residual_d" + std::to_string(o)] = servo_max[o];
-  s.extra["relative_degree"] = inv.servo().max_relative_degree();
-  s.extra["internal_dynamics_dim"] = nN;
+  InversionResult res = grid.finish(control);
+  Summary& s = res.summary;
   if (nN > 0) {
     double re_max = -1e300;
     for (Eigen::Index i = 0; i < inv.zero_dynamics().size(); ++i)
@@ -446,52 +538,11 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
     s.extra["zero_dynamics_max_real"] = re_max;
     s.extra["ida_steps"] = static_cast<double>(ida_steps);
   }
-  for (int i = 0; i < m; ++i) {
-    s.peak_inputs.push_back(tr.u.col(i).cwiseAbs().maxCoeff());
-    s.rms_inputs.push_back(std::sqrt(tr.u.col(i).squaredNorm() / static_cast<double>(N)));
-  }
-  s.solve_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-  s.status = "ok";
-  s.message = nN == 0 ? "flat output: no internal dynamics"
-                      : "internal dynamics of dimension " + std::to_string(nN) +
-                            " (stable zero dynamics, slowest decay rate " +
-                            num(-s.extra["zero_dynamics_max_real"], 4) + " 1/s)";
-
-  if (req.replay) {
-    // The exact input at any t: x_N by cubic Hermite interpolation of the samples (flat: none),
-    // then the algebraic equations solved for x_S and u.
-    DaeInverse::Work rw;
-    double cached_t = NAN;
-    Vec cached_u(m);
-    InputFunction u_of_t = [&](double t, double* out) {
-      if (t != cached_t) {
-        Eigen::Index k = static_cast<Eigen::Index>(std::floor((t - t0) / h));
-        k = std::clamp<Eigen::Index>(k, 0, std::max<Eigen::Index>(N - 2, 0));
-        const double th = N > 1 ? std::clamp((t - tr.t[k]) / h, 0.0, 1.0) : 0.0;
-        const Eigen::Index k1 = std::min(k + 1, N - 1);
-        Vec xg = (1 - th) * X.row(k).transpose() + th * X.row(k1).transpose();
-        Vec ug = (1 - th) * tr.u.row(k).transpose() + th * tr.u.row(k1).transpose();
-        if (nN > 0) {
-          Vec y0(nN), y1(nN);
-          for (int j = 0; j < nN; ++j) y0[j] = X(k, Nd[j]), y1[j] = X(k1, Nd[j]);
-          Vec xn = hermite(y0, dXN.row(k).transpose(), y1, dXN.row(k1).transpose(), h, th);
-          for (int j = 0; j < nN; ++j) xg[Nd[j]] = xn[j];
-        }
-        inv.solve_algebraic(t, xg, ug, rw);
-        cached_t = t;
-        cached_u = ug;
-      }
-      for (int i = 0; i < m; ++i) out[i] = cached_u[i];
-    };
-    ReplayReport rep = replay(M, u_of_t, inv.x0().head(n), inv.x0().tail(n), tr.t, *req.path,
-                              req.output_index, req.replay_rtol, &control, req.replay_max_steps);
-    s.replay_error_max = rep.ok ? rep.error_max : -1.0;
-    s.replay_time_s = rep.wall_time_s;
-    if (!rep.ok) {
-      s.status = "failed";
-      s.message = "replay failed: " + rep.message + "; " + s.message;
-    }
-  }
+  const std::string note = nN == 0 ? "flat output: no internal dynamics"
+                                   : "internal dynamics of dimension " + std::to_string(nN) +
+                                         " (stable zero dynamics, slowest decay rate " +
+                                         num(-s.extra["zero_dynamics_max_real"], 4) + " 1/s)";
+  s.message = s.message.empty() ? note : s.message + "; " + note;
   return res;
 }
 

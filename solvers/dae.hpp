@@ -25,6 +25,7 @@
 // the solve with the eigenvalues and the advice to use `bvp`.
 #pragma once
 
+#include <chrono>
 #include <complex>
 #include <memory>
 
@@ -37,8 +38,8 @@ namespace flexinv {
 
 class DaeInverse {
  public:
-  /// Rest state at t0, relative degrees, partition, zero dynamics. Throws InfeasibleError for a
-  /// non-minimum-phase output, InputError for a path too rough for the relative degree.
+  /// Rest state at t0, relative degrees, partition, zero dynamics. Throws InputError for a path
+  /// too rough for the relative degree.
   DaeInverse(std::shared_ptr<const Model> model, std::vector<int> outputs,
              std::shared_ptr<const Path> path, double t0, const std::string& origin);
 
@@ -48,8 +49,15 @@ class DaeInverse {
   /// State components of the internal dynamics (empty: flat output).
   const std::vector<int>& differential() const { return N_; }
   const std::vector<int>& algebraic() const { return S_; }
-  /// Eigenvalues of the linearised zero dynamics at the start [1/s].
+  /// Eigenvalues of the linearised zero dynamics at the start [1/s], and their matrix
+  /// (ẋ_N = A (x_N − x_N,rest) to first order, the output held).
   const Eigen::VectorXcd& zero_dynamics() const { return zd_; }
+  const Mat& zero_dynamics_matrix() const { return Azd_; }
+  /// Eigenvalues with positive real part, by increasing real part.
+  std::vector<std::complex<double>> unstable_zero_dynamics() const;
+  /// Throws InfeasibleError (with the unstable eigenvalues and the advice to use bvp) for a
+  /// non-minimum-phase output.
+  void require_minimum_phase() const;
 
   /// Quasi-Newton workspace: the inverse Jacobian, updated by Broyden's formula.
   struct Work {
@@ -66,6 +74,8 @@ class DaeInverse {
   void dae_residual(double t, const Vec& z, const Vec& zp, Vec& F) const;
   /// ∂F/∂z + cj ∂F/∂ż.
   void dae_jacobian(double t, const Vec& z, double cj, Mat& J) const;
+  /// ∂ẋ_N/∂x_N of the internal dynamics at (t, z), the algebraic equations eliminated.
+  Mat internal_jacobian(double t, const Vec& z) const;
   /// Column of z holding the derivative of state component i (v_i or a_i).
   int derivative_column(int i) const;
 
@@ -77,6 +87,28 @@ class DaeInverse {
   Vec x0_, u0_;
   std::vector<int> N_, S_;
   Eigen::VectorXcd zd_;
+  Mat Azd_;
+};
+
+/// The grid of a servo-constraint inversion (dae, bvp): each sample is completed from its
+/// internal state by the algebraic equations, then the summary and the replay are made.
+class ServoGrid {
+ public:
+  ServoGrid(const Request& req, const DaeInverse& inv, const char* method);
+  /// Completes sample k at time t: x_N = x[differential()] is kept, x_S and u are solved from
+  /// the guess in x, u (both updated).
+  void record(Eigen::Index k, double t, Vec& x, Vec& u);
+  /// Residuals, peaks, and the replay from the state of sample 0.
+  InversionResult finish(const SolveControl& control);
+  Mat X, dXN;  ///< states per sample, and ẋ_N (for interpolation)
+
+ private:
+  const Request& req_;
+  const DaeInverse& inv_;
+  std::chrono::steady_clock::time_point wall0_;
+  InversionResult res_;
+  Mat A_, Fs_;
+  DaeInverse::Work work_;
 };
 
 /// `method: dae` for a request.

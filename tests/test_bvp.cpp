@@ -255,3 +255,144 @@ TEST(Bvp, TroeschByContinuation) {
   ASSERT_TRUE(c.ok()) << c.message;
   EXPECT_NEAR(c.y(1, 0), 3.5833778e-4, 1e-10);
 }
+
+// ------------------------------------------------------------------ stable inversion (bvp)
+
+#include <unsupported/Eigen/FFT>
+
+#include "model_fixtures.hpp"
+#include "problems/errors.hpp"
+#include "problems/flexible_link.hpp"
+#include "problems/request.hpp"
+#include "solvers/inversion.hpp"
+
+namespace {
+
+// The exact stable inverse of a linear model by the frequency domain: τ(jω) = s²Y(jω) / H(jω)
+// with H(s) = s² C (M s² + D s + K)⁻¹ B (finite at s = 0 despite the free hub), on a long
+// zero-padded grid at 8 kHz; returned at the times t.
+Vec fft_inverse(const Request& req, const Vec& t) {
+  const auto& link = dynamic_cast<const FlexibleLink&>(*req.model);
+  const int n = link.nq();
+  Mat Yq;
+  Vec z = Vec::Zero(n);
+  link.output_jacobians(z, z, z, &Yq, nullptr, nullptr);
+  const Eigen::RowVectorXd C = Yq.row(req.output_index[0]);
+  const double rate = 8000, t_first = -3.5;
+  const int Nf = 1 << 16;  // 8.192 s
+  std::vector<std::complex<double>> ydd(Nf), Y, tau_f(Nf), tau;
+  Mat Yd;
+  for (int j = 0; j < Nf; ++j) {
+    req.path->eval(t_first + j / rate, 2, Yd);
+    ydd[j] = Yd(0, 2);
+  }
+  Eigen::FFT<double> fft;
+  fft.fwd(Y, ydd);
+  for (int k = 0; k < Nf; ++k) {
+    const double w = 2 * M_PI * rate * (k < Nf / 2 ? k : k - Nf) / Nf;
+    if (k == 0) {
+      tau_f[k] = 0.0;  // ∫ÿ_d = 0 (rest to rest)
+      continue;
+    }
+    const std::complex<double> s(0.0, w);
+    Eigen::MatrixXcd Z = link.M().cast<std::complex<double>>() * s * s +
+                         link.D().cast<std::complex<double>>() * s +
+                         link.K().cast<std::complex<double>>();
+    Eigen::VectorXcd b = Eigen::VectorXcd::Zero(n);
+    b[0] = 1.0;
+    const std::complex<double> H = s * s * (C.cast<std::complex<double>>() * Z.lu().solve(b))(0);
+    tau_f[k] = Y[k] / H;
+  }
+  fft.inv(tau, tau_f);
+  Vec out(t.size());
+  for (Eigen::Index i = 0; i < t.size(); ++i)
+    out[i] = tau[static_cast<size_t>(std::llround((t[i] - t_first) * rate))].real();
+  return out;
+}
+
+}  // namespace
+
+// Acceptance: TEMSRAD link, 3 modes, 0.5 rad tip rest-to-rest in 1 s, 0.5 s pre/post, 1 kHz.
+TEST(StableInversion, MatchesTheExactFrequencyDomainInverse) {
+  Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
+  InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  const Vec tau = fft_inverse(req, r.trajectory.t);
+  const double rel = (r.trajectory.u.col(0) - tau).norm() / tau.norm();
+  EXPECT_LT(rel, 1e-6) << "relative L2 error against the FFT inverse";
+  RecordProperty("fft_relative_l2_error", std::to_string(rel));
+  std::printf("relative L2 error against the FFT inverse: %.3e\n", rel);
+  // Replay of the full model under the bvp input from its initial state (on the unstable
+  // manifold): the tip follows the path over the whole interval.
+  EXPECT_GE(r.summary.replay_error_max, 0.0);
+  EXPECT_LT(r.summary.replay_error_max, 1e-6);
+  EXPECT_LT(r.summary.path_error_max, 1e-10);
+  EXPECT_EQ(r.summary.extra.at("unstable_zeros"), 3);
+  EXPECT_LT(r.summary.extra.at("truncation_start"), 1e-12);
+  EXPECT_LT(r.summary.extra.at("truncation_end"), 1e-12);
+}
+
+// Non-causal: the torque acts before the tip moves (t < 0) and the same request fails with dae.
+TEST(StableInversion, InputStartsBeforeTheMotionAndDaeRefusesTheSameRequest) {
+  Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
+  InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  const double peak = r.summary.peak_inputs[0];
+  double before = 0;
+  for (Eigen::Index k = 0; k < r.trajectory.samples(); ++k)
+    if (r.trajectory.t[k] < -0.01) before = std::max(before, std::abs(r.trajectory.u(k, 0)));
+  EXPECT_GT(before, 1e-3 * peak);  // decays like e^{135.8 t} before the motion
+  const int tip = req.model->sensor_index("theta_tip");
+  for (Eigen::Index k = 0; k < r.trajectory.samples(); ++k)
+    if (r.trajectory.t[k] < 0) EXPECT_LT(std::abs(r.trajectory.y(k, tip)), 1e-12);
+  req.method = "dae";
+  try {
+    invert(req);
+    ADD_FAILURE() << "dae accepted a non-minimum-phase output";
+  } catch (const InfeasibleError& e) {
+    EXPECT_NE(std::string(e.what()).find("use method: bvp"), std::string::npos);
+  }
+}
+
+// Zero pre/post-actuation: chosen so that the slowest unstable (stable) mode decays to 1e-8.
+TEST(StableInversion, ChoosesPreAndPostActuationFromTheEigenvalues) {
+  Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
+  req.pre_actuation = req.post_actuation = 0;
+  InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  const double rate = r.summary.extra.at("slowest_unstable_rate");
+  EXPECT_NEAR(r.summary.extra.at("pre_actuation_s"), std::log(1e8) / rate, 1e-3);
+  EXPECT_NEAR(r.summary.t_start, -r.summary.extra.at("pre_actuation_s"), 1e-12);
+  EXPECT_GT(r.summary.extra.at("post_actuation_s"), 0.05);
+  EXPECT_LT(r.summary.extra.at("truncation_start"), 1e-8 * 1e-1);
+  EXPECT_NE(r.summary.message.find("(chosen)"), std::string::npos);
+  EXPECT_LT(r.summary.replay_error_max, 1e-6);
+}
+
+TEST(StableInversion, FourModeOsuArmReplays) {
+  Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
+  Request osu = load_request_text(
+      "model: ../models/osu_arm.yaml\nmethod: bvp\noutput: theta_tip\n"
+      "path: {type: rest_to_rest, start: [0], end: [0.4], duration: 1.5}\n"
+      "pre_actuation: 0.6\npost_actuation: 0.6\nsample_rate: 1000\n",
+      test::example("requests/x.yaml"));
+  InversionResult r = invert(osu);
+  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  EXPECT_EQ(r.summary.extra.at("unstable_zeros"), 4);
+  EXPECT_LT(r.summary.replay_error_max, 1e-6);
+  const Vec tau = fft_inverse(osu, r.trajectory.t);
+  EXPECT_LT((r.trajectory.u.col(0) - tau).norm() / tau.norm(), 1e-6);
+}
+
+TEST(StableInversion, NonlinearArmIsRefusedWithTheReason) {
+  Request req = load_request_text(
+      "model: ../models/flexible_2link.yaml\nmethod: bvp\noutput: [x_tip, y_tip]\n"
+      "path: {type: circle, center: [0.6, 0.35], radius: 0.1, max_speed: 0.2}\n",
+      test::example("requests/x.yaml"));
+  try {
+    invert(req);
+    ADD_FAILURE() << "expected InfeasibleError";
+  } catch (const InfeasibleError& e) {
+    EXPECT_NE(std::string(e.what()).find("nonlinear equations of motion"), std::string::npos) << e.what();
+  }
+}

@@ -119,11 +119,11 @@ TEST(Cli, SolveInfeasibleAndBadRequestExitCodes) {
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.out.find("infeasible: path leaves the workspace at t = "), std::string::npos) << r.out;
   std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
-                     << "method: bvp\noutput: [x_tip, y_tip]\n"
+                     << "method: optimal\noutput: [x_tip, y_tip]\n"
                      << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1, 0], duration: 1}\n";
   r = run("solve " + req);
   EXPECT_EQ(r.code, 2);
-  EXPECT_NE(r.out.find("method = bvp"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("method = optimal"), std::string::npos) << r.out;
 }
 
 TEST(Cli, SimulateRoundTripsTheRigidInverse) {
