@@ -8,3 +8,8 @@ target_link_libraries(flexinv_bench PRIVATE flexinv_solvers benchmark::benchmark
 add_executable(flexinv_service_bench service_bench.cpp)
 target_compile_definitions(flexinv_service_bench PRIVATE FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(flexinv_service_bench PRIVATE flexinv_service)
+
+# Stable inversion vs scipy.integrate.solve_bvp (Debian python3-scipy), and its scaling.
+add_executable(flexinv_bvp_bench bvp_bench.cpp)
+target_compile_definitions(flexinv_bvp_bench PRIVATE FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(flexinv_bvp_bench PRIVATE flexinv_solvers nlohmann_json::nlohmann_json)

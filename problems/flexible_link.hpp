@@ -65,6 +65,7 @@ class FlexibleLink : public ModelT<FlexibleLink> {
   void outputs_t(const S* q, const S* v, const S* a, S* y) const;
 
   bool is_linear() const override { return true; }
+  Mat mass_matrix(const Vec&) const override { return M_; }
   double kinetic_energy(const Vec& q, const Vec& v) const override;
   double potential_energy(const Vec& q) const override;
   double elastic_energy(const Vec& q) const override;

@@ -102,16 +102,31 @@ J horner(const std::array<double, M>& a, const J& x) {
   return r;
 }
 
-J smooth_step(int order, const J& tau) {
+const std::vector<double>& step_table(int order) {
   static const std::array<std::vector<double>, kPathMaxOrder + 1> table = [] {
     std::array<std::vector<double>, kPathMaxOrder + 1> t;
     for (int p = 3; p <= kPathMaxOrder; ++p) t[p] = step_coefficients(2 * p + 1);
     return t;
   }();
-  const std::vector<double>& a = table[(order - 1) / 2];
-  J r(a.back());
-  for (size_t i = a.size() - 1; i-- > 0;) r = r * tau + a[i];
-  return r;
+  return table[(order - 1) / 2];
+}
+
+// d^k/dt^k σ(t/T), k = 0..max_order, straight from the coefficients (Horner on each derivative
+// polynomial): O(degree · order), much cheaper than jets of the full order.
+void smooth_step_derivatives(int order, double t, double T, int max_order, double* d) {
+  const std::vector<double>& a = step_table(order);
+  const double tau = t / T;
+  const int deg = static_cast<int>(a.size()) - 1;
+  double scale = 1.0;  // 1/T^k
+  for (int k = 0; k <= max_order; ++k, scale /= T) {
+    double r = 0;
+    for (int i = deg; i >= k; --i) {
+      double c = a[i];
+      for (int j = 0; j < k; ++j) c *= (i - j);  // i!/(i−k)!
+      r = r * tau + c;
+    }
+    d[k] = k <= deg ? r * scale : 0.0;
+  }
 }
 
 // Internal base: lets require_continuity phrase advice specific to the path type.
@@ -151,9 +166,9 @@ class RestToRest : public PathBase {
     } else if (t >= T_) {
       out.col(0) = end_;
     } else {
-      J s = smooth_step(order_, J::variable(t) / T_);
-      Eigen::VectorXd delta = end_ - start_;
-      for (int k = 0; k <= max_order; ++k) out.col(k) = s.derivative(k) * delta;
+      std::array<double, kPathMaxOrder + 1> ds;
+      smooth_step_derivatives(order_, t, T_, max_order, ds.data());
+      for (int k = 0; k <= max_order; ++k) out.col(k) = ds[k] * (end_ - start_);
       out.col(0) += start_;
     }
   }
@@ -205,9 +220,9 @@ class Waypoints : public PathBase {
       out.col(0) = points_[i + 1];
       return;
     }
-    J s = smooth_step(order_, J::variable(local) / durations_[i]);
-    Eigen::VectorXd delta = points_[i + 1] - points_[i];
-    for (int k = 0; k <= max_order; ++k) out.col(k) = s.derivative(k) * delta;
+    std::array<double, kPathMaxOrder + 1> ds;
+    smooth_step_derivatives(order_, local, durations_[i], max_order, ds.data());
+    for (int k = 0; k <= max_order; ++k) out.col(k) = ds[k] * (points_[i + 1] - points_[i]);
     out.col(0) += points_[i];
   }
 

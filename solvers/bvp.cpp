@@ -34,6 +34,65 @@ void hermite(const Vec& y0, const Vec& f0, const Vec& y1, const Vec& f1, double 
   yp = (d00 * y0 + d01 * y1) / h + d10 * f0 + d11 * f1;
 }
 
+// LU with partial pivoting of a banded matrix (kl below, ku above the diagonal), rows stored as
+// windows [i − kl, i + ku + kl] (room for the fill that pivoting brings, as in LAPACK's dgbtrf).
+// For separated boundary conditions the collocation matrix, with the start conditions first and
+// the end conditions last, is banded with kl + ku < 2n + 1: O(N n²) instead of a general sparse
+// factorisation.
+class BandedLU {
+ public:
+  bool factor(const std::vector<Eigen::Triplet<double>>& T, const std::vector<int>& perm, int N,
+              int kl, int ku) {
+    N_ = N, kl_ = kl, ku_ = ku, W_ = 2 * kl + ku + 1;
+    band_.assign(static_cast<size_t>(N) * W_, 0.0);
+    for (const auto& e : T) at(perm[e.row()], e.col()) += e.value();
+    piv_.resize(N);
+    for (int j = 0; j < N; ++j) {
+      const int last = std::min(N - 1, j + kl);
+      int p = j;
+      for (int i = j + 1; i <= last; ++i)
+        if (std::abs(at(i, j)) > std::abs(at(p, j))) p = i;
+      piv_[j] = p;
+      if (at(p, j) == 0.0) return false;
+      const int cmax = std::min(N - 1, j + ku + kl);
+      if (p != j)
+        for (int c = j; c <= cmax; ++c) std::swap(at(j, c), at(p, c));
+      const double inv = 1.0 / at(j, j);
+      for (int i = j + 1; i <= last; ++i) {
+        const double l = at(i, j) * inv;
+        at(i, j) = l;
+        if (l == 0.0) continue;
+        for (int c = j + 1; c <= cmax; ++c) at(i, c) -= l * at(j, c);
+      }
+    }
+    return true;
+  }
+  /// Solves A x = b for the rows in their original order (b indexed like the triplets' rows).
+  Vec solve(const Vec& b_orig, const std::vector<int>& perm) const {
+    Vec x(N_);
+    for (int r = 0; r < N_; ++r) x[perm[r]] = b_orig[r];
+    for (int j = 0; j < N_; ++j) {
+      std::swap(x[j], x[piv_[j]]);
+      const int last = std::min(N_ - 1, j + kl_);
+      for (int i = j + 1; i <= last; ++i) x[i] -= at(i, j) * x[j];
+    }
+    for (int j = N_ - 1; j >= 0; --j) {
+      const int cmax = std::min(N_ - 1, j + ku_ + kl_);
+      double s = x[j];
+      for (int c = j + 1; c <= cmax; ++c) s -= at(j, c) * x[c];
+      x[j] = s / at(j, j);
+    }
+    return x;
+  }
+
+ private:
+  double& at(int i, int j) { return band_[static_cast<size_t>(i) * W_ + (j - i + kl_)]; }
+  double at(int i, int j) const { return band_[static_cast<size_t>(i) * W_ + (j - i + kl_)]; }
+  int N_ = 0, kl_ = 0, ku_ = 0, W_ = 0;
+  std::vector<double> band_;
+  std::vector<int> piv_;
+};
+
 class Collocation {
  public:
   Collocation(const BvpProblem& P, const Vec& x) : P_(P), x_(x), m_(static_cast<int>(x.size())) {}
@@ -85,8 +144,8 @@ class Collocation {
     return R;
   }
 
-  SpMat jacobian(const Mat& Y, const Vec& p, const Mat& Ymid) const {
-    const int n = P_.n, k = P_.k, m = m_, N = n * m + k;
+  std::vector<Eigen::Triplet<double>> jacobian(const Mat& Y, const Vec& p, const Mat& Ymid) const {
+    const int n = P_.n, k = P_.k, m = m_;
     std::vector<Eigen::Triplet<double>> T;
     T.reserve(static_cast<size_t>(2 * n * n * (m - 1) + n * k * m + (n + k) * (2 * n + k)));
     std::vector<Mat> A(m), B(m);
@@ -128,9 +187,7 @@ class Collocation {
       for (int r = 0; r < nb; ++r)
         if (d[r] != 0.0) T.emplace_back(r0 + r, col, d[r]);
     }
-    SpMat J(N, N);
-    J.setFromTriplets(T.begin(), T.end());
-    return J;
+    return T;
   }
 
   /// RMS of the relative collocation residual on each interval.
@@ -185,18 +242,62 @@ BvpStatus newton(const BvpProblem& P, const Vec& x, Mat& Y, Vec& p, const BvpOpt
   Vec z = pack(Y, p);
   Mat F, Ymid;
   Vec R = C.residual(Y, p, F, Ymid);
+  // Linear solver: banded LU when the boundary conditions are separated (no parameters, every
+  // condition on one end only), else a general sparse LU.
   Eigen::SparseLU<SpMat> lu;
+  BandedLU band;
+  std::vector<int> perm;
+  bool banded = false;
+  int kl = 0, ku = 0;
+  auto solve = [&](const Vec& b) -> Vec { return banded ? band.solve(b, perm) : Vec(lu.solve(b)); };
   for (int it = 0; it < opt.max_newton; ++it) {
     ++iterations;
-    SpMat J = C.jacobian(Y, p, Ymid);
-    J.makeCompressed();
-    lu.analyzePattern(J);
-    lu.factorize(J);
-    if (lu.info() != Eigen::Success) {
+    std::vector<Eigen::Triplet<double>> T = C.jacobian(Y, p, Ymid);
+    if (it == 0) {
+      // Classify the boundary rows by the ends they touch.
+      const int r0 = n * (m - 1), nb = n + k;
+      std::vector<int> side(nb, 0);  // 1: start only, 2: end only, 3: both
+      for (const auto& e : T)
+        if (e.row() >= r0 && e.value() != 0.0)
+          side[e.row() - r0] |= e.col() < n ? 1 : (e.col() >= n * (m - 1) && e.col() < n * m ? 2 : 3);
+      banded = k == 0;
+      int starts = 0;
+      for (int r = 0; r < nb; ++r) {
+        banded = banded && (side[r] == 1 || side[r] == 2);
+        starts += side[r] == 1;
+      }
+      if (banded) {
+        perm.assign(N, 0);
+        int next = 0;
+        for (int r = 0; r < nb; ++r)
+          if (side[r] == 1) perm[r0 + r] = next++;
+        for (int r = 0; r < r0; ++r) perm[r] = next++;
+        for (int r = 0; r < nb; ++r)
+          if (side[r] == 2) perm[r0 + r] = next++;
+        kl = starts + n - 1;
+        ku = std::max(2 * n - 1 - starts, n - 1);
+        for (const auto& e : T) {  // the actual bandwidths
+          kl = std::max(kl, perm[e.row()] - e.col());
+          ku = std::max(ku, e.col() - perm[e.row()]);
+        }
+      }
+    }
+    bool factored;
+    if (banded) {
+      factored = band.factor(T, perm, N, kl, ku);
+    } else {
+      SpMat J(N, N);
+      J.setFromTriplets(T.begin(), T.end());
+      J.makeCompressed();
+      lu.analyzePattern(J);
+      lu.factorize(J);
+      factored = lu.info() == Eigen::Success;
+    }
+    if (!factored) {
       why = "the collocation Jacobian is singular (no isolated solution, or a bad guess)";
       return BvpStatus::singular_jacobian;
     }
-    Vec d = -lu.solve(R);
+    Vec d = -solve(R);
     if (!d.allFinite()) {
       why = "the collocation Jacobian is singular";
       return BvpStatus::singular_jacobian;
@@ -211,7 +312,7 @@ BvpStatus newton(const BvpProblem& P, const Vec& x, Mat& Y, Vec& p, const BvpOpt
       unpack(zt, Y, p);
       Rt = C.residual(Y, p, F, Ymid);
       if (!Rt.allFinite()) continue;
-      const Vec dt = -lu.solve(Rt);
+      const Vec dt = -solve(Rt);
       dtn = scaled_max(dt, zt);
       // Accept when the simplified Newton step shrinks (affine invariant) or, failing that, the
       // residual does (strongly nonlinear boundary conditions, where the old Jacobian is poor).

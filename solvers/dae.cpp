@@ -179,9 +179,14 @@ void DaeInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J) const {
 }
 
 void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout) const {
-  const int m = servo_->m(), nS = servo_->p();
   Mat Yd;
   path_->eval(t, servo_->max_relative_degree(), Yd);
+  solve_algebraic_for(Yd, t, x, u, w, Fout);
+}
+
+void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Work& w,
+                                     Vec* Fout) const {
+  const int m = servo_->m(), nS = servo_->p();
   auto refresh = [&] {
     Mat J = servo_->jacobian(x, u), A(nS + m, nS + m);
     for (int c = 0; c < nS; ++c) A.col(c) = J.col(S_[c]);
@@ -200,7 +205,7 @@ void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout) c
   // or no longer contracting at a size below 1e-10 relative (1e-8 with a fresh Jacobian): the
   // residual is at its round-off floor.
   Vec F = servo_->residual(Yd, x, u);
-  bool fresh = false;
+  bool fresh = false, converged = false;
   double prev = std::numeric_limits<double>::infinity();
   for (int it = 0; it < 40 && F.allFinite(); ++it) {
     if (!w.have) refresh(), fresh = true;
@@ -211,7 +216,10 @@ void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout) c
     for (int c = 0; c < nS; ++c)
       size = std::max(size, std::abs(d[c]) / (1 + std::abs(x[S_[c]])));
     size = std::max(size, d.tail(m).cwiseAbs().maxCoeff() / (1 + u.cwiseAbs().maxCoeff()));
-    if (size <= 1e-13) break;
+    if (size <= 1e-13) {  // F, from just before this last tiny step, stands for the result
+      converged = true;
+      break;
+    }
     if (size > 0.5 * prev) {
       if (size <= 1e-10 || (fresh && size <= 1e-8)) break;
       if (!fresh) {
@@ -231,7 +239,7 @@ void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout) c
   }
   // Whatever the iteration did, the result must satisfy the position-level constraint (a path
   // out of reach ends with steps that no longer contract but a residual that does not vanish).
-  F = servo_->residual(Yd, x, u);
+  if (!converged) F = servo_->residual(Yd, x, u);
   double pos = 0;
   for (int i = 0, row = 0; i < m; row += servo_->relative_degrees()[i], ++i)
     pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? F[row] : 0.0) /
@@ -328,8 +336,9 @@ Vec hermite(const Vec& y0, const Vec& d0, const Vec& y1, const Vec& d1, double h
 
 }  // namespace
 
-ServoGrid::ServoGrid(const Request& req, const DaeInverse& inv, const char* method)
-    : req_(req), inv_(inv), wall0_(std::chrono::steady_clock::now()) {
+ServoGrid::ServoGrid(const Request& req, const DaeInverse& inv, const char* method,
+                     std::chrono::steady_clock::time_point started)
+    : req_(req), inv_(inv), wall0_(started) {
   const Model& M = *req.model;
   const int n = M.nq(), m = M.nu();
   const Eigen::Index N = req.samples();
@@ -453,12 +462,13 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
 }
 
 InversionResult invert_dae(const Request& req, const SolveControl& control) {
+  const auto started = std::chrono::steady_clock::now();
   const Model& M = *req.model;
   const int n = M.nq(), m = M.nu(), nx = 2 * n;
   const double t0 = req.t_start();
   DaeInverse inv(req.model, req.output_index, req.path, t0, req.origin);
   inv.require_minimum_phase();
-  ServoGrid grid(req, inv, "dae");
+  ServoGrid grid(req, inv, "dae", started);
   const std::vector<int>& Nd = inv.differential();
   const int nN = static_cast<int>(Nd.size());
   const Eigen::Index N = req.samples();

@@ -68,6 +68,9 @@ class DaeInverse {
   /// guess on entry. Throws InfeasibleError (out of reach, singular) with the time. If F is
   /// given it receives the final residual [φ; ψ].
   void solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* F = nullptr) const;
+  /// The same for given path derivatives Yd(i, k) = y_d,i^(k) (t is used in messages only).
+  void solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Work& w,
+                           Vec* F = nullptr) const;
 
   // The index-1 system for IDAS, z = [x; a; u] (3n + m), rows [ẋ_N; r; φ; ψ].
   int nz() const { return 3 * model_->nq() + model_->nu(); }
@@ -94,7 +97,9 @@ class DaeInverse {
 /// internal state by the algebraic equations, then the summary and the replay are made.
 class ServoGrid {
  public:
-  ServoGrid(const Request& req, const DaeInverse& inv, const char* method);
+  /// `started`: when the solve began (the summary's solve time counts from it).
+  ServoGrid(const Request& req, const DaeInverse& inv, const char* method,
+            std::chrono::steady_clock::time_point started);
   /// Completes sample k at time t: x_N = x[differential()] is kept, x_S and u are solved from
   /// the guess in x, u (both updated).
   void record(Eigen::Index k, double t, Vec& x, Vec& u);

@@ -1,9 +1,11 @@
 #include "solvers/stable_inversion.hpp"
 
 #include <Eigen/Eigenvalues>
+#include <chrono>
 #include <cmath>
 #include <map>
 #include <sstream>
+#include <tuple>
 
 #include "problems/errors.hpp"
 #include "solvers/bvp.hpp"
@@ -56,26 +58,24 @@ double round_up(double T, double rate) { return std::ceil(T * rate - 1e-9) / rat
 
 }  // namespace
 
-InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
+std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req_in) {
   const Model& M = *req_in.model;
-  const int n = M.nq();
   const double T = req_in.path->duration();
-  // Zero dynamics at the rest before the motion and at the rest after it.
   if (!M.is_linear())
     throw InfeasibleError(
         "method bvp: " + M.name() + " (" + M.type() + ") has nonlinear equations of motion; this "
         "build's stable inversion solves models with linear ones (flexible_link, spring_chain) — "
         "for a nonlinear arm use rigid, or dae if the output is minimum phase");
-  DaeInverse inv(req_in.model, req_in.output_index, req_in.path, 0.0, req_in.origin);
+  auto S = std::make_unique<StableInversionBvp>();
+  S->req = req_in;
+  // Zero dynamics at the rest before the motion and at the rest after it.
+  S->inv = std::make_unique<DaeInverse>(req_in.model, req_in.output_index, req_in.path, 0.0,
+                                        req_in.origin);
+  const DaeInverse& inv = *S->inv;
   const std::vector<int>& Nd = inv.differential();
   const int d = static_cast<int>(Nd.size());
-  if (d == 0) {  // a flat output has no internal dynamics: the causal inverse is the only one
-    Request r = req_in;
-    r.method = "dae";
-    InversionResult res = invert_dae(r, control);
-    res.summary.method = "bvp";
-    return res;
-  }
+  S->d = d;
+  if (d == 0) return S;
   DaeInverse end(req_in.model, req_in.output_index, req_in.path, T, req_in.origin);
   if (end.differential() != Nd)
     throw SolverError("bvp: the partition of the state into internal and algebraic parts "
@@ -86,86 +86,122 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
     Mat R = side_rows(A, stable, where, &other, &slowest);
     return std::pair<Mat, double>(R, slowest);
   };
-  const auto [Ws, slow_s0] = side(inv.zero_dynamics_matrix(), true, "start");
-  const auto [Us, slow_u] = side(inv.zero_dynamics_matrix(), false, "start");
-  const auto [Wu, slow_u1] = side(end.zero_dynamics_matrix(), false, "end");
-  const auto [Ss, slow_s] = side(end.zero_dynamics_matrix(), true, "end");
-  const int n_unstable0 = static_cast<int>(Us.rows());
-  if (Ws.rows() + Wu.rows() != d)
-    throw SolverError("bvp: " + std::to_string(Ws.rows()) + " stable directions at the start and " +
-                      std::to_string(Wu.rows()) + " unstable ones at the end do not add up to the " +
-                      std::to_string(d) + " internal states (the zero dynamics change type along "
-                      "the path)");
+  double slow;
+  std::tie(S->Ws, slow) = side(inv.zero_dynamics_matrix(), true, "start");
+  Mat Us;
+  std::tie(Us, S->slow_unstable) = side(inv.zero_dynamics_matrix(), false, "start");
+  std::tie(S->Wu, slow) = side(end.zero_dynamics_matrix(), false, "end");
+  Mat Ss;
+  std::tie(Ss, S->slow_stable) = side(end.zero_dynamics_matrix(), true, "end");
+  S->unstable = static_cast<int>(Us.rows());
+  if (S->Ws.rows() + S->Wu.rows() != d)
+    throw SolverError("bvp: " + std::to_string(S->Ws.rows()) + " stable directions at the start "
+                      "and " + std::to_string(S->Wu.rows()) + " unstable ones at the end do not "
+                      "add up to the " + std::to_string(d) + " internal states (the zero "
+                      "dynamics change type along the path)");
   // Pre/post-actuation: given, or long enough for the slowest mode to decay to 1e-8.
-  Request req = req_in;
+  Request& req = S->req;
   const double decay = std::log(1e8);
-  const bool auto_pre = req.pre_actuation == 0 && std::isfinite(slow_u);
-  const bool auto_post = req.post_actuation == 0 && std::isfinite(slow_s);
-  if (auto_pre) req.pre_actuation = round_up(decay / slow_u, req.sample_rate);
-  if (auto_post) req.post_actuation = round_up(decay / slow_s, req.sample_rate);
-  const Eigen::Index N = req.samples();
-  const double t0 = req.t_start(), t1 = t0 + static_cast<double>(N - 1) / req.sample_rate;
-
-  Vec xr0(d), xr1(d);
-  for (int j = 0; j < d; ++j) xr0[j] = inv.x0()[Nd[j]], xr1[j] = end.x0()[Nd[j]];
-
-  // Initial mesh at 100 Hz (at least 11 nodes), guess: the rest values, blended over the motion.
-  const int m0 = std::max(11, static_cast<int>(std::ceil((t1 - t0) * 100)) + 1);
-  Vec x0 = Vec::LinSpaced(m0, t0, t1);
-  Mat y0(d, m0);
-  for (int i = 0; i < m0; ++i) {
-    const double s = std::clamp(x0[i] / T, 0.0, 1.0);
-    y0.col(i) = (1 - s) * xr0 + s * xr1;
+  S->auto_pre = req.pre_actuation == 0 && std::isfinite(S->slow_unstable);
+  S->auto_post = req.post_actuation == 0 && std::isfinite(S->slow_stable);
+  if (S->auto_pre) req.pre_actuation = round_up(decay / S->slow_unstable, req.sample_rate);
+  if (S->auto_post) req.post_actuation = round_up(decay / S->slow_stable, req.sample_rate);
+  S->t0 = req.t_start();
+  S->t1 = S->t0 + static_cast<double>(req.samples() - 1) / req.sample_rate;
+  S->xr0.resize(d);
+  S->xr1.resize(d);
+  for (int j = 0; j < d; ++j) S->xr0[j] = inv.x0()[Nd[j]], S->xr1[j] = end.x0()[Nd[j]];
+  S->A = inv.zero_dynamics_matrix();
+  // The model is linear, so g(t) is affine in the path derivatives Yd(t): g = g0 + E vec(Yd),
+  // one algebraic solve per column, once.
+  {
+    Mat Yd = Mat::Zero(static_cast<Eigen::Index>(req.output_index.size()),
+                       inv.servo().max_relative_degree() + 1);
+    S->g0_ = S->forcing_for(Yd);
+    S->E_.resize(d, Yd.size());
+    for (Eigen::Index j = 0; j < Yd.size(); ++j) {
+      Yd.data()[j] = 1.0;
+      S->E_.col(j) = S->forcing_for(Yd) - S->g0_;
+      Yd.data()[j] = 0.0;
+    }
   }
-  // The internal dynamics are affine (linear model): ẋ_N = A (x_N − x_N,rest) + g(t), with A the
-  // zero-dynamics matrix and g(t) = ẋ_N at the rest values, i.e. x_S and u from the algebraic
-  // equations (exact in one Newton step) and ẋ_N from the equations of motion.
-  DaeInverse::Work work;
-  const Mat& A_lin = inv.zero_dynamics_matrix();
-  std::map<double, Vec> forcing;  // g(t) by time: the solver asks again after every refinement
-  auto g_of = [&](double t) -> const Vec& {
-    auto it = forcing.find(t);
-    if (it != forcing.end()) return it->second;
-    Vec x = inv.x0(), u = inv.u0();
-    inv.solve_algebraic(t, x, u, work);
-    const Vec a = M.accelerations(t, x.head(n), x.tail(n), u);
-    Vec g(d);
-    for (int j = 0; j < d; ++j) g[j] = Nd[j] < n ? x[n + Nd[j]] : a[Nd[j] - n];
-    return forcing.emplace(t, g).first->second;
-  };
+  // Initial mesh at 100 Hz (at least 11 nodes), guess: the rest values, blended over the motion.
+  const int m0 = std::max(11, static_cast<int>(std::ceil((S->t1 - S->t0) * 100)) + 1);
+  S->mesh = Vec::LinSpaced(m0, S->t0, S->t1);
+  S->guess.resize(d, m0);
+  for (int i = 0; i < m0; ++i) {
+    const double s = std::clamp(S->mesh[i] / T, 0.0, 1.0);
+    S->guess.col(i) = (1 - s) * S->xr0 + s * S->xr1;
+  }
+  return S;
+}
+
+Vec StableInversionBvp::forcing_for(const Mat& Yd) {
+  const Model& M = *req.model;
+  const int n = M.nq();
+  const std::vector<int>& Nd = inv->differential();
+  Vec x = inv->x0(), u = inv->u0();
+  inv->solve_algebraic_for(Yd, 0.0, x, u, work_);
+  const Vec a = M.accelerations(0.0, x.head(n), x.tail(n), u);
+  Vec g(d);
+  for (int j = 0; j < d; ++j) g[j] = Nd[j] < n ? x[n + Nd[j]] : a[Nd[j] - n];
+  return g;
+}
+
+Vec StableInversionBvp::forcing(double t) const {
+  Mat Yd;
+  req.path->eval(t, inv->servo().max_relative_degree(), Yd);
+  return g0_ + E_ * Eigen::Map<const Vec>(Yd.data(), Yd.size());
+}
+
+BvpProblem StableInversionBvp::problem() {
   BvpProblem P;
   P.n = d;
-  P.f = [&](double t, const double* y, const double*, double* out) {
-    Eigen::Map<Vec>(out, d) = A_lin * (Eigen::Map<const Vec>(y, d) - xr0) + g_of(t);
+  P.f = [this](double t, const double* y, const double*, double* out) {
+    Eigen::Map<Vec>(out, d) = A * (Eigen::Map<const Vec>(y, d) - xr0) + forcing(t);
   };
-  P.jac = [&](double, const double*, const double*, double* dfdy, double*) {
-    Eigen::Map<Mat>(dfdy, d, d) = A_lin;
+  P.jac = [this](double, const double*, const double*, double* dfdy, double*) {
+    Eigen::Map<Mat>(dfdy, d, d) = A;
   };
-  P.bc = [&](const double* ya, const double* yb, const double*, double* out) {
+  P.bc = [this](const double* ya, const double* yb, const double*, double* out) {
     Eigen::Map<Vec> g(out, d);
     g.head(Ws.rows()) = Ws * (Eigen::Map<const Vec>(ya, d) - xr0);
     g.tail(Wu.rows()) = Wu * (Eigen::Map<const Vec>(yb, d) - xr1);
   };
-  BvpOptions opt;
-  opt.tol = 1e-7;
-  opt.max_nodes = 500000;
-  control.report("bvp", 0.0);
-  BvpSolution sol = solve_bvp(P, x0, y0, Vec(), opt);
-  control.check();
+  return P;
+}
 
+InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
+  const auto started = std::chrono::steady_clock::now();
+  std::unique_ptr<StableInversionBvp> S = stable_inversion_bvp(req_in);
+  if (S->d == 0) {  // a flat output has no internal dynamics: the causal inverse is the only one
+    Request r = req_in;
+    r.method = "dae";
+    InversionResult res = invert_dae(r, control);
+    res.summary.method = "bvp";
+    return res;
+  }
+  const Request& req = S->req;
+  const DaeInverse& inv = *S->inv;
+  const std::vector<int>& Nd = inv.differential();
+  const int d = S->d;
+  const Eigen::Index N = req.samples();
+  control.report("bvp", 0.0);
+  BvpSolution sol = solve_bvp(S->problem(), S->mesh, S->guess, Vec(), S->options);
+  control.check();
   if (!sol.ok())
     throw SolverError(std::string("bvp: the boundary value problem was not solved (") +
                       bvp_status_name(sol.status) + "): " + sol.message);
 
   // The grid: internal state from the collocation solution, the rest from the constraints.
-  ServoGrid grid(req, inv, "bvp");
+  ServoGrid grid(req, inv, "bvp", started);
   Vec x = inv.x0(), u = inv.u0();
   for (Eigen::Index k = 0; k < N; ++k) {
     if (k % 256 == 0) {
       control.check();
       control.report("bvp", 0.5 + 0.5 * static_cast<double>(k) / static_cast<double>(N));
     }
-    const double t = t0 + static_cast<double>(k) / req.sample_rate;
+    const double t = S->t0 + static_cast<double>(k) / req.sample_rate;
     Vec xn = sol.eval(t);
     for (int j = 0; j < d; ++j) x[Nd[j]] = xn[j];
     grid.record(k, t, x, u);
@@ -174,18 +210,18 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
   Summary& s = res.summary;
   s.extra["pre_actuation_s"] = req.pre_actuation;
   s.extra["post_actuation_s"] = req.post_actuation;
-  s.extra["truncation_start"] = (sol.y.col(0) - xr0).cwiseAbs().maxCoeff();
-  s.extra["truncation_end"] = (sol.y.col(sol.y.cols() - 1) - xr1).cwiseAbs().maxCoeff();
+  s.extra["truncation_start"] = (sol.y.col(0) - S->xr0).cwiseAbs().maxCoeff();
+  s.extra["truncation_end"] = (sol.y.col(sol.y.cols() - 1) - S->xr1).cwiseAbs().maxCoeff();
   s.extra["bvp_nodes"] = static_cast<double>(sol.x.size());
   s.extra["bvp_newton_iterations"] = sol.newton_iterations;
-  s.extra["unstable_zeros"] = n_unstable0;
-  s.extra["slowest_unstable_rate"] = slow_u;
+  s.extra["unstable_zeros"] = S->unstable;
+  s.extra["slowest_unstable_rate"] = S->slow_unstable;
   std::ostringstream os;
   os.precision(4);
-  os << "stable inversion: " << n_unstable0 << " unstable zero" << (n_unstable0 == 1 ? "" : "s")
-     << " (slowest " << slow_u << " 1/s); pre-actuation " << req.pre_actuation << " s"
-     << (auto_pre ? " (chosen)" : "") << ", post-actuation " << req.post_actuation << " s"
-     << (auto_post ? " (chosen)" : "");
+  os << "stable inversion: " << S->unstable << " unstable zero" << (S->unstable == 1 ? "" : "s")
+     << " (slowest " << S->slow_unstable << " 1/s); pre-actuation " << req.pre_actuation << " s"
+     << (S->auto_pre ? " (chosen)" : "") << ", post-actuation " << req.post_actuation << " s"
+     << (S->auto_post ? " (chosen)" : "");
   s.message = s.message.empty() ? os.str() : s.message + "; " + os.str();
   return res;
 }

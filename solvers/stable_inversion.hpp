@@ -22,11 +22,46 @@
 // and Newton with the BVP solver's damping.
 #pragma once
 
+#include <memory>
+
 #include "problems/request.hpp"
+#include "solvers/bvp.hpp"
 #include "solvers/control.hpp"
+#include "solvers/dae.hpp"
 #include "solvers/trajectory.hpp"
 
 namespace flexinv {
+
+/// The boundary value problem of a request's stable inversion (what invert_bvp solves; the
+/// benchmark hands the same problem to scipy).
+struct StableInversionBvp {
+  Request req;                       ///< with the pre/post-actuation actually used
+  std::unique_ptr<DaeInverse> inv;   ///< servo constraints, partition, zero dynamics at the start
+  int d = 0;                         ///< internal states (0: flat output, nothing to solve)
+  Mat A;                             ///< zero-dynamics matrix: ẋ_N = A (x_N − x_r0) + g(t)
+  Mat Ws, Wu;                        ///< boundary rows at the start (stable) and end (unstable)
+  Vec xr0, xr1;                      ///< internal rest states at the start and the end
+  double t0 = 0, t1 = 0;             ///< interval
+  double slow_unstable = 0, slow_stable = 0;  ///< slowest rates [1/s]
+  int unstable = 0;                  ///< unstable zero-dynamics eigenvalues
+  bool auto_pre = false, auto_post = false;
+  Vec mesh;                          ///< initial mesh (100 Hz)
+  Mat guess;                         ///< initial guess on it
+  BvpOptions options{1e-6, 0, 500000, 30};
+  /// g(t) = ẋ_N at the rest values (x_S, u from the algebraic equations) = g0 + E vec(Yd(t)).
+  Vec forcing(double t) const;
+  BvpProblem problem();              ///< refers to this object
+
+ private:
+  friend std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request&);
+  Vec forcing_for(const Mat& Yd);    ///< one algebraic solve for path derivatives Yd
+  Vec g0_;
+  Mat E_;
+  DaeInverse::Work work_;
+};
+
+/// Sets up the stable inversion of a request (linear models; InfeasibleError otherwise).
+std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req);
 
 InversionResult invert_bvp(const Request& req, const SolveControl& control = {});
 
