@@ -6,3 +6,4 @@ bash scripts/install-deps.sh
 bash scripts/build.sh -DFLEXINV_BUILD_BENCH=ON
 build/bench/flexinv_bench --benchmark_counters_tabular=true "$@"
 build/bench/flexinv_service_bench build/clients/flexinv
+build/bench/flexinv_bvp_bench bench
