@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -16,7 +17,11 @@ using namespace flexinv;
 
 namespace {
 
-const std::string kData = std::string(FLEXINV_SOURCE_DIR) + "/../shared/data/testsets/";
+// The shared data folder: $FLEXINV_DATA if set, else ../shared/data next to the repository.
+const std::string kData = std::string(std::getenv("FLEXINV_DATA")
+                                          ? std::getenv("FLEXINV_DATA")
+                                          : FLEXINV_SOURCE_DIR "/../shared/data") +
+                          "/testsets/";
 
 struct RefPoint {
   double x, y1, y2;
