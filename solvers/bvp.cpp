@@ -44,7 +44,7 @@ class BandedLU {
   bool factor(const std::vector<Eigen::Triplet<double>>& T, const std::vector<int>& perm, int N,
               int kl, int ku) {
     N_ = N, kl_ = kl, ku_ = ku, W_ = 2 * kl + ku + 1;
-    band_.assign(static_cast<size_t>(N) * W_, 0.0);
+    band_.assign(static_cast<size_t>(N) * W_, 0.0);  // capacity kept: see storage()
     for (const auto& e : T) at(perm[e.row()], e.col()) += e.value();
     piv_.resize(N);
     for (int j = 0; j < N; ++j) {
@@ -88,8 +88,14 @@ class BandedLU {
  private:
   double& at(int i, int j) { return band_[static_cast<size_t>(i) * W_ + (j - i + kl_)]; }
   double at(int i, int j) const { return band_[static_cast<size_t>(i) * W_ + (j - i + kl_)]; }
+  // One buffer per thread, reused by every factorisation: a fresh one per mesh costs more in
+  // page faults than the factorisation itself.
+  static std::vector<double>& storage() {
+    thread_local std::vector<double> buffer;
+    return buffer;
+  }
   int N_ = 0, kl_ = 0, ku_ = 0, W_ = 0;
-  std::vector<double> band_;
+  std::vector<double>& band_ = storage();
   std::vector<int> piv_;
 };
 
@@ -101,6 +107,11 @@ class Collocation {
     Vec out(P_.n);
     P_.f(x, y.data(), p.data(), out.data());
     return out;
+  }
+  /// f into existing storage (the hot loops: no allocation).
+  template <class Out>
+  void f_into(double x, const double* y, const Vec& p, Out&& out) const {
+    P_.f(x, y, p.data(), out.data());
   }
   void jac(double x, const Vec& y, const Vec& p, Mat& A, Mat& B) const {
     const int n = P_.n, k = P_.k;
@@ -129,13 +140,14 @@ class Collocation {
   Vec residual(const Mat& Y, const Vec& p, Mat& F, Mat& Ymid) const {
     const int n = P_.n, k = P_.k, m = m_;
     F.resize(n, m);
-    for (int i = 0; i < m; ++i) F.col(i) = f(x_[i], Y.col(i), p);
+    for (int i = 0; i < m; ++i) f_into(x_[i], Y.col(i).data(), p, F.col(i));
     Ymid.resize(n, m - 1);
     Vec R(n * m + k);
+    Vec fm(n);
     for (int i = 0; i + 1 < m; ++i) {
       const double h = x_[i + 1] - x_[i];
       Ymid.col(i) = 0.5 * (Y.col(i) + Y.col(i + 1)) - h / 8 * (F.col(i + 1) - F.col(i));
-      Vec fm = f(x_[i] + h / 2, Ymid.col(i), p);
+      f_into(x_[i] + h / 2, Ymid.col(i).data(), p, fm);
       R.segment(n * i, n) = Y.col(i + 1) - Y.col(i) - h / 6 * (F.col(i) + 4 * fm + F.col(i + 1));
     }
     Vec g(n + k);
@@ -156,12 +168,16 @@ class Collocation {
         for (int r = 0; r < M.rows(); ++r)
           if (M(r, c) != 0.0) T.emplace_back(r0 + r, c0 + c, M(r, c));
     };
+    Mat Am, Bm, L(n, n), Rb(n, n);
     for (int i = 0; i + 1 < m; ++i) {
       const double h = x_[i + 1] - x_[i];
-      Mat Am, Bm;
       jac(x_[i] + h / 2, Ymid.col(i), p, Am, Bm);
-      put(n * i, n * i, -I - h / 6 * (A[i] + 4 * Am * (0.5 * I + h / 8 * A[i])));
-      put(n * i, n * (i + 1), I - h / 6 * (A[i + 1] + 4 * Am * (0.5 * I - h / 8 * A[i + 1])));
+      L.noalias() = -I - h / 6 * A[i];
+      L.noalias() -= (4 * h / 6) * Am * (0.5 * I + h / 8 * A[i]);
+      Rb.noalias() = I - h / 6 * A[i + 1];
+      Rb.noalias() -= (4 * h / 6) * Am * (0.5 * I - h / 8 * A[i + 1]);
+      put(n * i, n * i, L);
+      put(n * i, n * (i + 1), Rb);
       if (k > 0) {
         Mat dmid_dp = -h / 8 * (B[i + 1] - B[i]);
         put(n * i, n * m, -h / 6 * (B[i] + B[i + 1] + 4 * (Bm + Am * dmid_dp)));
@@ -195,13 +211,13 @@ class Collocation {
     const int m = m_;
     Vec rms(m - 1);
     const double s1 = 0.5 - 0.5 * std::sqrt(3.0 / 7.0), s2 = 0.5 + 0.5 * std::sqrt(3.0 / 7.0);
-    Vec y, yp;
+    Vec y, yp, fx(P_.n);
     for (int i = 0; i + 1 < m; ++i) {
       const double h = x_[i + 1] - x_[i];
       double acc = 0;
       for (auto [s, w] : {std::pair{s1, 49.0 / 90}, std::pair{0.5, 32.0 / 45}, std::pair{s2, 49.0 / 90}}) {
         hermite(Y.col(i), F.col(i), Y.col(i + 1), F.col(i + 1), h, s, y, yp);
-        Vec fx = f(x_[i] + s * h, y, p);
+        f_into(x_[i] + s * h, y.data(), p, fx);
         Vec r = (yp - fx).cwiseQuotient((1.0 + fx.cwiseAbs().array()).matrix());
         acc += w * r.squaredNorm();
       }

@@ -149,16 +149,28 @@ Vec StableInversionBvp::forcing_for(const Mat& Yd) {
 }
 
 Vec StableInversionBvp::forcing(double t) const {
-  Mat Yd;
+  Vec g(d);
+  add_forcing(t, g.data(), true);
+  return g;
+}
+
+void StableInversionBvp::add_forcing(double t, double* out, bool overwrite) const {
+  thread_local Mat Yd;
   req.path->eval(t, inv->servo().max_relative_degree(), Yd);
-  return g0_ + E_ * Eigen::Map<const Vec>(Yd.data(), Yd.size());
+  Eigen::Map<Vec> g(out, d);
+  if (overwrite) g = g0_;
+  else g += g0_;
+  g.noalias() += E_ * Eigen::Map<const Vec>(Yd.data(), Yd.size());
 }
 
 BvpProblem StableInversionBvp::problem() {
   BvpProblem P;
   P.n = d;
   P.f = [this](double t, const double* y, const double*, double* out) {
-    Eigen::Map<Vec>(out, d) = A * (Eigen::Map<const Vec>(y, d) - xr0) + forcing(t);
+    Eigen::Map<Vec> f(out, d);
+    f.noalias() = A * Eigen::Map<const Vec>(y, d);
+    f.noalias() -= A * xr0;
+    add_forcing(t, out, false);
   };
   P.jac = [this](double, const double*, const double*, double* dfdy, double*) {
     Eigen::Map<Mat>(dfdy, d, d) = A;

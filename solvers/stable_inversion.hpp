@@ -55,6 +55,7 @@ struct StableInversionBvp {
  private:
   friend std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request&);
   Vec forcing_for(const Mat& Yd);    ///< one algebraic solve for path derivatives Yd
+  void add_forcing(double t, double* out, bool overwrite) const;
   Vec g0_;
   Mat E_;
   DaeInverse::Work work_;
