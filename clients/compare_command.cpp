@@ -36,9 +36,9 @@ std::string list_text(const std::vector<double>& v) {
   return s;
 }
 
-// One wide CSV on the extended grid: t, the path, then per method its inputs (the last one held
-// after the grid ends), the plant's outputs, the error norm and the plant's elastic energy
-// (failed methods are left out).
+// One wide CSV on the comparison grid: t, the path, then per method the input it played (its
+// first value held before its grid, the last after), the plant's outputs, the error norm and the
+// plant's elastic energy (failed methods are left out).
 void write_comparison_csv(const std::string& file, const Comparison& c) {
   std::vector<std::string> cols{"t"};
   for (const auto& o : c.outputs) cols.push_back(o + "_d");
@@ -56,13 +56,8 @@ void write_comparison_csv(const std::string& file, const Comparison& c) {
   for (Eigen::Index i = 0; i < c.yd.cols(); ++i) D.col(col++) = c.yd.col(i);
   for (const auto& m : c.methods) {
     if (!m.ok) continue;
-    const Trajectory& tr = m.inversion;
-    Mat U(N, tr.u.cols());
-    for (Eigen::Index k = 0; k < N; ++k) {
-      Eigen::Index j = std::min<Eigen::Index>(k, tr.samples() - 1);
-      U.row(k) = tr.u.row(j);
-    }
-    for (Eigen::Index i = 0; i < U.cols(); ++i) D.col(col++) = U.col(i);
+    for (Eigen::Index i = 0; i < static_cast<Eigen::Index>(c.inputs.size()); ++i)
+      D.col(col++) = m.input.col(i);
     for (Eigen::Index i = 0; i < m.y_plant.cols(); ++i) D.col(col++) = m.y_plant.col(i);
     D.col(col++) = (m.y_plant - c.yd).rowwise().norm();
     D.col(col++) = m.elastic;

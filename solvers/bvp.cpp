@@ -94,6 +94,14 @@ class BandedLU {
     thread_local std::vector<double> buffer;
     return buffer;
   }
+
+ public:
+  /// Frees the thread's buffer if a large problem left it big (long-lived service threads).
+  static void release_large() {
+    if (storage().capacity() > (size_t{1} << 22)) std::vector<double>().swap(storage());
+  }
+
+ private:
   int N_ = 0, kl_ = 0, ku_ = 0, W_ = 0;
   std::vector<double>& band_ = storage();
   std::vector<int> piv_;
@@ -267,6 +275,7 @@ BvpStatus newton(const BvpProblem& P, const Vec& x, Mat& Y, Vec& p, const BvpOpt
   int kl = 0, ku = 0;
   auto solve = [&](const Vec& b) -> Vec { return banded ? band.solve(b, perm) : Vec(lu.solve(b)); };
   for (int it = 0; it < opt.max_newton; ++it) {
+    if (opt.check) opt.check();
     ++iterations;
     std::vector<Eigen::Triplet<double>> T = C.jacobian(Y, p, Ymid);
     if (it == 0) {
@@ -298,6 +307,12 @@ BvpStatus newton(const BvpProblem& P, const Vec& x, Mat& Y, Vec& p, const BvpOpt
         }
       }
     }
+    if (banded)  // an entry outside the band (a derivative that was 0 at the first guess)
+      for (const auto& e : T)
+        if (perm[e.row()] - e.col() > kl || e.col() - perm[e.row()] > ku) {
+          banded = false;
+          break;
+        }
     bool factored;
     if (banded) {
       factored = band.factor(T, perm, N, kl, ku);
@@ -349,7 +364,6 @@ BvpStatus newton(const BvpProblem& P, const Vec& x, Mat& Y, Vec& p, const BvpOpt
     // problem the first full step is exact and the second is at round-off.
     if (alpha == 1.0 && (dn <= step_tol || dtn <= step_tol)) return BvpStatus::converged;
   }
-  // A final check: the last full step may have been tiny.
   unpack(z, Y, p);
   why = "Newton's method did not converge in " + std::to_string(opt.max_newton) + " iterations";
   return BvpStatus::newton_failure;
@@ -367,8 +381,22 @@ Vec BvpSolution::eval(double xq) const {
   return yv;
 }
 
+namespace {
+BvpSolution solve_bvp_impl(const BvpProblem& P, const Vec& x0, const Mat& y0, const Vec& p0,
+                           const BvpOptions& opt);
+}
+
 BvpSolution solve_bvp(const BvpProblem& P, const Vec& x0, const Mat& y0, const Vec& p0,
                       const BvpOptions& opt) {
+  struct Release {
+    ~Release() { BandedLU::release_large(); }
+  } release;
+  return solve_bvp_impl(P, x0, y0, p0, opt);
+}
+
+namespace {
+BvpSolution solve_bvp_impl(const BvpProblem& P, const Vec& x0, const Mat& y0, const Vec& p0,
+                           const BvpOptions& opt) {
   BvpSolution sol;
   if (P.n < 1 || P.k < 0 || !P.f || !P.bc)
     throw std::invalid_argument("solve_bvp: the problem needs n >= 1, f and bc");
@@ -436,7 +464,16 @@ BvpSolution solve_bvp(const BvpProblem& P, const Vec& x0, const Mat& y0, const V
     }
     xs.push_back(x[x.size() - 1]);
     ys.push_back(Y.col(x.size() - 1));
-    if (static_cast<int>(xs.size()) > opt.max_nodes || xs.size() == static_cast<size_t>(x.size())) {
+    if (xs.size() == static_cast<size_t>(x.size())) {  // every interval passes: only g fails
+      sol.status = BvpStatus::newton_failure;
+      std::ostringstream os;
+      os.precision(3);
+      os << "the boundary conditions are met only to " << sol.bc_residual << " > bc_tol "
+         << bc_tol;
+      sol.message = os.str();
+      return sol;
+    }
+    if (static_cast<int>(xs.size()) > opt.max_nodes) {
       sol.status = BvpStatus::mesh_limit;
       std::ostringstream os;
       os.precision(3);
@@ -451,6 +488,8 @@ BvpSolution solve_bvp(const BvpProblem& P, const Vec& x0, const Mat& y0, const V
   }
 }
 
+}  // namespace
+
 BvpSolution solve_bvp_continuation(const std::function<BvpProblem(double)>& family,
                                    double lambda0, double lambda1, int steps, const Vec& x0,
                                    const Mat& y0, const Vec& p0, const BvpOptions& opt) {
@@ -460,7 +499,9 @@ BvpSolution solve_bvp_continuation(const std::function<BvpProblem(double)>& fami
   };
   BvpSolution sol = solve_bvp(family(lambda0), x0, y0, p0, opt);
   if (!sol.ok()) {
-    sol.message = "continuation failed at its start λ = " + std::to_string(lambda0) + ": " + sol.message;
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "continuation failed at its start λ = %g: ", lambda0);
+    sol.message = buf + sol.message;
     return sol;
   }
   double lam = lambda0;
@@ -475,14 +516,18 @@ BvpSolution solve_bvp_continuation(const std::function<BvpProblem(double)>& fami
       if (trial.ok()) {
         sol = std::move(trial);
         lam = next;
+        halvings = 0;
         if (frac == 1.0) break;
         frac = 1.0;  // try the rest of the way to the target
         continue;
       }
       if (++halvings > 8) {
-        trial.message = "continuation stopped at λ = " + std::to_string(lam) + " (could not reach " +
-                        std::to_string(next) + "): " + trial.message;
-        return trial;
+        char buf[96];
+        std::snprintf(buf, sizeof buf, "continuation stopped at λ = %g (could not reach %g): ",
+                      lam, next);
+        sol.status = trial.status;  // the last converged solution, flagged with the failure
+        sol.message = buf + trial.message;
+        return sol;
       }
       frac *= 0.5;
     }

@@ -11,11 +11,13 @@
 //     y_mid = (y_i + y_{i+1})/2 − h (f_{i+1} − f_i)/8,
 //     0 = y_{i+1} − y_i − h (f_i + 4 f(x_mid, y_mid) + f_{i+1})/6,
 //
-// Newton on the block-bidiagonal system plus the boundary rows (sparse LU), with a backtracking
+// Newton on the block-bidiagonal system plus the boundary rows (banded LU for separated boundary
+// conditions, sparse LU otherwise), with a backtracking
 // line search; error control on the residual of the collocation polynomial, r(x) = S'(x) −
 // f(x, S(x)) relative to 1 + |f|, whose RMS over each interval (5-point Lobatto quadrature) must
 // be below `tol`; intervals above it get one new node (two if the residual exceeds 100·tol).
-// Results carry a status instead of throwing.
+// Numerical failures are statuses, not exceptions (bad sizes throw std::invalid_argument, and
+// exceptions from f, bc or `check` pass through).
 #pragma once
 
 #include <functional>
@@ -45,6 +47,8 @@ struct BvpOptions {
   double bc_tol = 0;     ///< max |g|; 0: tol
   int max_nodes = 10000;
   int max_newton = 30;   ///< Newton iterations per mesh
+  /// Called before every Newton iteration (e.g. to throw on cancellation); may be empty.
+  std::function<void()> check;
 };
 
 struct BvpSolution {
@@ -67,8 +71,9 @@ BvpSolution solve_bvp(const BvpProblem& prob, const Vec& x0, const Mat& y0, cons
 
 /// Natural-parameter continuation: solves family(λ) for λ from lambda0 to lambda1 in `steps`
 /// geometric (or linear, if either is <= 0) steps, each started from the previous solution;
-/// a failed step is halved (at most 8 times). Returns the last solution; its message says
-/// where continuation stopped if it did.
+/// a failed step is halved (at most 8 times in a row). Returns the solution at lambda1, or, if
+/// continuation stopped, the last converged one with the failure's status and a message saying
+/// at which λ it stopped.
 BvpSolution solve_bvp_continuation(const std::function<BvpProblem(double lambda)>& family,
                                    double lambda0, double lambda1, int steps, const Vec& x0,
                                    const Mat& y0, const Vec& p0, const BvpOptions& opt = {});

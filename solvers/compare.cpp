@@ -56,22 +56,9 @@ Comparison compare(const Request& req, const CompareOptions& opt, const SolveCon
   cmp.outputs = req.outputs;
   cmp.inputs = req.model->inputs();
   cmp.path_end = req.path->duration();
-  const Eigen::Index N = req.samples();
-  const Eigen::Index Ns = static_cast<Eigen::Index>(std::llround(opt.settle * req.sample_rate));
   const int m = static_cast<int>(req.outputs.size());
-  cmp.t.resize(N + Ns);
-  for (Eigen::Index k = 0; k < N + Ns; ++k)
-    cmp.t[k] = req.t_start() + static_cast<double>(k) / req.sample_rate;
-  cmp.yd.resize(N + Ns, m);
-  Mat Yd;
-  for (Eigen::Index k = 0; k < N + Ns; ++k) {
-    req.path->eval(cmp.t[k], 0, Yd);
-    cmp.yd.row(k) = Yd.col(0).transpose();
-  }
-  // The plant rests on the path's start.
-  RestState rest = rest_state(plant, plant_out, cmp.t[0], cmp.yd.row(0).transpose(),
-                              plant.initial_q());
-
+  // Every inversion first: a method may choose its own grid (bvp picks its pre/post-actuation),
+  // and all plant runs share one grid covering all of them, plus the settling window.
   for (const std::string& method : opt.methods) {
     MethodComparison row;
     row.method = method;
@@ -90,17 +77,47 @@ Comparison compare(const Request& req, const CompareOptions& opt, const SolveCon
     } catch (const InputError& e) {
       row.message = e.what();
     }
-    if (!row.message.empty()) {
-      cmp.methods.push_back(std::move(row));
-      continue;
+    cmp.methods.push_back(std::move(row));
+  }
+  double t_first = req.t_start(), t_grid_end = req.t_start() + (req.samples() - 1) / req.sample_rate;
+  for (const MethodComparison& row : cmp.methods)
+    if (row.message.empty() && row.inversion.samples() > 0) {
+      t_first = std::min(t_first, row.inversion.t[0]);
+      t_grid_end = std::max(t_grid_end, row.inversion.t[row.inversion.samples() - 1]);
     }
+  const Eigen::Index N = static_cast<Eigen::Index>(std::llround((t_grid_end - t_first) * req.sample_rate)) + 1;
+  const Eigen::Index Ns = static_cast<Eigen::Index>(std::llround(opt.settle * req.sample_rate));
+  cmp.t.resize(N + Ns);
+  for (Eigen::Index k = 0; k < N + Ns; ++k)
+    cmp.t[k] = t_first + static_cast<double>(k) / req.sample_rate;
+  cmp.yd.resize(N + Ns, m);
+  Mat Yd;
+  for (Eigen::Index k = 0; k < N + Ns; ++k) {
+    req.path->eval(cmp.t[k], 0, Yd);
+    cmp.yd.row(k) = Yd.col(0).transpose();
+  }
+  // The plant rests on the path's start.
+  RestState rest = rest_state(plant, plant_out, cmp.t[0], cmp.yd.row(0).transpose(),
+                              plant.initial_q());
+
+  for (MethodComparison& row : cmp.methods) {
+    if (!row.message.empty()) continue;
+    const std::string& method = row.method;
     const Trajectory& tr = row.inversion;
     row.peak_input = row.summary.peak_inputs;
     row.rms_input = row.summary.rms_inputs;
     Mat U = Mat::Zero(tr.samples(), plant.nu());
     for (int i = 0; i < req.model->nu(); ++i) U.col(plant_in[i]) = tr.u.col(i);
+    // Before its first sample a method's input is its first value (at rest), after the last
+    // its last.
     SampledSignal sig(tr.t, U, Interpolation::cubic, method + " input");
     InputFunction u = [&](double t, double* out) { sig.eval(t, out); };
+    row.input.resize(N + Ns, req.model->nu());  // in the request model's input order
+    Vec uk(plant.nu());
+    for (Eigen::Index k = 0; k < N + Ns; ++k) {
+      sig.eval(cmp.t[k], uk.data());
+      for (int i = 0; i < req.model->nu(); ++i) row.input(k, i) = uk[plant_in[i]];
+    }
     SimulationOptions so;
     so.rtol = opt.rtol;
     so.atol = opt.rtol * 1e-2;
@@ -110,7 +127,6 @@ Comparison compare(const Request& req, const CompareOptions& opt, const SolveCon
     const SimulationResult& sim = row.plant_run;
     if (!sim.ok) {
       row.message = "plant simulation under the " + method + " input failed: " + sim.message;
-      cmp.methods.push_back(std::move(row));
       continue;
     }
     row.y_plant.resize(sim.t.size(), m);
@@ -133,7 +149,6 @@ Comparison compare(const Request& req, const CompareOptions& opt, const SolveCon
     row.track_rms = std::sqrt(se / static_cast<double>(N));
     row.elastic_mean = ee / static_cast<double>(N);
     row.ok = true;
-    cmp.methods.push_back(std::move(row));
   }
   return cmp;
 }

@@ -2,7 +2,8 @@
 // request, then the flexible model — or a second "truth" model, the plant — is driven by each
 // feedforward input alone (no feedback) and what a lab would measure is reported:
 //   * peak and RMS input per input;
-//   * tracking error |y_sel − y_d| on the request grid (max and RMS of the error vector's norm);
+//   * tracking error |y_sel − y_d| up to the end of the latest method's grid (max and RMS of the
+//     error vector's norm);
 //   * residual vibration: max |y_sel(t) − y_d(T)| after the path ends (t > T, through the
 //     post-actuation interval and a settling window with the last input held);
 //   * elastic energy of the plant (peak, and mean over the request grid).
@@ -42,12 +43,14 @@ struct MethodComparison {
   SimulationResult plant_run;  ///< on the extended grid
   Mat y_plant;                 ///< prescribed sensors of the plant, one row per sample
   Vec elastic;                 ///< elastic energy of the plant per sample [J]
+  Mat input;                   ///< the input played on the comparison grid (request's order)
 };
 
 struct Comparison {
   std::string plant_name;
   std::vector<std::string> outputs, inputs;
-  Vec t;   ///< extended grid: the request grid plus the settling window
+  Vec t;   ///< one grid for all: from the earliest method's start (bvp may choose its own
+           ///< pre-actuation) to the latest end, plus the settling window
   Mat yd;  ///< path on t, one column per output
   double path_end = 0;  ///< T, the end of the path [s]
   std::vector<MethodComparison> methods;

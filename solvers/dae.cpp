@@ -205,7 +205,7 @@ void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Wo
   // or no longer contracting at a size below 1e-10 relative (1e-8 with a fresh Jacobian): the
   // residual is at its round-off floor.
   Vec F = servo_->residual(Yd, x, u);
-  bool fresh = false, converged = false;
+  bool fresh = false, converged = false, floor = false;
   double prev = std::numeric_limits<double>::infinity();
   for (int it = 0; it < 40 && F.allFinite(); ++it) {
     if (!w.have) refresh(), fresh = true;
@@ -221,7 +221,10 @@ void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Wo
       break;
     }
     if (size > 0.5 * prev) {
-      if (size <= 1e-10 || (fresh && size <= 1e-8)) break;
+      if (size <= 1e-10 || (fresh && size <= 1e-8)) {  // at the round-off floor
+        floor = true;
+        break;
+      }
       if (!fresh) {
         apply(-d);  // back to the last point, with an exact Jacobian there
         w.have = false;
@@ -242,9 +245,9 @@ void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Wo
   if (!converged) F = servo_->residual(Yd, x, u);
   double pos = 0;
   for (int i = 0, row = 0; i < m; row += servo_->relative_degrees()[i], ++i)
-    pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? F[row] : 0.0) /
+    pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? F[row] : F[nS + i]) /
                             (1 + std::abs(Yd(i, 0))));
-  if (F.allFinite() && pos <= 1e-9) {
+  if ((converged || floor) && F.allFinite() && pos <= 1e-9) {
     if (Fout) *Fout = F;
     return;
   }
@@ -449,8 +452,17 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
     };
     // From the computed initial state (for bvp: on the unstable manifold, not at rest).
     const Vec x0 = X.row(0).transpose();
-    ReplayReport rep = replay(M, u_of_t, x0.head(n), x0.tail(n), tr.t, *req.path,
-                              req.output_index, req.replay_rtol, &control, req.replay_max_steps);
+    ReplayReport rep;
+    try {
+      rep = replay(M, u_of_t, x0.head(n), x0.tail(n), tr.t, *req.path, req.output_index,
+                   req.replay_rtol, &control, req.replay_max_steps);
+    } catch (const InfeasibleError& e) {  // the input between samples could not be rebuilt
+      rep.ok = false;
+      rep.message = std::string("the input between samples: ") + e.what();
+    } catch (const SolverError& e) {
+      rep.ok = false;
+      rep.message = e.what();
+    }
     s.replay_error_max = rep.ok ? rep.error_max : -1.0;
     s.replay_time_s = rep.wall_time_s;
     if (!rep.ok) {
@@ -504,7 +516,9 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
     id.setZero();
     grid.record(0, t0, x, u);
     z.head(nx) = x;
+    z.segment(nx, n) = M.accelerations(t0, x.head(n), x.tail(n), u);
     z.tail(m) = u;
+    for (int j = 0; j < nN; ++j) zp[Nd[j]] = grid.dXN(0, j);
     for (int i : Nd) id[i] = 1.0;
     IDAInit(ida.mem, dae_residual_cb, t0, ida.yy, ida.yp);
     IDASStolerances(ida.mem, 1e-10, 1e-12);
@@ -548,10 +562,16 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
     s.extra["zero_dynamics_max_real"] = re_max;
     s.extra["ida_steps"] = static_cast<double>(ida_steps);
   }
-  const std::string note = nN == 0 ? "flat output: no internal dynamics"
-                                   : "internal dynamics of dimension " + std::to_string(nN) +
-                                         " (stable zero dynamics, slowest decay rate " +
-                                         num(-s.extra["zero_dynamics_max_real"], 4) + " 1/s)";
+  std::string note = "flat output: no internal dynamics";
+  if (nN > 0) {
+    const double re = s.extra["zero_dynamics_max_real"];
+    double rho = 0;
+    for (Eigen::Index i = 0; i < inv.zero_dynamics().size(); ++i)
+      rho = std::max(rho, std::abs(inv.zero_dynamics()[i]));
+    note = "internal dynamics of dimension " + std::to_string(nN) +
+           (re < -1e-6 * rho ? " (stable zero dynamics, slowest decay rate " + num(-re, 4) + " 1/s)"
+                             : " (marginally stable zero dynamics: undamped internal modes)");
+  }
   s.message = s.message.empty() ? note : s.message + "; " + note;
   return res;
 }

@@ -163,8 +163,10 @@ ServoConstraints::ServoConstraints(std::shared_ptr<const Model> model, std::vect
     : model_(std::move(model)), out_(std::move(outputs)) {
   const Model& M = *model_;
   const int n = M.nq(), m = M.nu(), nx = 2 * n;
-  if (static_cast<int>(out_.size()) != m)
+  if (m < 1 || static_cast<int>(out_.size()) != m)
     throw std::invalid_argument("ServoConstraints: one output per input is needed");
+  for (int o : out_)
+    if (o < 0 || o >= M.ny()) throw std::invalid_argument("ServoConstraints: no such sensor");
   // Sensitivities of every Taylor coefficient of every sensor to u and to x (dual jets of the
   // highest degree, as deep as they go).
   depth_ = kMaxRelativeDegree - 1;
@@ -197,10 +199,10 @@ ServoConstraints::ServoConstraints(std::shared_ptr<const Model> model, std::vect
       // than the round-off of the state sensitivity of the same coefficient.
       if (su(out_[i], k) > 1e-10 * sx(out_[i], k) && su(out_[i], k) > 0) rel_[i] = k;
     if (rel_[i] < 0)
-      throw InfeasibleError("output " + S.name + " does not depend on the inputs " + "up to its " +
+      throw InfeasibleError("output " + S.name + " does not depend on the inputs up to its " +
                             std::to_string(valid - 1) + "th derivative: the servo constraint " +
                             "cannot be realised (relative degree above " +
-                            std::to_string(kMaxRelativeDegree) + " or an unactuated output)");
+                            std::to_string(valid - 1) + " or an unactuated output)");
     decoupling.row(i) = decoupling_all.row(out_[i] * (kMaxRelativeDegree + 1) + rel_[i]);
   }
   Eigen::JacobiSVD<Mat> svd(decoupling);

@@ -106,6 +106,12 @@ std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req_in) 
   S->auto_post = req.post_actuation == 0 && std::isfinite(S->slow_stable);
   if (S->auto_pre) req.pre_actuation = round_up(decay / S->slow_unstable, req.sample_rate);
   if (S->auto_post) req.post_actuation = round_up(decay / S->slow_stable, req.sample_rate);
+  if (req.samples() > 20'000'000)
+    throw InfeasibleError("bvp: the zero dynamics decay too slowly (slowest rates " +
+                          std::to_string(S->slow_unstable) + " and " +
+                          std::to_string(S->slow_stable) + " 1/s): the chosen pre/post-actuation "
+                          "would need more than 20 million samples; give pre_actuation and "
+                          "post_actuation explicitly");
   S->t0 = req.t_start();
   S->t1 = S->t0 + static_cast<double>(req.samples() - 1) / req.sample_rate;
   S->xr0.resize(d);
@@ -199,7 +205,9 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
   const int d = S->d;
   const Eigen::Index N = req.samples();
   control.report("bvp", 0.0);
-  BvpSolution sol = solve_bvp(S->problem(), S->mesh, S->guess, Vec(), S->options);
+  BvpOptions opt = S->options;
+  opt.check = [&control] { control.check(); };  // cancel and time limit between iterations
+  BvpSolution sol = solve_bvp(S->problem(), S->mesh, S->guess, Vec(), opt);
   control.check();
   if (!sol.ok())
     throw SolverError(std::string("bvp: the boundary value problem was not solved (") +
@@ -227,11 +235,12 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
   s.extra["bvp_nodes"] = static_cast<double>(sol.x.size());
   s.extra["bvp_newton_iterations"] = sol.newton_iterations;
   s.extra["unstable_zeros"] = S->unstable;
-  s.extra["slowest_unstable_rate"] = S->slow_unstable;
+  if (std::isfinite(S->slow_unstable)) s.extra["slowest_unstable_rate"] = S->slow_unstable;
   std::ostringstream os;
   os.precision(4);
-  os << "stable inversion: " << S->unstable << " unstable zero" << (S->unstable == 1 ? "" : "s")
-     << " (slowest " << S->slow_unstable << " 1/s); pre-actuation " << req.pre_actuation << " s"
+  os << "stable inversion: " << S->unstable << " unstable zero" << (S->unstable == 1 ? "" : "s");
+  if (std::isfinite(S->slow_unstable)) os << " (slowest " << S->slow_unstable << " 1/s)";
+  os << "; pre-actuation " << req.pre_actuation << " s"
      << (S->auto_pre ? " (chosen)" : "") << ", post-actuation " << req.post_actuation << " s"
      << (S->auto_post ? " (chosen)" : "");
   s.message = s.message.empty() ? os.str() : s.message + "; " + os.str();

@@ -50,7 +50,8 @@ Summary summary_from_json(const nlohmann::json& j) {
   s.peak_inputs = j.value("peak_inputs", std::vector<double>{});
   s.rms_inputs = j.value("rms_inputs", std::vector<double>{});
   if (j.contains("extra"))
-    for (auto it = j["extra"].begin(); it != j["extra"].end(); ++it) s.extra[it.key()] = it.value();
+    for (auto it = j["extra"].begin(); it != j["extra"].end(); ++it)
+      if (it.value().is_number()) s.extra[it.key()] = it.value();  // (non-finite numbers: null)
   return s;
 }
 

@@ -291,6 +291,23 @@ TEST(Compare, AFailingMethodIsReportedAndTheOthersStillRun) {
   EXPECT_GT(c.methods[0].residual_vibration, 1e-4);
 }
 
+// bvp chooses its own pre/post-actuation: the comparison grid starts with it, so the plant gets
+// the torque that acts before the motion.
+TEST(Compare, StableInversionWithChosenPreActuationTracksOnThePlant) {
+  Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
+  req.pre_actuation = req.post_actuation = 0;
+  CompareOptions opt;
+  opt.methods = {"rigid", "bvp"};
+  opt.settle = 0.3;
+  Comparison c = compare(req, opt);
+  ASSERT_TRUE(c.methods[1].ok) << c.methods[1].message;
+  EXPECT_LT(c.t[0], -0.1);
+  EXPECT_NEAR(c.t[0], c.methods[1].inversion.t[0], 1e-12);
+  EXPECT_LT(c.methods[1].track_max, 1e-6);
+  EXPECT_GT(c.methods[0].track_max, 1e-3);
+  EXPECT_EQ(c.methods[1].input.rows(), c.t.size());
+}
+
 TEST(Compare, APlantWithoutTheRequestsSensorsIsRejected) {
   Request req = load_request_file(test::example("requests/spong_compare.yaml"));
   CompareOptions opt;
