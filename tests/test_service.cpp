@@ -119,6 +119,40 @@ TEST(Service, RequestOverDdsIsBitIdenticalToSolveAndCached) {
   EXPECT_EQ(srv.wait(20), 0) << srv.output();
 }
 
+// The servo-constraint and stable inversions over DDS: bit-identical to flexinv solve, served
+// again from the store (their summaries, with method-specific numbers, survive the round trip),
+// and a non-minimum-phase dae request answered with its reason.
+TEST(Service, DaeAndBvpOverDdsAreBitIdenticalCachedAndRefusedWithTheReason) {
+  const int dom = 112;
+  for (const char* f : {"lab.db", "lab.db-wal", "lab.db-shm"}) std::filesystem::remove(tmp("servo", f));
+  Process srv = server(dom, tmp("servo", "server.log"), {"--store", tmp("servo", "lab.db")});
+  for (const char* req : {"requests/temsrad_tip_bvp.yaml", "requests/temsrad_hub_dae.yaml"}) {
+    const std::string a = tmp("servo", "request.csv"), b = tmp("servo", "solve.csv"),
+                      c = tmp("servo", "cached.csv");
+    Process r1 = run({"request", ex(req), "--domain", std::to_string(dom), "-o", a, "--quiet"},
+                     tmp("servo", "r1.log"));
+    ASSERT_EQ(r1.wait(120), 0) << r1.output();
+    Process s = run({"solve", ex(req), "-o", b}, tmp("servo", "s.log"));
+    ASSERT_EQ(s.wait(120), 0) << s.output();
+    EXPECT_EQ(slurp(a), slurp(b)) << req << ": the DDS trajectory differs from flexinv solve";
+    Process r2 = run({"request", ex(req), "--domain", std::to_string(dom), "-o", c, "--json",
+                      "--quiet"},
+                     tmp("servo", "r2.log"));
+    ASSERT_EQ(r2.wait(120), 0) << r2.output();
+    EXPECT_NE(r2.output().find("\"cache_hit\": true"), std::string::npos) << r2.output();
+    EXPECT_NE(r2.output().find("\"internal_dynamics_dim\""), std::string::npos) << r2.output();
+    EXPECT_EQ(slurp(c), slurp(b)) << req << ": the stored trajectory differs";
+  }
+  Process bad = run({"request", ex("requests/temsrad_tip_dae.yaml"), "--domain",
+                     std::to_string(dom), "--quiet"},
+                    tmp("servo", "bad.log"));
+  EXPECT_EQ(bad.wait(120), 1) << bad.output();
+  EXPECT_NE(bad.output().find("non-minimum phase"), std::string::npos) << bad.output();
+  EXPECT_NE(bad.output().find("method: bvp"), std::string::npos) << bad.output();
+  srv.kill(SIGTERM);
+  EXPECT_EQ(srv.wait(20), 0) << srv.output();
+}
+
 TEST(Service, LateControllerReceivesThePublishedTrajectoryAndPlaysIt) {
   const int dom = 102;
   Process srv = server(dom, tmp("late", "server.log"));
