@@ -496,7 +496,12 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
         control.check();
         control.report("dae", static_cast<double>(k) / static_cast<double>(N));
       }
-      if (k >= 4) {  // cubic extrapolation
+      if (k >= 6) {  // quintic extrapolation: often within the Newton tolerance already
+        x = 6 * X.row(k - 1) - 15 * X.row(k - 2) + 20 * X.row(k - 3) - 15 * X.row(k - 4) +
+            6 * X.row(k - 5) - X.row(k - 6);
+        u = 6 * U.row(k - 1) - 15 * U.row(k - 2) + 20 * U.row(k - 3) - 15 * U.row(k - 4) +
+            6 * U.row(k - 5) - U.row(k - 6);
+      } else if (k >= 4) {  // cubic extrapolation
         x = 4 * X.row(k - 1) - 6 * X.row(k - 2) + 4 * X.row(k - 3) - X.row(k - 4);
         u = 4 * U.row(k - 1) - 6 * U.row(k - 2) + 4 * U.row(k - 3) - U.row(k - 4);
       }
