@@ -436,8 +436,23 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
         k = std::clamp<Eigen::Index>(k, 0, std::max<Eigen::Index>(N - 2, 0));
         const double th = N > 1 ? std::clamp((t - tr.t[k]) / h, 0.0, 1.0) : 0.0;
         const Eigen::Index k1 = std::min(k + 1, N - 1);
-        Vec xg = (1 - th) * X.row(k).transpose() + th * X.row(k1).transpose();
-        Vec ug = (1 - th) * tr.u.row(k).transpose() + th * tr.u.row(k1).transpose();
+        // Newton's starting point: 6-point Lagrange interpolation of the samples (k−2 … k+3)
+        // where they exist — close enough that one step usually converges — else linear.
+        Vec xg, ug;
+        if (k >= 2 && k + 3 < N) {
+          xg = Vec::Zero(X.cols());
+          ug = Vec::Zero(tr.u.cols());
+          for (int j = -2; j <= 3; ++j) {
+            double w = 1.0;
+            for (int i = -2; i <= 3; ++i)
+              if (i != j) w *= (th - i) / static_cast<double>(j - i);
+            xg += w * X.row(k + j).transpose();
+            ug += w * tr.u.row(k + j).transpose();
+          }
+        } else {
+          xg = (1 - th) * X.row(k).transpose() + th * X.row(k1).transpose();
+          ug = (1 - th) * tr.u.row(k).transpose() + th * tr.u.row(k1).transpose();
+        }
         if (nN > 0) {
           Vec y0(nN), y1(nN);
           for (int j = 0; j < nN; ++j) y0[j] = X(k, Nd[j]), y1[j] = X(k1, Nd[j]);
