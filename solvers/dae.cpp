@@ -356,8 +356,17 @@ ServoGrid::ServoGrid(const Request& req, const DaeInverse& inv, const char* meth
   s.samples = N;
   X.resize(N, 2 * n);
   dXN.resize(N, nN);
+  U.resize(N, m);
   A_.resize(N, n);
   Fs_.resize(N, inv.servo().p() + m);
+}
+
+Vec ServoGrid::extrapolate(const Mat& R, Eigen::Index k) {
+  if (k >= 6)
+    return 6 * R.row(k - 1) - 15 * R.row(k - 2) + 20 * R.row(k - 3) - 15 * R.row(k - 4) +
+           6 * R.row(k - 5) - R.row(k - 6);
+  if (k >= 4) return 4 * R.row(k - 1) - 6 * R.row(k - 2) + 4 * R.row(k - 3) - R.row(k - 4);
+  return R.row(k - 1);
 }
 
 void ServoGrid::record(Eigen::Index k, double t, Vec& x, Vec& u) {
@@ -377,6 +386,7 @@ void ServoGrid::record(Eigen::Index k, double t, Vec& x, Vec& u) {
   tr.u.row(k) = u.transpose();
   tr.y.row(k) = M.outputs(q, v, a).transpose();
   X.row(k) = x.transpose();
+  U.row(k) = u.transpose();
   for (size_t j = 0; j < Nd.size(); ++j) dXN(k, j) = Nd[j] < n ? v[Nd[j]] : a[Nd[j] - n];
 }
 
@@ -503,25 +513,18 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
   Vec x = inv.x0(), u = inv.u0();
   long ida_steps = 0;
   if (nN == 0) {
-    // Flat output: the algebraic equations at every sample, started from an extrapolation.
-    Mat U(N, m);
-    const Mat& X = grid.X;
+    // Flat output: the algebraic equations at every sample, started from an extrapolation
+    // (quintic: often within the Newton tolerance already).
     for (Eigen::Index k = 0; k < N; ++k) {
       if (k % 256 == 0) {
         control.check();
         control.report("dae", static_cast<double>(k) / static_cast<double>(N));
       }
-      if (k >= 6) {  // quintic extrapolation: often within the Newton tolerance already
-        x = 6 * X.row(k - 1) - 15 * X.row(k - 2) + 20 * X.row(k - 3) - 15 * X.row(k - 4) +
-            6 * X.row(k - 5) - X.row(k - 6);
-        u = 6 * U.row(k - 1) - 15 * U.row(k - 2) + 20 * U.row(k - 3) - 15 * U.row(k - 4) +
-            6 * U.row(k - 5) - U.row(k - 6);
-      } else if (k >= 4) {  // cubic extrapolation
-        x = 4 * X.row(k - 1) - 6 * X.row(k - 2) + 4 * X.row(k - 3) - X.row(k - 4);
-        u = 4 * U.row(k - 1) - 6 * U.row(k - 2) + 4 * U.row(k - 3) - U.row(k - 4);
+      if (k >= 1) {
+        x = ServoGrid::extrapolate(grid.X, k);
+        u = ServoGrid::extrapolate(grid.U, k);
       }
       grid.record(k, t0 + static_cast<double>(k) * h, x, u);
-      U.row(k) = u.transpose();
     }
   } else {
     // Internal dynamics by IDAS on the index-1 system; algebraic variables excluded from the

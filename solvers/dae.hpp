@@ -105,7 +105,11 @@ class ServoGrid {
   void record(Eigen::Index k, double t, Vec& x, Vec& u);
   /// Residuals, peaks, and the replay from the state of sample 0.
   InversionResult finish(const SolveControl& control);
+  /// Row k predicted from rows < k of R by polynomial extrapolation (quintic when 6 rows exist,
+  /// cubic when 4, else the last row): the Newton start for the next sample.
+  static Vec extrapolate(const Mat& R, Eigen::Index k);
   Mat X, dXN;  ///< states per sample, and ẋ_N (for interpolation)
+  Mat U;       ///< inputs per sample
 
  private:
   const Request& req_;

@@ -222,6 +222,10 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
       control.report("bvp", 0.5 + 0.5 * static_cast<double>(k) / static_cast<double>(N));
     }
     const double t = S->t0 + static_cast<double>(k) / req.sample_rate;
+    if (k >= 1) {  // x_S and u: extrapolated from the samples before; x_N from the BVP
+      x = ServoGrid::extrapolate(grid.X, k);
+      u = ServoGrid::extrapolate(grid.U, k);
+    }
     Vec xn = sol.eval(t);
     for (int j = 0; j < d; ++j) x[Nd[j]] = xn[j];
     grid.record(k, t, x, u);
