@@ -4,6 +4,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -24,6 +25,10 @@ class Process {
     std::ofstream(log, std::ios::trunc).close();
     pid_ = fork();
     if (pid_ == 0) {
+      // If the test process dies (a crash, an abort) its servers must not outlive it: they would
+      // keep running on the test's domain. (Processes are spawned from the main thread; the
+      // signal follows the death of the spawning thread.)
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
       int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
       dup2(fd, 1);
       dup2(fd, 2);
