@@ -67,12 +67,21 @@ Bus::Bus(int domain, const std::string& profile_xml, const std::string& name) {
     return true;
   }();
   (void)type_objects;
-  TypeSupport(new flexinv_msgs::RequestPubSubType()).register_type(participant_);
-  TypeSupport(new flexinv_msgs::ReplyPubSubType()).register_type(participant_);
-  TypeSupport(new flexinv_msgs::ProgressPubSubType()).register_type(participant_);
-  TypeSupport(new flexinv_msgs::CancelPubSubType()).register_type(participant_);
-  TypeSupport(new flexinv_msgs::ServerStatusPubSubType()).register_type(participant_);
-  TypeSupport(new flexinv_msgs::TrajectoryPubSubType()).register_type(participant_);
+  // Complete type objects stay local (content filters use them) and are not sent with the
+  // endpoints: a participant receiving one builds a dynamic type in Fast DDS 2.9's
+  // TypeObjectFactory singleton, which is not thread-safe — several participants in one process
+  // (four clients in four threads) crashed in TypeObjectFactory::build_dynamic_type under
+  // AddressSanitizer. Matching still checks the type names.
+  auto reg = [&](eprosima::fastdds::dds::TopicDataType* t) {
+    t->auto_fill_type_object(false);
+    TypeSupport(t).register_type(participant_);
+  };
+  reg(new flexinv_msgs::RequestPubSubType());
+  reg(new flexinv_msgs::ReplyPubSubType());
+  reg(new flexinv_msgs::ProgressPubSubType());
+  reg(new flexinv_msgs::CancelPubSubType());
+  reg(new flexinv_msgs::ServerStatusPubSubType());
+  reg(new flexinv_msgs::TrajectoryPubSubType());
   auto topic = [&](const char* n, const char* type) {
     Topic* t = participant_->create_topic(n, type, TOPIC_QOS_DEFAULT);
     if (!t) throw std::runtime_error(std::string("cannot create topic ") + n);
