@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The demo: install, build, then invert seed 001's 2-link flexible-joint arm and the TEMSRAD
-# flexible link (rigid baseline and servo-constraint DAE), compare rigid and flexible inputs on
-# the arm, show the modes, and run the DDS service. Results go to out/.
+# flexible link (rigid baseline, servo-constraint DAE, stable inversion of the tip), compare rigid
+# and flexible inputs, show the modes, and run the DDS service. Results go to out/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
@@ -22,6 +22,10 @@ echo; echo "== flexinv solve examples/requests/temsrad_hub_dae.yaml -o out/temsr
 $FX solve examples/requests/temsrad_hub_dae.yaml -o out/temsrad_hub_dae.csv
 echo; echo "== flexinv solve examples/requests/temsrad_tip_dae.yaml   (non-minimum phase: refused)"
 $FX solve examples/requests/temsrad_tip_dae.yaml || true
+echo; echo "== flexinv solve examples/requests/temsrad_tip_bvp.yaml -o out/temsrad_tip_bvp.csv   (stable inversion)"
+$FX solve examples/requests/temsrad_tip_bvp.yaml -o out/temsrad_tip_bvp.csv
+echo; echo "== flexinv compare examples/requests/temsrad_tip_bvp.yaml --methods rigid,bvp"
+$FX compare examples/requests/temsrad_tip_bvp.yaml --methods rigid,bvp --csv out/temsrad_compare.csv
 echo; echo "== flexinv compare examples/requests/spong_compare.yaml --csv out/spong_compare.csv"
 $FX compare examples/requests/spong_compare.yaml --csv out/spong_compare.csv
 echo; echo "== flexinv solve examples/requests/flexible_2link_circle.yaml -o out/flexible_2link_circle.csv"
