@@ -1,5 +1,7 @@
 #include "solvers/bvp.hpp"
 
+#include "solvers/hermite.hpp"
+
 #include <Eigen/Sparse>
 #include <Eigen/SparseLU>
 #include <algorithm>
@@ -23,16 +25,6 @@ namespace {
 
 using SpMat = Eigen::SparseMatrix<double>;
 
-// Cubic Hermite on [x0, x0 + h] at s in [0, 1]: value and derivative.
-void hermite(const Vec& y0, const Vec& f0, const Vec& y1, const Vec& f1, double h, double s,
-             Vec& y, Vec& yp) {
-  const double h00 = (1 + 2 * s) * (1 - s) * (1 - s), h10 = s * (1 - s) * (1 - s);
-  const double h01 = s * s * (3 - 2 * s), h11 = s * s * (s - 1);
-  y = h00 * y0 + h10 * h * f0 + h01 * y1 + h11 * h * f1;
-  const double d00 = 6 * s * s - 6 * s, d10 = 3 * s * s - 4 * s + 1;
-  const double d01 = -d00, d11 = 3 * s * s - 2 * s;
-  yp = (d00 * y0 + d01 * y1) / h + d10 * f0 + d11 * f1;
-}
 
 // LU with partial pivoting of a banded matrix (kl below, ku above the diagonal), rows stored as
 // windows [i − kl, i + ku + kl] (room for the fill that pivoting brings, as in LAPACK's dgbtrf).
@@ -224,7 +216,7 @@ class Collocation {
       const double h = x_[i + 1] - x_[i];
       double acc = 0;
       for (auto [s, w] : {std::pair{s1, 49.0 / 90}, std::pair{0.5, 32.0 / 45}, std::pair{s2, 49.0 / 90}}) {
-        hermite(Y.col(i), F.col(i), Y.col(i + 1), F.col(i + 1), h, s, y, yp);
+        cubic_hermite(Y.col(i), F.col(i), Y.col(i + 1), F.col(i + 1), h, s, y, &yp);
         f_into(x_[i] + s * h, y.data(), p, fx);
         Vec r = (yp - fx).cwiseQuotient((1.0 + fx.cwiseAbs().array()).matrix());
         acc += w * r.squaredNorm();
@@ -376,8 +368,8 @@ Vec BvpSolution::eval(double xq) const {
   Eigen::Index i = std::upper_bound(x.data(), x.data() + m, xq) - x.data() - 1;
   i = std::clamp<Eigen::Index>(i, 0, m - 2);
   const double h = x[i + 1] - x[i];
-  Vec yv, ypv;
-  hermite(y.col(i), yp.col(i), y.col(i + 1), yp.col(i + 1), h, (xq - x[i]) / h, yv, ypv);
+  Vec yv;
+  cubic_hermite(y.col(i), yp.col(i), y.col(i + 1), yp.col(i + 1), h, (xq - x[i]) / h, yv);
   return yv;
 }
 
@@ -449,7 +441,7 @@ BvpSolution solve_bvp_impl(const BvpProblem& P, const Vec& x0, const Mat& y0, co
     // Refine: one node in intervals above tol, two above 100·tol.
     std::vector<double> xs;
     std::vector<Vec> ys;
-    Vec yv, ypv;
+    Vec yv;
     for (Eigen::Index i = 0; i + 1 < x.size(); ++i) {
       xs.push_back(x[i]);
       ys.push_back(Y.col(i));
@@ -457,7 +449,7 @@ BvpSolution solve_bvp_impl(const BvpProblem& P, const Vec& x0, const Mat& y0, co
       const int add = rms[i] > 100 * opt.tol ? 2 : (rms[i] > opt.tol ? 1 : 0);
       for (int a = 1; a <= add; ++a) {
         const double s = static_cast<double>(a) / (add + 1);
-        hermite(Y.col(i), F.col(i), Y.col(i + 1), F.col(i + 1), h, s, yv, ypv);
+        cubic_hermite(Y.col(i), F.col(i), Y.col(i + 1), F.col(i + 1), h, s, yv);
         xs.push_back(x[i] + s * h);
         ys.push_back(yv);
       }

@@ -16,22 +16,18 @@
 
 #include "problems/errors.hpp"
 #include "problems/path.hpp"
+#include "solvers/hermite.hpp"
 #include "solvers/replay.hpp"
+#include "solvers/text.hpp"
 
 namespace flexinv {
 
 namespace {
 
-std::string num(double x, int precision = 6) {
-  std::ostringstream os;
-  os.precision(precision);
-  os << x;
-  return os.str();
-}
 
 std::string eigen_text(const std::complex<double>& z) {
-  if (std::abs(z.imag()) <= 1e-9 * std::abs(z)) return num(z.real(), 5);
-  return num(z.real(), 5) + (z.imag() < 0 ? " - " : " + ") + num(std::abs(z.imag()), 5) + "i";
+  if (std::abs(z.imag()) <= 1e-9 * std::abs(z)) return num_text(z.real(), 5);
+  return num_text(z.real(), 5) + (z.imag() < 0 ? " - " : " + ") + num_text(std::abs(z.imag()), 5) + "i";
 }
 
 std::string output_names(const Model& m, const std::vector<int>& out) {
@@ -330,12 +326,6 @@ struct Ida {
   Ida& operator=(const Ida&) = delete;
 };
 
-// Cubic Hermite interpolation on [0, h] at θ h.
-Vec hermite(const Vec& y0, const Vec& d0, const Vec& y1, const Vec& d1, double h, double th) {
-  const double h00 = (1 + 2 * th) * (1 - th) * (1 - th), h10 = th * (1 - th) * (1 - th);
-  const double h01 = th * th * (3 - 2 * th), h11 = th * th * (th - 1);
-  return h00 * y0 + h10 * h * d0 + h01 * y1 + h11 * h * d1;
-}
 
 }  // namespace
 
@@ -466,7 +456,8 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
         if (nN > 0) {
           Vec y0(nN), y1(nN);
           for (int j = 0; j < nN; ++j) y0[j] = X(k, Nd[j]), y1[j] = X(k1, Nd[j]);
-          Vec xn = hermite(y0, dXN.row(k).transpose(), y1, dXN.row(k1).transpose(), h, th);
+          Vec xn;
+          cubic_hermite(y0, dXN.row(k).transpose(), y1, dXN.row(k1).transpose(), h, th, xn);
           for (int j = 0; j < nN; ++j) xg[Nd[j]] = xn[j];
         }
         inv.solve_algebraic(t, xg, ug, rw);
@@ -568,7 +559,7 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
         std::string why = name ? name : "unknown";
         std::free(const_cast<char*>(name));
         throw SolverError("dae: IDAS stopped integrating the internal dynamics at t = " +
-                          num(tret) + " s (" + why + ")");
+                          num_text(tret) + " s (" + why + ")");
       }
       x = z.head(nx);  // x_N from IDAS; x_S and u are projected onto the constraints
       u = z.tail(m);
@@ -592,7 +583,7 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
     for (Eigen::Index i = 0; i < inv.zero_dynamics().size(); ++i)
       rho = std::max(rho, std::abs(inv.zero_dynamics()[i]));
     note = "internal dynamics of dimension " + std::to_string(nN) +
-           (re < -1e-6 * rho ? " (stable zero dynamics, slowest decay rate " + num(-re, 4) + " 1/s)"
+           (re < -1e-6 * rho ? " (stable zero dynamics, slowest decay rate " + num_text(-re, 4) + " 1/s)"
                              : " (marginally stable zero dynamics: undamped internal modes)");
   }
   s.message = s.message.empty() ? note : s.message + "; " + note;

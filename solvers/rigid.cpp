@@ -7,28 +7,10 @@
 
 #include "problems/errors.hpp"
 #include "solvers/replay.hpp"
+#include "solvers/text.hpp"
 
 namespace flexinv {
 
-namespace {
-
-std::string vec_text(const Vec& x) {
-  std::ostringstream os;
-  os.precision(6);
-  os << "(";
-  for (Eigen::Index i = 0; i < x.size(); ++i) os << (i ? ", " : "") << x[i];
-  os << ")";
-  return os.str();
-}
-
-std::string time_text(double t) {
-  std::ostringstream os;
-  os.precision(6);
-  os << "t = " << t << " s";
-  return os.str();
-}
-
-}  // namespace
 
 RigidInverse::RigidInverse(std::shared_ptr<const Model> model, std::vector<int> outputs,
                            std::shared_ptr<const Path> path)

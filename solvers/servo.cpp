@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "problems/errors.hpp"
+#include "solvers/text.hpp"
 
 namespace flexinv {
 
@@ -40,14 +41,6 @@ double factorial(int k) {
   return f;
 }
 
-std::string vec_text(const Vec& x) {
-  std::ostringstream os;
-  os.precision(6);
-  os << "(";
-  for (Eigen::Index i = 0; i < x.size(); ++i) os << (i ? ", " : "") << x[i];
-  os << ")";
-  return os.str();
-}
 
 }  // namespace
 

@@ -1,6 +1,7 @@
 // The two-point BVP solver against the problems of scipy's solve_bvp tests and the Cash–Mazzia
-// test set, with their reference values from ../shared/data/testsets/ (skipped with a message
-// if the folder is absent); plus the convergence order and the reported failures.
+// test set: closed forms and literature values always, and the reference values of
+// ../shared/data/testsets/ as well when that folder is present; plus the convergence order and
+// the reported failures.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -45,11 +46,29 @@ std::vector<RefPoint> reference(const std::string& file, const std::string& prob
     }
     out.push_back({std::stod(c[j]), std::stod(c[j + 1]), c[j + 2].empty() ? NAN : std::stod(c[j + 2])});
   }
+  if (std::filesystem::exists(file) && out.empty())
+    ADD_FAILURE() << file << " has no rows for " << problem << " at lambda " << lambda;
   return out;
 }
 
-#define REQUIRE_DATA(file)                                                          \
-  if (!std::filesystem::exists(file)) GTEST_SKIP() << "reference data absent: " << file
+// Reference points from a closed form z(t) on a uniform grid of n points.
+std::vector<RefPoint> closed_form(const std::function<double(double)>& z, double a, double b,
+                                  int n = 101) {
+  std::vector<RefPoint> out;
+  for (int i = 0; i < n; ++i) {
+    const double t = a + (b - a) * i / (n - 1);
+    out.push_back({t, z(t), NAN});
+  }
+  return out;
+}
+
+// The shared test-set CSVs add a second, independent set of reference values where present;
+// the closed forms and literature values below are checked in any case.
+void note_if_absent(const std::string& file) {
+  if (!std::filesystem::exists(file))
+    std::printf("note: %s absent: only the closed forms / literature values are checked\n",
+                file.c_str());
+}
 
 // z'' = φ(t, z, z') as a first-order system with two-point Dirichlet conditions.
 BvpProblem second_order(std::function<double(double, double, double)> rhs, double za, double zb) {
@@ -82,12 +101,14 @@ double max_error(const BvpSolution& s, const std::vector<RefPoint>& ref, bool de
 
 TEST(Bvp, ScipyExpKeepsItsFiveNodesAndMatchesTheClosedForm) {
   const std::string file = kData + "scipy_solve_bvp_tests/reference_values.csv";
-  REQUIRE_DATA(file);
+  note_if_absent(file);
   BvpProblem P = second_order([](double, double z, double) { return z; }, 1.0, 0.0);
   BvpSolution s = solve_bvp(P, mesh(0, 1, 5), Mat::Zero(2, 5), Vec());
   ASSERT_TRUE(s.ok()) << s.message;
   EXPECT_EQ(s.x.size(), 5);
   EXPECT_LT(s.rms_residuals.maxCoeff(), 1e-3);
+  auto exact = [](double x) { return (std::exp(-x) - std::exp(x - 2)) / (1 - std::exp(-2.0)); };
+  EXPECT_LT(max_error(s, closed_form(exact, 0, 1)), 1e-5);
   EXPECT_LT(max_error(s, reference(file, "exp")), 1e-5);
 }
 
@@ -205,7 +226,7 @@ TEST(Bvp, FailuresAreStatusesNotExceptions) {
 // test): mesh refinement from a coarse uniform mesh.
 TEST(Bvp, CashMazziaLayersNeedMeshRefinement) {
   const std::string file = kData + "bvp_testset_cash_mazzia/reference_values_closed_form.csv";
-  REQUIRE_DATA(file);
+  note_if_absent(file);
   BvpOptions o;
   o.tol = 1e-6;
   {
@@ -214,9 +235,12 @@ TEST(Bvp, CashMazziaLayersNeedMeshRefinement) {
     BvpSolution s = solve_bvp(P, mesh(0, 1, 11), Mat::Zero(2, 11), Vec(), o);
     ASSERT_TRUE(s.ok()) << s.message;
     EXPECT_GT(s.x.size(), 11);
-    auto ref = reference(file, "bvpT1", lam);
-    ASSERT_FALSE(ref.empty());
-    EXPECT_LT(max_error(s, ref), 1e-6);
+    const double r = std::sqrt(lam);
+    auto z = [=](double t) {
+      return (std::exp(-t / r) - std::exp((t - 2) / r)) / (1 - std::exp(-2 / r));
+    };
+    EXPECT_LT(max_error(s, closed_form(z, 0, 1)), 1e-6);
+    EXPECT_LT(max_error(s, reference(file, "bvpT1", lam)), 1e-6);
   }
   {
     const double lam = 1e-3;
@@ -227,17 +251,20 @@ TEST(Bvp, CashMazziaLayersNeedMeshRefinement) {
         -2.0, 0.0);
     BvpSolution s = solve_bvp(P, mesh(-1, 1, 11), Mat::Zero(2, 11), Vec(), o);
     ASSERT_TRUE(s.ok()) << s.message;
-    auto ref = reference(file, "bvpT6", lam);
-    ASSERT_FALSE(ref.empty());
-    EXPECT_LT(max_error(s, ref), 1e-5);
+    auto z = [=](double t) {
+      return std::cos(M_PI * t) + std::erf(t / std::sqrt(2 * lam)) / std::erf(1 / std::sqrt(2 * lam));
+    };
+    EXPECT_LT(max_error(s, closed_form(z, -1, 1)), 1e-5);
+    EXPECT_LT(max_error(s, reference(file, "bvpT6", lam)), 1e-5);
   }
 }
 
 // Troesch's problem (Cash–Mazzia T23), z'' = λ sinh(λ z), z(0) = 0, z(1) = 1: reached at λ = 5 by
-// continuation from λ = 1, checked against the test set's verified numerical reference.
+// continuation from λ = 1, checked against the classical z'(0) = 4.575046e-2 and, where the
+// shared data is present, the test set's verified numerical profile.
 TEST(Bvp, TroeschByContinuation) {
   const std::string file = kData + "bvp_testset_cash_mazzia/reference_values_numerical_selfcomputed.csv";
-  REQUIRE_DATA(file);
+  note_if_absent(file);
   auto family = [](double lam) {
     return second_order([lam](double, double z, double) { return lam * std::sinh(lam * z); }, 0.0, 1.0);
   };
@@ -249,9 +276,8 @@ TEST(Bvp, TroeschByContinuation) {
   o.tol = 1e-7;
   BvpSolution s = solve_bvp_continuation(family, 1.0, 5.0, 4, x, guess, Vec(), o);
   ASSERT_TRUE(s.ok()) << s.message;
-  auto ref = reference(file, "bvpT23", 5.0);
-  ASSERT_FALSE(ref.empty());
-  EXPECT_LT(max_error(s, ref, true), 1e-5);
+  EXPECT_NEAR(s.y(1, 0), 4.575046e-2, 1e-7);
+  EXPECT_LT(max_error(s, reference(file, "bvpT23", 5.0), true), 1e-5);
   // At λ = 10 the layer at t = 1 is too thin for Newton from the straight-line guess; the
   // continuation 1 → 10 reaches the classical value z'(0) = 3.5833778e-4.
   BvpSolution direct = solve_bvp(family(10.0), x, guess, Vec(), o);
@@ -263,6 +289,7 @@ TEST(Bvp, TroeschByContinuation) {
 
 // ------------------------------------------------------------------ stable inversion (bvp)
 
+#include <Eigen/Eigenvalues>
 #include <unsupported/Eigen/FFT>
 
 #include "model_fixtures.hpp"
@@ -359,13 +386,41 @@ TEST(StableInversion, InputStartsBeforeTheMotionAndDaeRefusesTheSameRequest) {
   }
 }
 
+// Invariant zeros of the linear link from tip torque to the output: the finite generalised
+// eigenvalues of the Rosenbrock pencil ([A B; C 0], [I 0; 0 0]) of its state-space form — an
+// oracle independent of the servo-constraint machinery. Returned: the slowest unstable one.
+double slowest_unstable_zero(const Request& req) {
+  const auto& link = dynamic_cast<const FlexibleLink&>(*req.model);
+  const int n = link.nq(), N = 2 * n + 1;
+  Mat Yq;
+  Vec z = Vec::Zero(n);
+  link.output_jacobians(z, z, z, &Yq, nullptr, nullptr);
+  const Mat Minv = link.M().inverse();
+  Mat P = Mat::Zero(N, N), Q = Mat::Zero(N, N);
+  P.block(0, n, n, n).setIdentity();
+  P.block(n, 0, n, n) = -Minv * link.K();
+  P.block(n, n, n, n) = -Minv * link.D();
+  P.block(n, 2 * n, n, 1) = Minv.col(0);  // the torque acts on θ
+  P.block(2 * n, 0, 1, n) = Yq.row(req.output_index[0]);
+  Q.topLeftCorner(2 * n, 2 * n).setIdentity();
+  Eigen::GeneralizedEigenSolver<Mat> ges(P, Q);
+  double slowest = INFINITY;
+  for (Eigen::Index i = 0; i < N; ++i) {
+    if (std::abs(ges.betas()[i]) < 1e-12 * std::abs(ges.alphas()[i])) continue;  // infinite
+    const std::complex<double> lam = ges.alphas()[i] / ges.betas()[i];
+    if (lam.real() > 1e-6 * std::abs(lam)) slowest = std::min(slowest, lam.real());
+  }
+  return slowest;
+}
+
 // Zero pre/post-actuation: chosen so that the slowest unstable (stable) mode decays to 1e-8.
 TEST(StableInversion, ChoosesPreAndPostActuationFromTheEigenvalues) {
   Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
   req.pre_actuation = req.post_actuation = 0;
   InversionResult r = invert(req);
   ASSERT_TRUE(r.summary.ok()) << r.summary.message;
-  const double rate = r.summary.extra.at("slowest_unstable_rate");
+  const double rate = slowest_unstable_zero(req);
+  EXPECT_NEAR(r.summary.extra.at("slowest_unstable_rate"), rate, 1e-6 * rate);
   EXPECT_NEAR(r.summary.extra.at("pre_actuation_s"), std::log(1e8) / rate, 1e-3);
   EXPECT_NEAR(r.summary.t_start, -r.summary.extra.at("pre_actuation_s"), 1e-12);
   EXPECT_GT(r.summary.extra.at("post_actuation_s"), 0.05);

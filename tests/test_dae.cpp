@@ -7,7 +7,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 
-#include "model_fixtures.hpp"
+#include "test_support.hpp"
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/request.hpp"
@@ -17,26 +17,11 @@
 
 using namespace flexinv;
 
+using test::expect_contains;
+using test::inversion_error;
+using test::request_text;
+
 namespace {
-
-Request request(const std::string& yaml) {
-  return load_request_text(yaml, test::example("requests/x.yaml"));
-}
-
-template <class E>
-std::string error_of(const Request& req) {
-  try {
-    invert(req);
-  } catch (const E& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected an error";
-  return "";
-}
-
-void expect_contains(const std::string& msg, const std::vector<std::string>& parts) {
-  for (const auto& p : parts) EXPECT_NE(msg.find(p), std::string::npos) << msg << "\nlacks: " << p;
-}
 
 const char* kChain = R"(
 model:
@@ -56,6 +41,17 @@ post_actuation: 1.0
 sample_rate: 500
 )";
 
+// compare() on a shipped request.
+Comparison compare_example(const std::string& request_file, std::vector<std::string> methods,
+                           double settle, double pre_post = -1) {
+  Request req = load_request_file(test::example(request_file));
+  if (pre_post >= 0) req.pre_actuation = req.post_actuation = pre_post;
+  CompareOptions opt;
+  opt.methods = std::move(methods);
+  opt.settle = settle;
+  return compare(req, opt);
+}
+
 std::string chain(double damping) {
   std::string s = kChain;
   for (size_t p; (p = s.find("DAMP")) != std::string::npos;) s.replace(p, 4, std::to_string(damping));
@@ -67,7 +63,7 @@ std::string chain(double damping) {
 // The undamped chain is flat: every position and the force follow from y = x3 and its
 // derivatives up to order 6 by walking the chain backwards (m3 ẍ3 = k2 (x2 − x3), ...).
 TEST(Dae, SpringChainMatchesTheClosedFormInverse) {
-  Request req = request(chain(0.0));
+  Request req = request_text(chain(0.0));
   InversionResult r = invert(req);
   ASSERT_TRUE(r.summary.ok()) << r.summary.message;
   EXPECT_EQ(r.summary.extra.at("relative_degree"), 6);
@@ -95,7 +91,7 @@ TEST(Dae, SpringChainMatchesTheClosedFormInverse) {
 // Dampers lower the relative degree (4 here) and leave internal dynamics of dimension 2, which
 // IDAS integrates; the replay of the input must still track.
 TEST(Dae, DampedChainIntegratesItsStableInternalDynamics) {
-  Request req = request(chain(0.5));
+  Request req = request_text(chain(0.5));
   InversionResult r = invert(req);
   ASSERT_TRUE(r.summary.ok()) << r.summary.message;
   EXPECT_EQ(r.summary.extra.at("relative_degree"), 4);
@@ -156,7 +152,7 @@ path: {type: circle, center: [0.45, 0.3], radius: 0.1, max_speed: 0.5}
 sample_rate: 200
 options: {replay: false}
 )";
-  Request req = request(yaml);
+  Request req = request_text(yaml);
   InversionResult d = invert(req);
   ASSERT_TRUE(d.summary.ok()) << d.summary.message;
   req.method = "rigid";
@@ -198,32 +194,32 @@ TEST(Dae, HubAngleOfTheFlexibleLinkHasTheClampedBeamAsZeroDynamics) {
 
 TEST(Dae, NonMinimumPhaseTipIsRejectedWithItsUnstableZerosAndPointsToBvp) {
   Request req = load_request_file(test::example("requests/temsrad_tip_dae.yaml"));
-  std::string msg = error_of<InfeasibleError>(req);
+  std::string msg = inversion_error<InfeasibleError>(req);
   expect_contains(msg, {"theta_tip", "non-minimum phase", "3 unstable eigenvalues", "[1/s]",
                         "method: bvp"});
 }
 
 TEST(Dae, PathOutOfReachIsRejectedWithTheTime) {
   Request req = load_request_file(test::example("requests/spong_dae.yaml"));
-  Request far = request(R"(
+  Request far = request_text(R"(
 model: ../models/spong_2link.yaml
 method: dae
 output: [x_tip, y_tip]
 path: {type: rest_to_rest, start: [1.5, 0.2], end: [2.4, 0.2], duration: 1.0}
 sample_rate: 200
 )");
-  std::string msg = error_of<InfeasibleError>(far);
+  std::string msg = inversion_error<InfeasibleError>(far);
   expect_contains(msg, {"t = ", "leaves the workspace"});
 }
 
 TEST(Dae, PathTooRoughForTheRelativeDegreeIsRejected) {
-  Request req = request(R"(
+  Request req = request_text(R"(
 model: ../models/spong_2link.yaml
 method: dae
 output: [x_tip, y_tip]
 path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 1.0, order: 7}
 )");
-  std::string msg = error_of<InputError>(req);
+  std::string msg = inversion_error<InputError>(req);
   expect_contains(msg, {"x.yaml: path", "continuous only up to derivative 3", "relative degree 4",
                         "needs derivative 4", "order: 9"});
 }
@@ -261,11 +257,7 @@ TEST(Dae, ServoJacobiansMatchCentralDifferences) {
 // Seed 002's Fig. 2 as a test: on the flexible-joint arm the rigid input leaves the springs
 // ringing after the motion; the flexible (dae) input does not.
 TEST(Compare, RigidInputLeavesResidualVibrationThatTheDaeInputRemoves) {
-  Request req = load_request_file(test::example("requests/spong_compare.yaml"));
-  CompareOptions opt;
-  opt.methods = {"rigid", "dae"};
-  opt.settle = 0.5;
-  Comparison c = compare(req, opt);
+  Comparison c = compare_example("requests/spong_compare.yaml", {"rigid", "dae"}, 0.5);
   ASSERT_EQ(c.methods.size(), 2u);
   const MethodComparison &rigid = c.methods[0], &dae = c.methods[1];
   ASSERT_TRUE(rigid.ok) << rigid.message;
@@ -278,11 +270,7 @@ TEST(Compare, RigidInputLeavesResidualVibrationThatTheDaeInputRemoves) {
 }
 
 TEST(Compare, AFailingMethodIsReportedAndTheOthersStillRun) {
-  Request req = load_request_file(test::example("requests/temsrad_rigid.yaml"));
-  CompareOptions opt;
-  opt.methods = {"rigid", "dae"};
-  opt.settle = 0.2;
-  Comparison c = compare(req, opt);
+  Comparison c = compare_example("requests/temsrad_rigid.yaml", {"rigid", "dae"}, 0.2);
   ASSERT_EQ(c.methods.size(), 2u);
   EXPECT_TRUE(c.methods[0].ok) << c.methods[0].message;
   EXPECT_FALSE(c.methods[1].ok);
@@ -294,12 +282,7 @@ TEST(Compare, AFailingMethodIsReportedAndTheOthersStillRun) {
 // bvp chooses its own pre/post-actuation: the comparison grid starts with it, so the plant gets
 // the torque that acts before the motion.
 TEST(Compare, StableInversionWithChosenPreActuationTracksOnThePlant) {
-  Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
-  req.pre_actuation = req.post_actuation = 0;
-  CompareOptions opt;
-  opt.methods = {"rigid", "bvp"};
-  opt.settle = 0.3;
-  Comparison c = compare(req, opt);
+  Comparison c = compare_example("requests/temsrad_tip_bvp.yaml", {"rigid", "bvp"}, 0.3, 0.0);
   ASSERT_TRUE(c.methods[1].ok) << c.methods[1].message;
   EXPECT_LT(c.t[0], -0.1);
   EXPECT_NEAR(c.t[0], c.methods[1].inversion.t[0], 1e-12);
@@ -322,7 +305,7 @@ TEST(Compare, APlantWithoutTheRequestsSensorsIsRejected) {
 }
 
 TEST(Paths, HighOrderSmoothStepIsContinuousToItsOrder) {
-  Request req = request(chain(0.0));
+  Request req = request_text(chain(0.0));
   EXPECT_EQ(req.path->continuity(), 6);
   Eigen::MatrixXd a, b;
   req.path->eval(1e-12, 8, a);
@@ -330,7 +313,7 @@ TEST(Paths, HighOrderSmoothStepIsContinuousToItsOrder) {
   req.path->eval(1.5, 0, b);
   EXPECT_NEAR(b(0, 0), 0.5, 1e-15);  // symmetric step
   try {
-    request(R"(
+    request_text(R"(
 model: ../models/chain3.yaml
 method: dae
 output: p3

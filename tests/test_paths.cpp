@@ -1,5 +1,7 @@
 // Tests of Taylor jets and reference paths against closed forms and finite differences.
 #include <gtest/gtest.h>
+
+#include "test_support.hpp"
 #include <unistd.h>
 
 #include <cmath>
@@ -29,20 +31,8 @@ Eigen::MatrixXd at(const Path& p, double t, int order = kPathMaxOrder) {
   return out;
 }
 
-// Message of the InputError thrown by f (fails the test if none is thrown).
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "no InputError thrown";
-  return "";
-}
-
-void expect_contains(const std::string& msg, const std::vector<std::string>& parts) {
-  for (const auto& p : parts) EXPECT_NE(msg.find(p), std::string::npos) << msg << "\nlacks: " << p;
-}
+using test::error_of;
+using test::expect_contains;
 
 // Derivative k+1 returned by eval must match the central difference of derivative k, k < 5,
 // relative to the size of derivative k+1 over the whole path.

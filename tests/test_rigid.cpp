@@ -2,7 +2,7 @@
 // reported (outside the workspace, singular configuration).
 #include <gtest/gtest.h>
 
-#include "model_fixtures.hpp"
+#include "test_support.hpp"
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/request.hpp"
@@ -11,22 +11,8 @@
 
 using namespace flexinv;
 
-namespace {
-Request request(const std::string& yaml) {
-  return load_request_text(yaml, std::string(FLEXINV_SOURCE_DIR) + "/examples/requests/x.yaml");
-}
-
-// The message of the InfeasibleError the request must raise.
-std::string infeasible_message(const Request& req) {
-  try {
-    invert(req);
-  } catch (const InfeasibleError& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected InfeasibleError";
-  return "";
-}
-}  // namespace
+using test::inversion_error;
+using test::request_text;
 
 TEST(Rigid, TwoLinkFlexibleJointArmReplaysToOneNanometre) {
   Request req = load_request_file(test::example("requests/spong_rigid.yaml"));
@@ -66,7 +52,7 @@ TEST(Rigid, SingleLinkTorqueIsTotalInertiaTimesAcceleration) {
 }
 
 TEST(Rigid, SpringChainForceIsTotalMassTimesAcceleration) {
-  Request req = request(R"(
+  Request req = request_text(R"(
 model: ../models/chain3.yaml
 method: rigid
 output: p3
@@ -82,14 +68,14 @@ sample_rate: 200
 }
 
 TEST(Rigid, PathOutsideTheWorkspaceIsRejectedWithTheTime) {
-  Request req = request(R"(
+  Request req = request_text(R"(
 model: ../models/spong_2link.yaml
 method: rigid
 output: [x_tip, y_tip]
 path: {type: rest_to_rest, start: [1.5, 0.2], end: [2.5, 0.2], duration: 1.0}
 sample_rate: 100
 )");
-  const std::string msg = infeasible_message(req);
+  const std::string msg = inversion_error<InfeasibleError>(req);
   EXPECT_NE(msg.find("path leaves the workspace at t = "), std::string::npos) << msg;
   // The reach is 2 m: |(x, 0.2)| = 2 at x = 1.99; the failure must come after the start.
   EXPECT_EQ(msg.find("at t = 0 s"), std::string::npos) << msg;
@@ -97,7 +83,7 @@ sample_rate: 100
 
 TEST(Rigid, SingularConfigurationIsRejected) {
   // Straight down the elbow's singular line: the tip at distance 2 m = fully stretched.
-  Request req = request(R"(
+  Request req = request_text(R"(
 model: ../models/spong_2link.yaml
 method: rigid
 output: [x_tip, y_tip]
@@ -106,7 +92,7 @@ sample_rate: 1000
 )");
   // Either the conditioning test fires on the way in, or Newton ends on the stretched arm:
   // both messages must say it is the singular configuration.
-  const std::string msg = infeasible_message(req);
+  const std::string msg = inversion_error<InfeasibleError>(req);
   EXPECT_NE(msg.find("singular configuration"), std::string::npos) << msg;
 }
 

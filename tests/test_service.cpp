@@ -85,6 +85,19 @@ std::string spong_request(const std::string& path, double duration_s, int rate_h
   return path;
 }
 
+// A long Spong-arm request (30 s at 4 kHz) as a message, to have one in flight.
+flexinv_msgs::Request long_request(const std::string& id) {
+  RequestParts big = request_parts(Field::load_string(
+      "model: " + ex("models/spong_2link.yaml") +
+          "\nmethod: rigid\noutput: [x_tip, y_tip]\npath: {type: rest_to_rest, start: [1.5, 0.2], "
+          "end: [1.0, 0.8], duration: 30}\nsample_rate: 4000\n",
+      "<big>"));
+  flexinv_msgs::Request m;
+  to_msg(big, m);
+  m.request_id(id);
+  return m;
+}
+
 double last_value(const flexinv_msgs::Reply& r, const std::string& column) {
   Table2D t = from_msg(r.trajectory());
   for (size_t c = 0; c < t.columns.size(); ++c)
@@ -336,14 +349,7 @@ TEST(Service, ShutdownAnswersTheRequestInFlight) {
   co.domain = dom;
   Client cl(co);
   ASSERT_TRUE(cl.wait_for_servers(1, 20));
-  RequestParts big = request_parts(Field::load_string(
-      "model: " + ex("models/spong_2link.yaml") +
-          "\nmethod: rigid\noutput: [x_tip, y_tip]\npath: {type: rest_to_rest, start: [1.5, 0.2], "
-          "end: [1.0, 0.8], duration: 30}\nsample_rate: 4000\n",
-      "<big>"));
-  flexinv_msgs::Request m;
-  to_msg(big, m);
-  m.request_id("in-flight");
+  flexinv_msgs::Request m = long_request("in-flight");
   cl.send(m, cl.servers().front().id);
   // wait until it is being solved, then stop the server
   bool solving = false;
@@ -503,14 +509,7 @@ TEST(Service, CancelAndTimeLimitAreAnsweredExplicitly) {
   Client cl(co);
   ASSERT_TRUE(cl.wait_for_servers(1, 20));
   const std::string sid = cl.servers().front().id;
-  RequestParts big = request_parts(Field::load_string(
-      "model: " + ex("models/spong_2link.yaml") +
-          "\nmethod: rigid\noutput: [x_tip, y_tip]\npath: {type: rest_to_rest, start: [1.5, 0.2], "
-          "end: [1.0, 0.8], duration: 30}\nsample_rate: 4000\n",
-      "<big>"));
-  flexinv_msgs::Request m;
-  to_msg(big, m);
-  m.request_id("long-1");
+  flexinv_msgs::Request m = long_request("long-1");
   cl.send(m, sid);
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   cl.cancel("long-1");
