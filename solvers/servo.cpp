@@ -59,17 +59,18 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
   static_assert(TR::dual == TO::dual, "residual and sensor jets must both be dual or plain");
   constexpr bool dual = TR::dual;
   using C = std::conditional_t<dual, Dual1, double>;
-  auto make = [](double v, double d) {
+  // Plain numbers for order 0: double, or Dual1 carrying the seeded direction.
+  auto make = [](double v, [[maybe_unused]] double d) -> C {
     if constexpr (dual) return Dual1(v, d);
-    else return v + 0.0 * d;
+    else return v;
   };
-  auto cval = [](const C& c) {
+  auto cval = [](const C& c) -> double {
     if constexpr (dual) return c.v;
     else return c;
   };
-  auto cder = [](const C& c) {
+  auto cder = []([[maybe_unused]] const C& c) -> double {
     if constexpr (dual) return c.d;
-    else return 0.0 * c;
+    else return 0.0;
   };
   const Model& M = *model_;
   const int n = M.nq(), m = M.nu();
