@@ -7,6 +7,7 @@
 
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
+#include "problems/effects.hpp"
 #include "problems/model_io.hpp"
 #include "problems/modes.hpp"
 #include "problems/signal.hpp"
@@ -93,7 +94,7 @@ int run_modes(const ModesArgs& a) {
     }
     j["modes"] = jm;
     std::string warning;
-    if (auto* link = dynamic_cast<const FlexibleLink*>(model.get())) {
+    if (auto* link = dynamic_cast<const FlexibleLink*>(&bare_model(*model))) {
       json tr = json::array();
       bool ok = true;
       double worst = 0;
@@ -150,6 +151,7 @@ int run_simulate(const SimulateArgs& a) {
     Mat U(in.data.rows(), model->nu());
     for (int i = 0; i < model->nu(); ++i) U.col(i) = in.data.col(in.require(model->inputs()[i]));
     Vec tin = in.data.col(tc);
+    U = input_effects(model->effect_list(), *model).apply(tin, U);  // delay, saturation
     SampledSignal sig(tin, U, parse_interpolation(a.interp), a.input);
     Vec tout = tin;
     if (a.rate > 0) {

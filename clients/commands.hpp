@@ -34,6 +34,15 @@ struct CompareArgs {
   bool json = false;
 };
 
+struct DiagnoseArgs {
+  std::string model, data, report, apply;
+  bool json = false, quiet = false;
+  int window = 31;             ///< Savitzky–Golay window of the driven coordinates [samples]
+  double block = 0;            ///< diagnose: fit/score block length [s], 0 = automatic
+  double min_improvement = 0.1;
+  double t_from = -1e300, t_to = 1e300;  ///< validate: scored window [s]
+};
+
 struct ServeArgs {
   int domain = 0, workers = 1, queue = 64;
   std::string store, profile, id;
@@ -70,5 +79,7 @@ int run_export(const ExportArgs& a);
 int run_simulate(const SimulateArgs& a);
 int run_solve(const SolveArgs& a);
 int run_compare(const CompareArgs& a);
+int run_validate(const DiagnoseArgs& a);
+int run_diagnose(const DiagnoseArgs& a);
 
 }  // namespace flexinv::cli

@@ -60,6 +60,34 @@ int main(int argc, char** argv) {
   cmp->add_option("--csv", ca.csv, "write the signals of every method as one CSV");
   cmp->add_flag("--json", ca.json, "print JSON instead of a table");
 
+  DiagnoseArgs va, da;
+  auto* val = app.add_subcommand("validate", "compare a model with a measured run, per sensor");
+  auto* dia = app.add_subcommand(
+      "diagnose", "rank the physical effects the model misses, fit them, and apply the top one");
+  for (auto [sub, args] : {std::pair{val, &va}, std::pair{dia, &da}}) {
+    sub->add_option("--model", args->model, "model file (YAML, docs/models.md)")
+        ->required()
+        ->check(CLI::ExistingFile);
+    sub->add_option("--data", args->data, "measured run (CSV: t, inputs, sensors; docs/diagnose.md)")
+        ->required()
+        ->check(CLI::ExistingFile);
+    sub->add_option("--report", args->report, "write the self-contained HTML report");
+    sub->add_flag("--json", args->json, "print JSON instead of tables");
+    sub->add_option("--window", args->window,
+                    "Savitzky-Golay window for the measured hub motion [samples, odd]")
+        ->capture_default_str();
+  }
+  val->add_option("--from", va.t_from, "score from this time on [s] (default: the start)");
+  val->add_option("--to", va.t_to, "score up to this time [s] (default: the end)");
+  dia->add_option("--apply", da.apply, "write the model with the top finding added");
+  dia->add_option("--block", da.block,
+                  "fit on even, score on odd blocks of this length [s] (default: max(1 s, record/10))")
+      ->check(CLI::NonNegativeNumber);
+  dia->add_option("--min-improvement", da.min_improvement,
+                  "held-out improvement the verdict needs, after the parameter penalty")
+      ->capture_default_str();
+  dia->add_flag("-q,--quiet", da.quiet, "no progress lines on stderr");
+
   ServeArgs sv;
   auto* serve = app.add_subcommand("serve", "serve trajectories over DDS (docs/service.md)");
   serve->add_option("--domain", sv.domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
@@ -124,5 +152,7 @@ int main(int argc, char** argv) {
   if (*batch) return run_batch(ba);
   if (*exp) return run_export(ea);
   if (*cmp) return run_compare(ca);
+  if (*val) return run_validate(va);
+  if (*dia) return run_diagnose(da);
   return run_solve(so);
 }

@@ -1,6 +1,6 @@
 # Physics: models, paths, file formats. Knows nothing about solvers.
 add_library(flexinv_problems STATIC
   yaml_field.cpp beam_fe.cpp model.cpp flexible_link.cpp spring_chain.cpp serial_arm.cpp
-  model_io.cpp path.cpp signal.cpp modes.cpp request.cpp)
+  effects.cpp model_io.cpp path.cpp signal.cpp modes.cpp request.cpp)
 target_include_directories(flexinv_problems PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(flexinv_problems PUBLIC Eigen3::Eigen yaml-cpp PRIVATE flexinv_warnings)

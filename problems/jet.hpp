@@ -114,6 +114,10 @@ struct Jet {
   friend constexpr Jet operator/(double x, const Jet& b) { return Jet(x) / b; }
 };
 
+/// The value coefficient (found by argument-dependent lookup next to dual.hpp's value_of).
+template <int N>
+constexpr double value_of(const Jet<N>& a) { return a.value(); }
+
 template <int N>
 Jet<N> sqrt(const Jet<N>& a) {
   Jet<N> r;

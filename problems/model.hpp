@@ -23,6 +23,8 @@
 
 namespace flexinv {
 
+struct EffectSpec;  // problems/effects.hpp
+
 /// Upper bound on generalized coordinates: model terms use fixed-size stack buffers, so that
 /// evaluating a model never allocates (real-time loops call them).
 constexpr int kMaxCoordinates = 64;
@@ -83,6 +85,12 @@ class Model {
   const Vec& initial_q() const { return q0_; }
   const Vec& initial_v() const { return v0_; }
 
+  /// The `effects:` of the model file (problems/effects.hpp), including the input-signal ones
+  /// (delay, saturation) that solvers apply around the model. Empty for a bare model.
+  const std::vector<EffectSpec>& effect_list() const;
+  /// Set once by the loader, before the model is shared.
+  void attach_effects(std::vector<EffectSpec> effects);
+
   // --- equations of motion, and sensors (one overload per scalar in the lists above) ---------
 #define FLEXINV_DECLARE_RESIDUAL(S)                                                      \
   virtual void residual(double t, const S* q, const S* v, const S* a, const S* u, S* r) \
@@ -126,6 +134,7 @@ class Model {
   std::vector<std::string> coordinates_, coordinate_units_, inputs_, input_units_;
   std::vector<Sensor> sensors_;
   Vec q0_, v0_;
+  std::shared_ptr<const std::vector<EffectSpec>> effects_;
 };
 
 /// Bridges a model's templated terms to the virtual interface (one instantiation per scalar).

@@ -2,6 +2,7 @@
 
 #include <set>
 
+#include "problems/effects.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/serial_arm.hpp"
 #include "problems/spring_chain.hpp"
@@ -24,16 +25,6 @@ Sensor parse_sensor(const Field& f, const std::vector<std::string>& kinds,
   if (!seen.insert(s.name).second) f["name"].fail("duplicate sensor name");
   s.kind = f.required("kind").one_of(kinds);
   return s;
-}
-
-void check_effects(const Field& root) {
-  Field e = root["effects"];
-  if (!e.defined()) return;
-  if (!e.is_sequence()) e.fail("expected a list of effects");
-  if (e.size() > 0)
-    e.at(0)["type"].fail(
-        "effects are not available in this build yet (the list must be empty); they arrive "
-        "with the diagnosis features");
 }
 
 std::vector<std::string> parse_inputs(const Field& root, size_t count,
@@ -92,7 +83,6 @@ std::shared_ptr<Model> load_flexible_link(const Field& root) {
       p.sensors.push_back(s);
     }
   }
-  check_effects(root);
   return std::make_shared<FlexibleLink>(p);
 }
 
@@ -203,7 +193,6 @@ std::shared_ptr<Model> load_serial_arm(const Field& root) {
       p.sensors.push_back(s);
     }
   }
-  check_effects(root);
   if (root.has("initial")) {
     Field ini = root["initial"];
     if (!ini.is_map()) ini.fail("expected a map coordinate: value, e.g. {theta1: 0.2}");
@@ -254,7 +243,6 @@ std::shared_ptr<Model> load_spring_chain(const Field& root) {
       p.sensors.push_back(s);
     }
   }
-  check_effects(root);
   return std::make_shared<SpringChain>(p);
 }
 
@@ -285,6 +273,7 @@ std::shared_ptr<Model> load_model(const Field& root) {
   std::shared_ptr<Model> m = type == "flexible_link" ? load_flexible_link(root)
                              : type == "serial_arm"  ? load_serial_arm(root)
                                                      : load_spring_chain(root);
+  m = with_effects(m, parse_effects(root["effects"], *m));
   check_unique_columns(*m, root);
   return m;
 }

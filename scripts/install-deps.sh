@@ -6,7 +6,8 @@ PKGS=(build-essential cmake pkg-config git
       libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools default-jre-headless
       libyaml-cpp-dev nlohmann-json3-dev libcli11-dev libfmt-dev
       libsqlite3-dev libhdf5-dev libmatio-dev libssl-dev
-      libgtest-dev libbenchmark-dev python3-scipy)
+      libgtest-dev libbenchmark-dev python3-scipy
+      nodejs npm chromium)  # npm: uPlot for the HTML report at build time; chromium: its test
 missing=()
 for p in "${PKGS[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

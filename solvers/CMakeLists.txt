@@ -2,7 +2,7 @@
 # problems/model.hpp.
 add_library(flexinv_solvers STATIC
   simulate.cpp trajectory.cpp summary_json.cpp replay.cpp rigid.cpp servo.cpp dae.cpp compare.cpp
-  bvp.cpp stable_inversion.cpp
+  bvp.cpp stable_inversion.cpp validate.cpp diagnose.cpp
   inversion.cpp)
 target_link_libraries(flexinv_solvers
   PUBLIC flexinv_problems

@@ -1,5 +1,6 @@
 #include "solvers/inversion.hpp"
 
+#include "problems/effects.hpp"
 #include "problems/errors.hpp"
 #include "solvers/dae.hpp"
 #include "solvers/rigid.hpp"
@@ -7,11 +8,28 @@
 
 namespace flexinv {
 
-InversionResult invert(const Request& req, const SolveControl& control) {
+namespace {
+InversionResult dispatch(const Request& req, const SolveControl& control) {
   if (req.method == "rigid") return invert_rigid(req, control);
   if (req.method == "dae") return invert_dae(req, control);
   if (req.method == "bvp") return invert_bvp(req, control);
   throw InputError(req.origin + ": method = " + req.method + ": not available in this build");
+}
+}  // namespace
+
+InversionResult invert(const Request& req, const SolveControl& control) {
+  InversionResult r = dispatch(req, control);
+  // The methods invert the equations of motion for the input the actuators must apply; input
+  // delay and saturation sit between the command and the model, so the command is that input
+  // read d earlier, and a saturated actuator cannot apply it at all.
+  const InputEffects ie = input_effects(req.model->effect_list(), *req.model);
+  if (!ie.empty() && r.summary.ok()) {
+    Trajectory& tr = r.trajectory;
+    tr.u = ie.invert(tr.t, tr.u, tr.input_names);
+    r.summary.message += std::string(r.summary.message.empty() ? "" : "; ") +
+                         "inputs are commands: input_delay / actuator_saturation applied";
+  }
+  return r;
 }
 
 }  // namespace flexinv

@@ -1,0 +1,138 @@
+// Physical effects added to a model: friction, actuator electrics, unmodelled modes, stiffness
+// nonlinearity, sensor offsets (model field `effects:`), and the input-signal effects delay and
+// saturation. The diagnosis (solvers/diagnose.hpp) fits them to measurements; a user writes them
+// into a model file by hand; every method simulates and inverts the model with them.
+//
+// Effects that change the equations of motion wrap the base model in an EffectModel:
+//   coulomb_friction  on the coordinate an input drives (largest |B| entry):
+//                     r_j += F(v_j),  F(ω) = tanh(ω/dv)·(τ_c + (τ_s − τ_c)·exp(−(ω/dv)²))
+//                     a smooth Karnopp law: sliding friction τ_c, breakaway τ_s, velocity dead
+//                     zone dv inside which friction ramps through zero (stiction).
+//   viscous_friction  r_j += b v_j.
+//   motor_electrical  the input becomes the armature voltage V; one coordinate more, the charge,
+//                     whose velocity is the current i:  L di/dt + R i + k_e v_j = V, and the base
+//                     model's input is the motor torque k_t i (R, L, k_t, k_e at the joint side,
+//                     gear included).
+//   extra_mode        one coordinate more, a spectator mode η the base model lacks (a torsion
+//                     mode seen by one strain gauge, seed 004):  η̈ + 2ζωη̇ + ω²η = g_u τ, with τ
+//                     the torque of its input; sensors y_s += g_s η. Only g_u·g_s is observable.
+//   amplitude_dependent_stiffness  (flexible_link) the beam's elastic force K_e q_e is scaled by
+//                     (1 + κ w(L)²): hardening κ > 0, softening κ < 0 [1/m²].
+//   sensor_offset     y_s += offset.
+// Effects on the input signal (InputEffects), applied before the model sees the input:
+//   input_delay          τ_applied(t) = u(t − d).
+//   actuator_saturation  τ_applied = clamp(u, −limit, +limit).
+// A wrong physical parameter is not an effect: the diagnosis corrects it in `parameters:`.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "problems/model.hpp"
+
+namespace flexinv {
+
+class Field;
+
+/// One effect as written in a model file: its type, what it acts on, and its parameters.
+struct EffectSpec {
+  std::string type;
+  std::string input;   ///< input name (friction, electrics, delay, saturation, extra_mode)
+  std::string sensor;  ///< sensor name (sensor_offset)
+  std::vector<std::pair<std::string, double>> parameters;  ///< in the order of effect_parameters()
+  std::vector<std::pair<std::string, double>> gains;       ///< extra_mode: sensor → gain
+
+  double get(const std::string& name) const;
+  void set(const std::string& name, double value);
+  /// `{type: …, input: …, tau_c: …}` — one line of YAML flow style, full precision.
+  std::string yaml() const;
+};
+
+/// Every effect identifier the library knows (DESIGN.md, issue #6), in documentation order.
+const std::vector<std::string>& effect_types();
+/// Parameter names of an effect type with their units, required ones first.
+struct EffectParameter {
+  std::string name, unit;
+  bool required = true;
+  double fallback = 0;  ///< value when omitted (required == false)
+};
+const std::vector<EffectParameter>& effect_parameters(const std::string& type);
+
+/// Parses and checks the `effects:` list against the base model (input and sensor names exist,
+/// values in range); errors name file, field, value and what was expected.
+std::vector<EffectSpec> parse_effects(const Field& list, const Model& base);
+
+/// The input-signal effects of a list: delay and saturation per input.
+struct InputEffects {
+  std::vector<double> delay;                        ///< [s] per input, 0 if none
+  std::vector<double> limit;                        ///< per input, +inf if none
+  bool empty() const;
+  /// Applied input for commanded samples u (rows × nu) at times t: delay by interpolation (the
+  /// first sample is held before the record starts), then saturation.
+  Mat apply(const Vec& t, const Mat& u) const;
+  /// Commanded input that produces the required (applied) input: u_cmd(t) = u(t + d), the last
+  /// sample held. Throws InfeasibleError naming the input, value and time where |u| > limit.
+  Mat invert(const Vec& t, const Mat& u, const std::vector<std::string>& names) const;
+};
+InputEffects input_effects(const std::vector<EffectSpec>& effects, const Model& model);
+
+/// Base model plus the effects that change the equations of motion or the sensors.
+class EffectModel : public ModelT<EffectModel> {
+ public:
+  EffectModel(std::shared_ptr<const Model> base, std::vector<EffectSpec> effects);
+
+  const Model& base() const { return *base_; }
+  const std::vector<EffectSpec>& effects() const { return effects_; }
+
+  template <class S>
+  void residual_t(double t, const S* q, const S* v, const S* a, const S* u, S* r) const;
+  template <class S>
+  void outputs_t(const S* q, const S* v, const S* a, S* y) const;
+
+  bool is_linear() const override { return linear_; }
+  Mat mass_matrix(const Vec& q) const override;
+  double kinetic_energy(const Vec& q, const Vec& v) const override;
+  double potential_energy(const Vec& q) const override;
+  double elastic_energy(const Vec& q) const override;
+  Mat rigid_embedding() const override;
+
+ private:
+  struct Friction { int coord; double tau_c, tau_s, dv, b; };
+  struct Electric { int input, coord, charge; double R, L, k_t, k_e; };
+  struct Mode { int input, coord; double omega, zeta, gain_u; std::vector<std::pair<int, double>> gains; };
+  struct Stiffening { double kappa; Mat K_e; Eigen::RowVectorXd tip; };
+  std::shared_ptr<const Model> base_;
+  std::vector<EffectSpec> effects_;
+  std::vector<Friction> friction_;
+  std::vector<Electric> electric_;
+  std::vector<Mode> modes_;
+  std::vector<Stiffening> stiffening_;
+  std::vector<std::pair<int, double>> offsets_;
+  bool linear_ = false;
+};
+
+/// The base model alone if no effect changes its equations, else an EffectModel.
+std::shared_ptr<Model> with_effects(std::shared_ptr<Model> base,
+                                    const std::vector<EffectSpec>& effects);
+
+/// Coulomb friction of the model file on one coordinate (for inverse dynamics, where the motion
+/// is known and the exact Karnopp law applies: τ_c sign(ω) when sliding, |ω| > dv; while stuck,
+/// whatever torque balances the others, up to τ_s).
+struct CoulombFriction {
+  int coord;
+  double tau_c, tau_s, dv;
+  /// The smooth law the equations of motion use (see above).
+  double smooth(double w) const;
+};
+std::vector<CoulombFriction> coulomb_frictions(const Model& model);
+
+/// The model without its effects (the model itself if it has none that wrap it).
+const Model& bare_model(const Model& model);
+
+/// The coordinate input k drives: the largest |∂r/∂u_k| entry at the initial state.
+int actuated_coordinate(const Model& model, int input);
+
+}  // namespace flexinv

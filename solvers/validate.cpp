@@ -1,0 +1,517 @@
+#include "solvers/validate.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <unsupported/Eigen/FFT>
+
+#include "problems/effects.hpp"
+#include "problems/errors.hpp"
+#include "problems/signal.hpp"
+#include "solvers/text.hpp"
+
+namespace flexinv {
+
+Measurement load_measurement(const std::string& csv_path, const Model& model) {
+  Table tab = read_csv(csv_path);
+  Measurement m;
+  m.origin = csv_path;
+  const int tc = tab.find("t");
+  if (tc < 0)
+    throw InputError(csv_path + ": no column 't' (time [s]); the columns are " +
+                     [&] {
+                       std::string s;
+                       for (const auto& c : tab.columns) s += (s.empty() ? "" : ", ") + c;
+                       return s;
+                     }());
+  const Eigen::Index n = tab.data.rows();
+  if (n < 64) throw InputError(csv_path + ": " + std::to_string(n) + " rows; at least 64 samples are needed");
+  m.t = tab.data.col(tc);
+  const double dt = (m.t(n - 1) - m.t(0)) / static_cast<double>(n - 1);
+  if (!(dt > 0)) throw InputError(csv_path + ": column t must increase");
+  for (Eigen::Index i = 1; i < n; ++i)
+    if (std::abs(m.t(i) - m.t(i - 1) - dt) > 0.01 * dt)
+      throw InputError(csv_path + ": row " + std::to_string(i + 2) + ": t = " + num_text(m.t(i)) +
+                       ": the data must be uniformly sampled (expected a step of " + num_text(dt) +
+                       " s); resample it first");
+  m.u.resize(n, model.nu());
+  for (int k = 0; k < model.nu(); ++k) {
+    const int c = tab.find(model.inputs()[k]);
+    if (c < 0)
+      throw InputError(csv_path + ": no column '" + model.inputs()[k] +
+                       "': the data must hold every model input (the recorded command)");
+    m.u.col(k) = tab.data.col(c);
+  }
+  for (int s = 0; s < model.ny(); ++s)
+    if (tab.find(model.sensors()[s].name) >= 0) m.sensor_index.push_back(s);
+  if (m.sensor_index.empty())
+    throw InputError(csv_path + ": none of the model's sensors is a column of the data");
+  m.y.resize(n, static_cast<Eigen::Index>(m.sensor_index.size()));
+  for (size_t j = 0; j < m.sensor_index.size(); ++j)
+    m.y.col(static_cast<Eigen::Index>(j)) =
+        tab.data.col(tab.find(model.sensors()[m.sensor_index[j]].name));
+  if (!m.y.allFinite() || !m.u.allFinite())
+    throw InputError(csv_path + ": the data holds non-finite values");
+  return m;
+}
+
+Vec savitzky_golay(const Vec& x, double dt, int window, int deriv) {
+  const int n = static_cast<int>(x.size());
+  int w = std::max(5, window | 1);
+  if (w > n) w = (n - 1) | 1;
+  if (w < 5) return x;
+  const int m = w / 2, order = std::min(4, w - 1);
+  // Least-squares polynomial on w points; row p of E·pinv(V) evaluates derivative `deriv` at p.
+  Mat V(w, order + 1);
+  for (int i = 0; i < w; ++i)
+    for (int k = 0; k <= order; ++k) V(i, k) = std::pow(static_cast<double>(i - m), k);
+  Mat P = (V.transpose() * V).ldlt().solve(V.transpose());  // (order+1) × w
+  auto filter_at = [&](int p) {
+    Eigen::RowVectorXd row = Eigen::RowVectorXd::Zero(w);
+    const double s = static_cast<double>(p - m);
+    for (int k = deriv; k <= order; ++k) {
+      double c = 1;
+      for (int j = 0; j < deriv; ++j) c *= static_cast<double>(k - j);
+      row += c * std::pow(s, k - deriv) * P.row(k);
+    }
+    return Eigen::RowVectorXd(row / std::pow(dt, deriv));
+  };
+  Eigen::RowVectorXd centre = filter_at(m);
+  Vec y(n);
+  for (int i = 0; i < n; ++i) {
+    if (i < m) y(i) = filter_at(i).dot(x.segment(0, w));
+    else if (i >= n - m) y(i) = filter_at(w - (n - i)).dot(x.segment(n - w, w));
+    else y(i) = centre.dot(x.segment(i - m, w));
+  }
+  return y;
+}
+
+namespace {
+
+/// Coordinates that carry actuator currents (motor_electrical charges).
+std::vector<int> charge_coordinates(const Model& model) {
+  std::vector<int> c;
+  for (int j = 0; j < model.nq(); ++j)
+    if (model.coordinates()[j].rfind("charge_", 0) == 0) c.push_back(j);
+  return c;
+}
+
+/// Sensors that read one coordinate directly (y = q_j): they drive the comparison.
+std::vector<std::pair<int, int>> driving_pairs(const Model& model, const Measurement& data) {
+  Mat dq, dv, da;
+  Vec a0 = Vec::Zero(model.nq());
+  model.output_jacobians(model.initial_q(), model.initial_v(), a0, &dq, &dv, &da);
+  std::vector<std::pair<int, int>> pairs;  // (column in data, coordinate)
+  std::vector<bool> used(model.nq(), false);
+  for (size_t c = 0; c < data.sensor_index.size(); ++c) {
+    const int s = data.sensor_index[c];
+    if (model.sensors()[s].level != Level::position) continue;
+    if (dv.row(s).norm() > 0 || da.row(s).norm() > 0) continue;
+    int j;
+    const double big = dq.row(s).cwiseAbs().maxCoeff(&j);
+    if (std::abs(big - 1.0) > 1e-12 || dq.row(s).cwiseAbs().sum() - big > 1e-12 || used[j]) continue;
+    used[j] = true;
+    pairs.emplace_back(static_cast<int>(c), j);
+  }
+  return pairs;
+}
+
+}  // namespace
+
+DataComparison compare_to_measurement(const Model& model, const Measurement& data,
+                                  const ValidateOptions& opt) {
+  const int nq = model.nq(), nu = model.nu();
+  const Eigen::Index N = data.t.size();
+  const double dt = (data.t(N - 1) - data.t(0)) / static_cast<double>(N - 1);
+  auto pairs = driving_pairs(model, data);
+  if (pairs.empty())
+    throw InputError(data.origin +
+                     ": no measured sensor reads a coordinate directly (a hub_angle or joint angle "
+                     "sensor); the comparison drives the flexible dynamics by the measured hub "
+                     "motion, so the data must hold one");
+  DataComparison cmp;
+  cmp.t = data.t;
+  std::vector<bool> is_driven(nq, false);
+  cmp.q = Mat::Zero(N, nq);
+  cmp.v = Mat::Zero(N, nq);
+  cmp.a = Mat::Zero(N, nq);
+  for (auto [c, j] : pairs) {
+    cmp.driven.push_back(j);
+    is_driven[j] = true;
+    cmp.driving_sensors.push_back(model.sensors()[data.sensor_index[c]].name);
+    Vec y = data.y.col(c);
+    cmp.q.col(j) = savitzky_golay(y, dt, opt.smoothing_window, 0);
+    cmp.v.col(j) = savitzky_golay(y, dt, opt.smoothing_window, 1);
+    cmp.a.col(j) = savitzky_golay(y, dt, opt.smoothing_window, 2);
+  }
+  std::vector<int> F;
+  for (int j = 0; j < nq; ++j)
+    if (!is_driven[j]) F.push_back(j);
+  const int nf = static_cast<int>(F.size());
+  cmp.u_applied = input_effects(model.effect_list(), model).apply(data.t, data.u);
+
+  // Free coordinates: implicit trapezoidal rule on x = (q_F, v_F), simplified Newton.
+  Vec q(nq), v(nq), a(nq), u(nu);
+  auto set_driven = [&](double s, Eigen::Index k) {  // s in [0,1] between samples k and k+1
+    const Eigen::Index k1 = std::min<Eigen::Index>(k + 1, N - 1);
+    for (int j : cmp.driven) {
+      q(j) = (1 - s) * cmp.q(k, j) + s * cmp.q(k1, j);
+      v(j) = (1 - s) * cmp.v(k, j) + s * cmp.v(k1, j);
+      a(j) = (1 - s) * cmp.a(k, j) + s * cmp.a(k1, j);
+    }
+    u = opt.input_hold ? Vec(cmp.u_applied.row(k).transpose())  // held over [t_k, t_k+1]
+                       : Vec(((1 - s) * cmp.u_applied.row(k) + s * cmp.u_applied.row(k1)).transpose());
+  };
+  Mat M = model.mass_matrix(model.initial_q());
+  bool constant_mass = true;
+  {
+    Vec qp = model.initial_q() + Vec::Constant(nq, 0.1);
+    constant_mass = (model.mass_matrix(qp) - M).norm() <= 1e-12 * M.norm();
+  }
+  auto select = [&](const Mat& A) {
+    Mat S(nf, nf);
+    for (int i = 0; i < nf; ++i)
+      for (int j = 0; j < nf; ++j) S(i, j) = A(F[i], F[j]);
+    return S;
+  };
+  // The free systems are small (a few modes): explicit inverses and preallocated vectors keep
+  // the per-step cost at a few matrix-vector products (the fits call this hundreds of times).
+  Mat Minv = nf > 0 ? Mat(select(M).inverse()) : Mat();
+  Vec r(nq), af(nf), fx(2 * nf);
+  auto accel = [&](double t, const Vec& x) -> const Vec& {  // x = (q_F, v_F) → a_F; fills q, v, a
+    for (int i = 0; i < nf; ++i) {
+      q(F[i]) = x(i);
+      v(F[i]) = x(nf + i);
+      a(F[i]) = 0;
+    }
+    if (!constant_mass) Minv = select(model.mass_matrix(q)).inverse();
+    model.residual(t, q.data(), v.data(), a.data(), u.data(), r.data());
+    for (int i = 0; i < nf; ++i) {
+      double s = 0;
+      for (int j = 0; j < nf; ++j) s -= Minv(i, j) * r(F[j]);
+      af(i) = s;
+    }
+    for (int i = 0; i < nf; ++i) a(F[i]) = af(i);
+    return af;
+  };
+  auto jacobian = [&](double t) {  // at the current q, v, a, u
+    Mat dq, dv;
+    model.residual_jacobians(t, q, v, a, u, &dq, &dv, nullptr, nullptr);
+    Mat J = Mat::Zero(2 * nf, 2 * nf);
+    J.topRightCorner(nf, nf).setIdentity();
+    J.bottomLeftCorner(nf, nf) = -Minv * select(dq);
+    J.bottomRightCorner(nf, nf) = -Minv * select(dv);
+    return J;
+  };
+  int substeps = 1;
+  for (const Peak& p : held_modes(model, cmp.driven))
+    substeps = std::max(substeps, static_cast<int>(std::ceil(2 * M_PI * p.f_hz * dt / 0.25)));
+  substeps = std::min(substeps, 20);
+  Vec x = Vec::Zero(2 * nf);
+  for (int i = 0; i < nf; ++i) {
+    x(i) = model.initial_q()(F[i]);
+    x(nf + i) = model.initial_v()(F[i]);
+  }
+  Mat newton;  // (I − h/2 J)⁻¹
+  double newton_h = -1;
+  auto refresh = [&](double t, double h) {
+    newton = (Mat::Identity(2 * nf, 2 * nf) - 0.5 * h * jacobian(t)).inverse();
+    newton_h = h;
+  };
+  auto f_of = [&](double t, const Vec& xs) -> const Vec& {
+    fx.head(nf) = xs.tail(nf);
+    fx.tail(nf) = accel(t, xs);
+    return fx;
+  };
+  auto record = [&](Eigen::Index k) {
+    set_driven(0, k);
+    accel(data.t(k), x);
+    cmp.q.row(k) = q.transpose();
+    cmp.v.row(k) = v.transpose();
+    cmp.a.row(k) = a.transpose();
+  };
+  if (nf > 0) {
+    record(0);
+    const double h = dt / substeps;
+    Vec f0(2 * nf), xn(2 * nf), G(2 * nf), dx(2 * nf);
+    for (Eigen::Index k = 0; k + 1 < N; ++k) {
+      for (int s = 0; s < substeps; ++s) {
+        const double s0 = static_cast<double>(s) / substeps, s1 = static_cast<double>(s + 1) / substeps;
+        const double t0 = data.t(k) + s0 * dt, t1 = data.t(k) + s1 * dt;
+        set_driven(s0, k);
+        f0 = f_of(t0, x);
+        if (newton_h != h) refresh(t0, h);  // else a stale Jacobian, refreshed when Newton is slow
+        set_driven(s1, k);
+        xn = x + h * f0;  // explicit predictor
+        bool converged = false;
+        for (int it = 0; it < 8 && !converged; ++it) {
+          G = xn - x - 0.5 * h * (f0 + f_of(t1, xn));
+          dx.noalias() = newton * G;
+          xn -= dx;
+          converged = dx.norm() <= 1e-10 * (1.0 + xn.norm());
+          if (!converged && it == 2) refresh(t1, h);
+        }
+        x = xn;
+      }
+      record(k + 1);
+    }
+  } else {
+    for (Eigen::Index k = 0; k < N; ++k) {
+      set_driven(0, k);
+      cmp.q.row(k) = q.transpose();
+      cmp.v.row(k) = v.transpose();
+      cmp.a.row(k) = a.transpose();
+    }
+  }
+
+  // Sensor channels.
+  Mat Y(N, model.ny());
+  {
+    Vec qk(nq), vk(nq), ak(nq), yk(model.ny());
+    for (Eigen::Index k = 0; k < N; ++k) {
+      qk = cmp.q.row(k).transpose();
+      vk = cmp.v.row(k).transpose();
+      ak = cmp.a.row(k).transpose();
+      model.outputs(qk.data(), vk.data(), ak.data(), yk.data());
+      Y.row(k) = yk.transpose();
+    }
+  }
+  for (size_t c = 0; c < data.sensor_index.size(); ++c) {
+    const Sensor& S = model.sensors()[data.sensor_index[c]];
+    if (std::find(cmp.driving_sensors.begin(), cmp.driving_sensors.end(), S.name) !=
+        cmp.driving_sensors.end())
+      continue;
+    Channel ch{S.name, S.unit, "sensor", data.y.col(static_cast<Eigen::Index>(c)),
+               Y.col(data.sensor_index[c])};
+    cmp.channels.push_back(std::move(ch));
+  }
+  // Torque balance of each driven coordinate an actuator acts on.
+  const std::vector<int> charges = charge_coordinates(model);
+  for (int j : cmp.driven) {
+    Mat du;
+    Vec z = Vec::Zero(nq);
+    model.residual_jacobians(0.0, model.initial_q(), z, z, Vec::Zero(nu), nullptr, nullptr,
+                             nullptr, &du);
+    Mat dv;
+    model.residual_jacobians(0.0, model.initial_q(), z, z, Vec::Zero(nu), nullptr, &dv, nullptr,
+                             nullptr);
+    bool actuated = du.row(j).norm() > 0;
+    for (int c : charges) actuated = actuated || dv(j, c) != 0;
+    if (!actuated) continue;
+    Channel ch{"torque_" + model.coordinates()[j], "N m", "torque_balance", Vec(N), Vec(N)};
+    if (model.coordinate_units()[j] == "m") ch.unit = "N";
+    const auto frictions = coulomb_frictions(model);
+    for (Eigen::Index k = 0; k < N; ++k) {
+      // A held command acts on [t_k, t_k+1): around t_k the hub felt half the previous and half
+      // this sample (what the smoothed acceleration at t_k averages over).
+      Vec uk = cmp.u_applied.row(k).transpose();
+      if (opt.input_hold && k > 0) uk = 0.5 * (uk + cmp.u_applied.row(k - 1).transpose());
+      Vec qk = cmp.q.row(k).transpose(), vk = cmp.v.row(k).transpose(),
+          ak = cmp.a.row(k).transpose();
+      const double full = model.residual(data.t(k), qk, vk, ak, uk)(j);
+      for (int c : charges) vk(c) = 0;
+      double passive = model.residual(data.t(k), qk, vk, ak, Vec::Zero(nu))(j);
+      const double delivered = passive - full;
+      for (const CoulombFriction& f : frictions) {
+        if (f.coord != j) continue;
+        // Exact Karnopp law: the motion is known here.
+        const double w = cmp.v(k, j);
+        passive -= f.smooth(w);
+        passive += std::abs(w) > f.dv ? std::copysign(f.tau_c, w)
+                                      : std::clamp(delivered - passive, -f.tau_s, f.tau_s);
+      }
+      ch.model(k) = passive;        // what the mechanics need
+      ch.measured(k) = delivered;   // what the actuators deliver
+    }
+    ch.model = savitzky_golay(ch.model, dt, opt.smoothing_window, 0);
+    ch.measured = savitzky_golay(ch.measured, dt, opt.smoothing_window, 0);
+    cmp.channels.push_back(std::move(ch));
+  }
+  std::string drv;
+  for (const auto& s : cmp.driving_sensors) drv += (drv.empty() ? "" : ", ") + s;
+  cmp.approach =
+      "The measured " + drv +
+      " drives the model (Savitzky-Golay order 4, " + std::to_string(opt.smoothing_window) +
+      "-sample window, gives its velocity and acceleration), because an open-loop simulation of "
+      "an arm with a free rigid-body mode driven by the measured torque would drift. The flexible "
+      "coordinates (and any actuator current or extra mode) are integrated from rest by their own "
+      "equations, driven by that motion and by the recorded input (implicit trapezoidal rule, " +
+      std::to_string(substeps) +
+      " substep(s) per sample" + (opt.input_hold ? ", the recorded input held over each sample" : "") +
+      "). Sensors are compared directly; the hub is compared by its torque balance: the torque the "
+      "actuator model delivers from the recorded input against the torque the mechanics need for the "
+      "measured motion, both smoothed by the same filter (Coulomb friction by the exact Karnopp law, "
+      "since the motion is known).";
+  return cmp;
+}
+
+ChannelError channel_error(const Vec& t, const Vec& measured, const Vec& model, double t_from,
+                           double t_to) {
+  std::vector<char> mask(static_cast<size_t>(t.size()));
+  for (Eigen::Index k = 0; k < t.size(); ++k) mask[k] = t(k) >= t_from && t(k) <= t_to;
+  return channel_error(t, measured, model, mask);
+}
+
+ChannelError channel_error(const Vec& t, const Vec& measured, const Vec& model,
+                           const std::vector<char>& mask) {
+  ChannelError e;
+  double se = 0, sm = 0, sm2 = 0;
+  long n = 0;
+  for (Eigen::Index k = 0; k < t.size(); ++k) {
+    if (!mask[k]) continue;
+    const double d = model(k) - measured(k);
+    se += d * d;
+    sm += measured(k);
+    sm2 += measured(k) * measured(k);
+    ++n;
+    if (std::abs(d) > e.max_error) {
+      e.max_error = std::abs(d);
+      e.t_max_error = t(k);
+    }
+  }
+  if (n == 0) return e;
+  const double var = std::max(sm2 / n - (sm / n) * (sm / n), 0.0);
+  const double ref = var > 0 ? std::sqrt(var) : std::max(std::sqrt(sm2 / n), 1e-300);
+  e.nrmse = std::sqrt(se / n) / ref;
+  return e;
+}
+
+namespace {
+struct WelchSums {
+  Vec f;
+  Eigen::VectorXcd sxy;
+  Vec sxx, syy;
+};
+WelchSums welch_sums(const Vec& x, const Vec& y, double rate, int seg) {
+  const int n = static_cast<int>(x.size());
+  seg = std::max(16, std::min(seg, n));
+  const int hop = seg / 2, nf = seg / 2 + 1;
+  Vec w(seg);
+  for (int i = 0; i < seg; ++i) w(i) = 0.5 - 0.5 * std::cos(2 * M_PI * i / seg);
+  const double wn = w.squaredNorm();
+  WelchSums S{Vec(nf), Eigen::VectorXcd::Zero(nf), Vec::Zero(nf), Vec::Zero(nf)};
+  for (int i = 0; i < nf; ++i) S.f(i) = i * rate / seg;
+  Eigen::FFT<double> fft;
+  const double mx = x.mean(), my = y.mean();
+  int count = 0;
+  std::vector<double> bx(seg), by(seg);
+  std::vector<std::complex<double>> X, Y;
+  for (int s0 = 0; s0 + seg <= n; s0 += hop, ++count) {
+    for (int i = 0; i < seg; ++i) {
+      bx[i] = (x(s0 + i) - mx) * w(i);
+      by[i] = (y(s0 + i) - my) * w(i);
+    }
+    fft.fwd(X, bx);
+    fft.fwd(Y, by);
+    for (int i = 0; i < nf; ++i) {
+      S.sxx(i) += std::norm(X[i]);
+      S.syy(i) += std::norm(Y[i]);
+      S.sxy(i) += std::conj(X[i]) * Y[i];
+    }
+  }
+  const double scale = 2.0 / (rate * wn * std::max(count, 1));
+  S.sxx *= scale;
+  S.syy *= scale;
+  S.sxy *= scale;
+  return S;
+}
+}  // namespace
+
+Spectrum welch(const Vec& x, double rate_hz, int segment) {
+  WelchSums S = welch_sums(x, x, rate_hz, segment);
+  return {S.f, S.sxx.cwiseSqrt()};
+}
+
+Spectrum transfer(const Vec& x, const Vec& y, double rate_hz, int segment) {
+  WelchSums S = welch_sums(x, y, rate_hz, segment);
+  Vec h(S.f.size());
+  for (Eigen::Index i = 0; i < h.size(); ++i)
+    h(i) = S.sxx(i) > 0 ? std::abs(S.sxy(i)) / S.sxx(i) : 0.0;
+  return {S.f, h};
+}
+
+std::vector<Peak> find_peaks(const Spectrum& s, double min_prominence, int max_peaks,
+                             double f_min) {
+  const int n = static_cast<int>(s.f.size());
+  std::vector<Peak> out;
+  if (n < 8) return out;
+  const double df = s.f(1) - s.f(0);
+  for (int i = 2; i + 2 < n; ++i) {
+    const double A = s.amplitude(i);
+    if (s.f(i) < f_min || !(A > s.amplitude(i - 1) && A >= s.amplitude(i + 1) &&
+                            A > s.amplitude(i - 2) && A >= s.amplitude(i + 2)))
+      continue;
+    // Running median over ±30 % of the frequency (at least ±8 bins), the peak excluded.
+    const int half = std::max(8, static_cast<int>(0.3 * s.f(i) / df));
+    std::vector<double> around;
+    for (int j = std::max(0, i - half); j <= std::min(n - 1, i + half); ++j)
+      if (std::abs(j - i) > 2) around.push_back(s.amplitude(j));
+    if (around.empty()) continue;
+    std::nth_element(around.begin(), around.begin() + around.size() / 2, around.end());
+    const double med = around[around.size() / 2];
+    if (!(med > 0) || A < min_prominence * med) continue;
+    Peak p;
+    p.amplitude = A;
+    p.prominence = A / med;
+    // Parabolic interpolation of the peak, then the half-power points.
+    const double l = s.amplitude(i - 1), r = s.amplitude(i + 1);
+    const double den = l - 2 * A + r;
+    p.f_hz = s.f(i) + (den != 0 ? 0.5 * (l - r) / den : 0.0) * df;
+    const double hp = A / std::sqrt(2.0);
+    double f1 = s.f(i), f2 = s.f(i);
+    for (int j = i; j > 0; --j)
+      if (s.amplitude(j - 1) < hp) {
+        f1 = s.f(j - 1) + (hp - s.amplitude(j - 1)) / (s.amplitude(j) - s.amplitude(j - 1)) * df;
+        break;
+      }
+    for (int j = i; j + 1 < n; ++j)
+      if (s.amplitude(j + 1) < hp) {
+        f2 = s.f(j) + (s.amplitude(j) - hp) / (s.amplitude(j) - s.amplitude(j + 1)) * df;
+        break;
+      }
+    p.zeta = p.f_hz > 0 ? (f2 - f1) / (2 * p.f_hz) : 0;
+    out.push_back(p);
+  }
+  std::sort(out.begin(), out.end(), [](const Peak& a, const Peak& b) { return a.prominence > b.prominence; });
+  if (static_cast<int>(out.size()) > max_peaks) out.resize(max_peaks);
+  return out;
+}
+
+std::vector<Peak> held_modes(const Model& model, const std::vector<int>& driven) {
+  const int nq = model.nq();
+  std::vector<int> F;
+  for (int j = 0; j < nq; ++j)
+    if (std::find(driven.begin(), driven.end(), j) == driven.end()) F.push_back(j);
+  const int nf = static_cast<int>(F.size());
+  std::vector<Peak> out;
+  if (nf == 0) return out;
+  Mat dq, dv, da;
+  Vec z = Vec::Zero(nq);
+  model.residual_jacobians(0.0, model.initial_q(), z, z, Vec::Zero(model.nu()), &dq, &dv, &da,
+                           nullptr);
+  Mat K(nf, nf), D(nf, nf), M(nf, nf);
+  for (int i = 0; i < nf; ++i)
+    for (int j = 0; j < nf; ++j) {
+      K(i, j) = dq(F[i], F[j]);
+      D(i, j) = dv(F[i], F[j]);
+      M(i, j) = da(F[i], F[j]);
+    }
+  Mat A = Mat::Zero(2 * nf, 2 * nf);
+  A.topRightCorner(nf, nf).setIdentity();
+  Eigen::PartialPivLU<Mat> lu(M);
+  A.bottomLeftCorner(nf, nf) = -lu.solve(K);
+  A.bottomRightCorner(nf, nf) = -lu.solve(D);
+  Eigen::EigenSolver<Mat> es(A);
+  for (Eigen::Index i = 0; i < es.eigenvalues().size(); ++i) {
+    std::complex<double> l = es.eigenvalues()(i);
+    if (l.imag() <= 1e-9 * std::abs(l)) continue;  // one of each pair; real ones are not modes
+    Peak p;
+    p.f_hz = std::abs(l) / (2 * M_PI);
+    p.zeta = -l.real() / std::abs(l);
+    out.push_back(p);
+  }
+  std::sort(out.begin(), out.end(), [](const Peak& a, const Peak& b) { return a.f_hz < b.f_hz; });
+  return out;
+}
+
+}  // namespace flexinv
