@@ -7,11 +7,13 @@ PKGS=(build-essential cmake pkg-config git
       libyaml-cpp-dev nlohmann-json3-dev libcli11-dev libfmt-dev
       libsqlite3-dev libhdf5-dev libmatio-dev libssl-dev
       libgtest-dev libbenchmark-dev python3-scipy
-      nodejs npm chromium)  # npm: uPlot for the HTML report at build time; chromium: its test
+      nodejs chromium)  # node/npm: uPlot for the HTML report at build time; chromium: its test
 missing=()
 for p in "${PKGS[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+# Debian 12's nodejs ships npm separately; some nodejs builds include it.
+command -v npm >/dev/null 2>&1 || missing+=(npm)
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#PKGS[@]} packages present"
   exit 0

@@ -2,13 +2,24 @@ include(GoogleTest)
 
 add_executable(flexinv_tests
   test_beam.cpp test_jacobians.cpp test_simulate.cpp test_rigid.cpp test_paths.cpp
-  test_input_errors.cpp test_cli.cpp test_dds_profile.cpp test_dae.cpp test_bvp.cpp)
+  test_input_errors.cpp test_cli.cpp test_dds_profile.cpp test_dae.cpp test_bvp.cpp
+  test_effects.cpp)
 target_compile_definitions(flexinv_tests PRIVATE
   FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FLEXINV_BINARY="$<TARGET_FILE:flexinv>")
 target_link_libraries(flexinv_tests PRIVATE flexinv_solvers flexinv_service GTest::gtest_main
                       nlohmann_json::nlohmann_json)
 add_dependencies(flexinv_tests flexinv)
 gtest_discover_tests(flexinv_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# The diagnosis on recordings of an independent truth simulator (tests/truth/, Debian's python3
+# with numpy/scipy): one test per hidden effect, each generating its recording.
+add_executable(flexinv_diagnose_tests test_diagnose.cpp)
+target_compile_definitions(flexinv_diagnose_tests PRIVATE
+  FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FLEXINV_TRUTH_DIR="${CMAKE_BINARY_DIR}/truth")
+target_link_libraries(flexinv_diagnose_tests PRIVATE flexinv_solvers GTest::gtest_main
+                      nlohmann_json::nlohmann_json)
+gtest_discover_tests(flexinv_diagnose_tests DISCOVERY_TIMEOUT 60
+                     PROPERTIES TIMEOUT 600 LABELS diagnose)
 
 # Integration tests of the DDS service: real server, client and controller processes on loopback,
 # each test on its own domain id (101..).

@@ -1,0 +1,229 @@
+// Effects in model files: Jacobians against finite differences, closed forms of each effect in
+// simulation, the input effects around inversion, and the errors for bad effect entries.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "problems/effects.hpp"
+#include "problems/flexible_link.hpp"
+#include "problems/model_io.hpp"
+#include "solvers/simulate.hpp"
+#include "solvers/validate.hpp"
+#include "test_support.hpp"
+
+using namespace flexinv;
+using test::error_of;
+using test::expect_contains;
+
+namespace {
+
+std::string temsrad_with(const std::string& effects) {
+  std::string y = read_text_file(test::example("models/temsrad_arm.yaml"));
+  const size_t i = y.find("effects: []");
+  return y.substr(0, i) + "effects:\n" + effects + y.substr(i + std::string("effects: []").size());
+}
+
+std::shared_ptr<Model> temsrad(const std::string& effects) {
+  return load_model_text(temsrad_with(effects), "<temsrad>");
+}
+
+// Max |J_ad − J_fd| relative to the Jacobian's size.
+double fd_error(const Mat& Jad, const std::function<Vec(const Vec&)>& f, const Vec& x) {
+  Mat Jfd(Jad.rows(), x.size());
+  for (Eigen::Index j = 0; j < x.size(); ++j) {
+    const double h = 1e-6 * std::max(1.0, std::abs(x[j]));
+    Vec xp = x, xm = x;
+    xp[j] += h, xm[j] -= h;
+    Jfd.col(j) = (f(xp) - f(xm)) / (2 * h);
+  }
+  return (Jad - Jfd).cwiseAbs().maxCoeff() / std::max(1.0, Jad.cwiseAbs().maxCoeff());
+}
+
+void check_jacobians(const Model& m) {
+  const int n = m.nq();
+  Vec q(n), v(n), a(n), u(m.nu());
+  for (int i = 0; i < n; ++i) {
+    q[i] = 0.01 * std::sin(1.0 + i);
+    v[i] = 0.2 * std::cos(2.0 + i);  // friction away from its steep dead zone, and through it
+    a[i] = 0.5 * std::sin(3.0 + i);
+  }
+  u.setConstant(0.3);
+  Mat Jq, Jv, Ja, Ju;
+  m.residual_jacobians(0.1, q, v, a, u, &Jq, &Jv, &Ja, &Ju);
+  EXPECT_LT(fd_error(Jq, [&](const Vec& x) { return m.residual(0.1, x, v, a, u); }, q), 1e-7);
+  EXPECT_LT(fd_error(Jv, [&](const Vec& x) { return m.residual(0.1, q, x, a, u); }, v), 1e-7);
+  EXPECT_LT(fd_error(Ja, [&](const Vec& x) { return m.residual(0.1, q, v, x, u); }, a), 1e-7);
+  EXPECT_LT(fd_error(Ju, [&](const Vec& x) { return m.residual(0.1, q, v, a, x); }, u), 1e-7);
+  EXPECT_LT((Ja - m.mass_matrix(q)).cwiseAbs().maxCoeff(), 1e-12 * Ja.cwiseAbs().maxCoeff());
+  EXPECT_NEAR(0.5 * v.dot(Ja * v), m.kinetic_energy(q, v), 1e-12);
+  Mat Yq, Yv, Ya;
+  m.output_jacobians(q, v, a, &Yq, &Yv, &Ya);
+  EXPECT_LT(fd_error(Yq, [&](const Vec& x) { return m.outputs(x, v, a); }, q), 1e-7);
+}
+
+// Hub held still by nothing: a constant input from rest, simulated to t_end; returns the result.
+SimulationResult run(const Model& m, double u, double t_end, int samples = 201) {
+  Vec t = Vec::LinSpaced(samples, 0.0, t_end);
+  return simulate(m, [u](double, double* out) { out[0] = u; }, m.initial_q(), m.initial_v(), t);
+}
+
+}  // namespace
+
+TEST(Effects, JacobiansOfEveryEffectAgainstFiniteDifferences) {
+  auto m = temsrad(R"(  - {type: coulomb_friction, tau_c: 0.0055, tau_s: 0.065, dv: 0.05}
+  - {type: viscous_friction, b: 0.002}
+  - {type: motor_electrical, R: 2.6, L: 0.18e-3, k_t: 0.6, k_e: 0.6}
+  - {type: extra_mode, frequency: 31, zeta: 0.02, gains: {eps_base: 12, a_tip: 3}}
+  - {type: amplitude_dependent_stiffness, kappa: 600}
+  - {type: sensor_offset, sensor: eps_mid, offset: 1e-5}
+)");
+  ASSERT_EQ(m->nq(), 4 + 2);  // hub + 3 modes, a charge and the extra mode
+  EXPECT_EQ(m->input_units()[0], "V");
+  check_jacobians(*m);
+  // Friction on each joint of a serial arm: on the motor coordinate each input drives.
+  std::string spong = read_text_file(test::example("models/spong_2link.yaml"));
+  spong += "\neffects:\n  - {type: coulomb_friction, input: tau1, tau_c: 0.1, dv: 0.05}\n"
+           "  - {type: viscous_friction, input: tau2, b: 0.01}\n"
+           "  - {type: motor_electrical, input: tau2, R: 1.6, L: 1e-3, k_t: 0.26, k_e: 0.26}\n";
+  auto arm = load_model_text(spong, "<spong>");
+  check_jacobians(*arm);
+}
+
+TEST(Effects, ViscousFrictionGivesTheTerminalVelocity) {
+  // J ω̇ = τ − b ω: the hub (beam rigid-body mode) reaches ω = τ/b.
+  auto m = temsrad("  - {type: viscous_friction, b: 0.02}\n");
+  auto r = run(*m, 0.01, 20.0);
+  ASSERT_TRUE(r.ok) << r.message;
+  EXPECT_NEAR(r.v(r.v.rows() - 1, 0), 0.01 / 0.02, 1e-4);
+}
+
+TEST(Effects, CoulombFrictionHoldsATorqueBelowBreakaway) {
+  // τ = 0.004 < τ_c: the smooth law lets the hub creep at the velocity where F(ω) = τ only.
+  auto m = temsrad("  - {type: coulomb_friction, tau_c: 0.0055, tau_s: 0.0065, dv: 0.001}\n");
+  auto r = run(*m, 0.004, 2.0);
+  ASSERT_TRUE(r.ok) << r.message;
+  EXPECT_LT(std::abs(r.v(r.v.rows() - 1, 0)), 1e-3);
+  // Above it the angular momentum about the hub grows at τ − τ_c (on a stiff beam, whose hub
+  // does not ring back through the dead zone).
+  std::string stiff = temsrad_with("  - {type: coulomb_friction, tau_c: 0.0055, tau_s: 0.0065, dv: 0.001}\n");
+  stiff.replace(stiff.find("E: 6.4081e9"), 11, "E: 6.4081e13");
+  m = load_model_text(stiff, "<stiff>");
+  auto fast = run(*m, 0.05, 1.0);
+  ASSERT_TRUE(fast.ok) << fast.message;
+  const Vec v_end = fast.v.row(fast.v.rows() - 1).transpose();
+  const Vec q_end = fast.q.row(fast.q.rows() - 1).transpose();
+  Mat D;  // p_θ + (D q)_θ is the integral of the external torques
+  m->residual_jacobians(0, q_end, v_end, Vec::Zero(m->nq()), Vec::Zero(1), nullptr, &D, nullptr, nullptr);
+  D(0, 0) = 0;  // friction's own slope is not a damper of the structure
+  const double h = m->mass_matrix(m->initial_q()).row(0).dot(v_end) + D.row(0).dot(q_end);
+  EXPECT_NEAR(h, (0.05 - 0.0055) * 1.0, 1e-5);
+}
+
+TEST(Effects, MotorElectricalReachesTheNoLoadSpeed) {
+  // No load but the arm's inertia: the motor spins up until the back-EMF equals the voltage.
+  auto m = temsrad("  - {type: motor_electrical, R: 2.6, L: 0.18e-3, k_t: 0.6, k_e: 0.6}\n");
+  auto r = run(*m, 1.2, 5.0);
+  ASSERT_TRUE(r.ok) << r.message;
+  EXPECT_NEAR(r.v(r.v.rows() - 1, 0), 1.2 / 0.6, 1e-3);
+  // The mechanical time constant J R / (k_t k_e): 63 % of the speed after one of them (on a
+  // stiff beam, whose hub does not ring against the link).
+  std::string stiff = temsrad_with("  - {type: motor_electrical, R: 2.6, L: 0.18e-3, k_t: 0.6, k_e: 0.6}\n");
+  stiff.replace(stiff.find("E: 6.4081e9"), 11, "E: 6.4081e13");
+  auto ms = load_model_text(stiff, "<stiff>");
+  const double tau = ms->mass_matrix(ms->initial_q())(0, 0) * 2.6 / 0.36;
+  auto r2 = run(*ms, 1.2, tau, 2);
+  ASSERT_TRUE(r2.ok) << r2.message;
+  EXPECT_NEAR(r2.v(1, 0) / 2.0, 1 - std::exp(-1.0), 0.005);
+}
+
+TEST(Effects, ExtraModeRespondsStaticallyToAConstantTorque) {
+  // η̈ + 2ζωη̇ + ω²η = g_u τ: η → g_u τ / ω², seen as gain · η in the sensor.
+  auto m = temsrad("  - {type: extra_mode, frequency: 31, zeta: 0.3, input_gain: 2, gains: {eps_base: 5}}\n"
+                   "  - {type: viscous_friction, b: 1}\n");
+  auto bare = load_model_file(test::example("models/temsrad_arm.yaml"));
+  auto r = run(*m, 0.01, 1.0);
+  ASSERT_TRUE(r.ok) << r.message;
+  const double w = 2 * M_PI * 31;
+  const int eta = m->nq() - 1, s = m->sensor_index("eps_base");
+  EXPECT_NEAR(r.q(r.q.rows() - 1, eta), 2 * 0.01 / (w * w), 1e-9);
+  Vec q = r.q.row(r.q.rows() - 1).transpose(), v = r.v.row(r.v.rows() - 1).transpose(),
+      a = r.a.row(r.a.rows() - 1).transpose();
+  const double plain = bare->outputs(q.head(bare->nq()), v.head(bare->nq()), a.head(bare->nq()))(s);
+  EXPECT_NEAR(r.y(r.y.rows() - 1, s) - plain, 5 * q(eta), 1e-15);
+}
+
+TEST(Effects, AmplitudeDependentStiffnessShiftsTheFrequencyWithAmplitude) {
+  // Hardening: the free vibration of the first mode (hub driven, as validate does it) is faster
+  // at larger amplitude; with κ w² = 0.2 the restoring force is 20 % stiffer at that deflection.
+  auto lin = load_model_file(test::example("models/temsrad_arm.yaml"));
+  auto hard = temsrad("  - {type: amplitude_dependent_stiffness, kappa: 2000}\n");
+  const Vec z = Vec::Zero(hard->nq());
+  Mat K0, K1;
+  Vec q = z;
+  q(1) = 0.01;  // first modal coordinate
+  hard->residual_jacobians(0, z, z, z, Vec::Zero(1), &K0, nullptr, nullptr, nullptr);
+  Mat Kl;
+  lin->residual_jacobians(0, z, z, z, Vec::Zero(1), &Kl, nullptr, nullptr, nullptr);
+  EXPECT_LT((K0 - Kl).norm(), 1e-12 * Kl.norm());  // no change at rest
+  const Vec r0 = hard->residual(0, q, z, z, Vec::Zero(1)), rl = lin->residual(0, q, z, z, Vec::Zero(1));
+  auto* link = dynamic_cast<const FlexibleLink*>(&bare_model(*hard));
+  ASSERT_NE(link, nullptr);
+  const double w = link->deflection_row(link->params().beam.L, 0)(0) * 0.01;
+  EXPECT_NEAR(r0(1) / rl(1), 1 + 2000 * w * w, 1e-12);
+}
+
+TEST(Effects, DelayAndSaturationActOnTheInputSignal) {
+  auto m = temsrad("  - {type: input_delay, d: 0.01}\n  - {type: actuator_saturation, limit: 0.2}\n");
+  InputEffects ie = input_effects(m->effect_list(), *m);
+  Vec t = Vec::LinSpaced(101, 0.0, 0.1);
+  Mat u(101, 1);
+  for (int i = 0; i < 101; ++i) u(i, 0) = 5 * t(i);  // ramp to 0.5
+  Mat a = ie.apply(t, u);
+  EXPECT_NEAR(a(50, 0), 5 * (0.05 - 0.01), 1e-12);
+  EXPECT_NEAR(a(100, 0), 0.2, 1e-15);
+  // Inversion: the command runs d ahead of the applied input, and a need beyond the limit is
+  // reported with the input, the value and the time.
+  Mat need = u * 0.3;  // peak 0.15 < 0.2
+  Mat cmd = ie.invert(t, need, m->inputs());
+  EXPECT_NEAR(cmd(50, 0), need(60, 0), 1e-12);
+  std::string msg = error_of<InfeasibleError>([&] { ie.invert(t, u, m->inputs()); });
+  expect_contains(msg, {"input tau", "0.5", "t = 0.1", "actuator_saturation limit ±0.2"});
+}
+
+TEST(Effects, InversionAppliesTheInputEffects) {
+  // The rigid inversion of a path with a 20 ms delay gives the undelayed input, 20 ms earlier.
+  const std::string req = R"(
+model: ../models/temsrad_arm.yaml
+method: rigid
+output: theta_hub
+path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0}
+sample_rate: 1000
+options: {replay: false}
+)";
+  InversionResult plain = invert(test::request_text(req));
+  std::string y = read_text_file(test::example("models/temsrad_arm.yaml"));
+  y.replace(y.find("effects: []"), 11, "effects: [{type: input_delay, d: 0.02}]");
+  Request r = test::request_text(req);
+  r.model = load_model_text(y, "<delayed>");
+  InversionResult delayed = invert(r);
+  ASSERT_TRUE(delayed.summary.ok()) << delayed.summary.message;
+  EXPECT_NEAR(delayed.trajectory.u(300, 0), plain.trajectory.u(320, 0), 1e-12);
+  expect_contains(delayed.summary.message, {"input_delay"});
+}
+
+TEST(Effects, BadEntriesAreReportedWithFileFieldAndExpectation) {
+  expect_contains(error_of([] { temsrad("  - {type: stiction, tau: 1}\n"); }),
+                  {"effects[0].type", "stiction", "coulomb_friction"});
+  expect_contains(error_of([] { temsrad("  - {type: viscous_friction}\n"); }),
+                  {"effects[0]", "b"});
+  expect_contains(error_of([] { temsrad("  - {type: viscous_friction, input: volts, b: 1}\n"); }),
+                  {"effects[0].input", "volts", "tau"});
+  expect_contains(error_of([] { temsrad("  - {type: input_delay, d: -0.1}\n"); }),
+                  {"effects[0].d", "-0.1"});
+  expect_contains(error_of([] { temsrad("  - {type: sensor_offset, sensor: nope, offset: 1}\n"); }),
+                  {"effects[0].sensor", "nope", "unknown sensor"});
+  expect_contains(error_of([] { temsrad("  - {type: extra_mode, frequency: 30, zeta: 0.02}\n"); }),
+                  {"effects[0]", "gains"});
+  expect_contains(error_of([] { temsrad("  - {type: backlash, width: 0.001}\n"); }),
+                  {"backlash", "not available"});
+}
