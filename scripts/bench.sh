@@ -7,3 +7,4 @@ bash scripts/build.sh -DFLEXINV_BUILD_BENCH=ON
 build/bench/flexinv_bench --benchmark_counters_tabular=true "$@"
 build/bench/flexinv_service_bench build/clients/flexinv
 build/bench/flexinv_bvp_bench bench
+bash bench/diagnose_bench.sh build/clients/flexinv

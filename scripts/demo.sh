@@ -30,6 +30,15 @@ echo; echo "== flexinv compare examples/requests/spong_compare.yaml --csv out/sp
 $FX compare examples/requests/spong_compare.yaml --csv out/spong_compare.csv
 echo; echo "== flexinv solve examples/requests/flexible_2link_circle.yaml -o out/flexible_2link_circle.csv"
 $FX solve examples/requests/flexible_2link_circle.yaml -o out/flexible_2link_circle.csv
+echo; echo "== flexinv diagnose: a lab-like recording (independent truth simulator) with hidden Coulomb friction and a torsion mode"
+/usr/bin/python3 tests/truth/flexlink_truth.py --no-replay --scenario two_effects --out out/diagnose > /dev/null
+$FX diagnose -q --model out/diagnose/model.yaml --data out/diagnose/data.csv \
+  --report out/diagnose/round1.html --apply out/diagnose/round1.yaml | tail -4
+echo "-- second round, on the model with the first finding applied:"
+$FX diagnose -q --model out/diagnose/round1.yaml --data out/diagnose/data.csv \
+  --report out/diagnose/round2.html --apply out/diagnose/round2.yaml | tail -4
+$FX validate --model out/diagnose/round2.yaml --data out/diagnose/data.csv | tail -2 | head -1
+echo "reports: out/diagnose/round1.html, out/diagnose/round2.html (open in a browser)"
 echo; echo "== the DDS service on this host (domain 42): serve, request, a late controller"
 rm -f out/lab.db out/lab.db-wal out/lab.db-shm
 build/clients/flexinv serve --domain 42 --workers 2 --store out/lab.db --quiet &

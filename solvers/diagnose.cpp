@@ -270,7 +270,8 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
       effect_candidate(
           "coulomb_friction", {"tau_c", "tau_s", "dv"},
           {std::max(tc0, 0.01 * scale), std::max(tc0, 0.01 * scale), 0.01},
-          {0.0, 0.0, 1e-4}, {std::max(3 * tc0, 0.5 * scale), std::max(5 * tc0, 0.5 * scale), 0.1},
+          // dv up to 0.05 rad/s: a wider dead zone would let the stick law absorb noise.
+          {0.0, 0.0, 1e-4}, {std::max(3 * tc0, 0.5 * scale), std::max(5 * tc0, 0.5 * scale), 0.05},
           [in0](const std::vector<double>& x) {
             return EffectSpec{"coulomb_friction", in0, "", {{"tau_c", x[0]}, {"tau_s", x[1]}, {"dv", x[2]}}, {}};
           },

@@ -66,7 +66,7 @@ struct DiagnoseOptions {
   /// score), so that both see the same kind of excitation; 0: max(1 s, record / 10).
   double block = 0;
   double penalty_per_parameter = 0.01;  ///< subtracted from the relative improvement
-  double min_improvement = 0.1;         ///< the verdict needs at least this
+  double min_improvement = 0.2;  ///< the verdict needs at least this (see docs/diagnose.md)
   int max_evaluations = 60;             ///< per candidate
   std::function<void(const std::string&)> progress;  ///< one line per step, may be empty
 };

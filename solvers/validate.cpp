@@ -27,7 +27,10 @@ Measurement load_measurement(const std::string& csv_path, const Model& model) {
   const Eigen::Index n = tab.data.rows();
   if (n < 64) throw InputError(csv_path + ": " + std::to_string(n) + " rows; at least 64 samples are needed");
   m.t = tab.data.col(tc);
-  const double dt = (m.t(n - 1) - m.t(0)) / static_cast<double>(n - 1);
+  std::vector<double> steps(static_cast<size_t>(n - 1));
+  for (Eigen::Index i = 1; i < n; ++i) steps[i - 1] = m.t(i) - m.t(i - 1);
+  std::nth_element(steps.begin(), steps.begin() + steps.size() / 2, steps.end());
+  const double dt = steps[steps.size() / 2];  // the median step: one gap does not hide the others
   if (!(dt > 0)) throw InputError(csv_path + ": column t must increase");
   for (Eigen::Index i = 1; i < n; ++i)
     if (std::abs(m.t(i) - m.t(i - 1) - dt) > 0.01 * dt)

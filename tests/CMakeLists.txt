@@ -20,6 +20,12 @@ target_link_libraries(flexinv_diagnose_tests PRIVATE flexinv_solvers GTest::gtes
                       nlohmann_json::nlohmann_json)
 gtest_discover_tests(flexinv_diagnose_tests DISCOVERY_TIMEOUT 60
                      PROPERTIES TIMEOUT 600 LABELS diagnose)
+# The HTML report in a real browser (Debian chromium, headless).
+add_test(NAME Report.DiagnoseAndValidatePagesLoadInChromiumWithEveryChart
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/report_diagnose.sh $<TARGET_FILE:flexinv>
+                 ${CMAKE_BINARY_DIR}/report_test)
+set_tests_properties(Report.DiagnoseAndValidatePagesLoadInChromiumWithEveryChart
+                     PROPERTIES TIMEOUT 300 LABELS diagnose)
 
 # Integration tests of the DDS service: real server, client and controller processes on loopback,
 # each test on its own domain id (101..).

@@ -89,6 +89,8 @@ struct Case {
   std::string divide_by;
 };
 
+void PrintTo(const Case& c, std::ostream* os) { *os << c.scenario; }
+
 class HiddenEffect : public ::testing::TestWithParam<Case> {};
 
 }  // namespace
