@@ -69,7 +69,7 @@ std::vector<double> thin(const Vec& x, Eigen::Index step) {
   return out;
 }
 
-json report_json(const std::string& command, const std::string& model_file,
+json report_json(const std::string& command, const std::string& model_name, const std::string& model_file,
                  const std::string& data_file, const Measurement& data, const Validation& v,
                  const Diagnosis* d) {
   const DataComparison& c = v.comparison;
@@ -107,7 +107,7 @@ json report_json(const std::string& command, const std::string& model_file,
   for (const auto& ch : v.channels) nr[ch.name] = finite(ch.error.nrmse);
   json r = {{"title", "flexinv " + command + " — " + model_file + " vs " + data_file},
             {"command", command},
-            {"model", {{"name", command}, {"file", model_file}}},
+            {"model", {{"name", model_name}, {"file", model_file}}},
             {"data", {{"file", data_file}, {"rows", data.t.size()}, {"rate_hz", rate}}},
             {"approach", c.approach},
             {"baseline", {{"score", finite(v.score)}, {"nrmse", nr}}},
@@ -187,7 +187,7 @@ int run_validate(const DiagnoseArgs& a) {
     Measurement data = load_measurement(a.data, *model);
     ValidateOptions o = validate_options(a);
     Validation v = validate(*model, data, o);
-    if (!a.report.empty()) write_report(a.report, report_json("validate", a.model, a.data, data, v, nullptr));
+    if (!a.report.empty()) write_report(a.report, report_json("validate", model->name(), a.model, a.data, data, v, nullptr));
     if (a.json) {
       json j = validation_json(v);
       j["model"] = a.model;
@@ -219,7 +219,7 @@ int run_diagnose(const DiagnoseArgs& a) {
     if (!a.quiet) o.progress = [](const std::string& s) { std::fprintf(stderr, "%s\n", s.c_str()); };
     Diagnosis d = diagnose(text, a.model, data, o);
     if (!a.report.empty())
-      write_report(a.report, report_json("diagnose", a.model, a.data, data, d.baseline, &d));
+      write_report(a.report, report_json("diagnose", model->name(), a.model, a.data, data, d.baseline, &d));
     std::string applied;
     if (!a.apply.empty()) {
       if (d.verdict == "none") {

@@ -501,6 +501,37 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
       cands.push_back(std::move(cand));
     }
   }
+  if (type == "serial_arm") {
+    // Serial arms: every positive stiffness, damping, inertia and mass of the joints and links,
+    // within a factor of ten (log scale).
+    for (const std::string list : {"joints", "links"}) {
+      const YAML::Node items = cx.root[list];
+      for (size_t i = 0; items.IsSequence() && i < items.size(); ++i)
+        for (const std::string key : {"stiffness", "damping", "motor_inertia", "inertia", "mass"}) {
+          const YAML::Node v = items[i][key];
+          if (!v.IsDefined() || !v.IsScalar()) continue;
+          const double v0 = v.as<double>();
+          if (!(v0 > 0)) continue;
+          const std::string name = list + "[" + std::to_string(i) + "]." + key;
+          Candidate cand;
+          cand.effect = "parameter:" + name;
+          cand.names = {name};
+          cand.x0 = {v0};
+          cand.lo = {0.1 * v0};
+          cand.hi = {10 * v0};
+          YAML::Node r = cx.root;
+          cand.build = [r, list, i, key](const std::vector<double>& x) {
+            YAML::Node n = YAML::Clone(r);
+            n[list][i][key] = x[0];
+            return n;
+          };
+          cand.evidence = key == "stiffness" || key == "damping"
+                              ? "the torque balance depends on the " + name + " through the measured deflection"
+                              : "the torque balance depends on the " + name + " through the measured acceleration";
+          cands.push_back(std::move(cand));
+        }
+    }
+  }
   // Sensor offsets: the best offset is the mean residual, per sensor.
   for (const Channel* ch : sensors) {
     const Vec res = masked(Vec(ch->measured - ch->model), cx.fit);
@@ -663,11 +694,14 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
                        pct(D.findings.front().improvement) + ")";
   } else {
     D.verdict = "none";
-    D.verdict_reason = D.findings.empty()
-                           ? "no candidate could be fitted"
-                           : "no candidate improves the held-out score by " + pct(opt.min_improvement) +
-                                 " after the parameter penalty (best: " + D.findings.front().effect + ", " +
-                                 pct(D.findings.front().improvement) + "): the residual is noise and what the model already has";
+    D.verdict_reason =
+        D.findings.empty()
+            ? "no candidate could be fitted"
+            : "no candidate improves the held-out score by " + pct(opt.min_improvement) +
+                  " after the parameter penalty (best: " + D.findings.front().effect + ", " +
+                  pct(D.findings.front().improvement) + ", " + pct(D.findings.front().ranked) +
+                  " after the penalty): what is left is noise, what the model already has, or " +
+                  "something none of the candidates describes";
   }
   say("diagnose: verdict " + D.verdict);
   return D;

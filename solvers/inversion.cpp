@@ -10,7 +10,17 @@ namespace flexinv {
 
 namespace {
 InversionResult dispatch(const Request& req, const SolveControl& control) {
-  if (req.method == "rigid") return invert_rigid(req, control);
+  if (req.method == "rigid") {
+    // The rigid model freezes every coordinate that is not a rigid joint, the armature charge of
+    // a motor_electrical effect included, which would leave the input without effect.
+    for (const auto& e : req.model->effect_list())
+      if (e.type == "motor_electrical")
+        throw InputError(req.origin + ": method = rigid: the model's motor_electrical effect on input " +
+                         e.input + " puts armature dynamics between the input and the joint, which "
+                         "the rigid inversion does not invert; use method dae (it inverts them), or "
+                         "remove the effect to get the rigid torque");
+    return invert_rigid(req, control);
+  }
   if (req.method == "dae") return invert_dae(req, control);
   if (req.method == "bvp") return invert_bvp(req, control);
   throw InputError(req.origin + ": method = " + req.method + ": not available in this build");

@@ -227,3 +227,34 @@ TEST(Effects, BadEntriesAreReportedWithFileFieldAndExpectation) {
   expect_contains(error_of([] { temsrad("  - {type: backlash, width: 0.001}\n"); }),
                   {"backlash", "not available"});
 }
+
+TEST(Effects, MotorElectricalIsInvertedByTheDaeAndRefusedByRigid) {
+  // Voltage input: the servo-constraint inversion gets one more relative degree and returns the
+  // voltage; replaying it through the electrical model follows the path.
+  auto m = temsrad("  - {type: motor_electrical, R: 2.6, L: 0.18e-3, k_t: 0.6, k_e: 0.6}\n");
+  const std::string req = R"(
+model: ../models/temsrad_arm.yaml
+method: dae
+output: theta_hub
+path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
+sample_rate: 500
+)";
+  Request r = test::request_text(req);
+  r.model = m;
+  InversionResult res = invert(r);
+  ASSERT_TRUE(res.summary.ok()) << res.summary.message;
+  EXPECT_LT(res.summary.replay_error_max, 1e-8);
+  // The voltage satisfies the armature equation along the trajectory: V = R i + L di/dt + k_e ω,
+  // with the current the velocity of the charge coordinate.
+  const Trajectory& tr = res.trajectory;
+  const int c = m->nq() - 1;
+  ASSERT_EQ(m->coordinates()[c], "charge_tau");
+  for (Eigen::Index k = 100; k + 1 < tr.samples(); k += 50) {
+    const double didt = (tr.v(k + 1, c) - tr.v(k - 1, c)) / (tr.t(k + 1) - tr.t(k - 1));
+    const double V = 2.6 * tr.v(k, c) + 0.18e-3 * didt + 0.6 * tr.v(k, 0);
+    EXPECT_NEAR(tr.u(k, 0), V, 1e-3 * tr.u.cwiseAbs().maxCoeff()) << "t = " << tr.t(k);
+  }
+  EXPECT_GT(tr.u.cwiseAbs().maxCoeff(), 0.1);
+  r.method = "rigid";
+  expect_contains(error_of([&] { invert(r); }), {"motor_electrical", "method dae"});
+}
