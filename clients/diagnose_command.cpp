@@ -55,11 +55,13 @@ json split_json(const Diagnosis& d) {
 }
 
 json finding_json(const Finding& f) {
-  return {{"effect", f.effect}, {"parameters", pairs_json(f.parameters)},
+  json j = {{"effect", f.effect}, {"parameters", pairs_json(f.parameters)},
           {"uncertainty", pairs_json(f.uncertainty)}, {"fixed", f.fixed},
           {"score_fit", finite(f.score_fit)}, {"score_after", finite(f.score_after)},
           {"improvement", finite(f.improvement)}, {"ranked", finite(f.ranked)},
           {"evaluations", f.evaluations}, {"evidence", f.evidence}};
+  if (!f.target.empty()) j["input"] = f.target;
+  return j;
 }
 
 // Every k-th sample so that a series has at most `limit` points (the report stays small).
@@ -259,7 +261,8 @@ int run_diagnose(const DiagnoseArgs& a) {
           std::snprintf(b, sizeof b, "%s%s=%.4g", i ? " " : "", f.parameters[i].first.c_str(), f.parameters[i].second);
           ps += b;
         }
-        std::printf("%-4d %-32s %10.4f %11.1f%%  %s\n", ++k, f.effect.c_str(), f.score_after,
+        const std::string name = f.target.empty() ? f.effect : f.effect + " (" + f.target + ")";
+        std::printf("%-4d %-32s %10.4f %11.1f%%  %s\n", ++k, name.c_str(), f.score_after,
                     100 * f.improvement, ps.c_str());
       }
       std::printf("\nverdict: %s\n  %s\n", d.verdict.c_str(), d.verdict_reason.c_str());

@@ -77,7 +77,9 @@ const std::vector<EffectParameter>& effect_parameters(const std::string& type) {
       {"tau_c", "N m"}, {"tau_s", "N m", false, -1}, {"dv", "rad/s", false, 0.01}};
   static const std::vector<EffectParameter> viscous = {{"b", "N m s/rad"}};
   static const std::vector<EffectParameter> delay = {{"d", "s"}};
-  static const std::vector<EffectParameter> backlash = {{"width", "rad"}};
+  static const std::vector<EffectParameter> backlash = {
+      {"width", "rad"}, {"J_motor", "kg m^2"}, {"stiffness", "N m/rad", false, -1},
+      {"damping", "N m s/rad", false, -1}};
   static const std::vector<EffectParameter> mode = {
       {"frequency", "Hz"}, {"zeta", "-"}, {"input_gain", "1/(N m s^2)", false, 1.0}};
   static const std::vector<EffectParameter> stiffening = {{"kappa", "1/m^2"}};
@@ -115,10 +117,6 @@ std::vector<EffectSpec> parse_effects(const Field& list, const Model& base) {
     if (e.type == "sensor_offset") keys.insert("sensor");
     if (e.type == "extra_mode") keys.insert("gains");
     f.only_keys(keys);
-    if (e.type == "backlash")
-      f["type"].fail(
-          "backlash is recognised but not available in this build (it needs a motor coordinate "
-          "with a dead-zone coupling); remove it or use coulomb_friction");
     if (per_input) {
       if (f.has("input")) {
         e.input = f["input"].text();
@@ -145,7 +143,8 @@ std::vector<EffectSpec> parse_effects(const Field& list, const Model& base) {
         x = p.fallback;
       } else if (p.name == "offset" || p.name == "kappa") {
         x = f[p.name].number(p.unit);
-      } else if (p.name == "d" || p.name == "tau_c" || p.name == "b" || p.name == "R") {
+      } else if (p.name == "d" || p.name == "tau_c" || p.name == "tau_s" || p.name == "b" ||
+                 p.name == "k_e") {
         x = f[p.name].non_negative(p.unit);
       } else if (p.name == "zeta") {
         x = f[p.name].in_range(0.0, 1.0, p.unit);
@@ -155,17 +154,29 @@ std::vector<EffectSpec> parse_effects(const Field& list, const Model& base) {
       e.parameters.emplace_back(p.name, x);
     }
     if (e.type == "coulomb_friction" && e.get("tau_s") < 0) e.set("tau_s", e.get("tau_c"));
-    if (e.type == "motor_electrical") {
-      if (!(e.get("R") > 0)) f["R"].fail("the armature resistance must be > 0 [Ohm]");
-      if (!electrical_inputs.insert(e.input).second)
-        f["input"].fail("one motor_electrical effect per input");
+    if (e.type == "backlash") {
+      // A stiff contact by default: 200 Hz against the motor inertia, half-critically damped.
+      if (e.get("stiffness") < 0) e.set("stiffness", e.get("J_motor") * std::pow(2 * M_PI * 200, 2));
+      if (e.get("damping") < 0) e.set("damping", std::sqrt(e.get("stiffness") * e.get("J_motor")));
     }
+    if (e.type == "backlash" || e.type == "motor_electrical") {
+      if (!electrical_inputs.insert(e.input).second)
+        f["input"].fail("one motor_electrical or backlash effect per input (they both take over "
+                        "the actuator side of the input)");
+    }
+    if (e.type == "motor_electrical" && !(e.get("R") > 0))
+      f["R"].fail("the armature resistance must be > 0 [Ohm]");
     if (e.type == "extra_mode") {
       if (!f.has("gains") || !f["gains"].is_map() || f["gains"].size() == 0)
         f.fail("extra_mode needs gains: {<sensor>: <gain>, ...} (how the mode shows in sensors)");
-      for (const auto& kv : f["gains"].node()) {
+      std::set<std::string> seen;
+      const Field gains = f["gains"];
+      const YAML::Node gain_map = gains.node();  // a copy: the range must outlive the loop
+      for (const auto& kv : gain_map) {
+        if (!kv.first.IsScalar()) f["gains"].fail("keys must be sensor names");
         std::string s = kv.first.as<std::string>();
         if (base.sensor_index(s) < 0) f["gains"].fail("unknown sensor '" + s + "'");
+        if (!seen.insert(s).second) f["gains"].fail("sensor '" + s + "' given twice");
         e.gains.emplace_back(s, f["gains"][s].number());
       }
     }
@@ -311,6 +322,14 @@ EffectModel::EffectModel(std::shared_ptr<const Model> base, std::vector<EffectSp
       nonlinear = true;
     } else if (e.type == "sensor_offset") {
       offsets_.emplace_back(B.sensor_index(e.sensor), e.get("offset"));
+    } else if (e.type == "backlash") {
+      const double b = 0.5 * e.get("width");
+      Gap g{k, actuated_coordinate(B, k), static_cast<int>(coordinates_.size()), b,
+            e.get("J_motor"), e.get("stiffness"), e.get("damping"), 0.02 * b};
+      gaps_.push_back(g);
+      coordinates_.push_back("backlash_" + e.input);
+      coordinate_units_.push_back(B.coordinate_units()[g.coord]);
+      nonlinear = true;
     }
   }
   if (nq() > kMaxCoordinates) throw InputError("model " + name_ + ": too many coordinates");
@@ -318,6 +337,10 @@ EffectModel::EffectModel(std::shared_ptr<const Model> base, std::vector<EffectSp
   v0_ = Vec::Zero(nq());
   q0_.head(B.nq()) = B.initial_q();
   v0_.head(B.nq()) = B.initial_v();
+  for (const Gap& g : gaps_) {  // the motor starts where the joint is, in the middle of the gap
+    q0_(g.motor) = q0_(g.coord);
+    v0_(g.motor) = v0_(g.coord);
+  }
   linear_ = !nonlinear;
 }
 
@@ -327,7 +350,24 @@ void EffectModel::residual_t(double t, const S* q, const S* v, const S* a, const
   S ub[kMaxCoordinates];
   for (int k = 0; k < nu(); ++k) ub[k] = u[k];
   for (const Electric& m : electric_) ub[m.input] = m.k_t * v[m.charge];
+  S gear[kMaxCoordinates];
+  for (size_t i = 0; i < gaps_.size(); ++i) {
+    // Smooth dead zone of half-width b and its slope (the contact gate).
+    using std::sqrt;
+    const Gap& g = gaps_[i];
+    const S d = q[g.motor] - q[g.coord], w = v[g.motor] - v[g.coord];
+    const S s1 = sqrt((d - g.b) * (d - g.b) + g.eps * g.eps),
+            s2 = sqrt((d + g.b) * (d + g.b) + g.eps * g.eps);
+    const S dz = 0.5 * ((d - g.b) + s1) + 0.5 * ((d + g.b) - s2);
+    const S gate = 0.5 * (1.0 + (d - g.b) / s1) + 0.5 * (1.0 - (d + g.b) / s2);
+    gear[i] = g.k * dz + g.c * gate * w;
+    ub[g.input] = gear[i];
+  }
   base_->residual(t, q, v, a, ub, r);
+  for (size_t i = 0; i < gaps_.size(); ++i) {
+    const Gap& g = gaps_[i];
+    r[g.motor] = g.Jm * a[g.motor] + gear[i] - u[g.input];
+  }
   for (const Friction& f : friction_) {
     const S& w = v[f.coord];
     if (f.b != 0) r[f.coord] += f.b * w;
@@ -369,6 +409,7 @@ Mat EffectModel::mass_matrix(const Vec& q) const {
   M.topLeftCorner(nb, nb) = base_->mass_matrix(q.head(nb));
   for (const Electric& m : electric_) M(m.charge, m.charge) = m.L;
   for (const Mode& m : modes_) M(m.coord, m.coord) = 1.0;
+  for (const Gap& g : gaps_) M(g.motor, g.motor) = g.Jm;
   return M;
 }
 
@@ -377,11 +418,22 @@ double EffectModel::kinetic_energy(const Vec& q, const Vec& v) const {
   double T = base_->kinetic_energy(q.head(nb), v.head(nb));
   for (const Electric& m : electric_) T += 0.5 * m.L * v(m.charge) * v(m.charge);
   for (const Mode& m : modes_) T += 0.5 * v(m.coord) * v(m.coord);
+  for (const Gap& g : gaps_) T += 0.5 * g.Jm * v(g.motor) * v(g.motor);
   return T;
+}
+
+std::vector<double> EffectModel::contact_rates() const {
+  std::vector<double> r;
+  for (const Gap& g : gaps_) r.push_back(std::sqrt(g.k / g.Jm));
+  return r;
 }
 
 double EffectModel::elastic_energy(const Vec& q) const {
   double V = base_->elastic_energy(q.head(base_->nq()));
+  for (const Gap& g : gaps_) {
+    const double d = q(g.motor) - q(g.coord), dz = std::abs(d) > g.b ? d - std::copysign(g.b, d) : 0.0;
+    V += 0.5 * g.k * dz * dz;
+  }
   for (const Mode& m : modes_) V += 0.5 * m.omega * m.omega * q(m.coord) * q(m.coord);
   for (const Stiffening& s : stiffening_) {
     const int n = static_cast<int>(s.K_e.rows());
@@ -403,6 +455,7 @@ Mat EffectModel::rigid_embedding() const {
   Mat Tb = base_->rigid_embedding();
   Mat T = Mat::Zero(nq(), Tb.cols());
   T.topRows(base_->nq()) = Tb;
+  for (const Gap& g : gaps_) T.row(g.motor) = Tb.row(g.coord);  // rigid: the gap closed
   return T;
 }
 

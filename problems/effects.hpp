@@ -19,6 +19,12 @@
 //   amplitude_dependent_stiffness  (flexible_link) the beam's elastic force K_e q_e is scaled by
 //                     (1 + κ w(L)²): hardening κ > 0, softening κ < 0 [1/m²].
 //   sensor_offset     y_s += offset.
+//   backlash          one more coordinate, the motor angle θ_m with inertia J_motor, on the other
+//                     side of a gear gap of total width w: J_m θ̈_m = u − τ_g, and the joint gets
+//                     τ_g = k·dz(θ_m − θ) + c·gate·(θ̇_m − θ̇), dz the dead zone of half-width w/2
+//                     (smoothed over 2 % of it), gate its slope; the base model's inertia at the
+//                     joint is then the link side only. Contact: stiffness (default
+//                     J_motor·(2π·200 Hz)²) and damping (default half-critical).
 // Effects on the input signal (InputEffects), applied before the model sees the input:
 //   input_delay          τ_applied(t) = u(t − d).
 //   actuator_saturation  τ_applied = clamp(u, −limit, +limit).
@@ -98,18 +104,23 @@ class EffectModel : public ModelT<EffectModel> {
   double potential_energy(const Vec& q) const override;
   double elastic_energy(const Vec& q) const override;
   Mat rigid_embedding() const override;
+  /// Contact frequencies of the backlash effects [rad/s] (the gap is open at rest, so a
+  /// linearisation there does not see them).
+  std::vector<double> contact_rates() const;
 
  private:
   struct Friction { int coord; double tau_c, tau_s, dv, b; };
   struct Electric { int input, coord, charge; double R, L, k_t, k_e; };
   struct Mode { int input, coord; double omega, zeta, gain_u; std::vector<std::pair<int, double>> gains; };
   struct Stiffening { double kappa; Mat K_e; Eigen::RowVectorXd tip; };
+  struct Gap { int input, coord, motor; double b, Jm, k, c, eps; };
   std::shared_ptr<const Model> base_;
   std::vector<EffectSpec> effects_;
   std::vector<Friction> friction_;
   std::vector<Electric> electric_;
   std::vector<Mode> modes_;
   std::vector<Stiffening> stiffening_;
+  std::vector<Gap> gaps_;
   std::vector<std::pair<int, double>> offsets_;
   bool linear_ = false;
 };

@@ -99,6 +99,7 @@ struct Candidate {
   std::vector<double> x0, lo, hi;
   std::function<YAML::Node(const std::vector<double>&)> build;
   std::string evidence;
+  std::string target;  ///< input the effect acts on, when the model has several
   std::vector<std::string> fixed;
   /// Optional closed-form post step (extra_mode gains, sensor offsets): given the comparison of
   /// the built model on the fit part, returns the cost and may fill extra parameters.
@@ -131,8 +132,9 @@ Evaluation evaluate(const Context& cx, const Candidate& c, const std::vector<dou
     if (c.refine) ev.cost = c.refine(x, cmp, &ev.extra, &ev.node);
     else ev.cost = mean_nrmse(cmp, cx.fit);
     if (!std::isfinite(ev.cost)) ev.cost = std::numeric_limits<double>::infinity();
-  } catch (const InputError&) {
-    // out of the model's valid range: not a candidate value
+  } catch (const std::exception& e) {
+    // out of the model's valid range, or the comparison failed: not a candidate value
+    if (std::getenv("FLEXINV_DIAGNOSE_TRACE")) std::fprintf(stderr, "  %s: %s\n", c.effect.c_str(), e.what());
   }
   return ev;
 }
@@ -151,6 +153,14 @@ Validation validate(const Model& model, const Measurement& data, const ValidateO
   const DataComparison& c = V.comparison;
   V.t_from = std::max(opt.t_from, data.t(0));
   V.t_to = std::min(opt.t_to, data.t(data.t.size() - 1));
+  if (opt.score_mask.empty()) {
+    long n = 0;
+    for (Eigen::Index k = 0; k < data.t.size(); ++k) n += data.t(k) >= V.t_from && data.t(k) <= V.t_to;
+    if (n < 2)
+      throw InputError(data.origin + ": the scored window " + num_text(opt.t_from) + " .. " +
+                       num_text(opt.t_to) + " s holds " + std::to_string(n) + " samples; the data span " +
+                       num_text(data.t(0)) + " .. " + num_text(data.t(data.t.size() - 1)) + " s");
+  }
   V.held_modes = held_modes(model, c.driven);
   const double rate = data.rate_hz();
   const int seg = welch_segment(data.t.size(), rate);
@@ -167,7 +177,7 @@ Validation validate(const Model& model, const Measurement& data, const ValidateO
       const double f_max = 2.5 * rate / opt.smoothing_window;
       for (auto* modes : {&r.measured_modes, &r.model_modes}) {
         const Vec& y = modes == &r.measured_modes ? ch.measured : ch.model;
-        for (const Peak& p : find_peaks(transfer(drive, y, rate, seg), 4.0, 8, 2.0))
+        for (const Peak& p : find_peaks(transfer(drive, y, rate, seg), 3.0, 8, 2.0))
           if (p.f_hz <= f_max) modes->push_back(p);
         std::sort(modes->begin(), modes->end(), [](const Peak& a, const Peak& b) { return a.f_hz < b.f_hz; });
       }
@@ -221,24 +231,22 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   const DataComparison& bf = cx.base;
   const double rate = data.rate_hz();
   const int seg = welch_segment(N, rate);
-  const int jd = bf.driven.at(0);
-  const Vec omega = masked(bf.v.col(jd), cx.fit), alpha = masked(bf.a.col(jd), cx.fit);
-  const std::string in0 = base->inputs().at(0);
+  const std::string first_input = base->inputs().at(0);
 
   // --- signatures on the fit part ---------------------------------------------------------
-  const Channel* torque = nullptr;
-  std::vector<const Channel*> sensors;
+  std::vector<const Channel*> torques, sensors;
   for (const Channel& ch : bf.channels) {
-    if (ch.kind == "torque_balance" && !torque) torque = &ch;
+    if (ch.kind == "torque_balance") torques.push_back(&ch);
     if (ch.kind == "sensor") sensors.push_back(&ch);
   }
   std::vector<Candidate> cands;
   const std::vector<EffectSpec>& have = base->effect_list();
-  auto has_effect = [&](const std::string& t) {
+  auto has_effect = [&](const std::string& t, const std::string& input = "") {
     for (const auto& e : have)
-      if (e.type == t) return true;
+      if (e.type == t && (input.empty() || e.input == input)) return true;
     return false;
   };
+  std::string target;  // the input the candidates built now act on
   auto effect_candidate = [&](const std::string& type_, std::vector<std::string> names,
                               std::vector<double> x0, std::vector<double> lo, std::vector<double> hi,
                               std::function<EffectSpec(const std::vector<double>&)> spec,
@@ -252,32 +260,38 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     YAML::Node r = cx.root;
     c.build = [r, spec](const std::vector<double>& x) { return with_effect(r, spec(x)); };
     c.evidence = std::move(evidence);
+    c.target = target;
     cands.push_back(std::move(c));
   };
 
-  if (torque) {
+  // Effects at each actuator: from the torque balance of the coordinate it drives.
+  for (const Channel* torque : torques) {
+    const std::string in0 = torque->input;
+    target = torques.size() > 1 ? in0 : "";
+    const Vec omega = masked(bf.v.col(torque->coord), cx.fit),
+              alpha = masked(bf.a.col(torque->coord), cx.fit);
     // What the model needs minus what it gets, on the fit part.
     const Vec e = masked(Vec(torque->model - torque->measured), cx.fit);
     const Vec needed = masked(torque->model, cx.fit), delivered = masked(torque->measured, cx.fit);
-    const Vec u_fit = masked(data.u.col(0), cx.fit);
+    const Vec u_fit = masked(data.u.col(base->input_index(in0)), cx.fit);
     const double A_rms = std::sqrt((delivered.array() - delivered.mean()).square().mean());
     const double scale = std::max(A_rms, 1e-12);
     Vec sgn = omega.unaryExpr([](double w) { return std::tanh(w / 0.01); });
     const double rho_s = correlation(-e, sgn), rho_v = correlation(-e, omega), rho_a = correlation(e, alpha);
     const double tc0 = std::max(0.0, -e.dot(sgn) / std::max(sgn.squaredNorm(), 1e-300));
     const double b0 = std::max(0.0, -e.dot(omega) / std::max(omega.squaredNorm(), 1e-300));
-    if (!has_effect("coulomb_friction"))
+    if (!has_effect("coulomb_friction", in0))
       effect_candidate(
           "coulomb_friction", {"tau_c", "tau_s", "dv"},
           {std::max(tc0, 0.01 * scale), std::max(tc0, 0.01 * scale), 0.01},
           // dv up to 0.05 rad/s: a wider dead zone would let the stick law absorb noise.
-          {0.0, 0.0, 1e-4}, {std::max(3 * tc0, 0.5 * scale), std::max(5 * tc0, 0.5 * scale), 0.05},
+          {0.0, 1e-9, 1e-4}, {std::max(3 * tc0, 0.5 * scale), std::max(5 * tc0, 0.5 * scale), 0.05},
           [in0](const std::vector<double>& x) {
             return EffectSpec{"coulomb_friction", in0, "", {{"tau_c", x[0]}, {"tau_s", x[1]}, {"dv", x[2]}}, {}};
           },
           "residual hub torque follows sign(velocity) (correlation " + g3(rho_s) + ", " + g3(tc0) +
               " N m): Coulomb friction");
-    if (!has_effect("viscous_friction"))
+    if (!has_effect("viscous_friction", in0))
       effect_candidate(
           "viscous_friction", {"b"}, {std::max(b0, 1e-6)}, {0.0},
           {std::max(3 * b0, 2 * scale / std::max(std::sqrt(omega.squaredNorm() / omega.size()), 1e-9))},
@@ -292,17 +306,18 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     double best = -2;
     int lag = 0;
     for (int L = 0; L <= maxlag && L < n / 4; ++L) {
-      const double r = correlation(torque->measured.segment(L, n - L), torque->model.segment(0, n - L));
+      // needed(t) = delivered(t − d): the needed torque follows the delivered one by d.
+      const double r = correlation(torque->model.segment(L, n - L), torque->measured.segment(0, n - L));
       if (r > best) {
         best = r;
         lag = L;
       }
     }
-    if (!has_effect("input_delay"))
+    if (!has_effect("input_delay", in0))
       effect_candidate(
           "input_delay", {"d"}, {std::max(lag / rate, 1.0 / rate)}, {0.0}, {0.05},
           [in0](const std::vector<double>& x) { return EffectSpec{"input_delay", in0, "", {{"d", x[0]}}, {}}; },
-          "the delivered torque matches the needed torque best " + num_text(1000 * lag / rate) +
+          "the needed torque follows the delivered one best " + num_text(1000 * lag / rate) +
               " ms later (cross-correlation " + g3(best) + "): input delay");
     const double umax = u_fit.cwiseAbs().maxCoeff();
     {
@@ -318,7 +333,7 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
         }
       }
       const double ratio = (nb && ns && small > 0) ? std::sqrt(big / nb) / std::sqrt(small / ns) : 1.0;
-      if (!has_effect("actuator_saturation") && umax > 0)
+      if (!has_effect("actuator_saturation", in0) && umax > 0)
         effect_candidate(
             "actuator_saturation", {"limit"}, {0.8 * umax}, {0.02 * umax}, {umax},
             [in0](const std::vector<double>& x) {
@@ -327,7 +342,7 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
             "the residual hub torque is " + g3(ratio) + "x larger where |" + in0 +
                 "| exceeds 80 % of its peak: actuator saturation");
     }
-    if (!has_effect("motor_electrical")) {
+    if (!has_effect("motor_electrical", in0)) {
       // needed ≈ c1·u + c2·ω: a gain other than one and a velocity term say that the input is a
       // voltage through an armature with back-EMF.
       Eigen::MatrixXd X(e.size(), 2);
@@ -339,9 +354,10 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
       cand.effect = "motor_electrical";
       cand.names = {"k_t", "k_e", "L"};
       cand.x0 = {gain0, ke0, 1e-4};
-      cand.lo = {0.1 * gain0, 0.0, 1e-6};
+      cand.lo = {0.1 * gain0, 1e-6, std::max(1e-6, 0.1 / rate)};  // L/R below dt/10 is invisible
       cand.hi = {10 * gain0, std::max(20 * ke0, 1.0), 0.05};
       cand.fixed = {"R = 1 Ohm (only k_t/R, k_e and L/R follow from voltage and motion)"};
+      cand.target = target;
       YAML::Node r = cx.root;
       cand.build = [r, in0](const std::vector<double>& x) {
         return with_effect(r, EffectSpec{"motor_electrical", in0, "", {{"R", 1.0}, {"L", x[2]}, {"k_t", x[0]}, {"k_e", x[1]}}, {}});
@@ -353,7 +369,8 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     }
     if (type == "flexible_link")
       for (std::string p : {"J_hub", "m_tip"}) {
-        const double v0 = cx.root["parameters"][p].as<double>();
+        const auto& lp = dynamic_cast<const FlexibleLink&>(bare_model(*base)).params();
+        const double v0 = p == "J_hub" ? lp.J_hub : lp.m_tip;
         if (!(v0 > 0)) continue;
         Candidate cand;
         cand.effect = "parameter:" + p;
@@ -424,8 +441,8 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     std::vector<std::string> names;
     for (const Channel* c : sensors) names.push_back(c->name);
     YAML::Node r = cx.root;
-    auto spec = [in0, names](const std::vector<double>& x, const std::vector<double>& g) {
-      EffectSpec s{"extra_mode", in0, "", {{"frequency", x[0]}, {"zeta", x[1]}, {"input_gain", 1.0}}, {}};
+    auto spec = [first_input, names](const std::vector<double>& x, const std::vector<double>& g) {
+      EffectSpec s{"extra_mode", first_input, "", {{"frequency", x[0]}, {"zeta", x[1]}, {"input_gain", 1.0}}, {}};
       for (size_t i = 0; i < names.size(); ++i) s.gains.emplace_back(names[i], g.empty() ? 1.0 : g[i]);
       return s;
     };
@@ -473,7 +490,9 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   }
   if (type == "flexible_link") {
     for (std::string p : {"E", "zeta"}) {
-      const double v0 = cx.root["parameters"][p].as<double>();
+      const auto& lp = dynamic_cast<const FlexibleLink&>(bare_model(*base)).params();
+      const double v0 = p == "E" ? lp.beam.E : lp.zeta;
+      if (p == "E" && !(v0 > 0)) continue;
       Candidate cand;
       cand.effect = "parameter:" + p;
       cand.names = {p};
@@ -628,6 +647,7 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     if (!std::isfinite(best.cost)) continue;
     Finding f;
     f.effect = c.effect;
+    f.target = c.target;
     for (size_t i = 0; i < n; ++i) f.parameters.emplace_back(c.names[i], best_x[i]);
     for (const auto& e : best.extra) f.parameters.push_back(e);
     f.fixed = c.fixed;
@@ -644,7 +664,9 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
       xm[i] -= h;
       const double cp = evaluate(cx, c, xp).cost, cm = evaluate(cx, c, xm).cost;
       const double H = (cp - 2 * best.cost + cm) / (h * h);
-      f.uncertainty.emplace_back(c.names[i], H > 0 ? std::sqrt(2 * best.cost * best.cost / (neff * H)) : std::nan(""));
+      // J = NRMSE: σ² = J / (N_eff J″) (Gauss–Newton with white residuals). A neighbour outside
+      // the valid range leaves it unknown.
+      f.uncertainty.emplace_back(c.names[i], std::isfinite(H) && H > 0 ? std::sqrt(best.cost / (neff * H)) : std::nan(""));
     }
     f.model_yaml = emit(best.node);
     try {

@@ -1,5 +1,7 @@
 #include "solvers/inversion.hpp"
 
+#include <cmath>
+
 #include "problems/effects.hpp"
 #include "problems/errors.hpp"
 #include "solvers/dae.hpp"
@@ -10,6 +12,13 @@ namespace flexinv {
 
 namespace {
 InversionResult dispatch(const Request& req, const SolveControl& control) {
+  if (req.method != "rigid")
+    for (const auto& e : req.model->effect_list())
+      if (e.type == "backlash")
+        throw InputError(req.origin + ": method = " + req.method + ": the model's backlash on input " +
+                         e.input + " has no unique inverse inside the gap (the joint does not "
+                         "depend on the motor there); use method rigid, which closes the gap, or "
+                         "remove the effect");
   if (req.method == "rigid") {
     // The rigid model freezes every coordinate that is not a rigid joint, the armature charge of
     // a motor_electrical effect included, which would leave the input without effect.
@@ -30,12 +39,19 @@ InversionResult dispatch(const Request& req, const SolveControl& control) {
 InversionResult invert(const Request& req, const SolveControl& control) {
   InversionResult r = dispatch(req, control);
   // The methods invert the equations of motion for the input the actuators must apply; input
-  // delay and saturation sit between the command and the model, so the command is that input
-  // read d earlier, and a saturated actuator cannot apply it at all.
+  // delay and saturation sit between the command and the model, so the command at t is the
+  // input needed at t + d (the last sample held; before the grid starts the actuator is taken to
+  // apply the first command), and a saturated actuator cannot apply it at all.
   const InputEffects ie = input_effects(req.model->effect_list(), *req.model);
   if (!ie.empty() && r.summary.ok()) {
     Trajectory& tr = r.trajectory;
     tr.u = ie.invert(tr.t, tr.u, tr.input_names);
+    for (Eigen::Index k = 0; k < tr.u.cols(); ++k) {
+      if (static_cast<Eigen::Index>(r.summary.peak_inputs.size()) > k)
+        r.summary.peak_inputs[k] = tr.u.col(k).cwiseAbs().maxCoeff();
+      if (static_cast<Eigen::Index>(r.summary.rms_inputs.size()) > k)
+        r.summary.rms_inputs[k] = std::sqrt(tr.u.col(k).squaredNorm() / static_cast<double>(tr.u.rows()));
+    }
     r.summary.message += std::string(r.summary.message.empty() ? "" : "; ") +
                          "inputs are commands: input_delay / actuator_saturation applied";
   }

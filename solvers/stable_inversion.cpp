@@ -7,6 +7,7 @@
 #include <sstream>
 #include <tuple>
 
+#include "problems/effects.hpp"
 #include "problems/errors.hpp"
 #include "solvers/bvp.hpp"
 #include "solvers/dae.hpp"
@@ -61,11 +62,26 @@ double round_up(double T, double rate) { return std::ceil(T * rate - 1e-9) / rat
 std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req_in) {
   const Model& M = *req_in.model;
   const double T = req_in.path->duration();
+  std::string nonlinear_effects, electrical;
+  for (const auto& e : M.effect_list()) {
+    if (e.type == "coulomb_friction" || e.type == "amplitude_dependent_stiffness")
+      nonlinear_effects += (nonlinear_effects.empty() ? "" : ", ") + e.type;
+    if (e.type == "motor_electrical") electrical = e.input;
+  }
   if (!M.is_linear())
     throw InfeasibleError(
-        "method bvp: " + M.name() + " (" + M.type() + ") has nonlinear equations of motion; this "
-        "build's stable inversion solves models with linear ones (flexible_link, spring_chain) — "
-        "for a nonlinear arm use rigid, or dae if the output is minimum phase");
+        "method bvp: " + M.name() + " (" + M.type() + ") has nonlinear equations of motion" +
+        (nonlinear_effects.empty() ? "" : " (its effects " + nonlinear_effects + ")") +
+        "; this build's stable inversion solves models with linear ones (flexible_link, "
+        "spring_chain, with linear effects) — for a nonlinear model use rigid, or dae if the "
+        "output is minimum phase");
+  if (!electrical.empty())
+    throw InfeasibleError(
+        "method bvp: the motor_electrical effect on input " + electrical +
+        " adds the armature charge, a coordinate that only enters through its rate (a zero "
+        "eigenvalue of the internal dynamics, which stable inversion cannot split); invert the "
+        "torque with bvp and the voltage follows from V = R i + L di/dt + k_e w, or use dae for a "
+        "minimum-phase output");
   auto S = std::make_unique<StableInversionBvp>();
   S->req = req_in;
   // Zero dynamics at the rest before the motion and at the rest after it.

@@ -91,6 +91,16 @@ Vec savitzky_golay(const Vec& x, double dt, int window, int deriv) {
 
 namespace {
 
+/// Motor coordinates behind a backlash gap, with the joint coordinate they drive.
+std::vector<std::pair<int, int>> gap_coordinates(const Model& model) {
+  std::vector<std::pair<int, int>> g;
+  const Model& bare = bare_model(model);
+  for (int j = 0; j < model.nq(); ++j)
+    if (model.coordinates()[j].rfind("backlash_", 0) == 0)
+      g.emplace_back(j, actuated_coordinate(bare, bare.input_index(model.coordinates()[j].substr(9))));
+  return g;
+}
+
 /// Coordinates that carry actuator currents (motor_electrical charges).
 std::vector<int> charge_coordinates(const Model& model) {
   std::vector<int> c;
@@ -130,7 +140,7 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
   if (pairs.empty())
     throw InputError(data.origin +
                      ": no measured sensor reads a coordinate directly (a hub_angle or joint angle "
-                     "sensor); the comparison drives the flexible dynamics by the measured hub "
+                     "sensor that reads nothing else: an extra_mode gain on it makes it a mixture); the comparison drives the flexible dynamics by the measured hub "
                      "motion, so the data must hold one");
   DataComparison cmp;
   cmp.t = data.t;
@@ -142,7 +152,10 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
     cmp.driven.push_back(j);
     is_driven[j] = true;
     cmp.driving_sensors.push_back(model.sensors()[data.sensor_index[c]].name);
-    Vec y = data.y.col(c);
+    // The sensor's constant part (a sensor_offset) is not part of the coordinate.
+    const Vec z = Vec::Zero(nq);
+    const double y0 = model.outputs(z, z, z)(data.sensor_index[c]);
+    Vec y = data.y.col(c).array() - y0;
     cmp.q.col(j) = savitzky_golay(y, dt, opt.smoothing_window, 0);
     cmp.v.col(j) = savitzky_golay(y, dt, opt.smoothing_window, 1);
     cmp.a.col(j) = savitzky_golay(y, dt, opt.smoothing_window, 2);
@@ -206,10 +219,22 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
     J.bottomRightCorner(nf, nf) = -Minv * select(dv);
     return J;
   };
+  // Substeps: ω·h ≤ 0.25 for the oscillating modes (accuracy), |λ|·h ≤ 2 for fast real ones (an
+  // armature's −R/L: the trapezoidal rule would make them ring).
   int substeps = 1;
-  for (const Peak& p : held_modes(model, cmp.driven))
-    substeps = std::max(substeps, static_cast<int>(std::ceil(2 * M_PI * p.f_hz * dt / 0.25)));
-  substeps = std::min(substeps, 20);
+  if (nf > 0) {
+    const Eigen::VectorXcd ev = held_eigenvalues(model, cmp.driven);
+    for (Eigen::Index i = 0; i < ev.size(); ++i) {
+      const double need = std::abs(ev(i).imag()) > 1e-9 * std::abs(ev(i))
+                              ? std::abs(ev(i)) * dt / 0.25
+                              : std::abs(ev(i).real()) * dt / 2.0;
+      substeps = std::max(substeps, static_cast<int>(std::ceil(need)));
+    }
+  }
+  if (auto* em = dynamic_cast<const EffectModel*>(&model))
+    for (double w : em->contact_rates())  // closed gaps: not in the linearisation at rest
+      substeps = std::max(substeps, static_cast<int>(std::ceil(w * dt / 0.25)));
+  substeps = std::min(substeps, 50);
   Vec x = Vec::Zero(2 * nf);
   for (int i = 0; i < nf; ++i) {
     x(i) = model.initial_q()(F[i]);
@@ -285,11 +310,12 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
         cmp.driving_sensors.end())
       continue;
     Channel ch{S.name, S.unit, "sensor", data.y.col(static_cast<Eigen::Index>(c)),
-               Y.col(data.sensor_index[c])};
+               Y.col(data.sensor_index[c]), -1, ""};
     cmp.channels.push_back(std::move(ch));
   }
   // Torque balance of each driven coordinate an actuator acts on.
   const std::vector<int> charges = charge_coordinates(model);
+  const auto gaps = gap_coordinates(model);
   for (int j : cmp.driven) {
     Mat du;
     Vec z = Vec::Zero(nq);
@@ -300,8 +326,18 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
                              nullptr);
     bool actuated = du.row(j).norm() > 0;
     for (int c : charges) actuated = actuated || dv(j, c) != 0;
+    for (auto [m, jj] : gaps) actuated = actuated || jj == j;
     if (!actuated) continue;
-    Channel ch{"torque_" + model.coordinates()[j], "N m", "torque_balance", Vec(N), Vec(N)};
+    Channel ch{"torque_" + model.coordinates()[j], "N m", "torque_balance", Vec(N), Vec(N), j, ""};
+    {
+      int k = -1;
+      if (du.row(j).norm() > 0) du.row(j).cwiseAbs().maxCoeff(&k);
+      if (k >= 0) ch.input = model.inputs()[k];
+      for (int c : charges)
+        if (k < 0 && dv(j, c) != 0) ch.input = model.coordinates()[c].substr(7);  // charge_<input>
+      for (auto [m, jj] : gaps)
+        if (jj == j) ch.input = model.coordinates()[m].substr(9);  // backlash_<input>
+    }
     if (model.coordinate_units()[j] == "m") ch.unit = "N";
     const auto frictions = coulomb_frictions(model);
     for (Eigen::Index k = 0; k < N; ++k) {
@@ -313,6 +349,10 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
           ak = cmp.a.row(k).transpose();
       const double full = model.residual(data.t(k), qk, vk, ak, uk)(j);
       for (int c : charges) vk(c) = 0;
+      for (auto [m, jj] : gaps) {  // the gear torque off: the motor centred in the gap
+        qk(m) = qk(jj);
+        vk(m) = vk(jj);
+      }
       double passive = model.residual(data.t(k), qk, vk, ak, Vec::Zero(nu))(j);
       const double delivered = passive - full;
       for (const CoulombFriction& f : frictions) {
@@ -480,14 +520,13 @@ std::vector<Peak> find_peaks(const Spectrum& s, double min_prominence, int max_p
   return out;
 }
 
-std::vector<Peak> held_modes(const Model& model, const std::vector<int>& driven) {
+Eigen::VectorXcd held_eigenvalues(const Model& model, const std::vector<int>& driven) {
   const int nq = model.nq();
   std::vector<int> F;
   for (int j = 0; j < nq; ++j)
     if (std::find(driven.begin(), driven.end(), j) == driven.end()) F.push_back(j);
   const int nf = static_cast<int>(F.size());
-  std::vector<Peak> out;
-  if (nf == 0) return out;
+  if (nf == 0) return Eigen::VectorXcd();
   Mat dq, dv, da;
   Vec z = Vec::Zero(nq);
   model.residual_jacobians(0.0, model.initial_q(), z, z, Vec::Zero(model.nu()), &dq, &dv, &da,
@@ -504,9 +543,14 @@ std::vector<Peak> held_modes(const Model& model, const std::vector<int>& driven)
   Eigen::PartialPivLU<Mat> lu(M);
   A.bottomLeftCorner(nf, nf) = -lu.solve(K);
   A.bottomRightCorner(nf, nf) = -lu.solve(D);
-  Eigen::EigenSolver<Mat> es(A);
-  for (Eigen::Index i = 0; i < es.eigenvalues().size(); ++i) {
-    std::complex<double> l = es.eigenvalues()(i);
+  return Eigen::EigenSolver<Mat>(A).eigenvalues();
+}
+
+std::vector<Peak> held_modes(const Model& model, const std::vector<int>& driven) {
+  std::vector<Peak> out;
+  const Eigen::VectorXcd ev = held_eigenvalues(model, driven);
+  for (Eigen::Index i = 0; i < ev.size(); ++i) {
+    const std::complex<double> l = ev(i);
     if (l.imag() <= 1e-9 * std::abs(l)) continue;  // one of each pair; real ones are not modes
     Peak p;
     p.f_hz = std::abs(l) / (2 * M_PI);

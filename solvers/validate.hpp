@@ -56,6 +56,8 @@ struct Channel {
   std::string name, unit;
   std::string kind;  ///< "sensor" or "torque_balance"
   Vec measured, model;
+  int coord = -1;     ///< torque_balance: the driven coordinate
+  std::string input;  ///< torque_balance: the input acting on it
 };
 
 struct DataComparison {
@@ -105,6 +107,8 @@ std::vector<Peak> find_peaks(const Spectrum& s, double min_prominence, int max_p
 /// Modes of the free coordinates with the driven ones held (what the comparison excites):
 /// frequency [Hz] and damping ratio, from the linearisation at rest.
 std::vector<Peak> held_modes(const Model& model, const std::vector<int>& driven);
+/// All eigenvalues of that linearisation (real ones too: an armature's −R/L) [1/s].
+Eigen::VectorXcd held_eigenvalues(const Model& model, const std::vector<int>& driven);
 
 /// Savitzky–Golay smoothing (order 4) of uniformly sampled x: derivative `deriv` (0, 1, 2).
 Vec savitzky_golay(const Vec& x, double dt, int window, int deriv);

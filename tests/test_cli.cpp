@@ -29,7 +29,9 @@ CliRun run(const std::string& args) {
 
 std::string ex(const std::string& rel) { return std::string(FLEXINV_SOURCE_DIR) + "/examples/" + rel; }
 std::string tmp(const std::string& name) {
-  auto d = std::filesystem::temp_directory_path() / "flexinv_cli_test";
+  // One directory per test: ctest runs the tests of this file in parallel processes.
+  auto d = std::filesystem::temp_directory_path() /
+           (std::string("flexinv_cli_test_") + ::testing::UnitTest::GetInstance()->current_test_info()->name());
   std::filesystem::create_directories(d);
   return (d / name).string();
 }

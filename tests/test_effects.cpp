@@ -87,6 +87,11 @@ TEST(Effects, JacobiansOfEveryEffectAgainstFiniteDifferences) {
            "  - {type: motor_electrical, input: tau2, R: 1.6, L: 1e-3, k_t: 0.26, k_e: 0.26}\n";
   auto arm = load_model_text(spong, "<spong>");
   check_jacobians(*arm);
+  // Backlash: a motor coordinate behind the gap; Jacobians inside the gap and in contact.
+  auto gap = temsrad("  - {type: backlash, width: 0.004, J_motor: 0.0008}\n");
+  ASSERT_EQ(gap->nq(), 5);
+  check_jacobians(*gap);  // the test state puts the motor 0.01·sin(5) rad from the hub: in contact
+
 }
 
 TEST(Effects, ViscousFrictionGivesTheTerminalVelocity) {
@@ -225,7 +230,12 @@ TEST(Effects, BadEntriesAreReportedWithFileFieldAndExpectation) {
   expect_contains(error_of([] { temsrad("  - {type: extra_mode, frequency: 30, zeta: 0.02}\n"); }),
                   {"effects[0]", "gains"});
   expect_contains(error_of([] { temsrad("  - {type: backlash, width: 0.001}\n"); }),
-                  {"backlash", "not available"});
+                  {"effects[0]", "J_motor"});
+  expect_contains(error_of([] {
+                    temsrad("  - {type: backlash, width: 0.001, J_motor: 1e-4}\n"
+                            "  - {type: motor_electrical, R: 1, L: 1e-3, k_t: 1, k_e: 1}\n");
+                  }),
+                  {"effects[1].input", "one motor_electrical or backlash"});
 }
 
 TEST(Effects, MotorElectricalIsInvertedByTheDaeAndRefusedByRigid) {
@@ -257,4 +267,47 @@ sample_rate: 500
   EXPECT_GT(tr.u.cwiseAbs().maxCoeff(), 0.1);
   r.method = "rigid";
   expect_contains(error_of([&] { invert(r); }), {"motor_electrical", "method dae"});
+}
+
+TEST(Effects, StableInversionWorksWithLinearEffectsAndNamesTheOthers) {
+  // The tip of the link is non-minimum phase: bvp. Linear effects (viscous friction, an extra
+  // mode, delay) are inverted and replayed; nonlinear ones and the armature charge are refused
+  // with the effect named.
+  const std::string req = R"(
+model: ../models/temsrad_arm.yaml
+method: bvp
+output: theta_tip
+path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
+pre_actuation: 0.5
+post_actuation: 0.5
+sample_rate: 500
+)";
+  Request r = test::request_text(req);
+  r.model = temsrad("  - {type: viscous_friction, b: 0.002}\n  - {type: extra_mode, frequency: 31, zeta: 0.02, gains: {eps_base: 12}}\n");
+  InversionResult res = invert(r);
+  ASSERT_TRUE(res.summary.ok()) << res.summary.message;
+  EXPECT_LT(res.summary.replay_error_max, 1e-6);
+  r.model = temsrad("  - {type: coulomb_friction, tau_c: 0.0055, dv: 0.05}\n");
+  expect_contains(error_of<InfeasibleError>([&] { invert(r); }), {"nonlinear", "coulomb_friction"});
+  r.model = temsrad("  - {type: motor_electrical, R: 2.6, L: 0.18e-3, k_t: 0.6, k_e: 0.6}\n");
+  expect_contains(error_of<InfeasibleError>([&] { invert(r); }), {"motor_electrical", "charge"});
+}
+
+TEST(Effects, BacklashTransmitsNothingInsideTheGapAndTheFullTorqueOutside) {
+  // A constant motor torque from rest: the motor crosses the half gap w/2 alone (J_m θ̈_m = τ),
+  // then drives the hub; the rigid inversion closes the gap (motor and joint inertia together).
+  auto m = temsrad("  - {type: backlash, width: 0.004, J_motor: 0.0008}\n");
+  const int motor = m->nq() - 1;
+  auto r = run(*m, 0.01, 0.005, 51);
+  ASSERT_TRUE(r.ok) << r.message;
+  // Crossing time of 0.002 rad at 0.01/0.0008 rad/s²: √(2·0.002·0.0008/0.01) = 17.9 ms > 5 ms.
+  for (Eigen::Index k = 0; k < r.t.size(); ++k) {
+    const double free = 0.5 * 0.01 / 0.0008 * r.t(k) * r.t(k);
+    EXPECT_NEAR(r.q(k, motor), free, 2e-3 * free + 1e-12);  // the smoothed flanks: 0.2 %
+    EXPECT_LT(std::abs(r.q(k, 0)), 1e-6);  // the smoothed flanks pass a trace of torque
+  }
+  auto later = run(*m, 0.01, 3.0);
+  ASSERT_TRUE(later.ok) << later.message;
+  const Eigen::Index e = later.t.size() - 1;
+  EXPECT_NEAR(later.q(e, motor) - later.q(e, 0), 0.002, 1e-4);  // pressed against one flank
 }

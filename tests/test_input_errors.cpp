@@ -40,7 +40,9 @@ std::string model_error(const std::string& yaml) {
 }
 
 std::string request_error(const std::string& yaml) {
-  auto dir = std::filesystem::temp_directory_path() / "flexinv_req_test";
+  // One directory per test: ctest runs the tests of this file in parallel processes.
+  auto dir = std::filesystem::temp_directory_path() /
+             (std::string("flexinv_req_test_") + ::testing::UnitTest::GetInstance()->current_test_info()->name());
   std::filesystem::create_directories(dir);
   std::ofstream(dir / "link.yaml") << kLink;
   std::ofstream(dir / "req.yaml") << yaml;

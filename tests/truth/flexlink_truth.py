@@ -29,6 +29,7 @@ TS = 1e-3            # controller / recording period [s]
 SUBSTEPS = 10        # plant substeps per sample (h = 0.1 ms)
 N_ELEMENTS = 40
 N_FLEX = 8           # flexible modes kept in the truth simulation
+BACKLASH_MICRO = 10  # micro steps of a substep in which the backlash contact mode changes
 ENC_Q = 2.0 * math.pi / 2 ** 16
 EPS_Q = 1e-7
 SENSORS = ["theta_hub", "eps_base", "eps_mid", "a_tip"]
@@ -123,7 +124,13 @@ class Beam:
 # --------------------------------------------------------------------------------------------
 
 class Plant:
-    def __init__(self, p, effects, h=TS / SUBSTEPS, n_flex=N_FLEX):
+    def __init__(self, p, effects, h=None, n_flex=N_FLEX):
+        if h is None:
+            h = TS / SUBSTEPS
+        self.bl = next((e["parameters"] for e in effects if e["effect"] == "backlash"), None)
+        if self.bl:
+            # the nominal J_hub lumps motor and hub; behind the gear gap only the hub remains
+            p = dict(p, J_hub=p["J_hub"] - self.bl["J_motor"])
         self.beam = Beam(p)
         b = self.beam
         nm = 1 + n_flex
@@ -153,6 +160,9 @@ class Plant:
             self.i_eta = ns; ns += 2
         if self.motor:
             self.i_cur = ns; ns += 1
+        self.i_mot = None
+        if self.bl:
+            self.i_mot = ns; ns += 2                      # motor angle theta_m, rate
         self.ns = ns
         A = np.zeros((ns, ns))
         A[:nm, nm:2 * nm] = np.eye(nm)
@@ -171,6 +181,10 @@ class Plant:
             A[ic, ic] = -R / Lm
             A[ic, nm:2 * nm] = -ke / Lm * self.vth             # back emf, theta_dot = vth.qd
             B[ic, 0] = 1.0 / Lm
+        elif self.bl:
+            im, Jm = self.i_mot, self.bl["J_motor"]
+            A[im, im + 1] = 1.0
+            B[im + 1, 0] = 1.0 / Jm                           # torque acts on the motor
         else:
             B[nm:2 * nm, 0] = self.vth
         if self.xm:
@@ -197,18 +211,85 @@ class Plant:
         self.stick_gain = float(self.c_thd @ self.Bd_f)
         self.h = h
         self.dmod = dmod
+        if self.bl:
+            # gear torque tau_g = k dz(th_m - th) + c (thd_m - thd) [|th_m - th| > b], on the hub
+            # (+) and the motor (-). In contact with sign s it is linear plus the constant
+            # -k b s: exact ZOH matrices for the free mode (A above) and the contact mode.
+            k, c, Jm = self.bl["stiffness"], self.bl["damping"], self.bl["J_motor"]
+            self.bl_b = 0.5 * self.bl["width"]
+            im = self.i_mot
+            g_pos = np.zeros(ns); g_pos[:nm] = -self.vth; g_pos[im] = 1.0      # th_m - th
+            g_vel = np.zeros(ns); g_vel[nm:2 * nm] = -self.vth; g_vel[im + 1] = 1.0
+            fdir = np.zeros(ns); fdir[nm:2 * nm] = self.vth; fdir[im + 1] = -1.0 / Jm
+            self.bl_gpos, self.bl_gvel, self.bl_k, self.bl_c = g_pos, g_vel, k, c
+            Ac = A + np.outer(fdir, k * g_pos + c * g_vel)
+            Bc = np.concatenate([B, fdir[:, None]], axis=1)   # last column: constant torque
+
+            def zoh(Am, Bm, hh):
+                big_ = np.zeros((ns + Bm.shape[1],) * 2)
+                big_[:ns, :ns] = Am * hh
+                big_[:ns, ns:] = Bm * hh
+                E_ = sla.expm(big_)
+                return E_[:ns, :ns].copy(), E_[:ns, ns:].copy()
+            Adc, Bdc = zoh(Ac, Bc, h)
+            self.Ad_c, self.Bd_u_c, self.Bd_off_c = Adc, Bdc[:, 0].copy(), Bdc[:, nb].copy()
+            # micro steps for substeps in which the gear mode changes (contact onset / release)
+            self.bl_nmicro = BACKLASH_MICRO
+            Adf, Bdf = zoh(A, B, h / BACKLASH_MICRO)
+            Adc, Bdc = zoh(Ac, Bc, h / BACKLASH_MICRO)
+            self.bl_micro = (Adf, Bdf[:, 0].copy(), Adc, Bdc[:, 0].copy(), Bdc[:, nb].copy())
+
+    def gear_mode(self, x):
+        d = float(self.bl_gpos @ x)
+        return 0 if abs(d) <= self.bl_b else (1 if d > 0 else -1)
+
+    def backlash_step(self, x, u):
+        """One substep of the backlash plant (no friction / nonlinear stiffness). The mode is
+        taken from the start of the substep; if it differs at the end, the substep is redone in
+        BACKLASH_MICRO micro steps, each in the mode found at its start."""
+        off = -self.bl_k * self.bl_b
+        sg = self.gear_mode(x)
+        if sg == 0:
+            xf = self.Ad @ x + self.Bd_u * u
+        else:
+            xf = self.Ad_c @ x + self.Bd_u_c * u + self.Bd_off_c * (off * sg)
+        if self.gear_mode(xf) == sg:
+            return xf
+        Adf, Bdf_u, Adc, Bdc_u, Bdc_off = self.bl_micro
+        xf = x
+        for _ in range(self.bl_nmicro):
+            sg = self.gear_mode(xf)
+            if sg == 0:
+                xf = Adf @ xf + Bdf_u * u
+            else:
+                xf = Adc @ xf + Bdc_u * u + Bdc_off * (off * sg)
+        return xf
+
+    def gear_torque(self, x):
+        """Backlash gear torque on the hub (exact dead-zone law) and the contact sign."""
+        d = float(self.bl_gpos @ x)
+        if abs(d) <= self.bl_b:
+            return 0.0, 0
+        s = 1 if d > 0 else -1
+        return self.bl_k * (d - self.bl_b * s) + self.bl_c * float(self.bl_gvel @ x), s
 
     def applied_torque(self, x, u):
         if self.motor:
             return self.motor["k_t"] * x[self.i_cur]
         return u
 
+    def hub_torque(self, x, u):
+        """Actuator torque that reaches the hub theta (the gear torque behind a backlash)."""
+        if self.bl:
+            return self.gear_torque(x)[0]
+        return self.applied_torque(x, u)
+
     def accel(self, x, u, tau_f, fq):
         nm = self.nm
         q, qd = x[:nm], x[nm:2 * nm]
         return (-self.om**2 * q - self.dmod * qd
                 - self.visc * self.vth * (self.vth @ qd)
-                + self.vth * (self.applied_torque(x, u) + tau_f) + fq)
+                + self.vth * (self.hub_torque(x, u) + tau_f) + fq)
 
 
 # --------------------------------------------------------------------------------------------
@@ -344,6 +425,9 @@ def simulate(params, effects, ctrl, ref, noise, rng, open_loop_input=None):
     th_prev = 0.0
     sat_count = 0
     stick_count = 0
+    bl = plant.bl
+    gap_count = 0
+    gear = np.zeros(n) if bl else None
     Ad, Bd_u, Bd_f, Bd_q, c_thd = plant.Ad, plant.Bd_u, plant.Bd_f, plant.Bd_q, plant.c_thd
     r_wL, vth, om2 = plant.r_wL, plant.vth, plant.om**2
     zero_fq = np.zeros(nm)
@@ -380,6 +464,14 @@ def simulate(params, effects, ctrl, ref, noise, rng, open_loop_input=None):
                 xf = Ad @ xk + Bd_u * u
                 wL2 = float(r_wL @ xf[:nm])
                 xf[nm:2 * nm] += half_h * (-kappa * wL2 * wL2 * om2 * xf[:nm])
+            elif bl:
+                # mode of the gear over the substep from its state at the start
+                fq = zero_fq
+                xf = plant.backlash_step(x, u)
+                if s == 0:
+                    tg, sg = plant.gear_torque(x)
+                    gear[k] = tg
+                    gap_count += sg == 0
             else:
                 fq = zero_fq
                 xf = Ad @ x + Bd_u * u
@@ -428,8 +520,11 @@ def simulate(params, effects, ctrl, ref, noise, rng, open_loop_input=None):
         meas[off["sensor"]] = meas[off["sensor"]] + off["offset"]
     meas["eps_base"] = np.round(meas["eps_base"] / EPS_Q) * EPS_Q
     meas["eps_mid"] = np.round(meas["eps_mid"] / EPS_Q) * EPS_Q
-    return dict(cmd=cmd, applied=applied, meas=meas, clean=clean, w_tip=wl, sat_count=sat_count,
-                stick_share=stick_count / n, freqs=plant.beam.freqs_hz().tolist())
+    out = dict(cmd=cmd, applied=applied, meas=meas, clean=clean, w_tip=wl, sat_count=sat_count,
+               stick_share=stick_count / n, freqs=plant.beam.freqs_hz().tolist())
+    if bl:
+        out.update(gear_torque=gear, gap_share=gap_count / n)
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -483,6 +578,13 @@ def scenarios():
         [_eff("coulomb_friction", tau_c=0.010, tau_s=0.015, dv=0.005),
          _eff("extra_mode", frequency=29.0, zeta=0.025, input_gain=1.0, gains={"eps_base": 10.0})],
         ref_kw=dict(f1=40.0), nominal=dict(m_tip=0.12))
+    # gear backlash between motor (J_motor) and hub; the nominal J_hub lumps both. Appended last
+    # so that the random streams (seed, scenario index) of the scenarios above stay unchanged.
+    jm = 0.0008
+    k_bl = float(fmt(jm * (2 * math.pi * 200.0) ** 2))
+    add("backlash", "steps",
+        [_eff("backlash", width=0.004, J_motor=jm, stiffness=k_bl,
+              damping=float(fmt(2 * 0.5 * math.sqrt(k_bl * jm))))])
     # resolve parameter:X effects
     for name, sc in S.items():
         for e in sc["effects"]:
@@ -610,6 +712,21 @@ def run_scenario(name, out, duration=20.0, seed=1, replay=True, quiet=False):
                 replay_note="recorded input replayed open loop through the nominal plant "
                             "(8 modes, no effects); residual RMS / noise sigma and / signal RMS",
                 cpu_s=None)
+    if "gear_torque" in res:
+        g = res["gear_torque"]
+        summ["gear_torque_rms"] = float(np.sqrt(np.mean(g**2)))
+        summ["gap_share"] = res["gap_share"]
+        summ["gear_minus_commanded_torque_rms"] = float(np.sqrt(np.mean((g - res["cmd"])**2)))
+        bl = next(e["parameters"] for e in sc["effects"] if e["effect"] == "backlash")
+        truth["simulation"]["backlash"] = (
+            "motor coordinate theta_m (inertia J_motor) driven by the input; gear torque "
+            "tau_g = k dz(theta_m - theta) + c (theta_m' - theta')[|theta_m - theta| > b], "
+            "b = width/2, acts on the hub theta; hub inertia behind the gear J_hub - J_motor = "
+            "%s (truth_params J_hub is the lumped motor+hub value); encoder and controller read "
+            "the link side theta; gear mode (free / contact +-) taken at the start of each "
+            "substep and integrated by its exact ZOH matrix exponential; a substep in which the "
+            "mode changes is redone in %d micro steps"
+            % (fmt(sc["truth"]["J_hub"] - bl["J_motor"]), BACKLASH_MICRO))
     cpu = time.process_time() - t0
     summ["cpu_s"] = cpu
     summ["cpu_truth_s"] = cpu_truth
@@ -620,6 +737,8 @@ def run_scenario(name, out, duration=20.0, seed=1, replay=True, quiet=False):
         line = "%-30s %s=%.3g th=%.3g eb=%.3g em=%.3g at=%.3g wtip=%.3gmm sat=%.1f%% stick=%.1f%%" % (
             name, inp, rms[inp], rms["theta_hub"], rms["eps_base"], rms["eps_mid"], rms["a_tip"],
             1e3 * summ["w_tip_rms"], 100 * summ["saturated_share"], 100 * summ["stick_share"])
+        if "gap_share" in summ:
+            line += " gap=%.1f%% gear=%.3g" % (100 * summ["gap_share"], summ["gear_torque_rms"])
         if vis:
             line += " | replay/noise th=%.3g eb=%.3g em=%.3g at=%.3g" % tuple(vis[s] for s in SENSORS)
         line += " | cpu %.1fs" % cpu
