@@ -15,6 +15,7 @@
 #include "problems/model_io.hpp"
 #include "problems/yaml_field.hpp"
 #include "solvers/diagnose.hpp"
+#include "solvers/simulate.hpp"
 #include "test_support.hpp"
 
 using namespace flexinv;
@@ -186,4 +187,47 @@ TEST(Diagnose, DataErrorsNameTheFileColumnAndRow) {
   Measurement m = load_measurement(write("strain.csv", strain_only), *model);
   test::expect_contains(test::error_of([&] { compare_to_measurement(*model, m); }),
                         {"strain.csv", "hub_angle"});
+}
+
+TEST(Diagnose, AnActuatorEffectOnTheSecondJointIsFoundThere) {
+  // Spong's 2-link arm (horizontal, elastic joints), viscous friction on the second motor only,
+  // simulated by flexinv itself from smooth open-loop torques with sensor quantisation. This
+  // checks the per-input candidates (the physics oracles are the truth-simulator cases above):
+  // the finding must name input tau2 and its coefficient.
+  std::string y = read_text_file(test::example("models/spong_2link_horizontal.yaml"));
+  const std::string bare = y;
+  y += "\neffects: [{type: viscous_friction, input: tau2, b: 0.3}]\n";
+  auto truth = load_model_text(y, "<truth>");
+  const int N = 2001;
+  Vec t = Vec::LinSpaced(N, 0.0, 2.0);
+  auto u = [](double s, double* out) {
+    out[0] = 0.4 * std::sin(2 * M_PI * 1.3 * s) + 0.2 * std::sin(2 * M_PI * 3.1 * s);
+    out[1] = 0.3 * std::sin(2 * M_PI * 1.7 * s + 0.5) + 0.15 * std::sin(2 * M_PI * 4.3 * s);
+  };
+  SimulationOptions so;
+  so.rtol = 1e-10;
+  SimulationResult r = simulate(*truth, u, truth->initial_q(), truth->initial_v(), t, so);
+  ASSERT_TRUE(r.ok) << r.message;
+  const fs::path dir = fs::path(FLEXINV_TRUTH_DIR) / "spong_tau2";
+  fs::create_directories(dir);
+  std::ofstream csv((dir / "data.csv").string());
+  csv.precision(12);
+  csv << "t,tau1,tau2,q1,q2,motor1,motor2\n";
+  const double quantum = 2 * M_PI / 65536;  // 16-bit encoders
+  for (int k = 0; k < N; ++k) {
+    double in[2];
+    u(t(k), in);
+    csv << t(k) << "," << in[0] << "," << in[1];
+    for (const char* s : {"q1", "q2", "motor1", "motor2"})
+      csv << "," << quantum * std::round(r.y(k, truth->sensor_index(s)) / quantum);
+    csv << "\n";
+  }
+  csv.close();
+  auto model = load_model_text(bare, "<bare>");
+  Measurement data = load_measurement((dir / "data.csv").string(), *model);
+  DiagnoseOptions o;
+  Diagnosis d = diagnose(bare, "<bare>", data, o);
+  ASSERT_EQ(d.verdict, "viscous_friction") << d.verdict_reason;
+  EXPECT_EQ(d.findings.front().target, "tau2");
+  EXPECT_NEAR(parameter(d.findings.front(), "b"), 0.3, 0.06);
 }
