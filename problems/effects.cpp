@@ -8,6 +8,7 @@
 
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
+#include "problems/serial_arm.hpp"
 #include "problems/yaml_field.hpp"
 
 namespace flexinv {
@@ -112,7 +113,8 @@ std::vector<EffectSpec> parse_effects(const Field& list, const Model& base) {
     const auto& params = effect_parameters(e.type);
     std::set<std::string> keys = {"type"};
     for (const auto& p : params) keys.insert(p.name);
-    const bool per_input = e.type != "sensor_offset" && e.type != "amplitude_dependent_stiffness";
+    const bool per_input = e.type != "sensor_offset" &&
+                           (e.type != "amplitude_dependent_stiffness" || base.type() == "serial_arm");
     if (per_input) keys.insert("input");
     if (e.type == "sensor_offset") keys.insert("sensor");
     if (e.type == "extra_mode") keys.insert("gains");
@@ -134,8 +136,19 @@ std::vector<EffectSpec> parse_effects(const Field& list, const Model& base) {
       e.sensor = f.required("sensor").text();
       if (base.sensor_index(e.sensor) < 0) f["sensor"].fail("unknown sensor of this model");
     }
-    if (e.type == "amplitude_dependent_stiffness" && base.type() != "flexible_link")
-      f["type"].fail("amplitude_dependent_stiffness is available for flexible_link models only");
+    if (e.type == "amplitude_dependent_stiffness" && base.type() != "flexible_link" &&
+        base.type() != "serial_arm")
+      f["type"].fail("amplitude_dependent_stiffness is available for flexible_link models (the "
+                     "beam) and serial_arm models (an elastic joint's spring)");
+    if (e.type == "amplitude_dependent_stiffness" && base.type() == "serial_arm") {
+      const auto& arm = dynamic_cast<const SerialArm&>(base);
+      const int m = actuated_coordinate(base, base.input_index(e.input));
+      bool elastic = false;
+      for (int i = 0; i < arm.links(); ++i) elastic = elastic || arm.motor_index(i) == m;
+      if (!elastic)
+        f["input"].fail("amplitude_dependent_stiffness needs an elastic joint; input " + e.input +
+                        " drives a rigid one");
+    }
     for (const auto& p : params) {
       double x;
       if (!f.has(p.name)) {
@@ -314,6 +327,15 @@ EffectModel::EffectModel(std::shared_ptr<const Model> base, std::vector<EffectSp
       modes_.push_back(m);
       coordinates_.push_back("extra_mode_" + std::to_string(modes_.size()));
       coordinate_units_.push_back("-");
+    } else if (e.type == "amplitude_dependent_stiffness" && B.type() == "serial_arm") {
+      // The elastic joint whose motor this input drives: spring k d, d = θ_m / G − θ.
+      const auto& arm = dynamic_cast<const SerialArm&>(B);
+      const int m = actuated_coordinate(B, k);
+      for (int i = 0; i < arm.links(); ++i)
+        if (arm.motor_index(i) == m)
+          springs_.push_back({e.get("kappa"), arm.params().joints[i].stiffness,
+                              arm.params().joints[i].gear_ratio, m, arm.theta_index(i)});
+      nonlinear = true;
     } else if (e.type == "amplitude_dependent_stiffness") {
       const auto& link = dynamic_cast<const FlexibleLink&>(B);
       const int n = link.nq() - 1;
@@ -388,6 +410,13 @@ void EffectModel::residual_t(double t, const S* q, const S* v, const S* a, const
       r[1 + i] += factor * f;
     }
   }
+  for (const JointSpring& j : springs_) {
+    // Extra spring force κ d² · k d on both ends of the joint spring.
+    const S d = q[j.motor] / j.gear - q[j.link];
+    const S f = j.kappa * d * d * (j.k * d);
+    r[j.motor] += f / j.gear;
+    r[j.link] -= f;
+  }
   for (const Electric& m : electric_)
     r[m.charge] = m.L * a[m.charge] + m.R * v[m.charge] + m.k_e * v[m.coord] - u[m.input];
   for (const Mode& m : modes_)
@@ -430,6 +459,10 @@ std::vector<double> EffectModel::contact_rates() const {
 
 double EffectModel::elastic_energy(const Vec& q) const {
   double V = base_->elastic_energy(q.head(base_->nq()));
+  for (const JointSpring& j : springs_) {  // ∫ κ k d³ dd
+    const double d = q(j.motor) / j.gear - q(j.link);
+    V += 0.25 * j.kappa * j.k * d * d * d * d;
+  }
   for (const Gap& g : gaps_) {
     const double d = q(g.motor) - q(g.coord), dz = std::abs(d) > g.b ? d - std::copysign(g.b, d) : 0.0;
     V += 0.5 * g.k * dz * dz;

@@ -16,8 +16,10 @@
 //   extra_mode        one coordinate more, a spectator mode η the base model lacks (a torsion
 //                     mode seen by one strain gauge, seed 004):  η̈ + 2ζωη̇ + ω²η = g_u τ, with τ
 //                     the torque of its input; sensors y_s += g_s η. Only g_u·g_s is observable.
-//   amplitude_dependent_stiffness  (flexible_link) the beam's elastic force K_e q_e is scaled by
-//                     (1 + κ w(L)²): hardening κ > 0, softening κ < 0 [1/m²].
+//   amplitude_dependent_stiffness  flexible_link: the beam's elastic force K_e q_e is scaled by
+//                     (1 + κ w(L)²) [κ in 1/m²]; serial_arm: the spring of the elastic joint the
+//                     input drives, k d → k d (1 + κ d²), d = θ_m/G − θ [κ in 1/rad²].
+//                     Hardening κ > 0, softening κ < 0.
 //   sensor_offset     y_s += offset.
 //   backlash          one more coordinate, the motor angle θ_m with inertia J_motor, on the other
 //                     side of a gear gap of total width w: J_m θ̈_m = u − τ_g, and the joint gets
@@ -114,6 +116,7 @@ class EffectModel : public ModelT<EffectModel> {
   struct Mode { int input, coord; double omega, zeta, gain_u; std::vector<std::pair<int, double>> gains; };
   struct Stiffening { double kappa; Mat K_e; Eigen::RowVectorXd tip; };
   struct Gap { int input, coord, motor; double b, Jm, k, c, eps; };
+  struct JointSpring { double kappa, k, gear; int motor, link; };
   std::shared_ptr<const Model> base_;
   std::vector<EffectSpec> effects_;
   std::vector<Friction> friction_;
@@ -121,6 +124,7 @@ class EffectModel : public ModelT<EffectModel> {
   std::vector<Mode> modes_;
   std::vector<Stiffening> stiffening_;
   std::vector<Gap> gaps_;
+  std::vector<JointSpring> springs_;
   std::vector<std::pair<int, double>> offsets_;
   bool linear_ = false;
 };

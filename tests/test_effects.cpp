@@ -7,6 +7,7 @@
 #include "problems/effects.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/model_io.hpp"
+#include "problems/serial_arm.hpp"
 #include "solvers/simulate.hpp"
 #include "solvers/validate.hpp"
 #include "test_support.hpp"
@@ -84,7 +85,8 @@ TEST(Effects, JacobiansOfEveryEffectAgainstFiniteDifferences) {
   std::string spong = read_text_file(test::example("models/spong_2link.yaml"));
   spong += "\neffects:\n  - {type: coulomb_friction, input: tau1, tau_c: 0.1, dv: 0.05}\n"
            "  - {type: viscous_friction, input: tau2, b: 0.01}\n"
-           "  - {type: motor_electrical, input: tau2, R: 1.6, L: 1e-3, k_t: 0.26, k_e: 0.26}\n";
+           "  - {type: motor_electrical, input: tau2, R: 1.6, L: 1e-3, k_t: 0.26, k_e: 0.26}\n"
+           "  - {type: amplitude_dependent_stiffness, input: tau1, kappa: 50}\n";
   auto arm = load_model_text(spong, "<spong>");
   check_jacobians(*arm);
   // Backlash: a motor coordinate behind the gap; Jacobians inside the gap and in contact.
@@ -310,4 +312,29 @@ TEST(Effects, BacklashTransmitsNothingInsideTheGapAndTheFullTorqueOutside) {
   ASSERT_TRUE(later.ok) << later.message;
   const Eigen::Index e = later.t.size() - 1;
   EXPECT_NEAR(later.q(e, motor) - later.q(e, 0), 0.002, 1e-4);  // pressed against one flank
+}
+
+TEST(Effects, AmplitudeDependentStiffnessOfAnElasticJoint) {
+  // Spong's joint spring k d becomes k d (1 + κ d²): the residual of the link coordinate at rest
+  // with the motor turned by G·d changes by exactly −κ k d³.
+  std::string y = read_text_file(test::example("models/spong_2link_horizontal.yaml"));
+  auto bare = load_model_text(y, "<bare>");
+  auto hard = load_model_text(y + "\neffects: [{type: amplitude_dependent_stiffness, input: tau1, kappa: 30}]\n", "<hard>");
+  auto* arm = dynamic_cast<const SerialArm*>(&bare_model(*hard));
+  ASSERT_NE(arm, nullptr);
+  const auto& J = arm->params().joints[0];
+  Vec q = hard->initial_q(), z = Vec::Zero(hard->nq()), u = Vec::Zero(hard->nu());
+  const double d = 0.05;
+  q(arm->motor_index(0)) = J.gear_ratio * (q(arm->theta_index(0)) + d);
+  const Vec r1 = hard->residual(0, q, z, z, u), r0 = bare->residual(0, q, z, z, u);
+  EXPECT_NEAR(r1(arm->theta_index(0)) - r0(arm->theta_index(0)), -30 * J.stiffness * d * d * d,
+              1e-9 * J.stiffness);
+  EXPECT_NEAR(r1(arm->motor_index(0)) - r0(arm->motor_index(0)), 30 * J.stiffness * d * d * d / J.gear_ratio,
+              1e-9 * J.stiffness);
+  expect_contains(error_of([&] {
+                    load_model_text(read_text_file(test::example("models/flexible_2link.yaml")) +
+                                        "\neffects: [{type: amplitude_dependent_stiffness, input: tau1, kappa: 1}]\n",
+                                    "<rigid joints>");
+                  }),
+                  {"effects[0].input", "elastic joint"});
 }
