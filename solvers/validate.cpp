@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <complex>
+#include <cstdio>
+#include <cstdlib>
 #include <unsupported/Eigen/FFT>
 
 #include "problems/effects.hpp"
@@ -262,6 +264,7 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
     record(0);
     const double h = dt / substeps;
     Vec f0(2 * nf), xn(2 * nf), G(2 * nf), dx(2 * nf);
+    long unconverged = 0;
     for (Eigen::Index k = 0; k + 1 < N; ++k) {
       for (int s = 0; s < substeps; ++s) {
         const double s0 = static_cast<double>(s) / substeps, s1 = static_cast<double>(s + 1) / substeps;
@@ -277,12 +280,15 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
           dx.noalias() = newton * G;
           xn -= dx;
           converged = dx.norm() <= 1e-10 * (1.0 + xn.norm());
-          if (!converged && it == 2) refresh(t1, h);
+          if (!converged && (it == 2 || it == 5)) refresh(t1, h);
         }
+        if (!converged) ++unconverged;
         x = xn;
       }
       record(k + 1);
     }
+    if (std::getenv("FLEXINV_DIAGNOSE_TRACE") && unconverged > 0)
+      std::fprintf(stderr, "  validate: %ld substeps without Newton convergence\n", unconverged);
   } else {
     for (Eigen::Index k = 0; k < N; ++k) {
       set_driven(0, k);
