@@ -60,7 +60,7 @@ json finding_json(const Finding& f) {
           {"score_fit", finite(f.score_fit)}, {"score_after", finite(f.score_after)},
           {"improvement", finite(f.improvement)}, {"ranked", finite(f.ranked)},
           {"evaluations", f.evaluations}, {"evidence", f.evidence}};
-  if (!f.target.empty()) j["input"] = f.target;
+  if (!f.target.empty()) j[f.effect == "sensor_offset" ? "sensor" : "input"] = f.target;
   return j;
 }
 
@@ -79,8 +79,7 @@ json report_json(const std::string& command, const std::string& model_name, cons
   json series = {{"t", thin(c.t, step)}, {"measured", json::object()}, {"model", json::object()},
                  {"after", json::object()}};
   const double rate = data.rate_hz();
-  int seg = 256;
-  while (seg * 2 <= c.t.size() / 4 && seg * 2 <= 8 * rate) seg *= 2;
+  const int seg = welch_segment(c.t.size(), rate);
   json spectra = {{"measured", json::object()}, {"residual", json::object()},
                   {"peaks", json::object()}, {"model_modes_hz", json::array()}};
   for (const Peak& p : v.held_modes) spectra["model_modes_hz"].push_back(p.f_hz);
@@ -94,7 +93,8 @@ json report_json(const std::string& command, const std::string& model_name, cons
     spectra["measured"][ch.name] = std::vector<double>(sm.amplitude.data(), sm.amplitude.data() + sm.amplitude.size());
     spectra["residual"][ch.name] = std::vector<double>(sr.amplitude.data(), sr.amplitude.data() + sr.amplitude.size());
     json pk = json::array();
-    for (const Peak& p : find_peaks(sr, 6.0, 4, 1.0)) pk.push_back({{"f_hz", p.f_hz}, {"amplitude", p.amplitude}});
+    for (const Peak& p : residual_peaks(Vec(ch.measured - ch.model), rate))  // as the diagnosis
+      pk.push_back({{"f_hz", p.f_hz}, {"amplitude", p.amplitude}});
     spectra["peaks"][ch.name] = pk;
   }
   spectra["f"] = f;

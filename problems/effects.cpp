@@ -9,6 +9,8 @@
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/serial_arm.hpp"
+#include "problems/signal.hpp"
+#include "problems/text.hpp"
 #include "problems/yaml_field.hpp"
 
 namespace flexinv {
@@ -27,13 +29,6 @@ S smooth_sign(const S& x) {
   return (e - 1.0) / (1.0 + e);
 }
 
-std::string full(double x) {
-  std::ostringstream s;
-  s.precision(10);
-  s << x;
-  return s.str();
-}
-
 }  // namespace
 
 double EffectSpec::get(const std::string& name) const {
@@ -49,20 +44,6 @@ void EffectSpec::set(const std::string& name, double value) {
       return;
     }
   parameters.emplace_back(name, value);
-}
-
-std::string EffectSpec::yaml() const {
-  std::string s = "{type: " + type;
-  if (!input.empty()) s += ", input: " + input;
-  if (!sensor.empty()) s += ", sensor: " + sensor;
-  for (const auto& [k, v] : parameters) s += ", " + k + ": " + full(v);
-  if (!gains.empty()) {
-    s += ", gains: {";
-    for (size_t i = 0; i < gains.size(); ++i)
-      s += (i ? ", " : "") + gains[i].first + ": " + full(gains[i].second);
-    s += "}";
-  }
-  return s + "}";
 }
 
 const std::vector<std::string>& effect_types() {
@@ -207,21 +188,19 @@ bool InputEffects::empty() const {
 }
 
 namespace {
-double interpolate(const Vec& t, const Mat& u, int col, double tq) {
-  const int n = static_cast<int>(t.size());
-  if (tq <= t(0)) return u(0, col);
-  if (tq >= t(n - 1)) return u(n - 1, col);
-  int k = static_cast<int>(std::upper_bound(t.data(), t.data() + n, tq) - t.data()) - 1;
-  double s = (tq - t(k)) / (t(k + 1) - t(k));
-  return (1 - s) * u(k, col) + s * u(k + 1, col);
+/// Column k of u read at t + shift (linear, end values held).
+Vec shifted(const Vec& t, const Mat& u, int k, double shift) {
+  SampledSignal sig(t, u.col(k), Interpolation::linear);
+  Vec out(t.size());
+  for (Eigen::Index i = 0; i < t.size(); ++i) sig.eval(t(i) + shift, &out(i));
+  return out;
 }
 }  // namespace
 
 Mat InputEffects::apply(const Vec& t, const Mat& u) const {
   Mat out = u;
   for (int k = 0; k < u.cols(); ++k) {
-    if (k < static_cast<int>(delay.size()) && delay[k] != 0)
-      for (int i = 0; i < u.rows(); ++i) out(i, k) = interpolate(t, u, k, t(i) - delay[k]);
+    if (k < static_cast<int>(delay.size()) && delay[k] != 0) out.col(k) = shifted(t, u, k, -delay[k]);
     if (k < static_cast<int>(limit.size()) && std::isfinite(limit[k]))
       out.col(k) = out.col(k).cwiseMax(-limit[k]).cwiseMin(limit[k]);
   }
@@ -235,12 +214,11 @@ Mat InputEffects::invert(const Vec& t, const Mat& u, const std::vector<std::stri
       Eigen::Index i;
       double peak = u.col(k).cwiseAbs().maxCoeff(&i);
       if (peak > limit[k])
-        throw InfeasibleError("input " + names.at(k) + " needs " + full(u(i, k)) + " at t = " +
-                              full(t(i)) + " s, beyond its actuator_saturation limit ±" +
-                              full(limit[k]) + ": slow the path down or raise the limit");
+        throw InfeasibleError("input " + names.at(k) + " needs " + num_text(u(i, k)) + " at t = " +
+                              num_text(t(i)) + " s, beyond its actuator_saturation limit ±" +
+                              num_text(limit[k]) + ": slow the path down or raise the limit");
     }
-    if (k < static_cast<int>(delay.size()) && delay[k] != 0)
-      for (int i = 0; i < u.rows(); ++i) out(i, k) = interpolate(t, u, k, t(i) + delay[k]);
+    if (k < static_cast<int>(delay.size()) && delay[k] != 0) out.col(k) = shifted(t, u, k, delay[k]);
   }
   return out;
 }
@@ -451,10 +429,18 @@ double EffectModel::kinetic_energy(const Vec& q, const Vec& v) const {
   return T;
 }
 
-std::vector<double> EffectModel::contact_rates() const {
-  std::vector<double> r;
-  for (const Gap& g : gaps_) r.push_back(std::sqrt(g.k / g.Jm));
-  return r;
+std::vector<ActuatorState> EffectModel::actuator_states() const {
+  std::vector<ActuatorState> out;
+  for (const Electric& m : electric_)
+    out.push_back({ActuatorState::charge, inputs_[m.input], m.charge, m.coord, 0.0});
+  for (const Gap& g : gaps_)
+    out.push_back({ActuatorState::motor, inputs_[g.input], g.motor, g.coord, std::sqrt(g.k / g.Jm)});
+  return out;
+}
+
+std::vector<ActuatorState> actuator_states(const Model& model) {
+  if (auto* em = dynamic_cast<const EffectModel*>(&model)) return em->actuator_states();
+  return {};
 }
 
 double EffectModel::elastic_energy(const Vec& q) const {

@@ -55,8 +55,6 @@ struct EffectSpec {
 
   double get(const std::string& name) const;
   void set(const std::string& name, double value);
-  /// `{type: …, input: …, tau_c: …}` — one line of YAML flow style, full precision.
-  std::string yaml() const;
 };
 
 /// Every effect identifier the library knows (DESIGN.md, issue #6), in documentation order.
@@ -87,6 +85,17 @@ struct InputEffects {
 };
 InputEffects input_effects(const std::vector<EffectSpec>& effects, const Model& model);
 
+/// A coordinate an effect adds on the actuator side of an input: the armature charge of
+/// motor_electrical (its rate is the current) or the motor angle behind a backlash gap.
+struct ActuatorState {
+  enum Kind { charge, motor } kind;
+  std::string input;
+  int coord = -1;  ///< the added coordinate
+  int joint = -1;  ///< the coordinate the input drives
+  /// backlash: contact frequency [rad/s] (the gap is open at rest, so a linearisation there
+  /// does not see it); 0 otherwise.
+  double contact_rate = 0;
+};
 /// Base model plus the effects that change the equations of motion or the sensors.
 class EffectModel : public ModelT<EffectModel> {
  public:
@@ -106,9 +115,7 @@ class EffectModel : public ModelT<EffectModel> {
   double potential_energy(const Vec& q) const override;
   double elastic_energy(const Vec& q) const override;
   Mat rigid_embedding() const override;
-  /// Contact frequencies of the backlash effects [rad/s] (the gap is open at rest, so a
-  /// linearisation there does not see them).
-  std::vector<double> contact_rates() const;
+  std::vector<ActuatorState> actuator_states() const;
 
  private:
   struct Friction { int coord; double tau_c, tau_s, dv, b; };
@@ -128,6 +135,9 @@ class EffectModel : public ModelT<EffectModel> {
   std::vector<std::pair<int, double>> offsets_;
   bool linear_ = false;
 };
+
+/// The actuator states of a model (none for a model without such effects).
+std::vector<ActuatorState> actuator_states(const Model& model);
 
 /// The base model alone if no effect changes its equations, else an EffectModel.
 std::shared_ptr<Model> with_effects(std::shared_ptr<Model> base,

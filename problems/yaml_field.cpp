@@ -1,5 +1,7 @@
 #include "problems/yaml_field.hpp"
 
+#include "problems/text.hpp"
+
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -13,12 +15,6 @@ std::string join(const std::vector<std::string>& v) {
   return s;
 }
 std::string with_unit(const std::string& unit) { return unit.empty() ? "" : " [" + unit + "]"; }
-std::string fmt_num(double x) {
-  std::ostringstream os;
-  os.precision(12);
-  os << x;
-  return os.str();
-}
 }  // namespace
 
 std::string read_text_file(const std::string& path) {
@@ -124,7 +120,7 @@ double Field::non_negative(const std::string& unit) const {
 double Field::in_range(double lo, double hi, const std::string& unit) const {
   double x = number(unit);
   if (!(x >= lo && x <= hi))
-    fail("must be between " + fmt_num(lo) + " and " + fmt_num(hi) + with_unit(unit));
+    fail("must be between " + num_text(lo, 12) + " and " + num_text(hi, 12) + with_unit(unit));
   return x;
 }
 

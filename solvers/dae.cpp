@@ -18,7 +18,7 @@
 #include "problems/path.hpp"
 #include "solvers/hermite.hpp"
 #include "solvers/replay.hpp"
-#include "solvers/text.hpp"
+#include "problems/text.hpp"
 
 namespace flexinv {
 

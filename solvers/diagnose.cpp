@@ -13,17 +13,11 @@
 #include "problems/flexible_link.hpp"
 #include "problems/model_io.hpp"
 #include "problems/yaml_field.hpp"
-#include "solvers/text.hpp"
+#include "problems/text.hpp"
 
 namespace flexinv {
 
 namespace {
-
-int welch_segment(Eigen::Index n, double rate) {
-  int seg = 256;
-  while (seg * 2 <= n / 4 && seg * 2 <= 8 * rate) seg *= 2;
-  return seg;
-}
 
 double mean_nrmse(const DataComparison& c, const std::vector<char>& mask) {
   double s = 0;
@@ -79,12 +73,6 @@ YAML::Node with_effect(const YAML::Node& root, const EffectSpec& e) {
   return n;
 }
 
-YAML::Node with_parameter(const YAML::Node& root, const std::string& name, double value) {
-  YAML::Node n = YAML::Clone(root);
-  n["parameters"][name] = value;
-  return n;
-}
-
 std::string emit(const YAML::Node& n) {
   YAML::Emitter out;
   out.SetDoublePrecision(10);
@@ -99,7 +87,7 @@ struct Candidate {
   std::vector<double> x0, lo, hi;
   std::function<YAML::Node(const std::vector<double>&)> build;
   std::string evidence;
-  std::string target;  ///< input the effect acts on, when the model has several
+  std::string target;  ///< sensor (sensor_offset) or input (several inputs) it acts on
   std::vector<std::string> fixed;
   /// Optional closed-form post step (extra_mode gains, sensor offsets): given the comparison of
   /// the built model on the fit part, returns the cost and may fill extra parameters.
@@ -230,7 +218,6 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   cx.base = D.baseline.comparison;
   const DataComparison& bf = cx.base;
   const double rate = data.rate_hz();
-  const int seg = welch_segment(N, rate);
   const std::string first_input = base->inputs().at(0);
 
   // --- signatures on the fit part ---------------------------------------------------------
@@ -262,6 +249,27 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     c.evidence = std::move(evidence);
     c.target = target;
     cands.push_back(std::move(c));
+  };
+  // A physical parameter of the model file: `set` writes the value into a copy of the file.
+  auto parameter_candidate = [&](const std::string& name, double v0, double lo, double hi,
+                                 std::function<void(YAML::Node&, double)> set, std::string evidence) {
+    Candidate c;
+    c.effect = "parameter:" + name;
+    c.names = {name};
+    c.x0 = {v0};
+    c.lo = {lo};
+    c.hi = {hi};
+    YAML::Node r = cx.root;
+    c.build = [r, set](const std::vector<double>& x) {
+      YAML::Node n = YAML::Clone(r);
+      set(n, x[0]);
+      return n;
+    };
+    c.evidence = std::move(evidence);
+    cands.push_back(std::move(c));
+  };
+  auto link_parameter = [](const std::string& p) {
+    return [p](YAML::Node& n, double x) { n["parameters"][p] = x; };
   };
 
   // Effects at each actuator: from the torque balance of the coordinate it drives.
@@ -372,17 +380,9 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
         const auto& lp = dynamic_cast<const FlexibleLink&>(bare_model(*base)).params();
         const double v0 = p == "J_hub" ? lp.J_hub : lp.m_tip;
         if (!(v0 > 0)) continue;
-        Candidate cand;
-        cand.effect = "parameter:" + p;
-        cand.names = {p};
-        cand.x0 = {v0};
-        cand.lo = {0.4 * v0};
-        cand.hi = {2.5 * v0};
-        YAML::Node r = cx.root;
-        cand.build = [r, p](const std::vector<double>& x) { return with_parameter(r, p, x[0]); };
-        cand.evidence = p == "J_hub" ? "residual hub torque follows the hub acceleration (correlation " + g3(rho_a) + "): inertia"
-                                     : "payload mass changes hub inertia and mode frequencies";
-        cands.push_back(std::move(cand));
+        parameter_candidate(p, v0, 0.4 * v0, 2.5 * v0, link_parameter(p),
+                            p == "J_hub" ? "residual hub torque follows the hub acceleration (correlation " + g3(rho_a) + "): inertia"
+                                         : "payload mass changes hub inertia and mode frequencies");
       }
   }
 
@@ -394,7 +394,7 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   for (size_t i = 0; i < sensors.size(); ++i) {
     const Channel& ch = *sensors[i];
     Vec res = ch.measured - ch.model;
-    for (const Peak& p : find_peaks(welch(res, rate, std::min(seg, static_cast<int>(2 * rate))), 4.0, 6, 1.0)) {
+    for (const Peak& p : residual_peaks(res, rate)) {
       double nearest = 1e300, nf = 0;
       for (const Peak& m : modes)
         if (std::abs(m.f_hz - p.f_hz) < nearest) {
@@ -493,14 +493,6 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
       const auto& lp = dynamic_cast<const FlexibleLink&>(bare_model(*base)).params();
       const double v0 = p == "E" ? lp.beam.E : lp.zeta;
       if (p == "E" && !(v0 > 0)) continue;
-      Candidate cand;
-      cand.effect = "parameter:" + p;
-      cand.names = {p};
-      cand.x0 = {v0};
-      cand.lo = {p == "zeta" ? std::max(0.2 * v0, 1e-3) : 0.4 * v0};
-      cand.hi = {p == "zeta" ? std::min(5 * v0 + 0.01, 0.5) : 2.5 * v0};
-      YAML::Node r = cx.root;
-      cand.build = [r, p](const std::vector<double>& x) { return with_parameter(r, p, x[0]); };
       std::string damp;
       if (!D.baseline.channels.empty())
         for (const auto& ch : D.baseline.channels)
@@ -515,9 +507,10 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
                                   ", the model's " + g3(best->zeta);
             break;
           }
-      cand.evidence = damp.empty() ? (p == "E" ? "mode frequencies differ" : "mode damping differs")
-                                   : damp + (p == "E" ? ": stiffness parameter" : ": damping parameter");
-      cands.push_back(std::move(cand));
+      parameter_candidate(p, v0, p == "zeta" ? std::max(0.2 * v0, 1e-3) : 0.4 * v0,
+                          p == "zeta" ? std::min(5 * v0 + 0.01, 0.5) : 2.5 * v0, link_parameter(p),
+                          damp.empty() ? (p == "E" ? "mode frequencies differ" : "mode damping differs")
+                                       : damp + (p == "E" ? ": stiffness parameter" : ": damping parameter"));
     }
   }
   if (type == "serial_arm") {
@@ -532,22 +525,11 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
           const double v0 = v.as<double>();
           if (!(v0 > 0)) continue;
           const std::string name = list + "[" + std::to_string(i) + "]." + key;
-          Candidate cand;
-          cand.effect = "parameter:" + name;
-          cand.names = {name};
-          cand.x0 = {v0};
-          cand.lo = {0.1 * v0};
-          cand.hi = {10 * v0};
-          YAML::Node r = cx.root;
-          cand.build = [r, list, i, key](const std::vector<double>& x) {
-            YAML::Node n = YAML::Clone(r);
-            n[list][i][key] = x[0];
-            return n;
-          };
-          cand.evidence = key == "stiffness" || key == "damping"
-                              ? "the torque balance depends on the " + name + " through the measured deflection"
-                              : "the torque balance depends on the " + name + " through the measured acceleration";
-          cands.push_back(std::move(cand));
+          parameter_candidate(
+              name, v0, 0.1 * v0, 10 * v0,
+              [list, i, key](YAML::Node& n, double x) { n[list][i][key] = x; },
+              "the torque balance depends on the " + name + " through the measured " +
+                  (key == "stiffness" || key == "damping" ? "deflection" : "acceleration"));
         }
     }
   }
@@ -568,6 +550,7 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     cand.build = [r, sname](const std::vector<double>& x) {
       return with_effect(r, EffectSpec{"sensor_offset", "", sname, {{"offset", x[0]}}, {}});
     };
+    cand.target = sname;
     cand.evidence = "the residual of " + sname + " has mean " + g3(off0) + " " + ch->unit + " (" +
                     g3(std::abs(off0) / std::max(se, 1e-300)) + " standard errors): sensor offset";
     cands.push_back(std::move(cand));
@@ -577,7 +560,7 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   int idx = 0;
   for (Candidate& c : cands) {
     ++idx;
-    say("diagnose: fitting " + c.effect + (c.effect == "sensor_offset" ? " (" + c.build(c.x0)["effects"][c.build(c.x0)["effects"].size() - 1]["sensor"].as<std::string>() + ")" : "") +
+    say("diagnose: fitting " + c.effect + (c.target.empty() ? "" : " (" + c.target + ")") +
         " (" + std::to_string(idx) + "/" + std::to_string(cands.size()) + ")");
     const size_t n = c.names.size();
     std::vector<bool> logscale(n);

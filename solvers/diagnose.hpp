@@ -49,7 +49,7 @@ Validation validate(const Model& model, const Measurement& data, const ValidateO
 
 struct Finding {
   std::string effect;  ///< effect identifier, or parameter:<name>
-  std::string target;  ///< the input it acts on, when the model has several (else empty)
+  std::string target;  ///< the sensor of a sensor_offset; the input of an actuator effect when the model has several
   std::vector<std::pair<std::string, double>> parameters, uncertainty;
   std::vector<std::string> fixed;  ///< parameters held (not identifiable), with their value text
   double score_fit = 0;    ///< mean NRMSE on the fit part after fitting

@@ -7,7 +7,7 @@
 
 #include "problems/errors.hpp"
 #include "solvers/replay.hpp"
-#include "solvers/text.hpp"
+#include "problems/text.hpp"
 
 namespace flexinv {
 

@@ -7,7 +7,7 @@
 #include <sstream>
 
 #include "problems/errors.hpp"
-#include "solvers/text.hpp"
+#include "problems/text.hpp"
 
 namespace flexinv {
 

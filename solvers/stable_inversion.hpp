@@ -47,7 +47,7 @@ struct StableInversionBvp {
   bool auto_pre = false, auto_post = false;
   Vec mesh;                          ///< initial mesh (100 Hz)
   Mat guess;                         ///< initial guess on it
-  BvpOptions options{1e-6, 0, 500000, 30};
+  BvpOptions options{1e-6, 0, 500000, 30, {}};
   /// g(t) = ẋ_N at the rest values (x_S, u from the algebraic equations) = g0 + E vec(Yd(t)).
   Vec forcing(double t) const;
   BvpProblem problem();              ///< refers to this object

@@ -10,7 +10,7 @@
 #include "problems/effects.hpp"
 #include "problems/errors.hpp"
 #include "problems/signal.hpp"
-#include "solvers/text.hpp"
+#include "problems/text.hpp"
 
 namespace flexinv {
 
@@ -92,24 +92,6 @@ Vec savitzky_golay(const Vec& x, double dt, int window, int deriv) {
 }
 
 namespace {
-
-/// Motor coordinates behind a backlash gap, with the joint coordinate they drive.
-std::vector<std::pair<int, int>> gap_coordinates(const Model& model) {
-  std::vector<std::pair<int, int>> g;
-  const Model& bare = bare_model(model);
-  for (int j = 0; j < model.nq(); ++j)
-    if (model.coordinates()[j].rfind("backlash_", 0) == 0)
-      g.emplace_back(j, actuated_coordinate(bare, bare.input_index(model.coordinates()[j].substr(9))));
-  return g;
-}
-
-/// Coordinates that carry actuator currents (motor_electrical charges).
-std::vector<int> charge_coordinates(const Model& model) {
-  std::vector<int> c;
-  for (int j = 0; j < model.nq(); ++j)
-    if (model.coordinates()[j].rfind("charge_", 0) == 0) c.push_back(j);
-  return c;
-}
 
 /// Sensors that read one coordinate directly (y = q_j): they drive the comparison.
 std::vector<std::pair<int, int>> driving_pairs(const Model& model, const Measurement& data) {
@@ -233,9 +215,9 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
       substeps = std::max(substeps, static_cast<int>(std::ceil(need)));
     }
   }
-  if (auto* em = dynamic_cast<const EffectModel*>(&model))
-    for (double w : em->contact_rates())  // closed gaps: not in the linearisation at rest
-      substeps = std::max(substeps, static_cast<int>(std::ceil(w * dt / 0.25)));
+  const std::vector<ActuatorState> actuators = actuator_states(model);
+  for (const ActuatorState& s : actuators)  // closed gaps: not in the linearisation at rest
+    substeps = std::max(substeps, static_cast<int>(std::ceil(s.contact_rate * dt / 0.25)));
   substeps = std::min(substeps, 50);
   Vec x = Vec::Zero(2 * nf);
   for (int i = 0; i < nf; ++i) {
@@ -320,30 +302,24 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
     cmp.channels.push_back(std::move(ch));
   }
   // Torque balance of each driven coordinate an actuator acts on.
-  const std::vector<int> charges = charge_coordinates(model);
-  const auto gaps = gap_coordinates(model);
-  for (int j : cmp.driven) {
-    Mat du;
-    Vec z = Vec::Zero(nq);
+  // An input acts on coordinate j directly (∂r_j/∂u ≠ 0) or through an actuator state.
+  Mat du;
+  {
+    const Vec z = Vec::Zero(nq);
     model.residual_jacobians(0.0, model.initial_q(), z, z, Vec::Zero(nu), nullptr, nullptr,
                              nullptr, &du);
-    Mat dv;
-    model.residual_jacobians(0.0, model.initial_q(), z, z, Vec::Zero(nu), nullptr, &dv, nullptr,
-                             nullptr);
-    bool actuated = du.row(j).norm() > 0;
-    for (int c : charges) actuated = actuated || dv(j, c) != 0;
-    for (auto [m, jj] : gaps) actuated = actuated || jj == j;
-    if (!actuated) continue;
-    Channel ch{"torque_" + model.coordinates()[j], "N m", "torque_balance", Vec(N), Vec(N), j, ""};
-    {
-      int k = -1;
-      if (du.row(j).norm() > 0) du.row(j).cwiseAbs().maxCoeff(&k);
-      if (k >= 0) ch.input = model.inputs()[k];
-      for (int c : charges)
-        if (k < 0 && dv(j, c) != 0) ch.input = model.coordinates()[c].substr(7);  // charge_<input>
-      for (auto [m, jj] : gaps)
-        if (jj == j) ch.input = model.coordinates()[m].substr(9);  // backlash_<input>
+  }
+  for (int j : cmp.driven) {
+    std::string input;
+    if (du.row(j).norm() > 0) {
+      int k;
+      du.row(j).cwiseAbs().maxCoeff(&k);
+      input = model.inputs()[k];
     }
+    for (const ActuatorState& s : actuators)
+      if (s.joint == j) input = s.input;
+    if (input.empty()) continue;
+    Channel ch{"torque_" + model.coordinates()[j], "N m", "torque_balance", Vec(N), Vec(N), j, input};
     if (model.coordinate_units()[j] == "m") ch.unit = "N";
     const auto frictions = coulomb_frictions(model);
     for (Eigen::Index k = 0; k < N; ++k) {
@@ -354,10 +330,13 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
       Vec qk = cmp.q.row(k).transpose(), vk = cmp.v.row(k).transpose(),
           ak = cmp.a.row(k).transpose();
       const double full = model.residual(data.t(k), qk, vk, ak, uk)(j);
-      for (int c : charges) vk(c) = 0;
-      for (auto [m, jj] : gaps) {  // the gear torque off: the motor centred in the gap
-        qk(m) = qk(jj);
-        vk(m) = vk(jj);
+      for (const ActuatorState& s : actuators) {  // the actuators off: no current, no gear torque
+        if (s.kind == ActuatorState::charge) {
+          vk(s.coord) = 0;
+        } else {  // the motor centred in the gap
+          qk(s.coord) = qk(s.joint);
+          vk(s.coord) = vk(s.joint);
+        }
       }
       double passive = model.residual(data.t(k), qk, vk, ak, Vec::Zero(nu))(j);
       const double delivered = passive - full;
@@ -465,6 +444,17 @@ WelchSums welch_sums(const Vec& x, const Vec& y, double rate, int seg) {
   return S;
 }
 }  // namespace
+
+int welch_segment(Eigen::Index n, double rate) {
+  int seg = 256;
+  while (seg * 2 <= n / 4 && seg * 2 <= 8 * rate) seg *= 2;
+  return seg;
+}
+
+std::vector<Peak> residual_peaks(const Vec& residual, double rate_hz) {
+  const int seg = std::min(welch_segment(residual.size(), rate_hz), static_cast<int>(2 * rate_hz));
+  return find_peaks(welch(residual, rate_hz, seg), 4.0, 6, 1.0);
+}
 
 Spectrum welch(const Vec& x, double rate_hz, int segment) {
   WelchSums S = welch_sums(x, x, rate_hz, segment);

@@ -86,6 +86,10 @@ ChannelError channel_error(const Vec& t, const Vec& measured, const Vec& model, 
 ChannelError channel_error(const Vec& t, const Vec& measured, const Vec& model,
                            const std::vector<char>& mask);
 
+/// The Welch segment used for a record: a power of two, at most a quarter of the samples and
+/// 8 s of data, at least 256.
+int welch_segment(Eigen::Index samples, double rate_hz);
+
 /// Amplitude spectrum (Welch, Hann windows, 50 % overlap) of a uniformly sampled signal with its
 /// mean removed; `segment` samples per window (a power of two is fastest).
 struct Spectrum {
@@ -103,6 +107,10 @@ struct Peak {
 /// first, at most `max_peaks`.
 std::vector<Peak> find_peaks(const Spectrum& s, double min_prominence, int max_peaks,
                              double f_min = 0);
+
+/// Peaks of a residual's spectrum that the diagnosis and the report mark: segments of at most
+/// 2 s (0.5 Hz resolution), 4x above the running median, above 1 Hz, the 6 strongest.
+std::vector<Peak> residual_peaks(const Vec& residual, double rate_hz);
 
 /// Modes of the free coordinates with the driven ones held (what the comparison excites):
 /// frequency [Hz] and damping ratio, from the linearisation at rest.

@@ -117,8 +117,7 @@ TEST_P(HiddenEffect, IsNamedFittedAndApplied) {
     const double got = parameter(top, fit_name);
     EXPECT_NEAR(got, want, 0.2 * std::abs(want)) << c.effect << "." << fit_name;
   }
-  if (c.effect == "sensor_offset")
-    EXPECT_NE(top.model_yaml.find("sensor: " + tp["sensor"].get<std::string>()), std::string::npos);
+  if (c.effect == "sensor_offset") EXPECT_EQ(top.target, tp["sensor"].get<std::string>());
   // The applied model: diagnosing it again finds nothing more.
   Round again = diagnose_round(dir, r.applied, "applied2.yaml");
   EXPECT_EQ(again.d.verdict, "none") << again.d.verdict_reason;

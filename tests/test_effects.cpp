@@ -28,17 +28,18 @@ std::shared_ptr<Model> temsrad(const std::string& effects) {
   return load_model_text(temsrad_with(effects), "<temsrad>");
 }
 
-// Max |J_ad − J_fd| relative to the Jacobian's size.
-double fd_error(const Mat& Jad, const std::function<Vec(const Vec&)>& f, const Vec& x) {
-  Mat Jfd(Jad.rows(), x.size());
-  for (Eigen::Index j = 0; j < x.size(); ++j) {
-    const double h = 1e-6 * std::max(1.0, std::abs(x[j]));
-    Vec xp = x, xm = x;
-    xp[j] += h, xm[j] -= h;
-    Jfd.col(j) = (f(xp) - f(xm)) / (2 * h);
-  }
-  return (Jad - Jfd).cwiseAbs().maxCoeff() / std::max(1.0, Jad.cwiseAbs().maxCoeff());
+/// A rest-to-rest request of 0.5 rad in 1 s on `model` (the TEMSRAD link with some effects).
+Request link_request(const std::string& method, const std::string& output,
+                     std::shared_ptr<const Model> model, const std::string& extra = "") {
+  Request r = test::request_text("model: ../models/temsrad_arm.yaml\nmethod: " + method +
+                                 "\noutput: " + output +
+                                 "\npath: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}\n" +
+                                 extra);
+  r.model = std::move(model);
+  return r;
 }
+
+using test::fd_error;
 
 void check_jacobians(const Model& m) {
   const int n = m.nq();
@@ -199,20 +200,10 @@ TEST(Effects, DelayAndSaturationActOnTheInputSignal) {
 
 TEST(Effects, InversionAppliesTheInputEffects) {
   // The rigid inversion of a path with a 20 ms delay gives the undelayed input, 20 ms earlier.
-  const std::string req = R"(
-model: ../models/temsrad_arm.yaml
-method: rigid
-output: theta_hub
-path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0}
-sample_rate: 1000
-options: {replay: false}
-)";
-  InversionResult plain = invert(test::request_text(req));
-  std::string y = read_text_file(test::example("models/temsrad_arm.yaml"));
-  y.replace(y.find("effects: []"), 11, "effects: [{type: input_delay, d: 0.02}]");
-  Request r = test::request_text(req);
-  r.model = load_model_text(y, "<delayed>");
-  InversionResult delayed = invert(r);
+  const std::string opts = "sample_rate: 1000\noptions: {replay: false}\n";
+  InversionResult plain = invert(link_request("rigid", "theta_hub", temsrad(""), opts));
+  InversionResult delayed =
+      invert(link_request("rigid", "theta_hub", temsrad("  - {type: input_delay, d: 0.02}\n"), opts));
   ASSERT_TRUE(delayed.summary.ok()) << delayed.summary.message;
   EXPECT_NEAR(delayed.trajectory.u(300, 0), plain.trajectory.u(320, 0), 1e-12);
   expect_contains(delayed.summary.message, {"input_delay"});
@@ -244,15 +235,7 @@ TEST(Effects, MotorElectricalIsInvertedByTheDaeAndRefusedByRigid) {
   // Voltage input: the servo-constraint inversion gets one more relative degree and returns the
   // voltage; replaying it through the electrical model follows the path.
   auto m = temsrad("  - {type: motor_electrical, R: 2.6, L: 0.18e-3, k_t: 0.6, k_e: 0.6}\n");
-  const std::string req = R"(
-model: ../models/temsrad_arm.yaml
-method: dae
-output: theta_hub
-path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
-sample_rate: 500
-)";
-  Request r = test::request_text(req);
-  r.model = m;
+  Request r = link_request("dae", "theta_hub", m, "sample_rate: 500\n");
   InversionResult res = invert(r);
   ASSERT_TRUE(res.summary.ok()) << res.summary.message;
   EXPECT_LT(res.summary.replay_error_max, 1e-8);
@@ -275,16 +258,8 @@ TEST(Effects, StableInversionWorksWithLinearEffectsAndNamesTheOthers) {
   // The tip of the link is non-minimum phase: bvp. Linear effects (viscous friction, an extra
   // mode, delay) are inverted and replayed; nonlinear ones and the armature charge are refused
   // with the effect named.
-  const std::string req = R"(
-model: ../models/temsrad_arm.yaml
-method: bvp
-output: theta_tip
-path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
-pre_actuation: 0.5
-post_actuation: 0.5
-sample_rate: 500
-)";
-  Request r = test::request_text(req);
+  Request r = link_request("bvp", "theta_tip", nullptr,
+                           "pre_actuation: 0.5\npost_actuation: 0.5\nsample_rate: 500\n");
   r.model = temsrad("  - {type: viscous_friction, b: 0.002}\n  - {type: extra_mode, frequency: 31, zeta: 0.02, gains: {eps_base: 12}}\n");
   InversionResult res = invert(r);
   ASSERT_TRUE(res.summary.ok()) << res.summary.message;

@@ -5,9 +5,11 @@
 #include <random>
 
 #include "model_fixtures.hpp"
+#include "test_support.hpp"
 #include "problems/model.hpp"
 
 using namespace flexinv;
+using flexinv::test::fd_error;
 
 namespace {
 
@@ -28,18 +30,6 @@ State random_state(const Model& m, unsigned seed) {
   }
   for (int i = 0; i < m.nu(); ++i) s.u[i] = d(g);
   return s;
-}
-
-// Max |J_ad − J_fd| relative to the Jacobian's size.
-double fd_error(const Mat& Jad, const std::function<Vec(const Vec&)>& f, const Vec& x) {
-  Mat Jfd(Jad.rows(), x.size());
-  for (Eigen::Index j = 0; j < x.size(); ++j) {
-    const double h = 1e-6 * std::max(1.0, std::abs(x[j]));
-    Vec xp = x, xm = x;
-    xp[j] += h, xm[j] -= h;
-    Jfd.col(j) = (f(xp) - f(xm)) / (2 * h);
-  }
-  return (Jad - Jfd).cwiseAbs().maxCoeff() / std::max(1.0, Jad.cwiseAbs().maxCoeff());
 }
 
 void check_model(const Model& m) {

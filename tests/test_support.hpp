@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <functional>
 #include <string>
 #include <vector>
@@ -14,6 +15,19 @@
 #include "solvers/inversion.hpp"
 
 namespace flexinv::test {
+
+/// Max |J_ad − J_fd| of a Jacobian against central differences of f at x, relative to the
+/// Jacobian's size.
+inline double fd_error(const Mat& Jad, const std::function<Vec(const Vec&)>& f, const Vec& x) {
+  Mat Jfd(Jad.rows(), x.size());
+  for (Eigen::Index j = 0; j < x.size(); ++j) {
+    const double h = 1e-6 * std::max(1.0, std::abs(x[j]));
+    Vec xp = x, xm = x;
+    xp[j] += h, xm[j] -= h;
+    Jfd.col(j) = (f(xp) - f(xm)) / (2 * h);
+  }
+  return (Jad - Jfd).cwiseAbs().maxCoeff() / std::max(1.0, Jad.cwiseAbs().maxCoeff());
+}
 
 /// A request from YAML text, with relative paths resolved as for a file in examples/requests/.
 inline Request request_text(const std::string& yaml) {

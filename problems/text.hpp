@@ -1,4 +1,4 @@
-// Numbers in user-facing messages of the solvers ("at t = 0.515 s", "(1.5, 0.2)").
+// Numbers in user-facing messages ("at t = 0.515 s", "(1.5, 0.2)").
 #pragma once
 
 #include <sstream>
