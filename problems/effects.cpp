@@ -29,6 +29,21 @@ S smooth_sign(const S& x) {
   return (e - 1.0) / (1.0 + e);
 }
 
+/// A ramp max(x, 0) rounded over |x| < h into a parabola (C¹, exactly zero for x ≤ −h, so a gap
+/// passes no torque at all away from its flanks), and its slope.
+template <class S>
+S rounded_ramp(const S& x, double h) {
+  if (value_of(x) <= -h) return S(0.0);
+  if (value_of(x) >= h) return x;
+  return (x + h) * (x + h) / (4 * h);
+}
+template <class S>
+S rounded_step(const S& x, double h) {
+  if (value_of(x) <= -h) return S(0.0);
+  if (value_of(x) >= h) return S(1.0);
+  return (x + h) / (2 * h);
+}
+
 }  // namespace
 
 double EffectSpec::get(const std::string& name) const {
@@ -352,14 +367,11 @@ void EffectModel::residual_t(double t, const S* q, const S* v, const S* a, const
   for (const Electric& m : electric_) ub[m.input] = m.k_t * v[m.charge];
   S gear[kMaxCoordinates];
   for (size_t i = 0; i < gaps_.size(); ++i) {
-    // Smooth dead zone of half-width b and its slope (the contact gate).
-    using std::sqrt;
+    // Dead zone of half-width b with rounded flanks, and its slope (the contact gate).
     const Gap& g = gaps_[i];
     const S d = q[g.motor] - q[g.coord], w = v[g.motor] - v[g.coord];
-    const S s1 = sqrt((d - g.b) * (d - g.b) + g.eps * g.eps),
-            s2 = sqrt((d + g.b) * (d + g.b) + g.eps * g.eps);
-    const S dz = 0.5 * ((d - g.b) + s1) + 0.5 * ((d + g.b) - s2);
-    const S gate = 0.5 * (1.0 + (d - g.b) / s1) + 0.5 * (1.0 - (d + g.b) / s2);
+    const S dz = rounded_ramp(S(d - g.b), g.eps) - rounded_ramp(S(-d - g.b), g.eps);
+    const S gate = rounded_step(S(d - g.b), g.eps) + rounded_step(S(-d - g.b), g.eps);
     gear[i] = g.k * dz + g.c * gate * w;
     ub[g.input] = gear[i];
   }
@@ -434,8 +446,17 @@ std::vector<ActuatorState> EffectModel::actuator_states() const {
   for (const Electric& m : electric_)
     out.push_back({ActuatorState::charge, inputs_[m.input], m.charge, m.coord, 0.0});
   for (const Gap& g : gaps_)
-    out.push_back({ActuatorState::motor, inputs_[g.input], g.motor, g.coord, std::sqrt(g.k / g.Jm)});
+    out.push_back({ActuatorState::motor, inputs_[g.input], g.motor, g.coord, std::sqrt(g.k / g.Jm),
+                   g.b, g.Jm});
   return out;
+}
+
+std::shared_ptr<const Model> EffectModel::without_backlash() const {
+  std::vector<EffectSpec> kept;
+  for (const EffectSpec& e : effects_)
+    if (e.type != "backlash" && e.type != "input_delay" && e.type != "actuator_saturation")
+      kept.push_back(e);
+  return std::make_shared<EffectModel>(base_, std::move(kept));
 }
 
 std::vector<ActuatorState> actuator_states(const Model& model) {

@@ -95,6 +95,8 @@ struct ActuatorState {
   /// backlash: contact frequency [rad/s] (the gap is open at rest, so a linearisation there
   /// does not see it); 0 otherwise.
   double contact_rate = 0;
+  double half_width = 0;  ///< backlash: half the gap [rad or m]
+  double inertia = 0;     ///< backlash: the motor's inertia (mass) behind the gap
 };
 /// Base model plus the effects that change the equations of motion or the sensors.
 class EffectModel : public ModelT<EffectModel> {
@@ -116,6 +118,9 @@ class EffectModel : public ModelT<EffectModel> {
   double elastic_energy(const Vec& q) const override;
   Mat rigid_embedding() const override;
   std::vector<ActuatorState> actuator_states() const;
+  /// The same model without its backlash effects (and without input effects): the torque that
+  /// crosses a gap is then the input itself. Its coordinates are these minus the motors.
+  std::shared_ptr<const Model> without_backlash() const;
 
  private:
   struct Friction { int coord; double tau_c, tau_s, dv, b; };

@@ -375,6 +375,37 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
                       " x velocity: a voltage input through an armature with back-EMF";
       cands.push_back(std::move(cand));
     }
+    if (type == "flexible_link" && !has_effect("backlash", in0) && !has_effect("motor_electrical", in0)) {
+      // A gap: the hub gets nothing while the motor crosses it, just after the command turns.
+      const int after = std::max(1, static_cast<int>(0.02 * rate));
+      double near = 0, far = 0;
+      long nn = 0, nfar = 0, since = 1 << 30;
+      for (Eigen::Index k = 1; k < delivered.size(); ++k) {
+        since = (delivered(k) > 0) != (delivered(k - 1) > 0) ? 0 : since + 1;
+        (since <= after ? near : far) += e(k) * e(k);
+        ++(since <= after ? nn : nfar);
+      }
+      const double turn_ratio = nn && nfar && far > 0 ? std::sqrt(near / nn) / std::sqrt(far / nfar) : 1.0;
+      const double J0 = dynamic_cast<const FlexibleLink&>(bare_model(*base)).params().J_hub;
+      Candidate c;
+      c.effect = "backlash";
+      c.names = {"width", "J_motor"};
+      c.x0 = {0.002, 0.3 * J0};
+      c.lo = {1e-5, 0.02 * J0};
+      c.hi = {0.05, 0.9 * J0};
+      c.fixed = {"J_hub = the model's J_hub - J_motor (the model's hub inertia held both)",
+                 "contact stiffness and damping: defaults (the comparison takes the contact as rigid)"};
+      c.target = target;
+      YAML::Node r = cx.root;
+      c.build = [r, in0, J0](const std::vector<double>& x) {
+        YAML::Node n = with_effect(r, EffectSpec{"backlash", in0, "", {{"width", x[0]}, {"J_motor", x[1]}}, {}});
+        n["parameters"]["J_hub"] = J0 - x[1];
+        return n;
+      };
+      c.evidence = "the residual hub torque is " + g3(turn_ratio) + "x larger in the " +
+                   num_text(1000.0 * after / rate) + " ms after the delivered torque turns: the motor crosses a gap (backlash)";
+      cands.push_back(std::move(c));
+    }
     if (type == "flexible_link")
       for (std::string p : {"J_hub", "m_tip"}) {
         const auto& lp = dynamic_cast<const FlexibleLink&>(bare_model(*base)).params();

@@ -91,6 +91,37 @@ Vec savitzky_golay(const Vec& x, double dt, int window, int deriv) {
   return y;
 }
 
+Vec acceleration_filter(const Vec& g, int window) {
+  // The centre Savitzky–Golay second-derivative kernel c (dt = 1) kills constants and lines, so
+  // c = Δ²κ with κ its double cumulative sum; SG2(x) = κ * Δ²x, and Δ²x ≈ dt² ẍ: K = κ.
+  const int n = static_cast<int>(g.size());
+  int w = std::max(5, window | 1);
+  if (w > n) w = (n - 1) | 1;
+  if (w < 5) return g;
+  Vec impulse = Vec::Zero(w);
+  Vec c(w);
+  for (int i = 0; i < w; ++i) {  // the centre kernel, read off the filter's impulse responses
+    impulse.setZero();
+    impulse(i) = 1;
+    c(i) = savitzky_golay(impulse, 1.0, w, 2)(w / 2);
+  }
+  Vec kappa(w - 2);
+  double s1 = 0, s2 = 0;
+  for (int i = 0; i < w - 2; ++i) {
+    s1 += c(i);
+    s2 += s1;
+    kappa(i) = s2;
+  }
+  const int m = w / 2;
+  Vec y(n);
+  for (int i = 0; i < n; ++i) {
+    double s = 0;
+    for (int l = 0; l < w - 2; ++l) s += kappa(l) * g(std::clamp(i - m + l + 1, 0, n - 1));
+    y(i) = s;
+  }
+  return y;
+}
+
 namespace {
 
 /// Sensors that read one coordinate directly (y = q_j): they drive the comparison.
@@ -113,6 +144,68 @@ std::vector<std::pair<int, int>> driving_pairs(const Model& model, const Measure
   return pairs;
 }
 
+/// The motor behind a backlash gap, estimated from the command and the measured motion of the
+/// joint it drives, with the contact taken as rigid and inelastic (what samples at 1 kHz resolve
+/// of a gear contact): in contact the motor moves with the joint and the gear passes
+/// u − J_m a_joint while that pushes; otherwise the motor flies freely under u until it meets a
+/// wall, where its momentum relative to the joint passes as an impulse.
+struct GapEstimate {
+  Vec torque;   ///< mean gear torque over each sample interval [t_k, t_k+1) (a held input)
+  Vec q, v, a;  ///< the motor at the samples
+};
+GapEstimate estimate_gap(const Vec& u, const Vec& qj, const Vec& vj, const Vec& aj, double dt,
+                         double b, double J, bool hold) {
+  const Eigen::Index N = u.size();
+  constexpr int sub = 16;  // substeps per interval to find the impacts
+  const double h = dt / sub;
+  GapEstimate g{Vec::Zero(N), Vec(N), Vec(N), Vec(N)};
+  int side = 0;  // +1, −1: in contact on that wall (the motor pushes that way); 0: in the gap
+  double qm = qj(0), vm = vj(0);
+  for (Eigen::Index k = 0; k < N; ++k) {
+    g.q(k) = qm;
+    g.v(k) = vm;
+    if (k + 1 == N) {
+      g.torque(k) = side != 0 ? u(k) - J * aj(k) : 0.0;
+      g.a(k) = (u(k) - g.torque(k)) / J;
+      break;
+    }
+    double sum = 0;  // ∫ gear torque over the interval
+    for (int i = 0; i < sub; ++i) {
+      const double s1 = (i + 1.0) / sub, sm = (i + 0.5) / sub;
+      // the joint by cubic Hermite interpolation of the smoothed motion
+      const double h00 = 2 * s1 * s1 * s1 - 3 * s1 * s1 + 1, h10 = s1 * s1 * s1 - 2 * s1 * s1 + s1,
+                   h01 = -2 * s1 * s1 * s1 + 3 * s1 * s1, h11 = s1 * s1 * s1 - s1 * s1;
+      const double qj1 = h00 * qj(k) + h10 * dt * vj(k) + h01 * qj(k + 1) + h11 * dt * vj(k + 1);
+      const double vj1 = (1 - s1) * vj(k) + s1 * vj(k + 1);
+      const double aj_m = (1 - sm) * aj(k) + sm * aj(k + 1);
+      const double um = hold ? u(k) : (1 - sm) * u(k) + sm * u(k + 1);
+      if (side != 0 && side * (um - J * aj_m) <= 0) side = 0;  // the joint runs away: separate
+      if (side != 0) {
+        sum += (um - J * aj_m) * h;
+        qm = qj1 + side * b;
+        vm = vj1;
+        continue;
+      }
+      qm += vm * h + 0.5 * um / J * h * h;
+      vm += um / J * h;
+      const double d = qm - qj1;
+      if (std::abs(d) >= b) {  // impact: the relative momentum passes to the joint
+        side = d > 0 ? 1 : -1;
+        sum += J * (vm - vj1);
+        qm = qj1 + side * b;
+        vm = vj1;
+      }
+    }
+    g.torque(k) = sum / dt;
+    g.a(k) = (u(k) - g.torque(k)) / J;
+  }
+  return g;
+}
+
+DataComparison compare_with_gaps(const Model& model, const Measurement& data,
+                                 const ValidateOptions& opt,
+                                 const std::vector<std::pair<int, int>>& pairs);
+
 }  // namespace
 
 DataComparison compare_to_measurement(const Model& model, const Measurement& data,
@@ -126,6 +219,10 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
                      ": no measured sensor reads a coordinate directly (a hub_angle or joint angle "
                      "sensor that reads nothing else: an extra_mode gain on it makes it a mixture); the comparison drives the flexible dynamics by the measured hub "
                      "motion, so the data must hold one");
+  for (const ActuatorState& s : actuator_states(model))
+    for (auto [c, j] : pairs)
+      if (s.kind == ActuatorState::motor && s.joint == j)
+        return compare_with_gaps(model, data, opt, pairs);
   DataComparison cmp;
   cmp.t = data.t;
   std::vector<bool> is_driven(nq, false);
@@ -322,6 +419,7 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
     Channel ch{"torque_" + model.coordinates()[j], "N m", "torque_balance", Vec(N), Vec(N), j, input};
     if (model.coordinate_units()[j] == "m") ch.unit = "N";
     const auto frictions = coulomb_frictions(model);
+    Vec accel_share(N);
     for (Eigen::Index k = 0; k < N; ++k) {
       // A held command acts on [t_k, t_k+1): around t_k the hub felt half the previous and half
       // this sample (what the smoothed acceleration at t_k averages over).
@@ -340,6 +438,9 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
       }
       double passive = model.residual(data.t(k), qk, vk, ak, Vec::Zero(nu))(j);
       const double delivered = passive - full;
+      // The share of the driven accelerations (smoothed measurements) in what is needed.
+      for (int i : cmp.driven) ak(i) = 0;
+      const double share = passive - model.residual(data.t(k), qk, vk, ak, Vec::Zero(nu))(j);
       for (const CoulombFriction& f : frictions) {
         if (f.coord != j) continue;
         // Exact Karnopp law: the motion is known here.
@@ -348,9 +449,15 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
         passive += std::abs(w) > f.dv ? std::copysign(f.tau_c, w)
                                       : std::clamp(delivered - passive, -f.tau_s, f.tau_s);
       }
-      ch.model(k) = passive;        // what the mechanics need
-      ch.measured(k) = delivered;   // what the actuators deliver
+      ch.model(k) = passive - share;  // what the mechanics need, less the measured inertia share
+      ch.measured(k) = delivered;     // what the actuators deliver
+      accel_share(k) = share;
     }
+    // The measured accelerations are the Savitzky–Golay second derivative of the angles, which is
+    // a filter K of the true accelerations; every other term passes the same K, so that both
+    // sides see one filter (then both are smoothed alike).
+    ch.model = ch.model + accel_share;
+    ch.measured = acceleration_filter(ch.measured, opt.smoothing_window);
     ch.model = savitzky_golay(ch.model, dt, opt.smoothing_window, 0);
     ch.measured = savitzky_golay(ch.measured, dt, opt.smoothing_window, 0);
     cmp.channels.push_back(std::move(ch));
@@ -372,6 +479,79 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
       "since the motion is known).";
   return cmp;
 }
+
+namespace {
+
+/// A model with a backlash gap in front of a measured joint: the gear torque is estimated
+/// (estimate_gap) and the model without the gap is compared, driven by that torque; the motors
+/// are put back into the result.
+DataComparison compare_with_gaps(const Model& model, const Measurement& data,
+                                 const ValidateOptions& opt,
+                                 const std::vector<std::pair<int, int>>& pairs) {
+  const Eigen::Index N = data.t.size();
+  const double dt = (data.t(N - 1) - data.t(0)) / static_cast<double>(N - 1);
+  const auto* em = dynamic_cast<const EffectModel*>(&model);
+  std::shared_ptr<const Model> reduced = em->without_backlash();
+  Measurement through = data;  // the recorded command replaced by what crosses each gap
+  const Mat u_applied = input_effects(model.effect_list(), model).apply(data.t, data.u);
+  through.u = u_applied;
+  std::vector<std::pair<int, GapEstimate>> motors;
+  for (const ActuatorState& s : actuator_states(model)) {
+    if (s.kind != ActuatorState::motor) continue;
+    const auto it = std::find_if(pairs.begin(), pairs.end(), [&](auto p) { return p.second == s.joint; });
+    if (it == pairs.end())
+      throw InputError(data.origin + ": the backlash of input '" + s.input +
+                       "' is in front of a joint that no measured sensor reads directly; the "
+                       "comparison needs that joint's angle");
+    const Vec z = Vec::Zero(model.nq());
+    const double y0 = model.outputs(z, z, z)(data.sensor_index[it->first]);
+    const Vec y = data.y.col(it->first).array() - y0;
+    const int in = static_cast<int>(std::find(model.inputs().begin(), model.inputs().end(), s.input) -
+                                    model.inputs().begin());
+    // Where the motor is in the gap needs the joint angle to a fraction of the gap at the
+    // moment of each impact: a lighter smoothing than the torque balance's (which would smear
+    // an impact over its window); the torque in contact takes the usual acceleration.
+    GapEstimate g = estimate_gap(u_applied.col(in), savitzky_golay(y, dt, opt.gap_window, 0),
+                                 savitzky_golay(y, dt, opt.gap_window, 1),
+                                 savitzky_golay(y, dt, opt.smoothing_window, 2), dt, s.half_width,
+                                 s.inertia, opt.input_hold);
+    through.u.col(in) = g.torque;
+    motors.emplace_back(s.coord, std::move(g));
+  }
+  ValidateOptions held = opt;  // the torque through a gap is known as a mean over each interval
+  held.input_hold = true;
+  DataComparison r = compare_to_measurement(*reduced, through, held);
+  // Back to the model's coordinates.
+  const Eigen::Index nq = model.nq();
+  Mat q = Mat::Zero(N, nq), v = Mat::Zero(N, nq), a = Mat::Zero(N, nq);
+  for (Eigen::Index j = 0; j < nq; ++j) {
+    const auto& names = reduced->coordinates();
+    const auto it = std::find(names.begin(), names.end(), model.coordinates()[j]);
+    if (it == names.end()) continue;
+    const auto jr = it - names.begin();
+    q.col(j) = r.q.col(jr);
+    v.col(j) = r.v.col(jr);
+    a.col(j) = r.a.col(jr);
+  }
+  for (const auto& [coord, g] : motors) {
+    q.col(coord) = g.q;
+    v.col(coord) = g.v;
+    a.col(coord) = g.a;
+  }
+  r.q = std::move(q);
+  r.v = std::move(v);
+  r.a = std::move(a);
+  r.u_applied = u_applied;
+  r.approach +=
+      " The motor behind the backlash is not measured: it is estimated from the recorded command and "
+      "the measured joint motion with a rigid, inelastic gear contact (in contact it moves with the "
+      "joint and passes the command less its own inertia's share; in the gap it flies freely until "
+      "it meets a wall), and that torque drives the model and is the delivered side of the torque "
+      "balance.";
+  return r;
+}
+
+}  // namespace
 
 ChannelError channel_error(const Vec& t, const Vec& measured, const Vec& model, double t_from,
                            double t_to) {

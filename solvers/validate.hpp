@@ -49,6 +49,8 @@ struct ValidateOptions {
   bool input_hold = true;
   double t_from = -1e300, t_to = 1e300;  ///< window the errors are computed on
   std::vector<char> score_mask;  ///< if not empty: the samples errors are computed on instead
+  /// Savitzky–Golay window for the joint angle a backlash gap is estimated against [samples].
+  int gap_window = 11;
 };
 
 /// One compared series.
@@ -120,5 +122,8 @@ Eigen::VectorXcd held_eigenvalues(const Model& model, const std::vector<int>& dr
 
 /// Savitzky–Golay smoothing (order 4) of uniformly sampled x: derivative `deriv` (0, 1, 2).
 Vec savitzky_golay(const Vec& x, double dt, int window, int deriv);
+/// The filter K that the Savitzky–Golay second derivative applies to the accelerations:
+/// savitzky_golay(x, dt, window, 2) ≈ acceleration_filter(ẍ, window) away from the ends.
+Vec acceleration_filter(const Vec& g, int window);
 
 }  // namespace flexinv

@@ -138,7 +138,8 @@ INSTANTIATE_TEST_SUITE_P(
         Case{"parameter_E", "parameter:E", {{"E", "E"}}, ""},
         Case{"parameter_m_tip", "parameter:m_tip", {{"m_tip", "m_tip"}}, ""},
         Case{"parameter_J_hub", "parameter:J_hub", {{"J_hub", "J_hub"}}, ""},
-        Case{"parameter_zeta", "parameter:zeta", {{"zeta", "zeta"}}, ""}),
+        Case{"parameter_zeta", "parameter:zeta", {{"zeta", "zeta"}}, ""},
+        Case{"backlash", "backlash", {{"width", "width"}, {"J_motor", "J_motor"}}, ""}),
     [](const ::testing::TestParamInfo<Case>& i) { return i.param.scenario; });
 
 class NoHiddenEffect : public ::testing::TestWithParam<std::string> {};

@@ -313,3 +313,72 @@ TEST(Effects, AmplitudeDependentStiffnessOfAnElasticJoint) {
                   }),
                   {"effects[0].input", "elastic joint"});
 }
+
+TEST(Validate, AccelerationFilterIsWhatTheSecondDerivativeFilterDoesToAccelerations) {
+  // SG2(x) = K(Δ²x / dt²) exactly (the kernel identity), and Δ²x / dt² = ẍ up to O(ω² dt²).
+  const int n = 600;
+  const double dt = 1e-3, w1 = 2 * M_PI * 3, w2 = 2 * M_PI * 25;
+  Vec x(n), xdd(n), d2(n);
+  for (int i = 0; i < n; ++i) {
+    const double t = i * dt;
+    x(i) = std::sin(w1 * t) + 0.3 * std::cos(w2 * t);
+    xdd(i) = -w1 * w1 * std::sin(w1 * t) - 0.3 * w2 * w2 * std::cos(w2 * t);
+  }
+  for (int i = 1; i + 1 < n; ++i) d2(i) = (x(i - 1) - 2 * x(i) + x(i + 1)) / (dt * dt);
+  for (int w : {11, 31}) {
+    const Vec sg = savitzky_golay(x, dt, w, 2), exact = acceleration_filter(d2, w),
+              approx = acceleration_filter(xdd, w);
+    for (int i = w; i < n - w; ++i) {
+      EXPECT_NEAR(exact(i), sg(i), 1e-9 * xdd.cwiseAbs().maxCoeff()) << "window " << w << " i " << i;
+      EXPECT_NEAR(approx(i), sg(i), std::pow(w2 * dt, 2) / 12 * xdd.cwiseAbs().maxCoeff());
+    }
+  }
+}
+
+TEST(Validate, TheMotorBehindABacklashIsRecoveredFromTheHubAngleAndTheCommand) {
+  // A recording of the link with a gear gap (simulated with the model's stiff contact) under a
+  // reversing torque: the comparison estimates the unmeasured motor from the hub angle and the
+  // command, so the torque balance closes with the gap and does not without it (the nominal hub
+  // inertia holding both).
+  auto gap = temsrad("  - {type: backlash, width: 0.004, J_motor: 0.0008}\n");
+  std::string lumped_text = read_text_file(test::example("models/temsrad_arm.yaml"));
+  lumped_text.replace(lumped_text.find("J_hub: 0.0016"), 13, "J_hub: 0.0024");
+  auto lumped = load_model_text(lumped_text, "<lumped>");
+  const int motor = gap->nq() - 1;
+  auto torque = [](double t) { return 0.02 * std::sin(2 * M_PI * 1.5 * t) + 0.008 * std::sin(2 * M_PI * 7 * t); };
+  const Vec t = Vec::LinSpaced(3001, 0.0, 3.0);
+  SimulationOptions so;
+  so.max_step = 2e-4;
+  auto r = simulate(*gap, [&](double s, double* u) { u[0] = torque(s); }, gap->initial_q(),
+                    gap->initial_v(), t, so);
+  ASSERT_TRUE(r.ok) << r.message;
+  Measurement data;
+  data.origin = "<simulated>";
+  data.t = t;
+  data.u = r.u;
+  data.sensor_index = {gap->sensor_index("theta_hub"), gap->sensor_index("eps_base")};
+  data.y.resize(t.size(), 2);
+  data.y.col(0) = r.y.col(data.sensor_index[0]);
+  data.y.col(1) = r.y.col(data.sensor_index[1]);
+  ValidateOptions vo;
+  vo.input_hold = false;  // a smooth torque, not a held command
+  // The impacts shake the hub faster than the default 31-sample smoothing follows (the flexible
+  // coordinates it drives would lag them); this recording has no noise to smooth.
+  vo.smoothing_window = 11;
+  const DataComparison with = compare_to_measurement(*gap, data, vo);
+  double worst = 0;
+  for (Eigen::Index k = 100; k < t.size() - 100; ++k)
+    worst = std::max(worst, std::abs(with.q(k, motor) - r.q(k, motor)));
+  EXPECT_LT(worst, 0.2 * 0.002) << "motor estimate off by " << worst << " rad";
+  auto torque_nrmse = [&](const Model& m) {
+    const DataComparison c = compare_to_measurement(m, data, vo);
+    for (const Channel& ch : c.channels)
+      if (ch.kind == "torque_balance") return channel_error(c.t, ch.measured, ch.model, 0.1, 2.9).nrmse;
+    ADD_FAILURE() << "no torque balance";
+    return 0.0;
+  };
+  const double e_gap = torque_nrmse(*gap), e_lumped = torque_nrmse(*lumped);
+  std::printf("torque balance NRMSE: with the gap %.4f, lumped %.4f\n", e_gap, e_lumped);
+  EXPECT_LT(e_gap, 0.08);
+  EXPECT_GT(e_lumped, 5 * e_gap);
+}
