@@ -475,7 +475,8 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
       " substep(s) per sample" + (opt.input_hold ? ", the recorded input held over each sample" : "") +
       "). Sensors are compared directly; the hub is compared by its torque balance: the torque the "
       "actuator model delivers from the recorded input against the torque the mechanics need for the "
-      "measured motion, both smoothed by the same filter (Coulomb friction by the exact Karnopp law, "
+      "measured motion, both through the filter the smoothing applies to the measured acceleration, "
+      "then smoothed alike (Coulomb friction by the exact Karnopp law, "
       "since the motion is known).";
   return cmp;
 }
