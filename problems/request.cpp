@@ -19,6 +19,24 @@ Eigen::Index Request::samples() const {
   return static_cast<Eigen::Index>(std::llround((t_end() - t_start()) * sample_rate)) + 1;
 }
 
+std::shared_ptr<const Model> ModelCache::load(const std::string& text, const std::string& origin) {
+  // By text alone: the origin only names the model in the errors of its first parse.
+  const std::string& key = text;
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    for (auto it = models_.begin(); it != models_.end(); ++it)
+      if (it->first == key) {
+        models_.splice(models_.begin(), models_, it);
+        return models_.front().second;
+      }
+  }
+  std::shared_ptr<const Model> m = load_model_text(text, origin);  // may throw: nothing cached
+  std::lock_guard<std::mutex> lk(mu_);
+  models_.emplace_front(key, m);
+  while (models_.size() > capacity_) models_.pop_back();
+  return m;
+}
+
 namespace {
 YAML::Node parse_part(const std::string& text, const std::string& origin, const std::string& what) {
   try {
@@ -31,14 +49,14 @@ YAML::Node parse_part(const std::string& text, const std::string& origin, const 
 
 // Everything but the model: method, outputs, path, grid, options.
 Request load_request_core(const Field& root, const std::string& model_text,
-                          const std::string& model_origin) {
+                          const std::string& model_origin, ModelCache* cache = nullptr) {
   root.only_keys({"model", "method", "output", "path", "pre_actuation", "post_actuation",
                   "sample_rate", "options", "notes"});
   Request r;
   r.origin = root.file();
   r.model_text = model_text;
   r.model_origin = model_origin;
-  r.model = load_model_text(model_text, model_origin);
+  r.model = cache ? cache->load(model_text, model_origin) : load_model_text(model_text, model_origin);
   Field meth = root.required("method");
   std::string m = meth.text();
   bool known = false;
@@ -140,7 +158,7 @@ RequestParts request_parts(const Field& root) {
   return p;
 }
 
-Request load_request_parts(const RequestParts& p, const std::string& origin) {
+Request load_request_parts(const RequestParts& p, const std::string& origin, ModelCache* cache) {
   YAML::Node root(YAML::NodeType::Map);
   root["method"] = p.method;
   if (p.outputs.size() == 1) {
@@ -153,7 +171,7 @@ Request load_request_parts(const RequestParts& p, const std::string& origin) {
   root["post_actuation"] = p.post_actuation;
   root["sample_rate"] = p.sample_rate;
   if (!p.options_yaml.empty()) root["options"] = parse_part(p.options_yaml, origin, "options");
-  return load_request_core(Field(root, origin), p.model_yaml, p.model_origin);
+  return load_request_core(Field(root, origin), p.model_yaml, p.model_origin, cache);
 }
 
 std::string canonical_text(const RequestParts& p) {

@@ -10,7 +10,9 @@
 //   sample_rate: 1000                         # [Hz]
 #pragma once
 
+#include <list>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -60,8 +62,24 @@ const std::vector<std::string>& known_methods();
 
 /// Splits a request document into its parts (reads the model file a `model:` path names).
 RequestParts request_parts(const Field& root);
-/// Validates the parts and builds the request; `origin` names the request in messages.
-Request load_request_parts(const RequestParts& parts, const std::string& origin);
+/// Parsed models by their text, for a process that loads the same models again and
+/// again (the server): a model is immutable, so one object serves every request that names it.
+/// Thread-safe; holds at most `capacity` models (the oldest is dropped first).
+class ModelCache {
+ public:
+  explicit ModelCache(size_t capacity = 32) : capacity_(capacity) {}
+  std::shared_ptr<const Model> load(const std::string& text, const std::string& origin);
+
+ private:
+  size_t capacity_;
+  std::mutex mu_;
+  std::list<std::pair<std::string, std::shared_ptr<const Model>>> models_;  // newest first
+};
+
+/// Validates the parts and builds the request; `origin` names the request in messages. With a
+/// cache, the model comes from it.
+Request load_request_parts(const RequestParts& parts, const std::string& origin,
+                           ModelCache* cache = nullptr);
 /// Canonical text of the parts (the store's hash input).
 std::string canonical_text(const RequestParts& parts);
 

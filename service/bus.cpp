@@ -3,6 +3,7 @@
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 #include <fastdds/rtps/common/InstanceHandle.h>
+#include <malloc.h>
 #include <unistd.h>
 
 #include <sstream>
@@ -48,6 +49,12 @@ DataReaderQos reader_qos(bool keep_all, int depth, Durability d) {
 }
 
 Bus::Bus(int domain, const std::string& profile_xml, const std::string& name) {
+  // Trajectories are megabytes: by default glibc maps every such buffer freshly and returns it to
+  // the kernel when freed, so each reply (its message, its serialisation, the trajectory sample)
+  // pays a page fault per 4 KiB on first touch — milliseconds per megabyte here. Keeping freed
+  // memory in the heap lets the next reply reuse it (RSS stays bounded: the same sizes recur).
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   auto* f = DomainParticipantFactory::get_instance();
   if (profile_xml.empty()) {
     participant_ = f->create_participant(domain, loopback_participant_qos(name));

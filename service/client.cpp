@@ -227,7 +227,7 @@ flexinv_msgs::Reply Client::solve(flexinv_msgs::Request req, double timeout_s,
     }
     auto r = next_reply(std::min(0.25, std::max(0.0, left())), on_progress);
     if (r && r->request_id() == req.request_id()) {
-      if (r->status() != "busy" && r->status() != "shutdown") return *r;
+      if (r->status() != "busy" && r->status() != "shutdown") return std::move(*r);
       server.clear();  // try another server (or the same one later)
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
       continue;

@@ -44,6 +44,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   std::string id;
   std::unique_ptr<Bus> bus;
   std::unique_ptr<TrajectoryStore> store;
+  ModelCache models;  // the same models arrive again and again: parse each once
   DataWriter* reply_w = nullptr;
   DataWriter* progress_w = nullptr;
   DataWriter* status_w = nullptr;
@@ -291,7 +292,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           return;
         }
       }
-      Request req = load_request_parts(parts, "request " + m.request_id());
+      Request req = load_request_parts(parts, "request " + m.request_id(), &models);
       if (model_name.empty()) model_name = req.model->name();
       SolveControl ctl;
       ctl.cancel = &j.cancel;

@@ -193,3 +193,22 @@ TEST(ModelErrors, InputNamesMustNotClashWithCoordinates) {
             "arm.yaml: inputs = (a list of 1): input name 'theta' clashes with a coordinate name of "
             "the model (trajectory columns must be unique)");
 }
+
+TEST(ModelCache, OneObjectPerTextAndErrorsAreNotKept) {
+  ModelCache cache(2);
+  auto a = cache.load(kLink, "request 1: model");
+  EXPECT_EQ(cache.load(kLink, "request 2: model"), a);  // the origin only names the first parse
+  const std::string bad = replace(kLink, "L: 0.387", "L: -0.387");
+  for (int i = 0; i < 2; ++i) {  // a bad model fails every time, naming its own request
+    try {
+      cache.load(bad, "request " + std::to_string(i) + ": model");
+      ADD_FAILURE() << "no error";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("request " + std::to_string(i) + ": model"), std::string::npos)
+          << e.what();
+    }
+  }
+  cache.load(replace(kLink, "modes: 3", "modes: 2"), "b");
+  cache.load(replace(kLink, "modes: 3", "modes: 1"), "c");  // capacity 2: the first is dropped
+  EXPECT_NE(cache.load(kLink, "d"), a);
+}
