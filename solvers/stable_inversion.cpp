@@ -57,6 +57,31 @@ Mat side_rows(const Mat& A, bool stable, const std::string& where, int* count_ot
 
 double round_up(double T, double rate) { return std::ceil(T * rate - 1e-9) / rate; }
 
+/// The path shrunk towards its start by s: y(t) = y(start) + s (y_path(t) − y(start)) (the
+/// continuation of a nonlinear stable inversion in the size of the motion).
+class ScaledPath : public Path {
+ public:
+  ScaledPath(std::shared_ptr<const Path> p, double s) : p_(std::move(p)), s_(s) {
+    Mat Y;
+    p_->eval(-1.0, 0, Y);
+    start_ = Y.col(0);
+  }
+  int dim() const override { return p_->dim(); }
+  double duration() const override { return p_->duration(); }
+  void eval(double t, int max_order, Eigen::MatrixXd& out) const override {
+    p_->eval(t, max_order, out);
+    out *= s_;
+    out.col(0) += (1 - s_) * start_;
+  }
+  int continuity() const override { return p_->continuity(); }
+  std::string describe() const override { return p_->describe(); }
+
+ private:
+  std::shared_ptr<const Path> p_;
+  double s_;
+  Vec start_;
+};
+
 }  // namespace
 
 std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req_in) {
@@ -68,13 +93,14 @@ std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req_in) 
       nonlinear_effects += (nonlinear_effects.empty() ? "" : ", ") + e.type;
     if (e.type == "motor_electrical") electrical = e.input;
   }
-  if (!M.is_linear())
+  // Smooth nonlinear equations of motion are solved by Newton from the linearised problem; the
+  // nonlinear effects are not smooth enough for it (a friction law steep at zero speed, a
+  // stiffening that changes the mode shapes' balance with amplitude).
+  if (!nonlinear_effects.empty())
     throw InfeasibleError(
-        "method bvp: " + M.name() + " (" + M.type() + ") has nonlinear equations of motion" +
-        (nonlinear_effects.empty() ? "" : " (its effects " + nonlinear_effects + ")") +
-        "; this build's stable inversion solves models with linear ones (flexible_link, "
-        "spring_chain, with linear effects) — for a nonlinear model use rigid, or dae if the "
-        "output is minimum phase");
+        "method bvp: " + M.name() + " has the nonlinear effects " + nonlinear_effects +
+        "; stable inversion needs smooth internal dynamics — remove them for the inversion, or "
+        "use rigid, or dae if the output is minimum phase");
   if (!electrical.empty())
     throw InfeasibleError(
         "method bvp: the motor_electrical effect on input " + electrical +
@@ -134,17 +160,29 @@ std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req_in) 
   S->xr1.resize(d);
   for (int j = 0; j < d; ++j) S->xr0[j] = inv.x0()[Nd[j]], S->xr1[j] = end.x0()[Nd[j]];
   S->A = inv.zero_dynamics_matrix();
-  // The model is linear, so g(t) is affine in the path derivatives Yd(t): g = g0 + E vec(Yd),
-  // one algebraic solve per column, once.
+  S->linear = M.is_linear();
+  // For a linear model g(t) is affine in the path derivatives Yd(t): g = g0 + E vec(Yd), one
+  // algebraic solve per column, once. A nonlinear model is linearised about the start rest
+  // (central differences in Yd around the path's values there).
   {
-    Mat Yd = Mat::Zero(static_cast<Eigen::Index>(req.output_index.size()),
-                       inv.servo().max_relative_degree() + 1);
+    const int r = inv.servo().max_relative_degree();
+    Mat Yd = Mat::Zero(static_cast<Eigen::Index>(req.output_index.size()), r + 1);
+    if (!S->linear) req.path->eval(S->t0, r, Yd);
+    S->Yd0_ = Yd;
     S->g0_ = S->forcing_for(Yd);
     S->E_.resize(d, Yd.size());
     for (Eigen::Index j = 0; j < Yd.size(); ++j) {
-      Yd.data()[j] = 1.0;
-      S->E_.col(j) = S->forcing_for(Yd) - S->g0_;
-      Yd.data()[j] = 0.0;
+      if (S->linear) {
+        Yd.data()[j] = 1.0;
+        S->E_.col(j) = S->forcing_for(Yd) - S->g0_;
+      } else {
+        const double h = 1e-6 * std::max(1.0, std::abs(S->Yd0_.data()[j]));
+        Yd.data()[j] = S->Yd0_.data()[j] + h;
+        const Vec gp = S->forcing_for(Yd);
+        Yd.data()[j] = S->Yd0_.data()[j] - h;
+        S->E_.col(j) = (gp - S->forcing_for(Yd)) / (2 * h);
+      }
+      Yd.data()[j] = S->Yd0_.data()[j];
     }
   }
   // Initial mesh at 100 Hz (at least 11 nodes), guess: the rest values, blended over the motion.
@@ -182,7 +220,54 @@ void StableInversionBvp::add_forcing(double t, double* out, bool overwrite) cons
   Eigen::Map<Vec> g(out, d);
   if (overwrite) g = g0_;
   else g += g0_;
-  g.noalias() += E_ * Eigen::Map<const Vec>(Yd.data(), Yd.size());
+  g.noalias() += E_ * (Eigen::Map<const Vec>(Yd.data(), Yd.size()) -
+                       Eigen::Map<const Vec>(Yd0_.data(), Yd0_.size()));
+}
+
+void StableInversionBvp::prepare_warm_starts(const BvpSolution& guess) {
+  // The algebraic states along the guess, one per millisecond, solved in time order from the
+  // start rest: every evaluation of f starts its Newton there (not from wherever the previous
+  // evaluation, perhaps a rejected trial step, ended: that could be another branch).
+  const size_t nb = static_cast<size_t>(std::ceil((t1 - t0) * 1000)) + 1;
+  const std::vector<int>& Nd = inv->differential();
+  warm_x_.assign(nb, Vec());
+  warm_u_.assign(nb, Vec());
+  Vec x = inv->x0(), u = inv->u0();
+  for (size_t b = 0; b < nb; ++b) {
+    const double t = std::min(t0 + static_cast<double>(b) / 1000, t1);
+    const Vec y = guess.eval(t);
+    for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
+    inv->solve_algebraic(t, x, u, work_);
+    warm_x_[b] = x;
+    warm_u_[b] = u;
+  }
+}
+
+void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Mat* J) {
+  const Model& M = *req.model;
+  const int n = M.nq();
+  const std::vector<int>& Nd = inv->differential();
+  const long nb = static_cast<long>(warm_x_.size());
+  const long b = std::clamp(static_cast<long>(std::lround((t - t0) * 1000)), 0L, nb - 1);
+  Vec x = warm_x_[b], u = warm_u_[b];
+  for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
+  try {
+    inv->solve_algebraic(t, x, u, work_);
+  } catch (const InfeasibleError&) {
+    // Internal states the constraints cannot meet (a trial step of Newton's line search went too
+    // far): not finite, so the solver halves the step; the quasi-Newton matrix starts afresh.
+    work_.have = false;
+    for (int j = 0; j < d; ++j) out[j] = std::nan("");
+    if (J) J->setConstant(d, d, std::nan(""));
+    return;
+  }
+  const Vec a = M.accelerations(t, x.head(n), x.tail(n), u);
+  for (int j = 0; j < d; ++j) out[j] = Nd[j] < n ? x[n + Nd[j]] : a[Nd[j] - n];
+  if (J) {
+    Vec z(inv->nz());
+    z << x, a, u;
+    *J = inv->internal_jacobian(t, z);
+  }
 }
 
 BvpProblem StableInversionBvp::problem() {
@@ -205,6 +290,21 @@ BvpProblem StableInversionBvp::problem() {
   return P;
 }
 
+BvpProblem StableInversionBvp::nonlinear_problem() {
+  BvpProblem P = problem();
+  if (linear) return P;
+  P.f = [this](double t, const double* y, const double*, double* out) {
+    internal_rhs(t, y, out, nullptr);
+  };
+  P.jac = [this](double t, const double* y, const double*, double* dfdy, double*) {
+    Vec f(d);
+    Mat J;
+    internal_rhs(t, y, f.data(), &J);
+    Eigen::Map<Mat>(dfdy, d, d) = J;
+  };
+  return P;
+}
+
 InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
   const auto started = std::chrono::steady_clock::now();
   std::unique_ptr<StableInversionBvp> S = stable_inversion_bvp(req_in);
@@ -215,16 +315,69 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
     res.summary.method = "bvp";
     return res;
   }
-  const Request& req = S->req;
-  const DaeInverse& inv = *S->inv;
-  const std::vector<int>& Nd = inv.differential();
-  const int d = S->d;
-  const Eigen::Index N = req.samples();
   control.report("bvp", 0.0);
   BvpOptions opt = S->options;
   opt.check = [&control] { control.check(); };  // cancel and time limit between iterations
   BvpSolution sol = solve_bvp(S->problem(), S->mesh, S->guess, Vec(), opt);
   control.check();
+  int continuation = 0;
+  if (!S->linear && sol.ok()) {
+    // From the linearised solution: Newton on the nonlinear problem. If that fails, continuation
+    // in the size of the motion: the path shrunk towards its start by s, s growing to 1, each
+    // solve started from the last (the linearisation about the start is good for small motions).
+    control.report("bvp", 0.2);
+    BvpSolution lin = sol;
+    S->prepare_warm_starts(lin);
+    sol = solve_bvp(S->nonlinear_problem(), lin.x, lin.y, Vec(), opt);
+    if (!sol.ok()) {
+      Request fixed = S->req;  // pre/post-actuation as chosen for the whole motion
+      std::unique_ptr<StableInversionBvp> keep;  // the problem of the last solved size
+      BvpSolution last;
+      double s_done = 0, step = 0.125;
+      for (int tries = 0; s_done < 1 && tries < 12; ++tries) {
+        control.check();
+        const double s_try = std::min(1.0, s_done + step);
+        Request rs = fixed;
+        rs.path = std::make_shared<ScaledPath>(req_in.path, s_try);
+        auto Ss = stable_inversion_bvp(rs);
+        BvpSolution start = last;
+        if (s_done == 0) start = solve_bvp(Ss->problem(), Ss->mesh, Ss->guess, Vec(), opt);
+        if (!start.ok()) break;
+        bool ok = false;
+        try {
+          Ss->prepare_warm_starts(start);
+          BvpSolution trial = solve_bvp(Ss->nonlinear_problem(), start.x, start.y, Vec(), opt);
+          ok = trial.ok();
+          if (ok) last = std::move(trial);
+        } catch (const InfeasibleError&) {  // the warm starts along the guess: out of reach
+        }
+        ++continuation;
+        if (ok) {
+          s_done = s_try;
+          keep = std::move(Ss);
+          step = std::min(0.5, 1.5 * step);
+        } else {
+          step *= 0.5;
+          if (step < 0.01) break;
+        }
+      }
+      if (s_done == 1) {
+        sol = std::move(last);
+        keep->auto_pre = S->auto_pre;  // pre/post-actuation as chosen for the full motion
+        keep->auto_post = S->auto_post;
+        S = std::move(keep);  // the full motion's problem: its warm starts, its partition
+      } else if (last.x.size() > 0) {
+        sol.message += "; continuation in the size of the motion reached " +
+                       std::to_string(s_done) + " of it";
+      }
+    }
+    control.check();
+  }
+  const Request& req = S->req;
+  const DaeInverse& inv = *S->inv;
+  const std::vector<int>& Nd = inv.differential();
+  const int d = S->d;
+  const Eigen::Index N = req.samples();
   if (!sol.ok())
     throw SolverError(std::string("bvp: the boundary value problem was not solved (") +
                       bvp_status_name(sol.status) + "): " + sol.message);
@@ -255,6 +408,7 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
   s.extra["bvp_nodes"] = static_cast<double>(sol.x.size());
   s.extra["bvp_newton_iterations"] = sol.newton_iterations;
   s.extra["unstable_zeros"] = S->unstable;
+  if (!S->linear) s.extra["bvp_continuation"] = continuation;
   if (std::isfinite(S->slow_unstable)) s.extra["slowest_unstable_rate"] = S->slow_unstable;
   std::ostringstream os;
   os.precision(4);

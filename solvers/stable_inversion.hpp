@@ -18,8 +18,14 @@
 // summary reports them and the truncation error: |x_N − x_N,rest| at both ends.
 //
 // Linear models (the single link) have affine internal dynamics: the Jacobian is computed once
-// and f needs one algebraic solve per time; nonlinear models get the exact Jacobian at every point
-// and Newton with the BVP solver's damping.
+// and f needs one algebraic solve per time. Nonlinear models (serial arms) are solved in two
+// stages: the internal dynamics linearised at the start rest give a first solution; from it,
+// Newton on the nonlinear problem, where every evaluation of f solves the algebraic equations
+// for x_S and u (warm-started from the nearest time already solved) and the Jacobian is the exact
+// one of the internal dynamics (DaeInverse::internal_jacobian). If Newton fails from the linear
+// solution, continuation in the size of the motion: the path shrunk towards its start by s, s
+// growing to 1, each solve started from the last. (Blending f_lin and f does not help: the
+// nonlinear f has poles along the linear solution of a large motion.)
 #pragma once
 
 #include <memory>
@@ -50,18 +56,28 @@ struct StableInversionBvp {
   BvpOptions options{1e-6, 0, 500000, 30, {}};
   /// g(t) = ẋ_N at the rest values (x_S, u from the algebraic equations) = g0 + E vec(Yd(t)).
   Vec forcing(double t) const;
-  BvpProblem problem();              ///< refers to this object
+  BvpProblem problem();              ///< refers to this object (linear or linearised)
+  bool linear = true;                ///< the model's equations of motion are linear
+  /// The nonlinear problem (nonlinear models; call prepare_warm_starts first).
+  BvpProblem nonlinear_problem();
+  /// Algebraic states along a first solution, the Newton starts of every later evaluation.
+  void prepare_warm_starts(const BvpSolution& guess);
 
  private:
   friend std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request&);
   Vec forcing_for(const Mat& Yd);    ///< one algebraic solve for path derivatives Yd
   void add_forcing(double t, double* out, bool overwrite) const;
+  /// ẋ_N of the nonlinear internal dynamics at (t, x_N = y), and optionally its Jacobian.
+  void internal_rhs(double t, const double* y, double* out, Mat* J);
   Vec g0_;
   Mat E_;
+  Mat Yd0_;                          ///< path derivatives the forcing is linearised about
   DaeInverse::Work work_;
+  // Warm starts of the algebraic solve, per millisecond of the interval.
+  std::vector<Vec> warm_x_, warm_u_;
 };
 
-/// Sets up the stable inversion of a request (linear models; InfeasibleError otherwise).
+/// Sets up the stable inversion of a request (InfeasibleError for what it cannot invert).
 std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req);
 
 InversionResult invert_bvp(const Request& req, const SolveControl& control = {});

@@ -444,15 +444,35 @@ TEST(StableInversion, FourModeOsuArmReplays) {
   EXPECT_LT((r.trajectory.u.col(0) - tau).norm() / tau.norm(), 1e-6);
 }
 
-TEST(StableInversion, NonlinearArmIsRefusedWithTheReason) {
-  Request req = load_request_text(
+TEST(StableInversion, NonlinearArmTipIsInvertedAndReplays) {
+  // The flexible 2-link arm (serial_arm: nonlinear) with its tip as the output: non-minimum
+  // phase, so dae refuses it; bvp solves the nonlinear internal dynamics by Newton from the
+  // linearised solution, and the input replayed on the nonlinear model tracks the tip path.
+  const std::string text =
       "model: ../models/flexible_2link.yaml\nmethod: bvp\noutput: [x_tip, y_tip]\n"
-      "path: {type: circle, center: [0.6, 0.35], radius: 0.1, max_speed: 0.2}\n",
-      test::example("requests/x.yaml"));
-  try {
-    invert(req);
-    ADD_FAILURE() << "expected InfeasibleError";
-  } catch (const InfeasibleError& e) {
-    EXPECT_NE(std::string(e.what()).find("nonlinear equations of motion"), std::string::npos) << e.what();
-  }
+      "path: {type: rest_to_rest, start: [0.6, 0.25], end: [0.62, 0.27], duration: 1.0, order: 9}\n"
+      "sample_rate: 500\n";
+  Request req = load_request_text(text, test::example("requests/x.yaml"));
+  InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  EXPECT_EQ(r.summary.extra.at("unstable_zeros"), 4);
+  EXPECT_LT(r.summary.replay_error_max, 1e-6);  // [m], forward simulation of the serial arm
+  EXPECT_LT(r.summary.extra.at("truncation_start"), 1e-6);
+  // Non-causal: the motors move before the tip does (the anticipation decays into the past at
+  // the slowest unstable zero, 157 1/s, so it is small but far above round-off).
+  double before = 0;
+  for (Eigen::Index k = 0; k < r.trajectory.t.size() && r.trajectory.t(k) < 0; ++k)
+    before = std::max(before, r.trajectory.u.row(k).cwiseAbs().maxCoeff());
+  EXPECT_GT(before, 1e-3 * r.trajectory.u.cwiseAbs().maxCoeff());
+  req.method = "dae";
+  const std::string why = [&] {
+    try {
+      invert(req);
+    } catch (const InfeasibleError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  }();
+  EXPECT_NE(why.find("non-minimum phase"), std::string::npos) << why;
+  EXPECT_NE(why.find("method: bvp"), std::string::npos) << why;
 }
