@@ -1,7 +1,8 @@
 # Stable inversion of the flexible 2-link arm (nonlinear, non-minimum phase at the tip): the tip
 # moves 28 mm in 1 s, rest to rest. The input starts before the motion (pre-actuation) and the
 # links ring out after it; both lengths are chosen from the zero dynamics. (Larger motions of this
-# arm do not converge yet: continuation in the size of the motion stalls near half of 0.14 m.)
+# arm do not converge: at a few millimetres of deflection the tip's decoupling matrix loses rank,
+# see docs/requests.md.)
 model: ../models/flexible_2link.yaml
 method: bvp
 output: [x_tip, y_tip]
