@@ -444,10 +444,9 @@ double EffectModel::kinetic_energy(const Vec& q, const Vec& v) const {
 std::vector<ActuatorState> EffectModel::actuator_states() const {
   std::vector<ActuatorState> out;
   for (const Electric& m : electric_)
-    out.push_back({ActuatorState::charge, inputs_[m.input], m.charge, m.coord, 0.0});
+    out.push_back({ActuatorState::charge, inputs_[m.input], m.charge, m.coord});
   for (const Gap& g : gaps_)
-    out.push_back({ActuatorState::motor, inputs_[g.input], g.motor, g.coord, std::sqrt(g.k / g.Jm),
-                   g.b, g.Jm});
+    out.push_back({ActuatorState::motor, inputs_[g.input], g.motor, g.coord, g.b, g.Jm});
   return out;
 }
 
@@ -456,7 +455,10 @@ std::shared_ptr<const Model> EffectModel::without_backlash() const {
   for (const EffectSpec& e : effects_)
     if (e.type != "backlash" && e.type != "input_delay" && e.type != "actuator_saturation")
       kept.push_back(e);
-  return std::make_shared<EffectModel>(base_, std::move(kept));
+  // Attached too: the comparison reads the effect list (the exact Karnopp law of a friction).
+  auto m = std::make_shared<EffectModel>(base_, kept);
+  m->attach_effects(std::move(kept));
+  return m;
 }
 
 std::vector<ActuatorState> actuator_states(const Model& model) {

@@ -92,9 +92,6 @@ struct ActuatorState {
   std::string input;
   int coord = -1;  ///< the added coordinate
   int joint = -1;  ///< the coordinate the input drives
-  /// backlash: contact frequency [rad/s] (the gap is open at rest, so a linearisation there
-  /// does not see it); 0 otherwise.
-  double contact_rate = 0;
   double half_width = 0;  ///< backlash: half the gap [rad or m]
   double inertia = 0;     ///< backlash: the motor's inertia (mass) behind the gap
 };
@@ -104,7 +101,6 @@ class EffectModel : public ModelT<EffectModel> {
   EffectModel(std::shared_ptr<const Model> base, std::vector<EffectSpec> effects);
 
   const Model& base() const { return *base_; }
-  const std::vector<EffectSpec>& effects() const { return effects_; }
 
   template <class S>
   void residual_t(double t, const S* q, const S* v, const S* a, const S* u, S* r) const;

@@ -129,12 +129,6 @@ Evaluation evaluate(const Context& cx, const Candidate& c, const std::vector<dou
 
 }  // namespace
 
-double Validation::nrmse(const std::string& channel) const {
-  for (const auto& c : channels)
-    if (c.name == channel) return c.error.nrmse;
-  return -1;
-}
-
 Validation validate(const Model& model, const Measurement& data, const ValidateOptions& opt) {
   Validation V;
   V.comparison = compare_to_measurement(model, data, opt);
@@ -418,7 +412,7 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   }
 
   // Residual spectra of the sensors: peaks with and without a model mode near them.
-  const std::vector<Peak> modes = held_modes(*base, bf.driven);
+  const std::vector<Peak>& modes = D.baseline.held_modes;
   struct Unexplained { std::string sensor; Peak peak; };
   std::vector<Unexplained> lonely;
   std::string shifted;

@@ -42,7 +42,6 @@ struct Validation {
   std::vector<Peak> held_modes;  ///< exact modes of the free coordinates (driven ones held)
   double t_from = 0, t_to = 0;   ///< scored window
   double score = 0;              ///< mean NRMSE over the compared channels
-  double nrmse(const std::string& channel) const;
 };
 
 Validation validate(const Model& model, const Measurement& data, const ValidateOptions& opt);

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <map>
 #include <sstream>
+#include <stdexcept>
 #include <tuple>
 
 #include "problems/effects.hpp"
@@ -293,6 +294,7 @@ BvpProblem StableInversionBvp::problem() {
 BvpProblem StableInversionBvp::nonlinear_problem() {
   BvpProblem P = problem();
   if (linear) return P;
+  if (warm_x_.empty()) throw std::logic_error("nonlinear_problem: prepare_warm_starts first");
   P.f = [this](double t, const double* y, const double*, double* out) {
     internal_rhs(t, y, out, nullptr);
   };

@@ -18,14 +18,7 @@ Measurement load_measurement(const std::string& csv_path, const Model& model) {
   Table tab = read_csv(csv_path);
   Measurement m;
   m.origin = csv_path;
-  const int tc = tab.find("t");
-  if (tc < 0)
-    throw InputError(csv_path + ": no column 't' (time [s]); the columns are " +
-                     [&] {
-                       std::string s;
-                       for (const auto& c : tab.columns) s += (s.empty() ? "" : ", ") + c;
-                       return s;
-                     }());
+  const int tc = tab.require("t");
   const Eigen::Index n = tab.data.rows();
   if (n < 64) throw InputError(csv_path + ": " + std::to_string(n) + " rows; at least 64 samples are needed");
   m.t = tab.data.col(tc);
@@ -60,18 +53,26 @@ Measurement load_measurement(const std::string& csv_path, const Model& model) {
   return m;
 }
 
-Vec savitzky_golay(const Vec& x, double dt, int window, int deriv) {
-  const int n = static_cast<int>(x.size());
+namespace {
+
+/// The Savitzky–Golay window for n samples (odd, at least 5), or 0 if n is too short.
+int sg_window(int window, int n) {
   int w = std::max(5, window | 1);
   if (w > n) w = (n - 1) | 1;
-  if (w < 5) return x;
-  const int m = w / 2, order = std::min(4, w - 1);
-  // Least-squares polynomial on w points; row p of E·pinv(V) evaluates derivative `deriv` at p.
-  Mat V(w, order + 1);
-  for (int i = 0; i < w; ++i)
-    for (int k = 0; k <= order; ++k) V(i, k) = std::pow(static_cast<double>(i - m), k);
-  Mat P = (V.transpose() * V).ldlt().solve(V.transpose());  // (order+1) × w
-  auto filter_at = [&](int p) {
+  return w < 5 ? 0 : w;
+}
+
+/// Savitzky–Golay coefficients (order 4) on w points: row p evaluates derivative `deriv` at point
+/// p of the window (p = w/2: the centre).
+struct SgKernels {
+  SgKernels(int w, int deriv, double dt) : w(w), m(w / 2), order(std::min(4, w - 1)), deriv(deriv), dt(dt) {
+    // Least-squares polynomial on w points; row p of E·pinv(V) evaluates the derivative at p.
+    Mat V(w, order + 1);
+    for (int i = 0; i < w; ++i)
+      for (int k = 0; k <= order; ++k) V(i, k) = std::pow(static_cast<double>(i - m), k);
+    P = (V.transpose() * V).ldlt().solve(V.transpose());  // (order+1) × w
+  }
+  Eigen::RowVectorXd at(int p) const {
     Eigen::RowVectorXd row = Eigen::RowVectorXd::Zero(w);
     const double s = static_cast<double>(p - m);
     for (int k = deriv; k <= order; ++k) {
@@ -79,13 +80,26 @@ Vec savitzky_golay(const Vec& x, double dt, int window, int deriv) {
       for (int j = 0; j < deriv; ++j) c *= static_cast<double>(k - j);
       row += c * std::pow(s, k - deriv) * P.row(k);
     }
-    return Eigen::RowVectorXd(row / std::pow(dt, deriv));
-  };
-  Eigen::RowVectorXd centre = filter_at(m);
+    return row / std::pow(dt, deriv);
+  }
+  int w, m, order, deriv;
+  double dt;
+  Mat P;
+};
+
+}  // namespace
+
+Vec savitzky_golay(const Vec& x, double dt, int window, int deriv) {
+  const int n = static_cast<int>(x.size());
+  const int w = sg_window(window, n);
+  if (w == 0) return x;
+  const SgKernels K(w, deriv, dt);
+  const int m = K.m;
+  const Eigen::RowVectorXd centre = K.at(m);
   Vec y(n);
   for (int i = 0; i < n; ++i) {
-    if (i < m) y(i) = filter_at(i).dot(x.segment(0, w));
-    else if (i >= n - m) y(i) = filter_at(w - (n - i)).dot(x.segment(n - w, w));
+    if (i < m) y(i) = K.at(i).dot(x.segment(0, w));
+    else if (i >= n - m) y(i) = K.at(w - (n - i)).dot(x.segment(n - w, w));
     else y(i) = centre.dot(x.segment(i - m, w));
   }
   return y;
@@ -95,16 +109,9 @@ Vec acceleration_filter(const Vec& g, int window) {
   // The centre Savitzky–Golay second-derivative kernel c (dt = 1) kills constants and lines, so
   // c = Δ²κ with κ its double cumulative sum; SG2(x) = κ * Δ²x, and Δ²x ≈ dt² ẍ: K = κ.
   const int n = static_cast<int>(g.size());
-  int w = std::max(5, window | 1);
-  if (w > n) w = (n - 1) | 1;
-  if (w < 5) return g;
-  Vec impulse = Vec::Zero(w);
-  Vec c(w);
-  for (int i = 0; i < w; ++i) {  // the centre kernel, read off the filter's impulse responses
-    impulse.setZero();
-    impulse(i) = 1;
-    c(i) = savitzky_golay(impulse, 1.0, w, 2)(w / 2);
-  }
+  const int w = sg_window(window, n);
+  if (w == 0) return g;
+  const Eigen::RowVectorXd c = SgKernels(w, 2, 1.0).at(w / 2);
   Vec kappa(w - 2);
   double s1 = 0, s2 = 0;
   for (int i = 0; i < w - 2; ++i) {
@@ -220,9 +227,7 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
                      "sensor that reads nothing else: an extra_mode gain on it makes it a mixture); the comparison drives the flexible dynamics by the measured hub "
                      "motion, so the data must hold one");
   for (const ActuatorState& s : actuator_states(model))
-    for (auto [c, j] : pairs)
-      if (s.kind == ActuatorState::motor && s.joint == j)
-        return compare_with_gaps(model, data, opt, pairs);
+    if (s.kind == ActuatorState::motor) return compare_with_gaps(model, data, opt, pairs);
   DataComparison cmp;
   cmp.t = data.t;
   std::vector<bool> is_driven(nq, false);
@@ -245,7 +250,7 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
   for (int j = 0; j < nq; ++j)
     if (!is_driven[j]) F.push_back(j);
   const int nf = static_cast<int>(F.size());
-  cmp.u_applied = input_effects(model.effect_list(), model).apply(data.t, data.u);
+  const Mat u_applied = input_effects(model.effect_list(), model).apply(data.t, data.u);
 
   // Free coordinates: implicit trapezoidal rule on x = (q_F, v_F), simplified Newton.
   Vec q(nq), v(nq), a(nq), u(nu);
@@ -256,8 +261,8 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
       v(j) = (1 - s) * cmp.v(k, j) + s * cmp.v(k1, j);
       a(j) = (1 - s) * cmp.a(k, j) + s * cmp.a(k1, j);
     }
-    u = opt.input_hold ? Vec(cmp.u_applied.row(k).transpose())  // held over [t_k, t_k+1]
-                       : Vec(((1 - s) * cmp.u_applied.row(k) + s * cmp.u_applied.row(k1)).transpose());
+    u = opt.input_hold ? Vec(u_applied.row(k).transpose())  // held over [t_k, t_k+1]
+                       : Vec(((1 - s) * u_applied.row(k) + s * u_applied.row(k1)).transpose());
   };
   Mat M = model.mass_matrix(model.initial_q());
   bool constant_mass = true;
@@ -312,9 +317,7 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
       substeps = std::max(substeps, static_cast<int>(std::ceil(need)));
     }
   }
-  const std::vector<ActuatorState> actuators = actuator_states(model);
-  for (const ActuatorState& s : actuators)  // closed gaps: not in the linearisation at rest
-    substeps = std::max(substeps, static_cast<int>(std::ceil(s.contact_rate * dt / 0.25)));
+  const std::vector<ActuatorState> actuators = actuator_states(model);  // armature charges only
   substeps = std::min(substeps, 50);
   Vec x = Vec::Zero(2 * nf);
   for (int i = 0; i < nf; ++i) {
@@ -406,6 +409,30 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
     model.residual_jacobians(0.0, model.initial_q(), z, z, Vec::Zero(nu), nullptr, nullptr,
                              nullptr, &du);
   }
+  // Per sample, once for every channel: the residual with the recorded input (full) and with
+  // the actuators off (passive, no armature current); their difference is what they deliver.
+  Mat full_r, passive_r;
+  auto residuals = [&] {
+    full_r.resize(N, nq);
+    passive_r.resize(N, nq);
+    Vec uk(nu), qk(nq), vk(nq), ak(nq), r(nq);
+    const Vec u0 = Vec::Zero(nu);
+    for (Eigen::Index k = 0; k < N; ++k) {
+      // A held command acts on [t_k, t_k+1): around t_k the hub felt half the previous and half
+      // this sample (what the smoothed acceleration at t_k averages over).
+      uk = u_applied.row(k).transpose();
+      if (opt.input_hold && k > 0) uk = 0.5 * (uk + u_applied.row(k - 1).transpose());
+      qk = cmp.q.row(k).transpose();
+      vk = cmp.v.row(k).transpose();
+      ak = cmp.a.row(k).transpose();
+      model.residual(data.t(k), qk.data(), vk.data(), ak.data(), uk.data(), r.data());
+      full_r.row(k) = r.transpose();
+      for (const ActuatorState& s : actuators) vk(s.coord) = 0;
+      model.residual(data.t(k), qk.data(), vk.data(), ak.data(), u0.data(), r.data());
+      passive_r.row(k) = r.transpose();
+    }
+  };
+  const auto frictions = coulomb_frictions(model);
   for (int j : cmp.driven) {
     std::string input;
     if (du.row(j).norm() > 0) {
@@ -416,31 +443,12 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
     for (const ActuatorState& s : actuators)
       if (s.joint == j) input = s.input;
     if (input.empty()) continue;
+    if (full_r.size() == 0) residuals();
     Channel ch{"torque_" + model.coordinates()[j], "N m", "torque_balance", Vec(N), Vec(N), j, input};
     if (model.coordinate_units()[j] == "m") ch.unit = "N";
-    const auto frictions = coulomb_frictions(model);
-    Vec accel_share(N);
     for (Eigen::Index k = 0; k < N; ++k) {
-      // A held command acts on [t_k, t_k+1): around t_k the hub felt half the previous and half
-      // this sample (what the smoothed acceleration at t_k averages over).
-      Vec uk = cmp.u_applied.row(k).transpose();
-      if (opt.input_hold && k > 0) uk = 0.5 * (uk + cmp.u_applied.row(k - 1).transpose());
-      Vec qk = cmp.q.row(k).transpose(), vk = cmp.v.row(k).transpose(),
-          ak = cmp.a.row(k).transpose();
-      const double full = model.residual(data.t(k), qk, vk, ak, uk)(j);
-      for (const ActuatorState& s : actuators) {  // the actuators off: no current, no gear torque
-        if (s.kind == ActuatorState::charge) {
-          vk(s.coord) = 0;
-        } else {  // the motor centred in the gap
-          qk(s.coord) = qk(s.joint);
-          vk(s.coord) = vk(s.joint);
-        }
-      }
-      double passive = model.residual(data.t(k), qk, vk, ak, Vec::Zero(nu))(j);
-      const double delivered = passive - full;
-      // The share of the driven accelerations (smoothed measurements) in what is needed.
-      for (int i : cmp.driven) ak(i) = 0;
-      const double share = passive - model.residual(data.t(k), qk, vk, ak, Vec::Zero(nu))(j);
+      double passive = passive_r(k, j);
+      const double delivered = passive - full_r(k, j);
       for (const CoulombFriction& f : frictions) {
         if (f.coord != j) continue;
         // Exact Karnopp law: the motion is known here.
@@ -449,14 +457,12 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
         passive += std::abs(w) > f.dv ? std::copysign(f.tau_c, w)
                                       : std::clamp(delivered - passive, -f.tau_s, f.tau_s);
       }
-      ch.model(k) = passive - share;  // what the mechanics need, less the measured inertia share
-      ch.measured(k) = delivered;     // what the actuators deliver
-      accel_share(k) = share;
+      ch.model(k) = passive;       // what the mechanics need
+      ch.measured(k) = delivered;  // what the actuators deliver
     }
-    // The measured accelerations are the Savitzky–Golay second derivative of the angles, which is
-    // a filter K of the true accelerations; every other term passes the same K, so that both
-    // sides see one filter (then both are smoothed alike).
-    ch.model = ch.model + accel_share;
+    // The needed side sees the measured accelerations through the filter K that the
+    // Savitzky–Golay second derivative applies to the true ones (and the free coordinates are
+    // driven by that motion); the delivered torque passes the same K. Then both are smoothed alike.
     ch.measured = acceleration_filter(ch.measured, opt.smoothing_window);
     ch.model = savitzky_golay(ch.model, dt, opt.smoothing_window, 0);
     ch.measured = savitzky_golay(ch.measured, dt, opt.smoothing_window, 0);
@@ -491,8 +497,7 @@ DataComparison compare_with_gaps(const Model& model, const Measurement& data,
                                  const std::vector<std::pair<int, int>>& pairs) {
   const Eigen::Index N = data.t.size();
   const double dt = (data.t(N - 1) - data.t(0)) / static_cast<double>(N - 1);
-  const auto* em = dynamic_cast<const EffectModel*>(&model);
-  std::shared_ptr<const Model> reduced = em->without_backlash();
+  std::shared_ptr<const Model> reduced = dynamic_cast<const EffectModel&>(model).without_backlash();
   Measurement through = data;  // the recorded command replaced by what crosses each gap
   const Mat u_applied = input_effects(model.effect_list(), model).apply(data.t, data.u);
   through.u = u_applied;
@@ -507,8 +512,7 @@ DataComparison compare_with_gaps(const Model& model, const Measurement& data,
     const Vec z = Vec::Zero(model.nq());
     const double y0 = model.outputs(z, z, z)(data.sensor_index[it->first]);
     const Vec y = data.y.col(it->first).array() - y0;
-    const int in = static_cast<int>(std::find(model.inputs().begin(), model.inputs().end(), s.input) -
-                                    model.inputs().begin());
+    const int in = model.input_index(s.input);
     // Where the motor is in the gap needs the joint angle to a fraction of the gap at the
     // moment of each impact: a lighter smoothing than the torque balance's (which would smear
     // an impact over its window); the torque in contact takes the usual acceleration.
@@ -542,7 +546,6 @@ DataComparison compare_with_gaps(const Model& model, const Measurement& data,
   r.q = std::move(q);
   r.v = std::move(v);
   r.a = std::move(a);
-  r.u_applied = u_applied;
   r.approach +=
       " The motor behind the backlash is not measured: it is estimated from the recorded command and "
       "the measured joint motion with a rigid, inelastic gear contact (in contact it moves with the "

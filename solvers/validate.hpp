@@ -68,7 +68,6 @@ struct DataComparison {
   std::vector<std::string> driving_sensors;  ///< measured sensors that drive coordinates
   std::vector<int> driven;                   ///< driven coordinate indices
   Mat q, v, a;                               ///< full motion, samples × nq
-  Mat u_applied;                             ///< input after delay / saturation
   std::string approach;                      ///< the paragraph the report shows
 };
 

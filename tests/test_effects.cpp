@@ -382,3 +382,31 @@ TEST(Validate, TheMotorBehindABacklashIsRecoveredFromTheHubAngleAndTheCommand) {
   EXPECT_LT(e_gap, 0.08);
   EXPECT_GT(e_lumped, 5 * e_gap);
 }
+
+TEST(Validate, ABacklashInFrontOfAnUnmeasuredJointIsAnErrorNamingTheInput) {
+  // The gap sits at the motor of Spong's second elastic joint; the data hold the link angles
+  // only, so the motor behind the gap cannot be estimated.
+  auto m = load_model_text(read_text_file(test::example("models/spong_2link.yaml")) +
+                               "effects:\n  - {type: backlash, input: tau2, width: 0.004, J_motor: 1e-4}\n",
+                           "<spong>");
+  Measurement data;
+  data.origin = "run.csv";
+  data.t = Vec::LinSpaced(200, 0.0, 0.199);
+  data.u = Mat::Zero(200, 2);
+  data.sensor_index = {m->sensor_index("q1"), m->sensor_index("q2")};
+  data.y = Mat::Zero(200, 2);
+  expect_contains(error_of([&] { compare_to_measurement(*m, data); }),
+                  {"run.csv", "backlash of input 'tau2'", "no measured sensor reads directly"});
+}
+
+TEST(Validate, TheModelWithoutItsGapKeepsTheOtherEffects) {
+  // The comparison of a model with backlash runs on the model without the gap; its friction must
+  // still be known there (the torque balance applies the exact Karnopp law from the effect list).
+  auto m = temsrad("  - {type: backlash, width: 0.004, J_motor: 0.0008}\n"
+                   "  - {type: coulomb_friction, tau_c: 0.005, dv: 0.05}\n");
+  auto reduced = dynamic_cast<const EffectModel&>(*m).without_backlash();
+  EXPECT_EQ(reduced->nq(), m->nq() - 1);
+  ASSERT_EQ(coulomb_frictions(*reduced).size(), 1u);
+  EXPECT_DOUBLE_EQ(coulomb_frictions(*reduced)[0].tau_c, 0.005);
+  EXPECT_TRUE(actuator_states(*reduced).empty());
+}

@@ -762,26 +762,21 @@ def selfcheck():
         good = abs(f[i] - r) / r < 0.02
         ok &= good
         print("  mode %d: %.4f Hz (spec ~%g) %s" % (i + 1, f[i], r, "ok" if good else "MISMATCH"))
-    # analytic clamped-free beam: huge hub inertia, no tip mass
-    p = dict(TEMSRAD, J_hub=1e6, m_tip=0.0, J_tip=0.0)
-    bc = Beam(p)
-    beta = np.array([1.875104069, 4.694091133, 7.854757438, 10.99554073])
-    fa = beta**2 * math.sqrt(p["E"] * p["I"] / (p["rho"] * p["L"]**4)) / (2 * math.pi)
-    fc = bc.freqs_hz(4)
-    err = np.max(np.abs(fc - fa) / fa)
-    ok &= err < 1e-3
-    print("clamped-free check (J_hub -> inf, no tip mass): FE %s vs analytic %s Hz, max rel err %.1e"
-          % (" ".join("%.3f" % v for v in fc), " ".join("%.3f" % v for v in fa), err))
-    # pinned-free beam without hub inertia / tip mass: analytic tan(bL) = tanh(bL)
-    p = dict(TEMSRAD, J_hub=0.0, m_tip=0.0, J_tip=0.0)
-    bp = Beam(p)
-    betap = np.array([3.926602312, 7.068582745, 10.21017612])
-    fa = betap**2 * math.sqrt(p["E"] * p["I"] / (p["rho"] * p["L"]**4)) / (2 * math.pi)
-    fp = bp.freqs_hz(3)
-    err = np.max(np.abs(fp - fa) / fa)
-    ok &= err < 1e-3
-    print("pinned-free check (no hub/tip inertia):       FE %s vs analytic %s Hz, max rel err %.1e"
-          % (" ".join("%.3f" % v for v in fp), " ".join("%.3f" % v for v in fa), err))
+    def analytic_check(label, p, beta):
+        """FE frequencies against beta_i^2 sqrt(EI / (rho L^4)) / 2 pi."""
+        fa = np.asarray(beta)**2 * math.sqrt(p["E"] * p["I"] / (p["rho"] * p["L"]**4)) / (2 * math.pi)
+        fe = Beam(p).freqs_hz(len(beta))
+        err = np.max(np.abs(fe - fa) / fa)
+        print("%-46s FE %s vs analytic %s Hz, max rel err %.1e"
+              % (label, " ".join("%.3f" % v for v in fe), " ".join("%.3f" % v for v in fa), err))
+        return err < 1e-3
+    # clamped-free: huge hub inertia, no tip mass; pinned-free: tan(bL) = tanh(bL)
+    ok &= analytic_check("clamped-free check (J_hub -> inf, no tip mass):",
+                         dict(TEMSRAD, J_hub=1e6, m_tip=0.0, J_tip=0.0),
+                         [1.875104069, 4.694091133, 7.854757438, 10.99554073])
+    ok &= analytic_check("pinned-free check (no hub/tip inertia):",
+                         dict(TEMSRAD, J_hub=0.0, m_tip=0.0, J_tip=0.0),
+                         [3.926602312, 7.068582745, 10.21017612])
     # angular momentum conservation of the discrete plant (no torque, no damping)
     p = dict(TEMSRAD, zeta=0.0)
     pl = Plant(p, [])
