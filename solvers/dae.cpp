@@ -418,10 +418,7 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
     s.extra["servo_residual_d" + std::to_string(o)] = servo_max[o];
   s.extra["relative_degree"] = inv.servo().max_relative_degree();
   s.extra["internal_dynamics_dim"] = nN;
-  for (int i = 0; i < m; ++i) {
-    s.peak_inputs.push_back(tr.u.col(i).cwiseAbs().maxCoeff());
-    s.rms_inputs.push_back(std::sqrt(tr.u.col(i).squaredNorm() / static_cast<double>(N)));
-  }
+  s.set_input_stats(tr.u);
   s.solve_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0_).count();
   s.status = "ok";
   if (req.replay) {

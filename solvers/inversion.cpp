@@ -46,12 +46,7 @@ InversionResult invert(const Request& req, const SolveControl& control) {
   if (!ie.empty() && r.summary.ok()) {
     Trajectory& tr = r.trajectory;
     tr.u = ie.invert(tr.t, tr.u, tr.input_names);
-    for (Eigen::Index k = 0; k < tr.u.cols(); ++k) {
-      if (static_cast<Eigen::Index>(r.summary.peak_inputs.size()) > k)
-        r.summary.peak_inputs[k] = tr.u.col(k).cwiseAbs().maxCoeff();
-      if (static_cast<Eigen::Index>(r.summary.rms_inputs.size()) > k)
-        r.summary.rms_inputs[k] = std::sqrt(tr.u.col(k).squaredNorm() / static_cast<double>(tr.u.rows()));
-    }
+    r.summary.set_input_stats(tr.u);
     r.summary.message += std::string(r.summary.message.empty() ? "" : "; ") +
                          "inputs are commands: input_delay / actuator_saturation applied";
   }

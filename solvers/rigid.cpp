@@ -146,10 +146,7 @@ InversionResult invert_rigid(const Request& req, const SolveControl& control) {
   s.residual_max = res_max;
   s.path_error_max = path_err;
   s.solve_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  for (int i = 0; i < M.nu(); ++i) {
-    s.peak_inputs.push_back(tr.u.col(i).cwiseAbs().maxCoeff());
-    s.rms_inputs.push_back(std::sqrt(tr.u.col(i).squaredNorm() / static_cast<double>(N)));
-  }
+  s.set_input_stats(tr.u);
   s.status = "ok";
   if (req.path->continuity() < 2)
     s.message = "the path is continuous only up to derivative " +

@@ -45,4 +45,13 @@ Mat Trajectory::table() const {
   return T;
 }
 
+void Summary::set_input_stats(const Mat& u) {
+  peak_inputs.resize(static_cast<size_t>(u.cols()));
+  rms_inputs.resize(static_cast<size_t>(u.cols()));
+  for (Eigen::Index i = 0; i < u.cols(); ++i) {
+    peak_inputs[i] = u.col(i).cwiseAbs().maxCoeff();
+    rms_inputs[i] = std::sqrt(u.col(i).squaredNorm() / static_cast<double>(u.rows()));
+  }
+}
+
 }  // namespace flexinv

@@ -43,6 +43,8 @@ struct Summary {
   std::vector<double> rms_inputs;
   std::map<std::string, double> extra;  ///< method-specific numbers (iterations, ...)
   bool ok() const { return status == "ok"; }
+  /// peak_inputs and rms_inputs from the input samples (one column per input).
+  void set_input_stats(const Mat& u);
 };
 
 struct InversionResult {
