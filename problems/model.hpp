@@ -14,6 +14,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <array>
 #include <memory>
 #include <string>
 #include <vector>
@@ -28,6 +29,24 @@ struct EffectSpec;  // problems/effects.hpp
 /// Upper bound on generalized coordinates: model terms use fixed-size stack buffers, so that
 /// evaluating a model never allocates (real-time loops call them).
 constexpr int kMaxCoordinates = 64;
+
+/// Calls f(S* buffer) with `count` (≤ 4 kMaxCoordinates) default-initialised scalars on the
+/// stack, from the smallest of a few fixed sizes that fits: a small model does not pay for
+/// zeroing arrays sized for the largest (which, for jets of nested duals, costs more than its
+/// arithmetic).
+template <class S, class F>
+void with_scratch(int count, F&& f) {
+  if (count <= 16) {
+    std::array<S, 16> b;
+    f(b.data());
+  } else if (count <= 64) {
+    std::array<S, 64> b;
+    f(b.data());
+  } else {
+    std::array<S, 4 * kMaxCoordinates> b;
+    f(b.data());
+  }
+}
 
 using Vec = Eigen::VectorXd;
 using Mat = Eigen::MatrixXd;

@@ -242,40 +242,146 @@ S SerialArm::dissipation_t(const S*, const S* v) const {
   return R;
 }
 
+// Reverse sweep of the chain: the gradients of the Lagrangian L = T − V_g with respect to q and v,
+// added to gq and gv. Written by hand as the adjoint of walk() — the recursion descends the chain
+// with the forward kinematics of each link on its stack frame and, on the way back, carries the
+// adjoints ("bars") of the frame (py, vx, vy, φ, ω) inboard; px appears in no energy. Evaluated
+// on a time-dual scalar (q + εv, v + εa), the dual part of ∂L/∂v is d/dt ∂T/∂v: one sweep gives
+// Lagrange's equations at the cost of about three walks, whatever the number of coordinates.
+template <class Y>
+SerialArm::FrameBar<Y> SerialArm::sweep(int i, const Frame<Y>& f, const Y* q, const Y* v, Y* gq,
+                                        Y* gv) const {
+  const double g = p_.gravity;
+  if (i == links()) {  // payload at the tip
+    return {Y(-p_.payload_mass * g), p_.payload_mass * f.vx, p_.payload_mass * f.vy, Y(0.0),
+            p_.payload_inertia * f.om};
+  }
+  using std::cos, std::sin;
+  const ArmLink& L = p_.links[i];
+  const ArmJoint& J = p_.joints[i];
+  const int th = idx_theta_[i];
+  const Y Phi = f.phi + q[th], Om = f.om + v[th];
+  const Y c = cos(Phi), s = sin(Phi);
+  Y w(0.0), wd(0.0), slope(0.0), sloped(0.0), wa(0.0), wad(0.0), bd(0.0);
+  const int e = idx_eta_[i], nm = L.flexible ? L.modes : 0;
+  const Flex& F = flex_[i];
+  for (int k = 0; k < nm; ++k) {
+    w += F.wL[k] * q[e + k];
+    wd += F.wL[k] * v[e + k];
+    slope += F.sL[k] * q[e + k];
+    sloped += F.sL[k] * v[e + k];
+    wa += F.a[k] * q[e + k];
+    wad += F.a[k] * v[e + k];
+    bd += F.b[k] * v[e + k];
+  }
+  // Exit frame: p + R (L, w), velocity ṗ + R (−ω w, ω L + ẇ), as in walk().
+  const double Ln = L.length;
+  const Y dx = -Om * w, dy = Om * Ln + wd;
+  Frame<Y> n;
+  n.py = f.py + s * Ln + c * w;
+  n.vx = f.vx + c * dx - s * dy;
+  n.vy = f.vy + s * dx + c * dy;
+  n.phi = Phi + slope;
+  n.om = Om + sloped;
+  const FrameBar<Y> b = sweep(i + 1, n, q, v, gq, gv);
+  // Adjoint of the exit frame.
+  Y c_bar = b.py * w + b.vx * dx + b.vy * dy;
+  Y s_bar = b.py * Ln - b.vx * dy + b.vy * dx;
+  Y w_bar = b.py * c;
+  const Y dx_bar = b.vx * c + b.vy * s, dy_bar = b.vy * c - b.vx * s;
+  Y Om_bar = b.om - dx_bar * w + dy_bar * Ln;
+  w_bar -= dx_bar * Om;
+  FrameBar<Y> r{b.py, b.vx, b.vy, Y(0.0), Y(0.0)};
+  // The link's own energy.
+  if (!L.flexible) {
+    const Y vcx = f.vx - Om * L.com * s, vcy = f.vy + Om * L.com * c;
+    r.vx += L.mass * vcx;
+    r.vy += L.mass * vcy;
+    Om_bar += L.mass * L.com * (vcy * c - vcx * s) + L.inertia * Om;
+    s_bar -= L.mass * L.com * (vcx * Om + g);
+    c_bar += L.mass * L.com * vcy * Om;
+    r.py -= L.mass * g;
+  } else {
+    const Y ux = c * f.vx + s * f.vy, uy = c * f.vy - s * f.vx;
+    const Y ux_bar = -Om * wa, uy_bar = Om * F.c1 + wad;
+    r.vx += F.m * f.vx + ux_bar * c - uy_bar * s;
+    r.vy += F.m * f.vy + ux_bar * s + uy_bar * c;
+    c_bar += ux_bar * f.vx + uy_bar * f.vy - g * wa;
+    s_bar += ux_bar * f.vy - uy_bar * f.vx - g * F.c1;
+    Om_bar += F.J0 * Om - ux * wa + uy * F.c1 + bd;
+    r.py -= g * F.m;
+    const Y wa_bar = -ux * Om - g * c;  // ∂L/∂(aᵀη); ∂L/∂(aᵀη̇) = uy, ∂L/∂(bᵀη̇) = ω
+    for (int k = 0; k < nm; ++k) {
+      Y mv(0.0);
+      for (int j = 0; j < nm; ++j) mv += F.M(k, j) * v[e + j];
+      gq[e + k] += F.wL[k] * w_bar + F.sL[k] * b.phi + F.a[k] * wa_bar;
+      gv[e + k] += F.wL[k] * dy_bar + F.sL[k] * b.om + F.a[k] * uy + F.b[k] * Om + mv;
+    }
+  }
+  const Y Phi_bar = b.phi + s_bar * c - c_bar * s;
+  gq[th] += Phi_bar;
+  gv[th] += Om_bar;
+  r.phi = Phi_bar;
+  r.om = Om_bar;
+  // Point mass of the joint, at the entry frame.
+  r.vx += J.mass * f.vx;
+  r.vy += J.mass * f.vy;
+  r.py -= J.mass * g;
+  return r;
+}
+
+template <class Y>
+void SerialArm::lagrangian_gradient(const Y* q, const Y* v, Y* gq, Y* gv) const {
+  const int n = nq();
+  for (int i = 0; i < n; ++i) gq[i] = gv[i] = Y(0.0);
+  Frame<Y> f{Y(0.0), Y(0.0), Y(0.0), Y(0.0), Y(0.0), Y(0.0)};
+  sweep(0, f, q, v, gq, gv);
+  for (int i = 0; i < links(); ++i) {  // motor rotors
+    const ArmJoint& J = p_.joints[i];
+    if (J.elastic)
+      gv[idx_motor_[i]] += J.motor_inertia * v[idx_motor_[i]];
+    else
+      gv[idx_theta_[i]] += J.motor_inertia * J.gear_ratio * J.gear_ratio * v[idx_theta_[i]];
+  }
+}
+
 template <class S>
 void SerialArm::residual_t(double, const S* q, const S* v, const S* a, const S* u, S* r) const {
-  using D = Dual<S>;
-  using DD = Dual<D>;
+  // r = d/dt ∂L/∂v − ∂L/∂q + ∂V_e/∂q + ∂R/∂v − B u, with L = T − V_g by one reverse sweep on
+  // the time-dual scalar (q + εv, v + εa).
+  using Y = Dual<S>;
   const int n = nq();
-  std::array<DD, kMaxCoordinates> Q2, V2;
-  std::array<D, kMaxCoordinates> Q1, V1;
-  for (int i = 0; i < n; ++i) {
-    // d/dt ∂T/∂v_i: mixed derivative of T(q + β v, v + α e_i + β a) in α and β.
+  with_scratch<Y>(4 * n, [&](Y* buf) {
+    Y *Q = buf, *V = buf + n, *GQ = buf + 2 * n, *GV = buf + 3 * n;
     for (int j = 0; j < n; ++j) {
-      Q2[j] = DD(D(q[j], v[j]), D(S(0.0), S(0.0)));
-      V2[j] = DD(D(v[j], a[j]), D(S(j == i ? 1.0 : 0.0), S(0.0)));
+      Q[j] = Y(q[j], v[j]);
+      V[j] = Y(v[j], a[j]);
     }
-    DD T2;
-    walk<DD>(Q2.data(), V2.data(), &T2, nullptr);
-    // ∂(T − V)/∂q_i
-    for (int j = 0; j < n; ++j) {
-      Q1[j] = D(q[j], S(j == i ? 1.0 : 0.0));
-      V1[j] = D(v[j], S(0.0));
+    lagrangian_gradient<Y>(Q, V, GQ, GV);
+    for (int i = 0; i < n; ++i) r[i] = GV[i].d - GQ[i].v;
+  });
+  for (int i = 0; i < links(); ++i) {
+    const ArmJoint& J = p_.joints[i];
+    const int th = idx_theta_[i];
+    if (J.elastic) {  // spring k and damper d on θ_m/N − θ; viscous friction on the rotor
+      const int mo = idx_motor_[i];
+      const S tau = J.stiffness * (q[mo] / J.gear_ratio - q[th]) +
+                    J.damping * (v[mo] / J.gear_ratio - v[th]);
+      r[th] -= tau;
+      r[mo] += tau / J.gear_ratio + J.motor_viscous * v[mo];
+    } else {
+      r[th] += J.motor_viscous * J.gear_ratio * J.gear_ratio * v[th];
     }
-    D T1, G1;
-    walk<D>(Q1.data(), V1.data(), &T1, &G1);
-    D E1 = elastic_t<D>(Q1.data());
-    // ∂R/∂v_i
-    for (int j = 0; j < n; ++j) {
-      Q1[j].d = S(0.0);
-      V1[j].d = S(j == i ? 1.0 : 0.0);
+    if (p_.links[i].flexible) {  // modal stiffness and damping
+      const Flex& F = flex_[i];
+      const int e = idx_eta_[i];
+      for (int k = 0; k < F.K.rows(); ++k)
+        for (int j = 0; j < F.K.cols(); ++j) r[e + k] += F.K(k, j) * q[e + j] + F.D(k, j) * v[e + j];
     }
-    D R1 = dissipation_t<D>(Q1.data(), V1.data());
-    S bu(0.0);
-    for (int k = 0; k < nu(); ++k)
-      if (B_(i, k) != 0.0) bu += B_(i, k) * u[k];
-    r[i] = T2.d.d - T1.d + G1.d + E1.d + R1.d - bu;
   }
+  for (int i = 0; i < n; ++i)
+    for (int k = 0; k < nu(); ++k)
+      if (B_(i, k) != 0.0) r[i] -= B_(i, k) * u[k];
 }
 
 template <class S>
@@ -312,22 +418,20 @@ void SerialArm::outputs_t(const S* q, const S* v, const S*, S* y) const {
 }
 
 Mat SerialArm::mass_matrix(const Vec& q) const {
+  // Column j is d/dt ∂T/∂v at rest (v = 0) under the unit acceleration e_j: one sweep per column.
   using D = Dual<double>;
-  using DD = Dual<D>;
   const int n = nq();
   Mat M(n, n);
-  std::array<DD, kMaxCoordinates> Q, V;
-  for (int i = 0; i < n; ++i) Q[i] = DD(q[i]);
-  // T is quadratic in v: T(v = α e_i + β e_j) has the mixed coefficient M_ij.
-  for (int i = 0; i < n; ++i)
-    for (int j = i; j < n; ++j) {
-      for (int k = 0; k < n; ++k)
-        V[k] = DD(D(0.0, k == i ? 1.0 : 0.0), D(k == j ? 1.0 : 0.0, 0.0));
-      DD T;
-      walk<DD>(Q.data(), V.data(), &T, nullptr);
-      M(i, j) = M(j, i) = T.d.d;
+  with_scratch<D>(4 * n, [&](D* buf) {
+    D *Q = buf, *V = buf + n, *GQ = buf + 2 * n, *GV = buf + 3 * n;
+    for (int i = 0; i < n; ++i) Q[i] = D(q[i]);
+    for (int j = 0; j < n; ++j) {
+      for (int i = 0; i < n; ++i) V[i] = D(0.0, i == j ? 1.0 : 0.0);
+      lagrangian_gradient<D>(Q, V, GQ, GV);
+      for (int i = 0; i < n; ++i) M(i, j) = GV[i].d;
     }
-  return M;
+  });
+  return 0.5 * (M + M.transpose());
 }
 
 double SerialArm::kinetic_energy(const Vec& q, const Vec& v) const {
@@ -354,6 +458,12 @@ Mat SerialArm::rigid_embedding() const {
   return T;
 }
 
+
+// The energies on the scalars the tests differentiate them with (Lagrange's equations by nested
+// forward-mode duals, the reference for the reverse sweep).
+template void SerialArm::energy_t<Dual2>(const Dual2*, const Dual2*, Dual2&, Dual2&) const;
+template Dual1 SerialArm::elastic_t<Dual1>(const Dual1*) const;
+template Dual1 SerialArm::dissipation_t<Dual1>(const Dual1*, const Dual1*) const;
 
 #define FLEXINV_MODEL_CLASS SerialArm
 #include "problems/model_instantiate.inc"

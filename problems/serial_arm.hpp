@@ -7,10 +7,12 @@
 // v = q̇. The frame of link i has angle φ_i = Σ_{j≤i} θ_j + Σ_{j<i} w_j'(L_j) and its origin at the tip
 // of link i−1, so tip slopes of flexible links rotate everything outboard.
 //
-// Equations of motion from Lagrange's equations, evaluated by automatic differentiation of the
-// energies (problems/dual.hpp):
+// Equations of motion from Lagrange's equations,
 //   r_i = d/dt ∂T/∂v_i − ∂T/∂q_i + ∂V/∂q_i + ∂R/∂v_i − (B u)_i,
-// T kinetic energy, V = elastic + gravity potential, R Rayleigh dissipation function.
+// T kinetic energy, V = elastic + gravity potential, R Rayleigh dissipation function. The
+// gradients of T − V_g come from a hand-written reverse sweep of the kinematic walk (its adjoint)
+// evaluated on a time-dual scalar, so that one sweep gives d/dt ∂T/∂v as well (problems/dual.hpp);
+// tests check it against nested forward-mode duals of the energies.
 //   * rigid link: mass m, centre of mass at distance c on the link axis, inertia I_c about it;
 //   * flexible link: Euler–Bernoulli beam in its floating frame (problems/beam_fe.hpp), shapes of
 //     the pinned-free beam with everything outboard lumped at its tip; terms of second order in
@@ -81,7 +83,7 @@ class SerialArm : public ModelT<SerialArm> {
   template <class S>
   void outputs_t(const S* q, const S* v, const S* a, S* y) const;
 
-  /// M_ij = ∂²T/∂v_i∂v_j by nested duals of the kinetic energy (n(n+1)/2 walks of the chain).
+  /// M_ij = ∂²T/∂v_i∂v_j: one reverse sweep per column (d/dt ∂T/∂v at rest under a = e_j).
   Mat mass_matrix(const Vec& q) const override;
   double kinetic_energy(const Vec& q, const Vec& v) const override;
   double potential_energy(const Vec& q) const override;
@@ -110,9 +112,19 @@ class SerialArm : public ModelT<SerialArm> {
   struct Frame {  // kinematics at a point of the chain
     S px, py, vx, vy, phi, om;
   };
+  template <class S>
+  struct FrameBar {  // adjoints of a frame's py, vx, vy, φ, ω (px enters no energy)
+    S py, vx, vy, phi, om;
+  };
   /// Walks the chain; returns the tip frame, and optionally the energies.
   template <class S>
   Frame<S> walk(const S* q, const S* v, S* T, S* Vg) const;
+  /// Adds ∂L/∂q and ∂L/∂v of L = T − V_g to gq, gv (zeroed first): the adjoint of walk().
+  template <class S>
+  void lagrangian_gradient(const S* q, const S* v, S* gq, S* gv) const;
+  /// Link i onwards of lagrangian_gradient, from the frame f at its joint; returns its adjoint.
+  template <class S>
+  FrameBar<S> sweep(int i, const Frame<S>& f, const S* q, const S* v, S* gq, S* gv) const;
 
   SerialArmParams p_;
   std::vector<int> idx_theta_, idx_motor_, idx_eta_;

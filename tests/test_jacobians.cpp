@@ -7,6 +7,7 @@
 #include "model_fixtures.hpp"
 #include "test_support.hpp"
 #include "problems/model.hpp"
+#include "problems/serial_arm.hpp"
 
 using namespace flexinv;
 using flexinv::test::fd_error;
@@ -115,6 +116,51 @@ elements: 20
   link->residual_jacobians(0, z, z, z, u, &Kl, nullptr, &Ml, nullptr);
   EXPECT_LT((Ma - Ml).cwiseAbs().maxCoeff(), 1e-12 * Ml.cwiseAbs().maxCoeff());
   EXPECT_LT((Ka - Kl).cwiseAbs().maxCoeff(), 1e-9 * Kl.cwiseAbs().maxCoeff());
+}
+
+// The serial arm's residual (a hand-written reverse sweep of the kinematics) against Lagrange's
+// equations evaluated independently by nested forward-mode duals of its energy functions:
+//   r_i = ∂²T/∂v_i∂q · v + ∂²T/∂v_i∂v · a − ∂(T − V_g)/∂q_i + ∂V_e/∂q_i + ∂R/∂v_i − (B u)_i.
+TEST(SerialArm, ReverseSweepResidualEqualsLagrangesEquationsByNestedDuals) {
+  for (auto model : {test::example_model("spong_2link"), test::example_model("flexible_2link"),
+                     test::mixed_arm()}) {
+    auto* arm = dynamic_cast<const SerialArm*>(model.get());
+    ASSERT_NE(arm, nullptr);
+    const int n = arm->nq();
+    for (unsigned seed : {4u, 5u}) {
+      State s = random_state(*arm, seed);
+      Mat Bu;
+      arm->residual_jacobians(0.0, s.q, s.v, s.a, s.u, nullptr, nullptr, nullptr, &Bu);
+      Vec ref = Bu * s.u;  // −B u
+      for (int i = 0; i < n; ++i) {
+        // d/dt ∂T/∂v_i: mixed derivative of T(q + β v, v + α e_i + β a).
+        std::vector<Dual2> Q(n), V(n);
+        for (int j = 0; j < n; ++j) {
+          Q[j] = Dual2(Dual1(s.q[j], s.v[j]), Dual1(0.0, 0.0));
+          V[j] = Dual2(Dual1(s.v[j], s.a[j]), Dual1(j == i ? 1.0 : 0.0, 0.0));
+        }
+        Dual2 T2, G2;
+        arm->energy_t(Q.data(), V.data(), T2, G2);
+        // ∂(T − V_g − V_e)/∂q_i and ∂R/∂v_i.
+        std::vector<Dual1> Q1(n), V1(n), Z1(n);
+        for (int j = 0; j < n; ++j) {
+          Q1[j] = Dual1(s.q[j], j == i ? 1.0 : 0.0);
+          V1[j] = Dual1(s.v[j], 0.0);
+        }
+        std::vector<Dual2> Qd(n), Vd(n);
+        for (int j = 0; j < n; ++j) Qd[j] = Dual2(Q1[j]), Vd[j] = Dual2(V1[j]);
+        Dual2 T1, G1;
+        arm->energy_t(Qd.data(), Vd.data(), T1, G1);
+        const Dual1 E1 = arm->elastic_t(Q1.data());
+        for (int j = 0; j < n; ++j) V1[j] = Dual1(s.v[j], j == i ? 1.0 : 0.0), Z1[j] = Dual1(s.q[j]);
+        const Dual1 R1 = arm->dissipation_t(Z1.data(), V1.data());
+        ref[i] += T2.d.d - T1.v.d + G1.v.d + E1.d + R1.d;
+      }
+      const Vec r = arm->residual(0.0, s.q, s.v, s.a, s.u);
+      EXPECT_LT((r - ref).cwiseAbs().maxCoeff(), 1e-12 * (1 + ref.cwiseAbs().maxCoeff()))
+          << arm->name() << "\n" << r.transpose() << "\n" << ref.transpose();
+    }
+  }
 }
 
 // The serial arm's mass matrix from the Hessian of T equals ∂r/∂a of the Lagrange residual.
