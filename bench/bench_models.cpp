@@ -13,6 +13,7 @@
 #include "problems/model_io.hpp"
 #include "problems/request.hpp"
 #include "solvers/inversion.hpp"
+#include "solvers/servo.hpp"
 #include "solvers/simulate.hpp"
 
 using namespace flexinv;
@@ -72,6 +73,36 @@ void BM_ResidualJacobian(benchmark::State& st, const char* name) {
   st.counters["nq"] = m->nq();
   st.counters["residual_ns"] = res_s * 1e9;
   st.counters["jac_per_residual"] = jac_s / res_s;
+}
+
+// One evaluation of the servo constraints of the Spong arm's tip (relative degree 4: the
+// accelerations and their first two time derivatives by Taylor jets, the tip's jets to order 4),
+// what the dae inversion spends most of its time on; the plain residual is the baseline.
+void BM_ServoResidual(benchmark::State& st) {
+  auto m = model("spong_2link");
+  Point p = point(*m);
+  const std::vector<int> out{m->sensor_index("x_tip"), m->sensor_index("y_tip")};
+  Vec x(2 * m->nq());
+  x << p.q, p.v;
+  ServoConstraints sv(m, out, x, p.u);
+  Mat Yd = Mat::Zero(2, sv.max_relative_degree() + 1);
+  Vec r(m->nq());
+  const int reps = 20000;
+  auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < reps; ++i) {
+    m->residual(0.0, p.q.data(), p.v.data(), p.a.data(), p.u.data(), r.data());
+    benchmark::DoNotOptimize(r.data());
+  }
+  const double res_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / reps;
+  auto t1 = std::chrono::steady_clock::now();
+  for (auto _ : st) {
+    Vec F = sv.residual(Yd, x, p.u);
+    benchmark::DoNotOptimize(F.data());
+  }
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count() /
+                   static_cast<double>(st.iterations());
+  st.counters["per_residual"] = s / res_s;
 }
 
 // Single flexible link, 4 modes (OSU arm), 20 s at 1 kHz output, smooth torque.
@@ -140,6 +171,7 @@ BENCHMARK_CAPTURE(BM_ResidualJacobian, osu_4modes, "osu_arm");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, spong_2link, "spong_2link");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, flexible_2link, "flexible_2link");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, chain3, "chain3");
+BENCHMARK(BM_ServoResidual);
 BENCHMARK(BM_SimulateSingleLink)->Unit(benchmark::kMillisecond)->Iterations(3);
 BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, rigid, "rigid")->Unit(benchmark::kMillisecond)->Iterations(5);
 BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, dae, "dae")->Unit(benchmark::kMillisecond)->Iterations(5);

@@ -10,6 +10,12 @@
 #include <cmath>
 #include <type_traits>
 
+// Forced inlining: these operators are a few flops each, but inside the large model functions
+// (the serial arm's sweep) GCC's inliner budget runs out and would leave them as calls.
+#ifndef FLEXINV_AD_INLINE
+#define FLEXINV_AD_INLINE inline __attribute__((always_inline))
+#endif
+
 namespace flexinv {
 
 template <class T>
@@ -22,10 +28,10 @@ struct Dual {
   template <class U = T, class = std::enable_if_t<!std::is_same_v<U, double>>>
   Dual(const U& x) : v(x), d(0.0) {}  // NOLINT
 
-  Dual& operator+=(const Dual& o) { v += o.v; d += o.d; return *this; }
-  Dual& operator-=(const Dual& o) { v -= o.v; d -= o.d; return *this; }
-  Dual& operator*=(const Dual& o) { d = d * o.v + v * o.d; v *= o.v; return *this; }
-  Dual& operator/=(const Dual& o) {
+  FLEXINV_AD_INLINE Dual& operator+=(const Dual& o) { v += o.v; d += o.d; return *this; }
+  FLEXINV_AD_INLINE Dual& operator-=(const Dual& o) { v -= o.v; d -= o.d; return *this; }
+  FLEXINV_AD_INLINE Dual& operator*=(const Dual& o) { d = d * o.v + v * o.d; v *= o.v; return *this; }
+  FLEXINV_AD_INLINE Dual& operator/=(const Dual& o) {
     T inv = T(1.0) / o.v;
     v *= inv;
     d = (d - v * o.d) * inv;
@@ -33,21 +39,21 @@ struct Dual {
   }
 };
 
-template <class T> Dual<T> operator+(Dual<T> a, const Dual<T>& b) { return a += b; }
-template <class T> Dual<T> operator-(Dual<T> a, const Dual<T>& b) { return a -= b; }
-template <class T> Dual<T> operator*(Dual<T> a, const Dual<T>& b) { return a *= b; }
-template <class T> Dual<T> operator/(Dual<T> a, const Dual<T>& b) { return a /= b; }
-template <class T> Dual<T> operator-(const Dual<T>& a) { return Dual<T>(-a.v, -a.d); }
-template <class T> Dual<T> operator+(const Dual<T>& a) { return a; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator+(Dual<T> a, const Dual<T>& b) { return a += b; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator-(Dual<T> a, const Dual<T>& b) { return a -= b; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator*(Dual<T> a, const Dual<T>& b) { return a *= b; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator/(Dual<T> a, const Dual<T>& b) { return a /= b; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator-(const Dual<T>& a) { return Dual<T>(-a.v, -a.d); }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator+(const Dual<T>& a) { return a; }
 
-template <class T> Dual<T> operator+(Dual<T> a, double b) { a.v += b; return a; }
-template <class T> Dual<T> operator+(double b, Dual<T> a) { a.v += b; return a; }
-template <class T> Dual<T> operator-(Dual<T> a, double b) { a.v -= b; return a; }
-template <class T> Dual<T> operator-(double b, const Dual<T>& a) { return Dual<T>(b - a.v, -a.d); }
-template <class T> Dual<T> operator*(Dual<T> a, double b) { a.v *= b; a.d *= b; return a; }
-template <class T> Dual<T> operator*(double b, Dual<T> a) { a.v *= b; a.d *= b; return a; }
-template <class T> Dual<T> operator/(Dual<T> a, double b) { a.v /= b; a.d /= b; return a; }
-template <class T> Dual<T> operator/(double b, const Dual<T>& a) { return Dual<T>(b) / a; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator+(Dual<T> a, double b) { a.v += b; return a; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator+(double b, Dual<T> a) { a.v += b; return a; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator-(Dual<T> a, double b) { a.v -= b; return a; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator-(double b, const Dual<T>& a) { return Dual<T>(b - a.v, -a.d); }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator*(Dual<T> a, double b) { a.v *= b; a.d *= b; return a; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator*(double b, Dual<T> a) { a.v *= b; a.d *= b; return a; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator/(Dual<T> a, double b) { a.v /= b; a.d /= b; return a; }
+template <class T> FLEXINV_AD_INLINE Dual<T> operator/(double b, const Dual<T>& a) { return Dual<T>(b) / a; }
 
 template <class T> bool operator<(const Dual<T>& a, const Dual<T>& b) { return a.v < b.v; }
 template <class T> bool operator>(const Dual<T>& a, const Dual<T>& b) { return a.v > b.v; }
@@ -56,6 +62,17 @@ template <class T> bool operator>(const Dual<T>& a, double b) { return a.v > b; 
 
 template <class T> Dual<T> sin(const Dual<T>& a) { using std::sin, std::cos; return {sin(a.v), cos(a.v) * a.d}; }
 template <class T> Dual<T> cos(const Dual<T>& a) { using std::sin, std::cos; return {cos(a.v), -sin(a.v) * a.d}; }
+/// sin and cos together (one evaluation of each for every level of nesting, not two).
+inline void sincos(double a, double& s, double& c) {
+  s = std::sin(a);
+  c = std::cos(a);
+}
+template <class T> void sincos(const Dual<T>& a, Dual<T>& s, Dual<T>& c) {
+  T sv, cv;
+  sincos(a.v, sv, cv);
+  s = Dual<T>(sv, cv * a.d);
+  c = Dual<T>(cv, -sv * a.d);
+}
 template <class T> Dual<T> exp(const Dual<T>& a) { using std::exp; T e = exp(a.v); return {e, e * a.d}; }
 template <class T> Dual<T> sqrt(const Dual<T>& a) {
   using std::sqrt;

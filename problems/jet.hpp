@@ -19,6 +19,10 @@
 #include <cmath>
 #include <stdexcept>
 
+#ifndef FLEXINV_AD_INLINE  // as in dual.hpp: the few-flop operators stay inline in big model code
+#define FLEXINV_AD_INLINE inline __attribute__((always_inline))
+#endif
+
 namespace flexinv {
 
 template <int N>
@@ -48,52 +52,52 @@ struct Jet {
     return c[k] * factorial;
   }
 
-  constexpr Jet operator-() const {
+  FLEXINV_AD_INLINE constexpr Jet operator-() const {
     Jet r;
     for (int k = 0; k <= N; ++k) r.c[k] = -c[k];
     return r;
   }
-  constexpr Jet& operator+=(const Jet& o) {
+  FLEXINV_AD_INLINE constexpr Jet& operator+=(const Jet& o) {
     for (int k = 0; k <= N; ++k) c[k] += o.c[k];
     return *this;
   }
-  constexpr Jet& operator-=(const Jet& o) {
+  FLEXINV_AD_INLINE constexpr Jet& operator-=(const Jet& o) {
     for (int k = 0; k <= N; ++k) c[k] -= o.c[k];
     return *this;
   }
-  constexpr Jet& operator*=(const Jet& o) { return *this = *this * o; }
-  constexpr Jet& operator/=(const Jet& o) { return *this = *this / o; }
+  FLEXINV_AD_INLINE constexpr Jet& operator*=(const Jet& o) { return *this = *this * o; }
+  FLEXINV_AD_INLINE constexpr Jet& operator/=(const Jet& o) { return *this = *this / o; }
   // Scalars only touch the coefficients they affect (no O(N²) product with a constant jet).
-  constexpr Jet& operator+=(double x) {
+  FLEXINV_AD_INLINE constexpr Jet& operator+=(double x) {
     c[0] += x;
     return *this;
   }
-  constexpr Jet& operator-=(double x) {
+  FLEXINV_AD_INLINE constexpr Jet& operator-=(double x) {
     c[0] -= x;
     return *this;
   }
-  constexpr Jet& operator*=(double x) {
+  FLEXINV_AD_INLINE constexpr Jet& operator*=(double x) {
     for (int k = 0; k <= N; ++k) c[k] *= x;
     return *this;
   }
-  constexpr Jet& operator/=(double x) {
+  FLEXINV_AD_INLINE constexpr Jet& operator/=(double x) {
     for (int k = 0; k <= N; ++k) c[k] /= x;
     return *this;
   }
 
   // Hidden friends: found by argument-dependent lookup, and not templates, so the implicit
   // conversion from double applies where no scalar overload matches.
-  friend constexpr Jet operator+(Jet a, const Jet& b) { return a += b; }
-  friend constexpr Jet operator-(Jet a, const Jet& b) { return a -= b; }
-  friend constexpr Jet operator+(Jet a, double x) { return a += x; }
-  friend constexpr Jet operator+(double x, Jet a) { return a += x; }
-  friend constexpr Jet operator-(Jet a, double x) { return a -= x; }
-  friend constexpr Jet operator-(double x, const Jet& a) { return (-a) += x; }
-  friend constexpr Jet operator*(Jet a, double x) { return a *= x; }
-  friend constexpr Jet operator*(double x, Jet a) { return a *= x; }
-  friend constexpr Jet operator/(Jet a, double x) { return a /= x; }
+  friend FLEXINV_AD_INLINE constexpr Jet operator+(Jet a, const Jet& b) { return a += b; }
+  friend FLEXINV_AD_INLINE constexpr Jet operator-(Jet a, const Jet& b) { return a -= b; }
+  friend FLEXINV_AD_INLINE constexpr Jet operator+(Jet a, double x) { return a += x; }
+  friend FLEXINV_AD_INLINE constexpr Jet operator+(double x, Jet a) { return a += x; }
+  friend FLEXINV_AD_INLINE constexpr Jet operator-(Jet a, double x) { return a -= x; }
+  friend FLEXINV_AD_INLINE constexpr Jet operator-(double x, const Jet& a) { return (-a) += x; }
+  friend FLEXINV_AD_INLINE constexpr Jet operator*(Jet a, double x) { return a *= x; }
+  friend FLEXINV_AD_INLINE constexpr Jet operator*(double x, Jet a) { return a *= x; }
+  friend FLEXINV_AD_INLINE constexpr Jet operator/(Jet a, double x) { return a /= x; }
 
-  friend constexpr Jet operator*(const Jet& a, const Jet& b) {
+  friend FLEXINV_AD_INLINE constexpr Jet operator*(const Jet& a, const Jet& b) {
     Jet r;
     for (int k = 0; k <= N; ++k) {
       double s = 0.0;
@@ -102,7 +106,7 @@ struct Jet {
     }
     return r;
   }
-  friend constexpr Jet operator/(const Jet& a, const Jet& b) {
+  friend FLEXINV_AD_INLINE constexpr Jet operator/(const Jet& a, const Jet& b) {
     Jet q;
     for (int k = 0; k <= N; ++k) {
       double s = a.c[k];
@@ -111,7 +115,7 @@ struct Jet {
     }
     return q;
   }
-  friend constexpr Jet operator/(double x, const Jet& b) { return Jet(x) / b; }
+  friend FLEXINV_AD_INLINE constexpr Jet operator/(double x, const Jet& b) { return Jet(x) / b; }
 };
 
 /// The value coefficient (found by argument-dependent lookup next to dual.hpp's value_of).

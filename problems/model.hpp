@@ -30,10 +30,10 @@ struct EffectSpec;  // problems/effects.hpp
 /// evaluating a model never allocates (real-time loops call them).
 constexpr int kMaxCoordinates = 64;
 
-/// Calls f(S* buffer) with `count` (≤ 4 kMaxCoordinates) default-initialised scalars on the
-/// stack, from the smallest of a few fixed sizes that fits: a small model does not pay for
-/// zeroing arrays sized for the largest (which, for jets of nested duals, costs more than its
-/// arithmetic).
+/// Calls f(S* buffer) with `count` default-initialised scalars on the stack, from the smallest
+/// of a few fixed sizes that fits (on the heap beyond 4 kMaxCoordinates): a small model does not
+/// pay for zeroing arrays sized for the largest (which, for jets of nested duals, costs more than
+/// their arithmetic).
 template <class S, class F>
 void with_scratch(int count, F&& f) {
   if (count <= 16) {
@@ -42,8 +42,11 @@ void with_scratch(int count, F&& f) {
   } else if (count <= 64) {
     std::array<S, 64> b;
     f(b.data());
-  } else {
+  } else if (count <= 4 * kMaxCoordinates) {
     std::array<S, 4 * kMaxCoordinates> b;
+    f(b.data());
+  } else {
+    std::vector<S> b(static_cast<size_t>(count));
     f(b.data());
   }
 }

@@ -96,8 +96,19 @@ SerialArm::SerialArm(SerialArmParams p) : p_(std::move(p)) {
     throw std::invalid_argument("SerialArm: " + std::to_string(nq()) + " coordinates; at most " +
                                 std::to_string(kMaxCoordinates) + " are supported");
   sensor_rows_.resize(sensors_.size());
+  kinds_.resize(sensors_.size());
   for (size_t s = 0; s < sensors_.size(); ++s) {
     const Sensor& Sn = sensors_[s];
+    const std::string& k = Sn.kind;
+    kinds_[s] = k == "joint_angle"      ? Kind::joint_angle
+                : k == "joint_velocity" ? Kind::joint_velocity
+                : k == "motor_angle"    ? Kind::motor_angle
+                : k == "motor_velocity" ? Kind::motor_velocity
+                : k == "spring_torque"  ? Kind::spring_torque
+                : k == "tip_x"          ? Kind::tip_x
+                : k == "tip_y"          ? Kind::tip_y
+                : k == "tip_angle"      ? Kind::tip_angle
+                                        : Kind::modal_row;
     if (Sn.kind == "strain")
       sensor_rows_[s] = 0.5 * p_.links[Sn.index].h * flex_[Sn.index].fe->shape(Sn.x, 2) *
                         flex_[Sn.index].Phi;
@@ -123,7 +134,6 @@ SerialArm::SerialArm(SerialArmParams p) : p_(std::move(p)) {
 
 template <class S>
 SerialArm::Frame<S> SerialArm::walk(const S* q, const S* v, S* T, S* Vg) const {
-  using std::cos, std::sin;
   const double g = p_.gravity;
   Frame<S> f{S(0.0), S(0.0), S(0.0), S(0.0), S(0.0), S(0.0)};
   S kin(0.0), pot(0.0);
@@ -134,7 +144,8 @@ SerialArm::Frame<S> SerialArm::walk(const S* q, const S* v, S* T, S* Vg) const {
     if (Vg) pot += J.mass * g * f.py;
     f.phi += q[idx_theta_[i]];
     f.om += v[idx_theta_[i]];
-    const S c = cos(f.phi), s = sin(f.phi);
+    S s, c;
+    sincos(f.phi, s, c);
     S w_tip(0.0), wd_tip(0.0), slope(0.0), sloped(0.0);
     if (!L.flexible) {
       // centre of mass velocity: ṗ + ω R S (c, 0)
@@ -256,12 +267,12 @@ SerialArm::FrameBar<Y> SerialArm::sweep(int i, const Frame<Y>& f, const Y* q, co
     return {Y(-p_.payload_mass * g), p_.payload_mass * f.vx, p_.payload_mass * f.vy, Y(0.0),
             p_.payload_inertia * f.om};
   }
-  using std::cos, std::sin;
   const ArmLink& L = p_.links[i];
   const ArmJoint& J = p_.joints[i];
   const int th = idx_theta_[i];
   const Y Phi = f.phi + q[th], Om = f.om + v[th];
-  const Y c = cos(Phi), s = sin(Phi);
+  Y s, c;
+  sincos(Phi, s, c);
   Y w(0.0), wd(0.0), slope(0.0), sloped(0.0), wa(0.0), wad(0.0), bd(0.0);
   const int e = idx_eta_[i], nm = L.flexible ? L.modes : 0;
   const Flex& F = flex_[i];
@@ -274,23 +285,37 @@ SerialArm::FrameBar<Y> SerialArm::sweep(int i, const Frame<Y>& f, const Y* q, co
     wad += F.a[k] * v[e + k];
     bd += F.b[k] * v[e + k];
   }
-  // Exit frame: p + R (L, w), velocity ṗ + R (−ω w, ω L + ẇ), as in walk().
+  // Exit frame: p + R (L, w), velocity ṗ + R (−ω w, ω L + ẇ), as in walk(); the deflection
+  // terms only for a flexible link (w = ẇ = 0 on a rigid one: a third fewer products).
   const double Ln = L.length;
-  const Y dx = -Om * w, dy = Om * Ln + wd;
+  const Y dy = nm ? Om * Ln + wd : Om * Ln;
+  Y dx;
   Frame<Y> n;
-  n.py = f.py + s * Ln + c * w;
-  n.vx = f.vx + c * dx - s * dy;
-  n.vy = f.vy + s * dx + c * dy;
+  n.py = f.py + s * Ln;
+  n.vx = f.vx - s * dy;
+  n.vy = f.vy + c * dy;
+  if (nm) {
+    dx = -Om * w;
+    n.py += c * w;
+    n.vx += c * dx;
+    n.vy += s * dx;
+  }
   n.phi = Phi + slope;
   n.om = Om + sloped;
   const FrameBar<Y> b = sweep(i + 1, n, q, v, gq, gv);
   // Adjoint of the exit frame.
-  Y c_bar = b.py * w + b.vx * dx + b.vy * dy;
-  Y s_bar = b.py * Ln - b.vx * dy + b.vy * dx;
-  Y w_bar = b.py * c;
-  const Y dx_bar = b.vx * c + b.vy * s, dy_bar = b.vy * c - b.vx * s;
-  Y Om_bar = b.om - dx_bar * w + dy_bar * Ln;
-  w_bar -= dx_bar * Om;
+  Y c_bar = b.vy * dy;
+  Y s_bar = b.py * Ln - b.vx * dy;
+  const Y dy_bar = b.vy * c - b.vx * s;
+  Y Om_bar = b.om + dy_bar * Ln;
+  Y w_bar;
+  if (nm) {
+    c_bar += b.py * w + b.vx * dx;
+    s_bar += b.vy * dx;
+    const Y dx_bar = b.vx * c + b.vy * s;
+    Om_bar -= dx_bar * w;
+    w_bar = b.py * c - dx_bar * Om;
+  }
   FrameBar<Y> r{b.py, b.vx, b.vy, Y(0.0), Y(0.0)};
   // The link's own energy.
   if (!L.flexible) {
@@ -388,31 +413,27 @@ template <class S>
 void SerialArm::outputs_t(const S* q, const S* v, const S*, S* y) const {
   Frame<S> f = walk<S>(q, v, nullptr, nullptr);
   for (size_t s = 0; s < sensors_.size(); ++s) {
-    const Sensor& Sn = sensors_[s];
-    const std::string& k = Sn.kind;
-    const int i = Sn.index;
-    if (k == "joint_angle") {
-      y[s] = q[idx_theta_[i]];
-    } else if (k == "joint_velocity") {
-      y[s] = v[idx_theta_[i]];
-    } else if (k == "motor_angle") {
-      y[s] = q[idx_motor_[i]];
-    } else if (k == "motor_velocity") {
-      y[s] = v[idx_motor_[i]];
-    } else if (k == "spring_torque") {
-      const ArmJoint& J = p_.joints[i];
-      y[s] = J.stiffness * (q[idx_motor_[i]] / J.gear_ratio - q[idx_theta_[i]]);
-    } else if (k == "tip_x") {
-      y[s] = f.px;
-    } else if (k == "tip_y") {
-      y[s] = f.py;
-    } else if (k == "tip_angle") {
-      y[s] = f.phi;
-    } else if (k == "link_deflection" || k == "strain") {
-      const Eigen::RowVectorXd& row = sensor_rows_[s];
-      S acc(0.0);
-      for (int m = 0; m < row.size(); ++m) acc += row[m] * q[idx_eta_[i] + m];
-      y[s] = acc;
+    const int i = sensors_[s].index;
+    switch (kinds_[s]) {
+      case Kind::joint_angle: y[s] = q[idx_theta_[i]]; break;
+      case Kind::joint_velocity: y[s] = v[idx_theta_[i]]; break;
+      case Kind::motor_angle: y[s] = q[idx_motor_[i]]; break;
+      case Kind::motor_velocity: y[s] = v[idx_motor_[i]]; break;
+      case Kind::spring_torque: {
+        const ArmJoint& J = p_.joints[i];
+        y[s] = J.stiffness * (q[idx_motor_[i]] / J.gear_ratio - q[idx_theta_[i]]);
+        break;
+      }
+      case Kind::tip_x: y[s] = f.px; break;
+      case Kind::tip_y: y[s] = f.py; break;
+      case Kind::tip_angle: y[s] = f.phi; break;
+      case Kind::modal_row: {  // link deflection, strain
+        const Eigen::RowVectorXd& row = sensor_rows_[s];
+        S acc(0.0);
+        for (int m = 0; m < row.size(); ++m) acc += row[m] * q[idx_eta_[i] + m];
+        y[s] = acc;
+        break;
+      }
     }
   }
 }

@@ -129,6 +129,11 @@ class SerialArm : public ModelT<SerialArm> {
   SerialArmParams p_;
   std::vector<int> idx_theta_, idx_motor_, idx_eta_;
   std::vector<Flex> flex_;
+  enum class Kind {
+    joint_angle, joint_velocity, motor_angle, motor_velocity, spring_torque, tip_x, tip_y,
+    tip_angle, modal_row
+  };
+  std::vector<Kind> kinds_;                        // per sensor (no string compares per call)
   std::vector<Eigen::RowVectorXd> sensor_rows_;  // strain / deflection sensors: y = row · η
   Mat B_;
 };

@@ -174,20 +174,22 @@ void DaeInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J) const {
   J.block(nN + n, 3 * n, ns, m) = Js.rightCols(m);
 }
 
-void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout) const {
+void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout,
+                                 ServoConstraints::Instant* at) const {
   Mat Yd;
   path_->eval(t, servo_->max_relative_degree(), Yd);
-  solve_algebraic_for(Yd, t, x, u, w, Fout);
+  solve_algebraic_for(Yd, t, x, u, w, Fout, at);
 }
 
 void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Work& w,
-                                     Vec* Fout) const {
+                                     Vec* Fout, ServoConstraints::Instant* at) const {
   const int m = servo_->m(), nS = servo_->p();
   auto refresh = [&] {
     Mat J = servo_->jacobian(x, u), A(nS + m, nS + m);
     for (int c = 0; c < nS; ++c) A.col(c) = J.col(S_[c]);
     A.rightCols(m) = J.rightCols(m);
     w.H = A.fullPivLu().inverse();
+    ++w.jacobians;
     w.have = w.H.allFinite();
   };
   auto apply = [&](const Vec& d) {
@@ -197,10 +199,13 @@ void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Wo
   // Quasi-Newton (Broyden's update of the inverse Jacobian, carried from sample to sample): the
   // exact Jacobian is computed only when the steps stop contracting. The high derivative rows
   // (e.g. the 4th derivative of a flexible-joint arm's tip, sums of terms of size k/J_m) carry
-  // round-off far above the others, so convergence is judged on the steps: below 1e-13 relative,
-  // or no longer contracting at a size below 1e-10 relative (1e-8 with a fresh Jacobian): the
-  // residual is at its round-off floor.
-  Vec F = servo_->residual(Yd, x, u);
+  // round-off far above the others, so convergence is judged on the steps: a step below 1e-11
+  // relative is taken without another evaluation (the steps contract by a factor 1e-3 or more
+  // from one to the next, so the point after it is at round-off; a sample then costs a single
+  // evaluation when the extrapolated guess is good), or the steps no longer contract at a size
+  // below 1e-10 relative (1e-8 with a fresh Jacobian): the residual is at its round-off floor.
+  Vec F = servo_->residual(Yd, x, u, at);
+  ++w.evaluations;
   bool fresh = false, converged = false, floor = false;
   double prev = std::numeric_limits<double>::infinity();
   for (int it = 0; it < 40 && F.allFinite(); ++it) {
@@ -212,7 +217,7 @@ void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Wo
     for (int c = 0; c < nS; ++c)
       size = std::max(size, std::abs(d[c]) / (1 + std::abs(x[S_[c]])));
     size = std::max(size, d.tail(m).cwiseAbs().maxCoeff() / (1 + u.cwiseAbs().maxCoeff()));
-    if (size <= 1e-13) {  // F, from just before this last tiny step, stands for the result
+    if (size <= 1e-11) {  // see above: the point after this step is at round-off
       converged = true;
       break;
     }
@@ -229,7 +234,8 @@ void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Wo
       }
     }
     prev = size;
-    const Vec Fn = servo_->residual(Yd, x, u);
+    const Vec Fn = servo_->residual(Yd, x, u, at);
+    ++w.evaluations;
     const Vec y = Fn - F, Hy = w.H * y;
     const double den = d.dot(Hy);
     if (std::abs(den) > 1e-300) w.H += ((d - Hy) / den) * (d.transpose() * w.H);
@@ -238,7 +244,7 @@ void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Wo
   }
   // Whatever the iteration did, the result must satisfy the position-level constraint (a path
   // out of reach ends with steps that no longer contract but a residual that does not vanish).
-  if (!converged) F = servo_->residual(Yd, x, u);
+  if (!converged) F = servo_->residual(Yd, x, u, at), ++w.evaluations;
   double pos = 0;
   for (int i = 0, row = 0; i < m; row += servo_->relative_degrees()[i], ++i)
     pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? F[row] : F[nS + i]) /
@@ -365,9 +371,13 @@ void ServoGrid::record(Eigen::Index k, double t, Vec& x, Vec& u) {
   const std::vector<int>& Nd = inv_.differential();
   Trajectory& tr = res_.trajectory;
   Vec F;
-  inv_.solve_algebraic(t, x, u, work_, &F);
-  Vec q = x.head(n), v = x.tail(n);
-  Vec a = M.accelerations(t, q, v, u);
+  ServoConstraints::Instant at;
+  inv_.solve_algebraic(t, x, u, work_, &F, &at);
+  const Vec q = x.head(n), v = x.tail(n);
+  // The accelerations at the returned point: one Newton step on r(q, v, a, u) = 0 (linear in a)
+  // from those of the last evaluation, a below-round-off step away, with its mass matrix.
+  const Vec a = at.a.size() == n ? Vec(at.a - at.M.solve(M.residual(t, q, v, at.a, u)))
+                                 : M.accelerations(t, q, v, u);
   A_.row(k) = a.transpose();
   Fs_.row(k) = F.transpose();
   tr.t[k] = t;
@@ -417,6 +427,11 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
   for (size_t o = 0; o < servo_max.size(); ++o)
     s.extra["servo_residual_d" + std::to_string(o)] = servo_max[o];
   s.extra["relative_degree"] = inv.servo().max_relative_degree();
+  // Work of the algebraic solves on the grid (quasi-Newton: evaluations of the servo
+  // constraints, exact Jacobians), per sample.
+  s.extra["servo_evaluations_per_sample"] =
+      static_cast<double>(work_.evaluations) / static_cast<double>(std::max<Eigen::Index>(N, 1));
+  s.extra["servo_jacobians"] = static_cast<double>(work_.jacobians);
   s.extra["internal_dynamics_dim"] = nN;
   s.set_input_stats(tr.u);
   s.solve_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0_).count();

@@ -63,14 +63,17 @@ class DaeInverse {
   struct Work {
     Mat H;
     bool have = false;
+    long evaluations = 0, jacobians = 0;  ///< servo-constraint evaluations / exact Jacobians
   };
   /// Solves φ = 0, ψ = 0 at t for x_S and u, x_N = x[differential()] fixed; x and u hold the
   /// guess on entry. Throws InfeasibleError (out of reach, singular) with the time. If F is
-  /// given it receives the final residual [φ; ψ].
-  void solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* F = nullptr) const;
+  /// given it receives the residual [φ; ψ] of the last evaluation (before the last, tiny step),
+  /// and `at` that evaluation's accelerations and mass matrix.
+  void solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* F = nullptr,
+                       ServoConstraints::Instant* at = nullptr) const;
   /// The same for given path derivatives Yd(i, k) = y_d,i^(k) (t is used in messages only).
-  void solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Work& w,
-                           Vec* F = nullptr) const;
+  void solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Work& w, Vec* F = nullptr,
+                           ServoConstraints::Instant* at = nullptr) const;
 
   // The index-1 system for IDAS, z = [x; a; u] (3n + m), rows [ẋ_N; r; φ; ψ].
   int nz() const { return 3 * model_->nq() + model_->nu(); }

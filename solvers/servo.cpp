@@ -53,7 +53,8 @@ double factorial(int k) {
 // Cost: M(q_0) once, order 0 in plain numbers, orders 1..depth−1 jets of the low degree SR (coefficient k of
 // the residual needs only coefficients <= k), and only the sensors see the full degree SO.
 template <class SR, class SO>
-void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y) const {
+void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
+                            Instant* at) const {
   using TR = JetTraits<SR>;
   using TO = JetTraits<SO>;
   static_assert(TR::dual == TO::dual, "residual and sensor jets must both be dual or plain");
@@ -76,21 +77,23 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
   const int n = M.nq(), m = M.nu();
   auto seed_x = [&](int i) { return dx ? (*dx)[i] : 0.0; };
   auto seed_u = [&](int j) { return du ? (*du)[j] : 0.0; };
-  Mat av = Mat::Zero(n, std::max(depth_, 1)), ad = av;  // α_k: value, dual part
+  // Fixed-capacity workspaces: no heap allocation per evaluation.
+  using Coeffs = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCoordinates,
+                               kMaxRelativeDegree>;
+  using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxCoordinates, 1>;
+  Coeffs av = Coeffs::Zero(n, std::max(depth_, 1)), ad = av;  // α_k: value, dual part
   if (depth_ > 0) {
     // M(q_0) by automatic differentiation: a difference r(a = e_j) − r(a = 0) would carry the
     // round-off of the large static terms (k/J_m of a stiff joint) into every coefficient.
-    const Mat Mq = M.mass_matrix(x.head(n));
-    Eigen::PartialPivLU<Mat> lu(Mq);
-    Vec rv(n), rd(n);
+    Eigen::PartialPivLU<Mat> lu(M.mass_matrix(x.head(n)));
+    Column rv(n), rd(n);
     auto correct = [&](int k) {
-      const Vec cv = lu.solve(rv);
-      av.col(k) -= cv;
+      av.col(k) -= lu.solve(rv);
       if (dual) ad.col(k) -= lu.solve(rd);
     };
     // Order 0 in plain (dual) numbers.
-    {
-      std::array<C, kMaxCoordinates> q, v, a, uu, r;
+    with_scratch<C>(4 * n + m, [&](C* buf) {
+      C *q = buf, *v = buf + n, *a = buf + 2 * n, *r = buf + 3 * n, *uu = buf + 4 * n;
       for (int i = 0; i < n; ++i) {
         q[i] = make(x[i], seed_x(i));
         v[i] = make(x[n + i], seed_x(n + i));
@@ -98,14 +101,14 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
       for (int j = 0; j < m; ++j) uu[j] = make(u[j], seed_u(j));
       for (int pass = 0; pass < (dual ? 2 : 1); ++pass) {
         for (int i = 0; i < n; ++i) a[i] = make(av(i, 0), ad(i, 0));
-        M.residual(0.0, q.data(), v.data(), a.data(), uu.data(), r.data());
+        M.residual(0.0, q, v, a, uu, r);
         for (int i = 0; i < n; ++i) rv[i] = cval(r[i]), rd[i] = cder(r[i]);
         correct(0);
       }
-    }
+    });
     // Orders 1..depth−1 on jets of degree SR.
-    if (depth_ > 1) {
-      std::array<SR, kMaxCoordinates> Q, V, A, R, U;
+    if (depth_ > 1) with_scratch<SR>(4 * n + m, [&](SR* buf) {
+      SR *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
       for (int j = 0; j < m; ++j) {
         U[j] = SR(0.0);
         TR::add(U[j], 0, u[j], seed_u(j));
@@ -126,15 +129,20 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
               }
             }
           }
-          M.residual(0.0, Q.data(), V.data(), A.data(), U.data(), R.data());
+          M.residual(0.0, Q, V, A, U, R);
           for (int i = 0; i < n; ++i) rv[i] = TR::value(R[i], k), rd[i] = TR::deriv(R[i], k);
           correct(k);
         }
       }
+    });
+    if (at) {
+      at->a = av.col(0);
+      at->M = std::move(lu);
     }
   }
   // The sensors on jets of the full degree.
-  std::array<SO, kMaxCoordinates> Q, V, A;
+  with_scratch<SO>(3 * n, [&](SO* buf) {
+  SO *Q = buf, *V = buf + n, *A = buf + 2 * n;
   for (int i = 0; i < n; ++i) {
     Q[i] = V[i] = A[i] = SO(0.0);
     TO::add(Q[i], 0, x[i], seed_x(i));
@@ -149,7 +157,8 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
       }
     }
   }
-  M.outputs(Q.data(), V.data(), A.data(), y);
+  M.outputs(Q, V, A, y);
+  });
 }
 
 ServoConstraints::ServoConstraints(std::shared_ptr<const Model> model, std::vector<int> outputs,
@@ -161,44 +170,58 @@ ServoConstraints::ServoConstraints(std::shared_ptr<const Model> model, std::vect
     throw std::invalid_argument("ServoConstraints: one output per input is needed");
   for (int o : out_)
     if (o < 0 || o >= M.ny()) throw std::invalid_argument("ServoConstraints: no such sensor");
-  // Sensitivities of every Taylor coefficient of every sensor to u and to x (dual jets of the
-  // highest degree, as deep as they go).
-  depth_ = kMaxRelativeDegree - 1;
+  // Sensitivities of every Taylor coefficient of every sensor to u and to x, on dual jets of
+  // degree 4 first (relative degrees up to 4: every arm) and of the highest degree only if an
+  // output is not found there. Both give the same coefficients up to order 4.
   const int ny = M.ny();
-  Mat su = Mat::Zero(ny, kMaxRelativeDegree + 1), sx = su;
-  std::vector<DTaylor8> Y(ny);
-  Mat decoupling_all(ny * (kMaxRelativeDegree + 1), m);
-  for (int c = 0; c < nx + m; ++c) {
-    Vec dx = Vec::Zero(nx), du = Vec::Zero(m);
-    (c < nx ? dx[c] : du[c - nx]) = 1.0;
-    jets<DTaylor8, DTaylor8>(x, u, &dx, &du, Y.data());
-    for (int s = 0; s < ny; ++s)
-      for (int k = 0; k <= kMaxRelativeDegree; ++k) {
-        const double d = std::abs(Y[s].d.c[k]);
-        if (c < nx) {
-          sx(s, k) = std::max(sx(s, k), d);
-        } else {
-          su(s, k) = std::max(su(s, k), d);
-          decoupling_all(s * (kMaxRelativeDegree + 1) + k, c - nx) = Y[s].d.c[k] * factorial(k);
-        }
-      }
-  }
-  rel_.assign(m, -1);
   Mat decoupling(m, m);
-  for (int i = 0; i < m; ++i) {
-    const Sensor& S = M.sensors()[out_[i]];
-    const int valid = kMaxRelativeDegree + 1 - static_cast<int>(S.level);  // orders 0..valid-1
-    for (int k = 0; k < valid && rel_[i] < 0; ++k)
-      // Structural zeros come out as 0 or round-off; a real dependence is many orders larger
-      // than the round-off of the state sensitivity of the same coefficient.
-      if (su(out_[i], k) > 1e-10 * sx(out_[i], k) && su(out_[i], k) > 0) rel_[i] = k;
-    if (rel_[i] < 0)
-      throw InfeasibleError("output " + S.name + " does not depend on the inputs up to its " +
-                            std::to_string(valid - 1) + "th derivative: the servo constraint " +
-                            "cannot be realised (relative degree above " +
-                            std::to_string(valid - 1) + " or an unactuated output)");
-    decoupling.row(i) = decoupling_all.row(out_[i] * (kMaxRelativeDegree + 1) + rel_[i]);
-  }
+  auto detect = [&](auto residual_jet, auto jet) {
+    using JR = decltype(residual_jet);
+    using J = decltype(jet);
+    constexpr int deg = JetTraits<J>::degree;
+    depth_ = deg - 1;
+    Mat su = Mat::Zero(ny, deg + 1), sx = su;
+    std::vector<J> Y(ny);
+    Mat decoupling_all(ny * (deg + 1), m);
+    for (int c = 0; c < nx + m; ++c) {
+      Vec dx = Vec::Zero(nx), du = Vec::Zero(m);
+      (c < nx ? dx[c] : du[c - nx]) = 1.0;
+      jets<JR, J>(x, u, &dx, &du, Y.data());
+      for (int s = 0; s < ny; ++s)
+        for (int k = 0; k <= deg; ++k) {
+          const double d = std::abs(Y[s].d.c[k]);
+          if (c < nx) {
+            sx(s, k) = std::max(sx(s, k), d);
+          } else {
+            su(s, k) = std::max(su(s, k), d);
+            decoupling_all(s * (deg + 1) + k, c - nx) = Y[s].d.c[k] * factorial(k);
+          }
+        }
+    }
+    rel_.assign(m, -1);
+    bool all = true;
+    for (int i = 0; i < m; ++i) {
+      const Sensor& S = M.sensors()[out_[i]];
+      const int valid = deg + 1 - static_cast<int>(S.level);  // orders 0..valid-1
+      for (int k = 0; k < valid && rel_[i] < 0; ++k)
+        // Structural zeros come out as 0 or round-off; a real dependence is many orders larger
+        // than the round-off of the state sensitivity of the same coefficient.
+        if (su(out_[i], k) > 1e-10 * sx(out_[i], k) && su(out_[i], k) > 0) rel_[i] = k;
+      if (rel_[i] < 0) {
+        all = false;
+        if (deg == kMaxRelativeDegree)
+          throw InfeasibleError("output " + S.name + " does not depend on the inputs up to its " +
+                                std::to_string(valid - 1) + "th derivative: the servo " +
+                                "constraint cannot be realised (relative degree above " +
+                                std::to_string(valid - 1) + " or an unactuated output)");
+        continue;
+      }
+      decoupling.row(i) = decoupling_all.row(out_[i] * (deg + 1) + rel_[i]);
+    }
+    return all;
+  };
+  static_assert(kMaxRelativeDegree == 8, "the detection below uses DTaylor8 as the deepest jet");
+  if (!detect(DTaylor2{}, DTaylor4{})) detect(DTaylor8{}, DTaylor8{});
   Eigen::JacobiSVD<Mat> svd(decoupling);
   const Vec sv = svd.singularValues();
   if (sv.minCoeff() <= 1e-10 * sv.maxCoeff()) {
@@ -219,27 +242,30 @@ ServoConstraints::ServoConstraints(std::shared_ptr<const Model> model, std::vect
   depth_ = std::max(need - 1, 0);
 }
 
-Mat ServoConstraints::output_derivatives(const Vec& x, const Vec& u) const {
-  const int m = this->m();
+Mat ServoConstraints::output_derivatives(const Vec& x, const Vec& u, Instant* at) const {
+  const int m = this->m(), ny = model_->ny();
   Mat D = Mat::Zero(m, rmax_ + 1);
   auto fill = [&](auto& Y) {
     for (int i = 0; i < m; ++i)
       for (int k = 0; k <= rel_[i]; ++k) D(i, k) = Y[out_[i]].c[k] * factorial(k);
   };
   if (low_degree()) {
-    std::vector<Taylor4> Y(model_->ny());
-    jets<Taylor2, Taylor4>(x, u, nullptr, nullptr, Y.data());
-    fill(Y);
+    with_scratch<Taylor4>(ny, [&](Taylor4* Y) {
+      jets<Taylor2, Taylor4>(x, u, nullptr, nullptr, Y, at);
+      fill(Y);
+    });
   } else {
-    std::vector<Taylor8> Y(model_->ny());
-    jets<Taylor8, Taylor8>(x, u, nullptr, nullptr, Y.data());
-    fill(Y);
+    with_scratch<Taylor8>(ny, [&](Taylor8* Y) {
+      jets<Taylor8, Taylor8>(x, u, nullptr, nullptr, Y, at);
+      fill(Y);
+    });
   }
   return D;
 }
 
-Vec ServoConstraints::residual(const Mat& Yd, const Vec& x, const Vec& u) const {
-  const Mat D = output_derivatives(x, u);
+Vec ServoConstraints::residual(const Mat& Yd, const Vec& x, const Vec& u, Instant* at) const {
+  if (at) at->a.resize(0);
+  const Mat D = output_derivatives(x, u, at);
   Vec r(p_ + m());
   int row = 0;
   for (int i = 0; i < m(); ++i)

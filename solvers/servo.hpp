@@ -23,6 +23,7 @@
 // invertible (well-defined vector relative degree).
 #pragma once
 
+#include <Eigen/LU>
 #include <memory>
 #include <vector>
 
@@ -48,16 +49,25 @@ class ServoConstraints {
   const std::vector<int>& relative_degrees() const { return rel_; }
   int max_relative_degree() const { return rmax_; }
 
+  /// By-products of one evaluation at (x, u): the accelerations there and the factorised mass
+  /// matrix they were solved with (empty for an output of relative degree 1 at velocity level,
+  /// which needs no accelerations).
+  struct Instant {
+    Vec a;
+    Eigen::PartialPivLU<Mat> M;
+  };
   /// Output derivatives: D(i, k) = y_i^(k)(x, u), k = 0..r_i (columns beyond r_i are zero).
-  Mat output_derivatives(const Vec& x, const Vec& u) const;
+  Mat output_derivatives(const Vec& x, const Vec& u, Instant* at = nullptr) const;
   /// [φ; ψ] (p + m) for the path derivatives Yd(i, k) = y_d,i^(k)(t), k = 0..max relative degree.
-  Vec residual(const Mat& Yd, const Vec& x, const Vec& u) const;
+  Vec residual(const Mat& Yd, const Vec& x, const Vec& u, Instant* at = nullptr) const;
   /// Jacobian of [φ; ψ] with respect to [x; u]: (p + m) × (nx + m), exact (dual jets).
   Mat jacobian(const Vec& x, const Vec& u) const;
 
  private:
+  /// Sensor jets at (x, u), directional derivatives along (dx, du) if dual.
   template <class SR, class SO>
-  void jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y) const;
+  void jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
+            Instant* at = nullptr) const;
   /// Degree-2 jets suffice for the equations of motion and degree 4 for the sensors.
   bool low_degree() const { return depth_ <= 3 && rmax_ <= 4 && depth_ + 1 <= 4; }
   std::shared_ptr<const Model> model_;
