@@ -50,6 +50,12 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
   std::set<std::string> answered;                    // request ids already returned
   std::atomic<long> counter{0};
 
+  // The participant goes first: until it is deleted its listener threads call into the members
+  // below (a server's lease expiring, a late reply or status), which would otherwise already be
+  // destroyed (seen as a heap corruption abort when a client finished right after its server
+  // died).
+  ~Impl() override { bus.reset(); }
+
   explicit Impl(ClientOptions opt) : o(std::move(opt)) {
     if (o.client_id.empty()) o.client_id = default_client_id();
     bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-client-" + o.client_id);
@@ -222,7 +228,9 @@ flexinv_msgs::Reply Client::solve(flexinv_msgs::Request req, double timeout_s,
         throw UnavailableError("no flexinv server answered on domain " +
                                std::to_string(impl_->o.domain) + " within " + seconds(timeout_s) +
                                " (is `flexinv serve` running, with the same --domain?)");
-      server = servers().front().id;
+      const auto usable = servers();  // may have emptied since the wait (a heartbeat aged out)
+      if (usable.empty()) continue;
+      server = usable.front().id;
       send(req, server);
     }
     auto r = next_reply(std::min(0.25, std::max(0.0, left())), on_progress);

@@ -68,6 +68,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   std::condition_variable stop_cv;
   bool stop_requested = false;
 
+  // The participant goes first: its listener threads call into the members declared after it.
+  ~Impl() override { bus.reset(); }
+
   explicit Impl(ServerOptions opt) : o(std::move(opt)) {
     id = o.server_id.empty() ? host_process_id() : o.server_id;
     if (o.workers < 1) throw InputError("serve: --workers must be >= 1");
