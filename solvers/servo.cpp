@@ -114,6 +114,23 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
         TR::add(U[j], 0, u[j], seed_u(j));
       }
       for (int k = 1; k < depth_; ++k) {
+        if constexpr (!dual) {
+          if (k == 1) {  // order 1 needs only a directional derivative: Dual1, not a full jet
+            with_scratch<Dual1>(4 * n + m, [&](Dual1* b1) {
+              Dual1 *q1 = b1, *v1 = b1 + n, *a1 = b1 + 2 * n, *r1 = b1 + 3 * n, *u1 = b1 + 4 * n;
+              for (int i = 0; i < n; ++i) {
+                q1[i] = Dual1(x[i], x[n + i]);
+                v1[i] = Dual1(x[n + i], av(i, 0));
+                a1[i] = Dual1(av(i, 0), 0.0);
+              }
+              for (int j = 0; j < m; ++j) u1[j] = Dual1(u[j], 0.0);
+              M.residual(0.0, q1, v1, a1, u1, r1);
+              for (int i = 0; i < n; ++i) rv[i] = r1[i].d;
+            });
+            correct(1);
+            continue;
+          }
+        }
         for (int pass = 0; pass < (dual ? 2 : 1); ++pass) {
           for (int i = 0; i < n; ++i) {
             Q[i] = V[i] = A[i] = SR(0.0);
