@@ -176,9 +176,8 @@ void DaeInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J) const {
 
 void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout,
                                  ServoConstraints::Instant* at) const {
-  Mat Yd;
-  path_->eval(t, servo_->max_relative_degree(), Yd);
-  solve_algebraic_for(Yd, t, x, u, w, Fout, at);
+  path_->eval(t, servo_->max_relative_degree(), w.Yd);
+  solve_algebraic_for(w.Yd, t, x, u, w, Fout, at);
 }
 
 void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Work& w,
@@ -200,24 +199,26 @@ void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Wo
   // exact Jacobian is computed only when the steps stop contracting. The high derivative rows
   // (e.g. the 4th derivative of a flexible-joint arm's tip, sums of terms of size k/J_m) carry
   // round-off far above the others, so convergence is judged on the steps: a step below 1e-11
-  // relative is taken without another evaluation (the steps contract by a factor 1e-3 or more
-  // from one to the next, so the point after it is at round-off; a sample then costs a single
-  // evaluation when the extrapolated guess is good), or the steps no longer contract at a size
-  // below 1e-10 relative (1e-8 with a fresh Jacobian): the residual is at its round-off floor.
+  // relative is taken without another evaluation (the next one would be at the iteration's
+  // round-off floor, 1e-14 to 1e-13 relative on the flexible-joint arm, or below 1e-2 of this
+  // one; a sample then costs a single evaluation when the extrapolated guess is good), or the
+  // steps no longer contract at a size below 1e-10 relative (1e-8 with a fresh Jacobian): the
+  // residual is at its round-off floor.
   Vec F = servo_->residual(Yd, x, u, at);
   ++w.evaluations;
   bool fresh = false, converged = false, floor = false;
   double prev = std::numeric_limits<double>::infinity();
+  Vec& d = w.d;
   for (int it = 0; it < 40 && F.allFinite(); ++it) {
     if (!w.have) refresh(), fresh = true;
-    const Vec d = -w.H * F;
+    d.noalias() = -w.H * F;
     if (!d.allFinite()) break;
     apply(d);
     double size = 0;
     for (int c = 0; c < nS; ++c)
       size = std::max(size, std::abs(d[c]) / (1 + std::abs(x[S_[c]])));
     size = std::max(size, d.tail(m).cwiseAbs().maxCoeff() / (1 + u.cwiseAbs().maxCoeff()));
-    if (size <= 1e-11) {  // see above: the point after this step is at round-off
+    if (size <= 1e-11) {  // see above
       converged = true;
       break;
     }
@@ -234,12 +235,15 @@ void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Wo
       }
     }
     prev = size;
-    const Vec Fn = servo_->residual(Yd, x, u, at);
+    Vec Fn = servo_->residual(Yd, x, u, at);
     ++w.evaluations;
-    const Vec y = Fn - F, Hy = w.H * y;
-    const double den = d.dot(Hy);
-    if (std::abs(den) > 1e-300) w.H += ((d - Hy) / den) * (d.transpose() * w.H);
-    F = Fn;
+    w.Hy.noalias() = w.H * (Fn - F);
+    const double den = d.dot(w.Hy);
+    if (std::abs(den) > 1e-300) {
+      w.dH.noalias() = d.transpose() * w.H;
+      w.H.noalias() += ((d - w.Hy) / den) * w.dH;
+    }
+    F.swap(Fn);
     fresh = false;
   }
   // Whatever the iteration did, the result must satisfy the position-level constraint (a path
@@ -405,10 +409,12 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
   double res_max = 0, path_err = 0;
   std::vector<double> servo_max(inv.servo().max_relative_degree() + 1, 0.0);
   Mat Yd;
+  Vec q(n), v(n), uk(m), a(n), r(n);  // reused: no allocation per sample
   for (Eigen::Index k = 0; k < N; ++k) {
-    Vec q = tr.q.row(k).transpose(), v = tr.v.row(k).transpose(), uk = tr.u.row(k).transpose();
-    Vec a = A_.row(k).transpose();
-    res_max = std::max(res_max, M.residual(tr.t[k], q, v, a, uk).cwiseAbs().maxCoeff());
+    q = tr.q.row(k).transpose(), v = tr.v.row(k).transpose(), uk = tr.u.row(k).transpose();
+    a = A_.row(k).transpose();
+    M.residual(tr.t[k], q.data(), v.data(), a.data(), uk.data(), r.data());
+    res_max = std::max(res_max, r.cwiseAbs().maxCoeff());
     req.path->eval(tr.t[k], 0, Yd);
     for (int i = 0; i < m; ++i)
       path_err = std::max(path_err, std::abs(tr.y(k, req.output_index[i]) - Yd(i, 0)));

@@ -64,6 +64,9 @@ class DaeInverse {
     Mat H;
     bool have = false;
     long evaluations = 0, jacobians = 0;  ///< servo-constraint evaluations / exact Jacobians
+    Mat Yd;              // path derivatives
+    Vec d, Hy;           // step, H · ΔF
+    Eigen::RowVectorXd dH;  // dᵀ H
   };
   /// Solves φ = 0, ψ = 0 at t for x_S and u, x_N = x[differential()] fixed; x and u hold the
   /// guess on entry. Throws InfeasibleError (out of reach, singular) with the time. If F is
