@@ -67,12 +67,18 @@ int main(int argc, char** argv) {
   const std::string script_dir = argc > 1 ? argv[1] : std::string(FLEXINV_SOURCE_DIR) + "/bench";
   // --- side by side with scipy: 3 modes, 1 kHz ------------------------------------------------
   Request req = link_request(3, 1000);
+  // The solves alone (scipy, too, is handed the problem set up): the general collocation solver,
+  // and what `method: bvp` runs for a linear model, the dichotomy on the output grid.
+  double t_setup = best_of(5, [&] { stable_inversion_bvp(req); });
+  auto S0 = stable_inversion_bvp(req);
   double t_solve = best_of(5, [&] {
-    auto S = stable_inversion_bvp(req);
-    BvpSolution s = solve_bvp(S->problem(), S->mesh, S->guess, Vec(), S->options);
+    BvpSolution s = solve_bvp(S0->problem(), S0->mesh, S0->guess, Vec(), S0->options);
     if (!s.ok()) throw std::runtime_error(s.message);
   });
-  double t_setup = best_of(5, [&] { stable_inversion_bvp(req); });
+  BvpSolution dich;
+  double t_dichotomy = best_of(5, [&] {
+    if (!S0->solve_by_dichotomy(dich)) throw std::runtime_error("dichotomy refused");
+  });
   InversionResult res;
   double t_invert = best_of(5, [&] { res = invert(req); });
   auto S = stable_inversion_bvp(req);
@@ -121,16 +127,25 @@ int main(int argc, char** argv) {
   while (pipe && fgets(buf, sizeof buf, pipe)) out += buf;
   const int rc = pipe ? pclose(pipe) : -1;
   std::printf("stable inversion, TEMSRAD link 3 modes, 2 s at 1 kHz (tol %.0e):\n", S->options.tol);
-  std::printf("  flexinv solve_bvp  %8.3f ms  (%ld nodes; of which %.3f ms setting up the problem)\n",
-              1e3 * t_solve, static_cast<long>(sol.x.size()), 1e3 * t_setup);
-  std::printf("  flexinv invert     %8.3f ms  (BVP + the 2001-sample grid)\n", 1e3 * t_invert);
+  double dmax = 0;
+  for (Eigen::Index k = 0; k < dich.x.size(); ++k)
+    dmax = std::max(dmax, (dich.y.col(k) - sol.eval(dich.x[k])).cwiseAbs().maxCoeff());
+  std::printf("  setting up the BVP %8.3f ms  (zero dynamics, boundary rows, forcing map)\n",
+              1e3 * t_setup);
+  std::printf("  flexinv solve_bvp  %8.3f ms  (collocation, %ld nodes)\n", 1e3 * t_solve,
+              static_cast<long>(sol.x.size()));
+  std::printf("  flexinv dichotomy  %8.3f ms  (exact on the %ld-sample output grid, what method bvp "
+              "runs for a linear model; max |x − x_collocation| %.2e)\n",
+              1e3 * t_dichotomy, static_cast<long>(dich.x.size()), dmax);
+  std::printf("  flexinv invert     %8.3f ms  (set-up + dichotomy + the grid's algebraic states and "
+              "inputs)\n", 1e3 * t_invert);
   if (rc == 0) {
     nlohmann::json s = nlohmann::json::parse(out);
     const double ts = s["time_s"].get<double>();
     std::printf("  scipy solve_bvp    %8.3f ms  (%d nodes, status %d, max |x − x_flexinv| %.2e)\n",
                 1e3 * ts, s["nodes"].get<int>(), s["status"].get<int>(), s["max_diff"].get<double>());
-    std::printf("  ratio scipy / flexinv solve_bvp %.1f, scipy / flexinv invert %.1f\n", ts / t_solve,
-                ts / t_invert);
+    std::printf("  ratio scipy / flexinv: solve_bvp %.1f, dichotomy %.1f, invert %.1f\n",
+                ts / t_solve, ts / t_dichotomy, ts / t_invert);
   } else {
     std::printf("  scipy: not run (%s exited %d): %s\n", cmd.c_str(), rc, out.c_str());
   }

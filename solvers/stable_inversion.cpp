@@ -3,6 +3,7 @@
 #include <Eigen/Eigenvalues>
 #include <chrono>
 #include <cmath>
+#include <complex>
 #include <map>
 #include <sstream>
 #include <stdexcept>
@@ -271,6 +272,90 @@ void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Ma
   }
 }
 
+namespace {
+
+// ψ_j(z) = ∫₀¹ e^{zτ} τ^j dτ, j = 0..3, for Re z <= 0: the series near 0, else the recurrence
+// ψ_0 = (e^z − 1)/z, ψ_j = (e^z − j ψ_{j−1})/z (which amplifies round-off by at most j/|z| <= 3).
+std::array<std::complex<double>, 4> psi(std::complex<double> z) {
+  std::array<std::complex<double>, 4> r{};
+  if (std::abs(z) < 1.0) {
+    std::complex<double> zi = 1.0;  // z^i / i!
+    for (int i = 0; i < 30; ++i) {
+      for (int j = 0; j < 4; ++j) r[j] += zi / static_cast<double>(i + j + 1);
+      zi *= z / static_cast<double>(i + 1);
+    }
+    return r;
+  }
+  const std::complex<double> ez = std::exp(z);
+  r[0] = (ez - 1.0) / z;
+  for (int j = 1; j < 4; ++j) r[j] = (ez - static_cast<double>(j) * r[j - 1]) / z;
+  return r;
+}
+
+}  // namespace
+
+bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
+  using C = std::complex<double>;
+  Eigen::EigenSolver<Mat> es(A);
+  if (es.info() != Eigen::Success) return false;
+  const Eigen::VectorXcd lam = es.eigenvalues();
+  const Eigen::MatrixXcd V = es.eigenvectors();
+  Eigen::PartialPivLU<Eigen::MatrixXcd> lu(V);
+  const Eigen::MatrixXcd W = lu.inverse();
+  if (!W.allFinite() || V.cwiseAbs().colwise().sum().maxCoeff() *
+                                W.cwiseAbs().colwise().sum().maxCoeff() > 1e8)
+    return false;
+  const Eigen::Index N = req.samples();
+  const double h = 1.0 / req.sample_rate;
+  const int r = inv->servo().max_relative_degree();
+  // g and ġ at every grid point (ġ = E vec(Ẏd): the path one order higher; columns 0..r and
+  // 1..r+1 of its derivatives are vec(Yd) and vec(Ẏd)), then γ = W g, γ' = W ġ.
+  const Eigen::Index nv = Yd0_.size(), m = Yd0_.rows();
+  Mat Y(nv, N), Yp(nv, N), Yd;
+  for (Eigen::Index k = 0; k < N; ++k) {
+    req.path->eval(t0 + static_cast<double>(k) * h, r + 1, Yd);
+    Y.col(k) = Eigen::Map<const Vec>(Yd.data(), nv);
+    Yp.col(k) = Eigen::Map<const Vec>(Yd.data() + m, nv);
+  }
+  Mat Gr = E_ * Y;
+  Gr.colwise() += g0_ - E_ * Eigen::Map<const Vec>(Yd0_.data(), nv);
+  const Eigen::MatrixXcd G = W * Gr.cast<C>(), Gp = W * (E_ * Yp).cast<C>();
+  // Each mode in its stable direction. ∫₀^h e^{μs} q(s) ds for the cubic q with q(0) = a,
+  // q'(0) = a', q(h) = b, q'(h) = b' (s measured from the start of the integration step).
+  Eigen::MatrixXcd Wm(d, N);
+  const Eigen::VectorXcd wend = W * (xr1 - xr0).cast<C>();
+  for (int i = 0; i < d; ++i) {
+    const bool forward = lam[i].real() < 0;
+    const C mu = forward ? lam[i] : -lam[i];  // Re mu < 0
+    const C z = mu * h, ez = std::exp(z);
+    const auto ps = psi(z);
+    auto step_integral = [&](C a, C ap, C b, C bp) {
+      const C c2 = (3.0 * (b - a) / h - 2.0 * ap - bp) / h;
+      const C c3 = (2.0 * (a - b) / h + ap + bp) / (h * h);
+      return h * (a * ps[0] + ap * h * ps[1] + c2 * h * h * ps[2] + c3 * h * h * h * ps[3]);
+    };
+    if (forward) {  // w(t0) = 0; w_{k+1} = e^{λh} w_k + ∫ e^{λu} γ(t_{k+1} − u) du
+      Wm(i, 0) = 0.0;
+      for (Eigen::Index k = 0; k + 1 < N; ++k)
+        Wm(i, k + 1) = ez * Wm(i, k) + step_integral(G(i, k + 1), -Gp(i, k + 1), G(i, k), -Gp(i, k));
+    } else {  // w(t1) given; w_k = e^{−λh} w_{k+1} − ∫ e^{−λs} γ(t_k + s) ds
+      Wm(i, N - 1) = wend[i];
+      for (Eigen::Index k = N - 1; k > 0; --k)
+        Wm(i, k - 1) = ez * Wm(i, k) - step_integral(G(i, k - 1), Gp(i, k - 1), G(i, k), Gp(i, k));
+    }
+  }
+  BvpSolution s;
+  s.status = BvpStatus::converged;
+  s.message = "linear internal dynamics solved by their dichotomy on the output grid";
+  s.x = Vec::LinSpaced(N, t0, t0 + static_cast<double>(N - 1) * h);
+  s.y = (V * Wm).real();
+  s.yp = A * s.y + Gr;  // ẋ = A (x − x_r0) + g
+  s.y.colwise() += xr0;
+  s.newton_iterations = 0;
+  out = std::move(s);
+  return true;
+}
+
 BvpProblem StableInversionBvp::problem() {
   BvpProblem P;
   P.n = d;
@@ -320,7 +405,9 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
   control.report("bvp", 0.0);
   BvpOptions opt = S->options;
   opt.check = [&control] { control.check(); };  // cancel and time limit between iterations
-  BvpSolution sol = solve_bvp(S->problem(), S->mesh, S->guess, Vec(), opt);
+  BvpSolution sol;
+  const bool dichotomy = S->linear && S->solve_by_dichotomy(sol);
+  if (!dichotomy) sol = solve_bvp(S->problem(), S->mesh, S->guess, Vec(), opt);
   control.check();
   int continuation = 0;
   if (!S->linear && sol.ok()) {
@@ -408,6 +495,7 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
   s.extra["truncation_start"] = (sol.y.col(0) - S->xr0).cwiseAbs().maxCoeff();
   s.extra["truncation_end"] = (sol.y.col(sol.y.cols() - 1) - S->xr1).cwiseAbs().maxCoeff();
   s.extra["bvp_nodes"] = static_cast<double>(sol.x.size());
+  s.extra["bvp_dichotomy"] = dichotomy ? 1.0 : 0.0;
   s.extra["bvp_newton_iterations"] = sol.newton_iterations;
   s.extra["unstable_zeros"] = S->unstable;
   if (!S->linear) s.extra["bvp_continuation"] = continuation;

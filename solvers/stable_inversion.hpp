@@ -62,6 +62,18 @@ struct StableInversionBvp {
   BvpProblem nonlinear_problem();
   /// Algebraic states along a first solution, the Newton starts of every later evaluation.
   void prepare_warm_starts(const BvpSolution& guess);
+  /// Linear models: the BVP solved exactly on the uniform grid t0 + k h, k = 0..N−1 (h = 1 /
+  /// the output rate), by its dichotomy. With A = V Λ V⁻¹ the modal coordinates w = V⁻¹ (x_N −
+  /// x_r0) obey decoupled scalar equations ẇ_i = λ_i w_i + γ_i(t), γ = V⁻¹ g; the boundary rows
+  /// fix the stable ones at the start (w_i = 0) and the unstable ones at the end, so each is
+  /// integrated in its own stable direction — stable modes forward, unstable ones backward —
+  /// exactly for the forcing's cubic Hermite interpolant between grid points (values and time
+  /// derivatives of g from the path's derivatives one order higher): w_{k±1} = e^{±λh} w_k +
+  /// Σ_j c_j h^{j+1} ψ_j(z), ψ_j(z) = ∫₀¹ e^{zτ} τ^j dτ with Re z < 0. O(N d) work and no mesh;
+  /// the result is a BvpSolution on the grid (status converged, no Newton iterations). Returns
+  /// false (and leaves `out` alone) when A's eigenvectors are too ill-conditioned for the split
+  /// (cond(V) > 1e8: a nearly defective A): the collocation solver is used then.
+  bool solve_by_dichotomy(BvpSolution& out) const;
 
  private:
   friend std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request&);

@@ -297,6 +297,7 @@ TEST(Bvp, TroeschByContinuation) {
 #include "problems/flexible_link.hpp"
 #include "problems/request.hpp"
 #include "solvers/inversion.hpp"
+#include "solvers/stable_inversion.hpp"
 
 namespace {
 
@@ -362,6 +363,41 @@ TEST(StableInversion, MatchesTheExactFrequencyDomainInverse) {
   EXPECT_EQ(r.summary.extra.at("unstable_zeros"), 3);
   EXPECT_LT(r.summary.extra.at("truncation_start"), 1e-12);
   EXPECT_LT(r.summary.extra.at("truncation_end"), 1e-12);
+  EXPECT_EQ(r.summary.extra.at("bvp_dichotomy"), 1.0);  // a linear model: solved by its dichotomy
+}
+
+// The dichotomy (exact for the forcing's cubic interpolant between samples) and the collocation
+// solver at a tight tolerance solve the same BVP: they agree on the output grid, at several
+// output rates (|λ h| on both sides of the series/recurrence switch of ψ_j) and mode counts.
+TEST(StableInversion, DichotomyAgreesWithCollocation) {
+  for (const double rate : {250.0, 1000.0, 4000.0}) {
+    Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
+    req.sample_rate = rate;
+    auto S = stable_inversion_bvp(req);
+    BvpSolution dich;
+    ASSERT_TRUE(S->solve_by_dichotomy(dich));
+    ASSERT_EQ(dich.x.size(), req.samples());
+    BvpOptions opt = S->options;
+    opt.tol = 1e-8;
+    const BvpSolution col = solve_bvp(S->problem(), S->mesh, S->guess, Vec(), opt);
+    ASSERT_TRUE(col.ok()) << col.message;
+    double diff = 0, scale = 0, dderiv = 0, sderiv = 0;
+    for (Eigen::Index k = 0; k < dich.x.size(); ++k) {
+      diff = std::max(diff, (dich.y.col(k) - col.eval(dich.x[k])).cwiseAbs().maxCoeff());
+      scale = std::max(scale, dich.y.col(k).cwiseAbs().maxCoeff());
+      // ẋ at the nodes is the equation's right-hand side there
+      Vec f(S->d);
+      S->problem().f(dich.x[k], dich.y.col(k).data(), nullptr, f.data());
+      dderiv = std::max(dderiv, (dich.yp.col(k) - f).cwiseAbs().maxCoeff());
+      sderiv = std::max(sderiv, f.cwiseAbs().maxCoeff());
+    }
+    EXPECT_LT(diff, 1e-7 * scale) << rate << " Hz";
+    EXPECT_LT(dderiv, 1e-12 * sderiv) << rate << " Hz";
+    // boundary rows hold exactly
+    EXPECT_LT((S->Ws * (dich.y.col(0) - S->xr0)).cwiseAbs().maxCoeff(), 1e-12 * scale);
+    EXPECT_LT((S->Wu * (dich.y.col(dich.x.size() - 1) - S->xr1)).cwiseAbs().maxCoeff(),
+              1e-12 * scale);
+  }
 }
 
 // Non-causal: the torque acts before the tip moves (t < 0) and the same request fails with dae.
