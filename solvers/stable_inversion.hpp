@@ -17,8 +17,10 @@
 // T_post = ln(1e8) / min |Re λ_s| (the slowest mode decays to 1e-8), rounded up to the grid. The
 // summary reports them and the truncation error: |x_N − x_N,rest| at both ends.
 //
-// Linear models (the single link) have affine internal dynamics: the Jacobian is computed once
-// and f needs one algebraic solve per time. Nonlinear models (serial arms) are solved in two
+// Linear models (the single link) have affine internal dynamics with a constant A: their BVP is
+// solved exactly on the output grid by its dichotomy (solve_by_dichotomy: each mode of A in its
+// own stable direction), the collocation solver only being the fallback for a nearly defective A.
+// Nonlinear models (serial arms) are solved in two
 // stages: the internal dynamics linearised at the start rest give a first solution; from it,
 // Newton on the nonlinear problem, where every evaluation of f solves the algebraic equations
 // for x_S and u (warm-started from the nearest time already solved) and the Jacobian is the exact
