@@ -90,7 +90,9 @@ class SerialArm : public ModelT<SerialArm> {
   double elastic_energy(const Vec& q) const override;
   Mat rigid_embedding() const override;
 
-  /// Kinetic energy and gravity potential (templated core shared by dynamics and sensors).
+  /// Kinetic energy and gravity potential, and the elastic energy and dissipation function, as
+  /// templates: what the equations of motion are the gradients of (the tests differentiate them
+  /// by nested duals as the reference for the reverse sweep).
   template <class S>
   void energy_t(const S* q, const S* v, S& T, S& Vg) const;
   template <class S>
@@ -119,7 +121,8 @@ class SerialArm : public ModelT<SerialArm> {
   /// Walks the chain; returns the tip frame, and optionally the energies.
   template <class S>
   Frame<S> walk(const S* q, const S* v, S* T, S* Vg) const;
-  /// Adds ∂L/∂q and ∂L/∂v of L = T − V_g to gq, gv (zeroed first): the adjoint of walk().
+  /// ∂L/∂q and ∂L/∂v of L = T − V_g into gq, gv (overwritten; the rotors' terms included): the
+  /// adjoint of walk().
   template <class S>
   void lagrangian_gradient(const S* q, const S* v, S* gq, S* gv) const;
   /// Link i onwards of lagrangian_gradient, from the frame f at its joint; returns its adjoint.

@@ -379,7 +379,7 @@ void ServoGrid::record(Eigen::Index k, double t, Vec& x, Vec& u) {
   inv_.solve_algebraic(t, x, u, work_, &F, &at);
   const Vec q = x.head(n), v = x.tail(n);
   // The accelerations at the returned point: one Newton step on r(q, v, a, u) = 0 (linear in a)
-  // from those of the last evaluation, a below-round-off step away, with its mass matrix.
+  // from those of the last evaluation (at most a 1e-11 relative step away), with its mass matrix.
   const Vec a = at.a.size() == n ? Vec(at.a - at.M.solve(M.residual(t, q, v, at.a, u)))
                                  : M.accelerations(t, q, v, u);
   A_.row(k) = a.transpose();

@@ -77,7 +77,8 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
   const int n = M.nq(), m = M.nu();
   auto seed_x = [&](int i) { return dx ? (*dx)[i] : 0.0; };
   auto seed_u = [&](int j) { return du ? (*du)[j] : 0.0; };
-  // Fixed-capacity workspaces: no heap allocation per evaluation.
+  // Fixed-capacity workspaces for the Taylor coefficients (the mass matrix and its LU still
+  // allocate).
   using Coeffs = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCoordinates,
                                kMaxRelativeDegree>;
   using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxCoordinates, 1>;

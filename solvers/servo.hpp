@@ -50,8 +50,8 @@ class ServoConstraints {
   int max_relative_degree() const { return rmax_; }
 
   /// By-products of one evaluation at (x, u): the accelerations there and the factorised mass
-  /// matrix they were solved with (empty for an output of relative degree 1 at velocity level,
-  /// which needs no accelerations).
+  /// matrix they were solved with (empty when the outputs need no accelerations: relative
+  /// degree plus sensor level at most 1).
   struct Instant {
     Vec a;
     Eigen::PartialPivLU<Mat> M;

@@ -296,6 +296,9 @@ std::array<std::complex<double>, 4> psi(std::complex<double> z) {
 
 bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
   using C = std::complex<double>;
+  const Eigen::Index N = req.samples();
+  const int r = inv->servo().max_relative_degree();
+  if (N < 2 || r + 1 > kPathMaxOrder) return false;  // ġ needs the path's derivative r + 1
   Eigen::EigenSolver<Mat> es(A);
   if (es.info() != Eigen::Success) return false;
   const Eigen::VectorXcd lam = es.eigenvalues();
@@ -305,9 +308,7 @@ bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
   if (!W.allFinite() || V.cwiseAbs().colwise().sum().maxCoeff() *
                                 W.cwiseAbs().colwise().sum().maxCoeff() > 1e8)
     return false;
-  const Eigen::Index N = req.samples();
   const double h = 1.0 / req.sample_rate;
-  const int r = inv->servo().max_relative_degree();
   // g and ġ at every grid point (ġ = E vec(Ẏd): the path one order higher; columns 0..r and
   // 1..r+1 of its derivatives are vec(Yd) and vec(Ẏd)), then γ = W g, γ' = W ġ.
   const Eigen::Index nv = Yd0_.size(), m = Yd0_.rows();
@@ -318,8 +319,25 @@ bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
     Yp.col(k) = Eigen::Map<const Vec>(Yd.data() + m, nv);
   }
   Mat Gr = E_ * Y;
-  Gr.colwise() += g0_ - E_ * Eigen::Map<const Vec>(Yd0_.data(), nv);
-  const Eigen::MatrixXcd G = W * Gr.cast<C>(), Gp = W * (E_ * Yp).cast<C>();
+  const Vec gc = g0_ - E_ * Eigen::Map<const Vec>(Yd0_.data(), nv);
+  Gr.colwise() += gc;
+  // The cubic interpolant of g must represent it to the collocation solver's tolerance: checked
+  // at every interval's midpoint (a coarse grid for a fast path would fail it: collocation then).
+  const Mat Gpr = E_ * Yp;
+  {
+    const double gscale = std::max(Gr.cwiseAbs().maxCoeff(), 1e-300);
+    double err = 0;
+    Vec gm(d);
+    for (Eigen::Index k = 0; k + 1 < N; ++k) {
+      req.path->eval(t0 + (static_cast<double>(k) + 0.5) * h, r, Yd);
+      gm = gc + E_ * Eigen::Map<const Vec>(Yd.data(), nv);
+      const Vec hermite = 0.5 * (Gr.col(k) + Gr.col(k + 1)) + 0.125 * h * (Gpr.col(k) - Gpr.col(k + 1));
+      err = std::max(err, (gm - hermite).cwiseAbs().maxCoeff());
+    }
+    if (err > options.tol * gscale) return false;
+  }
+  const Eigen::MatrixXcd G = W * Gr.cast<C>(), Gp = W * Gpr.cast<C>();  // γ, γ'
+
   // Each mode in its stable direction. ∫₀^h e^{μs} q(s) ds for the cubic q with q(0) = a,
   // q'(0) = a', q(h) = b, q'(h) = b' (s measured from the start of the integration step).
   Eigen::MatrixXcd Wm(d, N);
@@ -471,7 +489,7 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
     throw SolverError(std::string("bvp: the boundary value problem was not solved (") +
                       bvp_status_name(sol.status) + "): " + sol.message);
 
-  // The grid: internal state from the collocation solution, the rest from the constraints.
+  // The grid: internal state from the BVP solution, the rest from the constraints.
   ServoGrid grid(req, inv, "bvp", started);
   Vec x = inv.x0(), u = inv.u0();
   for (Eigen::Index k = 0; k < N; ++k) {

@@ -73,8 +73,11 @@ struct StableInversionBvp {
   /// derivatives of g from the path's derivatives one order higher): w_{k±1} = e^{±λh} w_k +
   /// Σ_j c_j h^{j+1} ψ_j(z), ψ_j(z) = ∫₀¹ e^{zτ} τ^j dτ with Re z < 0. O(N d) work and no mesh;
   /// the result is a BvpSolution on the grid (status converged, no Newton iterations). Returns
-  /// false (and leaves `out` alone) when A's eigenvectors are too ill-conditioned for the split
-  /// (cond(V) > 1e8: a nearly defective A): the collocation solver is used then.
+  /// false (and leaves `out` alone) — the collocation solver is used then — when A's
+  /// eigenvectors are too ill-conditioned for the split (cond(V) > 1e8: a nearly defective A),
+  /// when the cubic interpolant misses g at an interval's midpoint by more than the BVP
+  /// tolerance (relative to max |g|: an output grid too coarse for the path), for relative
+  /// degree 8 (ġ would need the path's 9th derivative) and for fewer than 2 samples.
   bool solve_by_dichotomy(BvpSolution& out) const;
 
  private:

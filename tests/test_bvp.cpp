@@ -400,6 +400,21 @@ TEST(StableInversion, DichotomyAgreesWithCollocation) {
   }
 }
 
+// A grid too coarse for the path (the forcing's cubic interpolant misses it at the midpoints by
+// more than the tolerance) is not solved by the dichotomy but by collocation, and still inverts.
+TEST(StableInversion, CoarseGridFallsBackToCollocation) {
+  Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
+  req.sample_rate = 20;
+  req.replay = false;
+  auto S = stable_inversion_bvp(req);
+  BvpSolution dich;
+  EXPECT_FALSE(S->solve_by_dichotomy(dich));
+  InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  EXPECT_EQ(r.summary.extra.at("bvp_dichotomy"), 0.0);
+  EXPECT_LT(r.summary.path_error_max, 1e-9);
+}
+
 // Non-causal: the torque acts before the tip moves (t < 0) and the same request fails with dae.
 TEST(StableInversion, InputStartsBeforeTheMotionAndDaeRefusesTheSameRequest) {
   Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
