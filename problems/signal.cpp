@@ -1,6 +1,7 @@
 #include "problems/signal.hpp"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -89,10 +90,19 @@ void write_csv(const std::string& path, const std::vector<std::string>& columns,
   for (size_t c = 0; c < columns.size(); ++c)
     std::fprintf(f, "%s%s", c ? "," : "", columns[c].c_str());
   std::fprintf(f, "\n");
+  // Rows formatted with std::to_chars (the same text as printf's %.17g, several times faster:
+  // formatting was a third of `flexinv solve` on large grids).
+  std::string line;
+  char num[32];
   for (Eigen::Index i = 0; i < data.rows(); ++i) {
-    for (Eigen::Index c = 0; c < data.cols(); ++c)
-      std::fprintf(f, "%s%.17g", c ? "," : "", data(i, c));
-    std::fprintf(f, "\n");
+    line.clear();
+    for (Eigen::Index c = 0; c < data.cols(); ++c) {
+      if (c) line += ',';
+      const auto res = std::to_chars(num, num + sizeof num, data(i, c), std::chars_format::general, 17);
+      line.append(num, res.ptr);
+    }
+    line += '\n';
+    std::fwrite(line.data(), 1, line.size(), f);
   }
   if (std::fclose(f) != 0) throw InputError(path + ": write failed (disk full?)");
 }
