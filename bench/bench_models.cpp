@@ -49,20 +49,23 @@ void BM_Residual(benchmark::State& st, const char* name) {
   st.counters["nq"] = m->nq();
 }
 
+/// Seconds per plain residual evaluation at p (the baseline other rows are counted in).
+double residual_seconds(const Model& m, const Point& p) {
+  Vec r(m.nq());
+  const int reps = 20000;
+  auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < reps; ++i) {
+    m.residual(0.0, p.q.data(), p.v.data(), p.a.data(), p.u.data(), r.data());
+    benchmark::DoNotOptimize(r.data());
+  }
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / reps;
+}
+
 void BM_ResidualJacobian(benchmark::State& st, const char* name) {
   auto m = model(name);
   Point p = point(*m);
   Mat Jq, Jv, Ja, Ju;
-  Vec r(m->nq());
-  // Same-run baseline: time one plain residual here.
-  const int reps = 20000;
-  auto t0 = std::chrono::steady_clock::now();
-  for (int i = 0; i < reps; ++i) {
-    m->residual(0.0, p.q.data(), p.v.data(), p.a.data(), p.u.data(), r.data());
-    benchmark::DoNotOptimize(r.data());
-  }
-  const double res_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / reps;
+  const double res_s = residual_seconds(*m, p);  // same-run baseline
   auto t1 = std::chrono::steady_clock::now();
   for (auto _ : st) {
     m->residual_jacobians(0.0, p.q, p.v, p.a, p.u, &Jq, &Jv, &Ja, &Ju);
@@ -86,15 +89,7 @@ void BM_ServoResidual(benchmark::State& st) {
   x << p.q, p.v;
   ServoConstraints sv(m, out, x, p.u);
   Mat Yd = Mat::Zero(2, sv.max_relative_degree() + 1);
-  Vec r(m->nq());
-  const int reps = 20000;
-  auto t0 = std::chrono::steady_clock::now();
-  for (int i = 0; i < reps; ++i) {
-    m->residual(0.0, p.q.data(), p.v.data(), p.a.data(), p.u.data(), r.data());
-    benchmark::DoNotOptimize(r.data());
-  }
-  const double res_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / reps;
+  const double res_s = residual_seconds(*m, p);
   auto t1 = std::chrono::steady_clock::now();
   for (auto _ : st) {
     Vec F = sv.residual(Yd, x, p.u);

@@ -133,6 +133,24 @@ SerialArm::SerialArm(SerialArmParams p) : p_(std::move(p)) {
 }
 
 template <class S>
+SerialArm::ModalSums<S> SerialArm::modal_sums(int i, const S* q, const S* v) const {
+  ModalSums<S> m{S(0.0), S(0.0), S(0.0), S(0.0), S(0.0), S(0.0), S(0.0)};
+  if (!p_.links[i].flexible) return m;
+  const Flex& F = flex_[i];
+  const int e = idx_eta_[i];
+  for (int k = 0; k < p_.links[i].modes; ++k) {
+    m.w += F.wL[k] * q[e + k];
+    m.wd += F.wL[k] * v[e + k];
+    m.slope += F.sL[k] * q[e + k];
+    m.sloped += F.sL[k] * v[e + k];
+    m.wa += F.a[k] * q[e + k];
+    m.wad += F.a[k] * v[e + k];
+    m.bd += F.b[k] * v[e + k];
+  }
+  return m;
+}
+
+template <class S>
 SerialArm::Frame<S> SerialArm::walk(const S* q, const S* v, S* T, S* Vg) const {
   const double g = p_.gravity;
   Frame<S> f{S(0.0), S(0.0), S(0.0), S(0.0), S(0.0), S(0.0)};
@@ -146,7 +164,8 @@ SerialArm::Frame<S> SerialArm::walk(const S* q, const S* v, S* T, S* Vg) const {
     f.om += v[idx_theta_[i]];
     S s, c;
     sincos(f.phi, s, c);
-    S w_tip(0.0), wd_tip(0.0), slope(0.0), sloped(0.0);
+    const ModalSums<S> ms = modal_sums(i, q, v);
+    const S &w_tip = ms.w, &wd_tip = ms.wd, &wa = ms.wa;
     if (!L.flexible) {
       // centre of mass velocity: ṗ + ω R S (c, 0)
       if (T) {
@@ -157,23 +176,14 @@ SerialArm::Frame<S> SerialArm::walk(const S* q, const S* v, S* T, S* Vg) const {
     } else {
       const Flex& F = flex_[i];
       const int e = idx_eta_[i], nm = L.modes;
-      S wa(0.0), wad(0.0), bd(0.0), mdd(0.0);
-      for (int k = 0; k < nm; ++k) {
-        wa += F.a[k] * q[e + k];
-        wad += F.a[k] * v[e + k];
-        bd += F.b[k] * v[e + k];
-        w_tip += F.wL[k] * q[e + k];
-        wd_tip += F.wL[k] * v[e + k];
-        slope += F.sL[k] * q[e + k];
-        sloped += F.sL[k] * v[e + k];
-        if (T)
-          for (int j = 0; j < nm; ++j) mdd += F.M(k, j) * v[e + k] * v[e + j];
-      }
       if (T) {
+        S mdd(0.0);
+        for (int k = 0; k < nm; ++k)
+          for (int j = 0; j < nm; ++j) mdd += F.M(k, j) * v[e + k] * v[e + j];
         // origin velocity in the body frame
         S ux = c * f.vx + s * f.vy, uy = -s * f.vx + c * f.vy;
         kin += 0.5 * F.m * (ux * ux + uy * uy) - ux * f.om * wa + 0.5 * F.J0 * f.om * f.om +
-               0.5 * mdd + uy * f.om * F.c1 + uy * wad + f.om * bd;
+               0.5 * mdd + uy * f.om * F.c1 + uy * ms.wad + f.om * ms.bd;
       }
       if (Vg) pot += g * (F.m * f.py + s * F.c1 + c * wa);
     }
@@ -185,8 +195,8 @@ SerialArm::Frame<S> SerialArm::walk(const S* q, const S* v, S* T, S* Vg) const {
     f.py += s * lx + c * ly;
     f.vx += c * dx - s * dy;
     f.vy += s * dx + c * dy;
-    f.phi += slope;
-    f.om += sloped;
+    f.phi += ms.slope;
+    f.om += ms.sloped;
   }
   if (T) {
     kin += 0.5 * p_.payload_mass * (f.vx * f.vx + f.vy * f.vy) +
@@ -273,18 +283,11 @@ SerialArm::FrameBar<Y> SerialArm::sweep(int i, const Frame<Y>& f, const Y* q, co
   const Y Phi = f.phi + q[th], Om = f.om + v[th];
   Y s, c;
   sincos(Phi, s, c);
-  Y w(0.0), wd(0.0), slope(0.0), sloped(0.0), wa(0.0), wad(0.0), bd(0.0);
+  const ModalSums<Y> ms = modal_sums(i, q, v);
+  const Y &w = ms.w, &wd = ms.wd, &slope = ms.slope, &sloped = ms.sloped, &wa = ms.wa,
+          &wad = ms.wad, &bd = ms.bd;
   const int e = idx_eta_[i], nm = L.flexible ? L.modes : 0;
   const Flex& F = flex_[i];
-  for (int k = 0; k < nm; ++k) {
-    w += F.wL[k] * q[e + k];
-    wd += F.wL[k] * v[e + k];
-    slope += F.sL[k] * q[e + k];
-    sloped += F.sL[k] * v[e + k];
-    wa += F.a[k] * q[e + k];
-    wad += F.a[k] * v[e + k];
-    bd += F.b[k] * v[e + k];
-  }
   // Exit frame: p + R (L, w), velocity ṗ + R (−ω w, ω L + ẇ), as in walk(); the deflection
   // terms only for a flexible link (w = ẇ = 0 on a rigid one: a third fewer products).
   const double Ln = L.length;

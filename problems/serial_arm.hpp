@@ -118,6 +118,13 @@ class SerialArm : public ModelT<SerialArm> {
   struct FrameBar {  // adjoints of a frame's py, vx, vy, φ, ω (px enters no energy)
     S py, vx, vy, phi, om;
   };
+  template <class S>
+  struct ModalSums {  // of a flexible link's modes (zero for a rigid link)
+    S w, wd, slope, sloped;  // tip deflection, slope and their rates
+    S wa, wad, bd;           // aᵀη, aᵀη̇, bᵀη̇ (first moments of the deflection)
+  };
+  template <class S>
+  ModalSums<S> modal_sums(int i, const S* q, const S* v) const;
   /// Walks the chain; returns the tip frame, and optionally the energies.
   template <class S>
   Frame<S> walk(const S* q, const S* v, S* T, S* Vg) const;

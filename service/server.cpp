@@ -313,6 +313,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         std::lock_guard<std::mutex> lk(j.mu);
         j.stage = "start";
       }
+      publish_progress(j);  // every solve reports its start, however short; then every 0.25 s
       InversionResult res = invert(req, ctl);
       r.status(res.summary.ok() ? "ok" : "failed");
       r.message(res.summary.message);
@@ -375,6 +376,19 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     status_w->write(&s);
   }
 
+  void publish_progress(Job& j) {
+    flexinv_msgs::Progress p;
+    p.request_id(j.req.request_id());
+    p.client_id(j.req.client_id());
+    p.server_id(id);
+    {
+      std::lock_guard<std::mutex> lk(j.mu);
+      p.stage(j.stage);
+      p.fraction(j.fraction);
+    }
+    progress_w->write(&p);
+  }
+
   void tick() {
     int n = 0;
     for (;;) {
@@ -388,18 +402,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         std::lock_guard<std::mutex> lk(mu);
         now = running;
       }
-      for (auto& j : now) {
-        flexinv_msgs::Progress p;
-        p.request_id(j->req.request_id());
-        p.client_id(j->req.client_id());
-        p.server_id(id);
-        {
-          std::lock_guard<std::mutex> lk(j->mu);
-          p.stage(j->stage);
-          p.fraction(j->fraction);
-        }
-        progress_w->write(&p);
-      }
+      for (auto& j : now) publish_progress(*j);
       if (n++ % 2 == 0) publish_status(false);
     }
   }

@@ -50,8 +50,9 @@ double factorial(int k) {
 // the dual part lacks the term of M's own derivative, which the second pass's residual supplies
 // (the residual is linear in α_k, so two Newton steps are exact).
 //
-// Cost: M(q_0) once, order 0 in plain numbers, orders 1..depth−1 jets of the low degree SR (coefficient k of
-// the residual needs only coefficients <= k), and only the sensors see the full degree SO.
+// Cost: M(q_0) once, order 0 in plain numbers, order 1 (plain jets) by one directional
+// derivative, orders 2..depth−1 on jets of the low degree SR (coefficient k of the residual needs
+// only coefficients <= k), and only the sensors see the full degree SO.
 template <class SR, class SO>
 void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
                             Instant* at) const {
@@ -107,31 +108,33 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
         correct(0);
       }
     });
-    // Orders 1..depth−1 on jets of degree SR.
-    if (depth_ > 1) with_scratch<SR>(4 * n + m, [&](SR* buf) {
+    // Order 1 of plain jets needs only a directional derivative of the residual: Dual1.
+    int first_jet = 1;
+    if constexpr (!dual) {
+      if (depth_ > 1) {
+        with_scratch<Dual1>(4 * n + m, [&](Dual1* b1) {
+          Dual1 *q1 = b1, *v1 = b1 + n, *a1 = b1 + 2 * n, *r1 = b1 + 3 * n, *u1 = b1 + 4 * n;
+          for (int i = 0; i < n; ++i) {
+            q1[i] = Dual1(x[i], x[n + i]);
+            v1[i] = Dual1(x[n + i], av(i, 0));
+            a1[i] = Dual1(av(i, 0), 0.0);
+          }
+          for (int j = 0; j < m; ++j) u1[j] = Dual1(u[j], 0.0);
+          M.residual(0.0, q1, v1, a1, u1, r1);
+          for (int i = 0; i < n; ++i) rv[i] = r1[i].d;
+        });
+        correct(1);
+        first_jet = 2;
+      }
+    }
+    // The remaining orders up to depth−1 on jets of degree SR.
+    if (depth_ > first_jet) with_scratch<SR>(4 * n + m, [&](SR* buf) {
       SR *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
       for (int j = 0; j < m; ++j) {
         U[j] = SR(0.0);
         TR::add(U[j], 0, u[j], seed_u(j));
       }
-      for (int k = 1; k < depth_; ++k) {
-        if constexpr (!dual) {
-          if (k == 1) {  // order 1 needs only a directional derivative: Dual1, not a full jet
-            with_scratch<Dual1>(4 * n + m, [&](Dual1* b1) {
-              Dual1 *q1 = b1, *v1 = b1 + n, *a1 = b1 + 2 * n, *r1 = b1 + 3 * n, *u1 = b1 + 4 * n;
-              for (int i = 0; i < n; ++i) {
-                q1[i] = Dual1(x[i], x[n + i]);
-                v1[i] = Dual1(x[n + i], av(i, 0));
-                a1[i] = Dual1(av(i, 0), 0.0);
-              }
-              for (int j = 0; j < m; ++j) u1[j] = Dual1(u[j], 0.0);
-              M.residual(0.0, q1, v1, a1, u1, r1);
-              for (int i = 0; i < n; ++i) rv[i] = r1[i].d;
-            });
-            correct(1);
-            continue;
-          }
-        }
+      for (int k = first_jet; k < depth_; ++k) {
         for (int pass = 0; pass < (dual ? 2 : 1); ++pass) {
           for (int i = 0; i < n; ++i) {
             Q[i] = V[i] = A[i] = SR(0.0);

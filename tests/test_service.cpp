@@ -219,12 +219,11 @@ TEST(Service, EightMegabyteTrajectoryArrivesIntactWithProgress) {
   ASSERT_EQ(t.data.rows(), l.data.rows());
   ASSERT_EQ(t.columns, l.columns);
   EXPECT_EQ((t.data - l.data).cwiseAbs().maxCoeff(), 0.0);
-  // progress every 0.25 s while it runs (the solve and its replay take about a second here; a
-  // faster machine gets fewer messages, never none for a solve of 0.5 s or more)
-  ASSERT_GE(progress_times.size(), took > 1.0 ? 2u : took > 0.5 ? 1u : 0u)
-      << "a long solve must report progress (took " << took << " s)";
+  // progress when the solve starts, then every 0.25 s while it runs (solve, replay and transfer
+  // take about 0.7 s here)
+  ASSERT_GE(progress_times.size(), took > 1.0 ? 2u : 1u)
+      << "a solve must report progress (took " << took << " s)";
   RecordProperty("solve_and_transfer_s", std::to_string(took));
-  std::printf("solve and transfer %.3f s, %zu progress messages\n", took, progress_times.size());
   for (size_t i = 1; i < progress_times.size(); ++i)
     EXPECT_LT(progress_times[i] - progress_times[i - 1], 0.5);
 }
