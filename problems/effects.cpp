@@ -362,6 +362,20 @@ EffectModel::EffectModel(std::shared_ptr<const Model> base, std::vector<EffectSp
 template <class S>
 void EffectModel::residual_t(double t, const S* q, const S* v, const S* a, const S* u,
                              S* r) const {
+  residual_with<false>(t, q, v, a, u, r);
+}
+
+// The effects' terms are pointwise in (q, v, a, u), so along a motion they hold coefficient by
+// coefficient and only the base model's part changes.
+template <class J>
+void EffectModel::residual_along_t(double t, const J* q, const J* v, const J* a, const J* u,
+                                   J* r) const {
+  residual_with<true>(t, q, v, a, u, r);
+}
+
+template <bool along, class S>
+void EffectModel::residual_with(double t, const S* q, const S* v, const S* a, const S* u,
+                                S* r) const {
   S ub[kMaxCoordinates];
   for (int k = 0; k < nu(); ++k) ub[k] = u[k];
   for (const Electric& m : electric_) ub[m.input] = m.k_t * v[m.charge];
@@ -375,7 +389,10 @@ void EffectModel::residual_t(double t, const S* q, const S* v, const S* a, const
     gear[i] = g.k * dz + g.c * gate * w;
     ub[g.input] = gear[i];
   }
-  base_->residual(t, q, v, a, ub, r);
+  if constexpr (along)
+    base_->residual_along(t, q, v, a, ub, r);
+  else
+    base_->residual(t, q, v, a, ub, r);
   for (size_t i = 0; i < gaps_.size(); ++i) {
     const Gap& g = gaps_[i];
     r[g.motor] = g.Jm * a[g.motor] + gear[i] - u[g.input];
@@ -523,6 +540,7 @@ void Model::attach_effects(std::vector<EffectSpec> effects) {
 }
 
 #define FLEXINV_MODEL_CLASS EffectModel
+#define FLEXINV_MODEL_HAS_ALONG
 #include "problems/model_instantiate.inc"
 
 }  // namespace flexinv

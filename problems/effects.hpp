@@ -104,6 +104,8 @@ class EffectModel : public ModelT<EffectModel> {
 
   template <class S>
   void residual_t(double t, const S* q, const S* v, const S* a, const S* u, S* r) const;
+  template <class J>
+  void residual_along_t(double t, const J* q, const J* v, const J* a, const J* u, J* r) const;
   template <class S>
   void outputs_t(const S* q, const S* v, const S* a, S* y) const;
 
@@ -125,6 +127,9 @@ class EffectModel : public ModelT<EffectModel> {
   struct Stiffening { double kappa; Mat K_e; Eigen::RowVectorXd tip; };
   struct Gap { int input, coord, motor; double b, Jm, k, c, eps; };
   struct JointSpring { double kappa, k, gear; int motor, link; };
+  /// residual_t, with the base model's residual along a motion if `along`.
+  template <bool along, class S>
+  void residual_with(double t, const S* q, const S* v, const S* a, const S* u, S* r) const;
   std::shared_ptr<const Model> base_;
   std::vector<EffectSpec> effects_;
   std::vector<Friction> friction_;

@@ -60,17 +60,20 @@ using Mat = Eigen::MatrixXd;
 // degree 4 (sensors) serves relative degrees up to 4 (rigid and flexible-joint arms), degree 8
 // up to 8 (spring chains).
 using Taylor2 = Jet<2>;
+using Taylor3 = Jet<3>;
 using Taylor4 = Jet<4>;
 using Taylor8 = Jet<8>;
 using DTaylor2 = Dual<Taylor2>;
 using DTaylor4 = Dual<Taylor4>;
 using DTaylor8 = Dual<Taylor8>;
 
-// Every scalar the residual, and every scalar the sensors, are instantiated for.
+// Every scalar the residual, and every scalar the sensors, are instantiated for, and the jets the
+// residual along a motion is (Model::residual_along).
 #define FLEXINV_RESIDUAL_SCALARS(X) \
-  X(double) X(Dual1) X(Taylor2) X(Taylor8) X(DTaylor2) X(DTaylor8)
+  X(double) X(Dual1) X(Taylor2) X(Taylor3) X(Taylor8) X(DTaylor2) X(DTaylor8)
 #define FLEXINV_OUTPUT_SCALARS(X) \
   X(double) X(Dual1) X(Dual2) X(Taylor4) X(Taylor8) X(DTaylor4) X(DTaylor8)
+#define FLEXINV_ALONG_SCALARS(X) X(Taylor2) X(Taylor3) X(Taylor8)
 
 /// Whether a sensor depends on positions only, or also on velocities / accelerations.
 enum class Level { position = 0, velocity = 1, acceleration = 2 };
@@ -119,10 +122,19 @@ class Model {
       const = 0;
 #define FLEXINV_DECLARE_OUTPUTS(S) \
   virtual void outputs(const S* q, const S* v, const S* a, S* y) const = 0;
+  /// The residual along one motion in time: q, v, a are the Taylor jets of q(τ), q̇(τ), q̈(τ)
+  /// (v_k = (k+1) q_{k+1}, a_k = (k+1) v_{k+1}). Returns coefficients 0..K−1 of r(τ); coefficient
+  /// K is unspecified. A model whose equations hold a time derivative (d/dt ∂T/∂v) takes it from
+  /// the jet itself instead of a time-dual (about half the work); by default, residual().
+#define FLEXINV_DECLARE_ALONG(S)                                                               \
+  virtual void residual_along(double t, const S* q, const S* v, const S* a, const S* u, S* r) \
+      const = 0;
   FLEXINV_RESIDUAL_SCALARS(FLEXINV_DECLARE_RESIDUAL)
   FLEXINV_OUTPUT_SCALARS(FLEXINV_DECLARE_OUTPUTS)
+  FLEXINV_ALONG_SCALARS(FLEXINV_DECLARE_ALONG)
 #undef FLEXINV_DECLARE_RESIDUAL
 #undef FLEXINV_DECLARE_OUTPUTS
+#undef FLEXINV_DECLARE_ALONG
   // --- energy ----------------------------------------------------------------------------------
   virtual double kinetic_energy(const Vec& q, const Vec& v) const = 0;
   /// Potential energy: elastic (springs, beam bending) plus gravity.
@@ -164,6 +176,11 @@ class Model {
 ///   template <class S> void residual_t(double t, const S* q, const S* v, const S* a,
 ///                                      const S* u, S* r) const;
 ///   template <class S> void outputs_t(const S* q, const S* v, const S* a, S* y) const;
+/// and optionally
+///   template <class J> void residual_along_t(double t, const J* q, const J* v, const J* a,
+///                                            const J* u, J* r) const;
+/// (instantiated for FLEXINV_ALONG_SCALARS: #define FLEXINV_MODEL_HAS_ALONG before including
+/// model_instantiate.inc); without it, residual_along is residual_t.
 template <class Derived>
 class ModelT : public Model {
  public:
@@ -176,10 +193,20 @@ class ModelT : public Model {
   void outputs(const S* q, const S* v, const S* a, S* y) const override { \
     self().outputs_t(q, v, a, y);                                            \
   }
+#define FLEXINV_OVERRIDE_ALONG(S)                                                              \
+  void residual_along(double t, const S* q, const S* v, const S* a, const S* u, S* r) const \
+      override {                                                                             \
+    if constexpr (requires { self().residual_along_t(t, q, v, a, u, r); })                  \
+      self().residual_along_t(t, q, v, a, u, r);                                             \
+    else                                                                                     \
+      self().residual_t(t, q, v, a, u, r);                                                   \
+  }
   FLEXINV_RESIDUAL_SCALARS(FLEXINV_OVERRIDE_RESIDUAL)
   FLEXINV_OUTPUT_SCALARS(FLEXINV_OVERRIDE_OUTPUTS)
+  FLEXINV_ALONG_SCALARS(FLEXINV_OVERRIDE_ALONG)
 #undef FLEXINV_OVERRIDE_RESIDUAL
 #undef FLEXINV_OVERRIDE_OUTPUTS
+#undef FLEXINV_OVERRIDE_ALONG
   using Model::outputs;
   using Model::residual;
 

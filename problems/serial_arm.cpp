@@ -3,6 +3,7 @@
 #include <Eigen/Eigenvalues>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace flexinv {
@@ -388,6 +389,31 @@ void SerialArm::residual_t(double, const S* q, const S* v, const S* a, const S* 
     lagrangian_gradient<Y>(Q, V, GQ, GV);
     for (int i = 0; i < n; ++i) r[i] = GV[i].d - GQ[i].v;
   });
+  add_forces(q, v, u, r);
+}
+
+template <class J>
+void SerialArm::residual_along_t(double, const J* q, const J* v, const J*, const J* u,
+                                 J* r) const {
+  // As residual_t, but q, v are jets of one motion in time: the sweep on them gives ∂L/∂v(τ) as
+  // a jet, and its time derivative is the jet's coefficient shift (k+1) c_{k+1} — exact for
+  // coefficients 0..K−1, which is all a caller may use (the top one is set to NaN).
+  constexpr int K = static_cast<int>(std::tuple_size_v<decltype(J::c)>) - 1;
+  const int n = nq();
+  with_scratch<J>(2 * n, [&](J* buf) {
+    J *GQ = buf, *GV = buf + n;
+    lagrangian_gradient<J>(q, v, GQ, GV);
+    for (int i = 0; i < n; ++i) {
+      for (int k = 0; k < K; ++k) r[i].c[k] = (k + 1) * GV[i].c[k + 1] - GQ[i].c[k];
+      r[i].c[K] = std::numeric_limits<double>::quiet_NaN();
+    }
+  });
+  add_forces(q, v, u, r);
+}
+
+template <class S>
+void SerialArm::add_forces(const S* q, const S* v, const S* u, S* r) const {
+  const int n = nq();
   for (int i = 0; i < links(); ++i) {
     const ArmJoint& J = p_.joints[i];
     const int th = idx_theta_[i];
@@ -442,17 +468,16 @@ void SerialArm::outputs_t(const S* q, const S* v, const S*, S* y) const {
 }
 
 Mat SerialArm::mass_matrix(const Vec& q) const {
-  // Column j is d/dt ∂T/∂v at rest (v = 0) under the unit acceleration e_j: one sweep per column.
-  using D = Dual<double>;
+  // T is a quadratic form in v, so ∂L/∂v = ∂T/∂v = M(q) v: column j is ∂L/∂v at v = e_j, one
+  // sweep in plain numbers per column.
   const int n = nq();
   Mat M(n, n);
-  with_scratch<D>(4 * n, [&](D* buf) {
-    D *Q = buf, *V = buf + n, *GQ = buf + 2 * n, *GV = buf + 3 * n;
-    for (int i = 0; i < n; ++i) Q[i] = D(q[i]);
+  with_scratch<double>(3 * n, [&](double* buf) {
+    double *V = buf, *GQ = buf + n, *GV = buf + 2 * n;
     for (int j = 0; j < n; ++j) {
-      for (int i = 0; i < n; ++i) V[i] = D(0.0, i == j ? 1.0 : 0.0);
-      lagrangian_gradient<D>(Q, V, GQ, GV);
-      for (int i = 0; i < n; ++i) M(i, j) = GV[i].d;
+      for (int i = 0; i < n; ++i) V[i] = i == j ? 1.0 : 0.0;
+      lagrangian_gradient<double>(q.data(), V, GQ, GV);
+      for (int i = 0; i < n; ++i) M(i, j) = GV[i];
     }
   });
   return 0.5 * (M + M.transpose());
@@ -490,6 +515,7 @@ template Dual1 SerialArm::elastic_t<Dual1>(const Dual1*) const;
 template Dual1 SerialArm::dissipation_t<Dual1>(const Dual1*, const Dual1*) const;
 
 #define FLEXINV_MODEL_CLASS SerialArm
+#define FLEXINV_MODEL_HAS_ALONG
 #include "problems/model_instantiate.inc"
 
 }  // namespace flexinv

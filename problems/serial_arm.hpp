@@ -80,10 +80,14 @@ class SerialArm : public ModelT<SerialArm> {
 
   template <class S>
   void residual_t(double t, const S* q, const S* v, const S* a, const S* u, S* r) const;
+  /// Along a motion (Model::residual_along): the same sweep on the time jets alone, d/dt ∂L/∂v
+  /// by shifting the jet's coefficients.
+  template <class J>
+  void residual_along_t(double t, const J* q, const J* v, const J* a, const J* u, J* r) const;
   template <class S>
   void outputs_t(const S* q, const S* v, const S* a, S* y) const;
 
-  /// M_ij = ∂²T/∂v_i∂v_j: one reverse sweep per column (d/dt ∂T/∂v at rest under a = e_j).
+  /// M_ij = ∂²T/∂v_i∂v_j: one reverse sweep per column (∂T/∂v = M(q) v at v = e_j).
   Mat mass_matrix(const Vec& q) const override;
   double kinetic_energy(const Vec& q, const Vec& v) const override;
   double potential_energy(const Vec& q) const override;
@@ -135,6 +139,10 @@ class SerialArm : public ModelT<SerialArm> {
   /// Link i onwards of lagrangian_gradient, from the frame f at its joint; returns its adjoint.
   template <class S>
   FrameBar<S> sweep(int i, const Frame<S>& f, const S* q, const S* v, S* gq, S* gv) const;
+  /// The rest of the residual: joint springs, dampers and rotor friction, modal stiffness and
+  /// damping, and −B u, added to r.
+  template <class S>
+  void add_forces(const S* q, const S* v, const S* u, S* r) const;
 
   SerialArmParams p_;
   std::vector<int> idx_theta_, idx_motor_, idx_eta_;

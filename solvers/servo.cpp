@@ -50,9 +50,10 @@ double factorial(int k) {
 // the dual part lacks the term of M's own derivative, which the second pass's residual supplies
 // (the residual is linear in α_k, so two Newton steps are exact).
 //
-// Cost: M(q_0) once, order 0 in plain numbers, order 1 (plain jets) by one directional
-// derivative, orders 2..depth−1 on jets of the low degree SR (coefficient k of the residual needs
-// only coefficients <= k), and only the sensors see the full degree SO.
+// Cost: M(q_0) once, order 0 in plain numbers, order k >= 1 of plain jets by the residual along
+// the motion on jets of degree k + 1 (the time derivative in the equations of motion is then the
+// jet's own, Model::residual_along), of dual jets on jets of the low degree SR (coefficient k of
+// the residual needs only coefficients <= k), and only the sensors see the full degree SO.
 template <class SR, class SO>
 void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
                             Instant* at) const {
@@ -108,33 +109,42 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
         correct(0);
       }
     });
-    // Order 1 of plain jets needs only a directional derivative of the residual: Dual1.
-    int first_jet = 1;
     if constexpr (!dual) {
-      if (depth_ > 1) {
-        with_scratch<Dual1>(4 * n + m, [&](Dual1* b1) {
-          Dual1 *q1 = b1, *v1 = b1 + n, *a1 = b1 + 2 * n, *r1 = b1 + 3 * n, *u1 = b1 + 4 * n;
+      // Plain jets: order k along the motion on jets of degree k + 1 (Model::residual_along
+      // gives coefficients 0..K−1; degree 8 beyond order 2).
+      auto along = [&]<int K>(int k) {
+        with_scratch<Jet<K>>(4 * n + m, [&](Jet<K>* buf) {
+          Jet<K> *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
+          for (int j = 0; j < m; ++j) U[j] = Jet<K>(u[j]);
           for (int i = 0; i < n; ++i) {
-            q1[i] = Dual1(x[i], x[n + i]);
-            v1[i] = Dual1(x[n + i], av(i, 0));
-            a1[i] = Dual1(av(i, 0), 0.0);
+            Q[i] = V[i] = A[i] = Jet<K>(0.0);
+            Q[i].c[0] = x[i];
+            Q[i].c[1] = V[i].c[0] = x[n + i];
+            for (int j = 0; j <= k; ++j) {
+              A[i].c[j] = av(i, j);
+              if (j + 1 <= K) V[i].c[j + 1] = av(i, j) / (j + 1);
+              if (j + 2 <= K) Q[i].c[j + 2] = av(i, j) / ((j + 1) * (j + 2));
+            }
           }
-          for (int j = 0; j < m; ++j) u1[j] = Dual1(u[j], 0.0);
-          M.residual(0.0, q1, v1, a1, u1, r1);
-          for (int i = 0; i < n; ++i) rv[i] = r1[i].d;
+          M.residual_along(0.0, Q, V, A, U, R);
+          for (int i = 0; i < n; ++i) rv[i] = R[i].c[k];
         });
-        correct(1);
-        first_jet = 2;
+        correct(k);
+      };
+      for (int k = 1; k < depth_; ++k) {
+        if (k == 1) along.template operator()<2>(k);
+        else if (k == 2) along.template operator()<3>(k);
+        else along.template operator()<8>(k);
       }
-    }
-    // The remaining orders up to depth−1 on jets of degree SR.
-    if (depth_ > first_jet) with_scratch<SR>(4 * n + m, [&](SR* buf) {
+    } else if (depth_ > 1) {
+      // Dual jets: orders 1..depth−1 on jets of degree SR.
+      with_scratch<SR>(4 * n + m, [&](SR* buf) {
       SR *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
       for (int j = 0; j < m; ++j) {
         U[j] = SR(0.0);
         TR::add(U[j], 0, u[j], seed_u(j));
       }
-      for (int k = first_jet; k < depth_; ++k) {
+      for (int k = 1; k < depth_; ++k) {
         for (int pass = 0; pass < (dual ? 2 : 1); ++pass) {
           for (int i = 0; i < n; ++i) {
             Q[i] = V[i] = A[i] = SR(0.0);
@@ -155,7 +165,8 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
           correct(k);
         }
       }
-    });
+      });
+    }
     if (at) {
       at->a = av.col(0);
       at->M = std::move(lu);

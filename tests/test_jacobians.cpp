@@ -7,7 +7,9 @@
 #include "model_fixtures.hpp"
 #include "test_support.hpp"
 #include "problems/model.hpp"
+#include "problems/model_io.hpp"
 #include "problems/serial_arm.hpp"
+#include "problems/yaml_field.hpp"
 
 using namespace flexinv;
 using flexinv::test::fd_error;
@@ -161,6 +163,59 @@ TEST(SerialArm, ReverseSweepResidualEqualsLagrangesEquationsByNestedDuals) {
           << arm->name() << "\n" << r.transpose() << "\n" << ref.transpose();
     }
   }
+}
+
+// The residual along a motion (the serial arm takes d/dt ∂L/∂v from the time jets themselves,
+// shifting their coefficients) equals the residual on the same jets (a time-dual for d/dt),
+// coefficient by coefficient up to K − 1, for a random polynomial motion q(τ) of degree K + 2.
+template <int K>
+void check_residual_along(const Model& m, unsigned seed) {
+  std::mt19937 g(seed);
+  std::uniform_real_distribution<double> d(-1, 1);
+  const int n = m.nq(), nu = m.nu();
+  std::vector<Jet<K>> Q(n), V(n), A(n), U(nu), R(n), Ra(n);
+  for (int i = 0; i < n; ++i) {
+    const double scale = m.coordinate_units()[i] == "m" && m.type() != "spring_chain" ? 0.01 : 0.5;
+    std::array<double, K + 3> c;
+    for (double& ck : c) ck = scale * d(g);
+    c[0] += m.initial_q()[i];
+    for (int k = 0; k <= K; ++k) {
+      Q[i].c[k] = c[k];
+      V[i].c[k] = (k + 1) * c[k + 1];
+      A[i].c[k] = (k + 1) * (k + 2) * c[k + 2];
+    }
+  }
+  for (int j = 0; j < nu; ++j)
+    for (int k = 0; k <= K; ++k) U[j].c[k] = d(g);
+  m.residual(0.3, Q.data(), V.data(), A.data(), U.data(), R.data());
+  m.residual_along(0.3, Q.data(), V.data(), A.data(), U.data(), Ra.data());
+  for (int k = 0; k < K; ++k) {
+    double size = 0;
+    for (int i = 0; i < n; ++i) size = std::max(size, std::abs(R[i].c[k]));
+    for (int i = 0; i < n; ++i)
+      EXPECT_NEAR(Ra[i].c[k], R[i].c[k], 1e-12 * (1 + size))
+          << m.name() << ": coefficient " << k << " of r_" << i << " on Jet<" << K << ">";
+  }
+}
+
+TEST(Model, ResidualAlongAMotionEqualsTheResidualOnItsJets) {
+  std::vector<std::shared_ptr<const Model>> models;
+  for (const char* name : {"temsrad_arm", "osu_arm", "spong_2link", "flexible_2link", "chain3",
+                           "quanser_rotary_flexible_link", "kuka_kr300_axis1"})
+    models.push_back(test::example_model(name));
+  models.push_back(test::mixed_arm());
+  // Effects around a serial arm: their terms hold pointwise, the arm's along the motion.
+  std::string spong = read_text_file(test::example("models/spong_2link.yaml"));
+  spong += "\neffects:\n  - {type: coulomb_friction, input: tau1, tau_c: 0.1, dv: 0.05}\n"
+           "  - {type: motor_electrical, input: tau2, R: 1.6, L: 1e-3, k_t: 0.26, k_e: 0.26}\n"
+           "  - {type: amplitude_dependent_stiffness, input: tau1, kappa: 50}\n";
+  models.push_back(load_model_text(spong, "<spong with effects>"));
+  for (const auto& m : models)
+    for (unsigned seed : {7u, 8u}) {
+      check_residual_along<2>(*m, seed);
+      check_residual_along<3>(*m, seed);
+      check_residual_along<8>(*m, seed);
+    }
 }
 
 // The serial arm's mass matrix from the Hessian of T equals ∂r/∂a of the Lagrange residual.
