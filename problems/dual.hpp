@@ -10,6 +10,8 @@
 #include <cmath>
 #include <type_traits>
 
+#include "problems/trig.hpp"
+
 // Forced inlining: these operators are a few flops each, but inside the large model functions
 // (the serial arm's sweep) GCC's inliner budget runs out and would leave them as calls.
 #ifndef FLEXINV_AD_INLINE
@@ -62,11 +64,8 @@ template <class T> bool operator>(const Dual<T>& a, double b) { return a.v > b; 
 
 template <class T> Dual<T> sin(const Dual<T>& a) { using std::sin, std::cos; return {sin(a.v), cos(a.v) * a.d}; }
 template <class T> Dual<T> cos(const Dual<T>& a) { using std::sin, std::cos; return {cos(a.v), -sin(a.v) * a.d}; }
-/// sin and cos together (one evaluation of each for every level of nesting, not two).
-inline void sincos(double a, double& s, double& c) {
-  s = std::sin(a);
-  c = std::cos(a);
-}
+/// sin and cos together (one evaluation of each for every level of nesting, not two; plain
+/// numbers in problems/trig.hpp).
 template <class T> void sincos(const Dual<T>& a, Dual<T>& s, Dual<T>& c) {
   T sv, cv;
   sincos(a.v, sv, cv);

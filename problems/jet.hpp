@@ -19,6 +19,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "problems/trig.hpp"
+
 #ifndef FLEXINV_AD_INLINE  // as in dual.hpp: the few-flop operators stay inline in big model code
 #define FLEXINV_AD_INLINE inline __attribute__((always_inline))
 #endif
@@ -149,8 +151,7 @@ Jet<N> exp(const Jet<N>& a) {
 /// sin and cos together: each recurrence needs the other's coefficients.
 template <int N>
 void sincos(const Jet<N>& a, Jet<N>& s, Jet<N>& c) {
-  s.c[0] = std::sin(a.c[0]);
-  c.c[0] = std::cos(a.c[0]);
+  sincos(a.c[0], s.c[0], c.c[0]);
   for (int k = 1; k <= N; ++k) {
     double ss = 0.0;
     double cc = 0.0;

@@ -153,6 +153,8 @@ SerialArm::ModalSums<S> SerialArm::modal_sums(int i, const S* q, const S* v) con
 
 template <class S>
 SerialArm::Frame<S> SerialArm::walk(const S* q, const S* v, S* T, S* Vg) const {
+  // The frame velocities enter only the kinetic energy (no sensor reads them): without T the
+  // walk is positions only, and a rigid link's exit point costs no products of scalars.
   const double g = p_.gravity;
   Frame<S> f{S(0.0), S(0.0), S(0.0), S(0.0), S(0.0), S(0.0)};
   S kin(0.0), pot(0.0);
@@ -162,7 +164,7 @@ SerialArm::Frame<S> SerialArm::walk(const S* q, const S* v, S* T, S* Vg) const {
     if (T) kin += 0.5 * J.mass * (f.vx * f.vx + f.vy * f.vy);
     if (Vg) pot += J.mass * g * f.py;
     f.phi += q[idx_theta_[i]];
-    f.om += v[idx_theta_[i]];
+    if (T) f.om += v[idx_theta_[i]];
     S s, c;
     sincos(f.phi, s, c);
     const ModalSums<S> ms = modal_sums(i, q, v);
@@ -190,14 +192,19 @@ SerialArm::Frame<S> SerialArm::walk(const S* q, const S* v, S* T, S* Vg) const {
     }
     // origin of the next frame: p + R (L, w_tip), velocity ṗ + R (−ω w_tip, ω L + ẇ_tip)
     const double Ln = L.length;
-    S lx = S(Ln), ly = w_tip;
-    S dx = -f.om * w_tip, dy = f.om * Ln + wd_tip;
-    f.px += c * lx - s * ly;
-    f.py += s * lx + c * ly;
-    f.vx += c * dx - s * dy;
-    f.vy += s * dx + c * dy;
+    f.px += c * Ln;
+    f.py += s * Ln;
+    if (L.flexible) {
+      f.px -= s * w_tip;
+      f.py += c * w_tip;
+    }
+    if (T) {
+      S dx = -f.om * w_tip, dy = f.om * Ln + wd_tip;
+      f.vx += c * dx - s * dy;
+      f.vy += s * dx + c * dy;
+      f.om += ms.sloped;
+    }
     f.phi += ms.slope;
-    f.om += ms.sloped;
   }
   if (T) {
     kin += 0.5 * p_.payload_mass * (f.vx * f.vx + f.vy * f.vy) +

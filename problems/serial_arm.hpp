@@ -129,7 +129,8 @@ class SerialArm : public ModelT<SerialArm> {
   };
   template <class S>
   ModalSums<S> modal_sums(int i, const S* q, const S* v) const;
-  /// Walks the chain; returns the tip frame, and optionally the energies.
+  /// Walks the chain; returns the tip frame (its velocities only with T), and optionally the
+  /// energies.
   template <class S>
   Frame<S> walk(const S* q, const S* v, S* T, S* Vg) const;
   /// ∂L/∂q and ∂L/∂v of L = T − V_g into gq, gv (overwritten; the rotors' terms included): the

@@ -343,7 +343,6 @@ ServoGrid::ServoGrid(const Request& req, const DaeInverse& inv, const char* meth
                      std::chrono::steady_clock::time_point started)
     : req_(req), inv_(inv), wall0_(started) {
   const Model& M = *req.model;
-  const int n = M.nq(), m = M.nu();
   const Eigen::Index N = req.samples();
   const int nN = static_cast<int>(inv.differential().size());
   res_.trajectory = Trajectory::for_model(M, N);
@@ -354,44 +353,70 @@ ServoGrid::ServoGrid(const Request& req, const DaeInverse& inv, const char* meth
   s.t_end = req.t_start() + static_cast<double>(N - 1) / req.sample_rate;
   s.sample_rate_hz = req.sample_rate;
   s.samples = N;
-  X.resize(N, 2 * n);
   dXN.resize(N, nN);
-  U.resize(N, m);
-  A_.resize(N, n);
-  Fs_.resize(N, inv.servo().p() + m);
+  servo_max_.assign(inv.servo().max_relative_degree() + 1, 0.0);
 }
 
-Vec ServoGrid::extrapolate(const Mat& R, Eigen::Index k) {
+namespace {
+// Row k of R predicted from the rows before (see ServoGrid::extrapolate).
+template <class Out>
+void extrapolate_row(const Mat& R, Eigen::Index k, Out&& out) {
   if (k >= 6)
-    return 6 * R.row(k - 1) - 15 * R.row(k - 2) + 20 * R.row(k - 3) - 15 * R.row(k - 4) +
-           6 * R.row(k - 5) - R.row(k - 6);
-  if (k >= 4) return 4 * R.row(k - 1) - 6 * R.row(k - 2) + 4 * R.row(k - 3) - R.row(k - 4);
-  return R.row(k - 1);
+    out = 6 * R.row(k - 1) - 15 * R.row(k - 2) + 20 * R.row(k - 3) - 15 * R.row(k - 4) +
+          6 * R.row(k - 5) - R.row(k - 6);
+  else if (k >= 4)
+    out = 4 * R.row(k - 1) - 6 * R.row(k - 2) + 4 * R.row(k - 3) - R.row(k - 4);
+  else
+    out = R.row(k - 1);
+}
+}  // namespace
+
+void ServoGrid::extrapolate(Eigen::Index k, Vec& x, Vec& u) const {
+  const Trajectory& tr = res_.trajectory;
+  const Eigen::Index n = tr.q.cols();
+  x.resize(2 * n);
+  u.resize(tr.u.cols());
+  extrapolate_row(tr.q, k, x.head(n).transpose());
+  extrapolate_row(tr.v, k, x.tail(n).transpose());
+  extrapolate_row(tr.u, k, u.transpose());
+}
+
+Vec ServoGrid::state(Eigen::Index k) const {
+  const Trajectory& tr = res_.trajectory;
+  Vec x(2 * tr.q.cols());
+  x << tr.q.row(k).transpose(), tr.v.row(k).transpose();
+  return x;
 }
 
 void ServoGrid::record(Eigen::Index k, double t, Vec& x, Vec& u) {
   const Model& M = *req_.model;
-  const int n = M.nq();
+  const int n = M.nq(), m = M.nu();
   const std::vector<int>& Nd = inv_.differential();
+  const ServoConstraints& sv = inv_.servo();
   Trajectory& tr = res_.trajectory;
-  Vec F;
-  ServoConstraints::Instant at;
-  inv_.solve_algebraic(t, x, u, work_, &F, &at);
+  inv_.solve_algebraic(t, x, u, work_, &F_, &at_);
   const Vec q = x.head(n), v = x.tail(n);
   // The accelerations at the returned point: one Newton step on r(q, v, a, u) = 0 (linear in a)
   // from those of the last evaluation (at most a 1e-11 relative step away), with its mass matrix.
-  const Vec a = at.a.size() == n ? Vec(at.a - at.M.solve(M.residual(t, q, v, at.a, u)))
-                                 : M.accelerations(t, q, v, u);
-  A_.row(k) = a.transpose();
-  Fs_.row(k) = F.transpose();
+  const Vec a = at_.a.size() == n ? Vec(at_.a - at_.M.solve(M.residual(t, q, v, at_.a, u)))
+                                  : M.accelerations(t, q, v, u);
   tr.t[k] = t;
   tr.q.row(k) = q.transpose();
   tr.v.row(k) = v.transpose();
   tr.u.row(k) = u.transpose();
   tr.y.row(k) = M.outputs(q, v, a).transpose();
-  X.row(k) = x.transpose();
-  U.row(k) = u.transpose();
   for (size_t j = 0; j < Nd.size(); ++j) dXN(k, j) = Nd[j] < n ? v[Nd[j]] : a[Nd[j] - n];
+  // The proof of the sample: the equations of motion at (q, v, a, u), the path error, and the
+  // servo constraint order by order (F_: the last evaluation's, at the path derivatives there).
+  residual_max_ = std::max(residual_max_, M.residual(t, q, v, a, u).cwiseAbs().maxCoeff());
+  const Mat& Yd = work_.Yd;
+  for (int i = 0; i < m; ++i)
+    path_error_max_ = std::max(path_error_max_, std::abs(tr.y(k, req_.output_index[i]) - Yd(i, 0)));
+  for (int i = 0, row = 0; i < m; ++i) {
+    const int r = sv.relative_degrees()[i];
+    for (int o = 0; o < r; ++o, ++row) servo_max_[o] = std::max(servo_max_[o], std::abs(F_[row]));
+    servo_max_[r] = std::max(servo_max_[r], std::abs(F_[sv.p() + i]));
+  }
 }
 
 InversionResult ServoGrid::finish(const SolveControl& control) {
@@ -405,33 +430,11 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
   const double t0 = req.t_start(), h = 1.0 / req.sample_rate;
   Trajectory& tr = res_.trajectory;
   Summary& s = res_.summary;
-  // Residuals on the returned grid.
-  double res_max = 0, path_err = 0;
-  std::vector<double> servo_max(inv.servo().max_relative_degree() + 1, 0.0);
-  Mat Yd;
-  Vec q(n), v(n), uk(m), a(n), r(n);  // reused: no allocation per sample
-  for (Eigen::Index k = 0; k < N; ++k) {
-    q = tr.q.row(k).transpose(), v = tr.v.row(k).transpose(), uk = tr.u.row(k).transpose();
-    a = A_.row(k).transpose();
-    M.residual(tr.t[k], q.data(), v.data(), a.data(), uk.data(), r.data());
-    res_max = std::max(res_max, r.cwiseAbs().maxCoeff());
-    req.path->eval(tr.t[k], 0, Yd);
-    for (int i = 0; i < m; ++i)
-      path_err = std::max(path_err, std::abs(tr.y(k, req.output_index[i]) - Yd(i, 0)));
-    for (int i = 0, row = 0; i < m; ++i) {
-      const int r = inv.servo().relative_degrees()[i];
-      for (int o = 0; o < r; ++o, ++row) servo_max[o] = std::max(servo_max[o], std::abs(Fs_(k, row)));
-    }
-    for (int i = 0; i < m; ++i) {
-      const int r = inv.servo().relative_degrees()[i];
-      servo_max[r] = std::max(servo_max[r], std::abs(Fs_(k, inv.servo().p() + i)));
-    }
-  }
-  s.residual_max = res_max;
-  s.path_error_max = path_err;
+  s.residual_max = residual_max_;
+  s.path_error_max = path_error_max_;
   // Residuals of the servo constraint and its derivatives, per order k in output units / s^k.
-  for (size_t o = 0; o < servo_max.size(); ++o)
-    s.extra["servo_residual_d" + std::to_string(o)] = servo_max[o];
+  for (size_t o = 0; o < servo_max_.size(); ++o)
+    s.extra["servo_residual_d" + std::to_string(o)] = servo_max_[o];
   s.extra["relative_degree"] = inv.servo().max_relative_degree();
   // Work of the algebraic solves on the grid (quasi-Newton: evaluations of the servo
   // constraints, exact Jacobians), per sample.
@@ -458,22 +461,23 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
         // where they exist — close enough that one step usually converges — else linear.
         Vec xg, ug;
         if (k >= 2 && k + 3 < N) {
-          xg = Vec::Zero(X.cols());
-          ug = Vec::Zero(tr.u.cols());
+          xg = Vec::Zero(2 * n);
+          ug = Vec::Zero(m);
           for (int j = -2; j <= 3; ++j) {
             double w = 1.0;
             for (int i = -2; i <= 3; ++i)
               if (i != j) w *= (th - i) / static_cast<double>(j - i);
-            xg += w * X.row(k + j).transpose();
+            xg += w * state(k + j);
             ug += w * tr.u.row(k + j).transpose();
           }
         } else {
-          xg = (1 - th) * X.row(k).transpose() + th * X.row(k1).transpose();
+          xg = (1 - th) * state(k) + th * state(k1);
           ug = (1 - th) * tr.u.row(k).transpose() + th * tr.u.row(k1).transpose();
         }
         if (nN > 0) {
+          const Vec x0 = state(k), x1 = state(k1);
           Vec y0(nN), y1(nN);
-          for (int j = 0; j < nN; ++j) y0[j] = X(k, Nd[j]), y1[j] = X(k1, Nd[j]);
+          for (int j = 0; j < nN; ++j) y0[j] = x0[Nd[j]], y1[j] = x1[Nd[j]];
           Vec xn;
           cubic_hermite(y0, dXN.row(k).transpose(), y1, dXN.row(k1).transpose(), h, th, xn);
           for (int j = 0; j < nN; ++j) xg[Nd[j]] = xn[j];
@@ -485,7 +489,7 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
       for (int i = 0; i < m; ++i) out[i] = cached_u[i];
     };
     // From the computed initial state (for bvp: on the unstable manifold, not at rest).
-    const Vec x0 = X.row(0).transpose();
+    const Vec x0 = state(0);
     ReplayReport rep;
     try {
       rep = replay(M, u_of_t, x0.head(n), x0.tail(n), tr.t, *req.path, req.output_index,
@@ -529,10 +533,7 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
         control.check();
         control.report("dae", static_cast<double>(k) / static_cast<double>(N));
       }
-      if (k >= 1) {
-        x = ServoGrid::extrapolate(grid.X, k);
-        u = ServoGrid::extrapolate(grid.U, k);
-      }
+      if (k >= 1) grid.extrapolate(k, x, u);
       grid.record(k, t0 + static_cast<double>(k) * h, x, u);
     }
   } else {

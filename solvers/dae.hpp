@@ -107,23 +107,28 @@ class ServoGrid {
   ServoGrid(const Request& req, const DaeInverse& inv, const char* method,
             std::chrono::steady_clock::time_point started);
   /// Completes sample k at time t: x_N = x[differential()] is kept, x_S and u are solved from
-  /// the guess in x, u (both updated).
+  /// the guess in x, u (both updated); the equations' and servo constraints' residuals there
+  /// and the path error are taken into the summary's maxima.
   void record(Eigen::Index k, double t, Vec& x, Vec& u);
-  /// Residuals, peaks, and the replay from the state of sample 0.
+  /// Summary, peaks, and the replay from the state of sample 0.
   InversionResult finish(const SolveControl& control);
-  /// Row k predicted from rows < k of R by polynomial extrapolation (quintic when 6 rows exist,
-  /// cubic when 4, else the last row): the Newton start for the next sample.
-  static Vec extrapolate(const Mat& R, Eigen::Index k);
-  Mat X, dXN;  ///< states per sample, and ẋ_N (for interpolation)
-  Mat U;       ///< inputs per sample
+  /// State x = [q; v] and input of sample k predicted from the samples before by polynomial
+  /// extrapolation (quintic when 6 exist, cubic when 4, else the last): the Newton start.
+  void extrapolate(Eigen::Index k, Vec& x, Vec& u) const;
+  /// State x = [q; v] of a recorded sample.
+  Vec state(Eigen::Index k) const;
+  Mat dXN;  ///< ẋ_N per sample (for interpolation)
 
  private:
   const Request& req_;
   const DaeInverse& inv_;
   std::chrono::steady_clock::time_point wall0_;
   InversionResult res_;
-  Mat A_, Fs_;
   DaeInverse::Work work_;
+  ServoConstraints::Instant at_;
+  Vec F_;                                  // servo residual of the last sample
+  double residual_max_ = 0, path_error_max_ = 0;
+  std::vector<double> servo_max_;          // per derivative order
 };
 
 /// `method: dae` for a request.

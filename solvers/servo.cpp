@@ -88,11 +88,17 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
   if (depth_ > 0) {
     // M(q_0) by automatic differentiation: a difference r(a = e_j) − r(a = 0) would carry the
     // round-off of the large static terms (k/J_m of a stiff joint) into every coefficient.
-    Eigen::PartialPivLU<Mat> lu(M.mass_matrix(x.head(n)));
+    SmallLU local;
+    SmallLU& lu = at ? at->M : local;  // factorised in place of the caller's previous one
+    lu.compute(M.mass_matrix(x.head(n)));
     Column rv(n), rd(n);
     auto correct = [&](int k) {
-      av.col(k) -= lu.solve(rv);
-      if (dual) ad.col(k) -= lu.solve(rd);
+      lu.solve_in_place(rv);
+      av.col(k) -= rv;
+      if (dual) {
+        lu.solve_in_place(rd);
+        ad.col(k) -= rd;
+      }
     };
     // Order 0 in plain (dual) numbers.
     with_scratch<C>(4 * n + m, [&](C* buf) {
@@ -167,10 +173,7 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
       }
       });
     }
-    if (at) {
-      at->a = av.col(0);
-      at->M = std::move(lu);
-    }
+    if (at) at->a = av.col(0);
   }
   // The sensors on jets of the full degree.
   with_scratch<SO>(3 * n, [&](SO* buf) {

@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "problems/model.hpp"
+#include "solvers/small_lu.hpp"
 
 namespace flexinv {
 
@@ -54,7 +55,7 @@ class ServoConstraints {
   /// degree plus sensor level at most 1).
   struct Instant {
     Vec a;
-    Eigen::PartialPivLU<Mat> M;
+    SmallLU M;
   };
   /// Output derivatives: D(i, k) = y_i^(k)(x, u), k = 0..r_i (columns beyond r_i are zero).
   Mat output_derivatives(const Vec& x, const Vec& u, Instant* at = nullptr) const;

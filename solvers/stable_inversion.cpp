@@ -499,8 +499,7 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
     }
     const double t = S->t0 + static_cast<double>(k) / req.sample_rate;
     if (k >= 1) {  // x_S and u: extrapolated from the samples before; x_N from the BVP
-      x = ServoGrid::extrapolate(grid.X, k);
-      u = ServoGrid::extrapolate(grid.U, k);
+      grid.extrapolate(k, x, u);
     }
     Vec xn = sol.eval(t);
     for (int j = 0; j < d; ++j) x[Nd[j]] = xn[j];
