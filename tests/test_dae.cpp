@@ -14,6 +14,9 @@
 #include "solvers/compare.hpp"
 #include "solvers/dae.hpp"
 #include "solvers/inversion.hpp"
+#include "solvers/small_lu.hpp"
+#include "model_fixtures.hpp"
+#include <random>
 
 using namespace flexinv;
 
@@ -323,4 +326,34 @@ path: {type: rest_to_rest, start: [0], end: [1], duration: 1, order: 8}
   } catch (const InputError& e) {
     expect_contains(e.what(), {"path.order = 8", "odd degree 7..17"});
   }
+}
+
+// The servo constraints' small LU against Eigen's, on matrices that need row exchanges (zero and
+// tiny leading pivots) and on a mass matrix; the factors are reused for a second matrix.
+TEST(SmallLU, SolvesLikeAPartialPivotingLU) {
+  std::mt19937 g(11);
+  std::uniform_real_distribution<double> d(-1, 1);
+  flexinv::SmallLU lu;
+  for (int n : {1, 2, 4, 7}) {
+    for (int trial = 0; trial < 3; ++trial) {
+      Mat A(n, n);
+      for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) A(i, j) = d(g);
+      if (n > 1 && trial == 1) A(0, 0) = 0.0;    // a row exchange is required
+      if (n > 1 && trial == 2) A(0, 0) = 1e-14;  // and here advisable
+      Vec b(n);
+      for (int i = 0; i < n; ++i) b[i] = d(g);
+      lu.compute(A);
+      const Vec x = lu.solve(b);
+      const Vec ref = A.partialPivLu().solve(b);
+      EXPECT_LT((x - ref).cwiseAbs().maxCoeff(), 1e-12 * (1 + ref.cwiseAbs().maxCoeff()))
+          << "n = " << n << ", trial " << trial;
+      EXPECT_LT((A * x - b).cwiseAbs().maxCoeff(), 1e-12) << "n = " << n;
+    }
+  }
+  auto arm = flexinv::test::example_model("spong_2link");
+  const Mat M = arm->mass_matrix(arm->initial_q());
+  lu.compute(M);
+  const Vec b = Vec::LinSpaced(M.rows(), 1.0, 2.0);
+  EXPECT_LT((M * lu.solve(b) - b).cwiseAbs().maxCoeff(), 1e-12 * M.cwiseAbs().maxCoeff());
 }

@@ -4,7 +4,9 @@
 #include "test_support.hpp"
 #include <unistd.h>
 
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -123,6 +125,34 @@ TEST(Jet, ScalarMixingAndReversedSeed) {
   EXPECT_DOUBLE_EQ(q.derivative(1), -4.0);
   EXPECT_DOUBLE_EQ(q.derivative(2), 2.0);
   EXPECT_DOUBLE_EQ(q.derivative(3), 0.0);
+}
+
+// The remembered sin/cos of plain numbers returns libm's values bit for bit: for repeated
+// arguments, after the memo has been overwritten, and for −0 (a distinct key from +0).
+TEST(Sincos, RememberedValuesAreLibmsBitForBit) {
+  std::mt19937 g(3);
+  std::uniform_real_distribution<double> d(-10, 10);
+  std::vector<double> xs;
+  for (int i = 0; i < 40; ++i) xs.push_back(d(g));
+  xs.push_back(0.0);
+  xs.push_back(-0.0);
+  for (int round = 0; round < 3; ++round)
+    for (size_t i = 0; i < xs.size(); ++i) {
+      const double x = xs[(i * 7 + round) % xs.size()];
+      for (int repeat = 0; repeat < 2; ++repeat) {
+        double s = 0, c = 0;
+        sincos(x, s, c);
+        EXPECT_EQ(std::bit_cast<std::uint64_t>(s), std::bit_cast<std::uint64_t>(std::sin(x))) << x;
+        EXPECT_EQ(std::bit_cast<std::uint64_t>(c), std::bit_cast<std::uint64_t>(std::cos(x))) << x;
+      }
+    }
+  double s = 0, c = 0;
+  sincos(-0.0, s, c);
+  EXPECT_TRUE(std::signbit(s));
+  sincos(0.0, s, c);
+  EXPECT_FALSE(std::signbit(s));
+  sincos(NAN, s, c);
+  EXPECT_TRUE(std::isnan(s) && std::isnan(c));
 }
 
 // --------------------------------------------------------------------------- rest_to_rest
