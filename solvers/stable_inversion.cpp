@@ -310,20 +310,20 @@ bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
     return false;
   const double h = 1.0 / req.sample_rate;
   // g and ġ at every grid point (ġ = E vec(Ẏd): the path one order higher; columns 0..r and
-  // 1..r+1 of its derivatives are vec(Yd) and vec(Ẏd)), then γ = W g, γ' = W ġ.
+  // 1..r+1 of its derivatives are vec(Yd) and vec(Ẏd)). The modal forcing γ = W g, γ' = W ġ is
+  // formed mode by mode below, so that no d × N complex matrix is ever stored (at high output
+  // rates their allocation and first touch had cost more than the arithmetic).
   const Eigen::Index nv = Yd0_.size(), m = Yd0_.rows();
-  Mat Y(nv, N), Yp(nv, N), Yd;
+  const Vec gc = g0_ - E_ * Eigen::Map<const Vec>(Yd0_.data(), nv);
+  Mat Gr(d, N), Gpr(d, N), Yd;
   for (Eigen::Index k = 0; k < N; ++k) {
     req.path->eval(t0 + static_cast<double>(k) * h, r + 1, Yd);
-    Y.col(k) = Eigen::Map<const Vec>(Yd.data(), nv);
-    Yp.col(k) = Eigen::Map<const Vec>(Yd.data() + m, nv);
+    Gr.col(k).noalias() = E_ * Eigen::Map<const Vec>(Yd.data(), nv);
+    Gr.col(k) += gc;
+    Gpr.col(k).noalias() = E_ * Eigen::Map<const Vec>(Yd.data() + m, nv);
   }
-  Mat Gr = E_ * Y;
-  const Vec gc = g0_ - E_ * Eigen::Map<const Vec>(Yd0_.data(), nv);
-  Gr.colwise() += gc;
   // The cubic interpolant of g must represent it to the collocation solver's tolerance: checked
   // at every interval's midpoint (a coarse grid for a fast path would fail it: collocation then).
-  const Mat Gpr = E_ * Yp;
   {
     const double gscale = std::max(Gr.cwiseAbs().maxCoeff(), 1e-300);
     double err = 0;
@@ -336,13 +336,21 @@ bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
     }
     if (err > options.tol * gscale) return false;
   }
-  const Eigen::MatrixXcd G = W * Gr.cast<C>(), Gp = W * Gpr.cast<C>();  // γ, γ'
 
   // Each mode in its stable direction. ∫₀^h e^{μs} q(s) ds for the cubic q with q(0) = a,
-  // q'(0) = a', q(h) = b, q'(h) = b' (s measured from the start of the integration step).
-  Eigen::MatrixXcd Wm(d, N);
+  // q'(0) = a', q(h) = b, q'(h) = b' (s measured from the start of the integration step). The
+  // state is x − x_r0 = V w = Σ_i V_i w_i, accumulated mode by mode (real: the modes of a
+  // complex pair are conjugate).
+  BvpSolution s;
+  s.y = Mat::Zero(d, N);
+  Eigen::VectorXcd G(N), Gp(N), w(N);  // γ_i, γ'_i, w_i on the grid
   const Eigen::VectorXcd wend = W * (xr1 - xr0).cast<C>();
   for (int i = 0; i < d; ++i) {
+    const Eigen::RowVectorXcd Wi = W.row(i);
+    for (Eigen::Index k = 0; k < N; ++k) {
+      G[k] = (Wi * Gr.col(k).cast<C>()).value();
+      Gp[k] = (Wi * Gpr.col(k).cast<C>()).value();
+    }
     const bool forward = lam[i].real() < 0;
     const C mu = forward ? lam[i] : -lam[i];  // Re mu < 0
     const C z = mu * h, ez = std::exp(z);
@@ -353,20 +361,19 @@ bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
       return h * (a * ps[0] + ap * h * ps[1] + c2 * h * h * ps[2] + c3 * h * h * h * ps[3]);
     };
     if (forward) {  // w(t0) = 0; w_{k+1} = e^{λh} w_k + ∫ e^{λu} γ(t_{k+1} − u) du
-      Wm(i, 0) = 0.0;
+      w[0] = 0.0;
       for (Eigen::Index k = 0; k + 1 < N; ++k)
-        Wm(i, k + 1) = ez * Wm(i, k) + step_integral(G(i, k + 1), -Gp(i, k + 1), G(i, k), -Gp(i, k));
+        w[k + 1] = ez * w[k] + step_integral(G[k + 1], -Gp[k + 1], G[k], -Gp[k]);
     } else {  // w(t1) given; w_k = e^{−λh} w_{k+1} − ∫ e^{−λs} γ(t_k + s) ds
-      Wm(i, N - 1) = wend[i];
+      w[N - 1] = wend[i];
       for (Eigen::Index k = N - 1; k > 0; --k)
-        Wm(i, k - 1) = ez * Wm(i, k) - step_integral(G(i, k - 1), Gp(i, k - 1), G(i, k), Gp(i, k));
+        w[k - 1] = ez * w[k] - step_integral(G[k - 1], Gp[k - 1], G[k], Gp[k]);
     }
+    for (Eigen::Index k = 0; k < N; ++k) s.y.col(k) += (V.col(i) * w[k]).real();
   }
-  BvpSolution s;
   s.status = BvpStatus::converged;
   s.message = "linear internal dynamics solved by their dichotomy on the output grid";
   s.x = Vec::LinSpaced(N, t0, t0 + static_cast<double>(N - 1) * h);
-  s.y = (V * Wm).real();
   s.yp = A * s.y + Gr;  // ẋ = A (x − x_r0) + g
   s.y.colwise() += xr0;
   s.newton_iterations = 0;
