@@ -71,6 +71,14 @@ std::vector<double> thin(const Vec& x, Eigen::Index step) {
   return out;
 }
 
+// What a diagnosis found, as both the report and --json give it.
+json diagnosis_json(const Diagnosis& d) {
+  json fs = json::array();
+  for (const auto& f : d.findings) fs.push_back(finding_json(f));
+  return {{"split", split_json(d)}, {"findings", fs}, {"verdict", d.verdict},
+          {"verdict_reason", d.verdict_reason}};
+}
+
 json report_json(const std::string& command, const std::string& model_name, const std::string& model_file,
                  const std::string& data_file, const Measurement& data, const Validation& v,
                  const Diagnosis* d) {
@@ -117,12 +125,7 @@ json report_json(const std::string& command, const std::string& model_name, cons
             {"series", series},
             {"spectra", spectra}};
   if (d) {
-    r["split"] = split_json(*d);
-    json fs = json::array();
-    for (const auto& fd : d->findings) fs.push_back(finding_json(fd));
-    r["findings"] = fs;
-    r["verdict"] = d->verdict;
-    r["verdict_reason"] = d->verdict_reason;
+    r.update(diagnosis_json(*d));
     for (const auto& [name, cmp] : d->after) {
       json a = json::object();
       for (const Channel& ch : cmp.channels) a[ch.name] = thin(ch.model, step);
@@ -235,16 +238,11 @@ int run_diagnose(const DiagnoseArgs& a) {
       }
     }
     if (a.json) {
-      json j;
-      j["baseline"] = {{"score", finite(d.baseline.score)}, {"nrmse", validation_json(d.baseline)["nrmse"]}};
-      json fs = json::array();
-      for (const auto& f : d.findings) fs.push_back(finding_json(f));
-      j["findings"] = fs;
-      j["verdict"] = d.verdict;
-      j["verdict_reason"] = d.verdict_reason;
-      j["split"] = split_json(d);
+      const json baseline = validation_json(d.baseline);
+      json j = diagnosis_json(d);
+      j["baseline"] = {{"score", finite(d.baseline.score)}, {"nrmse", baseline["nrmse"]}};
       j["approach"] = d.baseline.comparison.approach;
-      j["baseline_detail"] = validation_json(d.baseline);
+      j["baseline_detail"] = baseline;
       if (!applied.empty()) j["applied"] = applied;
       std::cout << j.dump(2) << "\n";
     } else {

@@ -29,6 +29,15 @@ S smooth_sign(const S& x) {
   return (e - 1.0) / (1.0 + e);
 }
 
+/// The smoothed Coulomb–Stribeck law at rate w, for every scalar:
+/// tanh(w/dv) (τ_c + (τ_s − τ_c) exp(−(w/dv)²)).
+template <class S>
+S friction_law(const S& w, double tau_c, double tau_s, double dv) {
+  using std::exp;
+  const S x = w / dv;
+  return smooth_sign(x) * (tau_c + (tau_s - tau_c) * exp(-(x * x)));
+}
+
 /// A ramp max(x, 0) rounded over |x| < h into a parabola (C¹, exactly zero for x ≤ −h, so a gap
 /// passes no torque at all away from its flanks), and its slope.
 template <class S>
@@ -251,10 +260,7 @@ InputEffects input_effects(const std::vector<EffectSpec>& effects, const Model& 
   return ie;
 }
 
-double CoulombFriction::smooth(double w) const {
-  const double x = w / dv;
-  return std::tanh(x) * (tau_c + (tau_s - tau_c) * std::exp(-x * x));
-}
+double CoulombFriction::smooth(double w) const { return friction_law(w, tau_c, tau_s, dv); }
 
 const Model& bare_model(const Model& model) {
   if (auto* em = dynamic_cast<const EffectModel*>(&model)) return em->base();
@@ -400,11 +406,7 @@ void EffectModel::residual_with(double t, const S* q, const S* v, const S* a, co
   for (const Friction& f : friction_) {
     const S& w = v[f.coord];
     if (f.b != 0) r[f.coord] += f.b * w;
-    if (f.tau_c != 0 || f.tau_s != 0) {
-      using std::exp;
-      S x = w / f.dv;
-      r[f.coord] += smooth_sign(x) * (f.tau_c + (f.tau_s - f.tau_c) * exp(-(x * x)));
-    }
+    if (f.tau_c != 0 || f.tau_s != 0) r[f.coord] += friction_law(w, f.tau_c, f.tau_s, f.dv);
   }
   for (const Stiffening& s : stiffening_) {
     const int n = static_cast<int>(s.K_e.rows());

@@ -59,14 +59,19 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
   explicit Impl(ClientOptions opt) : o(std::move(opt)) {
     if (o.client_id.empty()) o.client_id = default_client_id();
     bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-client-" + o.client_id);
-    req_w = bus->writer(bus->request_topic(), writer_qos(true, 1, Durability::volatile_), this);
-    cancel_w = bus->writer(bus->cancel_topic(), writer_qos(true, 1, Durability::volatile_));
-    // Replies and progress for other clients are dropped here rather than by DDS content
-    // filters: Fast DDS 2.9's SQL filters corrupt the heap when several filtered readers in one
-    // process evaluate concurrently (seen with 4 clients in one test process).
-    bus->reader(bus->reply_topic(), reader_qos(true, 1, Durability::volatile_), this);
-    bus->reader(bus->progress_topic(), reader_qos(false, 64, Durability::volatile_), this);
-    bus->reader(bus->status_topic(), reader_qos(false, 1, Durability::transient_local), this);
+    try {
+      req_w = bus->writer(bus->request_topic(), writer_qos(true, 1, Durability::volatile_), this);
+      cancel_w = bus->writer(bus->cancel_topic(), writer_qos(true, 1, Durability::volatile_));
+      // Replies and progress for other clients are dropped here rather than by DDS content
+      // filters: Fast DDS 2.9's SQL filters corrupt the heap when several filtered readers in
+      // one process evaluate concurrently (seen with 4 clients in one test process).
+      bus->reader(bus->reply_topic(), reader_qos(true, 1, Durability::volatile_), this);
+      bus->reader(bus->progress_topic(), reader_qos(false, 64, Durability::volatile_), this);
+      bus->reader(bus->status_topic(), reader_qos(false, 1, Durability::transient_local), this);
+    } catch (...) {
+      bus.reset();  // as in the destructor, which a throwing constructor does not reach
+      throw;
+    }
   }
 
   // Listeners fire during entity creation (a server may already be there), before the entity

@@ -77,16 +77,21 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     if (o.queue_capacity < 1) throw InputError("serve: --queue must be >= 1");
     if (!o.store_path.empty()) store = std::make_unique<TrajectoryStore>(o.store_path);
     bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-server-" + id);
-    bus->reader(bus->request_topic(), reader_qos(true, 1, Durability::volatile_), this);
-    bus->reader(bus->cancel_topic(), reader_qos(true, 1, Durability::volatile_), this);
-    reply_w = bus->writer(bus->reply_topic(), writer_qos(true, 1, Durability::volatile_), this);
-    progress_w = bus->writer(bus->progress_topic(), writer_qos(false, 64, Durability::volatile_));
-    status_w = bus->writer(bus->status_topic(), writer_qos(false, 1, Durability::transient_local));
-    DataWriterQos tq = writer_qos(false, 1, Durability::transient_local);
-    tq.resource_limits().max_instances = o.max_published_trajectories + 4;
-    tq.resource_limits().max_samples_per_instance = 1;
-    tq.resource_limits().max_samples = o.max_published_trajectories + 4;
-    traj_w = bus->writer(bus->trajectory_topic(), tq);
+    try {
+      bus->reader(bus->request_topic(), reader_qos(true, 1, Durability::volatile_), this);
+      bus->reader(bus->cancel_topic(), reader_qos(true, 1, Durability::volatile_), this);
+      reply_w = bus->writer(bus->reply_topic(), writer_qos(true, 1, Durability::volatile_), this);
+      progress_w = bus->writer(bus->progress_topic(), writer_qos(false, 64, Durability::volatile_));
+      status_w = bus->writer(bus->status_topic(), writer_qos(false, 1, Durability::transient_local));
+      DataWriterQos tq = writer_qos(false, 1, Durability::transient_local);
+      tq.resource_limits().max_instances = o.max_published_trajectories + 4;
+      tq.resource_limits().max_samples_per_instance = 1;
+      tq.resource_limits().max_samples = o.max_published_trajectories + 4;
+      traj_w = bus->writer(bus->trajectory_topic(), tq);
+    } catch (...) {
+      bus.reset();  // as in the destructor, which a throwing constructor does not reach
+      throw;
+    }
   }
 
   void log(const std::string& s, bool always = false) {
