@@ -102,30 +102,38 @@ J horner(const std::array<double, M>& a, const J& x) {
   return r;
 }
 
-const std::vector<double>& step_table(int order) {
-  static const std::array<std::vector<double>, kPathMaxOrder + 1> table = [] {
-    std::array<std::vector<double>, kPathMaxOrder + 1> t;
-    for (int p = 3; p <= kPathMaxOrder; ++p) t[p] = step_coefficients(2 * p + 1);
+// The derivative polynomials of a smooth step: table[(order − 1)/2][k][i] = a_{i+k} (i+k)!/i!,
+// the coefficient of τ^i in d^k σ/dτ^k (k = 0..kPathMaxOrder; empty beyond the degree).
+using StepDerivatives = std::array<std::vector<double>, kPathMaxOrder + 1>;
+const StepDerivatives& step_table(int order) {
+  static const std::array<StepDerivatives, kPathMaxOrder + 1> table = [] {
+    std::array<StepDerivatives, kPathMaxOrder + 1> t;
+    for (int p = 3; p <= kPathMaxOrder; ++p) {
+      const std::vector<double> a = step_coefficients(2 * p + 1);
+      const int deg = static_cast<int>(a.size()) - 1;
+      for (int k = 0; k <= kPathMaxOrder && k <= deg; ++k)
+        for (int i = 0; i + k <= deg; ++i) {
+          double c = a[i + k];
+          for (int j = 0; j < k; ++j) c *= (i + k - j);
+          t[p][k].push_back(c);
+        }
+    }
     return t;
   }();
   return table[(order - 1) / 2];
 }
 
-// d^k/dt^k σ(t/T), k = 0..max_order, straight from the coefficients (Horner on each derivative
-// polynomial): O(degree · order), much cheaper than jets of the full order.
+// d^k/dt^k σ(t/T), k = 0..max_order, by Horner on each derivative polynomial (tabulated once):
+// O(degree · order), much cheaper than jets of the full order.
 void smooth_step_derivatives(int order, double t, double T, int max_order, double* d) {
-  const std::vector<double>& a = step_table(order);
+  const StepDerivatives& D = step_table(order);
   const double tau = t / T;
-  const int deg = static_cast<int>(a.size()) - 1;
   double scale = 1.0;  // 1/T^k
   for (int k = 0; k <= max_order; ++k, scale /= T) {
+    const std::vector<double>& c = D[k];
     double r = 0;
-    for (int i = deg; i >= k; --i) {
-      double c = a[i];
-      for (int j = 0; j < k; ++j) c *= (i - j);  // i!/(i−k)!
-      r = r * tau + c;
-    }
-    d[k] = k <= deg ? r * scale : 0.0;
+    for (size_t i = c.size(); i-- > 0;) r = r * tau + c[i];
+    d[k] = r * scale;
   }
 }
 

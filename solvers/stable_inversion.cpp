@@ -339,42 +339,50 @@ bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
 
   // Each mode in its stable direction. ∫₀^h e^{μs} q(s) ds for the cubic q with q(0) = a,
   // q'(0) = a', q(h) = b, q'(h) = b' (s measured from the start of the integration step). The
-  // state is x − x_r0 = V w = Σ_i V_i w_i, accumulated mode by mode (real: the modes of a
-  // complex pair are conjugate).
+  // state is x − x_r0 = V w = Σ_i V_i w_i, accumulated mode by mode; of a complex-conjugate pair
+  // (conjugate eigenvectors, forcing and solutions) one mode is integrated and counted twice.
   BvpSolution s;
   s.y = Mat::Zero(d, N);
-  Eigen::VectorXcd G(N), Gp(N), w(N);  // γ_i, γ'_i, w_i on the grid
+  Eigen::RowVectorXd Gre(N), Gim(N), Gpre(N), Gpim(N), wre(N), wim(N);  // γ_i, γ'_i, w_i
   const Eigen::VectorXcd wend = W * (xr1 - xr0).cast<C>();
   for (int i = 0; i < d; ++i) {
-    const Eigen::RowVectorXcd Wi = W.row(i);
-    for (Eigen::Index k = 0; k < N; ++k) {
-      G[k] = (Wi * Gr.col(k).cast<C>()).value();
-      Gp[k] = (Wi * Gpr.col(k).cast<C>()).value();
-    }
+    const bool pair = lam[i].imag() != 0.0 && i + 1 < d && lam[i + 1] == std::conj(lam[i]);
+    Gre.noalias() = W.row(i).real() * Gr;
+    Gim.noalias() = W.row(i).imag() * Gr;
+    Gpre.noalias() = W.row(i).real() * Gpr;
+    Gpim.noalias() = W.row(i).imag() * Gpr;
+    auto G = [&](Eigen::Index k) { return C(Gre[k], Gim[k]); };
+    auto Gp = [&](Eigen::Index k) { return C(Gpre[k], Gpim[k]); };
     const bool forward = lam[i].real() < 0;
     const C mu = forward ? lam[i] : -lam[i];  // Re mu < 0
     const C z = mu * h, ez = std::exp(z);
+    // With the cubic's coefficients c2 h² = 3(b − a) − (2a' + b') h, c3 h³ = 2(a − b) + (a' + b') h
+    // the integral h Σ_j c_j h^j ψ_j(z) is one fixed combination of a, b, a', b' per mode.
     const auto ps = psi(z);
-    auto step_integral = [&](C a, C ap, C b, C bp) {
-      const C c2 = (3.0 * (b - a) / h - 2.0 * ap - bp) / h;
-      const C c3 = (2.0 * (a - b) / h + ap + bp) / (h * h);
-      return h * (a * ps[0] + ap * h * ps[1] + c2 * h * h * ps[2] + c3 * h * h * h * ps[3]);
-    };
+    const C ka = h * (ps[0] - 3.0 * ps[2] + 2.0 * ps[3]), kb = h * (3.0 * ps[2] - 2.0 * ps[3]),
+            kap = h * h * (ps[1] - 2.0 * ps[2] + ps[3]), kbp = h * h * (ps[3] - ps[2]);
+    auto step_integral = [&](C a, C ap, C b, C bp) { return ka * a + kb * b + kap * ap + kbp * bp; };
+    auto put = [&](Eigen::Index k, C w) { wre[k] = w.real(), wim[k] = w.imag(); };
+    C w;
     if (forward) {  // w(t0) = 0; w_{k+1} = e^{λh} w_k + ∫ e^{λu} γ(t_{k+1} − u) du
-      w[0] = 0.0;
+      put(0, w = 0.0);
       for (Eigen::Index k = 0; k + 1 < N; ++k)
-        w[k + 1] = ez * w[k] + step_integral(G[k + 1], -Gp[k + 1], G[k], -Gp[k]);
+        put(k + 1, w = ez * w + step_integral(G(k + 1), -Gp(k + 1), G(k), -Gp(k)));
     } else {  // w(t1) given; w_k = e^{−λh} w_{k+1} − ∫ e^{−λs} γ(t_k + s) ds
-      w[N - 1] = wend[i];
+      put(N - 1, w = wend[i]);
       for (Eigen::Index k = N - 1; k > 0; --k)
-        w[k - 1] = ez * w[k] - step_integral(G[k - 1], Gp[k - 1], G[k], Gp[k]);
+        put(k - 1, w = ez * w - step_integral(G(k - 1), Gp(k - 1), G(k), Gp(k)));
     }
-    for (Eigen::Index k = 0; k < N; ++k) s.y.col(k) += (V.col(i) * w[k]).real();
+    const double weight = pair ? 2.0 : 1.0;  // Re(V_i w_i) = Re V_i Re w_i − Im V_i Im w_i
+    s.y.noalias() += (weight * V.col(i).real()) * wre;
+    s.y.noalias() -= (weight * V.col(i).imag()) * wim;
+    if (pair) ++i;
   }
   s.status = BvpStatus::converged;
   s.message = "linear internal dynamics solved by their dichotomy on the output grid";
   s.x = Vec::LinSpaced(N, t0, t0 + static_cast<double>(N - 1) * h);
-  s.yp = A * s.y + Gr;  // ẋ = A (x − x_r0) + g
+  s.yp = std::move(Gr);  // ẋ = A (x − x_r0) + g
+  s.yp.noalias() += A * s.y;
   s.y.colwise() += xr0;
   s.newton_iterations = 0;
   out = std::move(s);
