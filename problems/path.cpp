@@ -102,21 +102,26 @@ J horner(const std::array<double, M>& a, const J& x) {
   return r;
 }
 
-// The derivative polynomials of a smooth step: table[(order − 1)/2][k][i] = a_{i+k} (i+k)!/i!,
-// the coefficient of τ^i in d^k σ/dτ^k (k = 0..kPathMaxOrder; empty beyond the degree).
-using StepDerivatives = std::array<std::vector<double>, kPathMaxOrder + 1>;
+// The derivative polynomials of a smooth step: for k = 0..kPathMaxOrder, c[k][i] = a_{i+k} (i+k)!/i!
+// is the coefficient of τ^i in d^k σ/dτ^k, i < size[k] (0 beyond the degree).
+struct StepDerivatives {
+  std::array<std::array<double, 2 * kPathMaxOrder + 2>, kPathMaxOrder + 1> c{};
+  std::array<int, kPathMaxOrder + 1> size{};
+};
 const StepDerivatives& step_table(int order) {
   static const std::array<StepDerivatives, kPathMaxOrder + 1> table = [] {
     std::array<StepDerivatives, kPathMaxOrder + 1> t;
     for (int p = 3; p <= kPathMaxOrder; ++p) {
       const std::vector<double> a = step_coefficients(2 * p + 1);
       const int deg = static_cast<int>(a.size()) - 1;
-      for (int k = 0; k <= kPathMaxOrder && k <= deg; ++k)
+      for (int k = 0; k <= kPathMaxOrder && k <= deg; ++k) {
+        t[p].size[k] = deg - k + 1;
         for (int i = 0; i + k <= deg; ++i) {
           double c = a[i + k];
           for (int j = 0; j < k; ++j) c *= (i + k - j);
-          t[p][k].push_back(c);
+          t[p].c[k][i] = c;
         }
+      }
     }
     return t;
   }();
@@ -130,9 +135,8 @@ void smooth_step_derivatives(int order, double t, double T, int max_order, doubl
   const double tau = t / T;
   double scale = 1.0;  // 1/T^k
   for (int k = 0; k <= max_order; ++k, scale /= T) {
-    const std::vector<double>& c = D[k];
     double r = 0;
-    for (size_t i = c.size(); i-- > 0;) r = r * tau + c[i];
+    for (int i = D.size[k]; i-- > 0;) r = r * tau + D.c[k][i];
     d[k] = r * scale;
   }
 }
