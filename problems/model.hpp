@@ -56,9 +56,10 @@ using Mat = Eigen::MatrixXd;
 
 // Taylor jets in time (problems/jet.hpp) and their directional derivatives: the servo-constraint
 // inversion (solvers/servo.hpp) evaluates the model on them to get the output derivatives
-// y, ẏ, …, y^(r) along the motion and their exact Jacobians. Degree 2 (equations of motion) with
-// degree 4 (sensors) serves relative degrees up to 4 (rigid and flexible-joint arms), degree 8
-// up to 8 (spring chains).
+// y, ẏ, …, y^(r) along the motion and their exact Jacobians. Degrees 2 and 3 (equations of
+// motion along the motion, orders 1 and 2; their Jacobians on degree 2) with degree 4 (sensors)
+// serve relative degrees up to 4 (rigid and flexible-joint arms), degree 8 up to 8 (spring
+// chains).
 using Taylor2 = Jet<2>;
 using Taylor3 = Jet<3>;
 using Taylor4 = Jet<4>;
@@ -67,8 +68,8 @@ using DTaylor2 = Dual<Taylor2>;
 using DTaylor4 = Dual<Taylor4>;
 using DTaylor8 = Dual<Taylor8>;
 
-// Every scalar the residual, and every scalar the sensors, are instantiated for, and the jets the
-// residual along a motion is (Model::residual_along).
+// Every scalar the residual and the sensors are instantiated for, and the jets of the residual
+// along a motion (Model::residual_along).
 #define FLEXINV_RESIDUAL_SCALARS(X) \
   X(double) X(Dual1) X(Taylor2) X(Taylor3) X(Taylor8) X(DTaylor2) X(DTaylor8)
 #define FLEXINV_OUTPUT_SCALARS(X) \

@@ -9,6 +9,10 @@
 FLEXINV_RESIDUAL_SCALARS(FLEXINV_INSTANTIATE_RESIDUAL)
 FLEXINV_OUTPUT_SCALARS(FLEXINV_INSTANTIATE_OUTPUTS)
 #ifdef FLEXINV_MODEL_HAS_ALONG  // the model's own residual_along_t
+// ModelT falls back to residual_t silently if it cannot call it (e.g. private): fail here instead.
+static_assert(requires(const FLEXINV_MODEL_CLASS& m, const Taylor2* x, Taylor2* r) {
+  m.residual_along_t(0.0, x, x, x, x, r);
+}, "residual_along_t is not callable by ModelT");
 #define FLEXINV_INSTANTIATE_ALONG(S) \
   template void FLEXINV_MODEL_CLASS::residual_along_t<S>(double, const S*, const S*, const S*, const S*, S*) const;
 FLEXINV_ALONG_SCALARS(FLEXINV_INSTANTIATE_ALONG)

@@ -497,9 +497,9 @@ double SerialArm::kinetic_energy(const Vec& q, const Vec& v) const {
 }
 
 double SerialArm::potential_energy(const Vec& q) const {
-  double T = 0, Vg = 0;
+  double Vg = 0;
   Vec z = Vec::Zero(nq());
-  walk<double>(q.data(), z.data(), &T, &Vg);
+  walk<double>(q.data(), z.data(), nullptr, &Vg);
   return Vg + elastic_t<double>(q.data());
 }
 

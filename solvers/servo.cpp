@@ -1,6 +1,5 @@
 #include "solvers/servo.hpp"
 
-#include <Eigen/LU>
 #include <Eigen/SVD>
 #include <array>
 #include <cmath>
@@ -51,9 +50,10 @@ double factorial(int k) {
 // (the residual is linear in α_k, so two Newton steps are exact).
 //
 // Cost: M(q_0) once, order 0 in plain numbers, order k >= 1 of plain jets by the residual along
-// the motion on jets of degree k + 1 (the time derivative in the equations of motion is then the
-// jet's own, Model::residual_along), of dual jets on jets of the low degree SR (coefficient k of
-// the residual needs only coefficients <= k), and only the sensors see the full degree SO.
+// the motion on jets of degree k + 1 (degree 8 beyond order 2; the time derivative in the
+// equations of motion is then the jet's own, Model::residual_along), of dual jets on jets of the
+// low degree SR (coefficient k of the residual needs only coefficients <= k; SR is unused for
+// plain jets), and only the sensors see the full degree SO.
 template <class SR, class SO>
 void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
                             Instant* at) const {
@@ -79,8 +79,8 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
   const int n = M.nq(), m = M.nu();
   auto seed_x = [&](int i) { return dx ? (*dx)[i] : 0.0; };
   auto seed_u = [&](int j) { return du ? (*du)[j] : 0.0; };
-  // Fixed-capacity workspaces for the Taylor coefficients (the mass matrix and its LU still
-  // allocate).
+  // Fixed-capacity workspaces for the Taylor coefficients (the mass matrix still allocates; its
+  // LU reuses the caller's Instant).
   using Coeffs = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCoordinates,
                                kMaxRelativeDegree>;
   using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxCoordinates, 1>;
@@ -137,6 +137,8 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
         });
         correct(k);
       };
+      // depth_ <= kMaxRelativeDegree − 1 (relative degree plus sensor level <= 8), so k < 8.
+      static_assert(kMaxRelativeDegree <= 8, "orders beyond 7 need jets above degree 8");
       for (int k = 1; k < depth_; ++k) {
         if (k == 1) along.template operator()<2>(k);
         else if (k == 2) along.template operator()<3>(k);

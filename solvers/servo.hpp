@@ -23,7 +23,6 @@
 // invertible (well-defined vector relative degree).
 #pragma once
 
-#include <Eigen/LU>
 #include <memory>
 #include <vector>
 
@@ -69,7 +68,7 @@ class ServoConstraints {
   template <class SR, class SO>
   void jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
             Instant* at = nullptr) const;
-  /// Degree-2 jets suffice for the equations of motion and degree 4 for the sensors.
+  /// Jets of degree 4 suffice for the sensors (and degrees 2, 3 for the equations of motion).
   bool low_degree() const { return depth_ <= 3 && rmax_ <= 4 && depth_ + 1 <= 4; }
   std::shared_ptr<const Model> model_;
   std::vector<int> out_, rel_;

@@ -32,7 +32,6 @@ class SmallLU {
       }
     }
   }
-  Eigen::Index size() const { return lu_.rows(); }
   /// Overwrites b with A⁻¹ b (non-finite if A was singular).
   template <class V>
   void solve_in_place(V& b) const {

@@ -346,7 +346,10 @@ bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
   Eigen::RowVectorXd Gre(N), Gim(N), Gpre(N), Gpim(N), wre(N), wim(N);  // γ_i, γ'_i, w_i
   const Eigen::VectorXcd wend = W * (xr1 - xr0).cast<C>();
   for (int i = 0; i < d; ++i) {
-    const bool pair = lam[i].imag() != 0.0 && i + 1 < d && lam[i + 1] == std::conj(lam[i]);
+    // Eigen returns a complex pair adjacent with exactly conjugate eigenvectors; a nearly real
+    // pair it treats as two real modes (unrelated real vectors): those are integrated each.
+    const bool pair = lam[i].imag() != 0.0 && i + 1 < d && lam[i + 1] == std::conj(lam[i]) &&
+                      V.col(i + 1) == V.col(i).conjugate();
     Gre.noalias() = W.row(i).real() * Gr;
     Gim.noalias() = W.row(i).imag() * Gr;
     Gpre.noalias() = W.row(i).real() * Gpr;

@@ -368,7 +368,8 @@ TEST(StableInversion, MatchesTheExactFrequencyDomainInverse) {
 
 // The dichotomy (exact for the forcing's cubic interpolant between samples) and the collocation
 // solver at a tight tolerance solve the same BVP: they agree on the output grid, at several
-// output rates (|λ h| on both sides of the series/recurrence switch of ψ_j) and mode counts.
+// output rates (|λ h| on both sides of the series/recurrence switch of ψ_j). The internal
+// dynamics have four real modes and one complex-conjugate pair (integrated once, counted twice).
 TEST(StableInversion, DichotomyAgreesWithCollocation) {
   for (const double rate : {250.0, 1000.0, 4000.0}) {
     Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));

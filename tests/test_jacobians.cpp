@@ -168,8 +168,10 @@ TEST(SerialArm, ReverseSweepResidualEqualsLagrangesEquationsByNestedDuals) {
 // The residual along a motion (the serial arm takes d/dt ∂L/∂v from the time jets themselves,
 // shifting their coefficients) equals the residual on the same jets (a time-dual for d/dt),
 // coefficient by coefficient up to K − 1, for a random polynomial motion q(τ) of degree K + 2.
+// `own`: the model has its own residual_along (the serial arm, and effects around it), which
+// leaves coefficient K unspecified (NaN) — proof that it, not the fallback, ran.
 template <int K>
-void check_residual_along(const Model& m, unsigned seed) {
+void check_residual_along(const Model& m, unsigned seed, bool own) {
   std::mt19937 g(seed);
   std::uniform_real_distribution<double> d(-1, 1);
   const int n = m.nq(), nu = m.nu();
@@ -189,6 +191,9 @@ void check_residual_along(const Model& m, unsigned seed) {
     for (int k = 0; k <= K; ++k) U[j].c[k] = d(g);
   m.residual(0.3, Q.data(), V.data(), A.data(), U.data(), R.data());
   m.residual_along(0.3, Q.data(), V.data(), A.data(), U.data(), Ra.data());
+  bool top_unspecified = false;
+  for (int i = 0; i < n; ++i) top_unspecified = top_unspecified || std::isnan(Ra[i].c[K]);
+  EXPECT_EQ(top_unspecified, own) << m.name() << " on Jet<" << K << ">";
   for (int k = 0; k < K; ++k) {
     double size = 0;
     for (int i = 0; i < n; ++i) size = std::max(size, std::abs(R[i].c[k]));
@@ -210,12 +215,14 @@ TEST(Model, ResidualAlongAMotionEqualsTheResidualOnItsJets) {
            "  - {type: motor_electrical, input: tau2, R: 1.6, L: 1e-3, k_t: 0.26, k_e: 0.26}\n"
            "  - {type: amplitude_dependent_stiffness, input: tau1, kappa: 50}\n";
   models.push_back(load_model_text(spong, "<spong with effects>"));
-  for (const auto& m : models)
+  for (const auto& m : models) {
+    const bool own = m->type() == "serial_arm";  // effects around an arm carry its type
     for (unsigned seed : {7u, 8u}) {
-      check_residual_along<2>(*m, seed);
-      check_residual_along<3>(*m, seed);
-      check_residual_along<8>(*m, seed);
+      check_residual_along<2>(*m, seed, own);
+      check_residual_along<3>(*m, seed, own);
+      check_residual_along<8>(*m, seed, own);
     }
+  }
 }
 
 // The serial arm's mass matrix from the Hessian of T equals ∂r/∂a of the Lagrange residual.
