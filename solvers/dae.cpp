@@ -467,17 +467,20 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
             double w = 1.0;
             for (int i = -2; i <= 3; ++i)
               if (i != j) w *= (th - i) / static_cast<double>(j - i);
-            xg += w * state(k + j);
+            xg.head(n) += w * tr.q.row(k + j).transpose();
+            xg.tail(n) += w * tr.v.row(k + j).transpose();
             ug += w * tr.u.row(k + j).transpose();
           }
         } else {
-          xg = (1 - th) * state(k) + th * state(k1);
+          xg.resize(2 * n);
+          xg.head(n) = (1 - th) * tr.q.row(k).transpose() + th * tr.q.row(k1).transpose();
+          xg.tail(n) = (1 - th) * tr.v.row(k).transpose() + th * tr.v.row(k1).transpose();
           ug = (1 - th) * tr.u.row(k).transpose() + th * tr.u.row(k1).transpose();
         }
         if (nN > 0) {
-          const Vec x0 = state(k), x1 = state(k1);
+          auto xc = [&](Eigen::Index row, int c) { return c < n ? tr.q(row, c) : tr.v(row, c - n); };
           Vec y0(nN), y1(nN);
-          for (int j = 0; j < nN; ++j) y0[j] = x0[Nd[j]], y1[j] = x1[Nd[j]];
+          for (int j = 0; j < nN; ++j) y0[j] = xc(k, Nd[j]), y1[j] = xc(k1, Nd[j]);
           Vec xn;
           cubic_hermite(y0, dXN.row(k).transpose(), y1, dXN.row(k1).transpose(), h, th, xn);
           for (int j = 0; j < nN; ++j) xg[Nd[j]] = xn[j];

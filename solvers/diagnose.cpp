@@ -682,7 +682,9 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
       Validation v = validate(*m, data, vs);
       f.score_after = v.score;
       D.after.emplace_back(f.effect, std::move(v.comparison));
-    } catch (const std::exception& ex) {
+    } catch (const std::exception& ex) {  // the fitted model cannot be built: not a finding
+      say("diagnose: " + f.effect + " dropped: its fitted model does not validate (" + ex.what() +
+          ")");
       continue;
     }
     f.improvement = base_score > 0 ? (base_score - f.score_after) / base_score : 0.0;
