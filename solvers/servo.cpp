@@ -85,6 +85,26 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
                                kMaxRelativeDegree>;
   using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxCoordinates, 1>;
   Coeffs av = Coeffs::Zero(n, std::max(depth_, 1)), ad = av;  // α_k: value, dual part
+  // The jets of q(τ), q̇(τ), q̈(τ) from x (seeded along dx) and the acceleration coefficients
+  // α_0..α_last (value, dual part), truncated at the jets' degree: what every order and the
+  // sensors are evaluated on.
+  auto motion = [&]<class S>(S* Q, S* V, S* A, int last) {
+    using T = JetTraits<S>;
+    for (int i = 0; i < n; ++i) {
+      Q[i] = V[i] = A[i] = S(0.0);
+      T::add(Q[i], 0, x[i], seed_x(i));
+      T::add(Q[i], 1, x[n + i], seed_x(n + i));
+      T::add(V[i], 0, x[n + i], seed_x(n + i));
+      for (int j = 0; j <= last && j <= T::degree; ++j) {
+        T::add(A[i], j, av(i, j), ad(i, j));
+        if (j + 1 <= T::degree) T::add(V[i], j + 1, av(i, j) / (j + 1), ad(i, j) / (j + 1));
+        if (j + 2 <= T::degree) {
+          const double s = 1.0 / ((j + 1) * (j + 2));
+          T::add(Q[i], j + 2, av(i, j) * s, ad(i, j) * s);
+        }
+      }
+    }
+  };
   if (depth_ > 0) {
     // M(q_0) by automatic differentiation: a difference r(a = e_j) − r(a = 0) would carry the
     // round-off of the large static terms (k/J_m of a stiff joint) into every coefficient.
@@ -122,16 +142,7 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
         with_scratch<Jet<K>>(4 * n + m, [&](Jet<K>* buf) {
           Jet<K> *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
           for (int j = 0; j < m; ++j) U[j] = Jet<K>(u[j]);
-          for (int i = 0; i < n; ++i) {
-            Q[i] = V[i] = A[i] = Jet<K>(0.0);
-            Q[i].c[0] = x[i];
-            Q[i].c[1] = V[i].c[0] = x[n + i];
-            for (int j = 0; j <= k; ++j) {
-              A[i].c[j] = av(i, j);
-              if (j + 1 <= K) V[i].c[j + 1] = av(i, j) / (j + 1);
-              if (j + 2 <= K) Q[i].c[j + 2] = av(i, j) / ((j + 1) * (j + 2));
-            }
-          }
+          motion(Q, V, A, k);
           M.residual_along(0.0, Q, V, A, U, R);
           for (int i = 0; i < n; ++i) rv[i] = R[i].c[k];
         });
@@ -147,54 +158,27 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
     } else if (depth_ > 1) {
       // Dual jets: orders 1..depth−1 on jets of degree SR.
       with_scratch<SR>(4 * n + m, [&](SR* buf) {
-      SR *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
-      for (int j = 0; j < m; ++j) {
-        U[j] = SR(0.0);
-        TR::add(U[j], 0, u[j], seed_u(j));
-      }
-      for (int k = 1; k < depth_; ++k) {
-        for (int pass = 0; pass < (dual ? 2 : 1); ++pass) {
-          for (int i = 0; i < n; ++i) {
-            Q[i] = V[i] = A[i] = SR(0.0);
-            TR::add(Q[i], 0, x[i], seed_x(i));
-            TR::add(Q[i], 1, x[n + i], seed_x(n + i));
-            TR::add(V[i], 0, x[n + i], seed_x(n + i));
-            for (int j = 0; j <= k && j <= TR::degree; ++j) {
-              TR::add(A[i], j, av(i, j), ad(i, j));
-              if (j + 1 <= TR::degree) TR::add(V[i], j + 1, av(i, j) / (j + 1), ad(i, j) / (j + 1));
-              if (j + 2 <= TR::degree) {
-                const double s = 1.0 / ((j + 1) * (j + 2));
-                TR::add(Q[i], j + 2, av(i, j) * s, ad(i, j) * s);
-              }
-            }
-          }
-          M.residual(0.0, Q, V, A, U, R);
-          for (int i = 0; i < n; ++i) rv[i] = TR::value(R[i], k), rd[i] = TR::deriv(R[i], k);
-          correct(k);
+        SR *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
+        for (int j = 0; j < m; ++j) {
+          U[j] = SR(0.0);
+          TR::add(U[j], 0, u[j], seed_u(j));
         }
-      }
+        for (int k = 1; k < depth_; ++k)
+          for (int pass = 0; pass < 2; ++pass) {  // two passes: see above
+            motion(Q, V, A, k);
+            M.residual(0.0, Q, V, A, U, R);
+            for (int i = 0; i < n; ++i) rv[i] = TR::value(R[i], k), rd[i] = TR::deriv(R[i], k);
+            correct(k);
+          }
       });
     }
     if (at) at->a = av.col(0);
   }
   // The sensors on jets of the full degree.
   with_scratch<SO>(3 * n, [&](SO* buf) {
-  SO *Q = buf, *V = buf + n, *A = buf + 2 * n;
-  for (int i = 0; i < n; ++i) {
-    Q[i] = V[i] = A[i] = SO(0.0);
-    TO::add(Q[i], 0, x[i], seed_x(i));
-    TO::add(Q[i], 1, x[n + i], seed_x(n + i));
-    TO::add(V[i], 0, x[n + i], seed_x(n + i));
-    for (int j = 0; j < depth_; ++j) {
-      TO::add(A[i], j, av(i, j), ad(i, j));
-      if (j + 1 <= TO::degree) TO::add(V[i], j + 1, av(i, j) / (j + 1), ad(i, j) / (j + 1));
-      if (j + 2 <= TO::degree) {
-        const double s = 1.0 / ((j + 1) * (j + 2));
-        TO::add(Q[i], j + 2, av(i, j) * s, ad(i, j) * s);
-      }
-    }
-  }
-  M.outputs(Q, V, A, y);
+    SO *Q = buf, *V = buf + n, *A = buf + 2 * n;
+    motion(Q, V, A, depth_ - 1);
+    M.outputs(Q, V, A, y);
   });
 }
 

@@ -69,7 +69,7 @@ class ServoConstraints {
   void jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
             Instant* at = nullptr) const;
   /// Jets of degree 4 suffice for the sensors (and degrees 2, 3 for the equations of motion).
-  bool low_degree() const { return depth_ <= 3 && rmax_ <= 4 && depth_ + 1 <= 4; }
+  bool low_degree() const { return depth_ <= 3 && rmax_ <= 4; }
   std::shared_ptr<const Model> model_;
   std::vector<int> out_, rel_;
   int p_ = 0, rmax_ = 0, depth_ = 0;  // depth: acceleration coefficients computed

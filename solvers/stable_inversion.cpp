@@ -314,6 +314,7 @@ bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
   // formed mode by mode below, so that no d × N complex matrix is ever stored (at high output
   // rates their allocation and first touch had cost more than the arithmetic).
   const Eigen::Index nv = Yd0_.size(), m = Yd0_.rows();
+  // g = g0 + E (vec Yd − vec Yd0), as add_forcing, here with the path one order higher for ġ.
   const Vec gc = g0_ - E_ * Eigen::Map<const Vec>(Yd0_.data(), nv);
   Mat Gr(d, N), Gpr(d, N), Yd;
   for (Eigen::Index k = 0; k < N; ++k) {
@@ -327,11 +328,10 @@ bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
   {
     const double gscale = std::max(Gr.cwiseAbs().maxCoeff(), 1e-300);
     double err = 0;
-    Vec gm(d);
+    Vec gm(d), hermite(d);
     for (Eigen::Index k = 0; k + 1 < N; ++k) {
-      req.path->eval(t0 + (static_cast<double>(k) + 0.5) * h, r, Yd);
-      gm = gc + E_ * Eigen::Map<const Vec>(Yd.data(), nv);
-      const Vec hermite = 0.5 * (Gr.col(k) + Gr.col(k + 1)) + 0.125 * h * (Gpr.col(k) - Gpr.col(k + 1));
+      add_forcing(t0 + (static_cast<double>(k) + 0.5) * h, gm.data(), true);
+      hermite = 0.5 * (Gr.col(k) + Gr.col(k + 1)) + 0.125 * h * (Gpr.col(k) - Gpr.col(k + 1));
       err = std::max(err, (gm - hermite).cwiseAbs().maxCoeff());
     }
     if (err > options.tol * gscale) return false;

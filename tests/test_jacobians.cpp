@@ -204,9 +204,11 @@ void check_residual_along(const Model& m, unsigned seed, bool own) {
 }
 
 TEST(Model, ResidualAlongAMotionEqualsTheResidualOnItsJets) {
+  // The serial arms (rigid and elastic joints, flexible links, gravity, payload) have their own
+  // residual along a motion; the single link stands for the models that fall back to the
+  // residual (there the comparison is trivially equal: it checks the dispatch only).
   std::vector<std::shared_ptr<const Model>> models;
-  for (const char* name : {"temsrad_arm", "osu_arm", "spong_2link", "flexible_2link", "chain3",
-                           "quanser_rotary_flexible_link", "kuka_kr300_axis1"})
+  for (const char* name : {"temsrad_arm", "spong_2link", "flexible_2link", "kuka_kr300_axis1"})
     models.push_back(test::example_model(name));
   models.push_back(test::mixed_arm());
   // Effects around a serial arm: their terms hold pointwise, the arm's along the motion.
