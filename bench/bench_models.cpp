@@ -23,7 +23,8 @@ namespace {
 std::shared_ptr<Model> model(const std::string& name) {
   static std::map<std::string, std::shared_ptr<Model>> cache;
   auto& m = cache[name];
-  if (!m) m = load_model_file(std::string(FLEXINV_SOURCE_DIR) + "/examples/models/" + name + ".yaml");
+  if (!m)
+    m = load_model_file(std::string(FLEXINV_SOURCE_DIR) + "/examples/models/" + name + ".yaml");
   return m;
 }
 
@@ -71,8 +72,9 @@ void BM_ResidualJacobian(benchmark::State& st, const char* name) {
     m->residual_jacobians(0.0, p.q, p.v, p.a, p.u, &Jq, &Jv, &Ja, &Ju);
     benchmark::DoNotOptimize(Jq.data());
   }
-  const double jac_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count() /
-                       static_cast<double>(st.iterations());
+  const double jac_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count() /
+      static_cast<double>(st.iterations());
   st.counters["nq"] = m->nq();
   st.counters["residual_ns"] = res_s * 1e9;
   st.counters["jac_per_residual"] = jac_s / res_s;
@@ -124,7 +126,8 @@ void BM_SimulateSingleLink(benchmark::State& st) {
 // Inversion of seed 001's flexible-joint arm: 2 s path at 1 kHz output (2501 samples with the
 // 0.5 s post-actuation), no replay. The rigid inverse of the same request is the baseline.
 Request spong_request(const std::string& method) {
-  Request r = load_request_file(std::string(FLEXINV_SOURCE_DIR) + "/examples/requests/spong_dae.yaml");
+  Request r =
+      load_request_file(std::string(FLEXINV_SOURCE_DIR) + "/examples/requests/spong_dae.yaml");
   r.method = method;
   r.replay = false;
   return r;
@@ -168,7 +171,11 @@ BENCHMARK_CAPTURE(BM_ResidualJacobian, flexible_2link, "flexible_2link");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, chain3, "chain3");
 BENCHMARK(BM_ServoResidual);
 BENCHMARK(BM_SimulateSingleLink)->Unit(benchmark::kMillisecond)->Iterations(3);
-BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, rigid, "rigid")->Unit(benchmark::kMillisecond)->Iterations(5);
-BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, dae, "dae")->Unit(benchmark::kMillisecond)->Iterations(5);
+BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, rigid, "rigid")
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(5);
+BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, dae, "dae")
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(5);
 
 BENCHMARK_MAIN();

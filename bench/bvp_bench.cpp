@@ -47,7 +47,8 @@ Request link_request(int modes, double rate) {
     << "path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}\n"
     << "pre_actuation: 0.5\npost_actuation: 0.5\nsample_rate: " << rate << "\n"
     << "options: {replay: false}\n";
-  return load_request_text(r.str(), std::string(FLEXINV_SOURCE_DIR) + "/examples/requests/bench.yaml");
+  return load_request_text(r.str(),
+                           std::string(FLEXINV_SOURCE_DIR) + "/examples/requests/bench.yaml");
 }
 
 template <class F>
@@ -116,7 +117,8 @@ int main(int argc, char** argv) {
       X.row(k).tail(S->d) = sol.eval(res.trajectory.t[k]).transpose();
     }
     std::vector<std::string> cg{"t"}, cx{"t"};
-    for (int j2 = 0; j2 < S->d; ++j2) cg.push_back("g" + std::to_string(j2)), cx.push_back("x" + std::to_string(j2));
+    for (int j2 = 0; j2 < S->d; ++j2)
+      cg.push_back("g" + std::to_string(j2)), cx.push_back("x" + std::to_string(j2));
     write_csv(dir + "/forcing.csv", cg, G);
     write_csv(dir + "/flexinv_solution.csv", cx, X);
   }
@@ -134,16 +136,20 @@ int main(int argc, char** argv) {
               1e3 * t_setup);
   std::printf("  flexinv solve_bvp  %8.3f ms  (collocation, %ld nodes)\n", 1e3 * t_solve,
               static_cast<long>(sol.x.size()));
-  std::printf("  flexinv dichotomy  %8.3f ms  (exact on the %ld-sample output grid, what method bvp "
-              "runs for a linear model; max |x − x_collocation| %.2e)\n",
-              1e3 * t_dichotomy, static_cast<long>(dich.x.size()), dmax);
-  std::printf("  flexinv invert     %8.3f ms  (set-up + dichotomy + the grid's algebraic states and "
-              "inputs)\n", 1e3 * t_invert);
+  std::printf(
+      "  flexinv dichotomy  %8.3f ms  (exact on the %ld-sample output grid, what method bvp "
+      "runs for a linear model; max |x − x_collocation| %.2e)\n",
+      1e3 * t_dichotomy, static_cast<long>(dich.x.size()), dmax);
+  std::printf(
+      "  flexinv invert     %8.3f ms  (set-up + dichotomy + the grid's algebraic states and "
+      "inputs)\n",
+      1e3 * t_invert);
   if (rc == 0) {
     nlohmann::json s = nlohmann::json::parse(out);
     const double ts = s["time_s"].get<double>();
     std::printf("  scipy solve_bvp    %8.3f ms  (%d nodes, status %d, max |x − x_flexinv| %.2e)\n",
-                1e3 * ts, s["nodes"].get<int>(), s["status"].get<int>(), s["max_diff"].get<double>());
+                1e3 * ts, s["nodes"].get<int>(), s["status"].get<int>(),
+                s["max_diff"].get<double>());
     std::printf("  ratio scipy / flexinv: solve_bvp %.1f, dichotomy %.1f, invert %.1f\n",
                 ts / t_solve, ts / t_dichotomy, ts / t_invert);
   } else {

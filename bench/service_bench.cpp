@@ -87,7 +87,9 @@ int main(int argc, char** argv) {
 
   // 1. overhead vs size
   std::printf("## request -> reply overhead beyond the solve (1 worker, loopback)\n\n");
-  std::printf("| trajectory | rows | local solve [ms] | round trip [ms] | server solve [ms] | overhead [ms] |\n|---|---|---|---|---|---|\n");
+  std::printf(
+      "| trajectory | rows | local solve [ms] | round trip [ms] | server solve [ms] | overhead "
+      "[ms] |\n|---|---|---|---|---|---|\n");
   {
     pid_t s = spawn_server(bin, 120, 1);
     ClientOptions co;
@@ -112,14 +114,16 @@ int main(int argc, char** argv) {
         srv.push_back(1e3 * r.summary().solve_time_s());
         over.push_back(ms - 1e3 * r.summary().solve_time_s());
       }
-      std::printf("| %.2f MB | %ld | %.3f | %.3f | %.3f | %.3f |\n", rows * bytes_per_row / 1e6, rows,
-                  median(local), median(rt), median(srv), median(over));
+      std::printf("| %.2f MB | %ld | %.3f | %.3f | %.3f | %.3f |\n", rows * bytes_per_row / 1e6,
+                  rows, median(local), median(rt), median(srv), median(over));
     }
     stop(s);
   }
 
   // 2. sustained throughput
-  std::printf("\n## sustained small requests (TEMSRAD, 101 samples, no replay)\n\n| workers | requests | wall [s] | requests/s |\n|---|---|---|---|\n");
+  std::printf(
+      "\n## sustained small requests (TEMSRAD, 101 samples, no replay)\n\n| workers | requests | "
+      "wall [s] | requests/s |\n|---|---|---|---|\n");
   std::map<int, double> rate;
   for (int workers : {1, 2}) {
     pid_t s = spawn_server(bin, 121 + workers, workers);
@@ -171,9 +175,10 @@ int main(int argc, char** argv) {
     const long before = rss_kb(s);
     run(n_rss, 1000000);
     const long after = rss_kb(s);
-    std::printf("\n## server RSS\n\nafter warm-up (200 requests): %ld kB; after %ld more requests: %ld kB "
-                "(growth %+ld kB, %.2f bytes/request)\n",
-                before, n_rss, after, after - before, 1024.0 * (after - before) / double(n_rss));
+    std::printf(
+        "\n## server RSS\n\nafter warm-up (200 requests): %ld kB; after %ld more requests: %ld kB "
+        "(growth %+ld kB, %.2f bytes/request)\n",
+        before, n_rss, after, after - before, 1024.0 * (after - before) / double(n_rss));
     stop(s);
   }
   return 0;

@@ -5,9 +5,9 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
+#include "problems/effects.hpp"
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
-#include "problems/effects.hpp"
 #include "problems/model_io.hpp"
 #include "problems/modes.hpp"
 #include "problems/signal.hpp"
@@ -84,8 +84,11 @@ int run_modes(const ModesArgs& a) {
     json jm = json::array();
     for (size_t i = 0; i < modes.size(); ++i) {
       const ModeInfo& m = modes[i];
-      json e = {{"mode", i + 1}, {"frequency_hz", m.freq_hz}, {"damping_ratio", m.damping_ratio},
-                {"rigid", m.rigid}, {"unstable", m.unstable}};
+      json e = {{"mode", i + 1},
+                {"frequency_hz", m.freq_hz},
+                {"damping_ratio", m.damping_ratio},
+                {"rigid", m.rigid},
+                {"unstable", m.unstable}};
       if (m.unstable) e["growth_rate"] = m.growth_rate;
       for (int s = 0; s < model->ny(); ++s)
         if (model->sensors()[s].level == Level::position)
@@ -99,14 +102,19 @@ int run_modes(const ModesArgs& a) {
       bool ok = true;
       double worst = 0;
       for (const auto& e : link->truncation()) {
-        tr.push_back({{"sensor", e.sensor}, {"full_fe", e.full}, {"kept_modes", e.reduced},
+        tr.push_back({{"sensor", e.sensor},
+                      {"full_fe", e.full},
+                      {"kept_modes", e.reduced},
                       {"rel_error", e.rel_error}});
         ok &= e.rel_error <= a.accuracy;
         worst = std::max(worst, e.rel_error);
       }
       int need = ok ? link->params().modes : modes_needed(link->params(), a.accuracy);
-      j["truncation"] = {{"accuracy", a.accuracy}, {"ok", ok}, {"modes", link->params().modes},
-                         {"modes_needed", need}, {"sensors", tr}};
+      j["truncation"] = {{"accuracy", a.accuracy},
+                         {"ok", ok},
+                         {"modes", link->params().modes},
+                         {"modes_needed", need},
+                         {"sensors", tr}};
       if (!ok) {
         char buf[256];
         std::snprintf(buf, sizeof buf,
@@ -174,10 +182,14 @@ int run_simulate(const SimulateArgs& a) {
     tr.y = r.y;
     write_csv(a.output, tr.columns(), tr.table());
     if (a.json) {
-      json j = {{"status", r.ok ? "ok" : "failed"}, {"message", r.message},
-                {"samples", r.t.size()},            {"steps", r.steps},
-                {"residual_evals", r.residual_evals}, {"jacobian_evals", r.jacobian_evals},
-                {"wall_time_s", r.wall_time_s},     {"output", a.output}};
+      json j = {{"status", r.ok ? "ok" : "failed"},
+                {"message", r.message},
+                {"samples", r.t.size()},
+                {"steps", r.steps},
+                {"residual_evals", r.residual_evals},
+                {"jacobian_evals", r.jacobian_evals},
+                {"wall_time_s", r.wall_time_s},
+                {"output", a.output}};
       std::cout << j.dump(2) << "\n";
     } else {
       std::printf("simulated %s: %ld samples, %ld steps, %.3f ms -> %s\n", model->name().c_str(),
@@ -195,8 +207,7 @@ int run_solve(const SolveArgs& a) {
   return guarded([&] {
     Request req = load_request_file(a.request);
     InversionResult res = invert(req);
-    if (!a.output.empty())
-      write_csv(a.output, res.trajectory.columns(), res.trajectory.table());
+    if (!a.output.empty()) write_csv(a.output, res.trajectory.columns(), res.trajectory.table());
     if (a.json)
       std::cout << summary_to_json(res.summary).dump(2) << "\n";
     else

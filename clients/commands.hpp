@@ -37,8 +37,8 @@ struct CompareArgs {
 struct DiagnoseArgs {
   std::string model, data, report, apply;
   bool json = false, quiet = false;
-  int window = 31;             ///< Savitzky–Golay window of the driven coordinates [samples]
-  double block = 0;            ///< diagnose: fit/score block length [s], 0 = automatic
+  int window = 31;   ///< Savitzky–Golay window of the driven coordinates [samples]
+  double block = 0;  ///< diagnose: fit/score block length [s], 0 = automatic
   double min_improvement = 0.2;
   double t_from = -1e300, t_to = 1e300;  ///< validate: scored window [s]
 };

@@ -89,8 +89,7 @@ int run_compare(const CompareArgs& a) {
       j["path_end_s"] = c.path_end;
       j["settle_s"] = a.settle;
       for (const auto& m : c.methods) {
-        json r = {{"method", m.method}, {"status", m.ok ? "ok" : "failed"},
-                  {"message", m.message}};
+        json r = {{"method", m.method}, {"status", m.ok ? "ok" : "failed"}, {"message", m.message}};
         if (m.ok) {
           r["peak_input"] = m.peak_input;
           r["rms_input"] = m.rms_input;
@@ -108,17 +107,16 @@ int run_compare(const CompareArgs& a) {
       std::printf("plant %s, outputs", c.plant_name.c_str());
       for (const auto& o : c.outputs) std::printf(" %s", o.c_str());
       std::printf(", path ends at %.6g s, %.6g s settling simulated\n\n", c.path_end, a.settle);
-      std::printf("%-8s %-22s %-22s %-11s %-11s %-11s %-11s %-11s\n", "method", "peak |u|",
-                  "rms u", "track max", "track rms", "resid. vib", "E_el peak", "E_el mean");
+      std::printf("%-8s %-22s %-22s %-11s %-11s %-11s %-11s %-11s\n", "method", "peak |u|", "rms u",
+                  "track max", "track rms", "resid. vib", "E_el peak", "E_el mean");
       for (const auto& m : c.methods) {
         if (!m.ok) {
           std::printf("%-8s failed: %s\n", m.method.c_str(), m.message.c_str());
           continue;
         }
-        std::printf("%-8s %-22s %-22s %-11.3e %-11.3e %-11.3e %-11.3e %-11.3e\n",
-                    m.method.c_str(), list_text(m.peak_input).c_str(),
-                    list_text(m.rms_input).c_str(), m.track_max, m.track_rms,
-                    m.residual_vibration, m.elastic_peak, m.elastic_mean);
+        std::printf("%-8s %-22s %-22s %-11.3e %-11.3e %-11.3e %-11.3e %-11.3e\n", m.method.c_str(),
+                    list_text(m.peak_input).c_str(), list_text(m.rms_input).c_str(), m.track_max,
+                    m.track_rms, m.residual_vibration, m.elastic_peak, m.elastic_mean);
       }
     }
     return all_ok ? 0 : 1;

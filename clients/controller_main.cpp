@@ -71,9 +71,28 @@ struct Plant {
   Mat M;
   Eigen::LDLT<Mat> ldlt;
   explicit Plant(const Model& model)
-      : m(model), n(model.nq()), nu(model.nu()), q(n), v(n), u(nu), zero(Vec::Zero(n)),
-        r0(n), col(n), k1q(n), k1v(n), k2q(n), k2v(n), k3q(n), k3v(n), k4q(n), k4v(n), tq(n),
-        tv(n), y(model.ny()), M(n, n), ldlt(n) {}
+      : m(model),
+        n(model.nq()),
+        nu(model.nu()),
+        q(n),
+        v(n),
+        u(nu),
+        zero(Vec::Zero(n)),
+        r0(n),
+        col(n),
+        k1q(n),
+        k1v(n),
+        k2q(n),
+        k2v(n),
+        k3q(n),
+        k3v(n),
+        k4q(n),
+        k4v(n),
+        tq(n),
+        tv(n),
+        y(model.ny()),
+        M(n, n),
+        ldlt(n) {}
   // a = M(q)⁻¹ (−r(q, v, 0, u)), M column j = r(q, v, e_j, u) − r(q, v, 0, u)
   void accel(const Vec& qq, const Vec& vv, Vec& out) {
     m.residual(0.0, qq.data(), vv.data(), zero.data(), u.data(), r0.data());
@@ -154,8 +173,8 @@ int run(const Args& a) {
   // collocated coordinate per input, from ∂r/∂u of the plant
   Mat Ru;
   Vec z = Vec::Zero(n), uz = Vec::Zero(nu);
-  plant_model->residual_jacobians(0, plant_model->initial_q(), z, z, uz, nullptr, nullptr,
-                                  nullptr, &Ru);
+  plant_model->residual_jacobians(0, plant_model->initial_q(), z, z, uz, nullptr, nullptr, nullptr,
+                                  &Ru);
   std::vector<int> jq(nu), cq(nu), cv(nu);
   for (int i = 0; i < nu; ++i) {
     Ru.col(i).cwiseAbs().maxCoeff(&jq[i]);
@@ -291,9 +310,13 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   app.add_option("--plant", a.plant, "truth model to simulate (default: --model)")
       ->check(CLI::ExistingFile);
-  app.add_option("--domain", a.domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
+  app.add_option("--domain", a.domain, "DDS domain id")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 232));
   app.add_option("--profile", a.profile, "Fast DDS XML profile file")->check(CLI::ExistingFile);
-  app.add_option("--rate", a.rate, "control rate [Hz]")->capture_default_str()->check(CLI::Range(10.0, 20000.0));
+  app.add_option("--rate", a.rate, "control rate [Hz]")
+      ->capture_default_str()
+      ->check(CLI::Range(10.0, 20000.0));
   app.add_option("--bandwidth", a.bandwidth, "PD bandwidth for the default gains [Hz]")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);

@@ -30,14 +30,20 @@ json validation_json(const Validation& v) {
   json nr = json::object(), chans = json::array();
   for (const auto& c : v.channels) {
     nr[c.name] = finite(c.error.nrmse);
-    chans.push_back({{"name", c.name}, {"unit", c.unit}, {"kind", c.kind},
-                     {"nrmse", finite(c.error.nrmse)}, {"max_error", finite(c.error.max_error)},
+    chans.push_back({{"name", c.name},
+                     {"unit", c.unit},
+                     {"kind", c.kind},
+                     {"nrmse", finite(c.error.nrmse)},
+                     {"max_error", finite(c.error.max_error)},
                      {"t_max_error", c.error.t_max_error},
                      {"measured_modes", modes_json(c.measured_modes)},
                      {"model_modes", modes_json(c.model_modes)}});
   }
-  return {{"score", finite(v.score)}, {"nrmse", nr}, {"channels", chans},
-          {"window", {v.t_from, v.t_to}}, {"model_modes_held", modes_json(v.held_modes)},
+  return {{"score", finite(v.score)},
+          {"nrmse", nr},
+          {"channels", chans},
+          {"window", {v.t_from, v.t_to}},
+          {"model_modes_held", modes_json(v.held_modes)},
           {"driving_sensors", v.comparison.driving_sensors}};
 }
 
@@ -55,11 +61,16 @@ json split_json(const Diagnosis& d) {
 }
 
 json finding_json(const Finding& f) {
-  json j = {{"effect", f.effect}, {"parameters", pairs_json(f.parameters)},
-          {"uncertainty", pairs_json(f.uncertainty)}, {"fixed", f.fixed},
-          {"score_fit", finite(f.score_fit)}, {"score_after", finite(f.score_after)},
-          {"improvement", finite(f.improvement)}, {"ranked", finite(f.ranked)},
-          {"evaluations", f.evaluations}, {"evidence", f.evidence}};
+  json j = {{"effect", f.effect},
+            {"parameters", pairs_json(f.parameters)},
+            {"uncertainty", pairs_json(f.uncertainty)},
+            {"fixed", f.fixed},
+            {"score_fit", finite(f.score_fit)},
+            {"score_after", finite(f.score_after)},
+            {"improvement", finite(f.improvement)},
+            {"ranked", finite(f.ranked)},
+            {"evaluations", f.evaluations},
+            {"evidence", f.evidence}};
   if (!f.target.empty()) j[f.effect == "sensor_offset" ? "sensor" : "input"] = f.target;
   return j;
 }
@@ -75,21 +86,27 @@ std::vector<double> thin(const Vec& x, Eigen::Index step) {
 json diagnosis_json(const Diagnosis& d) {
   json fs = json::array();
   for (const auto& f : d.findings) fs.push_back(finding_json(f));
-  return {{"split", split_json(d)}, {"findings", fs}, {"verdict", d.verdict},
+  return {{"split", split_json(d)},
+          {"findings", fs},
+          {"verdict", d.verdict},
           {"verdict_reason", d.verdict_reason}};
 }
 
-json report_json(const std::string& command, const std::string& model_name, const std::string& model_file,
-                 const std::string& data_file, const Measurement& data, const Validation& v,
-                 const Diagnosis* d) {
+json report_json(const std::string& command, const std::string& model_name,
+                 const std::string& model_file, const std::string& data_file,
+                 const Measurement& data, const Validation& v, const Diagnosis* d) {
   const DataComparison& c = v.comparison;
   const Eigen::Index step = std::max<Eigen::Index>(1, (c.t.size() + 3999) / 4000);
-  json series = {{"t", thin(c.t, step)}, {"measured", json::object()}, {"model", json::object()},
+  json series = {{"t", thin(c.t, step)},
+                 {"measured", json::object()},
+                 {"model", json::object()},
                  {"after", json::object()}};
   const double rate = data.rate_hz();
   const int seg = welch_segment(c.t.size(), rate);
-  json spectra = {{"measured", json::object()}, {"residual", json::object()},
-                  {"peaks", json::object()}, {"model_modes_hz", json::array()}};
+  json spectra = {{"measured", json::object()},
+                  {"residual", json::object()},
+                  {"peaks", json::object()},
+                  {"model_modes_hz", json::array()}};
   for (const Peak& p : v.held_modes) spectra["model_modes_hz"].push_back(p.f_hz);
   std::vector<double> f;
   for (const Channel& ch : c.channels) {
@@ -98,8 +115,10 @@ json report_json(const std::string& command, const std::string& model_name, cons
     Spectrum sm = welch(ch.measured, rate, seg);
     Spectrum sr = welch(Vec(ch.measured - ch.model), rate, seg);
     if (f.empty()) f.assign(sm.f.data(), sm.f.data() + sm.f.size());
-    spectra["measured"][ch.name] = std::vector<double>(sm.amplitude.data(), sm.amplitude.data() + sm.amplitude.size());
-    spectra["residual"][ch.name] = std::vector<double>(sr.amplitude.data(), sr.amplitude.data() + sr.amplitude.size());
+    spectra["measured"][ch.name] =
+        std::vector<double>(sm.amplitude.data(), sm.amplitude.data() + sm.amplitude.size());
+    spectra["residual"][ch.name] =
+        std::vector<double>(sr.amplitude.data(), sr.amplitude.data() + sr.amplitude.size());
     json pk = json::array();
     for (const Peak& p : residual_peaks(Vec(ch.measured - ch.model), rate))  // as the diagnosis
       pk.push_back({{"f_hz", p.f_hz}, {"amplitude", p.amplitude}});
@@ -108,8 +127,11 @@ json report_json(const std::string& command, const std::string& model_name, cons
   spectra["f"] = f;
   json sensors = json::array();
   for (const auto& ch : v.channels)
-    sensors.push_back({{"name", ch.name}, {"unit", ch.unit}, {"kind", ch.kind},
-                       {"nrmse", finite(ch.error.nrmse)}, {"max_error", finite(ch.error.max_error)},
+    sensors.push_back({{"name", ch.name},
+                       {"unit", ch.unit},
+                       {"kind", ch.kind},
+                       {"nrmse", finite(ch.error.nrmse)},
+                       {"max_error", finite(ch.error.max_error)},
                        {"t_max_error", ch.error.t_max_error},
                        {"measured_modes", modes_json(ch.measured_modes)},
                        {"model_modes", modes_json(ch.model_modes)}});
@@ -139,7 +161,8 @@ void write_report(const std::string& path, const json& data) {
   std::string page{report::kTemplate};
   auto put = [&](std::string_view marker, std::string_view value) {
     const size_t i = page.find(marker);
-    if (i == std::string::npos) throw std::runtime_error("report template lacks " + std::string(marker));
+    if (i == std::string::npos)
+      throw std::runtime_error("report template lacks " + std::string(marker));
     page.replace(i, marker.size(), value);
   };
   put("/*FLEXINV_UPLOT_CSS*/", report::kUplotCss);
@@ -177,7 +200,8 @@ void print_validation(const Validation& v, const std::string& scored) {
 ValidateOptions validate_options(const DiagnoseArgs& a) {
   ValidateOptions o;
   if (a.window < 5 || a.window % 2 == 0)
-    throw InputError("--window " + std::to_string(a.window) + ": expected an odd number of samples >= 5");
+    throw InputError("--window " + std::to_string(a.window) +
+                     ": expected an odd number of samples >= 5");
   o.smoothing_window = a.window;
   o.t_from = a.t_from;
   o.t_to = a.t_to;
@@ -192,7 +216,9 @@ int run_validate(const DiagnoseArgs& a) {
     Measurement data = load_measurement(a.data, *model);
     ValidateOptions o = validate_options(a);
     Validation v = validate(*model, data, o);
-    if (!a.report.empty()) write_report(a.report, report_json("validate", model->name(), a.model, a.data, data, v, nullptr));
+    if (!a.report.empty())
+      write_report(a.report,
+                   report_json("validate", model->name(), a.model, a.data, data, v, nullptr));
     if (a.json) {
       json j = validation_json(v);
       j["model"] = a.model;
@@ -221,10 +247,12 @@ int run_diagnose(const DiagnoseArgs& a) {
     o.validate = validate_options(a);
     o.block = a.block;
     o.min_improvement = a.min_improvement;
-    if (!a.quiet) o.progress = [](const std::string& s) { std::fprintf(stderr, "%s\n", s.c_str()); };
+    if (!a.quiet)
+      o.progress = [](const std::string& s) { std::fprintf(stderr, "%s\n", s.c_str()); };
     Diagnosis d = diagnose(text, a.model, data, o);
     if (!a.report.empty())
-      write_report(a.report, report_json("diagnose", model->name(), a.model, a.data, data, d.baseline, &d));
+      write_report(a.report,
+                   report_json("diagnose", model->name(), a.model, a.data, data, d.baseline, &d));
     std::string applied;
     if (!a.apply.empty()) {
       if (d.verdict == "none") {
@@ -250,13 +278,15 @@ int run_diagnose(const DiagnoseArgs& a) {
                   a.model.c_str(), a.data.c_str(), d.fit_blocks.size(),
                   d.fit_blocks.front().second - d.fit_blocks.front().first, d.score_blocks.size());
       print_validation(d.baseline, "the score blocks");
-      std::printf("\n%-4s %-32s %10s %12s  %s\n", "rank", "effect", "score", "improvement", "parameters");
+      std::printf("\n%-4s %-32s %10s %12s  %s\n", "rank", "effect", "score", "improvement",
+                  "parameters");
       int k = 0;
       for (const auto& f : d.findings) {
         std::string ps;
         char b[96];
         for (size_t i = 0; i < f.parameters.size(); ++i) {
-          std::snprintf(b, sizeof b, "%s%s=%.4g", i ? " " : "", f.parameters[i].first.c_str(), f.parameters[i].second);
+          std::snprintf(b, sizeof b, "%s%s=%.4g", i ? " " : "", f.parameters[i].first.c_str(),
+                        f.parameters[i].second);
           ps += b;
         }
         const std::string name = f.target.empty() ? f.effect : f.effect + " (" + f.target + ")";

@@ -14,8 +14,9 @@ int main(int argc, char** argv) {
   auto* modes = app.add_subcommand("modes", "natural frequencies [Hz] and mode shapes at sensors");
   modes->add_option("MODEL", ma.model, "model file (YAML)")->required()->check(CLI::ExistingFile);
   modes->add_flag("--json", ma.json, "print JSON instead of a table");
-  modes->add_option("--accuracy", ma.accuracy,
-                    "requested relative accuracy of the modal truncation (quasi-static check)")
+  modes
+      ->add_option("--accuracy", ma.accuracy,
+                   "requested relative accuracy of the modal truncation (quasi-static check)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
 
@@ -25,7 +26,8 @@ int main(int argc, char** argv) {
   sim->add_option("--input,-i", sa.input, "input CSV: t and one column per model input")
       ->required()
       ->check(CLI::ExistingFile);
-  sim->add_option("-o,--output", sa.output, "output CSV (t, inputs, coordinates, velocities, sensors)")
+  sim->add_option("-o,--output", sa.output,
+                  "output CSV (t, inputs, coordinates, velocities, sensors)")
       ->required();
   sim->add_option("--interp", sa.interp, "input interpolation between samples")
       ->capture_default_str()
@@ -52,7 +54,8 @@ int main(int argc, char** argv) {
       ->required()
       ->check(CLI::ExistingFile);
   cmp->add_option("--methods", ca.methods, "comma-separated methods")->capture_default_str();
-  cmp->add_option("--plant", ca.plant, "\"truth\" model driven by the inputs (default: the request's)")
+  cmp->add_option("--plant", ca.plant,
+                  "\"truth\" model driven by the inputs (default: the request's)")
       ->check(CLI::ExistingFile);
   cmp->add_option("--settle", ca.settle, "simulated time after the grid, last input held [s]")
       ->capture_default_str()
@@ -68,7 +71,8 @@ int main(int argc, char** argv) {
     sub->add_option("--model", args->model, "model file (YAML, docs/models.md)")
         ->required()
         ->check(CLI::ExistingFile);
-    sub->add_option("--data", args->data, "measured run (CSV: t, inputs, sensors; docs/diagnose.md)")
+    sub->add_option("--data", args->data,
+                    "measured run (CSV: t, inputs, sensors; docs/diagnose.md)")
         ->required()
         ->check(CLI::ExistingFile);
     sub->add_option("--report", args->report, "write the self-contained HTML report");
@@ -80,8 +84,9 @@ int main(int argc, char** argv) {
   val->add_option("--from", va.t_from, "score from this time on [s] (default: the start)");
   val->add_option("--to", va.t_to, "score up to this time [s] (default: the end)");
   dia->add_option("--apply", da.apply, "write the model with the top finding added");
-  dia->add_option("--block", da.block,
-                  "fit on even, score on odd blocks of this length [s] (default: max(1 s, record/10))")
+  dia->add_option(
+         "--block", da.block,
+         "fit on even, score on odd blocks of this length [s] (default: max(1 s, record/10))")
       ->check(CLI::NonNegativeNumber);
   dia->add_option("--min-improvement", da.min_improvement,
                   "held-out improvement the verdict needs, after the parameter penalty")
@@ -90,8 +95,12 @@ int main(int argc, char** argv) {
 
   ServeArgs sv;
   auto* serve = app.add_subcommand("serve", "serve trajectories over DDS (docs/service.md)");
-  serve->add_option("--domain", sv.domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
-  serve->add_option("--workers", sv.workers, "solver threads")->capture_default_str()->check(CLI::Range(1, 256));
+  serve->add_option("--domain", sv.domain, "DDS domain id")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 232));
+  serve->add_option("--workers", sv.workers, "solver threads")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 256));
   serve->add_option("--queue", sv.queue, "queue capacity (a full queue answers busy)")
       ->capture_default_str()
       ->check(CLI::Range(1, 100000));
@@ -107,9 +116,14 @@ int main(int argc, char** argv) {
 
   RequestArgs rq;
   auto* request = app.add_subcommand("request", "send a request to a server over DDS");
-  request->add_option("REQUEST", rq.request, "request file (YAML)")->required()->check(CLI::ExistingFile);
-  request->add_option("--domain", rq.domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
-  request->add_option("--profile", rq.profile, "Fast DDS XML profile file")->check(CLI::ExistingFile);
+  request->add_option("REQUEST", rq.request, "request file (YAML)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  request->add_option("--domain", rq.domain, "DDS domain id")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 232));
+  request->add_option("--profile", rq.profile, "Fast DDS XML profile file")
+      ->check(CLI::ExistingFile);
   request->add_option("-o,--output", rq.output, "write the trajectory as CSV (as solve -o)");
   request->add_option("--trajectory-id", rq.trajectory_id, "key on the trajectory topic");
   request->add_option("--timeout", rq.timeout, "give up after [s]")->capture_default_str();
@@ -118,11 +132,16 @@ int main(int argc, char** argv) {
 
   BatchArgs ba;
   auto* batch = app.add_subcommand("batch", "precompute a list or grid of requests into a store");
-  batch->add_option("JOBS", ba.jobs, "jobs file (YAML, docs/service.md)")->required()->check(CLI::ExistingFile);
+  batch->add_option("JOBS", ba.jobs, "jobs file (YAML, docs/service.md)")
+      ->required()
+      ->check(CLI::ExistingFile);
   batch->add_option("--store", ba.store, "SQLite trajectory store")->required();
-  batch->add_option("--domain", ba.domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
+  batch->add_option("--domain", ba.domain, "DDS domain id")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 232));
   batch->add_option("--profile", ba.profile, "Fast DDS XML profile file")->check(CLI::ExistingFile);
-  batch->add_option("--timeout", ba.timeout, "give up after [s] (a rerun resumes)")->capture_default_str();
+  batch->add_option("--timeout", ba.timeout, "give up after [s] (a rerun resumes)")
+      ->capture_default_str();
   batch->add_flag("--json", ba.json, "print the result as JSON");
 
   ExportArgs ea;

@@ -3,9 +3,9 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <deque>
 #include <filesystem>
-#include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -43,7 +43,6 @@ void write_reply_csv(const flexinv_msgs::Reply& r, const std::string& path) {
   Table2D t = from_msg(r.trajectory());
   write_csv(path, t.columns, t.data);
 }
-
 
 }  // namespace
 
@@ -216,7 +215,8 @@ std::vector<BatchJob> expand_jobs(const std::string& jobs_file) {
     BatchJob job;
     job.name = variants[i].first;
     job.parts = request_parts(Field(n, origin));
-    Request checked = load_request_parts(job.parts, origin + " (job " + std::to_string(i + 1) + ")");
+    Request checked =
+        load_request_parts(job.parts, origin + " (job " + std::to_string(i + 1) + ")");
     job.model_name = checked.model->name();
     job.hash = request_hash(job.parts);
     if (seen.insert(job.hash).second) out.push_back(std::move(job));
@@ -255,7 +255,7 @@ int run_batch(const BatchArgs& a) {
         size_t job;
         std::string server;
       };
-      std::map<std::string, Out> outstanding;  // request id → job
+      std::map<std::string, Out> outstanding;    // request id → job
       std::map<size_t, std::string> request_of;  // job → request id (kept across resends)
       const auto t0 = Clock::now();
       const bool tty = isatty(2);
@@ -264,8 +264,8 @@ int run_batch(const BatchArgs& a) {
       while (!pending.empty() || !outstanding.empty()) {
         if (std::chrono::duration<double>(Clock::now() - t0).count() > a.timeout)
           throw UnavailableError("batch: time limit reached with " +
-                                   std::to_string(pending.size() + outstanding.size()) +
-                                   " jobs left (run again to resume)");
+                                 std::to_string(pending.size() + outstanding.size()) +
+                                 " jobs left (run again to resume)");
         auto servers = client.servers();
         std::set<std::string> live;
         for (const auto& s : servers) live.insert(s.id);
@@ -321,19 +321,24 @@ int run_batch(const BatchArgs& a) {
         if (el - last_print >= (tty ? 0.2 : 2.0)) {
           last_print = el;
           const int width = 30;
-          const int filled = static_cast<int>(width * double(done + failed) / std::max<size_t>(1, total));
-          std::fprintf(stderr, "%s[%.*s%*s] %zu/%zu done, %zu failed, %zu in flight, %zu server(s)%s",
-                       tty ? "\r" : "", filled, "##############################", width - filled,
-                       "", done + failed, total, failed, outstanding.size(), servers.size(),
-                       tty ? "" : "\n");
+          const int filled =
+              static_cast<int>(width * double(done + failed) / std::max<size_t>(1, total));
+          std::fprintf(
+              stderr, "%s[%.*s%*s] %zu/%zu done, %zu failed, %zu in flight, %zu server(s)%s",
+              tty ? "\r" : "", filled, "##############################", width - filled, "",
+              done + failed, total, failed, outstanding.size(), servers.size(), tty ? "" : "\n");
         }
       }
       if (tty) std::fprintf(stderr, "\n");
     }
-    json j = {{"jobs", jobs.size()},         {"already_stored", stored_before},
-              {"computed", done},            {"failed", failed},
-              {"server_cache_hits", cache_hits}, {"stored_total", store.count()},
-              {"per_server", per_server},    {"failures", failures}};
+    json j = {{"jobs", jobs.size()},
+              {"already_stored", stored_before},
+              {"computed", done},
+              {"failed", failed},
+              {"server_cache_hits", cache_hits},
+              {"stored_total", store.count()},
+              {"per_server", per_server},
+              {"failures", failures}};
     if (a.json) {
       std::cout << j.dump(2) << "\n";
     } else {
@@ -348,8 +353,7 @@ int run_batch(const BatchArgs& a) {
 // ------------------------------------------------------------------------------------------------
 int run_export(const ExportArgs& a) {
   return guarded([&] {
-    if (!std::filesystem::exists(a.store))
-      throw InputError(a.store + ": no such trajectory store");
+    if (!std::filesystem::exists(a.store)) throw InputError(a.store + ": no such trajectory store");
     TrajectoryStore store(a.store);
     if (a.list) {
       std::printf("%-20s %-10s %-20s %8s %5s  %s\n", "id", "method", "created", "rows", "cols",
@@ -365,11 +369,12 @@ int run_export(const ExportArgs& a) {
     if (!t)
       throw InputError(a.store + ": no trajectory with id or request hash '" + a.id +
                        "' (use --list)");
-    std::string out = a.output.empty() ? a.id + "." + (a.format == "hdf5" ? "h5" : a.format)
-                                       : a.output;
+    std::string out =
+        a.output.empty() ? a.id + "." + (a.format == "hdf5" ? "h5" : a.format) : a.output;
     export_trajectory(*t, a.format, out);
-    std::printf("exported %s (%ld x %ld) to %s\n", t->id.c_str(), static_cast<long>(t->table.data.rows()),
-                static_cast<long>(t->table.data.cols()), out.c_str());
+    std::printf("exported %s (%ld x %ld) to %s\n", t->id.c_str(),
+                static_cast<long>(t->table.data.rows()), static_cast<long>(t->table.data.cols()),
+                out.c_str());
     return 0;
   });
 }

@@ -89,8 +89,7 @@ void BeamFE::pinned_matrices(const BeamAttachments& att, Eigen::MatrixXd& M,
   Eigen::VectorXd c = b_ + att.m_tip * L * NL.transpose() + att.J_tip * dNL.transpose();
   M.block(0, 1, 1, n) = c.transpose();
   M.block(1, 0, n, 1) = c;
-  M.block(1, 1, n, n) =
-      Mww_ + att.m_tip * NL.transpose() * NL + att.J_tip * dNL.transpose() * dNL;
+  M.block(1, 1, n, n) = Mww_ + att.m_tip * NL.transpose() * NL + att.J_tip * dNL.transpose() * dNL;
   K.block(1, 1, n, n) = Kww_;
 }
 

@@ -1,18 +1,18 @@
 // Euler–Bernoulli beam by finite elements, in the floating frame of reference.
 //
-// The beam lies along the x axis of a body frame that is clamped at the joint (x = 0): the transverse
-// deflection w(x, t) is measured from the line through the joint at the joint angle, so
+// The beam lies along the x axis of a body frame that is clamped at the joint (x = 0): the
+// transverse deflection w(x, t) is measured from the line through the joint at the joint angle, so
 // w(0) = w'(0) = 0. Cubic Hermite elements, nodal unknowns (w_k, w'_k) for nodes k = 1..Ne:
 //
 //   kinetic energy of a beam rotating at rate ω about x = 0 (terms up to first order in w):
 //     T = ½ J0 ω² + ω bᵀẇ + ½ ẇᵀ M_ww ẇ,     J0 = ∫ρx²dx,  b = ∫ρ x N dx,  M_ww = ∫ρ N Nᵀ dx
 //   strain energy   V = ½ wᵀ K_ww w,          K_ww = ∫EI N'' N''ᵀ dx
 //
-// with N(x) the Hermite shape functions. Modes are those of the *constrained* problem: the beam on a
-// pinned hub of inertia J_hub with a tip mass m_tip and tip rotary inertia J_tip attached, unknowns
-// [θ, w_nodal]. Their nodal parts (the deflection shapes in the clamped body frame) form the Ritz
-// basis w(x, t) = Σ φ_i(x) η_i(t); together with θ this basis contains the exact FE eigenvectors, so
-// the reduced model reproduces the FE frequencies of the pinned system exactly.
+// with N(x) the Hermite shape functions. Modes are those of the *constrained* problem: the beam on
+// a pinned hub of inertia J_hub with a tip mass m_tip and tip rotary inertia J_tip attached,
+// unknowns [θ, w_nodal]. Their nodal parts (the deflection shapes in the clamped body frame) form
+// the Ritz basis w(x, t) = Σ φ_i(x) η_i(t); together with θ this basis contains the exact FE
+// eigenvectors, so the reduced model reproduces the FE frequencies of the pinned system exactly.
 #pragma once
 
 #include <Eigen/Dense>
@@ -30,7 +30,8 @@ struct BeamProperties {
 
 /// Inertia attached to the beam when its modes are computed.
 struct BeamAttachments {
-  double J_hub = 0;  ///< rotary inertia at the pinned hub [kg m^2] (infinite = clamped: use clamped())
+  double J_hub =
+      0;  ///< rotary inertia at the pinned hub [kg m^2] (infinite = clamped: use clamped())
   double m_tip = 0;  ///< point mass at x = L [kg]
   double J_tip = 0;  ///< rotary inertia at x = L [kg m^2]
 };

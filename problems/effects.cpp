@@ -71,10 +71,11 @@ void EffectSpec::set(const std::string& name, double value) {
 }
 
 const std::vector<std::string>& effect_types() {
-  static const std::vector<std::string> t = {
-      "coulomb_friction", "viscous_friction",  "input_delay",
-      "backlash",         "extra_mode",        "amplitude_dependent_stiffness",
-      "actuator_saturation", "motor_electrical", "sensor_offset"};
+  static const std::vector<std::string> t = {"coulomb_friction",    "viscous_friction",
+                                             "input_delay",         "backlash",
+                                             "extra_mode",          "amplitude_dependent_stiffness",
+                                             "actuator_saturation", "motor_electrical",
+                                             "sensor_offset"};
   return t;
 }
 
@@ -83,9 +84,10 @@ const std::vector<EffectParameter>& effect_parameters(const std::string& type) {
       {"tau_c", "N m"}, {"tau_s", "N m", false, -1}, {"dv", "rad/s", false, 0.01}};
   static const std::vector<EffectParameter> viscous = {{"b", "N m s/rad"}};
   static const std::vector<EffectParameter> delay = {{"d", "s"}};
-  static const std::vector<EffectParameter> backlash = {
-      {"width", "rad"}, {"J_motor", "kg m^2"}, {"stiffness", "N m/rad", false, -1},
-      {"damping", "N m s/rad", false, -1}};
+  static const std::vector<EffectParameter> backlash = {{"width", "rad"},
+                                                        {"J_motor", "kg m^2"},
+                                                        {"stiffness", "N m/rad", false, -1},
+                                                        {"damping", "N m s/rad", false, -1}};
   static const std::vector<EffectParameter> mode = {
       {"frequency", "Hz"}, {"zeta", "-"}, {"input_gain", "1/(N m s^2)", false, 1.0}};
   static const std::vector<EffectParameter> stiffening = {{"kappa", "1/m^2"}};
@@ -109,7 +111,8 @@ const std::vector<EffectParameter>& effect_parameters(const std::string& type) {
 std::vector<EffectSpec> parse_effects(const Field& list, const Model& base) {
   std::vector<EffectSpec> out;
   if (!list.defined()) return out;
-  if (!list.is_sequence()) list.fail("expected a list of effects, e.g. - {type: viscous_friction, b: 0.01}");
+  if (!list.is_sequence())
+    list.fail("expected a list of effects, e.g. - {type: viscous_friction, b: 0.01}");
   std::set<std::string> electrical_inputs;
   for (const Field& f : list.items()) {
     if (!f.is_map()) f.fail("expected a map {type: <effect>, ...}");
@@ -118,8 +121,9 @@ std::vector<EffectSpec> parse_effects(const Field& list, const Model& base) {
     const auto& params = effect_parameters(e.type);
     std::set<std::string> keys = {"type"};
     for (const auto& p : params) keys.insert(p.name);
-    const bool per_input = e.type != "sensor_offset" &&
-                           (e.type != "amplitude_dependent_stiffness" || base.type() == "serial_arm");
+    const bool per_input =
+        e.type != "sensor_offset" &&
+        (e.type != "amplitude_dependent_stiffness" || base.type() == "serial_arm");
     if (per_input) keys.insert("input");
     if (e.type == "sensor_offset") keys.insert("sensor");
     if (e.type == "extra_mode") keys.insert("gains");
@@ -134,7 +138,8 @@ std::vector<EffectSpec> parse_effects(const Field& list, const Model& base) {
         }
       } else {
         e.input = base.inputs().at(0);
-        if (base.nu() > 1) f.fail("this model has several inputs: say which one with input: <name>");
+        if (base.nu() > 1)
+          f.fail("this model has several inputs: say which one with input: <name>");
       }
     }
     if (e.type == "sensor_offset") {
@@ -143,8 +148,9 @@ std::vector<EffectSpec> parse_effects(const Field& list, const Model& base) {
     }
     if (e.type == "amplitude_dependent_stiffness" && base.type() != "flexible_link" &&
         base.type() != "serial_arm")
-      f["type"].fail("amplitude_dependent_stiffness is available for flexible_link models (the "
-                     "beam) and serial_arm models (an elastic joint's spring)");
+      f["type"].fail(
+          "amplitude_dependent_stiffness is available for flexible_link models (the "
+          "beam) and serial_arm models (an elastic joint's spring)");
     if (e.type == "amplitude_dependent_stiffness" && base.type() == "serial_arm") {
       const auto& arm = dynamic_cast<const SerialArm&>(base);
       const int m = actuated_coordinate(base, base.input_index(e.input));
@@ -174,13 +180,15 @@ std::vector<EffectSpec> parse_effects(const Field& list, const Model& base) {
     if (e.type == "coulomb_friction" && e.get("tau_s") < 0) e.set("tau_s", e.get("tau_c"));
     if (e.type == "backlash") {
       // A stiff contact by default: 200 Hz against the motor inertia, half-critically damped.
-      if (e.get("stiffness") < 0) e.set("stiffness", e.get("J_motor") * std::pow(2 * M_PI * 200, 2));
+      if (e.get("stiffness") < 0)
+        e.set("stiffness", e.get("J_motor") * std::pow(2 * M_PI * 200, 2));
       if (e.get("damping") < 0) e.set("damping", std::sqrt(e.get("stiffness") * e.get("J_motor")));
     }
     if (e.type == "backlash" || e.type == "motor_electrical") {
       if (!electrical_inputs.insert(e.input).second)
-        f["input"].fail("one motor_electrical or backlash effect per input (they both take over "
-                        "the actuator side of the input)");
+        f["input"].fail(
+            "one motor_electrical or backlash effect per input (they both take over "
+            "the actuator side of the input)");
     }
     if (e.type == "motor_electrical" && !(e.get("R") > 0))
       f["R"].fail("the armature resistance must be > 0 [Ohm]");
@@ -224,7 +232,8 @@ Vec shifted(const Vec& t, const Mat& u, int k, double shift) {
 Mat InputEffects::apply(const Vec& t, const Mat& u) const {
   Mat out = u;
   for (int k = 0; k < u.cols(); ++k) {
-    if (k < static_cast<int>(delay.size()) && delay[k] != 0) out.col(k) = shifted(t, u, k, -delay[k]);
+    if (k < static_cast<int>(delay.size()) && delay[k] != 0)
+      out.col(k) = shifted(t, u, k, -delay[k]);
     if (k < static_cast<int>(limit.size()) && std::isfinite(limit[k]))
       out.col(k) = out.col(k).cwiseMax(-limit[k]).cwiseMin(limit[k]);
   }
@@ -242,7 +251,8 @@ Mat InputEffects::invert(const Vec& t, const Mat& u, const std::vector<std::stri
                               num_text(t(i)) + " s, beyond its actuator_saturation limit ±" +
                               num_text(limit[k]) + ": slow the path down or raise the limit");
     }
-    if (k < static_cast<int>(delay.size()) && delay[k] != 0) out.col(k) = shifted(t, u, k, delay[k]);
+    if (k < static_cast<int>(delay.size()) && delay[k] != 0)
+      out.col(k) = shifted(t, u, k, delay[k]);
   }
   return out;
 }
@@ -313,15 +323,24 @@ EffectModel::EffectModel(std::shared_ptr<const Model> base, std::vector<EffectSp
       }
       friction_.push_back(f);
     } else if (e.type == "motor_electrical") {
-      Electric m{k, actuated_coordinate(B, k), static_cast<int>(coordinates_.size()),
-                 e.get("R"), e.get("L"), e.get("k_t"), e.get("k_e")};
+      Electric m{k,
+                 actuated_coordinate(B, k),
+                 static_cast<int>(coordinates_.size()),
+                 e.get("R"),
+                 e.get("L"),
+                 e.get("k_t"),
+                 e.get("k_e")};
       electric_.push_back(m);
       coordinates_.push_back("charge_" + e.input);
       coordinate_units_.push_back("C");
       input_units_[k] = "V";
     } else if (e.type == "extra_mode") {
-      Mode m{k, static_cast<int>(coordinates_.size()), 2 * M_PI * e.get("frequency"),
-             e.get("zeta"), e.get("input_gain"), {}};
+      Mode m{k,
+             static_cast<int>(coordinates_.size()),
+             2 * M_PI * e.get("frequency"),
+             e.get("zeta"),
+             e.get("input_gain"),
+             {}};
       for (const auto& [s, g] : e.gains) m.gains.emplace_back(B.sensor_index(s), g);
       modes_.push_back(m);
       coordinates_.push_back("extra_mode_" + std::to_string(modes_.size()));
@@ -345,8 +364,14 @@ EffectModel::EffectModel(std::shared_ptr<const Model> base, std::vector<EffectSp
       offsets_.emplace_back(B.sensor_index(e.sensor), e.get("offset"));
     } else if (e.type == "backlash") {
       const double b = 0.5 * e.get("width");
-      Gap g{k, actuated_coordinate(B, k), static_cast<int>(coordinates_.size()), b,
-            e.get("J_motor"), e.get("stiffness"), e.get("damping"), 0.02 * b};
+      Gap g{k,
+            actuated_coordinate(B, k),
+            static_cast<int>(coordinates_.size()),
+            b,
+            e.get("J_motor"),
+            e.get("stiffness"),
+            e.get("damping"),
+            0.02 * b};
       gaps_.push_back(g);
       coordinates_.push_back("backlash_" + e.input);
       coordinate_units_.push_back(B.coordinate_units()[g.coord]);
@@ -366,8 +391,7 @@ EffectModel::EffectModel(std::shared_ptr<const Model> base, std::vector<EffectSp
 }
 
 template <class S>
-void EffectModel::residual_t(double t, const S* q, const S* v, const S* a, const S* u,
-                             S* r) const {
+void EffectModel::residual_t(double t, const S* q, const S* v, const S* a, const S* u, S* r) const {
   residual_with<false>(t, q, v, a, u, r);
 }
 
@@ -429,8 +453,8 @@ void EffectModel::residual_with(double t, const S* q, const S* v, const S* a, co
   for (const Electric& m : electric_)
     r[m.charge] = m.L * a[m.charge] + m.R * v[m.charge] + m.k_e * v[m.coord] - u[m.input];
   for (const Mode& m : modes_)
-    r[m.coord] = a[m.coord] + 2.0 * m.zeta * m.omega * v[m.coord] +
-                 m.omega * m.omega * q[m.coord] - m.gain_u * ub[m.input];
+    r[m.coord] = a[m.coord] + 2.0 * m.zeta * m.omega * v[m.coord] + m.omega * m.omega * q[m.coord] -
+                 m.gain_u * ub[m.input];
 }
 
 template <class S>
@@ -492,7 +516,8 @@ double EffectModel::elastic_energy(const Vec& q) const {
     V += 0.25 * j.kappa * j.k * d * d * d * d;
   }
   for (const Gap& g : gaps_) {
-    const double d = q(g.motor) - q(g.coord), dz = std::abs(d) > g.b ? d - std::copysign(g.b, d) : 0.0;
+    const double d = q(g.motor) - q(g.coord),
+                 dz = std::abs(d) > g.b ? d - std::copysign(g.b, d) : 0.0;
     V += 0.5 * g.k * dz * dz;
   }
   for (const Mode& m : modes_) V += 0.5 * m.omega * m.omega * q(m.coord) * q(m.coord);

@@ -73,8 +73,8 @@ std::vector<EffectSpec> parse_effects(const Field& list, const Model& base);
 
 /// The input-signal effects of a list: delay and saturation per input.
 struct InputEffects {
-  std::vector<double> delay;                        ///< [s] per input, 0 if none
-  std::vector<double> limit;                        ///< per input, +inf if none
+  std::vector<double> delay;  ///< [s] per input, 0 if none
+  std::vector<double> limit;  ///< per input, +inf if none
   bool empty() const;
   /// Applied input for commanded samples u (rows × nu) at times t: delay by interpolation (the
   /// first sample is held before the record starts), then saturation.
@@ -90,8 +90,8 @@ InputEffects input_effects(const std::vector<EffectSpec>& effects, const Model& 
 struct ActuatorState {
   enum Kind { charge, motor } kind;
   std::string input;
-  int coord = -1;  ///< the added coordinate
-  int joint = -1;  ///< the coordinate the input drives
+  int coord = -1;         ///< the added coordinate
+  int joint = -1;         ///< the coordinate the input drives
   double half_width = 0;  ///< backlash: half the gap [rad or m]
   double inertia = 0;     ///< backlash: the motor's inertia (mass) behind the gap
 };
@@ -121,12 +121,32 @@ class EffectModel : public ModelT<EffectModel> {
   std::shared_ptr<const Model> without_backlash() const;
 
  private:
-  struct Friction { int coord; double tau_c, tau_s, dv, b; };
-  struct Electric { int input, coord, charge; double R, L, k_t, k_e; };
-  struct Mode { int input, coord; double omega, zeta, gain_u; std::vector<std::pair<int, double>> gains; };
-  struct Stiffening { double kappa; Mat K_e; Eigen::RowVectorXd tip; };
-  struct Gap { int input, coord, motor; double b, Jm, k, c, eps; };
-  struct JointSpring { double kappa, k, gear; int motor, link; };
+  struct Friction {
+    int coord;
+    double tau_c, tau_s, dv, b;
+  };
+  struct Electric {
+    int input, coord, charge;
+    double R, L, k_t, k_e;
+  };
+  struct Mode {
+    int input, coord;
+    double omega, zeta, gain_u;
+    std::vector<std::pair<int, double>> gains;
+  };
+  struct Stiffening {
+    double kappa;
+    Mat K_e;
+    Eigen::RowVectorXd tip;
+  };
+  struct Gap {
+    int input, coord, motor;
+    double b, Jm, k, c, eps;
+  };
+  struct JointSpring {
+    double kappa, k, gear;
+    int motor, link;
+  };
   /// residual_t, with the base model's residual along a motion if `along`.
   template <bool along, class S>
   void residual_with(double t, const S* q, const S* v, const S* a, const S* u, S* r) const;

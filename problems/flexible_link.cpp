@@ -89,8 +89,7 @@ Eigen::RowVectorXd FlexibleLink::deflection_row(double x, int k) const {
 }
 
 template <class S>
-void FlexibleLink::residual_t(double, const S* q, const S* v, const S* a, const S* u,
-                              S* r) const {
+void FlexibleLink::residual_t(double, const S* q, const S* v, const S* a, const S* u, S* r) const {
   const int n = static_cast<int>(M_.rows());
   for (int i = 0; i < n; ++i) {
     S acc(0.0);
@@ -114,9 +113,7 @@ void FlexibleLink::outputs_t(const S* q, const S* v, const S* a, S* y) const {
   }
 }
 
-double FlexibleLink::kinetic_energy(const Vec&, const Vec& v) const {
-  return 0.5 * v.dot(M_ * v);
-}
+double FlexibleLink::kinetic_energy(const Vec&, const Vec& v) const { return 0.5 * v.dot(M_ * v); }
 double FlexibleLink::potential_energy(const Vec& q) const { return 0.5 * q.dot(K_ * q); }
 double FlexibleLink::elastic_energy(const Vec& q) const { return potential_energy(q); }
 
@@ -158,7 +155,6 @@ std::vector<TruncationEntry> FlexibleLink::truncation() const {
   }
   return out;
 }
-
 
 #define FLEXINV_MODEL_CLASS FlexibleLink
 #include "problems/model_instantiate.inc"

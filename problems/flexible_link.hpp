@@ -7,10 +7,10 @@
 //
 //     M q̈ + D q̇ + K q = e_θ τ,     M = Tᵀ M_FE T,  K = Tᵀ K_FE T,  T = diag(1, Φ),
 //
-// D gives every flexible mode of (M, K) the damping ratio ζ and the rigid mode none. Terms of second
-// order in the deflection are neglected (consistent with linear beam theory; centrifugal effects
-// would need geometric stiffening). Sensors: hub_angle θ, hub_velocity θ̇, tip_deflection w(L),
-// tip_angle θ + w(L)/L, strain (h/2) ∂²w/∂x² at x, tip_acceleration L θ̈ + ẅ(L).
+// D gives every flexible mode of (M, K) the damping ratio ζ and the rigid mode none. Terms of
+// second order in the deflection are neglected (consistent with linear beam theory; centrifugal
+// effects would need geometric stiffening). Sensors: hub_angle θ, hub_velocity θ̇, tip_deflection
+// w(L), tip_angle θ + w(L)/L, strain (h/2) ∂²w/∂x² at x, tip_acceleration L θ̈ + ẅ(L).
 #pragma once
 
 #include "problems/beam_fe.hpp"
@@ -19,12 +19,12 @@
 namespace flexinv {
 
 struct FlexibleLinkParams {
-  BeamProperties beam;   ///< E, I, rho, L, elements
-  double J_hub = 0;      ///< [kg m^2]
-  double m_tip = 0;      ///< [kg]
-  double J_tip = 0;      ///< [kg m^2]
-  double zeta = 0;       ///< modal damping ratio [-]
-  double h = 0;          ///< beam thickness for surface strain [m]
+  BeamProperties beam;  ///< E, I, rho, L, elements
+  double J_hub = 0;     ///< [kg m^2]
+  double m_tip = 0;     ///< [kg]
+  double J_tip = 0;     ///< [kg m^2]
+  double zeta = 0;      ///< modal damping ratio [-]
+  double h = 0;         ///< beam thickness for surface strain [m]
   int modes = 1;
   std::string name = "flexible_link";
   std::string input = "tau";

@@ -122,7 +122,9 @@ struct Jet {
 
 /// The value coefficient (found by argument-dependent lookup next to dual.hpp's value_of).
 template <int N>
-constexpr double value_of(const Jet<N>& a) { return a.value(); }
+constexpr double value_of(const Jet<N>& a) {
+  return a.value();
+}
 
 template <int N>
 Jet<N> sqrt(const Jet<N>& a) {

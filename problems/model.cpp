@@ -113,8 +113,7 @@ RigidModel::RigidModel(std::shared_ptr<const Model> flexible) : flex_(std::move(
 }
 
 template <class S>
-void RigidModel::residual_t(double t, const S* q, const S* v, const S* a, const S* u,
-                            S* r) const {
+void RigidModel::residual_t(double t, const S* q, const S* v, const S* a, const S* u, S* r) const {
   const int n = static_cast<int>(T_.rows()), k = static_cast<int>(T_.cols());
   std::array<S, kMaxCoordinates> Q, V, A, R;
   Q.fill(S(0.0)), V.fill(S(0.0)), A.fill(S(0.0));
@@ -154,7 +153,6 @@ double RigidModel::kinetic_energy(const Vec& q, const Vec& v) const {
 double RigidModel::potential_energy(const Vec& q) const { return flex_->potential_energy(T_ * q); }
 double RigidModel::elastic_energy(const Vec& q) const { return flex_->elastic_energy(T_ * q); }
 Mat RigidModel::rigid_embedding() const { return Mat::Identity(T_.cols(), T_.cols()); }
-
 
 #define FLEXINV_MODEL_CLASS RigidModel
 #include "problems/model_instantiate.inc"

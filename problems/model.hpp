@@ -118,16 +118,15 @@ class Model {
   void attach_effects(std::vector<EffectSpec> effects);
 
   // --- equations of motion, and sensors (one overload per scalar in the lists above) ---------
-#define FLEXINV_DECLARE_RESIDUAL(S)                                                      \
-  virtual void residual(double t, const S* q, const S* v, const S* a, const S* u, S* r) \
-      const = 0;
+#define FLEXINV_DECLARE_RESIDUAL(S) \
+  virtual void residual(double t, const S* q, const S* v, const S* a, const S* u, S* r) const = 0;
 #define FLEXINV_DECLARE_OUTPUTS(S) \
   virtual void outputs(const S* q, const S* v, const S* a, S* y) const = 0;
   /// The residual along one motion in time: q, v, a are the Taylor jets of q(τ), q̇(τ), q̈(τ)
   /// (v_k = (k+1) q_{k+1}, a_k = (k+1) v_{k+1}). Returns coefficients 0..K−1 of r(τ); coefficient
   /// K is unspecified. A model whose equations hold a time derivative (d/dt ∂T/∂v) takes it from
   /// the jet itself instead of a time-dual (about half the work); by default, residual().
-#define FLEXINV_DECLARE_ALONG(S)                                                               \
+#define FLEXINV_DECLARE_ALONG(S)                                                              \
   virtual void residual_along(double t, const S* q, const S* v, const S* a, const S* u, S* r) \
       const = 0;
   FLEXINV_RESIDUAL_SCALARS(FLEXINV_DECLARE_RESIDUAL)
@@ -151,8 +150,8 @@ class Model {
   Vec residual(double t, const Vec& q, const Vec& v, const Vec& a, const Vec& u) const;
   Vec outputs(const Vec& q, const Vec& v, const Vec& a) const;
   /// Jacobians of the residual; any pointer may be null.
-  void residual_jacobians(double t, const Vec& q, const Vec& v, const Vec& a, const Vec& u,
-                          Mat* dq, Mat* dv, Mat* da, Mat* du) const;
+  void residual_jacobians(double t, const Vec& q, const Vec& v, const Vec& a, const Vec& u, Mat* dq,
+                          Mat* dv, Mat* da, Mat* du) const;
   /// M(q) = ∂r/∂a. Default: automatic differentiation of the residual; models with a cheaper
   /// route (the Hessian of the kinetic energy) override it.
   virtual Mat mass_matrix(const Vec& q) const;
@@ -161,8 +160,7 @@ class Model {
   /// Accelerations for given state and input: solves M(q) a = −r(t, q, v, 0, u).
   Vec accelerations(double t, const Vec& q, const Vec& v, const Vec& u) const;
   /// Jacobians of the sensors with respect to q, v, a (ny × nq each); pointers may be null.
-  void output_jacobians(const Vec& q, const Vec& v, const Vec& a, Mat* dq, Mat* dv,
-                        Mat* da) const;
+  void output_jacobians(const Vec& q, const Vec& v, const Vec& a, Mat* dq, Mat* dv, Mat* da) const;
 
  protected:
   std::string name_, type_;
@@ -185,22 +183,21 @@ class Model {
 template <class Derived>
 class ModelT : public Model {
  public:
-#define FLEXINV_OVERRIDE_RESIDUAL(S)                                                    \
-  void residual(double t, const S* q, const S* v, const S* a, const S* u, S* r) const \
-      override {                                                                       \
-    self().residual_t(t, q, v, a, u, r);                                               \
+#define FLEXINV_OVERRIDE_RESIDUAL(S)                                                             \
+  void residual(double t, const S* q, const S* v, const S* a, const S* u, S* r) const override { \
+    self().residual_t(t, q, v, a, u, r);                                                         \
   }
-#define FLEXINV_OVERRIDE_OUTPUTS(S)                                           \
+#define FLEXINV_OVERRIDE_OUTPUTS(S)                                       \
   void outputs(const S* q, const S* v, const S* a, S* y) const override { \
-    self().outputs_t(q, v, a, y);                                            \
+    self().outputs_t(q, v, a, y);                                         \
   }
-#define FLEXINV_OVERRIDE_ALONG(S)                                                              \
-  void residual_along(double t, const S* q, const S* v, const S* a, const S* u, S* r) const \
-      override {                                                                             \
-    if constexpr (requires { self().residual_along_t(t, q, v, a, u, r); })                  \
-      self().residual_along_t(t, q, v, a, u, r);                                             \
-    else                                                                                     \
-      self().residual_t(t, q, v, a, u, r);                                                   \
+#define FLEXINV_OVERRIDE_ALONG(S)                                                     \
+  void residual_along(double t, const S* q, const S* v, const S* a, const S* u, S* r) \
+      const override {                                                                \
+    if constexpr (requires { self().residual_along_t(t, q, v, a, u, r); })            \
+      self().residual_along_t(t, q, v, a, u, r);                                      \
+    else                                                                              \
+      self().residual_t(t, q, v, a, u, r);                                            \
   }
   FLEXINV_RESIDUAL_SCALARS(FLEXINV_OVERRIDE_RESIDUAL)
   FLEXINV_OUTPUT_SCALARS(FLEXINV_OVERRIDE_OUTPUTS)

@@ -41,8 +41,8 @@ std::vector<std::string> parse_inputs(const Field& root, size_t count,
 }
 
 std::shared_ptr<Model> load_flexible_link(const Field& root) {
-  root.only_keys({"name", "type", "parameters", "modes", "elements", "inputs", "sensors",
-                  "effects", "notes"});
+  root.only_keys(
+      {"name", "type", "parameters", "modes", "elements", "inputs", "sensors", "effects", "notes"});
   FlexibleLinkParams p;
   p.name = root.has("name") ? root["name"].text() : "flexible_link";
   Field par = root.required("parameters");
@@ -66,8 +66,8 @@ std::shared_ptr<Model> load_flexible_link(const Field& root) {
   }
   if (p.modes > 30) root["modes"].fail("at most 30 flexible modes are supported");
   p.input = parse_inputs(root, 1, {"tau"})[0];
-  const std::vector<std::string> kinds = {"hub_angle",  "hub_velocity", "tip_deflection",
-                                          "tip_angle",  "strain",       "tip_acceleration"};
+  const std::vector<std::string> kinds = {"hub_angle", "hub_velocity", "tip_deflection",
+                                          "tip_angle", "strain",       "tip_acceleration"};
   std::set<std::string> seen;
   if (root.has("sensors")) {
     for (const Field& f : root["sensors"].items()) {
@@ -128,8 +128,8 @@ std::shared_ptr<Model> load_serial_arm(const Field& root) {
     std::string type = f.required("type").one_of({"rigid", "elastic"});
     J.elastic = type == "elastic";
     if (J.elastic) {
-      f.only_keys({"type", "stiffness", "damping", "motor_inertia", "motor_viscous",
-                   "gear_ratio", "mass"});
+      f.only_keys(
+          {"type", "stiffness", "damping", "motor_inertia", "motor_viscous", "gear_ratio", "mass"});
       J.stiffness = f.required("stiffness").positive("N m/rad");
       J.damping = f.non_negative_or("damping", 0.0, "N m s/rad");
       J.motor_inertia = f.required("motor_inertia").positive("kg m^2");
@@ -146,9 +146,8 @@ std::shared_ptr<Model> load_serial_arm(const Field& root) {
   for (size_t i = 0; i < p.links.size(); ++i)
     ncoord += 1 + (p.joints[i].elastic ? 1 : 0) + (p.links[i].flexible ? p.links[i].modes : 0);
   if (ncoord > kMaxCoordinates)
-    root["links"].fail("the arm would have " + std::to_string(ncoord) +
-                       " coordinates; at most " + std::to_string(kMaxCoordinates) +
-                       " are supported (fewer links or modes)");
+    root["links"].fail("the arm would have " + std::to_string(ncoord) + " coordinates; at most " +
+                       std::to_string(kMaxCoordinates) + " are supported (fewer links or modes)");
   if (root.has("payload")) {
     Field pl = root["payload"];
     pl.only_keys({"mass", "inertia"});
@@ -159,7 +158,7 @@ std::shared_ptr<Model> load_serial_arm(const Field& root) {
   for (size_t i = 1; i <= links.size(); ++i) def.push_back("tau" + std::to_string(i));
   p.inputs = parse_inputs(root, links.size(), def);
   const std::vector<std::string> kinds = {
-      "joint_angle", "joint_velocity", "motor_angle", "motor_velocity", "spring_torque",
+      "joint_angle", "joint_velocity", "motor_angle", "motor_velocity",  "spring_torque",
       "tip_x",       "tip_y",          "tip_angle",   "link_deflection", "strain"};
   std::set<std::string> seen;
   const int n = static_cast<int>(links.size());
@@ -175,7 +174,8 @@ std::shared_ptr<Model> load_serial_arm(const Field& root) {
         Field lf = f.required("link");
         s.index = lf.integer_at_least(1) - 1;
         if (s.index >= n) lf.fail("there are only " + std::to_string(n) + " links");
-        if (!p.links[s.index].flexible) lf.fail("this link is rigid; the sensor needs a flexible one");
+        if (!p.links[s.index].flexible)
+          lf.fail("this link is rigid; the sensor needs a flexible one");
         if (k == "strain") {
           s.x = f.required("x").in_range(0.0, p.links[s.index].length, "m");
           if (!(p.links[s.index].h > 0))
@@ -207,8 +207,8 @@ std::shared_ptr<Model> load_serial_arm(const Field& root) {
 }
 
 std::shared_ptr<Model> load_spring_chain(const Field& root) {
-  root.only_keys({"name", "type", "masses", "springs", "dampers", "inputs", "sensors", "effects",
-                  "notes"});
+  root.only_keys(
+      {"name", "type", "masses", "springs", "dampers", "inputs", "sensors", "effects", "notes"});
   SpringChainParams p;
   p.name = root.has("name") ? root["name"].text() : "spring_chain";
   Field mf = root.required("masses");
@@ -257,7 +257,8 @@ void check_unique_columns(const Model& m, const Field& root) {
   }
   for (const auto& u : m.inputs())
     if (taken.count(u))
-      root["inputs"].fail("input name '" + u + "' clashes with a coordinate name of the model "
+      root["inputs"].fail("input name '" + u +
+                          "' clashes with a coordinate name of the model "
                           "(trajectory columns must be unique)");
   taken.insert(m.inputs().begin(), m.inputs().end());
   for (int i = 0; i < m.ny(); ++i)

@@ -14,11 +14,11 @@ namespace flexinv {
 struct ModeInfo {
   double freq_hz = 0;
   double damping_ratio = 0;
-  bool rigid = false;     ///< free rigid-body mode (zero stiffness)
-  bool unstable = false;  ///< statically unstable direction (negative stiffness, e.g. gravity)
-  double growth_rate = 0; ///< for unstable directions: √(−λ) [1/s]
-  Vec shape;          ///< φ (nq), M-orthonormal, largest component positive
-  Vec sensor_values;  ///< ∂y/∂q φ for position-level sensors, NaN for the others
+  bool rigid = false;      ///< free rigid-body mode (zero stiffness)
+  bool unstable = false;   ///< statically unstable direction (negative stiffness, e.g. gravity)
+  double growth_rate = 0;  ///< for unstable directions: √(−λ) [1/s]
+  Vec shape;               ///< φ (nq), M-orthonormal, largest component positive
+  Vec sensor_values;       ///< ∂y/∂q φ for position-level sensors, NaN for the others
 };
 
 std::vector<ModeInfo> modal_analysis(const Model& model, const Vec& q);

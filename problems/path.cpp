@@ -102,8 +102,8 @@ J horner(const std::array<double, M>& a, const J& x) {
   return r;
 }
 
-// The derivative polynomials of a smooth step: for k = 0..kPathMaxOrder, c[k][i] = a_{i+k} (i+k)!/i!
-// is the coefficient of τ^i in d^k σ/dτ^k, i < size[k] (0 beyond the degree).
+// The derivative polynomials of a smooth step: for k = 0..kPathMaxOrder, c[k][i] = a_{i+k}
+// (i+k)!/i! is the coefficient of τ^i in d^k σ/dτ^k, i < size[k] (0 beyond the degree).
 struct StepDerivatives {
   std::array<std::array<double, 2 * kPathMaxOrder + 2>, kPathMaxOrder + 1> c{};
   std::array<int, kPathMaxOrder + 1> size{};
@@ -293,8 +293,9 @@ class ProfiledCurve : public PathBase {
   int continuity() const override { return 5; }
   std::string smoothness_hint(int needed) const override {
     return "line, circle and figure_eight are continuous up to derivative 5; rest_to_rest and "
-           "waypoints with order: " + std::to_string(2 * needed + 1) +
-           " are continuous up to derivative " + std::to_string(needed);
+           "waypoints with order: " +
+           std::to_string(2 * needed + 1) + " are continuous up to derivative " +
+           std::to_string(needed);
   }
   void eval(double t, int max_order, Eigen::MatrixXd& out) const override {
     check_order(max_order);

@@ -56,7 +56,8 @@ Request load_request_core(const Field& root, const std::string& model_text,
   r.origin = root.file();
   r.model_text = model_text;
   r.model_origin = model_origin;
-  r.model = cache ? cache->load(model_text, model_origin) : load_model_text(model_text, model_origin);
+  r.model =
+      cache ? cache->load(model_text, model_origin) : load_model_text(model_text, model_origin);
   Field meth = root.required("method");
   std::string m = meth.text();
   bool known = false;
@@ -111,9 +112,9 @@ RequestParts request_parts(const Field& root) {
   root.only_keys({"model", "method", "output", "path", "pre_actuation", "post_actuation",
                   "sample_rate", "options", "notes"});
   RequestParts p;
-  const std::filesystem::path dir =
-      root.file().empty() || root.file()[0] == '<' ? std::filesystem::path()
-                                                   : std::filesystem::path(root.file()).parent_path();
+  const std::filesystem::path dir = root.file().empty() || root.file()[0] == '<'
+                                        ? std::filesystem::path()
+                                        : std::filesystem::path(root.file()).parent_path();
   Field mf = root.required("model");
   if (mf.is_scalar()) {
     std::filesystem::path mp(mf.text());
@@ -142,7 +143,8 @@ RequestParts request_parts(const Field& root) {
   // same wherever it is parsed (a server on this host, the store).
   if (path["file"] && path["file"].IsScalar() && !root.file().empty() && root.file()[0] != '<') {
     std::filesystem::path f(path["file"].Scalar());
-    if (f.is_relative()) path["file"] = std::filesystem::absolute(dir / f).lexically_normal().string();
+    if (f.is_relative())
+      path["file"] = std::filesystem::absolute(dir / f).lexically_normal().string();
   }
   YAML::Emitter pe;
   pe << path;
@@ -180,15 +182,17 @@ std::string canonical_text(const RequestParts& p) {
   std::snprintf(num[0], sizeof num[0], "%.17g", p.pre_actuation);
   std::snprintf(num[1], sizeof num[1], "%.17g", p.post_actuation);
   std::snprintf(num[2], sizeof num[2], "%.17g", p.sample_rate);
-  std::string s = "flexinv-request-v1\nmodel:\n" + p.model_yaml + "\nmethod: " + p.method +
-                  "\noutputs:";
+  std::string s =
+      "flexinv-request-v1\nmodel:\n" + p.model_yaml + "\nmethod: " + p.method + "\noutputs:";
   for (const auto& o : p.outputs) s += " " + o;
-  s += "\npath:\n" + p.path_yaml + "\npre: " + num[0] + "\npost: " + num[1] + "\nrate: " +
-       num[2] + "\noptions:\n" + p.options_yaml + "\n";
+  s += "\npath:\n" + p.path_yaml + "\npre: " + num[0] + "\npost: " + num[1] + "\nrate: " + num[2] +
+       "\noptions:\n" + p.options_yaml + "\n";
   return s;
 }
 
-Request load_request(const Field& root) { return load_request_parts(request_parts(root), root.file()); }
+Request load_request(const Field& root) {
+  return load_request_parts(request_parts(root), root.file());
+}
 
 Request load_request_file(const std::string& path) { return load_request(Field::load_file(path)); }
 

@@ -34,9 +34,9 @@ struct Request {
   double pre_actuation = 0, post_actuation = 0;  ///< [s]
   double sample_rate = 1000;                     ///< [Hz]
   // options:
-  bool replay = true;          ///< simulate the result forward and report the path deviation
-  double time_limit = 0;       ///< [s], 0 = none (the service applies its default)
-  double replay_rtol = 1e-12;  ///< integrator tolerance of the replay
+  bool replay = true;              ///< simulate the result forward and report the path deviation
+  double time_limit = 0;           ///< [s], 0 = none (the service applies its default)
+  double replay_rtol = 1e-12;      ///< integrator tolerance of the replay
   long replay_max_steps = 500000;  ///< integrator step budget per output interval of the replay
   /// Number of samples of the uniform grid from −pre to duration + post.
   Eigen::Index samples() const;

@@ -27,8 +27,8 @@ SerialArm::SerialArm(SerialArmParams p) : p_(std::move(p)) {
   std::vector<double> outboard(n, p_.payload_mass);
   for (int i = n - 2; i >= 0; --i) {
     const ArmLink& L = p_.links[i + 1];
-    outboard[i] = outboard[i + 1] + p_.joints[i + 1].mass +
-                  (L.flexible ? L.beam.rho * L.beam.L : L.mass);
+    outboard[i] =
+        outboard[i + 1] + p_.joints[i + 1].mass + (L.flexible ? L.beam.rho * L.beam.L : L.mass);
   }
   for (int i = 0; i < n; ++i) {
     const std::string s = std::to_string(i + 1);
@@ -74,13 +74,13 @@ SerialArm::SerialArm(SerialArmParams p) : p_(std::move(p)) {
     auto need = [&](bool ok, const char* what) {
       if (!ok) throw std::invalid_argument("SerialArm: sensor " + S.name + " needs " + what);
     };
-    if (k == "joint_angle" || k == "joint_velocity" || k == "spring_torque" ||
-        k == "motor_angle" || k == "motor_velocity") {
+    if (k == "joint_angle" || k == "joint_velocity" || k == "spring_torque" || k == "motor_angle" ||
+        k == "motor_velocity") {
       need(S.index >= 0 && S.index < n, "a joint number");
       if (k != "joint_angle" && k != "joint_velocity")
         need(p_.joints[S.index].elastic, "an elastic joint");
-      S.level = (k == "joint_velocity" || k == "motor_velocity") ? Level::velocity
-                                                                  : Level::position;
+      S.level =
+          (k == "joint_velocity" || k == "motor_velocity") ? Level::velocity : Level::position;
       S.unit = k == "spring_torque" ? "N m" : (S.level == Level::velocity ? "rad/s" : "rad");
     } else if (k == "tip_x" || k == "tip_y") {
       S.level = Level::position, S.unit = "m";
@@ -111,8 +111,8 @@ SerialArm::SerialArm(SerialArmParams p) : p_(std::move(p)) {
                 : k == "tip_angle"      ? Kind::tip_angle
                                         : Kind::modal_row;
     if (Sn.kind == "strain")
-      sensor_rows_[s] = 0.5 * p_.links[Sn.index].h * flex_[Sn.index].fe->shape(Sn.x, 2) *
-                        flex_[Sn.index].Phi;
+      sensor_rows_[s] =
+          0.5 * p_.links[Sn.index].h * flex_[Sn.index].fe->shape(Sn.x, 2) * flex_[Sn.index].Phi;
     else if (Sn.kind == "link_deflection")
       sensor_rows_[s] = flex_[Sn.index].wL;
   }
@@ -258,8 +258,8 @@ S SerialArm::dissipation_t(const S*, const S* v) const {
       S d = v[idx_motor_[i]] / J.gear_ratio - v[idx_theta_[i]];
       R += 0.5 * J.damping * d * d + 0.5 * J.motor_viscous * v[idx_motor_[i]] * v[idx_motor_[i]];
     } else {
-      R += 0.5 * J.motor_viscous * J.gear_ratio * J.gear_ratio * v[idx_theta_[i]] *
-           v[idx_theta_[i]];
+      R +=
+          0.5 * J.motor_viscous * J.gear_ratio * J.gear_ratio * v[idx_theta_[i]] * v[idx_theta_[i]];
     }
     if (p_.links[i].flexible) {
       const Flex& F = flex_[i];
@@ -400,8 +400,7 @@ void SerialArm::residual_t(double, const S* q, const S* v, const S* a, const S* 
 }
 
 template <class J>
-void SerialArm::residual_along_t(double, const J* q, const J* v, const J*, const J* u,
-                                 J* r) const {
+void SerialArm::residual_along_t(double, const J* q, const J* v, const J*, const J* u, J* r) const {
   // As residual_t, but q, v are jets of one motion in time: the sweep on them gives ∂L/∂v(τ) as
   // a jet, and its time derivative is the jet's coefficient shift (k+1) c_{k+1} — exact for
   // coefficients 0..K−1, which is all a caller may use (the top one is set to NaN).
@@ -426,8 +425,8 @@ void SerialArm::add_forces(const S* q, const S* v, const S* u, S* r) const {
     const int th = idx_theta_[i];
     if (J.elastic) {  // spring k and damper d on θ_m/N − θ; viscous friction on the rotor
       const int mo = idx_motor_[i];
-      const S tau = J.stiffness * (q[mo] / J.gear_ratio - q[th]) +
-                    J.damping * (v[mo] / J.gear_ratio - v[th]);
+      const S tau =
+          J.stiffness * (q[mo] / J.gear_ratio - q[th]) + J.damping * (v[mo] / J.gear_ratio - v[th]);
       r[th] -= tau;
       r[mo] += tau / J.gear_ratio + J.motor_viscous * v[mo];
     } else {
@@ -437,7 +436,8 @@ void SerialArm::add_forces(const S* q, const S* v, const S* u, S* r) const {
       const Flex& F = flex_[i];
       const int e = idx_eta_[i];
       for (int k = 0; k < F.K.rows(); ++k)
-        for (int j = 0; j < F.K.cols(); ++j) r[e + k] += F.K(k, j) * q[e + j] + F.D(k, j) * v[e + j];
+        for (int j = 0; j < F.K.cols(); ++j)
+          r[e + k] += F.K(k, j) * q[e + j] + F.D(k, j) * v[e + j];
     }
   }
   for (int i = 0; i < n; ++i)
@@ -451,18 +451,32 @@ void SerialArm::outputs_t(const S* q, const S* v, const S*, S* y) const {
   for (size_t s = 0; s < sensors_.size(); ++s) {
     const int i = sensors_[s].index;
     switch (kinds_[s]) {
-      case Kind::joint_angle: y[s] = q[idx_theta_[i]]; break;
-      case Kind::joint_velocity: y[s] = v[idx_theta_[i]]; break;
-      case Kind::motor_angle: y[s] = q[idx_motor_[i]]; break;
-      case Kind::motor_velocity: y[s] = v[idx_motor_[i]]; break;
+      case Kind::joint_angle:
+        y[s] = q[idx_theta_[i]];
+        break;
+      case Kind::joint_velocity:
+        y[s] = v[idx_theta_[i]];
+        break;
+      case Kind::motor_angle:
+        y[s] = q[idx_motor_[i]];
+        break;
+      case Kind::motor_velocity:
+        y[s] = v[idx_motor_[i]];
+        break;
       case Kind::spring_torque: {
         const ArmJoint& J = p_.joints[i];
         y[s] = J.stiffness * (q[idx_motor_[i]] / J.gear_ratio - q[idx_theta_[i]]);
         break;
       }
-      case Kind::tip_x: y[s] = f.px; break;
-      case Kind::tip_y: y[s] = f.py; break;
-      case Kind::tip_angle: y[s] = f.phi; break;
+      case Kind::tip_x:
+        y[s] = f.px;
+        break;
+      case Kind::tip_y:
+        y[s] = f.py;
+        break;
+      case Kind::tip_angle:
+        y[s] = f.phi;
+        break;
       case Kind::modal_row: {  // link deflection, strain
         const Eigen::RowVectorXd& row = sensor_rows_[s];
         S acc(0.0);
@@ -513,7 +527,6 @@ Mat SerialArm::rigid_embedding() const {
   }
   return T;
 }
-
 
 // The energies on the scalars the tests differentiate them with (Lagrange's equations by nested
 // forward-mode duals, the reference for the reverse sweep).

@@ -4,8 +4,8 @@
 //   θ_i        joint angle, link side, relative to the previous link's tip frame [rad]
 //   θ_m,i      motor angle, motor side [rad]             (elastic joints only)
 //   η_i,1..k   modal coordinates of link i [m]          (flexible links only)
-// v = q̇. The frame of link i has angle φ_i = Σ_{j≤i} θ_j + Σ_{j<i} w_j'(L_j) and its origin at the tip
-// of link i−1, so tip slopes of flexible links rotate everything outboard.
+// v = q̇. The frame of link i has angle φ_i = Σ_{j≤i} θ_j + Σ_{j<i} w_j'(L_j) and its origin at the
+// tip of link i−1, so tip slopes of flexible links rotate everything outboard.
 //
 // Equations of motion from Lagrange's equations,
 //   r_i = d/dt ∂T/∂v_i − ∂T/∂q_i + ∂V/∂q_i + ∂R/∂v_i − (B u)_i,
@@ -107,10 +107,10 @@ class SerialArm : public ModelT<SerialArm> {
  private:
   struct Flex {  // modal invariants of a flexible link (empty for rigid links)
     std::shared_ptr<BeamFE> fe;
-    Mat Phi;                 // nodal shapes
+    Mat Phi;  // nodal shapes
     double m = 0, c1 = 0, J0 = 0;
-    Vec a, b;                // ∫ρφ, ∫ρxφ
-    Mat M, K, D;             // ∫ρφφᵀ, ∫EIφ''φ''ᵀ, modal damping
+    Vec a, b;                   // ∫ρφ, ∫ρxφ
+    Mat M, K, D;                // ∫ρφφᵀ, ∫EIφ''φ''ᵀ, modal damping
     Eigen::RowVectorXd wL, sL;  // tip deflection and slope rows
     Vec omega;
   };
@@ -123,7 +123,7 @@ class SerialArm : public ModelT<SerialArm> {
     S py, vx, vy, phi, om;
   };
   template <class S>
-  struct ModalSums {  // of a flexible link's modes (zero for a rigid link)
+  struct ModalSums {         // of a flexible link's modes (zero for a rigid link)
     S w, wd, slope, sloped;  // tip deflection, slope and their rates
     S wa, wad, bd;           // aᵀη, aᵀη̇, bᵀη̇ (first moments of the deflection)
   };
@@ -149,10 +149,17 @@ class SerialArm : public ModelT<SerialArm> {
   std::vector<int> idx_theta_, idx_motor_, idx_eta_;
   std::vector<Flex> flex_;
   enum class Kind {
-    joint_angle, joint_velocity, motor_angle, motor_velocity, spring_torque, tip_x, tip_y,
-    tip_angle, modal_row
+    joint_angle,
+    joint_velocity,
+    motor_angle,
+    motor_velocity,
+    spring_torque,
+    tip_x,
+    tip_y,
+    tip_angle,
+    modal_row
   };
-  std::vector<Kind> kinds_;                        // per sensor (no string compares per call)
+  std::vector<Kind> kinds_;                      // per sensor (no string compares per call)
   std::vector<Eigen::RowVectorXd> sensor_rows_;  // strain / deflection sensors: y = row · η
   Mat B_;
 };

@@ -58,8 +58,9 @@ Table read_csv(const std::string& path) {
     if (t.columns.empty()) {
       t.columns = cells;
       for (const auto& c : cells)
-        if (c.empty()) throw InputError(path + ": line " + std::to_string(lineno) +
-                                        ": empty column name in the header");
+        if (c.empty())
+          throw InputError(path + ": line " + std::to_string(lineno) +
+                           ": empty column name in the header");
       continue;
     }
     if (cells.size() != t.columns.size())
@@ -77,7 +78,8 @@ Table read_csv(const std::string& path) {
     rows.push_back(std::move(r));
   }
   if (t.columns.empty()) throw InputError(path + ": empty file (expected a header row)");
-  t.data.resize(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(t.columns.size()));
+  t.data.resize(static_cast<Eigen::Index>(rows.size()),
+                static_cast<Eigen::Index>(t.columns.size()));
   for (size_t i = 0; i < rows.size(); ++i)
     for (size_t c = 0; c < rows[i].size(); ++c) t.data(i, c) = rows[i][c];
   return t;
@@ -98,7 +100,8 @@ void write_csv(const std::string& path, const std::vector<std::string>& columns,
     line.clear();
     for (Eigen::Index c = 0; c < data.cols(); ++c) {
       if (c) line += ',';
-      const auto res = std::to_chars(num, num + sizeof num, data(i, c), std::chars_format::general, 17);
+      const auto res =
+          std::to_chars(num, num + sizeof num, data(i, c), std::chars_format::general, 17);
       line.append(num, res.ptr);
     }
     line += '\n';
@@ -129,7 +132,8 @@ SampledSignal::SampledSignal(Eigen::VectorXd t, Eigen::MatrixXd values, Interpol
     m_.resize(n, u_.cols());
     for (Eigen::Index c = 0; c < u_.cols(); ++c) {
       std::vector<double> d(n - 1);
-      for (Eigen::Index i = 0; i + 1 < n; ++i) d[i] = (u_(i + 1, c) - u_(i, c)) / (t_[i + 1] - t_[i]);
+      for (Eigen::Index i = 0; i + 1 < n; ++i)
+        d[i] = (u_(i + 1, c) - u_(i, c)) / (t_[i + 1] - t_[i]);
       m_(0, c) = d[0];
       m_(n - 1, c) = d[n - 2];
       for (Eigen::Index i = 1; i + 1 < n; ++i)

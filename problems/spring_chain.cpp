@@ -44,8 +44,7 @@ SpringChain::SpringChain(SpringChainParams p) : p_(std::move(p)) {
 }
 
 template <class S>
-void SpringChain::residual_t(double, const S* q, const S* v, const S* a, const S* u,
-                             S* r) const {
+void SpringChain::residual_t(double, const S* q, const S* v, const S* a, const S* u, S* r) const {
   const int n = static_cast<int>(M_.rows());
   for (int i = 0; i < n; ++i) r[i] = p_.masses[i] * a[i];
   for (int i = 0; i + 1 < n; ++i) {
@@ -60,7 +59,7 @@ template <class S>
 void SpringChain::outputs_t(const S* q, const S* v, const S* a, S* y) const {
   for (size_t s = 0; s < sensors_.size(); ++s) {
     const Sensor& S_ = sensors_[s];
-    y[s] = S_.level == Level::position ? q[S_.index]
+    y[s] = S_.level == Level::position   ? q[S_.index]
            : S_.level == Level::velocity ? v[S_.index]
                                          : a[S_.index];
   }
@@ -70,7 +69,6 @@ double SpringChain::kinetic_energy(const Vec&, const Vec& v) const { return 0.5 
 double SpringChain::potential_energy(const Vec& q) const { return 0.5 * q.dot(K_ * q); }
 double SpringChain::elastic_energy(const Vec& q) const { return potential_energy(q); }
 Mat SpringChain::rigid_embedding() const { return Mat::Ones(nq(), 1); }
-
 
 #define FLEXINV_MODEL_CLASS SpringChain
 #include "problems/model_instantiate.inc"

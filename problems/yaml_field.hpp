@@ -46,12 +46,12 @@ class Field {
 
   /// "file: path = value: what" — the standard message for this field.
   [[noreturn]] void fail(const std::string& what) const;
-  std::string where() const;      ///< "file: path"
+  std::string where() const;       ///< "file: path"
   std::string value_text() const;  ///< the scalar as written, or a short description
 
   double number(const std::string& unit = "") const;
-  double positive(const std::string& unit = "") const;      ///< > 0
-  double non_negative(const std::string& unit = "") const;  ///< >= 0
+  double positive(const std::string& unit = "") const;                        ///< > 0
+  double non_negative(const std::string& unit = "") const;                    ///< >= 0
   double in_range(double lo, double hi, const std::string& unit = "") const;  ///< lo <= x <= hi
   int integer() const;
   int integer_at_least(int lo) const;

@@ -1,9 +1,9 @@
 #include "service/client.hpp"
 
 #include <algorithm>
-#include <cstdio>
 #include <atomic>
 #include <condition_variable>
+#include <cstdio>
 #include <deque>
 #include <mutex>
 #include <set>
@@ -42,12 +42,12 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
     flexinv_msgs::ServerStatus status;
     Clock::time_point seen;
   };
-  std::map<std::string, Known> known;               // by server id
-  std::multiset<std::string> req_matched;            // participant prefixes of matched readers
-  std::multiset<std::string> reply_matched;          // ... of matched reply writers
+  std::map<std::string, Known> known;        // by server id
+  std::multiset<std::string> req_matched;    // participant prefixes of matched readers
+  std::multiset<std::string> reply_matched;  // ... of matched reply writers
   std::deque<flexinv_msgs::Reply> replies;
   std::deque<flexinv_msgs::Progress> progress;
-  std::set<std::string> answered;                    // request ids already returned
+  std::set<std::string> answered;  // request ids already returned
   std::atomic<long> counter{0};
 
   // The participant goes first: until it is deleted its listener threads call into the members
@@ -76,7 +76,9 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
 
   // Listeners fire during entity creation (a server may already be there), before the entity
   // pointers are assigned: endpoints are told apart by their type, not by pointer.
-  static bool is(const DataWriter* w, const char* type) { return w->get_type().get_type_name() == type; }
+  static bool is(const DataWriter* w, const char* type) {
+    return w->get_type().get_type_name() == type;
+  }
   static bool is(DataReader* r, const char* type) { return r->type().get_type_name() == type; }
 
   void on_publication_matched(DataWriter* w, const PublicationMatchedStatus& s) override {

@@ -24,7 +24,7 @@ namespace flexinv::service {
 struct ClientOptions {
   int domain = 0;
   std::string profile_xml;
-  std::string client_id;  ///< "" = "<hostname>-<pid>-<n>"
+  std::string client_id;          ///< "" = "<hostname>-<pid>-<n>"
   double server_timeout_s = 2.0;  ///< a server whose heartbeat is older is taken as gone
 };
 
@@ -54,7 +54,8 @@ class Client {
   void send(flexinv_msgs::Request& req, const std::string& server_id);
   void cancel(const std::string& request_id);
   /// Next reply for this client (duplicates of an already returned request id are skipped).
-  std::optional<flexinv_msgs::Reply> next_reply(double timeout_s, const ProgressFn& on_progress = {});
+  std::optional<flexinv_msgs::Reply> next_reply(double timeout_s,
+                                                const ProgressFn& on_progress = {});
   /// Solves one request with failover; throws std::runtime_error when no server answers within
   /// `timeout_s`.
   flexinv_msgs::Reply solve(flexinv_msgs::Request req, double timeout_s,

@@ -40,8 +40,8 @@ void write_hdf5(const StoredTrajectory& t, const std::string& out) {
   const RowMajor rm = t.table.data;
   hsize_t dims[2] = {static_cast<hsize_t>(rm.rows()), static_cast<hsize_t>(rm.cols())};
   hid_t space = H5Screate_simple(2, dims, nullptr);
-  hid_t ds = H5Dcreate2(f, "/trajectory", H5T_IEEE_F64LE, space, H5P_DEFAULT, H5P_DEFAULT,
-                        H5P_DEFAULT);
+  hid_t ds =
+      H5Dcreate2(f, "/trajectory", H5T_IEEE_F64LE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
   H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, rm.data());
   h5_string_attr(ds, "columns", join(t.table.columns));
   h5_string_attr(ds, "units", join(t.table.units));
@@ -103,9 +103,9 @@ void write_mat(const StoredTrajectory& t, const std::string& out) {
     Mat_VarSetStructFieldByName(
         st, names[c].c_str(), 0,
         mat_double(names[c].c_str(), static_cast<size_t>(rows), 1, data.col(c).data()));
-  Mat_VarSetStructFieldByName(st, "data", 0,
-                              mat_double("data", static_cast<size_t>(rows),
-                                         static_cast<size_t>(data.cols()), data.data()));
+  Mat_VarSetStructFieldByName(
+      st, "data", 0,
+      mat_double("data", static_cast<size_t>(rows), static_cast<size_t>(data.cols()), data.data()));
   Mat_VarSetStructFieldByName(st, "columns", 0, mat_text("columns", join(t.table.columns)));
   Mat_VarSetStructFieldByName(st, "summary_json", 0, mat_text("summary_json", t.summary_json));
   int rc = Mat_VarWrite(mat, st, MAT_COMPRESSION_NONE);

@@ -14,9 +14,11 @@ namespace flexinv::service {
 
 /// Writes `t` to `out` in `format` ("csv", "hdf5", "mat"); throws InputError for a bad format
 /// or an unwritable file.
-void export_trajectory(const StoredTrajectory& t, const std::string& format, const std::string& out);
+void export_trajectory(const StoredTrajectory& t, const std::string& format,
+                       const std::string& out);
 
-/// A valid MATLAB identifier for a column name (letters, digits, underscores; starts with a letter).
+/// A valid MATLAB identifier for a column name (letters, digits, underscores; starts with a
+/// letter).
 std::string matlab_name(const std::string& column);
 
 }  // namespace flexinv::service

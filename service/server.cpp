@@ -82,7 +82,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       bus->reader(bus->cancel_topic(), reader_qos(true, 1, Durability::volatile_), this);
       reply_w = bus->writer(bus->reply_topic(), writer_qos(true, 1, Durability::volatile_), this);
       progress_w = bus->writer(bus->progress_topic(), writer_qos(false, 64, Durability::volatile_));
-      status_w = bus->writer(bus->status_topic(), writer_qos(false, 1, Durability::transient_local));
+      status_w =
+          bus->writer(bus->status_topic(), writer_qos(false, 1, Durability::transient_local));
       DataWriterQos tq = writer_qos(false, 1, Durability::transient_local);
       tq.resource_limits().max_instances = o.max_published_trajectories + 4;
       tq.resource_limits().max_samples_per_instance = 1;
@@ -157,7 +158,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       {
         std::lock_guard<std::mutex> lk(mu);
         for (auto it = queue.begin(); it != queue.end(); ++it) {
-          if ((*it)->req.request_id() == c.request_id() && (*it)->req.client_id() == c.client_id()) {
+          if ((*it)->req.request_id() == c.request_id() &&
+              (*it)->req.client_id() == c.client_id()) {
             dropped = *it;
             queue.erase(it);
             active.erase({c.client_id(), c.request_id()});
@@ -271,7 +273,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       RequestParts parts = from_msg(m);
       if (parts.model_yaml.empty()) {
         if (m.model_name().empty())
-          throw InputError("request " + m.request_id() + ": neither model_yaml nor model_name given");
+          throw InputError("request " + m.request_id() +
+                           ": neither model_yaml nor model_name given");
         auto it = o.models.find(m.model_name());
         if (it == o.models.end()) {
           std::string known;
@@ -304,11 +307,11 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       if (model_name.empty()) model_name = req.model->name();
       SolveControl ctl;
       ctl.cancel = &j.cancel;
-      const double limit = m.time_limit_s() > 0   ? m.time_limit_s()
-                           : req.time_limit > 0   ? req.time_limit
-                                                  : o.default_time_limit_s;
-      ctl.deadline = t0 + std::chrono::duration_cast<Clock::duration>(
-                              std::chrono::duration<double>(limit));
+      const double limit = m.time_limit_s() > 0 ? m.time_limit_s()
+                           : req.time_limit > 0 ? req.time_limit
+                                                : o.default_time_limit_s;
+      ctl.deadline =
+          t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(limit));
       ctl.progress = [&j](const char* stage, double f) {
         std::lock_guard<std::mutex> lk(j.mu);
         j.stage = stage;
@@ -350,10 +353,13 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         std::lock_guard<std::mutex> lk(mu);
         shutting = stopping;
       }
-      reply_error(m, e.timed_out() ? "timeout" : shutting ? "shutdown" : "cancelled",
-                  shutting && !e.timed_out() ? "server " + id + " shut down during the solve"
-                                             : e.what(),
-                  j.client_prefix);
+      reply_error(
+          m,
+          e.timed_out() ? "timeout"
+          : shutting    ? "shutdown"
+                        : "cancelled",
+          shutting && !e.timed_out() ? "server " + id + " shut down during the solve" : e.what(),
+          j.client_prefix);
     } catch (const SolverError& e) {
       reply_error(m, "failed", e.what(), j.client_prefix);
     } catch (const std::exception& e) {
@@ -422,9 +428,8 @@ void Server::run() {
   s.publish_status(false);
   for (int i = 0; i < s.o.workers; ++i) s.workers.emplace_back([&s] { s.work(); });
   s.ticker = std::thread([&s] { s.tick(); });
-  s.log("serving on domain " + std::to_string(s.o.domain) + " with " +
-        std::to_string(s.o.workers) + " worker(s)" +
-        (s.store ? ", store " + s.store->path() : std::string(", no store")),
+  s.log("serving on domain " + std::to_string(s.o.domain) + " with " + std::to_string(s.o.workers) +
+            " worker(s)" + (s.store ? ", store " + s.store->path() : std::string(", no store")),
         true);
   {
     std::unique_lock<std::mutex> lk(s.stop_mu);

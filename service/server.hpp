@@ -25,7 +25,7 @@ struct ServerOptions {
   int domain = 0;
   int workers = 1;
   int queue_capacity = 64;
-  std::string store_path;  ///< "" = no store
+  std::string store_path;   ///< "" = no store
   std::string profile_xml;  ///< "" = loopback-only profile
   std::string server_id;    ///< "" = "<hostname>-<pid>"
   double default_time_limit_s = 600;

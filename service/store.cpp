@@ -67,8 +67,8 @@ StoredTrajectory make_stored(const RequestParts& parts, const std::string& hash,
 }
 
 TrajectoryStore::TrajectoryStore(const std::string& path) : path_(path) {
-  if (sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE |
-                                               SQLITE_OPEN_FULLMUTEX,
+  if (sqlite3_open_v2(path.c_str(), &db_,
+                      SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
                       nullptr) != SQLITE_OK) {
     std::string m = db_ ? sqlite3_errmsg(db_) : "out of memory";
     sqlite3_close(db_);
@@ -120,8 +120,8 @@ bool TrajectoryStore::insert(const StoredTrajectory& t) {
     sqlite3_bind_int64(st.s, 12, rows);
     sqlite3_bind_int64(st.s, 13, cols);
     Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm = t.table.data;
-    sqlite3_bind_blob64(st.s, 14, rm.data(), static_cast<sqlite3_uint64>(rm.size()) * sizeof(double),
-                        SQLITE_TRANSIENT);
+    sqlite3_bind_blob64(st.s, 14, rm.data(),
+                        static_cast<sqlite3_uint64>(rm.size()) * sizeof(double), SQLITE_TRANSIENT);
     if (sqlite3_step(st.s) != SQLITE_DONE)
       throw std::runtime_error(std::string("sqlite insert: ") + sqlite3_errmsg(db_));
     const bool inserted = sqlite3_changes(db_) > 0;
@@ -136,9 +136,10 @@ bool TrajectoryStore::insert(const StoredTrajectory& t) {
 std::optional<StoredTrajectory> TrajectoryStore::find(const char* column, const std::string& key) {
   std::lock_guard<std::mutex> lk(mu_);
   std::string sql =
-      std::string("SELECT id, request_hash, created_utc, method, model_name, model_hash, model_yaml,"
-                  " request_text, summary_json, columns_json, units_json, rows, cols, data FROM "
-                  "trajectories WHERE ") +
+      std::string(
+          "SELECT id, request_hash, created_utc, method, model_name, model_hash, model_yaml,"
+          " request_text, summary_json, columns_json, units_json, rows, cols, data FROM "
+          "trajectories WHERE ") +
       column + " = ?";
   Stmt st(db_, sql.c_str());
   st.text(1, key);

@@ -7,7 +7,8 @@
 //   trajectories(id TEXT PRIMARY KEY, request_hash TEXT UNIQUE, created_utc TEXT, method TEXT,
 //                model_name TEXT, model_hash TEXT, model_yaml TEXT, request_text TEXT,
 //                summary_json TEXT, columns_json TEXT, units_json TEXT, rows INTEGER,
-//                cols INTEGER, data BLOB)       -- data: rows × cols little-endian doubles, row-major
+//                cols INTEGER, data BLOB)       -- data: rows × cols little-endian doubles,
+//                row-major
 #pragma once
 
 #include <mutex>

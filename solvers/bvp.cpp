@@ -13,10 +13,14 @@ namespace flexinv {
 
 const char* bvp_status_name(BvpStatus s) {
   switch (s) {
-    case BvpStatus::converged: return "converged";
-    case BvpStatus::mesh_limit: return "mesh limit reached";
-    case BvpStatus::singular_jacobian: return "singular Jacobian";
-    case BvpStatus::newton_failure: return "Newton iteration failed";
+    case BvpStatus::converged:
+      return "converged";
+    case BvpStatus::mesh_limit:
+      return "mesh limit reached";
+    case BvpStatus::singular_jacobian:
+      return "singular Jacobian";
+    case BvpStatus::newton_failure:
+      return "Newton iteration failed";
   }
   return "unknown";
 }
@@ -24,7 +28,6 @@ const char* bvp_status_name(BvpStatus s) {
 namespace {
 
 using SpMat = Eigen::SparseMatrix<double>;
-
 
 // LU with partial pivoting of a banded matrix (kl below, ku above the diagonal), rows stored as
 // windows [i − kl, i + ku + kl] (room for the fill that pivoting brings, as in LAPACK's dgbtrf).
@@ -215,7 +218,8 @@ class Collocation {
     for (int i = 0; i + 1 < m; ++i) {
       const double h = x_[i + 1] - x_[i];
       double acc = 0;
-      for (auto [s, w] : {std::pair{s1, 49.0 / 90}, std::pair{0.5, 32.0 / 45}, std::pair{s2, 49.0 / 90}}) {
+      for (auto [s, w] :
+           {std::pair{s1, 49.0 / 90}, std::pair{0.5, 32.0 / 45}, std::pair{s2, 49.0 / 90}}) {
         cubic_hermite(Y.col(i), F.col(i), Y.col(i + 1), F.col(i + 1), h, s, y, &yp);
         f_into(x_[i] + s * h, y.data(), p, fx);
         Vec r = (yp - fx).cwiseQuotient((1.0 + fx.cwiseAbs().array()).matrix());
@@ -234,7 +238,8 @@ class Collocation {
 
 double scaled_max(const Vec& d, const Vec& z) {
   double s = 0;
-  for (Eigen::Index i = 0; i < d.size(); ++i) s = std::max(s, std::abs(d[i]) / (1 + std::abs(z[i])));
+  for (Eigen::Index i = 0; i < d.size(); ++i)
+    s = std::max(s, std::abs(d[i]) / (1 + std::abs(z[i])));
   return s;
 }
 
@@ -276,7 +281,8 @@ BvpStatus newton(const BvpProblem& P, const Vec& x, Mat& Y, Vec& p, const BvpOpt
       std::vector<int> side(nb, 0);  // 1: start only, 2: end only, 3: both
       for (const auto& e : T)
         if (e.row() >= r0 && e.value() != 0.0)
-          side[e.row() - r0] |= e.col() < n ? 1 : (e.col() >= n * (m - 1) && e.col() < n * m ? 2 : 3);
+          side[e.row() - r0] |=
+              e.col() < n ? 1 : (e.col() >= n * (m - 1) && e.col() < n * m ? 2 : 3);
       banded = k == 0;
       int starts = 0;
       for (int r = 0; r < nb; ++r) {
@@ -428,13 +434,14 @@ BvpSolution solve_bvp_impl(const BvpProblem& P, const Vec& x0, const Mat& y0, co
     }
     // Refinement that no longer lowers the residual: the right-hand side is at its round-off
     // (its noise divided by ever smaller intervals grows) — stop instead of exhausting the mesh.
-    if (rms.maxCoeff() < 0.5 * best) best = rms.maxCoeff(), stalled = 0;
+    if (rms.maxCoeff() < 0.5 * best)
+      best = rms.maxCoeff(), stalled = 0;
     else if (++stalled >= 4) {
       sol.status = BvpStatus::mesh_limit;
       std::ostringstream os;
       os.precision(3);
-      os << "the residual stagnates at " << best << " > tol " << opt.tol << " ("
-         << x.size() << " nodes): the right-hand side is not accurate enough for this tolerance";
+      os << "the residual stagnates at " << best << " > tol " << opt.tol << " (" << x.size()
+         << " nodes): the right-hand side is not accurate enough for this tolerance";
       sol.message = os.str();
       return sol;
     }
@@ -460,8 +467,7 @@ BvpSolution solve_bvp_impl(const BvpProblem& P, const Vec& x0, const Mat& y0, co
       sol.status = BvpStatus::newton_failure;
       std::ostringstream os;
       os.precision(3);
-      os << "the boundary conditions are met only to " << sol.bc_residual << " > bc_tol "
-         << bc_tol;
+      os << "the boundary conditions are met only to " << sol.bc_residual << " > bc_tol " << bc_tol;
       sol.message = os.str();
       return sol;
     }
@@ -482,9 +488,9 @@ BvpSolution solve_bvp_impl(const BvpProblem& P, const Vec& x0, const Mat& y0, co
 
 }  // namespace
 
-BvpSolution solve_bvp_continuation(const std::function<BvpProblem(double)>& family,
-                                   double lambda0, double lambda1, int steps, const Vec& x0,
-                                   const Mat& y0, const Vec& p0, const BvpOptions& opt) {
+BvpSolution solve_bvp_continuation(const std::function<BvpProblem(double)>& family, double lambda0,
+                                   double lambda1, int steps, const Vec& x0, const Mat& y0,
+                                   const Vec& p0, const BvpOptions& opt) {
   const bool geometric = lambda0 > 0 && lambda1 > 0;
   auto between = [&](double a, double b, double s) {
     return geometric ? a * std::pow(b / a, s) : a + (b - a) * s;
@@ -515,8 +521,8 @@ BvpSolution solve_bvp_continuation(const std::function<BvpProblem(double)>& fami
       }
       if (++halvings > 8) {
         char buf[96];
-        std::snprintf(buf, sizeof buf, "continuation stopped at λ = %g (could not reach %g): ",
-                      lam, next);
+        std::snprintf(buf, sizeof buf, "continuation stopped at λ = %g (could not reach %g): ", lam,
+                      next);
         sol.status = trial.status;  // the last converged solution, flagged with the failure
         sol.message = buf + trial.message;
         return sol;

@@ -43,10 +43,10 @@ enum class BvpStatus { converged = 0, mesh_limit = 1, singular_jacobian = 2, new
 const char* bvp_status_name(BvpStatus s);
 
 struct BvpOptions {
-  double tol = 1e-3;     ///< RMS of the relative collocation residual per interval
-  double bc_tol = 0;     ///< max |g|; 0: tol
+  double tol = 1e-3;  ///< RMS of the relative collocation residual per interval
+  double bc_tol = 0;  ///< max |g|; 0: tol
   int max_nodes = 10000;
-  int max_newton = 30;   ///< Newton iterations per mesh
+  int max_newton = 30;  ///< Newton iterations per mesh
   /// Called before every Newton iteration (e.g. to throw on cancellation); may be empty.
   std::function<void()> check;
 };
@@ -54,10 +54,10 @@ struct BvpOptions {
 struct BvpSolution {
   BvpStatus status = BvpStatus::newton_failure;
   std::string message;
-  Vec x;             ///< mesh (m nodes)
-  Mat y, yp;         ///< n × m values and derivatives f at the nodes
-  Vec p;             ///< parameters
-  Vec rms_residuals; ///< per interval
+  Vec x;              ///< mesh (m nodes)
+  Mat y, yp;          ///< n × m values and derivatives f at the nodes
+  Vec p;              ///< parameters
+  Vec rms_residuals;  ///< per interval
   double bc_residual = 0;
   int newton_iterations = 0, mesh_refinements = 0;
   bool ok() const { return status == BvpStatus::converged; }

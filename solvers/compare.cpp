@@ -79,13 +79,15 @@ Comparison compare(const Request& req, const CompareOptions& opt, const SolveCon
     }
     cmp.methods.push_back(std::move(row));
   }
-  double t_first = req.t_start(), t_grid_end = req.t_start() + (req.samples() - 1) / req.sample_rate;
+  double t_first = req.t_start(),
+         t_grid_end = req.t_start() + (req.samples() - 1) / req.sample_rate;
   for (const MethodComparison& row : cmp.methods)
     if (row.message.empty() && row.inversion.samples() > 0) {
       t_first = std::min(t_first, row.inversion.t[0]);
       t_grid_end = std::max(t_grid_end, row.inversion.t[row.inversion.samples() - 1]);
     }
-  const Eigen::Index N = static_cast<Eigen::Index>(std::llround((t_grid_end - t_first) * req.sample_rate)) + 1;
+  const Eigen::Index N =
+      static_cast<Eigen::Index>(std::llround((t_grid_end - t_first) * req.sample_rate)) + 1;
   const Eigen::Index Ns = static_cast<Eigen::Index>(std::llround(opt.settle * req.sample_rate));
   cmp.t.resize(N + Ns);
   for (Eigen::Index k = 0; k < N + Ns; ++k)
@@ -97,8 +99,8 @@ Comparison compare(const Request& req, const CompareOptions& opt, const SolveCon
     cmp.yd.row(k) = Yd.col(0).transpose();
   }
   // The plant rests on the path's start.
-  RestState rest = rest_state(plant, plant_out, cmp.t[0], cmp.yd.row(0).transpose(),
-                              plant.initial_q());
+  RestState rest =
+      rest_state(plant, plant_out, cmp.t[0], cmp.yd.row(0).transpose(), plant.initial_q());
 
   for (MethodComparison& row : cmp.methods) {
     if (!row.message.empty()) continue;
@@ -143,8 +145,7 @@ Comparison compare(const Request& req, const CompareOptions& opt, const SolveCon
         ee += E;
       }
       row.elastic_peak = std::max(row.elastic_peak, E);
-      if (cmp.t[k] > cmp.path_end)
-        row.residual_vibration = std::max(row.residual_vibration, e);
+      if (cmp.t[k] > cmp.path_end) row.residual_vibration = std::max(row.residual_vibration, e);
     }
     row.track_rms = std::sqrt(se / static_cast<double>(N));
     row.elastic_mean = ee / static_cast<double>(N);

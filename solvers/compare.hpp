@@ -36,8 +36,8 @@ struct MethodComparison {
   std::string message;  ///< why the method or its plant run failed
   Summary summary;      ///< of the inversion
   std::vector<double> peak_input, rms_input;
-  double track_max = 0, track_rms = 0;  ///< [output units]
-  double residual_vibration = 0;        ///< [output units]
+  double track_max = 0, track_rms = 0;        ///< [output units]
+  double residual_vibration = 0;              ///< [output units]
   double elastic_peak = 0, elastic_mean = 0;  ///< [J]
   Trajectory inversion;
   SimulationResult plant_run;  ///< on the extended grid

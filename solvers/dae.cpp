@@ -16,18 +16,18 @@
 
 #include "problems/errors.hpp"
 #include "problems/path.hpp"
+#include "problems/text.hpp"
 #include "solvers/hermite.hpp"
 #include "solvers/replay.hpp"
-#include "problems/text.hpp"
 
 namespace flexinv {
 
 namespace {
 
-
 std::string eigen_text(const std::complex<double>& z) {
   if (std::abs(z.imag()) <= 1e-9 * std::abs(z)) return num_text(z.real(), 5);
-  return num_text(z.real(), 5) + (z.imag() < 0 ? " - " : " + ") + num_text(std::abs(z.imag()), 5) + "i";
+  return num_text(z.real(), 5) + (z.imag() < 0 ? " - " : " + ") + num_text(std::abs(z.imag()), 5) +
+         "i";
 }
 
 std::string output_names(const Model& m, const std::vector<int>& out) {
@@ -180,8 +180,8 @@ void DaeInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout,
   solve_algebraic_for(w.Yd, t, x, u, w, Fout, at);
 }
 
-void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Work& w,
-                                     Vec* Fout, ServoConstraints::Instant* at) const {
+void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Work& w, Vec* Fout,
+                                     ServoConstraints::Instant* at) const {
   const int m = servo_->m(), nS = servo_->p();
   auto refresh = [&] {
     Mat J = servo_->jacobian(x, u), A(nS + m, nS + m);
@@ -215,8 +215,7 @@ void DaeInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Wo
     if (!d.allFinite()) break;
     apply(d);
     double size = 0;
-    for (int c = 0; c < nS; ++c)
-      size = std::max(size, std::abs(d[c]) / (1 + std::abs(x[S_[c]])));
+    for (int c = 0; c < nS; ++c) size = std::max(size, std::abs(d[c]) / (1 + std::abs(x[S_[c]])));
     size = std::max(size, d.tail(m).cwiseAbs().maxCoeff() / (1 + u.cwiseAbs().maxCoeff()));
     if (size <= 1e-11) {  // see above
       converged = true;
@@ -335,7 +334,6 @@ struct Ida {
   Ida(const Ida&) = delete;
   Ida& operator=(const Ida&) = delete;
 };
-
 
 }  // namespace
 
@@ -478,7 +476,9 @@ InversionResult ServoGrid::finish(const SolveControl& control) {
           ug = (1 - th) * tr.u.row(k).transpose() + th * tr.u.row(k1).transpose();
         }
         if (nN > 0) {
-          auto xc = [&](Eigen::Index row, int c) { return c < n ? tr.q(row, c) : tr.v(row, c - n); };
+          auto xc = [&](Eigen::Index row, int c) {
+            return c < n ? tr.q(row, c) : tr.v(row, c - n);
+          };
           Vec y0(nN), y1(nN);
           for (int j = 0; j < nN; ++j) y0[j] = xc(k, Nd[j]), y1[j] = xc(k1, Nd[j]);
           Vec xn;
@@ -605,8 +605,9 @@ InversionResult invert_dae(const Request& req, const SolveControl& control) {
     for (Eigen::Index i = 0; i < inv.zero_dynamics().size(); ++i)
       rho = std::max(rho, std::abs(inv.zero_dynamics()[i]));
     note = "internal dynamics of dimension " + std::to_string(nN) +
-           (re < -1e-6 * rho ? " (stable zero dynamics, slowest decay rate " + num_text(-re, 4) + " 1/s)"
-                             : " (marginally stable zero dynamics: undamped internal modes)");
+           (re < -1e-6 * rho
+                ? " (stable zero dynamics, slowest decay rate " + num_text(-re, 4) + " 1/s)"
+                : " (marginally stable zero dynamics: undamped internal modes)");
   }
   s.message = s.message.empty() ? note : s.message + "; " + note;
   return res;

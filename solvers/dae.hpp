@@ -64,9 +64,9 @@ class DaeInverse {
     Mat H;
     bool have = false;
     long evaluations = 0, jacobians = 0;  ///< servo-constraint evaluations / exact Jacobians
-    Mat Yd;              // path derivatives
-    Vec d, Hy;           // step, H · ΔF
-    Eigen::RowVectorXd dH;  // dᵀ H
+    Mat Yd;                               // path derivatives
+    Vec d, Hy;                            // step, H · ΔF
+    Eigen::RowVectorXd dH;                // dᵀ H
   };
   /// Solves φ = 0, ψ = 0 at t for x_S and u, x_N = x[differential()] fixed; x and u hold the
   /// guess on entry. Throws InfeasibleError (out of reach, singular) with the time. If F is
@@ -126,9 +126,9 @@ class ServoGrid {
   InversionResult res_;
   DaeInverse::Work work_;
   ServoConstraints::Instant at_;
-  Vec F_;                                  // servo residual of the last sample
+  Vec F_;  // servo residual of the last sample
   double residual_max_ = 0, path_error_max_ = 0;
-  std::vector<double> servo_max_;          // per derivative order
+  std::vector<double> servo_max_;  // per derivative order
 };
 
 /// `method: dae` for a request.

@@ -12,8 +12,8 @@
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/model_io.hpp"
-#include "problems/yaml_field.hpp"
 #include "problems/text.hpp"
+#include "problems/yaml_field.hpp"
 
 namespace flexinv {
 
@@ -102,7 +102,7 @@ struct Context {
   Measurement data;
   std::vector<char> fit;  ///< samples of the fit part
   ValidateOptions vo;
-  DataComparison base;    ///< baseline model on the whole record
+  DataComparison base;  ///< baseline model on the whole record
 };
 
 struct Evaluation {
@@ -117,12 +117,15 @@ Evaluation evaluate(const Context& cx, const Candidate& c, const std::vector<dou
     ev.node = c.build(x);
     auto model = load_model(Field(ev.node, cx.origin));
     DataComparison cmp = compare_to_measurement(*model, cx.data, cx.vo);
-    if (c.refine) ev.cost = c.refine(x, cmp, &ev.extra, &ev.node);
-    else ev.cost = mean_nrmse(cmp, cx.fit);
+    if (c.refine)
+      ev.cost = c.refine(x, cmp, &ev.extra, &ev.node);
+    else
+      ev.cost = mean_nrmse(cmp, cx.fit);
     if (!std::isfinite(ev.cost)) ev.cost = std::numeric_limits<double>::infinity();
   } catch (const std::exception& e) {
     // out of the model's valid range, or the comparison failed: not a candidate value
-    if (std::getenv("FLEXINV_DIAGNOSE_TRACE")) std::fprintf(stderr, "  %s: %s\n", c.effect.c_str(), e.what());
+    if (std::getenv("FLEXINV_DIAGNOSE_TRACE"))
+      std::fprintf(stderr, "  %s: %s\n", c.effect.c_str(), e.what());
   }
   return ev;
 }
@@ -137,11 +140,13 @@ Validation validate(const Model& model, const Measurement& data, const ValidateO
   V.t_to = std::min(opt.t_to, data.t(data.t.size() - 1));
   if (opt.score_mask.empty()) {
     long n = 0;
-    for (Eigen::Index k = 0; k < data.t.size(); ++k) n += data.t(k) >= V.t_from && data.t(k) <= V.t_to;
+    for (Eigen::Index k = 0; k < data.t.size(); ++k)
+      n += data.t(k) >= V.t_from && data.t(k) <= V.t_to;
     if (n < 2)
       throw InputError(data.origin + ": the scored window " + num_text(opt.t_from) + " .. " +
-                       num_text(opt.t_to) + " s holds " + std::to_string(n) + " samples; the data span " +
-                       num_text(data.t(0)) + " .. " + num_text(data.t(data.t.size() - 1)) + " s");
+                       num_text(opt.t_to) + " s holds " + std::to_string(n) +
+                       " samples; the data span " + num_text(data.t(0)) + " .. " +
+                       num_text(data.t(data.t.size() - 1)) + " s");
   }
   V.held_modes = held_modes(model, c.driven);
   const double rate = data.rate_hz();
@@ -149,11 +154,14 @@ Validation validate(const Model& model, const Measurement& data, const ValidateO
   const Vec drive = c.a.col(c.driven.at(0));
   double s = 0;
   for (const Channel& ch : c.channels) {
-    ChannelReport r{ch.name, ch.unit, ch.kind,
+    ChannelReport r{ch.name,
+                    ch.unit,
+                    ch.kind,
                     opt.score_mask.empty()
                         ? channel_error(c.t, ch.measured, ch.model, V.t_from, V.t_to)
                         : channel_error(c.t, ch.measured, ch.model, opt.score_mask),
-                    {}, {}};
+                    {},
+                    {}};
     if (ch.kind == "sensor") {
       // Only where the smoothed hub acceleration has content (the filter's pass band).
       const double f_max = 2.5 * rate / opt.smoothing_window;
@@ -161,7 +169,8 @@ Validation validate(const Model& model, const Measurement& data, const ValidateO
         const Vec& y = modes == &r.measured_modes ? ch.measured : ch.model;
         for (const Peak& p : find_peaks(transfer(drive, y, rate, seg), 3.0, 8, 2.0))
           if (p.f_hz <= f_max) modes->push_back(p);
-        std::sort(modes->begin(), modes->end(), [](const Peak& a, const Peak& b) { return a.f_hz < b.f_hz; });
+        std::sort(modes->begin(), modes->end(),
+                  [](const Peak& a, const Peak& b) { return a.f_hz < b.f_hz; });
       }
     }
     s += r.error.nrmse;
@@ -228,25 +237,26 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     return false;
   };
   std::string target;  // the input the candidates built now act on
-  auto effect_candidate = [&](const std::string& type_, std::vector<std::string> names,
-                              std::vector<double> x0, std::vector<double> lo, std::vector<double> hi,
-                              std::function<EffectSpec(const std::vector<double>&)> spec,
-                              std::string evidence) {
-    Candidate c;
-    c.effect = type_;
-    c.names = std::move(names);
-    c.x0 = std::move(x0);
-    c.lo = std::move(lo);
-    c.hi = std::move(hi);
-    YAML::Node r = cx.root;
-    c.build = [r, spec](const std::vector<double>& x) { return with_effect(r, spec(x)); };
-    c.evidence = std::move(evidence);
-    c.target = target;
-    cands.push_back(std::move(c));
-  };
+  auto effect_candidate =
+      [&](const std::string& type_, std::vector<std::string> names, std::vector<double> x0,
+          std::vector<double> lo, std::vector<double> hi,
+          std::function<EffectSpec(const std::vector<double>&)> spec, std::string evidence) {
+        Candidate c;
+        c.effect = type_;
+        c.names = std::move(names);
+        c.x0 = std::move(x0);
+        c.lo = std::move(lo);
+        c.hi = std::move(hi);
+        YAML::Node r = cx.root;
+        c.build = [r, spec](const std::vector<double>& x) { return with_effect(r, spec(x)); };
+        c.evidence = std::move(evidence);
+        c.target = target;
+        cands.push_back(std::move(c));
+      };
   // A physical parameter of the model file: `set` writes the value into a copy of the file.
   auto parameter_candidate = [&](const std::string& name, double v0, double lo, double hi,
-                                 std::function<void(YAML::Node&, double)> set, std::string evidence) {
+                                 std::function<void(YAML::Node&, double)> set,
+                                 std::string evidence) {
     Candidate c;
     c.effect = "parameter:" + name;
     c.names = {name};
@@ -279,7 +289,8 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     const double A_rms = std::sqrt((delivered.array() - delivered.mean()).square().mean());
     const double scale = std::max(A_rms, 1e-12);
     Vec sgn = omega.unaryExpr([](double w) { return std::tanh(w / 0.01); });
-    const double rho_s = correlation(-e, sgn), rho_v = correlation(-e, omega), rho_a = correlation(e, alpha);
+    const double rho_s = correlation(-e, sgn), rho_v = correlation(-e, omega),
+                 rho_a = correlation(e, alpha);
     const double tc0 = std::max(0.0, -e.dot(sgn) / std::max(sgn.squaredNorm(), 1e-300));
     const double b0 = std::max(0.0, -e.dot(omega) / std::max(omega.squaredNorm(), 1e-300));
     if (!has_effect("coulomb_friction", in0))
@@ -289,18 +300,21 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
           // dv up to 0.05 rad/s: a wider dead zone would let the stick law absorb noise.
           {0.0, 1e-9, 1e-4}, {std::max(3 * tc0, 0.5 * scale), std::max(5 * tc0, 0.5 * scale), 0.05},
           [in0](const std::vector<double>& x) {
-            return EffectSpec{"coulomb_friction", in0, "", {{"tau_c", x[0]}, {"tau_s", x[1]}, {"dv", x[2]}}, {}};
+            return EffectSpec{
+                "coulomb_friction", in0, "", {{"tau_c", x[0]}, {"tau_s", x[1]}, {"dv", x[2]}}, {}};
           },
           "residual hub torque follows sign(velocity) (correlation " + g3(rho_s) + ", " + g3(tc0) +
               " N m): Coulomb friction");
     if (!has_effect("viscous_friction", in0))
       effect_candidate(
           "viscous_friction", {"b"}, {std::max(b0, 1e-6)}, {0.0},
-          {std::max(3 * b0, 2 * scale / std::max(std::sqrt(omega.squaredNorm() / omega.size()), 1e-9))},
+          {std::max(3 * b0,
+                    2 * scale / std::max(std::sqrt(omega.squaredNorm() / omega.size()), 1e-9))},
           [in0](const std::vector<double>& x) {
             return EffectSpec{"viscous_friction", in0, "", {{"b", x[0]}}, {}};
           },
-          "residual hub torque follows the velocity (correlation " + g3(rho_v) + "): viscous friction");
+          "residual hub torque follows the velocity (correlation " + g3(rho_v) +
+              "): viscous friction");
     // Lag of the delivered torque behind the needed one (on the whole record: it needs contiguous
     // samples; it only gives the search its start).
     const Eigen::Index n = N;
@@ -309,7 +323,8 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     int lag = 0;
     for (int L = 0; L <= maxlag && L < n / 4; ++L) {
       // needed(t) = delivered(t − d): the needed torque follows the delivered one by d.
-      const double r = correlation(torque->model.segment(L, n - L), torque->measured.segment(0, n - L));
+      const double r =
+          correlation(torque->model.segment(L, n - L), torque->measured.segment(0, n - L));
       if (r > best) {
         best = r;
         lag = L;
@@ -318,7 +333,9 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     if (!has_effect("input_delay", in0))
       effect_candidate(
           "input_delay", {"d"}, {std::max(lag / rate, 1.0 / rate)}, {0.0}, {0.05},
-          [in0](const std::vector<double>& x) { return EffectSpec{"input_delay", in0, "", {{"d", x[0]}}, {}}; },
+          [in0](const std::vector<double>& x) {
+            return EffectSpec{"input_delay", in0, "", {{"d", x[0]}}, {}};
+          },
           "the needed torque follows the delivered one best " + num_text(1000 * lag / rate) +
               " ms later (cross-correlation " + g3(best) + "): input delay");
     const double umax = u_fit.cwiseAbs().maxCoeff();
@@ -334,7 +351,8 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
           ++ns;
         }
       }
-      const double ratio = (nb && ns && small > 0) ? std::sqrt(big / nb) / std::sqrt(small / ns) : 1.0;
+      const double ratio =
+          (nb && ns && small > 0) ? std::sqrt(big / nb) / std::sqrt(small / ns) : 1.0;
       if (!has_effect("actuator_saturation", in0) && umax > 0)
         effect_candidate(
             "actuator_saturation", {"limit"}, {0.8 * umax}, {0.02 * umax}, {umax},
@@ -362,14 +380,19 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
       cand.target = target;
       YAML::Node r = cx.root;
       cand.build = [r, in0](const std::vector<double>& x) {
-        return with_effect(r, EffectSpec{"motor_electrical", in0, "", {{"R", 1.0}, {"L", x[2]}, {"k_t", x[0]}, {"k_e", x[1]}}, {}});
+        return with_effect(r, EffectSpec{"motor_electrical",
+                                         in0,
+                                         "",
+                                         {{"R", 1.0}, {"L", x[2]}, {"k_t", x[0]}, {"k_e", x[1]}},
+                                         {}});
       };
       cand.evidence = "the needed hub torque is " + g3(c(0)) + " x " + in0 + " " +
                       (c(1) < 0 ? "- " : "+ ") + g3(std::abs(c(1))) +
                       " x velocity: a voltage input through an armature with back-EMF";
       cands.push_back(std::move(cand));
     }
-    if (type == "flexible_link" && !has_effect("backlash", in0) && !has_effect("motor_electrical", in0)) {
+    if (type == "flexible_link" && !has_effect("backlash", in0) &&
+        !has_effect("motor_electrical", in0)) {
       // A gap: the hub gets nothing while the motor crosses it, just after the command turns.
       const int after = std::max(1, static_cast<int>(0.02 * rate));
       double near = 0, far = 0;
@@ -379,7 +402,8 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
         (since <= after ? near : far) += e(k) * e(k);
         ++(since <= after ? nn : nfar);
       }
-      const double turn_ratio = nn && nfar && far > 0 ? std::sqrt(near / nn) / std::sqrt(far / nfar) : 1.0;
+      const double turn_ratio =
+          nn && nfar && far > 0 ? std::sqrt(near / nn) / std::sqrt(far / nfar) : 1.0;
       const double J0 = dynamic_cast<const FlexibleLink&>(bare_model(*base)).params().J_hub;
       Candidate c;
       c.effect = "backlash";
@@ -387,17 +411,20 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
       c.x0 = {0.002, 0.3 * J0};
       c.lo = {1e-5, 0.02 * J0};
       c.hi = {0.05, 0.9 * J0};
-      c.fixed = {"J_hub = the model's J_hub - J_motor (the model's hub inertia held both)",
-                 "contact stiffness and damping: defaults (the comparison takes the contact as rigid)"};
+      c.fixed = {
+          "J_hub = the model's J_hub - J_motor (the model's hub inertia held both)",
+          "contact stiffness and damping: defaults (the comparison takes the contact as rigid)"};
       c.target = target;
       YAML::Node r = cx.root;
       c.build = [r, in0, J0](const std::vector<double>& x) {
-        YAML::Node n = with_effect(r, EffectSpec{"backlash", in0, "", {{"width", x[0]}, {"J_motor", x[1]}}, {}});
+        YAML::Node n = with_effect(
+            r, EffectSpec{"backlash", in0, "", {{"width", x[0]}, {"J_motor", x[1]}}, {}});
         n["parameters"]["J_hub"] = J0 - x[1];
         return n;
       };
       c.evidence = "the residual hub torque is " + g3(turn_ratio) + "x larger in the " +
-                   num_text(1000.0 * after / rate) + " ms after the delivered torque turns: the motor crosses a gap (backlash)";
+                   num_text(1000.0 * after / rate) +
+                   " ms after the delivered torque turns: the motor crosses a gap (backlash)";
       cands.push_back(std::move(c));
     }
     if (type == "flexible_link")
@@ -406,14 +433,19 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
         const double v0 = p == "J_hub" ? lp.J_hub : lp.m_tip;
         if (!(v0 > 0)) continue;
         parameter_candidate(p, v0, 0.4 * v0, 2.5 * v0, link_parameter(p),
-                            p == "J_hub" ? "residual hub torque follows the hub acceleration (correlation " + g3(rho_a) + "): inertia"
-                                         : "payload mass changes hub inertia and mode frequencies");
+                            p == "J_hub"
+                                ? "residual hub torque follows the hub acceleration (correlation " +
+                                      g3(rho_a) + "): inertia"
+                                : "payload mass changes hub inertia and mode frequencies");
       }
   }
 
   // Residual spectra of the sensors: peaks with and without a model mode near them.
   const std::vector<Peak>& modes = D.baseline.held_modes;
-  struct Unexplained { std::string sensor; Peak peak; };
+  struct Unexplained {
+    std::string sensor;
+    Peak peak;
+  };
   std::vector<Unexplained> lonely;
   std::string shifted;
   for (size_t i = 0; i < sensors.size(); ++i) {
@@ -429,10 +461,12 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
       if (std::getenv("FLEXINV_DIAGNOSE_TRACE"))
         std::fprintf(stderr, "  residual peak %s %.3f Hz prominence %.3g (nearest mode %.3g Hz)\n",
                      ch.name.c_str(), p.f_hz, p.prominence, nf);
-      if (nearest > 0.1 * p.f_hz) lonely.push_back({ch.name, p});
+      if (nearest > 0.1 * p.f_hz)
+        lonely.push_back({ch.name, p});
       else if (shifted.empty())
-        shifted = "residual peak at " + num_text(std::round(p.f_hz * 10) / 10) + " Hz in " + ch.name +
-                  " next to the model mode at " + num_text(std::round(nf * 10) / 10) + " Hz";
+        shifted = "residual peak at " + num_text(std::round(p.f_hz * 10) / 10) + " Hz in " +
+                  ch.name + " next to the model mode at " + num_text(std::round(nf * 10) / 10) +
+                  " Hz";
     }
   }
   std::sort(lonely.begin(), lonely.end(), [](const Unexplained& a, const Unexplained& b) {
@@ -453,7 +487,8 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   for (const Unexplained& u : lonely) {
     if (sensors.empty() || tried.size() >= 2 || u.peak.f_hz < 2.0) continue;
     bool distinct = true;
-    for (const auto& t : tried) distinct = distinct && std::abs(t.peak.f_hz - u.peak.f_hz) > 0.1 * u.peak.f_hz;
+    for (const auto& t : tried)
+      distinct = distinct && std::abs(t.peak.f_hz - u.peak.f_hz) > 0.1 * u.peak.f_hz;
     if (!distinct) continue;
     tried.push_back(u);
     Candidate cand;
@@ -467,16 +502,21 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     for (const Channel* c : sensors) names.push_back(c->name);
     YAML::Node r = cx.root;
     auto spec = [first_input, names](const std::vector<double>& x, const std::vector<double>& g) {
-      EffectSpec s{"extra_mode", first_input, "", {{"frequency", x[0]}, {"zeta", x[1]}, {"input_gain", 1.0}}, {}};
-      for (size_t i = 0; i < names.size(); ++i) s.gains.emplace_back(names[i], g.empty() ? 1.0 : g[i]);
+      EffectSpec s{"extra_mode",
+                   first_input,
+                   "",
+                   {{"frequency", x[0]}, {"zeta", x[1]}, {"input_gain", 1.0}},
+                   {}};
+      for (size_t i = 0; i < names.size(); ++i)
+        s.gains.emplace_back(names[i], g.empty() ? 1.0 : g[i]);
       return s;
     };
     cand.build = [r, spec](const std::vector<double>& x) { return with_effect(r, spec(x, {})); };
     const DataComparison* basefit = &cx.base;
     const std::vector<char>* fit = &cx.fit;
-    cand.refine = [basefit, fit, spec, r, names](const std::vector<double>& x, const DataComparison& cmp,
-                                            std::vector<std::pair<std::string, double>>* extra,
-                                            YAML::Node* node) {
+    cand.refine = [basefit, fit, spec, r, names](
+                      const std::vector<double>& x, const DataComparison& cmp,
+                      std::vector<std::pair<std::string, double>>* extra, YAML::Node* node) {
       // The mode adds g·η to each sensor: the best gains are a linear least-squares problem.
       std::vector<double> g;
       double s = 0;
@@ -526,16 +566,19 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
             const Peak* best = &ch.model_modes.front();
             for (const Peak& q : ch.model_modes)
               if (std::abs(q.f_hz - m.f_hz) < std::abs(best->f_hz - m.f_hz)) best = &q;
-            damp = p == "E" ? "in " + ch.name + " the measured mode is at " + num_text(std::round(m.f_hz * 100) / 100) +
-                                  " Hz, the model's at " + num_text(std::round(best->f_hz * 100) / 100) + " Hz"
-                            : "in " + ch.name + " the measured damping ratio is " + g3(m.zeta) +
-                                  ", the model's " + g3(best->zeta);
+            damp = p == "E"
+                       ? "in " + ch.name + " the measured mode is at " +
+                             num_text(std::round(m.f_hz * 100) / 100) + " Hz, the model's at " +
+                             num_text(std::round(best->f_hz * 100) / 100) + " Hz"
+                       : "in " + ch.name + " the measured damping ratio is " + g3(m.zeta) +
+                             ", the model's " + g3(best->zeta);
             break;
           }
-      parameter_candidate(p, v0, p == "zeta" ? std::max(0.2 * v0, 1e-3) : 0.4 * v0,
-                          p == "zeta" ? std::min(5 * v0 + 0.01, 0.5) : 2.5 * v0, link_parameter(p),
-                          damp.empty() ? (p == "E" ? "mode frequencies differ" : "mode damping differs")
-                                       : damp + (p == "E" ? ": stiffness parameter" : ": damping parameter"));
+      parameter_candidate(
+          p, v0, p == "zeta" ? std::max(0.2 * v0, 1e-3) : 0.4 * v0,
+          p == "zeta" ? std::min(5 * v0 + 0.01, 0.5) : 2.5 * v0, link_parameter(p),
+          damp.empty() ? (p == "E" ? "mode frequencies differ" : "mode damping differs")
+                       : damp + (p == "E" ? ": stiffness parameter" : ": damping parameter"));
     }
   }
   if (type == "serial_arm") {
@@ -585,15 +628,16 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   int idx = 0;
   for (Candidate& c : cands) {
     ++idx;
-    say("diagnose: fitting " + c.effect + (c.target.empty() ? "" : " (" + c.target + ")") +
-        " (" + std::to_string(idx) + "/" + std::to_string(cands.size()) + ")");
+    say("diagnose: fitting " + c.effect + (c.target.empty() ? "" : " (" + c.target + ")") + " (" +
+        std::to_string(idx) + "/" + std::to_string(cands.size()) + ")");
     const size_t n = c.names.size();
     std::vector<bool> logscale(n);
     for (size_t i = 0; i < n; ++i) logscale[i] = c.lo[i] > 0 && c.hi[i] / c.lo[i] > 20;
     auto to_phys = [&](const std::vector<double>& z) {
       std::vector<double> x(n);
       for (size_t i = 0; i < n; ++i)
-        x[i] = logscale[i] ? c.lo[i] * std::pow(c.hi[i] / c.lo[i], z[i]) : c.lo[i] + z[i] * (c.hi[i] - c.lo[i]);
+        x[i] = logscale[i] ? c.lo[i] * std::pow(c.hi[i] / c.lo[i], z[i])
+                           : c.lo[i] + z[i] * (c.hi[i] - c.lo[i]);
       return x;
     };
     std::vector<double> z0(n);
@@ -624,7 +668,9 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
     o.set_ftol_rel(1e-5);
     o.set_maxeval(c.effect == "sensor_offset" ? 25 : opt.max_evaluations);
     std::function<double(const std::vector<double>&)> fobj = objective;
-    struct Wrap { std::function<double(const std::vector<double>&)>* f; } w{&fobj};
+    struct Wrap {
+      std::function<double(const std::vector<double>&)>* f;
+    } w{&fobj};
     o.set_min_objective(
         [](unsigned dim, const double* z, double*, void* data) {
           auto* wp = static_cast<Wrap*>(data);
@@ -674,7 +720,8 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
       const double H = (cp - 2 * best.cost + cm) / (h * h);
       // J = NRMSE: σ² = J / (N_eff J″) (Gauss–Newton with white residuals). A neighbour outside
       // the valid range leaves it unknown.
-      f.uncertainty.emplace_back(c.names[i], std::isfinite(H) && H > 0 ? std::sqrt(best.cost / (neff * H)) : std::nan(""));
+      f.uncertainty.emplace_back(
+          c.names[i], std::isfinite(H) && H > 0 ? std::sqrt(best.cost / (neff * H)) : std::nan(""));
     }
     f.model_yaml = emit(best.node);
     try {
@@ -710,7 +757,8 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   }
   std::vector<size_t> order(D.findings.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return D.findings[a].ranked > D.findings[b].ranked; });
+  std::sort(order.begin(), order.end(),
+            [&](size_t a, size_t b) { return D.findings[a].ranked > D.findings[b].ranked; });
   std::vector<Finding> ranked;
   std::vector<std::pair<std::string, DataComparison>> after;
   for (size_t i : order) {
@@ -721,8 +769,9 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   D.after = std::move(after);
   if (!D.findings.empty() && D.findings.front().ranked >= opt.min_improvement) {
     D.verdict = D.findings.front().effect;
-    D.verdict_reason = D.findings.front().evidence + "; adding it lowers the score on the held-out part from " +
-                       g3(base_score) + " to " + g3(D.findings.front().score_after) + " (" +
+    D.verdict_reason = D.findings.front().evidence +
+                       "; adding it lowers the score on the held-out part from " + g3(base_score) +
+                       " to " + g3(D.findings.front().score_after) + " (" +
                        pct(D.findings.front().improvement) + ")";
   } else {
     D.verdict = "none";

@@ -30,9 +30,9 @@ namespace flexinv {
 
 struct ChannelReport {
   std::string name, unit, kind;
-  ChannelError error;                 ///< on the scored window
-  std::vector<Peak> measured_modes;   ///< resonances of the measured channel (Welch transfer)
-  std::vector<Peak> model_modes;      ///< the same estimator on the model channel
+  ChannelError error;                ///< on the scored window
+  std::vector<Peak> measured_modes;  ///< resonances of the measured channel (Welch transfer)
+  std::vector<Peak> model_modes;     ///< the same estimator on the model channel
 };
 
 /// A model compared with a recording.
@@ -48,13 +48,14 @@ Validation validate(const Model& model, const Measurement& data, const ValidateO
 
 struct Finding {
   std::string effect;  ///< effect identifier, or parameter:<name>
-  std::string target;  ///< the sensor of a sensor_offset; the input of an actuator effect when the model has several
+  std::string target;  ///< the sensor of a sensor_offset; the input of an actuator effect when the
+                       ///< model has several
   std::vector<std::pair<std::string, double>> parameters, uncertainty;
   std::vector<std::string> fixed;  ///< parameters held (not identifiable), with their value text
-  double score_fit = 0;    ///< mean NRMSE on the fit part after fitting
-  double score_after = 0;  ///< mean NRMSE on the score part
-  double improvement = 0;  ///< (baseline − after) / baseline on the score part
-  double ranked = 0;       ///< improvement − penalty · parameters
+  double score_fit = 0;            ///< mean NRMSE on the fit part after fitting
+  double score_after = 0;          ///< mean NRMSE on the score part
+  double improvement = 0;          ///< (baseline − after) / baseline on the score part
+  double ranked = 0;               ///< improvement − penalty · parameters
   int evaluations = 0;
   std::string evidence;
   std::string model_yaml;  ///< the model file with this finding applied
@@ -66,7 +67,7 @@ struct DiagnoseOptions {
   /// score), so that both see the same kind of excitation; 0: max(1 s, record / 10).
   double block = 0;
   double penalty_per_parameter = 0.01;  ///< subtracted from the relative improvement
-  double min_improvement = 0.2;  ///< the verdict needs at least this (see docs/diagnose.md)
+  double min_improvement = 0.2;         ///< the verdict needs at least this (see docs/diagnose.md)
   int max_evaluations = 60;             ///< per candidate
   std::function<void(const std::string&)> progress;  ///< one line per step, may be empty
 };

@@ -15,8 +15,9 @@ InversionResult dispatch(const Request& req, const SolveControl& control) {
   if (req.method != "rigid")
     for (const auto& e : req.model->effect_list())
       if (e.type == "backlash")
-        throw InputError(req.origin + ": method = " + req.method + ": the model's backlash on input " +
-                         e.input + " has no unique inverse inside the gap (the joint does not "
+        throw InputError(req.origin + ": method = " + req.method +
+                         ": the model's backlash on input " + e.input +
+                         " has no unique inverse inside the gap (the joint does not "
                          "depend on the motor there); use method rigid, which closes the gap, or "
                          "remove the effect");
   if (req.method == "rigid") {
@@ -24,10 +25,12 @@ InversionResult dispatch(const Request& req, const SolveControl& control) {
     // a motor_electrical effect included, which would leave the input without effect.
     for (const auto& e : req.model->effect_list())
       if (e.type == "motor_electrical")
-        throw InputError(req.origin + ": method = rigid: the model's motor_electrical effect on input " +
-                         e.input + " puts armature dynamics between the input and the joint, which "
-                         "the rigid inversion does not invert; use method dae (it inverts them), or "
-                         "remove the effect to get the rigid torque");
+        throw InputError(
+            req.origin + ": method = rigid: the model's motor_electrical effect on input " +
+            e.input +
+            " puts armature dynamics between the input and the joint, which "
+            "the rigid inversion does not invert; use method dae (it inverts them), or "
+            "remove the effect to get the rigid torque");
     return invert_rigid(req, control);
   }
   if (req.method == "dae") return invert_dae(req, control);

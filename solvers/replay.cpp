@@ -5,8 +5,8 @@
 namespace flexinv {
 
 ReplayReport replay(const Model& model, const InputFunction& input, const Vec& q0, const Vec& v0,
-                    const Vec& t, const Path& path, const std::vector<int>& outputs,
-                    double rtol, const SolveControl* control, long max_steps) {
+                    const Vec& t, const Path& path, const std::vector<int>& outputs, double rtol,
+                    const SolveControl* control, long max_steps) {
   SimulationOptions opt;
   opt.max_steps = max_steps;
   opt.control = control;

@@ -17,8 +17,7 @@ struct ReplayReport {
 };
 
 ReplayReport replay(const Model& model, const InputFunction& input, const Vec& q0, const Vec& v0,
-                    const Vec& t, const Path& path, const std::vector<int>& outputs,
-                    double rtol, const SolveControl* control = nullptr,
-                    long max_steps = 500000);
+                    const Vec& t, const Path& path, const std::vector<int>& outputs, double rtol,
+                    const SolveControl* control = nullptr, long max_steps = 500000);
 
 }  // namespace flexinv

@@ -6,11 +6,10 @@
 #include <sstream>
 
 #include "problems/errors.hpp"
-#include "solvers/replay.hpp"
 #include "problems/text.hpp"
+#include "solvers/replay.hpp"
 
 namespace flexinv {
-
 
 RigidInverse::RigidInverse(std::shared_ptr<const Model> model, std::vector<int> outputs,
                            std::shared_ptr<const Path> path)
@@ -66,10 +65,11 @@ RigidPoint RigidInverse::at(double t, const Vec& guess) const {
   const Vec sv = svd.singularValues();
   const double cond_inv = sv.size() ? sv.minCoeff() / std::max(sv.maxCoeff(), 1e-300) : 0.0;
   if (!converged) {
-    std::string why = cond_inv < 1e-6 ? " (the arm ends stretched in a singular configuration)" : "";
+    std::string why =
+        cond_inv < 1e-6 ? " (the arm ends stretched in a singular configuration)" : "";
     throw InfeasibleError("path leaves the workspace at " + time_text(t) + ": no configuration " +
-                          "reaches " + vec_text(yd) + "; the closest misses by " +
-                          vec_text(g) + why);
+                          "reaches " + vec_text(yd) + "; the closest misses by " + vec_text(g) +
+                          why);
   }
   if (cond_inv < 1e-6) {
     std::ostringstream os;
@@ -97,8 +97,7 @@ RigidPoint RigidInverse::at(double t, const Vec& guess) const {
     rigid_.residual_jacobians(t, q, v, a, u, nullptr, nullptr, nullptr, &Ru);
     u -= Ru.fullPivLu().solve(r);
   }
-  if (!u.allFinite())
-    throw InfeasibleError("no finite input realises the path at " + time_text(t));
+  if (!u.allFinite()) throw InfeasibleError("no finite input realises the path at " + time_text(t));
   return {q, v, a, u};
 }
 

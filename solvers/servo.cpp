@@ -40,7 +40,6 @@ double factorial(int k) {
   return f;
 }
 
-
 }  // namespace
 
 // Taylor coefficients of the motion from x under constant u (see the header), and the sensors on
@@ -64,16 +63,22 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
   using C = std::conditional_t<dual, Dual1, double>;
   // Plain numbers for order 0: double, or Dual1 carrying the seeded direction.
   auto make = [](double v, [[maybe_unused]] double d) -> C {
-    if constexpr (dual) return Dual1(v, d);
-    else return v;
+    if constexpr (dual)
+      return Dual1(v, d);
+    else
+      return v;
   };
   auto cval = [](const C& c) -> double {
-    if constexpr (dual) return c.v;
-    else return c;
+    if constexpr (dual)
+      return c.v;
+    else
+      return c;
   };
   auto cder = []([[maybe_unused]] const C& c) -> double {
-    if constexpr (dual) return c.d;
-    else return 0.0;
+    if constexpr (dual)
+      return c.d;
+    else
+      return 0.0;
   };
   const Model& M = *model_;
   const int n = M.nq(), m = M.nu();
@@ -81,8 +86,8 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
   auto seed_u = [&](int j) { return du ? (*du)[j] : 0.0; };
   // Fixed-capacity workspaces for the Taylor coefficients (the mass matrix still allocates; its
   // LU reuses the caller's Instant).
-  using Coeffs = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCoordinates,
-                               kMaxRelativeDegree>;
+  using Coeffs =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCoordinates, kMaxRelativeDegree>;
   using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxCoordinates, 1>;
   Coeffs av = Coeffs::Zero(n, std::max(depth_, 1)), ad = av;  // α_k: value, dual part
   // The jets of q(τ), q̇(τ), q̈(τ) from x (seeded along dx) and the acceleration coefficients
@@ -140,7 +145,7 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
       // gives coefficients 0..K−1; degree 8 beyond order 2).
       auto along = [&]<int K>(int k) {
         with_scratch<Jet<K>>(4 * n + m, [&](Jet<K>* buf) {
-          Jet<K> *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
+          Jet<K>*Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
           for (int j = 0; j < m; ++j) U[j] = Jet<K>(u[j]);
           motion(Q, V, A, k);
           M.residual_along(0.0, Q, V, A, U, R);
@@ -151,9 +156,12 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
       // depth_ <= kMaxRelativeDegree − 1 (relative degree plus sensor level <= 8), so k < 8.
       static_assert(kMaxRelativeDegree <= 8, "orders beyond 7 need jets above degree 8");
       for (int k = 1; k < depth_; ++k) {
-        if (k == 1) along.template operator()<2>(k);
-        else if (k == 2) along.template operator()<3>(k);
-        else along.template operator()<8>(k);
+        if (k == 1)
+          along.template operator()<2>(k);
+        else if (k == 2)
+          along.template operator()<3>(k);
+        else
+          along.template operator()<8>(k);
       }
     } else if (depth_ > 1) {
       // Dual jets: orders 1..depth−1 on jets of degree SR.
@@ -322,8 +330,8 @@ Mat ServoConstraints::jacobian(const Vec& x, const Vec& u) const {
   return J;
 }
 
-RestState rest_state(const Model& model, const std::vector<int>& outputs, double t,
-                     const Vec& y_d, const Vec& guess) {
+RestState rest_state(const Model& model, const std::vector<int>& outputs, double t, const Vec& y_d,
+                     const Vec& guess) {
   const int n = model.nq(), m = model.nu();
   const Vec zero = Vec::Zero(n);
   auto F = [&](const Vec& z) {

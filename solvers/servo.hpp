@@ -15,8 +15,9 @@
 // The relative degree r_i of output i is the lowest k at which y_i^(k) depends on u. The servo
 // constraints then split into
 //
-//     φ_{i,k}(t, x)    = y_i^(k)(x)    − y_d,i^(k)(t) = 0,   k = 0..r_i − 1    (p = Σ r_i equations)
-//     ψ_i(t, x, u)     = y_i^(r_i)(x,u) − y_d,i^(r_i)(t) = 0                    (m equations, u)
+//     φ_{i,k}(t, x)    = y_i^(k)(x)    − y_d,i^(k)(t) = 0,   k = 0..r_i − 1    (p = Σ r_i
+//     equations) ψ_i(t, x, u)     = y_i^(r_i)(x,u) − y_d,i^(r_i)(t) = 0                    (m
+//     equations, u)
 //
 // — the derivative array of the servo constraint up to the relative degree, i.e. the hidden
 // constraints of the index-(r+1) DAE made explicit. ∂ψ/∂u is the decoupling matrix; it must be
@@ -81,7 +82,7 @@ class ServoConstraints {
 struct RestState {
   Vec q, u;
 };
-RestState rest_state(const Model& model, const std::vector<int>& outputs, double t,
-                     const Vec& y_d, const Vec& guess);
+RestState rest_state(const Model& model, const std::vector<int>& outputs, double t, const Vec& y_d,
+                     const Vec& guess);
 
 }  // namespace flexinv

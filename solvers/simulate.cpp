@@ -96,7 +96,8 @@ SimulationResult simulate(const Model& model, const InputFunction& input, const 
     throw std::invalid_argument("simulate: initial state has the wrong size");
   if (t_out.size() < 1) throw std::invalid_argument("simulate: no output times");
   for (Eigen::Index k = 1; k < t_out.size(); ++k)
-    if (!(t_out[k] > t_out[k - 1])) throw std::invalid_argument("simulate: output times must increase");
+    if (!(t_out[k] > t_out[k - 1]))
+      throw std::invalid_argument("simulate: output times must increase");
 
   auto wall0 = std::chrono::steady_clock::now();
   SimulationResult res;

@@ -23,7 +23,7 @@ using InputFunction = std::function<void(double t, double* u)>;
 struct SimulationOptions {
   double rtol = 1e-8;
   double atol = 1e-10;
-  double max_step = 0;     ///< 0: no limit [s]
+  double max_step = 0;      ///< 0: no limit [s]
   long max_steps = 500000;  ///< per output interval
   /// Stop the integrator at every output time: needed when the input has kinks there (sampled
   /// inputs interpolated piecewise); unnecessary for smooth input functions.
@@ -31,14 +31,14 @@ struct SimulationOptions {
   /// Progress, cancellation and time limit; may be null.
   const SolveControl* control = nullptr;
   const char* stage = "simulate";  ///< stage name in progress reports
-  std::string validate() const;  ///< empty if valid, else which option is out of range
+  std::string validate() const;    ///< empty if valid, else which option is out of range
 };
 
 struct SimulationResult {
   bool ok = false;
-  std::string message;      ///< why it stopped, when !ok
-  Vec t;                    ///< output times
-  Mat q, v, a, u, y;        ///< one row per output time
+  std::string message;  ///< why it stopped, when !ok
+  Vec t;                ///< output times
+  Mat q, v, a, u, y;    ///< one row per output time
   long steps = 0, residual_evals = 0, jacobian_evals = 0;
   double wall_time_s = 0;
 };

@@ -122,8 +122,9 @@ std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req_in) 
   if (d == 0) return S;
   DaeInverse end(req_in.model, req_in.output_index, req_in.path, T, req_in.origin);
   if (end.differential() != Nd)
-    throw SolverError("bvp: the partition of the state into internal and algebraic parts "
-                      "differs between the start and the end of the path");
+    throw SolverError(
+        "bvp: the partition of the state into internal and algebraic parts "
+        "differs between the start and the end of the path");
   auto side = [](const Mat& A, bool stable, const std::string& where) {
     int other = 0;
     double slowest = INFINITY;
@@ -139,9 +140,14 @@ std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req_in) 
   std::tie(Ss, S->slow_stable) = side(end.zero_dynamics_matrix(), true, "end");
   S->unstable = static_cast<int>(Us.rows());
   if (S->Ws.rows() + S->Wu.rows() != d)
-    throw SolverError("bvp: " + std::to_string(S->Ws.rows()) + " stable directions at the start "
-                      "and " + std::to_string(S->Wu.rows()) + " unstable ones at the end do not "
-                      "add up to the " + std::to_string(d) + " internal states (the zero "
+    throw SolverError("bvp: " + std::to_string(S->Ws.rows()) +
+                      " stable directions at the start "
+                      "and " +
+                      std::to_string(S->Wu.rows()) +
+                      " unstable ones at the end do not "
+                      "add up to the " +
+                      std::to_string(d) +
+                      " internal states (the zero "
                       "dynamics change type along the path)");
   // Pre/post-actuation: given, or long enough for the slowest mode to decay to 1e-8.
   Request& req = S->req;
@@ -153,7 +159,8 @@ std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req_in) 
   if (req.samples() > 20'000'000)
     throw InfeasibleError("bvp: the zero dynamics decay too slowly (slowest rates " +
                           std::to_string(S->slow_unstable) + " and " +
-                          std::to_string(S->slow_stable) + " 1/s): the chosen pre/post-actuation "
+                          std::to_string(S->slow_stable) +
+                          " 1/s): the chosen pre/post-actuation "
                           "would need more than 20 million samples; give pre_actuation and "
                           "post_actuation explicitly");
   S->t0 = req.t_start();
@@ -220,8 +227,10 @@ void StableInversionBvp::add_forcing(double t, double* out, bool overwrite) cons
   thread_local Mat Yd;
   req.path->eval(t, inv->servo().max_relative_degree(), Yd);
   Eigen::Map<Vec> g(out, d);
-  if (overwrite) g = g0_;
-  else g += g0_;
+  if (overwrite)
+    g = g0_;
+  else
+    g += g0_;
   g.noalias() += E_ * (Eigen::Map<const Vec>(Yd.data(), Yd.size()) -
                        Eigen::Map<const Vec>(Yd0_.data(), Yd0_.size()));
 }
@@ -305,8 +314,8 @@ bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
   const Eigen::MatrixXcd V = es.eigenvectors();
   Eigen::PartialPivLU<Eigen::MatrixXcd> lu(V);
   const Eigen::MatrixXcd W = lu.inverse();
-  if (!W.allFinite() || V.cwiseAbs().colwise().sum().maxCoeff() *
-                                W.cwiseAbs().colwise().sum().maxCoeff() > 1e8)
+  if (!W.allFinite() ||
+      V.cwiseAbs().colwise().sum().maxCoeff() * W.cwiseAbs().colwise().sum().maxCoeff() > 1e8)
     return false;
   const double h = 1.0 / req.sample_rate;
   // g and ġ at every grid point (ġ = E vec(Ẏd): the path one order higher; columns 0..r and
@@ -364,7 +373,9 @@ bool StableInversionBvp::solve_by_dichotomy(BvpSolution& out) const {
     const auto ps = psi(z);
     const C ka = h * (ps[0] - 3.0 * ps[2] + 2.0 * ps[3]), kb = h * (3.0 * ps[2] - 2.0 * ps[3]),
             kap = h * h * (ps[1] - 2.0 * ps[2] + ps[3]), kbp = h * h * (ps[3] - ps[2]);
-    auto step_integral = [&](C a, C ap, C b, C bp) { return ka * a + kb * b + kap * ap + kbp * bp; };
+    auto step_integral = [&](C a, C ap, C b, C bp) {
+      return ka * a + kb * b + kap * ap + kbp * bp;
+    };
     auto put = [&](Eigen::Index k, C w) { wre[k] = w.real(), wim[k] = w.imag(); };
     C w;
     if (forward) {  // w(t0) = 0; w_{k+1} = e^{λh} w_k + ∫ e^{λu} γ(t_{k+1} − u) du
@@ -492,8 +503,8 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
         keep->auto_post = S->auto_post;
         S = std::move(keep);  // the full motion's problem: its warm starts, its partition
       } else if (last.x.size() > 0) {
-        sol.message += "; continuation in the size of the motion reached " +
-                       std::to_string(s_done) + " of it";
+        sol.message +=
+            "; continuation in the size of the motion reached " + std::to_string(s_done) + " of it";
       }
     }
     control.check();
@@ -539,9 +550,8 @@ InversionResult invert_bvp(const Request& req_in, const SolveControl& control) {
   os.precision(4);
   os << "stable inversion: " << S->unstable << " unstable zero" << (S->unstable == 1 ? "" : "s");
   if (std::isfinite(S->slow_unstable)) os << " (slowest " << S->slow_unstable << " 1/s)";
-  os << "; pre-actuation " << req.pre_actuation << " s"
-     << (S->auto_pre ? " (chosen)" : "") << ", post-actuation " << req.post_actuation << " s"
-     << (S->auto_post ? " (chosen)" : "");
+  os << "; pre-actuation " << req.pre_actuation << " s" << (S->auto_pre ? " (chosen)" : "")
+     << ", post-actuation " << req.post_actuation << " s" << (S->auto_post ? " (chosen)" : "");
   s.message = s.message.empty() ? os.str() : s.message + "; " + os.str();
   return res;
 }

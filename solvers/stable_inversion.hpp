@@ -43,23 +43,23 @@ namespace flexinv {
 /// The boundary value problem of a request's stable inversion (what invert_bvp solves; the
 /// benchmark hands the same problem to scipy).
 struct StableInversionBvp {
-  Request req;                       ///< with the pre/post-actuation actually used
-  std::unique_ptr<DaeInverse> inv;   ///< servo constraints, partition, zero dynamics at the start
-  int d = 0;                         ///< internal states (0: flat output, nothing to solve)
-  Mat A;                             ///< zero-dynamics matrix: ẋ_N = A (x_N − x_r0) + g(t)
-  Mat Ws, Wu;                        ///< boundary rows at the start (stable) and end (unstable)
-  Vec xr0, xr1;                      ///< internal rest states at the start and the end
-  double t0 = 0, t1 = 0;             ///< interval
+  Request req;                      ///< with the pre/post-actuation actually used
+  std::unique_ptr<DaeInverse> inv;  ///< servo constraints, partition, zero dynamics at the start
+  int d = 0;                        ///< internal states (0: flat output, nothing to solve)
+  Mat A;                            ///< zero-dynamics matrix: ẋ_N = A (x_N − x_r0) + g(t)
+  Mat Ws, Wu;                       ///< boundary rows at the start (stable) and end (unstable)
+  Vec xr0, xr1;                     ///< internal rest states at the start and the end
+  double t0 = 0, t1 = 0;            ///< interval
   double slow_unstable = 0, slow_stable = 0;  ///< slowest rates [1/s]
-  int unstable = 0;                  ///< unstable zero-dynamics eigenvalues
+  int unstable = 0;                           ///< unstable zero-dynamics eigenvalues
   bool auto_pre = false, auto_post = false;
-  Vec mesh;                          ///< initial mesh (100 Hz)
-  Mat guess;                         ///< initial guess on it
+  Vec mesh;   ///< initial mesh (100 Hz)
+  Mat guess;  ///< initial guess on it
   BvpOptions options{1e-6, 0, 500000, 30, {}};
   /// g(t) = ẋ_N at the rest values (x_S, u from the algebraic equations) = g0 + E vec(Yd(t)).
   Vec forcing(double t) const;
-  BvpProblem problem();              ///< refers to this object (linear or linearised)
-  bool linear = true;                ///< the model's equations of motion are linear
+  BvpProblem problem();  ///< refers to this object (linear or linearised)
+  bool linear = true;    ///< the model's equations of motion are linear
   /// The nonlinear problem (nonlinear models; call prepare_warm_starts first).
   BvpProblem nonlinear_problem();
   /// Algebraic states along a first solution, the Newton starts of every later evaluation.
@@ -82,13 +82,13 @@ struct StableInversionBvp {
 
  private:
   friend std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request&);
-  Vec forcing_for(const Mat& Yd);    ///< one algebraic solve for path derivatives Yd
+  Vec forcing_for(const Mat& Yd);  ///< one algebraic solve for path derivatives Yd
   void add_forcing(double t, double* out, bool overwrite) const;
   /// ẋ_N of the nonlinear internal dynamics at (t, x_N = y), and optionally its Jacobian.
   void internal_rhs(double t, const double* y, double* out, Mat* J);
   Vec g0_;
   Mat E_;
-  Mat Yd0_;                          ///< path derivatives the forcing is linearised about
+  Mat Yd0_;  ///< path derivatives the forcing is linearised about
   DaeInverse::Work work_;
   // Warm starts of the algebraic solve, per millisecond of the interval.
   std::vector<Vec> warm_x_, warm_u_;

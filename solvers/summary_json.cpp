@@ -9,7 +9,9 @@ nlohmann::json summary_to_json(const Summary& s) {
   j["status"] = s.status;
   j["message"] = s.message;
   j["outputs"] = s.outputs;
-  j["grid"] = {{"t_start", s.t_start}, {"t_end", s.t_end}, {"sample_rate_hz", s.sample_rate_hz},
+  j["grid"] = {{"t_start", s.t_start},
+               {"t_end", s.t_end},
+               {"sample_rate_hz", s.sample_rate_hz},
                {"samples", s.samples}};
   j["timings"] = {{"solve_s", s.solve_time_s}, {"replay_s", s.replay_time_s}};
   j["residual_max"] = s.residual_max;

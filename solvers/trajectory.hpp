@@ -29,16 +29,16 @@ struct Trajectory {
 
 struct Summary {
   std::string method;
-  std::string status = "failed";  ///< "ok" or "failed"
-  std::string message;            ///< why it failed, or notes
+  std::string status = "failed";     ///< "ok" or "failed"
+  std::string message;               ///< why it failed, or notes
   std::vector<std::string> outputs;  ///< sensors the path prescribes
   double t_start = 0, t_end = 0;     ///< grid range [s]
   double sample_rate_hz = 0;
   Eigen::Index samples = 0;
   double solve_time_s = 0, replay_time_s = 0;
-  double residual_max = 0;      ///< max |equation residual| on the grid [N m or N]
-  double path_error_max = 0;    ///< max |y_sel − y_d| on the grid
-  double replay_error_max = -1;  ///< max |y_replay − y_d| on the grid, −1 if not replayed
+  double residual_max = 0;          ///< max |equation residual| on the grid [N m or N]
+  double path_error_max = 0;        ///< max |y_sel − y_d| on the grid
+  double replay_error_max = -1;     ///< max |y_replay − y_d| on the grid, −1 if not replayed
   std::vector<double> peak_inputs;  ///< max |u_i|
   std::vector<double> rms_inputs;
   std::map<std::string, double> extra;  ///< method-specific numbers (iterations, ...)

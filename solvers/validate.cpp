@@ -20,7 +20,8 @@ Measurement load_measurement(const std::string& csv_path, const Model& model) {
   m.origin = csv_path;
   const int tc = tab.require("t");
   const Eigen::Index n = tab.data.rows();
-  if (n < 64) throw InputError(csv_path + ": " + std::to_string(n) + " rows; at least 64 samples are needed");
+  if (n < 64)
+    throw InputError(csv_path + ": " + std::to_string(n) + " rows; at least 64 samples are needed");
   m.t = tab.data.col(tc);
   std::vector<double> steps(static_cast<size_t>(n - 1));
   for (Eigen::Index i = 1; i < n; ++i) steps[i - 1] = m.t(i) - m.t(i - 1);
@@ -65,7 +66,8 @@ int sg_window(int window, int n) {
 /// Savitzky–Golay coefficients (order 4) on w points: row p evaluates derivative `deriv` at point
 /// p of the window (p = w/2: the centre).
 struct SgKernels {
-  SgKernels(int w, int deriv, double dt) : w(w), m(w / 2), order(std::min(4, w - 1)), deriv(deriv), dt(dt) {
+  SgKernels(int w, int deriv, double dt)
+      : w(w), m(w / 2), order(std::min(4, w - 1)), deriv(deriv), dt(dt) {
     // Least-squares polynomial on w points; row p of E·pinv(V) evaluates the derivative at p.
     Mat V(w, order + 1);
     for (int i = 0; i < w; ++i)
@@ -98,9 +100,12 @@ Vec savitzky_golay(const Vec& x, double dt, int window, int deriv) {
   const Eigen::RowVectorXd centre = K.at(m);
   Vec y(n);
   for (int i = 0; i < n; ++i) {
-    if (i < m) y(i) = K.at(i).dot(x.segment(0, w));
-    else if (i >= n - m) y(i) = K.at(w - (n - i)).dot(x.segment(n - w, w));
-    else y(i) = centre.dot(x.segment(i - m, w));
+    if (i < m)
+      y(i) = K.at(i).dot(x.segment(0, w));
+    else if (i >= n - m)
+      y(i) = K.at(w - (n - i)).dot(x.segment(n - w, w));
+    else
+      y(i) = centre.dot(x.segment(i - m, w));
   }
   return y;
 }
@@ -144,7 +149,8 @@ std::vector<std::pair<int, int>> driving_pairs(const Model& model, const Measure
     if (dv.row(s).norm() > 0 || da.row(s).norm() > 0) continue;
     int j;
     const double big = dq.row(s).cwiseAbs().maxCoeff(&j);
-    if (std::abs(big - 1.0) > 1e-12 || dq.row(s).cwiseAbs().sum() - big > 1e-12 || used[j]) continue;
+    if (std::abs(big - 1.0) > 1e-12 || dq.row(s).cwiseAbs().sum() - big > 1e-12 || used[j])
+      continue;
     used[j] = true;
     pairs.emplace_back(static_cast<int>(c), j);
   }
@@ -216,7 +222,7 @@ DataComparison compare_with_gaps(const Model& model, const Measurement& data,
 }  // namespace
 
 DataComparison compare_to_measurement(const Model& model, const Measurement& data,
-                                  const ValidateOptions& opt) {
+                                      const ValidateOptions& opt) {
   const int nq = model.nq(), nu = model.nu();
   const Eigen::Index N = data.t.size();
   const double dt = (data.t(N - 1) - data.t(0)) / static_cast<double>(N - 1);
@@ -224,7 +230,8 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
   if (pairs.empty())
     throw InputError(data.origin +
                      ": no measured sensor reads a coordinate directly (a hub_angle or joint angle "
-                     "sensor that reads nothing else: an extra_mode gain on it makes it a mixture); the comparison drives the flexible dynamics by the measured hub "
+                     "sensor that reads nothing else: an extra_mode gain on it makes it a "
+                     "mixture); the comparison drives the flexible dynamics by the measured hub "
                      "motion, so the data must hold one");
   for (const ActuatorState& s : actuator_states(model))
     if (s.kind == ActuatorState::motor) return compare_with_gaps(model, data, opt, pairs);
@@ -349,7 +356,8 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
     long unconverged = 0;
     for (Eigen::Index k = 0; k + 1 < N; ++k) {
       for (int s = 0; s < substeps; ++s) {
-        const double s0 = static_cast<double>(s) / substeps, s1 = static_cast<double>(s + 1) / substeps;
+        const double s0 = static_cast<double>(s) / substeps,
+                     s1 = static_cast<double>(s + 1) / substeps;
         const double t0 = data.t(k) + s0 * dt, t1 = data.t(k) + s1 * dt;
         set_driven(s0, k);
         f0 = f_of(t0, x);
@@ -397,8 +405,13 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
     if (std::find(cmp.driving_sensors.begin(), cmp.driving_sensors.end(), S.name) !=
         cmp.driving_sensors.end())
       continue;
-    Channel ch{S.name, S.unit, "sensor", data.y.col(static_cast<Eigen::Index>(c)),
-               Y.col(data.sensor_index[c]), -1, ""};
+    Channel ch{S.name,
+               S.unit,
+               "sensor",
+               data.y.col(static_cast<Eigen::Index>(c)),
+               Y.col(data.sensor_index[c]),
+               -1,
+               ""};
     cmp.channels.push_back(std::move(ch));
   }
   // Torque balance of each driven coordinate an actuator acts on.
@@ -406,8 +419,8 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
   Mat du;
   {
     const Vec z = Vec::Zero(nq);
-    model.residual_jacobians(0.0, model.initial_q(), z, z, Vec::Zero(nu), nullptr, nullptr,
-                             nullptr, &du);
+    model.residual_jacobians(0.0, model.initial_q(), z, z, Vec::Zero(nu), nullptr, nullptr, nullptr,
+                             &du);
   }
   // Per sample, once for every channel: the residual with the recorded input (full) and with
   // the actuators off (passive, no armature current); their difference is what they deliver.
@@ -444,7 +457,8 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
       if (s.joint == j) input = s.input;
     if (input.empty()) continue;
     if (full_r.size() == 0) residuals();
-    Channel ch{"torque_" + model.coordinates()[j], "N m", "torque_balance", Vec(N), Vec(N), j, input};
+    Channel ch{
+        "torque_" + model.coordinates()[j], "N m", "torque_balance", Vec(N), Vec(N), j, input};
     if (model.coordinate_units()[j] == "m") ch.unit = "N";
     for (Eigen::Index k = 0; k < N; ++k) {
       double passive = passive_r(k, j);
@@ -471,17 +485,19 @@ DataComparison compare_to_measurement(const Model& model, const Measurement& dat
   std::string drv;
   for (const auto& s : cmp.driving_sensors) drv += (drv.empty() ? "" : ", ") + s;
   cmp.approach =
-      "The measured " + drv +
-      " drives the model (Savitzky-Golay order 4, " + std::to_string(opt.smoothing_window) +
+      "The measured " + drv + " drives the model (Savitzky-Golay order 4, " +
+      std::to_string(opt.smoothing_window) +
       "-sample window, gives its velocity and acceleration), because an open-loop simulation of "
       "an arm with a free rigid-body mode driven by the measured torque would drift. The flexible "
       "coordinates (and any actuator current or extra mode) are integrated from rest by their own "
       "equations, driven by that motion and by the recorded input (implicit trapezoidal rule, " +
-      std::to_string(substeps) +
-      " substep(s) per sample" + (opt.input_hold ? ", the recorded input held over each sample" : "") +
+      std::to_string(substeps) + " substep(s) per sample" +
+      (opt.input_hold ? ", the recorded input held over each sample" : "") +
       "). Sensors are compared directly; the hub is compared by its torque balance: the torque the "
-      "actuator model delivers from the recorded input against the torque the mechanics need for the "
-      "measured motion, both through the filter the smoothing applies to the measured acceleration, "
+      "actuator model delivers from the recorded input against the torque the mechanics need for "
+      "the "
+      "measured motion, both through the filter the smoothing applies to the measured "
+      "acceleration, "
       "then smoothed alike (Coulomb friction by the exact Karnopp law, "
       "since the motion is known).";
   return cmp;
@@ -504,7 +520,8 @@ DataComparison compare_with_gaps(const Model& model, const Measurement& data,
   std::vector<std::pair<int, GapEstimate>> motors;
   for (const ActuatorState& s : actuator_states(model)) {
     if (s.kind != ActuatorState::motor) continue;
-    const auto it = std::find_if(pairs.begin(), pairs.end(), [&](auto p) { return p.second == s.joint; });
+    const auto it =
+        std::find_if(pairs.begin(), pairs.end(), [&](auto p) { return p.second == s.joint; });
     if (it == pairs.end())
       throw InputError(data.origin + ": the backlash of input '" + s.input +
                        "' is in front of a joint that no measured sensor reads directly; the "
@@ -547,8 +564,10 @@ DataComparison compare_with_gaps(const Model& model, const Measurement& data,
   r.v = std::move(v);
   r.a = std::move(a);
   r.approach +=
-      " The motor behind the backlash is not measured: it is estimated from the recorded command and "
-      "the measured joint motion with a rigid, inelastic gear contact (in contact it moves with the "
+      " The motor behind the backlash is not measured: it is estimated from the recorded command "
+      "and "
+      "the measured joint motion with a rigid, inelastic gear contact (in contact it moves with "
+      "the "
       "joint and passes the command less its own inertia's share; in the gap it flies freely until "
       "it meets a wall), and that torque drives the model and is the delivered side of the torque "
       "balance.";
@@ -695,7 +714,8 @@ std::vector<Peak> find_peaks(const Spectrum& s, double min_prominence, int max_p
     p.zeta = p.f_hz > 0 ? (f2 - f1) / (2 * p.f_hz) : 0;
     out.push_back(p);
   }
-  std::sort(out.begin(), out.end(), [](const Peak& a, const Peak& b) { return a.prominence > b.prominence; });
+  std::sort(out.begin(), out.end(),
+            [](const Peak& a, const Peak& b) { return a.prominence > b.prominence; });
   if (static_cast<int>(out.size()) > max_peaks) out.resize(max_peaks);
   return out;
 }

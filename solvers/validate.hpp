@@ -32,9 +32,9 @@ namespace flexinv {
 struct Measurement {
   std::string origin;
   Vec t;
-  Mat u;                             ///< samples × nu, in the model's input order
-  std::vector<int> sensor_index;     ///< model sensor indices of the measured columns
-  Mat y;                             ///< samples × measured sensors
+  Mat u;                          ///< samples × nu, in the model's input order
+  std::vector<int> sensor_index;  ///< model sensor indices of the measured columns
+  Mat y;                          ///< samples × measured sensors
   double rate_hz() const { return t.size() > 1 ? (t.size() - 1) / (t(t.size() - 1) - t(0)) : 0; }
 };
 
@@ -74,7 +74,7 @@ struct DataComparison {
 /// Drives the model by the measured motion of the directly measured coordinates and compares.
 /// Throws InputError if no sensor measures a coordinate directly.
 DataComparison compare_to_measurement(const Model& model, const Measurement& data,
-                                  const ValidateOptions& opt = {});
+                                      const ValidateOptions& opt = {});
 
 /// Error metrics of one channel on a window.
 struct ChannelError {

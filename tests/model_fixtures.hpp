@@ -22,7 +22,8 @@ inline std::shared_ptr<Model> mixed_arm(double gravity = 9.81, double damping = 
   std::string y = R"(
 name: mixed
 type: serial_arm
-gravity: )" + std::to_string(gravity) + R"(
+gravity: )" + std::to_string(gravity) +
+                  R"(
 links:
   - {length: 0.6, flexible: {E: 70e9, I: 2e-11, rho: 0.2, modes: 2, zeta: )" +
                   std::to_string(0.02 * damping) + R"(, h: 0.002}}
@@ -30,7 +31,8 @@ links:
 joints:
   - {type: rigid, motor_inertia: 1e-5, gear_ratio: 30, motor_viscous: )" +
                   std::to_string(1e-5 * damping) + R"(}
-  - {type: elastic, stiffness: 80, damping: )" + std::to_string(0.05 * damping) +
+  - {type: elastic, stiffness: 80, damping: )" +
+                  std::to_string(0.05 * damping) +
                   R"(, motor_inertia: 2e-5, gear_ratio: 20, mass: 0.2, motor_viscous: )" +
                   std::to_string(1e-5 * damping) + R"(}
 payload: {mass: 0.15, inertia: 1e-4}

@@ -36,9 +36,9 @@ double pinned_det(const BeamProperties& p, double Jh, double m, double Jt, doubl
   const double kh = beta * beta * beta * Jh / p.rho, kt = beta * beta * beta * Jt / p.rho;
   const double km = beta * m / p.rho;
   Eigen::Matrix4d A;
-  A << 1, 0, 1, 0,                                                   //
-      -1, kh, 1, kh,                                                 //
-      -c + kt * s, -s - kt * c, ch - kt * sh, sh - kt * ch,          //
+  A << 1, 0, 1, 0,                                           //
+      -1, kh, 1, kh,                                         //
+      -c + kt * s, -s - kt * c, ch - kt * sh, sh - kt * ch,  //
       s + km * c, -c + km * s, sh + km * ch, ch + km * sh;
   // Scale the hyperbolic growth out so that the sign change is clean.
   return A.determinant() / (ch * ch);
@@ -133,8 +133,8 @@ TEST(FlexibleLink, ReducedModelReproducesTheFeFrequenciesExactly) {
   Eigen::VectorXd w = fe.pinned_frequencies({p.J_hub, p.m_tip, p.J_tip});
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(link.omega()[i], w[i + 1], 1e-9 * w[i + 1]);
   // rigid inertia about the hub
-  const double J = p.J_hub + p.beam.rho * std::pow(p.beam.L, 3) / 3 + p.m_tip * p.beam.L * p.beam.L +
-                   p.J_tip;
+  const double J =
+      p.J_hub + p.beam.rho * std::pow(p.beam.L, 3) / 3 + p.m_tip * p.beam.L * p.beam.L + p.J_tip;
   EXPECT_NEAR(link.rigid_inertia(), J, 1e-12 * J);
 }
 

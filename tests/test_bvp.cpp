@@ -19,10 +19,10 @@ using namespace flexinv;
 namespace {
 
 // The shared data folder: $FLEXINV_DATA if set, else ../shared/data next to the repository.
-const std::string kData = std::string(std::getenv("FLEXINV_DATA")
-                                          ? std::getenv("FLEXINV_DATA")
-                                          : FLEXINV_SOURCE_DIR "/../shared/data") +
-                          "/testsets/";
+const std::string kData =
+    std::string(std::getenv("FLEXINV_DATA") ? std::getenv("FLEXINV_DATA")
+                                            : FLEXINV_SOURCE_DIR "/../shared/data") +
+    "/testsets/";
 
 struct RefPoint {
   double x, y1, y2;
@@ -44,7 +44,8 @@ std::vector<RefPoint> reference(const std::string& file, const std::string& prob
       if (!std::isnan(lambda) && std::abs(std::stod(c[1]) - lambda) > 1e-12 * lambda) continue;
       j = 2;
     }
-    out.push_back({std::stod(c[j]), std::stod(c[j + 1]), c[j + 2].empty() ? NAN : std::stod(c[j + 2])});
+    out.push_back(
+        {std::stod(c[j]), std::stod(c[j + 1]), c[j + 2].empty() ? NAN : std::stod(c[j + 2])});
   }
   if (std::filesystem::exists(file) && out.empty())
     ADD_FAILURE() << file << " has no rows for " << problem << " at lambda " << lambda;
@@ -126,7 +127,8 @@ TEST(Bvp, CollocationIsFourthOrder) {
     for (int i = 0; i < m; ++i) e = std::max(e, std::abs(s.y(0, i) - exact(s.x[i])));
     err.push_back(e);
   }
-  for (size_t i = 1; i < err.size(); ++i) EXPECT_NEAR(std::log2(err[i - 1] / err[i]), 4.0, 0.15) << i;
+  for (size_t i = 1; i < err.size(); ++i)
+    EXPECT_NEAR(std::log2(err[i - 1] / err[i]), 4.0, 0.15) << i;
 }
 
 TEST(Bvp, ScipySturmLiouvilleFindsTheEigenvalueParameter) {
@@ -209,7 +211,9 @@ TEST(Bvp, FailuresAreStatusesNotExceptions) {
   BvpProblem U2;
   U2.n = 2;
   U2.f = [](double, const double*, const double*, double* f) { f[0] = 0, f[1] = 0; };
-  U2.bc = [](const double* ya, const double* yb, const double*, double* g) { g[0] = ya[0], g[1] = yb[0] - 1; };
+  U2.bc = [](const double* ya, const double* yb, const double*, double* g) {
+    g[0] = ya[0], g[1] = yb[0] - 1;
+  };
   BvpSolution s = solve_bvp(U2, mesh(0, 1, 5), Mat::Zero(2, 5), Vec());
   EXPECT_EQ(s.status, BvpStatus::singular_jacobian) << s.message;
   // Too few nodes allowed for the tolerance.
@@ -246,13 +250,16 @@ TEST(Bvp, CashMazziaLayersNeedMeshRefinement) {
     const double lam = 1e-3;
     BvpProblem P = second_order(
         [=](double t, double, double dz) {
-          return (-t * dz - lam * M_PI * M_PI * std::cos(M_PI * t) - M_PI * t * std::sin(M_PI * t)) / lam;
+          return (-t * dz - lam * M_PI * M_PI * std::cos(M_PI * t) -
+                  M_PI * t * std::sin(M_PI * t)) /
+                 lam;
         },
         -2.0, 0.0);
     BvpSolution s = solve_bvp(P, mesh(-1, 1, 11), Mat::Zero(2, 11), Vec(), o);
     ASSERT_TRUE(s.ok()) << s.message;
     auto z = [=](double t) {
-      return std::cos(M_PI * t) + std::erf(t / std::sqrt(2 * lam)) / std::erf(1 / std::sqrt(2 * lam));
+      return std::cos(M_PI * t) +
+             std::erf(t / std::sqrt(2 * lam)) / std::erf(1 / std::sqrt(2 * lam));
     };
     EXPECT_LT(max_error(s, closed_form(z, -1, 1)), 1e-5);
     EXPECT_LT(max_error(s, reference(file, "bvpT6", lam)), 1e-5);
@@ -263,10 +270,12 @@ TEST(Bvp, CashMazziaLayersNeedMeshRefinement) {
 // continuation from λ = 1, checked against the classical z'(0) = 4.575046e-2 and, where the
 // shared data is present, the test set's verified numerical profile.
 TEST(Bvp, TroeschByContinuation) {
-  const std::string file = kData + "bvp_testset_cash_mazzia/reference_values_numerical_selfcomputed.csv";
+  const std::string file =
+      kData + "bvp_testset_cash_mazzia/reference_values_numerical_selfcomputed.csv";
   note_if_absent(file);
   auto family = [](double lam) {
-    return second_order([lam](double, double z, double) { return lam * std::sinh(lam * z); }, 0.0, 1.0);
+    return second_order([lam](double, double z, double) { return lam * std::sinh(lam * z); }, 0.0,
+                        1.0);
   };
   Mat guess(2, 11);
   Vec x = mesh(0, 1, 11);

@@ -27,11 +27,14 @@ CliRun run(const std::string& args) {
   return {WEXITSTATUS(st), out};
 }
 
-std::string ex(const std::string& rel) { return std::string(FLEXINV_SOURCE_DIR) + "/examples/" + rel; }
+std::string ex(const std::string& rel) {
+  return std::string(FLEXINV_SOURCE_DIR) + "/examples/" + rel;
+}
 std::string tmp(const std::string& name) {
   // One directory per test: ctest runs the tests of this file in parallel processes.
   auto d = std::filesystem::temp_directory_path() /
-           (std::string("flexinv_cli_test_") + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+           (std::string("flexinv_cli_test_") +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
   std::filesystem::create_directories(d);
   return (d / name).string();
 }
@@ -102,9 +105,9 @@ TEST(Cli, SolveWritesTheDocumentedCsvAndJson) {
   EXPECT_EQ(j["status"], "ok");
   EXPECT_LT(j["replay_error_max"].get<double>(), 1e-8);
   flexinv::Table t = flexinv::read_csv(out);
-  std::vector<std::string> expect = {"t", "tau1", "tau2", "theta1", "theta_m1", "theta2",
-                                     "theta_m2", "theta1_dot", "theta_m1_dot", "theta2_dot",
-                                     "theta_m2_dot", "x_tip", "y_tip"};
+  std::vector<std::string> expect = {
+      "t",          "tau1",         "tau2",       "theta1",       "theta_m1", "theta2", "theta_m2",
+      "theta1_dot", "theta_m1_dot", "theta2_dot", "theta_m2_dot", "x_tip",    "y_tip"};
   for (size_t i = 0; i < expect.size(); ++i) EXPECT_EQ(t.columns[i], expect[i]);
   EXPECT_EQ(t.data.rows(), 2501);
   EXPECT_DOUBLE_EQ(t.data(0, 0), 0.0);
@@ -119,7 +122,8 @@ TEST(Cli, SolveInfeasibleAndBadRequestExitCodes) {
                      << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [3, 0], duration: 1}\n";
   CliRun r = run("solve " + req);
   EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.out.find("infeasible: path leaves the workspace at t = "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("infeasible: path leaves the workspace at t = "), std::string::npos)
+      << r.out;
   std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
                      << "method: optimal\noutput: [x_tip, y_tip]\n"
                      << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1, 0], duration: 1}\n";
@@ -137,7 +141,7 @@ TEST(Cli, SimulateRoundTripsTheRigidInverse) {
   U << t.data.col(0), t.data.col(t.find("tau"));
   flexinv::write_csv(u, {"t", "tau"}, U);
   CliRun r = run("simulate " + ex("models/temsrad_arm.yaml") + " --input " + u + " -o " + y +
-              " --interp cubic --rtol 1e-10");
+                 " --interp cubic --rtol 1e-10");
   ASSERT_EQ(r.code, 0) << r.out;
   flexinv::Table s = flexinv::read_csv(y);
   ASSERT_EQ(s.data.rows(), t.data.rows());

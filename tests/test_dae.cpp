@@ -7,7 +7,8 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 
-#include "test_support.hpp"
+#include <random>
+#include "model_fixtures.hpp"
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/request.hpp"
@@ -15,8 +16,7 @@
 #include "solvers/dae.hpp"
 #include "solvers/inversion.hpp"
 #include "solvers/small_lu.hpp"
-#include "model_fixtures.hpp"
-#include <random>
+#include "test_support.hpp"
 
 using namespace flexinv;
 
@@ -57,7 +57,8 @@ Comparison compare_example(const std::string& request_file, std::vector<std::str
 
 std::string chain(double damping) {
   std::string s = kChain;
-  for (size_t p; (p = s.find("DAMP")) != std::string::npos;) s.replace(p, 4, std::to_string(damping));
+  for (size_t p; (p = s.find("DAMP")) != std::string::npos;)
+    s.replace(p, 4, std::to_string(damping));
   return s;
 }
 
@@ -82,9 +83,9 @@ TEST(Dae, SpringChainMatchesTheClosedFormInverse) {
     const double F = m1 * x1[2] - k1 * (x2[0] - x1[0]);
     err_u = std::max(err_u, std::abs(r.trajectory.u(k, 0) - F));
     u_max = std::max(u_max, std::abs(F));
-    err_q = std::max({err_q, std::abs(r.trajectory.q(k, 0) - x1[0]),
-                      std::abs(r.trajectory.q(k, 1) - x2[0]), std::abs(r.trajectory.q(k, 2) - x3[0]),
-                      std::abs(r.trajectory.v(k, 0) - x1[1])});
+    err_q = std::max(
+        {err_q, std::abs(r.trajectory.q(k, 0) - x1[0]), std::abs(r.trajectory.q(k, 1) - x2[0]),
+         std::abs(r.trajectory.q(k, 2) - x3[0]), std::abs(r.trajectory.v(k, 0) - x1[1])});
   }
   EXPECT_LT(err_u / u_max, 1e-8);
   EXPECT_LT(err_q, 1e-8);
@@ -192,14 +193,15 @@ TEST(Dae, HubAngleOfTheFlexibleLinkHasTheClampedBeamAsZeroDynamics) {
       e(expected.data(), expected.data() + expected.size());
   std::sort(g.begin(), g.end(), key);
   std::sort(e.begin(), e.end(), key);
-  for (size_t i = 0; i < g.size(); ++i) EXPECT_LT(std::abs(g[i] - e[i]), 1e-8 * std::abs(e[i])) << i;
+  for (size_t i = 0; i < g.size(); ++i)
+    EXPECT_LT(std::abs(g[i] - e[i]), 1e-8 * std::abs(e[i])) << i;
 }
 
 TEST(Dae, NonMinimumPhaseTipIsRejectedWithItsUnstableZerosAndPointsToBvp) {
   Request req = load_request_file(test::example("requests/temsrad_tip_dae.yaml"));
   std::string msg = inversion_error<InfeasibleError>(req);
-  expect_contains(msg, {"theta_tip", "non-minimum phase", "3 unstable eigenvalues", "[1/s]",
-                        "method: bvp"});
+  expect_contains(
+      msg, {"theta_tip", "non-minimum phase", "3 unstable eigenvalues", "[1/s]", "method: bvp"});
 }
 
 TEST(Dae, PathOutOfReachIsRejectedWithTheTime) {
@@ -231,12 +233,14 @@ path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 1.0, or
 TEST(Dae, ServoJacobiansMatchCentralDifferences) {
   for (const char* name : {"spong_2link", "temsrad_arm"}) {
     auto model = test::example_model(name);
-    std::vector<int> out = std::string(name) == "spong_2link"
-                               ? std::vector<int>{model->sensor_index("x_tip"), model->sensor_index("y_tip")}
-                               : std::vector<int>{model->sensor_index("theta_hub")};
+    std::vector<int> out =
+        std::string(name) == "spong_2link"
+            ? std::vector<int>{model->sensor_index("x_tip"), model->sensor_index("y_tip")}
+            : std::vector<int>{model->sensor_index("theta_hub")};
     const int n = model->nq(), m = model->nu();
     Eigen::VectorXd x(2 * n), u(m);
-    for (int i = 0; i < 2 * n; ++i) x[i] = (i < n ? model->initial_q()[i] : 0.0) + 0.05 * std::sin(1.0 + i);
+    for (int i = 0; i < 2 * n; ++i)
+      x[i] = (i < n ? model->initial_q()[i] : 0.0) + 0.05 * std::sin(1.0 + i);
     for (int j = 0; j < m; ++j) u[j] = 0.3 + 0.1 * j;
     ServoConstraints sc(model, out, x, u);
     Eigen::MatrixXd J = sc.jacobian(x, u);
@@ -245,8 +249,10 @@ TEST(Dae, ServoJacobiansMatchCentralDifferences) {
     for (int c = 0; c < 2 * n + m; ++c) {
       const double h = 1e-6;
       Eigen::VectorXd xp = x, xm = x, up = u, um = u;
-      if (c < 2 * n) xp[c] += h, xm[c] -= h;
-      else up[c - 2 * n] += h, um[c - 2 * n] -= h;
+      if (c < 2 * n)
+        xp[c] += h, xm[c] -= h;
+      else
+        up[c - 2 * n] += h, um[c - 2 * n] -= h;
       Eigen::VectorXd fd = (sc.residual(Yd, xp, up) - sc.residual(Yd, xm, um)) / (2 * h);
       // Truncation plus the round-off of the difference quotient (the 4th-derivative rows of
       // the flexible-joint arm are of size k/J_m times the state).

@@ -3,10 +3,10 @@
 // 127.0.0.1, with no multicast.
 #include <gtest/gtest.h>
 
+#include <fastrtps/utils/IPLocator.h>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
-#include <fastrtps/utils/IPLocator.h>
 
 #include <atomic>
 #include <chrono>

@@ -9,8 +9,8 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <set>
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "problems/model_io.hpp"
 #include "problems/yaml_field.hpp"
@@ -30,7 +30,8 @@ std::string recording(const std::string& scenario) {
   fs::create_directories(dir);
   const std::string cmd = "/usr/bin/python3 " + std::string(FLEXINV_SOURCE_DIR) +
                           "/tests/truth/flexlink_truth.py --no-replay --scenario " + scenario +
-                          " --out " + dir.string() + " > " + (dir / "generator.log").string() + " 2>&1";
+                          " --out " + dir.string() + " > " + (dir / "generator.log").string() +
+                          " 2>&1";
   EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
   return dir.string();
 }
@@ -61,7 +62,8 @@ struct Round {
   std::string applied;  ///< file written (empty if the verdict is none)
 };
 
-Round diagnose_round(const std::string& dir, const std::string& model_file, const std::string& out) {
+Round diagnose_round(const std::string& dir, const std::string& model_file,
+                     const std::string& out) {
   auto model = load_model_file(model_file);
   Measurement data = load_measurement(dir + "/data.csv", *model);
   DiagnoseOptions o;
@@ -111,9 +113,10 @@ TEST_P(HiddenEffect, IsNamedFittedAndApplied) {
   const json& tp = truth["effects"][0]["parameters"];
   const double div = c.divide_by.empty() ? 1.0 : tp[c.divide_by].get<double>();
   for (const auto& [truth_name, fit_name] : c.checks) {
-    const double want = (truth_name.rfind("gains.", 0) == 0 ? tp["gains"][truth_name.substr(6)].get<double>()
-                                                            : tp[truth_name].get<double>()) /
-                        (truth_name == "k_t" ? div : 1.0);
+    const double want =
+        (truth_name.rfind("gains.", 0) == 0 ? tp["gains"][truth_name.substr(6)].get<double>()
+                                            : tp[truth_name].get<double>()) /
+        (truth_name == "k_t" ? div : 1.0);
     const double got = parameter(top, fit_name);
     EXPECT_NEAR(got, want, 0.2 * std::abs(want)) << c.effect << "." << fit_name;
   }
@@ -131,9 +134,14 @@ INSTANTIATE_TEST_SUITE_P(
         Case{"input_delay", "input_delay", {{"d", "d"}}, ""},
         Case{"actuator_saturation", "actuator_saturation", {{"limit", "limit"}}, ""},
         Case{"motor_electrical", "motor_electrical", {{"k_t", "k_t"}, {"k_e", "k_e"}}, "R"},
-        Case{"extra_mode", "extra_mode",
-             {{"frequency", "frequency"}, {"zeta", "zeta"}, {"gains.eps_base", "gain:eps_base"}}, ""},
-        Case{"amplitude_dependent_stiffness", "amplitude_dependent_stiffness", {{"kappa", "kappa"}}, ""},
+        Case{"extra_mode",
+             "extra_mode",
+             {{"frequency", "frequency"}, {"zeta", "zeta"}, {"gains.eps_base", "gain:eps_base"}},
+             ""},
+        Case{"amplitude_dependent_stiffness",
+             "amplitude_dependent_stiffness",
+             {{"kappa", "kappa"}},
+             ""},
         Case{"sensor_offset", "sensor_offset", {{"offset", "offset"}}, ""},
         Case{"parameter_E", "parameter:E", {{"E", "E"}}, ""},
         Case{"parameter_m_tip", "parameter:m_tip", {{"m_tip", "m_tip"}}, ""},
@@ -151,7 +159,8 @@ TEST_P(NoHiddenEffect, VerdictIsNone) {
   EXPECT_LT(r.d.baseline.score, 0.05);  // noise only: the model explains the recording
 }
 
-INSTANTIATE_TEST_SUITE_P(Diagnose, NoHiddenEffect, ::testing::Values("none_steps", "none_multisine"));
+INSTANTIATE_TEST_SUITE_P(Diagnose, NoHiddenEffect,
+                         ::testing::Values("none_steps", "none_multisine"));
 
 TEST(Diagnose, TwoHiddenEffectsAreFoundInTwoRounds) {
   const std::string dir = recording("two_effects");
@@ -175,9 +184,13 @@ TEST(Diagnose, DataErrorsNameTheFileColumnAndRow) {
   };
   std::string rows;
   for (int i = 0; i < 100; ++i) rows += std::to_string(0.001 * i) + ",0,0\n";
-  test::expect_contains(test::error_of([&] { load_measurement(write("no_t.csv", "time,tau,theta_hub\n" + rows), *model); }),
-                        {"no_t.csv", "no column 't'", "time, tau, theta_hub"});
-  test::expect_contains(test::error_of([&] { load_measurement(write("no_u.csv", "t,u,theta_hub\n" + rows), *model); }),
+  test::expect_contains(
+      test::error_of(
+          [&] { load_measurement(write("no_t.csv", "time,tau,theta_hub\n" + rows), *model); }),
+      {"no_t.csv", "no column 't'", "time, tau, theta_hub"});
+  test::expect_contains(test::error_of([&] {
+                          load_measurement(write("no_u.csv", "t,u,theta_hub\n" + rows), *model);
+                        }),
                         {"no_u.csv", "no column 'tau'"});
   std::string gap = "t,tau,theta_hub\n" + rows + "0.5,0,0\n";
   test::expect_contains(test::error_of([&] { load_measurement(write("gap.csv", gap), *model); }),

@@ -31,10 +31,9 @@ std::shared_ptr<Model> temsrad(const std::string& effects) {
 /// A rest-to-rest request of 0.5 rad in 1 s on `model` (the TEMSRAD link with some effects).
 Request link_request(const std::string& method, const std::string& output,
                      std::shared_ptr<const Model> model, const std::string& extra = "") {
-  Request r = test::request_text("model: ../models/temsrad_arm.yaml\nmethod: " + method +
-                                 "\noutput: " + output +
-                                 "\npath: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}\n" +
-                                 extra);
+  Request r = test::request_text(
+      "model: ../models/temsrad_arm.yaml\nmethod: " + method + "\noutput: " + output +
+      "\npath: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}\n" + extra);
   r.model = std::move(model);
   return r;
 }
@@ -52,21 +51,32 @@ void check_jacobians(const Model& m) {
   u.setConstant(0.3);
   Mat Jq, Jv, Ja, Ju;
   m.residual_jacobians(0.1, q, v, a, u, &Jq, &Jv, &Ja, &Ju);
-  EXPECT_LT(fd_error(Jq, [&](const Vec& x) { return m.residual(0.1, x, v, a, u); }, q), 1e-7);
-  EXPECT_LT(fd_error(Jv, [&](const Vec& x) { return m.residual(0.1, q, x, a, u); }, v), 1e-7);
-  EXPECT_LT(fd_error(Ja, [&](const Vec& x) { return m.residual(0.1, q, v, x, u); }, a), 1e-7);
-  EXPECT_LT(fd_error(Ju, [&](const Vec& x) { return m.residual(0.1, q, v, a, x); }, u), 1e-7);
+  EXPECT_LT(fd_error(
+                Jq, [&](const Vec& x) { return m.residual(0.1, x, v, a, u); }, q),
+            1e-7);
+  EXPECT_LT(fd_error(
+                Jv, [&](const Vec& x) { return m.residual(0.1, q, x, a, u); }, v),
+            1e-7);
+  EXPECT_LT(fd_error(
+                Ja, [&](const Vec& x) { return m.residual(0.1, q, v, x, u); }, a),
+            1e-7);
+  EXPECT_LT(fd_error(
+                Ju, [&](const Vec& x) { return m.residual(0.1, q, v, a, x); }, u),
+            1e-7);
   EXPECT_LT((Ja - m.mass_matrix(q)).cwiseAbs().maxCoeff(), 1e-12 * Ja.cwiseAbs().maxCoeff());
   EXPECT_NEAR(0.5 * v.dot(Ja * v), m.kinetic_energy(q, v), 1e-12);
   Mat Yq, Yv, Ya;
   m.output_jacobians(q, v, a, &Yq, &Yv, &Ya);
-  EXPECT_LT(fd_error(Yq, [&](const Vec& x) { return m.outputs(x, v, a); }, q), 1e-7);
+  EXPECT_LT(fd_error(
+                Yq, [&](const Vec& x) { return m.outputs(x, v, a); }, q),
+            1e-7);
 }
 
 // Hub held still by nothing: a constant input from rest, simulated to t_end; returns the result.
 SimulationResult run(const Model& m, double u, double t_end, int samples = 201) {
   Vec t = Vec::LinSpaced(samples, 0.0, t_end);
-  return simulate(m, [u](double, double* out) { out[0] = u; }, m.initial_q(), m.initial_v(), t);
+  return simulate(
+      m, [u](double, double* out) { out[0] = u; }, m.initial_q(), m.initial_v(), t);
 }
 
 }  // namespace
@@ -84,17 +94,17 @@ TEST(Effects, JacobiansOfEveryEffectAgainstFiniteDifferences) {
   check_jacobians(*m);
   // Friction on each joint of a serial arm: on the motor coordinate each input drives.
   std::string spong = read_text_file(test::example("models/spong_2link.yaml"));
-  spong += "\neffects:\n  - {type: coulomb_friction, input: tau1, tau_c: 0.1, dv: 0.05}\n"
-           "  - {type: viscous_friction, input: tau2, b: 0.01}\n"
-           "  - {type: motor_electrical, input: tau2, R: 1.6, L: 1e-3, k_t: 0.26, k_e: 0.26}\n"
-           "  - {type: amplitude_dependent_stiffness, input: tau1, kappa: 50}\n";
+  spong +=
+      "\neffects:\n  - {type: coulomb_friction, input: tau1, tau_c: 0.1, dv: 0.05}\n"
+      "  - {type: viscous_friction, input: tau2, b: 0.01}\n"
+      "  - {type: motor_electrical, input: tau2, R: 1.6, L: 1e-3, k_t: 0.26, k_e: 0.26}\n"
+      "  - {type: amplitude_dependent_stiffness, input: tau1, kappa: 50}\n";
   auto arm = load_model_text(spong, "<spong>");
   check_jacobians(*arm);
   // Backlash: a motor coordinate behind the gap; Jacobians inside the gap and in contact.
   auto gap = temsrad("  - {type: backlash, width: 0.004, J_motor: 0.0008}\n");
   ASSERT_EQ(gap->nq(), 5);
   check_jacobians(*gap);  // the test state puts the motor 0.01·sin(5) rad from the hub: in contact
-
 }
 
 TEST(Effects, ViscousFrictionGivesTheTerminalVelocity) {
@@ -113,7 +123,8 @@ TEST(Effects, CoulombFrictionHoldsATorqueBelowBreakaway) {
   EXPECT_LT(std::abs(r.v(r.v.rows() - 1, 0)), 1e-3);
   // Above it the angular momentum about the hub grows at τ − τ_c (on a stiff beam, whose hub
   // does not ring back through the dead zone).
-  std::string stiff = temsrad_with("  - {type: coulomb_friction, tau_c: 0.0055, tau_s: 0.0065, dv: 0.001}\n");
+  std::string stiff =
+      temsrad_with("  - {type: coulomb_friction, tau_c: 0.0055, tau_s: 0.0065, dv: 0.001}\n");
   stiff.replace(stiff.find("E: 6.4081e9"), 11, "E: 6.4081e13");
   m = load_model_text(stiff, "<stiff>");
   auto fast = run(*m, 0.05, 1.0);
@@ -121,7 +132,8 @@ TEST(Effects, CoulombFrictionHoldsATorqueBelowBreakaway) {
   const Vec v_end = fast.v.row(fast.v.rows() - 1).transpose();
   const Vec q_end = fast.q.row(fast.q.rows() - 1).transpose();
   Mat D;  // p_θ + (D q)_θ is the integral of the external torques
-  m->residual_jacobians(0, q_end, v_end, Vec::Zero(m->nq()), Vec::Zero(1), nullptr, &D, nullptr, nullptr);
+  m->residual_jacobians(0, q_end, v_end, Vec::Zero(m->nq()), Vec::Zero(1), nullptr, &D, nullptr,
+                        nullptr);
   D(0, 0) = 0;  // friction's own slope is not a damper of the structure
   const double h = m->mass_matrix(m->initial_q()).row(0).dot(v_end) + D.row(0).dot(q_end);
   EXPECT_NEAR(h, (0.05 - 0.0055) * 1.0, 1e-5);
@@ -135,7 +147,8 @@ TEST(Effects, MotorElectricalReachesTheNoLoadSpeed) {
   EXPECT_NEAR(r.v(r.v.rows() - 1, 0), 1.2 / 0.6, 1e-3);
   // The mechanical time constant J R / (k_t k_e): 63 % of the speed after one of them (on a
   // stiff beam, whose hub does not ring against the link).
-  std::string stiff = temsrad_with("  - {type: motor_electrical, R: 2.6, L: 0.18e-3, k_t: 0.6, k_e: 0.6}\n");
+  std::string stiff =
+      temsrad_with("  - {type: motor_electrical, R: 2.6, L: 0.18e-3, k_t: 0.6, k_e: 0.6}\n");
   stiff.replace(stiff.find("E: 6.4081e9"), 11, "E: 6.4081e13");
   auto ms = load_model_text(stiff, "<stiff>");
   const double tau = ms->mass_matrix(ms->initial_q())(0, 0) * 2.6 / 0.36;
@@ -146,8 +159,9 @@ TEST(Effects, MotorElectricalReachesTheNoLoadSpeed) {
 
 TEST(Effects, ExtraModeRespondsStaticallyToAConstantTorque) {
   // η̈ + 2ζωη̇ + ω²η = g_u τ: η → g_u τ / ω², seen as gain · η in the sensor.
-  auto m = temsrad("  - {type: extra_mode, frequency: 31, zeta: 0.3, input_gain: 2, gains: {eps_base: 5}}\n"
-                   "  - {type: viscous_friction, b: 1}\n");
+  auto m = temsrad(
+      "  - {type: extra_mode, frequency: 31, zeta: 0.3, input_gain: 2, gains: {eps_base: 5}}\n"
+      "  - {type: viscous_friction, b: 1}\n");
   auto bare = load_model_file(test::example("models/temsrad_arm.yaml"));
   auto r = run(*m, 0.01, 1.0);
   ASSERT_TRUE(r.ok) << r.message;
@@ -173,7 +187,8 @@ TEST(Effects, AmplitudeDependentStiffnessShiftsTheFrequencyWithAmplitude) {
   Mat Kl;
   lin->residual_jacobians(0, z, z, z, Vec::Zero(1), &Kl, nullptr, nullptr, nullptr);
   EXPECT_LT((K0 - Kl).norm(), 1e-12 * Kl.norm());  // no change at rest
-  const Vec r0 = hard->residual(0, q, z, z, Vec::Zero(1)), rl = lin->residual(0, q, z, z, Vec::Zero(1));
+  const Vec r0 = hard->residual(0, q, z, z, Vec::Zero(1)),
+            rl = lin->residual(0, q, z, z, Vec::Zero(1));
   auto* link = dynamic_cast<const FlexibleLink*>(&bare_model(*hard));
   ASSERT_NE(link, nullptr);
   const double w = link->deflection_row(link->params().beam.L, 0)(0) * 0.01;
@@ -181,7 +196,8 @@ TEST(Effects, AmplitudeDependentStiffnessShiftsTheFrequencyWithAmplitude) {
 }
 
 TEST(Effects, DelayAndSaturationActOnTheInputSignal) {
-  auto m = temsrad("  - {type: input_delay, d: 0.01}\n  - {type: actuator_saturation, limit: 0.2}\n");
+  auto m =
+      temsrad("  - {type: input_delay, d: 0.01}\n  - {type: actuator_saturation, limit: 0.2}\n");
   InputEffects ie = input_effects(m->effect_list(), *m);
   Vec t = Vec::LinSpaced(101, 0.0, 0.1);
   Mat u(101, 1);
@@ -202,8 +218,8 @@ TEST(Effects, InversionAppliesTheInputEffects) {
   // The rigid inversion of a path with a 20 ms delay gives the undelayed input, 20 ms earlier.
   const std::string opts = "sample_rate: 1000\noptions: {replay: false}\n";
   InversionResult plain = invert(link_request("rigid", "theta_hub", temsrad(""), opts));
-  InversionResult delayed =
-      invert(link_request("rigid", "theta_hub", temsrad("  - {type: input_delay, d: 0.02}\n"), opts));
+  InversionResult delayed = invert(
+      link_request("rigid", "theta_hub", temsrad("  - {type: input_delay, d: 0.02}\n"), opts));
   ASSERT_TRUE(delayed.summary.ok()) << delayed.summary.message;
   EXPECT_NEAR(delayed.trajectory.u(300, 0), plain.trajectory.u(320, 0), 1e-12);
   expect_contains(delayed.summary.message, {"input_delay"});
@@ -212,8 +228,7 @@ TEST(Effects, InversionAppliesTheInputEffects) {
 TEST(Effects, BadEntriesAreReportedWithFileFieldAndExpectation) {
   expect_contains(error_of([] { temsrad("  - {type: stiction, tau: 1}\n"); }),
                   {"effects[0].type", "stiction", "coulomb_friction"});
-  expect_contains(error_of([] { temsrad("  - {type: viscous_friction}\n"); }),
-                  {"effects[0]", "b"});
+  expect_contains(error_of([] { temsrad("  - {type: viscous_friction}\n"); }), {"effects[0]", "b"});
   expect_contains(error_of([] { temsrad("  - {type: viscous_friction, input: volts, b: 1}\n"); }),
                   {"effects[0].input", "volts", "tau"});
   expect_contains(error_of([] { temsrad("  - {type: input_delay, d: -0.1}\n"); }),
@@ -225,8 +240,9 @@ TEST(Effects, BadEntriesAreReportedWithFileFieldAndExpectation) {
   expect_contains(error_of([] { temsrad("  - {type: backlash, width: 0.001}\n"); }),
                   {"effects[0]", "J_motor"});
   expect_contains(error_of([] {
-                    temsrad("  - {type: backlash, width: 0.001, J_motor: 1e-4}\n"
-                            "  - {type: motor_electrical, R: 1, L: 1e-3, k_t: 1, k_e: 1}\n");
+                    temsrad(
+                        "  - {type: backlash, width: 0.001, J_motor: 1e-4}\n"
+                        "  - {type: motor_electrical, R: 1, L: 1e-3, k_t: 1, k_e: 1}\n");
                   }),
                   {"effects[1].input", "one motor_electrical or backlash"});
 }
@@ -260,7 +276,9 @@ TEST(Effects, StableInversionWorksWithLinearEffectsAndNamesTheOthers) {
   // with the effect named.
   Request r = link_request("bvp", "theta_tip", nullptr,
                            "pre_actuation: 0.5\npost_actuation: 0.5\nsample_rate: 500\n");
-  r.model = temsrad("  - {type: viscous_friction, b: 0.002}\n  - {type: extra_mode, frequency: 31, zeta: 0.02, gains: {eps_base: 12}}\n");
+  r.model = temsrad(
+      "  - {type: viscous_friction, b: 0.002}\n  - {type: extra_mode, frequency: 31, zeta: 0.02, "
+      "gains: {eps_base: 12}}\n");
   InversionResult res = invert(r);
   ASSERT_TRUE(res.summary.ok()) << res.summary.message;
   EXPECT_LT(res.summary.replay_error_max, 1e-6);
@@ -294,7 +312,8 @@ TEST(Effects, AmplitudeDependentStiffnessOfAnElasticJoint) {
   // with the motor turned by G·d changes by exactly −κ k d³.
   std::string y = read_text_file(test::example("models/spong_2link_horizontal.yaml"));
   auto bare = load_model_text(y, "<bare>");
-  auto hard = load_model_text(y + "\neffects: [{type: amplitude_dependent_stiffness, input: tau1, kappa: 30}]\n", "<hard>");
+  auto hard = load_model_text(
+      y + "\neffects: [{type: amplitude_dependent_stiffness, input: tau1, kappa: 30}]\n", "<hard>");
   auto* arm = dynamic_cast<const SerialArm*>(&bare_model(*hard));
   ASSERT_NE(arm, nullptr);
   const auto& J = arm->params().joints[0];
@@ -304,14 +323,16 @@ TEST(Effects, AmplitudeDependentStiffnessOfAnElasticJoint) {
   const Vec r1 = hard->residual(0, q, z, z, u), r0 = bare->residual(0, q, z, z, u);
   EXPECT_NEAR(r1(arm->theta_index(0)) - r0(arm->theta_index(0)), -30 * J.stiffness * d * d * d,
               1e-9 * J.stiffness);
-  EXPECT_NEAR(r1(arm->motor_index(0)) - r0(arm->motor_index(0)), 30 * J.stiffness * d * d * d / J.gear_ratio,
-              1e-9 * J.stiffness);
-  expect_contains(error_of([&] {
-                    load_model_text(read_text_file(test::example("models/flexible_2link.yaml")) +
-                                        "\neffects: [{type: amplitude_dependent_stiffness, input: tau1, kappa: 1}]\n",
-                                    "<rigid joints>");
-                  }),
-                  {"effects[0].input", "elastic joint"});
+  EXPECT_NEAR(r1(arm->motor_index(0)) - r0(arm->motor_index(0)),
+              30 * J.stiffness * d * d * d / J.gear_ratio, 1e-9 * J.stiffness);
+  expect_contains(
+      error_of([&] {
+        load_model_text(
+            read_text_file(test::example("models/flexible_2link.yaml")) +
+                "\neffects: [{type: amplitude_dependent_stiffness, input: tau1, kappa: 1}]\n",
+            "<rigid joints>");
+      }),
+      {"effects[0].input", "elastic joint"});
 }
 
 TEST(Validate, AccelerationFilterIsWhatTheSecondDerivativeFilterDoesToAccelerations) {
@@ -329,7 +350,8 @@ TEST(Validate, AccelerationFilterIsWhatTheSecondDerivativeFilterDoesToAccelerati
     const Vec sg = savitzky_golay(x, dt, w, 2), exact = acceleration_filter(d2, w),
               approx = acceleration_filter(xdd, w);
     for (int i = w; i < n - w; ++i) {
-      EXPECT_NEAR(exact(i), sg(i), 1e-9 * xdd.cwiseAbs().maxCoeff()) << "window " << w << " i " << i;
+      EXPECT_NEAR(exact(i), sg(i), 1e-9 * xdd.cwiseAbs().maxCoeff())
+          << "window " << w << " i " << i;
       EXPECT_NEAR(approx(i), sg(i), std::pow(w2 * dt, 2) / 12 * xdd.cwiseAbs().maxCoeff());
     }
   }
@@ -345,12 +367,15 @@ TEST(Validate, TheMotorBehindABacklashIsRecoveredFromTheHubAngleAndTheCommand) {
   lumped_text.replace(lumped_text.find("J_hub: 0.0016"), 13, "J_hub: 0.0024");
   auto lumped = load_model_text(lumped_text, "<lumped>");
   const int motor = gap->nq() - 1;
-  auto torque = [](double t) { return 0.02 * std::sin(2 * M_PI * 1.5 * t) + 0.008 * std::sin(2 * M_PI * 7 * t); };
+  auto torque = [](double t) {
+    return 0.02 * std::sin(2 * M_PI * 1.5 * t) + 0.008 * std::sin(2 * M_PI * 7 * t);
+  };
   const Vec t = Vec::LinSpaced(3001, 0.0, 3.0);
   SimulationOptions so;
   so.max_step = 2e-4;
-  auto r = simulate(*gap, [&](double s, double* u) { u[0] = torque(s); }, gap->initial_q(),
-                    gap->initial_v(), t, so);
+  auto r = simulate(
+      *gap, [&](double s, double* u) { u[0] = torque(s); }, gap->initial_q(), gap->initial_v(), t,
+      so);
   ASSERT_TRUE(r.ok) << r.message;
   Measurement data;
   data.origin = "<simulated>";
@@ -373,7 +398,8 @@ TEST(Validate, TheMotorBehindABacklashIsRecoveredFromTheHubAngleAndTheCommand) {
   auto torque_nrmse = [&](const Model& m) {
     const DataComparison c = compare_to_measurement(m, data, vo);
     for (const Channel& ch : c.channels)
-      if (ch.kind == "torque_balance") return channel_error(c.t, ch.measured, ch.model, 0.1, 2.9).nrmse;
+      if (ch.kind == "torque_balance")
+        return channel_error(c.t, ch.measured, ch.model, 0.1, 2.9).nrmse;
     ADD_FAILURE() << "no torque balance";
     return 0.0;
   };
@@ -386,9 +412,10 @@ TEST(Validate, TheMotorBehindABacklashIsRecoveredFromTheHubAngleAndTheCommand) {
 TEST(Validate, ABacklashInFrontOfAnUnmeasuredJointIsAnErrorNamingTheInput) {
   // The gap sits at the motor of Spong's second elastic joint; the data hold the link angles
   // only, so the motor behind the gap cannot be estimated.
-  auto m = load_model_text(read_text_file(test::example("models/spong_2link.yaml")) +
-                               "effects:\n  - {type: backlash, input: tau2, width: 0.004, J_motor: 1e-4}\n",
-                           "<spong>");
+  auto m = load_model_text(
+      read_text_file(test::example("models/spong_2link.yaml")) +
+          "effects:\n  - {type: backlash, input: tau2, width: 0.004, J_motor: 1e-4}\n",
+      "<spong>");
   Measurement data;
   data.origin = "run.csv";
   data.t = Vec::LinSpaced(200, 0.0, 0.199);
@@ -402,8 +429,9 @@ TEST(Validate, ABacklashInFrontOfAnUnmeasuredJointIsAnErrorNamingTheInput) {
 TEST(Validate, TheModelWithoutItsGapKeepsTheOtherEffects) {
   // The comparison of a model with backlash runs on the model without the gap; its friction must
   // still be known there (the torque balance applies the exact Karnopp law from the effect list).
-  auto m = temsrad("  - {type: backlash, width: 0.004, J_motor: 0.0008}\n"
-                   "  - {type: coulomb_friction, tau_c: 0.005, dv: 0.05}\n");
+  auto m = temsrad(
+      "  - {type: backlash, width: 0.004, J_motor: 0.0008}\n"
+      "  - {type: coulomb_friction, tau_c: 0.005, dv: 0.05}\n");
   auto reduced = dynamic_cast<const EffectModel&>(*m).without_backlash();
   EXPECT_EQ(reduced->nq(), m->nq() - 1);
   ASSERT_EQ(coulomb_frictions(*reduced).size(), 1u);

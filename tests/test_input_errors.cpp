@@ -42,7 +42,8 @@ std::string model_error(const std::string& yaml) {
 std::string request_error(const std::string& yaml) {
   // One directory per test: ctest runs the tests of this file in parallel processes.
   auto dir = std::filesystem::temp_directory_path() /
-             (std::string("flexinv_req_test_") + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+             (std::string("flexinv_req_test_") +
+              ::testing::UnitTest::GetInstance()->current_test_info()->name());
   std::filesystem::create_directories(dir);
   std::ofstream(dir / "link.yaml") << kLink;
   std::ofstream(dir / "req.yaml") << yaml;
@@ -110,7 +111,11 @@ TEST(ModelErrors, StrainOutsideTheBeamAndWithoutThickness) {
 }
 
 TEST(ModelErrors, UnknownTypeSyntaxAndDuplicates) {
-  EXPECT_EQ(model_error("type: flexible_lnk\n").rfind("arm.yaml: type = flexible_lnk: expected one of: flexible_link, serial_arm, spring_chain", 0), 0u);
+  EXPECT_EQ(model_error("type: flexible_lnk\n")
+                .rfind("arm.yaml: type = flexible_lnk: expected one of: flexible_link, serial_arm, "
+                       "spring_chain",
+                       0),
+            0u);
   std::string m = model_error("type: [flexible_link\n");
   EXPECT_EQ(m.rfind("arm.yaml: YAML syntax error at line ", 0), 0u) << m;
   m = model_error(replace(kLink, "name: eps", "name: theta_tip"));
@@ -123,8 +128,9 @@ links: [{length: 1, mass: 1}, {length: 1, mass: 1}]
 joints: [{type: elastic, stiffness: 500, motor_inertia: 2e-4}, {type: rigid}]
 sensors: [{name: s, kind: spring_torque, joint: 2}]
 )";
-  EXPECT_EQ(model_error(arm),
-            "arm.yaml: sensors[0].joint = 2: this joint is rigid; spring_torque needs an elastic joint");
+  EXPECT_EQ(
+      model_error(arm),
+      "arm.yaml: sensors[0].joint = 2: this joint is rigid; spring_torque needs an elastic joint");
   EXPECT_EQ(model_error(replace(arm, ", {type: rigid}]", "]")),
             "arm.yaml: joints = (a list of 1): expected one joint per link (2)");
   EXPECT_EQ(model_error(replace(arm, "stiffness: 500", "stiffness: 0")),
@@ -132,9 +138,10 @@ sensors: [{name: s, kind: spring_torque, joint: 2}]
 }
 
 TEST(ModelErrors, SensorNamesMustNotClashWithTrajectoryColumns) {
-  EXPECT_EQ(model_error(replace(kLink, "name: eps", "name: theta_dot")),
-            "arm.yaml: sensors[1].name = theta_dot: clashes with an input or coordinate name of the "
-            "model (trajectory columns must be unique); choose another sensor name");
+  EXPECT_EQ(
+      model_error(replace(kLink, "name: eps", "name: theta_dot")),
+      "arm.yaml: sensors[1].name = theta_dot: clashes with an input or coordinate name of the "
+      "model (trajectory columns must be unique); choose another sensor name");
 }
 
 TEST(RequestErrors, ValidRequestLoads) {
@@ -154,11 +161,13 @@ TEST(RequestErrors, UnknownMethodAndLaterMethods) {
 
 TEST(RequestErrors, OutputMustBeAPositionSensorOfTheModel) {
   std::string m = request_error(replace(kReq, "output: theta_tip", "output: theta_top"));
-  EXPECT_EQ(m, "req.yaml: output = theta_top: 'theta_top' is not a sensor of the model "
-               "(position sensors: theta_tip, eps)");
+  EXPECT_EQ(m,
+            "req.yaml: output = theta_top: 'theta_top' is not a sensor of the model "
+            "(position sensors: theta_tip, eps)");
   m = request_error(replace(kReq, "output: theta_tip", "output: [theta_tip, eps]"));
-  EXPECT_EQ(m, "req.yaml: output = (a list of 2): the path must prescribe as many outputs as the "
-               "model has inputs (1)");
+  EXPECT_EQ(m,
+            "req.yaml: output = (a list of 2): the path must prescribe as many outputs as the "
+            "model has inputs (1)");
 }
 
 TEST(RequestErrors, MissingModelFileAndBadGrid) {
@@ -184,14 +193,16 @@ TEST(CsvFiles, QuotedHeadersAndRowErrors) {
     read_csv(p.string());
     FAIL();
   } catch (const InputError& e) {
-    EXPECT_EQ(std::string(e.what()), p.string() + ": line 3, column 'tau' = 'x': expected a finite number");
+    EXPECT_EQ(std::string(e.what()),
+              p.string() + ": line 3, column 'tau' = 'x': expected a finite number");
   }
 }
 
 TEST(ModelErrors, InputNamesMustNotClashWithCoordinates) {
-  EXPECT_EQ(model_error(std::string(kLink) + "inputs: [theta]\n"),
-            "arm.yaml: inputs = (a list of 1): input name 'theta' clashes with a coordinate name of "
-            "the model (trajectory columns must be unique)");
+  EXPECT_EQ(
+      model_error(std::string(kLink) + "inputs: [theta]\n"),
+      "arm.yaml: inputs = (a list of 1): input name 'theta' clashes with a coordinate name of "
+      "the model (trajectory columns must be unique)");
 }
 
 TEST(ModelCache, OneObjectPerTextAndErrorsAreNotKept) {
@@ -204,7 +215,8 @@ TEST(ModelCache, OneObjectPerTextAndErrorsAreNotKept) {
       cache.load(bad, "request " + std::to_string(i) + ": model");
       ADD_FAILURE() << "no error";
     } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find("request " + std::to_string(i) + ": model"), std::string::npos)
+      EXPECT_NE(std::string(e.what()).find("request " + std::to_string(i) + ": model"),
+                std::string::npos)
           << e.what();
     }
   }

@@ -5,11 +5,11 @@
 #include <random>
 
 #include "model_fixtures.hpp"
-#include "test_support.hpp"
 #include "problems/model.hpp"
 #include "problems/model_io.hpp"
 #include "problems/serial_arm.hpp"
 #include "problems/yaml_field.hpp"
+#include "test_support.hpp"
 
 using namespace flexinv;
 using flexinv::test::fd_error;
@@ -41,13 +41,21 @@ void check_model(const Model& m) {
     const double t = 0.3;
     Mat Jq, Jv, Ja, Ju;
     m.residual_jacobians(t, s.q, s.v, s.a, s.u, &Jq, &Jv, &Ja, &Ju);
-    EXPECT_LT(fd_error(Jq, [&](const Vec& x) { return m.residual(t, x, s.v, s.a, s.u); }, s.q), 1e-7)
+    EXPECT_LT(fd_error(
+                  Jq, [&](const Vec& x) { return m.residual(t, x, s.v, s.a, s.u); }, s.q),
+              1e-7)
         << m.name() << " dr/dq";
-    EXPECT_LT(fd_error(Jv, [&](const Vec& x) { return m.residual(t, s.q, x, s.a, s.u); }, s.v), 1e-7)
+    EXPECT_LT(fd_error(
+                  Jv, [&](const Vec& x) { return m.residual(t, s.q, x, s.a, s.u); }, s.v),
+              1e-7)
         << m.name() << " dr/dv";
-    EXPECT_LT(fd_error(Ja, [&](const Vec& x) { return m.residual(t, s.q, s.v, x, s.u); }, s.a), 1e-7)
+    EXPECT_LT(fd_error(
+                  Ja, [&](const Vec& x) { return m.residual(t, s.q, s.v, x, s.u); }, s.a),
+              1e-7)
         << m.name() << " dr/da";
-    EXPECT_LT(fd_error(Ju, [&](const Vec& x) { return m.residual(t, s.q, s.v, s.a, x); }, s.u), 1e-7)
+    EXPECT_LT(fd_error(
+                  Ju, [&](const Vec& x) { return m.residual(t, s.q, s.v, s.a, x); }, s.u),
+              1e-7)
         << m.name() << " dr/du";
     // The mass matrix is symmetric positive definite and is the Hessian of T in v.
     EXPECT_LT((Ja - Ja.transpose()).cwiseAbs().maxCoeff(), 1e-12 * Ja.cwiseAbs().maxCoeff());
@@ -58,9 +66,15 @@ void check_model(const Model& m) {
     // Sensor Jacobians.
     Mat Yq, Yv, Ya;
     m.output_jacobians(s.q, s.v, s.a, &Yq, &Yv, &Ya);
-    EXPECT_LT(fd_error(Yq, [&](const Vec& x) { return m.outputs(x, s.v, s.a); }, s.q), 1e-7);
-    EXPECT_LT(fd_error(Yv, [&](const Vec& x) { return m.outputs(s.q, x, s.a); }, s.v), 1e-7);
-    EXPECT_LT(fd_error(Ya, [&](const Vec& x) { return m.outputs(s.q, s.v, x); }, s.a), 1e-7);
+    EXPECT_LT(fd_error(
+                  Yq, [&](const Vec& x) { return m.outputs(x, s.v, s.a); }, s.q),
+              1e-7);
+    EXPECT_LT(fd_error(
+                  Yv, [&](const Vec& x) { return m.outputs(s.q, x, s.a); }, s.v),
+              1e-7);
+    EXPECT_LT(fd_error(
+                  Ya, [&](const Vec& x) { return m.outputs(s.q, s.v, x); }, s.a),
+              1e-7);
     // Second directional derivative y''[v, v] from nested duals vs a central second difference.
     std::vector<Dual2> Q(m.nq()), V(m.nq()), A(m.nq()), Y(m.ny());
     for (int j = 0; j < m.nq(); ++j) {
@@ -103,13 +117,15 @@ type: serial_arm
 links: [{length: 0.5, flexible: {E: 7e10, I: 2e-11, rho: 0.3, modes: 3, elements: 20}}]
 joints: [{type: rigid}]
 payload: {mass: 0.2, inertia: 1e-4}
-)", "<arm>");
+)",
+                             "<arm>");
   auto link = load_model_text(R"(
 type: flexible_link
 parameters: {E: 7e10, I: 2e-11, rho: 0.3, L: 0.5, J_hub: 0, m_tip: 0.2, J_tip: 1e-4}
 modes: 3
 elements: 20
-)", "<link>");
+)",
+                              "<link>");
   const int n = link->nq();
   ASSERT_EQ(arm->nq(), n);
   Vec z = Vec::Zero(n), u = Vec::Zero(1);
@@ -154,13 +170,16 @@ TEST(SerialArm, ReverseSweepResidualEqualsLagrangesEquationsByNestedDuals) {
         Dual2 T1, G1;
         arm->energy_t(Qd.data(), Vd.data(), T1, G1);
         const Dual1 E1 = arm->elastic_t(Q1.data());
-        for (int j = 0; j < n; ++j) V1[j] = Dual1(s.v[j], j == i ? 1.0 : 0.0), Z1[j] = Dual1(s.q[j]);
+        for (int j = 0; j < n; ++j)
+          V1[j] = Dual1(s.v[j], j == i ? 1.0 : 0.0), Z1[j] = Dual1(s.q[j]);
         const Dual1 R1 = arm->dissipation_t(Z1.data(), V1.data());
         ref[i] += T2.d.d - T1.v.d + G1.v.d + E1.d + R1.d;
       }
       const Vec r = arm->residual(0.0, s.q, s.v, s.a, s.u);
       EXPECT_LT((r - ref).cwiseAbs().maxCoeff(), 1e-12 * (1 + ref.cwiseAbs().maxCoeff()))
-          << arm->name() << "\n" << r.transpose() << "\n" << ref.transpose();
+          << arm->name() << "\n"
+          << r.transpose() << "\n"
+          << ref.transpose();
     }
   }
 }
@@ -213,9 +232,10 @@ TEST(Model, ResidualAlongAMotionEqualsTheResidualOnItsJets) {
   models.push_back(test::mixed_arm());
   // Effects around a serial arm: their terms hold pointwise, the arm's along the motion.
   std::string spong = read_text_file(test::example("models/spong_2link.yaml"));
-  spong += "\neffects:\n  - {type: coulomb_friction, input: tau1, tau_c: 0.1, dv: 0.05}\n"
-           "  - {type: motor_electrical, input: tau2, R: 1.6, L: 1e-3, k_t: 0.26, k_e: 0.26}\n"
-           "  - {type: amplitude_dependent_stiffness, input: tau1, kappa: 50}\n";
+  spong +=
+      "\neffects:\n  - {type: coulomb_friction, input: tau1, tau_c: 0.1, dv: 0.05}\n"
+      "  - {type: motor_electrical, input: tau2, R: 1.6, L: 1e-3, k_t: 0.26, k_e: 0.26}\n"
+      "  - {type: amplitude_dependent_stiffness, input: tau1, kappa: 50}\n";
   models.push_back(load_model_text(spong, "<spong with effects>"));
   for (const auto& m : models) {
     const bool own = m->type() == "serial_arm";  // effects around an arm carry its type

@@ -1,8 +1,8 @@
 // Tests of Taylor jets and reference paths against closed forms and finite differences.
 #include <gtest/gtest.h>
 
-#include "test_support.hpp"
 #include <unistd.h>
+#include "test_support.hpp"
 
 #include <bit>
 #include <cmath>

@@ -2,12 +2,12 @@
 // reported (outside the workspace, singular configuration).
 #include <gtest/gtest.h>
 
-#include "test_support.hpp"
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/request.hpp"
 #include "solvers/inversion.hpp"
 #include "solvers/rigid.hpp"
+#include "test_support.hpp"
 
 using namespace flexinv;
 
@@ -30,7 +30,8 @@ TEST(Rigid, TwoLinkFlexibleJointArmReplaysToOneNanometre) {
   const Eigen::Index last = r.trajectory.samples() - 1;
   const double q1 = r.trajectory.q(last, 0), q2 = r.trajectory.q(last, 2);
   const double g = 9.81, tau2 = 1.0 * g * 0.5 * std::cos(q1 + q2);
-  const double tau1 = 1.0 * g * 0.5 * std::cos(q1) + 1.0 * g * (std::cos(q1) + 0.5 * std::cos(q1 + q2));
+  const double tau1 =
+      1.0 * g * 0.5 * std::cos(q1) + 1.0 * g * (std::cos(q1) + 0.5 * std::cos(q1 + q2));
   EXPECT_NEAR(r.trajectory.u(last, 1), tau2, 1e-9);
   EXPECT_NEAR(r.trajectory.u(last, 0), tau1, 1e-9);
 }

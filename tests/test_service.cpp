@@ -13,12 +13,12 @@
 #include "problems/errors.hpp"
 #include "problems/request.hpp"
 #include "problems/signal.hpp"
-#include "solvers/inversion.hpp"
 #include "process.hpp"
 #include "service/client.hpp"
 #include "service/codec.hpp"
 #include "service/export.hpp"
 #include "service/store.hpp"
+#include "solvers/inversion.hpp"
 
 #include <hdf5.h>
 #include <matio.h>
@@ -32,7 +32,9 @@ namespace {
 const std::string kBin = FLEXINV_BINARY;
 const std::string kController = FLEXINV_CONTROLLER;
 
-std::string ex(const std::string& rel) { return std::string(FLEXINV_SOURCE_DIR) + "/examples/" + rel; }
+std::string ex(const std::string& rel) {
+  return std::string(FLEXINV_SOURCE_DIR) + "/examples/" + rel;
+}
 
 std::string tmp(const std::string& test, const std::string& name) {
   auto d = std::filesystem::temp_directory_path() / ("flexinv_service_" + test);
@@ -109,8 +111,10 @@ double last_value(const flexinv_msgs::Reply& r, const std::string& column) {
 
 TEST(Service, RequestOverDdsIsBitIdenticalToSolveAndCached) {
   const int dom = 101;
-  for (const char* f : {"lab.db", "lab.db-wal", "lab.db-shm"}) std::filesystem::remove(tmp("ident", f));
-  Process srv = server(dom, tmp("ident", "server.log"), {"--store", tmp("ident", "lab.db"), "--workers", "2"});
+  for (const char* f : {"lab.db", "lab.db-wal", "lab.db-shm"})
+    std::filesystem::remove(tmp("ident", f));
+  Process srv = server(dom, tmp("ident", "server.log"),
+                       {"--store", tmp("ident", "lab.db"), "--workers", "2"});
   const std::string a = tmp("ident", "request.csv"), b = tmp("ident", "solve.csv"),
                     c = tmp("ident", "cached.csv");
   Process r1 = run({"request", ex("requests/spong_rigid.yaml"), "--domain", std::to_string(dom),
@@ -137,7 +141,8 @@ TEST(Service, RequestOverDdsIsBitIdenticalToSolveAndCached) {
 // and a non-minimum-phase dae request answered with its reason.
 TEST(Service, DaeAndBvpOverDdsAreBitIdenticalCachedAndRefusedWithTheReason) {
   const int dom = 112;
-  for (const char* f : {"lab.db", "lab.db-wal", "lab.db-shm"}) std::filesystem::remove(tmp("servo", f));
+  for (const char* f : {"lab.db", "lab.db-wal", "lab.db-shm"})
+    std::filesystem::remove(tmp("servo", f));
   Process srv = server(dom, tmp("servo", "server.log"), {"--store", tmp("servo", "lab.db")});
   for (const char* req : {"requests/temsrad_tip_bvp.yaml", "requests/temsrad_hub_dae.yaml"}) {
     const std::string a = tmp("servo", "request.csv"), b = tmp("servo", "solve.csv"),
@@ -148,17 +153,17 @@ TEST(Service, DaeAndBvpOverDdsAreBitIdenticalCachedAndRefusedWithTheReason) {
     Process s = run({"solve", ex(req), "-o", b}, tmp("servo", "s.log"));
     ASSERT_EQ(s.wait(120), 0) << s.output();
     EXPECT_EQ(slurp(a), slurp(b)) << req << ": the DDS trajectory differs from flexinv solve";
-    Process r2 = run({"request", ex(req), "--domain", std::to_string(dom), "-o", c, "--json",
-                      "--quiet"},
-                     tmp("servo", "r2.log"));
+    Process r2 =
+        run({"request", ex(req), "--domain", std::to_string(dom), "-o", c, "--json", "--quiet"},
+            tmp("servo", "r2.log"));
     ASSERT_EQ(r2.wait(120), 0) << r2.output();
     EXPECT_NE(r2.output().find("\"cache_hit\": true"), std::string::npos) << r2.output();
     EXPECT_NE(r2.output().find("\"internal_dynamics_dim\""), std::string::npos) << r2.output();
     EXPECT_EQ(slurp(c), slurp(b)) << req << ": the stored trajectory differs";
   }
-  Process bad = run({"request", ex("requests/temsrad_tip_dae.yaml"), "--domain",
-                     std::to_string(dom), "--quiet"},
-                    tmp("servo", "bad.log"));
+  Process bad = run(
+      {"request", ex("requests/temsrad_tip_dae.yaml"), "--domain", std::to_string(dom), "--quiet"},
+      tmp("servo", "bad.log"));
   EXPECT_EQ(bad.wait(120), 1) << bad.output();
   EXPECT_NE(bad.output().find("non-minimum phase"), std::string::npos) << bad.output();
   EXPECT_NE(bad.output().find("method: bvp"), std::string::npos) << bad.output();
@@ -206,7 +211,8 @@ TEST(Service, EightMegabyteTrajectoryArrivesIntactWithProgress) {
   std::vector<double> progress_times;
   const auto t0 = std::chrono::steady_clock::now();
   flexinv_msgs::Reply r = client.solve(m, 120, [&](const flexinv_msgs::Progress&) {
-    progress_times.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    progress_times.push_back(
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   });
   const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_EQ(r.status(), "ok") << r.message();
@@ -230,7 +236,8 @@ TEST(Service, EightMegabyteTrajectoryArrivesIntactWithProgress) {
 
 TEST(Service, TwoHundredConcurrentRequestsFromFourClientsAllAnsweredOnce) {
   const int dom = 104;
-  Process srv = server(dom, tmp("conc", "server.log"), {"--workers", "2", "--queue", "32", "--quiet"});
+  Process srv =
+      server(dom, tmp("conc", "server.log"), {"--workers", "2", "--queue", "32", "--quiet"});
   std::atomic<int> wrong{0}, dup{0}, ok{0};
   auto client_thread = [&](int c) {
     ClientOptions co;
@@ -333,13 +340,14 @@ TEST(Service, AClientKilledMidRequestDoesNotDisturbTheServer) {
   const int dom = 106;
   Process srv = server(dom, tmp("kill", "server.log"));
   const std::string req = spong_request(tmp("kill", "long.yaml"), 6.0, 4000);
-  Process victim = run({"request", req, "--domain", std::to_string(dom)}, tmp("kill", "victim.log"));
+  Process victim =
+      run({"request", req, "--domain", std::to_string(dom)}, tmp("kill", "victim.log"));
   ASSERT_TRUE(victim.wait_for_output("%", 30)) << victim.output();  // progress shown: solving
   victim.kill(SIGKILL);
   victim.wait(10);
-  Process next = run({"request", ex("requests/temsrad_rigid.yaml"), "--domain", std::to_string(dom),
-                      "--quiet"},
-                     tmp("kill", "next.log"));
+  Process next = run(
+      {"request", ex("requests/temsrad_rigid.yaml"), "--domain", std::to_string(dom), "--quiet"},
+      tmp("kill", "next.log"));
   EXPECT_EQ(next.wait(90), 0) << next.output();
   EXPECT_TRUE(srv.alive());
   srv.kill(SIGINT);
@@ -442,9 +450,9 @@ TEST(Service, StoreSurvivesKill9AndTheBatchResumes) {
   }
   ASSERT_GE(before, 8);
   ASSERT_LT(before, 30);
-  Process again = run({"batch", jobs, "--store", dir + "/lab.db", "--domain", std::to_string(dom),
-                       "--json"},
-                      dir + "/batch2.log");
+  Process again =
+      run({"batch", jobs, "--store", dir + "/lab.db", "--domain", std::to_string(dom), "--json"},
+          dir + "/batch2.log");
   ASSERT_EQ(again.wait(300), 0) << again.output();
   auto j = nlohmann::json::parse(again.output().substr(again.output().find('{')));
   EXPECT_EQ(j["already_stored"].get<long>(), before);

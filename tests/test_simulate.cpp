@@ -6,9 +6,9 @@
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "model_fixtures.hpp"
+#include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/spring_chain.hpp"
-#include "problems/errors.hpp"
 #include "solvers/simulate.hpp"
 
 using namespace flexinv;
@@ -76,7 +76,8 @@ masses: [1.0, 0.5, 2.0, 1.0]
 springs: [120, 80, 200]
 dampers: [0.3, 0.1, 0.5]
 sensors: [{name: p4, kind: position, mass: 4}]
-)", "<chain>");
+)",
+                           "<chain>");
   auto& c = dynamic_cast<const SpringChain&>(*m);
   check_against_expm(*m, c.M(), c.D(), c.K(), 5.0, 1.0, 1e-7);
 }
@@ -96,8 +97,8 @@ TEST(Simulate, UndampedNonlinearArmsConserveEnergy) {
     const double E0 = total_energy(*m, q0, v0);
     double drift = 0;
     for (Eigen::Index k = 0; k < t.size(); ++k)
-      drift = std::max(drift, std::abs(total_energy(*m, r.q.row(k).transpose(),
-                                                    r.v.row(k).transpose()) - E0));
+      drift = std::max(
+          drift, std::abs(total_energy(*m, r.q.row(k).transpose(), r.v.row(k).transpose()) - E0));
     EXPECT_LT(drift, 1e-7 * std::abs(m->kinetic_energy(q0, v0))) << m->name();
   }
 }
