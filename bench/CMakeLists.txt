@@ -2,7 +2,7 @@
 # assertions in the test suite). Run with scripts/bench.sh.
 add_executable(flexinv_bench bench_models.cpp)
 target_compile_definitions(flexinv_bench PRIVATE FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(flexinv_bench PRIVATE flexinv_solvers benchmark::benchmark)
+target_link_libraries(flexinv_bench PRIVATE flexinv_inversion benchmark::benchmark)
 
 # Service benchmark: spawns real servers (flexinv serve) on loopback domains 120..125.
 add_executable(flexinv_service_bench service_bench.cpp)
@@ -12,4 +12,4 @@ target_link_libraries(flexinv_service_bench PRIVATE flexinv_service)
 # Stable inversion vs scipy.integrate.solve_bvp (Debian python3-scipy), and its scaling.
 add_executable(flexinv_bvp_bench bvp_bench.cpp)
 target_compile_definitions(flexinv_bvp_bench PRIVATE FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(flexinv_bvp_bench PRIVATE flexinv_solvers nlohmann_json::nlohmann_json)
+target_link_libraries(flexinv_bvp_bench PRIVATE flexinv_inversion nlohmann_json::nlohmann_json)

@@ -12,9 +12,9 @@
 
 #include "problems/model_io.hpp"
 #include "problems/request.hpp"
-#include "solvers/inversion.hpp"
-#include "solvers/servo.hpp"
-#include "solvers/simulate.hpp"
+#include "solvers/inversion/invert.hpp"
+#include "solvers/inversion/servo_constraints.hpp"
+#include "solvers/simulation/simulate.hpp"
 
 using namespace flexinv;
 
@@ -154,7 +154,7 @@ void BM_InvertFlexibleJointArm(benchmark::State& st, const std::string& method) 
     st.counters["rigid_ms"] = rigid_s * 1e3;
     st.counters["per_rigid"] = s / rigid_s;
   }
-  if (!r.summary.ok()) st.SkipWithError(r.summary.message.c_str());
+  if (!r.summary.usable()) st.SkipWithError(r.summary.message.c_str());
 }
 
 }  // namespace

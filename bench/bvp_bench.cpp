@@ -19,8 +19,8 @@
 #include "problems/model_io.hpp"
 #include "problems/request.hpp"
 #include "problems/signal.hpp"
-#include "solvers/inversion.hpp"
-#include "solvers/stable_inversion.hpp"
+#include "solvers/inversion/invert.hpp"
+#include "solvers/inversion/method_bvp.hpp"
 
 using namespace flexinv;
 using Clock = std::chrono::steady_clock;

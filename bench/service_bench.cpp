@@ -26,7 +26,7 @@
 #include "problems/request.hpp"
 #include "service/client.hpp"
 #include "service/codec.hpp"
-#include "solvers/inversion.hpp"
+#include "solvers/inversion/invert.hpp"
 
 using namespace flexinv;
 using namespace flexinv::service;

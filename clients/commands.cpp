@@ -11,9 +11,10 @@
 #include "problems/model_io.hpp"
 #include "problems/modes.hpp"
 #include "problems/signal.hpp"
-#include "solvers/inversion.hpp"
-#include "solvers/simulate.hpp"
-#include "solvers/summary_json.hpp"
+#include "solvers/inversion/invert.hpp"
+#include "solvers/inversion/method.hpp"
+#include "solvers/inversion/summary_json.hpp"
+#include "solvers/simulation/simulate.hpp"
 
 namespace flexinv::cli {
 
@@ -28,9 +29,6 @@ int guarded(const std::function<int()>& body) {
   } catch (const InfeasibleError& e) {
     std::cerr << "infeasible: " << e.what() << "\n";
     return 1;
-  } catch (const SolverError& e) {
-    std::cerr << "solver failed: " << e.what() << "\n";
-    return 1;
   } catch (const UnavailableError& e) {
     std::cerr << "unavailable: " << e.what() << "\n";
     return 1;
@@ -42,7 +40,7 @@ int guarded(const std::function<int()>& body) {
 
 void print_summary(const Summary& s, const std::vector<std::string>& inputs) {
   std::printf("method          %s\n", s.method.c_str());
-  std::printf("status          %s%s%s\n", s.status.c_str(), s.message.empty() ? "" : ": ",
+  std::printf("status          %s%s%s\n", s.status(), s.message.empty() ? "" : ": ",
               s.message.c_str());
   std::printf("grid            %.6g .. %.6g s at %.6g Hz (%ld samples)\n", s.t_start, s.t_end,
               s.sample_rate_hz, static_cast<long>(s.samples));
@@ -207,14 +205,80 @@ int run_solve(const SolveArgs& a) {
   return guarded([&] {
     Request req = load_request_file(a.request);
     InversionResult res = invert(req);
-    if (!a.output.empty()) write_csv(a.output, res.trajectory.columns(), res.trajectory.table());
+    // A failed solve has no trajectory (a failed replay keeps its computed trajectory).
+    if (!a.output.empty() && res.trajectory.samples() > 0)
+      write_csv(a.output, res.trajectory.columns(), res.trajectory.table());
     if (a.json)
       std::cout << summary_to_json(res.summary).dump(2) << "\n";
     else
       print_summary(res.summary, req.model->inputs());
-    if (!res.summary.ok()) {
+    if (!res.summary.usable()) {
       std::cerr << "error: " << res.summary.message << "\n";
       return 1;
+    }
+    return 0;
+  });
+}
+
+namespace {
+const char* property_name(EffectProperty p) {
+  switch (p) {
+    case EffectProperty::nonlinear:
+      return "nonlinear";
+    case EffectProperty::no_unique_inverse:
+      return "no_unique_inverse";
+    case EffectProperty::actuator_dynamics:
+      return "actuator_dynamics";
+    case EffectProperty::integrating_state:
+      return "integrating_state";
+  }
+  return "";
+}
+}  // namespace
+
+int run_methods(bool as_json) {
+  return guarded([&] {
+    json all = json::array();
+    for (const Method* m : methods()) {
+      json opts = json::array(), limits = json::array();
+      for (const MethodOption& o : m->options())
+        opts.push_back({{"name", o.name},
+                        {"default", o.fallback},
+                        {"min", o.min},
+                        {"max", o.max},
+                        {"doc", o.doc}});
+      for (const MethodLimit& l : m->limits()) {
+        std::vector<std::string> effects;
+        for (const std::string& e : effect_types())
+          for (const EffectPropertyReason& r : effect_properties(e))
+            if (r.property == l.property) effects.push_back(e);
+        limits.push_back({{"property", property_name(l.property)},
+                          {"effects", effects},
+                          {"why", l.why},
+                          {"instead", l.instead}});
+      }
+      all.push_back({{"name", m->name()},
+                     {"description", m->description()},
+                     {"options", opts},
+                     {"limits", limits}});
+    }
+    if (as_json) {
+      std::cout << all.dump(2) << "\n";
+      return 0;
+    }
+    for (const json& m : all) {
+      std::printf("%-8s %s\n", m["name"].get<std::string>().c_str(),
+                  m["description"].get<std::string>().c_str());
+      for (const json& o : m["options"])
+        std::printf("         option %s (default %g): %s\n", o["name"].get<std::string>().c_str(),
+                    o["default"].get<double>(), o["doc"].get<std::string>().c_str());
+      for (const json& l : m["limits"]) {
+        std::string effects;
+        for (const json& e : l["effects"])
+          effects += (effects.empty() ? "" : ", ") + e.get<std::string>();
+        std::printf("         refuses %s (%s): %s\n", l["property"].get<std::string>().c_str(),
+                    effects.c_str(), l["why"].get<std::string>().c_str());
+      }
     }
     return 0;
   });

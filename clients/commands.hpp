@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "solvers/trajectory.hpp"
+#include "solvers/inversion/result.hpp"
 
 namespace flexinv::cli {
 
@@ -78,6 +78,7 @@ int run_batch(const BatchArgs& a);
 int run_export(const ExportArgs& a);
 int run_simulate(const SimulateArgs& a);
 int run_solve(const SolveArgs& a);
+int run_methods(bool json);
 int run_compare(const CompareArgs& a);
 int run_validate(const DiagnoseArgs& a);
 int run_diagnose(const DiagnoseArgs& a);

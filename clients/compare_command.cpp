@@ -8,8 +8,9 @@
 #include "problems/errors.hpp"
 #include "problems/model_io.hpp"
 #include "problems/signal.hpp"
-#include "solvers/compare.hpp"
-#include "solvers/summary_json.hpp"
+#include "solvers/inversion/compare.hpp"
+#include "solvers/inversion/invert.hpp"
+#include "solvers/inversion/summary_json.hpp"
 
 namespace flexinv::cli {
 

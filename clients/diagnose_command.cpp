@@ -10,7 +10,7 @@
 #include "problems/model_io.hpp"
 #include "problems/yaml_field.hpp"
 #include "report_assets.hpp"
-#include "solvers/diagnose.hpp"
+#include "solvers/identification/diagnose.hpp"
 
 namespace flexinv::cli {
 

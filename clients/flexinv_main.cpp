@@ -47,6 +47,11 @@ int main(int argc, char** argv) {
   solve->add_option("-o,--output", so.output, "write the trajectory as CSV");
   solve->add_flag("--json", so.json, "print the summary as JSON");
 
+  bool methods_json = false;
+  auto* meth = app.add_subcommand(
+      "methods", "the inversion methods: their options and the effects they cannot invert");
+  meth->add_flag("--json", methods_json, "print JSON instead of text");
+
   CompareArgs ca;
   auto* cmp = app.add_subcommand(
       "compare", "run several methods on one request and drive the plant with each input");
@@ -165,6 +170,7 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (*modes) return run_modes(ma);
+  if (*meth) return run_methods(methods_json);
   if (*sim) return run_simulate(sa);
   if (*serve) return run_serve(sv);
   if (*request) return run_request(rq);

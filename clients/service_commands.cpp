@@ -22,7 +22,8 @@
 #include "service/export.hpp"
 #include "service/server.hpp"
 #include "service/store.hpp"
-#include "solvers/summary_json.hpp"
+#include "solvers/inversion/invert.hpp"
+#include "solvers/inversion/summary_json.hpp"
 
 namespace flexinv::cli {
 

@@ -6,9 +6,9 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 # NLopt ships a C and a C++ config; the C++ one provides NLopt::nlopt_cxx (nlopt.hpp).
 find_package(NLopt REQUIRED CONFIG PATHS /usr/lib/x86_64-linux-gnu/cmake/nlopt_cxx NO_DEFAULT_PATH)
-# IDAS and CVODES, never IDA and CVODE: each pair exports the same symbols.
+# IDAS, never IDA: both export the same symbols and the linker would pick silently.
 find_package(SUNDIALS 6.4 REQUIRED CONFIG COMPONENTS
-  idas cvodes kinsol nvecserial sunmatrixdense sunlinsoldense sunmatrixsparse sunlinsolklu)
+  idas nvecserial sunmatrixdense sunlinsoldense)
 # Ipopt 3.11 has no CMake config; the pkg-config target carries -DHAVE_CSTDDEF.
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
 find_package(fastcdr REQUIRED CONFIG)

@@ -1,7 +1,7 @@
 // Physical effects added to a model: friction, actuator electrics, unmodelled modes, stiffness
 // nonlinearity, sensor offsets (model field `effects:`), and the input-signal effects delay and
-// saturation. The diagnosis (solvers/diagnose.hpp) fits them to measurements; a user writes them
-// into a model file by hand; every method simulates and inverts the model with them.
+// saturation. The diagnosis (solvers/identification/diagnose.hpp) fits them to measurements; a user
+// writes them into a model file by hand; every method simulates and inverts the model with them.
 //
 // Effects that change the equations of motion wrap the base model in an EffectModel:
 //   coulomb_friction  on the coordinate an input drives (largest |B| entry):
@@ -16,10 +16,10 @@
 //   extra_mode        one coordinate more, a spectator mode η the base model lacks (a torsion
 //                     mode seen by one strain gauge, seed 004):  η̈ + 2ζωη̇ + ω²η = g_u τ, with τ
 //                     the torque of its input; sensors y_s += g_s η. Only g_u·g_s is observable.
-//   amplitude_dependent_stiffness  flexible_link: the beam's elastic force K_e q_e is scaled by
-//                     (1 + κ w(L)²) [κ in 1/m²]; serial_arm: the spring of the elastic joint the
-//                     input drives, k d → k d (1 + κ d²), d = θ_m/G − θ [κ in 1/rad²].
-//                     Hardening κ > 0, softening κ < 0.
+//   amplitude_dependent_stiffness  the spring the input drives (Model::spring: a flexible
+//                     link's beam, an elastic joint's spring), force K q, deflection s = c q:
+//                     K q → (1 + κ s²) K q  [κ in 1/m² for the beam's tip deflection w(L), 1/rad²
+//                     for a joint's θ_m/G − θ]. Hardening κ > 0, softening κ < 0.
 //   sensor_offset     y_s += offset.
 //   backlash          one more coordinate, the motor angle θ_m with inertia J_motor, on the other
 //                     side of a gear gap of total width w: J_m θ̈_m = u − τ_g, and the joint gets
@@ -30,10 +30,13 @@
 // Effects on the input signal (InputEffects), applied before the model sees the input:
 //   input_delay          τ_applied(t) = u(t − d).
 //   actuator_saturation  τ_applied = clamp(u, −limit, +limit).
-// A wrong physical parameter is not an effect: the diagnosis corrects it in `parameters:`.
+// A wrong physical parameter is not an effect: the diagnosis corrects it through the model's
+// parameters (Model::with_parameters).
+//
+// Each effect is a component in its own file of problems/effects/ (the interface:
+// problems/effects/effect.hpp); EffectModel sums the components of a model's effect list.
 #pragma once
 
-#include <functional>
 #include <memory>
 #include <string>
 #include <utility>
@@ -57,19 +60,39 @@ struct EffectSpec {
   void set(const std::string& name, double value);
 };
 
-/// Every effect identifier the library knows (DESIGN.md, issue #6), in documentation order.
-const std::vector<std::string>& effect_types();
-/// Parameter names of an effect type with their units, required ones first.
+/// Every effect identifier the library knows, in documentation order.
+std::vector<std::string> effect_types();
+/// A parameter of an effect type with its unit and valid range, required ones first.
 struct EffectParameter {
   std::string name, unit;
   bool required = true;
   double fallback = 0;  ///< value when omitted (required == false)
+  enum class Range { any, non_negative, positive, unit_interval } range = Range::positive;
 };
-const std::vector<EffectParameter>& effect_parameters(const std::string& type);
+/// The parameters of an effect type (throws InputError for an unknown type).
+std::vector<EffectParameter> effect_parameters(const std::string& type);
+
+/// Properties of an effect that decide which inversion methods can invert a model with it (each
+/// method lists the ones it cannot: solvers/inversion/method.hpp).
+enum class EffectProperty {
+  nonlinear,          ///< adds nonlinear terms to the equations of motion
+  no_unique_inverse,  ///< the motion does not determine the input everywhere
+  actuator_dynamics,  ///< puts dynamics between the command and the joint it drives
+  integrating_state,  ///< adds a coordinate that enters only through its rate (a zero eigenvalue)
+};
+/// A property of an effect type, and why the effect has it (the middle of a refusal message).
+struct EffectPropertyReason {
+  EffectProperty property;
+  std::string why;
+};
+std::vector<EffectPropertyReason> effect_properties(const std::string& type);
 
 /// Parses and checks the `effects:` list against the base model (input and sensor names exist,
 /// values in range); errors name file, field, value and what was expected.
 std::vector<EffectSpec> parse_effects(const Field& list, const Model& base);
+/// The same checks (and defaults) on specs built in code, e.g. by the diagnosis; errors are
+/// InputError naming the effect and the parameter.
+void check_effects(std::vector<EffectSpec>& effects, const Model& base);
 
 /// The input-signal effects of a list: delay and saturation per input.
 struct InputEffects {
@@ -95,10 +118,15 @@ struct ActuatorState {
   double half_width = 0;  ///< backlash: half the gap [rad or m]
   double inertia = 0;     ///< backlash: the motor's inertia (mass) behind the gap
 };
-/// Base model plus the effects that change the equations of motion or the sensors.
+
+class Effect;
+
+/// Base model plus the components of the effects that change the equations of motion or the
+/// sensors, applied in the order of their stages (problems/effects/effect.hpp).
 class EffectModel : public ModelT<EffectModel> {
  public:
   EffectModel(std::shared_ptr<const Model> base, std::vector<EffectSpec> effects);
+  ~EffectModel() override;
 
   const Model& base() const { return *base_; }
 
@@ -115,57 +143,31 @@ class EffectModel : public ModelT<EffectModel> {
   double potential_energy(const Vec& q) const override;
   double elastic_energy(const Vec& q) const override;
   Mat rigid_embedding() const override;
+  std::vector<ModelParameter> parameters() const override { return base_->parameters(); }
+  std::shared_ptr<Model> with_parameters(
+      const std::vector<std::pair<std::string, double>>& values) const override;
+  std::optional<Spring> spring(int input) const override { return base_->spring(input); }
   std::vector<ActuatorState> actuator_states() const;
   /// The same model without its backlash effects (and without input effects): the torque that
   /// crosses a gap is then the input itself. Its coordinates are these minus the motors.
   std::shared_ptr<const Model> without_backlash() const;
 
  private:
-  struct Friction {
-    int coord;
-    double tau_c, tau_s, dv, b;
-  };
-  struct Electric {
-    int input, coord, charge;
-    double R, L, k_t, k_e;
-  };
-  struct Mode {
-    int input, coord;
-    double omega, zeta, gain_u;
-    std::vector<std::pair<int, double>> gains;
-  };
-  struct Stiffening {
-    double kappa;
-    Mat K_e;
-    Eigen::RowVectorXd tip;
-  };
-  struct Gap {
-    int input, coord, motor;
-    double b, Jm, k, c, eps;
-  };
-  struct JointSpring {
-    double kappa, k, gear;
-    int motor, link;
-  };
   /// residual_t, with the base model's residual along a motion if `along`.
   template <bool along, class S>
   void residual_with(double t, const S* q, const S* v, const S* a, const S* u, S* r) const;
   std::shared_ptr<const Model> base_;
   std::vector<EffectSpec> effects_;
-  std::vector<Friction> friction_;
-  std::vector<Electric> electric_;
-  std::vector<Mode> modes_;
-  std::vector<Stiffening> stiffening_;
-  std::vector<Gap> gaps_;
-  std::vector<JointSpring> springs_;
-  std::vector<std::pair<int, double>> offsets_;
+  std::vector<std::unique_ptr<const Effect>> components_;  // by stage
+  std::vector<size_t> component_spec_;                     // its index in effects_
   bool linear_ = false;
 };
 
 /// The actuator states of a model (none for a model without such effects).
 std::vector<ActuatorState> actuator_states(const Model& model);
 
-/// The base model alone if no effect changes its equations, else an EffectModel.
+/// The base model alone if no effect changes its equations, else an EffectModel; either way with
+/// the list attached (Model::effect_list).
 std::shared_ptr<Model> with_effects(std::shared_ptr<Model> base,
                                     const std::vector<EffectSpec>& effects);
 

@@ -21,12 +21,6 @@ class InfeasibleError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-/// A numerical method that failed to deliver (integrator error test failures, Newton divergence).
-class SolverError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
 /// A service the command needs did not answer (no server on the domain, no reply in time).
 class UnavailableError : public std::runtime_error {
  public:

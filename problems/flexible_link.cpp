@@ -2,7 +2,11 @@
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
+
+#include "problems/effects.hpp"
+#include "problems/errors.hpp"
 
 namespace flexinv {
 
@@ -154,6 +158,80 @@ std::vector<TruncationEntry> FlexibleLink::truncation() const {
     out.push_back(e);
   }
   return out;
+}
+
+std::vector<ModelParameter> FlexibleLink::parameters() const {
+  using K = ModelParameter::Kind;
+  const double inf = std::numeric_limits<double>::infinity();
+  // The diagnosis searches stiffness, hub and payload inertia within 0.4..2.5 of the nominal
+  // value, and the damping ratio up to 0.5.
+  auto around = [](double v, double lo, double hi) {
+    return v > 0 ? std::pair<double, double>(lo * v, hi * v) : std::pair<double, double>(0, 0);
+  };
+  auto p = [&](const std::string& n, const std::string& unit, double v, double min, bool open,
+               double max, K kind, std::pair<double, double> search) {
+    ModelParameter m;
+    m.name = n;
+    m.path = "parameters." + n;
+    m.unit = unit;
+    m.value = v;
+    m.min = min;
+    m.min_open = open;
+    m.max = max;
+    m.kind = kind;
+    m.search_min = search.first;
+    m.search_max = search.second;
+    return m;
+  };
+  const double z = p_.zeta;
+  std::vector<ModelParameter> out = {
+      p("E", "Pa", p_.beam.E, 0, true, inf, K::stiffness, around(p_.beam.E, 0.4, 2.5)),
+      p("I", "m^4", p_.beam.I, 0, true, inf, K::geometry, {0, 0}),
+      p("rho", "kg/m", p_.beam.rho, 0, true, inf, K::mass, {0, 0}),
+      p("L", "m", p_.beam.L, 0, true, inf, K::geometry, {0, 0}),
+      p("J_hub", "kg m^2", p_.J_hub, 0, false, inf, K::inertia, around(p_.J_hub, 0.4, 2.5)),
+      p("m_tip", "kg", p_.m_tip, 0, false, inf, K::mass, around(p_.m_tip, 0.4, 2.5)),
+      p("J_tip", "kg m^2", p_.J_tip, 0, false, inf, K::inertia, {0, 0}),
+      p("zeta", "-", z, 0, false, 1, K::damping,
+        {std::max(0.2 * z, 1e-3), std::min(5 * z + 0.01, 0.5)}),
+      p("h", "m", p_.h, 0, false, inf, K::geometry, {0, 0})};
+  out[4].actuator_input = 0;  // the hub carries the motor
+  return out;
+}
+
+std::shared_ptr<Model> FlexibleLink::with_parameters(
+    const std::vector<std::pair<std::string, double>>& values) const {
+  FlexibleLinkParams p = p_;
+  const std::vector<ModelParameter> list = parameters();
+  for (const auto& [name, x] : values) {
+    checked_parameter(*this, list, name, x);
+    double* field = name == "E"       ? &p.beam.E
+                    : name == "I"     ? &p.beam.I
+                    : name == "rho"   ? &p.beam.rho
+                    : name == "L"     ? &p.beam.L
+                    : name == "J_hub" ? &p.J_hub
+                    : name == "m_tip" ? &p.m_tip
+                    : name == "J_tip" ? &p.J_tip
+                    : name == "zeta"  ? &p.zeta
+                                      : &p.h;
+    *field = x;
+  }
+  for (const Sensor& s : p.sensors)
+    if (s.kind == "strain" && (s.x > p.beam.L || !(p.h > 0)))
+      throw InputError("model " + name_ + ": strain sensor " + s.name +
+                       " needs 0 <= x <= L and h > 0");
+  return with_effects(std::make_shared<FlexibleLink>(p), effect_list());
+}
+
+std::optional<Spring> FlexibleLink::spring(int) const {
+  const int n = nq() - 1;
+  Spring s;
+  s.what = "the beam";
+  for (int i = 1; i <= n; ++i) s.coords.push_back(i);
+  s.K = K_.bottomRightCorner(n, n);
+  s.amplitude = deflection_row(p_.beam.L, 0);
+  s.beam = true;
+  return s;
 }
 
 #define FLEXINV_MODEL_CLASS FlexibleLink

@@ -64,6 +64,12 @@ class FlexibleLink : public ModelT<FlexibleLink> {
   template <class S>
   void outputs_t(const S* q, const S* v, const S* a, S* y) const;
 
+  std::vector<ModelParameter> parameters() const override;
+  std::shared_ptr<Model> with_parameters(
+      const std::vector<std::pair<std::string, double>>& values) const override;
+  /// The beam (the only spring, whatever the input).
+  std::optional<Spring> spring(int input) const override;
+
   bool is_linear() const override { return true; }
   Mat mass_matrix(const Vec&) const override { return M_; }
   double kinetic_energy(const Vec& q, const Vec& v) const override;

@@ -1,7 +1,11 @@
 #include "problems/model.hpp"
 
 #include <array>
+#include <cmath>
 #include <stdexcept>
+
+#include "problems/errors.hpp"
+#include "problems/text.hpp"
 
 namespace flexinv {
 
@@ -17,13 +21,58 @@ int Model::input_index(const std::string& n) const {
   return -1;
 }
 
+const ModelParameter& checked_parameter(const Model& model, const std::vector<ModelParameter>& list,
+                                        const std::string& name, double value) {
+  std::vector<std::string> names;
+  for (const ModelParameter& p : list) {
+    names.push_back(p.name);
+    if (p.name != name) continue;
+    const bool ok =
+        std::isfinite(value) && (p.min_open ? value > p.min : value >= p.min) && value <= p.max;
+    if (!ok)
+      throw InputError("model " + model.name() + ": parameter " + name + " = " + num_text(value) +
+                       ": must be " + (p.min_open ? "> " : ">= ") + num_text(p.min) +
+                       (std::isfinite(p.max) ? " and <= " + num_text(p.max) : "") +
+                       (p.unit.empty() ? "" : " [" + p.unit + "]"));
+    return p;
+  }
+  throw InputError("model " + model.name() + " (" + model.type() + ") has no parameter " + name +
+                   " (its parameters: " + join(names) + ")");
+}
+
+std::shared_ptr<Model> Model::with_parameters(
+    const std::vector<std::pair<std::string, double>>& values) const {
+  if (values.empty()) throw std::logic_error("with_parameters: no parameter given");
+  throw InputError("model " + name_ + " (" + type_ + "): it has no parameter " +
+                   values.front().first);
+}
+
+std::optional<Spring> Model::spring(int) const { return std::nullopt; }
+
+// The public conveniences check their argument sizes (a wrong size is a programming error).
+void Model::check_sizes(const char* where, std::initializer_list<std::pair<const Vec*, int>> args,
+                        const char* names) const {
+  int i = 0;
+  for (const auto& [x, n] : args) {
+    if (x->size() != n) {
+      const std::string which(1, names[i]);
+      throw std::invalid_argument(
+          std::string("Model::") + where + ": wrong argument size: " + which + " has " +
+          std::to_string(x->size()) + " entries, model " + name_ + " expects " + std::to_string(n));
+    }
+    ++i;
+  }
+}
+
 Vec Model::residual(double t, const Vec& q, const Vec& v, const Vec& a, const Vec& u) const {
+  check_sizes("residual", {{&q, nq()}, {&v, nq()}, {&a, nq()}, {&u, nu()}}, "qvau");
   Vec r(nq());
   residual(t, q.data(), v.data(), a.data(), u.data(), r.data());
   return r;
 }
 
 Vec Model::outputs(const Vec& q, const Vec& v, const Vec& a) const {
+  check_sizes("outputs", {{&q, nq()}, {&v, nq()}, {&a, nq()}}, "qva");
   Vec y(ny());
   outputs(q.data(), v.data(), a.data(), y.data());
   return y;
@@ -39,6 +88,7 @@ std::vector<Dual1> lift(const Vec& x) {
 
 void Model::residual_jacobians(double t, const Vec& q, const Vec& v, const Vec& a, const Vec& u,
                                Mat* dq, Mat* dv, Mat* da, Mat* du) const {
+  check_sizes("residual_jacobians", {{&q, nq()}, {&v, nq()}, {&a, nq()}, {&u, nu()}}, "qvau");
   const int n = nq(), m = nu();
   std::vector<Dual1> Q = lift(q), V = lift(v), A = lift(a), U = lift(u), R(n);
   // One forward pass per seeded column: cheap for the sizes of these models and exact.
@@ -66,6 +116,7 @@ Mat Model::mass_matrix(const Vec& q) const {
 }
 
 Vec Model::accelerations(double t, const Vec& q, const Vec& v, const Vec& u) const {
+  check_sizes("accelerations", {{&q, nq()}, {&v, nq()}, {&u, nu()}}, "qvu");
   Vec z = Vec::Zero(nq());
   Vec r0 = residual(t, q, v, z, u);
   return mass_matrix(q).ldlt().solve(-r0);
@@ -73,6 +124,7 @@ Vec Model::accelerations(double t, const Vec& q, const Vec& v, const Vec& u) con
 
 void Model::output_jacobians(const Vec& q, const Vec& v, const Vec& a, Mat* dq, Mat* dv,
                              Mat* da) const {
+  check_sizes("output_jacobians", {{&q, nq()}, {&v, nq()}, {&a, nq()}}, "qva");
   const int n = nq(), p = ny();
   std::vector<Dual1> Q = lift(q), V = lift(v), A = lift(a), Y(p);
   auto sweep = [&](std::vector<Dual1>& X, Mat* J) {

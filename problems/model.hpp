@@ -15,7 +15,9 @@
 
 #include <Eigen/Dense>
 #include <array>
+#include <initializer_list>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -55,9 +57,9 @@ using Vec = Eigen::VectorXd;
 using Mat = Eigen::MatrixXd;
 
 // Taylor jets in time (problems/jet.hpp) and their directional derivatives: the servo-constraint
-// inversion (solvers/servo.hpp) evaluates the model on them to get the output derivatives
-// y, ẏ, …, y^(r) along the motion and their exact Jacobians. Degrees 2 and 3 (equations of
-// motion along the motion, orders 1 and 2; their Jacobians on degree 2) with degree 4 (sensors)
+// inversion (solvers/inversion/servo_constraints.hpp) evaluates the model on them to get the output
+// derivatives y, ẏ, …, y^(r) along the motion and their exact Jacobians. Degrees 2 and 3 (equations
+// of motion along the motion, orders 1 and 2; their Jacobians on degree 2) with degree 4 (sensors)
 // serve relative degrees up to 4 (rigid and flexible-joint arms), degree 8 up to 8 (spring
 // chains).
 using Taylor2 = Jet<2>;
@@ -87,6 +89,38 @@ struct Sensor {
   int index = -1;  ///< joint / link / mass the sensor belongs to (0-based), -1 if none
   double x = 0;    ///< position along a link [m] (strain gauges)
 };
+
+/// A physical parameter of a model: what the diagnosis fits and Model::with_parameters sets.
+struct ModelParameter {
+  std::string name;  ///< "E", "joints[1].stiffness": also where the model file holds it
+  std::string path;  ///< that place as a path of the model file: "parameters.E"
+  std::string unit;
+  double value = 0;
+  double min = 0, max = 0;  ///< valid range (min excluded when min_open: a value must be > min)
+  bool min_open = true;
+  enum class Kind { stiffness, damping, inertia, mass, geometry } kind = Kind::geometry;
+  /// Where the diagnosis searches it; empty (search_min == search_max) if it does not.
+  double search_min = 0, search_max = 0;
+  bool searched() const { return search_max > search_min; }
+  int actuator_input = -1;  ///< an inertia on the actuator side of this input (a hub), or −1
+};
+
+/// A linear spring of the model between an actuator and what it drives (an elastic joint's
+/// spring, a flexible link's beam): generalized force K q on the coordinates `coords`, and the
+/// deflection s = amplitude · q[coords] that measures it.
+struct Spring {
+  std::string what;  ///< "the beam", "the spring of joint 2"
+  std::vector<int> coords;
+  Mat K;                         ///< |coords| × |coords|
+  Eigen::RowVectorXd amplitude;  ///< |coords|
+  bool beam = false;             ///< a beam (distributed) rather than a joint spring
+};
+
+class Model;
+/// The parameter `name` of `list` if `value` is within its range; else InputError naming the
+/// model, the parameter, the value and the range.
+const ModelParameter& checked_parameter(const Model& model, const std::vector<ModelParameter>& list,
+                                        const std::string& name, double value);
 
 class Model {
  public:
@@ -142,11 +176,21 @@ class Model {
   /// Elastic part of the potential energy only (what `optimal` minimises and `compare` reports).
   virtual double elastic_energy(const Vec& q) const = 0;
 
+  // --- physical parameters and structure ----------------------------------------------------
+  /// The model's physical parameters (empty if it exposes none).
+  virtual std::vector<ModelParameter> parameters() const { return {}; }
+  /// The same model with some parameters changed (by name); its effects are kept. Throws
+  /// InputError naming the parameter for an unknown name or a value outside its range.
+  virtual std::shared_ptr<Model> with_parameters(
+      const std::vector<std::pair<std::string, double>>& values) const;
+  /// The spring input k drives, if any (a rigid joint, a model without springs: none).
+  virtual std::optional<Spring> spring(int input) const;
+
   /// Rigid-body embedding: with every elastic coordinate frozen (beam modes zero, joint springs
   /// undeflected) the configuration is q = T q_r; T is nq × nr. Rigid inversion needs nr == nu.
   virtual Mat rigid_embedding() const = 0;
 
-  // --- conveniences built on the virtual interface (model.cpp) ---------------------------------
+  // --- conveniences built on the virtual interface (model.cpp); sizes checked -----------------
   Vec residual(double t, const Vec& q, const Vec& v, const Vec& a, const Vec& u) const;
   Vec outputs(const Vec& q, const Vec& v, const Vec& a) const;
   /// Jacobians of the residual; any pointer may be null.
@@ -163,6 +207,9 @@ class Model {
   void output_jacobians(const Vec& q, const Vec& v, const Vec& a, Mat* dq, Mat* dv, Mat* da) const;
 
  protected:
+  /// Throws std::invalid_argument naming the function, the argument, its size and the expected.
+  void check_sizes(const char* where, std::initializer_list<std::pair<const Vec*, int>> args,
+                   const char* names) const;
   std::string name_, type_;
   std::vector<std::string> coordinates_, coordinate_units_, inputs_, input_units_;
   std::vector<Sensor> sensors_;

@@ -1,8 +1,10 @@
 #include "problems/model_io.hpp"
 
+#include <algorithm>
 #include <set>
 
 #include "problems/effects.hpp"
+#include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/serial_arm.hpp"
 #include "problems/spring_chain.hpp"
@@ -277,6 +279,74 @@ std::shared_ptr<Model> load_model(const Field& root) {
   m = with_effects(m, parse_effects(root["effects"], *m));
   check_unique_columns(*m, root);
   return m;
+}
+
+namespace {
+
+YAML::Node effect_node(const EffectSpec& e) {
+  YAML::Node n(YAML::NodeType::Map);
+  n.SetStyle(YAML::EmitterStyle::Flow);
+  n["type"] = e.type;
+  if (!e.input.empty()) n["input"] = e.input;
+  if (!e.sensor.empty()) n["sensor"] = e.sensor;
+  for (const auto& [k, v] : e.parameters) n[k] = v;
+  if (!e.gains.empty()) {
+    YAML::Node g(YAML::NodeType::Map);
+    for (const auto& [k, v] : e.gains) g[k] = v;
+    n["gains"] = g;
+  }
+  return n;
+}
+
+// The node at a dotted path with indices ("joints[1].stiffness"), created where missing.
+void set_at(YAML::Node root, const std::string& path, double value) {
+  YAML::Node n = root;
+  size_t start = 0;
+  while (true) {
+    const size_t dot = path.find('.', start);
+    std::string part =
+        path.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
+    int index = -1;
+    if (const size_t b = part.find('['); b != std::string::npos) {
+      index = std::stoi(part.substr(b + 1));
+      part = part.substr(0, b);
+    }
+    YAML::Node next = n[part];  // binds (a Node's operator= would assign through it)
+    if (index >= 0) next.reset(YAML::Node(next[static_cast<size_t>(index)]));
+    if (dot == std::string::npos) {
+      next = value;
+      return;
+    }
+    n.reset(next);
+    start = dot + 1;
+  }
+}
+
+}  // namespace
+
+std::string model_file_with(const YAML::Node& root, const Model& model,
+                            const std::vector<EffectSpec>& add,
+                            const std::vector<std::pair<std::string, double>>& set) {
+  YAML::Node n = YAML::Clone(root);
+  if (!add.empty()) {
+    YAML::Node list = n["effects"];
+    if (!list.IsDefined() || list.IsNull() || !list.IsSequence()) {
+      n["effects"] = YAML::Node(YAML::NodeType::Sequence);
+      list = n["effects"];
+    }
+    for (const EffectSpec& e : add) list.push_back(effect_node(e));
+  }
+  const std::vector<ModelParameter> params = model.parameters();
+  for (const auto& [name, value] : set) {
+    const auto it = std::find_if(params.begin(), params.end(),
+                                 [&](const ModelParameter& p) { return p.name == name; });
+    if (it == params.end()) throw InputError("model " + model.name() + " has no parameter " + name);
+    set_at(n, it->path, value);
+  }
+  YAML::Emitter out;
+  out.SetDoublePrecision(10);
+  out << n;
+  return std::string(out.c_str()) + "\n";
 }
 
 std::shared_ptr<Model> load_model_file(const std::string& path) {

@@ -4,7 +4,6 @@
 #include <array>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <numbers>
 #include <sstream>
@@ -13,6 +12,7 @@
 
 #include "problems/jet.hpp"
 #include "problems/signal.hpp"
+#include "problems/text.hpp"
 
 namespace flexinv {
 
@@ -37,12 +37,6 @@ std::string fmt_list(const std::vector<double>& v) {
   for (size_t i = 0; i < v.size(); ++i) os << (i ? ", " : "") << v[i];
   os << "]";
   return os.str();
-}
-
-std::string join(const std::vector<std::string>& v) {
-  std::string s;
-  for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + v[i];
-  return s;
 }
 
 void check_order(int max_order) {
@@ -400,40 +394,18 @@ class FigureEight : public ProfiledCurve {
 // ---------------------------------------------------------------------------------------------
 // CSV reading: header row, comma separated, '#' comment lines and blank lines skipped.
 
-struct CsvTable {
-  std::vector<std::string> header;
-  std::vector<std::vector<std::string>> rows;
-  std::vector<int> line;  // file line number (1-based) of every row
-};
-
 // `file_field` is the YAML field that named the file: every message starts with it.
-CsvTable read_csv(const std::string& path, const std::string& shown, const Field& file_field) {
-  std::ifstream in(path);
-  if (!in) {
+CsvCells read_csv(const std::string& path, const std::string& shown, const Field& file_field) {
+  CsvCells t;
+  if (!read_csv_cells(path, t))
     file_field.fail("cannot open the data file '" + path +
                     "' (relative names are resolved against the directory of the request file)");
-  }
-  CsvTable t;
-  std::string text;
-  int lineno = 0;
-  while (std::getline(in, text)) {
-    ++lineno;
-    std::string s = trim_csv_cell(text);
-    if (s.empty() || s[0] == '#') continue;
-    std::vector<std::string> cells = split_csv_line(text);
-    if (t.header.empty()) {
-      t.header = cells;
-      continue;
-    }
-    if (cells.size() != t.header.size()) {
-      file_field.fail(shown + " line " + std::to_string(lineno) + " has " +
-                      std::to_string(cells.size()) + " cells but the header has " +
-                      std::to_string(t.header.size()) + " (" + join(t.header) + ")");
-    }
-    t.rows.push_back(std::move(cells));
-    t.line.push_back(lineno);
-  }
   if (t.header.empty()) file_field.fail(shown + " is empty (expected a header row of names)");
+  for (size_t i = 0; i < t.rows.size(); ++i)
+    if (t.rows[i].size() != t.header.size())
+      file_field.fail(shown + " line " + std::to_string(t.line[i]) + " has " +
+                      std::to_string(t.rows[i].size()) + " cells but the header has " +
+                      std::to_string(t.header.size()) + " (" + join(t.header) + ")");
   return t;
 }
 
@@ -824,7 +796,7 @@ std::unique_ptr<Path> parse_samples(const Field& f, int dim) {
   const std::string& origin = f.file();
   if (path.is_relative() && !origin.empty() && origin.front() != '<')
     path = std::filesystem::path(origin).parent_path() / path;
-  CsvTable table = read_csv(path.string(), name, file_field);
+  CsvCells table = read_csv(path.string(), name, file_field);
 
   auto column_index = [&](const std::string& col) -> int {
     auto it = std::find(table.header.begin(), table.header.end(), col);

@@ -4,16 +4,12 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include "problems/model_io.hpp"
 
 namespace flexinv {
-
-const std::vector<std::string>& known_methods() {
-  static const std::vector<std::string> m = {"rigid", "dae", "bvp"};
-  return m;
-}
 
 Eigen::Index Request::samples() const {
   return static_cast<Eigen::Index>(std::llround((t_end() - t_start()) * sample_rate)) + 1;
@@ -50,24 +46,14 @@ YAML::Node parse_part(const std::string& text, const std::string& origin, const 
 // Everything but the model: method, outputs, path, grid, options.
 Request load_request_core(const Field& root, const std::string& model_text,
                           const std::string& model_origin, ModelCache* cache = nullptr) {
-  root.only_keys({"model", "method", "output", "path", "pre_actuation", "post_actuation",
-                  "sample_rate", "options", "notes"});
   Request r;
   r.origin = root.file();
   r.model_text = model_text;
   r.model_origin = model_origin;
   r.model =
       cache ? cache->load(model_text, model_origin) : load_model_text(model_text, model_origin);
-  Field meth = root.required("method");
-  std::string m = meth.text();
-  bool known = false;
-  for (const auto& k : known_methods()) known |= (k == m);
-  if (!known) {
-    if (m == "optimal")
-      meth.fail("this method is not available in this build yet (available: rigid, dae, bvp)");
-    meth.fail("unknown method (expected rigid, dae, bvp or optimal)");
-  }
-  r.method = m;
+  r.method = root.required("method").text();
+  if (root.has(r.method)) r.method_options = YAML::Clone(root[r.method].node());
   Field of = root.required("output");
   r.outputs = of.texts();
   if (static_cast<int>(r.outputs.size()) != r.model->nu())
@@ -109,9 +95,13 @@ Request load_request_core(const Field& root, const std::string& model_text,
 
 RequestParts request_parts(const Field& root) {
   if (!root.is_map()) root.fail("a request must be a YAML map");
-  root.only_keys({"model", "method", "output", "path", "pre_actuation", "post_actuation",
-                  "sample_rate", "options", "notes"});
   RequestParts p;
+  p.method = root.required("method").text();
+  // Besides the common keys, one block of options named after the method (`dae: {...}`).
+  std::set<std::string> keys = {"model",          "method",      "output",  "path", "pre_actuation",
+                                "post_actuation", "sample_rate", "options", "notes"};
+  keys.insert(p.method);
+  root.only_keys(keys);
   const std::filesystem::path dir = root.file().empty() || root.file()[0] == '<'
                                         ? std::filesystem::path()
                                         : std::filesystem::path(root.file()).parent_path();
@@ -134,7 +124,6 @@ RequestParts request_parts(const Field& root) {
   } else {
     mf.fail("expected a model file name or an inline model map");
   }
-  p.method = root.required("method").text();
   p.outputs = root.required("output").texts();
   Field pf = root.required("path");
   if (!pf.is_map()) pf.fail("expected a map with a 'type' field");
@@ -157,10 +146,15 @@ RequestParts request_parts(const Field& root) {
     oe << root["options"].node();
     p.options_yaml = oe.c_str();
   }
+  if (root.has(p.method)) {
+    YAML::Emitter me;
+    me << root[p.method].node();
+    p.method_options_yaml = me.c_str();
+  }
   return p;
 }
 
-Request load_request_parts(const RequestParts& p, const std::string& origin, ModelCache* cache) {
+Request parse_request_parts(const RequestParts& p, const std::string& origin, ModelCache* cache) {
   YAML::Node root(YAML::NodeType::Map);
   root["method"] = p.method;
   if (p.outputs.size() == 1) {
@@ -173,6 +167,8 @@ Request load_request_parts(const RequestParts& p, const std::string& origin, Mod
   root["post_actuation"] = p.post_actuation;
   root["sample_rate"] = p.sample_rate;
   if (!p.options_yaml.empty()) root["options"] = parse_part(p.options_yaml, origin, "options");
+  if (!p.method_options_yaml.empty())
+    root[p.method] = parse_part(p.method_options_yaml, origin, p.method);
   return load_request_core(Field(root, origin), p.model_yaml, p.model_origin, cache);
 }
 
@@ -187,17 +183,9 @@ std::string canonical_text(const RequestParts& p) {
   for (const auto& o : p.outputs) s += " " + o;
   s += "\npath:\n" + p.path_yaml + "\npre: " + num[0] + "\npost: " + num[1] + "\nrate: " + num[2] +
        "\noptions:\n" + p.options_yaml + "\n";
+  // (Appended only when present, so that the hashes of requests without one stay as they were.)
+  if (!p.method_options_yaml.empty()) s += p.method + ":\n" + p.method_options_yaml + "\n";
   return s;
-}
-
-Request load_request(const Field& root) {
-  return load_request_parts(request_parts(root), root.file());
-}
-
-Request load_request_file(const std::string& path) { return load_request(Field::load_file(path)); }
-
-Request load_request_text(const std::string& text, const std::string& origin) {
-  return load_request(Field::load_string(text, origin));
 }
 
 }  // namespace flexinv

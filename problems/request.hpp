@@ -2,12 +2,16 @@
 // pre/post-actuation intervals and the output sample rate. Schema in docs/requests.md.
 //
 //   model: examples/models/temsrad_arm.yaml   # a path (relative to this file) or an inline map
-//   method: rigid                             # rigid | dae | bvp | optimal
+//   method: rigid                             # a method of the registry (solvers/inversion)
 //   output: theta_tip                         # sensor name(s), as many as the model has inputs
 //   path: {type: rest_to_rest, start: [0], end: [0.5], duration: 1.0}
 //   pre_actuation: 0.5                        # [s] before the path starts (t < 0)
 //   post_actuation: 0.5                       # [s] after it ends
 //   sample_rate: 1000                         # [Hz]
+//   dae: {rtol: 1e-10}                        # options of the method, in a block named after it
+//
+// This layer knows no method: the method's name and its block are carried as they are written,
+// and solvers/inversion/invert.hpp checks them against the method registry (load_request_*).
 #pragma once
 
 #include <list>
@@ -28,6 +32,8 @@ struct Request {
   std::string model_origin;
   std::shared_ptr<const Model> model;
   std::string method;
+  /// The request's block named after the method (`dae: {...}`), undefined if absent.
+  YAML::Node method_options;
   std::vector<std::string> outputs;
   std::vector<int> output_index;  ///< sensor indices of `outputs`
   std::shared_ptr<const Path> path;
@@ -54,11 +60,9 @@ struct RequestParts {
   std::vector<std::string> outputs;
   std::string path_yaml;  ///< the `path:` map as YAML text (samples files made absolute)
   double pre_actuation = 0, post_actuation = 0, sample_rate = 1000;
-  std::string options_yaml;  ///< the `options:` map as YAML text, or ""
+  std::string options_yaml;         ///< the `options:` map as YAML text, or ""
+  std::string method_options_yaml;  ///< the block named after the method as YAML text, or ""
 };
-
-/// Methods this build can run.
-const std::vector<std::string>& known_methods();
 
 /// Splits a request document into its parts (reads the model file a `model:` path names).
 RequestParts request_parts(const Field& root);
@@ -76,15 +80,11 @@ class ModelCache {
   std::list<std::pair<std::string, std::shared_ptr<const Model>>> models_;  // newest first
 };
 
-/// Validates the parts and builds the request; `origin` names the request in messages. With a
-/// cache, the model comes from it.
-Request load_request_parts(const RequestParts& parts, const std::string& origin,
-                           ModelCache* cache = nullptr);
+/// Validates the parts (all but the method, which the inversion layer checks) and builds the
+/// request; `origin` names the request in messages. With a cache, the model comes from it.
+Request parse_request_parts(const RequestParts& parts, const std::string& origin,
+                            ModelCache* cache = nullptr);
 /// Canonical text of the parts (the store's hash input).
 std::string canonical_text(const RequestParts& parts);
-
-Request load_request(const Field& root);
-Request load_request_file(const std::string& path);
-Request load_request_text(const std::string& text, const std::string& origin);
 
 }  // namespace flexinv

@@ -87,6 +87,14 @@ class SerialArm : public ModelT<SerialArm> {
   template <class S>
   void outputs_t(const S* q, const S* v, const S* a, S* y) const;
 
+  /// The joints' springs, dampers, motors and masses and the rigid links' masses and inertias
+  /// (serial_arm_parameters.cpp); names as in the file: joints[0].stiffness, links[1].mass.
+  std::vector<ModelParameter> parameters() const override;
+  std::shared_ptr<Model> with_parameters(
+      const std::vector<std::pair<std::string, double>>& values) const override;
+  /// The spring of the elastic joint input k drives (none for a rigid joint).
+  std::optional<Spring> spring(int input) const override;
+
   /// M_ij = ∂²T/∂v_i∂v_j: one reverse sweep per column (∂T/∂v = M(q) v at v = e_j).
   Mat mass_matrix(const Vec& q) const override;
   double kinetic_energy(const Vec& q, const Vec& v) const override;

@@ -42,46 +42,57 @@ int Table::require(const std::string& name) const {
   throw InputError(origin + ": no column '" + name + "' (columns present: " + present + ")");
 }
 
-Table read_csv(const std::string& path) {
+bool read_csv_cells(const std::string& path, CsvCells& out) {
   std::ifstream in(path);
-  if (!in) throw InputError(path + ": cannot open file (does it exist and is it readable?)");
-  Table t;
-  t.origin = path;
+  if (!in) return false;
+  out = CsvCells();
   std::string line;
   int lineno = 0;
-  std::vector<std::vector<double>> rows;
   while (std::getline(in, line)) {
     ++lineno;
-    std::string s = trim_csv_cell(line);
+    const std::string s = trim_csv_cell(line);
     if (s.empty() || s[0] == '#') continue;
-    std::vector<std::string> cells = split_csv_line(line);
-    if (t.columns.empty()) {
-      t.columns = cells;
-      for (const auto& c : cells)
-        if (c.empty())
-          throw InputError(path + ": line " + std::to_string(lineno) +
-                           ": empty column name in the header");
+    if (out.header_line == 0) {
+      out.header = split_csv_line(line);
+      out.header_line = lineno;
       continue;
     }
-    if (cells.size() != t.columns.size())
-      throw InputError(path + ": line " + std::to_string(lineno) + ": " +
-                       std::to_string(cells.size()) + " values, header has " +
-                       std::to_string(t.columns.size()) + " columns");
-    std::vector<double> r(cells.size());
-    for (size_t c = 0; c < cells.size(); ++c) {
-      char* end = nullptr;
-      r[c] = std::strtod(cells[c].c_str(), &end);
-      if (cells[c].empty() || *end != '\0' || !std::isfinite(r[c]))
-        throw InputError(path + ": line " + std::to_string(lineno) + ", column '" + t.columns[c] +
-                         "' = '" + cells[c] + "': expected a finite number");
-    }
-    rows.push_back(std::move(r));
+    out.rows.push_back(split_csv_line(line));
+    out.line.push_back(lineno);
   }
-  if (t.columns.empty()) throw InputError(path + ": empty file (expected a header row)");
-  t.data.resize(static_cast<Eigen::Index>(rows.size()),
+  return true;
+}
+
+Table read_csv(const std::string& path) {
+  CsvCells cells;
+  if (!read_csv_cells(path, cells))
+    throw InputError(path + ": cannot open file (does it exist and is it readable?)");
+  if (cells.header.empty()) throw InputError(path + ": empty file (expected a header row)");
+  Table t;
+  t.origin = path;
+  t.columns = cells.header;
+  for (const auto& c : t.columns)
+    if (c.empty())
+      throw InputError(path + ": line " + std::to_string(cells.header_line) +
+                       ": empty column name in the header");
+  t.data.resize(static_cast<Eigen::Index>(cells.rows.size()),
                 static_cast<Eigen::Index>(t.columns.size()));
-  for (size_t i = 0; i < rows.size(); ++i)
-    for (size_t c = 0; c < rows[i].size(); ++c) t.data(i, c) = rows[i][c];
+  for (size_t i = 0; i < cells.rows.size(); ++i) {
+    const std::vector<std::string>& row = cells.rows[i];
+    const int lineno = cells.line[i];
+    if (row.size() != t.columns.size())
+      throw InputError(path + ": line " + std::to_string(lineno) + ": " +
+                       std::to_string(row.size()) + " values, header has " +
+                       std::to_string(t.columns.size()) + " columns");
+    for (size_t c = 0; c < row.size(); ++c) {
+      char* end = nullptr;
+      const double x = std::strtod(row[c].c_str(), &end);
+      if (row[c].empty() || *end != '\0' || !std::isfinite(x))
+        throw InputError(path + ": line " + std::to_string(lineno) + ", column '" + t.columns[c] +
+                         "' = '" + row[c] + "': expected a finite number");
+      t.data(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(c)) = x;
+    }
+  }
   return t;
 }
 

@@ -21,6 +21,18 @@ struct Table {
   int require(const std::string& name) const;
 };
 
+/// The cells of a CSV file: the header and the data rows with their file line numbers (1-based);
+/// blank lines and lines starting with '#' are skipped. Cell counts are not checked here.
+struct CsvCells {
+  std::vector<std::string> header;
+  int header_line = 0;
+  std::vector<std::vector<std::string>> rows;
+  std::vector<int> line;  ///< of each row
+};
+/// False if the file cannot be opened. Every CSV reader of flexinv starts here.
+bool read_csv_cells(const std::string& path, CsvCells& out);
+
+/// A numeric CSV file (every cell a finite number); errors name the file, line and column.
 Table read_csv(const std::string& path);
 /// One CSV line split at commas, each cell trimmed of blanks and of surrounding double quotes.
 std::vector<std::string> split_csv_line(const std::string& line);

@@ -1,6 +1,9 @@
 #include "problems/spring_chain.hpp"
 
+#include <limits>
 #include <stdexcept>
+
+#include "problems/effects.hpp"
 
 namespace flexinv {
 
@@ -69,6 +72,41 @@ double SpringChain::kinetic_energy(const Vec&, const Vec& v) const { return 0.5 
 double SpringChain::potential_energy(const Vec& q) const { return 0.5 * q.dot(K_ * q); }
 double SpringChain::elastic_energy(const Vec& q) const { return potential_energy(q); }
 Mat SpringChain::rigid_embedding() const { return Mat::Ones(nq(), 1); }
+
+std::vector<ModelParameter> SpringChain::parameters() const {
+  std::vector<ModelParameter> out;
+  auto add = [&](const std::string& list, size_t i, const std::string& unit, double v, bool open,
+                 ModelParameter::Kind kind) {
+    ModelParameter m;
+    m.name = m.path = list + "[" + std::to_string(i) + "]";
+    m.unit = unit;
+    m.value = v;
+    m.min_open = open;
+    m.max = std::numeric_limits<double>::infinity();
+    m.kind = kind;
+    out.push_back(m);
+  };
+  using K = ModelParameter::Kind;
+  for (size_t i = 0; i < p_.masses.size(); ++i) add("masses", i, "kg", p_.masses[i], true, K::mass);
+  for (size_t i = 0; i < p_.springs.size(); ++i)
+    add("springs", i, "N/m", p_.springs[i], true, K::stiffness);
+  for (size_t i = 0; i < p_.dampers.size(); ++i)
+    add("dampers", i, "N s/m", p_.dampers[i], false, K::damping);
+  return out;
+}
+
+std::shared_ptr<Model> SpringChain::with_parameters(
+    const std::vector<std::pair<std::string, double>>& values) const {
+  SpringChainParams p = p_;
+  const std::vector<ModelParameter> list = parameters();
+  for (const auto& [name, x] : values) {
+    checked_parameter(*this, list, name, x);
+    const size_t b = name.find('['), i = std::stoul(name.substr(b + 1));
+    const std::string what = name.substr(0, b);
+    (what == "masses" ? p.masses : what == "springs" ? p.springs : p.dampers)[i] = x;
+  }
+  return with_effects(std::make_shared<SpringChain>(p), effect_list());
+}
 
 #define FLEXINV_MODEL_CLASS SpringChain
 #include "problems/model_instantiate.inc"

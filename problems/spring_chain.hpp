@@ -38,6 +38,11 @@ class SpringChain : public ModelT<SpringChain> {
   template <class S>
   void outputs_t(const S* q, const S* v, const S* a, S* y) const;
 
+  /// masses[i], springs[i], dampers[i] (not searched by the diagnosis).
+  std::vector<ModelParameter> parameters() const override;
+  std::shared_ptr<Model> with_parameters(
+      const std::vector<std::pair<std::string, double>>& values) const override;
+
   bool is_linear() const override { return true; }
   Mat mass_matrix(const Vec&) const override { return M_; }
   double kinetic_energy(const Vec& q, const Vec& v) const override;

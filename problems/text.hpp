@@ -3,6 +3,7 @@
 
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "problems/model.hpp"
 
@@ -21,6 +22,13 @@ inline std::string vec_text(const Vec& x) {
   std::string s = "(";
   for (Eigen::Index i = 0; i < x.size(); ++i) s += (i ? ", " : "") + num_text(x[i]);
   return s + ")";
+}
+
+/// "a, b, c".
+inline std::string join(const std::vector<std::string>& v, const std::string& sep = ", ") {
+  std::string s;
+  for (size_t i = 0; i < v.size(); ++i) s += (i ? sep : "") + v[i];
+  return s;
 }
 
 /// "t = 0.515 s".

@@ -9,11 +9,6 @@
 namespace flexinv {
 
 namespace {
-std::string join(const std::vector<std::string>& v) {
-  std::string s;
-  for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + v[i];
-  return s;
-}
 std::string with_unit(const std::string& unit) { return unit.empty() ? "" : " [" + unit + "]"; }
 }  // namespace
 

@@ -28,5 +28,5 @@ add_library(flexinv_service STATIC
 target_include_directories(flexinv_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_include_directories(flexinv_service SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(flexinv_service
-  PUBLIC flexinv_solvers flexinv_msgs fastrtps fastcdr nlohmann_json::nlohmann_json
+  PUBLIC flexinv_inversion flexinv_msgs fastrtps fastcdr nlohmann_json::nlohmann_json
   PRIVATE PkgConfig::SQLITE3 OpenSSL::Crypto ${HDF5_C_LIBRARIES} PkgConfig::MATIO flexinv_warnings)

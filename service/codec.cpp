@@ -32,6 +32,7 @@ void to_msg(const RequestParts& p, flexinv_msgs::Request& m) {
   m.post_actuation(p.post_actuation);
   m.sample_rate(p.sample_rate);
   m.options_yaml(p.options_yaml);
+  m.method_options_yaml(p.method_options_yaml);
 }
 
 RequestParts from_msg(const flexinv_msgs::Request& m) {
@@ -45,6 +46,7 @@ RequestParts from_msg(const flexinv_msgs::Request& m) {
   p.post_actuation = m.post_actuation();
   p.sample_rate = m.sample_rate();
   p.options_yaml = m.options_yaml();
+  p.method_options_yaml = m.method_options_yaml();
   return p;
 }
 
@@ -79,6 +81,7 @@ Table2D from_msg(const flexinv_msgs::Matrix& m) {
 
 void to_msg(const Summary& s, flexinv_msgs::SummaryNumbers& m) {
   m.method(s.method);
+  m.termination(termination_name(s.termination));
   m.t_start(s.t_start);
   m.t_end(s.t_end);
   m.sample_rate_hz(s.sample_rate_hz);
@@ -101,7 +104,8 @@ Summary summary_of(const flexinv_msgs::Reply& r, const std::vector<std::string>&
   const flexinv_msgs::SummaryNumbers& m = r.summary();
   Summary s;
   s.method = m.method();
-  s.status = r.status() == "ok" ? "ok" : "failed";
+  s.termination = termination_from_name(m.termination());
+  if (r.status() != "ok" && s.usable()) s.termination = Termination::not_solved;
   s.message = r.message();
   s.outputs = outputs;
   s.t_start = m.t_start();

@@ -7,7 +7,7 @@
 
 #include "flexinv.h"
 #include "problems/request.hpp"
-#include "solvers/trajectory.hpp"
+#include "solvers/inversion/result.hpp"
 
 namespace flexinv::service {
 

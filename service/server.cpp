@@ -17,8 +17,8 @@
 #include "service/bus.hpp"
 #include "service/codec.hpp"
 #include "service/store.hpp"
-#include "solvers/inversion.hpp"
-#include "solvers/summary_json.hpp"
+#include "solvers/inversion/invert.hpp"
+#include "solvers/inversion/summary_json.hpp"
 
 namespace flexinv::service {
 
@@ -323,12 +323,12 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       }
       publish_progress(j);  // every solve reports its start, however short; then every 0.25 s
       InversionResult res = invert(req, ctl);
-      r.status(res.summary.ok() ? "ok" : "failed");
+      r.status(res.summary.status());
       r.message(res.summary.message);
       Table2D table = table_of(res.trajectory);
       to_msg(res.summary, r.summary());
       to_msg(table, "trajectory", r.trajectory());
-      if (res.summary.ok() && store) {
+      if (res.summary.usable() && store) {
         StoredTrajectory st =
             make_stored(parts, hash, m.trajectory_id(), model_name, res.summary, std::move(table));
         if (!store->insert(st) && !store->contains_hash(hash)) {
@@ -338,7 +338,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         }
       }
       send_reply(r, j.client_prefix);
-      if (res.summary.ok()) publish_trajectory(r, req.method, model_name);
+      if (res.summary.usable()) publish_trajectory(r, req.method, model_name);
       ++served;
       log("request " + m.request_id() + " from " + m.client_id() + ": " + r.status() + " (" +
           std::to_string(std::chrono::duration<double, std::milli>(Clock::now() - t0).count()) +
@@ -360,8 +360,6 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
                         : "cancelled",
           shutting && !e.timed_out() ? "server " + id + " shut down during the solve" : e.what(),
           j.client_prefix);
-    } catch (const SolverError& e) {
-      reply_error(m, "failed", e.what(), j.client_prefix);
     } catch (const std::exception& e) {
       reply_error(m, "failed", std::string("internal error: ") + e.what(), j.client_prefix);
     }

@@ -8,7 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "problems/errors.hpp"
-#include "solvers/summary_json.hpp"
+#include "solvers/inversion/summary_json.hpp"
 
 namespace flexinv::service {
 

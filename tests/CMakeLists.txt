@@ -6,7 +6,7 @@ add_executable(flexinv_tests
   test_effects.cpp)
 target_compile_definitions(flexinv_tests PRIVATE
   FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FLEXINV_BINARY="$<TARGET_FILE:flexinv>")
-target_link_libraries(flexinv_tests PRIVATE flexinv_solvers flexinv_service GTest::gtest_main
+target_link_libraries(flexinv_tests PRIVATE flexinv_inversion flexinv_identification flexinv_service GTest::gtest_main
                       nlohmann_json::nlohmann_json)
 add_dependencies(flexinv_tests flexinv)
 gtest_discover_tests(flexinv_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
@@ -16,7 +16,7 @@ gtest_discover_tests(flexinv_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 add_executable(flexinv_diagnose_tests test_diagnose.cpp)
 target_compile_definitions(flexinv_diagnose_tests PRIVATE
   FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FLEXINV_TRUTH_DIR="${CMAKE_BINARY_DIR}/truth")
-target_link_libraries(flexinv_diagnose_tests PRIVATE flexinv_solvers GTest::gtest_main
+target_link_libraries(flexinv_diagnose_tests PRIVATE flexinv_identification flexinv_simulation GTest::gtest_main
                       nlohmann_json::nlohmann_json)
 gtest_discover_tests(flexinv_diagnose_tests DISCOVERY_TIMEOUT 60
                      PROPERTIES TIMEOUT 600 LABELS diagnose)

@@ -12,7 +12,7 @@
 #include <sstream>
 
 #include "problems/signal.hpp"
-#include "solvers/bvp.hpp"
+#include "solvers/numerics/bvp_collocation.hpp"
 
 using namespace flexinv;
 
@@ -305,8 +305,8 @@ TEST(Bvp, TroeschByContinuation) {
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/request.hpp"
-#include "solvers/inversion.hpp"
-#include "solvers/stable_inversion.hpp"
+#include "solvers/inversion/invert.hpp"
+#include "solvers/inversion/method_bvp.hpp"
 
 namespace {
 
@@ -358,7 +358,7 @@ Vec fft_inverse(const Request& req, const Vec& t) {
 TEST(StableInversion, MatchesTheExactFrequencyDomainInverse) {
   Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   const Vec tau = fft_inverse(req, r.trajectory.t);
   const double rel = (r.trajectory.u.col(0) - tau).norm() / tau.norm();
   EXPECT_LT(rel, 1e-6) << "relative L2 error against the FFT inverse";
@@ -420,7 +420,7 @@ TEST(StableInversion, CoarseGridFallsBackToCollocation) {
   BvpSolution dich;
   EXPECT_FALSE(S->solve_by_dichotomy(dich));
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   EXPECT_EQ(r.summary.extra.at("bvp_dichotomy"), 0.0);
   EXPECT_LT(r.summary.path_error_max, 1e-9);
 }
@@ -429,7 +429,7 @@ TEST(StableInversion, CoarseGridFallsBackToCollocation) {
 TEST(StableInversion, InputStartsBeforeTheMotionAndDaeRefusesTheSameRequest) {
   Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   const double peak = r.summary.peak_inputs[0];
   double before = 0;
   for (Eigen::Index k = 0; k < r.trajectory.samples(); ++k)
@@ -479,7 +479,7 @@ TEST(StableInversion, ChoosesPreAndPostActuationFromTheEigenvalues) {
   Request req = load_request_file(test::example("requests/temsrad_tip_bvp.yaml"));
   req.pre_actuation = req.post_actuation = 0;
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   const double rate = slowest_unstable_zero(req);
   EXPECT_NEAR(r.summary.extra.at("slowest_unstable_rate"), rate, 1e-6 * rate);
   EXPECT_NEAR(r.summary.extra.at("pre_actuation_s"), std::log(1e8) / rate, 1e-3);
@@ -498,7 +498,7 @@ TEST(StableInversion, FourModeOsuArmReplays) {
       "pre_actuation: 0.6\npost_actuation: 0.6\nsample_rate: 1000\n",
       test::example("requests/x.yaml"));
   InversionResult r = invert(osu);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   EXPECT_EQ(r.summary.extra.at("unstable_zeros"), 4);
   EXPECT_LT(r.summary.replay_error_max, 1e-6);
   const Vec tau = fft_inverse(osu, r.trajectory.t);
@@ -515,7 +515,7 @@ TEST(StableInversion, NonlinearArmTipIsInvertedAndReplays) {
       "sample_rate: 500\n";
   Request req = load_request_text(text, test::example("requests/x.yaml"));
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   EXPECT_EQ(r.summary.extra.at("unstable_zeros"), 4);
   EXPECT_LT(r.summary.replay_error_max, 1e-6);  // [m], forward simulation of the serial arm
   EXPECT_LT(r.summary.extra.at("truncation_start"), 1e-6);

@@ -185,3 +185,18 @@ TEST(Cli, CompareReportsEveryMethodAndWritesTheSignals) {
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.out.find("method optimal is not available"), std::string::npos) << r.out;
 }
+
+TEST(Cli, MethodsListsTheRegistryWithOptionsAndRefusals) {
+  CliRun r = run("methods --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out.substr(r.out.find('[')));
+  ASSERT_EQ(j.size(), 3u);
+  EXPECT_EQ(j[0]["name"], "rigid");
+  EXPECT_EQ(j[1]["name"], "dae");
+  EXPECT_EQ(j[2]["name"], "bvp");
+  EXPECT_EQ(j[1]["options"][0]["name"], "rtol");
+  bool bvp_refuses_friction = false;
+  for (const auto& l : j[2]["limits"])
+    for (const auto& e : l["effects"]) bvp_refuses_friction |= e == "coulomb_friction";
+  EXPECT_TRUE(bvp_refuses_friction);
+}

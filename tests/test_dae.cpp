@@ -12,10 +12,11 @@
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/request.hpp"
-#include "solvers/compare.hpp"
-#include "solvers/dae.hpp"
-#include "solvers/inversion.hpp"
-#include "solvers/small_lu.hpp"
+#include "problems/yaml_field.hpp"
+#include "solvers/inversion/compare.hpp"
+#include "solvers/inversion/invert.hpp"
+#include "solvers/inversion/servo_inverse.hpp"
+#include "solvers/numerics/small_lu.hpp"
 #include "test_support.hpp"
 
 using namespace flexinv;
@@ -69,7 +70,7 @@ std::string chain(double damping) {
 TEST(Dae, SpringChainMatchesTheClosedFormInverse) {
   Request req = request_text(chain(0.0));
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   EXPECT_EQ(r.summary.extra.at("relative_degree"), 6);
   EXPECT_EQ(r.summary.extra.at("internal_dynamics_dim"), 0);
   const double m1 = 1, m2 = 2, m3 = 0.5, k1 = 100, k2 = 40;
@@ -97,7 +98,7 @@ TEST(Dae, SpringChainMatchesTheClosedFormInverse) {
 TEST(Dae, DampedChainIntegratesItsStableInternalDynamics) {
   Request req = request_text(chain(0.5));
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   EXPECT_EQ(r.summary.extra.at("relative_degree"), 4);
   EXPECT_EQ(r.summary.extra.at("internal_dynamics_dim"), 2);
   EXPECT_LT(r.summary.extra.at("zero_dynamics_max_real"), 0.0);
@@ -113,7 +114,7 @@ TEST(Dae, DampedChainIntegratesItsStableInternalDynamics) {
 TEST(Dae, FlexibleJointArmReplaysWithinOneMicrometre) {
   Request req = load_request_file(test::example("requests/spong_dae.yaml"));
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   EXPECT_EQ(r.summary.extra.at("relative_degree"), 4);
   EXPECT_EQ(r.summary.extra.at("internal_dynamics_dim"), 0);
   EXPECT_LT(r.summary.path_error_max, 1e-8);
@@ -158,7 +159,7 @@ options: {replay: false}
 )";
   Request req = request_text(yaml);
   InversionResult d = invert(req);
-  ASSERT_TRUE(d.summary.ok()) << d.summary.message;
+  ASSERT_TRUE(d.summary.usable()) << d.summary.message;
   req.method = "rigid";
   InversionResult r = invert(req);
   ASSERT_EQ(d.trajectory.samples(), r.trajectory.samples());
@@ -171,7 +172,7 @@ options: {replay: false}
 TEST(Dae, HubAngleOfTheFlexibleLinkHasTheClampedBeamAsZeroDynamics) {
   Request req = load_request_file(test::example("requests/temsrad_hub_dae.yaml"));
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   EXPECT_EQ(r.summary.extra.at("internal_dynamics_dim"), 6);
   EXPECT_LT(r.summary.replay_error_max, 1e-8);
   const auto& link = dynamic_cast<const FlexibleLink&>(*req.model);
@@ -183,7 +184,7 @@ TEST(Dae, HubAngleOfTheFlexibleLinkHasTheClampedBeamAsZeroDynamics) {
   A.bottomLeftCorner(n, n) = -Mee.lu().solve(Kee);
   A.bottomRightCorner(n, n) = -Mee.lu().solve(Dee);
   Eigen::VectorXcd expected = Eigen::EigenSolver<Eigen::MatrixXd>(A).eigenvalues();
-  DaeInverse inv(req.model, req.output_index, req.path, 0.0, req.origin);
+  ServoInverse inv(req.model, req.output_index, req.path, 0.0, req.origin);
   Eigen::VectorXcd got = inv.zero_dynamics();
   ASSERT_EQ(got.size(), expected.size());
   auto key = [](const std::complex<double>& a, const std::complex<double>& b) {
@@ -362,4 +363,24 @@ TEST(SmallLU, SolvesLikeAPartialPivotingLU) {
   lu.compute(M);
   const Vec b = Vec::LinSpaced(M.rows(), 1.0, 2.0);
   EXPECT_LT((M * lu.solve(b) - b).cwiseAbs().maxCoeff(), 1e-12 * M.cwiseAbs().maxCoeff());
+}
+
+// One result contract: a numerical failure is the summary's termination, never an exception.
+// An IDAS step budget of one step per output interval cannot integrate the internal dynamics of
+// the hub-angle inversion; a tolerance option reaches IDAS (a looser one takes fewer steps).
+TEST(Dae, ANumericalFailureIsATerminationNotAnException) {
+  const std::string file = test::example("requests/temsrad_hub_dae.yaml");
+  std::string text = read_text_file(file);
+  Request starved = load_request_text(text + "\ndae: {max_steps: 1}\n", file);
+  InversionResult r = invert(starved);
+  EXPECT_FALSE(r.summary.usable());
+  EXPECT_EQ(r.summary.termination, Termination::step_limit) << r.summary.message;
+  EXPECT_NE(r.summary.message.find("IDAS stopped"), std::string::npos) << r.summary.message;
+  EXPECT_EQ(r.trajectory.samples(), 0);
+  EXPECT_STREQ(r.summary.status(), "failed");
+  InversionResult loose =
+      invert(load_request_text(text + "\ndae: {rtol: 1e-6, atol: 1e-8}\n", file));
+  InversionResult tight = invert(load_request_file(file));
+  ASSERT_TRUE(loose.summary.usable()) << loose.summary.message;
+  EXPECT_LT(loose.summary.extra.at("ida_steps"), tight.summary.extra.at("ida_steps"));
 }

@@ -14,8 +14,8 @@
 
 #include "problems/model_io.hpp"
 #include "problems/yaml_field.hpp"
-#include "solvers/diagnose.hpp"
-#include "solvers/simulate.hpp"
+#include "solvers/identification/diagnose.hpp"
+#include "solvers/simulation/simulate.hpp"
 #include "test_support.hpp"
 
 using namespace flexinv;

@@ -2,14 +2,18 @@
 // simulation, the input effects around inversion, and the errors for bad effect entries.
 #include <gtest/gtest.h>
 
+#include <set>
+
 #include <cmath>
 
 #include "problems/effects.hpp"
+#include "problems/effects/effect.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/model_io.hpp"
 #include "problems/serial_arm.hpp"
-#include "solvers/simulate.hpp"
-#include "solvers/validate.hpp"
+#include "solvers/identification/validate.hpp"
+#include "solvers/numerics/savitzky_golay.hpp"
+#include "solvers/simulation/simulate.hpp"
 #include "test_support.hpp"
 
 using namespace flexinv;
@@ -105,6 +109,13 @@ TEST(Effects, JacobiansOfEveryEffectAgainstFiniteDifferences) {
   auto gap = temsrad("  - {type: backlash, width: 0.004, J_motor: 0.0008}\n");
   ASSERT_EQ(gap->nq(), 5);
   check_jacobians(*gap);  // the test state puts the motor 0.01·sin(5) rad from the hub: in contact
+  // Every registered effect that changes the equations is among the ones checked here.
+  std::set<std::string> covered;
+  for (const Model* x : {m.get(), arm.get(), gap.get()})
+    for (const EffectSpec& e : x->effect_list()) covered.insert(e.type);
+  for (const std::string& t : effect_types())
+    if (!find_effect_type(t)->on_input_signal())
+      EXPECT_TRUE(covered.count(t)) << t << " has no Jacobian check";
 }
 
 TEST(Effects, ViscousFrictionGivesTheTerminalVelocity) {
@@ -220,7 +231,7 @@ TEST(Effects, InversionAppliesTheInputEffects) {
   InversionResult plain = invert(link_request("rigid", "theta_hub", temsrad(""), opts));
   InversionResult delayed = invert(
       link_request("rigid", "theta_hub", temsrad("  - {type: input_delay, d: 0.02}\n"), opts));
-  ASSERT_TRUE(delayed.summary.ok()) << delayed.summary.message;
+  ASSERT_TRUE(delayed.summary.usable()) << delayed.summary.message;
   EXPECT_NEAR(delayed.trajectory.u(300, 0), plain.trajectory.u(320, 0), 1e-12);
   expect_contains(delayed.summary.message, {"input_delay"});
 }
@@ -253,7 +264,7 @@ TEST(Effects, MotorElectricalIsInvertedByTheDaeAndRefusedByRigid) {
   auto m = temsrad("  - {type: motor_electrical, R: 2.6, L: 0.18e-3, k_t: 0.6, k_e: 0.6}\n");
   Request r = link_request("dae", "theta_hub", m, "sample_rate: 500\n");
   InversionResult res = invert(r);
-  ASSERT_TRUE(res.summary.ok()) << res.summary.message;
+  ASSERT_TRUE(res.summary.usable()) << res.summary.message;
   EXPECT_LT(res.summary.replay_error_max, 1e-8);
   // The voltage satisfies the armature equation along the trajectory: V = R i + L di/dt + k_e ω,
   // with the current the velocity of the charge coordinate.
@@ -280,7 +291,7 @@ TEST(Effects, StableInversionWorksWithLinearEffectsAndNamesTheOthers) {
       "  - {type: viscous_friction, b: 0.002}\n  - {type: extra_mode, frequency: 31, zeta: 0.02, "
       "gains: {eps_base: 12}}\n");
   InversionResult res = invert(r);
-  ASSERT_TRUE(res.summary.ok()) << res.summary.message;
+  ASSERT_TRUE(res.summary.usable()) << res.summary.message;
   EXPECT_LT(res.summary.replay_error_max, 1e-6);
   r.model = temsrad("  - {type: coulomb_friction, tau_c: 0.0055, dv: 0.05}\n");
   expect_contains(error_of<InfeasibleError>([&] { invert(r); }), {"nonlinear", "coulomb_friction"});
@@ -437,4 +448,89 @@ TEST(Validate, TheModelWithoutItsGapKeepsTheOtherEffects) {
   ASSERT_EQ(coulomb_frictions(*reduced).size(), 1u);
   EXPECT_DOUBLE_EQ(coulomb_frictions(*reduced)[0].tau_c, 0.005);
   EXPECT_TRUE(actuator_states(*reduced).empty());
+}
+
+// Effects as components: what EffectModel sums must not depend on the order of the file's list
+// (components act by stage), and the generic spring of amplitude_dependent_stiffness must be the
+// one each model declares.
+TEST(Effects, TheOrderOfTheEffectListDoesNotChangeTheEquations) {
+  const std::string spong = read_text_file(test::example("models/spong_2link_horizontal.yaml"));
+  const std::string a = "  - {type: viscous_friction, input: tau1, b: 0.02}\n",
+                    b = "  - {type: amplitude_dependent_stiffness, input: tau1, kappa: 30}\n",
+                    c = "  - {type: coulomb_friction, input: tau1, tau_c: 0.01, dv: 0.05}\n";
+  auto m1 = load_model_text(spong + "effects:\n" + a + b + c, "<1>");
+  auto m2 = load_model_text(spong + "effects:\n" + b + c + a, "<2>");
+  const int n = m1->nq();
+  Vec q(n), v(n), acc(n), u(2);
+  for (int i = 0; i < n; ++i) q[i] = 0.1 * (i + 1), v[i] = 0.3 - 0.1 * i, acc[i] = 0.2 * i;
+  u << 0.4, -0.2;
+  EXPECT_EQ(m1->residual(0, q, v, acc, u), m2->residual(0, q, v, acc, u));
+  EXPECT_EQ(m1->elastic_energy(q), m2->elastic_energy(q));
+}
+
+TEST(Effects, StiffeningOfAJointSpringIsTheGradientOfItsEnergy) {
+  // k d (1 + κ d²) on d = θ_m/G − θ: the added force is ∂/∂q of ¼ κ k d⁴ (exact for a joint).
+  const std::string spong = read_text_file(test::example("models/spong_2link_horizontal.yaml"));
+  auto bare = load_model_text(spong, "<bare>");
+  auto hard = load_model_text(
+      spong + "effects:\n  - {type: amplitude_dependent_stiffness, input: tau2, kappa: 40}\n",
+      "<hard>");
+  const int n = hard->nq();
+  Vec q(n), z = Vec::Zero(n), u = Vec::Zero(2);
+  for (int i = 0; i < n; ++i) q[i] = 0.05 * std::sin(1.0 + 2 * i);
+  const Vec added = hard->residual(0, q, z, z, u) - bare->residual(0, q, z, z, u);
+  Vec grad(n);
+  for (int i = 0; i < n; ++i) {
+    const double h = 1e-6;
+    Vec qp = q, qm = q;
+    qp[i] += h, qm[i] -= h;
+    grad[i] = ((hard->elastic_energy(qp) - bare->elastic_energy(qp)) -
+               (hard->elastic_energy(qm) - bare->elastic_energy(qm))) /
+              (2 * h);
+  }
+  EXPECT_LT((added - grad).cwiseAbs().maxCoeff(),
+            1e-7 * std::max(1.0, added.cwiseAbs().maxCoeff()));
+  EXPECT_GT(added.cwiseAbs().maxCoeff(), 1e-3);  // the effect acts at this deflection
+  // A rigid joint has no spring to stiffen: refused with the input named.
+  expect_contains(error_of([&] {
+                    load_model_text(read_text_file(test::example("models/flexible_2link.yaml")) +
+                                        "effects:\n  - {type: amplitude_dependent_stiffness, "
+                                        "input: tau1, kappa: 1}\n",
+                                    "<f2>");
+                  }),
+                  {"effects[0]", "spring", "tau1"});
+}
+
+TEST(Effects, ParametersChangeThroughTheModelApi) {
+  // ω ∝ √E for the beam on its hub: E × 4 doubles every flexible frequency; the effects stay.
+  auto m = temsrad("  - {type: viscous_friction, b: 0.002}\n");
+  auto stiff = m->with_parameters({{"E", 4 * 6.4081e9}});
+  ASSERT_EQ(stiff->effect_list().size(), 1u);
+  const auto& a = dynamic_cast<const FlexibleLink&>(bare_model(*m));
+  const auto& b = dynamic_cast<const FlexibleLink&>(bare_model(*stiff));
+  for (Eigen::Index i = 0; i < a.omega().size(); ++i)
+    EXPECT_NEAR(b.omega()[i], 2 * a.omega()[i], 1e-9 * a.omega()[i]);
+  expect_contains(error_of([&] { m->with_parameters({{"E", -1.0}}); }), {"E = -1", "> 0", "Pa"});
+  expect_contains(error_of([&] {
+                    m->with_parameters({{"Young", 1.0}});
+                  }),
+                  {"no parameter Young", "J_hub"});
+  // A serial arm's joint stiffness by the name the model file uses.
+  auto arm =
+      load_model_text(read_text_file(test::example("models/spong_2link_horizontal.yaml")), "<arm>");
+  auto soft = arm->with_parameters({{"joints[1].stiffness", 125.0}});
+  const auto& sa = dynamic_cast<const SerialArm&>(*soft);
+  EXPECT_EQ(sa.params().joints[1].stiffness, 125.0);
+  EXPECT_EQ(sa.params().joints[0].stiffness, 500.0);
+}
+
+TEST(Model, PublicWrappersCheckTheirArgumentSizes) {
+  auto m = temsrad("");  // nq = 4, nu = 1
+  const Vec q = Vec::Zero(m->nq()), u = Vec::Zero(m->nu()), short_q = Vec::Zero(2);
+  expect_contains(error_of<std::invalid_argument>([&] { m->residual(0, short_q, q, q, u); }),
+                  {"Model::residual", "q has 2 entries", "expects 4"});
+  expect_contains(error_of<std::invalid_argument>([&] { m->outputs(q, q, short_q); }),
+                  {"Model::outputs", "a has 2 entries"});
+  expect_contains(error_of<std::invalid_argument>([&] { m->accelerations(0, q, q, q); }),
+                  {"Model::accelerations", "u has 4 entries", "expects 1"});
 }

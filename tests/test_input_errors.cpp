@@ -9,6 +9,7 @@
 #include "problems/model_io.hpp"
 #include "problems/request.hpp"
 #include "problems/signal.hpp"
+#include "solvers/inversion/invert.hpp"
 
 using namespace flexinv;
 
@@ -156,7 +157,7 @@ TEST(RequestErrors, ValidRequestLoads) {
 
 TEST(RequestErrors, UnknownMethodAndLaterMethods) {
   EXPECT_EQ(request_error(replace(kReq, "method: rigid", "method: magic")),
-            "req.yaml: method = magic: unknown method (expected rigid, dae, bvp or optimal)");
+            "req.yaml: method = magic: unknown method (expected rigid, dae or bvp)");
 }
 
 TEST(RequestErrors, OutputMustBeAPositionSensorOfTheModel) {
@@ -223,4 +224,17 @@ TEST(ModelCache, OneObjectPerTextAndErrorsAreNotKept) {
   cache.load(replace(kLink, "modes: 3", "modes: 2"), "b");
   cache.load(replace(kLink, "modes: 3", "modes: 1"), "c");  // capacity 2: the first is dropped
   EXPECT_NE(cache.load(kLink, "d"), a);
+}
+
+TEST(RequestErrors, MethodOptionsAreCheckedByTheMethod) {
+  const std::string dae = replace(kReq, "method: rigid", "method: dae");
+  EXPECT_EQ(request_error(dae + "dae: {rtol: 5}\n"),
+            "req.yaml: dae.rtol = 5: must be between 1e-14 and 0.001");
+  EXPECT_EQ(request_error(dae + "dae: {rtoll: 1e-9}\n"),
+            "req.yaml: dae: unknown field 'rtoll' (known: atol, max_steps, rtol)");
+  EXPECT_EQ(request_error(kReq + std::string("rigid: {tol: 1}\n")),
+            "req.yaml: rigid = (a map): method rigid has no options");
+  // A block for another method is not part of this request.
+  EXPECT_NE(request_error(dae + "bvp: {tol: 1e-8}\n").find("unknown field 'bvp'"),
+            std::string::npos);
 }

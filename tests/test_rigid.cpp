@@ -5,8 +5,8 @@
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/request.hpp"
-#include "solvers/inversion.hpp"
-#include "solvers/rigid.hpp"
+#include "solvers/inversion/invert.hpp"
+#include "solvers/inversion/method_rigid.hpp"
 #include "test_support.hpp"
 
 using namespace flexinv;
@@ -17,7 +17,7 @@ using test::request_text;
 TEST(Rigid, TwoLinkFlexibleJointArmReplaysToOneNanometre) {
   Request req = load_request_file(test::example("requests/spong_rigid.yaml"));
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   EXPECT_LT(r.summary.residual_max, 1e-10);
   EXPECT_LT(r.summary.path_error_max, 1e-11);
   EXPECT_GE(r.summary.replay_error_max, 0.0);
@@ -39,7 +39,7 @@ TEST(Rigid, TwoLinkFlexibleJointArmReplaysToOneNanometre) {
 TEST(Rigid, SingleLinkTorqueIsTotalInertiaTimesAcceleration) {
   Request req = load_request_file(test::example("requests/temsrad_rigid.yaml"));
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok());
+  ASSERT_TRUE(r.summary.usable());
   auto& link = dynamic_cast<const FlexibleLink&>(*req.model);
   Mat Y;
   for (Eigen::Index k = 0; k < r.trajectory.samples(); k += 37) {
@@ -100,7 +100,7 @@ sample_rate: 1000
 TEST(Rigid, FlexibleTwoLinkCircle) {
   Request req = load_request_file(test::example("requests/flexible_2link_circle.yaml"));
   InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.ok()) << r.summary.message;
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   EXPECT_LT(r.summary.replay_error_max, 1e-8);
   // the tip stays on the circle
   const Model& m = *req.model;

@@ -18,7 +18,7 @@
 #include "service/codec.hpp"
 #include "service/export.hpp"
 #include "service/store.hpp"
-#include "solvers/inversion.hpp"
+#include "solvers/inversion/invert.hpp"
 
 #include <hdf5.h>
 #include <matio.h>

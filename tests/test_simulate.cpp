@@ -9,7 +9,7 @@
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
 #include "problems/spring_chain.hpp"
-#include "solvers/simulate.hpp"
+#include "solvers/simulation/simulate.hpp"
 
 using namespace flexinv;
 

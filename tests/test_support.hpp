@@ -12,7 +12,7 @@
 #include "model_fixtures.hpp"
 #include "problems/errors.hpp"
 #include "problems/request.hpp"
-#include "solvers/inversion.hpp"
+#include "solvers/inversion/invert.hpp"
 
 namespace flexinv::test {
 

@@ -1,0 +1,52 @@
+#include "solvers/identification/measurement.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "problems/errors.hpp"
+#include "problems/signal.hpp"
+#include "problems/text.hpp"
+
+namespace flexinv {
+
+Measurement load_measurement(const std::string& csv_path, const Model& model) {
+  Table tab = read_csv(csv_path);
+  Measurement m;
+  m.origin = csv_path;
+  const int tc = tab.require("t");
+  const Eigen::Index n = tab.data.rows();
+  if (n < 64)
+    throw InputError(csv_path + ": " + std::to_string(n) + " rows; at least 64 samples are needed");
+  m.t = tab.data.col(tc);
+  std::vector<double> steps(static_cast<size_t>(n - 1));
+  for (Eigen::Index i = 1; i < n; ++i) steps[i - 1] = m.t(i) - m.t(i - 1);
+  std::nth_element(steps.begin(), steps.begin() + steps.size() / 2, steps.end());
+  const double dt = steps[steps.size() / 2];  // the median step: one gap does not hide the others
+  if (!(dt > 0)) throw InputError(csv_path + ": column t must increase");
+  for (Eigen::Index i = 1; i < n; ++i)
+    if (std::abs(m.t(i) - m.t(i - 1) - dt) > 0.01 * dt)
+      throw InputError(csv_path + ": row " + std::to_string(i + 2) + ": t = " + num_text(m.t(i)) +
+                       ": the data must be uniformly sampled (expected a step of " + num_text(dt) +
+                       " s); resample it first");
+  m.u.resize(n, model.nu());
+  for (int k = 0; k < model.nu(); ++k) {
+    const int c = tab.find(model.inputs()[k]);
+    if (c < 0)
+      throw InputError(csv_path + ": no column '" + model.inputs()[k] +
+                       "': the data must hold every model input (the recorded command)");
+    m.u.col(k) = tab.data.col(c);
+  }
+  for (int s = 0; s < model.ny(); ++s)
+    if (tab.find(model.sensors()[s].name) >= 0) m.sensor_index.push_back(s);
+  if (m.sensor_index.empty())
+    throw InputError(csv_path + ": none of the model's sensors is a column of the data");
+  m.y.resize(n, static_cast<Eigen::Index>(m.sensor_index.size()));
+  for (size_t j = 0; j < m.sensor_index.size(); ++j)
+    m.y.col(static_cast<Eigen::Index>(j)) =
+        tab.data.col(tab.find(model.sensors()[m.sensor_index[j]].name));
+  if (!m.y.allFinite() || !m.u.allFinite())
+    throw InputError(csv_path + ": the data holds non-finite values");
+  return m;
+}
+
+}  // namespace flexinv

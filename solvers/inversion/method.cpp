@@ -1,0 +1,98 @@
+#include "solvers/inversion/method.hpp"
+
+#include <cmath>
+#include <set>
+#include <stdexcept>
+
+#include "problems/errors.hpp"
+#include "problems/yaml_field.hpp"
+
+namespace flexinv {
+
+double MethodOptions::number(const std::string& name) const {
+  const auto it = values_.find(name);
+  if (it == values_.end()) throw std::logic_error("method option '" + name + "' is not declared");
+  return it->second;
+}
+
+const Method* find_method(const std::string& name) {
+  for (const Method* m : methods())
+    if (m->name() == name) return m;
+  return nullptr;
+}
+
+MethodOptions default_options(const Method& m) {
+  MethodOptions out;
+  for (const MethodOption& o : m.options()) out.set(o.name, o.fallback);
+  return out;
+}
+
+std::string method_names_text() {
+  std::string s;
+  const auto& all = methods();
+  for (size_t i = 0; i < all.size(); ++i)
+    s += (i == 0 ? "" : i + 1 == all.size() ? " or " : ", ") + all[i]->name();
+  return s;
+}
+
+namespace {
+
+MethodOptions checked_options(const Method& m, const Request& req) {
+  const std::vector<MethodOption> declared = m.options();
+  const Field block(req.method_options, req.origin, m.name());
+  if (block.defined()) {
+    if (declared.empty()) block.fail("method " + m.name() + " has no options");
+    std::set<std::string> names;
+    for (const MethodOption& o : declared) names.insert(o.name);
+    block.only_keys(names);
+  }
+  MethodOptions out;
+  for (const MethodOption& o : declared) {
+    double x = o.fallback;
+    if (block.defined() && block.has(o.name)) {
+      const Field f = block[o.name];
+      switch (o.kind) {
+        case MethodOption::Kind::boolean:
+          x = f.boolean() ? 1.0 : 0.0;
+          break;
+        case MethodOption::Kind::integer:
+          x = f.integer_at_least(static_cast<int>(std::max(o.min, -2e9)));
+          if (x > o.max) f.fail("must be a whole number <= " + std::to_string(long(o.max)));
+          break;
+        case MethodOption::Kind::number:
+          x = f.in_range(o.min, o.max, o.unit);
+          break;
+      }
+    }
+    out.set(o.name, x);
+  }
+  return out;
+}
+
+// The first effect of the model that has a property the method cannot invert.
+void check_limits(const Method& m, const Request& req) {
+  for (const MethodLimit& l : m.limits())
+    for (const EffectSpec& e : req.model->effect_list())
+      for (const EffectPropertyReason& p : effect_properties(e.type)) {
+        if (p.property != l.property) continue;
+        const std::string msg = req.origin + ": method = " + m.name() + ": the model's " + e.type +
+                                (e.input.empty() ? "" : " on input " + e.input) + " " + p.why +
+                                "; " + l.why + ": " + l.instead;
+        if (l.infeasible) throw InfeasibleError(msg);
+        throw InputError(msg);
+      }
+}
+
+}  // namespace
+
+CheckedMethod check_method(const Request& req) {
+  const Method* m = find_method(req.method);
+  if (!m)
+    throw InputError(req.origin + ": method = " + req.method + ": unknown method (expected " +
+                     method_names_text() + ")");
+  CheckedMethod c{m, checked_options(*m, req)};
+  check_limits(*m, req);
+  return c;
+}
+
+}  // namespace flexinv

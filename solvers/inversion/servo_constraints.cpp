@@ -1,0 +1,386 @@
+#include "solvers/inversion/servo_constraints.hpp"
+
+#include <Eigen/SVD>
+#include <array>
+#include <cmath>
+#include <sstream>
+
+#include "problems/errors.hpp"
+#include "problems/text.hpp"
+
+namespace flexinv {
+
+namespace {
+
+template <class S>
+struct JetTraits;
+template <int N>
+struct JetTraits<Jet<N>> {
+  static constexpr int degree = N;
+  static constexpr bool dual = false;
+  static double value(const Jet<N>& s, int k) { return s.c[k]; }
+  static double deriv(const Jet<N>&, int) { return 0.0; }
+  static void add(Jet<N>& s, int k, double v, double) { s.c[k] += v; }
+};
+template <int N>
+struct JetTraits<Dual<Jet<N>>> {
+  static constexpr int degree = N;
+  static constexpr bool dual = true;
+  static double value(const Dual<Jet<N>>& s, int k) { return s.v.c[k]; }
+  static double deriv(const Dual<Jet<N>>& s, int k) { return s.d.c[k]; }
+  static void add(Dual<Jet<N>>& s, int k, double v, double d) {
+    s.v.c[k] += v;
+    s.d.c[k] += d;
+  }
+};
+
+double factorial(int k) {
+  double f = 1.0;
+  for (int i = 2; i <= k; ++i) f *= i;
+  return f;
+}
+
+}  // namespace
+
+// Taylor coefficients of the motion from x under constant u (see the header), and the sensors on
+// them. With dual jets, (dx, du) is the seeded direction and the dual parts are the directional
+// derivatives. The dual part of α_k needs a second pass: after the first the value is exact but
+// the dual part lacks the term of M's own derivative, which the second pass's residual supplies
+// (the residual is linear in α_k, so two Newton steps are exact).
+//
+// Cost: M(q_0) once, order 0 in plain numbers, order k >= 1 of plain jets by the residual along
+// the motion on jets of degree k + 1 (degree 8 beyond order 2; the time derivative in the
+// equations of motion is then the jet's own, Model::residual_along), of dual jets on jets of the
+// low degree SR (coefficient k of the residual needs only coefficients <= k; SR is unused for
+// plain jets), and only the sensors see the full degree SO.
+template <class SR, class SO>
+void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
+                            Instant* at) const {
+  using TR = JetTraits<SR>;
+  using TO = JetTraits<SO>;
+  static_assert(TR::dual == TO::dual, "residual and sensor jets must both be dual or plain");
+  constexpr bool dual = TR::dual;
+  using C = std::conditional_t<dual, Dual1, double>;
+  // Plain numbers for order 0: double, or Dual1 carrying the seeded direction.
+  auto make = [](double v, [[maybe_unused]] double d) -> C {
+    if constexpr (dual)
+      return Dual1(v, d);
+    else
+      return v;
+  };
+  auto cval = [](const C& c) -> double {
+    if constexpr (dual)
+      return c.v;
+    else
+      return c;
+  };
+  auto cder = []([[maybe_unused]] const C& c) -> double {
+    if constexpr (dual)
+      return c.d;
+    else
+      return 0.0;
+  };
+  const Model& M = *model_;
+  const int n = M.nq(), m = M.nu();
+  auto seed_x = [&](int i) { return dx ? (*dx)[i] : 0.0; };
+  auto seed_u = [&](int j) { return du ? (*du)[j] : 0.0; };
+  // Fixed-capacity workspaces for the Taylor coefficients (the mass matrix still allocates; its
+  // LU reuses the caller's Instant).
+  using Coeffs =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCoordinates, kMaxRelativeDegree>;
+  using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxCoordinates, 1>;
+  Coeffs av = Coeffs::Zero(n, std::max(depth_, 1)), ad = av;  // α_k: value, dual part
+  // The jets of q(τ), q̇(τ), q̈(τ) from x (seeded along dx) and the acceleration coefficients
+  // α_0..α_last (value, dual part), truncated at the jets' degree: what every order and the
+  // sensors are evaluated on.
+  auto motion = [&]<class S>(S* Q, S* V, S* A, int last) {
+    using T = JetTraits<S>;
+    for (int i = 0; i < n; ++i) {
+      Q[i] = V[i] = A[i] = S(0.0);
+      T::add(Q[i], 0, x[i], seed_x(i));
+      T::add(Q[i], 1, x[n + i], seed_x(n + i));
+      T::add(V[i], 0, x[n + i], seed_x(n + i));
+      for (int j = 0; j <= last && j <= T::degree; ++j) {
+        T::add(A[i], j, av(i, j), ad(i, j));
+        if (j + 1 <= T::degree) T::add(V[i], j + 1, av(i, j) / (j + 1), ad(i, j) / (j + 1));
+        if (j + 2 <= T::degree) {
+          const double s = 1.0 / ((j + 1) * (j + 2));
+          T::add(Q[i], j + 2, av(i, j) * s, ad(i, j) * s);
+        }
+      }
+    }
+  };
+  if (depth_ > 0) {
+    // M(q_0) by automatic differentiation: a difference r(a = e_j) − r(a = 0) would carry the
+    // round-off of the large static terms (k/J_m of a stiff joint) into every coefficient.
+    SmallLU local;
+    SmallLU& lu = at ? at->M : local;  // factorised in place of the caller's previous one
+    lu.compute(M.mass_matrix(x.head(n)));
+    Column rv(n), rd(n);
+    auto correct = [&](int k) {
+      lu.solve_in_place(rv);
+      av.col(k) -= rv;
+      if (dual) {
+        lu.solve_in_place(rd);
+        ad.col(k) -= rd;
+      }
+    };
+    // Order 0 in plain (dual) numbers.
+    with_scratch<C>(4 * n + m, [&](C* buf) {
+      C *q = buf, *v = buf + n, *a = buf + 2 * n, *r = buf + 3 * n, *uu = buf + 4 * n;
+      for (int i = 0; i < n; ++i) {
+        q[i] = make(x[i], seed_x(i));
+        v[i] = make(x[n + i], seed_x(n + i));
+      }
+      for (int j = 0; j < m; ++j) uu[j] = make(u[j], seed_u(j));
+      for (int pass = 0; pass < (dual ? 2 : 1); ++pass) {
+        for (int i = 0; i < n; ++i) a[i] = make(av(i, 0), ad(i, 0));
+        M.residual(0.0, q, v, a, uu, r);
+        for (int i = 0; i < n; ++i) rv[i] = cval(r[i]), rd[i] = cder(r[i]);
+        correct(0);
+      }
+    });
+    if constexpr (!dual) {
+      // Plain jets: order k along the motion on jets of degree k + 1 (Model::residual_along
+      // gives coefficients 0..K−1; degree 8 beyond order 2).
+      auto along = [&]<int K>(int k) {
+        with_scratch<Jet<K>>(4 * n + m, [&](Jet<K>* buf) {
+          Jet<K>*Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
+          for (int j = 0; j < m; ++j) U[j] = Jet<K>(u[j]);
+          motion(Q, V, A, k);
+          M.residual_along(0.0, Q, V, A, U, R);
+          for (int i = 0; i < n; ++i) rv[i] = R[i].c[k];
+        });
+        correct(k);
+      };
+      // depth_ <= kMaxRelativeDegree − 1 (relative degree plus sensor level <= 8), so k < 8.
+      static_assert(kMaxRelativeDegree <= 8, "orders beyond 7 need jets above degree 8");
+      for (int k = 1; k < depth_; ++k) {
+        if (k == 1)
+          along.template operator()<2>(k);
+        else if (k == 2)
+          along.template operator()<3>(k);
+        else
+          along.template operator()<8>(k);
+      }
+    } else if (depth_ > 1) {
+      // Dual jets: orders 1..depth−1 on jets of degree SR.
+      with_scratch<SR>(4 * n + m, [&](SR* buf) {
+        SR *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
+        for (int j = 0; j < m; ++j) {
+          U[j] = SR(0.0);
+          TR::add(U[j], 0, u[j], seed_u(j));
+        }
+        for (int k = 1; k < depth_; ++k)
+          for (int pass = 0; pass < 2; ++pass) {  // two passes: see above
+            motion(Q, V, A, k);
+            M.residual(0.0, Q, V, A, U, R);
+            for (int i = 0; i < n; ++i) rv[i] = TR::value(R[i], k), rd[i] = TR::deriv(R[i], k);
+            correct(k);
+          }
+      });
+    }
+    if (at) at->a = av.col(0);
+  }
+  // The sensors on jets of the full degree.
+  with_scratch<SO>(3 * n, [&](SO* buf) {
+    SO *Q = buf, *V = buf + n, *A = buf + 2 * n;
+    motion(Q, V, A, depth_ - 1);
+    M.outputs(Q, V, A, y);
+  });
+}
+
+ServoConstraints::ServoConstraints(std::shared_ptr<const Model> model, std::vector<int> outputs,
+                                   const Vec& x, const Vec& u)
+    : model_(std::move(model)), out_(std::move(outputs)) {
+  const Model& M = *model_;
+  const int n = M.nq(), m = M.nu(), nx = 2 * n;
+  if (m < 1 || static_cast<int>(out_.size()) != m)
+    throw std::invalid_argument("ServoConstraints: one output per input is needed");
+  for (int o : out_)
+    if (o < 0 || o >= M.ny()) throw std::invalid_argument("ServoConstraints: no such sensor");
+  // Sensitivities of every Taylor coefficient of every sensor to u and to x, on dual jets of
+  // degree 4 first (relative degrees up to 4: every arm) and of the highest degree only if an
+  // output is not found there. Both give the same coefficients up to order 4.
+  const int ny = M.ny();
+  Mat decoupling(m, m);
+  auto detect = [&](auto residual_jet, auto jet) {
+    using JR = decltype(residual_jet);
+    using J = decltype(jet);
+    constexpr int deg = JetTraits<J>::degree;
+    depth_ = deg - 1;
+    Mat su = Mat::Zero(ny, deg + 1), sx = su;
+    std::vector<J> Y(ny);
+    Mat decoupling_all(ny * (deg + 1), m);
+    for (int c = 0; c < nx + m; ++c) {
+      Vec dx = Vec::Zero(nx), du = Vec::Zero(m);
+      (c < nx ? dx[c] : du[c - nx]) = 1.0;
+      jets<JR, J>(x, u, &dx, &du, Y.data());
+      for (int s = 0; s < ny; ++s)
+        for (int k = 0; k <= deg; ++k) {
+          const double d = std::abs(Y[s].d.c[k]);
+          if (c < nx) {
+            sx(s, k) = std::max(sx(s, k), d);
+          } else {
+            su(s, k) = std::max(su(s, k), d);
+            decoupling_all(s * (deg + 1) + k, c - nx) = Y[s].d.c[k] * factorial(k);
+          }
+        }
+    }
+    rel_.assign(m, -1);
+    bool all = true;
+    for (int i = 0; i < m; ++i) {
+      const Sensor& S = M.sensors()[out_[i]];
+      const int valid = deg + 1 - static_cast<int>(S.level);  // orders 0..valid-1
+      for (int k = 0; k < valid && rel_[i] < 0; ++k)
+        // Structural zeros come out as 0 or round-off; a real dependence is many orders larger
+        // than the round-off of the state sensitivity of the same coefficient.
+        if (su(out_[i], k) > 1e-10 * sx(out_[i], k) && su(out_[i], k) > 0) rel_[i] = k;
+      if (rel_[i] < 0) {
+        all = false;
+        if (deg == kMaxRelativeDegree)
+          throw InfeasibleError("output " + S.name + " does not depend on the inputs up to its " +
+                                std::to_string(valid - 1) + "th derivative: the servo " +
+                                "constraint cannot be realised (relative degree above " +
+                                std::to_string(valid - 1) + " or an unactuated output)");
+        continue;
+      }
+      decoupling.row(i) = decoupling_all.row(out_[i] * (deg + 1) + rel_[i]);
+    }
+    return all;
+  };
+  static_assert(kMaxRelativeDegree == 8, "the detection below uses DTaylor8 as the deepest jet");
+  if (!detect(DTaylor2{}, DTaylor4{})) detect(DTaylor8{}, DTaylor8{});
+  Eigen::JacobiSVD<Mat> svd(decoupling);
+  const Vec sv = svd.singularValues();
+  if (sv.minCoeff() <= 1e-10 * sv.maxCoeff()) {
+    std::string names;
+    for (int i = 0; i < m; ++i) names += (i ? ", " : "") + M.sensors()[out_[i]].name;
+    throw InfeasibleError("outputs " + names + " have no well-defined relative degree: their " +
+                          "decoupling matrix (∂y^(r)/∂u) is singular at the start of the path " +
+                          "(two outputs driven by the same input combination)");
+  }
+  p_ = 0;
+  rmax_ = 0;
+  int need = 0;
+  for (int i = 0; i < m; ++i) {
+    p_ += rel_[i];
+    rmax_ = std::max(rmax_, rel_[i]);
+    need = std::max(need, rel_[i] + static_cast<int>(M.sensors()[out_[i]].level));
+  }
+  depth_ = std::max(need - 1, 0);
+}
+
+Mat ServoConstraints::output_derivatives(const Vec& x, const Vec& u, Instant* at) const {
+  const int m = this->m(), ny = model_->ny();
+  Mat D = Mat::Zero(m, rmax_ + 1);
+  auto fill = [&](auto& Y) {
+    for (int i = 0; i < m; ++i)
+      for (int k = 0; k <= rel_[i]; ++k) D(i, k) = Y[out_[i]].c[k] * factorial(k);
+  };
+  if (low_degree()) {
+    with_scratch<Taylor4>(ny, [&](Taylor4* Y) {
+      jets<Taylor2, Taylor4>(x, u, nullptr, nullptr, Y, at);
+      fill(Y);
+    });
+  } else {
+    with_scratch<Taylor8>(ny, [&](Taylor8* Y) {
+      jets<Taylor8, Taylor8>(x, u, nullptr, nullptr, Y, at);
+      fill(Y);
+    });
+  }
+  return D;
+}
+
+Vec ServoConstraints::residual(const Mat& Yd, const Vec& x, const Vec& u, Instant* at) const {
+  if (at) at->a.resize(0);
+  const Mat D = output_derivatives(x, u, at);
+  Vec r(p_ + m());
+  int row = 0;
+  for (int i = 0; i < m(); ++i)
+    for (int k = 0; k < rel_[i]; ++k) r[row++] = D(i, k) - Yd(i, k);
+  for (int i = 0; i < m(); ++i) r[row++] = D(i, rel_[i]) - Yd(i, rel_[i]);
+  return r;
+}
+
+Mat ServoConstraints::jacobian(const Vec& x, const Vec& u) const {
+  const int nx = this->nx(), m = this->m();
+  Mat J(p_ + m, nx + m);
+  auto column = [&](int c, auto& Y) {
+    int row = 0;
+    for (int i = 0; i < m; ++i)
+      for (int k = 0; k < rel_[i]; ++k) J(row++, c) = Y[out_[i]].d.c[k] * factorial(k);
+    for (int i = 0; i < m; ++i) J(row++, c) = Y[out_[i]].d.c[rel_[i]] * factorial(rel_[i]);
+  };
+  const bool small = low_degree();
+  std::vector<DTaylor4> Y4(small ? model_->ny() : 0);
+  std::vector<DTaylor8> Y8(small ? 0 : model_->ny());
+  Vec dx = Vec::Zero(nx), du = Vec::Zero(m);
+  for (int c = 0; c < nx + m; ++c) {
+    (c < nx ? dx[c] : du[c - nx]) = 1.0;
+    if (small) {
+      jets<DTaylor2, DTaylor4>(x, u, &dx, &du, Y4.data());
+      column(c, Y4);
+    } else {
+      jets<DTaylor8, DTaylor8>(x, u, &dx, &du, Y8.data());
+      column(c, Y8);
+    }
+    (c < nx ? dx[c] : du[c - nx]) = 0.0;
+  }
+  return J;
+}
+
+RestState rest_state(const Model& model, const std::vector<int>& outputs, double t, const Vec& y_d,
+                     const Vec& guess) {
+  const int n = model.nq(), m = model.nu();
+  const Vec zero = Vec::Zero(n);
+  auto F = [&](const Vec& z) {
+    Vec q = z.head(n), u = z.tail(m);
+    Vec f(n + m);
+    f.head(n) = model.residual(t, q, zero, zero, u);
+    Vec y = model.outputs(q, zero, zero);
+    for (int i = 0; i < m; ++i) f[n + i] = y[outputs[i]] - y_d[i];
+    return f;
+  };
+  Vec z(n + m);
+  z << guess, Vec::Zero(m);
+  Vec f = F(z);
+  bool converged = false;
+  for (int it = 0; it < 60 && !converged; ++it) {
+    Mat Rq, Ru, Yq;
+    Vec q = z.head(n), u = z.tail(m);
+    model.residual_jacobians(t, q, zero, zero, u, &Rq, nullptr, nullptr, &Ru);
+    model.output_jacobians(q, zero, zero, &Yq, nullptr, nullptr);
+    Mat J = Mat::Zero(n + m, n + m);
+    J.topLeftCorner(n, n) = Rq;
+    J.topRightCorner(n, m) = Ru;
+    for (int i = 0; i < m; ++i) J.block(n + i, 0, 1, n) = Yq.row(outputs[i]);
+    Vec dz = J.colPivHouseholderQr().solve(-f);
+    double step = 1.0;
+    Vec zn, fn;
+    for (int ls = 0; ls < 30; ++ls, step *= 0.5) {
+      zn = z + step * dz;
+      fn = F(zn);
+      if (fn.allFinite() && fn.norm() < f.norm()) break;
+    }
+    if (!(fn.norm() < f.norm())) {
+      converged = f.cwiseAbs().maxCoeff() <= 1e-12 * (1 + z.cwiseAbs().maxCoeff());
+      break;
+    }
+    converged = (zn - z).cwiseAbs().maxCoeff() <= 1e-13 * (1 + zn.cwiseAbs().maxCoeff()) ||
+                fn.cwiseAbs().maxCoeff() <= 1e-14 * (1 + zn.cwiseAbs().maxCoeff());
+    z = zn;
+    f = fn;
+  }
+  if (!converged || f.cwiseAbs().maxCoeff() > 1e-9 * (1 + z.cwiseAbs().maxCoeff())) {
+    std::ostringstream os;
+    os.precision(6);
+    os << "no rest configuration of " << model.name() << " puts the outputs at " << vec_text(y_d)
+       << " at t = " << t << " s (the start of the path is out of reach or singular; the "
+       << "closest misses the equations by " << f.cwiseAbs().maxCoeff() << ")";
+    throw InfeasibleError(os.str());
+  }
+  return {z.head(n), z.tail(m)};
+}
+
+}  // namespace flexinv

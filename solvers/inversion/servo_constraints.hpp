@@ -1,0 +1,88 @@
+// Servo constraints: the prescribed sensors y_sel(q, v, a) must follow the path y_d(t).
+//
+// In first-order form x = [q; v], with the input held constant over an instant, the motion from x
+// is the Taylor series q(τ) = Σ q_k τ^k of the equations of motion M(q) q̈ = f(q, q̇) + B u. Its
+// coefficients follow order by order from the residual evaluated on Taylor jets
+// (problems/jet.hpp): the residual's coefficient k is linear in the acceleration coefficient α_k
+// with matrix M(q_0), so
+//
+//     α_k = −M(q_0)⁻¹ r_k(α_0..α_{k−1}, α_k = 0),   q_{k+2} = α_k / ((k+1)(k+2)),
+//
+// one model evaluation per order. The sensors evaluated on these jets give the output derivatives
+// y^(k)(x, u) exactly (no symbolic differentiation, no difference quotients), and the same code on
+// dual-number jets (Dual<Jet>) gives their exact Jacobians with respect to x and u.
+//
+// The relative degree r_i of output i is the lowest k at which y_i^(k) depends on u. The servo
+// constraints then split into
+//
+//     φ_{i,k}(t, x)    = y_i^(k)(x)    − y_d,i^(k)(t) = 0,   k = 0..r_i − 1    (p = Σ r_i
+//     equations) ψ_i(t, x, u)     = y_i^(r_i)(x,u) − y_d,i^(r_i)(t) = 0                    (m
+//     equations, u)
+//
+// — the derivative array of the servo constraint up to the relative degree, i.e. the hidden
+// constraints of the index-(r+1) DAE made explicit. ∂ψ/∂u is the decoupling matrix; it must be
+// invertible (well-defined vector relative degree).
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "problems/model.hpp"
+#include "solvers/numerics/small_lu.hpp"
+
+namespace flexinv {
+
+/// Highest relative degree the Taylor machinery serves (Taylor8 jets).
+constexpr int kMaxRelativeDegree = 8;
+
+class ServoConstraints {
+ public:
+  /// Detects the vector relative degree at the state x = [q; v] with input u (throws
+  /// InfeasibleError if an output does not depend on the inputs up to order kMaxRelativeDegree, or
+  /// the decoupling matrix is singular).
+  ServoConstraints(std::shared_ptr<const Model> model, std::vector<int> outputs, const Vec& x,
+                   const Vec& u);
+
+  const Model& model() const { return *model_; }
+  int nx() const { return 2 * model_->nq(); }
+  int m() const { return static_cast<int>(out_.size()); }
+  int p() const { return p_; }  ///< number of state constraints φ
+  const std::vector<int>& relative_degrees() const { return rel_; }
+  int max_relative_degree() const { return rmax_; }
+
+  /// By-products of one evaluation at (x, u): the accelerations there and the factorised mass
+  /// matrix they were solved with (empty when the outputs need no accelerations: relative
+  /// degree plus sensor level at most 1).
+  struct Instant {
+    Vec a;
+    SmallLU M;
+  };
+  /// Output derivatives: D(i, k) = y_i^(k)(x, u), k = 0..r_i (columns beyond r_i are zero).
+  Mat output_derivatives(const Vec& x, const Vec& u, Instant* at = nullptr) const;
+  /// [φ; ψ] (p + m) for the path derivatives Yd(i, k) = y_d,i^(k)(t), k = 0..max relative degree.
+  Vec residual(const Mat& Yd, const Vec& x, const Vec& u, Instant* at = nullptr) const;
+  /// Jacobian of [φ; ψ] with respect to [x; u]: (p + m) × (nx + m), exact (dual jets).
+  Mat jacobian(const Vec& x, const Vec& u) const;
+
+ private:
+  /// Sensor jets at (x, u), directional derivatives along (dx, du) if dual.
+  template <class SR, class SO>
+  void jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
+            Instant* at = nullptr) const;
+  /// Jets of degree 4 suffice for the sensors (and degrees 2, 3 for the equations of motion).
+  bool low_degree() const { return depth_ <= 3 && rmax_ <= 4; }
+  std::shared_ptr<const Model> model_;
+  std::vector<int> out_, rel_;
+  int p_ = 0, rmax_ = 0, depth_ = 0;  // depth: acceleration coefficients computed
+};
+
+/// The rest state on the path's start: q and u with r(t, q, 0, 0, u) = 0 and y_sel(q) = y_d.
+/// Newton from `guess` (the model's initial configuration keeps the branch, e.g. elbow up).
+/// Throws InfeasibleError naming y_d if there is none (out of reach, singular).
+struct RestState {
+  Vec q, u;
+};
+RestState rest_state(const Model& model, const std::vector<int>& outputs, double t, const Vec& y_d,
+                     const Vec& guess);
+
+}  // namespace flexinv

@@ -1,0 +1,397 @@
+#include "solvers/inversion/servo_inverse.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <limits>
+#include <sstream>
+
+#include "problems/errors.hpp"
+#include "problems/path.hpp"
+#include "problems/text.hpp"
+#include "solvers/numerics/hermite.hpp"
+#include "solvers/simulation/replay.hpp"
+
+namespace flexinv {
+
+namespace {
+
+std::string eigen_text(const std::complex<double>& z) {
+  if (std::abs(z.imag()) <= 1e-9 * std::abs(z)) return num_text(z.real(), 5);
+  return num_text(z.real(), 5) + (z.imag() < 0 ? " - " : " + ") + num_text(std::abs(z.imag()), 5) +
+         "i";
+}
+
+std::string output_names(const Model& m, const std::vector<int>& out) {
+  std::string s;
+  for (size_t i = 0; i < out.size(); ++i) s += (i ? ", " : "") + m.sensors()[out[i]].name;
+  return s;
+}
+
+}  // namespace
+
+ServoInverse::ServoInverse(std::shared_ptr<const Model> model, std::vector<int> outputs,
+                           std::shared_ptr<const Path> path, double t0, const std::string& origin)
+    : model_(std::move(model)), out_(std::move(outputs)), path_(std::move(path)) {
+  const Model& M = *model_;
+  const int n = M.nq(), nx = 2 * n;
+  Mat Yd;
+  path_->eval(t0, 0, Yd);
+  RestState rest = rest_state(M, out_, t0, Yd.col(0), M.initial_q());
+  x0_ = Vec::Zero(nx);
+  x0_.head(n) = rest.q;
+  u0_ = rest.u;
+  servo_ = std::make_unique<ServoConstraints>(model_, out_, x0_, u0_);
+  const ServoConstraints& sv = *servo_;
+  std::string rd;
+  for (int i = 0; i < sv.m(); ++i) rd += (i ? ", " : "") + std::to_string(sv.relative_degrees()[i]);
+  require_continuity(*path_, sv.max_relative_degree(), origin + ": path",
+                     "dae inversion of " + M.name() + " with output " + output_names(M, out_) +
+                         " (relative degree " + rd + ")");
+  // Partition: the p best-conditioned state components of ∂φ/∂x become algebraic.
+  const int p = sv.p();
+  S_.clear();
+  N_.clear();
+  if (p > 0) {
+    // Rigid coordinates (and their velocities) are preferred as algebraic ones: elastic
+    // coordinates are small, and making them carry the large motion (a modal coordinate solving
+    // the tip constraint while the hub angle is internal) is legal but badly scaled.
+    Mat Phi = sv.jacobian(x0_, u0_).topLeftCorner(p, nx);
+    const Mat T = M.rigid_embedding();
+    for (int i = 0; i < n; ++i) {
+      const double w = T.row(i).cwiseAbs().maxCoeff() > 0 ? 1.0 : 1e-3;
+      Phi.col(i) *= w;
+      Phi.col(n + i) *= w;
+    }
+    Eigen::ColPivHouseholderQR<Mat> qr(Phi);
+    qr.setThreshold(1e-10);
+    if (qr.rank() < p)
+      throw InfeasibleError("the servo constraints of output " + output_names(M, out_) +
+                            " are dependent at the start of the path (rank " +
+                            std::to_string(qr.rank()) + " of " + std::to_string(p) + ")");
+    for (int j = 0; j < p; ++j) S_.push_back(qr.colsPermutation().indices()[j]);
+    std::sort(S_.begin(), S_.end());
+  }
+  for (int i = 0; i < nx; ++i)
+    if (!std::binary_search(S_.begin(), S_.end(), i)) N_.push_back(i);
+  if (N_.empty()) return;
+  // Zero dynamics, linearised at the rest state.
+  const int nz = this->nz();
+  Vec z0 = Vec::Zero(nz);
+  z0.head(nx) = x0_;
+  z0.tail(sv.m()) = u0_;
+  Azd_ = internal_jacobian(t0, z0);
+  zd_ = Eigen::EigenSolver<Mat>(Azd_, false).eigenvalues();
+}
+
+Mat ServoInverse::internal_jacobian(double t, const Vec& z) const {
+  // Rows/columns of ẋ_N against the algebraic rest: ẋ_N = −(G_NN x_N + G_NW w) with
+  // G_AN x_N + G_AW w = 0.
+  const int nz = this->nz(), nN = static_cast<int>(N_.size()), nW = nz - nN;
+  Mat G;
+  dae_jacobian(t, z, 0.0, G);
+  std::vector<int> W;
+  for (int c = 0; c < nz; ++c)
+    if (std::find(N_.begin(), N_.end(), c) == N_.end()) W.push_back(c);
+  Mat GNN(nN, nN), GNW(nN, nW), GAN(nW, nN), GAW(nW, nW);
+  for (int r = 0; r < nN; ++r) {
+    for (int c = 0; c < nN; ++c) GNN(r, c) = G(r, N_[c]);
+    for (int c = 0; c < nW; ++c) GNW(r, c) = G(r, W[c]);
+  }
+  for (int r = 0; r < nW; ++r) {
+    for (int c = 0; c < nN; ++c) GAN(r, c) = G(nN + r, N_[c]);
+    for (int c = 0; c < nW; ++c) GAW(r, c) = G(nN + r, W[c]);
+  }
+  return -(GNN - GNW * GAW.fullPivLu().solve(GAN));
+}
+
+std::vector<std::complex<double>> ServoInverse::unstable_zero_dynamics() const {
+  std::vector<std::complex<double>> unstable;
+  double rho = 0;
+  for (Eigen::Index i = 0; i < zd_.size(); ++i) rho = std::max(rho, std::abs(zd_[i]));
+  for (Eigen::Index i = 0; i < zd_.size(); ++i)
+    if (zd_[i].real() > 1e-6 * std::abs(zd_[i]) + 1e-9 * rho) unstable.push_back(zd_[i]);
+  std::sort(unstable.begin(), unstable.end(), [](auto a, auto b) { return a.real() < b.real(); });
+  return unstable;
+}
+
+void ServoInverse::require_minimum_phase() const {
+  const auto unstable = unstable_zero_dynamics();
+  if (unstable.empty()) return;
+  const Model& M = *model_;
+  std::string ev;
+  for (size_t i = 0; i < unstable.size(); ++i) ev += (i ? ", " : "") + eigen_text(unstable[i]);
+  throw InfeasibleError(
+      "output " + output_names(M, out_) + " of " + M.name() + " is non-minimum phase: its " +
+      "zero dynamics (the internal dynamics while the output follows the path) have " +
+      std::to_string(unstable.size()) + " unstable eigenvalue" +
+      (unstable.size() > 1 ? "s " : " ") + ev + " [1/s], so integrating them forward in time " +
+      "diverges; use method: bvp (stable inversion: the input starts before the motion)");
+}
+
+int ServoInverse::derivative_column(int i) const {
+  const int n = model_->nq();
+  return i < n ? n + i : 2 * n + (i - n);
+}
+
+void ServoInverse::dae_residual(double t, const Vec& z, const Vec& zp, Vec& F) const {
+  const Model& M = *model_;
+  const int n = M.nq(), m = M.nu(), nx = 2 * n, nN = static_cast<int>(N_.size());
+  F.resize(nz());
+  for (int j = 0; j < nN; ++j) F[j] = zp[N_[j]] - z[derivative_column(N_[j])];
+  M.residual(t, z.data(), z.data() + n, z.data() + nx, z.data() + 3 * n, F.data() + nN);
+  Mat Yd;
+  path_->eval(t, servo_->max_relative_degree(), Yd);
+  F.tail(servo_->p() + m) = servo_->residual(Yd, z.head(nx), z.tail(m));
+}
+
+void ServoInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J) const {
+  const Model& M = *model_;
+  const int n = M.nq(), m = M.nu(), nx = 2 * n, nN = static_cast<int>(N_.size());
+  J.setZero(nz(), nz());
+  for (int j = 0; j < nN; ++j) {
+    J(j, N_[j]) = cj;
+    J(j, derivative_column(N_[j])) = -1.0;
+  }
+  Vec q = z.head(n), v = z.segment(n, n), a = z.segment(nx, n), u = z.tail(m);
+  Mat Rq, Rv, Ra, Ru;
+  M.residual_jacobians(t, q, v, a, u, &Rq, &Rv, &Ra, &Ru);
+  J.block(nN, 0, n, n) = Rq;
+  J.block(nN, n, n, n) = Rv;
+  J.block(nN, nx, n, n) = Ra;
+  J.block(nN, 3 * n, n, m) = Ru;
+  Mat Js = servo_->jacobian(z.head(nx), u);
+  const int ns = servo_->p() + m;
+  J.block(nN + n, 0, ns, nx) = Js.leftCols(nx);
+  J.block(nN + n, 3 * n, ns, m) = Js.rightCols(m);
+}
+
+void ServoInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout,
+                                   ServoConstraints::Instant* at) const {
+  path_->eval(t, servo_->max_relative_degree(), w.Yd);
+  solve_algebraic_for(w.Yd, t, x, u, w, Fout, at);
+}
+
+void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Work& w, Vec* Fout,
+                                       ServoConstraints::Instant* at) const {
+  const int m = servo_->m(), nS = servo_->p();
+  auto refresh = [&] {
+    Mat J = servo_->jacobian(x, u), A(nS + m, nS + m);
+    for (int c = 0; c < nS; ++c) A.col(c) = J.col(S_[c]);
+    A.rightCols(m) = J.rightCols(m);
+    w.H = A.fullPivLu().inverse();
+    ++w.jacobians;
+    w.have = w.H.allFinite();
+  };
+  auto apply = [&](const Vec& d) {
+    for (int c = 0; c < nS; ++c) x[S_[c]] += d[c];
+    u += d.tail(m);
+  };
+  // Quasi-Newton (Broyden's update of the inverse Jacobian, carried from sample to sample): the
+  // exact Jacobian is computed only when the steps stop contracting. The high derivative rows
+  // (e.g. the 4th derivative of a flexible-joint arm's tip, sums of terms of size k/J_m) carry
+  // round-off far above the others, so convergence is judged on the steps: a step below 1e-11
+  // relative is taken without another evaluation (the next one would be at the iteration's
+  // round-off floor, 1e-14 to 1e-13 relative on the flexible-joint arm, or below 1e-2 of this
+  // one; a sample then costs a single evaluation when the extrapolated guess is good), or the
+  // steps no longer contract at a size below 1e-10 relative (1e-8 with a fresh Jacobian): the
+  // residual is at its round-off floor.
+  Vec F = servo_->residual(Yd, x, u, at);
+  ++w.evaluations;
+  bool fresh = false, converged = false, floor = false;
+  double prev = std::numeric_limits<double>::infinity();
+  Vec& d = w.d;
+  for (int it = 0; it < 40 && F.allFinite(); ++it) {
+    if (!w.have) refresh(), fresh = true;
+    d.noalias() = -w.H * F;
+    if (!d.allFinite()) break;
+    apply(d);
+    double size = 0;
+    for (int c = 0; c < nS; ++c) size = std::max(size, std::abs(d[c]) / (1 + std::abs(x[S_[c]])));
+    size = std::max(size, d.tail(m).cwiseAbs().maxCoeff() / (1 + u.cwiseAbs().maxCoeff()));
+    if (size <= 1e-11) {  // see above
+      converged = true;
+      break;
+    }
+    if (size > 0.5 * prev) {
+      if (size <= 1e-10 || (fresh && size <= 1e-8)) {  // at the round-off floor
+        floor = true;
+        break;
+      }
+      if (!fresh) {
+        apply(-d);  // back to the last point, with an exact Jacobian there
+        w.have = false;
+        prev = std::numeric_limits<double>::infinity();
+        continue;
+      }
+    }
+    prev = size;
+    Vec Fn = servo_->residual(Yd, x, u, at);
+    ++w.evaluations;
+    w.Hy.noalias() = w.H * (Fn - F);
+    const double den = d.dot(w.Hy);
+    if (std::abs(den) > 1e-300) {
+      w.dH.noalias() = d.transpose() * w.H;
+      w.H.noalias() += ((d - w.Hy) / den) * w.dH;
+    }
+    F.swap(Fn);
+    fresh = false;
+  }
+  // Whatever the iteration did, the result must satisfy the position-level constraint (a path
+  // out of reach ends with steps that no longer contract but a residual that does not vanish).
+  if (!converged) F = servo_->residual(Yd, x, u, at), ++w.evaluations;
+  double pos = 0;
+  for (int i = 0, row = 0; i < m; row += servo_->relative_degrees()[i], ++i)
+    pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? F[row] : F[nS + i]) /
+                            (1 + std::abs(Yd(i, 0))));
+  if ((converged || floor) && F.allFinite() && pos <= 1e-9) {
+    if (Fout) *Fout = F;
+    return;
+  }
+  w.have = false;
+  std::ostringstream os;
+  os.precision(6);
+  os << "the servo constraints have no solution near the previous sample at t = " << t
+     << " s (the path leaves the workspace, passes a singular configuration, or needs more "
+        "than the actuators can deliver there; constraint residual "
+     << F.cwiseAbs().maxCoeff() << ")";
+  throw InfeasibleError(os.str());
+}
+
+ServoSampler::ServoSampler(GridDriver& grid, const ServoInverse& inv) : grid_(grid), inv_(inv) {
+  dXN.resize(grid.samples(), static_cast<Eigen::Index>(inv.differential().size()));
+  servo_max_.assign(inv.servo().max_relative_degree() + 1, 0.0);
+}
+
+namespace {
+// Row k of R predicted from the rows before (see ServoSampler::extrapolate).
+template <class Out>
+void extrapolate_row(const Mat& R, Eigen::Index k, Out&& out) {
+  if (k >= 6)
+    out = 6 * R.row(k - 1) - 15 * R.row(k - 2) + 20 * R.row(k - 3) - 15 * R.row(k - 4) +
+          6 * R.row(k - 5) - R.row(k - 6);
+  else if (k >= 4)
+    out = 4 * R.row(k - 1) - 6 * R.row(k - 2) + 4 * R.row(k - 3) - R.row(k - 4);
+  else
+    out = R.row(k - 1);
+}
+}  // namespace
+
+void ServoSampler::extrapolate(Eigen::Index k, Vec& x, Vec& u) const {
+  const Trajectory& tr = grid_.trajectory();
+  const Eigen::Index n = tr.q.cols();
+  x.resize(2 * n);
+  u.resize(tr.u.cols());
+  extrapolate_row(tr.q, k, x.head(n).transpose());
+  extrapolate_row(tr.v, k, x.tail(n).transpose());
+  extrapolate_row(tr.u, k, u.transpose());
+}
+
+Vec ServoSampler::state(Eigen::Index k) const {
+  const Trajectory& tr = grid_.trajectory();
+  Vec x(2 * tr.q.cols());
+  x << tr.q.row(k).transpose(), tr.v.row(k).transpose();
+  return x;
+}
+
+void ServoSampler::record(Eigen::Index k, double t, Vec& x, Vec& u) {
+  const Model& M = *grid_.request().model;
+  const int n = M.nq(), m = M.nu();
+  const std::vector<int>& Nd = inv_.differential();
+  const ServoConstraints& sv = inv_.servo();
+  inv_.solve_algebraic(t, x, u, work_, &F_, &at_);
+  const Vec q = x.head(n), v = x.tail(n);
+  // The accelerations at the returned point: one Newton step on r(q, v, a, u) = 0 (linear in a)
+  // from those of the last evaluation (at most a 1e-11 relative step away), with its mass matrix.
+  const Vec a = at_.a.size() == n ? Vec(at_.a - at_.M.solve(M.residual(t, q, v, at_.a, u)))
+                                  : M.accelerations(t, q, v, u);
+  // The proof of the sample: the equations of motion at (q, v, a, u), the path error (at the
+  // path derivatives of the last evaluation), and the servo constraint order by order (F_).
+  grid_.record(k, t, q, v, a, u, M.residual(t, q, v, a, u).cwiseAbs().maxCoeff(), work_.Yd);
+  for (size_t j = 0; j < Nd.size(); ++j) dXN(k, j) = Nd[j] < n ? v[Nd[j]] : a[Nd[j] - n];
+  for (int i = 0, row = 0; i < m; ++i) {
+    const int r = sv.relative_degrees()[i];
+    for (int o = 0; o < r; ++o, ++row) servo_max_[o] = std::max(servo_max_[o], std::abs(F_[row]));
+    servo_max_[r] = std::max(servo_max_[r], std::abs(F_[sv.p() + i]));
+  }
+}
+
+InversionResult ServoSampler::finish(const SolveControl& control) {
+  const Request& req = grid_.request();
+  const ServoInverse& inv = inv_;
+  const Model& M = *req.model;
+  const int n = M.nq(), m = M.nu();
+  const std::vector<int>& Nd = inv.differential();
+  const int nN = static_cast<int>(Nd.size());
+  const Eigen::Index N = grid_.samples();
+  const double t0 = req.t_start(), h = 1.0 / req.sample_rate;
+  const Trajectory& tr = grid_.trajectory();
+  Summary& s = grid_.summary();
+  // Residuals of the servo constraint and its derivatives, per order k in output units / s^k.
+  for (size_t o = 0; o < servo_max_.size(); ++o)
+    s.extra["servo_residual_d" + std::to_string(o)] = servo_max_[o];
+  s.extra["relative_degree"] = inv.servo().max_relative_degree();
+  // Work of the algebraic solves on the grid (quasi-Newton: evaluations of the servo
+  // constraints, exact Jacobians), per sample.
+  s.extra["servo_evaluations_per_sample"] =
+      static_cast<double>(work_.evaluations) / static_cast<double>(std::max<Eigen::Index>(N, 1));
+  s.extra["servo_jacobians"] = static_cast<double>(work_.jacobians);
+  s.extra["internal_dynamics_dim"] = nN;
+  ReplayInput replay;
+  replay.model = &M;
+  // The exact input at any t: x_N by cubic Hermite interpolation of the samples (flat: none),
+  // then the algebraic equations solved for x_S and u.
+  ServoInverse::Work rw;
+  double cached_t = NAN;
+  Vec cached_u(m);
+  replay.input = [&](double t, double* out) {
+    if (t != cached_t) {
+      Eigen::Index k = static_cast<Eigen::Index>(std::floor((t - t0) / h));
+      k = std::clamp<Eigen::Index>(k, 0, std::max<Eigen::Index>(N - 2, 0));
+      const double th = N > 1 ? std::clamp((t - tr.t[k]) / h, 0.0, 1.0) : 0.0;
+      const Eigen::Index k1 = std::min(k + 1, N - 1);
+      // Newton's starting point: 6-point Lagrange interpolation of the samples (k−2 … k+3)
+      // where they exist — close enough that one step usually converges — else linear.
+      Vec xg, ug;
+      if (k >= 2 && k + 3 < N) {
+        xg = Vec::Zero(2 * n);
+        ug = Vec::Zero(m);
+        for (int j = -2; j <= 3; ++j) {
+          double w = 1.0;
+          for (int i = -2; i <= 3; ++i)
+            if (i != j) w *= (th - i) / static_cast<double>(j - i);
+          xg.head(n) += w * tr.q.row(k + j).transpose();
+          xg.tail(n) += w * tr.v.row(k + j).transpose();
+          ug += w * tr.u.row(k + j).transpose();
+        }
+      } else {
+        xg.resize(2 * n);
+        xg.head(n) = (1 - th) * tr.q.row(k).transpose() + th * tr.q.row(k1).transpose();
+        xg.tail(n) = (1 - th) * tr.v.row(k).transpose() + th * tr.v.row(k1).transpose();
+        ug = (1 - th) * tr.u.row(k).transpose() + th * tr.u.row(k1).transpose();
+      }
+      if (nN > 0) {
+        auto xc = [&](Eigen::Index row, int c) { return c < n ? tr.q(row, c) : tr.v(row, c - n); };
+        Vec y0(nN), y1(nN);
+        for (int j = 0; j < nN; ++j) y0[j] = xc(k, Nd[j]), y1[j] = xc(k1, Nd[j]);
+        Vec xn;
+        cubic_hermite(y0, dXN.row(k).transpose(), y1, dXN.row(k1).transpose(), h, th, xn);
+        for (int j = 0; j < nN; ++j) xg[Nd[j]] = xn[j];
+      }
+      inv.solve_algebraic(t, xg, ug, rw);
+      cached_t = t;
+      cached_u = ug;
+    }
+    for (int i = 0; i < m; ++i) out[i] = cached_u[i];
+  };
+  // From the computed initial state (for bvp: on the unstable manifold, not at rest).
+  const Vec x0 = state(0);
+  replay.q0 = x0.head(n);
+  replay.v0 = x0.tail(n);
+  return grid_.finish(control, replay);
+}
+
+}  // namespace flexinv
