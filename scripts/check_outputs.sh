@@ -6,7 +6,9 @@
 #
 #   bash scripts/check_outputs.sh                    # reference: commit $FLEXINV_REF (default below)
 #   bash scripts/check_outputs.sh --ref-bin PATH     # reference: an existing flexinv binary
-#   options: --new-bin PATH (default build/clients/flexinv), --diagnose, --keep DIR
+#   options: --new-bin PATH (default build/clients/flexinv), --diagnose, --keep DIR,
+#            --tolerance REL: CSVs that differ pass if every value is within REL of its column's
+#            largest magnitude (the largest relative difference of each is printed)
 #
 # The reference commit is built once into build-ref/ (a git worktree in .ref-worktree/).
 # Exit code 0: identical; 1: a difference (listed); 2: usage or build error.
@@ -14,13 +16,14 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 REF_COMMIT=${FLEXINV_REF:-a22a834}  # the last commit before issue #14's restructuring
-REF_BIN="" NEW_BIN="$ROOT/build/clients/flexinv" DIAG=0 KEEP=""
+REF_BIN="" NEW_BIN="$ROOT/build/clients/flexinv" DIAG=0 KEEP="" TOL=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --ref-bin) REF_BIN=$(realpath "$2"); shift 2 ;;
     --new-bin) NEW_BIN=$(realpath "$2"); shift 2 ;;
     --diagnose) DIAG=1; shift ;;
     --keep) KEEP="$2"; shift 2 ;;
+    --tolerance) TOL="$2"; shift 2 ;;
     *) echo "check_outputs: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -78,9 +81,25 @@ status=0 count=0
 for f in "$OUT"/ref/*; do
   b=$(basename "$f"); count=$((count + 1))
   if ! cmp -s "$f" "$OUT/new/$b"; then
-    echo "DIFFERENT: $b"; status=1
+    if [ -n "$TOL" ] && [ "${b##*.}" = csv ] &&
+       /usr/bin/python3 - "$f" "$OUT/new/$b" "$TOL" <<'PY'
+import sys
+import numpy as np
+a = np.genfromtxt(sys.argv[1], delimiter=",", names=True)
+b = np.genfromtxt(sys.argv[2], delimiter=",", names=True)
+if a.dtype.names != b.dtype.names or a.shape != b.shape:
+    print(f"  {sys.argv[1]}: columns or rows differ"); sys.exit(1)
+worst, where = 0.0, ""
+for c in a.dtype.names:
+    scale = max(np.max(np.abs(a[c])), 1e-300)
+    d = float(np.max(np.abs(a[c] - b[c]))) / scale
+    if d > worst: worst, where = d, c
+print(f"  within tolerance: largest relative difference {worst:.2e} (column {where})")
+sys.exit(0 if worst <= float(sys.argv[3]) else 1)
+PY
+    then echo "close: $b"; else echo "DIFFERENT: $b"; status=1; fi
   fi
 done
 [ -z "$KEEP" ] && rm -rf "$OUT"
-[ $status = 0 ] && echo "check_outputs: all $count outputs byte-identical ($REF_BIN vs $NEW_BIN)"
+[ $status = 0 ] && echo "check_outputs: all $count outputs byte-identical${TOL:+ or within $TOL} ($REF_BIN vs $NEW_BIN)"
 exit $status
