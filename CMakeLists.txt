@@ -13,6 +13,7 @@ endif()
 option(FLEXINV_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(FLEXINV_BUILD_TESTS "Build the test suite" ON)
 option(FLEXINV_BUILD_BENCH "Build the benchmarks (Google Benchmark)" ON)
+option(FLEXINV_FUZZ "Build the libFuzzer targets of tests/fuzz/ only (clang; scripts/fuzz.sh)" OFF)
 
 include(cmake/Dependencies.cmake)
 
@@ -24,9 +25,22 @@ if(FLEXINV_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+if(FLEXINV_FUZZ)
+  # Every library instrumented for coverage and checked by the sanitizers; only the targets link
+  # libFuzzer's main.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+  set(FLEXINV_BUILD_TESTS OFF)
+  set(FLEXINV_BUILD_BENCH OFF)
+endif()
+
 add_subdirectory(problems)
 add_subdirectory(solvers)
 add_subdirectory(service)
+if(FLEXINV_FUZZ)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
 add_subdirectory(clients)
 
 if(FLEXINV_BUILD_TESTS)

@@ -8,9 +8,11 @@
 #include "problems/effects.hpp"
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
+#include "problems/limits.hpp"
 #include "problems/model_io.hpp"
 #include "problems/modes.hpp"
 #include "problems/signal.hpp"
+#include "problems/text.hpp"
 #include "solvers/inversion/invert.hpp"
 #include "solvers/inversion/method.hpp"
 #include "solvers/inversion/summary_json.hpp"
@@ -76,6 +78,18 @@ int run_modes(const ModesArgs& a) {
   return guarded([&] {
     auto model = load_model_file(a.model);
     auto modes = modal_analysis(*model, model->initial_q());
+    for (size_t i = 0; i < modes.size(); ++i) {
+      bool finite = std::isfinite(modes[i].freq_hz) && std::isfinite(modes[i].damping_ratio);
+      for (int k = 0; k < model->ny(); ++k)  // (NaN for the sensors that are not positions)
+        if (model->sensors()[k].level == Level::position)
+          finite &= std::isfinite(modes[i].sensor_values[k]);
+      if (!finite)
+        throw InputError(a.model + ": mode " + std::to_string(i + 1) + " has frequency " +
+                         num_text(modes[i].freq_hz) + " Hz, damping " +
+                         num_text(modes[i].damping_ratio) +
+                         " and non-finite values: the model's parameters are outside what double "
+                         "precision can analyse (check their magnitudes and units)");
+    }
     json j;
     j["model"] = model->name();
     j["type"] = model->type();
@@ -161,8 +175,15 @@ int run_simulate(const SimulateArgs& a) {
     SampledSignal sig(tin, U, parse_interpolation(a.interp), a.input);
     Vec tout = tin;
     if (a.rate > 0) {
+      const double span = tin[tin.size() - 1] - tin[0];
+      const std::string where = "simulate: --rate " + num_text(a.rate) + " Hz over the " +
+                                num_text(span) + " s of " + a.input;
       const Eigen::Index N =
-          static_cast<Eigen::Index>(std::floor((tin[tin.size() - 1] - tin[0]) * a.rate + 1e-9)) + 1;
+          checked_count(std::floor(span * a.rate + 1e-9) + 1, 1, resource_limits().max_samples,
+                        "output samples", where, "lower --rate");
+      check_memory(
+          static_cast<double>(N) * 8.0 * 4 * (1 + model->nu() + 2 * model->nq() + model->ny()),
+          "the simulated trajectory", where, "lower --rate");
       tout.resize(N);
       for (Eigen::Index k = 0; k < N; ++k) tout[k] = tin[0] + static_cast<double>(k) / a.rate;
     }

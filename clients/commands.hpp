@@ -47,7 +47,8 @@ struct ServeArgs {
   int domain = 0, workers = 1, queue = 64;
   std::string store, profile, id;
   double time_limit = 600;
-  std::vector<std::string> models;  ///< NAME=FILE
+  std::vector<std::string> models;     ///< NAME=FILE
+  std::vector<std::string> data_dirs;  ///< directories a request may name files under
   bool quiet = false;
 };
 struct RequestArgs {

@@ -11,6 +11,14 @@
 // the accelerations) and factorised in place. Everything the loop touches is allocated before it
 // starts; a counting operator new proves it (`allocations_in_loop` must be 0). It reports the
 // tracking error of every sensor the trajectory carries and the loop-timing jitter.
+//
+// It plays only what is sane. Before the first tick (a refusal is exit code 3, with its reason):
+// the trajectory's model hash equals that of --model; every value is finite; time increases at
+// one uniform rate (--expect-rate if given); the duration is within --max-duration; inputs and
+// their rates are within --max-input/--max-input-rate; and the trajectory satisfies --model's
+// equations of motion (--max-residual). During playback a divergence guard stops it — inputs set
+// to zero, exit code 3 — when a collocated coordinate leaves its reference by more than
+// --max-tracking-error or an input leaves --max-input or is not finite.
 #include <time.h>
 
 #include <CLI/CLI.hpp>
@@ -21,13 +29,16 @@
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
+#include <limits>
 #include <new>
 #include <nlohmann/json.hpp>
 #include <thread>
 
 #include "flexinv.h"
+#include "problems/effects.hpp"
 #include "problems/errors.hpp"
 #include "problems/model_io.hpp"
+#include "problems/yaml_field.hpp"
 #include "service/bus.hpp"
 #include "service/codec.hpp"
 
@@ -61,7 +72,25 @@ struct Args {
   double rate = 1000, bandwidth = 5, kp = -1, kd = -1, wait = 30;
   int substeps = 4;
   bool json = false;
+  // what is played: checked before the first tick (docs/service.md, "The controller")
+  double expect_rate = 0;  ///< [Hz] the trajectory's sample rate, 0 = any uniform rate
+  double max_duration = 600;
+  double max_input = std::numeric_limits<double>::infinity();
+  double max_input_rate = std::numeric_limits<double>::infinity();
+  double max_residual = 0.05;      ///< equations of motion along the trajectory, relative
+  double max_tracking_error = -1;  ///< divergence guard; < 0: 0.2 × the reference's range + 0.01
 };
+
+// A refusal of the trajectory before the first tick: exit code 3, the reason on stderr.
+struct Refused : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+std::string num(double x) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.6g", x);
+  return b;
+}
 
 // Plant integrator with preallocated workspace.
 struct Plant {
@@ -129,36 +158,142 @@ int find_col(const Table2D& t, const std::string& name) {
   return -1;
 }
 
+// Finite values everywhere, time strictly increasing at one rate (the expected one if given),
+// and a bounded duration.
+void check_samples(const Args& a, const Table2D& tr, int ct) {
+  const Eigen::Index N = tr.data.rows();
+  for (Eigen::Index k = 0; k < N; ++k)
+    for (Eigen::Index c = 0; c < tr.data.cols(); ++c)
+      if (!std::isfinite(tr.data(k, c)))
+        throw Refused("trajectory " + a.trajectory_id + ": " + tr.columns[c] + " = " +
+                      num(tr.data(k, c)) + " at row " + std::to_string(k) +
+                      ": every value must be finite");
+  const double t0 = tr.data(0, ct), t1 = tr.data(N - 1, ct), dt = (t1 - t0) / double(N - 1);
+  if (!(t1 - t0 <= a.max_duration))
+    throw Refused("trajectory " + a.trajectory_id + " lasts " + num(t1 - t0) +
+                  " s, above --max-duration " + num(a.max_duration) + " s");
+  for (Eigen::Index k = 1; k < N; ++k) {
+    const double h = tr.data(k, ct) - tr.data(k - 1, ct);
+    if (!(h > 0) || std::abs(h - dt) > 1e-6 * dt)
+      throw Refused("trajectory " + a.trajectory_id + ": the time step at row " +
+                    std::to_string(k) + " is " + num(h) + " s; the samples must be uniform at " +
+                    num(dt) + " s (" + num(1 / dt) + " Hz)");
+  }
+  if (a.expect_rate > 0 && std::abs(1 / dt - a.expect_rate) > 1e-6 * a.expect_rate)
+    throw Refused("trajectory " + a.trajectory_id + " is sampled at " + num(1 / dt) +
+                  " Hz, not at --expect-rate " + num(a.expect_rate) + " Hz");
+}
+
+// Inputs and their rates within the configured limits.
+void check_inputs(const Args& a, const Table2D& tr, const std::vector<int>& cu, const Model& m,
+                  double dt) {
+  for (size_t i = 0; i < cu.size(); ++i) {
+    const auto u = tr.data.col(cu[i]);
+    Eigen::Index k = 0;
+    if (u.cwiseAbs().maxCoeff(&k) > a.max_input)
+      throw Refused("trajectory " + a.trajectory_id + ": input " + m.inputs()[i] + " = " +
+                    num(u[k]) + " at row " + std::to_string(k) + ", above --max-input " +
+                    num(a.max_input));
+    for (k = 1; k < u.size(); ++k)
+      if (std::abs(u[k] - u[k - 1]) / dt > a.max_input_rate)
+        throw Refused("trajectory " + a.trajectory_id + ": input " + m.inputs()[i] +
+                      " changes at " + num((u[k] - u[k - 1]) / dt) + " /s at row " +
+                      std::to_string(k) + ", above --max-input-rate " + num(a.max_input_rate));
+  }
+}
+
+// The trajectory must satisfy the model's equations of motion, r(q, q̇, q̈, u) ≈ 0, with q̈ from
+// central differences of q̇ (fourth order): the largest residual relative to the largest of the
+// input forces and the rest of the equation. A trajectory of another model, or with scaled inputs,
+// fails. (Skipped for rigid-body inversions, whose inputs are not meant to satisfy the flexible
+// model, and for models whose actuators delay or saturate the commands.)
+void check_equations(const Args& a, const Table2D& tr, const Model& m, const std::string& method,
+                     int ct, const std::vector<int>& cu, double dt) {
+  if (!(a.max_residual > 0) || method == "rigid" || !input_effects(m.effect_list(), m).empty())
+    return;
+  const int n = m.nq(), nu = m.nu();
+  std::vector<int> cq(n), cv(n);
+  for (int j = 0; j < n; ++j) {
+    cq[j] = find_col(tr, m.coordinates()[j]);
+    cv[j] = find_col(tr, m.coordinates()[j] + "_dot");
+    if (cq[j] < 0 || cv[j] < 0)
+      throw Refused("trajectory " + a.trajectory_id + " has no column '" + m.coordinates()[j] +
+                    "' of --model " + a.model + ": was it computed for another model?");
+  }
+  const Eigen::Index N = tr.data.rows();
+  Vec q(n), v(n), acc(n), u(nu), zero = Vec::Zero(nu), r(n), r0(n);
+  double worst = 0, scale = 1e-12, worst_t = 0;
+  for (Eigen::Index k = 2; k + 2 < N; ++k) {
+    for (int j = 0; j < n; ++j) {  // fourth order: error (ω dt)⁴/30 of a mode's acceleration
+      const auto V = [&](Eigen::Index i) { return tr.data(i, cv[j]); };
+      q[j] = tr.data(k, cq[j]);
+      v[j] = V(k);
+      acc[j] = (-V(k + 2) + 8 * V(k + 1) - 8 * V(k - 1) + V(k - 2)) / (12 * dt);
+    }
+    for (int i = 0; i < nu; ++i) u[i] = tr.data(k, cu[i]);
+    m.residual(tr.data(k, ct), q.data(), v.data(), acc.data(), u.data(), r.data());
+    m.residual(tr.data(k, ct), q.data(), v.data(), acc.data(), zero.data(), r0.data());
+    scale = std::max({scale, (r - r0).lpNorm<Eigen::Infinity>(), r0.lpNorm<Eigen::Infinity>()});
+    if (r.lpNorm<Eigen::Infinity>() > worst)
+      worst = r.lpNorm<Eigen::Infinity>(), worst_t = tr.data(k, ct);
+  }
+  if (worst > a.max_residual * scale)
+    throw Refused("trajectory " + a.trajectory_id +
+                  " does not satisfy the equations of motion of "
+                  "--model " +
+                  a.model + ": residual " + num(worst) + " at t = " + num(worst_t) + " s, " +
+                  num(worst / scale) + " of the force scale " + num(scale) +
+                  " (above --max-residual " + num(a.max_residual) +
+                  "): scaled inputs, or computed for another model?");
+}
+
 int run(const Args& a) {
   auto model = load_model_file(a.model);
   auto plant_model = a.plant.empty() ? model : load_model_file(a.plant);
   if (plant_model->inputs() != model->inputs())
     throw InputError(a.plant + ": the plant's inputs must be those of " + a.model);
 
-  // 1. Wait for the trajectory (TRANSIENT_LOCAL: also one published before we started).
+  // 1. Wait for the trajectory (TRANSIENT_LOCAL: also one published before we started). Every
+  // trajectory on the bus arrives (one sample per key: the newest); those with another id are
+  // taken and dropped at once. (No content filter: Fast DDS 2.9's SQL filter evaluates on a
+  // dynamic copy of each sample, which took minutes and gigabytes on a large trajectory and
+  // stopped delivering new ones once a few were on the bus.)
   Bus bus(a.domain, a.profile, "flexinv-controller");
-  auto* cft = bus.filtered(bus.trajectory_topic(), "trajectory-" + a.trajectory_id,
-                           "trajectory_id = %0", {"'" + a.trajectory_id + "'"});
-  auto* reader = bus.reader(cft, reader_qos(false, 1, Durability::transient_local));
-  flexinv_msgs::Trajectory msg;
+  auto* reader = bus.reader(bus.trajectory_topic(), keyed_reader_qos(Durability::transient_local));
+  flexinv_msgs::Trajectory msg, sample;
   eprosima::fastdds::dds::SampleInfo info;
   const auto wait_until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                              std::chrono::duration<double>(a.wait));
   bool got = false;
   while (!got && Clock::now() < wait_until) {
-    if (reader->wait_for_unread_message(eprosima::fastrtps::Duration_t(0, 200000000)))
-      got = reader->take_next_sample(&msg, &info) == ReturnCode_t::RETCODE_OK && info.valid_data;
+    const double left = std::chrono::duration<double>(wait_until - Clock::now()).count();
+    const double slice = std::clamp(left, 0.0, 0.2);
+    if (!reader->wait_for_unread_message(eprosima::fastrtps::Duration_t(slice))) continue;
+    while (reader->take_next_sample(&sample, &info) == ReturnCode_t::RETCODE_OK)
+      // (an empty trajectory is one the server no longer keeps on the bus)
+      if (info.valid_data && sample.trajectory_id() == a.trajectory_id &&
+          sample.data().rows() > 0) {
+        msg = std::move(sample);
+        got = true;
+      }
   }
   if (!got) {
     std::cerr << "error: no trajectory '" << a.trajectory_id << "' on domain " << a.domain
               << " within " << a.wait << " s\n";
     return 1;
   }
+  const std::string expected_hash = model_hash(read_text_file(a.model));
+  if (!msg.model_hash().empty() && msg.model_hash() != expected_hash)
+    throw Refused("trajectory " + a.trajectory_id + " was computed for model '" + msg.model_name() +
+                  "' (hash " + msg.model_hash().substr(0, 12) + "), not for --model " + a.model +
+                  " (hash " + expected_hash.substr(0, 12) + ")");
   Table2D tr = from_msg(msg.data());
   const Eigen::Index N = tr.data.rows();
   const int ct = find_col(tr, "t");
-  if (ct < 0 || N < 2) throw InputError("trajectory " + a.trajectory_id + ": no time column");
+  if (ct < 0 || N < 2)
+    throw Refused("trajectory " + a.trajectory_id + ": no time column or fewer than 2 samples");
   const double t0 = tr.data(0, ct), t1 = tr.data(N - 1, ct), dt_tr = (t1 - t0) / double(N - 1);
+  check_samples(a, tr, ct);
 
   // 2. Column maps.
   Plant P(*plant_model);
@@ -167,8 +302,8 @@ int run(const Args& a) {
   for (int i = 0; i < nu; ++i) {
     cu[i] = find_col(tr, model->inputs()[i]);
     if (cu[i] < 0)
-      throw InputError("trajectory " + a.trajectory_id + " has no column '" + model->inputs()[i] +
-                       "': was it computed for " + a.model + "?");
+      throw Refused("trajectory " + a.trajectory_id + " has no column '" + model->inputs()[i] +
+                    "': was it computed for " + a.model + "?");
   }
   // collocated coordinate per input, from ∂r/∂u of the plant
   Mat Ru;
@@ -182,8 +317,8 @@ int run(const Args& a) {
     cq[i] = find_col(tr, cn);
     cv[i] = find_col(tr, cn + "_dot");
     if (cq[i] < 0 || cv[i] < 0)
-      throw InputError("trajectory " + a.trajectory_id + " has no column '" + cn +
-                       "' (the coordinate input " + model->inputs()[i] + " acts on)");
+      throw Refused("trajectory " + a.trajectory_id + " has no column '" + cn +
+                    "' (the coordinate input " + model->inputs()[i] + " acts on)");
   }
   // Default gains from the inertia of the collocated coordinate (the motor rotor for an elastic
   // joint, the whole link for a direct-drive hub): k_p = J ω², k_d = 2 ζ J ω with ζ = 0.7. Gains
@@ -213,6 +348,21 @@ int run(const Args& a) {
     if (c >= 0) ys.push_back(s), yc.push_back(c);
   }
   std::vector<double> err_max(ys.size(), 0.0), err_sq(ys.size(), 0.0);
+  for (int i = 0; i < nu; ++i)
+    if (!std::isfinite(kp[i]) || !std::isfinite(kd[i]))
+      throw Refused("the gains of input " + model->inputs()[i] + " are not finite (kp " +
+                    num(kp[i]) + ", kd " + num(kd[i]) + ")");
+  check_inputs(a, tr, cu, *model, dt_tr);
+  check_equations(a, tr, *model, msg.method(), ct, cu, dt_tr);
+  // Divergence guard: the collocated coordinates must stay within this of their references.
+  std::vector<double> guard(nu);
+  for (int i = 0; i < nu; ++i) {
+    const double range = tr.data.col(cq[i]).maxCoeff() - tr.data.col(cq[i]).minCoeff();
+    guard[i] = a.max_tracking_error > 0 ? a.max_tracking_error : 0.2 * range + 0.01;
+  }
+  long stopped_at = -1;
+  int stop_reason_input = -1;
+  double stop_value = 0;
 
   // 3. The loop: nothing below allocates.
   const double period = 1.0 / a.rate;
@@ -236,6 +386,16 @@ int run(const Args& a) {
       ref_q[i] = (1 - f) * tr.data(i0, cq[i]) + f * tr.data(i0 + 1, cq[i]);
       ref_v[i] = (1 - f) * tr.data(i0, cv[i]) + f * tr.data(i0 + 1, cv[i]);
       P.u[i] = ff[i] + kp[i] * (ref_q[i] - P.q[jq[i]]) + kd[i] * (ref_v[i] - P.v[jq[i]]);
+      const double e = std::abs(ref_q[i] - P.q[jq[i]]);
+      if (!(e <= guard[i]) || !std::isfinite(P.u[i]) || std::abs(P.u[i]) > a.max_input) {
+        stopped_at = k;  // (the reason is formatted after the loop: no allocation here)
+        stop_reason_input = i;
+        stop_value = P.u[i];
+      }
+    }
+    if (stopped_at >= 0) {
+      P.u.setZero();
+      break;
     }
     // compare the plant's position sensors with the trajectory at this tick (they do not depend
     // on the accelerations, so none are computed for them)
@@ -261,19 +421,31 @@ int run(const Args& a) {
         ((now.tv_sec - next.tv_sec) * 1e9 + (now.tv_nsec - next.tv_nsec)) / 1e3;
   }
   g_count_allocs = false;
+  std::string stop_reason;
+  if (stopped_at >= 0) {
+    const int i = stop_reason_input;
+    const double tk = t0 + double(stopped_at) * period;
+    stop_reason = "divergence guard at t = " + num(tk) + " s (tick " + std::to_string(stopped_at) +
+                  "): input " + model->inputs()[i] + " = " + num(stop_value) + ", coordinate " +
+                  plant_model->coordinates()[jq[i]] + " = " + num(P.q[jq[i]]) +
+                  " (tracking bound " + num(guard[i]) + ", input bound " + num(a.max_input) +
+                  "); inputs set to zero and the playback stopped";
+  }
   timespec end;
   clock_gettime(CLOCK_MONOTONIC, &end);
   const double wall = (end.tv_sec - start.tv_sec) + (end.tv_nsec - start.tv_nsec) / 1e9;
 
-  // 4. Report.
-  std::vector<double> js = jitter_us;
+  // 4. Report (of the ticks played).
+  const long played = stopped_at >= 0 ? stopped_at : ticks;
+  std::vector<double> js(jitter_us.begin(), jitter_us.begin() + std::max(1L, played));
   std::sort(js.begin(), js.end());
   double mean = 0;
   for (double j : js) mean += j;
   mean /= double(js.size());
   nlohmann::json j;
   j["trajectory_id"] = a.trajectory_id;
-  j["ticks"] = ticks;
+  j["ticks"] = played;
+  if (stopped_at >= 0) j["stopped"] = stop_reason;
   j["rate_hz"] = a.rate;
   j["wall_time_s"] = wall;
   j["overruns"] = overruns;
@@ -284,17 +456,21 @@ int run(const Args& a) {
   j["gains"] = {{"kp", kp}, {"kd", kd}};
   for (size_t s = 0; s < ys.size(); ++s)
     j["tracking_error"][plant_model->sensors()[ys[s]].name] = {
-        {"max", err_max[s]}, {"rms", std::sqrt(err_sq[s] / double(ticks))}};
+        {"max", err_max[s]}, {"rms", std::sqrt(err_sq[s] / double(std::max(1L, played)))}};
   if (a.json) {
     std::cout << j.dump(2) << "\n";
   } else {
     std::printf("played %s: %ld ticks at %g Hz in %.3f s, %ld overruns\n", a.trajectory_id.c_str(),
-                ticks, a.rate, wall, overruns);
+                played, a.rate, wall, overruns);
     std::printf("jitter [us]: mean %.1f  p99 %.1f  max %.1f;  allocations in loop: %ld\n", mean,
                 j["jitter_us"]["p99"].get<double>(), js.back(), g_allocs.load());
     for (size_t s = 0; s < ys.size(); ++s)
       std::printf("tracking %-12s max %.3e  rms %.3e\n", plant_model->sensors()[ys[s]].name.c_str(),
-                  err_max[s], std::sqrt(err_sq[s] / double(ticks)));
+                  err_max[s], std::sqrt(err_sq[s] / double(std::max(1L, played))));
+  }
+  if (stopped_at >= 0) {
+    std::cerr << "stopped: " << stop_reason << "\n";
+    return 3;
   }
   return 0;
 }
@@ -327,6 +503,22 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 100));
   app.add_option("--wait", a.wait, "wait this long for the trajectory [s]")->capture_default_str();
   app.add_flag("--json", a.json, "print the report as JSON");
+  app.add_option("--expect-rate", a.expect_rate, "the trajectory's sample rate [Hz] (default: any)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--max-duration", a.max_duration, "longest trajectory played [s]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-input", a.max_input, "largest |input| played (and commanded)")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-input-rate", a.max_input_rate, "largest |d input / dt| played [1/s]")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-residual", a.max_residual,
+                 "largest equation residual along the trajectory, relative (0: no check)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--max-tracking-error", a.max_tracking_error,
+                 "divergence guard on the collocated coordinates (default: 0.2 x range + 0.01)")
+      ->check(CLI::PositiveNumber);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -334,8 +526,15 @@ int main(int argc, char** argv) {
     if (code != 0) std::cerr << "hint: run 'flexinv-controller --help'\n";
     return code ? 2 : 0;
   }
+  if (!std::isfinite(a.kp) || !std::isfinite(a.kd)) {
+    std::cerr << "error: --kp and --kd must be finite\n";
+    return 2;
+  }
   try {
     return run(a);
+  } catch (const Refused& e) {
+    std::cerr << "refused: " << e.what() << "\n";
+    return 3;
   } catch (const flexinv::InputError& e) {
     std::cerr << "error: " << e.what() << "\n";
     return 2;

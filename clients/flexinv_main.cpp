@@ -1,14 +1,24 @@
 // flexinv — feedforward inputs and state trajectories for flexible manipulators.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <iostream>
 
 #include "clients/commands.hpp"
+#include "problems/limits.hpp"
 
 int main(int argc, char** argv) {
   using namespace flexinv::cli;
   CLI::App app{"flexinv: feedforward inversion for flexible manipulators (docs/cli.md)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("flexinv 0.1.0"));
+  // Resource limits (problems/limits.hpp), for every command (before or after its name).
+  flexinv::ResourceLimits limits;
+  double budget_gib = limits.memory_bytes / (1024.0 * 1024 * 1024);
+  app.add_option("--memory-budget", budget_gib,
+                 "memory one solve or command may use [GiB]; larger requests are refused")
+      ->capture_default_str()
+      ->check(CLI::Range(1e-4, 1e6));
+  app.fallthrough();
 
   ModesArgs ma;
   auto* modes = app.add_subcommand("modes", "natural frequencies [Hz] and mode shapes at sensors");
@@ -117,6 +127,11 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   serve->add_option("--model", sv.models, "register a model: NAME=FILE (repeatable)");
+  serve
+      ->add_option("--data-dir", sv.data_dirs,
+                   "a directory whose files requests may name (repeatable; default: none, the "
+                   "samples travel in the request)")
+      ->check(CLI::ExistingDirectory);
   serve->add_flag("--quiet", sv.quiet, "no log lines");
 
   RequestArgs rq;
@@ -169,6 +184,9 @@ int main(int argc, char** argv) {
     }
     return 0;
   }
+  limits.memory_bytes = budget_gib * 1024.0 * 1024 * 1024;
+  limits.max_csv_bytes = std::min(limits.max_csv_bytes, limits.memory_bytes / 4);
+  flexinv::set_resource_limits(limits);
   if (*modes) return run_modes(ma);
   if (*meth) return run_methods(methods_json);
   if (*sim) return run_simulate(sa);

@@ -16,6 +16,7 @@
 
 #include "clients/commands.hpp"
 #include "problems/errors.hpp"
+#include "problems/limits.hpp"
 #include "problems/signal.hpp"
 #include "service/client.hpp"
 #include "service/codec.hpp"
@@ -59,6 +60,7 @@ int run_serve(const ServeArgs& a) {
     o.server_id = a.id;
     o.default_time_limit_s = a.time_limit;
     o.quiet = a.quiet;
+    o.data_dirs = a.data_dirs;
     for (const std::string& nm : a.models) {
       auto eq = nm.find('=');
       if (eq == std::string::npos || eq == 0)
@@ -194,6 +196,14 @@ std::vector<BatchJob> expand_jobs(const std::string& jobs_file) {
   if (root.has("grid")) {
     Field g = root["grid"];
     if (!g.is_map()) g.fail("expected a map: dotted key -> list of values");
+    // The job count (a product) in floating point before any job is made.
+    double count = static_cast<double>(variants.size());
+    for (auto it = g.node().begin(); it != g.node().end(); ++it)
+      count *= it->second.IsSequence() ? static_cast<double>(it->second.size()) : 1.0;
+    checked_count(count, 1, resource_limits().max_batch_jobs, "jobs",
+                  g.where() + ": the product of the grid's value counts" +
+                      (root.has("jobs") ? " times the jobs" : std::string()),
+                  "split the batch into several files");
     for (auto it = g.node().begin(); it != g.node().end(); ++it) {
       std::string k = it->first.as<std::string>();
       if (!it->second.IsSequence() || it->second.size() == 0)

@@ -18,6 +18,25 @@ const std::vector<std::string>& model_types() {
 
 namespace {
 
+// The beam's finite elements (`elements:`, default `fallback`): enough to resolve the modes, and
+// few enough for the dense FE eigenproblem (matrices of (2e + 2)² entries, time ∝ e³; the modes
+// converge long before the limit).
+constexpr int kMaxBeamElements = 500;
+int beam_elements(const Field& f, int modes, int fallback) {
+  if (!f.has("elements")) return fallback;
+  const Field e = f["elements"];
+  const int n = e.integer_at_least(1);
+  if (n < 2 * modes + 2)
+    e.fail("too few beam elements to resolve " + std::to_string(modes) + " modes: need at least " +
+           std::to_string(2 * modes + 2));
+  if (n > kMaxBeamElements)
+    e.fail("at most " + std::to_string(kMaxBeamElements) +
+           " beam elements are supported (the dense FE eigenproblem grows with the cube; " +
+           std::to_string(fallback) + ", the default for " + std::to_string(modes) +
+           " modes, resolves them)");
+  return n;
+}
+
 // A sensor entry: name, kind, and the kind-specific fields allowed by `extra`.
 Sensor parse_sensor(const Field& f, const std::vector<std::string>& kinds,
                     std::set<std::string>& seen) {
@@ -59,14 +78,8 @@ std::shared_ptr<Model> load_flexible_link(const Field& root) {
   p.zeta = par.has("zeta") ? par["zeta"].in_range(0.0, 1.0, "-") : 0.0;
   p.h = par.non_negative_or("h", 0.0, "m");
   p.modes = root.required("modes").integer_at_least(1);
-  p.beam.elements = std::max(24, 4 * p.modes);
-  if (root.has("elements")) {
-    p.beam.elements = root["elements"].integer_at_least(1);
-    if (p.beam.elements < 2 * p.modes + 2)
-      root["elements"].fail("too few beam elements to resolve " + std::to_string(p.modes) +
-                            " modes: need at least " + std::to_string(2 * p.modes + 2));
-  }
   if (p.modes > 30) root["modes"].fail("at most 30 flexible modes are supported");
+  p.beam.elements = beam_elements(root, p.modes, std::max(24, 4 * p.modes));
   p.input = parse_inputs(root, 1, {"tau"})[0];
   const std::vector<std::string> kinds = {"hub_angle", "hub_velocity", "tip_deflection",
                                           "tip_angle", "strain",       "tip_acceleration"};
@@ -113,8 +126,7 @@ std::shared_ptr<Model> load_serial_arm(const Field& root) {
       L.beam.L = L.length;
       L.modes = b.required("modes").integer_at_least(1);
       if (L.modes > 30) b["modes"].fail("at most 30 flexible modes are supported");
-      L.beam.elements = b.has("elements") ? b["elements"].integer_at_least(2 * L.modes + 2)
-                                          : std::max(16, 4 * L.modes);
+      L.beam.elements = beam_elements(b, L.modes, std::max(16, 4 * L.modes));
       L.zeta = b.has("zeta") ? b["zeta"].in_range(0.0, 1.0, "-") : 0.0;
       L.h = b.non_negative_or("h", 0.0, "m");
     } else {

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "problems/jet.hpp"
+#include "problems/limits.hpp"
 #include "problems/signal.hpp"
 #include "problems/text.hpp"
 
@@ -395,17 +396,22 @@ class FigureEight : public ProfiledCurve {
 // CSV reading: header row, comma separated, '#' comment lines and blank lines skipped.
 
 // `file_field` is the YAML field that named the file: every message starts with it.
-CsvCells read_csv(const std::string& path, const std::string& shown, const Field& file_field) {
-  CsvCells t;
-  if (!read_csv_cells(path, t))
-    file_field.fail("cannot open the data file '" + path +
-                    "' (relative names are resolved against the directory of the request file)");
+void check_cells(const CsvCells& t, const std::string& shown, const Field& file_field) {
   if (t.header.empty()) file_field.fail(shown + " is empty (expected a header row of names)");
   for (size_t i = 0; i < t.rows.size(); ++i)
     if (t.rows[i].size() != t.header.size())
       file_field.fail(shown + " line " + std::to_string(t.line[i]) + " has " +
                       std::to_string(t.rows[i].size()) + " cells but the header has " +
-                      std::to_string(t.header.size()) + " (" + join(t.header) + ")");
+                      std::to_string(t.header.size()) + " (" + shown_header(t.header) + ")");
+}
+
+CsvCells read_csv(const std::string& path, const std::string& shown, const Field& file_field) {
+  CsvCells t;
+  std::string why;
+  if (!read_csv_cells(path, t, why))
+    file_field.fail("the data file '" + path + "': " + why +
+                    " (relative names are resolved against the directory of the request file)");
+  check_cells(t, shown, file_field);
   return t;
 }
 
@@ -789,14 +795,29 @@ std::unique_ptr<Path> parse_figure_eight(const Field& f, int dim) {
 }
 
 std::unique_ptr<Path> parse_samples(const Field& f, int dim) {
-  f.only_keys({"type", "file", "columns", "smoothing", "time_column"});
-  Field file_field = f.required("file");
-  const std::string name = file_field.text();
-  std::filesystem::path path(name);
-  const std::string& origin = f.file();
-  if (path.is_relative() && !origin.empty() && origin.front() != '<')
-    path = std::filesystem::path(origin).parent_path() / path;
-  CsvCells table = read_csv(path.string(), name, file_field);
+  f.only_keys({"type", "file", "data", "columns", "smoothing", "time_column"});
+  // `data:` is the file's content as text (what `flexinv request` sends: a server reads no
+  // client's files); `file:` then only names it in messages.
+  const bool inline_data = f.has("data");
+  Field file_field = inline_data ? f["data"] : f.required("file");
+  const std::string name = f.has("file") ? f["file"].text() : "the samples in data:";
+  CsvCells table;
+  if (inline_data) {
+    const std::string& text = file_field.text();
+    if (static_cast<double>(text.size()) > resource_limits().max_csv_bytes)
+      throw InputError(file_field.where() + ": " + format_bytes(static_cast<double>(text.size())) +
+                       " of samples, above the limit of " +
+                       format_bytes(resource_limits().max_csv_bytes) + " for a CSV file");
+    std::istringstream in(text);
+    parse_csv_cells(in, table);
+    check_cells(table, name, file_field);
+  } else {
+    std::filesystem::path path(name);
+    const std::string& origin = f.file();
+    if (path.is_relative() && !origin.empty() && origin.front() != '<')
+      path = std::filesystem::path(origin).parent_path() / path;
+    table = read_csv(path.string(), name, file_field);
+  }
 
   auto column_index = [&](const std::string& col) -> int {
     auto it = std::find(table.header.begin(), table.header.end(), col);
@@ -807,7 +828,7 @@ std::unique_ptr<Path> parse_samples(const Field& f, int dim) {
   const int time_col = column_index(time_name);
   if (time_col < 0) {
     std::string msg = "no time column '" + time_name + "' in " + name +
-                      " (columns present: " + join(table.header) + ")";
+                      " (columns present: " + shown_header(table.header) + ")";
     if (f.has("time_column")) f["time_column"].fail(msg);
     throw InputError(f.where() + ": " + msg + "; name it with time_column:");
   }
@@ -821,7 +842,8 @@ std::unique_ptr<Path> parse_samples(const Field& f, int dim) {
       std::string col = item.text();
       int idx = column_index(col);
       if (idx < 0)
-        item.fail("no such column in " + name + " (columns present: " + join(table.header) + ")");
+        item.fail("no such column in " + name + " (columns present: " + shown_header(table.header) +
+                  ")");
       names.push_back(col);
       cols.push_back(idx);
     }
@@ -837,7 +859,7 @@ std::unique_ptr<Path> parse_samples(const Field& f, int dim) {
     }
     if (static_cast<int>(cols.size()) != dim) {
       throw InputError(f.where() + ": " + name + " has " + std::to_string(cols.size()) +
-                       " data columns (" + join(names) + ") but the request has " +
+                       " data columns (" + shown_header(names) + ") but the request has " +
                        std::to_string(dim) + " outputs; choose them with columns: [..]");
     }
   }
@@ -858,8 +880,8 @@ std::unique_ptr<Path> parse_samples(const Field& f, int dim) {
     }
     if (s.empty() || used != s.size() || !std::isfinite(x)) {
       file_field.fail(name + " line " + std::to_string(table.line[row]) + " (data row " +
-                      std::to_string(row + 1) + "), column '" + table.header[col] + "': '" + s +
-                      "' is not a finite number");
+                      std::to_string(row + 1) + "), column " + shown_cell(table.header[col]) +
+                      ": " + shown_cell(s) + " is not a finite number");
     }
     return x;
   };

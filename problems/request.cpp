@@ -7,13 +7,15 @@
 #include <set>
 #include <sstream>
 
+#include "problems/limits.hpp"
 #include "problems/model_io.hpp"
+#include "problems/text.hpp"
 
 namespace flexinv {
 
-Eigen::Index Request::samples() const {
-  return static_cast<Eigen::Index>(std::llround((t_end() - t_start()) * sample_rate)) + 1;
-}
+double Request::sample_count() const { return std::round((t_end() - t_start()) * sample_rate) + 1; }
+
+Eigen::Index Request::samples() const { return static_cast<Eigen::Index>(sample_count()); }
 
 std::shared_ptr<const Model> ModelCache::load(const std::string& text, const std::string& origin) {
   // By text alone: the origin only names the model in the errors of its first parse.
@@ -41,6 +43,21 @@ YAML::Node parse_part(const std::string& text, const std::string& origin, const 
     throw InputError(origin + ": " + what + ": YAML syntax error at line " +
                      std::to_string(e.mark.line + 1) + ": " + e.msg);
   }
+}
+
+// The grid's size, in floating point before anything is allocated: finite, within the sample
+// limit, and more than a handful of samples on the path itself.
+void check_grid(const Request& r, const Field& root) {
+  const std::string where = root.where() + ": the grid from t = " + num_text(r.t_start()) + " to " +
+                            num_text(r.t_end()) + " s at sample_rate = " + num_text(r.sample_rate) +
+                            " Hz";
+  checked_count(r.sample_count(), 1, resource_limits().max_samples, "samples", where,
+                "lower sample_rate, the path's duration or pre/post_actuation");
+  const double on_path = std::floor(r.path->duration() * r.sample_rate) + 1;
+  if (!(on_path >= kMinPathSamples))
+    throw InputError(where + ": the path (" + num_text(r.path->duration()) + " s) gets " +
+                     num_text(on_path) + " sample(s); at least " + std::to_string(kMinPathSamples) +
+                     " are needed for a trajectory (raise sample_rate or the duration)");
 }
 
 // Everything but the model: method, outputs, path, grid, options.
@@ -77,9 +94,7 @@ Request load_request_core(const Field& root, const std::string& model_text,
   r.pre_actuation = root.non_negative_or("pre_actuation", 0.0, "s");
   r.post_actuation = root.non_negative_or("post_actuation", 0.0, "s");
   r.sample_rate = root.positive_or("sample_rate", 1000.0, "Hz");
-  if (r.samples() > 20'000'000)
-    root["sample_rate"].fail("the grid would have " + std::to_string(r.samples()) +
-                             " samples; at most 20 million are allowed");
+  check_grid(r, root);
   if (root.has("options")) {
     Field o = root["options"];
     o.only_keys({"replay", "replay_rtol", "replay_max_steps", "time_limit"});
@@ -112,8 +127,8 @@ RequestParts request_parts(const Field& root) {
     p.model_origin = mp.string();
     try {
       p.model_yaml = read_text_file(p.model_origin);
-    } catch (const InputError&) {
-      mf.fail(std::string("cannot read the model file ") + p.model_origin +
+    } catch (const InputError& e) {
+      mf.fail(std::string("cannot read the model file ") + e.what() +
               " (relative names are resolved against the request file's directory)");
     }
   } else if (mf.is_map()) {
@@ -128,12 +143,21 @@ RequestParts request_parts(const Field& root) {
   Field pf = root.required("path");
   if (!pf.is_map()) pf.fail("expected a map with a 'type' field");
   YAML::Node path = YAML::Clone(pf.node());
-  // A samples file named relative to the request is made absolute so that the request means the
-  // same wherever it is parsed (a server on this host, the store).
-  if (path["file"] && path["file"].IsScalar() && !root.file().empty() && root.file()[0] != '<') {
+  // A samples file is read into the request (`data:`, its name kept in `file:` for messages) so
+  // that the request means the same wherever it is parsed (a server, the store) and its hash
+  // covers the file's content. A file that cannot be read is left to the path's parser to report.
+  if (path["file"] && path["file"].IsScalar() && !path["data"]) {
     std::filesystem::path f(path["file"].Scalar());
-    if (f.is_relative())
+    if (f.is_relative() && !root.file().empty() && root.file()[0] != '<')
       path["file"] = std::filesystem::absolute(dir / f).lexically_normal().string();
+    std::string why;
+    const std::string name = path["file"].Scalar();
+    if (bounded_regular_file(name, resource_limits().max_csv_bytes, why)) {
+      try {
+        path["data"] = read_bounded_file(name, resource_limits().max_csv_bytes, "CSV");
+      } catch (const InputError&) {
+      }
+    }
   }
   YAML::Emitter pe;
   pe << path;

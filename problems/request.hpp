@@ -26,6 +26,9 @@
 
 namespace flexinv {
 
+/// Fewer samples than this on the path itself make no trajectory (a one-sample "ok").
+constexpr int kMinPathSamples = 5;
+
 struct Request {
   std::string origin;      ///< file name (or "<request>")
   std::string model_text;  ///< the model as YAML text (what the store hashes)
@@ -44,8 +47,11 @@ struct Request {
   double time_limit = 0;           ///< [s], 0 = none (the service applies its default)
   double replay_rtol = 1e-12;      ///< integrator tolerance of the replay
   long replay_max_steps = 500000;  ///< integrator step budget per output interval of the replay
-  /// Number of samples of the uniform grid from −pre to duration + post.
+  /// Number of samples of the uniform grid from −pre to duration + post (checked on loading:
+  /// finite and within the sample limit).
   Eigen::Index samples() const;
+  /// The same in floating point, for checking it before it is used.
+  double sample_count() const;
   double t_start() const { return pre_actuation > 0 ? -pre_actuation : 0.0; }
   double t_end() const { return path->duration() + post_actuation; }
 };

@@ -1,13 +1,16 @@
 #include "problems/signal.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
 #include "problems/errors.hpp"
+#include "problems/limits.hpp"
 
 namespace flexinv {
 
@@ -37,14 +40,22 @@ int Table::find(const std::string& name) const {
 int Table::require(const std::string& name) const {
   int i = find(name);
   if (i >= 0) return i;
-  std::string present;
-  for (size_t k = 0; k < columns.size(); ++k) present += (k ? ", " : "") + columns[k];
-  throw InputError(origin + ": no column '" + name + "' (columns present: " + present + ")");
+  throw InputError(origin + ": no column '" + name +
+                   "' (columns present: " + shown_header(columns) + ")");
 }
 
-bool read_csv_cells(const std::string& path, CsvCells& out) {
+bool read_csv_cells(const std::string& path, CsvCells& out, std::string& why) {
+  if (!bounded_regular_file(path, resource_limits().max_csv_bytes, why)) return false;
   std::ifstream in(path);
-  if (!in) return false;
+  if (!in) {
+    why = "cannot open file (does it exist and is it readable?)";
+    return false;
+  }
+  parse_csv_cells(in, out);
+  return true;
+}
+
+void parse_csv_cells(std::istream& in, CsvCells& out) {
   out = CsvCells();
   std::string line;
   int lineno = 0;
@@ -60,13 +71,30 @@ bool read_csv_cells(const std::string& path, CsvCells& out) {
     out.rows.push_back(split_csv_line(line));
     out.line.push_back(lineno);
   }
-  return true;
+}
+
+std::string shown_cell(const std::string& cell) {
+  if (cell.empty()) return "(empty)";
+  if (cell.size() > 24) return "(" + std::to_string(cell.size()) + " characters)";
+  for (char c : cell)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && !std::strchr("+-._ ()[]/", c))
+      return "(" + std::to_string(cell.size()) + " characters)";
+  return "'" + cell + "'";
+}
+
+std::string shown_header(const std::vector<std::string>& header) {
+  std::string s;
+  for (size_t k = 0; k < header.size(); ++k) {
+    const std::string c = shown_cell(header[k]);
+    s += (k ? ", " : "") + (c.front() == '\'' ? header[k] : c);  // plain names unquoted
+  }
+  return s;
 }
 
 Table read_csv(const std::string& path) {
   CsvCells cells;
-  if (!read_csv_cells(path, cells))
-    throw InputError(path + ": cannot open file (does it exist and is it readable?)");
+  std::string why;
+  if (!read_csv_cells(path, cells, why)) throw InputError(path + ": " + why);
   if (cells.header.empty()) throw InputError(path + ": empty file (expected a header row)");
   Table t;
   t.origin = path;
@@ -88,8 +116,9 @@ Table read_csv(const std::string& path) {
       char* end = nullptr;
       const double x = std::strtod(row[c].c_str(), &end);
       if (row[c].empty() || *end != '\0' || !std::isfinite(x))
-        throw InputError(path + ": line " + std::to_string(lineno) + ", column '" + t.columns[c] +
-                         "' = '" + row[c] + "': expected a finite number");
+        throw InputError(path + ": line " + std::to_string(lineno) + ", column " +
+                         shown_cell(t.columns[c]) + " = " + shown_cell(row[c]) +
+                         ": expected a finite number");
       t.data(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(c)) = x;
     }
   }

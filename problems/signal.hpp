@@ -6,6 +6,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <istream>
 #include <string>
 #include <vector>
 
@@ -29,8 +30,16 @@ struct CsvCells {
   std::vector<std::vector<std::string>> rows;
   std::vector<int> line;  ///< of each row
 };
-/// False if the file cannot be opened. Every CSV reader of flexinv starts here.
-bool read_csv_cells(const std::string& path, CsvCells& out);
+/// Every CSV reader of flexinv starts here. False (and `why` says so) unless `path` is a regular
+/// file within the CSV size limit (problems/limits.hpp) that could be read.
+bool read_csv_cells(const std::string& path, CsvCells& out, std::string& why);
+/// The same from text (a samples file sent inside a request).
+void parse_csv_cells(std::istream& in, CsvCells& out);
+/// A cell or header name as shown in an error: quoted if short and plain, else only its length
+/// (errors never echo a file's content: a server may be asked to read anything).
+std::string shown_cell(const std::string& cell);
+/// The header's names: the plain ones as they are, the others as shown_cell() shows them.
+std::string shown_header(const std::vector<std::string>& header);
 
 /// A numeric CSV file (every cell a finite number); errors name the file, line and column.
 Table read_csv(const std::string& path);

@@ -1,5 +1,6 @@
 #include "problems/yaml_field.hpp"
 
+#include "problems/limits.hpp"
 #include "problems/text.hpp"
 
 #include <cmath>
@@ -13,11 +14,7 @@ std::string with_unit(const std::string& unit) { return unit.empty() ? "" : " ["
 }  // namespace
 
 std::string read_text_file(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw InputError(path + ": cannot open file (does it exist and is it readable?)");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
+  return read_bounded_file(path, resource_limits().max_yaml_bytes, "YAML");
 }
 
 Field Field::load_file(const std::string& file) { return load_string(read_text_file(file), file); }

@@ -13,7 +13,8 @@
 
 namespace flexinv {
 
-/// The whole file as text; throws InputError naming the file when it cannot be read.
+/// The whole file as text; throws InputError naming the file when it cannot be read, is not a
+/// regular file or is larger than the YAML file limit (problems/limits.hpp).
 std::string read_text_file(const std::string& path);
 
 class Field {

@@ -16,7 +16,7 @@
 namespace flexinv::service {
 
 using namespace eprosima::fastdds::dds;
-using eprosima::fastrtps::rtps::DYNAMIC_REUSABLE_MEMORY_MODE;
+using eprosima::fastrtps::rtps::DYNAMIC_RESERVE_MEMORY_MODE;
 
 DataWriterQos writer_qos(bool keep_all, int depth, Durability d) {
   DataWriterQos q = DATAWRITER_QOS_DEFAULT;
@@ -26,7 +26,10 @@ DataWriterQos writer_qos(bool keep_all, int depth, Durability d) {
       d == Durability::transient_local ? TRANSIENT_LOCAL_DURABILITY_QOS : VOLATILE_DURABILITY_QOS;
   q.history().kind = keep_all ? KEEP_ALL_HISTORY_QOS : KEEP_LAST_HISTORY_QOS;
   q.history().depth = depth;
-  q.endpoint().history_memory_policy = DYNAMIC_REUSABLE_MEMORY_MODE;
+  // Payloads are allocated at their size and freed with their sample (the heap keeps the pages,
+  // Bus::Bus). DYNAMIC_REUSABLE kept a pool of every payload size seen: a server answering
+  // requests of varying sizes grew by ~1.7 KiB per request for good (tests/test_hostile.cpp).
+  q.endpoint().history_memory_policy = DYNAMIC_RESERVE_MEMORY_MODE;
   q.publish_mode().kind = SYNCHRONOUS_PUBLISH_MODE;
   // Content filters are evaluated by the readers. Writer-side filtering in Fast DDS 2.9 crashes
   // when several threads write to a topic with many filtered readers (seen in
@@ -44,7 +47,17 @@ DataReaderQos reader_qos(bool keep_all, int depth, Durability d) {
       d == Durability::transient_local ? TRANSIENT_LOCAL_DURABILITY_QOS : VOLATILE_DURABILITY_QOS;
   q.history().kind = keep_all ? KEEP_ALL_HISTORY_QOS : KEEP_LAST_HISTORY_QOS;
   q.history().depth = depth;
-  q.endpoint().history_memory_policy = DYNAMIC_REUSABLE_MEMORY_MODE;
+  q.endpoint().history_memory_policy = DYNAMIC_RESERVE_MEMORY_MODE;
+  return q;
+}
+
+DataReaderQos keyed_reader_qos(Durability d) {
+  DataReaderQos q = reader_qos(false, 1, d);
+  // One sample per key, and no bound on the keys: Fast DDS's default of 10 instances made a
+  // reader silently drop every trajectory (or server status) beyond the tenth key it had seen.
+  q.resource_limits().max_instances = 0;
+  q.resource_limits().max_samples = 0;
+  q.resource_limits().max_samples_per_instance = 1;
   return q;
 }
 
@@ -127,13 +140,6 @@ DataReader* Bus::reader(TopicDescription* t, const DataReaderQos& q, DataReaderL
   DataReader* r = sub_->create_datareader(t, q, l);
   if (!r) throw std::runtime_error("cannot create a reader on " + t->get_name());
   return r;
-}
-
-ContentFilteredTopic* Bus::filtered(Topic* t, const std::string& name, const std::string& expr,
-                                    const std::vector<std::string>& params) {
-  ContentFilteredTopic* c = participant_->create_contentfilteredtopic(name, t, expr, params);
-  if (!c) throw std::runtime_error("cannot create the content filter " + expr);
-  return c;
 }
 
 std::string host_process_id() {

@@ -43,6 +43,9 @@ enum class Durability { volatile_, transient_local };
 
 dds::DataWriterQos writer_qos(bool keep_all, int depth, Durability d);
 dds::DataReaderQos reader_qos(bool keep_all, int depth, Durability d);
+/// A KEEP_LAST 1 reader of a keyed topic (trajectories, server status): one sample per key, any
+/// number of keys.
+dds::DataReaderQos keyed_reader_qos(Durability d);
 
 class Bus {
  public:
@@ -67,10 +70,6 @@ class Bus {
                           dds::DataWriterListener* l = nullptr);
   dds::DataReader* reader(dds::TopicDescription* t, const dds::DataReaderQos& q,
                           dds::DataReaderListener* l = nullptr);
-  /// A content-filtered view of `t` (e.g. replies for one client).
-  dds::ContentFilteredTopic* filtered(dds::Topic* t, const std::string& name,
-                                      const std::string& expr,
-                                      const std::vector<std::string>& params);
 
  private:
   dds::DomainParticipant* participant_ = nullptr;

@@ -67,7 +67,7 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
       // one process evaluate concurrently (seen with 4 clients in one test process).
       bus->reader(bus->reply_topic(), reader_qos(true, 1, Durability::volatile_), this);
       bus->reader(bus->progress_topic(), reader_qos(false, 64, Durability::volatile_), this);
-      bus->reader(bus->status_topic(), reader_qos(false, 1, Durability::transient_local), this);
+      bus->reader(bus->status_topic(), keyed_reader_qos(Durability::transient_local), this);
     } catch (...) {
       bus.reset();  // as in the destructor, which a throwing constructor does not reach
       throw;

@@ -1,5 +1,7 @@
 #include "service/codec.hpp"
 
+#include <yaml-cpp/yaml.h>
+
 #include <openssl/evp.h>
 
 #include <cstdio>
@@ -22,6 +24,16 @@ std::string sha256_hex(const std::string& text) {
 }
 
 std::string request_hash(const RequestParts& parts) { return sha256_hex(canonical_text(parts)); }
+
+std::string model_hash(const std::string& model_yaml) {
+  try {
+    YAML::Emitter e;
+    e << YAML::Load(model_yaml);
+    return sha256_hex(e.c_str());
+  } catch (const YAML::Exception&) {
+    return sha256_hex(model_yaml);
+  }
+}
 
 void to_msg(const RequestParts& p, flexinv_msgs::Request& m) {
   m.model_yaml(p.model_yaml);

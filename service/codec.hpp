@@ -15,6 +15,9 @@ namespace flexinv::service {
 std::string sha256_hex(const std::string& text);
 /// The hash that identifies a computation: SHA-256 of canonical_text(parts).
 std::string request_hash(const RequestParts& parts);
+/// The hash of a model: SHA-256 of its YAML re-emitted (comments and layout do not count), so
+/// that a controller can check that a trajectory was computed for its model file.
+std::string model_hash(const std::string& model_yaml);
 
 void to_msg(const RequestParts& parts, flexinv_msgs::Request& msg);
 RequestParts from_msg(const flexinv_msgs::Request& msg);

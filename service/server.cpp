@@ -1,10 +1,14 @@
 #include "service/server.hpp"
 
+#include <malloc.h>
+
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
 #include <deque>
+#include <filesystem>
+#include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -14,9 +18,12 @@
 
 #include "flexinv.h"
 #include "problems/errors.hpp"
+#include "problems/limits.hpp"
+#include "problems/text.hpp"
 #include "service/bus.hpp"
 #include "service/codec.hpp"
 #include "service/store.hpp"
+#include "service/worker.hpp"
 #include "solvers/inversion/invert.hpp"
 #include "solvers/inversion/summary_json.hpp"
 
@@ -34,6 +41,7 @@ struct Job {
   std::mutex mu;
   std::string stage = "queued";
   double fraction = 0;
+  bool large = false;  // its reply was large: give the memory back after it
 };
 using JobPtr = std::shared_ptr<Job>;
 
@@ -55,6 +63,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   std::deque<JobPtr> queue;
   std::vector<JobPtr> running;
   std::set<std::pair<std::string, std::string>> active;  // (client, request) queued or running
+  std::map<std::string, std::string> poison;             // request hash → how it ended a worker
   bool stopping = false;
   std::atomic<unsigned long long> served{0};
   std::vector<std::thread> workers;
@@ -84,10 +93,13 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       progress_w = bus->writer(bus->progress_topic(), writer_qos(false, 64, Durability::volatile_));
       status_w =
           bus->writer(bus->status_topic(), writer_qos(false, 1, Durability::transient_local));
+      // One sample per trajectory id; the server empties all but the newest
+      // max_published_trajectories (publish_trajectory). A bound on the instances here made every
+      // write beyond it fail once the bound was reached.
       DataWriterQos tq = writer_qos(false, 1, Durability::transient_local);
-      tq.resource_limits().max_instances = o.max_published_trajectories + 4;
+      tq.resource_limits().max_instances = 0;
       tq.resource_limits().max_samples_per_instance = 1;
-      tq.resource_limits().max_samples = o.max_published_trajectories + 4;
+      tq.resource_limits().max_samples = 0;
       traj_w = bus->writer(bus->trajectory_topic(), tq);
     } catch (...) {
       bus.reset();  // as in the destructor, which a throwing constructor does not reach
@@ -221,15 +233,18 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   }
 
   void publish_trajectory(const flexinv_msgs::Reply& r, const std::string& method,
-                          const std::string& model_name) {
+                          const std::string& model_name, const std::string& model_yaml) {
     flexinv_msgs::Trajectory t;
     t.trajectory_id(r.trajectory_id());
     t.request_hash(r.request_hash());
     t.method(method);
     t.model_name(model_name);
+    t.model_hash(model_hash(model_yaml));
     t.data(r.trajectory());
     std::lock_guard<std::mutex> lk(traj_mu);
-    traj_w->write(&t);
+    if (!traj_w->write(&t))
+      log("could not publish trajectory " + t.trajectory_id() + " (the writer's history is full)",
+          true);
     flexinv_msgs::Trajectory key;
     key.trajectory_id(r.trajectory_id());
     for (auto it = published_keys.begin(); it != published_keys.end(); ++it)
@@ -238,10 +253,55 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         break;
       }
     published_keys.push_back(key);
+    // Beyond the newest max_published_trajectories, an id's trajectory is replaced by an empty
+    // one (no rows: a controller ignores it), which frees its data in every history. Not
+    // unregister_instance: after the first unregister Fast DDS 2.9 delivered no further sample
+    // of the topic, neither to waiting readers nor to late joiners.
     while (static_cast<int>(published_keys.size()) > o.max_published_trajectories) {
-      traj_w->unregister_instance(&published_keys.front(), HANDLE_NIL);
+      flexinv_msgs::Trajectory empty;
+      empty.trajectory_id(published_keys.front().trajectory_id());
+      traj_w->write(&empty);
       published_keys.pop_front();
     }
+  }
+
+  // A samples file named by a request is read only under a --data-dir, into the request
+  // (`data:`) before it is hashed, so that the cache is keyed by the content.
+  void admit_files(RequestParts& parts, const std::string& rid) {
+    YAML::Node path;
+    try {
+      path = YAML::Load(parts.path_yaml);
+    } catch (const YAML::Exception&) {
+      return;  // the request's parser reports it
+    }
+    if (!path.IsMap() || !path["file"] || path["data"]) return;
+    const std::string name = path["file"].IsScalar() ? path["file"].Scalar() : "";
+    const std::string what = "request " + rid + ": path.file = " + name + ": ";
+    const std::string send =
+        "; send the samples inside the request (path.data: the CSV text, "
+        "as flexinv request and batch do)";
+    if (o.data_dirs.empty())
+      throw InputError(what + "server " + id +
+                       " reads no files (it was started without --data-dir)" + send);
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    fs::path p(name);
+    if (p.is_relative()) p = fs::path(o.data_dirs.front()) / p;
+    const fs::path canon = fs::weakly_canonical(p, ec);
+    bool allowed = false;
+    for (const std::string& d : o.data_dirs) {
+      const fs::path dc = fs::weakly_canonical(d, ec);
+      const auto rel = canon.lexically_relative(dc);
+      allowed |= !ec && !rel.empty() && *rel.begin() != "..";
+    }
+    if (ec || !allowed)
+      throw InputError(what + "not under a --data-dir of server " + id + " (" + join(o.data_dirs) +
+                       ")" + send);
+    path["file"] = canon.string();
+    path["data"] = read_bounded_file(canon.string(), resource_limits().max_csv_bytes, "CSV");
+    YAML::Emitter e;
+    e << path;
+    parts.path_yaml = e.c_str();
   }
 
   // --- work -------------------------------------------------------------------------------
@@ -257,6 +317,10 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         running.push_back(j);
       }
       process(*j);
+      // The heap keeps freed memory for the next reply (bus.cpp); after a reply far above the
+      // usual sizes, it goes back to the system so that one request does not set the server's
+      // size for good.
+      if (j->large) malloc_trim(0);
       std::lock_guard<std::mutex> lk(mu);
       running.erase(std::find(running.begin(), running.end(), j));
       active.erase({j->req.client_id(), j->req.request_id()});
@@ -287,6 +351,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         parts.model_origin = "model " + m.model_name();
         model_name = m.model_name();
       }
+      admit_files(parts, m.request_id());
       const std::string hash = request_hash(parts);
       r.request_hash(hash);
       if (store) {
@@ -297,22 +362,27 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           to_msg(s, r.summary());
           to_msg(st->table, "trajectory", r.trajectory());
           send_reply(r, j.client_prefix);
-          publish_trajectory(r, st->method, st->model_name);
+          publish_trajectory(r, st->method, st->model_name, parts.model_yaml);
           ++served;
           log("request " + m.request_id() + " from " + m.client_id() + ": ok (from the store)");
           return;
         }
       }
+      if (poison.count(hash))
+        throw InputError("request " + m.request_id() + ": an identical request (hash " +
+                         hash.substr(0, 12) + ") ended a worker of server " + id +
+                         " abnormally before (" + poison[hash] + "); it is refused");
       Request req = load_request_parts(parts, "request " + m.request_id(), &models);
       if (model_name.empty()) model_name = req.model->name();
-      SolveControl ctl;
-      ctl.cancel = &j.cancel;
       const double limit = m.time_limit_s() > 0 ? m.time_limit_s()
                            : req.time_limit > 0 ? req.time_limit
                                                 : o.default_time_limit_s;
+      WorkerControl ctl;
+      ctl.cancel = &j.cancel;
       ctl.deadline =
           t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(limit));
-      ctl.progress = [&j](const char* stage, double f) {
+      ctl.memory_bytes = resource_limits().memory_bytes;
+      ctl.progress = [&j](const std::string& stage, double f) {
         std::lock_guard<std::mutex> lk(j.mu);
         j.stage = stage;
         j.fraction = f;
@@ -322,15 +392,31 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         j.stage = "start";
       }
       publish_progress(j);  // every solve reports its start, however short; then every 0.25 s
-      InversionResult res = invert(req, ctl);
+      // The solve runs in a worker process: nothing it does can end this server.
+      WorkerOutcome res = solve_in_worker(req, ctl);
+      if (res.status == "crashed") {
+        {
+          std::lock_guard<std::mutex> lk(mu);
+          poison[hash] = res.message;
+        }
+        reply_error(m, "failed",
+                    res.message + "; server " + id +
+                        " goes on, and refuses this request from now on (it is not re-sent)",
+                    j.client_prefix);
+        return;
+      }
+      if (res.status == "cancelled" || res.status == "timeout")
+        throw CancelledError(res.message, res.status == "timeout");
+      if (res.status == "invalid") throw InputError(res.message);
+      if (res.status == "infeasible") throw InfeasibleError(res.message);
+      if (res.status != "solved") throw std::runtime_error(res.message);
       r.status(res.summary.status());
       r.message(res.summary.message);
-      Table2D table = table_of(res.trajectory);
       to_msg(res.summary, r.summary());
-      to_msg(table, "trajectory", r.trajectory());
+      to_msg(res.table, "trajectory", r.trajectory());
       if (res.summary.usable() && store) {
-        StoredTrajectory st =
-            make_stored(parts, hash, m.trajectory_id(), model_name, res.summary, std::move(table));
+        StoredTrajectory st = make_stored(parts, hash, m.trajectory_id(), model_name, res.summary,
+                                          std::move(res.table));
         if (!store->insert(st) && !store->contains_hash(hash)) {
           // the id was taken by another request: keep both, disambiguated by the hash
           st.id += "-" + hash.substr(0, 8);
@@ -338,7 +424,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         }
       }
       send_reply(r, j.client_prefix);
-      if (res.summary.usable()) publish_trajectory(r, req.method, model_name);
+      if (res.summary.usable()) publish_trajectory(r, req.method, model_name, parts.model_yaml);
+      j.large = r.trajectory().data().size() * sizeof(double) > (64u << 20);
       ++served;
       log("request " + m.request_id() + " from " + m.client_id() + ": " + r.status() + " (" +
           std::to_string(std::chrono::duration<double, std::milli>(Clock::now() - t0).count()) +

@@ -9,6 +9,9 @@
 // configured; an identical request is then answered from the store (cache hit). A heartbeat on
 // flexinv/status tells clients which servers are alive and how loaded they are.
 //
+// Files: a request names files on the server only under its --data-dir directories (their content
+// is read into the request before it is hashed: the cache is content-addressed).
+//
 // Failure policy: a bad request, an unknown model, an infeasible path and a solver failure each
 // produce an error reply and the server goes on; a crashed client changes nothing. stop() (on
 // SIGINT/SIGTERM) stops accepting, cancels running solves and answers every queued and running
@@ -18,6 +21,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace flexinv::service {
 
@@ -31,6 +35,9 @@ struct ServerOptions {
   double default_time_limit_s = 600;
   std::map<std::string, std::string> models;  ///< registered name → model YAML text
   int max_published_trajectories = 32;        ///< kept on the trajectory topic for late joiners
+  /// The only directories a request may name files under (a samples path's `file:`); empty:
+  /// a request's files must travel in it (`data:`). Errors never echo a file's content.
+  std::vector<std::string> data_dirs;
   bool quiet = false;
 };
 

@@ -31,7 +31,7 @@ set_tests_properties(Report.DiagnoseAndValidatePagesLoadInChromiumWithEveryChart
 # each test on its own domain id (101..).
 find_package(HDF5 REQUIRED COMPONENTS C)
 pkg_check_modules(MATIO_T REQUIRED IMPORTED_TARGET matio)
-add_executable(flexinv_service_tests test_service.cpp)
+add_executable(flexinv_service_tests test_service.cpp test_hostile.cpp)
 target_compile_definitions(flexinv_service_tests PRIVATE
   FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FLEXINV_BINARY="$<TARGET_FILE:flexinv>"
   FLEXINV_CONTROLLER="$<TARGET_FILE:flexinv-controller>")

@@ -5,6 +5,7 @@
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -60,9 +61,11 @@ class Process {
     const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
     for (;;) {
       int st = 0;
-      pid_t r = waitpid(pid_, &st, WNOHANG);
+      rusage ru{};
+      pid_t r = wait4(pid_, &st, WNOHANG, &ru);
       if (r == pid_) {
         code_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+        peak_rss_mb_ = static_cast<double>(ru.ru_maxrss) / 1024.0;
         return code_;
       }
       if (std::chrono::steady_clock::now() > until) return -1;
@@ -70,6 +73,15 @@ class Process {
     }
   }
   bool alive() { return wait(0) == -1; }
+  /// Peak resident memory of the finished process (its largest child's, if larger) [MiB].
+  double peak_rss_mb() const { return peak_rss_mb_; }
+  /// Resident memory now (of the running process) [MiB], from /proc.
+  double rss_mb() const {
+    std::ifstream in("/proc/" + std::to_string(pid_) + "/statm");
+    double size = 0, resident = 0;
+    in >> size >> resident;
+    return resident * static_cast<double>(sysconf(_SC_PAGESIZE)) / (1024.0 * 1024.0);
+  }
   std::string output() const {
     std::ifstream in(log_);
     std::stringstream ss;
@@ -91,6 +103,7 @@ class Process {
   pid_t pid_ = -1;
   std::string log_;
   int code_ = kRunning;
+  double peak_rss_mb_ = 0;
 };
 
 }  // namespace flexinv::test

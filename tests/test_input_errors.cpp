@@ -173,8 +173,9 @@ TEST(RequestErrors, OutputMustBeAPositionSensorOfTheModel) {
 
 TEST(RequestErrors, MissingModelFileAndBadGrid) {
   EXPECT_EQ(request_error(replace(kReq, "model: link.yaml", "model: nolink.yaml")),
-            "req.yaml: model = nolink.yaml: cannot read the model file nolink.yaml (relative "
-            "names are resolved against the request file's directory)");
+            "req.yaml: model = nolink.yaml: cannot read the model file nolink.yaml: cannot open "
+            "file (does it exist and is it readable?) (relative names are resolved against the "
+            "request file's directory)");
   EXPECT_EQ(request_error(replace(kReq, "sample_rate: 1000", "sample_rate: -5")),
             "req.yaml: sample_rate = -5: must be > 0 [Hz]");
   EXPECT_EQ(request_error(replace(kReq, "duration: 1.0", "duration: -1")),

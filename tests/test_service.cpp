@@ -18,6 +18,7 @@
 #include "service/codec.hpp"
 #include "service/export.hpp"
 #include "service/store.hpp"
+#include "service_support.hpp"
 #include "solvers/inversion/invert.hpp"
 
 #include <hdf5.h>
@@ -26,42 +27,9 @@
 using namespace flexinv;
 using namespace flexinv::service;
 using flexinv::test::Process;
+using namespace flexinv::test;
 
 namespace {
-
-const std::string kBin = FLEXINV_BINARY;
-const std::string kController = FLEXINV_CONTROLLER;
-
-std::string ex(const std::string& rel) {
-  return std::string(FLEXINV_SOURCE_DIR) + "/examples/" + rel;
-}
-
-std::string tmp(const std::string& test, const std::string& name) {
-  auto d = std::filesystem::temp_directory_path() / ("flexinv_service_" + test);
-  std::filesystem::create_directories(d);
-  return (d / name).string();
-}
-
-std::string slurp(const std::string& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-Process server(int domain, const std::string& log, std::vector<std::string> extra = {}) {
-  std::vector<std::string> a = {kBin, "serve", "--domain", std::to_string(domain)};
-  a.insert(a.end(), extra.begin(), extra.end());
-  Process p(a, log);
-  EXPECT_TRUE(p.wait_for_output("serving on domain", 20)) << p.output();
-  return p;
-}
-
-Process run(const std::vector<std::string>& args, const std::string& log) {
-  std::vector<std::string> a = {kBin};
-  a.insert(a.end(), args.begin(), args.end());
-  return Process(a, log);
-}
 
 // A temsrad request moving the tip to `end` (small and fast: 100 Hz, no replay).
 flexinv_msgs::Request small_request(double end) {

@@ -10,6 +10,7 @@
 #include <nlopt.hpp>
 
 #include "problems/errors.hpp"
+#include "problems/limits.hpp"
 #include "problems/model_io.hpp"
 #include "problems/text.hpp"
 #include "problems/yaml_field.hpp"
@@ -18,6 +19,10 @@
 namespace flexinv {
 
 namespace {
+
+// More blocks than this are shorter than any effect the fits can see (and each costs a
+// comparison per candidate).
+constexpr double kMaxBlocks = 1000;
 
 double mean_nrmse(const DataComparison& c, const std::vector<char>& mask) {
   double s = 0;
@@ -300,6 +305,10 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   if (!(block <= 0.5 * (t_end - t0)))
     throw InputError("diagnose: block length " + num_text(block) + " s: the record (" +
                      num_text(t_end - t0) + " s) must hold at least two blocks");
+  checked_count(
+      (t_end - t0) / block, 2, kMaxBlocks, "fit and score blocks",
+      "diagnose: --block " + num_text(block) + " s on a record of " + num_text(t_end - t0) + " s",
+      "raise --block");
   Diagnosis D;
   std::vector<char> score;
   split_blocks(data, block, cx.fit, score, D);

@@ -9,6 +9,10 @@
 
 namespace flexinv {
 
+namespace {
+constexpr double kMaxMeasuredMagnitude = 1e100;
+}  // namespace
+
 Measurement load_measurement(const std::string& csv_path, const Model& model) {
   Table tab = read_csv(csv_path);
   Measurement m;
@@ -46,6 +50,14 @@ Measurement load_measurement(const std::string& csv_path, const Model& model) {
         tab.data.col(tab.find(model.sensors()[m.sensor_index[j]].name));
   if (!m.y.allFinite() || !m.u.allFinite())
     throw InputError(csv_path + ": the data holds non-finite values");
+  // Squares and sums of larger values overflow: no measurement is that large in SI units.
+  for (const Mat* x : {&m.u, &m.y}) {
+    Eigen::Index i = 0, j = 0;
+    if (x->cwiseAbs().maxCoeff(&i, &j) > kMaxMeasuredMagnitude)
+      throw InputError(csv_path + ": row " + std::to_string(i + 2) + ": a value of " +
+                       num_text((*x)(i, j)) + ", beyond the |x| <= " +
+                       num_text(kMaxMeasuredMagnitude) + " a measurement can have (check units)");
+  }
   return m;
 }
 

@@ -132,6 +132,10 @@ Validation validate(const Model& model, const Measurement& data, const ValidateO
                   [](const Peak& a, const Peak& b) { return a.f_hz < b.f_hz; });
       }
     }
+    if (!std::isfinite(r.error.nrmse))
+      throw InputError(data.origin + ": the score of channel " + ch.name + " is not finite (" +
+                       num_text(r.error.nrmse) +
+                       "): the model's response or the data leave double precision's range");
     s += r.error.nrmse;
     V.channels.push_back(std::move(r));
   }

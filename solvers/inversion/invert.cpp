@@ -36,6 +36,15 @@ InversionResult invert(const Request& req, const SolveControl& control) {
     r.summary.message += std::string(r.summary.message.empty() ? "" : "; ") +
                          "inputs are commands: input_delay / actuator_saturation applied";
   }
+  // Nothing non-finite is ever reported as a result (stored, published, played).
+  if (r.summary.usable()) {
+    const std::string where = first_non_finite(r.trajectory);
+    if (!where.empty()) {
+      r.summary.termination = Termination::non_finite;
+      r.summary.message = "the trajectory has a non-finite value: " + where;
+      r.trajectory = Trajectory::for_model(*req.model, 0);
+    }
+  }
   return r;
 }
 

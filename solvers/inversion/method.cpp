@@ -5,9 +5,17 @@
 #include <stdexcept>
 
 #include "problems/errors.hpp"
+#include "problems/limits.hpp"
+#include "problems/text.hpp"
 #include "problems/yaml_field.hpp"
 
 namespace flexinv {
+
+namespace {
+// Peak copies of a trajectory row: the method's own arrays, the Trajectory, its table, the
+// replay's, and on the service the reply message and its serialisation (measured: bench/README).
+constexpr double kRowCopies = 12;
+}  // namespace
 
 double MethodOptions::number(const std::string& name) const {
   const auto it = values_.find(name);
@@ -85,6 +93,12 @@ void check_limits(const Method& m, const Request& req) {
 
 }  // namespace
 
+double Method::bytes_per_sample(const Request& req) const {
+  const Model& m = *req.model;
+  const double row = 8.0 * (1 + m.nu() + 2 * m.nq() + m.ny());
+  return kRowCopies * row;
+}
+
 CheckedMethod check_method(const Request& req) {
   const Method* m = find_method(req.method);
   if (!m)
@@ -92,6 +106,9 @@ CheckedMethod check_method(const Request& req) {
                      method_names_text() + ")");
   CheckedMethod c{m, checked_options(*m, req)};
   check_limits(*m, req);
+  check_memory(req.sample_count() * m->bytes_per_sample(req),
+               "method " + m->name() + " on " + num_text(req.sample_count()) + " samples",
+               req.origin, "lower sample_rate or the duration");
   return c;
 }
 

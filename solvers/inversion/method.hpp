@@ -64,6 +64,10 @@ class Method {
   virtual std::string description() const = 0;
   virtual std::vector<MethodLimit> limits() const { return {}; }
   virtual std::vector<MethodOption> options() const { return {}; }
+  /// Bytes a solve holds per grid sample, at its peak: check_method() checks samples × this
+  /// against the memory budget (problems/limits.hpp) before anything is allocated. The default
+  /// counts the trajectory's row and its copies on the way to a CSV file or a DDS reply.
+  virtual double bytes_per_sample(const Request& req) const;
   /// Inverts a request whose effects are within the limits and whose options are valid.
   virtual InversionResult solve(const Request& req, const MethodOptions& options,
                                 const SolveControl& control) const = 0;
@@ -79,8 +83,8 @@ MethodOptions default_options(const Method& m);
 std::string method_names_text();
 
 /// The request's method with its options, checked: an unknown method, an unknown or
-/// out-of-range option, and a model effect beyond the method's limits are errors naming the
-/// request, the field and what to do instead.
+/// out-of-range option, a model effect beyond the method's limits and a grid whose memory
+/// estimate exceeds the budget are errors naming the request, the field and what to do instead.
 struct CheckedMethod {
   const Method* method = nullptr;
   MethodOptions options;

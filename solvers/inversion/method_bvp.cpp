@@ -11,6 +11,8 @@
 
 #include "problems/effects.hpp"
 #include "problems/errors.hpp"
+#include "problems/limits.hpp"
+#include "problems/text.hpp"
 #include "solvers/inversion/grid.hpp"
 #include "solvers/inversion/method_dae.hpp"
 #include "solvers/numerics/bvp_collocation.hpp"
@@ -136,12 +138,14 @@ std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request& req_in) 
   S->auto_post = req.post_actuation == 0 && std::isfinite(S->slow_stable);
   if (S->auto_pre) req.pre_actuation = round_up(decay / S->slow_unstable, req.sample_rate);
   if (S->auto_post) req.post_actuation = round_up(decay / S->slow_stable, req.sample_rate);
-  if (req.samples() > 20'000'000)
+  if (!(req.sample_count() <= resource_limits().max_samples))
     throw InfeasibleError("bvp: the zero dynamics decay too slowly (slowest rates " +
                           std::to_string(S->slow_unstable) + " and " +
                           std::to_string(S->slow_stable) +
                           " 1/s): the chosen pre/post-actuation "
-                          "would need more than 20 million samples; give pre_actuation and "
+                          "would need more than " +
+                          num_text(resource_limits().max_samples) +
+                          " samples; give pre_actuation and "
                           "post_actuation explicitly");
   S->t0 = req.t_start();
   S->t1 = S->t0 + static_cast<double>(req.samples() - 1) / req.sample_rate;

@@ -1,5 +1,7 @@
 #include "solvers/inversion/result.hpp"
 
+#include "problems/text.hpp"
+
 namespace flexinv {
 
 Trajectory Trajectory::for_model(const Model& model, Eigen::Index N) {
@@ -61,16 +63,34 @@ const char* termination_name(Termination t) {
       return "integrator_failure";
     case Termination::replay_failed:
       return "replay_failed";
+    case Termination::non_finite:
+      return "non_finite";
   }
   return "not_solved";
 }
 
 Termination termination_from_name(const std::string& name) {
-  for (Termination t :
-       {Termination::converged, Termination::no_convergence, Termination::singular,
-        Termination::step_limit, Termination::integrator_failure, Termination::replay_failed})
+  for (Termination t : {Termination::converged, Termination::no_convergence, Termination::singular,
+                        Termination::step_limit, Termination::integrator_failure,
+                        Termination::replay_failed, Termination::non_finite})
     if (name == termination_name(t)) return t;
   return Termination::not_solved;
+}
+
+std::string first_non_finite(const Trajectory& tr) {
+  const std::vector<std::string> names = tr.columns();
+  const Mat* blocks[] = {&tr.u, &tr.q, &tr.v, &tr.y};
+  for (Eigen::Index k = 0; k < tr.t.size(); ++k) {
+    if (!std::isfinite(tr.t[k])) return "t at sample " + std::to_string(k);
+    Eigen::Index col = 1;
+    for (const Mat* b : blocks) {
+      for (Eigen::Index j = 0; j < b->cols(); ++j, ++col)
+        if (!std::isfinite((*b)(k, j)))
+          return names[static_cast<size_t>(col)] + " = " + num_text((*b)(k, j)) +
+                 " at t = " + num_text(tr.t[k]) + " s (sample " + std::to_string(k) + ")";
+    }
+  }
+  return "";
 }
 
 void Summary::set_input_stats(const Mat& u) {

@@ -27,6 +27,9 @@ struct Trajectory {
   Mat table() const;
 };
 
+/// "q1_dot = nan at t = 0.25 s (sample 750)" for the first non-finite value, or "".
+std::string first_non_finite(const Trajectory& tr);
+
 /// How a solve ended. Only `converged` is usable; every other value names a numerical failure
 /// (bad input and paths without a solution are not terminations: they throw InputError and
 /// InfeasibleError before or while solving).
@@ -38,6 +41,7 @@ enum class Termination {
   step_limit,          ///< an iteration, step or mesh budget ran out
   integrator_failure,  ///< the integrator stopped (error test or corrector failures)
   replay_failed,       ///< the trajectory was computed, but its replay did not run through
+  non_finite,          ///< the result has a NaN or infinite value (the message says where)
 };
 /// "converged", "no_convergence", ... (the JSON and the store use these names).
 const char* termination_name(Termination t);
