@@ -182,9 +182,11 @@ std::vector<BatchJob> expand_jobs(const std::string& jobs_file) {
       std::string name;
       std::vector<std::pair<std::string, YAML::Node>> sets;
       for (auto it = j.node().begin(); it != j.node().end(); ++it) {
-        std::string k = it->first.as<std::string>();
+        if (!it->first.IsScalar() || (it->first.Scalar() == "name" && !it->second.IsScalar()))
+          j.fail("expected dotted keys with values, and a name that is text");
+        std::string k = it->first.Scalar();
         if (k == "name")
-          name = it->second.as<std::string>();
+          name = it->second.Scalar();
         else
           sets.emplace_back(k, it->second);
       }
@@ -205,7 +207,8 @@ std::vector<BatchJob> expand_jobs(const std::string& jobs_file) {
                       (root.has("jobs") ? " times the jobs" : std::string()),
                   "split the batch into several files");
     for (auto it = g.node().begin(); it != g.node().end(); ++it) {
-      std::string k = it->first.as<std::string>();
+      if (!it->first.IsScalar()) g.fail("every key must be a dotted name");
+      std::string k = it->first.Scalar();
       if (!it->second.IsSequence() || it->second.size() == 0)
         g[k].fail("expected a non-empty list of values");
       decltype(variants) next;

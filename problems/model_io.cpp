@@ -349,7 +349,8 @@ std::string model_file_with(const YAML::Node& root, const Model& model,
     for (const EffectSpec& e : add) list.push_back(effect_node(e));
   }
   const std::vector<ModelParameter> params = model.parameters();
-  for (const auto& [name, value] : set) {
+  for (const auto& [name_, value] : set) {
+    const std::string& name = name_;  // (a structured binding cannot be captured before C++20)
     const auto it = std::find_if(params.begin(), params.end(),
                                  [&](const ModelParameter& p) { return p.name == name; });
     if (it == params.end()) throw InputError("model " + model.name() + " has no parameter " + name);

@@ -177,7 +177,9 @@ double Field::non_negative_or(const std::string& key, double fallback,
 void Field::only_keys(const std::set<std::string>& known) const {
   if (!node_.IsMap()) fail("expected a map");
   for (auto it = node_.begin(); it != node_.end(); ++it) {
-    std::string k = it->first.as<std::string>();
+    // (a key can be any YAML node: `? {a: b}` or `[1]: x`; found by fuzzing, tests/fuzz/)
+    if (!it->first.IsScalar()) fail("every key must be a name (found a list or map as a key)");
+    std::string k = it->first.Scalar();
     if (!known.count(k)) {
       std::vector<std::string> v(known.begin(), known.end());
       throw InputError(where() + ": unknown field '" + k + "' (known: " + join(v) + ")");

@@ -71,6 +71,16 @@ sample_rate: 1000
 
 TEST(ModelErrors, ValidFileLoads) { EXPECT_NO_THROW(load_model_text(kLink, "arm.yaml")); }
 
+// Found by fuzzing (tests/fuzz/, 2026-12-18): a key that is a map or a list escaped as yaml-cpp's
+// bad-conversion exception (an "internal error"); it is a named input error.
+TEST(ModelErrors, AKeyThatIsNotANameIsAnInputError) {
+  for (const std::string& key : {std::string("? {a: b}\n: 1"), std::string("[1, 2]: 3")}) {
+    const std::string m = model_error(replace(kLink, "modes: 3", "modes: 3\n" + key));
+    EXPECT_NE(m.find("every key must be a name (found a list or map as a key)"), std::string::npos)
+        << m;
+  }
+}
+
 TEST(ModelErrors, NegativeLength) {
   EXPECT_EQ(model_error(replace(kLink, "L: 0.387", "L: -0.387")),
             "arm.yaml: parameters.L = -0.387: must be > 0 [m]");

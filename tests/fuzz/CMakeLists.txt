@@ -1,5 +1,5 @@
 # Fuzz targets (libFuzzer, clang only): scripts/fuzz.sh configures a separate build with
-# -DFLEXINV_FUZZ=ON and runs them; tests/fuzz/README.md says how.
+# -DFLEXINV_FUZZ=ON and runs them; docs/fuzzing.md says how.
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "FLEXINV_FUZZ needs clang (CC=clang CXX=clang++)")
 endif()

@@ -1,4 +1,4 @@
-// Shared set-up of the fuzz targets (tests/fuzz/README.md): small resource limits, so that
+// Shared set-up of the fuzz targets (docs/fuzzing.md): small resource limits, so that
 // every input the loaders accept fits the fuzzer's memory, and the expected exceptions.
 #pragma once
 
