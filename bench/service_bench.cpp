@@ -5,7 +5,7 @@
 //   2. sustained requests/s for small single-link requests with 1 and 2 workers (pipelined, two
 //      requests per worker in flight);
 //   3. server RSS before and after 10 000 requests.
-// Usage: flexinv_service_bench FLEXINV_BINARY [--requests N]
+// Usage: flexinv_service_bench FLEXINV_BINARY [--requests N] [--isolation process|thread]
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -34,6 +34,8 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
+std::string g_isolation = "process";  // the servers' --isolation
+
 pid_t spawn_server(const std::string& bin, int domain, int workers) {
   pid_t p = fork();
   if (p == 0) {
@@ -41,7 +43,8 @@ pid_t spawn_server(const std::string& bin, int domain, int workers) {
     dup2(fd, 2);
     dup2(fd, 1);
     execl(bin.c_str(), bin.c_str(), "serve", "--domain", std::to_string(domain).c_str(),
-          "--workers", std::to_string(workers).c_str(), "--queue", "1000", "--quiet", nullptr);
+          "--workers", std::to_string(workers).c_str(), "--queue", "1000", "--isolation",
+          g_isolation.c_str(), "--quiet", nullptr);
     _exit(127);
   }
   return p;
@@ -78,12 +81,16 @@ double median(std::vector<double> v) {
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: %s FLEXINV_BINARY [--requests N]\n", argv[0]);
+    std::fprintf(stderr, "usage: %s FLEXINV_BINARY [--requests N] [--isolation process|thread]\n",
+                 argv[0]);
     return 2;
   }
   const std::string bin = argv[1];
   long n_rss = 10000;
-  if (argc >= 4 && std::strcmp(argv[2], "--requests") == 0) n_rss = std::stol(argv[3]);
+  for (int i = 2; i + 1 < argc; i += 2) {
+    if (std::strcmp(argv[i], "--requests") == 0) n_rss = std::stol(argv[i + 1]);
+    if (std::strcmp(argv[i], "--isolation") == 0) g_isolation = argv[i + 1];
+  }
 
   // 1. overhead vs size
   std::printf("## request -> reply overhead beyond the solve (1 worker, loopback)\n\n");

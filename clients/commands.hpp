@@ -49,6 +49,7 @@ struct ServeArgs {
   double time_limit = 600;
   std::vector<std::string> models;     ///< NAME=FILE
   std::vector<std::string> data_dirs;  ///< directories a request may name files under
+  std::string isolation = "process";   ///< process | thread
   bool quiet = false;
 };
 struct RequestArgs {

@@ -132,6 +132,12 @@ int main(int argc, char** argv) {
                    "a directory whose files requests may name (repeatable; default: none, the "
                    "samples travel in the request)")
       ->check(CLI::ExistingDirectory);
+  serve
+      ->add_option("--isolation", sv.isolation,
+                   "process: each solve in a worker process (a crash ends the worker, not the "
+                   "server); thread: in the server (faster, a crash ends the server)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"process", "thread"}));
   serve->add_flag("--quiet", sv.quiet, "no log lines");
 
   RequestArgs rq;

@@ -61,6 +61,7 @@ int run_serve(const ServeArgs& a) {
     o.default_time_limit_s = a.time_limit;
     o.quiet = a.quiet;
     o.data_dirs = a.data_dirs;
+    o.isolate = a.isolation == "process";
     for (const std::string& nm : a.models) {
       auto eq = nm.find('=');
       if (eq == std::string::npos || eq == 0)

@@ -362,7 +362,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           to_msg(s, r.summary());
           to_msg(st->table, "trajectory", r.trajectory());
           send_reply(r, j.client_prefix);
-          publish_trajectory(r, st->method, st->model_name, parts.model_yaml);
+          if (!m.trajectory_id().empty())
+            publish_trajectory(r, st->method, st->model_name, parts.model_yaml);
           ++served;
           log("request " + m.request_id() + " from " + m.client_id() + ": ok (from the store)");
           return;
@@ -393,7 +394,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       }
       publish_progress(j);  // every solve reports its start, however short; then every 0.25 s
       // The solve runs in a worker process: nothing it does can end this server.
-      WorkerOutcome res = solve_in_worker(req, ctl);
+      WorkerOutcome res = o.isolate ? solve_in_worker(req, ctl) : solve_in_thread(req, ctl);
       if (res.status == "crashed") {
         {
           std::lock_guard<std::mutex> lk(mu);
@@ -424,7 +425,10 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         }
       }
       send_reply(r, j.client_prefix);
-      if (res.summary.usable()) publish_trajectory(r, req.method, model_name, parts.model_yaml);
+      // On the trajectory topic only under an id the client chose (a controller subscribes by
+      // it): each id stays an instance of the topic for good, and request ids are unique.
+      if (res.summary.usable() && !m.trajectory_id().empty())
+        publish_trajectory(r, req.method, model_name, parts.model_yaml);
       j.large = r.trajectory().data().size() * sizeof(double) > (64u << 20);
       ++served;
       log("request " + m.request_id() + " from " + m.client_id() + ": " + r.status() + " (" +

@@ -38,6 +38,8 @@ struct ServerOptions {
   /// The only directories a request may name files under (a samples path's `file:`); empty:
   /// a request's files must travel in it (`data:`). Errors never echo a file's content.
   std::vector<std::string> data_dirs;
+  /// Each solve in a worker process (service/worker.hpp); false: in the server's thread.
+  bool isolate = true;
   bool quiet = false;
 };
 

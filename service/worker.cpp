@@ -1,5 +1,6 @@
 #include "service/worker.hpp"
 
+#include <malloc.h>
 #include <poll.h>
 #include <signal.h>
 #include <sys/resource.h>
@@ -97,55 +98,68 @@ void set_address_space_limit(double extra_bytes) {
   setrlimit(RLIMIT_AS, &rl);
 }
 
+// A solve run in this process, every exception mapped to its status.
+WorkerOutcome solve_here(const Request& req, const SolveControl& ctl, double memory_bytes) {
+  WorkerOutcome o;
+  try {
+    InversionResult res = invert(req, ctl);
+    o.status = "solved";
+    o.summary = res.summary;
+    o.message = res.summary.message;
+    o.table = table_of(res.trajectory);
+    return o;
+  } catch (const InputError& e) {
+    o.status = "invalid", o.message = e.what();
+  } catch (const InfeasibleError& e) {
+    o.status = "infeasible", o.message = e.what();
+  } catch (const CancelledError& e) {
+    o.status = e.timed_out() ? "timeout" : "cancelled", o.message = e.what();
+  } catch (const std::bad_alloc&) {
+    o.status = "failed";
+    o.message = "the solve needed more memory than its budget of " + format_bytes(memory_bytes) +
+                " (raise it with --memory-budget)";
+  } catch (const std::exception& e) {
+    o.status = "failed", o.message = std::string("internal error: ") + e.what();
+  } catch (...) {
+    o.status = "failed", o.message = "internal error: an unknown exception";
+  }
+  return o;
+}
+
 // The child: solve, answer, exit without running any destructor of the parent's objects.
 [[noreturn]] void child(int fd, const Request& req, const WorkerControl& control) {
   set_address_space_limit(control.memory_bytes);
-  try {
-    SolveControl ctl;
-    ctl.deadline = control.deadline;
-    Clock::time_point last{};
-    std::string last_stage;
-    ctl.progress = [&](const char* stage, double f) {
-      const auto now = Clock::now();
-      if (stage == last_stage && now - last < std::chrono::milliseconds(100)) return;
-      last = now;
-      last_stage = stage;
-      Frame p;
-      p.f64(f);
-      p.str(stage);
-      p.send(fd, 'P');
-    };
-    InversionResult res = invert(req, ctl);
-    const Table2D t = table_of(res.trajectory);
-    Frame r;
-    r.str(summary_to_json(res.summary).dump());
+  // The heap's free pages are shared with the server after the fork: reusing them costs a copy
+  // per page. Large blocks come from fresh mappings instead (first touch only).
+  mallopt(M_MMAP_THRESHOLD, 64 << 10);
+  SolveControl ctl;
+  ctl.deadline = control.deadline;
+  Clock::time_point last{};
+  std::string last_stage;
+  ctl.progress = [&](const char* stage, double f) {
+    const auto now = Clock::now();
+    if (stage == last_stage && now - last < std::chrono::milliseconds(100)) return;
+    last = now;
+    last_stage = stage;
+    Frame p;
+    p.f64(f);
+    p.str(stage);
+    p.send(fd, 'P');
+  };
+  const WorkerOutcome o = solve_here(req, ctl, control.memory_bytes);
+  Frame r;
+  if (o.status == "solved") {
+    const Table2D& t = o.table;
+    r.str(summary_to_json(o.summary).dump());
     r.u64(t.columns.size());
     for (size_t c = 0; c < t.columns.size(); ++c) r.str(t.columns[c]), r.str(t.units[c]);
     r.u64(static_cast<uint64_t>(t.data.rows()));
     r.doubles(t.data.data(), static_cast<size_t>(t.data.size()));  // column-major
     r.send(fd, 'R');
-  } catch (...) {
-    std::string status = "failed", message;
-    try {
-      throw;
-    } catch (const InputError& e) {
-      status = "invalid", message = e.what();
-    } catch (const InfeasibleError& e) {
-      status = "infeasible", message = e.what();
-    } catch (const CancelledError& e) {
-      status = e.timed_out() ? "timeout" : "cancelled", message = e.what();
-    } catch (const std::bad_alloc&) {
-      message = "the solve needed more memory than its budget of " +
-                format_bytes(control.memory_bytes) + " (raise it with --memory-budget)";
-    } catch (const std::exception& e) {
-      message = std::string("internal error: ") + e.what();
-    } catch (...) {
-      message = "internal error: an unknown exception";
-    }
-    Frame e;
-    e.str(status);
-    e.str(message);
-    e.send(fd, 'E');
+  } else {
+    r.str(o.status);
+    r.str(o.message);
+    r.send(fd, 'E');
   }
   ::close(fd);
   _exit(0);
@@ -261,6 +275,15 @@ WorkerOutcome solve_in_worker(const Request& req, const WorkerControl& control) 
                                 ")");
   return ended("crashed", "the solve's worker process exited with code " +
                               std::to_string(WEXITSTATUS(st)) + " without an answer");
+}
+
+WorkerOutcome solve_in_thread(const Request& req, const WorkerControl& control) {
+  SolveControl ctl;
+  ctl.cancel = control.cancel;
+  ctl.deadline = control.deadline;
+  if (control.progress)
+    ctl.progress = [&](const char* stage, double f) { control.progress(stage, f); };
+  return solve_here(req, ctl, control.memory_bytes);
 }
 
 }  // namespace flexinv::service

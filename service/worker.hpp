@@ -36,5 +36,8 @@ struct WorkerControl {
 
 /// Inverts `req` in a forked child; never throws for anything the child does.
 WorkerOutcome solve_in_worker(const Request& req, const WorkerControl& control);
+/// The same in the calling thread (`serve --isolation thread`): faster, but a crash in the solve
+/// ends the process.
+WorkerOutcome solve_in_thread(const Request& req, const WorkerControl& control);
 
 }  // namespace flexinv::service
