@@ -185,15 +185,29 @@ void check_samples(const Args& a, const Table2D& tr, int ct) {
 }
 
 // Inputs and their rates within the configured limits.
+// The bound on each input: --max-input, and the model's actuator_saturation limit where it has one.
+std::vector<double> input_bounds(const Args& a, const Model& m) {
+  const InputEffects ie = input_effects(m.effect_list(), m);
+  std::vector<double> b(static_cast<size_t>(m.nu()), a.max_input);
+  for (int i = 0; i < m.nu(); ++i) b[i] = std::min(b[i], ie.limit[i]);
+  return b;
+}
+
+std::string bound_text(const Args& a, double bound) {
+  return bound < a.max_input ? "the model's actuator_saturation limit " + num(bound)
+                             : "--max-input " + num(bound);
+}
+
 void check_inputs(const Args& a, const Table2D& tr, const std::vector<int>& cu, const Model& m,
                   double dt) {
+  const std::vector<double> bound = input_bounds(a, m);
   for (size_t i = 0; i < cu.size(); ++i) {
     const auto u = tr.data.col(cu[i]);
     Eigen::Index k = 0;
-    if (u.cwiseAbs().maxCoeff(&k) > a.max_input)
+    if (u.cwiseAbs().maxCoeff(&k) > bound[i] * (1 + 1e-12))
       throw Refused("trajectory " + a.trajectory_id + ": input " + m.inputs()[i] + " = " +
-                    num(u[k]) + " at row " + std::to_string(k) + ", above --max-input " +
-                    num(a.max_input));
+                    num(u[k]) + " at row " + std::to_string(k) + ", above " +
+                    bound_text(a, bound[i]));
     for (k = 1; k < u.size(); ++k)
       if (std::abs(u[k] - u[k - 1]) / dt > a.max_input_rate)
         throw Refused("trajectory " + a.trajectory_id + ": input " + m.inputs()[i] +
@@ -388,6 +402,8 @@ int run(const Args& a) {
       P.u[i] = ff[i] + kp[i] * (ref_q[i] - P.q[jq[i]]) + kd[i] * (ref_v[i] - P.v[jq[i]]);
       const double e = std::abs(ref_q[i] - P.q[jq[i]]);
       if (!(e <= guard[i]) || !std::isfinite(P.u[i]) || std::abs(P.u[i]) > a.max_input) {
+        // (the commanded input may exceed a saturation limit: the actuator clamps it; only
+        // --max-input stops the playback)
         stopped_at = k;  // (the reason is formatted after the loop: no allocation here)
         stop_reason_input = i;
         stop_value = P.u[i];
@@ -508,7 +524,9 @@ int main(int argc, char** argv) {
   app.add_option("--max-duration", a.max_duration, "longest trajectory played [s]")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  app.add_option("--max-input", a.max_input, "largest |input| played (and commanded)")
+  app.add_option("--max-input", a.max_input,
+                 "largest |input| played and commanded (default: the model's actuator_saturation "
+                 "limits, where it has them)")
       ->check(CLI::PositiveNumber);
   app.add_option("--max-input-rate", a.max_input_rate, "largest |d input / dt| played [1/s]")
       ->check(CLI::PositiveNumber);

@@ -501,6 +501,25 @@ TEST(Controller, RefusesEachKindOfBadTrajectoryAndTheGuardStopsADivergingOne) {
     EXPECT_EQ(p.wait(60), 3) << p.output();
     EXPECT_NE(p.output().find(l.why), std::string::npos) << p.output();
   }
+  // a model with an actuator_saturation limit bounds the inputs by default
+  {
+    std::string text = slurp(ex("models/temsrad_arm.yaml"));
+    text.replace(text.find("effects: []"), 11,
+                 "effects: [{type: actuator_saturation, input: tau, limit: 1e-6}]");
+    const std::string sat = dir + "/saturated.yaml";
+    std::ofstream(sat) << text;
+    flexinv_msgs::Trajectory t = good;
+    t.trajectory_id("saturated");
+    t.model_hash(model_hash(text));
+    pub.publish(t);
+    Process p({kController, "--domain", std::to_string(dom), "--trajectory", "saturated",
+               "--model", sat, "--wait", "30"},
+              dir + "/saturated.log");
+    EXPECT_EQ(p.wait(60), 3) << p.output();
+    EXPECT_NE(p.output().find("above the model's actuator_saturation limit 1e-06"),
+              std::string::npos)
+        << p.output();
+  }
   // the good one plays; with gains far beyond what the loop can hold it diverges and the guard
   // stops it, inputs zeroed, exit code 3
   Process ok = controller(dom, "good", dir + "/good.log");
