@@ -38,6 +38,7 @@
 #include "problems/effects.hpp"
 #include "problems/errors.hpp"
 #include "problems/model_io.hpp"
+#include "problems/text.hpp"
 #include "problems/yaml_field.hpp"
 #include "service/bus.hpp"
 #include "service/codec.hpp"
@@ -85,12 +86,6 @@ struct Args {
 struct Refused : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
-
-std::string num(double x) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%.6g", x);
-  return b;
-}
 
 // Plant integrator with preallocated workspace.
 struct Plant {
@@ -166,25 +161,25 @@ void check_samples(const Args& a, const Table2D& tr, int ct) {
     for (Eigen::Index c = 0; c < tr.data.cols(); ++c)
       if (!std::isfinite(tr.data(k, c)))
         throw Refused("trajectory " + a.trajectory_id + ": " + tr.columns[c] + " = " +
-                      num(tr.data(k, c)) + " at row " + std::to_string(k) +
+                      num_text(tr.data(k, c)) + " at row " + std::to_string(k) +
                       ": every value must be finite");
   const double t0 = tr.data(0, ct), t1 = tr.data(N - 1, ct), dt = (t1 - t0) / double(N - 1);
   if (!(t1 - t0 <= a.max_duration))
-    throw Refused("trajectory " + a.trajectory_id + " lasts " + num(t1 - t0) +
-                  " s, above --max-duration " + num(a.max_duration) + " s");
+    throw Refused("trajectory " + a.trajectory_id + " lasts " + num_text(t1 - t0) +
+                  " s, above --max-duration " + num_text(a.max_duration) + " s");
   for (Eigen::Index k = 1; k < N; ++k) {
     const double h = tr.data(k, ct) - tr.data(k - 1, ct);
     if (!(h > 0) || std::abs(h - dt) > 1e-6 * dt)
       throw Refused("trajectory " + a.trajectory_id + ": the time step at row " +
-                    std::to_string(k) + " is " + num(h) + " s; the samples must be uniform at " +
-                    num(dt) + " s (" + num(1 / dt) + " Hz)");
+                    std::to_string(k) + " is " + num_text(h) +
+                    " s; the samples must be uniform at " + num_text(dt) + " s (" +
+                    num_text(1 / dt) + " Hz)");
   }
   if (a.expect_rate > 0 && std::abs(1 / dt - a.expect_rate) > 1e-6 * a.expect_rate)
-    throw Refused("trajectory " + a.trajectory_id + " is sampled at " + num(1 / dt) +
-                  " Hz, not at --expect-rate " + num(a.expect_rate) + " Hz");
+    throw Refused("trajectory " + a.trajectory_id + " is sampled at " + num_text(1 / dt) +
+                  " Hz, not at --expect-rate " + num_text(a.expect_rate) + " Hz");
 }
 
-// Inputs and their rates within the configured limits.
 // The bound on each input: --max-input, and the model's actuator_saturation limit where it has one.
 std::vector<double> input_bounds(const Args& a, const Model& m) {
   const InputEffects ie = input_effects(m.effect_list(), m);
@@ -194,10 +189,11 @@ std::vector<double> input_bounds(const Args& a, const Model& m) {
 }
 
 std::string bound_text(const Args& a, double bound) {
-  return bound < a.max_input ? "the model's actuator_saturation limit " + num(bound)
-                             : "--max-input " + num(bound);
+  return bound < a.max_input ? "the model's actuator_saturation limit " + num_text(bound)
+                             : "--max-input " + num_text(bound);
 }
 
+// Inputs and their rates within the bounds.
 void check_inputs(const Args& a, const Table2D& tr, const std::vector<int>& cu, const Model& m,
                   double dt) {
   const std::vector<double> bound = input_bounds(a, m);
@@ -206,13 +202,13 @@ void check_inputs(const Args& a, const Table2D& tr, const std::vector<int>& cu, 
     Eigen::Index k = 0;
     if (u.cwiseAbs().maxCoeff(&k) > bound[i] * (1 + 1e-12))
       throw Refused("trajectory " + a.trajectory_id + ": input " + m.inputs()[i] + " = " +
-                    num(u[k]) + " at row " + std::to_string(k) + ", above " +
+                    num_text(u[k]) + " at row " + std::to_string(k) + ", above " +
                     bound_text(a, bound[i]));
     for (k = 1; k < u.size(); ++k)
       if (std::abs(u[k] - u[k - 1]) / dt > a.max_input_rate)
         throw Refused("trajectory " + a.trajectory_id + ": input " + m.inputs()[i] +
-                      " changes at " + num((u[k] - u[k - 1]) / dt) + " /s at row " +
-                      std::to_string(k) + ", above --max-input-rate " + num(a.max_input_rate));
+                      " changes at " + num_text((u[k] - u[k - 1]) / dt) + " /s at row " +
+                      std::to_string(k) + ", above --max-input-rate " + num_text(a.max_input_rate));
   }
 }
 
@@ -255,9 +251,9 @@ void check_equations(const Args& a, const Table2D& tr, const Model& m, const std
     throw Refused("trajectory " + a.trajectory_id +
                   " does not satisfy the equations of motion of "
                   "--model " +
-                  a.model + ": residual " + num(worst) + " at t = " + num(worst_t) + " s, " +
-                  num(worst / scale) + " of the force scale " + num(scale) +
-                  " (above --max-residual " + num(a.max_residual) +
+                  a.model + ": residual " + num_text(worst) + " at t = " + num_text(worst_t) +
+                  " s, " + num_text(worst / scale) + " of the force scale " + num_text(scale) +
+                  " (above --max-residual " + num_text(a.max_residual) +
                   "): scaled inputs, or computed for another model?");
 }
 
@@ -365,7 +361,7 @@ int run(const Args& a) {
   for (int i = 0; i < nu; ++i)
     if (!std::isfinite(kp[i]) || !std::isfinite(kd[i]))
       throw Refused("the gains of input " + model->inputs()[i] + " are not finite (kp " +
-                    num(kp[i]) + ", kd " + num(kd[i]) + ")");
+                    num_text(kp[i]) + ", kd " + num_text(kd[i]) + ")");
   check_inputs(a, tr, cu, *model, dt_tr);
   check_equations(a, tr, *model, msg.method(), ct, cu, dt_tr);
   // Divergence guard: the collocated coordinates must stay within this of their references.
@@ -441,10 +437,11 @@ int run(const Args& a) {
   if (stopped_at >= 0) {
     const int i = stop_reason_input;
     const double tk = t0 + double(stopped_at) * period;
-    stop_reason = "divergence guard at t = " + num(tk) + " s (tick " + std::to_string(stopped_at) +
-                  "): input " + model->inputs()[i] + " = " + num(stop_value) + ", coordinate " +
-                  plant_model->coordinates()[jq[i]] + " = " + num(P.q[jq[i]]) +
-                  " (tracking bound " + num(guard[i]) + ", input bound " + num(a.max_input) +
+    stop_reason = "divergence guard at t = " + num_text(tk) + " s (tick " +
+                  std::to_string(stopped_at) + "): input " + model->inputs()[i] + " = " +
+                  num_text(stop_value) + ", coordinate " + plant_model->coordinates()[jq[i]] +
+                  " = " + num_text(P.q[jq[i]]) + " (tracking bound " + num_text(guard[i]) +
+                  ", input bound " + num_text(a.max_input) +
                   "); inputs set to zero and the playback stopped";
   }
   timespec end;

@@ -8,17 +8,12 @@
 #include <sstream>
 
 #include "problems/errors.hpp"
+#include "problems/text.hpp"
 
 namespace flexinv {
 
 namespace {
 ResourceLimits g_limits;
-
-std::string number(double x) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%.6g", x);
-  return b;
-}
 }  // namespace
 
 const ResourceLimits& resource_limits() { return g_limits; }
@@ -37,14 +32,14 @@ long long checked_count(double count, double minimum, double limit, const std::s
                         const std::string& where, const std::string& raise) {
   if (!std::isfinite(count))
     throw InputError(where + ": gives a number of " + what + " that is not finite (" +
-                     number(count) + "); at most " + number(limit) + " are allowed (" + raise +
+                     num_text(count) + "); at most " + num_text(limit) + " are allowed (" + raise +
                      ")");
   if (count > limit)
-    throw InputError(where + ": gives " + number(count) + " " + what + "; at most " +
-                     number(limit) + " are allowed (" + raise + ")");
+    throw InputError(where + ": gives " + num_text(count) + " " + what + "; at most " +
+                     num_text(limit) + " are allowed (" + raise + ")");
   if (count < minimum)
-    throw InputError(where + ": gives " + number(count) + " " + what + "; at least " +
-                     number(minimum) + " are needed (" + raise + ")");
+    throw InputError(where + ": gives " + num_text(count) + " " + what + "; at least " +
+                     num_text(minimum) + " are needed (" + raise + ")");
   return static_cast<long long>(count);
 }
 

@@ -150,13 +150,10 @@ RequestParts request_parts(const Field& root) {
     std::filesystem::path f(path["file"].Scalar());
     if (f.is_relative() && !root.file().empty() && root.file()[0] != '<')
       path["file"] = std::filesystem::absolute(dir / f).lexically_normal().string();
-    std::string why;
-    const std::string name = path["file"].Scalar();
-    if (bounded_regular_file(name, resource_limits().max_csv_bytes, why)) {
-      try {
-        path["data"] = read_bounded_file(name, resource_limits().max_csv_bytes, "CSV");
-      } catch (const InputError&) {
-      }
+    try {
+      path["data"] =
+          read_bounded_file(path["file"].Scalar(), resource_limits().max_csv_bytes, "CSV");
+    } catch (const InputError&) {  // (the parser says why, naming the field)
     }
   }
   YAML::Emitter pe;

@@ -369,10 +369,14 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           return;
         }
       }
-      if (poison.count(hash))
-        throw InputError("request " + m.request_id() + ": an identical request (hash " +
-                         hash.substr(0, 12) + ") ended a worker of server " + id +
-                         " abnormally before (" + poison[hash] + "); it is refused");
+      {
+        std::lock_guard<std::mutex> lk(mu);
+        const auto p = poison.find(hash);
+        if (p != poison.end())
+          throw InputError("request " + m.request_id() + ": an identical request (hash " +
+                           hash.substr(0, 12) + ") ended a worker of server " + id +
+                           " abnormally before (" + p->second + "); it is refused");
+      }
       Request req = load_request_parts(parts, "request " + m.request_id(), &models);
       if (model_name.empty()) model_name = req.model->name();
       const double limit = m.time_limit_s() > 0 ? m.time_limit_s()
@@ -400,17 +404,11 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           std::lock_guard<std::mutex> lk(mu);
           poison[hash] = res.message;
         }
-        reply_error(m, "failed",
-                    res.message + "; server " + id +
-                        " goes on, and refuses this request from now on (it is not re-sent)",
-                    j.client_prefix);
-        return;
+        res.status = "failed";
+        res.message +=
+            "; server " + id + " goes on, and refuses this request from now on (it is not re-sent)";
       }
-      if (res.status == "cancelled" || res.status == "timeout")
-        throw CancelledError(res.message, res.status == "timeout");
-      if (res.status == "invalid") throw InputError(res.message);
-      if (res.status == "infeasible") throw InfeasibleError(res.message);
-      if (res.status != "solved") throw std::runtime_error(res.message);
+      if (res.status != "solved") return reply_outcome(m, res, j.client_prefix);
       r.status(res.summary.status());
       r.message(res.summary.message);
       to_msg(res.summary, r.summary());
@@ -434,26 +432,24 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       log("request " + m.request_id() + " from " + m.client_id() + ": " + r.status() + " (" +
           std::to_string(std::chrono::duration<double, std::milli>(Clock::now() - t0).count()) +
           " ms)");
-    } catch (const InputError& e) {
-      reply_error(m, "invalid", e.what(), j.client_prefix);
-    } catch (const InfeasibleError& e) {
-      reply_error(m, "infeasible", e.what(), j.client_prefix);
-    } catch (const CancelledError& e) {
-      bool shutting;
-      {
-        std::lock_guard<std::mutex> lk(mu);
-        shutting = stopping;
-      }
-      reply_error(
-          m,
-          e.timed_out() ? "timeout"
-          : shutting    ? "shutdown"
-                        : "cancelled",
-          shutting && !e.timed_out() ? "server " + id + " shut down during the solve" : e.what(),
-          j.client_prefix);
-    } catch (const std::exception& e) {
-      reply_error(m, "failed", std::string("internal error: ") + e.what(), j.client_prefix);
+    } catch (...) {  // the request's own errors (parsing, checks, the store)
+      reply_outcome(m, outcome_of(std::current_exception(), resource_limits().memory_bytes),
+                    j.client_prefix);
     }
+  }
+
+  // An error reply from an outcome; a cancellation during shutdown is answered "shutdown".
+  void reply_outcome(const flexinv_msgs::Request& m, const WorkerOutcome& o,
+                     const std::string& prefix) {
+    bool shutting;
+    {
+      std::lock_guard<std::mutex> lk(mu);
+      shutting = stopping;
+    }
+    if (o.status == "cancelled" && shutting)
+      reply_error(m, "shutdown", "server " + id + " shut down during the solve", prefix);
+    else
+      reply_error(m, o.status, o.message, prefix);
   }
 
   void publish_status(bool shutting_down) {

@@ -98,16 +98,13 @@ void set_address_space_limit(double extra_bytes) {
   setrlimit(RLIMIT_AS, &rl);
 }
 
-// A solve run in this process, every exception mapped to its status.
-WorkerOutcome solve_here(const Request& req, const SolveControl& ctl, double memory_bytes) {
+}  // namespace
+
+WorkerOutcome outcome_of(std::exception_ptr error, double memory_bytes) {
   WorkerOutcome o;
+  o.status = "failed";
   try {
-    InversionResult res = invert(req, ctl);
-    o.status = "solved";
-    o.summary = res.summary;
-    o.message = res.summary.message;
-    o.table = table_of(res.trajectory);
-    return o;
+    std::rethrow_exception(error);
   } catch (const InputError& e) {
     o.status = "invalid", o.message = e.what();
   } catch (const InfeasibleError& e) {
@@ -115,15 +112,31 @@ WorkerOutcome solve_here(const Request& req, const SolveControl& ctl, double mem
   } catch (const CancelledError& e) {
     o.status = e.timed_out() ? "timeout" : "cancelled", o.message = e.what();
   } catch (const std::bad_alloc&) {
-    o.status = "failed";
     o.message = "the solve needed more memory than its budget of " + format_bytes(memory_bytes) +
                 " (raise it with --memory-budget)";
   } catch (const std::exception& e) {
-    o.status = "failed", o.message = std::string("internal error: ") + e.what();
+    o.message = std::string("internal error: ") + e.what();
   } catch (...) {
-    o.status = "failed", o.message = "internal error: an unknown exception";
+    o.message = "internal error: an unknown exception";
   }
   return o;
+}
+
+namespace {
+
+// A solve run in this process.
+WorkerOutcome solve_here(const Request& req, const SolveControl& ctl, double memory_bytes) {
+  try {
+    InversionResult res = invert(req, ctl);
+    WorkerOutcome o;
+    o.status = "solved";
+    o.summary = res.summary;
+    o.message = res.summary.message;
+    o.table = table_of(res.trajectory);
+    return o;
+  } catch (...) {
+    return outcome_of(std::current_exception(), memory_bytes);
+  }
 }
 
 // The child: solve, answer, exit without running any destructor of the parent's objects.

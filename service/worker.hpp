@@ -8,6 +8,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <exception>
 #include <functional>
 #include <string>
 
@@ -18,9 +19,10 @@
 namespace flexinv::service {
 
 struct WorkerOutcome {
-  /// "solved" (summary and table are set: the Summary says whether it is usable), "invalid",
-  /// "infeasible", "timeout", "cancelled", or "crashed" (the worker ended without an answer:
-  /// `message` says how, e.g. "ended by signal 11 (Segmentation fault)").
+  /// "solved" (summary and table are set: the Summary says whether it is usable); a reply
+  /// status: "invalid", "infeasible", "timeout", "cancelled", "failed" (message complete); or
+  /// "crashed" (the worker ended without an answer: `message` says how, e.g. "the solve ended its
+  /// worker process by signal 11 (Segmentation fault)").
   std::string status;
   std::string message;
   Summary summary;
@@ -33,6 +35,11 @@ struct WorkerControl {
   std::function<void(const std::string& stage, double fraction)> progress;
   double memory_bytes = 0;  ///< address space granted beyond the fork's, 0 = unlimited
 };
+
+/// The outcome of a thrown exception (InputError → "invalid", InfeasibleError → "infeasible",
+/// CancelledError → "timeout"/"cancelled", bad_alloc and the rest → "failed"): the one mapping
+/// of errors to reply statuses, for the worker and for the server's own parsing.
+WorkerOutcome outcome_of(std::exception_ptr error, double memory_bytes);
 
 /// Inverts `req` in a forked child; never throws for anything the child does.
 WorkerOutcome solve_in_worker(const Request& req, const WorkerControl& control);

@@ -19,6 +19,7 @@
 #include "service/bus.hpp"
 #include "service/client.hpp"
 #include "service/codec.hpp"
+#include "service/worker.hpp"
 #include "service_support.hpp"
 #include "solvers/inversion/invert.hpp"
 
@@ -179,6 +180,35 @@ TEST(Hostile, DiagnoseBlocksAndDegenerateGridsAndNonFiniteResultsAreErrors) {
        {"huge.csv: row 3: a value of 1e+308", "a measurement can have"}},
   };
   for (const Case& c : cases) expect_refused(c, dir);
+}
+
+// The worker process (service/worker.hpp) against the solve in this thread: the same result bit
+// for bit, and an address space limited to the budget.
+TEST(Worker, SolvesAsTheThreadDoesAndFailsBeyondItsMemoryBudgetNamingIt) {
+  // 200 001 samples: 27 MB a copy of the trajectory, far beyond a budget of 4 MiB (the budget
+  // bounds the address space the worker adds to its fork: memory the server's heap already has
+  // free is not counted, so this runs first)
+  const Request big = load_request_text("model: " + ex("models/temsrad_arm.yaml") +
+                                            "\nmethod: rigid\noutput: theta_tip\npath: {type: "
+                                            "rest_to_rest, start: [0], end: [0.5], duration: 10}"
+                                            "\nsample_rate: 20000\noptions: {replay: false}\n",
+                                        "<big>");
+  WorkerControl c;
+  c.deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  c.memory_bytes = 4.0 * 1024 * 1024;
+  const WorkerOutcome tight = solve_in_worker(big, c);
+  EXPECT_EQ(tight.status, "failed") << tight.message;
+  EXPECT_NE(tight.message.find("the solve needed more memory than its budget of 4 MiB"),
+            std::string::npos)
+      << tight.message;
+  const Request req = load_request_file(ex("requests/temsrad_rigid.yaml"));
+  c.memory_bytes = 1024.0 * 1024 * 1024;
+  const WorkerOutcome in_worker = solve_in_worker(req, c), here = solve_in_thread(req, c);
+  ASSERT_EQ(in_worker.status, "solved") << in_worker.message;
+  ASSERT_EQ(here.status, "solved") << here.message;
+  EXPECT_EQ(in_worker.table.columns, here.table.columns);
+  EXPECT_EQ(in_worker.table.data, here.table.data);
+  EXPECT_EQ(in_worker.summary.path_error_max, here.summary.path_error_max);
 }
 
 namespace {
@@ -512,8 +542,8 @@ TEST(Controller, RefusesEachKindOfBadTrajectoryAndTheGuardStopsADivergingOne) {
     t.trajectory_id("saturated");
     t.model_hash(model_hash(text));
     pub.publish(t);
-    Process p({kController, "--domain", std::to_string(dom), "--trajectory", "saturated",
-               "--model", sat, "--wait", "30"},
+    Process p({kController, "--domain", std::to_string(dom), "--trajectory", "saturated", "--model",
+               sat, "--wait", "30"},
               dir + "/saturated.log");
     EXPECT_EQ(p.wait(60), 3) << p.output();
     EXPECT_NE(p.output().find("above the model's actuator_saturation limit 1e-06"),

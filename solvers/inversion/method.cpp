@@ -12,8 +12,11 @@
 namespace flexinv {
 
 namespace {
-// Peak copies of a trajectory row: the method's own arrays, the Trajectory, its table, the
-// replay's, and on the service the reply message and its serialisation (measured: bench/README).
+// Peak memory per sample in trajectory rows (t, inputs, coordinates, velocities, sensors).
+// Measured (peak RSS of `flexinv solve -o` minus the process's own, TEMSRAD link, 200 001
+// samples): rigid 2.0, dae 2.5, bvp 3.4 rows; the service adds the reply message and its
+// serialisation (~2 rows). 12 leaves room for the collocation of nonlinear bvp models, which
+// was not measured.
 constexpr double kRowCopies = 12;
 }  // namespace
 
