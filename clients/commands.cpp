@@ -96,11 +96,8 @@ int run_modes(const ModesArgs& a) {
     json jm = json::array();
     for (size_t i = 0; i < modes.size(); ++i) {
       const ModeInfo& m = modes[i];
-      json e = {{"mode", i + 1},
-                {"frequency_hz", m.freq_hz},
-                {"damping_ratio", m.damping_ratio},
-                {"rigid", m.rigid},
-                {"unstable", m.unstable}};
+      json e = {{"mode", i + 1},    {"frequency_hz", m.freq_hz}, {"damping_ratio", m.damping_ratio},
+                {"rigid", m.rigid}, {"unstable", m.unstable},    {"overdamped", m.overdamped}};
       if (m.unstable) e["growth_rate"] = m.growth_rate;
       for (int s = 0; s < model->ny(); ++s)
         if (model->sensors()[s].level == Level::position)
@@ -155,7 +152,7 @@ int run_modes(const ModesArgs& a) {
         if (m.unstable)
           std::printf("  (unstable at this pose: growth rate %.4g 1/s)\n", m.growth_rate);
         else
-          std::printf("%s\n", m.rigid ? "  (rigid)" : "");
+          std::printf("%s\n", m.rigid ? "  (rigid)" : m.overdamped ? "  (overdamped)" : "");
       }
       if (!warning.empty()) std::printf("WARNING: %s\n", warning.c_str());
     }

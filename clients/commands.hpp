@@ -39,8 +39,9 @@ struct DiagnoseArgs {
   bool json = false, quiet = false;
   int window = 31;   ///< Savitzky–Golay window of the driven coordinates [samples]
   double block = 0;  ///< diagnose: fit/score block length [s], 0 = automatic
-  double min_improvement = 0.2;
-  double t_from = -1e300, t_to = 1e300;  ///< validate: scored window [s]
+  double min_explained = 0.3;
+  int folds = 5;
+  double t_from = -1e300, t_to = 1e300;  ///< the part of the recording used [s]
 };
 
 struct ServeArgs {

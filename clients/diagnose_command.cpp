@@ -54,24 +54,43 @@ json pairs_json(const std::vector<std::pair<std::string, double>>& p) {
 }
 
 json split_json(const Diagnosis& d) {
-  json f = json::array(), s = json::array();
-  for (const auto& [a, b] : d.fit_blocks) f.push_back({a, b});
-  for (const auto& [a, b] : d.score_blocks) s.push_back({a, b});
-  return {{"fit_blocks", f}, {"score_blocks", s}};
+  json b = json::array();
+  for (const Block& x : d.blocks) b.push_back({x.from, x.to, x.fold});
+  return {{"folds", d.folds}, {"blocks", b}};
+}
+
+json channel_evidence_json(const ChannelEvidence& e) {
+  return {{"channel", e.channel},
+          {"unit", e.unit},
+          {"rms_floor", finite(std::sqrt(e.floor))},
+          {"rms_before", finite(std::sqrt(e.before))},
+          {"rms_after", finite(std::sqrt(std::max(e.after, 0.0)))},
+          {"explained", finite(e.explained)},
+          {"folds_better", e.folds_better},
+          {"evidence", e.evidence},
+          {"harmed", e.harmed}};
 }
 
 json finding_json(const Finding& f) {
   json j = {{"effect", f.effect},
+            {"label", finding_label(f)},
             {"parameters", pairs_json(f.parameters)},
             {"uncertainty", pairs_json(f.uncertainty)},
             {"fixed", f.fixed},
             {"score_fit", finite(f.score_fit)},
             {"score_after", finite(f.score_after)},
             {"improvement", finite(f.improvement)},
+            {"explained", finite(f.explained)},
             {"ranked", finite(f.ranked)},
+            {"cross_validated", f.cross_validated},
+            {"fold_explained", f.fold_explained},
+            {"channels", json::array()},
+            {"flags", f.flags},
+            {"refitted", pairs_json(f.refitted)},
             {"evaluations", f.evaluations},
             {"evidence", f.evidence}};
-  if (!f.target.empty()) j[f.effect == "sensor_offset" ? "sensor" : "input"] = f.target;
+  for (const ChannelEvidence& e : f.channels) j["channels"].push_back(channel_evidence_json(e));
+  if (!f.target.empty()) j[f.effect.rfind("sensor_", 0) == 0 ? "sensor" : "input"] = f.target;
   return j;
 }
 
@@ -86,9 +105,14 @@ std::vector<double> thin(const Vec& x, Eigen::Index step) {
 json diagnosis_json(const Diagnosis& d) {
   json fs = json::array();
   for (const auto& f : d.findings) fs.push_back(finding_json(f));
+  json floor = json::object();
+  for (size_t i = 0; i < d.noise_floor.size() && i < d.baseline.channels.size(); ++i)
+    floor[d.baseline.channels[i].name] = finite(std::sqrt(d.noise_floor[i]));
   return {{"split", split_json(d)},
+          {"noise_floor_rms", floor},
           {"findings", fs},
           {"verdict", d.verdict},
+          {"evidence_channels", d.evidence_channels},
           {"verdict_reason", d.verdict_reason}};
 }
 
@@ -114,11 +138,13 @@ json report_json(const std::string& command, const std::string& model_name,
     series["model"][ch.name] = thin(ch.model, step);
     Spectrum sm = welch(ch.measured, rate, seg);
     Spectrum sr = welch(Vec(ch.measured - ch.model), rate, seg);
-    if (f.empty()) f.assign(sm.f.data(), sm.f.data() + sm.f.size());
-    spectra["measured"][ch.name] =
-        std::vector<double>(sm.amplitude.data(), sm.amplitude.data() + sm.amplitude.size());
-    spectra["residual"][ch.name] =
-        std::vector<double>(sr.amplitude.data(), sr.amplitude.data() + sr.amplitude.size());
+    // From the first bin above 0 Hz: the report's frequency axis is logarithmic.
+    auto from1 = [](const Vec& x) {
+      return std::vector<double>(x.data() + 1, x.data() + x.size());
+    };
+    if (f.empty()) f = from1(sm.f);
+    spectra["measured"][ch.name] = from1(sm.amplitude);
+    spectra["residual"][ch.name] = from1(sr.amplitude);
     json pk = json::array();
     for (const Peak& p : residual_peaks(Vec(ch.measured - ch.model), rate))  // as the diagnosis
       pk.push_back({{"f_hz", p.f_hz}, {"amplitude", p.amplitude}});
@@ -203,8 +229,6 @@ ValidateOptions validate_options(const DiagnoseArgs& a) {
     throw InputError("--window " + std::to_string(a.window) +
                      ": expected an odd number of samples >= 5");
   o.smoothing_window = a.window;
-  o.t_from = a.t_from;
-  o.t_to = a.t_to;
   return o;
 }
 
@@ -213,7 +237,7 @@ ValidateOptions validate_options(const DiagnoseArgs& a) {
 int run_validate(const DiagnoseArgs& a) {
   return guarded([&] {
     auto model = load_model_file(a.model);
-    Measurement data = load_measurement(a.data, *model);
+    const Measurement data = time_window(load_measurement(a.data, *model), a.t_from, a.t_to);
     ValidateOptions o = validate_options(a);
     Validation v = validate(*model, data, o);
     if (!a.report.empty())
@@ -242,11 +266,12 @@ int run_diagnose(const DiagnoseArgs& a) {
   return guarded([&] {
     const std::string text = read_text_file(a.model);
     auto model = load_model_text(text, a.model);
-    Measurement data = load_measurement(a.data, *model);
+    const Measurement data = time_window(load_measurement(a.data, *model), a.t_from, a.t_to);
     DiagnoseOptions o;
     o.validate = validate_options(a);
     o.block = a.block;
-    o.min_improvement = a.min_improvement;
+    o.folds = a.folds;
+    o.min_explained = a.min_explained;
     if (!a.quiet)
       o.progress = [](const std::string& s) { std::fprintf(stderr, "%s\n", s.c_str()); };
     Diagnosis d = diagnose(text, a.model, data, o);
@@ -274,12 +299,15 @@ int run_diagnose(const DiagnoseArgs& a) {
       if (!applied.empty()) j["applied"] = applied;
       std::cout << j.dump(2) << "\n";
     } else {
-      std::printf("diagnose: %s vs %s; fitted on %zu blocks of %.3g s, scored on the %zu between\n",
-                  a.model.c_str(), a.data.c_str(), d.fit_blocks.size(),
-                  d.fit_blocks.front().second - d.fit_blocks.front().first, d.score_blocks.size());
-      print_validation(d.baseline, "the score blocks");
-      std::printf("\n%-4s %-32s %10s %12s  %s\n", "rank", "effect", "score", "improvement",
-                  "parameters");
+      std::printf("diagnose: %s vs %s; %zu blocks of %.3g s in %d folds, each held out once\n",
+                  a.model.c_str(), a.data.c_str(), d.blocks.size(),
+                  d.blocks.empty() ? 0.0 : d.blocks.front().to - d.blocks.front().from, d.folds);
+      print_validation(d.baseline, "the whole record");
+      std::printf("noise floor (RMS):");
+      for (size_t i = 0; i < d.noise_floor.size(); ++i)
+        std::printf(" %s %.3g", d.baseline.channels[i].name.c_str(), std::sqrt(d.noise_floor[i]));
+      std::printf("\n\n%-4s %-32s %10s %10s %4s  %s\n", "rank", "effect", "score", "explained",
+                  "cv", "parameters");
       int k = 0;
       for (const auto& f : d.findings) {
         std::string ps;
@@ -289,9 +317,15 @@ int run_diagnose(const DiagnoseArgs& a) {
                         f.parameters[i].second);
           ps += b;
         }
-        const std::string name = f.target.empty() ? f.effect : f.effect + " (" + f.target + ")";
-        std::printf("%-4d %-32s %10.4f %11.1f%%  %s\n", ++k, name.c_str(), f.score_after,
-                    100 * f.improvement, ps.c_str());
+        const std::string name = finding_label(f);
+        std::string where;
+        for (const ChannelEvidence& e : f.channels)
+          if (e.explained > 0 && (where.empty() || e.evidence)) where = " [" + e.channel + "]";
+        std::printf("%-4d %-32s %10.4f %9.1f%% %4s  %s%s\n", ++k, name.c_str(), f.score_after,
+                    100 * f.explained, f.cross_validated ? "yes" : "-", ps.c_str(), where.c_str());
+        for (const std::string& fl : f.flags) std::printf("       ! %s\n", fl.c_str());
+        for (const auto& [name, value] : f.refitted)
+          std::printf("       refitted with it: %s = %.4g\n", name.c_str(), value);
       }
       std::printf("\nverdict: %s\n  %s\n", d.verdict.c_str(), d.verdict_reason.c_str());
       if (!applied.empty()) std::printf("%s\n", applied.c_str());

@@ -96,15 +96,21 @@ int main(int argc, char** argv) {
                     "Savitzky-Golay window for the measured hub motion [samples, odd]")
         ->capture_default_str();
   }
-  val->add_option("--from", va.t_from, "score from this time on [s] (default: the start)");
-  val->add_option("--to", va.t_to, "score up to this time [s] (default: the end)");
+  for (auto [sub, args] : {std::pair{val, &va}, std::pair{dia, &da}}) {
+    sub->add_option("--from", args->t_from,
+                    "use the recording from this time on [s] (default: its start)");
+    sub->add_option("--to", args->t_to, "use the recording up to this time [s] (default: its end)");
+  }
   dia->add_option("--apply", da.apply, "write the model with the top finding added");
-  dia->add_option(
-         "--block", da.block,
-         "fit on even, score on odd blocks of this length [s] (default: max(1 s, record/10))")
+  dia->add_option("--block", da.block,
+                  "length of the cross-validation blocks [s] (default: record/50, >= 0.2 s)")
       ->check(CLI::NonNegativeNumber);
-  dia->add_option("--min-improvement", da.min_improvement,
-                  "held-out improvement the verdict needs, after the parameter penalty")
+  dia->add_option("--folds", da.folds, "folds of the cross-validation (block b in fold b mod K)")
+      ->capture_default_str()
+      ->check(CLI::Range(2, 20));
+  dia->add_option("--min-explained", da.min_explained,
+                  "share of a channel's residual above its noise floor that the verdict needs "
+                  "removed, held out")
       ->capture_default_str();
   dia->add_flag("-q,--quiet", da.quiet, "no progress lines on stderr");
 

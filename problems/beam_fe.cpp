@@ -109,6 +109,22 @@ Eigen::VectorXd BeamFE::clamped_frequencies(const BeamAttachments& att) const {
   return es.eigenvalues().cwiseMax(0.0).cwiseSqrt();
 }
 
+namespace {
+/// Columns i of the eigenvectors `first`.. normalised to φᵀ M_ww φ = ρL, tip deflection positive.
+Eigen::MatrixXd normalised_shapes(const Eigen::MatrixXd& vectors, int first, int nm, int n,
+                                  const Eigen::MatrixXd& Mww, const Eigen::RowVectorXd& NL,
+                                  double rhoL) {
+  Eigen::MatrixXd shapes(n, nm);
+  for (int i = 0; i < nm; ++i) {
+    Eigen::VectorXd phi = vectors.col(first + i).tail(n);
+    double s = std::sqrt(rhoL / phi.dot(Mww * phi));
+    if (NL.dot(phi) < 0) s = -s;
+    shapes.col(i) = s * phi;
+  }
+  return shapes;
+}
+}  // namespace
+
 Eigen::MatrixXd BeamFE::pinned_mode_shapes(const BeamAttachments& att, int nm,
                                            Eigen::VectorXd* omega) const {
   const int n = ndof();
@@ -116,16 +132,20 @@ Eigen::MatrixXd BeamFE::pinned_mode_shapes(const BeamAttachments& att, int nm,
   Eigen::MatrixXd M, K;
   pinned_matrices(att, M, K);
   Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> es(K, M);
-  Eigen::MatrixXd shapes(n, nm);
-  Eigen::RowVectorXd NL = shape(p_.L, 0);
-  for (int i = 0; i < nm; ++i) {
-    Eigen::VectorXd phi = es.eigenvectors().col(i + 1).tail(n);
-    double s = std::sqrt(p_.rho * p_.L / phi.dot(Mww_ * phi));
-    if (NL.dot(phi) < 0) s = -s;
-    shapes.col(i) = s * phi;
-  }
   if (omega) *omega = es.eigenvalues().segment(1, nm).cwiseMax(0.0).cwiseSqrt();
-  return shapes;
+  return normalised_shapes(es.eigenvectors(), 1, nm, n, Mww_, shape(p_.L, 0), p_.rho * p_.L);
+}
+
+Eigen::MatrixXd BeamFE::clamped_mode_shapes(const BeamAttachments& att, int nm,
+                                            Eigen::VectorXd* omega) const {
+  const int n = ndof();
+  if (nm < 1 || nm > n) throw std::invalid_argument("clamped_mode_shapes: bad mode count");
+  Eigen::MatrixXd M, K;
+  pinned_matrices(att, M, K);
+  Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> es(K.bottomRightCorner(n, n),
+                                                               M.bottomRightCorner(n, n));
+  if (omega) *omega = es.eigenvalues().head(nm).cwiseMax(0.0).cwiseSqrt();
+  return normalised_shapes(es.eigenvectors(), 0, nm, n, Mww_, shape(p_.L, 0), p_.rho * p_.L);
 }
 
 }  // namespace flexinv

@@ -67,6 +67,10 @@ class BeamFE {
   /// sign chosen so that the tip deflection is positive. `omega` receives the frequencies [rad/s].
   Eigen::MatrixXd pinned_mode_shapes(const BeamAttachments& att, int n,
                                      Eigen::VectorXd* omega = nullptr) const;
+  /// The same for the beam clamped at x = 0 (tip attachments kept; J_hub plays no part): the
+  /// cantilever's shapes, whose root curvature is that of a link on a joint held by its drive.
+  Eigen::MatrixXd clamped_mode_shapes(const BeamAttachments& att, int n,
+                                      Eigen::VectorXd* omega = nullptr) const;
 
  private:
   BeamProperties p_;

@@ -20,6 +20,7 @@
 //                     link's beam, an elastic joint's spring), force K q, deflection s = c q:
 //                     K q → (1 + κ s²) K q  [κ in 1/m² for the beam's tip deflection w(L), 1/rad²
 //                     for a joint's θ_m/G − θ]. Hardening κ > 0, softening κ < 0.
+//   sensor_gain       y_s ← gain · y_s (calibration), before any offset.
 //   sensor_offset     y_s += offset.
 //   backlash          one more coordinate, the motor angle θ_m with inertia J_motor, on the other
 //                     side of a gear gap of total width w: J_m θ̈_m = u − τ_g, and the joint gets
@@ -30,6 +31,7 @@
 // Effects on the input signal (InputEffects), applied before the model sees the input:
 //   input_delay          τ_applied(t) = u(t − d).
 //   actuator_saturation  τ_applied = clamp(u, −limit, +limit).
+//   input_gain           τ_applied = gain · u (actuator constant).
 // A wrong physical parameter is not an effect: the diagnosis corrects it through the model's
 // parameters (Model::with_parameters).
 //
@@ -98,9 +100,10 @@ void check_effects(std::vector<EffectSpec>& effects, const Model& base);
 struct InputEffects {
   std::vector<double> delay;  ///< [s] per input, 0 if none
   std::vector<double> limit;  ///< per input, +inf if none
+  std::vector<double> gain;   ///< per input, 1 if none
   bool empty() const;
   /// Applied input for commanded samples u (rows × nu) at times t: delay by interpolation (the
-  /// first sample is held before the record starts), then saturation.
+  /// first sample is held before the record starts), then saturation, then gain.
   Mat apply(const Vec& t, const Mat& u) const;
   /// Commanded input that produces the required (applied) input: u_cmd(t) = u(t + d), the last
   /// sample held. Throws InfeasibleError naming the input, value and time where |u| > limit.

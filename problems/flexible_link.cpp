@@ -163,8 +163,8 @@ std::vector<TruncationEntry> FlexibleLink::truncation() const {
 std::vector<ModelParameter> FlexibleLink::parameters() const {
   using K = ModelParameter::Kind;
   const double inf = std::numeric_limits<double>::infinity();
-  // The diagnosis searches stiffness, hub and payload inertia within 0.4..2.5 of the nominal
-  // value, and the damping ratio up to 0.5.
+  // The diagnosis searches stiffness, hub and payload inertia over 0.1..10 of the nominal value
+  // (log scale), and the damping ratio from 0 to 0.5 (whatever the nominal ζ, also from 0).
   auto around = [](double v, double lo, double hi) {
     return v > 0 ? std::pair<double, double>(lo * v, hi * v) : std::pair<double, double>(0, 0);
   };
@@ -185,17 +185,24 @@ std::vector<ModelParameter> FlexibleLink::parameters() const {
   };
   const double z = p_.zeta;
   std::vector<ModelParameter> out = {
-      p("E", "Pa", p_.beam.E, 0, true, inf, K::stiffness, around(p_.beam.E, 0.4, 2.5)),
+      p("E", "Pa", p_.beam.E, 0, true, inf, K::stiffness, around(p_.beam.E, 0.1, 10)),
       p("I", "m^4", p_.beam.I, 0, true, inf, K::geometry, {0, 0}),
       p("rho", "kg/m", p_.beam.rho, 0, true, inf, K::mass, {0, 0}),
       p("L", "m", p_.beam.L, 0, true, inf, K::geometry, {0, 0}),
-      p("J_hub", "kg m^2", p_.J_hub, 0, false, inf, K::inertia, around(p_.J_hub, 0.4, 2.5)),
-      p("m_tip", "kg", p_.m_tip, 0, false, inf, K::mass, around(p_.m_tip, 0.4, 2.5)),
+      p("J_hub", "kg m^2", p_.J_hub, 0, false, inf, K::inertia, around(p_.J_hub, 0.1, 10)),
+      p("m_tip", "kg", p_.m_tip, 0, false, inf, K::mass, around(p_.m_tip, 0.1, 10)),
       p("J_tip", "kg m^2", p_.J_tip, 0, false, inf, K::inertia, {0, 0}),
-      p("zeta", "-", z, 0, false, 1, K::damping,
-        {std::max(0.2 * z, 1e-3), std::min(5 * z + 0.01, 0.5)}),
+      p("zeta", "-", z, 0, false, 1, K::damping, {0.0, 0.5}),
       p("h", "m", p_.h, 0, false, inf, K::geometry, {0, 0})};
   out[4].actuator_input = 0;  // the hub carries the motor
+  // Engineering solids: polymers (PE ≈ 0.5 GPa) to tungsten (411 GPa); structural damping of a
+  // bare metal or composite link stays below ζ ≈ 0.2.
+  out[0].plausible_min = 0.5e9;
+  out[0].plausible_max = 4.2e11;
+  out[0].plausible_why = "Young's modulus of engineering solids, polymers to tungsten";
+  out[7].plausible_max = 0.2;
+  out[7].plausible_min = 0;
+  out[7].plausible_why = "modal damping of a link structure";
   return out;
 }
 

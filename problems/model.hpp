@@ -99,9 +99,14 @@ struct ModelParameter {
   double min = 0, max = 0;  ///< valid range (min excluded when min_open: a value must be > min)
   bool min_open = true;
   enum class Kind { stiffness, damping, inertia, mass, geometry } kind = Kind::geometry;
-  /// Where the diagnosis searches it; empty (search_min == search_max) if it does not.
+  /// Where the diagnosis searches it; empty (search_min == search_max) if it does not. Ranges
+  /// come from physics (a damping ratio from 0; stiffness and inertia over a wide log range),
+  /// not from a small factor around the nominal value.
   double search_min = 0, search_max = 0;
   bool searched() const { return search_max > search_min; }
+  /// What real structures have (empty if unknown): a fit outside is flagged, with why.
+  double plausible_min = 0, plausible_max = 0;
+  std::string plausible_why;
   int actuator_input = -1;  ///< an inertia on the actuator side of this input (a hub), or −1
 };
 

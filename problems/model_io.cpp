@@ -338,8 +338,13 @@ void set_at(YAML::Node root, const std::string& path, double value) {
 
 std::string model_file_with(const YAML::Node& root, const Model& model,
                             const std::vector<EffectSpec>& add,
-                            const std::vector<std::pair<std::string, double>>& set) {
+                            const std::vector<std::pair<std::string, double>>& set,
+                            const std::vector<EffectSpec>& existing) {
   YAML::Node n = YAML::Clone(root);
+  if (!existing.empty()) {
+    n["effects"] = YAML::Node(YAML::NodeType::Sequence);
+    for (const EffectSpec& e : existing) n["effects"].push_back(effect_node(e));
+  }
   if (!add.empty()) {
     YAML::Node list = n["effects"];
     if (!list.IsDefined() || list.IsNull() || !list.IsSequence()) {

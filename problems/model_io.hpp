@@ -20,10 +20,12 @@ std::shared_ptr<Model> load_model_text(const std::string& text, const std::strin
 
 /// The model file `root` with `add` appended to its `effects:` list and the parameters `set`
 /// (by name, Model::parameters of `model`) written at their places, as YAML text with 10
-/// significant digits (what `flexinv diagnose --apply` writes).
+/// significant digits (what `flexinv diagnose --apply` writes). A non-empty `existing` replaces
+/// the file's own effects (the same effects, refitted).
 std::string model_file_with(const YAML::Node& root, const Model& model,
                             const std::vector<EffectSpec>& add,
-                            const std::vector<std::pair<std::string, double>>& set);
+                            const std::vector<std::pair<std::string, double>>& set,
+                            const std::vector<EffectSpec>& existing = {});
 
 /// The model types this build knows.
 const std::vector<std::string>& model_types();

@@ -2,6 +2,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
+#include <complex>
 #include <limits>
 
 namespace flexinv {
@@ -18,6 +19,21 @@ std::vector<ModeInfo> modal_analysis(const Model& model, const Vec& q) {
   const double scale = std::sqrt(std::max(lam.cwiseAbs().maxCoeff(), 1e-300));
   Mat Yq;
   model.output_jacobians(q, z, z, &Yq, nullptr, nullptr);
+  // The damped system's oscillating eigenvalues (one of each pair): a mode's damping ratio is
+  // that of the pair nearest its undamped frequency, −Re λ / |λ| (φᵀDφ / 2ω is exact only for
+  // modally damped models, and exceeds 1 where a damper on a motor meets a lightly damped link).
+  Mat A = Mat::Zero(2 * n, 2 * n);
+  A.topRightCorner(n, n).setIdentity();
+  Eigen::PartialPivLU<Mat> lu(M);
+  A.bottomLeftCorner(n, n) = -lu.solve(K);
+  A.bottomRightCorner(n, n) = -lu.solve(D);
+  std::vector<std::complex<double>> pairs;
+  if (D.norm() > 0) {
+    const Eigen::VectorXcd ev = Eigen::EigenSolver<Mat>(A, false).eigenvalues();
+    for (Eigen::Index i = 0; i < ev.size(); ++i)
+      if (ev(i).imag() > 1e-9 * std::abs(ev(i))) pairs.push_back(ev(i));
+  }
+  std::vector<bool> used(pairs.size(), false);
   std::vector<ModeInfo> out;
   for (int i = 0; i < n; ++i) {
     ModeInfo m;
@@ -30,7 +46,20 @@ std::vector<ModeInfo> modal_analysis(const Model& model, const Vec& q) {
     Eigen::Index k;
     m.shape.cwiseAbs().maxCoeff(&k);
     if (m.shape[k] < 0) m.shape = -m.shape;
-    m.damping_ratio = (m.rigid || m.unstable) ? 0.0 : m.shape.dot(D * m.shape) / (2 * w);
+    if (!m.rigid && !m.unstable && D.norm() > 0) {
+      int best = -1;
+      for (size_t k = 0; k < pairs.size(); ++k)
+        if (!used[k] && (best < 0 || std::abs(std::log(std::abs(pairs[k]) / w)) <
+                                         std::abs(std::log(std::abs(pairs[best]) / w))))
+          best = static_cast<int>(k);
+      if (best >= 0 && std::abs(std::log(std::abs(pairs[best]) / w)) < std::log(2.0)) {
+        used[best] = true;
+        m.damping_ratio = -pairs[best].real() / std::abs(pairs[best]);
+      } else {
+        m.overdamped = true;  // no oscillating pair near it: the damping suppresses the mode
+        m.damping_ratio = 1.0;
+      }
+    }
     m.sensor_values = Yq * m.shape;
     for (int s = 0; s < model.ny(); ++s)
       if (model.sensors()[s].level != Level::position)

@@ -39,7 +39,10 @@ SerialArm::SerialArm(SerialArmParams p) : p_(std::move(p)) {
     Flex& F = flex_[i];
     F.fe = std::make_shared<BeamFE>(L.beam);
     BeamAttachments att{0.0, outboard[i], i == n - 1 ? p_.payload_inertia : 0.0};
-    F.Phi = F.fe->pinned_mode_shapes(att, L.modes);
+    // Clamped-free shapes (the joint held, everything outboard at the tip): a pinned-free basis
+    // on a massless joint has no curvature at the root, so a base strain gauge read ~0, and the
+    // held-joint mode converged slowly with the mode count.
+    F.Phi = F.fe->clamped_mode_shapes(att, L.modes);
     F.m = F.fe->mass();
     F.c1 = F.fe->first_moment();
     F.J0 = F.fe->J0();

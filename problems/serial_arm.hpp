@@ -15,8 +15,9 @@
 // tests check it against nested forward-mode duals of the energies.
 //   * rigid link: mass m, centre of mass at distance c on the link axis, inertia I_c about it;
 //   * flexible link: Euler–Bernoulli beam in its floating frame (problems/beam_fe.hpp), shapes of
-//     the pinned-free beam with everything outboard lumped at its tip; terms of second order in
-//     the deflection are dropped from T (linear beam theory, no geometric stiffening);
+//     the clamped-free beam (the cantilever) with everything outboard lumped at its tip; terms of
+//     second order in the deflection are dropped from T (linear beam theory, no geometric
+//     stiffening);
 //   * elastic joint (Spong): motor rotor with inertia J_m and viscous friction B_m, gear ratio N
 //     (motor angle / link angle), spring k and damper d on the deflection θ_m/N − θ: the rotor's
 //     kinetic energy is ½ J_m θ̇_m² alone (its mass belongs to the links);

@@ -41,7 +41,15 @@ int Table::require(const std::string& name) const {
   int i = find(name);
   if (i >= 0) return i;
   throw InputError(origin + ": no column '" + name +
-                   "' (columns present: " + shown_header(columns) + ")");
+                   "' (columns present: " + shown_header(columns) + ")" + missing_hint(name));
+}
+
+std::string Table::missing_hint(const std::string& name) const {
+  if (std::find(commented_header.begin(), commented_header.end(), name) == commented_header.end())
+    return "";
+  return "; line " + std::to_string(commented_header_line) +
+         " names it but starts with '#', so it was read as a comment (numpy.savetxt writes its "
+         "header so by default): remove the '#', e.g. savetxt(..., comments='')";
 }
 
 bool read_csv_cells(const std::string& path, CsvCells& out, std::string& why) {
@@ -62,7 +70,16 @@ void parse_csv_cells(std::istream& in, CsvCells& out) {
   while (std::getline(in, line)) {
     ++lineno;
     const std::string s = trim_csv_cell(line);
-    if (s.empty() || s[0] == '#') continue;
+    if (s.empty()) continue;
+    if (s[0] == '#') {
+      if (out.header_line == 0) {
+        std::vector<std::string> names = split_csv_line(s.substr(1));
+        for (std::string& n : names) n = trim_csv_cell(n);
+        out.commented_header = std::move(names);
+        out.commented_header_line = lineno;
+      }
+      continue;
+    }
     if (out.header_line == 0) {
       out.header = split_csv_line(line);
       out.header_line = lineno;
@@ -99,6 +116,8 @@ Table read_csv(const std::string& path) {
   Table t;
   t.origin = path;
   t.columns = cells.header;
+  t.commented_header = cells.commented_header;
+  t.commented_header_line = cells.commented_header_line;
   for (const auto& c : t.columns)
     if (c.empty())
       throw InputError(path + ": line " + std::to_string(cells.header_line) +

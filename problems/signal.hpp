@@ -20,6 +20,12 @@ struct Table {
   int find(const std::string& name) const;
   /// Column index by name; throws InputError listing the present columns.
   int require(const std::string& name) const;
+  /// The names of a comment line just before the header ("# t,tau,..." as numpy.savetxt writes
+  /// by default), so that a missing column can be explained.
+  std::vector<std::string> commented_header;
+  int commented_header_line = 0;
+  /// Why `name` is missing when the commented header holds it (else ""): the error's last part.
+  std::string missing_hint(const std::string& name) const;
 };
 
 /// The cells of a CSV file: the header and the data rows with their file line numbers (1-based);
@@ -27,6 +33,8 @@ struct Table {
 struct CsvCells {
   std::vector<std::string> header;
   int header_line = 0;
+  std::vector<std::string> commented_header;  ///< the last '#' line before the header, split
+  int commented_header_line = 0;
   std::vector<std::vector<std::string>> rows;
   std::vector<int> line;  ///< of each row
 };

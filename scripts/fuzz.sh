@@ -15,9 +15,7 @@ ROOT=$(pwd)
 SECONDS_EACH=${1:-60}
 shift || true
 TARGETS=("$@")
-# fuzz_request_msg is not in the default list: Debian 12's fastcdr 1.0 headers do not compile
-# with clang in C++20 (ambiguous reversed operator== in Cdr.h), and libFuzzer needs clang.
-[ ${#TARGETS[@]} -eq 0 ] && TARGETS=(fuzz_model fuzz_request fuzz_measurement)
+[ ${#TARGETS[@]} -eq 0 ] && TARGETS=(fuzz_model fuzz_request fuzz_measurement fuzz_request_msg)
 if ! command -v clang++ >/dev/null || ! ls /usr/lib/llvm-*/lib/clang/*/lib/linux/libclang_rt.fuzzer-x86_64.a >/dev/null 2>&1; then
   SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
   $SUDO apt-get -o DPkg::Lock::Timeout=300 install -y -q --no-install-recommends clang libclang-rt-dev

@@ -17,6 +17,12 @@ add_library(flexinv_msgs STATIC ${GEN_SRCS})
 target_include_directories(flexinv_msgs SYSTEM PUBLIC ${GEN_DIR})
 target_link_libraries(flexinv_msgs PUBLIC fastrtps fastcdr)
 set_target_properties(flexinv_msgs PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# The generated sources instantiate fastcdr 1.0's Cdr.h templates, whose uint8_t == Endianness
+# comparisons clang rejects in C++20 as ambiguous (rewritten reversed operators); they need
+# nothing of C++20. (GCC accepts them; the fuzz build, with clang, needs this.)
+if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  set_target_properties(flexinv_msgs PROPERTIES CXX_STANDARD 17)
+endif()
 
 pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET sqlite3)
 find_package(OpenSSL REQUIRED)

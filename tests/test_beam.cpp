@@ -1,6 +1,7 @@
 // Beam finite elements against closed forms: clamped-free and pinned-free Euler–Bernoulli beams,
 // and the pinned beam with hub inertia, tip mass and tip inertia (transcendental frequency
-// equation), including the FE convergence order.
+// equation), including the FE convergence order; a serial arm's flexible link against the
+// cantilever (static base strain, held-joint modes).
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
@@ -8,6 +9,8 @@
 
 #include "problems/beam_fe.hpp"
 #include "problems/flexible_link.hpp"
+#include "problems/model_io.hpp"
+#include "solvers/identification/validate.hpp"
 
 using namespace flexinv;
 
@@ -178,4 +181,74 @@ TEST(FlexibleLink, TooFewModesAreReportedByTheTruncationCheck) {
   EXPECT_LT(e6[1].rel_error, e1[1].rel_error / 5);
   EXPECT_LT(e6[0].rel_error, 1e-3);
   EXPECT_NEAR(e1[0].full, e6[0].full, 1e-15);  // the full-FE reference is independent of modes
+}
+
+namespace {
+
+std::string one_link_arm(int modes, double gravity) {
+  return "name: one-link\ntype: serial_arm\ngravity: " + std::to_string(gravity) +
+         "\nlinks:\n  - {length: 0.5, flexible: {E: 70e9, I: 1.333e-11, rho: 0.108, modes: " +
+         std::to_string(modes) +
+         ", zeta: 0.01, h: 0.002}}\njoints:\n  - {type: rigid}\npayload: {mass: 0.1}\n"
+         "inputs: [tau1]\nsensors:\n  - {name: eps1, kind: strain, link: 1, x: 0.005}\n"
+         "initial: {theta1: 0}\n";
+}
+
+/// Static equilibrium of the elastic coordinates with the joints held: K_ηη η = −r_η(η = 0).
+Vec held_static_state(const Model& m) {
+  const int nq = m.nq();
+  Vec q = m.initial_q(), z = Vec::Zero(nq), u = Vec::Zero(m.nu()), r(nq);
+  std::vector<int> E;
+  for (int j = 0; j < nq; ++j)
+    if (m.coordinates()[j].rfind("eta", 0) == 0) E.push_back(j);
+  Mat dq;
+  m.residual_jacobians(0.0, q, z, z, u, &dq, nullptr, nullptr, nullptr);
+  m.residual(0.0, q.data(), z.data(), z.data(), u.data(), r.data());
+  Mat K(E.size(), E.size());
+  Vec rhs(E.size());
+  for (size_t i = 0; i < E.size(); ++i) {
+    rhs(i) = -r(E[i]);
+    for (size_t j = 0; j < E.size(); ++j) K(i, j) = dq(E[i], E[j]);
+  }
+  const Vec eta = K.ldlt().solve(rhs);
+  for (size_t i = 0; i < E.size(); ++i) q(E[i]) = eta(i);
+  return q;
+}
+
+}  // namespace
+
+TEST(SerialArm, BaseStrainOfAStaticLoadIsTheCantilevers) {
+  // A horizontal flexible link held by its joint under gravity (its own weight and a 0.1 kg
+  // payload): the bending moment at x is the cantilever's, M(x) = g (m_p (L − x) + ρ (L − x)²/2),
+  // and a strain gauge there reads (h/2) M / (EI). The pinned-free basis read ~1e-5 of it.
+  const double g = 9.81, L = 0.5, rho = 0.108, mp = 0.1, EI = 70e9 * 1.333e-11, x = 0.005;
+  const double eps = 0.001 * g * (mp * (L - x) + 0.5 * rho * (L - x) * (L - x)) / EI;
+  for (int modes : {2, 3, 4}) {
+    auto m = load_model_text(one_link_arm(modes, g), "<arm>");
+    const Vec q = held_static_state(*m);
+    const Vec z = Vec::Zero(m->nq());
+    const double got = std::abs(m->outputs(q, z, z)(m->sensor_index("eps1")));
+    EXPECT_NEAR(got, eps, 0.05 * eps) << modes << " modes";
+  }
+}
+
+TEST(SerialArm, HeldJointModesAreTheCantileversAtAnyModeCount) {
+  // With the joint held, the link's modes are the cantilever's with the payload at its tip: the
+  // clamped-free basis gives the FE frequencies exactly at any mode count, and the flexible_link
+  // model of the same beam (pinned basis with a hub, 8 modes) agrees within 0.5 %.
+  BeamProperties b{70e9, 1.333e-11, 0.108, 0.5, 24};
+  const Vec clamped = BeamFE(b).clamped_frequencies({0, 0.1, 0});
+  auto link = load_model_text(
+      "name: link\ntype: flexible_link\nparameters: {E: 70e9, I: 1.333e-11, rho: 0.108, L: 0.5, "
+      "J_hub: 0.002, m_tip: 0.1, J_tip: 0, zeta: 0.01, h: 0.002}\nmodes: 8\ninputs: [tau]\n"
+      "sensors:\n  - {name: theta_hub, kind: hub_angle}\n",
+      "<link>");
+  const double f_link = held_modes(*link, {0}).front().f_hz;
+  for (int modes : {1, 2, 4}) {
+    auto arm = load_model_text(one_link_arm(modes, 0), "<arm>");
+    const std::vector<Peak> held = held_modes(*arm, {0});
+    ASSERT_GE(held.size(), 1u);
+    EXPECT_NEAR(held.front().f_hz, clamped(0) / (2 * M_PI), 1e-9 * clamped(0)) << modes;
+    EXPECT_NEAR(held.front().f_hz, f_link, 0.005 * f_link) << modes;
+  }
 }

@@ -1,18 +1,25 @@
 // The diagnosis on lab-like recordings with a hidden effect, made by an independent truth
 // simulator (tests/truth/flexlink_truth.py: 40-element beam, 8 modes, closed-loop PD hub at
 // 1 kHz, sensor noise and quantisation, Karnopp stick-slip): for each effect identifier the
-// verdict names it, the fitted parameters are within 20 % of the truth, and the model file
-// written by --apply scores at least 50 % better on the held-out blocks. Recordings without a
-// hidden effect give "none"; two hidden effects are found in two rounds.
+// verdict names it and the channel that carries the evidence, the fitted parameters are within
+// 20 % of the truth, and the model file written by --apply scores at least 50 % better. Judged on
+// families: recordings without a hidden effect (several seeds and noise levels) give "none"
+// in every one; the effects of issue #15 (a viscous friction seen in one channel only, a mode
+// that one chirp burst excites, an actuator constant and a sensor gain, a softer and damped link)
+// on two noise seeds; two hidden effects are found in two rounds and bring the score within
+// 10 % of the true model's.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "problems/effects.hpp"
 #include "problems/model_io.hpp"
+#include "problems/text.hpp"
 #include "problems/yaml_field.hpp"
 #include "solvers/identification/diagnose.hpp"
 #include "solvers/simulation/simulate.hpp"
@@ -25,13 +32,18 @@ using nlohmann::json;
 namespace {
 
 /// Generates (once per test run) the recording of a scenario; returns its directory.
-std::string recording(const std::string& scenario) {
-  const fs::path dir = fs::path(FLEXINV_TRUTH_DIR) / scenario;
+std::string recording(const std::string& scenario, int seed = 1, double noise_scale = 1.0,
+                      double duration = 20.0) {
+  std::string name = scenario;
+  if (seed != 1 || noise_scale != 1.0 || duration != 20.0)
+    name += "_s" + std::to_string(seed) + "_n" + num_text(noise_scale) + "_d" + num_text(duration);
+  const fs::path dir = fs::path(FLEXINV_TRUTH_DIR) / name;
   fs::create_directories(dir);
   const std::string cmd = "/usr/bin/python3 " + std::string(FLEXINV_SOURCE_DIR) +
                           "/tests/truth/flexlink_truth.py --no-replay --scenario " + scenario +
-                          " --out " + dir.string() + " > " + (dir / "generator.log").string() +
-                          " 2>&1";
+                          " --seed " + std::to_string(seed) + " --noise-scale " +
+                          num_text(noise_scale) + " --duration " + num_text(duration) + " --out " +
+                          dir.string() + " > " + (dir / "generator.log").string() + " 2>&1";
   EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
   return dir.string();
 }
@@ -39,14 +51,6 @@ std::string recording(const std::string& scenario) {
 json read_json(const std::string& path) {
   std::ifstream in(path);
   return json::parse(in);
-}
-
-std::vector<char> mask_of(const Vec& t, const std::vector<std::pair<double, double>>& blocks) {
-  std::vector<char> m(static_cast<size_t>(t.size()), 0);
-  for (Eigen::Index k = 0; k < t.size(); ++k)
-    for (const auto& [a, b] : blocks)
-      if (t(k) >= a && t(k) < b) m[k] = 1;
-  return m;
 }
 
 double parameter(const Finding& f, const std::string& name) {
@@ -62,26 +66,55 @@ struct Round {
   std::string applied;  ///< file written (empty if the verdict is none)
 };
 
-Round diagnose_round(const std::string& dir, const std::string& model_file,
-                     const std::string& out) {
+Round diagnose_round(const std::string& dir, const std::string& model_file, const std::string& out,
+                     double must_fall_to = 0.5) {
   auto model = load_model_file(model_file);
   Measurement data = load_measurement(dir + "/data.csv", *model);
   DiagnoseOptions o;
   Round r{diagnose(read_text_file(model_file), model_file, data, o), ""};
   if (r.d.verdict != "none") {
+    EXPECT_FALSE(r.d.evidence_channels.empty());
+    EXPECT_TRUE(r.d.findings.front().cross_validated);
     r.applied = dir + "/" + out;
     std::ofstream(r.applied) << r.d.findings.front().model_yaml;
-    // Apply = the written file: it validates and scores as the diagnosis said, and it halves the
-    // held-out score at least.
+    // Apply = the written file: it validates and scores as the diagnosis said, and it lowers the
+    // score to `must_fall_to` of the baseline's at least (half, with one hidden effect).
     auto applied = load_model_file(r.applied);
-    ValidateOptions vo;
-    vo.score_mask = mask_of(data.t, r.d.score_blocks);
-    const double after = validate(*applied, data, vo).score;
-    EXPECT_NEAR(after, r.d.findings.front().score_after, 1e-12);
-    EXPECT_LE(after, 0.5 * r.d.baseline.score)
+    const double after = validate(*applied, data, ValidateOptions{}).score;
+    EXPECT_NEAR(after, r.d.findings.front().score_fit, 1e-6 * after);  // two- vs one-pass variance
+    EXPECT_LE(after, must_fall_to * r.d.baseline.score)
         << r.d.verdict << ": score " << r.d.baseline.score << " -> " << after;
   }
   return r;
+}
+
+/// The flexinv model of a recording with the truth's hidden effects and parameters: what the
+/// diagnosis should end at.
+std::shared_ptr<const Model> true_model(const std::string& dir) {
+  const json truth = read_json(dir + "/truth.json");
+  auto nominal = load_model_file(dir + "/model.yaml");
+  std::vector<std::pair<std::string, double>> set;
+  std::vector<EffectSpec> add;
+  for (const json& e : truth["effects"]) {
+    const std::string type = e["effect"];
+    if (type.rfind("parameter:", 0) == 0) {
+      for (const auto& [k, v] : e["parameters"].items()) set.emplace_back(k, v.get<double>());
+      continue;
+    }
+    EffectSpec spec{type, "", "", {}, {}};
+    for (const auto& [k, v] : e["parameters"].items()) {
+      if (k == "sensor")
+        spec.sensor = v.get<std::string>();
+      else if (k == "gains")
+        for (const auto& [g, x] : v.items()) spec.gains.emplace_back(g, x.get<double>());
+      else
+        spec.parameters.emplace_back(k, v.get<double>());
+    }
+    add.push_back(spec);
+  }
+  std::shared_ptr<Model> bare = bare_model(*nominal).with_parameters(set);
+  check_effects(add, *bare);
+  return with_effects(bare, add);
 }
 
 struct Case {
@@ -90,6 +123,9 @@ struct Case {
   /// motor_electrical only k_t/R is observable, the fit holds R = 1).
   std::vector<std::pair<std::string, std::string>> checks;
   std::string divide_by;
+  std::string channel = "";  ///< a channel that must carry the evidence
+  int seed = 1;
+  bool again = true;  ///< diagnose the applied model once more (it must say none)
 };
 
 void PrintTo(const Case& c, std::ostream* os) { *os << c.scenario; }
@@ -100,11 +136,15 @@ class HiddenEffect : public ::testing::TestWithParam<Case> {};
 
 TEST_P(HiddenEffect, IsNamedFittedAndApplied) {
   const Case& c = GetParam();
-  const std::string dir = recording(c.scenario);
+  const std::string dir = recording(c.scenario, c.seed);
   const json truth = read_json(dir + "/truth.json");
   Round r = diagnose_round(dir, dir + "/model.yaml", "applied.yaml");
   const Diagnosis& d = r.d;
   ASSERT_EQ(d.verdict, c.effect) << d.verdict_reason;
+  if (!c.channel.empty())
+    EXPECT_NE(std::find(d.evidence_channels.begin(), d.evidence_channels.end(), c.channel),
+              d.evidence_channels.end())
+        << d.verdict_reason;
   ASSERT_FALSE(d.findings.empty());
   const Finding& top = d.findings.front();
   EXPECT_GE(top.improvement, 0.5);
@@ -120,8 +160,10 @@ TEST_P(HiddenEffect, IsNamedFittedAndApplied) {
     const double got = parameter(top, fit_name);
     EXPECT_NEAR(got, want, 0.2 * std::abs(want)) << c.effect << "." << fit_name;
   }
-  if (c.effect == "sensor_offset") EXPECT_EQ(top.target, tp["sensor"].get<std::string>());
+  if (c.effect == "sensor_offset" || c.effect == "sensor_gain")
+    EXPECT_EQ(top.target, tp["sensor"].get<std::string>());
   // The applied model: diagnosing it again finds nothing more.
+  if (!c.again) return;
   Round again = diagnose_round(dir, r.applied, "applied2.yaml");
   EXPECT_EQ(again.d.verdict, "none") << again.d.verdict_reason;
 }
@@ -147,31 +189,117 @@ INSTANTIATE_TEST_SUITE_P(
         Case{"parameter_m_tip", "parameter:m_tip", {{"m_tip", "m_tip"}}, ""},
         Case{"parameter_J_hub", "parameter:J_hub", {{"J_hub", "J_hub"}}, ""},
         Case{"parameter_zeta", "parameter:zeta", {{"zeta", "zeta"}}, ""},
-        Case{"backlash", "backlash", {{"width", "width"}, {"J_motor", "J_motor"}}, ""}),
-    [](const ::testing::TestParamInfo<Case>& i) { return i.param.scenario; });
+        Case{"backlash", "backlash", {{"width", "width"}, {"J_motor", "J_motor"}}, ""},
+        // Issue #15: evidence in one channel only, an excitation window, new candidates; each
+        // on two noise seeds.
+        Case{"viscous_small", "viscous_friction", {{"b", "b"}}, "", "torque_theta"},
+        Case{"viscous_small", "viscous_friction", {{"b", "b"}}, "", "torque_theta", 2, false},
+        Case{"extra_mode_burst",
+             "extra_mode",
+             {{"frequency", "frequency"}, {"gains.eps_base", "gain:eps_base"}},
+             "",
+             "eps_base"},
+        Case{"extra_mode_burst",
+             "extra_mode",
+             {{"frequency", "frequency"}, {"gains.eps_base", "gain:eps_base"}},
+             "",
+             "eps_base",
+             2,
+             false},
+        Case{"input_gain", "input_gain", {{"gain", "gain"}}, "", "torque_theta"},
+        Case{"input_gain", "input_gain", {{"gain", "gain"}}, "", "torque_theta", 2, false},
+        Case{"sensor_gain", "sensor_gain", {{"gain", "gain"}}, "", "eps_mid"},
+        Case{"sensor_gain", "sensor_gain", {{"gain", "gain"}}, "", "eps_mid", 2, false}),
+    [](const ::testing::TestParamInfo<Case>& i) {
+      return i.param.scenario + (i.param.seed != 1 ? "_seed" + std::to_string(i.param.seed) : "");
+    });
 
-class NoHiddenEffect : public ::testing::TestWithParam<std::string> {};
+struct Null {
+  std::string scenario;
+  int seed;
+  double noise_scale;
+};
+void PrintTo(const Null& c, std::ostream* os) { *os << c.scenario << " " << c.seed; }
+
+class NoHiddenEffect : public ::testing::TestWithParam<Null> {};
 
 TEST_P(NoHiddenEffect, VerdictIsNone) {
-  const std::string dir = recording(GetParam());
+  const Null& c = GetParam();
+  // 12 s records for the family (the effects above use 20 s): the rule must hold on short ones.
+  const std::string dir = recording(c.scenario, c.seed, c.noise_scale, c.seed == 1 ? 20.0 : 12.0);
   Round r = diagnose_round(dir, dir + "/model.yaml", "applied.yaml");
   EXPECT_EQ(r.d.verdict, "none") << r.d.verdict_reason;
-  EXPECT_LT(r.d.baseline.score, 0.05);  // noise only: the model explains the recording
+  // noise only: the model explains the recording (to the noise, which grows with its scale)
+  EXPECT_LT(r.d.baseline.score, 0.05 * std::max(1.0, c.noise_scale));
 }
 
-INSTANTIATE_TEST_SUITE_P(Diagnose, NoHiddenEffect,
-                         ::testing::Values("none_steps", "none_multisine"));
+// Ten recordings without a hidden effect: two references, five seeds, noise from 0.5x to 4x.
+INSTANTIATE_TEST_SUITE_P(
+    Diagnose, NoHiddenEffect,
+    ::testing::Values(Null{"none_steps", 1, 1.0}, Null{"none_multisine", 1, 1.0},
+                      Null{"none_steps", 2, 0.5}, Null{"none_steps", 3, 2.0},
+                      Null{"none_steps", 4, 4.0}, Null{"none_steps", 5, 1.0},
+                      Null{"none_multisine", 2, 0.5}, Null{"none_multisine", 3, 2.0},
+                      Null{"none_multisine", 4, 1.0}, Null{"none_multisine", 5, 4.0}),
+    [](const ::testing::TestParamInfo<Null>& i) {
+      return i.param.scenario + "_seed" + std::to_string(i.param.seed);
+    });
 
-TEST(Diagnose, TwoHiddenEffectsAreFoundInTwoRounds) {
-  const std::string dir = recording("two_effects");
-  Round first = diagnose_round(dir, dir + "/model.yaml", "round1.yaml");
-  Round second = diagnose_round(dir, first.applied, "round2.yaml");
-  std::set<std::string> found = {first.d.verdict, second.d.verdict};
-  EXPECT_EQ(found, (std::set<std::string>{"coulomb_friction", "extra_mode"}))
-      << first.d.verdict << ", then " << second.d.verdict;
+struct Two {
+  std::string scenario;
+  std::set<std::string> effects;
+  bool third = false;  ///< a third round must say none
+};
+void PrintTo(const Two& c, std::ostream* os) { *os << c.scenario; }
+
+class TwoHiddenEffects : public ::testing::TestWithParam<Two> {};
+
+TEST_P(TwoHiddenEffects, AreFoundInTwoRoundsAndReachTheTrueModel) {
+  const Two& c = GetParam();
+  const std::string dir = recording(c.scenario);
+  // With a second effect left, the first round's model need not halve the score.
+  Round first = diagnose_round(dir, dir + "/model.yaml", "round1.yaml", 0.9);
+  ASSERT_FALSE(first.applied.empty()) << first.d.verdict_reason;
+  Round second = diagnose_round(dir, first.applied, "round2.yaml", 0.9);
+  EXPECT_EQ((std::set<std::string>{first.d.verdict, second.d.verdict}), c.effects)
+      << first.d.verdict << ", then " << second.d.verdict << ": " << second.d.verdict_reason;
   ASSERT_FALSE(second.applied.empty());
+  // Both applied: within 10 % of the score of the model with the true effects and parameters.
+  auto model = load_model_file(second.applied);
+  Measurement data = load_measurement(dir + "/data.csv", *model);
+  const double applied = validate(*model, data, ValidateOptions{}).score;
+  const double truth = validate(*true_model(dir), data, ValidateOptions{}).score;
+  EXPECT_LE(applied, 1.1 * truth) << "applied " << applied << ", true model " << truth;
+  if (!c.third) return;
   Round third = diagnose_round(dir, second.applied, "round3.yaml");
   EXPECT_EQ(third.d.verdict, "none") << third.d.verdict_reason;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Diagnose, TwoHiddenEffects,
+    ::testing::Values(Two{"two_effects", {"coulomb_friction", "extra_mode"}, true},
+                      Two{"friction_and_stiffness", {"coulomb_friction", "parameter:E"}},
+                      Two{"viscous_and_delay", {"viscous_friction", "input_delay"}}),
+    [](const ::testing::TestParamInfo<Two>& i) { return i.param.scenario; });
+
+TEST(Diagnose, ASofterDampedLinkIsFoundSofterAndMoreDamped) {
+  // The rig's case: the link's first mode lower than the nominal model's and damped where the
+  // nominal model has none (zeta = 0 in the model file), closed loop.
+  const std::string dir = recording("softer_damped");
+  const json truth = read_json(dir + "/truth.json");
+  const double E0 = truth["nominal_params"]["E"], E = truth["truth_params"]["E"];
+  Round first = diagnose_round(dir, dir + "/model.yaml", "round1.yaml");
+  ASSERT_EQ(first.d.verdict.rfind("parameter:", 0), 0u) << first.d.verdict_reason;
+  Round second = diagnose_round(dir, first.applied, "round2.yaml");
+  auto model = load_model_file(second.applied.empty() ? first.applied : second.applied);
+  double fitted_E = 0, fitted_zeta = 0;
+  for (const ModelParameter& p : model->parameters()) {
+    if (p.name == "E") fitted_E = p.value;
+    if (p.name == "zeta") fitted_zeta = p.value;
+  }
+  EXPECT_LT(fitted_E, E0);  // softer, not stiffer
+  EXPECT_NEAR(fitted_E, E, 0.2 * E);
+  EXPECT_GT(fitted_zeta, 0.02);  // damped
 }
 
 TEST(Diagnose, DataErrorsNameTheFileColumnAndRow) {
@@ -195,6 +323,20 @@ TEST(Diagnose, DataErrorsNameTheFileColumnAndRow) {
   std::string gap = "t,tau,theta_hub\n" + rows + "0.5,0,0\n";
   test::expect_contains(test::error_of([&] { load_measurement(write("gap.csv", gap), *model); }),
                         {"gap.csv", "row 102", "uniformly sampled"});
+  // numpy.savetxt's default header ("# t,...") is a comment line: the error says so.
+  test::expect_contains(
+      test::error_of(
+          [&] { load_measurement(write("hash.csv", "# t,tau,theta_hub\n" + rows), *model); }),
+      {"hash.csv", "no column 't'", "line 1 names it but starts with '#'", "comments=''"});
+  // --from/--to: a window of the record, or an error naming it.
+  Measurement whole = load_measurement(write("ok.csv", "t,tau,theta_hub\n" + rows), *model);
+  Measurement part = time_window(whole, 0.01, 0.08);
+  EXPECT_EQ(part.t.size(), 71);
+  EXPECT_DOUBLE_EQ(part.t(0), 0.01);
+  test::expect_contains(test::error_of([&] { time_window(whole, 0.05, 0.09); }),
+                        {"ok.csv", "the window 0.05 .. 0.09 s holds 41 samples", "at least 64"});
+  test::expect_contains(test::error_of([&] { time_window(whole, 0.09, 0.01); }),
+                        {"--from 0.09 s must be before --to 0.01 s"});
   // A recording without a sensor that measures the hub cannot drive the comparison.
   std::string strain_only = "t,tau,eps_base\n" + rows;
   Measurement m = load_measurement(write("strain.csv", strain_only), *model);

@@ -92,6 +92,7 @@ TEST(Effects, JacobiansOfEveryEffectAgainstFiniteDifferences) {
   - {type: extra_mode, frequency: 31, zeta: 0.02, gains: {eps_base: 12, a_tip: 3}}
   - {type: amplitude_dependent_stiffness, kappa: 600}
   - {type: sensor_offset, sensor: eps_mid, offset: 1e-5}
+  - {type: sensor_gain, sensor: eps_mid, gain: 0.8}
 )");
   ASSERT_EQ(m->nq(), 4 + 2);  // hub + 3 modes, a charge and the extra mode
   EXPECT_EQ(m->input_units()[0], "V");
@@ -223,6 +224,33 @@ TEST(Effects, DelayAndSaturationActOnTheInputSignal) {
   EXPECT_NEAR(cmd(50, 0), need(60, 0), 1e-12);
   std::string msg = error_of<InfeasibleError>([&] { ie.invert(t, u, m->inputs()); });
   expect_contains(msg, {"input tau", "0.5", "t = 0.1", "actuator_saturation limit ±0.2"});
+}
+
+TEST(Effects, AnInputGainScalesTheAppliedInputAfterTheLimitAndASensorGainItsSensor) {
+  auto m = temsrad(
+      "  - {type: actuator_saturation, limit: 0.2}\n  - {type: input_gain, gain: 1.25}\n"
+      "  - {type: sensor_gain, sensor: eps_base, gain: 0.8}\n  - {type: sensor_offset, "
+      "sensor: eps_base, offset: 1e-5}\n");
+  InputEffects ie = input_effects(m->effect_list(), *m);
+  Vec t = Vec::LinSpaced(101, 0.0, 0.1);
+  Mat u(101, 1);
+  for (int i = 0; i < 101; ++i) u(i, 0) = 5 * t(i);  // ramp to 0.5
+  Mat a = ie.apply(t, u);
+  EXPECT_NEAR(a(20, 0), 1.25 * 0.1, 1e-15);
+  EXPECT_NEAR(a(100, 0), 1.25 * 0.2, 1e-15);  // the limit is on the command
+  // Inversion: the command is the need / gain, checked against the limit.
+  Mat need = u * 0.4;  // peak 0.2: command 0.16 < 0.2
+  Mat cmd = ie.invert(t, need, m->inputs());
+  EXPECT_NEAR(cmd(100, 0), 0.2 / 1.25, 1e-15);
+  expect_contains(error_of<InfeasibleError>([&] { ie.invert(t, u, m->inputs()); }),
+                  {"input tau", "needs 0.4", "actuator_saturation limit ±0.2"});
+  // y = gain · y_mechanics + offset
+  auto bare = temsrad("");
+  Vec q = bare->initial_q();
+  q(1) = 1e-3;
+  const Vec z = Vec::Zero(m->nq());
+  const int s = m->sensor_index("eps_base");
+  EXPECT_NEAR(m->outputs(q, z, z)(s), 0.8 * bare->outputs(q, z, z)(s) + 1e-5, 1e-18);
 }
 
 TEST(Effects, InversionAppliesTheInputEffects) {

@@ -2,6 +2,8 @@
 // matrix against the kinetic energy, and the second directional derivatives of the sensors.
 #include <gtest/gtest.h>
 
+#include "problems/beam_fe.hpp"
+
 #include <random>
 
 #include "model_fixtures.hpp"
@@ -108,10 +110,10 @@ TEST(Jacobians, RigidModelsOfEveryExample) {
   check_model(RigidModel(test::mixed_arm()));
 }
 
-TEST(SerialArm, OneFlexibleLinkEqualsTheSingleLinkModel) {
-  // Same beam, same tip mass, no hub inertia: both models use the same mode basis, so their
-  // linearisations at rest must agree exactly (the serial arm's Lagrangian route vs the linear
-  // single-link matrices).
+TEST(SerialArm, OneFlexibleLinkIsTheBeamFeModelInItsBasis) {
+  // One flexible link on a joint without inertia, with a tip mass and inertia: the arm's
+  // linearisation at rest (its Lagrangian route) must be the FE matrices of the pinned beam,
+  // unknowns [θ, w_nodal], reduced to its basis [θ, η] (w = Φ η, Φ the cantilever's shapes).
   auto arm = load_model_text(R"(
 type: serial_arm
 links: [{length: 0.5, flexible: {E: 7e10, I: 2e-11, rho: 0.3, modes: 3, elements: 20}}]
@@ -119,19 +121,19 @@ joints: [{type: rigid}]
 payload: {mass: 0.2, inertia: 1e-4}
 )",
                              "<arm>");
-  auto link = load_model_text(R"(
-type: flexible_link
-parameters: {E: 7e10, I: 2e-11, rho: 0.3, L: 0.5, J_hub: 0, m_tip: 0.2, J_tip: 1e-4}
-modes: 3
-elements: 20
-)",
-                              "<link>");
-  const int n = link->nq();
+  BeamFE fe(BeamProperties{7e10, 2e-11, 0.3, 0.5, 20});
+  const BeamAttachments att{0.0, 0.2, 1e-4};
+  Mat Mfe, Kfe;
+  fe.pinned_matrices(att, Mfe, Kfe);
+  Mat T = Mat::Zero(fe.ndof() + 1, 4);
+  T(0, 0) = 1;
+  T.bottomRightCorner(fe.ndof(), 3) = fe.clamped_mode_shapes(att, 3);
+  const Mat Ml = T.transpose() * Mfe * T, Kl = T.transpose() * Kfe * T;
+  const int n = 4;
   ASSERT_EQ(arm->nq(), n);
   Vec z = Vec::Zero(n), u = Vec::Zero(1);
-  Mat Ka, Ma, Kl, Ml;
+  Mat Ka, Ma;
   arm->residual_jacobians(0, z, z, z, u, &Ka, nullptr, &Ma, nullptr);
-  link->residual_jacobians(0, z, z, z, u, &Kl, nullptr, &Ml, nullptr);
   EXPECT_LT((Ma - Ml).cwiseAbs().maxCoeff(), 1e-12 * Ml.cwiseAbs().maxCoeff());
   EXPECT_LT((Ka - Kl).cwiseAbs().maxCoeff(), 1e-9 * Kl.cwiseAbs().maxCoeff());
 }

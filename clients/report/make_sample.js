@@ -139,9 +139,9 @@ const report = {
   approach: "The flexible dynamics of the model were driven by the measured hub motion (angle, velocity and " +
     "acceleration from the encoder), so the strain channels compare elastic behaviour alone; the hub torque " +
     "was compared through the torque balance at the hub (inertia, viscous friction and the elastic reaction). " +
-    "Each candidate effect was fitted on the fit window and scored on the score window with the normalised " +
-    "RMS error over all channels. Series are shown decimated to 100 Hz; spectra are from the full-rate data.",
-  split: { fit: [0, 10], score: [10, 20] },
+    "Each candidate effect was fitted, and the best cross-validated over 5 folds of 0.4 s blocks. " +
+    "Series are shown decimated to 100 Hz; spectra are from the full-rate data.",
+  split: { folds: 5, blocks: Array.from({ length: 50 }, (_, b) => [0.4 * b, 0.4 * (b + 1), b % 5]) },
   baseline: { score: 0.41, nrmse: nr },
   sensors,
   series: {
@@ -150,17 +150,21 @@ const report = {
   },
   spectra,
   findings: [
-    { effect: "viscous_friction", parameters: { b_extra: 0.0209 }, uncertainty: { b_extra: 0.0031 },
-      score_after: 0.33, improvement: 0.195,
+    { effect: "viscous_friction", label: "viscous_friction", parameters: { b_extra: 0.0209 }, uncertainty: { b_extra: 0.0031 },
+      score_after: 0.33, improvement: 0.195, explained: 0.41, ranked: 0.5, cross_validated: true,
+      channels: [{ channel: "tau", explained: 0.41, folds_better: 5, evidence: false, harmed: false }],
       evidence: "residual hub torque correlates with velocity (r = 0.71), but leaves a step at each reversal" },
-    { effect: "coulomb_friction", parameters: { tau_c: 0.031, v_eps: 0.01 }, uncertainty: { tau_c: 0.002, v_eps: 0.004 },
-      score_after: 0.08, improvement: 0.805,
+    { effect: "coulomb_friction", label: "coulomb_friction", parameters: { tau_c: 0.031, v_eps: 0.01 }, uncertainty: { tau_c: 0.002, v_eps: 0.004 },
+      score_after: 0.08, improvement: 0.805, explained: 0.97, ranked: 3.1, cross_validated: true,
+      channels: [{ channel: "tau", explained: 0.97, folds_better: 5, evidence: true, harmed: false }],
       evidence: "residual hub torque follows sign(velocity): steps of ±0.031 N·m at every reversal, flat in between" },
-    { effect: "gear_backlash", parameters: { gap_rad: 0.0012 }, uncertainty: { gap_rad: 0.0009 },
-      score_after: 0.38, improvement: 0.073,
+    { effect: "gear_backlash", label: "gear_backlash", parameters: { gap_rad: 0.0012 }, uncertainty: { gap_rad: 0.0009 },
+      score_after: 0.38, improvement: 0.073, explained: 0.08, ranked: 0.1, cross_validated: false,
+      flags: ["gap_rad = 0.0012 is at its search bound [0.0012, 0.05]: the best value may lie beyond it"],
       evidence: "small transient at reversals; gap not significant (uncertainty ~ value)" },
   ],
   verdict: "coulomb_friction",
+  evidence_channels: ["tau"],
 };
 
 const out = process.argv[2] || path.join(__dirname, "sample_report.json");

@@ -19,13 +19,16 @@ const EffectType& amplitude_dependent_stiffness_type();
 const EffectType& actuator_saturation_type();
 const EffectType& motor_electrical_type();
 const EffectType& sensor_offset_type();
+const EffectType& input_gain_type();
+const EffectType& sensor_gain_type();
 
 const std::vector<const EffectType*>& effect_registry() {
   static const std::vector<const EffectType*> all = {
       &coulomb_friction_type(),    &viscous_friction_type(),
       &input_delay_type(),         &backlash_type(),
       &extra_mode_type(),          &amplitude_dependent_stiffness_type(),
-      &actuator_saturation_type(), &motor_electrical_type(),
+      &actuator_saturation_type(), &input_gain_type(),
+      &motor_electrical_type(),    &sensor_gain_type(),
       &sensor_offset_type()};
   return all;
 }

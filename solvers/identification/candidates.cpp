@@ -176,6 +176,10 @@ void electrical_candidate(const DiagnosisEvidence& ev, const TorqueSignature& s,
   X.col(0) = s.u_fit;
   X.col(1) = s.omega;
   Eigen::Vector2d c = X.colPivHouseholderQr().solve(s.needed);
+  // A gain near one says the command is the torque: its velocity term is viscous friction and
+  // an armature's lag would only stand in for a delay (a viscous friction with a delay was
+  // diagnosed as motor electrics); an actuator constant off by a little is input_gain's.
+  if (c(0) > 0.75 && c(0) < 1.33) return;
   const double gain0 = c(0) > 0 ? c(0) : 1.0, ke0 = std::max(-c(1) / gain0, 1e-4);
   const std::string in = s.input;
   Candidate cand = effect_candidate(
@@ -239,6 +243,22 @@ void backlash_candidate(const DiagnosisEvidence& ev, const TorqueSignature& s,
   out.push_back(std::move(c));
 }
 
+/// An actuator constant off by a factor: the needed torque is a multiple of the delivered one.
+void input_gain_candidate(const TorqueSignature& s, std::vector<Candidate>& out) {
+  const double dd = s.delivered.squaredNorm();
+  if (!(dd > 0)) return;
+  const double k0 = std::clamp(s.needed.dot(s.delivered) / dd, 0.25, 4.0);
+  const std::string in = s.input;
+  out.push_back(effect_candidate(
+      "input_gain", {"gain"}, {k0}, {0.2}, {5.0},
+      [in](const std::vector<double>& x) {
+        return EffectSpec{"input_gain", in, "", {{"gain", x[0]}}, {}};
+      },
+      "the needed hub torque is " + g3(k0) + " x the delivered one (least squares, correlation " +
+          g3(correlation(s.needed, s.delivered)) + "): an actuator constant off by that factor",
+      s.target));
+}
+
 void actuator_candidates(const DiagnosisEvidence& ev, const Channel& torque, bool several,
                          std::vector<Candidate>& out) {
   const TorqueSignature s = torque_signature(ev, torque, several);
@@ -248,6 +268,8 @@ void actuator_candidates(const DiagnosisEvidence& ev, const Channel& torque, boo
   if (!has_effect(m, "viscous_friction", in)) viscous_candidate(s, out);
   if (!has_effect(m, "input_delay", in)) delay_candidate(ev, s, torque, out);
   if (!has_effect(m, "actuator_saturation", in)) saturation_candidate(s, out);
+  if (!has_effect(m, "input_gain", in) && !has_effect(m, "motor_electrical", in))
+    input_gain_candidate(s, out);
   if (!has_effect(m, "motor_electrical", in)) electrical_candidate(ev, s, out);
   if (!has_effect(m, "backlash", in) && !has_effect(m, "motor_electrical", in))
     backlash_candidate(ev, s, out);
@@ -369,11 +391,11 @@ void stiffness_candidate(const DiagnosisEvidence& ev, const std::string& shifted
 void spectral_candidates(const DiagnosisEvidence& ev, std::vector<Candidate>& out) {
   std::string shifted;
   const std::vector<Unexplained> lonely = residual_resonances(ev, &shifted);
-  // Up to two distinct unexplained peaks above 2 Hz (below, the closed-loop hub motion itself
-  // dominates the residual), each a candidate mode.
+  // Up to two distinct unexplained peaks, each a candidate mode (residual_peaks: from the lowest
+  // frequency the record resolves).
   std::vector<Unexplained> tried;
   for (const Unexplained& u : lonely) {
-    if (tried.size() >= 2 || u.peak.f_hz < 2.0) continue;
+    if (tried.size() >= 2) continue;
     bool distinct = true;
     for (const auto& t : tried)
       distinct = distinct && std::abs(t.peak.f_hz - u.peak.f_hz) > 0.1 * u.peak.f_hz;
@@ -421,8 +443,41 @@ std::string parameter_evidence(const DiagnosisEvidence& ev, const ModelParameter
   return "the " + p.name + " changes the inertia the actuators move and the mode frequencies";
 }
 
+/// The part of a parameter name before its last '.' ("joints[1]" of "joints[1].stiffness"; ""
+/// for the flexible link's "E").
+std::string owner(const std::string& name) {
+  const size_t dot = name.rfind('.');
+  return dot == std::string::npos ? "" : name.substr(0, dot);
+}
+
 void parameter_candidates(const DiagnosisEvidence& ev, std::vector<Candidate>& out) {
-  for (const ModelParameter& p : ev.model.parameters()) {
+  const std::vector<ModelParameter> params = ev.model.parameters();
+  // A stiffness and the damping of the same part, fitted together: a mode's frequency and its
+  // damping. Fitted one at a time, an undamped model's ringing pulls the stiffness the wrong
+  // way, and a damping fitted to the wrong frequency runs to its bound.
+  using K = ModelParameter::Kind;
+  for (const ModelParameter& k : params) {
+    if (!k.searched() || k.kind != K::stiffness) continue;
+    for (const ModelParameter& d : params) {
+      if (!d.searched() || d.kind != K::damping || owner(d.name) != owner(k.name)) continue;
+      Candidate c;
+      c.effect = "parameter:" + k.name + "+" + d.name;
+      c.names = {k.name, d.name};
+      c.x0 = {k.value, d.value};
+      c.lo = {k.search_min, d.search_min};
+      c.hi = {k.search_max, d.search_max};
+      const std::string kn = k.name, dn = d.name;
+      c.change = [kn, dn](const std::vector<double>& x) {
+        return ModelChange{{}, {{kn, x[0]}, {dn, x[1]}}};
+      };
+      const std::string f = mode_comparison(ev.baseline, false),
+                        z = mode_comparison(ev.baseline, true);
+      c.evidence = (f.empty() ? std::string("no measured mode to compare with") : f + "; " + z) +
+                   ": stiffness " + k.name + " and damping " + d.name + " together";
+      out.push_back(std::move(c));
+    }
+  }
+  for (const ModelParameter& p : params) {
     if (!p.searched()) continue;
     Candidate c;
     c.effect = "parameter:" + p.name;
@@ -458,6 +513,32 @@ void offset_candidates(const DiagnosisEvidence& ev, std::vector<Candidate>& out)
   }
 }
 
+/// A sensor's scale factor: the measured channel is a multiple of the model's (least squares);
+/// only where the model's channel has content and follows the measured one.
+void gain_candidates(const DiagnosisEvidence& ev, std::vector<Candidate>& out) {
+  for (const Channel& ch : ev.baseline.comparison.channels) {
+    if (ch.kind != "sensor") continue;
+    bool has = false;
+    for (const auto& e : ev.model.effect_list())
+      has = has || (e.type == "sensor_gain" && e.sensor == ch.name);
+    if (has) continue;
+    const Vec y = masked(ch.model, ev.fit), m = masked(ch.measured, ev.fit);
+    const Vec yc = y.array() - y.mean(), mc = m.array() - m.mean();
+    const double rho = correlation(y, m);
+    if (!(yc.squaredNorm() > 0) || rho < 0.3) continue;
+    const double g0 = std::clamp(mc.dot(yc) / yc.squaredNorm(), 0.25, 4.0);
+    const std::string sname = ch.name;
+    out.push_back(effect_candidate(
+        "sensor_gain", {"gain"}, {g0}, {0.2}, {5.0},
+        [sname](const std::vector<double>& x) {
+          return EffectSpec{"sensor_gain", "", sname, {{"gain", x[0]}}, {}};
+        },
+        "the measured " + sname + " is " + g3(g0) + " x the model's (least squares, correlation " +
+            g3(rho) + "): a calibration factor of the sensor",
+        sname));
+  }
+}
+
 }  // namespace
 
 std::vector<Candidate> propose_candidates(const DiagnosisEvidence& ev) {
@@ -468,6 +549,7 @@ std::vector<Candidate> propose_candidates(const DiagnosisEvidence& ev) {
   for (const Channel* torque : torques) actuator_candidates(ev, *torque, torques.size() > 1, out);
   spectral_candidates(ev, out);
   parameter_candidates(ev, out);
+  gain_candidates(ev, out);
   offset_candidates(ev, out);
   return out;
 }

@@ -21,6 +21,7 @@ namespace flexinv {
 struct ModelChange {
   std::vector<EffectSpec> add;                      ///< effects added to the model's list
   std::vector<std::pair<std::string, double>> set;  ///< parameters by name
+  std::vector<EffectSpec> existing;  ///< if not empty: the model's own effects, refitted
 };
 
 struct Candidate {

@@ -14,7 +14,8 @@ namespace flexinv {
 
 namespace {
 
-/// Sensors that read one coordinate directly (y = q_j): they drive the comparison.
+/// Sensors that read one coordinate directly (y = g q_j + y0, g = 1 unless a sensor_gain says
+/// otherwise): they drive the comparison.
 std::vector<std::pair<int, int>> driving_pairs(const Model& model, const Measurement& data) {
   Mat dq, dv, da;
   Vec a0 = Vec::Zero(model.nq());
@@ -27,8 +28,7 @@ std::vector<std::pair<int, int>> driving_pairs(const Model& model, const Measure
     if (dv.row(s).norm() > 0 || da.row(s).norm() > 0) continue;
     int j;
     const double big = dq.row(s).cwiseAbs().maxCoeff(&j);
-    if (std::abs(big - 1.0) > 1e-12 || dq.row(s).cwiseAbs().sum() - big > 1e-12 || used[j])
-      continue;
+    if (!(big > 0) || dq.row(s).cwiseAbs().sum() - big > 1e-12 * big || used[j]) continue;
     used[j] = true;
     pairs.emplace_back(static_cast<int>(c), j);
   }
@@ -111,13 +111,17 @@ void drive_by_measurement(const Model& model, const Measurement& data, const Val
   cmp.q = Mat::Zero(N, nq);
   cmp.v = Mat::Zero(N, nq);
   cmp.a = Mat::Zero(N, nq);
+  Mat dq, dv, da;
+  model.output_jacobians(model.initial_q(), model.initial_v(), Vec::Zero(nq), &dq, &dv, &da);
   for (auto [c, j] : pairs) {
     cmp.driven.push_back(j);
     cmp.driving_sensors.push_back(model.sensors()[data.sensor_index[c]].name);
-    // The sensor's constant part (a sensor_offset) is not part of the coordinate.
+    // The sensor's constant part (a sensor_offset) and its scale (a sensor_gain) are not part
+    // of the coordinate.
     const Vec z = Vec::Zero(nq);
     const double y0 = model.outputs(z, z, z)(data.sensor_index[c]);
-    Vec y = data.y.col(c).array() - y0;
+    const double gain = dq(data.sensor_index[c], j);
+    Vec y = (data.y.col(c).array() - y0) / gain;
     cmp.q.col(j) = savitzky_golay(y, dt, opt.smoothing_window, 0);
     cmp.v.col(j) = savitzky_golay(y, dt, opt.smoothing_window, 1);
     cmp.a.col(j) = savitzky_golay(y, dt, opt.smoothing_window, 2);

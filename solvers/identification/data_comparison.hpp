@@ -34,8 +34,7 @@ struct ValidateOptions {
   /// How the recorded command acted between samples: held (a digital controller's output, the
   /// default) or linear.
   bool input_hold = true;
-  double t_from = -1e300, t_to = 1e300;  ///< window the errors are computed on
-  std::vector<char> score_mask;  ///< if not empty: the samples errors are computed on instead
+  std::vector<char> score_mask;  ///< if not empty: the samples errors are computed on
   /// Savitzky–Golay window for the joint angle a backlash gap is estimated against [samples].
   int gap_window = 11;
 };

@@ -37,7 +37,8 @@ Measurement load_measurement(const std::string& csv_path, const Model& model) {
     const int c = tab.find(model.inputs()[k]);
     if (c < 0)
       throw InputError(csv_path + ": no column '" + model.inputs()[k] +
-                       "': the data must hold every model input (the recorded command)");
+                       "': the data must hold every model input (the recorded command)" +
+                       tab.missing_hint(model.inputs()[k]));
     m.u.col(k) = tab.data.col(c);
   }
   for (int s = 0; s < model.ny(); ++s)
@@ -59,6 +60,26 @@ Measurement load_measurement(const std::string& csv_path, const Model& model) {
                        num_text(kMaxMeasuredMagnitude) + " a measurement can have (check units)");
   }
   return m;
+}
+
+Measurement time_window(const Measurement& m, double from, double to) {
+  const Eigen::Index n = m.t.size();
+  if (!(from < to))
+    throw InputError(m.origin + ": --from " + num_text(from) + " s must be before --to " +
+                     num_text(to) + " s");
+  Eigen::Index a = 0, b = n;
+  while (a < n && m.t(a) < from) ++a;
+  while (b > a && m.t(b - 1) > to) --b;
+  if (b - a < 64)
+    throw InputError(m.origin + ": the window " + num_text(from) + " .. " + num_text(to) +
+                     " s holds " + std::to_string(b - a) + " samples (at least 64 are needed); " +
+                     "the data span " + num_text(m.t(0)) + " .. " + num_text(m.t(n - 1)) + " s");
+  if (a == 0 && b == n) return m;
+  Measurement w = m;
+  w.t = m.t.segment(a, b - a);
+  w.u = m.u.middleRows(a, b - a);
+  w.y = m.y.middleRows(a, b - a);
+  return w;
 }
 
 }  // namespace flexinv

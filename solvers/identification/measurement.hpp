@@ -26,4 +26,8 @@ struct Measurement {
 /// columns are ignored. Errors name the file, column, row and value.
 Measurement load_measurement(const std::string& csv_path, const Model& model);
 
+/// The samples with from <= t <= to (`validate`/`diagnose` --from/--to: a dead sensor at the
+/// start, a part recorded for something else). InputError if fewer than 64 samples remain.
+Measurement time_window(const Measurement& m, double from, double to);
+
 }  // namespace flexinv

@@ -95,22 +95,11 @@ Validation validate(const Model& model, const Measurement& data, const ValidateO
   Validation V;
   V.comparison = compare_to_measurement(model, data, opt);
   const DataComparison& c = V.comparison;
-  V.t_from = std::max(opt.t_from, data.t(0));
-  V.t_to = std::min(opt.t_to, data.t(data.t.size() - 1));
-  if (opt.score_mask.empty()) {
-    long n = 0;
-    for (Eigen::Index k = 0; k < data.t.size(); ++k)
-      n += data.t(k) >= V.t_from && data.t(k) <= V.t_to;
-    if (n < 2)
-      throw InputError(data.origin + ": the scored window " + num_text(opt.t_from) + " .. " +
-                       num_text(opt.t_to) + " s holds " + std::to_string(n) +
-                       " samples; the data span " + num_text(data.t(0)) + " .. " +
-                       num_text(data.t(data.t.size() - 1)) + " s");
-  }
+  V.t_from = data.t(0);
+  V.t_to = data.t(data.t.size() - 1);
   V.held_modes = held_modes(model, c.driven);
   const double rate = data.rate_hz();
   const int seg = welch_segment(data.t.size(), rate);
-  const Vec drive = c.a.col(c.driven.at(0));
   double s = 0;
   for (const Channel& ch : c.channels) {
     ChannelReport r{ch.name,
@@ -122,12 +111,26 @@ Validation validate(const Model& model, const Measurement& data, const ValidateO
                     {},
                     {}};
     if (ch.kind == "sensor") {
-      // Only where the smoothed hub acceleration has content (the filter's pass band).
+      // Only where the smoothed joint accelerations have content (the filter's pass band).
       const double f_max = 2.5 * rate / opt.smoothing_window;
       for (auto* modes : {&r.measured_modes, &r.model_modes}) {
         const Vec& y = modes == &r.measured_modes ? ch.measured : ch.model;
-        for (const Peak& p : find_peaks(transfer(drive, y, rate, seg), 3.0, 8, 2.0))
-          if (p.f_hz <= f_max) modes->push_back(p);
+        // From three frequency bins up: the lowest mode the record length resolves (0.375 Hz
+        // with the longest, 8 s segments).
+        // The transfer from every driven coordinate's acceleration (each joint of an arm
+        // excites its own modes); a peak seen from several counts once, the most prominent.
+        std::vector<Peak> all;
+        for (int j : c.driven)
+          for (const Peak& p :
+               find_peaks(transfer(Vec(c.a.col(j)), y, rate, seg), 3.0, 8, 3.0 * rate / seg))
+            if (p.f_hz <= f_max) all.push_back(p);
+        std::sort(all.begin(), all.end(),
+                  [](const Peak& a, const Peak& b) { return a.prominence > b.prominence; });
+        for (const Peak& p : all) {
+          bool seen = false;
+          for (const Peak& q : *modes) seen = seen || std::abs(q.f_hz - p.f_hz) < 0.05 * p.f_hz;
+          if (!seen && modes->size() < 8) modes->push_back(p);
+        }
         std::sort(modes->begin(), modes->end(),
                   [](const Peak& a, const Peak& b) { return a.f_hz < b.f_hz; });
       }

@@ -45,7 +45,7 @@ struct Validation {
   DataComparison comparison;
   std::vector<ChannelReport> channels;
   std::vector<Peak> held_modes;  ///< exact modes of the free coordinates (driven ones held)
-  double t_from = 0, t_to = 0;   ///< scored window
+  double t_from = 0, t_to = 0;   ///< the record's span
   double score = 0;              ///< mean NRMSE over the compared channels
 };
 

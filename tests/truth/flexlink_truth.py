@@ -348,6 +348,19 @@ def make_reference(kind, t, rng, amp=1.0, **kw):
         ramp = np.clip(t / 0.5, 0, 1)
         r = a * np.sin(phase) * ramp
         return r, "logarithmic chirp %.1f-%.1f Hz over the record, amplitude %.2f rad below 1.5 Hz, ~1/f above" % (f0, f1, 0.15 * amp)
+    if kind == "steps_burst":
+        # steps, and once (at a random time in the middle third) a short chirp burst that is the
+        # only excitation above a few hertz: an effect it reveals shows in one window only
+        r, desc = make_reference("steps", t, rng, amp=amp, tau=kw.get("tau", 0.03))
+        f0, f1, dur = kw.get("f0", 20.0), kw.get("f1", 45.0), kw.get("burst", 0.8)
+        tb = rng.uniform(t[-1] / 3, 2 * t[-1] / 3 - dur)
+        tt = t - tb
+        inb = (tt >= 0) & (tt <= dur)
+        ph = 2 * math.pi * (f0 * tt + 0.5 * (f1 - f0) / dur * tt**2)
+        win = np.sin(math.pi * np.clip(tt / dur, 0, 1)) ** 2
+        r = r + np.where(inb, kw.get("burst_amp", 0.01) * win * np.sin(ph), 0.0)
+        return r, desc + "; one linear chirp burst %.0f-%.0f Hz of %.1f s at t = %.2f s" % (
+            f0, f1, dur, tb)
     raise ValueError(kind)
 
 
@@ -413,6 +426,7 @@ def simulate(params, effects, ctrl, ref, noise, rng, open_loop_input=None):
     x = np.zeros(plant.ns)
     fric = eff.get("coulomb_friction")
     sat = eff.get("actuator_saturation")
+    igain = eff.get("input_gain", {}).get("gain", 1.0)
     delay = eff.get("input_delay")
     kappa = eff.get("amplitude_dependent_stiffness", {}).get("kappa", 0.0)
     dsub = int(round(delay["d"] / plant.h)) if delay else 0
@@ -454,6 +468,7 @@ def simulate(params, effects, ctrl, ref, noise, rng, open_loop_input=None):
                 lim = sat["limit"]
                 if u > lim: u = lim
                 elif u < -lim: u = -lim
+            u *= igain  # the actuator constant: the torque (or voltage) is gain x the command
             if kappa != 0.0:
                 # Strang splitting: half kick of the extra elastic force -kappa w_L^2 Omega^2 q
                 # (its exact flow, since it depends on q only), exact linear step, half kick
@@ -509,6 +524,9 @@ def simulate(params, effects, ctrl, ref, noise, rng, open_loop_input=None):
     if sat:
         sat_count = int(np.sum(np.abs(cmd) > sat["limit"]))
     off = eff.get("sensor_offset")
+    sgain = eff.get("sensor_gain")
+    if sgain:  # the sensor's scale factor acts on the physical signal, before its noise
+        {"eps_base": eb, "eps_mid": em, "a_tip": at}[sgain["sensor"]][:] *= sgain["gain"]
     clean = dict(theta_hub=th_true.copy(), eps_base=eb.copy(), eps_mid=em.copy(), a_tip=at.copy())
     # measurements
     theta = np.round(th_true / ENC_Q) * ENC_Q
@@ -585,6 +603,25 @@ def scenarios():
     add("backlash", "steps",
         [_eff("backlash", width=0.004, J_motor=jm, stiffness=k_bl,
               damping=float(fmt(2 * 0.5 * math.sqrt(k_bl * jm))))])
+    # Issue #15's cases (appended, so the streams above stay unchanged):
+    # a small viscous friction that changes only the torque balance
+    add("viscous_small", "multisine", [_eff("viscous_friction", b=0.015)], bw=0.9)
+    # an unmodelled mode that only one short chirp burst excites
+    add("extra_mode_burst", "steps_burst",
+        [_eff("extra_mode", frequency=31.0, zeta=0.02, input_gain=1.0, gains={"eps_base": 12.0})])
+    # two effects at once: Coulomb friction and a softer link; viscous friction and a delay
+    add("friction_and_stiffness", "steps",
+        [_eff("coulomb_friction", tau_c=0.010, tau_s=0.015, dv=0.005), _eff("parameter:E")],
+        truth_override=dict(E=TEMSRAD["E"] * 0.75))
+    add("viscous_and_delay", "chirp",
+        [_eff("viscous_friction", b=0.05), _eff("input_delay", d=0.008)], ref_kw=dict(f1=25.0))
+    # the rig's case: the link softer (first mode 1.8 vs 2.6 Hz: E x 0.48) and damped where the
+    # nominal model has no damping at all
+    add("softer_damped", "steps", [_eff("parameter:E"), _eff("parameter:zeta")],
+        nominal=dict(zeta=0.0), truth_override=dict(E=TEMSRAD["E"] * 0.48, zeta=0.08))
+    # an actuator constant 25 % above the data sheet's; a strain gauge factor 20 % low
+    add("input_gain", "steps", [_eff("input_gain", gain=1.25)])
+    add("sensor_gain", "multisine", [_eff("sensor_gain", sensor="eps_mid", gain=0.8)])
     # resolve parameter:X effects
     for name, sc in S.items():
         for e in sc["effects"]:
@@ -623,9 +660,12 @@ def scenario_seed(name, seed):
     return [int(seed), names.index(name)]
 
 
-def run_scenario(name, out, duration=20.0, seed=1, replay=True, quiet=False):
+def run_scenario(name, out, duration=20.0, seed=1, replay=True, quiet=False, noise_scale=1.0):
     S = scenarios()
     sc = S[name]
+    if noise_scale != 1.0:
+        sc["noise"] = dict(sc["noise"], eps_sigma=sc["noise"]["eps_sigma"] * noise_scale,
+                           a_tip_sigma=sc["noise"]["a_tip_sigma"] * noise_scale)
     t0 = time.process_time()
     rng = np.random.default_rng(scenario_seed(name, seed))
     n = int(round(duration / TS)) + 1
@@ -804,6 +844,8 @@ def main():
     ap.add_argument("--out")
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--noise-scale", type=float, default=1.0,
+                    help="multiply the strain and accelerometer noise sigma (encoder unchanged)")
     ap.add_argument("--list", action="store_true")
     ap.add_argument("--selfcheck", action="store_true")
     ap.add_argument("--no-replay", action="store_true",
@@ -822,7 +864,8 @@ def main():
         if nm not in scenarios():
             ap.error("unknown scenario %r (see --list)" % nm)
         out = os.path.join(a.out, nm) if a.scenario == "all" else a.out
-        run_scenario(nm, out, a.duration, a.seed, replay=not a.no_replay)
+        run_scenario(nm, out, a.duration, a.seed, replay=not a.no_replay,
+                     noise_scale=a.noise_scale)
     return 0
 
 
