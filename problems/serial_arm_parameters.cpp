@@ -47,6 +47,9 @@ double* arm_field(SerialArmParams& p, const std::string& name) {
     ArmLink& L = p.links[i];
     if (name == l + "mass") return &L.mass;
     if (name == l + "inertia") return &L.inertia;
+    if (name == l + "E") return &L.beam.E;
+    if (name == l + "rho") return &L.beam.rho;
+    if (name == l + "zeta") return &L.zeta;
   }
   if (name == "payload.mass") return &p.payload_mass;
   if (name == "payload.inertia") return &p.payload_inertia;
@@ -73,8 +76,28 @@ std::vector<ModelParameter> SerialArm::parameters() const {
     out.push_back(arm_parameter(j + "mass", "kg", J.mass, false, K::mass, true));
   }
   for (size_t i = 0; i < p_.links.size(); ++i) {
-    if (p_.links[i].flexible) continue;
     const std::string l = "links[" + std::to_string(i) + "].";
+    if (p_.links[i].flexible) {
+      // A flexible link's beam: its modulus and mass per length over 0.1..10 of their values,
+      // its damping ratio from 0 to 0.5 whatever the nominal one (as a flexible_link's).
+      const ArmLink& L = p_.links[i];
+      ModelParameter E = arm_parameter(l + "E", "Pa", L.beam.E, true, K::stiffness, true);
+      E.plausible_min = 0.5e9;
+      E.plausible_max = 4.2e11;
+      E.plausible_why = "Young's modulus of engineering solids, polymers to tungsten";
+      ModelParameter rho = arm_parameter(l + "rho", "kg/m", L.beam.rho, true, K::mass, true);
+      ModelParameter zeta = arm_parameter(l + "zeta", "-", L.zeta, false, K::damping, false);
+      zeta.max = 1;
+      zeta.search_min = 0;
+      zeta.search_max = 0.5;
+      zeta.plausible_max = 0.2;
+      zeta.plausible_why = "modal damping of a link structure";
+      for (ModelParameter* m : {&E, &rho, &zeta}) {
+        m->path = "links[" + std::to_string(i) + "].flexible." + m->name.substr(l.size());
+        out.push_back(*m);
+      }
+      continue;
+    }
     out.push_back(arm_parameter(l + "mass", "kg", p_.links[i].mass, true, K::mass, true));
     out.push_back(
         arm_parameter(l + "inertia", "kg m^2", p_.links[i].inertia, false, K::inertia, true));

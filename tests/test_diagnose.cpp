@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <set>
 
 #include "problems/effects.hpp"
@@ -385,4 +386,72 @@ TEST(Diagnose, AnActuatorEffectOnTheSecondJointIsFoundThere) {
   ASSERT_EQ(d.verdict, "viscous_friction") << d.verdict_reason;
   EXPECT_EQ(d.findings.front().target, "tau2");
   EXPECT_NEAR(parameter(d.findings.front(), "b"), 0.3, 0.06);
+}
+
+TEST(Diagnose, ATwoLinkFlexibleArmWithBaseStrainGaugesValidatesAndIsDiagnosed) {
+  // Two flexible links (examples/models/flexible_2link.yaml's beams), base strain gauges on both,
+  // 16-bit joint encoders and gauge noise; simulated by flexinv with 6 modes per link (the truth)
+  // and compared with 3-mode models. The model of the right beams explains the strain; a model
+  // whose second link is 30 % stiffer than the truth is diagnosed as such (the links' E, ρ, ζ are
+  // candidates of arm models).
+  auto arm = [](int modes, double E2) {
+    return "name: two-flex\ntype: serial_arm\ngravity: 0\nlinks:\n"
+           "  - {length: 0.5, flexible: {E: 70e9, I: 1.333e-11, rho: 0.108, modes: " +
+           std::to_string(modes) +
+           ", zeta: 0.01, h: 0.002}}\n"
+           "  - {length: 0.5, flexible: {E: " +
+           num_text(E2) + ", I: 1.333e-11, rho: 0.108, modes: " + std::to_string(modes) +
+           ", zeta: 0.01, h: 0.002}}\n"
+           "joints:\n  - {type: rigid, motor_inertia: 5e-6, gear_ratio: 50}\n"
+           "  - {type: rigid, motor_inertia: 5e-6, gear_ratio: 50, mass: 0.3}\n"
+           "payload: {mass: 0.1}\ninputs: [tau1, tau2]\nsensors:\n"
+           "  - {name: q1, kind: joint_angle, joint: 1}\n  - {name: q2, kind: joint_angle, joint: "
+           "2}\n"
+           "  - {name: eps1, kind: strain, link: 1, x: 0.01}\n"
+           "  - {name: eps2, kind: strain, link: 2, x: 0.01}\n";
+  };
+  auto truth = load_model_text(arm(6, 70e9), "<truth>");
+  const int N = 4001;
+  Vec t = Vec::LinSpaced(N, 0.0, 4.0);
+  auto u = [](double s, double* out) {  // smooth multisines, 0.4-9 Hz
+    out[0] = 0.004 * (std::sin(2 * M_PI * 0.7 * s) + 0.5 * std::sin(2 * M_PI * 3.1 * s + 1) +
+                      0.3 * std::sin(2 * M_PI * 8.9 * s));
+    out[1] = 0.002 * (std::sin(2 * M_PI * 1.1 * s + 0.5) + 0.5 * std::sin(2 * M_PI * 4.3 * s) +
+                      0.3 * std::sin(2 * M_PI * 7.7 * s + 2));
+  };
+  SimulationOptions so;
+  so.rtol = 1e-9;
+  SimulationResult r = simulate(*truth, u, truth->initial_q(), truth->initial_v(), t, so);
+  ASSERT_TRUE(r.ok) << r.message;
+  const fs::path dir = fs::path(FLEXINV_TRUTH_DIR) / "two_flexible_links";
+  fs::create_directories(dir);
+  std::ofstream csv((dir / "data.csv").string());
+  csv.precision(12);
+  csv << "t,tau1,tau2,q1,q2,eps1,eps2\n";
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, 2e-7);
+  const double quantum = 2 * M_PI / 65536;
+  for (int k = 0; k < N; ++k) {
+    double in[2];
+    u(t(k), in);
+    csv << t(k) << "," << in[0] << "," << in[1];
+    for (const char* s : {"q1", "q2"})
+      csv << "," << quantum * std::round(r.y(k, truth->sensor_index(s)) / quantum);
+    for (const char* s : {"eps1", "eps2"})
+      csv << "," << r.y(k, truth->sensor_index(s)) + noise(rng);
+    csv << "\n";
+  }
+  csv.close();
+  // The right beams with 3 modes: the base strain is explained (and not ~0).
+  const std::string right = arm(3, 70e9);
+  auto model = load_model_text(right, "<right>");
+  Measurement data = load_measurement((dir / "data.csv").string(), *model);
+  Validation v = validate(*model, data, ValidateOptions{});
+  for (const ChannelReport& ch : v.channels)
+    if (ch.name == "eps1" || ch.name == "eps2") EXPECT_LT(ch.error.nrmse, 0.1) << ch.name;
+  // A second link 30 % too stiff.
+  const std::string stiff = arm(3, 1.3 * 70e9);
+  Diagnosis d = diagnose(stiff, "<stiff>", data, DiagnoseOptions{});
+  ASSERT_EQ(d.verdict.rfind("parameter:links[1].E", 0), 0u) << d.verdict_reason;
+  EXPECT_NEAR(parameter(d.findings.front(), "links[1].E"), 70e9, 0.1 * 70e9);
 }
