@@ -23,12 +23,28 @@ SerialArm::SerialArm(SerialArmParams p) : p_(std::move(p)) {
     coordinate_units_.push_back(unit);
     return static_cast<int>(coordinates_.size()) - 1;
   };
-  // Mass outboard of each link's tip: lumped there for the link's mode shapes.
-  std::vector<double> outboard(n, p_.payload_mass);
+  // Mass outboard of each link's tip, and its rotary inertia about that tip with the arm
+  // straight: attached there for the link's mode shapes. (The outboard links turn the tip with
+  // them — the next joint's torque acts there —: with the rotary inertia in the basis, 2 modes
+  // per link give the strain of 6 (tests/test_diagnose.cpp's two-link recording); without it,
+  // 3 modes were 36 % (NRMSE) off the base strain of 6.)
+  std::vector<double> outboard(n, p_.payload_mass), outboard_J(n, p_.payload_inertia);
   for (int i = n - 2; i >= 0; --i) {
     const ArmLink& L = p_.links[i + 1];
     outboard[i] =
         outboard[i + 1] + p_.joints[i + 1].mass + (L.flexible ? L.beam.rho * L.beam.L : L.mass);
+    double J = 0, d = 0;  // about link i's tip; d: distance of joint k from it
+    for (int k = i + 1; k < n; ++k) {
+      const ArmLink& Lk = p_.links[k];
+      const ArmJoint& Jk = p_.joints[k];
+      J += Jk.mass * d * d;
+      if (!Jk.elastic) J += Jk.motor_inertia * Jk.gear_ratio * Jk.gear_ratio;
+      const double len = Lk.flexible ? Lk.beam.L : Lk.length;
+      J += Lk.flexible ? Lk.beam.rho * (std::pow(d + len, 3) - std::pow(d, 3)) / 3.0
+                       : Lk.mass * (d + Lk.com) * (d + Lk.com) + Lk.inertia;
+      d += len;
+    }
+    outboard_J[i] = J + p_.payload_mass * d * d + p_.payload_inertia;
   }
   for (int i = 0; i < n; ++i) {
     const std::string s = std::to_string(i + 1);
@@ -38,7 +54,7 @@ SerialArm::SerialArm(SerialArmParams p) : p_(std::move(p)) {
     if (!L.flexible) continue;
     Flex& F = flex_[i];
     F.fe = std::make_shared<BeamFE>(L.beam);
-    BeamAttachments att{0.0, outboard[i], i == n - 1 ? p_.payload_inertia : 0.0};
+    BeamAttachments att{0.0, outboard[i], outboard_J[i]};
     // Clamped-free shapes (the joint held, everything outboard at the tip): a pinned-free basis
     // on a massless joint has no curvature at the root, so a base strain gauge read ~0, and the
     // held-joint mode converged slowly with the mode count.

@@ -232,6 +232,32 @@ TEST(SerialArm, BaseStrainOfAStaticLoadIsTheCantilevers) {
   }
 }
 
+TEST(SerialArm, BaseStrainOfTheFirstOfTwoFlexibleLinksCarriesTheOutboardMoment) {
+  // Two horizontal flexible links held by their joints under gravity, a 0.3 kg elbow and a
+  // 0.1 kg payload: the moment at x on the first link is that of everything outboard of x,
+  // M(x) = g (ρ (L1 − x)²/2 + m_j (L1 − x) + ρ L2 (L1 − x + L2/2) + m_p (L1 + L2 − x)) (the
+  // deflections change the lever arms by less than 1e-4). The second link's weight reaches the
+  // first link's tip as a moment, which shapes with a free tip cannot carry.
+  const double g = 9.81, L = 0.5, rho = 0.108, mj = 0.3, mp = 0.1, EI = 70e9 * 1.333e-11, x = 0.005;
+  const double M = g * (0.5 * rho * (L - x) * (L - x) + mj * (L - x) + rho * L * (L - x + 0.5 * L) +
+                        mp * (2 * L - x));
+  for (int modes : {2, 3, 4}) {
+    const std::string link =
+        "  - {length: 0.5, flexible: {E: 70e9, I: 1.333e-11, rho: 0.108, "
+        "modes: " +
+        std::to_string(modes) + ", zeta: 0.01, h: 0.002}}\n";
+    auto m = load_model_text("name: two\ntype: serial_arm\ngravity: 9.81\nlinks:\n" + link + link +
+                                 "joints:\n  - {type: rigid}\n  - {type: rigid, mass: 0.3}\n"
+                                 "payload: {mass: 0.1}\ninputs: [tau1, tau2]\nsensors:\n"
+                                 "  - {name: eps1, kind: strain, link: 1, x: 0.005}\n",
+                             "<two>");
+    const Vec q = held_static_state(*m);
+    const Vec z = Vec::Zero(m->nq());
+    const double got = std::abs(m->outputs(q, z, z)(m->sensor_index("eps1")));
+    EXPECT_NEAR(got, 0.001 * M / EI, 0.05 * 0.001 * M / EI) << modes << " modes";
+  }
+}
+
 TEST(SerialArm, HeldJointModesAreTheCantileversAtAnyModeCount) {
   // With the joint held, the link's modes are the cantilever's with the payload at its tip: the
   // clamped-free basis gives the FE frequencies exactly at any mode count, and the flexible_link

@@ -391,7 +391,7 @@ TEST(Diagnose, AnActuatorEffectOnTheSecondJointIsFoundThere) {
 TEST(Diagnose, ATwoLinkFlexibleArmWithBaseStrainGaugesValidatesAndIsDiagnosed) {
   // Two flexible links (examples/models/flexible_2link.yaml's beams), base strain gauges on both,
   // 16-bit joint encoders and gauge noise; simulated by flexinv with 6 modes per link (the truth)
-  // and compared with 3-mode models. The model of the right beams explains the strain; a model
+  // and compared with 2-mode models. The model of the right beams explains the strain; a model
   // whose second link is 30 % stiffer than the truth is diagnosed as such (the links' E, ρ, ζ are
   // candidates of arm models).
   auto arm = [](int modes, double E2) {
@@ -411,8 +411,8 @@ TEST(Diagnose, ATwoLinkFlexibleArmWithBaseStrainGaugesValidatesAndIsDiagnosed) {
            "  - {name: eps2, kind: strain, link: 2, x: 0.01}\n";
   };
   auto truth = load_model_text(arm(6, 70e9), "<truth>");
-  const int N = 4001;
-  Vec t = Vec::LinSpaced(N, 0.0, 4.0);
+  const int N = 3001;
+  Vec t = Vec::LinSpaced(N, 0.0, 3.0);
   auto u = [](double s, double* out) {  // smooth multisines, 0.4-9 Hz
     out[0] = 0.004 * (std::sin(2 * M_PI * 0.7 * s) + 0.5 * std::sin(2 * M_PI * 3.1 * s + 1) +
                       0.3 * std::sin(2 * M_PI * 8.9 * s));
@@ -443,14 +443,14 @@ TEST(Diagnose, ATwoLinkFlexibleArmWithBaseStrainGaugesValidatesAndIsDiagnosed) {
   }
   csv.close();
   // The right beams with 3 modes: the base strain is explained (and not ~0).
-  const std::string right = arm(3, 70e9);
+  const std::string right = arm(2, 70e9);
   auto model = load_model_text(right, "<right>");
   Measurement data = load_measurement((dir / "data.csv").string(), *model);
   Validation v = validate(*model, data, ValidateOptions{});
   for (const ChannelReport& ch : v.channels)
     if (ch.name == "eps1" || ch.name == "eps2") EXPECT_LT(ch.error.nrmse, 0.1) << ch.name;
   // A second link 30 % too stiff.
-  const std::string stiff = arm(3, 1.3 * 70e9);
+  const std::string stiff = arm(2, 1.3 * 70e9);
   Diagnosis d = diagnose(stiff, "<stiff>", data, DiagnoseOptions{});
   ASSERT_EQ(d.verdict.rfind("parameter:links[1].E", 0), 0u) << d.verdict_reason;
   EXPECT_NEAR(parameter(d.findings.front(), "links[1].E"), 70e9, 0.1 * 70e9);
