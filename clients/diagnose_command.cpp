@@ -318,9 +318,11 @@ int run_diagnose(const DiagnoseArgs& a) {
           ps += b;
         }
         const std::string name = finding_label(f);
-        std::string where;
+        std::string where;  // the channel it explains most of
+        const ChannelEvidence* top = nullptr;
         for (const ChannelEvidence& e : f.channels)
-          if (e.explained > 0 && (where.empty() || e.evidence)) where = " [" + e.channel + "]";
+          if (e.explained > 0 && (!top || e.explained > top->explained)) top = &e;
+        if (top) where = " [" + top->channel + "]";
         std::printf("%-4d %-32s %10.4f %9.1f%% %4s  %s%s\n", ++k, name.c_str(), f.score_after,
                     100 * f.explained, f.cross_validated ? "yes" : "-", ps.c_str(), where.c_str());
         for (const std::string& fl : f.flags) std::printf("       ! %s\n", fl.c_str());

@@ -268,8 +268,7 @@ void actuator_candidates(const DiagnosisEvidence& ev, const Channel& torque, boo
   if (!has_effect(m, "viscous_friction", in)) viscous_candidate(s, out);
   if (!has_effect(m, "input_delay", in)) delay_candidate(ev, s, torque, out);
   if (!has_effect(m, "actuator_saturation", in)) saturation_candidate(s, out);
-  if (!has_effect(m, "input_gain", in) && !has_effect(m, "motor_electrical", in))
-    input_gain_candidate(s, out);
+  if (!has_effect(m, "input_gain", in)) input_gain_candidate(s, out);  // also a voltage's
   if (!has_effect(m, "motor_electrical", in)) electrical_candidate(ev, s, out);
   if (!has_effect(m, "backlash", in) && !has_effect(m, "motor_electrical", in))
     backlash_candidate(ev, s, out);

@@ -131,10 +131,11 @@ struct Scaling {
 };
 
 /// Bounded Subplex on the fit part from the candidate's start (one parameter: a coarse scan
-/// first, the costs of saturation limits or delays have local minima). Returns the best point
-/// seen, its evaluation and the number of evaluations.
+/// first, the costs of saturation limits or delays have local minima; `from_fit`: the start is
+/// an earlier fit's optimum, searched around with a small step and no scan). Returns the best
+/// point seen, its evaluation and the number of evaluations.
 Evaluation fit_candidate(const Context& cx, const Candidate& c, int max_evaluations,
-                         std::vector<double>* best_x, int* evals) {
+                         std::vector<double>* best_x, int* evals, bool from_fit = false) {
   const size_t n = c.names.size();
   const Scaling scale(c);
   const std::vector<double> z0 = scale.unit(c.x0);
@@ -156,10 +157,12 @@ Evaluation fit_candidate(const Context& cx, const Candidate& c, int max_evaluati
   nlopt::opt o(nlopt::LN_SBPLX, static_cast<unsigned>(n));
   o.set_lower_bounds(std::vector<double>(n, 0.0));
   o.set_upper_bounds(std::vector<double>(n, 1.0));
-  o.set_initial_step(std::vector<double>(n, 0.1));
+  o.set_initial_step(std::vector<double>(n, from_fit ? 0.01 : 0.1));
   o.set_xtol_abs(1e-4);
   o.set_ftol_rel(1e-5);
-  o.set_maxeval(c.effect == "sensor_offset" ? 25 : max_evaluations);
+  // A sensor's offset or gain: a smooth one-dimensional cost, started at its least-squares value.
+  const bool sensor = c.effect == "sensor_offset" || c.effect == "sensor_gain";
+  o.set_maxeval(sensor ? std::min(15, max_evaluations) : max_evaluations);
   o.set_min_objective(
       [](unsigned dim, const double* z, double*, void* data) {
         auto* f = static_cast<std::function<double(const std::vector<double>&)>*>(data);
@@ -167,7 +170,7 @@ Evaluation fit_candidate(const Context& cx, const Candidate& c, int max_evaluati
       },
       &objective);
   std::vector<double> z = z0;
-  if (n == 1 && c.effect != "sensor_offset") {
+  if (n == 1 && !sensor && !from_fit) {
     double fz = objective(z0);
     for (int g = 0; g < 10; ++g) {
       const std::vector<double> zg{0.05 + 0.1 * g};
@@ -379,11 +382,13 @@ void cross_validate(Context& cx, const Candidate& c, const DiagnoseOptions& opt,
   }
 }
 
-/// The verdict's candidate refitted together with the parameters of the effects the model
-/// already has (found in earlier rounds, fitted then without this one), from their values,
-/// within 0.5..2 of them: a viscous friction fitted before a delay was known absorbed part of
-/// the delay. The finding's parameters, its model file and score_fit become the joint fit's;
-/// `refitted` lists the changed values of the earlier effects.
+/// The verdict's candidate refitted from its screened optimum with a small step (the screening's
+/// budget can stop a two-parameter fit short: E+zeta 8 % off in zeta, which the next round then
+/// explains by another effect), together with the parameters of the effects the model already
+/// has (found in earlier rounds, fitted then without this one), from their values, within
+/// 0.5..2 of them: a viscous friction fitted before a delay was known absorbed part of the
+/// delay. The finding's parameters, its model file and score_fit become the refit's if it scores
+/// better; `refitted` lists the changed values of the earlier effects.
 void polish(Context& cx, const Candidate& c, const DiagnoseOptions& opt, Finding& f) {
   const std::vector<EffectSpec> existing = cx.model->effect_list();
   Candidate j = c;
@@ -403,8 +408,8 @@ void polish(Context& cx, const Candidate& c, const DiagnoseOptions& opt, Finding
       j.hi.push_back(2 * v);
       slots.push_back({e, p});
     }
-  if (slots.empty()) return;
   const size_t n = c.names.size();
+  if (n == 0 && slots.empty()) return;
   for (size_t i = 0; i < n; ++i) j.x0[i] = f.parameters[i].second;  // from the candidate's own fit
   auto refitted = [existing, slots, n](const std::vector<double>& x) {
     std::vector<EffectSpec> out = existing;
@@ -428,7 +433,7 @@ void polish(Context& cx, const Candidate& c, const DiagnoseOptions& opt, Finding
     };
   std::vector<double> x;
   int evals = 0;
-  const Evaluation best = fit_candidate(cx, j, opt.max_evaluations, &x, &evals);
+  const Evaluation best = fit_candidate(cx, j, opt.max_evaluations, &x, &evals, true);
   f.evaluations += evals;
   if (!std::isfinite(best.cost)) return;
   try {
@@ -439,6 +444,8 @@ void polish(Context& cx, const Candidate& c, const DiagnoseOptions& opt, Finding
     f.model_yaml = yaml;
     f.score_fit = v.score;
     for (size_t i = 0; i < n; ++i) f.parameters[i].second = x[i];
+    f.flags =
+        fit_flags(*cx.model, c, std::vector<double>(x.begin(), x.begin() + static_cast<long>(n)));
     for (size_t i = n; i < f.parameters.size(); ++i)  // extra (refined) parameters
       for (const auto& [k, val] : best.extra)
         if (k == f.parameters[i].first) f.parameters[i].second = val;
@@ -479,9 +486,10 @@ void rank_findings(Diagnosis& D) {
 }
 
 std::string channel_text(const ChannelEvidence& e) {
+  const std::string unit = e.unit == "1" || e.unit == "-" || e.unit.empty() ? "" : " " + e.unit;
   return e.channel + " (residual RMS " + g3(std::sqrt(e.before)) + " -> " +
-         g3(std::sqrt(std::max(e.after, 0.0))) + " " + e.unit + ", noise floor " +
-         g3(std::sqrt(e.floor)) + ": " + pct(e.explained) + " of the systematic residual, " +
+         g3(std::sqrt(std::max(e.after, 0.0))) + unit + ", noise floor " + g3(std::sqrt(e.floor)) +
+         ": " + pct(e.explained) + " of the systematic residual, " +
          std::to_string(e.folds_better) + " folds better)";
 }
 
@@ -601,8 +609,9 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
         D.baseline.score > 0 ? (D.baseline.score - f.score_after) / D.baseline.score : 0.0;
   rank_findings(D);
   verdict(D, opt);
-  if (D.verdict != "none" && !cx.model->effect_list().empty()) {
-    say("diagnose: refitting " + D.verdict + " with the model's effects");
+  if (D.verdict != "none") {
+    say("diagnose: refitting " + D.verdict +
+        (cx.model->effect_list().empty() ? "" : " with the model's effects"));
     polish(cx, cands[D.findings.front().candidate], opt, D.findings.front());
   }
   say("diagnose: verdict " + D.verdict);

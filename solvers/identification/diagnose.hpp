@@ -74,7 +74,7 @@ struct DiagnoseOptions {
   double block = 0;
   int folds = 5;            ///< K of the K-fold cross-validation (every block is held out once)
   int cross_validate = 3;   ///< how many of the best screened candidates are cross-validated
-  int cv_evaluations = 30;  ///< cost evaluations per fold refit
+  int cv_evaluations = 25;  ///< cost evaluations per fold refit
   double penalty_per_parameter = 0.01;  ///< subtracted from the rank (log-likelihood gain)
   /// The verdict's rule (docs/diagnose.md): in some channel whose baseline residual exceeds its
   /// noise floor by `min_excess` (mean squares, relative), the held-out predictions remove at
