@@ -28,6 +28,7 @@ void GridDriver::record(Eigen::Index k, double t, const Vec& q, const Vec& v, co
   tr.u.row(k) = u.transpose();
   tr.y.row(k) = req_.model->outputs(q, v, a).transpose();
   residual_max_ = std::max(residual_max_, residual);
+  if (!in_window(t)) return;
   for (size_t i = 0; i < req_.output_index.size(); ++i)
     path_error_max_ = std::max(
         path_error_max_, std::abs(tr.y(k, req_.output_index[i]) - Yd(static_cast<int>(i), 0)));
@@ -50,6 +51,24 @@ InversionResult GridDriver::finish(const SolveControl& control, const ReplayInpu
       rep.ok = false;
       rep.message = std::string("the input between samples: ") + e.what();
     }
+    if (rep.ok && std::isfinite(window_from_ + window_to_)) {
+      // Against the path in the window; outside it against the trajectory's own sensors.
+      const Trajectory& tr = res_.trajectory;
+      Mat Yd;
+      double inside = 0, outside = 0;
+      for (Eigen::Index k = 0; k < rep.sim.t.size() && k < tr.t.size(); ++k)
+        for (size_t i = 0; i < req_.output_index.size(); ++i) {
+          const int o = req_.output_index[i];
+          if (in_window(tr.t[k])) {
+            req_.path->eval(tr.t[k], 0, Yd);
+            inside = std::max(inside, std::abs(rep.sim.y(k, o) - Yd(static_cast<int>(i), 0)));
+          } else {
+            outside = std::max(outside, std::abs(rep.sim.y(k, o) - tr.y(k, o)));
+          }
+        }
+      rep.error_max = inside;
+      s.extra["replay_deviation_outside_window"] = outside;
+    }
     s.replay_error_max = rep.ok ? rep.error_max : -1.0;  // −1: not available
     s.replay_time_s = rep.wall_time_s;
     if (!rep.ok) {
@@ -58,6 +77,11 @@ InversionResult GridDriver::finish(const SolveControl& control, const ReplayInpu
     }
   }
   return std::move(res_);
+}
+
+bool GridDriver::in_window(double t) const {
+  const double eps = 1e-9 / req_.sample_rate;
+  return t >= window_from_ - eps && t <= window_to_ + eps;
 }
 
 InversionResult GridDriver::fail(Termination why, const std::string& message) {

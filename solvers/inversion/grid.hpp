@@ -5,6 +5,7 @@
 #pragma once
 
 #include <chrono>
+#include <limits>
 #include <string>
 
 #include "problems/request.hpp"
@@ -56,6 +57,15 @@ class GridDriver {
   void record(Eigen::Index k, double t, const Vec& q, const Vec& v, const Vec& a, const Vec& u,
               double residual, const Mat& Yd);
 
+  /// A method that holds the path only on [from, to] (optimal: the output is free before and
+  /// after the path window): the path error and the replay's error against the path are
+  /// measured there, and elsewhere the replay is compared with the trajectory's own sensors
+  /// (the summary's extra `replay_deviation_outside_window`). Call before record().
+  void set_path_window(double from, double to) {
+    window_from_ = from;
+    window_to_ = to;
+  }
+
   Trajectory& trajectory() { return res_.trajectory; }
   const Trajectory& trajectory() const { return res_.trajectory; }
   Summary& summary() { return res_.summary; }
@@ -72,6 +82,9 @@ class GridDriver {
   Clock::time_point started_;
   InversionResult res_;
   double residual_max_ = 0, path_error_max_ = 0;
+  double window_from_ = -std::numeric_limits<double>::infinity();
+  double window_to_ = std::numeric_limits<double>::infinity();
+  bool in_window(double t) const;
 };
 
 }  // namespace flexinv

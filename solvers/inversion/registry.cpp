@@ -4,6 +4,7 @@
 #include "solvers/inversion/method.hpp"
 #include "solvers/inversion/method_bvp.hpp"
 #include "solvers/inversion/method_dae.hpp"
+#include "solvers/inversion/method_optimal.hpp"
 #include "solvers/inversion/method_rigid.hpp"
 
 namespace flexinv {
@@ -14,6 +15,7 @@ const std::vector<const Method*>& methods() {
     m.push_back(std::make_unique<RigidMethod>());
     m.push_back(std::make_unique<DaeMethod>());
     m.push_back(std::make_unique<BvpMethod>());
+    m.push_back(std::make_unique<OptimalMethod>());
     return m;
   }();
   static const std::vector<const Method*> all = [] {

@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# `method: optimal` against the methods it must agree with, in the same run (issue #16):
+#   TEMSRAD tip, 0.5 rad in 1 s with 0.5 s pre- and post-actuation (2 s at 1 kHz): optimal on the
+#     path window vs bvp (stable inversion) — time, Ipopt iterations, elastic-energy objective;
+#   Spong arm's tip, 2 s path + 0.5 s rest at 1 kHz: optimal with the servo over the whole horizon
+#     vs dae (the same unique inverse).
+# Targets (issue #16): 0.5 s each. Replays are off (they are the same for every method).
+#
+#   bash bench/optimal_bench.sh [FLEXINV_BINARY] [REPEATS]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+flexinv="$(realpath "${1:-build/clients/flexinv}")"
+repeats="${2:-3}"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+models="$(pwd)/examples/models"
+tip="model: $models/temsrad_arm.yaml
+output: theta_tip
+path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
+pre_actuation: 0.5
+post_actuation: 0.5
+sample_rate: 1000
+options: {replay: false}"
+spong="model: $models/spong_2link.yaml
+output: [x_tip, y_tip]
+path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 2.0, order: 9}
+post_actuation: 0.5
+sample_rate: 1000
+options: {replay: false}"
+printf '%s\nmethod: bvp\n' "$tip" > "$work/tip_bvp.yaml"
+printf '%s\nmethod: optimal\n' "$tip" > "$work/tip_optimal.yaml"
+printf '%s\nmethod: dae\n' "$spong" > "$work/spong_dae.yaml"
+printf '%s\nmethod: optimal\noptimal: {servo_whole_horizon: true, rest_at_end: false}\n' "$spong" > "$work/spong_optimal.yaml"
+# Best of REPEATS solve times (the summary's solve_s) and the optimal run's extras.
+run() {
+  local best=1e9 json
+  for _ in $(seq "$repeats"); do
+    json=$("$flexinv" solve --json "$work/$1.yaml")
+    best=$(/usr/bin/python3 -c "import json,sys; d=json.loads(sys.argv[1]); assert d['status']=='ok', d['message']; print(min(float(sys.argv[2]), d['timings']['solve_s']))" "$json" "$best")
+  done
+  echo "$best $(/usr/bin/python3 -c "import json,sys; e=json.loads(sys.argv[1])['extra']; print(int(e.get('ipopt_iterations',0)), e.get('objective',0))" "$json")"
+}
+read -r t_bvp _ _ < <(run tip_bvp)
+read -r t_opt it_opt J_opt < <(run tip_optimal)
+read -r t_dae _ _ < <(run spong_dae)
+read -r t_sopt it_sopt _ < <(run spong_optimal)
+awk -v a="$t_opt" -v b="$t_bvp" -v i="$it_opt" -v J="$J_opt" -v c="$t_sopt" -v d="$t_dae" -v k="$it_sopt" 'BEGIN {
+  printf "optimal bench (best of %s, no replay)\n", '"$repeats"';
+  printf "  TEMSRAD tip, 2 s at 1 kHz:  optimal %.3f s (%d Ipopt iterations, J = %.6g)  bvp %.3f s  ratio %.0fx  target <= 0.5 s: %s\n", a, i, J, b, a / b, a <= 0.5 ? "met" : "MISSED";
+  printf "  Spong tip, 2.5 s at 1 kHz:  optimal %.3f s (%d Ipopt iterations, whole horizon)  dae %.3f s  ratio %.0fx  target <= 0.5 s: %s\n", c, k, d, c / d, c <= 0.5 ? "met" : "MISSED" }'

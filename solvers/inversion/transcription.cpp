@@ -1,0 +1,383 @@
+#include "solvers/inversion/transcription.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <random>
+
+#include "problems/errors.hpp"
+#include "problems/path.hpp"
+#include "problems/text.hpp"
+
+namespace flexinv {
+
+namespace {
+
+/// K_e = ∇² of the model's elastic energy, by central differences with unit steps (exact for a
+/// quadratic, up to rounding), checked to be quadratic at a few points.
+Mat elastic_stiffness_of(const Model& M, const std::string& origin) {
+  const int n = M.nq();
+  const Vec zero = Vec::Zero(n);
+  auto E = [&](const Vec& q) { return M.elastic_energy(q); };
+  Mat K(n, n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j <= i; ++j) {
+      Vec pp = zero, pm = zero, mp = zero, mm = zero;
+      pp[i] += 1, pp[j] += 1;
+      pm[i] += 1, pm[j] -= 1;
+      mp[i] -= 1, mp[j] += 1;
+      mm[i] -= 1, mm[j] -= 1;
+      K(i, j) = K(j, i) = (E(pp) - E(pm) - E(mp) + E(mm)) / 4;
+    }
+  const double scale = std::max(K.cwiseAbs().maxCoeff(), 1e-300);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j)
+      if (std::abs(K(i, j)) < 1e-14 * scale) K(i, j) = 0;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> d(-1, 1);
+  for (int trial = 0; trial < 3; ++trial) {
+    Vec q(n);
+    for (int i = 0; i < n; ++i) q[i] = d(rng);
+    const double e = E(q), e2 = 0.5 * q.dot(K * q);
+    if (!(std::abs(e - e2) <= 1e-8 * std::max({std::abs(e), std::abs(e2), 1e-300}) + 1e-12 * scale))
+      throw InputError(origin +
+                       ": method optimal minimises the elastic energy, which must be "
+                       "quadratic in the coordinates; the model's (" +
+                       M.name() + ") is not (" + num_text(e) + " where ½ qᵀKq gives " +
+                       num_text(e2) + ")");
+  }
+  return K;
+}
+
+/// Whether the selected sensors are linear in (q, v, a): their Jacobian is the same at two
+/// different points.
+bool outputs_linear(const Model& M, const std::vector<int>& sel) {
+  const int n = M.nq();
+  Vec q0 = M.initial_q(), v0 = Vec::Zero(n), a0 = Vec::Zero(n);
+  Vec q1 = q0, v1 = v0, a1 = a0;
+  for (int i = 0; i < n; ++i) q1[i] += 0.3 + 0.1 * i, v1[i] = 0.7 - 0.2 * i, a1[i] = 1.1 + 0.3 * i;
+  Mat dq0, dv0, da0, dq1, dv1, da1;
+  M.output_jacobians(q0, v0, a0, &dq0, &dv0, &da0);
+  M.output_jacobians(q1, v1, a1, &dq1, &dv1, &da1);
+  for (int j : sel) {
+    const double s = std::max({dq0.row(j).cwiseAbs().maxCoeff(), dv0.row(j).cwiseAbs().maxCoeff(),
+                               da0.row(j).cwiseAbs().maxCoeff(), 1e-300});
+    if ((dq0.row(j) - dq1.row(j)).cwiseAbs().maxCoeff() > 1e-12 * s ||
+        (dv0.row(j) - dv1.row(j)).cwiseAbs().maxCoeff() > 1e-12 * s ||
+        (da0.row(j) - da1.row(j)).cwiseAbs().maxCoeff() > 1e-12 * s)
+      return false;
+  }
+  return true;
+}
+
+/// y, ẏ, ÿ of the sensors at one point from (q, v, a) (position-level sensors: the jet of
+/// y(q + v τ + a τ²/2) to order 2 is exact), and with `J` the Jacobians of ÿ (and of y, ẏ) with
+/// respect to (q, v, a): J[k] is ny × 3nq for derivative k.
+void output_jets(const Model& M, const double* z, Mat* Y, std::array<Mat, 3>* J) {
+  const int n = M.nq(), ny = M.ny();
+  if (Y) {
+    std::vector<Taylor4> q(n), v(n), a(n), y(ny);
+    for (int i = 0; i < n; ++i) {
+      q[i].c[0] = z[i], q[i].c[1] = z[n + i], q[i].c[2] = 0.5 * z[2 * n + i];
+      v[i].c[0] = z[n + i], v[i].c[1] = z[2 * n + i];
+      a[i].c[0] = z[2 * n + i];
+    }
+    M.outputs(q.data(), v.data(), a.data(), y.data());
+    Y->resize(ny, 3);
+    for (int j = 0; j < ny; ++j)
+      for (int k = 0; k < 3; ++k) (*Y)(j, k) = y[j].derivative(k);
+  }
+  if (J) {
+    for (Mat& Jk : *J) Jk.setZero(ny, 3 * n);
+    std::vector<DTaylor4> q(n), v(n), a(n), y(ny);
+    for (int i = 0; i < n; ++i) {
+      q[i].v.c[0] = z[i], q[i].v.c[1] = z[n + i], q[i].v.c[2] = 0.5 * z[2 * n + i];
+      v[i].v.c[0] = z[n + i], v[i].v.c[1] = z[2 * n + i];
+      a[i].v.c[0] = z[2 * n + i];
+    }
+    for (int d = 0; d < 3 * n; ++d) {
+      for (int i = 0; i < n; ++i) q[i].d = v[i].d = a[i].d = Taylor4{};
+      const int i = d % n, level = d / n;  // seed q_i (0), v_i (1) or a_i (2)
+      // q(τ) = q + v τ + a τ²/2: a direction in v moves the τ coefficient, in a the τ²'s.
+      q[i].d.c[level] = level == 2 ? 0.5 : 1.0;
+      if (level >= 1) v[i].d.c[level - 1] = 1.0;
+      if (level == 2) a[i].d.c[0] = 1.0;
+      M.outputs(q.data(), v.data(), a.data(), y.data());
+      for (int j = 0; j < ny; ++j)
+        for (int k = 0; k < 3; ++k) (*J)[k](j, d) = y[j].d.derivative(k);
+    }
+  }
+}
+
+}  // namespace
+
+HermiteSimpson::HermiteSimpson(const Request& req, const TranscriptionSettings& settings)
+    : req_(req), s_(settings) {
+  const Model& M = *req.model;
+  n_ = M.nq();
+  m_ = M.nu();
+  const Eigen::Index N = req.samples();
+  if (N < 2) throw InputError(req.origin + ": method optimal needs at least 2 samples");
+  P_ = static_cast<int>(2 * N - 1);
+  t0_ = req.t_start();
+  h_ = 1.0 / req.sample_rate;
+  horizon_ = static_cast<double>(N - 1) * h_;
+  linear_ = M.is_linear();
+  servo_linear_ = outputs_linear(M, req.output_index);
+  K_ = elastic_stiffness_of(M, req.origin);
+  acceleration_level_ = true;
+  for (int j : req.output_index)
+    if (M.sensors()[j].level != Level::position) acceleration_level_ = false;
+  // Acceleration level: ÿ at every point of the window, y and ẏ also at its first; at a point
+  // at rest (v = a = 0 fixed) ẏ and ÿ vanish identically (rows that would make the Jacobian
+  // rank-deficient): only y there, if any.
+  // With hold_ends the outputs rest on the path's start and end values at the horizon's ends.
+  bool window_started = false;
+  for (int p = 0; p < P_; ++p) {
+    const bool rest = p == 0 || (p == P_ - 1 && s_.rest_at_end);
+    int lo = 0, hi = 0;
+    if (servo_at(p)) {
+      lo = acceleration_level_ && window_started ? 2 : 0;
+      hi = acceleration_level_ && !rest ? 2 : 0;
+      window_started = true;
+    } else if (!(rest && s_.hold_ends)) {
+      continue;
+    }
+    if (lo > hi) continue;
+    servo_point_.push_back(p);
+    servo_lo_.push_back(lo);
+    servo_hi_.push_back(hi);
+    servo_rows_ += (hi - lo + 1) * m_;
+  }
+  rows_ = P_ * n_ + static_cast<int>(N - 1) * 4 * n_ + servo_rows_;
+}
+
+bool HermiteSimpson::servo_at(int p) const {
+  if (s_.servo_whole_horizon) return true;
+  const double t = point_time(p), T = req_.path->duration(), eps = 1e-9 * h_;
+  return t >= -eps && t <= T + eps;
+}
+
+double HermiteSimpson::weight(int p) const {
+  if (p % 2 == 1) return 2 * h_ / 3;
+  return (p == 0 || p == P_ - 1) ? h_ / 6 : h_ / 3;
+}
+
+void HermiteSimpson::bounds(Vec& xl, Vec& xu, Vec& gl, Vec& gu) const {
+  const double inf = std::numeric_limits<double>::infinity();
+  xl.setConstant(variables(), -inf);
+  xu.setConstant(variables(), inf);
+  for (int p = 0; p < P_; ++p)
+    for (int i = 0; i < m_; ++i) {
+      xl[at(p) + 3 * n_ + i] = -s_.input_bound;
+      xu[at(p) + 3 * n_ + i] = s_.input_bound;
+    }
+  auto rest = [&](int p) {
+    for (int i = n_; i < 3 * n_; ++i) xl[at(p) + i] = xu[at(p) + i] = 0;
+  };
+  rest(0);
+  if (s_.rest_at_end) rest(P_ - 1);
+  gl.setZero(rows_);
+  gu.setZero(rows_);
+}
+
+int HermiteSimpson::degrees_of_freedom() const {
+  Vec xl, xu, gl, gu;
+  bounds(xl, xu, gl, gu);
+  return static_cast<int>((xl.array() != xu.array()).count()) - rows_;
+}
+
+void HermiteSimpson::start(Vec& x) const {
+  x.setZero(variables());
+  for (int p = 0; p < P_; ++p) {
+    if (start_.rows() == P_ && start_.cols() == block())
+      x.segment(at(p), block()) = start_.row(p).transpose();
+    else
+      x.segment(at(p), n_) = req_.model->initial_q();
+  }
+  // The rest the bounds impose (Ipopt moves a start onto its fixed bounds anyway).
+  x.segment(at(0) + n_, 2 * n_).setZero();
+  if (s_.rest_at_end) x.segment(at(P_ - 1) + n_, 2 * n_).setZero();
+}
+
+double HermiteSimpson::elastic_objective(const Vec& x) const {
+  double J = 0;
+  for (int p = 0; p < P_; ++p) {
+    const auto q = x.segment(at(p), n_);
+    J += weight(p) * 0.5 * q.dot(K_ * q);
+  }
+  return J / horizon_;
+}
+
+double HermiteSimpson::objective(const Vec& x) const {
+  double J = elastic_objective(x);
+  if (s_.effort_weight > 0)
+    for (int p = 0; p < P_; ++p)
+      J += s_.effort_weight * weight(p) * x.segment(at(p) + 3 * n_, m_).squaredNorm() / horizon_;
+  return J;
+}
+
+void HermiteSimpson::gradient(const Vec& x, Vec& g) const {
+  g.setZero(variables());
+  for (int p = 0; p < P_; ++p) {
+    g.segment(at(p), n_) = weight(p) / horizon_ * (K_ * x.segment(at(p), n_));
+    if (s_.effort_weight > 0)
+      g.segment(at(p) + 3 * n_, m_) =
+          2 * s_.effort_weight * weight(p) / horizon_ * x.segment(at(p) + 3 * n_, m_);
+  }
+}
+
+void HermiteSimpson::constraint_values(const Vec& x, Vec& g) const {
+  const Model& M = *req_.model;
+  g.resize(rows_);
+  Vec r(n_);
+  for (int p = 0; p < P_; ++p) {
+    const double* z = x.data() + at(p);
+    M.residual(point_time(p), z, z + n_, z + 2 * n_, z + 3 * n_, r.data());
+    g.segment(p * n_, n_) = r;
+  }
+  int row = P_ * n_;
+  const int intervals = (P_ - 1) / 2;
+  for (int k = 0; k < intervals; ++k) {
+    const int a = at(2 * k), mid = at(2 * k + 1), b = at(2 * k + 2);
+    for (int i = 0; i < n_; ++i) {
+      const double qa = x[a + i], qb = x[b + i], qm = x[mid + i];
+      const double va = x[a + n_ + i], vb = x[b + n_ + i], vm = x[mid + n_ + i];
+      const double aa = x[a + 2 * n_ + i], ab = x[b + 2 * n_ + i], am = x[mid + 2 * n_ + i];
+      g[row + i] = qm - 0.5 * (qa + qb) - h_ / 8 * (va - vb);
+      g[row + n_ + i] = vm - 0.5 * (va + vb) - h_ / 8 * (aa - ab);
+      g[row + 2 * n_ + i] = qb - qa - h_ / 6 * (va + 4 * vm + vb);
+      g[row + 3 * n_ + i] = vb - va - h_ / 6 * (aa + 4 * am + ab);
+    }
+    row += 4 * n_;
+  }
+  Mat Yd, Y;
+  Vec y(M.ny());
+  for (size_t s = 0; s < servo_point_.size(); ++s) {
+    const int p = servo_point_[s];
+    const double* z = x.data() + at(p);
+    if (!acceleration_level_) {
+      M.outputs(z, z + n_, z + 2 * n_, y.data());
+      req_.path->eval(point_time(p), 0, Yd);
+      for (int j = 0; j < m_; ++j) g[row + j] = y[req_.output_index[j]] - Yd(j, 0);
+      row += m_;
+      continue;
+    }
+    output_jets(M, z, &Y, nullptr);
+    req_.path->eval(point_time(p), 2, Yd);
+    for (int k = servo_lo_[s]; k <= servo_hi_[s]; ++k) {
+      for (int j = 0; j < m_; ++j) g[row + j] = Y(req_.output_index[j], k) - Yd(j, k);
+      row += m_;
+    }
+  }
+}
+
+void HermiteSimpson::jacobian_structure(std::vector<int>& rows, std::vector<int>& cols) const {
+  rows.clear();
+  cols.clear();
+  auto add = [&](int r, int c) {
+    rows.push_back(r);
+    cols.push_back(c);
+  };
+  const int w = block();
+  for (int p = 0; p < P_; ++p)
+    for (int i = 0; i < n_; ++i)
+      for (int c = 0; c < w; ++c) add(p * n_ + i, at(p) + c);
+  int row = P_ * n_;
+  const int intervals = (P_ - 1) / 2;
+  for (int k = 0; k < intervals; ++k) {
+    const int a = at(2 * k), mid = at(2 * k + 1), b = at(2 * k + 2);
+    for (int s = 0; s < 2; ++s)  // Hermite: q (s = 0) and v (s = 1)
+      for (int i = 0; i < n_; ++i) {
+        const int r = row + s * n_ + i, o = s * n_ + i;
+        add(r, mid + o), add(r, a + o), add(r, b + o), add(r, a + n_ + o), add(r, b + n_ + o);
+      }
+    for (int s = 0; s < 2; ++s)  // Simpson: q and v
+      for (int i = 0; i < n_; ++i) {
+        const int r = row + 2 * n_ + s * n_ + i, o = s * n_ + i;
+        add(r, b + o), add(r, a + o), add(r, a + n_ + o), add(r, mid + n_ + o), add(r, b + n_ + o);
+      }
+    row += 4 * n_;
+  }
+  for (size_t s = 0; s < servo_point_.size(); ++s) {
+    const int levels = servo_hi_[s] - servo_lo_[s] + 1;
+    for (int j = 0; j < levels * m_; ++j)
+      for (int c = 0; c < 3 * n_; ++c) add(row + j, at(servo_point_[s]) + c);
+    row += levels * m_;
+  }
+}
+
+void HermiteSimpson::jacobian_values(const Vec& x, double* val) const {
+  const Model& M = *req_.model;
+  Mat dq, dv, da, du;
+  size_t k = 0;
+  for (int p = 0; p < P_; ++p) {
+    const Vec z = x.segment(at(p), block());
+    M.residual_jacobians(point_time(p), z.head(n_), z.segment(n_, n_), z.segment(2 * n_, n_),
+                         z.tail(m_), &dq, &dv, &da, &du);
+    for (int i = 0; i < n_; ++i) {
+      for (int c = 0; c < n_; ++c) val[k++] = dq(i, c);
+      for (int c = 0; c < n_; ++c) val[k++] = dv(i, c);
+      for (int c = 0; c < n_; ++c) val[k++] = da(i, c);
+      for (int c = 0; c < m_; ++c) val[k++] = du(i, c);
+    }
+  }
+  const int intervals = (P_ - 1) / 2;
+  for (int iv = 0; iv < intervals; ++iv) {
+    for (int s = 0; s < 2; ++s)
+      for (int i = 0; i < n_; ++i) {
+        val[k++] = 1, val[k++] = -0.5, val[k++] = -0.5, val[k++] = -h_ / 8, val[k++] = h_ / 8;
+      }
+    for (int s = 0; s < 2; ++s)
+      for (int i = 0; i < n_; ++i) {
+        val[k++] = 1, val[k++] = -1, val[k++] = -h_ / 6, val[k++] = -4 * h_ / 6, val[k++] = -h_ / 6;
+      }
+  }
+  std::array<Mat, 3> J;
+  for (size_t s = 0; s < servo_point_.size(); ++s) {
+    const int p = servo_point_[s];
+    const Vec z = x.segment(at(p), block());
+    if (!acceleration_level_) {
+      M.output_jacobians(z.head(n_), z.segment(n_, n_), z.segment(2 * n_, n_), &dq, &dv, &da);
+      for (int j = 0; j < m_; ++j) {
+        const int o = req_.output_index[j];
+        for (int c = 0; c < n_; ++c) val[k++] = dq(o, c);
+        for (int c = 0; c < n_; ++c) val[k++] = dv(o, c);
+        for (int c = 0; c < n_; ++c) val[k++] = da(o, c);
+      }
+      continue;
+    }
+    output_jets(M, z.data(), nullptr, &J);
+    for (int lv = servo_lo_[s]; lv <= servo_hi_[s]; ++lv)
+      for (int j = 0; j < m_; ++j)
+        for (int c = 0; c < 3 * n_; ++c) val[k++] = J[lv](req_.output_index[j], c);
+  }
+}
+
+void HermiteSimpson::hessian_structure(std::vector<int>& rows, std::vector<int>& cols) const {
+  rows.clear();
+  cols.clear();
+  for (int p = 0; p < P_; ++p) {
+    for (int i = 0; i < n_; ++i)
+      for (int j = 0; j <= i; ++j)
+        if (K_(i, j) != 0) rows.push_back(at(p) + i), cols.push_back(at(p) + j);
+    if (s_.effort_weight > 0)
+      for (int i = 0; i < m_; ++i)
+        rows.push_back(at(p) + 3 * n_ + i), cols.push_back(at(p) + 3 * n_ + i);
+  }
+}
+
+void HermiteSimpson::hessian_values(const Vec&, double sigma, const Vec&, double* val) const {
+  // Only the objective's: the constraints are affine (is_qp) when this is called.
+  size_t k = 0;
+  for (int p = 0; p < P_; ++p) {
+    const double c = sigma * weight(p) / horizon_;
+    for (int i = 0; i < n_; ++i)
+      for (int j = 0; j <= i; ++j)
+        if (K_(i, j) != 0) val[k++] = c * K_(i, j);
+    if (s_.effort_weight > 0)
+      for (int i = 0; i < m_; ++i) val[k++] = 2 * s_.effort_weight * c;
+  }
+}
+
+}  // namespace flexinv

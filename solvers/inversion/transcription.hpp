@@ -1,0 +1,105 @@
+// Direct transcription of the optimal inversion (`method: optimal`, method_optimal.hpp) by
+// Hermite–Simpson collocation in separated form, on the request's grid.
+//
+// Points p = 0 .. 2(N−1) at t_p = t_start + p h/2 (h = 1/sample_rate): the even ones are the
+// N output samples, the odd ones the interval midpoints. At every point the unknowns are
+// z_p = [q, v, a, u] (3 nq + nu; a = v̇). Constraints:
+//   * the equations of motion at every point:           r(t_p, q_p, v_p, a_p, u_p) = 0
+//   * per interval k (nodes p = 2k, 2k+2, midpoint m = 2k+1), Hermite interpolation
+//       q_m = (q_k + q_k+1)/2 + h/8 (v_k − v_k+1),   v_m = (v_k + v_k+1)/2 + h/8 (a_k − a_k+1)
+//     and Simpson's rule
+//       q_k+1 − q_k = h/6 (v_k + 4 v_m + v_k+1),      v_k+1 − v_k = h/6 (a_k + 4 a_m + a_k+1)
+//     (order 4 in the states for smooth solutions: tests/test_optimal.cpp measures it);
+//   * the servo constraint on the points of the path window [0, T] (or of the whole horizon):
+//     for position-level sensors at the acceleration level, ÿ_sel(q_p, v_p, a_p) = ÿ_d(t_p) at
+//     every point and y_sel = y_d, ẏ_sel = ẏ_d at the window's first (the position-level form
+//     y_sel = y_d at every point is an index-3 DAE for a relative degree 2, whose inputs converge
+//     at first order only: 5e-3 off `dae`'s at 1 kHz); velocity or acceleration sensors at the
+//     position level;
+//   * rest at the start (v = 0, a = 0 as fixed bounds; with r = 0 the elastic coordinates are
+//     then at static equilibrium), and at the end unless told otherwise; with hold_ends the
+//     outputs rest there on the path's start and end (else anywhere);
+//   * optional bounds |u_i| <= u_max.
+// Objective: the elastic energy over the horizon, (1/T_h) ∫ ½ qᵀ K_e q dt (seed 002's
+// 1/(2T) Σ ∫ k_i (q_M,i − q_L,i)² for joint springs, q_eᵀ K_e q_e / (2T) for beams; K_e is the
+// Hessian of the model's elastic energy, which must be quadratic), plus w_u (1/T_h) ∫ |u|² dt;
+// integrals by Simpson's rule on the same points.
+//
+// Derivatives: the Jacobian from the model's forward-mode AD (residual and sensor Jacobians) at
+// every point; the Hessian of the Lagrangian is exact for models whose equations are linear
+// (the constraints then have none), otherwise Ipopt approximates it (limited-memory).
+#pragma once
+
+#include <limits>
+
+#include "problems/request.hpp"
+#include "solvers/inversion/nlp.hpp"
+
+namespace flexinv {
+
+struct TranscriptionSettings {
+  bool servo_whole_horizon = false;  ///< servo constraint on [t_start, t_end], not only [0, T]
+  bool rest_at_end = true;           ///< v = a = 0 at the last point
+  bool hold_ends = true;             ///< y_sel = y_d at the rest points outside the window
+  double input_bound = std::numeric_limits<double>::infinity();  ///< |u_i| <= this
+  double effort_weight = 0;                                      ///< w_u
+};
+
+class HermiteSimpson final : public SparseNlp {
+ public:
+  /// The grid is the request's; `start` (if not empty) is the initial guess as one row per
+  /// point [q v a u] (2N−1 rows).
+  HermiteSimpson(const Request& req, const TranscriptionSettings& settings);
+
+  int nq() const { return n_; }
+  int nu() const { return m_; }
+  int block() const { return 3 * n_ + m_; }
+  int points() const { return P_; }
+  double point_time(int p) const { return t0_ + 0.5 * h_ * p; }
+  double step() const { return h_; }
+  /// Offsets of q, v, a, u of point p in x.
+  int at(int p) const { return p * block(); }
+  const Mat& elastic_stiffness() const { return K_; }
+  /// Points on which the servo constraint holds.
+  bool servo_at(int p) const;
+
+  /// Free unknowns (those not fixed by the rest) minus constraints: 0 when the servo constraint
+  /// over the whole horizon determines the motion (a unique inverse).
+  int degrees_of_freedom() const;
+
+  /// The initial guess (the rigid inverse at every point, if it has one; else rest).
+  void set_start(const Mat& rows) { start_ = rows; }
+
+  int variables() const override { return P_ * block(); }
+  int constraints() const override { return rows_; }
+  void bounds(Vec& x_l, Vec& x_u, Vec& g_l, Vec& g_u) const override;
+  void start(Vec& x) const override;
+  double objective(const Vec& x) const override;
+  void gradient(const Vec& x, Vec& grad) const override;
+  void constraint_values(const Vec& x, Vec& g) const override;
+  void jacobian_structure(std::vector<int>& rows, std::vector<int>& cols) const override;
+  void jacobian_values(const Vec& x, double* values) const override;
+  bool is_qp() const override { return linear_ && servo_linear_; }
+  bool has_hessian() const override { return is_qp(); }
+  void hessian_structure(std::vector<int>& rows, std::vector<int>& cols) const override;
+  void hessian_values(const Vec& x, double sigma, const Vec& lambda, double* values) const override;
+
+  /// The elastic-energy objective alone, (1/T_h) ∫ ½ qᵀ K_e q dt, of point values (one row per
+  /// point, the layout of x).
+  double elastic_objective(const Vec& x) const;
+  /// Simpson weight of point p (∫ f dt ≈ Σ w_p f_p).
+  double weight(int p) const;
+
+ private:
+  const Request& req_;
+  TranscriptionSettings s_;
+  int n_, m_, P_, rows_ = 0, servo_rows_ = 0;
+  double t0_, h_, horizon_;
+  bool linear_, servo_linear_, acceleration_level_ = false;
+  Mat K_;
+  Mat start_;
+  std::vector<int> servo_point_;          ///< the points with a servo constraint, in row order
+  std::vector<int> servo_lo_, servo_hi_;  ///< the derivative orders constrained there
+};
+
+}  // namespace flexinv

@@ -1,0 +1,216 @@
+// method: optimal (solvers/inversion/method_optimal.hpp, transcription.hpp), checked against the
+// other methods and physics: with the servo constraint over the whole horizon a minimum-phase
+// inverse is unique and must be dae's; with it on the path window only the elastic energy must
+// not exceed stable inversion's; the transcription's derivatives against Ipopt's checker.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "problems/model_io.hpp"
+#include "problems/text.hpp"
+#include "solvers/inversion/transcription.hpp"
+#include "test_support.hpp"
+
+namespace flexinv {
+namespace {
+
+InversionResult solved(const std::string& yaml) {
+  InversionResult r = invert(test::request_text(yaml));
+  EXPECT_TRUE(r.summary.usable()) << r.summary.message;
+  return r;
+}
+
+double relative_l2(const Mat& a, const Mat& b) { return (a - b).norm() / b.norm(); }
+
+/// (1/T_h) ∫ ½ qᵀ K_e q dt by Simpson's rule on the samples (an odd count): the objective of
+/// optimal, for any method's trajectory.
+double elastic_objective(const Trajectory& tr, const Mat& K) {
+  const Eigen::Index N = tr.samples();
+  EXPECT_EQ(N % 2, 1);
+  const double h = tr.t[1] - tr.t[0];
+  double J = 0;
+  for (Eigen::Index k = 0; k < N; ++k) {
+    const double w = (k == 0 || k == N - 1) ? 1 : (k % 2 ? 4 : 2);
+    const Vec q = tr.q.row(k).transpose();
+    J += w * h / 3 * 0.5 * q.dot(K * q);
+  }
+  return J / (tr.t[N - 1] - tr.t[0]);
+}
+
+const char* kHub = R"(
+model: ../models/temsrad_arm.yaml
+output: theta_hub
+path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
+post_actuation: 0.5
+sample_rate: 1000
+)";
+
+TEST(Optimal, WithTheServoConstraintOnTheWholeHorizonAMinimumPhaseInverseIsDaes) {
+  // TEMSRAD hub angle (relative degree 2) and the Spong arm's tip (elastic joints, degree 4):
+  // the solution is unique from rest, so optimal must be the dae inverse.
+  const std::string spong = R"(
+model: ../models/spong_2link.yaml
+output: [x_tip, y_tip]
+path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 2.0, order: 9}
+post_actuation: 0.5
+sample_rate: 1000
+)";
+  for (const std::string& base : {std::string(kHub), spong}) {
+    const InversionResult dae = solved(base + "method: dae\n");
+    const InversionResult opt = solved(
+        base + "method: optimal\noptimal: {servo_whole_horizon: true, rest_at_end: false}\n");
+    EXPECT_LE(relative_l2(opt.trajectory.u, dae.trajectory.u), 1e-6);
+    EXPECT_LE(relative_l2(opt.trajectory.q, dae.trajectory.q), 1e-6);
+    EXPECT_LE(opt.summary.path_error_max, 1e-8);
+    ASSERT_GE(opt.summary.replay_error_max, 0);
+    // The replay runs on the input between samples as the collocation has it (quadratic).
+    EXPECT_LE(opt.summary.replay_error_max, 1e-4);
+  }
+}
+
+TEST(Optimal, OnThePathWindowItNeedsNoMoreElasticEnergyThanStableInversion) {
+  // The TEMSRAD tip (non-minimum phase). bvp's solution meets the servo constraint on the
+  // window and is at rest at both ends up to its exponentially small truncation: it is
+  // feasible for optimal, whose elastic energy can only be lower.
+  const std::string base = R"(
+model: ../models/temsrad_arm.yaml
+output: theta_tip
+path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
+pre_actuation: 0.5
+post_actuation: 0.5
+sample_rate: 1000
+)";
+  const InversionResult bvp = solved(base + "method: bvp\n");
+  // tol 1e-10: the optimum is flat in some directions (docs/methods.md), a looser tolerance
+  // stops 3e-4 (relative) above it.
+  const std::string mine = base + "method: optimal\noptimal: {tol: 1e-10}\n";
+  const InversionResult opt = solved(mine);
+  const Request req = test::request_text(mine);
+  const HermiteSimpson nlp(req, {});
+  const double J_bvp = elastic_objective(bvp.trajectory, nlp.elastic_stiffness());
+  const double J_opt = opt.summary.extra.at("objective");
+  EXPECT_NEAR(elastic_objective(opt.trajectory, nlp.elastic_stiffness()), J_opt, 1e-6 * J_opt);
+  // Up to Ipopt's stop in the flat valley of the optimum (Solved_To_Acceptable_Level at 6e-5
+  // above bvp's with hold_ends; issue #16 keeps the better-conditioned solve open).
+  EXPECT_LE(J_opt, J_bvp * (1 + 1e-4)) << "bvp " << J_bvp << " optimal " << J_opt;
+  EXPECT_GT(J_opt, 0.5 * J_bvp);  // the same order: both are the physical optimum's neighbours
+  // The path holds on the window, the replay follows it, and the arm rests at both ends.
+  EXPECT_LE(opt.summary.path_error_max, 1e-9);
+  EXPECT_LE(opt.summary.replay_error_max, 1e-6);
+  EXPECT_LE(opt.summary.extra.at("replay_deviation_outside_window"), 1e-6);
+  const Trajectory& tr = opt.trajectory;
+  EXPECT_LE(tr.v.row(0).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LE(tr.v.row(tr.samples() - 1).cwiseAbs().maxCoeff(), 1e-12);
+  // Before the window the output is free: the tip moves ahead of the path (pre-actuation).
+  const int tip = req.output_index[0];
+  EXPECT_GT(tr.y.col(tip).head(400).cwiseAbs().maxCoeff(), 1e-5);
+}
+
+TEST(Optimal, AnInputBoundBelowAUniqueInversesPeakIsInfeasibleAndNamed) {
+  // Over the whole horizon the minimum-phase inverse is unique (dae's): below its peak no input
+  // exists, and the refusal names the bound, the input and when it is exceeded.
+  const InversionResult dae = solved(std::string(kHub) + "method: dae\n");
+  const double peak = dae.summary.peak_inputs[0];
+  const std::string opt = std::string(kHub) +
+                          "method: optimal\noptimal: {servo_whole_horizon: true, rest_at_end: "
+                          "false, input_bound: ";
+  const std::string msg = test::inversion_error<InfeasibleError>(
+      test::request_text(opt + num_text(0.9 * peak) + "}\n"));
+  test::expect_contains(msg,
+                        {"method optimal", "input_bound = " + num_text(0.9 * peak), "tau reaches"});
+  // Above it the bound is inactive: the same inverse.
+  const InversionResult above = solved(opt + num_text(1.01 * peak) + "}\n");
+  EXPECT_LE(relative_l2(above.trajectory.u, dae.trajectory.u), 1e-6);
+}
+
+TEST(Optimal, HermiteSimpsonConvergesAtFourthOrder) {
+  // The unique whole-horizon inverse of the TEMSRAD hub against dae's (exact at the samples to
+  // IDAS's 1e-12): the input's error falls by 2^4 per halving of the step.
+  std::vector<double> err;
+  for (const char* rate : {"50", "100", "200"}) {
+    std::string base = kHub;
+    base.replace(base.find("sample_rate: 1000"), 17, std::string("sample_rate: ") + rate);
+    const InversionResult dae = solved(base + "method: dae\ndae: {rtol: 1e-12, atol: 1e-14}\n");
+    const InversionResult opt =
+        solved(base +
+               "method: optimal\noptimal: {servo_whole_horizon: true, rest_at_end: false, "
+               "tol: 1e-12}\n");
+    err.push_back((opt.trajectory.u - dae.trajectory.u).cwiseAbs().maxCoeff());
+  }
+  for (size_t i = 1; i < err.size(); ++i) {
+    const double order = std::log2(err[i - 1] / err[i]);
+    EXPECT_GT(order, 3.5) << "errors " << err[i - 1] << " -> " << err[i];
+    EXPECT_LT(order, 4.5) << "errors " << err[i - 1] << " -> " << err[i];
+  }
+}
+
+TEST(Optimal, RefusesWhatItCannotInvertAndBadOptions) {
+  const std::string base = std::string(kHub) + "method: optimal\n";
+  test::expect_contains(
+      test::error_of([&] { test::request_text(base + "optimal: {servo: soft}\n"); }),
+      {"servo", "optimal"});
+  test::expect_contains(
+      test::error_of([&] { test::request_text(base + "optimal: {input_bound: -1}\n"); }),
+      {"input_bound", "-1"});
+}
+
+/// Ipopt's derivative checker on the transcription of a short, coarse request for `model`'s
+/// `outputs` (from its initial pose, by 0.01), at a start perturbed off the rest (so that the
+/// second-order terms of the motion are exercised): the report it writes.
+std::string derivative_report(const std::string& model_file, const std::vector<std::string>& out) {
+  auto model = load_model_file(test::example("models/" + model_file));
+  const Vec y0 = model->outputs(model->initial_q(), Vec::Zero(model->nq()), Vec::Zero(model->nq()));
+  std::string names, start, end;
+  for (size_t i = 0; i < out.size(); ++i) {
+    const double v = y0[model->sensor_index(out[i])];
+    names += (i ? ", " : "") + out[i];
+    start += (i ? ", " : "") + num_text(v, 17);
+    end += (i ? ", " : "") + num_text(v + 0.01, 17);
+  }
+  const Request req = test::request_text(
+      "model: ../models/" + model_file + "\nmethod: optimal\noutput: [" + names +
+      "]\npath: {type: rest_to_rest, start: [" + start + "], end: [" + end +
+      "], duration: 0.1}\npre_actuation: 0.03\npost_actuation: 0.03\nsample_rate: 100\n");
+  HermiteSimpson nlp(req, {});
+  Vec x;
+  nlp.start(x);
+  Mat rows(nlp.points(), nlp.block());
+  for (int p = 0; p < nlp.points(); ++p)
+    for (int c = 0; c < nlp.block(); ++c)
+      rows(p, c) = x[nlp.at(p) + c] + 1e-3 * std::sin(1.0 + 0.7 * p + 1.3 * c);
+  nlp.set_start(rows);
+  NlpOptions o;
+  o.derivative_test = nlp.has_hessian() ? "second-order" : "first-order";
+  o.derivative_test_log =
+      (std::filesystem::temp_directory_path() / ("flexinv_derivatives_" + model_file + ".txt"))
+          .string();
+  o.max_iterations = 0;
+  solve_nlp(nlp, o);
+  std::ifstream f(o.derivative_test_log);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+TEST(Optimal, IpoptsDerivativeCheckerPassesOnEveryModelType) {
+  // A flexible link (linear: first and second order), elastic-joint and flexible-link serial
+  // arms (nonlinear: first order; their Hessian is Ipopt's approximation), a spring chain.
+  const std::vector<std::pair<std::string, std::vector<std::string>>> cases = {
+      {"temsrad_arm.yaml", {"theta_tip"}},
+      {"spong_2link.yaml", {"x_tip", "y_tip"}},
+      {"flexible_2link.yaml", {"x_tip", "y_tip"}},
+      {"chain3.yaml", {"p3"}}};
+  for (const auto& [file, outputs] : cases) {
+    SCOPED_TRACE(file);
+    const std::string report = derivative_report(file, outputs);
+    EXPECT_NE(report.find("Starting derivative checker"), std::string::npos)
+        << report.substr(0, 2000);
+    EXPECT_NE(report.find("No errors detected by derivative checker"), std::string::npos)
+        << report.substr(0, 4000);
+  }
+}
+
+}  // namespace
+}  // namespace flexinv
