@@ -111,8 +111,11 @@ double Field::non_negative(const std::string& unit) const {
 
 double Field::in_range(double lo, double hi, const std::string& unit) const {
   double x = number(unit);
-  if (!(x >= lo && x <= hi))
+  if (!(x >= lo && x <= hi)) {
+    if (std::isinf(hi) && !std::isinf(lo))  // a lower bound only: "between 0 and inf" reads odd
+      fail("must be >= " + num_text(lo, 12) + with_unit(unit));
     fail("must be between " + num_text(lo, 12) + " and " + num_text(hi, 12) + with_unit(unit));
+  }
   return x;
 }
 

@@ -125,11 +125,11 @@ TEST(Cli, SolveInfeasibleAndBadRequestExitCodes) {
   EXPECT_NE(r.out.find("infeasible: path leaves the workspace at t = "), std::string::npos)
       << r.out;
   std::ofstream(req) << "model: " << ex("models/spong_2link.yaml") << "\n"
-                     << "method: optimal\noutput: [x_tip, y_tip]\n"
+                     << "method: newton\noutput: [x_tip, y_tip]\n"
                      << "path: {type: rest_to_rest, start: [1.5, 0.2], end: [1, 0], duration: 1}\n";
   r = run("solve " + req);
   EXPECT_EQ(r.code, 2);
-  EXPECT_NE(r.out.find("method = optimal"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("method = newton: unknown method"), std::string::npos) << r.out;
 }
 
 TEST(Cli, SimulateRoundTripsTheRigidInverse) {
@@ -181,19 +181,20 @@ TEST(Cli, CompareReportsEveryMethodAndWritesTheSignals) {
   EXPECT_GE(t.find("rigid_elastic_energy"), 0);
   EXPECT_LT(t.find("dae_tau"), 0);
   EXPECT_EQ(t.data.rows(), 2001 + 200);  // the request grid plus the settling window
-  r = run("compare " + ex("requests/temsrad_rigid.yaml") + " --methods rigid,optimal");
+  r = run("compare " + ex("requests/temsrad_rigid.yaml") + " --methods rigid,newton");
   EXPECT_EQ(r.code, 2);
-  EXPECT_NE(r.out.find("method optimal is not available"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("method newton is not available"), std::string::npos) << r.out;
 }
 
 TEST(Cli, MethodsListsTheRegistryWithOptionsAndRefusals) {
   CliRun r = run("methods --json");
   ASSERT_EQ(r.code, 0) << r.out;
   const auto j = nlohmann::json::parse(r.out.substr(r.out.find('[')));
-  ASSERT_EQ(j.size(), 3u);
+  ASSERT_EQ(j.size(), 4u);
   EXPECT_EQ(j[0]["name"], "rigid");
   EXPECT_EQ(j[1]["name"], "dae");
   EXPECT_EQ(j[2]["name"], "bvp");
+  EXPECT_EQ(j[3]["name"], "optimal");
   EXPECT_EQ(j[1]["options"][0]["name"], "rtol");
   bool bvp_refuses_friction = false;
   for (const auto& l : j[2]["limits"])

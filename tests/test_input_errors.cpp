@@ -167,7 +167,7 @@ TEST(RequestErrors, ValidRequestLoads) {
 
 TEST(RequestErrors, UnknownMethodAndLaterMethods) {
   EXPECT_EQ(request_error(replace(kReq, "method: rigid", "method: magic")),
-            "req.yaml: method = magic: unknown method (expected rigid, dae or bvp)");
+            "req.yaml: method = magic: unknown method (expected rigid, dae, bvp or optimal)");
 }
 
 TEST(RequestErrors, OutputMustBeAPositionSensorOfTheModel) {

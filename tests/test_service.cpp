@@ -107,12 +107,13 @@ TEST(Service, RequestOverDdsIsBitIdenticalToSolveAndCached) {
 // The servo-constraint and stable inversions over DDS: bit-identical to flexinv solve, served
 // again from the store (their summaries, with method-specific numbers, survive the round trip),
 // and a non-minimum-phase dae request answered with its reason.
-TEST(Service, DaeAndBvpOverDdsAreBitIdenticalCachedAndRefusedWithTheReason) {
+TEST(Service, DaeBvpAndOptimalOverDdsAreBitIdenticalCachedAndRefusedWithTheReason) {
   const int dom = 112;
   for (const char* f : {"lab.db", "lab.db-wal", "lab.db-shm"})
     std::filesystem::remove(tmp("servo", f));
   Process srv = server(dom, tmp("servo", "server.log"), {"--store", tmp("servo", "lab.db")});
-  for (const char* req : {"requests/temsrad_tip_bvp.yaml", "requests/temsrad_hub_dae.yaml"}) {
+  for (const std::string req : {"requests/temsrad_tip_bvp.yaml", "requests/temsrad_hub_dae.yaml",
+                                "requests/temsrad_tip_optimal.yaml"}) {
     const std::string a = tmp("servo", "request.csv"), b = tmp("servo", "solve.csv"),
                       c = tmp("servo", "cached.csv");
     Process r1 = run({"request", ex(req), "--domain", std::to_string(dom), "-o", a, "--quiet"},
@@ -126,7 +127,10 @@ TEST(Service, DaeAndBvpOverDdsAreBitIdenticalCachedAndRefusedWithTheReason) {
             tmp("servo", "r2.log"));
     ASSERT_EQ(r2.wait(120), 0) << r2.output();
     EXPECT_NE(r2.output().find("\"cache_hit\": true"), std::string::npos) << r2.output();
-    EXPECT_NE(r2.output().find("\"internal_dynamics_dim\""), std::string::npos) << r2.output();
+    const bool servo = req.find("optimal") == std::string::npos;
+    EXPECT_NE(r2.output().find(servo ? "\"internal_dynamics_dim\"" : "\"ipopt_iterations\""),
+              std::string::npos)
+        << r2.output();
     EXPECT_EQ(slurp(c), slurp(b)) << req << ": the stored trajectory differs";
   }
   Process bad = run(

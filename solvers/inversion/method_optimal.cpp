@@ -64,8 +64,9 @@ std::vector<MethodOption> OptimalMethod::options() const {
 }
 
 double OptimalMethod::bytes_per_sample(const Request& req) const {
-  // Two points per sample of 3 nq + nu unknowns; Ipopt holds the Jacobian, its KKT matrix and
-  // MUMPS' factor of it (banded: fill about 40 (3 nq + nu) per unknown).
+  // Two points per sample of w = 3 nq + nu unknowns; Ipopt holds the Jacobian, its KKT matrix
+  // and MUMPS' factor of it. Measured (peak RSS less the process's 25 MB): 41 kB per sample for
+  // the TEMSRAD link (w = 13), 52 kB for the Spong arm (w = 14); this estimate is 2.7-3x that.
   const double w = 3.0 * req.model->nq() + req.model->nu();
   return Method::bytes_per_sample(req) + 2 * w * 8.0 * (40 * w + 60);
 }

@@ -223,6 +223,9 @@ NlpResult solve_nlp(const SparseNlp& nlp, const NlpOptions& opt) {
   o.SetStringValue("mu_strategy", "adaptive");
   // AMD: on the transcription's banded KKT matrices 3-5x faster than MUMPS' automatic choice.
   o.SetIntegerValue("mumps_pivot_order", 0);
+  // MUMPS' workspace beyond its estimate: Ipopt's default 1000 % has it zero-fill ten times what
+  // the factor needs (half the solve time on the transcription); it grows it when short.
+  o.SetIntegerValue("mumps_mem_percent", 50);
   if (!nlp.has_hessian()) o.SetStringValue("hessian_approximation", "limited-memory");
   if (nlp.is_qp()) {
     o.SetStringValue("jac_c_constant", "yes");
