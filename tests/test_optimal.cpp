@@ -159,7 +159,8 @@ TEST(Optimal, RefusesWhatItCannotInvertAndBadOptions) {
 /// Ipopt's derivative checker on the transcription of a short, coarse request for `model`'s
 /// `outputs` (from its initial pose, by 0.01), at a start perturbed off the rest (so that the
 /// second-order terms of the motion are exercised): the report it writes.
-std::string derivative_report(const std::string& model_file, const std::vector<std::string>& out) {
+std::string derivative_report(const std::string& model_file, const std::vector<std::string>& out,
+                              const TranscriptionSettings& settings = {}) {
   auto model = load_model_file(test::example("models/" + model_file));
   const Vec y0 = model->outputs(model->initial_q(), Vec::Zero(model->nq()), Vec::Zero(model->nq()));
   std::string names, start, end;
@@ -173,7 +174,7 @@ std::string derivative_report(const std::string& model_file, const std::vector<s
       "model: ../models/" + model_file + "\nmethod: optimal\noutput: [" + names +
       "]\npath: {type: rest_to_rest, start: [" + start + "], end: [" + end +
       "], duration: 0.1}\npre_actuation: 0.03\npost_actuation: 0.03\nsample_rate: 100\n");
-  HermiteSimpson nlp(req, {});
+  HermiteSimpson nlp(req, settings);
   Vec x;
   nlp.start(x);
   Mat rows(nlp.points(), nlp.block());
@@ -194,6 +195,30 @@ std::string derivative_report(const std::string& model_file, const std::vector<s
   return s.str();
 }
 
+TEST(Optimal, ASoftServoConstraintTradesPathErrorForElasticEnergy) {
+  // servo_weight w_y: the path error is reported (not zero), falls as w_y grows, and the elastic
+  // energy it buys stays below the hard constraint's.
+  const std::string base = R"(
+model: ../models/temsrad_arm.yaml
+method: optimal
+output: theta_tip
+path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
+pre_actuation: 0.5
+post_actuation: 0.5
+sample_rate: 1000
+options: {replay: false}
+)";
+  const InversionResult hard = solved(base);
+  const InversionResult loose = solved(base + "optimal: {servo_weight: 100}\n");
+  const InversionResult tight = solved(base + "optimal: {servo_weight: 10000}\n");
+  EXPECT_GT(loose.summary.path_error_max, tight.summary.path_error_max);
+  EXPECT_GT(tight.summary.path_error_max, 1e-7);
+  EXPECT_LT(tight.summary.path_error_max, 1e-4);
+  const Request req = test::request_text(base);
+  const Mat K = HermiteSimpson(req, {}).elastic_stiffness();
+  EXPECT_LT(elastic_objective(loose.trajectory, K), elastic_objective(hard.trajectory, K));
+}
+
 TEST(Optimal, IpoptsDerivativeCheckerPassesOnEveryModelType) {
   // A flexible link (linear: first and second order), elastic-joint and flexible-link serial
   // arms (nonlinear: first order; their Hessian is Ipopt's approximation), a spring chain.
@@ -202,14 +227,20 @@ TEST(Optimal, IpoptsDerivativeCheckerPassesOnEveryModelType) {
       {"spong_2link.yaml", {"x_tip", "y_tip"}},
       {"flexible_2link.yaml", {"x_tip", "y_tip"}},
       {"chain3.yaml", {"p3"}}};
-  for (const auto& [file, outputs] : cases) {
-    SCOPED_TRACE(file);
-    const std::string report = derivative_report(file, outputs);
-    EXPECT_NE(report.find("Starting derivative checker"), std::string::npos)
-        << report.substr(0, 2000);
-    EXPECT_NE(report.find("No errors detected by derivative checker"), std::string::npos)
-        << report.substr(0, 4000);
-  }
+  TranscriptionSettings soft;
+  soft.servo_weight = 10;
+  soft.effort_weight = 0.1;
+  for (const auto& [file, outputs] : cases)
+    for (const TranscriptionSettings& s : {TranscriptionSettings{}, soft}) {
+      if (s.servo_weight > 0 && file != "temsrad_arm.yaml" && file != "spong_2link.yaml")
+        continue;  // the soft terms on a QP (second order) and on a nonlinear arm suffice
+      SCOPED_TRACE(file + (s.servo_weight > 0 ? " (soft servo, effort)" : ""));
+      const std::string report = derivative_report(file, outputs, s);
+      EXPECT_NE(report.find("Starting derivative checker"), std::string::npos)
+          << report.substr(0, 2000);
+      EXPECT_NE(report.find("No errors detected by derivative checker"), std::string::npos)
+          << report.substr(0, 4000);
+    }
 }
 
 }  // namespace

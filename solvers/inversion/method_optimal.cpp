@@ -57,6 +57,9 @@ std::vector<MethodOption> OptimalMethod::options() const {
       {"hold_ends", "",
        "the outputs rest on the path's start and end at the horizon's ends (else anywhere)", 1, 0,
        1, K::boolean},
+      {"servo_weight", "",
+       "0: the servo constraint is hard; > 0: soft, w_y (1/T) ∫ |y - y_d|² dt on the window", 0, 0,
+       inf},
       {"input_bound", "", "bound on every input, |u_i| <= input_bound (input units)", inf, 0, inf},
       {"effort_weight", "", "weight w_u of the input effort w_u (1/T) ∫ |u|² dt", 0, 0, inf},
       {"tol", "", "Ipopt's tolerance (tol and constr_viol_tol)", 1e-8, 1e-14, 1e-2},
@@ -78,6 +81,7 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   s.servo_whole_horizon = opt.flag("servo_whole_horizon");
   s.rest_at_end = opt.flag("rest_at_end");
   s.hold_ends = opt.flag("hold_ends");
+  s.servo_weight = opt.number("servo_weight");
   s.input_bound = opt.number("input_bound");
   s.effort_weight = opt.number("effort_weight");
   const double bound = s.input_bound;

@@ -136,7 +136,11 @@ HermiteSimpson::HermiteSimpson(const Request& req, const TranscriptionSettings& 
   for (int p = 0; p < P_; ++p) {
     const bool rest = p == 0 || (p == P_ - 1 && s_.rest_at_end);
     int lo = 0, hi = 0;
-    if (servo_at(p)) {
+    if (servo_at(p) && s_.servo_weight > 0) {
+      soft_point_.push_back(p);
+      if (!(rest && s_.hold_ends)) continue;
+      lo = hi = 0;
+    } else if (servo_at(p)) {
       lo = acceleration_level_ && window_started ? 2 : 0;
       hi = acceleration_level_ && !rest ? 2 : 0;
       window_started = true;
@@ -150,6 +154,19 @@ HermiteSimpson::HermiteSimpson(const Request& req, const TranscriptionSettings& 
     servo_rows_ += (hi - lo + 1) * m_;
   }
   rows_ = P_ * n_ + static_cast<int>(N - 1) * 4 * n_ + servo_rows_;
+  if (!soft_point_.empty()) {
+    Mat dq, dv, da;
+    const Vec q0 = M.initial_q(), z = Vec::Zero(n_);
+    M.output_jacobians(q0, z, z, &dq, &dv, &da);
+    for (int c = 0; c < 3 * n_; ++c) {
+      bool used = false;
+      for (int j : req.output_index) {
+        const Mat& D = c < n_ ? dq : c < 2 * n_ ? dv : da;
+        used |= D(j, c % n_) != 0 || !servo_linear_;
+      }
+      if (used) soft_cols_.push_back(c);
+    }
+  }
 }
 
 bool HermiteSimpson::servo_at(int p) const {
@@ -209,8 +226,31 @@ double HermiteSimpson::elastic_objective(const Vec& x) const {
   return J / horizon_;
 }
 
+void HermiteSimpson::soft_residual(const Vec& x, int p, Vec& e, Mat* J) const {
+  const Model& M = *req_.model;
+  const Vec z = x.segment(at(p), 3 * n_);
+  const Vec y = M.outputs(z.head(n_), z.segment(n_, n_), z.tail(n_));
+  Mat Yd;
+  req_.path->eval(point_time(p), 0, Yd);
+  e.resize(m_);
+  for (int j = 0; j < m_; ++j) e[j] = y[req_.output_index[j]] - Yd(j, 0);
+  if (!J) return;
+  Mat dq, dv, da;
+  M.output_jacobians(z.head(n_), z.segment(n_, n_), z.tail(n_), &dq, &dv, &da);
+  J->resize(m_, 3 * n_);
+  for (int j = 0; j < m_; ++j) {
+    const int o = req_.output_index[j];
+    J->row(j) << dq.row(o), dv.row(o), da.row(o);
+  }
+}
+
 double HermiteSimpson::objective(const Vec& x) const {
   double J = elastic_objective(x);
+  Vec e;
+  for (int p : soft_point_) {
+    soft_residual(x, p, e, nullptr);
+    J += s_.servo_weight * weight(p) * e.squaredNorm() / horizon_;
+  }
   if (s_.effort_weight > 0)
     for (int p = 0; p < P_; ++p)
       J += s_.effort_weight * weight(p) * x.segment(at(p) + 3 * n_, m_).squaredNorm() / horizon_;
@@ -219,10 +259,16 @@ double HermiteSimpson::objective(const Vec& x) const {
 
 void HermiteSimpson::gradient(const Vec& x, Vec& g) const {
   g.setZero(variables());
+  Vec e;
+  Mat Jy;
+  for (int p : soft_point_) {
+    soft_residual(x, p, e, &Jy);
+    g.segment(at(p), 3 * n_) += 2 * s_.servo_weight * weight(p) / horizon_ * (Jy.transpose() * e);
+  }
   for (int p = 0; p < P_; ++p) {
-    g.segment(at(p), n_) = weight(p) / horizon_ * (K_ * x.segment(at(p), n_));
+    g.segment(at(p), n_) += weight(p) / horizon_ * (K_ * x.segment(at(p), n_));
     if (s_.effort_weight > 0)
-      g.segment(at(p) + 3 * n_, m_) =
+      g.segment(at(p) + 3 * n_, m_) +=
           2 * s_.effort_weight * weight(p) / horizon_ * x.segment(at(p) + 3 * n_, m_);
   }
 }
@@ -365,9 +411,13 @@ void HermiteSimpson::hessian_structure(std::vector<int>& rows, std::vector<int>&
       for (int i = 0; i < m_; ++i)
         rows.push_back(at(p) + 3 * n_ + i), cols.push_back(at(p) + 3 * n_ + i);
   }
+  for (int p : soft_point_)  // the soft servo's w_y J_yᵀ J_y (linear sensors)
+    for (size_t a = 0; a < soft_cols_.size(); ++a)
+      for (size_t b = 0; b <= a; ++b)
+        rows.push_back(at(p) + soft_cols_[a]), cols.push_back(at(p) + soft_cols_[b]);
 }
 
-void HermiteSimpson::hessian_values(const Vec&, double sigma, const Vec&, double* val) const {
+void HermiteSimpson::hessian_values(const Vec& x, double sigma, const Vec&, double* val) const {
   // Only the objective's: the constraints are affine (is_qp) when this is called.
   size_t k = 0;
   for (int p = 0; p < P_; ++p) {
@@ -377,6 +427,15 @@ void HermiteSimpson::hessian_values(const Vec&, double sigma, const Vec&, double
         if (K_(i, j) != 0) val[k++] = c * K_(i, j);
     if (s_.effort_weight > 0)
       for (int i = 0; i < m_; ++i) val[k++] = 2 * s_.effort_weight * c;
+  }
+  Vec e;
+  Mat Jy;
+  for (int p : soft_point_) {
+    soft_residual(x, p, e, &Jy);
+    const double c = 2 * sigma * s_.servo_weight * weight(p) / horizon_;
+    for (size_t a = 0; a < soft_cols_.size(); ++a)
+      for (size_t b = 0; b <= a; ++b)
+        val[k++] = c * Jy.col(soft_cols_[a]).dot(Jy.col(soft_cols_[b]));
   }
 }
 

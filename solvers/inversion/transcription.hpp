@@ -20,6 +20,8 @@
 //     then at static equilibrium), and at the end unless told otherwise; with hold_ends the
 //     outputs rest there on the path's start and end (else anywhere);
 //   * optional bounds |u_i| <= u_max.
+// With servo_weight > 0 the servo constraint is soft: w_y (1/T_h) ∫ |y_sel − y_d|² dt over the
+// window joins the objective (and the rows above are not imposed).
 // Objective: the elastic energy over the horizon, (1/T_h) ∫ ½ qᵀ K_e q dt (seed 002's
 // 1/(2T) Σ ∫ k_i (q_M,i − q_L,i)² for joint springs, q_eᵀ K_e q_e / (2T) for beams; K_e is the
 // Hessian of the model's elastic energy, which must be quadratic), plus w_u (1/T_h) ∫ |u|² dt;
@@ -43,6 +45,9 @@ struct TranscriptionSettings {
   bool hold_ends = true;             ///< y_sel = y_d at the rest points outside the window
   double input_bound = std::numeric_limits<double>::infinity();  ///< |u_i| <= this
   double effort_weight = 0;                                      ///< w_u
+  /// 0: the servo constraint is hard (constraint rows); > 0: soft, the objective's term
+  /// w_y (1/T_h) ∫ |y_sel − y_d|² dt over the window instead.
+  double servo_weight = 0;
 };
 
 class HermiteSimpson final : public SparseNlp {
@@ -100,6 +105,10 @@ class HermiteSimpson final : public SparseNlp {
   Mat start_;
   std::vector<int> servo_point_;          ///< the points with a servo constraint, in row order
   std::vector<int> servo_lo_, servo_hi_;  ///< the derivative orders constrained there
+  std::vector<int> soft_point_;           ///< soft servo: the window's points
+  std::vector<int> soft_cols_;            ///< columns (of q, v, a) the selected sensors depend on
+  /// Soft servo: y_sel − y_d and its Jacobian (m × 3nq) at point p.
+  void soft_residual(const Vec& x, int p, Vec& e, Mat* J) const;
 };
 
 }  // namespace flexinv
