@@ -110,7 +110,8 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   sum.extra["points"] = nlp.points();
   using St = NlpResult::Status;
   if (r.status == St::infeasible) {
-    std::string why = "the servo constraint, the rest at the ends";
+    std::string why = std::string(s.servo_weight > 0 ? "" : "the servo constraint, ") +
+                      "the rest at the ends" + (s.hold_ends ? " on the path's ends" : "");
     if (std::isfinite(s.input_bound)) why += " and input_bound = " + num_text(s.input_bound);
     throw InfeasibleError(req.origin + ": method optimal: no motion meets " + why + " together (" +
                           r.message + ")");
