@@ -108,6 +108,30 @@ sample_rate: 1000
   EXPECT_GT(tr.y.col(tip).head(400).cwiseAbs().maxCoeff(), 1e-5);
 }
 
+TEST(Optimal, InvertsTheNonlinearFlexibleTwoLinkTipOnItsWindow) {
+  // The flexible 2-link arm's tip (non-minimum phase, nonlinear: Ipopt's limited-memory
+  // Hessian): the path holds on the window, the replay follows, and the elastic energy is not
+  // above bvp's on the same horizon. Without pre- and post-actuation there is no solution from
+  // rest to rest, and the refusal says what to give.
+  const std::string base = R"(
+model: ../models/flexible_2link.yaml
+output: [x_tip, y_tip]
+path: {type: rest_to_rest, start: [0.6, 0.25], end: [0.61, 0.26], duration: 1.0, order: 9}
+sample_rate: 500
+)";
+  const std::string horizon = "pre_actuation: 0.3\npost_actuation: 0.3\n";
+  const InversionResult bvp = solved(base + horizon + "method: bvp\n");
+  const InversionResult opt = solved(base + horizon + "method: optimal\n");
+  EXPECT_LE(opt.summary.path_error_max, 1e-9);
+  EXPECT_LE(opt.summary.replay_error_max, 1e-8);
+  const Request req = test::request_text(base + horizon + "method: optimal\n");
+  const Mat K = HermiteSimpson(req, {}).elastic_stiffness();
+  EXPECT_LE(opt.summary.extra.at("objective"), elastic_objective(bvp.trajectory, K) * (1 + 1e-4));
+  test::expect_contains(
+      test::inversion_error<InfeasibleError>(test::request_text(base + "method: optimal\n")),
+      {"method optimal", "no pre_actuation or no post_actuation"});
+}
+
 TEST(Optimal, AnInputBoundBelowAUniqueInversesPeakIsInfeasibleAndNamed) {
   // Over the whole horizon the minimum-phase inverse is unique (dae's): below its peak no input
   // exists, and the refusal names the bound, the input and when it is exceeded.

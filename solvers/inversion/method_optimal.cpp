@@ -113,8 +113,14 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
     std::string why = std::string(s.servo_weight > 0 ? "" : "the servo constraint, ") +
                       "the rest at the ends" + (s.hold_ends ? " on the path's ends" : "");
     if (std::isfinite(s.input_bound)) why += " and input_bound = " + num_text(s.input_bound);
-    throw InfeasibleError(req.origin + ": method optimal: no motion meets " + why + " together (" +
-                          r.message + ")");
+    const bool no_room = !s.servo_whole_horizon && s.servo_weight == 0 &&
+                         (req.pre_actuation == 0 || req.post_actuation == 0);
+    throw InfeasibleError(
+        req.origin + ": method optimal: no motion meets " + why + " together (" + r.message + ")" +
+        (no_room ? "; the output is free only before and after the path window, and this request "
+                   "has no pre_actuation or no post_actuation: a non-minimum-phase output needs "
+                   "both to start and end at rest (try 0.5 s each)"
+                 : ""));
   }
   if (r.status == St::iteration_limit)
     return grid.fail(Termination::step_limit, "optimal: " + r.message + " after " +
