@@ -83,8 +83,6 @@ post_actuation: 0.5
 sample_rate: 1000
 )";
   const InversionResult bvp = solved(base + "method: bvp\n");
-  // tol 1e-10: the optimum is flat in some directions (docs/methods.md), a looser tolerance
-  // stops 3e-4 (relative) above it.
   const std::string mine = base + "method: optimal\noptimal: {tol: 1e-10}\n";
   const InversionResult opt = solved(mine);
   const Request req = test::request_text(mine);
@@ -92,14 +90,14 @@ sample_rate: 1000
   const double J_bvp = elastic_objective(bvp.trajectory, nlp.elastic_stiffness());
   const double J_opt = opt.summary.extra.at("objective");
   EXPECT_NEAR(elastic_objective(opt.trajectory, nlp.elastic_stiffness()), J_opt, 1e-6 * J_opt);
-  // Up to Ipopt's stop in the flat valley of the optimum (Solved_To_Acceptable_Level at 6e-5
-  // above bvp's with hold_ends; issue #16 keeps the better-conditioned solve open).
-  EXPECT_LE(J_opt, J_bvp * (1 + 1e-4)) << "bvp " << J_bvp << " optimal " << J_opt;
+  EXPECT_LE(J_opt, J_bvp * (1 + 1e-6)) << "bvp " << J_bvp << " optimal " << J_opt;
   EXPECT_GT(J_opt, 0.5 * J_bvp);  // the same order: both are the physical optimum's neighbours
   // The path holds on the window, the replay follows it, and the arm rests at both ends.
   EXPECT_LE(opt.summary.path_error_max, 1e-9);
-  EXPECT_LE(opt.summary.replay_error_max, 1e-6);
-  EXPECT_LE(opt.summary.extra.at("replay_deviation_outside_window"), 1e-6);
+  // 1e-7 .. 3e-6 rad (of 0.5) depending on how far Ipopt converges: the replay interpolates the
+  // input quadratically between the points, which the optimum's fine structure feels.
+  EXPECT_LE(opt.summary.replay_error_max, 1e-5);
+  EXPECT_LE(opt.summary.extra.at("replay_deviation_outside_window"), 1e-5);
   const Trajectory& tr = opt.trajectory;
   EXPECT_LE(tr.v.row(0).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LE(tr.v.row(tr.samples() - 1).cwiseAbs().maxCoeff(), 1e-12);
@@ -126,6 +124,8 @@ sample_rate: 500
   EXPECT_LE(opt.summary.replay_error_max, 1e-8);
   const Request req = test::request_text(base + horizon + "method: optimal\n");
   const Mat K = HermiteSimpson(req, {}).elastic_stiffness();
+  // With the limited-memory Hessian Ipopt stops within 1e-4 of the minimum (here 1e-6 above
+  // bvp's energy, at its tolerance).
   EXPECT_LE(opt.summary.extra.at("objective"), elastic_objective(bvp.trajectory, K) * (1 + 1e-4));
   test::expect_contains(
       test::inversion_error<InfeasibleError>(test::request_text(base + "method: optimal\n")),

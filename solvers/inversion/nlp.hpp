@@ -34,6 +34,8 @@ class SparseNlp {
   /// True if g is affine and f quadratic (a QP): Ipopt then evaluates the Jacobian and the
   /// Hessian once.
   virtual bool is_qp() const { return false; }
+  /// Ipopt's obj_scaling_factor (the objective as Ipopt sees it is this times f).
+  virtual double objective_scaling() const { return 1; }
   /// Whether hessian_* are implemented (exact second derivatives).
   virtual bool has_hessian() const { return false; }
   /// Lower-triangle nonzeros (row >= column) of the Hessian of the Lagrangian.

@@ -227,6 +227,7 @@ NlpResult solve_nlp(const SparseNlp& nlp, const NlpOptions& opt) {
   // the factor needs (half the solve time on the transcription); it grows it when short.
   o.SetIntegerValue("mumps_mem_percent", 50);
   if (!nlp.has_hessian()) o.SetStringValue("hessian_approximation", "limited-memory");
+  o.SetNumericValue("obj_scaling_factor", nlp.objective_scaling());
   if (nlp.is_qp()) {
     o.SetStringValue("jac_c_constant", "yes");
     o.SetStringValue("jac_d_constant", "yes");

@@ -175,6 +175,13 @@ bool HermiteSimpson::servo_at(int p) const {
   return t >= -eps && t <= T + eps;
 }
 
+double HermiteSimpson::objective_scaling() const {
+  if (!is_qp()) return 1;
+  double h = K_.cwiseAbs().maxCoeff() * (2 * h_ / 3) / horizon_;
+  if (s_.effort_weight > 0) h = std::max(h, 2 * s_.effort_weight * (2 * h_ / 3) / horizon_);
+  return h > 0 ? 1e12 / h : 1;
+}
+
 double HermiteSimpson::weight(int p) const {
   if (p % 2 == 1) return 2 * h_ / 3;
   return (p == 0 || p == P_ - 1) ? h_ / 6 : h_ / 3;

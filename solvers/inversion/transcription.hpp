@@ -86,6 +86,13 @@ class HermiteSimpson final : public SparseNlp {
   void jacobian_values(const Vec& x, double* values) const override;
   bool is_qp() const override { return linear_ && servo_linear_; }
   bool has_hessian() const override { return is_qp(); }
+  /// A QP's objective scaled up to 1e12 / (its largest Hessian entry): the elastic energy's
+  /// curvature along slow motions outside the window is ~1e-7 of its largest, and at scale 1
+  /// MUMPS' inertia test takes it for zero, so that Ipopt regularises the Hessian every
+  /// iteration and stops "acceptable" 3e-4 above the minimum (TEMSRAD tip: 3 -> 4 iterations,
+  /// converged below bvp's energy). With the limited-memory Hessian (nonlinear models) scaling
+  /// stalls the quasi-Newton updates (500 iterations): 1 there.
+  double objective_scaling() const override;
   void hessian_structure(std::vector<int>& rows, std::vector<int>& cols) const override;
   void hessian_values(const Vec& x, double sigma, const Vec& lambda, double* values) const override;
 
