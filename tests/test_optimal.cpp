@@ -172,6 +172,20 @@ TEST(Optimal, HermiteSimpsonConvergesAtFourthOrder) {
 
 TEST(Optimal, RefusesWhatItCannotInvertAndBadOptions) {
   const std::string base = std::string(kHub) + "method: optimal\n";
+  // Coulomb friction is not smooth enough for Ipopt's Newton steps: refused by name.
+  std::ifstream in(test::example("models/temsrad_arm.yaml"));
+  std::stringstream model;
+  model << in.rdbuf();
+  std::string text = model.str();
+  text.replace(text.find("effects: []"), 11,
+               "effects:\n  - {type: coulomb_friction, input: tau, tau_c: 0.005}");
+  const auto dir = std::filesystem::temp_directory_path() / "flexinv_optimal_refusal";
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "friction.yaml") << text;
+  std::string req = base;
+  req.replace(req.find("../models/temsrad_arm.yaml"), 26, (dir / "friction.yaml").string());
+  test::expect_contains(test::error_of([&] { test::request_text(req); }),
+                        {"method = optimal", "coulomb_friction", "smooth"});
   test::expect_contains(
       test::error_of([&] { test::request_text(base + "optimal: {servo: soft}\n"); }),
       {"servo", "optimal"});

@@ -87,10 +87,12 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   const double bound = s.input_bound;
   // A unique inverse (no degree of freedom) meets a bound or not: solved without it, and
   // refused naming the bound if its peak exceeds it (Ipopt's interior point would search the
-  // empty set at length before it says so).
-  if (std::isfinite(bound) && HermiteSimpson(req, s).degrees_of_freedom() == 0)
-    s.input_bound = std::numeric_limits<double>::infinity();
+  // empty set at length before it says so). The count is taken without the bound (a bound of 0
+  // would fix the inputs).
+  s.input_bound = std::numeric_limits<double>::infinity();
   HermiteSimpson nlp(req, s);
+  if (!(std::isfinite(bound) && nlp.degrees_of_freedom() == 0)) nlp.set_input_bound(bound);
+  s.input_bound = nlp.input_bound();
   if (!s.servo_whole_horizon) grid.set_path_window(0, req.path->duration());
   control.report(name().c_str(), 0);
   nlp.set_start(rigid_start(req, nlp));

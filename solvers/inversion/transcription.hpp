@@ -52,8 +52,7 @@ struct TranscriptionSettings {
 
 class HermiteSimpson final : public SparseNlp {
  public:
-  /// The grid is the request's; `start` (if not empty) is the initial guess as one row per
-  /// point [q v a u] (2N−1 rows).
+  /// The grid is the request's; the start is rest until set_start().
   HermiteSimpson(const Request& req, const TranscriptionSettings& settings);
 
   int nq() const { return n_; }
@@ -71,6 +70,9 @@ class HermiteSimpson final : public SparseNlp {
   /// Free unknowns (those not fixed by the rest) minus constraints: 0 when the servo constraint
   /// over the whole horizon determines the motion (a unique inverse).
   int degrees_of_freedom() const;
+
+  void set_input_bound(double bound) { s_.input_bound = bound; }
+  double input_bound() const { return s_.input_bound; }
 
   /// The initial guess (the rigid inverse at every point, if it has one; else rest).
   void set_start(const Mat& rows) { start_ = rows; }
