@@ -222,7 +222,9 @@ int run_simulate(const SimulateArgs& a) {
 int run_solve(const SolveArgs& a) {
   return guarded([&] {
     Request req = load_request_file(a.request);
-    InversionResult res = invert(req);
+    SolveControl control;
+    if (a.verbose) control.log = [](const std::string& line) { std::cerr << line << "\n"; };
+    InversionResult res = invert(req, control);
     // A failed solve has no trajectory (a failed replay keeps its computed trajectory).
     if (!a.output.empty() && res.trajectory.samples() > 0)
       write_csv(a.output, res.trajectory.columns(), res.trajectory.table());
@@ -259,12 +261,23 @@ int run_methods(bool as_json) {
     json all = json::array();
     for (const Method* m : methods()) {
       json opts = json::array(), limits = json::array();
-      for (const MethodOption& o : m->options())
+      for (const MethodOption& o : m->options()) {
+        if (o.kind == MethodOption::Kind::sensor_bounds) {
+          opts.push_back({{"name", o.name},
+                          {"kind", "sensor_bounds"},
+                          {"default", json::object()},
+                          {"doc", o.doc}});
+          continue;
+        }
         opts.push_back({{"name", o.name},
+                        {"kind", o.kind == MethodOption::Kind::boolean   ? "boolean"
+                                 : o.kind == MethodOption::Kind::integer ? "integer"
+                                                                         : "number"},
                         {"default", o.fallback},
                         {"min", o.min},
                         {"max", o.max},
                         {"doc", o.doc}});
+      }
       for (const MethodLimit& l : m->limits()) {
         std::vector<std::string> effects;
         for (const std::string& e : effect_types())
@@ -288,8 +301,10 @@ int run_methods(bool as_json) {
       std::printf("%-8s %s\n", m["name"].get<std::string>().c_str(),
                   m["description"].get<std::string>().c_str());
       for (const json& o : m["options"])
-        std::printf("         option %s (default %g): %s\n", o["name"].get<std::string>().c_str(),
-                    o["default"].get<double>(), o["doc"].get<std::string>().c_str());
+        std::printf(
+            "         option %s (default %s): %s\n", o["name"].get<std::string>().c_str(),
+            o["default"].is_number() ? num_text(o["default"].get<double>()).c_str() : "none",
+            o["doc"].get<std::string>().c_str());
       for (const json& l : m["limits"]) {
         std::string effects;
         for (const json& e : l["effects"])

@@ -26,6 +26,7 @@ struct SimulateArgs {
 struct SolveArgs {
   std::string request, output;
   bool json = false;
+  bool verbose = false;  ///< the solver's own log (Ipopt's iterations) on stderr
 };
 
 struct CompareArgs {

@@ -56,6 +56,8 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   solve->add_option("-o,--output", so.output, "write the trajectory as CSV");
   solve->add_flag("--json", so.json, "print the summary as JSON");
+  solve->add_flag("-v,--verbose", so.verbose,
+                  "print the solver's own log on stderr (optimal: Ipopt's iterations)");
 
   bool methods_json = false;
   auto* meth = app.add_subcommand(

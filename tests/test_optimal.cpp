@@ -4,6 +4,7 @@
 // not exceed stable inversion's; the transcription's derivatives against Ipopt's checker.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -149,6 +150,105 @@ TEST(Optimal, AnInputBoundBelowAUniqueInversesPeakIsInfeasibleAndNamed) {
   EXPECT_LE(relative_l2(above.trajectory.u, dae.trajectory.u), 1e-6);
 }
 
+// The TEMSRAD tip on its window at 500 Hz: the requests of the bound tests.
+const char* kTip = R"(
+model: ../models/temsrad_arm.yaml
+method: optimal
+output: theta_tip
+path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
+pre_actuation: 0.5
+post_actuation: 0.5
+sample_rate: 500
+)";
+
+double column_peak(const Trajectory& tr, const std::string& column) {
+  const auto names = tr.columns();
+  const auto it = std::find(names.begin(), names.end(), column);
+  EXPECT_NE(it, names.end()) << column;
+  if (it == names.end()) return 0;
+  return tr.table().col(it - names.begin()).cwiseAbs().maxCoeff();
+}
+
+TEST(Optimal, AnInputBoundHoldsAndBelowWhatThePathNeedsAHardServoIsInfeasible) {
+  // Without a bound the least-energy input peaks at 3.1 N m (a near-impulse just before the
+  // window). |tau| <= 0.15 still allows the path on its window: the bound holds to 1e-9 and the
+  // path is met. |tau| <= 0.05 does not: the hard servo constraint is refused naming the
+  // bound and how far the nearest motion within it leaves the path; a soft one returns that
+  // motion, its path error reported, the bound holding.
+  const InversionResult free = solved(kTip);
+  ASSERT_GT(free.summary.peak_inputs[0], 1.0);
+  const InversionResult feasible = solved(std::string(kTip) + "optimal: {input_bound: 0.15}\n");
+  EXPECT_LE(free.summary.peak_inputs[0], 4.0);
+  EXPECT_LE(feasible.summary.peak_inputs[0], 0.15 + 1e-9);
+  EXPECT_LE(feasible.summary.path_error_max, 1e-8);
+  EXPECT_GE(feasible.summary.extra.at("objective"),
+            free.summary.extra.at("objective") * (1 - 1e-6));
+  const std::string msg = test::inversion_error<InfeasibleError>(
+      test::request_text(std::string(kTip) + "optimal: {input_bound: 0.05}\n"));
+  test::expect_contains(msg, {"method optimal", "servo constraint", "input_bound = 0.05",
+                              "leaves the path by", "servo_weight"});
+  const InversionResult soft =
+      solved(std::string(kTip) + "optimal: {input_bound: 0.05, servo_weight: 10000}\n");
+  const InversionResult soft_free = solved(std::string(kTip) + "optimal: {servo_weight: 10000}\n");
+  EXPECT_LE(soft.summary.peak_inputs[0], 0.05 + 1e-9);
+  EXPECT_GT(soft.summary.path_error_max, 1e-3);  // what the bound costs, reported
+  EXPECT_LT(soft_free.summary.path_error_max, 1e-4);
+  EXPECT_NEAR(soft.summary.replay_error_max, soft.summary.path_error_max,
+              0.05 * soft.summary.path_error_max);
+}
+
+TEST(Optimal, AStrainBoundHoldsAndChangesTheSolution) {
+  // The base strain peaks at 4.3e-4 on the path: bounded to 3e-4 (inputs within 0.5 N m, soft
+  // servo constraint), it holds at every point and the path error grows from 6e-6 to ~1e-2 — the
+  // tip cannot follow the path that fast with a link strained less. With the hard servo
+  // constraint the bound is refused, named.
+  const std::string base = std::string(kTip) + "optimal: {servo_weight: 10000, input_bound: 0.5";
+  const InversionResult free = solved(base + "}\n");
+  const InversionResult strained = solved(base + ", sensor_bounds: {eps_base: 3.0e-4}}\n");
+  EXPECT_GT(column_peak(free.trajectory, "eps_base"), 4e-4);
+  EXPECT_LE(column_peak(strained.trajectory, "eps_base"), 3e-4 * (1 + 1e-8));
+  EXPECT_LE(strained.summary.peak_inputs[0], 0.5 + 1e-9);
+  EXPECT_LT(free.summary.path_error_max, 1e-4);
+  EXPECT_GT(strained.summary.path_error_max, 1e-3);
+  test::expect_contains(
+      test::inversion_error<InfeasibleError>(test::request_text(
+          std::string(kTip) + "optimal: {sensor_bounds: {eps_base: [-3.0e-4, 3.0e-4]}}\n")),
+      {"the bound on eps_base", "leaves the path by"});
+}
+
+TEST(Optimal, InputRateBoundsAndWeightsSmoothTheInput) {
+  // The least elastic energy alone has near-impulses (rates of 1e3 N m/s); an input-rate bound
+  // holds (to the constraint tolerance, 1e-8 of it) with the path still met, and a small weight
+  // on ∫ u̇² gives a smooth input whose replay follows the path to 1e-9. A weight on the
+  // residual vibration after the path lowers the tip's deviation from its end there.
+  auto max_rate = [](const Trajectory& tr) {
+    double r = 0;
+    for (Eigen::Index k = 0; k + 1 < tr.samples(); ++k)
+      r = std::max(r, std::abs(tr.u(k + 1, 0) - tr.u(k, 0)) / (tr.t[k + 1] - tr.t[k]));
+    return r;
+  };
+  auto post_deviation = [](const Trajectory& tr, const std::string& col) {
+    const auto names = tr.columns();
+    const auto c = std::find(names.begin(), names.end(), col) - names.begin();
+    double d = 0;
+    for (Eigen::Index k = 0; k < tr.samples(); ++k)
+      if (tr.t[k] > 1.0) d = std::max(d, std::abs(tr.table()(k, c) - 0.5));
+    return d;
+  };
+  const InversionResult free = solved(kTip);
+  EXPECT_GT(max_rate(free.trajectory), 200);
+  const InversionResult bounded = solved(std::string(kTip) + "optimal: {input_rate_bound: 20}\n");
+  EXPECT_LE(max_rate(bounded.trajectory), 20 * (1 + 1e-8));
+  EXPECT_LE(bounded.summary.path_error_max, 1e-8);
+  const InversionResult smooth = solved(std::string(kTip) + "optimal: {rate_weight: 1e-6}\n");
+  EXPECT_LT(max_rate(smooth.trajectory), 5);
+  EXPECT_LE(smooth.summary.replay_error_max, 1e-9);
+  const InversionResult still =
+      solved(std::string(kTip) + "optimal: {rate_weight: 1e-6, vibration_weight: 100}\n");
+  EXPECT_LT(post_deviation(still.trajectory, "theta_tip"),
+            0.5 * post_deviation(smooth.trajectory, "theta_tip"));
+}
+
 TEST(Optimal, HermiteSimpsonConvergesAtFourthOrder) {
   // The unique whole-horizon inverse of the TEMSRAD hub against dae's (exact at the samples to
   // IDAS's 1e-12): the input's error falls by 2^4 per halving of the step.
@@ -192,14 +292,32 @@ TEST(Optimal, RefusesWhatItCannotInvertAndBadOptions) {
   test::expect_contains(
       test::error_of([&] { test::request_text(base + "optimal: {input_bound: -1}\n"); }),
       {"input_bound", "-1"});
+  test::expect_contains(test::error_of([&] {
+                          test::request_text(base + "optimal: {sensor_bounds: {eps_top: 1e-4}}\n");
+                        }),
+                        {"sensor_bounds.eps_top", "unknown sensor", "eps_base"});
+  test::expect_contains(
+      test::error_of([&] {
+        test::request_text(base + "optimal: {sensor_bounds: {eps_base: [2e-4, 1e-4]}}\n");
+      }),
+      {"eps_base", "lo < hi"});
+  test::expect_contains(test::error_of([&] {
+                          test::request_text(base + "optimal: {sensor_bounds: {eps_base: -1}}\n");
+                        }),
+                        {"eps_base", "-1"});
+  test::expect_contains(
+      test::error_of([&] { test::request_text(base + "optimal: {sensor_bounds: 3}\n"); }),
+      {"sensor_bounds", "map from sensor names"});
 }
 
 /// Ipopt's derivative checker on the transcription of a short, coarse request for `model`'s
 /// `outputs` (from its initial pose, by 0.01), at a start perturbed off the rest (so that the
 /// second-order terms of the motion are exercised): the report it writes.
 std::string derivative_report(const std::string& model_file, const std::vector<std::string>& out,
-                              const TranscriptionSettings& settings = {}) {
+                              TranscriptionSettings settings = {},
+                              const std::string& bounded = "") {
   auto model = load_model_file(test::example("models/" + model_file));
+  if (!bounded.empty()) settings.sensor_bounds.push_back({model->sensor_index(bounded), -1, 2});
   const Vec y0 = model->outputs(model->initial_q(), Vec::Zero(model->nq()), Vec::Zero(model->nq()));
   std::string names, start, end;
   for (size_t i = 0; i < out.size(); ++i) {
@@ -265,15 +383,23 @@ TEST(Optimal, IpoptsDerivativeCheckerPassesOnEveryModelType) {
       {"spong_2link.yaml", {"x_tip", "y_tip"}},
       {"flexible_2link.yaml", {"x_tip", "y_tip"}},
       {"chain3.yaml", {"p3"}}};
+  // With every optional term and row: the soft servo, effort, input rate and residual vibration
+  // in the objective, input-rate and sensor-bound rows (a strain, a spring torque).
   TranscriptionSettings soft;
   soft.servo_weight = 10;
   soft.effort_weight = 0.1;
+  soft.rate_weight = 0.01;
+  soft.vibration_weight = 3;
+  soft.input_rate_bound = 50;
   for (const auto& [file, outputs] : cases)
     for (const TranscriptionSettings& s : {TranscriptionSettings{}, soft}) {
       if (s.servo_weight > 0 && file != "temsrad_arm.yaml" && file != "spong_2link.yaml")
         continue;  // the soft terms on a QP (second order) and on a nonlinear arm suffice
-      SCOPED_TRACE(file + (s.servo_weight > 0 ? " (soft servo, effort)" : ""));
-      const std::string report = derivative_report(file, outputs, s);
+      SCOPED_TRACE(file + (s.servo_weight > 0 ? " (soft servo, effort, rates, bounds)" : ""));
+      const std::string bounded = s.servo_weight == 0          ? ""
+                                  : file == "temsrad_arm.yaml" ? "eps_base"
+                                                               : "tau_s1";
+      const std::string report = derivative_report(file, outputs, s, bounded);
       EXPECT_NE(report.find("Starting derivative checker"), std::string::npos)
           << report.substr(0, 2000);
       EXPECT_NE(report.find("No errors detected by derivative checker"), std::string::npos)

@@ -26,6 +26,13 @@ double MethodOptions::number(const std::string& name) const {
   return it->second;
 }
 
+const std::vector<NamedBound>& MethodOptions::bounds(const std::string& name) const {
+  const auto it = bounds_.find(name);
+  if (it == bounds_.end())
+    throw std::logic_error("method option '" + name + "' is not a declared sensor_bounds");
+  return it->second;
+}
+
 const Method* find_method(const std::string& name) {
   for (const Method* m : methods())
     if (m->name() == name) return m;
@@ -34,7 +41,11 @@ const Method* find_method(const std::string& name) {
 
 MethodOptions default_options(const Method& m) {
   MethodOptions out;
-  for (const MethodOption& o : m.options()) out.set(o.name, o.fallback);
+  for (const MethodOption& o : m.options())
+    if (o.kind == MethodOption::Kind::sensor_bounds)
+      out.set_bounds(o.name, {});
+    else
+      out.set(o.name, o.fallback);
   return out;
 }
 
@@ -48,6 +59,39 @@ std::string method_names_text() {
 
 namespace {
 
+/// {sensor: b} (|y| <= b, b > 0) or {sensor: [lo, hi]} (lo < hi), sensors of the request's model.
+std::vector<NamedBound> sensor_bounds_of(const Field& f, const Model& model) {
+  if (!f.is_map())
+    f.fail(
+        "expected a map from sensor names to a bound b (|y| <= b) or [lo, hi], e.g. "
+        "{eps_base: 2.0e-4}");
+  std::vector<NamedBound> out;
+  for (const auto& kv : f.node()) {
+    const std::string name = kv.first.as<std::string>();
+    const Field b = f[name];
+    NamedBound nb;
+    nb.name = name;
+    nb.index = model.sensor_index(name);
+    if (nb.index < 0) {
+      std::string known;
+      for (const Sensor& s : model.sensors()) known += (known.empty() ? "" : ", ") + s.name;
+      b.fail("unknown sensor of model " + model.name() + " (it has " + known + ")");
+    }
+    const std::string unit = model.sensors()[nb.index].unit;
+    if (b.is_sequence()) {
+      const std::vector<double> v = b.numbers(unit);
+      if (v.size() != 2 || !(v[0] < v[1]) || !std::isfinite(v[0]) || !std::isfinite(v[1]))
+        b.fail("expected [lo, hi] with lo < hi, or one positive number b for |y| <= b");
+      nb.lo = v[0], nb.hi = v[1];
+    } else {
+      nb.hi = b.positive(unit);
+      nb.lo = -nb.hi;
+    }
+    out.push_back(nb);
+  }
+  return out;
+}
+
 MethodOptions checked_options(const Method& m, const Request& req) {
   const std::vector<MethodOption> declared = m.options();
   const Field block(req.method_options, req.origin, m.name());
@@ -59,6 +103,12 @@ MethodOptions checked_options(const Method& m, const Request& req) {
   }
   MethodOptions out;
   for (const MethodOption& o : declared) {
+    if (o.kind == MethodOption::Kind::sensor_bounds) {
+      out.set_bounds(o.name, block.defined() && block.has(o.name)
+                                 ? sensor_bounds_of(block[o.name], *req.model)
+                                 : std::vector<NamedBound>{});
+      continue;
+    }
     double x = o.fallback;
     if (block.defined() && block.has(o.name)) {
       const Field f = block[o.name];
@@ -72,6 +122,8 @@ MethodOptions checked_options(const Method& m, const Request& req) {
           break;
         case MethodOption::Kind::number:
           x = f.in_range(o.min, o.max, o.unit);
+          break;
+        case MethodOption::Kind::sensor_bounds:
           break;
       }
     }

@@ -32,7 +32,16 @@ struct MethodOption {
   double fallback = 0;  ///< the value when the request does not give it
   double min = -std::numeric_limits<double>::infinity();
   double max = std::numeric_limits<double>::infinity();
-  enum class Kind { number, integer, boolean } kind = Kind::number;
+  /// sensor_bounds: a map from sensor names to a bound b (|y| <= b) or [lo, hi]; empty by
+  /// default (fallback, min and max unused).
+  enum class Kind { number, integer, boolean, sensor_bounds } kind = Kind::number;
+};
+
+/// One entry of a sensor_bounds option: lo <= y <= hi on the model's sensor `index`.
+struct NamedBound {
+  std::string name;
+  int index = -1;
+  double lo = 0, hi = 0;
 };
 
 /// The options of one request for its method, every declared one present (given or fallback).
@@ -42,9 +51,14 @@ class MethodOptions {
   long integer(const std::string& name) const { return static_cast<long>(number(name)); }
   bool flag(const std::string& name) const { return number(name) != 0; }
   void set(const std::string& name, double value) { values_[name] = value; }
+  const std::vector<NamedBound>& bounds(const std::string& name) const;
+  void set_bounds(const std::string& name, std::vector<NamedBound> b) {
+    bounds_[name] = std::move(b);
+  }
 
  private:
   std::map<std::string, double> values_;
+  std::map<std::string, std::vector<NamedBound>> bounds_;
 };
 
 /// An effect property a method cannot invert.

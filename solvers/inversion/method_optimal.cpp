@@ -35,6 +35,89 @@ Mat rigid_start(const Request& req, const HermiteSimpson& nlp) {
   return rows;
 }
 
+/// The servo constraint softened for the feasibility check of bounded requests, and the path
+/// error (relative to path_scale) above which the hard constraint is taken to be infeasible.
+/// Where a bound allows the path, the soft solution leaves it by ~1e-8 of its range (TEMSRAD
+/// tip: 6e-8 rad); where it does not, by percent (3e-2 rad with |tau| <= 0.05).
+constexpr double kPhaseOneWeight = 1e6;
+constexpr double kPhaseOneTolerance = 1e-4;
+
+/// The largest |y_d(t) − y_d(0)| on the path (1 if it does not move).
+double path_scale(const Request& req) {
+  double s = 0;
+  Mat Y0, Y;
+  req.path->eval(0, 0, Y0);
+  const double T = req.path->duration();
+  for (int k = 0; k <= 200; ++k) {
+    req.path->eval(T * k / 200, 0, Y);
+    s = std::max(s, (Y - Y0).cwiseAbs().maxCoeff());
+  }
+  return s > 0 ? s : 1;
+}
+
+/// max |y_sel − y_d| on the points of the servo constraint, and where.
+double window_path_error(const Request& req, const HermiteSimpson& nlp, const Vec& x,
+                         double* t_worst) {
+  const Model& M = *req.model;
+  const int n = nlp.nq();
+  double worst = 0;
+  Mat Yd;
+  for (int p = 0; p < nlp.points(); ++p) {
+    if (!nlp.servo_at(p)) continue;
+    const Vec z = x.segment(nlp.at(p), 3 * n);
+    const Vec y = M.outputs(z.head(n), z.segment(n, n), z.tail(n));
+    req.path->eval(nlp.point_time(p), 0, Yd);
+    for (size_t j = 0; j < req.output_index.size(); ++j) {
+      const double e = std::abs(y[req.output_index[j]] - Yd(static_cast<Eigen::Index>(j), 0));
+      if (e > worst) worst = e, *t_worst = nlp.point_time(p);
+    }
+  }
+  return worst;
+}
+
+/// "input_bound = 0.05, sensor_bounds eps_base in [-2e-4, 2e-4]" for messages.
+std::string bounds_text(const Request& req, const TranscriptionSettings& s) {
+  std::string t;
+  auto add = [&](const std::string& x) { t += (t.empty() ? "" : ", ") + x; };
+  if (std::isfinite(s.input_bound)) add("input_bound = " + num_text(s.input_bound));
+  if (std::isfinite(s.input_rate_bound)) add("input_rate_bound = " + num_text(s.input_rate_bound));
+  for (const SensorBound& b : s.sensor_bounds)
+    add("the bound on " + req.model->sensors()[b.sensor].name + " (" + num_text(b.lo) + " .. " +
+        num_text(b.hi) + ")");
+  return t;
+}
+
+/// The first bound of `s` that x breaks ("tau reaches 2.64 at 0.3 s"), or "".
+std::string first_broken_bound(const Request& req, const TranscriptionSettings& s,
+                               const HermiteSimpson& nlp, const Vec& x) {
+  const Model& M = *req.model;
+  const int n = nlp.nq(), m = nlp.nu();
+  auto at = [&](const std::string& what, double v, double t) {
+    return what + " reaches " + num_text(v) + " at " + time_text(t);
+  };
+  for (int p = 0; p < nlp.points(); ++p) {
+    for (int i = 0; i < m; ++i) {
+      const double u = x[nlp.at(p) + 3 * n + i];
+      if (std::abs(u) > s.input_bound) return at(M.inputs()[i], u, nlp.point_time(p));
+    }
+    if (s.sensor_bounds.empty()) continue;
+    const Vec z = x.segment(nlp.at(p), 3 * n);
+    const Vec y = M.outputs(z.head(n), z.segment(n, n), z.tail(n));
+    for (const SensorBound& b : s.sensor_bounds)
+      if (y[b.sensor] < b.lo || y[b.sensor] > b.hi)
+        return at(M.sensors()[b.sensor].name, y[b.sensor], nlp.point_time(p));
+  }
+  if (std::isfinite(s.input_rate_bound))
+    for (int k = 0; k < (nlp.points() - 1) / 2; ++k)
+      for (int l = 0; l < 3; ++l)
+        for (int i = 0; i < m; ++i) {
+          const double r = nlp.input_rate(x, k, l, i);
+          if (std::abs(r) > s.input_rate_bound)
+            return at("the rate of " + M.inputs()[i], r, nlp.point_time(2 * k + l));
+        }
+  return "";
+}
+
 }  // namespace
 
 std::vector<MethodLimit> OptimalMethod::limits() const {
@@ -61,7 +144,18 @@ std::vector<MethodOption> OptimalMethod::options() const {
        "0: the servo constraint is hard; > 0: soft, w_y (1/T) ∫ |y - y_d|² dt on the window", 0, 0,
        inf},
       {"input_bound", "", "bound on every input, |u_i| <= input_bound (input units)", inf, 0, inf},
+      {"input_rate_bound", "",
+       "bound on every input's rate, |du_i/dt| <= input_rate_bound (input units per s)", inf, 0,
+       inf},
+      {"sensor_bounds", "",
+       "bounds on sensors at every point: {name: b} for |y| <= b, or {name: [lo, hi]} (sensor "
+       "units), e.g. {eps_base: 2.0e-4}",
+       0, 0, 0, K::sensor_bounds},
       {"effort_weight", "", "weight w_u of the input effort w_u (1/T) ∫ |u|² dt", 0, 0, inf},
+      {"rate_weight", "", "weight w_r of the input rate w_r (1/T) ∫ |du/dt|² dt", 0, 0, inf},
+      {"vibration_weight", "",
+       "weight w_v of the residual vibration after the path, w_v (1/T) ∫_T^end |y - y_d(T)|² dt", 0,
+       0, inf},
       {"tol", "", "Ipopt's tolerance (tol and constr_viol_tol)", 1e-8, 1e-14, 1e-2},
       {"max_iterations", "", "Ipopt's iteration budget", 500, 1, 1e6, K::integer}};
 }
@@ -84,29 +178,66 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   s.servo_weight = opt.number("servo_weight");
   s.input_bound = opt.number("input_bound");
   s.effort_weight = opt.number("effort_weight");
-  const double bound = s.input_bound;
-  // A unique inverse (no degree of freedom) meets a bound or not: solved without it, and
-  // refused naming the bound if its peak exceeds it (Ipopt's interior point would search the
-  // empty set at length before it says so). The count is taken without the bound (a bound of 0
-  // would fix the inputs).
-  s.input_bound = std::numeric_limits<double>::infinity();
+  s.rate_weight = opt.number("rate_weight");
+  s.vibration_weight = opt.number("vibration_weight");
+  s.input_rate_bound = opt.number("input_rate_bound");
+  for (const NamedBound& b : opt.bounds("sensor_bounds"))
+    s.sensor_bounds.push_back({b.index, b.lo, b.hi});
   HermiteSimpson nlp(req, s);
-  if (!(std::isfinite(bound) && nlp.degrees_of_freedom() == 0)) nlp.set_input_bound(bound);
-  s.input_bound = nlp.input_bound();
+  // A unique inverse (no degree of freedom) meets the bounds or not: solved without them, and
+  // refused naming the first one it breaks (Ipopt's interior point would search the empty set
+  // at length before it says so).
+  const bool unique = nlp.degrees_of_freedom() == 0;
+  const bool bounded = nlp.has_inequalities();
+  if (unique) nlp.relax_inequalities();
   if (!s.servo_whole_horizon) grid.set_path_window(0, req.path->duration());
   control.report(name().c_str(), 0);
-  nlp.set_start(rigid_start(req, nlp));
+  const Mat rigid = rigid_start(req, nlp);
+  nlp.set_start(rigid);
   NlpOptions o;
   o.tol = o.constraint_tol = opt.number("tol");
   o.max_iterations = static_cast<int>(opt.integer("max_iterations"));
+  o.log = control.log;
+  int done_iterations = 0;
   o.iteration = [&](int iter, double, double) {
     control.check();
-    control.report(name().c_str(), 0.9 * std::min(1.0, iter / 50.0));
+    control.report(name().c_str(), 0.9 * std::min(1.0, (done_iterations + iter) / 50.0));
     return true;
   };
-  const NlpResult r = solve_nlp(nlp, o);
   Summary& sum = grid.summary();
-  sum.extra["ipopt_iterations"] = r.iterations;
+  const std::string bounds = bounds_text(req, s);
+  if (bounded && !unique && s.servo_weight == 0) {
+    // Hard servo constraint and bounds: first the nearest motion within the bounds (the servo
+    // constraint soft, weight kPhaseOneWeight). Ipopt does not tell an empty feasible set from a
+    // slow one (500 iterations on the TEMSRAD tip with |tau| <= 0.05, ~80 s); this problem is
+    // always feasible, and its path error says whether the hard one is. The hard solve starts
+    // from the rigid inverse all the same: from this solution, on its bounds, Ipopt took 10x
+    // the iterations.
+    TranscriptionSettings s1 = s;
+    s1.servo_weight = kPhaseOneWeight;
+    HermiteSimpson near(req, s1);
+    near.set_start(rigid);
+    const NlpResult r1 = solve_nlp(near, o);
+    done_iterations = r1.iterations;
+    sum.extra["phase_one_iterations"] = r1.iterations;
+    if (r1.status == NlpResult::Status::converged || r1.status == NlpResult::Status::acceptable) {
+      double t_worst = 0;
+      const double e = window_path_error(req, near, r1.x, &t_worst);
+      sum.extra["phase_one_path_error"] = e;
+      if (e > kPhaseOneTolerance * path_scale(req))
+        throw InfeasibleError(req.origin +
+                              ": method optimal: no motion meets the servo constraint "
+                              "together with " +
+                              bounds +
+                              ": the nearest within them leaves the "
+                              "path by " +
+                              num_text(e) + " at " + time_text(t_worst) +
+                              " (a soft servo constraint, optimal.servo_weight, tracks it that "
+                              "way; or relax the bounds)");
+    }
+  }
+  const NlpResult r = solve_nlp(nlp, o);
+  sum.extra["ipopt_iterations"] = r.iterations + done_iterations;
   sum.extra["objective"] = r.objective;
   sum.extra["constraint_violation"] = r.constraint_violation;
   sum.extra["points"] = nlp.points();
@@ -114,7 +245,7 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   if (r.status == St::infeasible) {
     std::string why = std::string(s.servo_weight > 0 ? "" : "the servo constraint, ") +
                       "the rest at the ends" + (s.hold_ends ? " on the path's ends" : "");
-    if (std::isfinite(s.input_bound)) why += " and input_bound = " + num_text(s.input_bound);
+    if (bounded) why += " and " + bounds;
     const bool no_room = !s.servo_whole_horizon && s.servo_weight == 0 &&
                          (req.pre_actuation == 0 || req.post_actuation == 0);
     throw InfeasibleError(
@@ -134,17 +265,14 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   const Model& M = *req.model;
   const int n = M.nq(), m = M.nu();
   const Vec& x = r.x;
-  if (std::isfinite(bound) && !std::isfinite(s.input_bound))
-    for (int p = 0; p < nlp.points(); ++p)
-      for (int i = 0; i < m; ++i)
-        if (std::abs(x[nlp.at(p) + 3 * n + i]) > bound)
-          throw InfeasibleError(req.origin + ": method optimal: input_bound = " + num_text(bound) +
-                                " cannot hold: the servo constraint over the whole horizon "
-                                "determines the input, and " +
-                                M.inputs()[i] + " reaches " +
-                                num_text(std::abs(x[nlp.at(p) + 3 * n + i])) + " at " +
-                                time_text(nlp.point_time(p)) +
-                                " (raise the bound, or hold the path on its window only)");
+  if (unique && bounded) {
+    const std::string broken = first_broken_bound(req, s, nlp, x);
+    if (!broken.empty())
+      throw InfeasibleError(req.origin + ": method optimal: " + bounds +
+                            " cannot hold: the servo constraint over the whole horizon "
+                            "determines the motion, and " +
+                            broken + " (relax the bound, or hold the path on its window only)");
+  }
   auto point = [&](int p, int off, int len) -> Vec { return x.segment(nlp.at(p) + off, len); };
   Mat Yd;
   grid.run(control, [&](Eigen::Index k, double t) {

@@ -50,7 +50,8 @@ struct NlpOptions {
   double constraint_tol = 1e-10;  ///< constr_viol_tol (absolute)
   int max_iterations = 500;
   double max_cpu_time = 1e6;  ///< [s]
-  bool verbose = false;       ///< Ipopt's iteration log on stdout (else: print_level 0)
+  /// Where Ipopt's iteration log goes, line by line (print level 5); none: no log.
+  std::function<void(const std::string&)> log;
   /// Ipopt's derivative test ("first-order" or "second-order"), or "" for none; its report goes
   /// to `derivative_test_log` (a file) when set.
   std::string derivative_test;

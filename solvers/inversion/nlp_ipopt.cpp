@@ -1,8 +1,11 @@
 // SparseNlp (nlp.hpp) through Ipopt's TNLP. The only file that includes Ipopt.
 #include <IpIpoptApplication.hpp>
+#include <IpJournalist.hpp>
 #include <IpTNLP.hpp>
 #include <algorithm>
 #include <cmath>
+#include <cstdarg>
+#include <cstdio>
 #include <exception>
 
 #include "solvers/inversion/nlp.hpp"
@@ -139,6 +142,41 @@ class Adapter : public Ipopt::TNLP {
   std::vector<int> jr_, jc_, hr_, hc_;
 };
 
+/// Ipopt's output, split into lines, to NlpOptions::log (never to stdout: the service's and the
+/// CLI's stdout carry results).
+class LineJournal : public Ipopt::Journal {
+ public:
+  explicit LineJournal(std::function<void(const std::string&)> sink)
+      : Journal("flexinv", Ipopt::J_ITERSUMMARY), sink_(std::move(sink)) {}
+  ~LineJournal() override { FlushBufferImpl(); }
+
+ protected:
+  void PrintImpl(Ipopt::EJournalCategory, Ipopt::EJournalLevel, const char* str) override {
+    for (; *str; ++str) {
+      if (*str == '\n') {
+        sink_(line_);
+        line_.clear();
+      } else {
+        line_ += *str;
+      }
+    }
+  }
+  void PrintfImpl(Ipopt::EJournalCategory c, Ipopt::EJournalLevel l, const char* format,
+                  va_list ap) override {
+    char buf[4096];
+    std::vsnprintf(buf, sizeof buf, format, ap);
+    PrintImpl(c, l, buf);
+  }
+  void FlushBufferImpl() override {
+    if (!line_.empty()) sink_(line_);
+    line_.clear();
+  }
+
+ private:
+  std::function<void(const std::string&)> sink_;
+  std::string line_;
+};
+
 NlpResult::Status status_of(Ipopt::ApplicationReturnStatus s, std::string* text) {
   using A = Ipopt::ApplicationReturnStatus;
   using S = NlpResult::Status;
@@ -213,8 +251,8 @@ NlpResult solve_nlp(const SparseNlp& nlp, const NlpOptions& opt) {
   Ipopt::SmartPtr<Adapter> tnlp = new Adapter(nlp, opt, out);
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
   Ipopt::OptionsList& o = *app->Options();
-  o.SetIntegerValue("print_level", opt.verbose ? 5 : 0);
-  o.SetStringValue("sb", "yes");  // no banner
+  o.SetIntegerValue("print_level", 0);  // the console journal: silent
+  o.SetStringValue("sb", "yes");        // no banner
   o.SetNumericValue("tol", opt.tol);
   o.SetNumericValue("constr_viol_tol", opt.constraint_tol);
   o.SetIntegerValue("max_iter", opt.max_iterations);
@@ -228,6 +266,26 @@ NlpResult solve_nlp(const SparseNlp& nlp, const NlpOptions& opt) {
   o.SetIntegerValue("mumps_mem_percent", 50);
   if (!nlp.has_hessian()) o.SetStringValue("hessian_approximation", "limited-memory");
   o.SetNumericValue("obj_scaling_factor", nlp.objective_scaling());
+  // Inequalities (bounds on variables that do not fix them, rows with g_l < g_u).
+  Vec xl, xu, gl, gu;
+  nlp.bounds(xl, xu, gl, gu);
+  bool bounded_rows = false, bounded_vars = false;
+  for (Eigen::Index i = 0; i < gl.size(); ++i) bounded_rows |= gl[i] < gu[i];
+  for (Eigen::Index i = 0; i < xl.size(); ++i)
+    bounded_vars |= xl[i] < xu[i] && (std::isfinite(xl[i]) || std::isfinite(xu[i]));
+  if ((bounded_rows || bounded_vars) && nlp.objective_scaling() != 1) {
+    // The barrier at 1e-4 of the objective's scale (bound multipliers from it): Ipopt's
+    // default 0.1 is 1e-13 of a scaled QP's objective, and the iterates then crawl along the
+    // bounds (500 iterations for an input bound on the TEMSRAD tip; 14-35 with this start).
+    o.SetNumericValue("mu_init", 1e-4 * nlp.objective_scaling());
+    o.SetStringValue("bound_mult_init_method", "mu-based");
+  }
+  if (bounded_rows) {
+    // MUMPS' threshold pivoting 100x stricter than Ipopt's 1e-6: less strict, its factors of
+    // KKT matrices with slacks were inaccurate enough that Ipopt regularised every iteration
+    // (TEMSRAD tip, soft servo, |eps_base| <= 3e-4: > 100 iterations; now 17, each ~1.6x).
+    o.SetNumericValue("mumps_pivtol", 1e-4);
+  }
   if (nlp.is_qp()) {
     o.SetStringValue("jac_c_constant", "yes");
     o.SetStringValue("jac_d_constant", "yes");
@@ -242,6 +300,11 @@ NlpResult solve_nlp(const SparseNlp& nlp, const NlpOptions& opt) {
       o.SetStringValue("output_file", opt.derivative_test_log);
       o.SetIntegerValue("file_print_level", 4);
     }
+  }
+  if (opt.log) {
+    Ipopt::SmartPtr<Ipopt::Journal> j = new LineJournal(opt.log);
+    j->SetAllPrintLevels(Ipopt::J_ITERSUMMARY);
+    app->Jnlst()->AddJournal(j);
   }
   if (app->Initialize() != Ipopt::Solve_Succeeded) {
     out.message = "Ipopt: could not initialise (options)";

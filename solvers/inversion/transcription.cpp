@@ -123,7 +123,9 @@ HermiteSimpson::HermiteSimpson(const Request& req, const TranscriptionSettings& 
   h_ = 1.0 / req.sample_rate;
   horizon_ = static_cast<double>(N - 1) * h_;
   linear_ = M.is_linear();
-  servo_linear_ = outputs_linear(M, req.output_index);
+  std::vector<int> watched = req.output_index;
+  for (const SensorBound& b : s_.sensor_bounds) watched.push_back(b.sensor);
+  sensors_linear_ = outputs_linear(M, watched);
   K_ = elastic_stiffness_of(M, req.origin);
   acceleration_level_ = true;
   for (int j : req.output_index)
@@ -137,7 +139,7 @@ HermiteSimpson::HermiteSimpson(const Request& req, const TranscriptionSettings& 
     const bool rest = p == 0 || (p == P_ - 1 && s_.rest_at_end);
     int lo = 0, hi = 0;
     if (servo_at(p) && s_.servo_weight > 0) {
-      soft_point_.push_back(p);
+      tracked_.push_back({p, s_.servo_weight, point_time(p)});
       if (!(rest && s_.hold_ends)) continue;
       lo = hi = 0;
     } else if (servo_at(p)) {
@@ -154,7 +156,13 @@ HermiteSimpson::HermiteSimpson(const Request& req, const TranscriptionSettings& 
     servo_rows_ += (hi - lo + 1) * m_;
   }
   rows_ = P_ * n_ + static_cast<int>(N - 1) * 4 * n_ + servo_rows_;
-  if (!soft_point_.empty()) {
+  const double T = req.path->duration();
+  if (s_.vibration_weight > 0 && !s_.servo_whole_horizon)
+    for (int p = 0; p < P_; ++p)
+      if (point_time(p) > T && !servo_at(p)) tracked_.push_back({p, s_.vibration_weight, T});
+  ineq_rows_ = P_ * static_cast<int>(s_.sensor_bounds.size()) +
+               (std::isfinite(s_.input_rate_bound) ? static_cast<int>(N - 1) * 3 * m_ : 0);
+  if (!tracked_.empty()) {
     Mat dq, dv, da;
     const Vec q0 = M.initial_q(), z = Vec::Zero(n_);
     M.output_jacobians(q0, z, z, &dq, &dv, &da);
@@ -162,7 +170,7 @@ HermiteSimpson::HermiteSimpson(const Request& req, const TranscriptionSettings& 
       bool used = false;
       for (int j : req.output_index) {
         const Mat& D = c < n_ ? dq : c < 2 * n_ ? dv : da;
-        used |= D(j, c % n_) != 0 || !servo_linear_;
+        used |= D(j, c % n_) != 0 || !sensors_linear_;
       }
       if (used) soft_cols_.push_back(c);
     }
@@ -177,9 +185,33 @@ bool HermiteSimpson::servo_at(int p) const {
 
 double HermiteSimpson::objective_scaling() const {
   if (!is_qp()) return 1;
-  double h = K_.cwiseAbs().maxCoeff() * (2 * h_ / 3) / horizon_;
-  if (s_.effort_weight > 0) h = std::max(h, 2 * s_.effort_weight * (2 * h_ / 3) / horizon_);
+  // A QP's Hessian is constant: its largest entry at any point.
+  std::vector<int> r, c;
+  hessian_structure(r, c);
+  std::vector<double> v(r.size());
+  hessian_values(Vec::Zero(variables()), 1.0, Vec::Zero(constraints()), v.data());
+  double h = 0;
+  for (double e : v) h = std::max(h, std::abs(e));
   return h > 0 ? 1e12 / h : 1;
+}
+
+bool HermiteSimpson::has_inequalities() const {
+  return std::isfinite(s_.input_bound) || ineq_rows_ > 0;
+}
+
+std::array<std::array<double, 3>, 3> HermiteSimpson::rate_rows() const {
+  const double i = 1 / h_;
+  return {{{-3 * i, 4 * i, -i}, {-i, 0, i}, {i, -4 * i, 3 * i}}};
+}
+
+std::array<std::array<double, 3>, 3> HermiteSimpson::rate_quadratic() const {
+  const auto D = rate_rows();
+  const double w[3] = {h_ / 6, 4 * h_ / 6, h_ / 6};
+  std::array<std::array<double, 3>, 3> Q{};
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b)
+      for (int k = 0; k < 3; ++k) Q[a][b] += D[k][a] * w[k] * D[k][b];
+  return Q;
 }
 
 double HermiteSimpson::weight(int p) const {
@@ -201,14 +233,30 @@ void HermiteSimpson::bounds(Vec& xl, Vec& xu, Vec& gl, Vec& gu) const {
   };
   rest(0);
   if (s_.rest_at_end) rest(P_ - 1);
-  gl.setZero(rows_);
-  gu.setZero(rows_);
+  gl.setZero(constraints());
+  gu.setZero(constraints());
+  // The inequality rows are normalised to [-1, 1] (centre and half-width): in sensor units a strain
+  // bound's slack is 1e-4, and Ipopt's barrier, started for the objective's scale, then
+  // regularises every iteration (500 iterations on the TEMSRAD tip with |eps_base| <= 3e-4).
+  gl.tail(ineq_rows_).setConstant(-1);
+  gu.tail(ineq_rows_).setConstant(1);
 }
 
 int HermiteSimpson::degrees_of_freedom() const {
-  Vec xl, xu, gl, gu;
-  bounds(xl, xu, gl, gu);
-  return static_cast<int>((xl.array() != xu.array()).count()) - rows_;
+  const int fixed = 2 * n_ * (s_.rest_at_end ? 2 : 1);  // v = a = 0 at the rest points
+  return variables() - fixed - rows_;
+}
+
+void HermiteSimpson::relax_inequalities() {
+  s_.input_bound = s_.input_rate_bound = std::numeric_limits<double>::infinity();
+  s_.sensor_bounds.clear();
+  ineq_rows_ = 0;
+}
+
+double HermiteSimpson::input_rate(const Vec& x, int k, int l, int i) const {
+  const auto D = rate_rows();
+  return D[l][0] * x[at(2 * k) + 3 * n_ + i] + D[l][1] * x[at(2 * k + 1) + 3 * n_ + i] +
+         D[l][2] * x[at(2 * k + 2) + 3 * n_ + i];
 }
 
 void HermiteSimpson::start(Vec& x) const {
@@ -233,12 +281,12 @@ double HermiteSimpson::elastic_objective(const Vec& x) const {
   return J / horizon_;
 }
 
-void HermiteSimpson::soft_residual(const Vec& x, int p, Vec& e, Mat* J) const {
+void HermiteSimpson::soft_residual(const Vec& x, const Tracked& tp, Vec& e, Mat* J) const {
   const Model& M = *req_.model;
-  const Vec z = x.segment(at(p), 3 * n_);
+  const Vec z = x.segment(at(tp.point), 3 * n_);
   const Vec y = M.outputs(z.head(n_), z.segment(n_, n_), z.tail(n_));
   Mat Yd;
-  req_.path->eval(point_time(p), 0, Yd);
+  req_.path->eval(tp.target_time, 0, Yd);
   e.resize(m_);
   for (int j = 0; j < m_; ++j) e[j] = y[req_.output_index[j]] - Yd(j, 0);
   if (!J) return;
@@ -254,13 +302,23 @@ void HermiteSimpson::soft_residual(const Vec& x, int p, Vec& e, Mat* J) const {
 double HermiteSimpson::objective(const Vec& x) const {
   double J = elastic_objective(x);
   Vec e;
-  for (int p : soft_point_) {
-    soft_residual(x, p, e, nullptr);
-    J += s_.servo_weight * weight(p) * e.squaredNorm() / horizon_;
+  for (const Tracked& tp : tracked_) {
+    soft_residual(x, tp, e, nullptr);
+    J += tp.weight * weight(tp.point) * e.squaredNorm() / horizon_;
   }
   if (s_.effort_weight > 0)
     for (int p = 0; p < P_; ++p)
       J += s_.effort_weight * weight(p) * x.segment(at(p) + 3 * n_, m_).squaredNorm() / horizon_;
+  if (s_.rate_weight > 0) {
+    const auto Q = rate_quadratic();
+    for (int k = 0; k < (P_ - 1) / 2; ++k)
+      for (int i = 0; i < m_; ++i) {
+        const double c[3] = {x[at(2 * k) + 3 * n_ + i], x[at(2 * k + 1) + 3 * n_ + i],
+                             x[at(2 * k + 2) + 3 * n_ + i]};
+        for (int a = 0; a < 3; ++a)
+          for (int b = 0; b < 3; ++b) J += s_.rate_weight / horizon_ * c[a] * Q[a][b] * c[b];
+      }
+  }
   return J;
 }
 
@@ -268,9 +326,21 @@ void HermiteSimpson::gradient(const Vec& x, Vec& g) const {
   g.setZero(variables());
   Vec e;
   Mat Jy;
-  for (int p : soft_point_) {
-    soft_residual(x, p, e, &Jy);
-    g.segment(at(p), 3 * n_) += 2 * s_.servo_weight * weight(p) / horizon_ * (Jy.transpose() * e);
+  for (const Tracked& tp : tracked_) {
+    soft_residual(x, tp, e, &Jy);
+    g.segment(at(tp.point), 3 * n_) +=
+        2 * tp.weight * weight(tp.point) / horizon_ * (Jy.transpose() * e);
+  }
+  if (s_.rate_weight > 0) {
+    const auto Q = rate_quadratic();
+    for (int k = 0; k < (P_ - 1) / 2; ++k)
+      for (int i = 0; i < m_; ++i) {
+        const int col[3] = {at(2 * k) + 3 * n_ + i, at(2 * k + 1) + 3 * n_ + i,
+                            at(2 * k + 2) + 3 * n_ + i};
+        for (int a = 0; a < 3; ++a)
+          for (int b = 0; b < 3; ++b)
+            g[col[a]] += 2 * s_.rate_weight / horizon_ * Q[a][b] * x[col[b]];
+      }
   }
   for (int p = 0; p < P_; ++p) {
     g.segment(at(p), n_) += weight(p) / horizon_ * (K_ * x.segment(at(p), n_));
@@ -282,7 +352,7 @@ void HermiteSimpson::gradient(const Vec& x, Vec& g) const {
 
 void HermiteSimpson::constraint_values(const Vec& x, Vec& g) const {
   const Model& M = *req_.model;
-  g.resize(rows_);
+  g.resize(constraints());
   Vec r(n_);
   for (int p = 0; p < P_; ++p) {
     const double* z = x.data() + at(p);
@@ -323,6 +393,17 @@ void HermiteSimpson::constraint_values(const Vec& x, Vec& g) const {
       row += m_;
     }
   }
+  if (!s_.sensor_bounds.empty())
+    for (int p = 0; p < P_; ++p) {
+      const double* z = x.data() + at(p);
+      M.outputs(z, z + n_, z + 2 * n_, y.data());
+      for (const SensorBound& b : s_.sensor_bounds)
+        g[row++] = (y[b.sensor] - 0.5 * (b.lo + b.hi)) / (0.5 * (b.hi - b.lo));
+    }
+  if (std::isfinite(s_.input_rate_bound))
+    for (int k = 0; k < (P_ - 1) / 2; ++k)
+      for (int l = 0; l < 3; ++l)
+        for (int i = 0; i < m_; ++i) g[row++] = input_rate(x, k, l, i) / s_.input_rate_bound;
 }
 
 void HermiteSimpson::jacobian_structure(std::vector<int>& rows, std::vector<int>& cols) const {
@@ -358,6 +439,14 @@ void HermiteSimpson::jacobian_structure(std::vector<int>& rows, std::vector<int>
       for (int c = 0; c < 3 * n_; ++c) add(row + j, at(servo_point_[s]) + c);
     row += levels * m_;
   }
+  for (int p = 0; p < P_; ++p)
+    for (size_t b = 0; b < s_.sensor_bounds.size(); ++b, ++row)
+      for (int c = 0; c < 3 * n_; ++c) add(row, at(p) + c);
+  if (std::isfinite(s_.input_rate_bound))
+    for (int k = 0; k < (P_ - 1) / 2; ++k)
+      for (int l = 0; l < 3; ++l)
+        for (int i = 0; i < m_; ++i, ++row)
+          for (int c = 0; c < 3; ++c) add(row, at(2 * k + c) + 3 * n_ + i);
 }
 
 void HermiteSimpson::jacobian_values(const Vec& x, double* val) const {
@@ -405,6 +494,24 @@ void HermiteSimpson::jacobian_values(const Vec& x, double* val) const {
       for (int j = 0; j < m_; ++j)
         for (int c = 0; c < 3 * n_; ++c) val[k++] = J[lv](req_.output_index[j], c);
   }
+  if (!s_.sensor_bounds.empty())
+    for (int p = 0; p < P_; ++p) {
+      const Vec z = x.segment(at(p), 3 * n_);
+      M.output_jacobians(z.head(n_), z.segment(n_, n_), z.tail(n_), &dq, &dv, &da);
+      for (const SensorBound& b : s_.sensor_bounds) {
+        const double r = 0.5 * (b.hi - b.lo);
+        for (int c = 0; c < n_; ++c) val[k++] = dq(b.sensor, c) / r;
+        for (int c = 0; c < n_; ++c) val[k++] = dv(b.sensor, c) / r;
+        for (int c = 0; c < n_; ++c) val[k++] = da(b.sensor, c) / r;
+      }
+    }
+  if (std::isfinite(s_.input_rate_bound)) {
+    const auto D = rate_rows();
+    for (int iv = 0; iv < (P_ - 1) / 2; ++iv)
+      for (int l = 0; l < 3; ++l)
+        for (int i = 0; i < m_; ++i)
+          for (int c = 0; c < 3; ++c) val[k++] = D[l][c] / s_.input_rate_bound;
+  }
 }
 
 void HermiteSimpson::hessian_structure(std::vector<int>& rows, std::vector<int>& cols) const {
@@ -418,10 +525,16 @@ void HermiteSimpson::hessian_structure(std::vector<int>& rows, std::vector<int>&
       for (int i = 0; i < m_; ++i)
         rows.push_back(at(p) + 3 * n_ + i), cols.push_back(at(p) + 3 * n_ + i);
   }
-  for (int p : soft_point_)  // the soft servo's w_y J_yᵀ J_y (linear sensors)
+  for (const Tracked& tp : tracked_)  // the tracking terms' w J_yᵀ J_y (linear sensors)
     for (size_t a = 0; a < soft_cols_.size(); ++a)
       for (size_t b = 0; b <= a; ++b)
-        rows.push_back(at(p) + soft_cols_[a]), cols.push_back(at(p) + soft_cols_[b]);
+        rows.push_back(at(tp.point) + soft_cols_[a]), cols.push_back(at(tp.point) + soft_cols_[b]);
+  if (s_.rate_weight > 0)  // (u_k, u_m, u_k+1) of every interval; shared nodes add up
+    for (int k = 0; k < (P_ - 1) / 2; ++k)
+      for (int i = 0; i < m_; ++i)
+        for (int a = 0; a < 3; ++a)
+          for (int b = 0; b <= a; ++b)
+            rows.push_back(at(2 * k + a) + 3 * n_ + i), cols.push_back(at(2 * k + b) + 3 * n_ + i);
 }
 
 void HermiteSimpson::hessian_values(const Vec& x, double sigma, const Vec&, double* val) const {
@@ -437,12 +550,20 @@ void HermiteSimpson::hessian_values(const Vec& x, double sigma, const Vec&, doub
   }
   Vec e;
   Mat Jy;
-  for (int p : soft_point_) {
-    soft_residual(x, p, e, &Jy);
-    const double c = 2 * sigma * s_.servo_weight * weight(p) / horizon_;
+  for (const Tracked& tp : tracked_) {
+    soft_residual(x, tp, e, &Jy);
+    const double c = 2 * sigma * tp.weight * weight(tp.point) / horizon_;
     for (size_t a = 0; a < soft_cols_.size(); ++a)
       for (size_t b = 0; b <= a; ++b)
         val[k++] = c * Jy.col(soft_cols_[a]).dot(Jy.col(soft_cols_[b]));
+  }
+  if (s_.rate_weight > 0) {
+    const auto Q = rate_quadratic();
+    const double c = 2 * sigma * s_.rate_weight / horizon_;
+    for (int iv = 0; iv < (P_ - 1) / 2; ++iv)
+      for (int i = 0; i < m_; ++i)
+        for (int a = 0; a < 3; ++a)
+          for (int b = 0; b <= a; ++b) val[k++] = c * Q[a][b];
   }
 }
 

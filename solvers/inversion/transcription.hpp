@@ -19,35 +19,53 @@
 //   * rest at the start (v = 0, a = 0 as fixed bounds; with r = 0 the elastic coordinates are
 //     then at static equilibrium), and at the end unless told otherwise; with hold_ends the
 //     outputs rest there on the path's start and end (else anywhere);
-//   * optional bounds |u_i| <= u_max.
+//   * optional bounds |u_i| <= u_max (variable bounds), lo <= y_j <= hi on chosen sensors at
+//     every point, and |u̇_i| <= r at both ends and the middle of every interval (the input is
+//     the quadratic through an interval's node, midpoint and next node, so its rate is linear
+//     there and these three bound it everywhere).
 // With servo_weight > 0 the servo constraint is soft: w_y (1/T_h) ∫ |y_sel − y_d|² dt over the
 // window joins the objective (and the rows above are not imposed).
 // Objective: the elastic energy over the horizon, (1/T_h) ∫ ½ qᵀ K_e q dt (seed 002's
 // 1/(2T) Σ ∫ k_i (q_M,i − q_L,i)² for joint springs, q_eᵀ K_e q_e / (2T) for beams; K_e is the
-// Hessian of the model's elastic energy, which must be quadratic), plus w_u (1/T_h) ∫ |u|² dt;
-// integrals by Simpson's rule on the same points.
+// Hessian of the model's elastic energy, which must be quadratic), plus w_u (1/T_h) ∫ |u|² dt,
+// w_r (1/T_h) ∫ |u̇|² dt (exact for the quadratic input) and the residual vibration after the
+// path w_v (1/T_h) ∫_T^end |y_sel − y_d(T)|² dt; integrals by Simpson's rule on the points.
 //
 // Derivatives: the Jacobian from the model's forward-mode AD (residual and sensor Jacobians) at
 // every point; the Hessian of the Lagrangian is exact for models whose equations are linear
 // (the constraints then have none), otherwise Ipopt approximates it (limited-memory).
 #pragma once
 
+#include <array>
 #include <limits>
+#include <vector>
 
 #include "problems/request.hpp"
 #include "solvers/inversion/nlp.hpp"
 
 namespace flexinv {
 
+/// A bound lo <= y_j <= hi on sensor j at every point of the horizon.
+struct SensorBound {
+  int sensor = -1;
+  double lo = -std::numeric_limits<double>::infinity();
+  double hi = std::numeric_limits<double>::infinity();
+};
+
 struct TranscriptionSettings {
   bool servo_whole_horizon = false;  ///< servo constraint on [t_start, t_end], not only [0, T]
   bool rest_at_end = true;           ///< v = a = 0 at the last point
   bool hold_ends = true;             ///< y_sel = y_d at the rest points outside the window
-  double input_bound = std::numeric_limits<double>::infinity();  ///< |u_i| <= this
-  double effort_weight = 0;                                      ///< w_u
+  double input_bound = std::numeric_limits<double>::infinity();       ///< |u_i| <= this
+  double input_rate_bound = std::numeric_limits<double>::infinity();  ///< |u̇_i| <= this
+  std::vector<SensorBound> sensor_bounds;
+  double effort_weight = 0;  ///< w_u
+  double rate_weight = 0;    ///< w_r
   /// 0: the servo constraint is hard (constraint rows); > 0: soft, the objective's term
   /// w_y (1/T_h) ∫ |y_sel − y_d|² dt over the window instead.
   double servo_weight = 0;
+  /// w_v: the residual vibration after the path, w_v (1/T_h) ∫_T^end |y_sel − y_d(T)|² dt.
+  double vibration_weight = 0;
 };
 
 class HermiteSimpson final : public SparseNlp {
@@ -67,18 +85,22 @@ class HermiteSimpson final : public SparseNlp {
   /// Points on which the servo constraint holds.
   bool servo_at(int p) const;
 
-  /// Free unknowns (those not fixed by the rest) minus constraints: 0 when the servo constraint
-  /// over the whole horizon determines the motion (a unique inverse).
+  /// Free unknowns (those not fixed by the rest) minus equality constraints: 0 when the servo
+  /// constraint over the whole horizon determines the motion (a unique inverse).
   int degrees_of_freedom() const;
 
-  void set_input_bound(double bound) { s_.input_bound = bound; }
-  double input_bound() const { return s_.input_bound; }
+  const TranscriptionSettings& settings() const { return s_; }
+  /// Drops the input, input-rate and sensor bounds (a unique inverse is solved without them
+  /// and then checked against them).
+  void relax_inequalities();
+  /// Whether the problem has inequalities (bounds other than the rest's fixed values).
+  bool has_inequalities() const;
 
   /// The initial guess (the rigid inverse at every point, if it has one; else rest).
   void set_start(const Mat& rows) { start_ = rows; }
 
   int variables() const override { return P_ * block(); }
-  int constraints() const override { return rows_; }
+  int constraints() const override { return rows_ + ineq_rows_; }
   void bounds(Vec& x_l, Vec& x_u, Vec& g_l, Vec& g_u) const override;
   void start(Vec& x) const override;
   double objective(const Vec& x) const override;
@@ -86,7 +108,7 @@ class HermiteSimpson final : public SparseNlp {
   void constraint_values(const Vec& x, Vec& g) const override;
   void jacobian_structure(std::vector<int>& rows, std::vector<int>& cols) const override;
   void jacobian_values(const Vec& x, double* values) const override;
-  bool is_qp() const override { return linear_ && servo_linear_; }
+  bool is_qp() const override { return linear_ && sensors_linear_; }
   bool has_hessian() const override { return is_qp(); }
   /// A QP's objective scaled up to 1e12 / (its largest Hessian entry): the elastic energy's
   /// curvature along slow motions outside the window is ~1e-7 of its largest, and at scale 1
@@ -98,6 +120,9 @@ class HermiteSimpson final : public SparseNlp {
   void hessian_structure(std::vector<int>& rows, std::vector<int>& cols) const override;
   void hessian_values(const Vec& x, double sigma, const Vec& lambda, double* values) const override;
 
+  /// The input's rate at the start, middle and end of interval k (l = 0, 1, 2), input i.
+  double input_rate(const Vec& x, int k, int l, int i) const;
+
   /// The elastic-energy objective alone, (1/T_h) ∫ ½ qᵀ K_e q dt, of point values (one row per
   /// point, the layout of x).
   double elastic_objective(const Vec& x) const;
@@ -108,16 +133,28 @@ class HermiteSimpson final : public SparseNlp {
   const Request& req_;
   TranscriptionSettings s_;
   int n_, m_, P_, rows_ = 0, servo_rows_ = 0;
+  int ineq_rows_ = 0;  ///< sensor-bound and input-rate rows, after the equalities
   double t0_, h_, horizon_;
-  bool linear_, servo_linear_, acceleration_level_ = false;
+  bool linear_, sensors_linear_, acceleration_level_ = false;
   Mat K_;
   Mat start_;
   std::vector<int> servo_point_;          ///< the points with a servo constraint, in row order
   std::vector<int> servo_lo_, servo_hi_;  ///< the derivative orders constrained there
-  std::vector<int> soft_point_;           ///< soft servo: the window's points
-  std::vector<int> soft_cols_;            ///< columns (of q, v, a) the selected sensors depend on
-  /// Soft servo: y_sel − y_d and its Jacobian (m × 3nq) at point p.
-  void soft_residual(const Vec& x, int p, Vec& e, Mat* J) const;
+  /// The objective's tracking terms w (1/T_h) ∫ |y_sel − y_d(t')|² dt: the soft servo (the
+  /// window's points, t' = t) and the residual vibration (after the window, t' = T).
+  struct Tracked {
+    int point;
+    double weight, target_time;
+  };
+  std::vector<Tracked> tracked_;
+  std::vector<int> soft_cols_;  ///< columns (of q, v, a) the selected sensors depend on
+  /// y_sel − y_d(t') and its Jacobian (m × 3nq) at a tracked point.
+  void soft_residual(const Vec& x, const Tracked& tp, Vec& e, Mat* J) const;
+  /// The input's rate at the start, middle and end of interval k from its three values:
+  /// u̇ = D (u_k, u_m, u_k+1) (rows of D).
+  std::array<std::array<double, 3>, 3> rate_rows() const;
+  /// ∫ over one interval of u̇² = cᵀ Q c for c = (u_k, u_m, u_k+1) (Simpson, exact here).
+  std::array<std::array<double, 3>, 3> rate_quadratic() const;
 };
 
 }  // namespace flexinv

@@ -16,6 +16,9 @@ struct SolveControl {
   using Clock = std::chrono::steady_clock;
   /// Called with a stage name ("rigid", "replay", ...) and the fraction done in it.
   std::function<void(const char* stage, double fraction)> progress;
+  /// A solver's own log, line by line (Ipopt's iterations for `optimal`): `flexinv solve
+  /// --verbose` prints it on stderr; unset, solvers keep it to themselves.
+  std::function<void(const std::string& line)> log;
   const std::atomic<bool>* cancel = nullptr;
   Clock::time_point deadline = Clock::time_point::max();
 
