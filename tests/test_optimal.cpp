@@ -318,6 +318,7 @@ std::string derivative_report(const std::string& model_file, const std::vector<s
                               const std::string& bounded = "") {
   auto model = load_model_file(test::example("models/" + model_file));
   if (!bounded.empty()) settings.sensor_bounds.push_back({model->sensor_index(bounded), -1, 2});
+  settings.exact_hessian = true;
   const Vec y0 = model->outputs(model->initial_q(), Vec::Zero(model->nq()), Vec::Zero(model->nq()));
   std::string names, start, end;
   for (size_t i = 0; i < out.size(); ++i) {
@@ -330,7 +331,13 @@ std::string derivative_report(const std::string& model_file, const std::vector<s
       "model: ../models/" + model_file + "\nmethod: optimal\noutput: [" + names +
       "]\npath: {type: rest_to_rest, start: [" + start + "], end: [" + end +
       "], duration: 0.1}\npre_actuation: 0.03\npost_actuation: 0.03\nsample_rate: 100\n");
-  HermiteSimpson nlp(req, settings);
+  // Ipopt's second-order checker compares every Hessian entry per variable: with the dense
+  // per-point blocks of a nonlinear model minutes on this horizon, so it is shorter there.
+  const Request short_req = test::request_text(
+      "model: ../models/" + model_file + "\nmethod: optimal\noutput: [" + names +
+      "]\npath: {type: rest_to_rest, start: [" + start + "], end: [" + end +
+      "], duration: 0.04}\npre_actuation: 0.01\npost_actuation: 0.01\nsample_rate: 100\n");
+  HermiteSimpson nlp(model->is_linear() ? req : short_req, settings);
   Vec x;
   nlp.start(x);
   Mat rows(nlp.points(), nlp.block());
@@ -339,7 +346,7 @@ std::string derivative_report(const std::string& model_file, const std::vector<s
       rows(p, c) = x[nlp.at(p) + c] + 1e-3 * std::sin(1.0 + 0.7 * p + 1.3 * c);
   nlp.set_start(rows);
   NlpOptions o;
-  o.derivative_test = nlp.has_hessian() ? "second-order" : "first-order";
+  o.derivative_test = "second-order";
   o.derivative_test_log =
       (std::filesystem::temp_directory_path() / ("flexinv_derivatives_" + model_file + ".txt"))
           .string();
@@ -376,8 +383,9 @@ options: {replay: false}
 }
 
 TEST(Optimal, IpoptsDerivativeCheckerPassesOnEveryModelType) {
-  // A flexible link (linear: first and second order), elastic-joint and flexible-link serial
-  // arms (nonlinear: first order; their Hessian is Ipopt's approximation), a spring chain.
+  // First and second order on a flexible link (linear), elastic-joint and flexible-link serial
+  // arms (nonlinear: the exact Hessian of exact_hessian, with the servo rows at the
+  // acceleration level), a spring chain.
   const std::vector<std::pair<std::string, std::vector<std::string>>> cases = {
       {"temsrad_arm.yaml", {"theta_tip"}},
       {"spong_2link.yaml", {"x_tip", "y_tip"}},

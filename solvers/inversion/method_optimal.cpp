@@ -156,6 +156,10 @@ std::vector<MethodOption> OptimalMethod::options() const {
       {"vibration_weight", "",
        "weight w_v of the residual vibration after the path, w_v (1/T) ∫_T^end |y - y_d(T)|² dt", 0,
        0, inf},
+      {"exact_hessian", "",
+       "nonlinear models: Ipopt with the exact Hessian of the Lagrangian (else its limited-memory "
+       "approximation)",
+       0, 0, 1, K::boolean},
       {"tol", "", "Ipopt's tolerance (tol and constr_viol_tol)", 1e-8, 1e-14, 1e-2},
       {"max_iterations", "", "Ipopt's iteration budget", 500, 1, 1e6, K::integer}};
 }
@@ -181,6 +185,7 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   s.rate_weight = opt.number("rate_weight");
   s.vibration_weight = opt.number("vibration_weight");
   s.input_rate_bound = opt.number("input_rate_bound");
+  s.exact_hessian = opt.flag("exact_hessian");
   for (const NamedBound& b : opt.bounds("sensor_bounds"))
     s.sensor_bounds.push_back({b.index, b.lo, b.hi});
   HermiteSimpson nlp(req, s);

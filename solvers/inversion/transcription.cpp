@@ -153,9 +153,11 @@ HermiteSimpson::HermiteSimpson(const Request& req, const TranscriptionSettings& 
     servo_point_.push_back(p);
     servo_lo_.push_back(lo);
     servo_hi_.push_back(hi);
+    servo_row_.push_back(servo_rows_);  // relative to the servo block, made absolute below
     servo_rows_ += (hi - lo + 1) * m_;
   }
   rows_ = P_ * n_ + static_cast<int>(N - 1) * 4 * n_ + servo_rows_;
+  for (int& r : servo_row_) r += rows_ - servo_rows_;
   const double T = req.path->duration();
   if (s_.vibration_weight > 0 && !s_.servo_whole_horizon)
     for (int p = 0; p < P_; ++p)
@@ -517,7 +519,13 @@ void HermiteSimpson::jacobian_values(const Vec& x, double* val) const {
 void HermiteSimpson::hessian_structure(std::vector<int>& rows, std::vector<int>& cols) const {
   rows.clear();
   cols.clear();
-  for (int p = 0; p < P_; ++p) {
+  if (!is_qp()) {  // exact_hessian: a dense block per point
+    const int w = block();
+    for (int p = 0; p < P_; ++p)
+      for (int i = 0; i < w; ++i)
+        for (int j = 0; j <= i; ++j) rows.push_back(at(p) + i), cols.push_back(at(p) + j);
+  }
+  for (int p = 0; p < P_ && is_qp(); ++p) {
     for (int i = 0; i < n_; ++i)
       for (int j = 0; j <= i; ++j)
         if (K_(i, j) != 0) rows.push_back(at(p) + i), cols.push_back(at(p) + j);
@@ -526,7 +534,7 @@ void HermiteSimpson::hessian_structure(std::vector<int>& rows, std::vector<int>&
         rows.push_back(at(p) + 3 * n_ + i), cols.push_back(at(p) + 3 * n_ + i);
   }
   for (const Tracked& tp : tracked_)  // the tracking terms' w J_yᵀ J_y (linear sensors)
-    for (size_t a = 0; a < soft_cols_.size(); ++a)
+    for (size_t a = 0; a < soft_cols_.size() && is_qp(); ++a)
       for (size_t b = 0; b <= a; ++b)
         rows.push_back(at(tp.point) + soft_cols_[a]), cols.push_back(at(tp.point) + soft_cols_[b]);
   if (s_.rate_weight > 0)  // (u_k, u_m, u_k+1) of every interval; shared nodes add up
@@ -537,10 +545,19 @@ void HermiteSimpson::hessian_structure(std::vector<int>& rows, std::vector<int>&
             rows.push_back(at(2 * k + a) + 3 * n_ + i), cols.push_back(at(2 * k + b) + 3 * n_ + i);
 }
 
-void HermiteSimpson::hessian_values(const Vec& x, double sigma, const Vec&, double* val) const {
-  // Only the objective's: the constraints are affine (is_qp) when this is called.
+void HermiteSimpson::hessian_values(const Vec& x, double sigma, const Vec& lambda,
+                                    double* val) const {
   size_t k = 0;
-  for (int p = 0; p < P_; ++p) {
+  if (!is_qp()) {
+    Mat H;
+    for (int p = 0; p < P_; ++p) {
+      point_hessian(x, p, sigma, lambda, H);
+      for (int i = 0; i < block(); ++i)
+        for (int j = 0; j <= i; ++j) val[k++] = H(i, j);
+    }
+  }
+  // A QP: only the objective's (the constraints are affine).
+  for (int p = 0; p < P_ && is_qp(); ++p) {
     const double c = sigma * weight(p) / horizon_;
     for (int i = 0; i < n_; ++i)
       for (int j = 0; j <= i; ++j)
@@ -550,7 +567,8 @@ void HermiteSimpson::hessian_values(const Vec& x, double sigma, const Vec&, doub
   }
   Vec e;
   Mat Jy;
-  for (const Tracked& tp : tracked_) {
+  for (size_t t = 0; t < tracked_.size() && is_qp(); ++t) {
+    const Tracked& tp = tracked_[t];
     soft_residual(x, tp, e, &Jy);
     const double c = 2 * sigma * tp.weight * weight(tp.point) / horizon_;
     for (size_t a = 0; a < soft_cols_.size(); ++a)
@@ -564,6 +582,138 @@ void HermiteSimpson::hessian_values(const Vec& x, double sigma, const Vec&, doub
       for (int i = 0; i < m_; ++i)
         for (int a = 0; a < 3; ++a)
           for (int b = 0; b <= a; ++b) val[k++] = c * Q[a][b];
+  }
+}
+
+namespace {
+
+/// The symmetric matrix of the quadratic form φ(d) = dᵀ H d on the first `dim` coordinates, from
+/// φ at e_i and e_i + e_j (polarisation); φ(d) gets d as a block()-sized vector.
+template <class F>
+void polarise(int dim, int size, F&& phi, Mat& H) {
+  Vec d = Vec::Zero(size), diag(dim);
+  for (int i = 0; i < dim; ++i) {
+    d[i] = 1;
+    diag[i] = phi(d);
+    d[i] = 0;
+  }
+  for (int i = 0; i < dim; ++i) {
+    H(i, i) += diag[i];
+    for (int j = 0; j < i; ++j) {
+      d[i] = d[j] = 1;
+      const double h = 0.5 * (phi(d) - diag[i] - diag[j]);
+      d[i] = d[j] = 0;
+      H(i, j) += h;
+      H(j, i) += h;
+    }
+  }
+}
+
+}  // namespace
+
+void HermiteSimpson::point_hessian(const Vec& x, int p, double sigma, const Vec& lambda,
+                                   Mat& H) const {
+  const Model& M = *req_.model;
+  const int w = block(), ny = M.ny();
+  const double* z = x.data() + at(p);
+  H.setZero(w, w);
+  // The objective: elastic energy and effort (the rate term couples points: hessian_values).
+  const double c = sigma * weight(p) / horizon_;
+  H.topLeftCorner(n_, n_) += c * K_;
+  if (s_.effort_weight > 0)
+    H.bottomRightCorner(m_, m_).diagonal().array() += 2 * s_.effort_weight * c;
+  // The equations of motion: Σ_k λ_k ∇² r_k, from r(z + s d) on Taylor2 jets in s.
+  {
+    std::vector<Taylor2> arg(w), r(n_);
+    const double* lam = lambda.data() + p * n_;
+    polarise(
+        w, w,
+        [&](const Vec& d) {
+          for (int i = 0; i < w; ++i) arg[i] = Taylor2{}, arg[i].c[0] = z[i], arg[i].c[1] = d[i];
+          M.residual(point_time(p), arg.data(), arg.data() + n_, arg.data() + 2 * n_,
+                     arg.data() + 3 * n_, r.data());
+          double f = 0;
+          for (int k = 0; k < n_; ++k) f += lam[k] * 2 * r[k].c[2];
+          return f;
+        },
+        H);
+  }
+  // Sensors at the position level of (q, v, a) — the tracking terms, the sensor-bound rows, the
+  // servo rows of sensors not at the position level: their weights on ∇² y_j from y(z + s d).
+  Vec wy = Vec::Zero(ny);
+  Mat Jsum = Mat::Zero(3 * n_, 3 * n_);
+  for (const Tracked& tp : tracked_) {
+    if (tp.point != p) continue;
+    Vec e;
+    Mat Jy;
+    soft_residual(x, tp, e, &Jy);
+    const double ct = 2 * sigma * tp.weight * weight(p) / horizon_;
+    Jsum += ct * Jy.transpose() * Jy;
+    for (int j = 0; j < m_; ++j) wy[req_.output_index[j]] += ct * e[j];
+  }
+  H.topLeftCorner(3 * n_, 3 * n_) += Jsum;
+  const int nb = static_cast<int>(s_.sensor_bounds.size());
+  for (int b = 0; b < nb && ineq_rows_ > 0; ++b) {
+    const SensorBound& sb = s_.sensor_bounds[b];
+    wy[sb.sensor] += lambda[rows_ + p * nb + b] / (0.5 * (sb.hi - sb.lo));
+  }
+  const auto sp = std::find(servo_point_.begin(), servo_point_.end(), p);
+  const int si = sp == servo_point_.end() ? -1 : static_cast<int>(sp - servo_point_.begin());
+  if (si >= 0 && !acceleration_level_)
+    for (int j = 0; j < m_; ++j) wy[req_.output_index[j]] += lambda[servo_row_[si] + j];
+  if (wy.cwiseAbs().maxCoeff() > 0) {
+    std::vector<Taylor4> arg(3 * n_), y(ny);
+    polarise(
+        3 * n_, w,
+        [&](const Vec& d) {
+          for (int i = 0; i < 3 * n_; ++i)
+            arg[i] = Taylor4{}, arg[i].c[0] = z[i], arg[i].c[1] = d[i];
+          M.outputs(arg.data(), arg.data() + n_, arg.data() + 2 * n_, y.data());
+          double f = 0;
+          for (int j = 0; j < ny; ++j) f += wy[j] * y[j].derivative(2);
+          return f;
+        },
+        H);
+  }
+  // The servo rows at the acceleration level: λ on ∇² of y^(L) = L! C_{0,L}, L = lo..hi, where
+  // Y(s, τ) = y(q + s d_q + (v + s d_v) τ + (a + s d_a) τ²/2) = Σ C_{b,L} s^b τ^L. On the line
+  // (s, τ) = (α ε, ε) the ε^(L+2) coefficient is Σ_b α^b C_{b,L+2−b}, a polynomial of degree
+  // <= 4 in α; at α = 0, ±1, ±2 its α² coefficient is C_{2,L}, and ∇²[d, d] y^(L) = 2 L! C_{2,L}.
+  if (si >= 0 && acceleration_level_) {
+    std::vector<Taylor4> q(n_), v(n_), a(n_), y(ny);
+    for (int i = 0; i < n_; ++i) v[i] = Taylor4{}, a[i] = Taylor4{};
+    const int lo = servo_lo_[si], hi = servo_hi_[si];
+    polarise(
+        3 * n_, w,
+        [&](const Vec& d) {
+          double P[5][3];  // ε^(L+2) coefficients at α = 0, 1, −1, 2, −2
+          const double alphas[5] = {0, 1, -1, 2, -2};
+          for (int k = 0; k < 5; ++k) {
+            const double al = alphas[k];
+            for (int i = 0; i < n_; ++i) {
+              q[i] = Taylor4{};
+              q[i].c[0] = z[i];
+              q[i].c[1] = al * d[i] + z[n_ + i];
+              q[i].c[2] = al * d[n_ + i] + 0.5 * z[2 * n_ + i];
+              q[i].c[3] = 0.5 * al * d[2 * n_ + i];
+            }
+            M.outputs(q.data(), v.data(), a.data(), y.data());
+            for (int L = 0; L < 3; ++L) P[k][L] = 0;
+            for (int L = lo; L <= hi; ++L)
+              for (int j = 0; j < m_; ++j)
+                P[k][L] +=
+                    lambda[servo_row_[si] + (L - lo) * m_ + j] * y[req_.output_index[j]].c[L + 2];
+          }
+          double f = 0;
+          for (int L = lo; L <= hi; ++L) {
+            const double C0 = P[0][L], E1 = 0.5 * (P[1][L] + P[2][L]),
+                         E2 = 0.5 * (P[3][L] + P[4][L]);
+            const double C2 = (16 * (E1 - C0) - (E2 - C0)) / 12;
+            f += 2 * (L == 2 ? 2 : 1) * C2;
+          }
+          return f;
+        },
+        H);
   }
 }
 

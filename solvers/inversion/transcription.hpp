@@ -32,8 +32,12 @@
 // path w_v (1/T_h) ∫_T^end |y_sel − y_d(T)|² dt; integrals by Simpson's rule on the points.
 //
 // Derivatives: the Jacobian from the model's forward-mode AD (residual and sensor Jacobians) at
-// every point; the Hessian of the Lagrangian is exact for models whose equations are linear
-// (the constraints then have none), otherwise Ipopt approximates it (limited-memory).
+// every point. The Hessian of the Lagrangian is exact: for models whose equations and sensors are
+// linear (a QP) only the objective's; for the others with exact_hessian the constraints' too, per
+// point from second directional derivatives of the model's Taylor jets (polarisation: H_ij =
+// ½ (D²[e_i + e_j] − D²[e_i] − D²[e_j]); for the servo rows y^(L)(q, v, a), L <= 2, the jet runs
+// along the line (s, τ) = (α ε, ε) of the plane of the direction s and the time τ, and five α
+// separate the coefficient of s²τ^L); without it Ipopt approximates it (limited-memory).
 #pragma once
 
 #include <array>
@@ -66,6 +70,8 @@ struct TranscriptionSettings {
   double servo_weight = 0;
   /// w_v: the residual vibration after the path, w_v (1/T_h) ∫_T^end |y_sel − y_d(T)|² dt.
   double vibration_weight = 0;
+  /// Nonlinear models: the exact Hessian of the Lagrangian (else Ipopt's limited-memory one).
+  bool exact_hessian = false;
 };
 
 class HermiteSimpson final : public SparseNlp {
@@ -109,7 +115,7 @@ class HermiteSimpson final : public SparseNlp {
   void jacobian_structure(std::vector<int>& rows, std::vector<int>& cols) const override;
   void jacobian_values(const Vec& x, double* values) const override;
   bool is_qp() const override { return linear_ && sensors_linear_; }
-  bool has_hessian() const override { return is_qp(); }
+  bool has_hessian() const override { return is_qp() || s_.exact_hessian; }
   /// A QP's objective scaled up to 1e12 / (its largest Hessian entry): the elastic energy's
   /// curvature along slow motions outside the window is ~1e-7 of its largest, and at scale 1
   /// MUMPS' inertia test takes it for zero, so that Ipopt regularises the Hessian every
@@ -140,6 +146,10 @@ class HermiteSimpson final : public SparseNlp {
   Mat start_;
   std::vector<int> servo_point_;          ///< the points with a servo constraint, in row order
   std::vector<int> servo_lo_, servo_hi_;  ///< the derivative orders constrained there
+  std::vector<int> servo_row_;            ///< the first row of each servo point's rows
+  /// The exact Hessian of the Lagrangian's part at point p (block() × block(), symmetric), the
+  /// objective's without the rate term; nonlinear models.
+  void point_hessian(const Vec& x, int p, double sigma, const Vec& lambda, Mat& H) const;
   /// The objective's tracking terms w (1/T_h) ∫ |y_sel − y_d(t')|² dt: the soft servo (the
   /// window's points, t' = t) and the residual vibration (after the window, t' = T).
   struct Tracked {
