@@ -3,7 +3,9 @@
 #   TEMSRAD tip, 0.5 rad in 1 s with 0.5 s pre- and post-actuation (2 s at 1 kHz): optimal on the
 #     path window vs bvp (stable inversion) — time, Ipopt iterations, elastic-energy objective;
 #   Spong arm's tip, 2 s path + 0.5 s rest at 1 kHz: optimal with the servo over the whole horizon
-#     vs dae (the same unique inverse).
+#     vs dae (the same unique inverse);
+#   the TEMSRAD tip again with a small input-rate weight (rate_weight 1e-7: the smooth input) and
+#     with an input bound (|tau| <= 0.15: a phase-one solve, then the hard one), beside bvp.
 # Targets (issue #16): 0.5 s each. Replays are off (they are the same for every method).
 #
 #   bash bench/optimal_bench.sh [FLEXINV_BINARY] [REPEATS]
@@ -29,6 +31,8 @@ sample_rate: 1000
 options: {replay: false}"
 printf '%s\nmethod: bvp\n' "$tip" > "$work/tip_bvp.yaml"
 printf '%s\nmethod: optimal\n' "$tip" > "$work/tip_optimal.yaml"
+printf '%s\nmethod: optimal\noptimal: {rate_weight: 1e-7}\n' "$tip" > "$work/tip_smooth.yaml"
+printf '%s\nmethod: optimal\noptimal: {input_bound: 0.15}\n' "$tip" > "$work/tip_bounded.yaml"
 printf '%s\nmethod: dae\n' "$spong" > "$work/spong_dae.yaml"
 printf '%s\nmethod: optimal\noptimal: {servo_whole_horizon: true, rest_at_end: false}\n' "$spong" > "$work/spong_optimal.yaml"
 # Best of REPEATS solve times (the summary's solve_s) and the optimal run's extras.
@@ -42,9 +46,14 @@ run() {
 }
 read -r t_bvp _ _ < <(run tip_bvp)
 read -r t_opt it_opt J_opt < <(run tip_optimal)
+read -r t_smooth it_smooth _ < <(run tip_smooth)
+read -r t_bounded it_bounded _ < <(run tip_bounded)
 read -r t_dae _ _ < <(run spong_dae)
 read -r t_sopt it_sopt _ < <(run spong_optimal)
 awk -v a="$t_opt" -v b="$t_bvp" -v i="$it_opt" -v J="$J_opt" -v c="$t_sopt" -v d="$t_dae" -v k="$it_sopt" 'BEGIN {
   printf "optimal bench (best of %s, no replay)\n", '"$repeats"';
   printf "  TEMSRAD tip, 2 s at 1 kHz:  optimal %.3f s (%d Ipopt iterations, J = %.6g)  bvp %.3f s  ratio %.0fx  target <= 0.5 s: %s\n", a, i, J, b, a / b, a <= 0.5 ? "met" : "MISSED";
   printf "  Spong tip, 2.5 s at 1 kHz:  optimal %.3f s (%d Ipopt iterations, whole horizon)  dae %.3f s  ratio %.0fx  target <= 0.5 s: %s\n", c, k, d, c / d, c <= 0.5 ? "met" : "MISSED" }'
+awk -v a="$t_smooth" -v b="$t_bvp" -v i="$it_smooth" -v c="$t_bounded" -v k="$it_bounded" 'BEGIN {
+  printf "  TEMSRAD tip, rate_weight 1e-7:  optimal %.3f s (%d Ipopt iterations)  ratio to bvp %.0fx\n", a, i, a / b;
+  printf "  TEMSRAD tip, input_bound 0.15:  optimal %.3f s (%d Ipopt iterations, phase one included)  ratio to bvp %.0fx\n", c, k, c / b }'
