@@ -308,6 +308,12 @@ TEST(Optimal, RefusesWhatItCannotInvertAndBadOptions) {
   test::expect_contains(
       test::error_of([&] { test::request_text(base + "optimal: {sensor_bounds: 3}\n"); }),
       {"sensor_bounds", "map from sensor names"});
+  test::expect_contains(
+      test::error_of([&] { test::request_text(base + "optimal: {sensor_bounds: {[1]: 2}}\n"); }),
+      {"sensor_bounds", "keys must be sensor names"});
+  test::expect_contains(test::inversion_error<InputError>(
+                            test::request_text(base + "optimal: {input_rate_bound: 0}\n")),
+                        {"optimal.input_rate_bound = 0", "must be > 0"});
 }
 
 /// Ipopt's derivative checker on the transcription of a short, coarse request for `model`'s
@@ -392,7 +398,7 @@ TEST(Optimal, IpoptsDerivativeCheckerPassesOnEveryModelType) {
       {"flexible_2link.yaml", {"x_tip", "y_tip"}},
       {"chain3.yaml", {"p3"}}};
   // With every optional term and row: the soft servo, effort, input rate and residual vibration
-  // in the objective, input-rate and sensor-bound rows (a strain, a spring torque).
+  // in the objective, input-rate and sensor-bound rows (a strain; the Spong tip's x, nonlinear).
   TranscriptionSettings soft;
   soft.servo_weight = 10;
   soft.effort_weight = 0.1;
@@ -406,7 +412,7 @@ TEST(Optimal, IpoptsDerivativeCheckerPassesOnEveryModelType) {
       SCOPED_TRACE(file + (s.servo_weight > 0 ? " (soft servo, effort, rates, bounds)" : ""));
       const std::string bounded = s.servo_weight == 0          ? ""
                                   : file == "temsrad_arm.yaml" ? "eps_base"
-                                                               : "tau_s1";
+                                                               : "x_tip";
       const std::string report = derivative_report(file, outputs, s, bounded);
       EXPECT_NE(report.find("Starting derivative checker"), std::string::npos)
           << report.substr(0, 2000);

@@ -67,7 +67,10 @@ std::vector<NamedBound> sensor_bounds_of(const Field& f, const Model& model) {
         "{eps_base: 2.0e-4}");
   std::vector<NamedBound> out;
   for (const auto& kv : f.node()) {
+    if (!kv.first.IsScalar()) f.fail("keys must be sensor names");
     const std::string name = kv.first.as<std::string>();
+    for (const NamedBound& seen : out)
+      if (seen.name == name) f.fail("sensor " + name + " is bounded twice");
     const Field b = f[name];
     NamedBound nb;
     nb.name = name;

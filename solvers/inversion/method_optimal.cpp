@@ -87,6 +87,18 @@ std::string bounds_text(const Request& req, const TranscriptionSettings& s) {
   return t;
 }
 
+/// `s` with every bound 1e-6 of its width tighter: x touches a bound of s where it breaks these.
+TranscriptionSettings shrunk(TranscriptionSettings s) {
+  const double f = 1 - 1e-6;
+  s.input_bound *= f;
+  s.input_rate_bound *= f;
+  for (SensorBound& b : s.sensor_bounds) {
+    const double c = 0.5 * (b.lo + b.hi), r = 0.5 * (b.hi - b.lo) * f;
+    b.lo = c - r, b.hi = c + r;
+  }
+  return s;
+}
+
 /// The first bound of `s` that x breaks ("tau reaches 2.64 at 0.3 s"), or "".
 std::string first_broken_bound(const Request& req, const TranscriptionSettings& s,
                                const HermiteSimpson& nlp, const Vec& x) {
@@ -186,6 +198,10 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   s.vibration_weight = opt.number("vibration_weight");
   s.input_rate_bound = opt.number("input_rate_bound");
   s.exact_hessian = opt.flag("exact_hessian");
+  if (s.input_rate_bound == 0)
+    throw InputError(req.origin +
+                     ": optimal.input_rate_bound = 0: must be > 0 (a rate of 0 would "
+                     "hold every input at its rest value)");
   for (const NamedBound& b : opt.bounds("sensor_bounds"))
     s.sensor_bounds.push_back({b.index, b.lo, b.hi});
   HermiteSimpson nlp(req, s);
@@ -229,7 +245,10 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
       double t_worst = 0;
       const double e = window_path_error(req, near, r1.x, &t_worst);
       sum.extra["phase_one_path_error"] = e;
-      if (e > kPhaseOneTolerance * path_scale(req))
+      // Refused only if the nearest motion is held back by a bound (a stiff model's soft optimum
+      // may stray from the path by more for its energy alone: then the hard solve decides).
+      if (e > kPhaseOneTolerance * path_scale(req) &&
+          !first_broken_bound(req, shrunk(s), near, r1.x).empty())
         throw InfeasibleError(req.origin +
                               ": method optimal: no motion meets the servo constraint "
                               "together with " +
@@ -250,7 +269,7 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   if (r.status == St::infeasible) {
     std::string why = std::string(s.servo_weight > 0 ? "" : "the servo constraint, ") +
                       "the rest at the ends" + (s.hold_ends ? " on the path's ends" : "");
-    if (bounded) why += " and " + bounds;
+    if (bounded && !unique) why += " and " + bounds;
     const bool no_room = !s.servo_whole_horizon && s.servo_weight == 0 &&
                          (req.pre_actuation == 0 || req.post_actuation == 0);
     throw InfeasibleError(
@@ -274,7 +293,7 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
     const std::string broken = first_broken_bound(req, s, nlp, x);
     if (!broken.empty())
       throw InfeasibleError(req.origin + ": method optimal: " + bounds +
-                            " cannot hold: the servo constraint over the whole horizon "
+                            " cannot all hold: the servo constraint over the whole horizon "
                             "determines the motion, and " +
                             broken + " (relax the bound, or hold the path on its window only)");
   }

@@ -148,7 +148,12 @@ class LineJournal : public Ipopt::Journal {
  public:
   explicit LineJournal(std::function<void(const std::string&)> sink)
       : Journal("flexinv", Ipopt::J_ITERSUMMARY), sink_(std::move(sink)) {}
-  ~LineJournal() override { FlushBufferImpl(); }
+  ~LineJournal() override {
+    try {
+      FlushBufferImpl();
+    } catch (...) {  // a destructor during unwinding (a cancelled solve) must not throw
+    }
+  }
 
  protected:
   void PrintImpl(Ipopt::EJournalCategory, Ipopt::EJournalLevel, const char* str) override {
