@@ -24,8 +24,6 @@ echo; echo "== flexinv solve examples/requests/temsrad_tip_dae.yaml   (non-minim
 $FX solve examples/requests/temsrad_tip_dae.yaml || true
 echo; echo "== flexinv solve examples/requests/temsrad_tip_bvp.yaml -o out/temsrad_tip_bvp.csv   (stable inversion)"
 $FX solve examples/requests/temsrad_tip_bvp.yaml -o out/temsrad_tip_bvp.csv
-echo; echo "== flexinv solve examples/requests/temsrad_tip_optimal_smooth.yaml -o out/temsrad_tip_optimal.csv   (least elastic energy, Ipopt)"
-$FX solve examples/requests/temsrad_tip_optimal_smooth.yaml -o out/temsrad_tip_optimal.csv
 echo; echo "== flexinv compare examples/requests/temsrad_tip_bvp.yaml --methods rigid,bvp"
 $FX compare examples/requests/temsrad_tip_bvp.yaml --methods rigid,bvp --csv out/temsrad_compare.csv
 echo; echo "== flexinv compare examples/requests/spong_compare.yaml --csv out/spong_compare.csv"
