@@ -253,6 +253,7 @@ void HermiteSimpson::relax_inequalities() {
   s_.input_bound = s_.input_rate_bound = std::numeric_limits<double>::infinity();
   s_.sensor_bounds.clear();
   ineq_rows_ = 0;
+  sensors_linear_ = outputs_linear(*req_.model, req_.output_index);  // without the bounded ones
 }
 
 double HermiteSimpson::input_rate(const Vec& x, int k, int l, int i) const {
