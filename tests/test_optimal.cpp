@@ -367,16 +367,7 @@ std::string derivative_report(const std::string& model_file, const std::vector<s
 TEST(Optimal, ASoftServoConstraintTradesPathErrorForElasticEnergy) {
   // servo_weight w_y: the path error is reported (not zero), falls as w_y grows, and the elastic
   // energy it buys stays below the hard constraint's.
-  const std::string base = R"(
-model: ../models/temsrad_arm.yaml
-method: optimal
-output: theta_tip
-path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
-pre_actuation: 0.5
-post_actuation: 0.5
-sample_rate: 1000
-options: {replay: false}
-)";
+  const std::string base = kTip;
   const InversionResult hard = solved(base);
   const InversionResult loose = solved(base + "optimal: {servo_weight: 100}\n");
   const InversionResult tight = solved(base + "optimal: {servo_weight: 10000}\n");
