@@ -269,6 +269,14 @@ int run_methods(bool as_json) {
                           {"doc", o.doc}});
           continue;
         }
+        if (o.kind == MethodOption::Kind::choice) {
+          opts.push_back({{"name", o.name},
+                          {"kind", "choice"},
+                          {"default", o.choices.at(0)},
+                          {"choices", o.choices},
+                          {"doc", o.doc}});
+          continue;
+        }
         opts.push_back({{"name", o.name},
                         {"kind", o.kind == MethodOption::Kind::boolean   ? "boolean"
                                  : o.kind == MethodOption::Kind::integer ? "integer"
@@ -301,10 +309,11 @@ int run_methods(bool as_json) {
       std::printf("%-8s %s\n", m["name"].get<std::string>().c_str(),
                   m["description"].get<std::string>().c_str());
       for (const json& o : m["options"])
-        std::printf(
-            "         option %s (default %s): %s\n", o["name"].get<std::string>().c_str(),
-            o["default"].is_number() ? num_text(o["default"].get<double>()).c_str() : "none",
-            o["doc"].get<std::string>().c_str());
+        std::printf("         option %s (default %s): %s\n", o["name"].get<std::string>().c_str(),
+                    o["default"].is_number()   ? num_text(o["default"].get<double>()).c_str()
+                    : o["default"].is_string() ? o["default"].get<std::string>().c_str()
+                                               : "none",
+                    o["doc"].get<std::string>().c_str());
       for (const json& l : m["limits"]) {
         std::string effects;
         for (const json& e : l["effects"])

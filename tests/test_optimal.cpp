@@ -11,7 +11,9 @@
 
 #include "problems/model_io.hpp"
 #include "problems/text.hpp"
+#include "solvers/inversion/optimal_spline.hpp"
 #include "solvers/inversion/transcription.hpp"
+#include "solvers/numerics/bspline.hpp"
 #include "test_support.hpp"
 
 namespace flexinv {
@@ -410,6 +412,133 @@ TEST(Optimal, IpoptsDerivativeCheckerPassesOnEveryModelType) {
       EXPECT_NE(report.find("No errors detected by derivative checker"), std::string::npos)
           << report.substr(0, 4000);
     }
+}
+
+TEST(OptimalSpline, TheCubicBSplineIsAPartitionOfUnityWithItsDerivative) {
+  const CubicBSpline sp(-0.5, 1.5, 12);
+  Vec c(12);
+  for (int j = 0; j < 12; ++j) c[j] = std::sin(0.7 * j) + 0.1 * j * j;
+  for (double t = -0.5; t <= 1.5; t += 0.013) {
+    const CubicBSpline::Local L = sp.at(t);
+    double sum = 0, rate = 0;
+    for (int r = 0; r < 4; ++r) sum += L.value[r], rate += L.rate[r];
+    EXPECT_NEAR(sum, 1, 1e-14);
+    EXPECT_NEAR(rate, 0, 1e-12);
+    for (int r = 0; r < 4; ++r) EXPECT_GE(L.value[r], -1e-15);
+    if (t > -0.49 && t < 1.49) {
+      const double h = 1e-6;
+      const double fd = (sp.value(c.data(), t + h) - sp.value(c.data(), t - h)) / (2 * h);
+      EXPECT_NEAR(sp.rate(c.data(), t), fd, 1e-6 * std::max(1.0, std::abs(fd))) << t;
+    }
+  }
+  EXPECT_NEAR(sp.value(c.data(), -0.5), c[0], 1e-15);
+  EXPECT_NEAR(sp.value(c.data(), 1.5), c[11], 1e-14);
+  EXPECT_NEAR(sp.value(c.data(), 3.0), c[11], 1e-14);  // held outside
+  // The derivative's coefficients: s'(a) = d_0 (c_1 − c_0).
+  EXPECT_NEAR(sp.rate(c.data(), -0.5), sp.rate_factor(0) * (c[1] - c[0]), 1e-10);
+}
+
+TEST(OptimalSpline, TracksTheTipWithinItsBandAtTheTranscriptionsEnergy) {
+  // The TEMSRAD tip (non-minimum phase) with the input as 40 cubic B-splines: the path within
+  // the band (1e-3 of its 0.5 rad) on the window, in the replay too, at rest at both ends, with
+  // the transcription's elastic energy to within a few percent (lower: the band is a freedom the
+  // exact path does not have) and a smooth input where the transcription's has near-impulses.
+  const std::string spline = std::string(kTip) + "optimal: {parametrisation: spline";
+  const InversionResult hs = solved(kTip);
+  const InversionResult sp = solved(spline + "}\n");
+  const double band = 5e-4;
+  EXPECT_LE(sp.summary.path_error_max, band * (1 + 1e-4));
+  EXPECT_LE(sp.summary.replay_error_max, band * (1 + 1e-3));
+  const Request req = test::request_text(kTip);
+  const Mat K = HermiteSimpson(req, {}).elastic_stiffness();
+  const double J = sp.summary.extra.at("objective");
+  EXPECT_NEAR(elastic_objective(sp.trajectory, K), J, 1e-9 * J);  // the same quadrature
+  const double J_hs = hs.summary.extra.at("objective");
+  EXPECT_LE(J, J_hs);
+  EXPECT_GE(J, 0.95 * J_hs);
+  EXPECT_LT(sp.summary.peak_inputs[0], 0.2);
+  EXPECT_GT(hs.summary.peak_inputs[0], 1.0);
+  const Trajectory& tr = sp.trajectory;
+  const double v_peak = tr.v.col(0).cwiseAbs().maxCoeff();
+  EXPECT_LE(tr.v.row(0).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LE(tr.v.row(tr.samples() - 1).cwiseAbs().maxCoeff(), 1e-3 * v_peak);
+  // A band five times narrower holds too, and costs energy.
+  const InversionResult narrow = solved(spline + ", path_tolerance: 1.0e-4}\n");
+  EXPECT_LE(narrow.summary.path_error_max, 1e-4 * (1 + 1e-4));
+  EXPECT_GT(narrow.summary.extra.at("objective"), J);
+  EXPECT_LE(narrow.summary.extra.at("objective"), J_hs * (1 + 1e-6));
+  // A soft servo constraint tracks more closely than the band and costs about the exact energy.
+  const InversionResult soft = solved(spline + ", servo_weight: 10000}\n");
+  EXPECT_LT(soft.summary.path_error_max, 5e-5);
+}
+
+TEST(OptimalSpline, ItsMotionFromOneLinearisationIsTheSimulatedOne) {
+  // A linear model's motion is affine in the coefficients: SLSQP on the motion from one
+  // simulation with sensitivities must find what it finds when every trial is simulated.
+  // (With 20 coefficients, 11 rest and end rows and the band active at many samples, SLSQP on
+  // the exact linear problem stopped 2 % above the minimum that the simulated trials' noise let
+  // it reach: few coefficients for many constraints are fragile either way.)
+  std::string text = std::string(kTip);
+  text.replace(text.find("sample_rate: 500"), 16, "sample_rate: 200");
+  const Request req = test::request_text(text);
+  SplineSettings s;
+  s.coefficients = 40;
+  SolveControl control;
+  auto run = [&](bool affine) {
+    s.affine = affine;
+    GridDriver grid(req, "optimal", GridDriver::Clock::now());
+    grid.set_path_window(0, req.path->duration());
+    return solve_spline(req, s, grid, control);
+  };
+  const InversionResult a = run(true), b = run(false);
+  ASSERT_TRUE(a.summary.usable()) << a.summary.message;
+  ASSERT_TRUE(b.summary.usable()) << b.summary.message;
+  EXPECT_EQ(a.summary.extra.at("simulations"), 2);  // one with sensitivities, one to check
+  EXPECT_GT(b.summary.extra.at("simulations"), 5);
+  EXPECT_NEAR(a.summary.extra.at("objective"), b.summary.extra.at("objective"),
+              1e-5 * b.summary.extra.at("objective"));
+  EXPECT_LE(relative_l2(a.trajectory.u, b.trajectory.u), 1e-3);
+}
+
+TEST(OptimalSpline, BoundsHoldOnTheCoefficientsAndTheSamples) {
+  // The free spline input peaks at 0.115 N m: |tau| <= 0.11 holds everywhere (a B-spline lies
+  // in the convex hull of its coefficients) with the path in its band; an input-rate bound
+  // holds likewise; a strain bound below the free peak holds on every sample (soft servo).
+  const std::string spline = std::string(kTip) + "optimal: {parametrisation: spline";
+  const InversionResult free = solved(spline + "}\n");
+  ASSERT_GT(free.summary.peak_inputs[0], 0.112);
+  const InversionResult bounded = solved(spline + ", input_bound: 0.11}\n");
+  EXPECT_LE(bounded.summary.peak_inputs[0], 0.11 + 1e-12);
+  EXPECT_LE(bounded.summary.path_error_max, 5e-4 * (1 + 1e-4));
+  auto max_rate = [](const Trajectory& tr) {
+    double r = 0;
+    for (Eigen::Index k = 0; k + 1 < tr.samples(); ++k)
+      r = std::max(r, std::abs(tr.u(k + 1, 0) - tr.u(k, 0)) / (tr.t[k + 1] - tr.t[k]));
+    return r;
+  };
+  // The free input's rate peaks at 1.04 N m/s; bounding the derivative's coefficients is
+  // conservative (at 0.8 of the peak the band cannot be held with 40 coefficients).
+  ASSERT_GT(max_rate(free.trajectory), 1.02);
+  const InversionResult rate = solved(spline + ", input_rate_bound: 1.0}\n");
+  EXPECT_LE(max_rate(rate.trajectory), 1.0 * (1 + 1e-3));
+  EXPECT_GT(rate.summary.extra.at("objective"), free.summary.extra.at("objective"));
+  const double eps_free = column_peak(free.trajectory, "eps_base");
+  const std::string eb = num_text(0.8 * eps_free);
+  const InversionResult strained =
+      solved(spline + ", servo_weight: 10000, sensor_bounds: {eps_base: " + eb + "}}\n");
+  EXPECT_LE(column_peak(strained.trajectory, "eps_base"), 0.8 * eps_free * (1 + 1e-4));
+  EXPECT_GT(strained.summary.extra.at("objective"), free.summary.extra.at("objective"));
+  // Bad spline options are named.
+  const std::string base = std::string(kTip);
+  test::expect_contains(
+      test::error_of([&] { test::request_text(base + "optimal: {parametrisation: splines}\n"); }),
+      {"optimal.parametrisation", "transcription or spline"});
+  test::expect_contains(test::error_of([&] {
+                          test::request_text(base +
+                                             "optimal: {parametrisation: spline, "
+                                             "spline_coefficients: 3}\n");
+                        }),
+                        {"spline_coefficients"});
 }
 
 }  // namespace

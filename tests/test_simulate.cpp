@@ -138,3 +138,73 @@ TEST(Simulate, RejectsBadOptions) {
   EXPECT_THROW(simulate(*m, zero, m->initial_q(), m->initial_v(), Vec::LinSpaced(2, 0, 1), opt),
                InputError);
 }
+
+TEST(Simulate, SensitivitiesMatchCentralDifferences) {
+  // A nonlinear arm with elastic and rigid joints under gravity, driven by an input with three
+  // parameters per input (a constant, a ramp and a sine): the IDAS forward sensitivities of q, v
+  // and a against central differences of whole simulations.
+  const auto arm = flexinv::test::mixed_arm();
+  const int n = arm->nq(), m = arm->nu(), np = 3 * m;
+  Vec p(np);
+  for (int j = 0; j < np; ++j) p[j] = 0.2 + 0.1 * j;
+  auto input_at = [m](const Vec& pp) {
+    ParametricInput in;
+    in.parameters = 3 * m;
+    in.value = [pp, m](double t, double* u) {
+      for (int i = 0; i < m; ++i)
+        u[i] = pp[3 * i] + pp[3 * i + 1] * t + pp[3 * i + 2] * std::sin(7 * t);
+    };
+    in.jacobian = [m](double t, double* du) {
+      std::fill(du, du + m * 3 * m, 0.0);
+      for (int i = 0; i < m; ++i) {
+        du[i + m * (3 * i)] = 1;
+        du[i + m * (3 * i + 1)] = t;
+        du[i + m * (3 * i + 2)] = std::sin(7 * t);
+      }
+    };
+    return in;
+  };
+  const Vec q0 = arm->initial_q(), v0 = Vec::Zero(n);
+  const Vec t = Vec::LinSpaced(41, 0.0, 0.4);
+  SimulationOptions opt;
+  opt.rtol = 1e-11;
+  opt.atol = 1e-13;
+  const SensitivityResult s = simulate_sensitivities(*arm, input_at(p), q0, v0, t, opt);
+  ASSERT_TRUE(s.sim.ok) << s.sim.message;
+  ASSERT_EQ(s.dq.size(), static_cast<size_t>(t.size()));
+  double worst_q = 0, worst_v = 0, worst_a = 0, scale_q = 0, scale_v = 0, scale_a = 0;
+  for (int j = 0; j < np; ++j) {
+    const double h = 1e-4;  // smaller steps see the simulations' 1e-11 noise (1e-6: 2e-4)
+    Vec pp = p, pm = p;
+    pp[j] += h, pm[j] -= h;
+    const SimulationResult a = simulate(*arm, input_at(pp).value, q0, v0, t, opt);
+    const SimulationResult b = simulate(*arm, input_at(pm).value, q0, v0, t, opt);
+    ASSERT_TRUE(a.ok && b.ok);
+    for (Eigen::Index k = 0; k < t.size(); ++k) {
+      const size_t kk = static_cast<size_t>(k);
+      const Vec fq = (a.q.row(k) - b.q.row(k)).transpose() / (2 * h);
+      const Vec fv = (a.v.row(k) - b.v.row(k)).transpose() / (2 * h);
+      const Vec fa = (a.a.row(k) - b.a.row(k)).transpose() / (2 * h);
+      worst_q = std::max(worst_q, (s.dq[kk].col(j) - fq).cwiseAbs().maxCoeff());
+      worst_v = std::max(worst_v, (s.dv[kk].col(j) - fv).cwiseAbs().maxCoeff());
+      worst_a = std::max(worst_a, (s.da[kk].col(j) - fa).cwiseAbs().maxCoeff());
+      scale_q = std::max(scale_q, fq.cwiseAbs().maxCoeff());
+      scale_v = std::max(scale_v, fv.cwiseAbs().maxCoeff());
+      scale_a = std::max(scale_a, fa.cwiseAbs().maxCoeff());
+    }
+  }
+  ASSERT_GT(scale_q, 1e-3);
+  EXPECT_LT(worst_q / scale_q, 1e-5) << "q: " << worst_q << " of " << scale_q;
+  EXPECT_LT(worst_v / scale_v, 1e-5) << "v: " << worst_v << " of " << scale_v;
+  EXPECT_LT(worst_a / scale_a, 1e-5) << "a: " << worst_a << " of " << scale_a;
+  const double scale = scale_q;
+  // A wrong sign in the input's derivative is seen.
+  ParametricInput wrong = input_at(p);
+  const auto right = wrong.jacobian;
+  wrong.jacobian = [right, m](double tt, double* du) {
+    right(tt, du);
+    du[0] = -du[0];
+  };
+  const SensitivityResult w = simulate_sensitivities(*arm, wrong, q0, v0, t, opt);
+  EXPECT_GT((w.dq.back().col(0) - s.dq.back().col(0)).cwiseAbs().maxCoeff(), 1e-3 * scale);
+}

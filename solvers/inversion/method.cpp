@@ -1,5 +1,6 @@
 #include "solvers/inversion/method.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <set>
 #include <stdexcept>
@@ -33,6 +34,13 @@ const std::vector<NamedBound>& MethodOptions::bounds(const std::string& name) co
   return it->second;
 }
 
+const std::string& MethodOptions::word(const std::string& name) const {
+  const auto it = words_.find(name);
+  if (it == words_.end())
+    throw std::logic_error("method option '" + name + "' is not a declared choice");
+  return it->second;
+}
+
 const Method* find_method(const std::string& name) {
   for (const Method* m : methods())
     if (m->name() == name) return m;
@@ -44,6 +52,8 @@ MethodOptions default_options(const Method& m) {
   for (const MethodOption& o : m.options())
     if (o.kind == MethodOption::Kind::sensor_bounds)
       out.set_bounds(o.name, {});
+    else if (o.kind == MethodOption::Kind::choice)
+      out.set_word(o.name, o.choices.at(0));
     else
       out.set(o.name, o.fallback);
   return out;
@@ -112,6 +122,21 @@ MethodOptions checked_options(const Method& m, const Request& req) {
                                  : std::vector<NamedBound>{});
       continue;
     }
+    if (o.kind == MethodOption::Kind::choice) {
+      std::string w = o.choices.at(0);
+      if (block.defined() && block.has(o.name)) {
+        const Field f = block[o.name];
+        w = f.text();
+        if (std::find(o.choices.begin(), o.choices.end(), w) == o.choices.end()) {
+          std::string allowed;
+          for (size_t i = 0; i < o.choices.size(); ++i)
+            allowed += (i == 0 ? "" : i + 1 == o.choices.size() ? " or " : ", ") + o.choices[i];
+          f.fail("expected " + allowed);
+        }
+      }
+      out.set_word(o.name, w);
+      continue;
+    }
     double x = o.fallback;
     if (block.defined() && block.has(o.name)) {
       const Field f = block[o.name];
@@ -127,6 +152,7 @@ MethodOptions checked_options(const Method& m, const Request& req) {
           x = f.in_range(o.min, o.max, o.unit);
           break;
         case MethodOption::Kind::sensor_bounds:
+        case MethodOption::Kind::choice:
           break;
       }
     }

@@ -33,8 +33,9 @@ struct MethodOption {
   double min = -std::numeric_limits<double>::infinity();
   double max = std::numeric_limits<double>::infinity();
   /// sensor_bounds: a map from sensor names to a bound b (|y| <= b) or [lo, hi]; empty by
-  /// default (fallback, min and max unused).
-  enum class Kind { number, integer, boolean, sensor_bounds } kind = Kind::number;
+  /// default (fallback, min and max unused). choice: one of `choices`, the first by default.
+  enum class Kind { number, integer, boolean, sensor_bounds, choice } kind = Kind::number;
+  std::vector<std::string> choices = {};  ///< choice: the allowed words
 };
 
 /// One entry of a sensor_bounds option: lo <= y <= hi on the model's sensor `index`.
@@ -52,6 +53,9 @@ class MethodOptions {
   bool flag(const std::string& name) const { return number(name) != 0; }
   void set(const std::string& name, double value) { values_[name] = value; }
   const std::vector<NamedBound>& bounds(const std::string& name) const;
+  /// A choice option's word.
+  const std::string& word(const std::string& name) const;
+  void set_word(const std::string& name, std::string w) { words_[name] = std::move(w); }
   void set_bounds(const std::string& name, std::vector<NamedBound> b) {
     bounds_[name] = std::move(b);
   }
@@ -59,6 +63,7 @@ class MethodOptions {
  private:
   std::map<std::string, double> values_;
   std::map<std::string, std::vector<NamedBound>> bounds_;
+  std::map<std::string, std::string> words_;
 };
 
 /// An effect property a method cannot invert.

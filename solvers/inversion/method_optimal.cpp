@@ -10,6 +10,7 @@
 #include "problems/text.hpp"
 #include "solvers/inversion/grid.hpp"
 #include "solvers/inversion/method_rigid.hpp"
+#include "solvers/inversion/optimal_spline.hpp"
 #include "solvers/inversion/transcription.hpp"
 
 namespace flexinv {
@@ -172,8 +173,27 @@ std::vector<MethodOption> OptimalMethod::options() const {
        "nonlinear models: Ipopt with the exact Hessian of the Lagrangian (else its limited-memory "
        "approximation)",
        0, 0, 1, K::boolean},
-      {"tol", "", "Ipopt's tolerance (tol and constr_viol_tol)", 1e-8, 1e-14, 1e-2},
-      {"max_iterations", "", "Ipopt's iteration budget", 500, 1, 1e6, K::integer}};
+      {"tol", "",
+       "Ipopt's tolerance (tol and constr_viol_tol); spline: NLopt's relative tolerance on the "
+       "objective and the coefficients",
+       1e-8, 1e-14, 1e-2},
+      {"max_iterations", "", "Ipopt's iteration budget; spline: NLopt's simulation budget", 500, 1,
+       1e6, K::integer},
+      {"parametrisation",
+       "",
+       "transcription (Hermite-Simpson, Ipopt) or spline (the input as cubic B-splines, the motion "
+       "simulated with sensitivities, NLopt SLSQP: the cheap option for quick studies)",
+       0,
+       0,
+       0,
+       K::choice,
+       {"transcription", "spline"}},
+      {"spline_coefficients", "", "spline: B-spline coefficients per input", 40, 4, 2000,
+       K::integer},
+      {"path_tolerance", "",
+       "spline with a hard servo constraint: |y - y_d| <= path_tolerance on every sample of the "
+       "window (output units; 0: 1e-3 of the path's range)",
+       0, 0, inf}};
 }
 
 double OptimalMethod::bytes_per_sample(const Request& req) const {
@@ -204,6 +224,17 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
                      "hold every input at its rest value)");
   for (const NamedBound& b : opt.bounds("sensor_bounds"))
     s.sensor_bounds.push_back({b.index, b.lo, b.hi});
+  if (opt.word("parametrisation") == "spline") {
+    SplineSettings ss;
+    ss.base = s;
+    ss.coefficients = static_cast<int>(opt.integer("spline_coefficients"));
+    ss.path_tolerance = opt.number("path_tolerance");
+    ss.tol = opt.number("tol");
+    ss.max_evaluations = static_cast<int>(opt.integer("max_iterations"));
+    if (!s.servo_whole_horizon) grid.set_path_window(0, req.path->duration());
+    control.report(name().c_str(), 0);
+    return solve_spline(req, ss, grid, control);
+  }
   HermiteSimpson nlp(req, s);
   // A unique inverse (no degree of freedom) meets the bounds or not: solved without them, and
   // refused naming the first one it breaks (Ipopt's interior point would search the empty set

@@ -11,10 +11,6 @@
 
 namespace flexinv {
 
-namespace {
-
-/// K_e = ∇² of the model's elastic energy, by central differences with unit steps (exact for a
-/// quadratic, up to rounding), checked to be quadratic at a few points.
 Mat elastic_stiffness_of(const Model& M, const std::string& origin) {
   const int n = M.nq();
   const Vec zero = Vec::Zero(n);
@@ -49,8 +45,6 @@ Mat elastic_stiffness_of(const Model& M, const std::string& origin) {
   return K;
 }
 
-/// Whether the selected sensors are linear in (q, v, a): their Jacobian is the same at two
-/// different points.
 bool outputs_linear(const Model& M, const std::vector<int>& sel) {
   const int n = M.nq();
   Vec q0 = M.initial_q(), v0 = Vec::Zero(n), a0 = Vec::Zero(n);
@@ -69,6 +63,8 @@ bool outputs_linear(const Model& M, const std::vector<int>& sel) {
   }
   return true;
 }
+
+namespace {
 
 /// y, ẏ, ÿ of the sensors at one point from (q, v, a) (position-level sensors: the jet of
 /// y(q + v τ + a τ²/2) to order 2 is exact), and with `J` the Jacobians of ÿ (and of y, ẏ) with

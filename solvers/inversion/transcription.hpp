@@ -49,6 +49,15 @@
 
 namespace flexinv {
 
+/// K_e = ∇² of the model's elastic energy (the objective's ½ qᵀ K_e q), by central differences
+/// with unit steps (exact for a quadratic, up to rounding); InputError naming `origin` if the
+/// energy is not quadratic.
+Mat elastic_stiffness_of(const Model& M, const std::string& origin);
+
+/// Whether the sensors `sel` are linear in (q, v, a): their Jacobian is the same at two
+/// different points.
+bool outputs_linear(const Model& M, const std::vector<int>& sel);
+
 /// A bound lo <= y_j <= hi on sensor j at every point of the horizon.
 struct SensorBound {
   int sensor = -1;

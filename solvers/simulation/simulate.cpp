@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
+#include <memory>
 #include <sstream>
 
 #include "problems/errors.hpp"
@@ -22,11 +23,13 @@ namespace {
 
 // Everything the IDAS callbacks need; exceptions are caught here and rethrown after the solve.
 struct Ctx {
-  const Model* model;
-  const InputFunction* input;
-  int n, m;
+  const Model* model = nullptr;
+  const InputFunction* input = nullptr;
+  int n = 0, m = 0;
   Vec q, v, a, u, r;
-  Mat Jq, Jv, Ja;
+  Mat Jq, Jv, Ja, Ju;
+  const ParametricInput* sens = nullptr;  ///< with forward sensitivities
+  Mat du_dp;                              ///< nu × np
   std::exception_ptr error;
 };
 
@@ -74,10 +77,55 @@ int jacobian_cb(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, N_Vecto
   }
 }
 
-}  // namespace
+// The sensitivity residuals [s'_q − s_v; r_q s_q + r_v s_v + r_a s'_v + r_u ∂u/∂p_j].
+int sensitivity_cb(int Ns, sunrealtype t, N_Vector yy, N_Vector yp, N_Vector, N_Vector* yS,
+                   N_Vector* ypS, N_Vector* rS, void* ud, N_Vector, N_Vector, N_Vector) {
+  Ctx& c = *static_cast<Ctx*>(ud);
+  try {
+    const int n = c.n;
+    c.q = Eigen::Map<const Vec>(N_VGetArrayPointer(yy), n);
+    c.v = Eigen::Map<const Vec>(N_VGetArrayPointer(yy) + n, n);
+    c.a = Eigen::Map<const Vec>(N_VGetArrayPointer(yp) + n, n);
+    (*c.input)(t, c.u.data());
+    c.model->residual_jacobians(t, c.q, c.v, c.a, c.u, &c.Jq, &c.Jv, &c.Ja, &c.Ju);
+    c.sens->jacobian(t, c.du_dp.data());
+    for (int j = 0; j < Ns; ++j) {
+      const double* s = N_VGetArrayPointer(yS[j]);
+      const double* ds = N_VGetArrayPointer(ypS[j]);
+      double* r = N_VGetArrayPointer(rS[j]);
+      for (int i = 0; i < n; ++i) r[i] = ds[i] - s[n + i];
+      Eigen::Map<Vec> rr(r + n, n);
+      rr = c.Jq * Eigen::Map<const Vec>(s, n) + c.Jv * Eigen::Map<const Vec>(s + n, n) +
+           c.Ja * Eigen::Map<const Vec>(ds + n, n) + c.Ju * c.du_dp.col(j);
+      for (int i = 0; i < 2 * n; ++i)
+        if (!std::isfinite(r[i])) return 1;
+    }
+    return 0;
+  } catch (...) {
+    c.error = std::current_exception();
+    return -1;
+  }
+}
 
-SimulationResult simulate(const Model& model, const InputFunction& input, const Vec& q0,
-                          const Vec& v0, const Vec& t_out, const SimulationOptions& opt) {
+/// N_Vector arrays of one IDAS sensitivity problem, freed in every case.
+struct SensVectors {
+  int count = 0;
+  N_Vector *s = nullptr, *ds = nullptr;
+  SensVectors(int np, N_Vector like) : count(np) {
+    s = N_VCloneVectorArray(np, like);
+    ds = N_VCloneVectorArray(np, like);
+  }
+  ~SensVectors() {
+    N_VDestroyVectorArray(s, count);
+    N_VDestroyVectorArray(ds, count);
+  }
+  SensVectors(const SensVectors&) = delete;
+  SensVectors& operator=(const SensVectors&) = delete;
+};
+
+SimulationResult run(const Model& model, const InputFunction& input, const Vec& q0, const Vec& v0,
+                     const Vec& t_out, const SimulationOptions& opt, const ParametricInput* sens,
+                     SensitivityResult* out) {
   std::string bad = opt.validate();
   if (!bad.empty()) throw InputError("simulation options: " + bad);
   const int n = model.nq(), m = model.nu();
@@ -98,10 +146,22 @@ SimulationResult simulate(const Model& model, const InputFunction& input, const 
   res.u.resize(N, m);
   res.y.resize(N, model.ny());
 
-  Ctx c{&model, &input, n, m, Vec(n), Vec(n), Vec(n), Vec::Zero(m), Vec(n), {}, {}, {}, nullptr};
+  Ctx c;
+  c.model = &model, c.input = &input, c.n = n, c.m = m;
+  c.q = c.v = c.a = c.r = Vec(n);
+  c.u = Vec::Zero(m);
+  c.sens = sens;
+  c.du_dp = Mat::Zero(m, sens ? sens->parameters : 0);
 
   IdaWorkspace ida(2 * n);
   void* mem = ida.mem();
+  const int np = sens ? sens->parameters : 0;
+  std::unique_ptr<SensVectors> sv;
+  if (sens) {
+    sv = std::make_unique<SensVectors>(np, ida.y());
+    out->dq.assign(static_cast<size_t>(N), Mat::Zero(n, np));
+    out->dv = out->da = out->dq;
+  }
 
   auto store = [&](Eigen::Index k, const double* y, const double* dy) {
     res.q.row(k) = Eigen::Map<const Vec>(y, n).transpose();
@@ -131,6 +191,23 @@ SimulationResult simulate(const Model& model, const InputFunction& input, const 
     // Failures are reported in the result's message (IDAS prints nothing).
     ida.init(residual_cb, jacobian_cb, t_out[0], &c);
     IDASStolerances(mem, opt.rtol, opt.atol);
+    if (sens) {
+      // s_j(t0) = 0; s'_j(t0) = [0; −M⁻¹ r_u ∂u/∂p_j].
+      Mat Ja, Ju;
+      model.residual_jacobians(t_out[0], q0, v0, a0, u0, nullptr, nullptr, &Ja, &Ju);
+      sens->jacobian(t_out[0], c.du_dp.data());
+      const Mat da0 = -Ja.partialPivLu().solve(Ju * c.du_dp);
+      for (int j = 0; j < np; ++j) {
+        N_VConst(0.0, sv->s[j]);
+        N_VConst(0.0, sv->ds[j]);
+        double* d = N_VGetArrayPointer(sv->ds[j]);
+        for (int i = 0; i < n; ++i) d[n + i] = da0(i, j);
+        out->da[0].col(j) = da0.col(j);
+      }
+      IDASensInit(mem, np, IDA_STAGGERED, sensitivity_cb, sv->s, sv->ds);
+      IDASensEEtolerances(mem);
+      IDASetSensErrCon(mem, SUNTRUE);  // without: 1e-3 errors in a stiff mode's sensitivity
+    }
     IDASetMaxNumSteps(mem, opt.max_steps);
     if (opt.max_step > 0) IDASetMaxStep(mem, opt.max_step);
     if (!opt.stop_at_outputs && N > 1) IDASetStopTime(mem, t_out[N - 1]);
@@ -152,6 +229,16 @@ SimulationResult simulate(const Model& model, const InputFunction& input, const 
         break;
       }
       store(k, y, dy);
+      if (sens) {
+        IDAGetSens(mem, &tret, sv->s);
+        IDAGetSensDky(mem, tret, 1, sv->ds);
+        for (int j = 0; j < np; ++j) {
+          const double* sj = N_VGetArrayPointer(sv->s[j]);
+          const double* dj = N_VGetArrayPointer(sv->ds[j]);
+          for (int i = 0; i < n; ++i)
+            out->dq[k](i, j) = sj[i], out->dv[k](i, j) = sj[n + i], out->da[k](i, j) = dj[n + i];
+        }
+      }
       done = k + 1;
     }
   }
@@ -168,8 +255,30 @@ SimulationResult simulate(const Model& model, const InputFunction& input, const 
     res.u.conservativeResize(done, m);
     res.y.conservativeResize(done, model.ny());
   }
+  if (sens) {
+    out->dq.resize(static_cast<size_t>(done));
+    out->dv.resize(static_cast<size_t>(done));
+    out->da.resize(static_cast<size_t>(done));
+  }
   res.wall_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return res;
+}
+
+}  // namespace
+
+SimulationResult simulate(const Model& model, const InputFunction& input, const Vec& q0,
+                          const Vec& v0, const Vec& t_out, const SimulationOptions& opt) {
+  return run(model, input, q0, v0, t_out, opt, nullptr, nullptr);
+}
+
+SensitivityResult simulate_sensitivities(const Model& model, const ParametricInput& input,
+                                         const Vec& q0, const Vec& v0, const Vec& t_out,
+                                         const SimulationOptions& opt) {
+  if (input.parameters < 1 || !input.value || !input.jacobian)
+    throw std::invalid_argument("simulate_sensitivities: no parameters or no input functions");
+  SensitivityResult out;
+  out.sim = run(model, input.value, q0, v0, t_out, opt, &input, &out);
+  return out;
 }
 
 }  // namespace flexinv

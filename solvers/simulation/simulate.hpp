@@ -47,4 +47,27 @@ struct SimulationResult {
 SimulationResult simulate(const Model& model, const InputFunction& input, const Vec& q0,
                           const Vec& v0, const Vec& t_out, const SimulationOptions& opt = {});
 
+/// An input with parameters p (np of them): u(t; p) and ∂u/∂p.
+struct ParametricInput {
+  int parameters = 0;
+  InputFunction value;
+  /// ∂u/∂p at t: writes nu × np values, column-major (column j: ∂u/∂p_j).
+  std::function<void(double t, double* du_dp)> jacobian;
+};
+
+/// A simulation and its forward sensitivities s_j = ∂(q, v, a)/∂p_j at every output time.
+struct SensitivityResult {
+  SimulationResult sim;
+  std::vector<Mat> dq, dv, da;  ///< per output time: nq × np
+};
+
+/// simulate() with forward sensitivities to the input's parameters (the initial state does not
+/// depend on them). IDAS solves, besides F(t, y, y') = 0, for every parameter
+///   ∂F/∂y s_j + ∂F/∂y' s'_j + ∂F/∂p_j = 0,   ∂F/∂p_j = [0; ∂r/∂u ∂u/∂p_j],
+/// staggered, with the sensitivities in the error test; their initial values are s_j = 0 and
+/// s'_j = [0; −M⁻¹ ∂r/∂u ∂u/∂p_j] at t_out[0], consistent like the state's.
+SensitivityResult simulate_sensitivities(const Model& model, const ParametricInput& input,
+                                         const Vec& q0, const Vec& v0, const Vec& t_out,
+                                         const SimulationOptions& opt = {});
+
 }  // namespace flexinv
