@@ -109,6 +109,35 @@ sample_rate: 1000
   EXPECT_GT(tr.y.col(tip).head(400).cwiseAbs().maxCoeff(), 1e-5);
 }
 
+TEST(Optimal, OnTheOsuLinksWindowItNeedsNoMoreElasticEnergyThanStableInversion) {
+  // Seed 003's OSU link (1/16 in aluminium, very flexible): the same comparison. Its least-energy
+  // input has near-impulses (3e3 N m where bvp's peaks at 0.6 N m): the summary says so.
+  const std::string base = R"(
+model: ../models/osu_arm.yaml
+output: theta_tip
+path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
+pre_actuation: 0.5
+post_actuation: 0.5
+sample_rate: 500
+)";
+  const InversionResult bvp = solved(base + "method: bvp\n");
+  const std::string mine = base + "method: optimal\n";
+  const InversionResult opt = solved(mine);
+  const Mat K = HermiteSimpson(test::request_text(mine), {}).elastic_stiffness();
+  const double J_bvp = elastic_objective(bvp.trajectory, K);
+  const double J_opt = opt.summary.extra.at("objective");
+  EXPECT_LE(J_opt, J_bvp * (1 + 1e-6)) << "bvp " << J_bvp << " optimal " << J_opt;
+  EXPECT_GT(J_opt, 0.5 * J_bvp);
+  EXPECT_LE(opt.summary.path_error_max, 1e-9);
+  EXPECT_LE(opt.summary.replay_error_max, 1e-3);  // the impulses, interpolated quadratically
+  test::expect_contains(opt.summary.message, {"near-impulses", "rate_weight"});
+  // A small rate weight: a smooth input of the same order as bvp's, the replay on the path.
+  const InversionResult smooth = solved(mine + "optimal: {rate_weight: 1.0e-8}\n");
+  EXPECT_LT(smooth.summary.peak_inputs[0], 5 * bvp.summary.peak_inputs[0]);
+  EXPECT_LE(smooth.summary.replay_error_max, 1e-6);
+  EXPECT_EQ(smooth.summary.message.find("near-impulses"), std::string::npos);
+}
+
 TEST(Optimal, InvertsTheNonlinearFlexibleTwoLinkTipOnItsWindow) {
   // The flexible 2-link arm's tip (non-minimum phase, nonlinear: Ipopt's limited-memory
   // Hessian): the path holds on the window, the replay follows, and the elastic energy is not
@@ -272,22 +301,37 @@ TEST(Optimal, HermiteSimpsonConvergesAtFourthOrder) {
   }
 }
 
-TEST(Optimal, RefusesWhatItCannotInvertAndBadOptions) {
-  const std::string base = std::string(kHub) + "method: optimal\n";
-  // Coulomb friction is not smooth enough for Ipopt's Newton steps: refused by name.
+/// The request with the TEMSRAD model replaced by a copy that has one effect (YAML flow map).
+std::string with_effect(std::string request, const std::string& effect, const std::string& tag) {
   std::ifstream in(test::example("models/temsrad_arm.yaml"));
   std::stringstream model;
   model << in.rdbuf();
   std::string text = model.str();
-  text.replace(text.find("effects: []"), 11,
-               "effects:\n  - {type: coulomb_friction, input: tau, tau_c: 0.005}");
-  const auto dir = std::filesystem::temp_directory_path() / "flexinv_optimal_refusal";
+  text.replace(text.find("effects: []"), 11, "effects:\n  - " + effect);
+  const auto dir = std::filesystem::temp_directory_path() / "flexinv_optimal_effects";
   std::filesystem::create_directories(dir);
-  std::ofstream(dir / "friction.yaml") << text;
-  std::string req = base;
-  req.replace(req.find("../models/temsrad_arm.yaml"), 26, (dir / "friction.yaml").string());
-  test::expect_contains(test::error_of([&] { test::request_text(req); }),
-                        {"method = optimal", "coulomb_friction", "smooth"});
+  const auto file = dir / (tag + ".yaml");
+  std::ofstream(file) << text;
+  request.replace(request.find("../models/temsrad_arm.yaml"), 26, file.string());
+  return request;
+}
+
+TEST(Optimal, RefusesWhatItCannotInvertAndBadOptions) {
+  const std::string base = std::string(kHub) + "method: optimal\n";
+  // A stiffness that grows with the deflection makes the elastic energy non-quadratic, and
+  // backlash leaves the motion without a unique input: both refused with the reason.
+  test::expect_contains(
+      test::error_of([&] {
+        invert(test::request_text(with_effect(
+            base, "{type: amplitude_dependent_stiffness, input: tau, kappa: 50}", "stiffening")));
+      }),
+      {"method optimal", "elastic energy", "quadratic"});
+  test::expect_contains(
+      test::error_of([&] {
+        test::request_text(with_effect(
+            base, "{type: backlash, input: tau, width: 0.01, J_motor: 1.0e-4}", "backlash"));
+      }),
+      {"method = optimal", "backlash", "one input per motion"});
   test::expect_contains(
       test::error_of([&] { test::request_text(base + "optimal: {servo: soft}\n"); }),
       {"servo", "optimal"});
@@ -539,6 +583,38 @@ TEST(OptimalSpline, BoundsHoldOnTheCoefficientsAndTheSamples) {
                                              "spline_coefficients: 3}\n");
                         }),
                         {"spline_coefficients"});
+}
+
+TEST(OptimalEffects, CoulombFrictionIsInvertedAndASaturatedActuatorBecomesABound) {
+  // Coulomb friction on the hub (smooth Karnopp law): over the whole horizon the hub's inverse
+  // is unique, so optimal must equal dae with the friction; the tip on its window converges
+  // and replays.
+  const std::string friction = "{type: coulomb_friction, input: tau, tau_c: 0.005}";
+  const std::string hub = with_effect(kHub, friction, "friction_hub");
+  const InversionResult dae = solved(hub + "method: dae\n");
+  const InversionResult opt =
+      solved(hub + "method: optimal\noptimal: {servo_whole_horizon: true, rest_at_end: false}\n");
+  EXPECT_LE(relative_l2(opt.trajectory.u, dae.trajectory.u), 1e-6);
+  const InversionResult free = solved(std::string(kHub) + "method: dae\n");
+  EXPECT_GT(relative_l2(dae.trajectory.u, free.trajectory.u), 1e-2);  // the friction matters
+  const InversionResult tip = solved(with_effect(kTip, friction, "friction_tip"));
+  EXPECT_LE(tip.summary.path_error_max, 1e-9);
+  EXPECT_LE(tip.summary.replay_error_max, 1e-6);
+  // An actuator saturated at 0.11 N m, below the 0.115 N m stable inversion needs: bvp is
+  // refused, the transcription's exact path is refused naming the saturation, and the spline's
+  // band holds with the input within the limit (the commands pass the saturation's check).
+  const std::string sat = with_effect(
+      std::string(kTip).replace(std::string(kTip).find("method: optimal"), 15, "method: bvp"),
+      "{type: actuator_saturation, input: tau, limit: 0.11}", "saturated");
+  test::expect_contains(test::inversion_error<InfeasibleError>(test::request_text(sat)),
+                        {"actuator_saturation", "0.11"});
+  std::string sat_opt = sat;
+  sat_opt.replace(sat_opt.find("method: bvp"), 11, "method: optimal");
+  test::expect_contains(test::inversion_error<InfeasibleError>(test::request_text(sat_opt)),
+                        {"method optimal", "the actuator_saturation of tau (0.11)"});
+  const InversionResult spline = solved(sat_opt + "optimal: {parametrisation: spline}\n");
+  EXPECT_LE(spline.summary.peak_inputs[0], 0.11);
+  EXPECT_LE(spline.summary.path_error_max, 5e-4 * (1 + 1e-4));
 }
 
 }  // namespace

@@ -81,6 +81,10 @@ std::string bounds_text(const Request& req, const TranscriptionSettings& s) {
   std::string t;
   auto add = [&](const std::string& x) { t += (t.empty() ? "" : ", ") + x; };
   if (std::isfinite(s.input_bound)) add("input_bound = " + num_text(s.input_bound));
+  for (size_t i = 0; i < s.saturation.size(); ++i)
+    if (std::isfinite(s.saturation[i]))
+      add("the actuator_saturation of " + req.model->inputs()[i] + " (" +
+          num_text(s.saturation[i]) + ")");
   if (std::isfinite(s.input_rate_bound)) add("input_rate_bound = " + num_text(s.input_rate_bound));
   for (const SensorBound& b : s.sensor_bounds)
     add("the bound on " + req.model->sensors()[b.sensor].name + " (" + num_text(b.lo) + " .. " +
@@ -92,6 +96,7 @@ std::string bounds_text(const Request& req, const TranscriptionSettings& s) {
 TranscriptionSettings shrunk(TranscriptionSettings s) {
   const double f = 1 - 1e-6;
   s.input_bound *= f;
+  for (double& l : s.saturation) l *= f;
   s.input_rate_bound *= f;
   for (SensorBound& b : s.sensor_bounds) {
     const double c = 0.5 * (b.lo + b.hi), r = 0.5 * (b.hi - b.lo) * f;
@@ -111,7 +116,7 @@ std::string first_broken_bound(const Request& req, const TranscriptionSettings& 
   for (int p = 0; p < nlp.points(); ++p) {
     for (int i = 0; i < m; ++i) {
       const double u = x[nlp.at(p) + 3 * n + i];
-      if (std::abs(u) > s.input_bound) return at(M.inputs()[i], u, nlp.point_time(p));
+      if (std::abs(u) > s.bound_of(i)) return at(M.inputs()[i], u, nlp.point_time(p));
     }
     if (s.sensor_bounds.empty()) continue;
     const Vec z = x.segment(nlp.at(p), 3 * n);
@@ -135,10 +140,7 @@ std::string first_broken_bound(const Request& req, const TranscriptionSettings& 
 
 std::vector<MethodLimit> OptimalMethod::limits() const {
   return {{EffectProperty::no_unique_inverse, false, "an inversion needs one input per motion",
-           "use method rigid, which closes the gap, or remove the effect"},
-          {EffectProperty::nonlinear, false,
-           "the transcription's Newton steps (Ipopt) need smooth equations of motion",
-           "remove the effect for the inversion, or use rigid"}};
+           "use method rigid, which closes the gap, or remove the effect"}};
 }
 
 std::vector<MethodOption> OptimalMethod::options() const {
@@ -213,6 +215,10 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   s.hold_ends = opt.flag("hold_ends");
   s.servo_weight = opt.number("servo_weight");
   s.input_bound = opt.number("input_bound");
+  // A saturated actuator cannot apply more than its limit: a bound (1e-7 inside, so that the
+  // commands pass the saturation's check in invert()).
+  for (double l : input_effects(req.model->effect_list(), *req.model).limit)
+    s.saturation.push_back(std::isfinite(l) ? l * (1 - 1e-7) : l);
   s.effort_weight = opt.number("effort_weight");
   s.rate_weight = opt.number("rate_weight");
   s.vibration_weight = opt.number("vibration_weight");
@@ -353,6 +359,17 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   };
   replay.q0 = point(0, 0, n);
   replay.v0 = point(0, n, n);
+  // The least elastic energy alone is indifferent to near-impulses in the input (they cost ~1e-7
+  // of it, and grow with the sample rate): said where they dwarf the rigid inverse's input.
+  const double rigid_peak = rigid.rightCols(m).cwiseAbs().maxCoeff();
+  double peak = 0;
+  for (int p = 0; p < nlp.points(); ++p)
+    peak = std::max(peak, point(p, 3 * n, m).cwiseAbs().maxCoeff());
+  if (rigid_peak > 0 && peak > 10 * rigid_peak && s.rate_weight == 0 && !unique)
+    sum.message += std::string(sum.message.empty() ? "" : "; ") + "the input peaks at " +
+                   num_text(peak) + ", " + num_text(std::round(peak / rigid_peak)) +
+                   "x the rigid inverse's: near-impulses of the least elastic energy (a small "
+                   "optimal.rate_weight smooths them: docs/requests.md)";
   return grid.finish(control, replay);
 }
 

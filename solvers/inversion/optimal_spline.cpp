@@ -470,14 +470,22 @@ InversionResult solve_spline(const Request& req, const SplineSettings& s, GridDr
   SplineProblem P(req, s, control);
   const TranscriptionSettings& b = s.base;
   const unsigned np = static_cast<unsigned>(P.parameters());
-  if ((P.static_input().cwiseAbs().array() > b.input_bound).any())
-    throw InfeasibleError(req.origin + ": method optimal: input_bound = " +
-                          num_text(b.input_bound) + " is below the static input at the start (" +
-                          num_text(P.static_input().cwiseAbs().maxCoeff()) + ")");
+  for (int i = 0; i < M.nu(); ++i)
+    if (std::abs(P.static_input()[i]) > b.bound_of(i))
+      throw InfeasibleError(req.origin + ": method optimal: the bound " + num_text(b.bound_of(i)) +
+                            " on " + M.inputs()[i] +
+                            " (input_bound or its actuator_saturation) is below its static "
+                            "input at the start, " +
+                            num_text(P.static_input()[i]));
   nlopt::opt o(nlopt::LD_SLSQP, np);
-  if (std::isfinite(b.input_bound)) {
-    o.set_lower_bounds(std::vector<double>(np, -b.input_bound));
-    o.set_upper_bounds(std::vector<double>(np, b.input_bound));
+  std::vector<double> lo(np), hi(np);
+  for (unsigned j = 0; j < np; ++j) {
+    const int input = static_cast<int>(j) / (s.coefficients - 1);  // P.index(i, j) order
+    hi[j] = b.bound_of(input), lo[j] = -hi[j];
+  }
+  if (b.inputs_bounded()) {
+    o.set_lower_bounds(lo);
+    o.set_upper_bounds(hi);
   }
   // Exceptions (cancellation, a failed simulation) stop NLopt and are rethrown after it.
   std::exception_ptr error;
@@ -487,8 +495,7 @@ InversionResult solve_spline(const Request& req, const SplineSettings& s, GridDr
     double scale;
   } d{&P, &error, 1.0};
   std::vector<double> p = P.rigid_fit();
-  for (double& x : p)
-    if (std::isfinite(b.input_bound)) x = std::clamp(x, -b.input_bound, b.input_bound);
+  for (unsigned j = 0; j < np; ++j) p[j] = std::clamp(p[j], lo[j], hi[j]);
   // The objective scaled to 1 at the start (SLSQP's first step is the scaled gradient's).
   {
     const double J0 = P.objective(p.data(), nullptr);

@@ -193,9 +193,7 @@ double HermiteSimpson::objective_scaling() const {
   return h > 0 ? 1e12 / h : 1;
 }
 
-bool HermiteSimpson::has_inequalities() const {
-  return std::isfinite(s_.input_bound) || ineq_rows_ > 0;
-}
+bool HermiteSimpson::has_inequalities() const { return s_.inputs_bounded() || ineq_rows_ > 0; }
 
 std::array<std::array<double, 3>, 3> HermiteSimpson::rate_rows() const {
   const double i = 1 / h_;
@@ -223,8 +221,8 @@ void HermiteSimpson::bounds(Vec& xl, Vec& xu, Vec& gl, Vec& gu) const {
   xu.setConstant(variables(), inf);
   for (int p = 0; p < P_; ++p)
     for (int i = 0; i < m_; ++i) {
-      xl[at(p) + 3 * n_ + i] = -s_.input_bound;
-      xu[at(p) + 3 * n_ + i] = s_.input_bound;
+      xl[at(p) + 3 * n_ + i] = -s_.bound_of(i);
+      xu[at(p) + 3 * n_ + i] = s_.bound_of(i);
     }
   auto rest = [&](int p) {
     for (int i = n_; i < 3 * n_; ++i) xl[at(p) + i] = xu[at(p) + i] = 0;
@@ -247,6 +245,7 @@ int HermiteSimpson::degrees_of_freedom() const {
 
 void HermiteSimpson::relax_inequalities() {
   s_.input_bound = s_.input_rate_bound = std::numeric_limits<double>::infinity();
+  s_.saturation.clear();
   s_.sensor_bounds.clear();
   ineq_rows_ = 0;
   sensors_linear_ = outputs_linear(*req_.model, req_.output_index);  // without the bounded ones

@@ -40,7 +40,9 @@
 // separate the coefficient of s²τ^L); without it Ipopt approximates it (limited-memory).
 #pragma once
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <limits>
 #include <vector>
 
@@ -69,7 +71,20 @@ struct TranscriptionSettings {
   bool servo_whole_horizon = false;  ///< servo constraint on [t_start, t_end], not only [0, T]
   bool rest_at_end = true;           ///< v = a = 0 at the last point
   bool hold_ends = true;             ///< y_sel = y_d at the rest points outside the window
-  double input_bound = std::numeric_limits<double>::infinity();       ///< |u_i| <= this
+  double input_bound = std::numeric_limits<double>::infinity();  ///< |u_i| <= this
+  /// Per input, the actuator's saturation limit (the model's actuator_saturation; empty or +inf
+  /// where none): |u_i| <= it as well.
+  std::vector<double> saturation;
+  /// The bound on input i: the smaller of input_bound and its saturation.
+  double bound_of(int i) const {
+    const size_t k = static_cast<size_t>(i);
+    return std::min(input_bound, k < saturation.size() ? saturation[k] : input_bound);
+  }
+  bool inputs_bounded() const {
+    bool any = std::isfinite(input_bound);
+    for (double l : saturation) any = any || std::isfinite(l);
+    return any;
+  }
   double input_rate_bound = std::numeric_limits<double>::infinity();  ///< |u̇_i| <= this
   std::vector<SensorBound> sensor_bounds;
   double effort_weight = 0;  ///< w_u
