@@ -5,7 +5,9 @@
 #   Spong arm's tip, 2 s path + 0.5 s rest at 1 kHz: optimal with the servo over the whole horizon
 #     vs dae (the same unique inverse);
 #   the TEMSRAD tip again with a small input-rate weight (rate_weight 1e-7: the smooth input) and
-#     with an input bound (|tau| <= 0.15: a phase-one solve, then the hard one), beside bvp.
+#     with an input bound (|tau| <= 0.15: a phase-one solve, then the hard one), beside bvp;
+#   the spline variant (parametrisation: spline, NLopt SLSQP) of the TEMSRAD tip and the Spong tip,
+#     beside the transcription.
 # Targets (issue #16): 0.5 s each. Replays are off (they are the same for every method).
 #
 #   bash bench/optimal_bench.sh [FLEXINV_BINARY] [REPEATS]
@@ -35,6 +37,8 @@ printf '%s\nmethod: optimal\noptimal: {rate_weight: 1e-7}\n' "$tip" > "$work/tip
 printf '%s\nmethod: optimal\noptimal: {input_bound: 0.15}\n' "$tip" > "$work/tip_bounded.yaml"
 printf '%s\nmethod: dae\n' "$spong" > "$work/spong_dae.yaml"
 printf '%s\nmethod: optimal\noptimal: {servo_whole_horizon: true, rest_at_end: false}\n' "$spong" > "$work/spong_optimal.yaml"
+printf '%s\nmethod: optimal\noptimal: {parametrisation: spline}\n' "$tip" > "$work/tip_spline.yaml"
+printf '%s\nmethod: optimal\noptimal: {parametrisation: spline, servo_whole_horizon: true, rest_at_end: false}\n' "$spong" > "$work/spong_spline.yaml"
 # Best of REPEATS solve times (the summary's solve_s) and the optimal run's extras.
 run() {
   local best=1e9 json
@@ -42,7 +46,7 @@ run() {
     json=$("$flexinv" solve --json "$work/$1.yaml")
     best=$(/usr/bin/python3 -c "import json,sys; d=json.loads(sys.argv[1]); assert d['status']=='ok', d['message']; print(min(float(sys.argv[2]), d['timings']['solve_s']))" "$json" "$best")
   done
-  echo "$best $(/usr/bin/python3 -c "import json,sys; e=json.loads(sys.argv[1])['extra']; print(int(e.get('ipopt_iterations',0)), e.get('objective',0))" "$json")"
+  echo "$best $(/usr/bin/python3 -c "import json,sys; e=json.loads(sys.argv[1])['extra']; print(int(e.get('ipopt_iterations',e.get('nlopt_evaluations',0))), e.get('objective',0), int(e.get('passes',0)))" "$json")"
 }
 read -r t_bvp _ _ < <(run tip_bvp)
 read -r t_opt it_opt J_opt < <(run tip_optimal)
@@ -50,6 +54,9 @@ read -r t_smooth it_smooth _ < <(run tip_smooth)
 read -r t_bounded it_bounded _ < <(run tip_bounded)
 read -r t_dae _ _ < <(run spong_dae)
 read -r t_sopt it_sopt _ < <(run spong_optimal)
+read -r t_tspl ev_tspl J_tspl ps_tspl < <(run tip_spline)
+# The Spong spline takes about a minute and a half: once.
+read -r t_sspl ev_sspl J_sspl ps_sspl < <(repeats=1 run spong_spline)
 awk -v a="$t_opt" -v b="$t_bvp" -v i="$it_opt" -v J="$J_opt" -v c="$t_sopt" -v d="$t_dae" -v k="$it_sopt" 'BEGIN {
   printf "optimal bench (best of %s, no replay)\n", '"$repeats"';
   printf "  TEMSRAD tip, 2 s at 1 kHz:  optimal %.3f s (%d Ipopt iterations, J = %.6g)  bvp %.3f s  ratio %.0fx  target <= 0.5 s: %s\n", a, i, J, b, a / b, a <= 0.5 ? "met" : "MISSED";
@@ -57,3 +64,6 @@ awk -v a="$t_opt" -v b="$t_bvp" -v i="$it_opt" -v J="$J_opt" -v c="$t_sopt" -v d
 awk -v a="$t_smooth" -v b="$t_bvp" -v i="$it_smooth" -v c="$t_bounded" -v k="$it_bounded" 'BEGIN {
   printf "  TEMSRAD tip, rate_weight 1e-7:  optimal %.3f s (%d Ipopt iterations)  ratio to bvp %.0fx\n", a, i, a / b;
   printf "  TEMSRAD tip, input_bound 0.15:  optimal %.3f s (%d Ipopt iterations, phase one included)  ratio to bvp %.0fx\n", c, k, c / b }'
+awk -v a="$t_tspl" -v e="$ev_tspl" -v J="$J_tspl" -v p="$ps_tspl" -v o="$t_opt" -v b="$t_bvp" -v c="$t_sspl" -v f="$ev_sspl" -v q="$ps_sspl" -v so="$t_sopt" -v d="$t_dae" 'BEGIN {
+  printf "  TEMSRAD tip, spline (40 coefficients, band 1e-3):  %.3f s (%d NLopt evaluations, %d pass, J = %.6g)  transcription %.3f s (ratio %.2f)  bvp ratio %.0fx\n", a, e, p, J, o, a / o, a / b;
+  printf "  Spong tip, spline (whole horizon, band 1e-3):  %.3f s (%d NLopt evaluations, %d passes)  transcription %.3f s (ratio %.1f)  dae ratio %.0fx\n", c, f, q, so, c / so, c / d }'

@@ -184,7 +184,7 @@ std::vector<MethodOption> OptimalMethod::options() const {
       {"parametrisation",
        "",
        "transcription (Hermite-Simpson, Ipopt) or spline (the input as cubic B-splines, the motion "
-       "simulated with sensitivities, NLopt SLSQP: the cheap option for quick studies)",
+       "simulated with sensitivities, NLopt SLSQP: fast on linear models, the path within a band)",
        0,
        0,
        0,

@@ -7,10 +7,11 @@
 // and rest only at the start, a minimum-phase inverse is unique and equals `dae`'s.
 //
 // Direct transcription by Hermite–Simpson collocation on the request's grid
-// (transcription.hpp), solved by Ipopt (MUMPS) from the rigid inverse.
+// (transcription.hpp), solved by Ipopt (MUMPS) from the rigid inverse; or (parametrisation:
+// spline) the input as cubic B-splines, the motion simulated with sensitivities, NLopt's SLSQP
+// (optimal_spline.hpp). A model's actuator saturation is a bound on its input.
 //
-// Options (request block `optimal:`): servo_whole_horizon, rest_at_end, input_bound,
-// effort_weight, tol, max_iterations (docs/requests.md).
+// Options (request block `optimal:`): options() below, documented in docs/requests.md.
 #pragma once
 
 #include "solvers/inversion/method.hpp"
@@ -21,8 +22,8 @@ class OptimalMethod final : public Method {
  public:
   std::string name() const override { return "optimal"; }
   std::string description() const override {
-    return "least elastic energy subject to the dynamics and the path (direct transcription, "
-           "Ipopt)";
+    return "least elastic energy subject to the dynamics and the path (direct transcription with "
+           "Ipopt, or B-spline inputs with NLopt)";
   }
   std::vector<MethodLimit> limits() const override;
   std::vector<MethodOption> options() const override;

@@ -541,7 +541,9 @@ InversionResult solve_spline(const Request& req, const SplineSettings& s, GridDr
                                  std::vector<double>(static_cast<size_t>(ni), 1e-8));
   if (ne > 0)
     o.add_equality_mconstraint(equalities, &d, std::vector<double>(static_cast<size_t>(ne), 1e-8));
-  o.set_ftol_rel(1e-3 * s.tol);  // at s.tol SLSQP stopped on short steps 0.3 % above the minimum
+  // At s.tol SLSQP stopped on short steps 0.3 % above a linear model's minimum; a nonlinear
+  // model's passes are approximations, refined by the next linearisation.
+  o.set_ftol_rel(P.linear() ? 1e-3 * s.tol : s.tol);
   o.set_xtol_rel(s.tol);
   o.set_maxeval(s.max_evaluations);
   Summary& sum = grid.summary();
