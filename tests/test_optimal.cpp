@@ -202,11 +202,11 @@ double column_peak(const Trajectory& tr, const std::string& column) {
 
 TEST(Optimal, AnInputBoundHoldsAndBelowWhatThePathNeedsAHardServoIsInfeasible) {
   // Without a bound the least-energy input peaks at 3.1 N m (a near-impulse just before the
-  // window). |tau| <= 0.15 still allows the path on its window: the bound holds to 1e-9 and the
+  // window; Ipopt reaches it at tol 1e-8, at the default 1e-6 it stops 5e-8 above, smooth). |tau| <= 0.15 still allows the path on its window: the bound holds to 1e-9 and the
   // path is met. |tau| <= 0.05 does not: the hard servo constraint is refused naming the
   // bound and how far the nearest motion within it leaves the path; a soft one returns that
   // motion, its path error reported, the bound holding.
-  const InversionResult free = solved(kTip);
+  const InversionResult free = solved(std::string(kTip) + "optimal: {tol: 1.0e-8}\n");
   ASSERT_GT(free.summary.peak_inputs[0], 1.0);
   const InversionResult feasible = solved(std::string(kTip) + "optimal: {input_bound: 0.15}\n");
   EXPECT_LE(free.summary.peak_inputs[0], 4.0);
@@ -266,7 +266,7 @@ TEST(Optimal, InputRateBoundsAndWeightsSmoothTheInput) {
       if (tr.t[k] > 1.0) d = std::max(d, std::abs(tr.table()(k, c) - 0.5));
     return d;
   };
-  const InversionResult free = solved(kTip);
+  const InversionResult free = solved(std::string(kTip) + "optimal: {tol: 1.0e-8}\n");
   EXPECT_GT(max_rate(free.trajectory), 200);
   const InversionResult bounded = solved(std::string(kTip) + "optimal: {input_rate_bound: 20}\n");
   EXPECT_LE(max_rate(bounded.trajectory), 20 * (1 + 1e-8));
@@ -488,7 +488,7 @@ TEST(OptimalSpline, TracksTheTipWithinItsBandAtTheTranscriptionsEnergy) {
   // the transcription's elastic energy to within a few percent (lower: the band is a freedom the
   // exact path does not have) and a smooth input where the transcription's has near-impulses.
   const std::string spline = std::string(kTip) + "optimal: {parametrisation: spline";
-  const InversionResult hs = solved(kTip);
+  const InversionResult hs = solved(std::string(kTip) + "optimal: {tol: 1.0e-8}\n");
   const InversionResult sp = solved(spline + "}\n");
   const double band = 5e-4;
   EXPECT_LE(sp.summary.path_error_max, band * (1 + 1e-4));

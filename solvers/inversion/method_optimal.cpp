@@ -176,9 +176,9 @@ std::vector<MethodOption> OptimalMethod::options() const {
        "approximation)",
        0, 0, 1, K::boolean},
       {"tol", "",
-       "Ipopt's tolerance (tol and constr_viol_tol); spline: NLopt's relative tolerance on the "
-       "objective and the coefficients",
-       1e-8, 1e-14, 1e-2},
+       "Ipopt's optimality tolerance (tol; constr_viol_tol is the smaller of it and 1e-8); spline: "
+       "NLopt's relative tolerance on the coefficients is 1e-2 of it",
+       1e-6, 1e-14, 1e-2},
       {"max_iterations", "", "Ipopt's iteration budget; spline: NLopt's simulation budget", 500, 1,
        1e6, K::integer},
       {"parametrisation",
@@ -235,7 +235,7 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
     ss.base = s;
     ss.coefficients = static_cast<int>(opt.integer("spline_coefficients"));
     ss.path_tolerance = opt.number("path_tolerance");
-    ss.tol = opt.number("tol");
+    ss.tol = 1e-2 * opt.number("tol");  // 1e-8 by default
     ss.max_evaluations = static_cast<int>(opt.integer("max_iterations"));
     if (!s.servo_whole_horizon) grid.set_path_window(0, req.path->duration());
     control.report(name().c_str(), 0);
@@ -253,7 +253,11 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   const Mat rigid = rigid_start(req, nlp);
   nlp.set_start(rigid);
   NlpOptions o;
-  o.tol = o.constraint_tol = opt.number("tol");
+  // Optimality to tol, the constraints (equations of motion, the path) to 1e-8 or tighter: at
+  // tol 1e-6 the TEMSRAD tip stops after its first Newton step, 5e-8 above the minimum energy
+  // (which at 1e-8 it reaches in 5 iterations, 1.8x the time, and with near-impulses).
+  o.tol = opt.number("tol");
+  o.constraint_tol = std::min(o.tol, 1e-8);
   o.max_iterations = static_cast<int>(opt.integer("max_iterations"));
   o.log = control.log;
   int done_iterations = 0;
