@@ -11,6 +11,7 @@
 
 #include "problems/model_io.hpp"
 #include "problems/text.hpp"
+#include "solvers/inversion/compare.hpp"
 #include "solvers/inversion/optimal_spline.hpp"
 #include "solvers/inversion/transcription.hpp"
 #include "solvers/numerics/bspline.hpp"
@@ -109,6 +110,53 @@ sample_rate: 1000
   EXPECT_GT(tr.y.col(tip).head(400).cwiseAbs().maxCoeff(), 1e-5);
 }
 
+TEST(Optimal, OnAMinimumPhaseWindowItNeedsNoMoreEnergyThanDae) {
+  // The TEMSRAD hub (minimum phase) on its window with rest at the end: dae's inverse holds the
+  // path from rest and rings out to rest by the horizon's end (up to its damped internal
+  // dynamics), so it is feasible up to that and optimal's objective can only be lower. With the
+  // elastic energy alone the free output after the window lets the input grow near-impulses of
+  // 1e5 N m whose replay fails, which the summary names; a small rate weight makes it well posed
+  // (the comparison is then with dae's energy plus dae's rate term).
+  const std::string base = R"(
+model: ../models/temsrad_arm.yaml
+output: theta_hub
+path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
+post_actuation: 1.0
+sample_rate: 500
+)";
+  const InversionResult bare = invert(test::request_text(base + "method: optimal\n"));
+  test::expect_contains(bare.summary.message, {"near-impulses", "rate_weight"});
+  const InversionResult dae = solved(base + "method: dae\n");
+  const double w = 1e-7;
+  const std::string mine = base + "method: optimal\noptimal: {rate_weight: 1.0e-7}\n";
+  const InversionResult opt = solved(mine);
+  const Mat K = HermiteSimpson(test::request_text(mine), {}).elastic_stiffness();
+  const Trajectory& d = dae.trajectory;
+  double rate = 0;  // (1/T_h) ∫ u̇² of dae's input, by differences
+  for (Eigen::Index k = 0; k + 1 < d.samples(); ++k) {
+    const double h = d.t[k + 1] - d.t[k], r = (d.u(k + 1, 0) - d.u(k, 0)) / h;
+    rate += r * r * h;
+  }
+  rate /= d.t[d.samples() - 1] - d.t[0];
+  const double J_dae = elastic_objective(d, K) + w * rate;
+  const double J_opt = opt.summary.extra.at("objective");
+  EXPECT_LE(J_opt, J_dae * (1 + 1e-6)) << "dae " << J_dae << " optimal " << J_opt;
+  EXPECT_GT(J_opt, 0.1 * J_dae);
+  EXPECT_LE(opt.summary.path_error_max, 1e-9);
+  EXPECT_LE(opt.summary.replay_error_max, 1e-8);
+  // compare runs it beside the others, with the request's own options (the methods compared
+  // before it once wiped them: yaml-cpp nodes are shared references).
+  CompareOptions co;
+  co.methods = {"rigid", "dae", "optimal"};
+  const Comparison c = compare(test::request_text(mine), co);
+  ASSERT_EQ(c.methods.size(), 3u);
+  for (const MethodComparison& m : c.methods) EXPECT_TRUE(m.ok) << m.method << ": " << m.message;
+  EXPECT_EQ(c.methods[2].method, "optimal");
+  EXPECT_NEAR(c.methods[2].peak_input[0], opt.summary.peak_inputs[0],
+              1e-9 * opt.summary.peak_inputs[0]);
+  EXPECT_LT(c.methods[1].track_max, 1e-6);  // dae's input played into the model
+}
+
 TEST(Optimal, OnTheOsuLinksWindowItNeedsNoMoreElasticEnergyThanStableInversion) {
   // Seed 003's OSU link (1/16 in aluminium, very flexible): the same comparison. Its least-energy
   // input has near-impulses (3e3 N m where bvp's peaks at 0.6 N m): the summary says so.
@@ -202,10 +250,11 @@ double column_peak(const Trajectory& tr, const std::string& column) {
 
 TEST(Optimal, AnInputBoundHoldsAndBelowWhatThePathNeedsAHardServoIsInfeasible) {
   // Without a bound the least-energy input peaks at 3.1 N m (a near-impulse just before the
-  // window; Ipopt reaches it at tol 1e-8, at the default 1e-6 it stops 5e-8 above, smooth). |tau| <= 0.15 still allows the path on its window: the bound holds to 1e-9 and the
-  // path is met. |tau| <= 0.05 does not: the hard servo constraint is refused naming the
-  // bound and how far the nearest motion within it leaves the path; a soft one returns that
-  // motion, its path error reported, the bound holding.
+  // window; Ipopt reaches it at tol 1e-8, at the default 1e-6 it stops 5e-8 above, smooth). |tau|
+  // <= 0.15 still allows the path on its window: the bound holds to 1e-9 and the path is met. |tau|
+  // <= 0.05 does not: the hard servo constraint is refused naming the bound and how far the nearest
+  // motion within it leaves the path; a soft one returns that motion, its path error reported, the
+  // bound holding.
   const InversionResult free = solved(std::string(kTip) + "optimal: {tol: 1.0e-8}\n");
   ASSERT_GT(free.summary.peak_inputs[0], 1.0);
   const InversionResult feasible = solved(std::string(kTip) + "optimal: {input_bound: 0.15}\n");

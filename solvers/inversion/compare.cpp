@@ -46,8 +46,11 @@ MethodComparison invert_with(const Request& req, const std::string& method,
   row.method = method;
   Request r = req;
   r.method = method;
-  if (method != req.method) r.method_options = YAML::Node();  // its defaults
-  r.replay = false;                                           // the plant run is the test
+  // Its defaults. reset() rebinds the copy; assigning would overwrite the node it shares with
+  // req (yaml-cpp nodes are references) and wipe the request's own method's options for the
+  // methods compared after it.
+  if (method != req.method) r.method_options.reset();
+  r.replay = false;  // the plant run is the test
   try {
     InversionResult inv = invert(r, control);
     row.summary = inv.summary;

@@ -296,9 +296,6 @@ NlpResult solve_nlp(const SparseNlp& nlp, const NlpOptions& opt) {
     // accuracy; the filter line search halved it six times on the TEMSRAD tip (from the rigid
     // start, infeasible by 0.6) and took 5 iterations where one does.
     o.SetStringValue("accept_every_trial_step", "yes");
-    // Its multipliers from the first step too: no least-squares estimate at the start (one
-    // factorisation of the KKT matrix less, 0.75 -> 0.67 s there).
-    o.SetNumericValue("constr_mult_init_max", 0);
   }
   if (nlp.is_qp()) {
     o.SetStringValue("jac_c_constant", "yes");
