@@ -8,4 +8,3 @@ path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
 pre_actuation: 0.5
 post_actuation: 0.5
 sample_rate: 1000
-
