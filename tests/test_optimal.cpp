@@ -74,26 +74,42 @@ sample_rate: 1000
   }
 }
 
+/// A tip request on a TEMSRAD-like link file, 0.5 rad in 1 s with 0.5 s either side.
+std::string window_request(const std::string& model, const std::string& output, int rate) {
+  return "model: ../models/" + model + "\noutput: " + output +
+         "\npath: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}\n"
+         "pre_actuation: 0.5\npost_actuation: 0.5\nsample_rate: " +
+         std::to_string(rate) + "\n";
+}
+
+/// optimal (with `options`, YAML flow map or "") beside another method on the same request: both
+/// solved, and the elastic energy of the other's trajectory in optimal's objective.
+struct Beside {
+  InversionResult other, opt;
+  Mat K;
+  double J_other = 0, J_opt = 0;
+};
+Beside beside(const std::string& base, const std::string& other, const std::string& options) {
+  Beside b;
+  b.other = solved(base + "method: " + other + "\n");
+  const std::string mine =
+      base + "method: optimal\n" + (options.empty() ? "" : "optimal: " + options + "\n");
+  b.opt = solved(mine);
+  b.K = HermiteSimpson(test::request_text(mine), {}).elastic_stiffness();
+  b.J_other = elastic_objective(b.other.trajectory, b.K);
+  b.J_opt = b.opt.summary.extra.at("objective");
+  return b;
+}
+
 TEST(Optimal, OnThePathWindowItNeedsNoMoreElasticEnergyThanStableInversion) {
   // The TEMSRAD tip (non-minimum phase). bvp's solution meets the servo constraint on the
   // window and is at rest at both ends up to its exponentially small truncation: it is
   // feasible for optimal, whose elastic energy can only be lower.
-  const std::string base = R"(
-model: ../models/temsrad_arm.yaml
-output: theta_tip
-path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
-pre_actuation: 0.5
-post_actuation: 0.5
-sample_rate: 1000
-)";
-  const InversionResult bvp = solved(base + "method: bvp\n");
-  const std::string mine = base + "method: optimal\noptimal: {tol: 1e-10}\n";
-  const InversionResult opt = solved(mine);
-  const Request req = test::request_text(mine);
-  const HermiteSimpson nlp(req, {});
-  const double J_bvp = elastic_objective(bvp.trajectory, nlp.elastic_stiffness());
-  const double J_opt = opt.summary.extra.at("objective");
-  EXPECT_NEAR(elastic_objective(opt.trajectory, nlp.elastic_stiffness()), J_opt, 1e-6 * J_opt);
+  const Beside b =
+      beside(window_request("temsrad_arm.yaml", "theta_tip", 1000), "bvp", "{tol: 1e-10}");
+  const InversionResult& opt = b.opt;
+  const double J_bvp = b.J_other, J_opt = b.J_opt;
+  EXPECT_NEAR(elastic_objective(opt.trajectory, b.K), J_opt, 1e-6 * J_opt);
   EXPECT_LE(J_opt, J_bvp * (1 + 1e-6)) << "bvp " << J_bvp << " optimal " << J_opt;
   EXPECT_GT(J_opt, 0.5 * J_bvp);  // the same order: both are the physical optimum's neighbours
   // The path holds on the window, the replay follows it, and the arm rests at both ends.
@@ -106,7 +122,9 @@ sample_rate: 1000
   EXPECT_LE(tr.v.row(0).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LE(tr.v.row(tr.samples() - 1).cwiseAbs().maxCoeff(), 1e-12);
   // Before the window the output is free: the tip moves ahead of the path (pre-actuation).
-  const int tip = req.output_index[0];
+  const int tip = test::request_text(window_request("temsrad_arm.yaml", "theta_tip", 1000) +
+                                     "method: optimal\n")
+                      .output_index[0];
   EXPECT_GT(tr.y.col(tip).head(400).cwiseAbs().maxCoeff(), 1e-5);
 }
 
@@ -126,20 +144,18 @@ sample_rate: 500
 )";
   const InversionResult bare = invert(test::request_text(base + "method: optimal\n"));
   test::expect_contains(bare.summary.message, {"near-impulses", "rate_weight"});
-  const InversionResult dae = solved(base + "method: dae\n");
   const double w = 1e-7;
+  const Beside b = beside(base, "dae", "{rate_weight: 1.0e-7}");
+  const InversionResult& opt = b.opt;
   const std::string mine = base + "method: optimal\noptimal: {rate_weight: 1.0e-7}\n";
-  const InversionResult opt = solved(mine);
-  const Mat K = HermiteSimpson(test::request_text(mine), {}).elastic_stiffness();
-  const Trajectory& d = dae.trajectory;
+  const Trajectory& d = b.other.trajectory;
   double rate = 0;  // (1/T_h) ∫ u̇² of dae's input, by differences
   for (Eigen::Index k = 0; k + 1 < d.samples(); ++k) {
     const double h = d.t[k + 1] - d.t[k], r = (d.u(k + 1, 0) - d.u(k, 0)) / h;
     rate += r * r * h;
   }
   rate /= d.t[d.samples() - 1] - d.t[0];
-  const double J_dae = elastic_objective(d, K) + w * rate;
-  const double J_opt = opt.summary.extra.at("objective");
+  const double J_dae = b.J_other + w * rate, J_opt = b.J_opt;
   EXPECT_LE(J_opt, J_dae * (1 + 1e-6)) << "dae " << J_dae << " optimal " << J_opt;
   EXPECT_GT(J_opt, 0.1 * J_dae);
   EXPECT_LE(opt.summary.path_error_max, 1e-9);
@@ -160,27 +176,17 @@ sample_rate: 500
 TEST(Optimal, OnTheOsuLinksWindowItNeedsNoMoreElasticEnergyThanStableInversion) {
   // Seed 003's OSU link (1/16 in aluminium, very flexible): the same comparison. Its least-energy
   // input has near-impulses (3e3 N m where bvp's peaks at 0.6 N m): the summary says so.
-  const std::string base = R"(
-model: ../models/osu_arm.yaml
-output: theta_tip
-path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
-pre_actuation: 0.5
-post_actuation: 0.5
-sample_rate: 500
-)";
-  const InversionResult bvp = solved(base + "method: bvp\n");
-  const std::string mine = base + "method: optimal\n";
-  const InversionResult opt = solved(mine);
-  const Mat K = HermiteSimpson(test::request_text(mine), {}).elastic_stiffness();
-  const double J_bvp = elastic_objective(bvp.trajectory, K);
-  const double J_opt = opt.summary.extra.at("objective");
+  const std::string base = window_request("osu_arm.yaml", "theta_tip", 500);
+  const Beside b = beside(base, "bvp", "");
+  const InversionResult &bvp = b.other, &opt = b.opt;
+  const double J_bvp = b.J_other, J_opt = b.J_opt;
   EXPECT_LE(J_opt, J_bvp * (1 + 1e-6)) << "bvp " << J_bvp << " optimal " << J_opt;
   EXPECT_GT(J_opt, 0.5 * J_bvp);
   EXPECT_LE(opt.summary.path_error_max, 1e-9);
   EXPECT_LE(opt.summary.replay_error_max, 1e-3);  // the impulses, interpolated quadratically
   test::expect_contains(opt.summary.message, {"near-impulses", "rate_weight"});
   // A small rate weight: a smooth input of the same order as bvp's, the replay on the path.
-  const InversionResult smooth = solved(mine + "optimal: {rate_weight: 1.0e-8}\n");
+  const InversionResult smooth = solved(base + "method: optimal\noptimal: {rate_weight: 1.0e-8}\n");
   EXPECT_LT(smooth.summary.peak_inputs[0], 5 * bvp.summary.peak_inputs[0]);
   EXPECT_LE(smooth.summary.replay_error_max, 1e-6);
   EXPECT_EQ(smooth.summary.message.find("near-impulses"), std::string::npos);
@@ -664,6 +670,22 @@ TEST(OptimalEffects, CoulombFrictionIsInvertedAndASaturatedActuatorBecomesABound
   const InversionResult spline = solved(sat_opt + "optimal: {parametrisation: spline}\n");
   EXPECT_LE(spline.summary.peak_inputs[0], 0.11);
   EXPECT_LE(spline.summary.path_error_max, 5e-4 * (1 + 1e-4));
+}
+
+TEST(OptimalSpline, TheMemoryCheckCountsItsSensitivitiesAndConstraintRows) {
+  // 24 001 samples: the transcription's estimate (2.9 GB) fits the 4 GiB budget; 400 coefficients
+  // with three bounded sensors (the sensitivities and SLSQP's dense rows, 0.2 MB per sample) do
+  // not, and the request is refused before anything is allocated.
+  std::string base = std::string(kTip);
+  base.replace(base.find("sample_rate: 500"), 16, "sample_rate: 12000");
+  EXPECT_NO_THROW(test::request_text(base));
+  test::expect_contains(test::error_of([&] {
+                          test::request_text(base +
+                                             "optimal: {parametrisation: spline, "
+                                             "spline_coefficients: 400, sensor_bounds: {eps_base: "
+                                             "1.0e-3, eps_mid: 1.0e-3, w_tip: 0.1}}\n");
+                        }),
+                        {"method optimal", "samples", "sample_rate"});
 }
 
 }  // namespace

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <limits>
 
+#include <yaml-cpp/yaml.h>
+
 #include "problems/errors.hpp"
 #include "problems/path.hpp"
 #include "problems/text.hpp"
@@ -190,7 +192,7 @@ std::vector<MethodOption> OptimalMethod::options() const {
        0,
        K::choice,
        {"transcription", "spline"}},
-      {"spline_coefficients", "", "spline: B-spline coefficients per input", 40, 4, 2000,
+      {"spline_coefficients", "", "spline: B-spline coefficients per input", 40, 4, 400,
        K::integer},
       {"path_tolerance", "",
        "spline with a hard servo constraint: |y - y_d| <= path_tolerance on every sample of the "
@@ -203,7 +205,21 @@ double OptimalMethod::bytes_per_sample(const Request& req) const {
   // and MUMPS' factor of it. Measured (peak RSS less the process's 25 MB): 41 kB per sample for
   // the TEMSRAD link (w = 13), 52 kB for the Spong arm (w = 14); this estimate is 2.7-3x that.
   const double w = 3.0 * req.model->nq() + req.model->nu();
-  return Method::bytes_per_sample(req) + 2 * w * 8.0 * (40 * w + 60);
+  const double transcription = 2 * w * 8.0 * (40 * w + 60);
+  // The spline variant holds, per sample, the sensitivities of q, v, a and the sensors to the
+  // np coefficients (twice: the motion and its linearisation's origin) and NLopt's dense
+  // Jacobian rows of the band and the sensor bounds (SLSQP copies them into its workspace: x3).
+  const YAML::Node& o = req.method_options;  // const: operator[] creates nothing
+  if (o && o.IsMap() && o["parametrisation"] &&
+      o["parametrisation"].as<std::string>() == "spline") {
+    const double nc = o["spline_coefficients"] ? o["spline_coefficients"].as<double>() : 40;
+    const double np = req.model->nu() * (nc - 1);
+    const double rows = 2.0 * static_cast<double>(req.output_index.size()) +
+                        (o["sensor_bounds"] ? 2.0 * o["sensor_bounds"].size() : 0);
+    const double sens = 2 * 8.0 * np * (3.0 * req.model->nq() + req.model->ny());
+    return Method::bytes_per_sample(req) + sens + 3 * 8.0 * np * rows;
+  }
+  return Method::bytes_per_sample(req) + transcription;
 }
 
 InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& opt,

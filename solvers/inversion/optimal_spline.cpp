@@ -95,11 +95,12 @@ class SplineProblem {
     }
     req.path->eval(T, 0, Y);
     y_end_ = Y.col(0);
-    // The path's range sets the band of the hard servo constraint.
+    // The path's range scales the band of the hard servo constraint and the end's output rows.
     double range = 0;
     for (int j = 0; j < ms(); ++j)
       range = std::max(range, Yd_.col(j).maxCoeff() - Yd_.col(j).minCoeff());
-    band_ = s_.path_tolerance > 0 ? s_.path_tolerance : 1e-3 * (range > 0 ? range : 1);
+    y_scale_ = range > 0 ? range : 1;
+    band_ = s_.path_tolerance > 0 ? s_.path_tolerance : 1e-3 * y_scale_;
     basis_.reserve(static_cast<size_t>(N));
     for (Eigen::Index k = 0; k < N; ++k) basis_.push_back(spline_.at(t_[k]));
     static_start(req, t_[0], q0_, u0_);
@@ -132,7 +133,6 @@ class SplineProblem {
   int index(int input, int j) const { return input * (nc_ - 1) + (j - 1); }
   const Vec& static_input() const { return u0_; }
   double band() const { return band_; }
-  const CubicBSpline& spline() const { return spline_; }
 
   /// The rigid inverse's input fitted by the splines (least squares on the samples, the first
   /// coefficients fixed): the start.
@@ -383,10 +383,6 @@ class SplineProblem {
         v_scale_[i] = E > 0 && mi > 0 ? std::sqrt(2 * E / mi) : 1;
         a_scale_[i] = F > 0 && mi > 0 ? F / mi : 1;
       }
-      double range = 0;
-      for (int j = 0; j < ms(); ++j)
-        range = std::max(range, Yd_.col(j).maxCoeff() - Yd_.col(j).minCoeff());
-      y_scale_ = range > 0 ? range : 1;
     }
     int row = 0;
     auto put = [&](double value, const Vec& g) {
@@ -461,6 +457,26 @@ class SplineProblem {
   long simulations_ = 0;
 };
 
+/// What NLopt's callbacks reach: the problem, where an exception goes, the objective's scale.
+struct Data {
+  SplineProblem* P;
+  std::exception_ptr* error;
+  double scale;
+};
+
+/// NLopt's vector-constraint callback for the rows F of the problem (inequalities, equalities);
+/// an exception is kept and stops NLopt.
+template <void (SplineProblem::*F)(const double*, double*, double*)>
+void rows(unsigned, double* r, unsigned, const double* x, double* g, void* data) {
+  auto* dd = static_cast<Data*>(data);
+  try {
+    (dd->P->*F)(x, r, g);
+  } catch (...) {
+    *dd->error = std::current_exception();
+    throw nlopt::forced_stop();
+  }
+}
+
 }  // namespace
 
 InversionResult solve_spline(const Request& req, const SplineSettings& s, GridDriver& grid,
@@ -489,11 +505,7 @@ InversionResult solve_spline(const Request& req, const SplineSettings& s, GridDr
   }
   // Exceptions (cancellation, a failed simulation) stop NLopt and are rethrown after it.
   std::exception_ptr error;
-  struct Data {
-    SplineProblem* P;
-    std::exception_ptr* error;
-    double scale;
-  } d{&P, &error, 1.0};
+  Data d{&P, &error, 1.0};
   std::vector<double> p = P.rigid_fit();
   for (unsigned j = 0; j < np; ++j) p[j] = std::clamp(p[j], lo[j], hi[j]);
   // The objective scaled to 1 at the start (SLSQP's first step is the scaled gradient's).
@@ -516,31 +528,12 @@ InversionResult solve_spline(const Request& req, const SplineSettings& s, GridDr
       },
       &d);
   const int ni = P.inequalities(), ne = P.equalities();
-  nlopt::mfunc inequalities = [](unsigned, double* r, unsigned, const double* x, double* g,
-                                 void* data) {
-    auto* dd = static_cast<Data*>(data);
-    try {
-      dd->P->inequality_values(x, r, g);
-    } catch (...) {
-      *dd->error = std::current_exception();
-      throw nlopt::forced_stop();
-    }
-  };
-  nlopt::mfunc equalities = [](unsigned, double* r, unsigned, const double* x, double* g,
-                               void* data) {
-    auto* dd = static_cast<Data*>(data);
-    try {
-      dd->P->equality_values(x, r, g);
-    } catch (...) {
-      *dd->error = std::current_exception();
-      throw nlopt::forced_stop();
-    }
-  };
   if (ni > 0)
-    o.add_inequality_mconstraint(inequalities, &d,
+    o.add_inequality_mconstraint(rows<&SplineProblem::inequality_values>, &d,
                                  std::vector<double>(static_cast<size_t>(ni), 1e-8));
   if (ne > 0)
-    o.add_equality_mconstraint(equalities, &d, std::vector<double>(static_cast<size_t>(ne), 1e-8));
+    o.add_equality_mconstraint(rows<&SplineProblem::equality_values>, &d,
+                               std::vector<double>(static_cast<size_t>(ne), 1e-8));
   // At s.tol SLSQP stopped on short steps 0.3 % above a linear model's minimum; a nonlinear
   // model's passes are approximations, refined by the next linearisation.
   o.set_ftol_rel(P.linear() ? 1e-3 * s.tol : s.tol);
@@ -552,7 +545,7 @@ InversionResult solve_spline(const Request& req, const SplineSettings& s, GridDr
   // integration error); its optimum simulated; where that breaks a constraint the linearised
   // one met, or (nonlinear models) the objective still moves, linearised again there.
   const int max_passes = P.linear() ? 3 : 12;
-  double J_last = std::numeric_limits<double>::quiet_NaN();
+  double J_last = std::numeric_limits<double>::quiet_NaN();  // the simulated optimum's J
   double worst_in = 0, worst_eq = 0;
   int evaluations = 0;
   for (int pass = 1;; ++pass) {
@@ -605,8 +598,7 @@ InversionResult solve_spline(const Request& req, const SplineSettings& s, GridDr
     if ((feasible && settled) || !P.affine() || pass == max_passes) break;
     P.relinearise();
   }
-  const double J = P.objective(p.data(), nullptr);
-  sum.extra["objective"] = J;
+  sum.extra["objective"] = J_last;
   sum.extra["simulations"] = static_cast<double>(P.simulations());
   sum.extra["constraint_violation"] = std::max(worst_in, worst_eq);
   sum.extra["simulation_steps"] = static_cast<double>(P.simulation().steps);

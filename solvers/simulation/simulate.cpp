@@ -204,8 +204,9 @@ SimulationResult run(const Model& model, const InputFunction& input, const Vec& 
         for (int i = 0; i < n; ++i) d[n + i] = da0(i, j);
         out->da[0].col(j) = da0.col(j);
       }
-      IDASensInit(mem, np, IDA_STAGGERED, sensitivity_cb, sv->s, sv->ds);
-      IDASensEEtolerances(mem);
+      if (IDASensInit(mem, np, IDA_STAGGERED, sensitivity_cb, sv->s, sv->ds) != IDA_SUCCESS ||
+          IDASensEEtolerances(mem) != IDA_SUCCESS)
+        throw std::runtime_error("simulate_sensitivities: IDAS refused the sensitivity setup");
       IDASetSensErrCon(mem, SUNTRUE);  // without: 1e-3 errors in a stiff mode's sensitivity
     }
     IDASetMaxNumSteps(mem, opt.max_steps);
