@@ -43,6 +43,21 @@ double elastic_objective(const Trajectory& tr, const Mat& K) {
   return J / (tr.t[N - 1] - tr.t[0]);
 }
 
+/// (1/T_h) Σ_i W_i ∫ u̇_i² dt by differences of the samples: the smoothing's term of optimal's
+/// objective (weights from its summary, `smoothing_weight_<input>`) for any method's trajectory.
+double rate_cost(const Trajectory& tr, const InversionResult& opt, const Model& M) {
+  double J = 0;
+  for (int i = 0; i < M.nu(); ++i) {
+    const auto w = opt.summary.extra.find("smoothing_weight_" + M.inputs()[i]);
+    if (w == opt.summary.extra.end()) continue;
+    for (Eigen::Index k = 0; k + 1 < tr.samples(); ++k) {
+      const double h = tr.t[k + 1] - tr.t[k], r = (tr.u(k + 1, i) - tr.u(k, i)) / h;
+      J += w->second * r * r * h;
+    }
+  }
+  return J / (tr.t[tr.samples() - 1] - tr.t[0]);
+}
+
 const char* kHub = R"(
 model: ../models/temsrad_arm.yaml
 output: theta_hub
@@ -83,11 +98,12 @@ std::string window_request(const std::string& model, const std::string& output, 
 }
 
 /// optimal (with `options`, YAML flow map or "") beside another method on the same request: both
-/// solved, and the elastic energy of the other's trajectory in optimal's objective.
+/// solved, and the other's trajectory in optimal's objective: its elastic energy, and that plus
+/// the smoothing's rate term (J_other_total).
 struct Beside {
   InversionResult other, opt;
   Mat K;
-  double J_other = 0, J_opt = 0;
+  double J_other = 0, J_other_total = 0, J_opt = 0;
 };
 Beside beside(const std::string& base, const std::string& other, const std::string& options) {
   Beside b;
@@ -95,8 +111,10 @@ Beside beside(const std::string& base, const std::string& other, const std::stri
   const std::string mine =
       base + "method: optimal\n" + (options.empty() ? "" : "optimal: " + options + "\n");
   b.opt = solved(mine);
-  b.K = HermiteSimpson(test::request_text(mine), {}).elastic_stiffness();
+  const Request req = test::request_text(mine);
+  b.K = HermiteSimpson(req, {}).elastic_stiffness();
   b.J_other = elastic_objective(b.other.trajectory, b.K);
+  b.J_other_total = b.J_other + rate_cost(b.other.trajectory, b.opt, *req.model);
   b.J_opt = b.opt.summary.extra.at("objective");
   return b;
 }
@@ -104,14 +122,23 @@ Beside beside(const std::string& base, const std::string& other, const std::stri
 TEST(Optimal, OnThePathWindowItNeedsNoMoreElasticEnergyThanStableInversion) {
   // The TEMSRAD tip (non-minimum phase). bvp's solution meets the servo constraint on the
   // window and is at rest at both ends up to its exponentially small truncation: it is
-  // feasible for optimal, whose elastic energy can only be lower.
-  const Beside b =
-      beside(window_request("temsrad_arm.yaml", "theta_tip", 1000), "bvp", "{tol: 1e-10}");
+  // feasible for optimal, whose objective (elastic energy and the smoothing's rate term) can
+  // only be lower, and so is the bare least energy's (smoothing: 0). The smoothing costs the
+  // elastic energy 2e-4 of itself here.
+  const std::string base = window_request("temsrad_arm.yaml", "theta_tip", 1000);
+  const Beside b = beside(base, "bvp", "{tol: 1e-10}");
   const InversionResult& opt = b.opt;
-  const double J_bvp = b.J_other, J_opt = b.J_opt;
-  EXPECT_NEAR(elastic_objective(opt.trajectory, b.K), J_opt, 1e-6 * J_opt);
+  const double J_bvp = b.J_other_total, J_opt = b.J_opt;
+  const double J_elastic = elastic_objective(opt.trajectory, b.K);
+  EXPECT_NEAR(
+      J_elastic + rate_cost(opt.trajectory, opt, *test::request_text(base + "method: bvp\n").model),
+      J_opt, 1e-6 * J_opt);
   EXPECT_LE(J_opt, J_bvp * (1 + 1e-6)) << "bvp " << J_bvp << " optimal " << J_opt;
   EXPECT_GT(J_opt, 0.5 * J_bvp);  // the same order: both are the physical optimum's neighbours
+  EXPECT_LE(J_elastic, b.J_other * (1 + 1e-3));
+  const Beside bare = beside(base, "bvp", "{tol: 1e-10, smoothing: 0}");
+  EXPECT_LE(bare.J_opt, bare.J_other * (1 + 1e-6));
+  EXPECT_EQ(bare.J_other_total, bare.J_other);  // no smoothing weight reported
   // The path holds on the window, the replay follows it, and the arm rests at both ends.
   EXPECT_LE(opt.summary.path_error_max, 1e-9);
   // 1e-7 .. 3e-6 rad (of 0.5) depending on how far Ipopt converges: the replay interpolates the
@@ -125,16 +152,16 @@ TEST(Optimal, OnThePathWindowItNeedsNoMoreElasticEnergyThanStableInversion) {
   const int tip = test::request_text(window_request("temsrad_arm.yaml", "theta_tip", 1000) +
                                      "method: optimal\n")
                       .output_index[0];
-  EXPECT_GT(tr.y.col(tip).head(400).cwiseAbs().maxCoeff(), 1e-5);
+  EXPECT_GT(tr.y.col(tip).head(400).cwiseAbs().maxCoeff(), 1e-6);
 }
 
 TEST(Optimal, OnAMinimumPhaseWindowItNeedsNoMoreEnergyThanDae) {
   // The TEMSRAD hub (minimum phase) on its window with rest at the end: dae's inverse holds the
   // path from rest and rings out to rest by the horizon's end (up to its damped internal
   // dynamics), so it is feasible up to that and optimal's objective can only be lower. With the
-  // elastic energy alone the free output after the window lets the input grow near-impulses of
-  // 1e5 N m whose replay fails, which the summary names; a small rate weight makes it well posed
-  // (the comparison is then with dae's energy plus dae's rate term).
+  // elastic energy alone (smoothing: 0) the free output after the window lets the input grow
+  // near-impulses of 1e5 N m whose replay fails, which the summary names; the default smoothing
+  // makes it well posed (the comparison is then with dae's energy plus dae's smoothing term).
   const std::string base = R"(
 model: ../models/temsrad_arm.yaml
 output: theta_hub
@@ -142,20 +169,14 @@ path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
 post_actuation: 1.0
 sample_rate: 500
 )";
-  const InversionResult bare = invert(test::request_text(base + "method: optimal\n"));
-  test::expect_contains(bare.summary.message, {"near-impulses", "rate_weight"});
-  const double w = 1e-7;
-  const Beside b = beside(base, "dae", "{rate_weight: 1.0e-7}");
+  const InversionResult bare =
+      invert(test::request_text(base + "method: optimal\noptimal: {smoothing: 0}\n"));
+  test::expect_contains(bare.summary.message, {"near-impulses", "smoothing", "rate_weight"});
+  const Beside b = beside(base, "dae", "");
   const InversionResult& opt = b.opt;
-  const std::string mine = base + "method: optimal\noptimal: {rate_weight: 1.0e-7}\n";
-  const Trajectory& d = b.other.trajectory;
-  double rate = 0;  // (1/T_h) ∫ u̇² of dae's input, by differences
-  for (Eigen::Index k = 0; k + 1 < d.samples(); ++k) {
-    const double h = d.t[k + 1] - d.t[k], r = (d.u(k + 1, 0) - d.u(k, 0)) / h;
-    rate += r * r * h;
-  }
-  rate /= d.t[d.samples() - 1] - d.t[0];
-  const double J_dae = b.J_other + w * rate, J_opt = b.J_opt;
+  const std::string mine = base + "method: optimal\n";
+  EXPECT_EQ(opt.summary.message.find("near-impulses"), std::string::npos);
+  const double J_dae = b.J_other_total, J_opt = b.J_opt;
   EXPECT_LE(J_opt, J_dae * (1 + 1e-6)) << "dae " << J_dae << " optimal " << J_opt;
   EXPECT_GT(J_opt, 0.1 * J_dae);
   EXPECT_LE(opt.summary.path_error_max, 1e-9);
@@ -174,22 +195,25 @@ sample_rate: 500
 }
 
 TEST(Optimal, OnTheOsuLinksWindowItNeedsNoMoreElasticEnergyThanStableInversion) {
-  // Seed 003's OSU link (1/16 in aluminium, very flexible): the same comparison. Its least-energy
-  // input has near-impulses (3e3 N m where bvp's peaks at 0.6 N m): the summary says so.
+  // Seed 003's OSU link (1/16 in aluminium, very flexible): the same comparison. Its bare
+  // least-energy input (smoothing: 0) has near-impulses (3e3 N m where bvp's peaks at 0.6 N m):
+  // the summary says so. With the default smoothing the input is smooth, of bvp's order, and the
+  // replay stays on the path.
   const std::string base = window_request("osu_arm.yaml", "theta_tip", 500);
+  const Beside bare = beside(base, "bvp", "{smoothing: 0}");
+  EXPECT_LE(bare.J_opt, bare.J_other * (1 + 1e-6))
+      << "bvp " << bare.J_other << " optimal " << bare.J_opt;
+  EXPECT_LE(bare.opt.summary.replay_error_max, 1e-3);  // the impulses, interpolated quadratically
+  test::expect_contains(bare.opt.summary.message, {"near-impulses", "smoothing"});
   const Beside b = beside(base, "bvp", "");
   const InversionResult &bvp = b.other, &opt = b.opt;
-  const double J_bvp = b.J_other, J_opt = b.J_opt;
+  const double J_bvp = b.J_other_total, J_opt = b.J_opt;
   EXPECT_LE(J_opt, J_bvp * (1 + 1e-6)) << "bvp " << J_bvp << " optimal " << J_opt;
   EXPECT_GT(J_opt, 0.5 * J_bvp);
   EXPECT_LE(opt.summary.path_error_max, 1e-9);
-  EXPECT_LE(opt.summary.replay_error_max, 1e-3);  // the impulses, interpolated quadratically
-  test::expect_contains(opt.summary.message, {"near-impulses", "rate_weight"});
-  // A small rate weight: a smooth input of the same order as bvp's, the replay on the path.
-  const InversionResult smooth = solved(base + "method: optimal\noptimal: {rate_weight: 1.0e-8}\n");
-  EXPECT_LT(smooth.summary.peak_inputs[0], 5 * bvp.summary.peak_inputs[0]);
-  EXPECT_LE(smooth.summary.replay_error_max, 1e-6);
-  EXPECT_EQ(smooth.summary.message.find("near-impulses"), std::string::npos);
+  EXPECT_LT(opt.summary.peak_inputs[0], 5 * bvp.summary.peak_inputs[0]);
+  EXPECT_LE(opt.summary.replay_error_max, 1e-6);
+  EXPECT_EQ(opt.summary.message.find("near-impulses"), std::string::npos);
 }
 
 TEST(Optimal, InvertsTheNonlinearFlexibleTwoLinkTipOnItsWindow) {
@@ -210,9 +234,12 @@ sample_rate: 500
   EXPECT_LE(opt.summary.replay_error_max, 1e-8);
   const Request req = test::request_text(base + horizon + "method: optimal\n");
   const Mat K = HermiteSimpson(req, {}).elastic_stiffness();
-  // With the limited-memory Hessian Ipopt stops within 1e-4 of the minimum (here 1e-6 above
-  // bvp's energy, at its tolerance).
-  EXPECT_LE(opt.summary.extra.at("objective"), elastic_objective(bvp.trajectory, K) * (1 + 1e-4));
+  // With the limited-memory Hessian Ipopt stops within 1e-4 of the minimum (here 2e-5 above
+  // bvp's objective, at its tolerance); both in the same quadrature (Simpson on the samples).
+  auto J = [&](const InversionResult& r) {
+    return elastic_objective(r.trajectory, K) + rate_cost(r.trajectory, opt, *req.model);
+  };
+  EXPECT_LE(J(opt), J(bvp) * (1 + 1e-4)) << "bvp " << J(bvp) << " optimal " << J(opt);
   test::expect_contains(
       test::inversion_error<InfeasibleError>(test::request_text(base + "method: optimal\n")),
       {"method optimal", "no pre_actuation or no post_actuation"});
@@ -255,15 +282,18 @@ double column_peak(const Trajectory& tr, const std::string& column) {
 }
 
 TEST(Optimal, AnInputBoundHoldsAndBelowWhatThePathNeedsAHardServoIsInfeasible) {
-  // Without a bound the least-energy input peaks at 3.1 N m (a near-impulse just before the
-  // window; Ipopt reaches it at tol 1e-8, at the default 1e-6 it stops 5e-8 above, smooth). |tau|
-  // <= 0.15 still allows the path on its window: the bound holds to 1e-9 and the path is met. |tau|
+  // Without a bound the bare least-energy input (smoothing: 0) has a near-impulse just before the
+  // window (0.2-3 N m, depending on the KKT solves' rounding: the bare problem is nearly
+  // indifferent to it); |tau| <= 0.15 still allows the path on its window: the
+  // bound holds to 1e-9 and the path is met. (The default smoothing's input peaks at 0.115 N m, and
+  // the path needs about that: 0.112 is refused.) |tau|
   // <= 0.05 does not: the hard servo constraint is refused naming the bound and how far the nearest
   // motion within it leaves the path; a soft one returns that motion, its path error reported, the
   // bound holding.
-  const InversionResult free = solved(std::string(kTip) + "optimal: {tol: 1.0e-8}\n");
-  ASSERT_GT(free.summary.peak_inputs[0], 1.0);
-  const InversionResult feasible = solved(std::string(kTip) + "optimal: {input_bound: 0.15}\n");
+  const InversionResult free = solved(std::string(kTip) + "optimal: {tol: 1.0e-8, smoothing: 0}\n");
+  ASSERT_GT(free.summary.peak_inputs[0], 0.2);
+  const InversionResult feasible =
+      solved(std::string(kTip) + "optimal: {input_bound: 0.15, smoothing: 0}\n");
   EXPECT_LE(free.summary.peak_inputs[0], 4.0);
   EXPECT_LE(feasible.summary.peak_inputs[0], 0.15 + 1e-9);
   EXPECT_LE(feasible.summary.path_error_max, 1e-8);
@@ -303,10 +333,11 @@ TEST(Optimal, AStrainBoundHoldsAndChangesTheSolution) {
 }
 
 TEST(Optimal, InputRateBoundsAndWeightsSmoothTheInput) {
-  // The least elastic energy alone has near-impulses (rates of 1e3 N m/s); an input-rate bound
-  // holds (to the constraint tolerance, 1e-8 of it) with the path still met, and a small weight
-  // on ∫ u̇² gives a smooth input whose replay follows the path to 1e-9. A weight on the
-  // residual vibration after the path lowers the tip's deviation from its end there.
+  // The least elastic energy alone (smoothing: 0) has near-impulses (rates of 1e2-1e3 N m/s); an
+  // input-rate bound holds (to the constraint tolerance, 1e-8 of it) with the path still met, and
+  // the default smoothing's weight on ∫ u̇² gives a smooth input whose replay follows the path to
+  // 1e-9; a rate weight on top smooths it further. A weight on the residual vibration after the
+  // path lowers the tip's deviation from its end there.
   auto max_rate = [](const Trajectory& tr) {
     double r = 0;
     for (Eigen::Index k = 0; k + 1 < tr.samples(); ++k)
@@ -321,18 +352,46 @@ TEST(Optimal, InputRateBoundsAndWeightsSmoothTheInput) {
       if (tr.t[k] > 1.0) d = std::max(d, std::abs(tr.table()(k, c) - 0.5));
     return d;
   };
-  const InversionResult free = solved(std::string(kTip) + "optimal: {tol: 1.0e-8}\n");
-  EXPECT_GT(max_rate(free.trajectory), 200);
-  const InversionResult bounded = solved(std::string(kTip) + "optimal: {input_rate_bound: 20}\n");
+  const InversionResult free = solved(std::string(kTip) + "optimal: {tol: 1.0e-8, smoothing: 0}\n");
+  EXPECT_GT(max_rate(free.trajectory), 50);
+  const InversionResult bounded =
+      solved(std::string(kTip) + "optimal: {input_rate_bound: 20, smoothing: 0}\n");
   EXPECT_LE(max_rate(bounded.trajectory), 20 * (1 + 1e-8));
   EXPECT_LE(bounded.summary.path_error_max, 1e-8);
-  const InversionResult smooth = solved(std::string(kTip) + "optimal: {rate_weight: 1e-6}\n");
+  const InversionResult smooth = solved(std::string(kTip) + "optimal: {}\n");
   EXPECT_LT(max_rate(smooth.trajectory), 5);
   EXPECT_LE(smooth.summary.replay_error_max, 1e-9);
-  const InversionResult still =
-      solved(std::string(kTip) + "optimal: {rate_weight: 1e-6, vibration_weight: 100}\n");
+  const InversionResult smoother = solved(std::string(kTip) + "optimal: {rate_weight: 1e-5}\n");
+  EXPECT_LT(max_rate(smoother.trajectory), max_rate(smooth.trajectory));
+  const InversionResult still = solved(std::string(kTip) + "optimal: {vibration_weight: 100}\n");
   EXPECT_LT(post_deviation(still.trajectory, "theta_tip"),
             0.5 * post_deviation(smooth.trajectory, "theta_tip"));
+}
+
+TEST(Optimal, TheSmoothingWeightIsTheCompliantModesClosedForm) {
+  // Two masses m1 (driven by F) and m2 joined by a spring k: F accelerates both, a = F/(m1+m2),
+  // and the spring carries m2 a, so a slow F holds the elastic energy ½ C F² with C = m2² / (k
+  // (m1+m2)²); the one elastic mode has ω² = k (m1+m2) / (m1 m2). The smoothing's weight is
+  // s C / (2 ω²) = s m1 m2³ / (2 k² (m1+m2)³), at any rest position and input.
+  const auto M = load_model_text(
+      "name: two\ntype: spring_chain\nmasses: [2.0, 3.0]\nsprings: [50.0]\ninputs: [F]\n",
+      "two.yaml");
+  const Mat K = elastic_stiffness_of(*M, "two.yaml");
+  const double m1 = 2, m2 = 3, k = 50;
+  const double W = m1 * m2 * m2 * m2 / (2 * k * k * std::pow(m1 + m2, 3));
+  for (double s : {1.0, 4.0}) {
+    const std::vector<double> w =
+        smoothing_weights(*M, K, 0.3, Vec::Constant(2, 0.7), Vec::Zero(1), s);
+    ASSERT_EQ(w.size(), 1u);
+    EXPECT_NEAR(w[0], s * W, 1e-12 * W);
+  }
+  EXPECT_TRUE(smoothing_weights(*M, K, 0, Vec::Zero(2), Vec::Zero(1), 0).empty());
+  // A single mass has no elastic mode: nothing to smooth against.
+  const auto one =
+      load_model_text("name: one\ntype: spring_chain\nmasses: [2.0]\ninputs: [F]\n", "one.yaml");
+  EXPECT_TRUE(smoothing_weights(*one, elastic_stiffness_of(*one, "one.yaml"), 0, Vec::Zero(1),
+                                Vec::Zero(1), 1)
+                  .empty());
 }
 
 TEST(Optimal, HermiteSimpsonConvergesAtFourthOrder) {
@@ -542,8 +601,10 @@ TEST(OptimalSpline, TracksTheTipWithinItsBandAtTheTranscriptionsEnergy) {
   // the band (1e-3 of its 0.5 rad) on the window, in the replay too, at rest at both ends, with
   // the transcription's elastic energy to within a few percent (lower: the band is a freedom the
   // exact path does not have) and a smooth input where the transcription's has near-impulses.
-  const std::string spline = std::string(kTip) + "optimal: {parametrisation: spline";
-  const InversionResult hs = solved(std::string(kTip) + "optimal: {tol: 1.0e-8}\n");
+  // Both on the bare least energy (smoothing: 0), the objective the spline's smoothness is
+  // compared on.
+  const std::string spline = std::string(kTip) + "optimal: {parametrisation: spline, smoothing: 0";
+  const InversionResult hs = solved(std::string(kTip) + "optimal: {tol: 1.0e-8, smoothing: 0}\n");
   const InversionResult sp = solved(spline + "}\n");
   const double band = 5e-4;
   EXPECT_LE(sp.summary.path_error_max, band * (1 + 1e-4));
@@ -556,7 +617,7 @@ TEST(OptimalSpline, TracksTheTipWithinItsBandAtTheTranscriptionsEnergy) {
   EXPECT_LE(J, J_hs);
   EXPECT_GE(J, 0.95 * J_hs);
   EXPECT_LT(sp.summary.peak_inputs[0], 0.2);
-  EXPECT_GT(hs.summary.peak_inputs[0], 1.0);
+  EXPECT_GT(hs.summary.peak_inputs[0], 1.5 * sp.summary.peak_inputs[0]);
   const Trajectory& tr = sp.trajectory;
   const double v_peak = tr.v.col(0).cwiseAbs().maxCoeff();
   EXPECT_LE(tr.v.row(0).cwiseAbs().maxCoeff(), 1e-12);

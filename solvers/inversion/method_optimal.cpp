@@ -38,6 +38,17 @@ Mat rigid_start(const Request& req, const HermiteSimpson& nlp) {
   return rows;
 }
 
+/// The smoothing's per-input rate weights (`smoothing` = f), the model linearised at the rigid
+/// inverse's start (at rest at the path's start).
+std::vector<double> smoothing_of(const Request& req, double f) {
+  if (f <= 0) return {};
+  RigidInverse inv(req.model, req.output_index, req.path);
+  const RigidPoint r = inv.at(req.t_start(), inv.rigid().initial_q());
+  const Model& M = *req.model;
+  return smoothing_weights(M, elastic_stiffness_of(M, req.origin), req.t_start(),
+                           inv.rigid().embedding() * r.q_r, r.u, f);
+}
+
 /// The servo constraint softened for the feasibility check of bounded requests, and the path
 /// error (relative to path_scale) above which the hard constraint is taken to be infeasible.
 /// Where a bound allows the path, the soft solution leaves it by ~1e-8 of its range (TEMSRAD
@@ -170,6 +181,11 @@ std::vector<MethodOption> OptimalMethod::options() const {
        0, 0, 0, K::sensor_bounds},
       {"effort_weight", "", "weight w_u of the input effort w_u (1/T) ∫ |u|² dt", 0, 0, inf},
       {"rate_weight", "", "weight w_r of the input rate w_r (1/T) ∫ |du/dt|² dt", 0, 0, inf},
+      {"smoothing", "",
+       "the least energy's smoothing: a rate term that costs an input oscillating at w "
+       "smoothing (w/w_c)² of its elastic energy, w_c the model's highest mode (0: none; the bare "
+       "least energy then has near-impulses outside the path window)",
+       1, 0, 1e6},
       {"vibration_weight", "",
        "weight w_v of the residual vibration after the path, w_v (1/T) ∫_T^end |y - y_d(T)|² dt", 0,
        0, inf},
@@ -237,6 +253,9 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
     s.saturation.push_back(std::isfinite(l) ? l * (1 - 1e-7) : l);
   s.effort_weight = opt.number("effort_weight");
   s.rate_weight = opt.number("rate_weight");
+  s.smoothing = smoothing_of(req, opt.number("smoothing"));
+  for (size_t i = 0; i < s.smoothing.size(); ++i)
+    grid.summary().extra["smoothing_weight_" + req.model->inputs()[i]] = s.smoothing[i];
   s.vibration_weight = opt.number("vibration_weight");
   s.input_rate_bound = opt.number("input_rate_bound");
   s.exact_hessian = opt.flag("exact_hessian");
@@ -385,11 +404,12 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   double peak = 0;
   for (int p = 0; p < nlp.points(); ++p)
     peak = std::max(peak, point(p, 3 * n, m).cwiseAbs().maxCoeff());
-  if (rigid_peak > 0 && peak > 10 * rigid_peak && s.rate_weight == 0 && !unique)
+  if (rigid_peak > 0 && peak > 10 * rigid_peak && !s.has_rate() && !unique)
     sum.message += std::string(sum.message.empty() ? "" : "; ") + "the input peaks at " +
                    num_text(peak) + ", " + num_text(std::round(peak / rigid_peak)) +
-                   "x the rigid inverse's: near-impulses of the least elastic energy (a small "
-                   "optimal.rate_weight smooths them: docs/requests.md)";
+                   "x the rigid inverse's: near-impulses of the least elastic energy (the "
+                   "default optimal.smoothing, or a small optimal.rate_weight, smooths them: "
+                   "docs/requests.md)";
   return grid.finish(control, replay);
 }
 

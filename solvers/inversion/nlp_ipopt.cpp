@@ -285,10 +285,12 @@ NlpResult solve_nlp(const SparseNlp& nlp, const NlpOptions& opt) {
     o.SetNumericValue("mu_init", 1e-4 * nlp.objective_scaling());
     o.SetStringValue("bound_mult_init_method", "mu-based");
   }
-  if (bounded_rows) {
+  if (bounded_rows || nlp.is_qp()) {
     // MUMPS' threshold pivoting 100x stricter than Ipopt's 1e-6: less strict, its factors of
     // KKT matrices with slacks were inaccurate enough that Ipopt regularised every iteration
-    // (TEMSRAD tip, soft servo, |eps_base| <= 3e-4: > 100 iterations; now 17, each ~1.6x).
+    // (TEMSRAD tip, soft servo, |eps_base| <= 3e-4: > 100 iterations; now 17, each ~1.6x), and
+    // on equality-constrained QPs its inertia was off often enough that a regularised first
+    // step needed 1-6 more (OSU tip: 4 iterations at 1e-6, 1 at 1e-4).
     o.SetNumericValue("mumps_pivtol", 1e-4);
   }
   if (nlp.is_qp() && !bounded_rows && !bounded_vars) {

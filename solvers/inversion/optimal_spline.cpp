@@ -252,7 +252,7 @@ class SplineProblem {
       const Vec Kq = K_ * q;
       J += c * 0.5 * q.dot(Kq);
       g += c * sim_.dq[kk].transpose() * Kq;
-      if (b.effort_weight > 0 || b.rate_weight > 0) {
+      if (b.effort_weight > 0 || b.has_rate()) {
         const CubicBSpline::Local& L = basis_[kk];
         du.setZero(), dr.setZero();
         Vec u = Vec::Zero(m_), ur = Vec::Zero(m_);
@@ -266,8 +266,10 @@ class SplineProblem {
               dr(i, index(i, j)) = L.rate[static_cast<size_t>(r)];
             }
           }
-        J += c * (b.effort_weight * u.squaredNorm() + b.rate_weight * ur.squaredNorm());
-        g += c * 2 * (b.effort_weight * du.transpose() * u + b.rate_weight * dr.transpose() * ur);
+        Vec wr(m_);
+        for (int i = 0; i < m_; ++i) wr[i] = b.rate_of(i) * ur[i];
+        J += c * (b.effort_weight * u.squaredNorm() + ur.dot(wr));
+        g += c * 2 * (b.effort_weight * du.transpose() * u + dr.transpose() * wr);
       }
       double wy = 0;
       Vec target;

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <random>
 
+#include <Eigen/Eigenvalues>
+
 #include "problems/errors.hpp"
 #include "problems/path.hpp"
 #include "problems/text.hpp"
@@ -43,6 +45,34 @@ Mat elastic_stiffness_of(const Model& M, const std::string& origin) {
                        num_text(e2) + ")");
   }
   return K;
+}
+
+std::vector<double> smoothing_weights(const Model& M, const Mat& K_e, double t0, const Vec& q0,
+                                      const Vec& u0, double s) {
+  const int n = M.nq(), m = M.nu();
+  if (s <= 0 || K_e.cwiseAbs().maxCoeff() == 0) return {};
+  Mat K, D, A, B;
+  M.residual_jacobians(t0, q0, Vec::Zero(n), Vec::Zero(n), u0, &K, &D, &A, &B);
+  const Mat Ks = 0.5 * (K + K.transpose()), Ms = 0.5 * (A + A.transpose());
+  Eigen::GeneralizedSelfAdjointEigenSolver<Mat> ges(Ks, Ms);
+  if (ges.info() != Eigen::Success) return {};
+  const Vec& w2 = ges.eigenvalues();
+  const double top = w2.cwiseAbs().maxCoeff();
+  Mat C = Mat::Zero(m, m);
+  double wc2 = 0;
+  for (int k = 0; k < n; ++k) {
+    if (!(w2[k] > 1e-9 * top)) continue;  // rigid-body (and unstable) modes hold no static energy
+    const Vec phi = ges.eigenvectors().col(k);
+    const double e = phi.dot(K_e * phi);
+    if (!(e > 1e-6 * w2[k])) continue;  // not elastic (a pendulum mode under gravity)
+    const Vec b = B.transpose() * phi;  // ∂r/∂u = −B: the sign squares away
+    C += e / (w2[k] * w2[k]) * b * b.transpose();
+    wc2 = std::max(wc2, w2[k]);
+  }
+  if (wc2 == 0 || C.diagonal().maxCoeff() <= 0) return {};
+  std::vector<double> W(static_cast<size_t>(m));
+  for (int i = 0; i < m; ++i) W[static_cast<size_t>(i)] = s * C(i, i) / (2 * wc2);
+  return W;
 }
 
 bool outputs_linear(const Model& M, const std::vector<int>& sel) {
@@ -190,7 +220,7 @@ double HermiteSimpson::objective_scaling() const {
   hessian_values(Vec::Zero(variables()), 1.0, Vec::Zero(constraints()), v.data());
   double h = 0;
   for (double e : v) h = std::max(h, std::abs(e));
-  return h > 0 ? 1e12 / h : 1;
+  return h > 0 ? 1e6 / h : 1;
 }
 
 bool HermiteSimpson::has_inequalities() const { return s_.inputs_bounded() || ineq_rows_ > 0; }
@@ -307,14 +337,14 @@ double HermiteSimpson::objective(const Vec& x) const {
   if (s_.effort_weight > 0)
     for (int p = 0; p < P_; ++p)
       J += s_.effort_weight * weight(p) * x.segment(at(p) + 3 * n_, m_).squaredNorm() / horizon_;
-  if (s_.rate_weight > 0) {
+  if (s_.has_rate()) {
     const auto Q = rate_quadratic();
     for (int k = 0; k < (P_ - 1) / 2; ++k)
       for (int i = 0; i < m_; ++i) {
         const double c[3] = {x[at(2 * k) + 3 * n_ + i], x[at(2 * k + 1) + 3 * n_ + i],
                              x[at(2 * k + 2) + 3 * n_ + i]};
         for (int a = 0; a < 3; ++a)
-          for (int b = 0; b < 3; ++b) J += s_.rate_weight / horizon_ * c[a] * Q[a][b] * c[b];
+          for (int b = 0; b < 3; ++b) J += s_.rate_of(i) / horizon_ * c[a] * Q[a][b] * c[b];
       }
   }
   return J;
@@ -329,7 +359,7 @@ void HermiteSimpson::gradient(const Vec& x, Vec& g) const {
     g.segment(at(tp.point), 3 * n_) +=
         2 * tp.weight * weight(tp.point) / horizon_ * (Jy.transpose() * e);
   }
-  if (s_.rate_weight > 0) {
+  if (s_.has_rate()) {
     const auto Q = rate_quadratic();
     for (int k = 0; k < (P_ - 1) / 2; ++k)
       for (int i = 0; i < m_; ++i) {
@@ -337,7 +367,7 @@ void HermiteSimpson::gradient(const Vec& x, Vec& g) const {
                             at(2 * k + 2) + 3 * n_ + i};
         for (int a = 0; a < 3; ++a)
           for (int b = 0; b < 3; ++b)
-            g[col[a]] += 2 * s_.rate_weight / horizon_ * Q[a][b] * x[col[b]];
+            g[col[a]] += 2 * s_.rate_of(i) / horizon_ * Q[a][b] * x[col[b]];
       }
   }
   for (int p = 0; p < P_; ++p) {
@@ -533,7 +563,7 @@ void HermiteSimpson::hessian_structure(std::vector<int>& rows, std::vector<int>&
     for (size_t a = 0; a < soft_cols_.size() && is_qp(); ++a)
       for (size_t b = 0; b <= a; ++b)
         rows.push_back(at(tp.point) + soft_cols_[a]), cols.push_back(at(tp.point) + soft_cols_[b]);
-  if (s_.rate_weight > 0)  // (u_k, u_m, u_k+1) of every interval; shared nodes add up
+  if (s_.has_rate())  // (u_k, u_m, u_k+1) of every interval; shared nodes add up
     for (int k = 0; k < (P_ - 1) / 2; ++k)
       for (int i = 0; i < m_; ++i)
         for (int a = 0; a < 3; ++a)
@@ -571,13 +601,14 @@ void HermiteSimpson::hessian_values(const Vec& x, double sigma, const Vec& lambd
       for (size_t b = 0; b <= a; ++b)
         val[k++] = c * Jy.col(soft_cols_[a]).dot(Jy.col(soft_cols_[b]));
   }
-  if (s_.rate_weight > 0) {
+  if (s_.has_rate()) {
     const auto Q = rate_quadratic();
-    const double c = 2 * sigma * s_.rate_weight / horizon_;
     for (int iv = 0; iv < (P_ - 1) / 2; ++iv)
-      for (int i = 0; i < m_; ++i)
+      for (int i = 0; i < m_; ++i) {
+        const double c = 2 * sigma * s_.rate_of(i) / horizon_;
         for (int a = 0; a < 3; ++a)
           for (int b = 0; b <= a; ++b) val[k++] = c * Q[a][b];
+      }
   }
 }
 

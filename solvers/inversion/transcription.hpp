@@ -56,6 +56,16 @@ namespace flexinv {
 /// energy is not quadratic.
 Mat elastic_stiffness_of(const Model& M, const std::string& origin);
 
+/// The smoothing's rate weights, per input, for `smoothing` = s (docs/requests.md, *Smoothing*):
+/// W_i = s C_ii / (2 ω_c²), where C = Σ e_k (Bᵀφ_k)(φ_kᵀB) / ω_k⁴ is the static compliance the
+/// inputs see through the elastic modes of the model linearised at (q0, u0) at rest (φ_k mass-
+/// normalised, ω_k² its eigenvalue, e_k = φ_kᵀ K_e φ_k its elastic energy), so that ½ Uᵀ C U is
+/// the elastic energy a slowly varying input U holds, and ω_c the highest of these modes: an input
+/// oscillating at ω pays s (ω/ω_c)² of its elastic energy in smoothing — little within the model's
+/// bandwidth, much for the near-impulses outside it. Empty if the inputs reach no elastic mode.
+std::vector<double> smoothing_weights(const Model& M, const Mat& K_e, double t0, const Vec& q0,
+                                      const Vec& u0, double s);
+
 /// Whether the sensors `sel` are linear in (q, v, a): their Jacobian is the same at two
 /// different points.
 bool outputs_linear(const Model& M, const std::vector<int>& sel);
@@ -89,6 +99,19 @@ struct TranscriptionSettings {
   std::vector<SensorBound> sensor_bounds;
   double effort_weight = 0;  ///< w_u
   double rate_weight = 0;    ///< w_r
+  /// Per input, the smoothing's rate weight (added to w_r; empty: none): makes the least
+  /// energy well posed (smoothing_weights()).
+  std::vector<double> smoothing;
+  /// The rate weight of input i: w_r plus its smoothing.
+  double rate_of(int i) const {
+    const size_t k = static_cast<size_t>(i);
+    return rate_weight + (k < smoothing.size() ? smoothing[k] : 0);
+  }
+  bool has_rate() const {
+    bool any = rate_weight > 0;
+    for (double w : smoothing) any = any || w > 0;
+    return any;
+  }
   /// 0: the servo constraint is hard (constraint rows); > 0: soft, the objective's term
   /// w_y (1/T_h) ∫ |y_sel − y_d|² dt over the window instead.
   double servo_weight = 0;
@@ -140,12 +163,12 @@ class HermiteSimpson final : public SparseNlp {
   void jacobian_values(const Vec& x, double* values) const override;
   bool is_qp() const override { return linear_ && sensors_linear_; }
   bool has_hessian() const override { return is_qp() || s_.exact_hessian; }
-  /// A QP's objective scaled up to 1e12 / (its largest Hessian entry): the elastic energy's
-  /// curvature along slow motions outside the window is ~1e-7 of its largest, and at scale 1
-  /// MUMPS' inertia test takes it for zero, so that Ipopt regularises the Hessian every
-  /// iteration and stops "acceptable" 3e-4 above the minimum (TEMSRAD tip: 3 -> 4 iterations,
-  /// converged below bvp's energy). With the limited-memory Hessian (nonlinear models) scaling
-  /// stalls the quasi-Newton updates (500 iterations): 1 there.
+  /// A QP's objective scaled up to 1e6 / (its largest Hessian entry): the elastic energy's
+  /// curvature along slow motions outside the window is far below its largest, and at scale 1
+  /// MUMPS' inertia test takes it for zero, so that Ipopt regularises the Hessian and takes
+  /// several iterations (OSU tip: 3 at 1, 1 at 1e5-1e6; at 1e12, with the smoothing's rate
+  /// term, MUMPS' solves lost 1e-7 and the TEMSRAD tip took 122). With the limited-memory
+  /// Hessian (nonlinear models) scaling stalls the quasi-Newton updates (500 iterations): 1 there.
   double objective_scaling() const override;
   void hessian_structure(std::vector<int>& rows, std::vector<int>& cols) const override;
   void hessian_values(const Vec& x, double sigma, const Vec& lambda, double* values) const override;
