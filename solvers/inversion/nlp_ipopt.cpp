@@ -298,6 +298,9 @@ NlpResult solve_nlp(const SparseNlp& nlp, const NlpOptions& opt) {
     // accuracy; the filter line search halved it six times on the TEMSRAD tip (from the rigid
     // start, infeasible by 0.6) and took 5 iterations where one does.
     o.SetStringValue("accept_every_trial_step", "yes");
+    // And from any multipliers: their least-squares estimate (one more factorisation, 0.16 s of
+    // the TEMSRAD tip's 0.7 s) does not change that step.
+    o.SetNumericValue("constr_mult_init_max", 0);
   }
   if (nlp.is_qp()) {
     o.SetStringValue("jac_c_constant", "yes");
