@@ -4,8 +4,9 @@
 #     path window vs bvp (stable inversion) — time, Ipopt iterations, elastic-energy objective;
 #   Spong arm's tip, 2 s path + 0.5 s rest at 1 kHz: optimal with the servo over the whole horizon
 #     vs dae (the same unique inverse);
-#   the TEMSRAD tip again with a small input-rate weight (rate_weight 1e-7: the smooth input) and
-#     with an input bound (|tau| <= 0.15: a phase-one solve, then the hard one), beside bvp;
+#   the TEMSRAD tip again as the bare least energy (smoothing: 0, near-impulses) and with a
+#     strain bound (|eps_base| <= 3e-4, active, with a soft servo constraint: inequalities and
+#     the interior point's iterations), beside bvp;
 #   the spline variant (parametrisation: spline, NLopt SLSQP) of the TEMSRAD tip and the Spong tip,
 #     beside the transcription.
 # Targets (issue #16): 0.5 s each. Replays are off (they are the same for every method).
@@ -33,8 +34,8 @@ sample_rate: 1000
 options: {replay: false}"
 printf '%s\nmethod: bvp\n' "$tip" > "$work/tip_bvp.yaml"
 printf '%s\nmethod: optimal\n' "$tip" > "$work/tip_optimal.yaml"
-printf '%s\nmethod: optimal\noptimal: {rate_weight: 1e-7}\n' "$tip" > "$work/tip_smooth.yaml"
-printf '%s\nmethod: optimal\noptimal: {input_bound: 0.15}\n' "$tip" > "$work/tip_bounded.yaml"
+printf '%s\nmethod: optimal\noptimal: {smoothing: 0}\n' "$tip" > "$work/tip_bare.yaml"
+printf '%s\nmethod: optimal\noptimal: {servo_weight: 10000, sensor_bounds: {eps_base: 3.0e-4}}\n' "$tip" > "$work/tip_bounded.yaml"
 printf '%s\nmethod: dae\n' "$spong" > "$work/spong_dae.yaml"
 printf '%s\nmethod: optimal\noptimal: {servo_whole_horizon: true, rest_at_end: false}\n' "$spong" > "$work/spong_optimal.yaml"
 printf '%s\nmethod: optimal\noptimal: {parametrisation: spline}\n' "$tip" > "$work/tip_spline.yaml"
@@ -50,7 +51,7 @@ run() {
 }
 read -r t_bvp _ _ < <(run tip_bvp)
 read -r t_opt it_opt J_opt < <(run tip_optimal)
-read -r t_smooth it_smooth _ < <(run tip_smooth)
+read -r t_smooth it_smooth _ < <(run tip_bare)
 read -r t_bounded it_bounded _ < <(run tip_bounded)
 read -r t_dae _ _ < <(run spong_dae)
 read -r t_sopt it_sopt _ < <(run spong_optimal)
@@ -62,8 +63,8 @@ awk -v a="$t_opt" -v b="$t_bvp" -v i="$it_opt" -v J="$J_opt" -v c="$t_sopt" -v d
   printf "  TEMSRAD tip, 2 s at 1 kHz:  optimal %.3f s (%d Ipopt iterations, J = %.6g)  bvp %.3f s  ratio %.0fx  target <= 0.5 s: %s\n", a, i, J, b, a / b, a <= 0.5 ? "met" : "MISSED";
   printf "  Spong tip, 2.5 s at 1 kHz:  optimal %.3f s (%d Ipopt iterations, whole horizon)  dae %.3f s  ratio %.0fx  target <= 0.5 s: %s\n", c, k, d, c / d, c <= 0.5 ? "met" : "MISSED" }'
 awk -v a="$t_smooth" -v b="$t_bvp" -v i="$it_smooth" -v c="$t_bounded" -v k="$it_bounded" 'BEGIN {
-  printf "  TEMSRAD tip, rate_weight 1e-7:  optimal %.3f s (%d Ipopt iterations)  ratio to bvp %.0fx\n", a, i, a / b;
-  printf "  TEMSRAD tip, input_bound 0.15:  optimal %.3f s (%d Ipopt iterations, phase one included)  ratio to bvp %.0fx\n", c, k, c / b }'
+  printf "  TEMSRAD tip, smoothing 0 (the bare least energy):  optimal %.3f s (%d Ipopt iterations)  ratio to bvp %.0fx\n", a, i, a / b;
+  printf "  TEMSRAD tip, |eps_base| <= 3e-4 (soft servo 1e4):  optimal %.3f s (%d Ipopt iterations)  ratio to bvp %.0fx\n", c, k, c / b }'
 awk -v a="$t_tspl" -v e="$ev_tspl" -v J="$J_tspl" -v p="$ps_tspl" -v o="$t_opt" -v b="$t_bvp" -v c="$t_sspl" -v f="$ev_sspl" -v q="$ps_sspl" -v so="$t_sopt" -v d="$t_dae" 'BEGIN {
   printf "  TEMSRAD tip, spline (40 coefficients, band 1e-3):  %.3f s (%d NLopt evaluations, %d pass, J = %.6g)  transcription %.3f s (ratio %.2f)  bvp ratio %.0fx\n", a, e, p, J, o, a / o, a / b;
   printf "  Spong tip, spline (whole horizon, band 1e-3):  %.3f s (%d NLopt evaluations, %d passes)  transcription %.3f s (ratio %.1f)  dae ratio %.0fx\n", c, f, q, so, c / so, c / d }'

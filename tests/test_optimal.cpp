@@ -97,6 +97,9 @@ sample_rate: 1000
     ASSERT_GE(opt.summary.replay_error_max, 0);
     // The replay runs on the input between samples as the collocation has it (quadratic).
     EXPECT_LE(opt.summary.replay_error_max, 1e-4);
+    // The nonlinear arm starts from dae's inverse (at twice the rate: its samples are the
+    // points), the QP from the rigid one (one step from anywhere).
+    EXPECT_EQ(opt.summary.extra.count(base == kHub ? "start_from_rigid" : "start_from_dae"), 1u);
   }
 }
 
@@ -241,6 +244,10 @@ sample_rate: 500
   const InversionResult opt = solved(base + horizon + "method: optimal\n");
   EXPECT_LE(opt.summary.path_error_max, 1e-9);
   EXPECT_LE(opt.summary.replay_error_max, 1e-8);
+  // From bvp's inverse (feasible for the window problem): one or two iterations, where the
+  // rigid start took three.
+  EXPECT_EQ(opt.summary.extra.count("start_from_bvp"), 1u);
+  EXPECT_LE(opt.summary.extra.at("ipopt_iterations"), 2);
   const Request req = test::request_text(base + horizon + "method: optimal\n");
   const Mat K = HermiteSimpson(req, {}).elastic_stiffness();
   // With the limited-memory Hessian Ipopt stops within 1e-4 of the minimum (here 2e-5 above

@@ -11,6 +11,7 @@
 #include "problems/path.hpp"
 #include "problems/text.hpp"
 #include "solvers/inversion/grid.hpp"
+#include "solvers/inversion/method.hpp"
 #include "solvers/inversion/method_rigid.hpp"
 #include "solvers/inversion/optimal_spline.hpp"
 #include "solvers/inversion/transcription.hpp"
@@ -47,6 +48,46 @@ std::vector<double> smoothing_of(const Request& req, double f) {
   const Model& M = *req.model;
   return smoothing_weights(M, elastic_stiffness_of(M, req.origin), req.t_start(),
                            inv.rigid().embedding() * r.q_r, r.u, f);
+}
+
+/// The start from `dae` (servo constraint on the whole horizon: the unique minimum-phase inverse)
+/// or `bvp` (on the window: stable inversion is feasible for it), solved at twice the sample
+/// rate so that its samples are the transcription's points (a at each from the equations of
+/// motion); empty where the method refuses the request or fails. Nonlinear models only: a QP
+/// takes one step from anywhere.
+Mat method_start(const Request& req, const HermiteSimpson& nlp, const TranscriptionSettings& s,
+                 const SolveControl& control, std::string* from) {
+  if (nlp.is_qp() || s.servo_weight > 0) return {};
+  Request r = req;
+  r.method = s.servo_whole_horizon ? "dae" : "bvp";
+  r.method_options.reset();
+  r.replay = false;
+  r.sample_rate = 2 * req.sample_rate;
+  try {
+    const CheckedMethod m = check_method(r);
+    const InversionResult inv = m.method->solve(r, m.options, control);
+    const Trajectory& tr = inv.trajectory;
+    if (!inv.summary.usable() || tr.samples() != nlp.points()) return {};
+    const Model& M = *req.model;
+    const int n = nlp.nq();
+    Mat rows(nlp.points(), nlp.block());
+    Mat A;
+    for (int p = 0; p < nlp.points(); ++p) {
+      const Vec q = tr.q.row(p).transpose(), v = tr.v.row(p).transpose(),
+                u = tr.u.row(p).transpose();
+      // r(q, v, a, u) = M a + …: a = −M⁻¹ r(q, v, 0, u) (exact for a residual affine in a).
+      M.residual_jacobians(tr.t[p], q, v, Vec::Zero(n), u, nullptr, nullptr, &A, nullptr);
+      const Vec a = -A.lu().solve(M.residual(tr.t[p], q, v, Vec::Zero(n), u));
+      rows.row(p) << q.transpose(), v.transpose(), a.transpose(), u.transpose();
+    }
+    if (!rows.allFinite()) return {};
+    *from = r.method;
+    return rows;
+  } catch (const InputError&) {  // refused (a non-minimum-phase output for dae, …): rigid
+    return {};
+  } catch (const InfeasibleError&) {
+    return {};
+  }
 }
 
 /// The servo constraint softened for the feasibility check of bounded requests, and the path
@@ -286,7 +327,10 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   if (!s.servo_whole_horizon) grid.set_path_window(0, req.path->duration());
   control.report(name().c_str(), 0);
   const Mat rigid = rigid_start(req, nlp);
-  nlp.set_start(rigid);
+  std::string from = "rigid";
+  const Mat warm = method_start(req, nlp, s, control, &from);
+  nlp.set_start(warm.size() ? warm : rigid);
+  grid.summary().extra["start_from_" + from] = 1;
   NlpOptions o;
   // Optimality to tol, the constraints (equations of motion, the path) to 1e-8 or tighter: at
   // tol 1e-6 the TEMSRAD tip stops after its first Newton step, 5e-8 above the minimum energy
