@@ -47,7 +47,7 @@ struct DiagnoseArgs {
 
 struct ServeArgs {
   int domain = 0, workers = 1, queue = 64;
-  std::string store, profile, id;
+  std::string store, profile, secure, id;
   double time_limit = 600;
   std::vector<std::string> models;     ///< NAME=FILE
   std::vector<std::string> data_dirs;  ///< directories a request may name files under
@@ -55,13 +55,13 @@ struct ServeArgs {
   bool quiet = false;
 };
 struct RequestArgs {
-  std::string request, output, profile, trajectory_id;
+  std::string request, output, profile, secure, trajectory_id;
   int domain = 0;
   double timeout = 600;
   bool json = false, quiet = false;
 };
 struct BatchArgs {
-  std::string jobs, store, profile;
+  std::string jobs, store, profile, secure;
   int domain = 0;
   double timeout = 3600;
   bool json = false;

@@ -69,7 +69,7 @@ using Clock = std::chrono::steady_clock;
 
 struct Args {
   int domain = 0;
-  std::string profile, trajectory_id, model, plant;
+  std::string profile, secure, trajectory_id, model, plant;
   double rate = 1000, bandwidth = 5, kp = -1, kd = -1, wait = 30;
   int substeps = 4;
   bool json = false;
@@ -268,7 +268,7 @@ int run(const Args& a) {
   // taken and dropped at once. (No content filter: Fast DDS 2.9's SQL filter evaluates on a
   // dynamic copy of each sample, which took minutes and gigabytes on a large trajectory and
   // stopped delivering new ones once a few were on the bus.)
-  Bus bus(a.domain, a.profile, "flexinv-controller");
+  Bus bus(a.domain, a.profile, "flexinv-controller", a.secure);
   auto* reader = bus.reader(bus.trajectory_topic(), keyed_reader_qos(Durability::transient_local));
   flexinv_msgs::Trajectory msg, sample;
   eprosima::fastdds::dds::SampleInfo info;
@@ -503,6 +503,9 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0, 232));
   app.add_option("--profile", a.profile, "Fast DDS XML profile file")->check(CLI::ExistingFile);
+  app.add_option("--secure", a.secure,
+                 "DDS Security: this participant's directory from scripts/make-lab-pki")
+      ->check(CLI::ExistingDirectory);
   app.add_option("--rate", a.rate, "control rate [Hz]")
       ->capture_default_str()
       ->check(CLI::Range(10.0, 20000.0));

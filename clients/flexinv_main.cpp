@@ -8,6 +8,8 @@
 
 int main(int argc, char** argv) {
   using namespace flexinv::cli;
+  const char* kSecureHelp =
+      "DDS Security: this participant's directory from scripts/make-lab-pki (docs/service.md)";
   CLI::App app{"flexinv: feedforward inversion for flexible manipulators (docs/cli.md)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("flexinv 0.1.0"));
@@ -130,6 +132,7 @@ int main(int argc, char** argv) {
   serve->add_option("--store", sv.store, "SQLite trajectory store (cache and archive)");
   serve->add_option("--profile", sv.profile, "Fast DDS XML profile file (default: loopback only)")
       ->check(CLI::ExistingFile);
+  serve->add_option("--secure", sv.secure, kSecureHelp)->check(CLI::ExistingDirectory);
   serve->add_option("--id", sv.id, "server id (default: <hostname>-<pid>)");
   serve->add_option("--time-limit", sv.time_limit, "default per-request time limit [s]")
       ->capture_default_str()
@@ -156,6 +159,7 @@ int main(int argc, char** argv) {
   request->add_option("--domain", rq.domain, "DDS domain id")
       ->capture_default_str()
       ->check(CLI::Range(0, 232));
+  request->add_option("--secure", rq.secure, kSecureHelp)->check(CLI::ExistingDirectory);
   request->add_option("--profile", rq.profile, "Fast DDS XML profile file")
       ->check(CLI::ExistingFile);
   request->add_option("-o,--output", rq.output, "write the trajectory as CSV (as solve -o)");
@@ -174,6 +178,7 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0, 232));
   batch->add_option("--profile", ba.profile, "Fast DDS XML profile file")->check(CLI::ExistingFile);
+  batch->add_option("--secure", ba.secure, kSecureHelp)->check(CLI::ExistingDirectory);
   batch->add_option("--timeout", ba.timeout, "give up after [s] (a rerun resumes)")
       ->capture_default_str();
   batch->add_flag("--json", ba.json, "print the result as JSON");

@@ -57,6 +57,7 @@ int run_serve(const ServeArgs& a) {
     o.queue_capacity = a.queue;
     o.store_path = a.store;
     o.profile_xml = a.profile;
+    o.secure_dir = a.secure;
     o.server_id = a.id;
     o.default_time_limit_s = a.time_limit;
     o.quiet = a.quiet;
@@ -96,6 +97,7 @@ int run_request(const RequestArgs& a) {
     ClientOptions co;
     co.domain = a.domain;
     co.profile_xml = a.profile;
+    co.secure_dir = a.secure;
     Client client(co);
     flexinv_msgs::Request m;
     to_msg(parts, m);
@@ -262,6 +264,7 @@ int run_batch(const BatchArgs& a) {
       ClientOptions co;
       co.domain = a.domain;
       co.profile_xml = a.profile;
+      co.secure_dir = a.secure;
       Client client(co);
       if (!client.wait_for_servers(1, std::min(a.timeout, 30.0)))
         throw UnavailableError("no flexinv server on domain " + std::to_string(a.domain) +

@@ -61,7 +61,8 @@ DataReaderQos keyed_reader_qos(Durability d) {
   return q;
 }
 
-Bus::Bus(int domain, const std::string& profile_xml, const std::string& name) {
+Bus::Bus(int domain, const std::string& profile_xml, const std::string& name,
+         const std::string& secure_dir) {
   // Trajectories are megabytes: by default glibc maps every such buffer freshly and returns it to
   // the kernel when freed, so each reply (its message, its serialisation, the trajectory sample)
   // pays a page fault per 4 KiB on first touch — milliseconds per megabyte here. Keeping freed
@@ -69,17 +70,23 @@ Bus::Bus(int domain, const std::string& profile_xml, const std::string& name) {
   mallopt(M_MMAP_THRESHOLD, 256 << 20);
   mallopt(M_TRIM_THRESHOLD, 512 << 20);
   auto* f = DomainParticipantFactory::get_instance();
+  DomainParticipantQos q;
   if (profile_xml.empty()) {
-    participant_ = f->create_participant(domain, loopback_participant_qos(name));
+    q = loopback_participant_qos(name);
   } else {
     if (f->load_XML_profiles_file(profile_xml) != ReturnCode_t::RETCODE_OK)
       throw std::runtime_error(profile_xml + ": cannot load the DDS XML profile file");
-    DomainParticipantQos q = f->get_default_participant_qos();
+    q = f->get_default_participant_qos();
     q.name(name);
-    participant_ = f->create_participant(domain, q);
   }
+  if (!secure_dir.empty()) add_security(q, secure_dir);
+  participant_ = f->create_participant(domain, q);
   if (!participant_)
-    throw std::runtime_error("cannot create a DDS participant on domain " + std::to_string(domain));
+    throw std::runtime_error("cannot create a DDS participant on domain " + std::to_string(domain) +
+                             (secure_dir.empty() ? std::string()
+                                                 : " with the security files of " + secure_dir +
+                                                       " (a certificate or permissions that do "
+                                                       "not verify against its ca.pem?)"));
   // Type objects make content filters possible (and are why every flexinv process must use code
   // generated with -typeobject).
   static const bool type_objects = [] {
@@ -91,9 +98,12 @@ Bus::Bus(int domain, const std::string& profile_xml, const std::string& name) {
   // endpoints: a participant receiving one builds a dynamic type in Fast DDS 2.9's
   // TypeObjectFactory singleton, which is not thread-safe — several participants in one process
   // (four clients in four threads) crashed in TypeObjectFactory::build_dynamic_type under
-  // AddressSanitizer. Matching still checks the type names.
+  // AddressSanitizer. Nor is the XTypes TypeInformation (PID 0x75): Fast DDS 2.9 writes it in a
+  // form Cyclone DDS 0.10 rejects ("pid 75 (TYPE_INFORMATION) invalid": it then ignores every
+  // flexinv endpoint). Matching checks the type names, as DDS 1.4 peers without XTypes do.
   auto reg = [&](eprosima::fastdds::dds::TopicDataType* t) {
     t->auto_fill_type_object(false);
+    t->auto_fill_type_information(false);
     TypeSupport(t).register_type(participant_);
   };
   reg(new flexinv_msgs::RequestPubSubType());

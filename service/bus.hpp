@@ -51,7 +51,9 @@ class Bus {
  public:
   /// Creates the participant on `domain` (profile_xml empty: the loopback profile; else the
   /// file's default participant profile) and every topic. Throws std::runtime_error on failure.
-  Bus(int domain, const std::string& profile_xml, const std::string& name);
+  /// `secure_dir`: a participant's DDS Security identity (dds_profile.hpp add_security), or "".
+  Bus(int domain, const std::string& profile_xml, const std::string& name,
+      const std::string& secure_dir = "");
   ~Bus();
   Bus(const Bus&) = delete;
   Bus& operator=(const Bus&) = delete;

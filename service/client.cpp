@@ -58,7 +58,8 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
 
   explicit Impl(ClientOptions opt) : o(std::move(opt)) {
     if (o.client_id.empty()) o.client_id = default_client_id();
-    bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-client-" + o.client_id);
+    bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-client-" + o.client_id,
+                                o.secure_dir);
     try {
       req_w = bus->writer(bus->request_topic(), writer_qos(true, 1, Durability::volatile_), this);
       cancel_w = bus->writer(bus->cancel_topic(), writer_qos(true, 1, Durability::volatile_));

@@ -24,6 +24,7 @@ namespace flexinv::service {
 struct ClientOptions {
   int domain = 0;
   std::string profile_xml;
+  std::string secure_dir;         ///< DDS Security identity (docs/service.md), "" = none
   std::string client_id;          ///< "" = "<hostname>-<pid>-<n>"
   double server_timeout_s = 2.0;  ///< a server whose heartbeat is older is taken as gone
 };

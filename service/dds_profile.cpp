@@ -4,7 +4,9 @@
 #include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
 #include <fastrtps/utils/IPLocator.h>
 
+#include <filesystem>
 #include <memory>
+#include <stdexcept>
 
 namespace flexinv::service {
 
@@ -53,6 +55,28 @@ DomainParticipantQos loopback_participant_qos(const std::string& name) {
   qos.wire_protocol().default_unicast_locator_list.clear();
   qos.wire_protocol().default_unicast_locator_list.push_back(loopback_udp());
   return qos;
+}
+
+void add_security(DomainParticipantQos& q, const std::string& dir) {
+  namespace fs = std::filesystem;
+  for (const char* f : kSecurityFiles)
+    if (!fs::is_regular_file(fs::path(dir) / f))
+      throw std::runtime_error("--secure " + dir + ": no " + f +
+                               " there (a participant's directory from scripts/make-lab-pki "
+                               "holds ca.pem, cert.pem, key.pem, governance.p7s, permissions.p7s)");
+  auto file = [&](const char* f) {
+    return "file://" + fs::absolute(fs::path(dir) / f).lexically_normal().string();
+  };
+  auto& p = q.properties().properties();
+  p.emplace_back("dds.sec.auth.plugin", "builtin.PKI-DH");
+  p.emplace_back("dds.sec.auth.builtin.PKI-DH.identity_ca", file("ca.pem"));
+  p.emplace_back("dds.sec.auth.builtin.PKI-DH.identity_certificate", file("cert.pem"));
+  p.emplace_back("dds.sec.auth.builtin.PKI-DH.private_key", file("key.pem"));
+  p.emplace_back("dds.sec.access.plugin", "builtin.Access-Permissions");
+  p.emplace_back("dds.sec.access.builtin.Access-Permissions.permissions_ca", file("ca.pem"));
+  p.emplace_back("dds.sec.access.builtin.Access-Permissions.governance", file("governance.p7s"));
+  p.emplace_back("dds.sec.access.builtin.Access-Permissions.permissions", file("permissions.p7s"));
+  p.emplace_back("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
 }
 
 }  // namespace flexinv::service

@@ -19,4 +19,14 @@ constexpr uint32_t kUdpReceiveBufferBytes = 8u * 1024u * 1024u;
 
 eprosima::fastdds::dds::DomainParticipantQos loopback_participant_qos(const std::string& name);
 
+/// The files of one participant's DDS Security identity (scripts/make-lab-pki, docs/service.md
+/// "DDS Security"), all in one directory.
+inline constexpr const char* kSecurityFiles[] = {"ca.pem", "cert.pem", "key.pem", "governance.p7s",
+                                                 "permissions.p7s"};
+
+/// DDS Security on `q` from the identity in `dir`: authentication PKI-DH (the lab CA, this
+/// participant's certificate and key), access control (the CA-signed governance and this
+/// participant's permissions) and AES-GCM-GMAC. std::runtime_error naming the first missing file.
+void add_security(eprosima::fastdds::dds::DomainParticipantQos& q, const std::string& dir);
+
 }  // namespace flexinv::service

@@ -31,6 +31,7 @@ struct ServerOptions {
   int queue_capacity = 64;
   std::string store_path;   ///< "" = no store
   std::string profile_xml;  ///< "" = loopback-only profile
+  std::string secure_dir;   ///< DDS Security identity (docs/service.md), "" = none
   std::string server_id;    ///< "" = "<hostname>-<pid>"
   double default_time_limit_s = 600;
   std::map<std::string, std::string> models;  ///< registered name → model YAML text

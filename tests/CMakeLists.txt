@@ -31,14 +31,23 @@ set_tests_properties(Report.DiagnoseAndValidatePagesLoadInChromiumWithEveryChart
 # each test on its own domain id (101..).
 find_package(HDF5 REQUIRED COMPONENTS C)
 pkg_check_modules(MATIO_T REQUIRED IMPORTED_TARGET matio)
-add_executable(flexinv_service_tests test_service.cpp test_hostile.cpp)
+# Another vendor's DDS (issue #18): a Cyclone DDS client and subscriber in C, its types generated
+# from idl/flexinv.idl by Cyclone's idlc (Debian: cyclonedds-dev, cyclonedds-tools).
+find_package(CycloneDDS REQUIRED)
+idlc_generate(TARGET flexinv_cyclone_types FILES ${PROJECT_SOURCE_DIR}/idl/flexinv.idl
+              DEFAULT_EXTENSIBILITY final)
+add_executable(flexinv_cyclone_client ${PROJECT_SOURCE_DIR}/clients/examples/cyclone_client.c)
+target_link_libraries(flexinv_cyclone_client PRIVATE flexinv_cyclone_types CycloneDDS::ddsc)
+
+add_executable(flexinv_service_tests test_service.cpp test_hostile.cpp test_interop.cpp)
 target_compile_definitions(flexinv_service_tests PRIVATE
   FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FLEXINV_BINARY="$<TARGET_FILE:flexinv>"
-  FLEXINV_CONTROLLER="$<TARGET_FILE:flexinv-controller>")
+  FLEXINV_CONTROLLER="$<TARGET_FILE:flexinv-controller>"
+  FLEXINV_CYCLONE_CLIENT="$<TARGET_FILE:flexinv_cyclone_client>")
 target_include_directories(flexinv_service_tests SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(flexinv_service_tests PRIVATE flexinv_service GTest::gtest_main
                       ${HDF5_C_LIBRARIES} PkgConfig::MATIO_T)
-add_dependencies(flexinv_service_tests flexinv flexinv-controller)
+add_dependencies(flexinv_service_tests flexinv flexinv-controller flexinv_cyclone_client)
 # One at a time (RESOURCE_LOCK): they start servers, kill processes and time progress messages,
 # and share the 2 cores with each other badly; the unit tests still run alongside.
 gtest_discover_tests(flexinv_service_tests DISCOVERY_TIMEOUT 60

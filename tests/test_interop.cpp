@@ -1,0 +1,155 @@
+// Another vendor's DDS against flexinv (issue #18): a client and a late-joining trajectory
+// subscriber written against Eclipse Cyclone DDS (clients/examples/cyclone_client.c, types from
+// idl/flexinv.idl by Cyclone's idlc, loopback only: tests/cyclone_loopback.xml) with a real
+// flexinv server process.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "process.hpp"
+#include "service/bus.hpp"
+#include "service_support.hpp"
+
+using namespace flexinv::test;
+
+namespace {
+
+const std::string kCyclone = FLEXINV_CYCLONE_CLIENT;
+
+Process cyclone(const std::vector<std::string>& args, const std::string& log) {
+  // The child inherits the environment: Cyclone reads its configuration from CYCLONEDDS_URI.
+  setenv("CYCLONEDDS_URI",
+         ("file://" + std::string(FLEXINV_SOURCE_DIR) + "/tests/cyclone_loopback.xml").c_str(), 1);
+  std::vector<std::string> a = {kCyclone};
+  a.insert(a.end(), args.begin(), args.end());
+  return Process(a, log);
+}
+
+/// The numbers of a `flexinv solve -o` CSV (after its header), row-major, as doubles.
+std::vector<double> csv_numbers(const std::string& file) {
+  std::ifstream in(file);
+  std::string line;
+  std::getline(in, line);  // header
+  std::vector<double> v;
+  while (std::getline(in, line)) {
+    std::stringstream row(line);
+    std::string cell;
+    while (std::getline(row, cell, ',')) v.push_back(std::strtod(cell.c_str(), nullptr));
+  }
+  return v;
+}
+
+std::vector<double> doubles(const std::string& bin) {
+  const std::string s = slurp(bin);
+  std::vector<double> v(s.size() / sizeof(double));
+  std::memcpy(v.data(), s.data(), v.size() * sizeof(double));
+  return v;
+}
+
+TEST(Interop, ACycloneDdsClientIsAnsweredAndALateCycloneSubscriberGetsTheTrajectoryBitForBit) {
+  const int dom = 131;
+  Process srv = server(dom, tmp("cyclone", "server.log"));
+  const std::string model = ex("models/temsrad_arm.yaml");
+  const std::string path = "{type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0}";
+  const std::string a = tmp("cyclone", "reply.bin"), b = tmp("cyclone", "late.bin");
+  Process c = cyclone({"request", std::to_string(dom), model, "rigid", "theta_tip", path, "200",
+                       "cyclone-trajectory", a},
+                      tmp("cyclone", "client.log"));
+  ASSERT_EQ(c.wait(90), 0) << c.output() << "\n--- server:\n" << srv.output();
+  EXPECT_NE(c.output().find("status ok"), std::string::npos) << c.output();
+  // The same request solved locally: the reply's doubles are the CSV's (17 digits round-trip).
+  const std::string req = tmp("cyclone", "request.yaml"), csv = tmp("cyclone", "solve.csv");
+  std::ofstream(req) << "model: " << model << "\nmethod: rigid\noutput: theta_tip\npath: " << path
+                     << "\nsample_rate: 200\n";
+  Process s = run({"solve", req, "-o", csv}, tmp("cyclone", "solve.log"));
+  ASSERT_EQ(s.wait(60), 0) << s.output();
+  const std::vector<double> expect = csv_numbers(csv), got = doubles(a);
+  ASSERT_EQ(got.size(), expect.size());
+  ASSERT_GT(got.size(), 200u);
+  EXPECT_EQ(std::memcmp(got.data(), expect.data(), got.size() * sizeof(double)), 0);
+  // A subscriber that joins after the reply (TRANSIENT_LOCAL) receives the same bytes.
+  Process late = cyclone({"subscribe", std::to_string(dom), "cyclone-trajectory", b},
+                         tmp("cyclone", "late.log"));
+  ASSERT_EQ(late.wait(60), 0) << late.output();
+  EXPECT_NE(late.output().find("method rigid"), std::string::npos) << late.output();
+  EXPECT_EQ(slurp(b), slurp(a));
+  // Fast DDS peers stay matched: flexinv's own client on the same server.
+  const std::string f = tmp("cyclone", "fastdds.csv");
+  Process r = run({"request", req, "--domain", std::to_string(dom), "-o", f, "--quiet"},
+                  tmp("cyclone", "request.log"));
+  ASSERT_EQ(r.wait(60), 0) << r.output();
+  EXPECT_EQ(slurp(f), slurp(csv));
+  srv.kill(SIGTERM);
+  EXPECT_EQ(srv.wait(20), 0) << srv.output();
+}
+
+std::string script(const std::string& rel) { return std::string(FLEXINV_SOURCE_DIR) + "/" + rel; }
+
+TEST(Security, OnlyParticipantsOfTheLabsCaWithTheirPermissionsTakePart) {
+  // The lab's set-up from an empty directory by the one script; a server and a client with
+  // their identities get the trajectory (bit for bit `flexinv solve`'s); a client whose
+  // certificate comes from another CA is not matched (no server answers it); a client's
+  // permissions do not let it write a trajectory (the writer is refused).
+  const int dom = 132;
+  const std::filesystem::path lab = tmp("secure", "lab"), other = tmp("secure", "other");
+  std::filesystem::remove_all(lab);
+  std::filesystem::remove_all(other);
+  Process pki(std::vector<std::string>{script("scripts/make-lab-pki"), lab.string(), "server:srv1",
+                                       "client:alice", "controller:rig1"},
+              tmp("secure", "pki.log"));
+  ASSERT_EQ(pki.wait(60), 0) << pki.output();
+  Process pki2(
+      std::vector<std::string>{script("scripts/make-lab-pki"), other.string(), "client:mallory"},
+      tmp("secure", "pki2.log"));
+  ASSERT_EQ(pki2.wait(60), 0) << pki2.output();
+  for (const char* f : {"ca.pem", "cert.pem", "key.pem", "governance.p7s", "permissions.p7s"})
+    EXPECT_TRUE(std::filesystem::is_regular_file(lab / "alice" / f)) << f;
+  Process srv = server(dom, tmp("secure", "server.log"), {"--secure", (lab / "srv1").string()});
+  const std::string req = tmp("secure", "request.yaml"), csv = tmp("secure", "solve.csv"),
+                    got = tmp("secure", "alice.csv");
+  std::ofstream(req) << "model: " << ex("models/temsrad_arm.yaml")
+                     << "\nmethod: rigid\noutput: theta_tip\npath: {type: rest_to_rest, start: "
+                        "[0.0], end: [0.5], duration: 1.0}\nsample_rate: 200\n";
+  Process s = run({"solve", req, "-o", csv}, tmp("secure", "solve.log"));
+  ASSERT_EQ(s.wait(60), 0) << s.output();
+  Process alice = run({"request", req, "--domain", std::to_string(dom), "--secure",
+                       (lab / "alice").string(), "-o", got, "--quiet", "--timeout", "60"},
+                      tmp("secure", "alice.log"));
+  ASSERT_EQ(alice.wait(90), 0) << alice.output() << "\n--- server:\n" << srv.output();
+  EXPECT_EQ(slurp(got), slurp(csv));
+  Process mallory = run({"request", req, "--domain", std::to_string(dom), "--secure",
+                         (other / "mallory").string(), "--quiet", "--timeout", "8"},
+                        tmp("secure", "mallory.log"));
+  EXPECT_NE(mallory.wait(60), 0) << mallory.output();
+  EXPECT_NE(mallory.output().find("no flexinv server answered"), std::string::npos)
+      << mallory.output();
+  // Without --secure nothing is matched either (unauthenticated participants are refused).
+  Process plain =
+      run({"request", req, "--domain", std::to_string(dom), "--quiet", "--timeout", "8"},
+          tmp("secure", "plain.log"));
+  EXPECT_NE(plain.wait(60), 0) << plain.output();
+  {
+    flexinv::service::Bus bus(dom, "", "alice-as-publisher", (lab / "alice").string());
+    EXPECT_THROW(bus.writer(bus.trajectory_topic(),
+                            flexinv::service::writer_qos(
+                                false, 1, flexinv::service::Durability::transient_local)),
+                 std::runtime_error);
+  }
+  srv.kill(SIGTERM);
+  EXPECT_EQ(srv.wait(20), 0) << srv.output();
+  // A missing identity file is named.
+  std::filesystem::remove(lab / "alice" / "key.pem");
+  Process broken = run({"request", req, "--domain", std::to_string(dom), "--secure",
+                        (lab / "alice").string(), "--quiet", "--timeout", "5"},
+                       tmp("secure", "broken.log"));
+  EXPECT_NE(broken.wait(30), 0);
+  EXPECT_NE(broken.output().find("no key.pem there"), std::string::npos) << broken.output();
+}
+
+}  // namespace
