@@ -63,7 +63,10 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   std::deque<JobPtr> queue;
   std::vector<JobPtr> running;
   std::set<std::pair<std::string, std::string>> active;  // (client, request) queued or running
-  std::map<std::string, std::string> poison;             // request hash → how it ended a worker
+  // With DDS Security: each trajectory id's owner, the authenticated identity that first asked
+  // for it (identity_of).
+  std::map<std::string, std::string> trajectory_owner;
+  std::map<std::string, std::string> poison;  // request hash → how it ended a worker
   bool stopping = false;
   std::atomic<unsigned long long> served{0};
   std::vector<std::thread> workers;
@@ -152,6 +155,21 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
                     prefix_of_writer(info));
         continue;
       }
+      if (!o.secure_dir.empty() && !m.trajectory_id().empty()) {
+        const std::string who = identity_of(info);
+        auto [it, fresh] = trajectory_owner.emplace(m.trajectory_id(), who);
+        if (!fresh && it->second != who) {
+          lk.unlock();
+          log("refused trajectory id " + m.trajectory_id() + " to " + who + " (owned by " +
+              it->second + ")");
+          reply_error(m, "invalid",
+                      "trajectory_id '" + m.trajectory_id() +
+                          "' belongs to another participant (the first to ask for it); choose "
+                          "another id",
+                      prefix_of_writer(info));
+          continue;
+        }
+      }
       auto j = std::make_shared<Job>();
       j->req = m;
       j->client_prefix = prefix_of_writer(info);
@@ -166,12 +184,22 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     SampleInfo info;
     while (reader->take_next_sample(&c, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
+      // Only the participant that sent a request may cancel it: a cancel naming another's
+      // client and request id is ignored (with DDS Security the GUID prefix is authenticated).
+      const std::string sender = prefix_of_writer(info);
       JobPtr dropped;
       {
         std::lock_guard<std::mutex> lk(mu);
+        auto mine = [&](const JobPtr& j) {
+          const bool match =
+              j->req.request_id() == c.request_id() && j->req.client_id() == c.client_id();
+          if (match && j->client_prefix != sender)
+            log("ignored a cancel of " + c.request_id() + " from " + sender +
+                ", not its requester " + j->client_prefix);
+          return match && j->client_prefix == sender;
+        };
         for (auto it = queue.begin(); it != queue.end(); ++it) {
-          if ((*it)->req.request_id() == c.request_id() &&
-              (*it)->req.client_id() == c.client_id()) {
+          if (mine(*it)) {
             dropped = *it;
             queue.erase(it);
             active.erase({c.client_id(), c.request_id()});
@@ -179,8 +207,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           }
         }
         for (auto& j : running)
-          if (j->req.request_id() == c.request_id() && j->req.client_id() == c.client_id())
-            j->cancel = true;
+          if (mine(j)) j->cancel = true;
       }
       if (dropped)
         reply_error(dropped->req, "cancelled", "cancelled before it started",
@@ -199,6 +226,16 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   static std::string prefix_of_writer(const SampleInfo& info) {
     std::ostringstream os;
     os << info.sample_identity.writer_guid().guidPrefix;
+    return os.str();
+  }
+
+  // The authenticated identity of a secure participant: the first 6 bytes of its GUID prefix,
+  // which DDS Security derives from the SHA-256 of its certificate's subject (the rest is per
+  // participant): the same certificate from a new process is the same identity.
+  static std::string identity_of(const SampleInfo& info) {
+    std::ostringstream os;
+    const auto& v = info.sample_identity.writer_guid().guidPrefix.value;
+    for (int i = 0; i < 6; ++i) os << std::hex << static_cast<int>(v[i]) << '.';
     return os.str();
   }
 

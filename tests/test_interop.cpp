@@ -8,12 +8,17 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
+#include "problems/request.hpp"
 #include "process.hpp"
 #include "service/bus.hpp"
+#include "service/client.hpp"
+#include "service/codec.hpp"
 #include "service_support.hpp"
 
 using namespace flexinv::test;
@@ -89,6 +94,13 @@ TEST(Interop, ACycloneDdsClientIsAnsweredAndALateCycloneSubscriberGetsTheTraject
   EXPECT_EQ(srv.wait(20), 0) << srv.output();
 }
 
+/// The request file `file` as a message.
+flexinv_msgs::Request small_message(const std::string& file) {
+  flexinv_msgs::Request m;
+  flexinv::service::to_msg(flexinv::request_parts(flexinv::Field::load_file(file)), m);
+  return m;
+}
+
 std::string script(const std::string& rel) { return std::string(FLEXINV_SOURCE_DIR) + "/" + rel; }
 
 TEST(Security, OnlyParticipantsOfTheLabsCaWithTheirPermissionsTakePart) {
@@ -140,6 +152,68 @@ TEST(Security, OnlyParticipantsOfTheLabsCaWithTheirPermissionsTakePart) {
                             flexinv::service::writer_qos(
                                 false, 1, flexinv::service::Durability::transient_local)),
                  std::runtime_error);
+  }
+  // Requests, cancels and trajectory ids are bound to their authenticated sender. Bob (another
+  // authorised client) forges a cancel of Alice's running solve, with her client and request
+  // ids: it is ignored and her solve completes. Bob asks for Alice's trajectory id: refused;
+  // Alice's own new participant (the same certificate) may reuse it.
+  {
+    Process pki3(
+        std::vector<std::string>{script("scripts/make-lab-pki"), lab.string(), "client:bob"},
+        tmp("secure", "pki3.log"));
+    ASSERT_EQ(pki3.wait(60), 0) << pki3.output();
+    using namespace flexinv::service;
+    ClientOptions ao, bo;
+    ao.domain = bo.domain = dom;
+    ao.secure_dir = (lab / "alice").string();
+    bo.secure_dir = (lab / "bob").string();
+    ao.client_id = "alice-1";
+    bo.client_id = "alice-1";  // forged
+    Client a(ao), b(bo);
+    ASSERT_TRUE(a.wait_for_servers(1, 20));
+    ASSERT_TRUE(b.wait_for_servers(1, 20));
+    flexinv::RequestParts big = flexinv::request_parts(flexinv::Field::load_string(
+        "model: " + ex("models/spong_2link.yaml") +
+            "\nmethod: rigid\noutput: [x_tip, y_tip]\npath: {type: rest_to_rest, start: [1.5, "
+            "0.2], end: [1.0, 0.8], duration: 20}\nsample_rate: 4000\n",
+        "<big>"));
+    flexinv_msgs::Request m;
+    to_msg(big, m);
+    m.request_id("alice-long");
+    m.trajectory_id("alice-trajectory");
+    const std::string sid = a.servers().front().id;
+    a.send(m, sid);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    b.cancel("alice-long");
+    auto r = a.next_reply(120);
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->request_id(), "alice-long");
+    EXPECT_EQ(r->status(), "ok") << r->message();
+    EXPECT_TRUE(srv.wait_for_output("ignored a cancel of alice-long", 5)) << srv.output();
+    flexinv_msgs::Request t = small_message(req);
+    t.trajectory_id("alice-trajectory");
+    t.request_id("bob-takeover");
+    // (Bob's forged client id also brings him Alice's replies: pick each by request id.)
+    auto reply_to = [](Client& c, const std::string& id) {
+      for (int i = 0; i < 10; ++i) {
+        auto r = c.next_reply(30);
+        if (!r || r->request_id() == id) return r;
+      }
+      return std::optional<flexinv_msgs::Reply>{};
+    };
+    b.send(t, sid);
+    auto rb = reply_to(b, "bob-takeover");
+    ASSERT_TRUE(rb);
+    EXPECT_EQ(rb->status(), "invalid") << rb->message();
+    EXPECT_NE(rb->message().find("belongs to another participant"), std::string::npos)
+        << rb->message();
+    Client a2(ao);
+    ASSERT_TRUE(a2.wait_for_servers(1, 20));
+    t.request_id("alice-again");
+    a2.send(t, sid);
+    auto ra = reply_to(a2, "alice-again");
+    ASSERT_TRUE(ra);
+    EXPECT_EQ(ra->status(), "ok") << ra->message();
   }
   srv.kill(SIGTERM);
   EXPECT_EQ(srv.wait(20), 0) << srv.output();
