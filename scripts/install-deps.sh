@@ -7,7 +7,7 @@ PKGS=(build-essential cmake pkg-config git
       libyaml-cpp-dev nlohmann-json3-dev libcli11-dev libfmt-dev
       libsqlite3-dev libhdf5-dev libmatio-dev libssl-dev
       libgtest-dev libbenchmark-dev python3-scipy
-      cyclonedds-dev cyclonedds-tools  # tests: another vendor's DDS against flexinv's
+      cyclonedds-dev cyclonedds-tools tcpdump  # tests: another vendor's DDS; the secure wire
       nodejs chromium)  # node/npm: uPlot for the HTML report at build time; chromium: its test
 missing=()
 for p in "${PKGS[@]}"; do

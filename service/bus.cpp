@@ -74,8 +74,14 @@ Bus::Bus(int domain, const std::string& profile_xml, const std::string& name,
   if (profile_xml.empty()) {
     q = loopback_participant_qos(name);
   } else {
+    // The file's default participant profile: Fast DDS 2.9 applies it to the factory's default
+    // QoS only when that default is reset after the built-in profiles were loaded (without the
+    // reset, get_default_participant_qos() kept the built-in default and --profile was ignored:
+    // shared memory and every interface).
+    f->load_profiles();
     if (f->load_XML_profiles_file(profile_xml) != ReturnCode_t::RETCODE_OK)
       throw std::runtime_error(profile_xml + ": cannot load the DDS XML profile file");
+    f->set_default_participant_qos(PARTICIPANT_QOS_DEFAULT);
     q = f->get_default_participant_qos();
     q.name(name);
   }

@@ -4,6 +4,8 @@
 // flexinv server process.
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
+
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -224,6 +226,74 @@ TEST(Security, OnlyParticipantsOfTheLabsCaWithTheirPermissionsTakePart) {
                        tmp("secure", "broken.log"));
   EXPECT_NE(broken.wait(30), 0);
   EXPECT_NE(broken.output().find("no key.pem there"), std::string::npos) << broken.output();
+}
+
+TEST(Security, ASecureControllerPlaysTheServersTrajectoryAndTheWireCarriesNoPlaintext) {
+  // Over UDP on loopback (no shared memory: tests/udp_loopback_profile.xml), captured by tcpdump:
+  // a secure request, its reply and its trajectory played by a secure controller carry nothing
+  // of the request in the clear, where an unsecured request on another domain does (the capture
+  // sees the payloads).
+  const int dom = 133, plain_dom = 134;
+  const std::filesystem::path lab = tmp("wire", "lab");
+  std::filesystem::remove_all(lab);
+  Process pki(std::vector<std::string>{script("scripts/make-lab-pki"), lab.string(), "server:srv",
+                                       "client:alice", "controller:rig"},
+              tmp("wire", "pki.log"));
+  ASSERT_EQ(pki.wait(60), 0) << pki.output();
+  const std::string profile = script("tests/udp_loopback_profile.xml");
+  // The model under a name found nowhere else: the marker to look for on the wire.
+  auto model_named = [&](const std::string& name) {
+    const std::string file = tmp("wire", name + ".yaml");
+    std::string text = slurp(ex("models/temsrad_arm.yaml"));
+    text.replace(text.find("name: temsrad-arm"), 17, "name: " + name);
+    std::ofstream(file) << text;
+    return file;
+  };
+  const std::string secret = "zebra-secret-7731", open_ = "okapi-plain-5512";
+  auto request_of = [&](const std::string& model) {
+    const std::string file =
+        tmp("wire", "r-" + std::filesystem::path(model).stem().string() + ".yaml");
+    std::ofstream(file) << "model: " << model
+                        << "\nmethod: rigid\noutput: theta_tip\npath: {type: rest_to_rest, start: "
+                           "[0.0], end: [0.5], duration: 1.0}\nsample_rate: 500\n";
+    return file;
+  };
+  const std::string secret_model = model_named(secret), open_model = model_named(open_);
+  const std::string cap = tmp("wire", "lo.pcap");
+  Process dump(
+      std::vector<std::string>{"/usr/bin/tcpdump", "-i", "lo", "-U", "-s", "0", "-w", cap, "udp"},
+      tmp("wire", "tcpdump.log"));
+  ASSERT_TRUE(dump.wait_for_output("listening on lo", 20)) << dump.output();
+  Process srv = server(dom, tmp("wire", "server.log"),
+                       {"--secure", (lab / "srv").string(), "--profile", profile});
+  Process alice = run({"request", request_of(secret_model), "--domain", std::to_string(dom),
+                       "--secure", (lab / "alice").string(), "--profile", profile,
+                       "--trajectory-id", "wire-t", "--quiet", "--timeout", "60"},
+                      tmp("wire", "alice.log"));
+  ASSERT_EQ(alice.wait(90), 0) << alice.output() << "\n--- server:\n" << srv.output();
+  Process ctl({kController, "--domain", std::to_string(dom), "--secure", (lab / "rig").string(),
+               "--profile", profile, "--trajectory", "wire-t", "--model", secret_model, "--rate",
+               "1000", "--json"},
+              tmp("wire", "ctl.log"));
+  ASSERT_EQ(ctl.wait(60), 0) << ctl.output();
+  const auto j = nlohmann::json::parse(ctl.output().substr(ctl.output().find('{')));
+  EXPECT_EQ(j["ticks"].get<long>(), 1001);  // 1 s of trajectory played at 1 kHz
+  Process open_srv = server(plain_dom, tmp("wire", "open_server.log"), {"--profile", profile});
+  Process bob = run({"request", request_of(open_model), "--domain", std::to_string(plain_dom),
+                     "--profile", profile, "--quiet", "--timeout", "60"},
+                    tmp("wire", "bob.log"));
+  ASSERT_EQ(bob.wait(90), 0) << bob.output();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  dump.kill(SIGINT);
+  dump.wait(20);
+  const std::string wire = slurp(cap);
+  EXPECT_GT(wire.size(), 100000u);
+  EXPECT_NE(wire.find(open_), std::string::npos) << "the capture saw no unsecured payload";
+  EXPECT_EQ(wire.find(secret), std::string::npos) << "the secure request is on the wire in clear";
+  srv.kill(SIGTERM);
+  open_srv.kill(SIGTERM);
+  EXPECT_EQ(srv.wait(20), 0) << srv.output();
+  EXPECT_EQ(open_srv.wait(20), 0) << open_srv.output();
 }
 
 }  // namespace
