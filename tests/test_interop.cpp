@@ -86,6 +86,20 @@ TEST(Interop, ACycloneDdsClientIsAnsweredAndALateCycloneSubscriberGetsTheTraject
   ASSERT_EQ(late.wait(60), 0) << late.output();
   EXPECT_NE(late.output().find("method rigid"), std::string::npos) << late.output();
   EXPECT_EQ(slurp(b), slurp(a));
+  // flexinv-controller plays a trajectory that a Cyclone DDS planner publishes (the CSV's,
+  // with the model's hash).
+  Process pub = cyclone({"publish", std::to_string(dom), "cyclone-planned",
+                         flexinv::service::model_hash(slurp(model)), "rigid", csv, "30"},
+                        tmp("cyclone", "publish.log"));
+  ASSERT_TRUE(pub.wait_for_output("published cyclone-planned", 30)) << pub.output();
+  Process ctl({kController, "--domain", std::to_string(dom), "--trajectory", "cyclone-planned",
+               "--model", model, "--rate", "1000", "--json"},
+              tmp("cyclone", "ctl.log"));
+  ASSERT_EQ(ctl.wait(60), 0) << ctl.output();
+  const auto j = nlohmann::json::parse(ctl.output().substr(ctl.output().find('{')));
+  EXPECT_EQ(j["ticks"].get<long>(), 1001);  // 1 s played at 1 kHz
+  EXPECT_LT(j["tracking_error"]["theta_hub"]["max"].get<double>(), 0.05);
+  pub.kill(SIGTERM);
   // Fast DDS peers stay matched: flexinv's own client on the same server.
   const std::string f = tmp("cyclone", "fastdds.csv");
   Process r = run({"request", req, "--domain", std::to_string(dom), "-o", f, "--quiet"},

@@ -7,7 +7,11 @@
  *       message and trajectory shape, and writes the trajectory's doubles (row-major) to OUT.bin;
  *   cyclone_client subscribe DOMAIN TRAJECTORY_ID OUT.bin
  *       joins flexinv/trajectory (RELIABLE, TRANSIENT_LOCAL: a late joiner gets the last sample
- *       of every id) and writes the data of TRAJECTORY_ID to OUT.bin.
+ *       of every id) and writes the data of TRAJECTORY_ID to OUT.bin;
+ *   cyclone_client publish DOMAIN TRAJECTORY_ID MODEL_HASH METHOD TRAJECTORY.csv SECONDS
+ *       publishes a trajectory (a `flexinv solve -o` CSV: header of column names, then rows) on
+ *       flexinv/trajectory as another planner would, and keeps it there for SECONDS (a
+ *       TRANSIENT_LOCAL writer serves late joiners while it lives): what flexinv-controller plays.
  *
  * Exit status 0 on success, 1 on a reply that is not ok, 2 on a usage or DDS error, 3 on a
  * timeout (30 s). Loopback only when run with CYCLONEDDS_URI pointing at a loopback
@@ -54,7 +58,8 @@ static dds_qos_t* qos(int keep_all, int transient_local) {
     dds_qset_history(q, DDS_HISTORY_KEEP_ALL, 0);
   else
     dds_qset_history(q, DDS_HISTORY_KEEP_LAST, 1);
-  dds_qset_durability(q, transient_local ? DDS_DURABILITY_TRANSIENT_LOCAL : DDS_DURABILITY_VOLATILE);
+  dds_qset_durability(q,
+                      transient_local ? DDS_DURABILITY_TRANSIENT_LOCAL : DDS_DURABILITY_VOLATILE);
   return q;
 }
 
@@ -70,7 +75,8 @@ static int request(dds_entity_t pp, char** argv) {
     fprintf(stderr, "cannot read %s\n", argv[3]);
     return 2;
   }
-  dds_entity_t rq_t = dds_create_topic(pp, &flexinv_msgs_Request_desc, "flexinv/request", NULL, NULL);
+  dds_entity_t rq_t =
+      dds_create_topic(pp, &flexinv_msgs_Request_desc, "flexinv/request", NULL, NULL);
   dds_entity_t rp_t = dds_create_topic(pp, &flexinv_msgs_Reply_desc, "flexinv/reply", NULL, NULL);
   dds_qos_t* q = qos(1, 0);
   dds_entity_t w = dds_create_writer(pp, rq_t, q, NULL);
@@ -117,8 +123,8 @@ static int request(dds_entity_t pp, char** argv) {
       const flexinv_msgs_Reply* rep = samples[0];
       if (strcmp(rep->request_id, id) == 0) {
         printf("status %s\nmessage %s\nserver %s\ntrajectory_id %s\nrows %u\ncols %u\n",
-               rep->status, rep->message, rep->server_id, rep->trajectory_id,
-               rep->trajectory.rows, rep->trajectory.cols);
+               rep->status, rep->message, rep->server_id, rep->trajectory_id, rep->trajectory.rows,
+               rep->trajectory.cols);
         int ok = strcmp(rep->status, "ok") == 0;
         if (ok && !write_matrix(argv[9], &rep->trajectory)) return 2;
         dds_return_loan(r, samples, n);
@@ -164,14 +170,87 @@ static int subscribe(dds_entity_t pp, char** argv) {
   return 3;
 }
 
+/* The CSV's header as column names and its rows as row-major doubles. */
+static int read_csv(const char* name, flexinv_msgs_Matrix* m) {
+  char* text = read_file(name);
+  if (!text) return 0;
+  char* body = strchr(text, '\n');
+  if (!body) return 0;
+  *body++ = 0;
+  unsigned cols = 1;
+  for (const char* c = text; *c; ++c) cols += *c == ',';
+  m->columns._buffer = dds_alloc(cols * sizeof(char*));
+  m->units._buffer = dds_alloc(cols * sizeof(char*));
+  m->columns._length = m->columns._maximum = m->units._length = m->units._maximum = cols;
+  m->columns._release = m->units._release = true;
+  char* save = NULL;
+  unsigned j = 0;
+  for (char* tok = strtok_r(text, ",\r", &save); tok && j < cols;
+       tok = strtok_r(NULL, ",\r", &save), ++j) {
+    m->columns._buffer[j] = dds_string_dup(tok);
+    m->units._buffer[j] = dds_string_dup("");
+  }
+  size_t cap = 1024, n = 0;
+  double* data = malloc(cap * sizeof(double));
+  for (char* p = body; *p;) {
+    char* end;
+    const double v = strtod(p, &end);
+    if (end == p) {
+      ++p;
+      continue;
+    }
+    if (n == cap) data = realloc(data, (cap *= 2) * sizeof(double));
+    data[n++] = v;
+    p = end;
+  }
+  m->data._buffer = dds_alloc(n * sizeof(double));
+  memcpy(m->data._buffer, data, n * sizeof(double));
+  m->data._length = m->data._maximum = (uint32_t)n;
+  m->data._release = true;
+  m->rows = (uint32_t)(n / cols);
+  m->cols = cols;
+  m->name = dds_string_dup("trajectory");
+  free(data);
+  free(text);
+  return n % cols == 0 && n > 0;
+}
+
+static int publish(dds_entity_t pp, char** argv) {
+  dds_entity_t t =
+      dds_create_topic(pp, &flexinv_msgs_Trajectory_desc, "flexinv/trajectory", NULL, NULL);
+  dds_qos_t* q = qos(0, 1);
+  dds_entity_t w = dds_create_writer(pp, t, q, NULL);
+  dds_delete_qos(q);
+  if (w < 0) return 2;
+  flexinv_msgs_Trajectory msg;
+  memset(&msg, 0, sizeof msg);
+  if (!read_csv(argv[6], &msg.data)) {
+    fprintf(stderr, "cannot read the trajectory CSV %s\n", argv[6]);
+    return 2;
+  }
+  msg.trajectory_id = argv[3];
+  msg.request_hash = "";
+  msg.method = argv[5];
+  msg.model_name = "";
+  msg.model_hash = argv[4];
+  if (dds_write(w, &msg) < 0) return 2;
+  printf("published %s: %u rows x %u columns\n", argv[3], msg.data.rows, msg.data.cols);
+  fflush(stdout);
+  dds_sleepfor(DDS_SECS(atoi(argv[7])));
+  return 0;
+}
+
 int main(int argc, char** argv) {
   const int is_request = argc == 10 && strcmp(argv[1], "request") == 0;
   const int is_subscribe = argc == 5 && strcmp(argv[1], "subscribe") == 0;
-  if (!is_request && !is_subscribe) {
-    fprintf(stderr,
-            "usage: %s request DOMAIN MODEL.yaml METHOD OUTPUT PATH_YAML RATE TRAJECTORY_ID OUT.bin\n"
-            "       %s subscribe DOMAIN TRAJECTORY_ID OUT.bin\n",
-            argv[0], argv[0]);
+  const int is_publish = argc == 8 && strcmp(argv[1], "publish") == 0;
+  if (!is_request && !is_subscribe && !is_publish) {
+    fprintf(
+        stderr,
+        "usage: %s request DOMAIN MODEL.yaml METHOD OUTPUT PATH_YAML RATE TRAJECTORY_ID OUT.bin\n"
+        "       %s subscribe DOMAIN TRAJECTORY_ID OUT.bin\n"
+        "       %s publish DOMAIN TRAJECTORY_ID MODEL_HASH METHOD TRAJECTORY.csv SECONDS\n",
+        argv[0], argv[0], argv[0]);
     return 2;
   }
   dds_entity_t pp = dds_create_participant((dds_domainid_t)atoi(argv[2]), NULL, NULL);
@@ -179,7 +258,9 @@ int main(int argc, char** argv) {
     fprintf(stderr, "cannot create a participant: %s\n", dds_strretcode(-pp));
     return 2;
   }
-  const int rc = is_request ? request(pp, argv) : subscribe(pp, argv);
+  const int rc = is_request     ? request(pp, argv)
+                 : is_subscribe ? subscribe(pp, argv)
+                                : publish(pp, argv);
   dds_delete(pp);
   return rc;
 }
