@@ -169,6 +169,13 @@ TEST(Security, OnlyParticipantsOfTheLabsCaWithTheirPermissionsTakePart) {
                                 false, 1, flexinv::service::Durability::transient_local)),
                  std::runtime_error);
   }
+  // So a controller waiting for the trajectory such a client would publish gets none.
+  Process ctl(
+      {kController, "--domain", std::to_string(dom), "--secure", (lab / "rig1").string(),
+       "--trajectory", "alice-forged", "--model", ex("models/temsrad_arm.yaml"), "--wait", "2"},
+      tmp("secure", "ctl.log"));
+  EXPECT_EQ(ctl.wait(30), 1) << ctl.output();
+  EXPECT_NE(ctl.output().find("no trajectory 'alice-forged'"), std::string::npos) << ctl.output();
   // Requests, cancels and trajectory ids are bound to their authenticated sender. Bob (another
   // authorised client) forges a cancel of Alice's running solve, with her client and request
   // ids: it is ignored and her solve completes. Bob asks for Alice's trajectory id: refused;
