@@ -169,6 +169,15 @@ TEST(Security, OnlyParticipantsOfTheLabsCaWithTheirPermissionsTakePart) {
                                 false, 1, flexinv::service::Durability::transient_local)),
                  std::runtime_error);
   }
+  // A batch with the client's identity fills its store through the secure server.
+  const std::string db = tmp("secure", "batch.db");
+  for (const char* f : {"", "-wal", "-shm"}) std::filesystem::remove(db + f);
+  Process batch =
+      run({"batch", ex("batch/temsrad_grid.yaml"), "--store", db, "--domain", std::to_string(dom),
+           "--secure", (lab / "alice").string(), "--json", "--timeout", "120"},
+          tmp("secure", "batch.log"));
+  ASSERT_EQ(batch.wait(180), 0) << batch.output();
+  EXPECT_NE(batch.output().find("\"failed\": 0"), std::string::npos) << batch.output();
   // So a controller waiting for the trajectory such a client would publish gets none.
   Process ctl(
       {kController, "--domain", std::to_string(dom), "--secure", (lab / "rig1").string(),
