@@ -382,6 +382,37 @@ TEST(Optimal, InputRateBoundsAndWeightsSmoothTheInput) {
             0.5 * post_deviation(smooth.trajectory, "theta_tip"));
 }
 
+TEST(Optimal, ACoarserCollocationGridGivesTheSameInverseAtFourthOrder) {
+  // The TEMSRAD tip at 1 kHz collocated at 500 and 250 Hz (collocation_rate), the samples between
+  // nodes from the collocation's interpolation: the inputs approach the 1 kHz grid's at fourth
+  // order (x16 per halving; 8 asked), the path and the replay hold to 1e-8, the energy to 1e-8.
+  const std::string base =
+      window_request("temsrad_arm.yaml", "theta_tip", 1000) + "method: optimal\n";
+  const InversionResult fine = solved(base);
+  std::vector<double> err;
+  for (const char* rate : {"500", "250"}) {
+    const InversionResult c = solved(base + "optimal: {collocation_rate: " + rate + "}\n");
+    ASSERT_EQ(c.trajectory.samples(), fine.trajectory.samples());
+    EXPECT_EQ(c.summary.extra.at("collocation_rate"), std::stod(rate));
+    EXPECT_LE(c.summary.path_error_max, 1e-8) << rate;
+    EXPECT_LE(c.summary.replay_error_max, 1e-8) << rate;
+    EXPECT_NEAR(c.summary.extra.at("objective"), fine.summary.extra.at("objective"),
+                1e-8 * fine.summary.extra.at("objective"));
+    err.push_back(relative_l2(c.trajectory.u, fine.trajectory.u));
+  }
+  EXPECT_LE(err[1], 1e-4);
+  EXPECT_GE(err[1] / err[0], 8) << err[0] << " " << err[1];
+  // A rate that does not divide the sample rate, or whose nodes miss the window, is named.
+  test::expect_contains(test::inversion_error<InputError>(
+                            test::request_text(base + "optimal: {collocation_rate: 300}\n")),
+                        {"optimal.collocation_rate = 300", "must divide the sample_rate"});
+  std::string late = base;
+  late.replace(late.find("pre_actuation: 0.5"), 18, "pre_actuation: 0.503");
+  test::expect_contains(test::inversion_error<InputError>(
+                            test::request_text(late + "optimal: {collocation_rate: 250}\n")),
+                        {"optimal.collocation_rate = 250", "multiples of 1/collocation_rate"});
+}
+
 TEST(Optimal, TheSmoothingWeightIsTheCompliantModesClosedForm) {
   // Two masses m1 (driven by F) and m2 joined by a spring k: F accelerates both, a = F/(m1+m2),
   // and the spring carries m2 a, so a slow F holds the elastic energy ½ C F² with C = m2² / (k

@@ -90,6 +90,29 @@ Mat method_start(const Request& req, const HermiteSimpson& nlp, const Transcript
   }
 }
 
+/// The request on the collocation grid: its own (rate 0), or every r-th of its samples
+/// (`collocation_rate`), with the path window and the horizon's ends on nodes; InputError
+/// naming the rate otherwise.
+Request collocation_request(const Request& req, double rate) {
+  if (rate == 0 || rate == req.sample_rate) return req;
+  const std::string what = req.origin + ": optimal.collocation_rate = " + num_text(rate) + ": ";
+  const double r = req.sample_rate / rate;
+  if (rate > req.sample_rate || std::abs(r - std::round(r)) > 1e-9 * r)
+    throw InputError(what + "must divide the sample_rate (" + num_text(req.sample_rate) +
+                     " Hz) into a whole number of samples per interval");
+  auto on_nodes = [&](double t) { return std::abs(t * rate - std::round(t * rate)) < 1e-9; };
+  if (!on_nodes(req.pre_actuation) || !on_nodes(req.path->duration()) ||
+      !on_nodes(req.post_actuation))
+    throw InputError(what +
+                     "the path window and the horizon's ends must be on its nodes: "
+                     "pre_actuation, the path's duration and post_actuation must be "
+                     "multiples of 1/collocation_rate (" +
+                     num_text(1 / rate) + " s)");
+  Request c = req;
+  c.sample_rate = rate;
+  return c;
+}
+
 /// The servo constraint softened for the feasibility check of bounded requests, and the path
 /// error (relative to path_scale) above which the hard constraint is taken to be infeasible.
 /// Where a bound allows the path, the soft solution leaves it by ~1e-8 of its range (TEMSRAD
@@ -251,6 +274,11 @@ std::vector<MethodOption> OptimalMethod::options() const {
        {"transcription", "spline"}},
       {"spline_coefficients", "", "spline: B-spline coefficients per input", 40, 4, 400,
        K::integer},
+      {"collocation_rate", "",
+       "transcription: the collocation grid's rate [Hz] (0: the sample_rate); it must divide "
+       "the sample_rate with the path window and the horizon's ends on its nodes; the samples "
+       "between nodes are the collocation's Hermite interpolation",
+       0, 0, inf},
       {"path_tolerance", "",
        "spline with a hard servo constraint: |y - y_d| <= path_tolerance on every sample of the "
        "window (output units; 0: 1e-3 of the path's range)",
@@ -317,7 +345,11 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
     control.report(name().c_str(), 0);
     return solve_spline(req, ss, grid, control);
   }
-  HermiteSimpson nlp(req, s);
+  // `creq`: the request on the collocation grid (every `ratio`-th sample of the request's).
+  const Request creq = collocation_request(req, opt.number("collocation_rate"));
+  const int ratio = static_cast<int>(std::lround(req.sample_rate / creq.sample_rate));
+  if (ratio > 1) grid.summary().extra["collocation_rate"] = creq.sample_rate;
+  HermiteSimpson nlp(creq, s);
   // A unique inverse (no degree of freedom) meets the bounds or not: solved without them, and
   // refused naming the first one it breaks (Ipopt's interior point would search the empty set
   // at length before it says so).
@@ -326,9 +358,9 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   if (unique) nlp.relax_inequalities();
   if (!s.servo_whole_horizon) grid.set_path_window(0, req.path->duration());
   control.report(name().c_str(), 0);
-  const Mat rigid = rigid_start(req, nlp);
+  const Mat rigid = rigid_start(creq, nlp);
   std::string from = "rigid";
-  const Mat warm = method_start(req, nlp, s, control, &from);
+  const Mat warm = method_start(creq, nlp, s, control, &from);
   nlp.set_start(warm.size() ? warm : rigid);
   grid.summary().extra["start_from_" + from] = 1;
   NlpOptions o;
@@ -356,19 +388,19 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
     // the iterations.
     TranscriptionSettings s1 = s;
     s1.servo_weight = kPhaseOneWeight;
-    HermiteSimpson near(req, s1);
+    HermiteSimpson near(creq, s1);
     near.set_start(rigid);
     const NlpResult r1 = solve_nlp(near, o);
     done_iterations = r1.iterations;
     sum.extra["phase_one_iterations"] = r1.iterations;
     if (r1.status == NlpResult::Status::converged || r1.status == NlpResult::Status::acceptable) {
       double t_worst = 0;
-      const double e = window_path_error(req, near, r1.x, &t_worst);
+      const double e = window_path_error(creq, near, r1.x, &t_worst);
       sum.extra["phase_one_path_error"] = e;
       // Refused only if the nearest motion is held back by a bound (a stiff model's soft optimum
       // may stray from the path by more for its energy alone: then the hard solve decides).
       if (e > kPhaseOneTolerance * path_scale(req) &&
-          !first_broken_bound(req, shrunk(s), near, r1.x).empty())
+          !first_broken_bound(creq, shrunk(s), near, r1.x).empty())
         throw InfeasibleError(req.origin +
                               ": method optimal: no motion meets the servo constraint "
                               "together with " +
@@ -410,7 +442,7 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   const int n = M.nq(), m = M.nu();
   const Vec& x = r.x;
   if (unique && bounded) {
-    const std::string broken = first_broken_bound(req, s, nlp, x);
+    const std::string broken = first_broken_bound(creq, s, nlp, x);
     if (!broken.empty())
       throw InfeasibleError(req.origin + ": method optimal: " + bounds +
                             " cannot all hold: the servo constraint over the whole horizon "
@@ -419,16 +451,35 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   }
   auto point = [&](int p, int off, int len) -> Vec { return x.segment(nlp.at(p) + off, len); };
   Mat Yd;
+  const double H = 1.0 / creq.sample_rate;
   grid.run(control, [&](Eigen::Index k, double t) {
-    const int p = static_cast<int>(2 * k);
-    const Vec q = point(p, 0, n), v = point(p, n, n), a = point(p, 2 * n, n),
-              u = point(p, 3 * n, m);
+    const int j = static_cast<int>(k / ratio), rem = static_cast<int>(k % ratio);
+    Vec q, v, a, u;
+    if (rem == 0) {  // a node
+      const int p = 2 * j;
+      q = point(p, 0, n), v = point(p, n, n), a = point(p, 2 * n, n), u = point(p, 3 * n, m);
+    } else {
+      // Between nodes, as the collocation has it: q and v cubic Hermite (from q, v and v, a at
+      // the nodes), a and u quadratic through the node, the midpoint and the next node.
+      const double th = static_cast<double>(rem) / ratio;
+      const double h00 = (2 * th - 3) * th * th + 1, h10 = ((th - 2) * th + 1) * th,
+                   h01 = (3 - 2 * th) * th * th, h11 = (th - 1) * th * th;
+      const double l0 = 2 * (th - 0.5) * (th - 1), l1 = -4 * th * (th - 1),
+                   l2 = 2 * th * (th - 0.5);
+      const int p0 = 2 * j, pm = p0 + 1, p1 = p0 + 2;
+      q = h00 * point(p0, 0, n) + h10 * H * point(p0, n, n) + h01 * point(p1, 0, n) +
+          h11 * H * point(p1, n, n);
+      v = h00 * point(p0, n, n) + h10 * H * point(p0, 2 * n, n) + h01 * point(p1, n, n) +
+          h11 * H * point(p1, 2 * n, n);
+      a = l0 * point(p0, 2 * n, n) + l1 * point(pm, 2 * n, n) + l2 * point(p1, 2 * n, n);
+      u = l0 * point(p0, 3 * n, m) + l1 * point(pm, 3 * n, m) + l2 * point(p1, 3 * n, m);
+    }
     req.path->eval(t, 0, Yd);
     grid.record(k, t, q, v, a, u, M.residual(t, q, v, a, u).cwiseAbs().maxCoeff(), Yd);
   });
   // The input between samples as the collocation has it: the quadratic through the node, the
   // midpoint and the next node.
-  const double t0 = req.t_start(), h = 1.0 / req.sample_rate;
+  const double t0 = req.t_start(), h = H;
   const int intervals = (nlp.points() - 1) / 2;
   ReplayInput replay;
   replay.model = &M;
