@@ -59,11 +59,14 @@ DomainParticipantQos loopback_participant_qos(const std::string& name) {
 
 void add_security(DomainParticipantQos& q, const std::string& dir) {
   namespace fs = std::filesystem;
+  std::string all;
+  for (const char* f : kSecurityFiles) all += std::string(all.empty() ? "" : ", ") + f;
   for (const char* f : kSecurityFiles)
     if (!fs::is_regular_file(fs::path(dir) / f))
       throw std::runtime_error("--secure " + dir + ": no " + f +
                                " there (a participant's directory from scripts/make-lab-pki "
-                               "holds ca.pem, cert.pem, key.pem, governance.p7s, permissions.p7s)");
+                               "holds " +
+                               all + ")");
   auto file = [&](const char* f) {
     return "file://" + fs::absolute(fs::path(dir) / f).lexically_normal().string();
   };

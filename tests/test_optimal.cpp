@@ -183,9 +183,8 @@ path: {type: rest_to_rest, start: [0.0], end: [0.5], duration: 1.0, order: 9}
 post_actuation: 1.0
 sample_rate: 500
 )";
-  const InversionResult bare =
-      invert(test::request_text(base + "method: optimal\noptimal: {smoothing: 0}\n"));
-  test::expect_contains(bare.summary.message, {"near-impulses", "smoothing", "rate_weight"});
+  const InversionResult b0 = bare(base + "method: optimal\noptimal: {smoothing: 0}\n");
+  test::expect_contains(b0.summary.message, {"near-impulses", "smoothing", "rate_weight"});
   const Beside b = beside(base, "dae", "");
   const InversionResult& opt = b.opt;
   const std::string mine = base + "method: optimal\n";
@@ -248,6 +247,15 @@ sample_rate: 500
   // rigid start took three.
   EXPECT_EQ(opt.summary.extra.count("start_from_bvp"), 1u);
   EXPECT_LE(opt.summary.extra.at("ipopt_iterations"), 2);
+  // A motion five times larger (0.14 m), where bvp's continuation fails (singular collocation
+  // Jacobian at 77 % of it, after 7 s): its start is given up within its 2 s budget, and optimal
+  // solves from the rigid one, path and replay held.
+  std::string large = base;
+  large.replace(large.find("end: [0.61, 0.26]"), 17, "end: [0.74, 0.25]");
+  const InversionResult big = solved(large + horizon + "method: optimal\n");
+  EXPECT_EQ(big.summary.extra.count("start_from_rigid"), 1u);
+  EXPECT_LE(big.summary.path_error_max, 1e-9);
+  EXPECT_LE(big.summary.replay_error_max, 1e-8);
   const Request req = test::request_text(base + horizon + "method: optimal\n");
   const Mat K = HermiteSimpson(req, {}).elastic_stiffness();
   // With the limited-memory Hessian Ipopt stops within 1e-4 of the minimum (here 2e-5 above

@@ -63,9 +63,14 @@ Mat method_start(const Request& req, const HermiteSimpson& nlp, const Transcript
   r.method_options.reset();
   r.replay = false;
   r.sample_rate = 2 * req.sample_rate;
+  // Worth it only when cheap: dae and bvp take 0.01-0.4 s where they apply, and bvp failing on a
+  // large motion of the flexible 2-link arm took 7 s; so at most 2 s, then the rigid start.
+  SolveControl budget = control;
+  budget.deadline =
+      std::min(control.deadline, SolveControl::Clock::now() + std::chrono::seconds(2));
   try {
     const CheckedMethod m = check_method(r);
-    const InversionResult inv = m.method->solve(r, m.options, control);
+    const InversionResult inv = m.method->solve(r, m.options, budget);
     const Trajectory& tr = inv.trajectory;
     if (!inv.summary.usable() || tr.samples() != nlp.points()) return {};
     const Model& M = *req.model;
@@ -87,6 +92,9 @@ Mat method_start(const Request& req, const HermiteSimpson& nlp, const Transcript
     return {};
   } catch (const InfeasibleError&) {
     return {};
+  } catch (const CancelledError&) {
+    control.check();  // the caller's cancel or deadline: rethrown
+    return {};        // the start's own budget
   }
 }
 
@@ -452,6 +460,15 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
   auto point = [&](int p, int off, int len) -> Vec { return x.segment(nlp.at(p) + off, len); };
   Mat Yd;
   const double H = 1.0 / creq.sample_rate;
+  // The quadratic through node j, the midpoint and node j+1 at θ ∈ [0, 1] of the `len` values
+  // at offset `off` of each point's block: a and u between nodes as the collocation has them.
+  auto quadratic = [&](int j, double th, int off, int len, double* out) {
+    const double l[3] = {2 * (th - 0.5) * (th - 1), -4 * th * (th - 1), 2 * th * (th - 0.5)};
+    for (int i = 0; i < len; ++i) {
+      out[i] = 0;
+      for (int r = 0; r < 3; ++r) out[i] += l[r] * x[nlp.at(2 * j + r) + off + i];
+    }
+  };
   grid.run(control, [&](Eigen::Index k, double t) {
     const int j = static_cast<int>(k / ratio), rem = static_cast<int>(k % ratio);
     Vec q, v, a, u;
@@ -464,32 +481,26 @@ InversionResult OptimalMethod::solve(const Request& req, const MethodOptions& op
       const double th = static_cast<double>(rem) / ratio;
       const double h00 = (2 * th - 3) * th * th + 1, h10 = ((th - 2) * th + 1) * th,
                    h01 = (3 - 2 * th) * th * th, h11 = (th - 1) * th * th;
-      const double l0 = 2 * (th - 0.5) * (th - 1), l1 = -4 * th * (th - 1),
-                   l2 = 2 * th * (th - 0.5);
-      const int p0 = 2 * j, pm = p0 + 1, p1 = p0 + 2;
+      const int p0 = 2 * j, p1 = p0 + 2;
       q = h00 * point(p0, 0, n) + h10 * H * point(p0, n, n) + h01 * point(p1, 0, n) +
           h11 * H * point(p1, n, n);
       v = h00 * point(p0, n, n) + h10 * H * point(p0, 2 * n, n) + h01 * point(p1, n, n) +
           h11 * H * point(p1, 2 * n, n);
-      a = l0 * point(p0, 2 * n, n) + l1 * point(pm, 2 * n, n) + l2 * point(p1, 2 * n, n);
-      u = l0 * point(p0, 3 * n, m) + l1 * point(pm, 3 * n, m) + l2 * point(p1, 3 * n, m);
+      a.resize(n), u.resize(m);
+      quadratic(j, th, 2 * n, n, a.data());
+      quadratic(j, th, 3 * n, m, u.data());
     }
     req.path->eval(t, 0, Yd);
     grid.record(k, t, q, v, a, u, M.residual(t, q, v, a, u).cwiseAbs().maxCoeff(), Yd);
   });
-  // The input between samples as the collocation has it: the quadratic through the node, the
-  // midpoint and the next node.
-  const double t0 = req.t_start(), h = H;
+  // The input between samples as the collocation has it (the replay plays it).
+  const double t0 = req.t_start();
   const int intervals = (nlp.points() - 1) / 2;
   ReplayInput replay;
   replay.model = &M;
-  replay.input = [&, t0, h, intervals, n](double t, double* out) {
-    const int k = std::clamp(static_cast<int>(std::floor((t - t0) / h)), 0, intervals - 1);
-    const double th = std::clamp((t - (t0 + k * h)) / h, 0.0, 1.0);
-    const double l0 = 2 * (th - 0.5) * (th - 1), l1 = -4 * th * (th - 1), l2 = 2 * th * (th - 0.5);
-    for (int i = 0; i < m; ++i)
-      out[i] = l0 * x[nlp.at(2 * k) + 3 * n + i] + l1 * x[nlp.at(2 * k + 1) + 3 * n + i] +
-               l2 * x[nlp.at(2 * k + 2) + 3 * n + i];
+  replay.input = [&, t0, H, intervals, n](double t, double* out) {
+    const int k = std::clamp(static_cast<int>(std::floor((t - t0) / H)), 0, intervals - 1);
+    quadratic(k, std::clamp((t - (t0 + k * H)) / H, 0.0, 1.0), 3 * n, m, out);
   };
   replay.q0 = point(0, 0, n);
   replay.v0 = point(0, n, n);
