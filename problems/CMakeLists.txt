@@ -2,7 +2,7 @@
 # nothing about solvers.
 add_library(flexinv_problems STATIC
   limits.cpp yaml_field.cpp beam_fe.cpp model.cpp flexible_link.cpp spring_chain.cpp serial_arm.cpp
-  serial_arm_parameters.cpp model_io.cpp path.cpp signal.cpp modes.cpp request.cpp
+  serial_arm_parameters.cpp multibody.cpp model_io.cpp path.cpp signal.cpp modes.cpp request.cpp
   effects/effect_model.cpp effects/registry.cpp effects/friction.cpp effects/motor_electrical.cpp
   effects/extra_mode.cpp effects/stiffness.cpp effects/sensor_offset.cpp effects/backlash.cpp
   effects/input_signal.cpp)

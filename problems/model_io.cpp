@@ -6,13 +6,16 @@
 #include "problems/effects.hpp"
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
+#include "problems/multibody.hpp"
 #include "problems/serial_arm.hpp"
 #include "problems/spring_chain.hpp"
+#include "problems/text.hpp"
 
 namespace flexinv {
 
 const std::vector<std::string>& model_types() {
-  static const std::vector<std::string> t = {"flexible_link", "serial_arm", "spring_chain"};
+  static const std::vector<std::string> t = {"flexible_link", "serial_arm", "spring_chain",
+                                             "planar_multibody"};
   return t;
 }
 
@@ -260,6 +263,204 @@ std::shared_ptr<Model> load_spring_chain(const Field& root) {
   return std::make_shared<SpringChain>(p);
 }
 
+// A point of a body: `at: x` along a beam, `at: [x, y]` in a rigid body's or the ground's frame.
+MbPoint parse_point(const Field& f, int body, const PlanarMultibodyParams& p) {
+  MbPoint pt;
+  pt.body = body;
+  if (!f.defined()) return pt;
+  if (body >= 0 && p.bodies[body].beam) {
+    pt.x = f.in_range(0.0, p.bodies[body].props.L, "m");
+    return pt;
+  }
+  const std::vector<double> xy = f.numbers("m");
+  if (xy.size() != 2) f.fail("expected [x, y] in the body's frame [m]");
+  pt.x = xy[0];
+  pt.y = xy[1];
+  return pt;
+}
+
+int body_index(const Field& f, const PlanarMultibodyParams& p, bool ground_ok) {
+  const std::string n = f.text();
+  if (ground_ok && n == "ground") return -1;
+  for (size_t b = 0; b < p.bodies.size(); ++b)
+    if (p.bodies[b].name == n) return static_cast<int>(b);
+  std::vector<std::string> names;
+  if (ground_ok) names.push_back("ground");
+  for (const MbBody& b : p.bodies) names.push_back(b.name);
+  f.fail("no body of that name (the bodies: " + join(names) + ")");
+  return -1;
+}
+
+std::shared_ptr<Model> load_planar_multibody(const Field& root) {
+  root.only_keys({"name", "type", "gravity", "bodies", "joints", "loops", "inputs", "sensors",
+                  "effects", "notes"});
+  PlanarMultibodyParams p;
+  p.name = root.has("name") ? root["name"].text() : "planar_multibody";
+  p.gravity = root.has("gravity") ? root["gravity"].non_negative("m/s^2") : 0.0;
+  std::set<std::string> names;
+  for (const Field& f : root.required("bodies").items()) {
+    MbBody b;
+    b.name = f.required("name").text();
+    if (b.name.empty() || b.name == "ground" || !names.insert(b.name).second)
+      f["name"].fail("body names must be unique, non-empty and not 'ground'");
+    if (f.has("beam")) {
+      f.only_keys({"name", "beam"});
+      Field bf = f["beam"];
+      bf.only_keys({"length", "E", "I", "rho", "modes", "zeta", "h", "elements"});
+      b.beam = true;
+      b.props.L = bf.required("length").positive("m");
+      b.props.E = bf.required("E").positive("Pa");
+      b.props.I = bf.required("I").positive("m^4");
+      b.props.rho = bf.required("rho").positive("kg/m");
+      b.modes = bf.required("modes").integer_at_least(1);
+      if (b.modes > 30) bf["modes"].fail("at most 30 flexible modes are supported");
+      b.props.elements = beam_elements(bf, b.modes, std::max(24, 4 * b.modes));
+      b.zeta = bf.has("zeta") ? bf["zeta"].in_range(0.0, 1.0, "-") : 0.0;
+      b.h = bf.non_negative_or("h", 0.0, "m");
+    } else {
+      f.only_keys({"name", "mass", "com", "inertia"});
+      b.mass = f.required("mass").positive("kg");
+      b.inertia = f.required("inertia").non_negative("kg m^2");
+      if (f.has("com")) {
+        const std::vector<double> c = f["com"].numbers("m");
+        if (c.size() != 2) f["com"].fail("expected [x, y] in the body's frame [m]");
+        b.cx = c[0];
+        b.cy = c[1];
+      }
+    }
+    p.bodies.push_back(b);
+  }
+  if (p.bodies.empty()) root["bodies"].fail("at least one body is required");
+  // Joints, then ordered parents first.
+  std::vector<MbJoint> joints;
+  std::vector<Field> jfields = root.required("joints").items();
+  std::vector<int> joint_of(p.bodies.size(), -1);
+  std::set<std::string> jnames;
+  for (size_t j = 0; j < jfields.size(); ++j) {
+    const Field& f = jfields[j];
+    f.only_keys({"name", "type", "parent", "at", "child", "angle", "active", "damping", "initial"});
+    MbJoint J;
+    J.name = f.required("name").text();
+    if (J.name.empty() || J.name == "t" || !jnames.insert(J.name).second)
+      f["name"].fail("joint names must be unique, non-empty and not 't'");
+    const std::string type = f.required("type").one_of({"revolute", "prismatic", "fixed"});
+    J.type = type == "revolute"    ? MbJoint::Type::revolute
+             : type == "prismatic" ? MbJoint::Type::prismatic
+                                   : MbJoint::Type::fixed;
+    const int parent = body_index(f.required("parent"), p, true);
+    J.at = parse_point(f["at"], parent, p);
+    J.child = body_index(f.required("child"), p, false);
+    if (J.child == parent) f["child"].fail("a joint cannot join a body to itself");
+    if (joint_of[J.child] >= 0)
+      f["child"].fail("body " + p.bodies[J.child].name + " is already the child of joint " +
+                      joints[joint_of[J.child]].name +
+                      ": a body has one parent joint; close a kinematic loop with `loops:`");
+    joint_of[J.child] = static_cast<int>(j);
+    J.angle = f.number_or("angle", 0.0, "rad");
+    J.active = f.has("active") && f["active"].boolean();
+    if (J.active && J.type == MbJoint::Type::fixed)
+      f["active"].fail("a fixed joint has no coordinate to drive");
+    J.damping = f.non_negative_or("damping", 0.0,
+                                  J.type == MbJoint::Type::prismatic ? "N s/m" : "N m s/rad");
+    J.initial = f.number_or("initial", 0.0, J.type == MbJoint::Type::prismatic ? "m" : "rad");
+    joints.push_back(J);
+  }
+  for (size_t b = 0; b < p.bodies.size(); ++b)
+    if (joint_of[b] < 0)
+      root["joints"].fail("body " + p.bodies[b].name +
+                          " is the child of no joint (every body hangs from the ground or another "
+                          "body by one joint)");
+  std::vector<bool> placed(p.bodies.size(), false), used(joints.size(), false);
+  while (p.joints.size() < joints.size()) {
+    bool progress = false;
+    for (size_t j = 0; j < joints.size(); ++j) {
+      if (used[j]) continue;
+      const int par = joints[j].at.body;
+      if (par >= 0 && !placed[par]) continue;
+      used[j] = true;
+      placed[joints[j].child] = true;
+      p.joints.push_back(joints[j]);
+      progress = true;
+    }
+    if (!progress)
+      root["joints"].fail(
+          "the joints form a cycle without the ground (a body that is its own "
+          "ancestor); close kinematic loops with `loops:`");
+  }
+  if (root.has("loops")) {
+    std::set<std::string> lnames;
+    for (const Field& f : root["loops"].items()) {
+      f.only_keys({"name", "a", "b"});
+      MbLoop L;
+      L.name = f.required("name").text();
+      if (L.name.empty() || !lnames.insert(L.name).second)
+        f["name"].fail("loop names must be unique and non-empty");
+      for (int side = 0; side < 2; ++side) {
+        Field e = f.required(side == 0 ? "a" : "b");
+        e.only_keys({"body", "at"});
+        const int b = body_index(e.required("body"), p, true);
+        (side == 0 ? L.a : L.b) = parse_point(e["at"], b, p);
+      }
+      if (L.a.body == L.b.body) f["b"].fail("a loop joins two different bodies");
+      p.loops.push_back(L);
+    }
+  }
+  std::vector<std::string> def;
+  for (const MbJoint& J : p.joints)
+    if (J.active) def.push_back((J.type == MbJoint::Type::prismatic ? "F_" : "tau_") + J.name);
+  if (def.empty()) root["joints"].fail("no joint is active: mark the driven joints `active: true`");
+  p.inputs = parse_inputs(root, def.size(), def);
+  const std::vector<std::string> kinds = {
+      "joint_position", "joint_velocity", "joint_acceleration", "point_x", "point_y", "point_vx",
+      "point_vy",       "point_ax",       "point_ay",           "angle",   "strain",  "deflection"};
+  std::set<std::string> seen;
+  if (root.has("sensors")) {
+    for (const Field& f : root["sensors"].items()) {
+      Sensor s = parse_sensor(f, kinds, seen);
+      const std::string& k = s.kind;
+      MbPoint pt;
+      if (k.rfind("joint_", 0) == 0) {
+        f.only_keys({"name", "kind", "joint"});
+        Field jf = f.required("joint");
+        const std::string jn = jf.text();
+        s.index = -1;
+        for (size_t j = 0; j < p.joints.size(); ++j)
+          if (p.joints[j].name == jn) s.index = static_cast<int>(j);
+        if (s.index < 0) jf.fail("no joint of that name");
+        if (p.joints[s.index].type == MbJoint::Type::fixed)
+          jf.fail("a fixed joint has no coordinate to measure");
+        s.unit = p.joints[s.index].type == MbJoint::Type::revolute ? "rad" : "m";
+      } else {
+        f.only_keys({"name", "kind", "body", "at"});
+        const int b = body_index(f.required("body"), p, false);
+        pt = parse_point(f["at"], b, p);
+        s.index = b;
+        s.x = pt.x;
+        if ((k == "strain" || k == "deflection") && !p.bodies[b].beam)
+          f["body"].fail("a " + k + " sensor needs a beam body");
+        if (k == "strain" && !(p.bodies[b].h > 0))
+          f["kind"].fail("a strain sensor needs the beam's h (thickness [m]) > 0");
+        s.unit = k == "strain" ? "-" : k == "angle" ? "rad" : "m";
+      }
+      if (k.find("velocity") != std::string::npos || k == "point_vx" || k == "point_vy") {
+        s.level = Level::velocity;
+        s.unit += "/s";
+      }
+      if (k.find("acceleration") != std::string::npos || k == "point_ax" || k == "point_ay") {
+        s.level = Level::acceleration;
+        s.unit += "/s^2";
+      }
+      p.sensors.push_back(s);
+      p.sensor_points.push_back(pt);
+    }
+  }
+  try {
+    return std::make_shared<PlanarMultibody>(p);
+  } catch (const InputError& e) {
+    throw InputError(root.file() + ": " + e.what());
+  }
+}
+
 }  // namespace
 
 // Trajectory files have one column per input, coordinate, velocity and sensor: names must differ.
@@ -285,9 +486,10 @@ void check_unique_columns(const Model& m, const Field& root) {
 std::shared_ptr<Model> load_model(const Field& root) {
   if (!root.is_map()) root.fail("a model must be a YAML map with a 'type' field");
   std::string type = root.required("type").one_of(model_types());
-  std::shared_ptr<Model> m = type == "flexible_link" ? load_flexible_link(root)
-                             : type == "serial_arm"  ? load_serial_arm(root)
-                                                     : load_spring_chain(root);
+  std::shared_ptr<Model> m = type == "flexible_link"  ? load_flexible_link(root)
+                             : type == "serial_arm"   ? load_serial_arm(root)
+                             : type == "spring_chain" ? load_spring_chain(root)
+                                                      : load_planar_multibody(root);
   m = with_effects(m, parse_effects(root["effects"], *m));
   check_unique_columns(*m, root);
   return m;

@@ -103,6 +103,9 @@ TEST(Jacobians, FlexibleLinkOsu) { check_model(*test::example_model("osu_arm"));
 TEST(Jacobians, SpongTwoLinkElasticJoints) { check_model(*test::example_model("spong_2link")); }
 TEST(Jacobians, FlexibleTwoLink) { check_model(*test::example_model("flexible_2link")); }
 TEST(Jacobians, SpringChain) { check_model(*test::example_model("chain3")); }
+TEST(Jacobians, PlanarMultibodyWithLoops) {
+  for (const char* n : {"four_bar", "slider_crank"}) check_model(*test::example_model(n));
+}
 TEST(Jacobians, MixedArmWithGravityPayloadAndDamping) { check_model(*test::mixed_arm()); }
 TEST(Jacobians, RigidModelsOfEveryExample) {
   for (const char* n : {"temsrad_arm", "spong_2link", "flexible_2link", "chain3"})

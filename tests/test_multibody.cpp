@@ -1,0 +1,197 @@
+// Closed kinematic loops (issue #19): the planar multibody model against closed forms — the
+// four-bar's rocker angle, the slider-crank's slider motion and crank torque —, the flexible beam
+// against the flexible-link model, energy conservation and the loop constraints (c, C v,
+// C a + Ċ v) along simulations, and the errors for loops that cannot close or repeat.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "model_fixtures.hpp"
+#include "problems/errors.hpp"
+#include "problems/flexible_link.hpp"
+#include "problems/multibody.hpp"
+#include "solvers/simulation/simulate.hpp"
+#include "test_support.hpp"
+
+using namespace flexinv;
+
+namespace {
+
+const PlanarMultibody& multibody(const std::shared_ptr<Model>& m) {
+  return dynamic_cast<const PlanarMultibody&>(*m);
+}
+
+/// max |c|, |C v| and |C a + Ċ v| (Ċ v by central differences of C along v) at a model state.
+std::array<double, 3> loop_violation(const PlanarMultibody& m, const Vec& z, const Vec& zd,
+                                     const Vec& zdd) {
+  Vec q, v, a;
+  m.full_state(z, zd, zdd, q, v, a);
+  const double h = 1e-6;
+  const Vec Cdot_v =
+      (m.constraint_jacobian(q + h * v) * v - m.constraint_jacobian(q - h * v) * v) / (2 * h);
+  return {m.constraints(q).cwiseAbs().maxCoeff(),
+          (m.constraint_jacobian(q) * v).cwiseAbs().maxCoeff(),
+          (m.constraint_jacobian(q) * a + Cdot_v).cwiseAbs().maxCoeff()};
+}
+
+double wrap(double x) { return std::remainder(x, 2 * M_PI); }
+
+}  // namespace
+
+TEST(Multibody, FourBarRockerAngleIsTheCircleIntersection) {
+  auto model = test::example_model("four_bar");
+  const PlanarMultibody& m = multibody(model);
+  ASSERT_EQ(m.nq(), 1);
+  ASSERT_EQ(m.constraint_count(), 2);
+  const double a = 0.1, b = 0.35, c = 0.3, d = 0.3;
+  for (double theta = -M_PI; theta < M_PI; theta += 0.25) {
+    Vec z(1), zero = Vec::Zero(1);
+    z << theta;
+    Vec q, v, acc;
+    m.full_state(z, zero, zero, q, v, acc);
+    // C on the circle of radius c about D and of radius b about B: the intersection on the side
+    // of the assembly the model started in (the rocker above the ground line).
+    const double Bx = a * std::cos(theta), By = a * std::sin(theta);
+    const double ex = d - Bx, ey = -By, e = std::hypot(ex, ey);
+    const double along = (b * b - c * c + e * e) / (2 * e),
+                 across = std::sqrt(b * b - along * along);
+    const double Cx = Bx + (along * ex - across * ey) / e, Cy = By + (along * ey + across * ex) / e;
+    const double psi = std::atan2(Cy, Cx - d);
+    EXPECT_NEAR(wrap(q(2) - psi), 0.0, 1e-12) << "theta " << theta;
+    const double coupler = std::atan2(Cy - By, Cx - Bx);
+    EXPECT_NEAR(wrap(q(0) + q(1) - coupler), 0.0, 1e-12) << "theta " << theta;
+    EXPECT_LT(m.constraints(q).cwiseAbs().maxCoeff(), 1e-14);
+  }
+}
+
+TEST(Multibody, SliderCrankMotionAndTorqueAreTheClosedForms) {
+  auto model = test::example_model("slider_crank");
+  const PlanarMultibody& m = multibody(model);
+  const double r = 0.1, l = 0.3, J = 2.0e-3, ms = 1.5;
+  for (double theta : {-2.5, -1.0, 0.0, 0.4, 1.3, 2.9}) {
+    const double th_d = 3.0, th_dd = -7.0;
+    const double sn = std::sin(theta), cs = std::cos(theta), W = std::sqrt(l * l - r * r * sn * sn);
+    const double s = r * cs + W;
+    const double s1 = -r * sn - r * r * sn * cs / W;
+    const double s2 = -r * cs - r * r * std::cos(2 * theta) / W -
+                      std::pow(r, 4) * sn * sn * cs * cs / (W * W * W);
+    const double sdd = s2 * th_d * th_d + s1 * th_dd;
+    Vec z(1), zd(1), zdd(1), u = Vec::Zero(1);
+    z << theta;
+    zd << th_d;
+    zdd << th_dd;
+    const Vec y = m.outputs(z, zd, zdd);
+    EXPECT_NEAR(y(0), s, 1e-13);
+    EXPECT_NEAR(y(1), s1 * th_d, 1e-12);
+    EXPECT_NEAR(y(2), sdd, 1e-11);
+    // r = τ_needed − u: with u = 0 the residual is the torque the motion needs (the rod's
+    // 1e-9 kg is the only difference).
+    const double tau = J * th_dd + ms * sdd * s1;
+    EXPECT_NEAR(m.residual(0.0, z, zd, zdd, u)(0), tau, 1e-7 * std::max(1.0, std::abs(tau)));
+    // The slider's loop force: the rod pushes it with the force its acceleration needs.
+    const Vec lam = m.multipliers(0.0, z, zd, zdd, u);
+    EXPECT_NEAR(std::abs(lam(0)), std::abs(ms * sdd), 1e-7 * std::max(1.0, std::abs(ms * sdd)));
+  }
+}
+
+TEST(Multibody, BeamOnARevoluteJointIsTheFlexibleLinkModel) {
+  // The same beam and tip mass as a flexible_link (J_hub 0): identical basis, so identical
+  // linearised mass and stiffness matrices (the multibody model adds the centrifugal terms the
+  // linear flexible link neglects; at rest they vanish).
+  const std::string beam = "{E: 70e9, I: 4.0e-11, rho: 0.35, length: 0.8, modes: 3}";
+  auto mb = load_model_text(R"(
+type: planar_multibody
+bodies:
+  - {name: link, beam: )" + beam +
+                                R"(}
+  - {name: tip, mass: 0.12, inertia: 2.0e-5}
+joints:
+  - {name: theta, type: revolute, parent: ground, child: link, active: true}
+  - {name: tipfix, type: fixed, parent: link, at: 0.8, child: tip}
+)",
+                            "<beam>");
+  auto fl = load_model_text(R"(
+type: flexible_link
+modes: 3
+parameters: {E: 70e9, I: 4.0e-11, rho: 0.35, L: 0.8, J_hub: 0, m_tip: 0.12, J_tip: 2.0e-5}
+)",
+                            "<link>");
+  ASSERT_EQ(mb->nq(), fl->nq());
+  const Vec q = Vec::Zero(4), v = Vec::Zero(4), a = Vec::Zero(4), u = Vec::Zero(1);
+  Mat Kmb, Mmb, Kfl, Mfl;
+  mb->residual_jacobians(0, q, v, a, u, &Kmb, nullptr, &Mmb, nullptr);
+  fl->residual_jacobians(0, q, v, a, u, &Kfl, nullptr, &Mfl, nullptr);
+  EXPECT_LT((Mmb - Mfl).cwiseAbs().maxCoeff(), 1e-10 * Mfl.cwiseAbs().maxCoeff()) << Mmb << "\n\n"
+                                                                                  << Mfl;
+  EXPECT_LT((Kmb - Kfl).cwiseAbs().maxCoeff(), 1e-10 * Kfl.cwiseAbs().maxCoeff());
+}
+
+TEST(Multibody, FreeMotionConservesEnergyAndKeepsTheLoopsClosed) {
+  for (const char* name : {"four_bar", "slider_crank"}) {
+    auto model = test::example_model(name);
+    const PlanarMultibody& m = multibody(model);
+    const Vec q0 = m.initial_q();
+    Vec v0 = Vec::Constant(m.nq(), 4.0);
+    Vec t = Vec::LinSpaced(201, 0.0, 2.0);
+    InputFunction zero = [](double, double* u) { u[0] = 0.0; };
+    SimulationOptions opt;
+    opt.rtol = 1e-11;
+    opt.atol = 1e-13;
+    SimulationResult r = simulate(m, zero, q0, v0, t, opt);
+    ASSERT_TRUE(r.ok) << r.message;
+    const double E0 = m.kinetic_energy(q0, v0) + m.potential_energy(q0);
+    double drift = 0, worst_c = 0, worst_cv = 0, worst_ca = 0;
+    for (Eigen::Index k = 0; k < t.size(); ++k) {
+      const Vec z = r.q.row(k).transpose(), zd = r.v.row(k).transpose(),
+                zdd = r.a.row(k).transpose();
+      drift = std::max(drift, std::abs(m.kinetic_energy(z, zd) + m.potential_energy(z) - E0));
+      const auto c = loop_violation(m, z, zd, zdd);
+      worst_c = std::max(worst_c, c[0]);
+      worst_cv = std::max(worst_cv, c[1]);
+      worst_ca = std::max(worst_ca, c[2]);
+    }
+    EXPECT_LT(drift, 1e-7 * E0) << name;
+    EXPECT_LT(worst_c, 1e-10) << name;
+    EXPECT_LT(worst_cv, 1e-10) << name;
+    EXPECT_LT(worst_ca, 1e-6) << name << " (C a + Ċ v, Ċ v by central differences)";
+  }
+}
+
+TEST(Multibody, LoopsThatCannotCloseOrRepeatAreReportedByName) {
+  const std::string base = R"(
+type: planar_multibody
+bodies:
+  - {name: crank, mass: 0.2, inertia: 1e-4}
+  - {name: coupler, mass: 0.5, inertia: 5e-3}
+  - {name: rocker, mass: 0.4, inertia: 3e-3}
+joints:
+  - {name: theta, type: revolute, parent: ground, child: crank, active: true, initial: 0.6}
+  - {name: beta, type: revolute, parent: crank, at: [0.1, 0], child: coupler, initial: 0.6}
+  - {name: psi, type: revolute, parent: ground, at: [ROCKER, 0], child: rocker, initial: 1.7}
+loops:
+  - {name: C, a: {body: coupler, at: [0.35, 0]}, b: {body: rocker, at: [0.3, 0]}}
+)";
+  auto with = [&](const std::string& ground, const std::string& extra) {
+    std::string y = base;
+    y.replace(y.find("ROCKER"), 6, ground);
+    return y + extra;
+  };
+  // D 2 m away: the coupler and rocker cannot reach.
+  std::string msg = test::error_of([&] { load_model_text(with("2.0", ""), "<far>"); });
+  EXPECT_NE(msg.find("loop C does not close"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("m apart"), std::string::npos) << msg;
+  // The same loop twice.
+  msg = test::error_of([&] {
+    load_model_text(with("0.3",
+                         "  - {name: again, a: {body: coupler, at: [0.35, 0]}, b: {body: rocker, "
+                         "at: [0.3, 0]}}\n"),
+                    "<twice>");
+  });
+  EXPECT_NE(msg.find("loop again is redundant"), std::string::npos) << msg;
+  msg = test::error_of([&] {
+    load_model_text(
+        with("0.3", "").replace(with("0.3", "").find("{body: rocker"), 13, "{body: nobody"),
+        "<unknown>");
+  });
+  EXPECT_NE(msg.find("no body of that name"), std::string::npos) << msg;
+}
