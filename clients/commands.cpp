@@ -11,6 +11,7 @@
 #include "problems/limits.hpp"
 #include "problems/model_io.hpp"
 #include "problems/modes.hpp"
+#include "problems/multibody.hpp"
 #include "problems/signal.hpp"
 #include "problems/text.hpp"
 #include "solvers/inversion/invert.hpp"
@@ -77,7 +78,16 @@ int modes_needed(const FlexibleLinkParams& base, double accuracy) {
 int run_modes(const ModesArgs& a) {
   return guarded([&] {
     auto model = load_model_file(a.model);
-    auto modes = modal_analysis(*model, model->initial_q());
+    std::vector<int> held;
+    for (const std::string& h : a.hold) {
+      const auto& c = model->coordinates();
+      const auto it = std::find(c.begin(), c.end(), h);
+      if (it == c.end())
+        throw InputError("--hold " + h + ": the model " + model->name() +
+                         " has no such coordinate (its coordinates: " + join(c) + ")");
+      held.push_back(static_cast<int>(it - c.begin()));
+    }
+    auto modes = modal_analysis(*model, model->initial_q(), held);
     for (size_t i = 0; i < modes.size(); ++i) {
       bool finite = std::isfinite(modes[i].freq_hz) && std::isfinite(modes[i].damping_ratio);
       for (int k = 0; k < model->ny(); ++k)  // (NaN for the sensors that are not positions)
@@ -105,6 +115,19 @@ int run_modes(const ModesArgs& a) {
       jm.push_back(e);
     }
     j["modes"] = jm;
+    if (!held.empty()) j["held"] = a.hold;
+    // A multibody model's beams: the frequencies of each beam's basis problem (the link alone on
+    // its joints, with its rigid bodies and a support at each loop joint: seed 000's Table 1).
+    json links = json::array();
+    if (auto* mb = dynamic_cast<const PlanarMultibody*>(&bare_model(*model)))
+      for (size_t b = 0; b < mb->params().bodies.size(); ++b)
+        if (mb->params().bodies[b].beam) {
+          std::vector<double> f;
+          for (Eigen::Index k = 0; k < mb->beam_omega(static_cast<int>(b)).size(); ++k)
+            f.push_back(mb->beam_omega(static_cast<int>(b))(k) / (2 * M_PI));
+          links.push_back({{"body", mb->params().bodies[b].name}, {"frequencies_hz", f}});
+        }
+    if (!links.empty()) j["links"] = links;
     std::string warning;
     if (auto* link = dynamic_cast<const FlexibleLink*>(&bare_model(*model))) {
       json tr = json::array();
@@ -153,6 +176,13 @@ int run_modes(const ModesArgs& a) {
           std::printf("  (unstable at this pose: growth rate %.4g 1/s)\n", m.growth_rate);
         else
           std::printf("%s\n", m.rigid ? "  (rigid)" : m.overdamped ? "  (overdamped)" : "");
+      }
+      if (!held.empty()) std::printf("held: %s\n", join(a.hold).c_str());
+      for (const json& l : links) {
+        std::printf("link %s alone (its joints, bodies and loop supports) [Hz]:",
+                    l["body"].get<std::string>().c_str());
+        for (double f : l["frequencies_hz"]) std::printf(" %.4g", f);
+        std::printf("\n");
       }
       if (!warning.empty()) std::printf("WARNING: %s\n", warning.c_str());
     }

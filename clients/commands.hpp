@@ -14,7 +14,8 @@ namespace flexinv::cli {
 struct ModesArgs {
   std::string model;
   bool json = false;
-  double accuracy = 0.05;  ///< requested quasi-static modal truncation accuracy (relative)
+  double accuracy = 0.05;         ///< requested quasi-static modal truncation accuracy (relative)
+  std::vector<std::string> hold;  ///< coordinates held (removed from the linearisation)
 };
 struct SimulateArgs {
   std::string model, input, output;

@@ -31,6 +31,11 @@ int main(int argc, char** argv) {
                    "requested relative accuracy of the modal truncation (quasi-static check)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  modes
+      ->add_option("--hold", ma.hold,
+                   "coordinates held at their initial values (comma-separated, e.g. the drives "
+                   "s1,s2: the modes with the drives' position controllers holding them)")
+      ->delimiter(',');
 
   SimulateArgs sa;
   auto* sim = app.add_subcommand("simulate", "drive the model with sampled inputs (CSV)");

@@ -9,6 +9,8 @@
 
 namespace flexinv {
 
+std::array<double, 2> Model::constraint_violation(const Vec&, const Vec&) const { return {0, 0}; }
+
 int Model::sensor_index(const std::string& n) const {
   for (int i = 0; i < ny(); ++i)
     if (sensors_[i].name == n) return i;

@@ -191,6 +191,15 @@ class Model {
   /// The spring input k drives, if any (a rigid joint, a model without springs: none).
   virtual std::optional<Spring> spring(int input) const;
 
+  // --- kinematic loops (problems/multibody.hpp): none by default ------------------------------
+  /// Holonomic constraints c(q_f) = 0 of the model's full description (2 per loop joint). A
+  /// model with loops is in state-space form: its coordinates q are the independent ones and
+  /// the dependent ones follow from c = 0, so the solvers need not know about the loops.
+  virtual int constraint_count() const { return 0; }
+  /// max |c(q_f)| and max |C(q_f) v_f| at the state (q, v), by the model's own kinematics:
+  /// what every trajectory and simulation reports (zero to rounding unless the closure failed).
+  virtual std::array<double, 2> constraint_violation(const Vec& q, const Vec& v) const;
+
   /// Rigid-body embedding: with every elastic coordinate frozen (beam modes zero, joint springs
   /// undeflected) the configuration is q = T q_r; T is nq × nr. Rigid inversion needs nr == nu.
   virtual Mat rigid_embedding() const = 0;

@@ -1,17 +1,32 @@
 #include "problems/modes.hpp"
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <limits>
 
 namespace flexinv {
 
-std::vector<ModeInfo> modal_analysis(const Model& model, const Vec& q) {
-  const int n = model.nq();
-  Vec z = Vec::Zero(n), uz = Vec::Zero(model.nu());
-  Mat K, D, M;
-  model.residual_jacobians(0.0, q, z, z, uz, &K, &D, &M, nullptr);
+std::vector<ModeInfo> modal_analysis(const Model& model, const Vec& q,
+                                     const std::vector<int>& held) {
+  const int nfull = model.nq();
+  Vec z = Vec::Zero(nfull), uz = Vec::Zero(model.nu());
+  Mat Kf, Df, Mf;
+  model.residual_jacobians(0.0, q, z, z, uz, &Kf, &Df, &Mf, nullptr);
+  std::vector<int> free;
+  for (int i = 0; i < nfull; ++i)
+    if (std::find(held.begin(), held.end(), i) == held.end()) free.push_back(i);
+  const int n = static_cast<int>(free.size());
+  Mat K(n, n), D(n, n), M(n, n), P = Mat::Zero(nfull, n);  // P: free → all coordinates
+  for (int i = 0; i < n; ++i) {
+    P(free[i], i) = 1;
+    for (int j = 0; j < n; ++j) {
+      K(i, j) = Kf(free[i], free[j]);
+      D(i, j) = Df(free[i], free[j]);
+      M(i, j) = Mf(free[i], free[j]);
+    }
+  }
   K = 0.5 * (K + K.transpose());
   M = 0.5 * (M + M.transpose());
   Eigen::GeneralizedSelfAdjointEigenSolver<Mat> es(K, M);
@@ -19,6 +34,7 @@ std::vector<ModeInfo> modal_analysis(const Model& model, const Vec& q) {
   const double scale = std::sqrt(std::max(lam.cwiseAbs().maxCoeff(), 1e-300));
   Mat Yq;
   model.output_jacobians(q, z, z, &Yq, nullptr, nullptr);
+  Yq = (Yq * P).eval();
   // The damped system's oscillating eigenvalues (one of each pair): a mode's damping ratio is
   // that of the pair nearest its undamped frequency, −Re λ / |λ| (φᵀDφ / 2ω is exact only for
   // modally damped models, and exceeds 1 where a damper on a motor meets a lightly damped link).
@@ -61,6 +77,7 @@ std::vector<ModeInfo> modal_analysis(const Model& model, const Vec& q) {
       }
     }
     m.sensor_values = Yq * m.shape;
+    m.shape = (P * m.shape).eval();
     for (int s = 0; s < model.ny(); ++s)
       if (model.sensors()[s].level != Level::position)
         m.sensor_values[s] = std::numeric_limits<double>::quiet_NaN();

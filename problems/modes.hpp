@@ -23,6 +23,9 @@ struct ModeInfo {
   Vec sensor_values;        ///< ∂y/∂q φ for position-level sensors, NaN for the others
 };
 
-std::vector<ModeInfo> modal_analysis(const Model& model, const Vec& q);
+/// `held`: coordinates (indices) held at q — removed from the linearisation (e.g. the drives of a
+/// parallel robot under position control); their shape entries are zero.
+std::vector<ModeInfo> modal_analysis(const Model& model, const Vec& q,
+                                     const std::vector<int>& held = {});
 
 }  // namespace flexinv

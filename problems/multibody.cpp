@@ -4,7 +4,10 @@
 #include <Eigen/LU>
 #include <Eigen/QR>
 #include <algorithm>
+#include <atomic>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <sstream>
 #include <stdexcept>
 
@@ -164,12 +167,15 @@ void PlanarMultibody::build_beams() {
     B.M = B.Phi.transpose() * fe.M_ww() * B.Phi;
     B.K = B.Phi.transpose() * fe.K_ww() * B.Phi;
     B.D = Mat::Zero(body.modes, body.modes);
-    for (int i = 0; i < body.modes; ++i)
-      B.D(i, i) = 2 * body.zeta * std::sqrt(B.K(i, i) * B.M(i, i));
+    // Modal damping of the basis problem: its mode i has stiffness K_ii and modal mass
+    // K_ii / ω_i² (Φᵀ K Φ is diagonal), so 2 ζ ω_i · K_ii / ω_i² gives it the ratio ζ.
+    for (int i = 0; i < body.modes; ++i) B.D(i, i) = 2 * body.zeta * B.K(i, i) / B.omega(i);
   }
 }
 
 PlanarMultibody::PlanarMultibody(PlanarMultibodyParams p) : p_(std::move(p)) {
+  static std::atomic<std::uint64_t> count{0};
+  id_ = ++count;
   name_ = p_.name;
   type_ = "planar_multibody";
   const int nb = static_cast<int>(p_.bodies.size());
@@ -457,16 +463,17 @@ void PlanarMultibody::close_loops_double(double* q) const {
       forward<double>(qq, nullptr, nullptr, 0, B.data());
       loop_residual(qq, B.data(), c.data());
       jacobian_rows(qq, B.data(), C.data());
-      Eigen::MatrixXd Cd(m_, m_);
-      Eigen::VectorXd rhs(m_);
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxLoopRows, kMaxLoopRows> Cd(m_,
+                                                                                              m_);
+      Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxLoopRows, 1> rhs(m_);
       for (int i = 0; i < m_; ++i) {
         rhs(i) = -c[i];
         for (int k = 0; k < m_; ++k) Cd(i, k) = C[i * nf_ + dep_[k]];
       }
-      Eigen::PartialPivLU<Eigen::MatrixXd> lu(Cd);
+      const auto lu = Cd.partialPivLu();
       det = lu.determinant();
       if (!(std::abs(det) > 0)) return false;
-      const Eigen::VectorXd dx = lu.solve(rhs);
+      const auto dx = lu.solve(rhs).eval();
       double step = 0, size = 1;
       for (int k = 0; k < m_; ++k) {
         qq[dep_[k]] += dx(k);
@@ -484,11 +491,36 @@ void PlanarMultibody::close_loops_double(double* q) const {
     }
     return false;
   };
+  // The last few closures, per thread, by the model and the bit pattern of q's independent
+  // entries: every directional pass of a Jacobian (and every Taylor order) closes the loops at
+  // the same values. A hit returns exactly what the computation gives (it always starts from
+  // the initial assembly), so results never depend on the memo.
+  struct Memo {
+    std::uint64_t model = 0;
+    std::array<double, kMaxCoordinates> q;
+  };
+  thread_local std::array<Memo, 8> memo;
+  thread_local unsigned next = 0;
+  for (const Memo& e : memo) {
+    if (e.model != id_) continue;
+    bool same = true;
+    for (int i : indep_)
+      same = same && std::bit_cast<std::uint64_t>(e.q[i]) == std::bit_cast<std::uint64_t>(q[i]);
+    if (!same) continue;
+    for (int d : dep_) q[d] = e.q[d];
+    return;
+  }
+  auto remember = [&] {
+    Memo& e = memo[next++ & 7u];
+    e.model = id_;
+    for (int i = 0; i < nf_; ++i) e.q[i] = q[i];
+  };
   std::array<double, kMaxCoordinates> t;
   for (int i = 0; i < nf_; ++i) t[i] = q[i];
   for (int d : dep_) t[d] = qf0_(d);
   if (newton(t.data(), 40)) {
     for (int d : dep_) q[d] = t[d];
+    remember();
     return;
   }
   // Continuation from the assembled initial configuration along the straight line in z.
@@ -502,6 +534,7 @@ void PlanarMultibody::close_loops_double(double* q) const {
     }
     if (ok) {
       for (int d : dep_) q[d] = t[d];
+      remember();
       return;
     }
   }
@@ -706,6 +739,14 @@ void PlanarMultibody::full_state(const Vec& z, const Vec& zd, const Vec& zdd, Ve
   std::array<Frame<double>, kMaxBodies> B;
   full_from_reduced(z.data(), zd.data(), zdd.data(), q.data(), v.data(), a.data(), B.data(),
                     C.data());
+}
+
+std::array<double, 2> PlanarMultibody::constraint_violation(const Vec& z, const Vec& zd) const {
+  if (m_ == 0) return {0, 0};
+  Vec q, v, a;
+  full_state(z, zd, Vec::Zero(nq()), q, v, a);
+  if (!q.allFinite() || !v.allFinite()) return {INFINITY, INFINITY};
+  return {constraints(q).cwiseAbs().maxCoeff(), (constraint_jacobian(q) * v).cwiseAbs().maxCoeff()};
 }
 
 Vec PlanarMultibody::constraints(const Vec& q) const {

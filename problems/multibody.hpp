@@ -37,6 +37,7 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -101,7 +102,8 @@ class PlanarMultibody : public ModelT<PlanarMultibody> {
   const PlanarMultibodyParams& params() const { return p_; }
 
   int full_count() const { return nf_; }
-  int constraint_count() const { return 2 * static_cast<int>(p_.loops.size()); }
+  int constraint_count() const override { return 2 * static_cast<int>(p_.loops.size()); }
+  std::array<double, 2> constraint_violation(const Vec& z, const Vec& zd) const override;
   const std::vector<std::string>& full_coordinates() const { return full_names_; }
   /// Index in q_f of each model coordinate (z), and of each dependent coordinate.
   const std::vector<int>& independent() const { return indep_; }
@@ -199,6 +201,7 @@ class PlanarMultibody : public ModelT<PlanarMultibody> {
   std::vector<Geom> sensor_at_;               // per sensor
   Vec qf0_;                                   // assembled initial full configuration
   double det_sign0_ = 1;                      // sign of det C_d there (the assembly mode)
+  std::uint64_t id_ = 0;                      // unique per instance (the closure memo's key)
 };
 
 }  // namespace flexinv

@@ -104,7 +104,8 @@ TEST(Jacobians, SpongTwoLinkElasticJoints) { check_model(*test::example_model("s
 TEST(Jacobians, FlexibleTwoLink) { check_model(*test::example_model("flexible_2link")); }
 TEST(Jacobians, SpringChain) { check_model(*test::example_model("chain3")); }
 TEST(Jacobians, PlanarMultibodyWithLoops) {
-  for (const char* n : {"four_bar", "slider_crank"}) check_model(*test::example_model(n));
+  for (const char* n : {"four_bar", "slider_crank", "lambda_model1", "lambda_model2"})
+    check_model(*test::example_model(n));
 }
 TEST(Jacobians, MixedArmWithGravityPayloadAndDamping) { check_model(*test::mixed_arm()); }
 TEST(Jacobians, RigidModelsOfEveryExample) {

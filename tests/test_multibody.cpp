@@ -4,11 +4,16 @@
 // C a + Ċ v) along simulations, and the errors for loops that cannot close or repeat.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
 
 #include "model_fixtures.hpp"
 #include "problems/errors.hpp"
 #include "problems/flexible_link.hpp"
+#include "problems/modes.hpp"
 #include "problems/multibody.hpp"
 #include "solvers/simulation/simulate.hpp"
 #include "test_support.hpp"
@@ -194,4 +199,90 @@ loops:
         "<unknown>");
   });
   EXPECT_NE(msg.find("no body of that name"), std::string::npos) << msg;
+}
+
+namespace {
+
+// Seed 000, Table 1: the long link's frequencies [Hz] of model-1 and model-2.
+const double kTable1Model1[] = {2.49, 20.42, 37.48, 71.18, 110.7, 145.8};
+const double kTable1Model2[] = {2.46, 20.30, 37.23, 70.81, 110.4, 145.5};
+// The documented residual differences of the beam model (docs/models.md, The lambda robot).
+constexpr double kTable1Tolerance = 0.017;
+
+std::vector<int> drives(const Model& m) {
+  std::vector<int> held;
+  for (const char* c : {"s1", "s2"})
+    held.push_back(static_cast<int>(std::find(m.coordinates().begin(), m.coordinates().end(), c) -
+                                    m.coordinates().begin()));
+  return held;
+}
+
+std::string cli(const std::string& args) {
+  std::string out;
+  FILE* p = popen((std::string(FLEXINV_BINARY) + " " + args + " 2>&1").c_str(), "r");
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  EXPECT_EQ(pclose(p), 0) << out;
+  return out;
+}
+
+}  // namespace
+
+TEST(Multibody, LambdaRobotWithTheDrivesHeldReproducesSeed000Table1) {
+  // With the drives held the long link is pinned at carriage 2 and held transversely at the loop
+  // joint by the (rigid, or stiff-axially) short link: its frequencies are those of its basis
+  // problem — exactly for model-1 — and Table 1's within the documented differences.
+  auto m1 = test::example_model("lambda_model1");
+  const PlanarMultibody& mb1 = multibody(m1);
+  const auto modes1 = modal_analysis(*m1, m1->initial_q(), drives(*m1));
+  ASSERT_EQ(modes1.size(), 6u);
+  const Vec& w = mb1.beam_omega(3);  // body 3: the long link
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_NEAR(modes1[i].freq_hz, w(i) / (2 * M_PI), 1e-6 * modes1[i].freq_hz) << "mode " << i;
+    EXPECT_NEAR(modes1[i].freq_hz / kTable1Model1[i], 1.0, kTable1Tolerance) << "mode " << i;
+    EXPECT_NEAR(modes1[i].damping_ratio, 0.01, 1e-6) << "mode " << i;
+  }
+  auto m2 = test::example_model("lambda_model2");
+  const PlanarMultibody& mb2 = multibody(m2);
+  for (int i = 0; i < 6; ++i)
+    EXPECT_NEAR(mb2.beam_omega(3)(i) / (2 * M_PI) / kTable1Model2[i], 1.0, kTable1Tolerance);
+  EXPECT_NEAR(mb2.beam_omega(2)(0) / (2 * M_PI), 14.0, 0.05);  // the short link: "about 14 Hz"
+  // model-2's link is softer in every mode, as in the paper.
+  for (int i = 0; i < 6; ++i) EXPECT_LT(mb2.beam_omega(3)(i), w(i));
+  // The same through the command line.
+  const std::string out =
+      cli("modes " + test::example("models/lambda_model1.yaml") + " --hold s1,s2 --json");
+  const auto j = nlohmann::json::parse(out);
+  ASSERT_EQ(j["modes"].size(), 6u);
+  EXPECT_NEAR(j["modes"][0]["frequency_hz"].get<double>(), modes1[0].freq_hz, 1e-9);
+  EXPECT_EQ(j["links"][0]["body"], "long");
+}
+
+TEST(Multibody, LambdaRobotRigidInversionOfSeed000PathsReplaysWithTheLoopClosed) {
+  for (const char* path :
+       {"{type: line, start: [0.5, 0.8660], end: [0.8, 0.7660], max_speed: 1.24, accel_time: "
+        "0.15}",
+        "{type: figure_eight, center: [0.5, 0.8660], a: 0.12, max_speed: 1.02, accel_time: "
+        "0.2}"}) {
+    for (const char* model : {"lambda_model1", "lambda_model2"}) {
+      const Request req = test::request_text(
+          std::string("model: ../models/") + model +
+          ".yaml\nmethod: rigid\noutput: [ee_x, ee_y]\npath: " + path + "\nsample_rate: 1000\n");
+      const InversionResult r = invert(req);
+      ASSERT_TRUE(r.summary.usable()) << model << " " << path << ": " << r.summary.message;
+      EXPECT_LT(r.summary.replay_error_max, 1e-8) << model << " " << path;
+      EXPECT_LT(r.summary.extra.at("loop_closure_max"), 1e-10) << model << " " << path;
+      EXPECT_LT(r.summary.extra.at("loop_velocity_max"), 1e-10) << model << " " << path;
+    }
+  }
+}
+
+TEST(Multibody, LambdaRobotEndEffectorIsNonMinimumPhaseForDae) {
+  const Request req = test::request_text(
+      "model: ../models/lambda_model1.yaml\nmethod: dae\noutput: [ee_x, ee_y]\n"
+      "path: {type: line, start: [0.5, 0.8660], end: [0.8, 0.7660], max_speed: 1.24}\n"
+      "sample_rate: 1000\n");
+  test::expect_contains(test::inversion_error<InfeasibleError>(req),
+                        {"non-minimum phase", "unstable eigenvalues", "use method: bvp"});
 }

@@ -1,5 +1,6 @@
 #include "solvers/inversion/grid.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "problems/errors.hpp"
@@ -41,6 +42,18 @@ InversionResult GridDriver::finish(const SolveControl& control, const ReplayInpu
   s.set_input_stats(res_.trajectory.u);
   s.solve_time_s = std::chrono::duration<double>(Clock::now() - started_).count();
   s.termination = Termination::converged;
+  if (req_.model->constraint_count() > 0) {  // kinematic loops: closed along the trajectory?
+    const Trajectory& tr = res_.trajectory;
+    double c = 0, cv = 0;
+    for (Eigen::Index k = 0; k < tr.samples(); ++k) {
+      const auto e =
+          req_.model->constraint_violation(tr.q.row(k).transpose(), tr.v.row(k).transpose());
+      c = std::max(c, e[0]);
+      cv = std::max(cv, e[1]);
+    }
+    s.extra["loop_closure_max"] = c;
+    s.extra["loop_velocity_max"] = cv;
+  }
   if (req_.replay) {
     ReplayReport rep;
     try {
