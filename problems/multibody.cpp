@@ -451,7 +451,7 @@ void PlanarMultibody::jacobian_rows(const S* q, const Frame<S>* B, S* C) const {
     }
 }
 
-void PlanarMultibody::close_loops_double(double* q) const {
+void PlanarMultibody::close_loops_double(double* q, double* W) const {
   if (m_ == 0) return;
   std::array<Frame<double>, kMaxBodies> B;
   std::array<double, kMaxLoopRows> c;
@@ -498,6 +498,7 @@ void PlanarMultibody::close_loops_double(double* q) const {
   struct Memo {
     std::uint64_t model = 0;
     std::array<double, kMaxCoordinates> q;
+    std::array<double, kMaxLoopRows * kMaxLoopRows> W;  // C_d⁻¹ at the solution
   };
   thread_local std::array<Memo, 8> memo;
   thread_local unsigned next = 0;
@@ -508,12 +509,26 @@ void PlanarMultibody::close_loops_double(double* q) const {
       same = same && std::bit_cast<std::uint64_t>(e.q[i]) == std::bit_cast<std::uint64_t>(q[i]);
     if (!same) continue;
     for (int d : dep_) q[d] = e.q[d];
+    if (W)
+      for (int i = 0; i < m_ * m_; ++i) W[i] = e.W[i];
     return;
   }
   auto remember = [&] {
     Memo& e = memo[next++ & 7u];
     e.model = id_;
     for (int i = 0; i < nf_; ++i) e.q[i] = q[i];
+    forward<double>(q, nullptr, nullptr, 0, B.data());
+    jacobian_rows(q, B.data(), C.data());
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor, kMaxLoopRows,
+                  kMaxLoopRows>
+        Cd(m_, m_);
+    for (int i = 0; i < m_; ++i)
+      for (int k = 0; k < m_; ++k) Cd(i, k) = C[i * nf_ + dep_[k]];
+    const auto Wd = Cd.inverse().eval();
+    for (int i = 0; i < m_; ++i)
+      for (int k = 0; k < m_; ++k) e.W[i * m_ + k] = Wd(i, k);
+    if (W)
+      for (int i = 0; i < m_ * m_; ++i) W[i] = e.W[i];
   };
   std::array<double, kMaxCoordinates> t;
   for (int i = 0; i < nf_; ++i) t[i] = q[i];
@@ -548,18 +563,11 @@ void PlanarMultibody::close_loops(S* q) const {
     close_loops_double(q);
   } else {
     std::array<double, kMaxCoordinates> qv;
+    std::array<double, kMaxLoopRows * kMaxLoopRows> W;
     for (int i = 0; i < nf_; ++i) qv[i] = value_of(q[i]);
-    close_loops_double(qv.data());
+    close_loops_double(qv.data(), W.data());
     for (int d : dep_) q[d] = qv[d];
     if (!std::isfinite(qv[dep_[0]])) return;
-    std::array<Frame<double>, kMaxBodies> Bd;
-    std::array<double, kMaxLoopRows * kMaxCoordinates> Cv;
-    forward<double>(qv.data(), nullptr, nullptr, 0, Bd.data());
-    jacobian_rows(qv.data(), Bd.data(), Cv.data());
-    Eigen::MatrixXd Cd(m_, m_);
-    for (int i = 0; i < m_; ++i)
-      for (int k = 0; k < m_; ++k) Cd(i, k) = Cv[i * nf_ + dep_[k]];
-    const Eigen::MatrixXd W = Cd.inverse();
     std::array<Frame<S>, kMaxBodies> B;
     std::array<S, kMaxLoopRows> c;
     for (int it = 0; it < AdOrder<S>::value; ++it) {
@@ -567,7 +575,7 @@ void PlanarMultibody::close_loops(S* q) const {
       loop_residual(q, B.data(), c.data());
       for (int k = 0; k < m_; ++k) {
         S dx = 0.0;
-        for (int i = 0; i < m_; ++i) dx += W(k, i) * c[i];
+        for (int i = 0; i < m_; ++i) dx += W[k * m_ + i] * c[i];
         q[dep_[k]] -= dx;
       }
     }
@@ -795,6 +803,29 @@ Vec PlanarMultibody::multipliers(double t, const Vec& z, const Vec& zd, const Ve
     rd(k) = r(dep_[k]);
   }
   return Cd.transpose().partialPivLu().solve(-rd);
+}
+
+Mat PlanarMultibody::mass_matrix(const Vec& z) const {
+  const int n = nq();
+  Vec q, v, a;
+  const Vec zero = Vec::Zero(n);
+  full_state(z, zero, zero, q, v, a);
+  Mat R = Mat::Zero(nf_, n);  // ∂q_f/∂z
+  for (int i = 0; i < n; ++i) R(indep_[i], i) = 1;
+  if (m_ > 0) {
+    const Mat C = constraint_jacobian(q);
+    Mat Cd(m_, m_), Cz(m_, n);
+    for (int k = 0; k < m_; ++k) Cd.col(k) = C.col(dep_[k]);
+    for (int i = 0; i < n; ++i) Cz.col(i) = C.col(indep_[i]);
+    const Mat X = -Cd.partialPivLu().solve(Cz);
+    for (int k = 0; k < m_; ++k) R.row(dep_[k]) = X.row(k);
+  }
+  const Vec vf = Vec::Zero(nf_), uf = Vec::Zero(nu());
+  const Vec r0 = full_residual(0.0, q, vf, vf, uf);  // at rest: M_f a is linear in a
+  Mat MR(nf_, n);
+  for (int i = 0; i < n; ++i) MR.col(i) = full_residual(0.0, q, vf, R.col(i), uf) - r0;
+  Mat M = R.transpose() * MR;
+  return 0.5 * (M + M.transpose());
 }
 
 double PlanarMultibody::kinetic_energy(const Vec& z, const Vec& zd) const {

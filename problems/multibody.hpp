@@ -130,6 +130,8 @@ class PlanarMultibody : public ModelT<PlanarMultibody> {
   template <class S>
   void outputs_t(const S* q, const S* v, const S* a, S* y) const;
 
+  /// Rᵀ M_f R from the full model's residual at unit accelerations (double precision, no AD).
+  Mat mass_matrix(const Vec& z) const override;
   double kinetic_energy(const Vec& q, const Vec& v) const override;
   double potential_energy(const Vec& q) const override;
   double elastic_energy(const Vec& q) const override;
@@ -180,7 +182,8 @@ class PlanarMultibody : public ModelT<PlanarMultibody> {
   /// The dependent coordinates of q (the z entries set), q_d from c = 0.
   template <class S>
   void close_loops(S* q) const;
-  void close_loops_double(double* q) const;
+  /// q_d in double precision; W (if given) receives C_d⁻¹ there (m × m, row-major).
+  void close_loops_double(double* q, double* W = nullptr) const;
   /// Full q, v, a (and body frames at level 2, and C rows) from z, ż, z̈.
   template <class S>
   void full_from_reduced(const S* z, const S* zd, const S* zdd, S* q, S* v, S* a, Frame<S>* body,

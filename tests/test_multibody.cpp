@@ -131,6 +131,19 @@ parameters: {E: 70e9, I: 4.0e-11, rho: 0.35, L: 0.8, J_hub: 0, m_tip: 0.12, J_ti
   EXPECT_LT((Kmb - Kfl).cwiseAbs().maxCoeff(), 1e-10 * Kfl.cwiseAbs().maxCoeff());
 }
 
+TEST(Multibody, MassMatrixOverrideEqualsTheResidualsAccelerationJacobian) {
+  for (const char* name : {"four_bar", "lambda_model1", "lambda_model2"}) {
+    auto m = test::example_model(name);
+    Vec z = m->initial_q();
+    for (int i = 0; i < m->nq(); ++i) z[i] += m->coordinate_units()[i] == "m" ? 0.003 : 0.2;
+    const Vec zero = Vec::Zero(m->nq()), u = Vec::Zero(m->nu());
+    Mat Ja;
+    m->residual_jacobians(0.0, z, zero, zero, u, nullptr, nullptr, &Ja, nullptr);
+    EXPECT_LT((m->mass_matrix(z) - Ja).cwiseAbs().maxCoeff(), 1e-12 * Ja.cwiseAbs().maxCoeff())
+        << name;
+  }
+}
+
 TEST(Multibody, FreeMotionConservesEnergyAndKeepsTheLoopsClosed) {
   for (const char* name : {"four_bar", "slider_crank"}) {
     auto model = test::example_model(name);
