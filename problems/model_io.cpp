@@ -419,6 +419,7 @@ std::shared_ptr<Model> load_planar_multibody(const Field& root) {
       Sensor s = parse_sensor(f, kinds, seen);
       const std::string& k = s.kind;
       MbPoint pt;
+      double scale = 1.0;
       if (k.rfind("joint_", 0) == 0) {
         f.only_keys({"name", "kind", "joint"});
         Field jf = f.required("joint");
@@ -431,7 +432,10 @@ std::shared_ptr<Model> load_planar_multibody(const Field& root) {
           jf.fail("a fixed joint has no coordinate to measure");
         s.unit = p.joints[s.index].type == MbJoint::Type::revolute ? "rad" : "m";
       } else {
-        f.only_keys({"name", "kind", "body", "at"});
+        f.only_keys({"name", "kind", "body", "at", "deflection_scale"});
+        if (f.has("deflection_scale") && (k == "strain" || k == "deflection"))
+          f["deflection_scale"].fail("applies to point and angle sensors only");
+        scale = f.has("deflection_scale") ? f["deflection_scale"].in_range(0.0, 1.0, "-") : 1.0;
         const int b = body_index(f.required("body"), p, false);
         pt = parse_point(f["at"], b, p);
         s.index = b;
@@ -452,6 +456,7 @@ std::shared_ptr<Model> load_planar_multibody(const Field& root) {
       }
       p.sensors.push_back(s);
       p.sensor_points.push_back(pt);
+      p.deflection_scale.push_back(scale);
     }
   }
   try {

@@ -584,19 +584,20 @@ void PlanarMultibody::close_loops(S* q) const {
 
 template <class S>
 void PlanarMultibody::full_from_reduced(const S* z, const S* zd, const S* zdd, S* q, S* v, S* a,
-                                        Frame<S>* B, S* C) const {
+                                        Frame<S>* B, S* C, int level) const {
   for (size_t i = 0; i < indep_.size(); ++i) {
     q[indep_[i]] = z[i];
     v[indep_[i]] = zd[i];
     a[indep_[i]] = zdd[i];
   }
   if (m_ == 0) {
-    forward(q, v, a, 2, B);
+    forward(q, v, a, level, B);
     return;
   }
   close_loops(q);
   for (int d : dep_) v[d] = a[d] = 0.0;
   forward<S>(q, nullptr, nullptr, 0, B);
+  if (level == 0) return;
   jacobian_rows(q, B, C);
   std::array<S, kMaxLoopRows * kMaxLoopRows> A;
   std::array<S, kMaxLoopRows> rhs;
@@ -612,6 +613,10 @@ void PlanarMultibody::full_from_reduced(const S* z, const S* zd, const S* zdd, S
     rhs[i] = s;
   }
   solve_dependent(v);
+  if (level == 1) {
+    forward(q, v, a, 1, B);
+    return;
+  }
   forward(q, v, a, 2, B);  // accelerations with a_d = 0: c̈ = C_z z̈ + Ċ v
   Frame<S> ground{};
   ground.c = 1.0;
@@ -706,7 +711,13 @@ void PlanarMultibody::outputs_t(const S* z, const S* zd, const S* zdd, S* y) con
   with_scratch<S>(3 * nf_ + m_ * nf_, [&](S* w) {
     S *q = w, *v = w + nf_, *a = w + 2 * nf_, *C = w + 3 * nf_;
     std::array<Frame<S>, kMaxBodies> B;
-    full_from_reduced(z, zd, zdd, q, v, a, B.data(), C);
+    int level = 0;  // only what the sensors need (the end-effector: positions)
+    for (const Sensor& s : sensors_) {
+      const bool joint = s.kind.rfind("joint_", 0) == 0;
+      if (joint && z_of_full_[jq_[s.index]] >= 0) continue;  // an independent joint: z itself
+      level = std::max(level, static_cast<int>(s.level));
+    }
+    full_from_reduced(z, zd, zdd, q, v, a, B.data(), C, level);
     Frame<S> ground{};
     ground.c = 1.0;
     for (size_t i = 0; i < sensors_.size(); ++i) {
@@ -723,7 +734,34 @@ void PlanarMultibody::outputs_t(const S* z, const S* zd, const S* zdd, S* y) con
         y[i] = k == "strain" ? S(0.5 * p_.bodies[g.body].h * w2) : w2;
         continue;
       }
-      const Frame<S> P = point(g, g.body < 0 ? ground : B[g.body], q, v, a, 2);
+      const double scale = i < p_.deflection_scale.size() ? p_.deflection_scale[i] : 1.0;
+      if (scale != 1.0) {  // the mechanism with its deflections scaled (seed 001's λ-output)
+        with_scratch<S>(6 * nf_ + m_ * nf_, [&](S* w2) {
+          S *zs = w2, *zds = w2 + nf_, *zdds = w2 + 2 * nf_, *qs = w2 + 3 * nf_, *vs = w2 + 4 * nf_,
+            *as = w2 + 5 * nf_, *Cs = w2 + 6 * nf_;
+          for (size_t k = 0; k < indep_.size(); ++k) {
+            const bool eta = std::find(jq_.begin(), jq_.end(), indep_[k]) == jq_.end();
+            const double f = eta ? scale : 1.0;
+            zs[k] = f * z[k];
+            zds[k] = f * zd[k];
+            zdds[k] = f * zdd[k];
+          }
+          std::array<Frame<S>, kMaxBodies> Bs;
+          full_from_reduced(zs, zds, zdds, qs, vs, as, Bs.data(), Cs, static_cast<int>(s.level));
+          const Frame<S> P =
+              point(g, g.body < 0 ? ground : Bs[g.body], qs, vs, as, static_cast<int>(s.level));
+          y[i] = k == "point_x"    ? P.px
+                 : k == "point_y"  ? P.py
+                 : k == "point_vx" ? P.vx
+                 : k == "point_vy" ? P.vy
+                 : k == "point_ax" ? P.ax
+                 : k == "point_ay" ? P.ay
+                                   : P.phi;
+        });
+        continue;
+      }
+      const Frame<S> P =
+          point(g, g.body < 0 ? ground : B[g.body], q, v, a, static_cast<int>(s.level));
       y[i] = k == "point_x"    ? P.px
              : k == "point_y"  ? P.py
              : k == "point_vx" ? P.vx

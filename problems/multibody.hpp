@@ -92,6 +92,10 @@ struct PlanarMultibodyParams {
   /// (index = body, x).
   std::vector<Sensor> sensors;
   std::vector<MbPoint> sensor_points;  ///< per sensor (unused for joint and beam sensors)
+  /// Per sensor: point sensors measured with every beam deflection scaled by this factor
+  /// (1: the real point; 0: the rigid mechanism's; between: seed 001's λ-output, which a
+  /// non-collocated end-effector is often invertible through when the point itself is not).
+  std::vector<double> deflection_scale;
 };
 
 class PlanarMultibody : public ModelT<PlanarMultibody> {
@@ -187,7 +191,7 @@ class PlanarMultibody : public ModelT<PlanarMultibody> {
   /// Full q, v, a (and body frames at level 2, and C rows) from z, ż, z̈.
   template <class S>
   void full_from_reduced(const S* z, const S* zd, const S* zdd, S* q, S* v, S* a, Frame<S>* body,
-                         S* C) const;
+                         S* C, int level = 2) const;
   /// M a − f − B u on full coordinates, body frames at level 2 given.
   template <class S>
   void full_residual_t(const S* q, const S* v, const S* a, const S* u, const Frame<S>* body,

@@ -299,3 +299,37 @@ TEST(Multibody, LambdaRobotEndEffectorIsNonMinimumPhaseForDae) {
   test::expect_contains(test::inversion_error<InfeasibleError>(req),
                         {"non-minimum phase", "unstable eigenvalues", "use method: bvp"});
 }
+
+TEST(Multibody, DeflectionScaledOutputIsBetweenTheRigidMechanismAndTheRealPoint) {
+  // Seed 001's λ-output: the end-effector of the mechanism with every deflection scaled by λ.
+  // λ = 1 is the point itself; λ = 0 the point of the rigid mechanism (η = 0, loops closed
+  // again); at 0.7 it is the point computed with 0.7 η.
+  auto m = test::example_model("lambda_model1");
+  const int x = m->sensor_index("ee_x"), xl = m->sensor_index("ee_x_07"),
+            yl = m->sensor_index("ee_y_07");
+  ASSERT_GE(xl, 0);
+  Vec z = m->initial_q(), zl = z, zero = Vec::Zero(m->nq());
+  for (int i = 2; i < m->nq(); ++i) z[i] = 0.01 / i;  // the modes deflected
+  for (int i = 2; i < m->nq(); ++i) zl[i] = 0.7 * z[i];
+  const Vec y = m->outputs(z, zero, zero), y_at = m->outputs(zl, zero, zero);
+  EXPECT_NEAR(y(xl), y_at(x), 1e-14);
+  EXPECT_NEAR(y(yl), y_at(x + 1), 1e-14);
+  EXPECT_GT(std::abs(y(xl) - y(x)), 1e-3);  // it is not the real point
+}
+
+TEST(Multibody, LambdaRobotBvpTracksTheEndEffectorWithTheLoopClosed) {
+  // examples/requests/lambda_line_bvp.yaml: seed 000's line at 0.3 of its size, non-minimum
+  // phase: the drives move before the end-effector does, and the replay follows the path.
+  const Request req = load_request_file(test::example("requests/lambda_line_bvp.yaml"));
+  const InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
+  EXPECT_LT(r.summary.replay_error_max, 1e-5);
+  EXPECT_LT(r.summary.extra.at("loop_closure_max"), 1e-10);
+  EXPECT_LT(r.summary.extra.at("loop_velocity_max"), 1e-10);
+  EXPECT_EQ(r.summary.extra.at("unstable_zeros"), 3.0);
+  const Trajectory& tr = r.trajectory;
+  double before = 0;  // drive force before the end-effector starts
+  for (Eigen::Index k = 0; k < tr.samples() && tr.t(k) < -0.01; ++k)
+    before = std::max(before, tr.u.row(k).cwiseAbs().maxCoeff());
+  EXPECT_GT(before, 0.1);
+}

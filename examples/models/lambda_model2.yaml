@@ -53,6 +53,9 @@ inputs: [F1, F2]
 sensors:
   - {name: ee_x, kind: point_x, body: end_effector}
   - {name: ee_y, kind: point_y, body: end_effector}
+  # seed 001's λ-output: the end-effector of the mechanism with its deflections scaled by 0.7
+  - {name: ee_x_07, kind: point_x, body: end_effector, deflection_scale: 0.7}
+  - {name: ee_y_07, kind: point_y, body: end_effector, deflection_scale: 0.7}
   - {name: drive1, kind: joint_position, joint: s1}
   - {name: drive2, kind: joint_position, joint: s2}
   - {name: drive1_velocity, kind: joint_velocity, joint: s1}
