@@ -7,7 +7,9 @@
 #include "clients/commands.hpp"
 #include "problems/errors.hpp"
 #include "problems/model_io.hpp"
+#include "problems/request.hpp"
 #include "problems/signal.hpp"
+#include "problems/yaml_field.hpp"
 #include "solvers/inversion/compare.hpp"
 #include "solvers/inversion/invert.hpp"
 #include "solvers/inversion/summary_json.hpp"
@@ -82,6 +84,24 @@ int run_compare(const CompareArgs& a) {
     if (!a.csv.empty()) write_comparison_csv(a.csv, c);
     bool all_ok = true;
     for (const auto& m : c.methods) all_ok &= m.ok;
+    // With a plant: the same request inverted on the plant's own model, played into the plant
+    // (seed 000's story: feedforward from model-1 on the "real robot" model-2, versus from
+    // model-2): the reduction in maximum tracking error and in oscillation amplitude per method.
+    Comparison own;
+    if (opt.plant) {
+      RequestParts parts = request_parts(Field::load_file(a.request));
+      parts.model_yaml = read_text_file(a.plant);
+      parts.model_origin = a.plant;
+      const Request req_plant = load_request_parts(parts, a.request);
+      CompareOptions o2 = opt;
+      own = compare(req_plant, o2);
+    }
+    auto reduction = [](double from, double to) { return from > 0 ? 1.0 - to / from : 0.0; };
+    auto own_of = [&](const std::string& method) -> const MethodComparison* {
+      for (const auto& m : own.methods)
+        if (m.method == method && m.ok) return &m;
+      return nullptr;
+    };
     if (a.json) {
       json j;
       j["plant"] = c.plant_name;
@@ -100,6 +120,13 @@ int run_compare(const CompareArgs& a) {
           r["elastic_energy_peak"] = m.elastic_peak;
           r["elastic_energy_mean"] = m.elastic_mean;
           r["solve_time_s"] = m.summary.solve_time_s;
+          if (const MethodComparison* o = opt.plant ? own_of(m.method) : nullptr)
+            r["plant_model_inverse"] = {
+                {"tracking_error_max", o->track_max},
+                {"residual_vibration", o->residual_vibration},
+                {"tracking_error_max_reduction", reduction(m.track_max, o->track_max)},
+                {"residual_vibration_reduction",
+                 reduction(m.residual_vibration, o->residual_vibration)}};
         }
         j["methods"].push_back(r);
       }
@@ -118,6 +145,23 @@ int run_compare(const CompareArgs& a) {
         std::printf("%-8s %-22s %-22s %-11.3e %-11.3e %-11.3e %-11.3e %-11.3e\n", m.method.c_str(),
                     list_text(m.peak_input).c_str(), list_text(m.rms_input).c_str(), m.track_max,
                     m.track_rms, m.residual_vibration, m.elastic_peak, m.elastic_mean);
+      }
+      if (opt.plant) {
+        std::printf("\ninverted on the plant's own model (%s) instead, played into the plant:\n",
+                    a.plant.c_str());
+        std::printf("%-8s %-11s %-11s %-13s %-13s\n", "method", "track max", "resid. vib",
+                    "track max -%", "resid. vib -%");
+        for (const auto& m : c.methods) {
+          const MethodComparison* o = own_of(m.method);
+          if (!m.ok || !o) {
+            std::printf("%-8s not available (%s)\n", m.method.c_str(),
+                        !m.ok ? "failed on the request's model" : "failed on the plant's model");
+            continue;
+          }
+          std::printf("%-8s %-11.3e %-11.3e %-13.1f %-13.1f\n", m.method.c_str(), o->track_max,
+                      o->residual_vibration, 100 * reduction(m.track_max, o->track_max),
+                      100 * reduction(m.residual_vibration, o->residual_vibration));
+        }
       }
     }
     return all_ok ? 0 : 1;

@@ -333,3 +333,26 @@ TEST(Multibody, LambdaRobotBvpTracksTheEndEffectorWithTheLoopClosed) {
     before = std::max(before, tr.u.row(k).cwiseAbs().maxCoeff());
   EXPECT_GT(before, 0.1);
 }
+
+TEST(Multibody, Seed000StoryModel1InputsIntoModel2VersusModel2Inputs) {
+  // `flexinv compare --plant lambda_model2.yaml`: bvp's feedforward from model-1 played into
+  // model-2 (the "real robot") versus bvp's from model-2 itself: the maximum tracking error and
+  // the oscillation after the path fall (the paper: 55 % and 66.7 % on the real robot, with
+  // feedback); rigid inversion knows no flexibility, so it gains nothing.
+  const std::string out = cli("compare " + test::example("requests/lambda_line_bvp.yaml") +
+                              " --methods rigid,bvp --settle 0 --json --plant " +
+                              test::example("models/lambda_model2.yaml"));
+  const auto j = nlohmann::json::parse(out.substr(out.find('{')));
+  ASSERT_EQ(j["methods"].size(), 2u);
+  const auto& rigid = j["methods"][0];
+  const auto& bvp = j["methods"][1];
+  ASSERT_EQ(bvp["status"], "ok") << out;
+  EXPECT_GT(bvp["plant_model_inverse"]["tracking_error_max_reduction"].get<double>(), 0.9);
+  EXPECT_GT(bvp["plant_model_inverse"]["residual_vibration_reduction"].get<double>(), 0.9);
+  EXPECT_LT(bvp["plant_model_inverse"]["tracking_error_max"].get<double>(), 1e-4);
+  EXPECT_LT(std::abs(rigid["plant_model_inverse"]["tracking_error_max_reduction"].get<double>()),
+            0.1);
+  // model-1's flexible inverse is still far better on model-2 than the rigid one.
+  EXPECT_LT(bvp["tracking_error_max"].get<double>(),
+            0.1 * rigid["tracking_error_max"].get<double>());
+}
