@@ -804,6 +804,26 @@ Vec PlanarMultibody::constraints(const Vec& q) const {
   return c;
 }
 
+Vec PlanarMultibody::constraint_acceleration(const Vec& q, const Vec& v, const Vec& a) const {
+  check_sizes("PlanarMultibody::constraint_acceleration", {{&q, nf_}, {&v, nf_}, {&a, nf_}},
+              "q, v, a");
+  std::array<Frame<double>, kMaxBodies> B;
+  forward(q.data(), v.data(), a.data(), 2, B.data());
+  Frame<double> ground{};
+  ground.c = 1.0;
+  Vec c(m_);
+  for (size_t l = 0; l < loop_at_.size(); ++l) {
+    const Geom &ga = loop_at_[l][0], &gb = loop_at_[l][1];
+    const Frame<double> Pa =
+        point(ga, ga.body < 0 ? ground : B[ga.body], q.data(), v.data(), a.data(), 2);
+    const Frame<double> Pb =
+        point(gb, gb.body < 0 ? ground : B[gb.body], q.data(), v.data(), a.data(), 2);
+    c(2 * l) = Pa.ax - Pb.ax;
+    c(2 * l + 1) = Pa.ay - Pb.ay;
+  }
+  return c;
+}
+
 Mat PlanarMultibody::constraint_jacobian(const Vec& q) const {
   if (q.size() != nf_)
     throw std::invalid_argument("PlanarMultibody::constraint_jacobian: size of q");

@@ -123,6 +123,8 @@ class PlanarMultibody : public ModelT<PlanarMultibody> {
   /// c(q_f), C(q_f) (m × n_f) and Ċ v_f, by the model's own kinematics.
   Vec constraints(const Vec& q) const;
   Mat constraint_jacobian(const Vec& q) const;
+  /// c̈ = C a_f + Ċ v_f: the loop points' relative acceleration at a full state.
+  Vec constraint_acceleration(const Vec& q, const Vec& v, const Vec& a) const;
   /// Loop forces λ [N] (2 per loop: the force on body a at its point, world frame) for a state
   /// of the model and inputs: r_f + Cᵀλ has zero dependent rows.
   Vec multipliers(double t, const Vec& z, const Vec& zd, const Vec& zdd, const Vec& u) const;

@@ -26,8 +26,10 @@ const PlanarMultibody& multibody(const std::shared_ptr<Model>& m) {
   return dynamic_cast<const PlanarMultibody&>(*m);
 }
 
-/// max |c|, |C v| and |C a + Ċ v| (Ċ v by central differences of C along v) at a model state.
-std::array<double, 3> loop_violation(const PlanarMultibody& m, const Vec& z, const Vec& zd,
+/// max |c|, |C v| and |C a + Ċ v| at a model state: the last from the loop points'
+/// accelerations, and (to 1e-6, the difference quotient's error) with Ċ v by central
+/// differences of C along v, an independent check of the same quantity.
+std::array<double, 4> loop_violation(const PlanarMultibody& m, const Vec& z, const Vec& zd,
                                      const Vec& zdd) {
   Vec q, v, a;
   m.full_state(z, zd, zdd, q, v, a);
@@ -36,6 +38,7 @@ std::array<double, 3> loop_violation(const PlanarMultibody& m, const Vec& z, con
       (m.constraint_jacobian(q + h * v) * v - m.constraint_jacobian(q - h * v) * v) / (2 * h);
   return {m.constraints(q).cwiseAbs().maxCoeff(),
           (m.constraint_jacobian(q) * v).cwiseAbs().maxCoeff(),
+          m.constraint_acceleration(q, v, a).cwiseAbs().maxCoeff(),
           (m.constraint_jacobian(q) * a + Cdot_v).cwiseAbs().maxCoeff()};
 }
 
@@ -158,7 +161,7 @@ TEST(Multibody, FreeMotionConservesEnergyAndKeepsTheLoopsClosed) {
     SimulationResult r = simulate(m, zero, q0, v0, t, opt);
     ASSERT_TRUE(r.ok) << r.message;
     const double E0 = m.kinetic_energy(q0, v0) + m.potential_energy(q0);
-    double drift = 0, worst_c = 0, worst_cv = 0, worst_ca = 0;
+    double drift = 0, worst_c = 0, worst_cv = 0, worst_ca = 0, worst_ca_fd = 0;
     for (Eigen::Index k = 0; k < t.size(); ++k) {
       const Vec z = r.q.row(k).transpose(), zd = r.v.row(k).transpose(),
                 zdd = r.a.row(k).transpose();
@@ -167,11 +170,13 @@ TEST(Multibody, FreeMotionConservesEnergyAndKeepsTheLoopsClosed) {
       worst_c = std::max(worst_c, c[0]);
       worst_cv = std::max(worst_cv, c[1]);
       worst_ca = std::max(worst_ca, c[2]);
+      worst_ca_fd = std::max(worst_ca_fd, c[3]);
     }
     EXPECT_LT(drift, 1e-7 * E0) << name;
     EXPECT_LT(worst_c, 1e-10) << name;
     EXPECT_LT(worst_cv, 1e-10) << name;
-    EXPECT_LT(worst_ca, 1e-6) << name << " (C a + Ċ v, Ċ v by central differences)";
+    EXPECT_LT(worst_ca, 1e-10) << name;
+    EXPECT_LT(worst_ca_fd, 1e-6) << name << " (C a + Ċ v, Ċ v by central differences)";
   }
 }
 
@@ -355,4 +360,49 @@ TEST(Multibody, Seed000StoryModel1InputsIntoModel2VersusModel2Inputs) {
   // model-1's flexible inverse is still far better on model-2 than the rigid one.
   EXPECT_LT(bvp["tracking_error_max"].get<double>(),
             0.1 * rigid["tracking_error_max"].get<double>());
+}
+
+TEST(Multibody, LambdaEndEffectorDecouplingChangesSignWithTheDeflection) {
+  // Why bvp stops at about 0.3 of seed 000's full line (docs/requests.md, Which motions are
+  // invertible): D = ∂ÿ_ee/∂u = C_y M⁻¹ B is nearly singular at rest and its determinant changes
+  // sign with about 1 cm of the first mode's deflection (the full line deflects it ~4 cm).
+  auto m = test::example_model("lambda_model1");
+  const int ix = m->sensor_index("ee_x");
+  auto det_D = [&](double eta1) {
+    Vec z = m->initial_q();
+    z[2] += eta1;  // long_eta1
+    const Vec zero = Vec::Zero(m->nq()), u = Vec::Zero(m->nu());
+    Mat Ja, Ju, Yq;
+    m->residual_jacobians(0.0, z, zero, zero, u, nullptr, nullptr, &Ja, &Ju);
+    m->output_jacobians(z, zero, zero, &Yq, nullptr, nullptr);
+    return (Yq.middleRows(ix, 2) * Ja.inverse() * (-Ju)).determinant();
+  };
+  ASSERT_EQ(m->coordinates()[2], "long_eta1");
+  EXPECT_LT(det_D(0.0), 0.0);
+  EXPECT_LT(det_D(-0.02), 0.0);
+  EXPECT_GT(det_D(0.02), 0.0);  // changed sign between 0 and 2 cm
+}
+
+TEST(Multibody, LambdaRobotSimulationKeepsTheLoopClosed) {
+  // Both beams flexible (model-2), the drives pushed: c, C v and C a + Ċ v along the run.
+  auto model = test::example_model("lambda_model2");
+  const PlanarMultibody& m = multibody(model);
+  Vec v0 = Vec::Zero(m.nq());
+  v0[0] = 0.3;
+  Vec t = Vec::LinSpaced(101, 0.0, 0.5);
+  InputFunction push = [](double t, double* u) {
+    u[0] = 20 * std::sin(8 * t);
+    u[1] = -10 * std::sin(5 * t);
+  };
+  SimulationResult r = simulate(m, push, m.initial_q(), v0, t, {});
+  ASSERT_TRUE(r.ok) << r.message;
+  double worst = 0;
+  for (Eigen::Index k = 0; k < t.size(); ++k) {
+    const auto c =
+        loop_violation(m, r.q.row(k).transpose(), r.v.row(k).transpose(), r.a.row(k).transpose());
+    worst = std::max({worst, c[0], c[1], c[2]});
+  }
+  EXPECT_LT(worst, 1e-10);
+  // The drives moved the mechanism well away from its start.
+  EXPECT_GT((r.q.row(t.size() - 1) - r.q.row(0)).head(2).cwiseAbs().maxCoeff(), 0.02);
 }
