@@ -143,6 +143,25 @@ TEST(Service, DaeBvpAndOptimalOverDdsAreBitIdenticalCachedAndRefusedWithTheReaso
   EXPECT_EQ(srv.wait(20), 0) << srv.output();
 }
 
+// A model with a kinematic loop (issue #19): the lambda robot's rigid and stable inversions over
+// DDS, bit-identical to flexinv solve.
+TEST(Service, ClosedLoopLambdaRobotOverDdsIsBitIdenticalToSolve) {
+  const int dom = 135;
+  Process srv = server(dom, tmp("lambda", "server.log"));
+  for (const std::string req :
+       {"requests/lambda_line_rigid.yaml", "requests/lambda_line_bvp.yaml"}) {
+    const std::string a = tmp("lambda", "request.csv"), b = tmp("lambda", "solve.csv");
+    Process r = run({"request", ex(req), "--domain", std::to_string(dom), "-o", a, "--quiet"},
+                    tmp("lambda", "r.log"));
+    ASSERT_EQ(r.wait(120), 0) << r.output();
+    Process s = run({"solve", ex(req), "-o", b}, tmp("lambda", "s.log"));
+    ASSERT_EQ(s.wait(120), 0) << s.output();
+    EXPECT_EQ(slurp(a), slurp(b)) << req << ": the DDS trajectory differs from flexinv solve";
+  }
+  srv.kill(SIGTERM);
+  EXPECT_EQ(srv.wait(20), 0) << srv.output();
+}
+
 TEST(Service, LateControllerReceivesThePublishedTrajectoryAndPlaysIt) {
   const int dom = 102;
   Process srv = server(dom, tmp("late", "server.log"));
