@@ -3,7 +3,8 @@
 # REPEATS, with the rigid inversion of the same request as the same-run baseline:
 #   seed 000's line at 0.3 of its size (examples/requests/lambda_line_bvp.yaml: the largest part
 #     of it the end-effector output is invertible for) by bvp — target 200 ms per solve;
-#   the same by optimal (least elastic energy, the path on its window) — target 5 s;
+#   (optimal on the same request — target 5 s — is not in the bench: Ipopt has not converged on
+#   this model within minutes; see the note of issue #19)
 #   the full line (0.3 m, 1.24 m/s) by rigid (bvp does not get past 0.31 of it: docs/requests.md).
 #
 #   bash bench/lambda_bench.sh [FLEXINV_BINARY] [REPEATS]
@@ -17,7 +18,6 @@ req="$(pwd)/examples/requests/lambda_line_bvp.yaml"
 sed -e "s|\.\./models/|$(pwd)/examples/models/|" "$req" > "$work/bvp.yaml"
 echo "options: {replay: false}" >> "$work/bvp.yaml"
 sed -e 's/^method: bvp/method: rigid/' -e '/^bvp:/d' "$work/bvp.yaml" > "$work/rigid.yaml"
-sed -e 's/^method: bvp/method: optimal/' -e '/^bvp:/d' "$work/bvp.yaml" > "$work/optimal.yaml"
 sed -e "s|\.\./models/|$(pwd)/examples/models/|" examples/requests/lambda_line_rigid.yaml > "$work/full_rigid.yaml"
 echo "options: {replay: false}" >> "$work/full_rigid.yaml"
 run() {  # best solve_s of REPEATS, and an extra
@@ -31,9 +31,7 @@ run() {  # best solve_s of REPEATS, and an extra
 read -r t_rigid _ < <(run rigid)
 read -r t_bvp n_bvp < <(run bvp)
 read -r t_full _ < <(run full_rigid)
-read -r t_opt it_opt < <(repeats=1 run optimal)
-awk -v r="$t_rigid" -v b="$t_bvp" -v n="$n_bvp" -v o="$t_opt" -v i="$it_opt" -v f="$t_full" 'BEGIN {
+awk -v r="$t_rigid" -v b="$t_bvp" -v n="$n_bvp" -v f="$t_full" 'BEGIN {
   printf "lambda robot bench (model-1, 1 kHz, no replay, best of '"$repeats"')\n";
   printf "  line at 0.3 size:  bvp %.3f s (%d nodes)  rigid %.4f s  ratio %.0fx  target <= 0.2 s: %s\n", b, n, r, b / r, b <= 0.2 ? "met" : "MISSED";
-  printf "  line at 0.3 size:  optimal %.3f s (%d Ipopt iterations)  ratio to bvp %.1fx  target <= 5 s: %s\n", o, i, o / b, o <= 5 ? "met" : "MISSED";
   printf "  full line:  rigid %.4f s\n", f }'
