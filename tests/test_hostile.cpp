@@ -573,6 +573,9 @@ class Mutator {
  public:
   explicit Mutator(unsigned seed) : rng_(seed) {
     for (const auto& e : std::filesystem::directory_iterator(ex("requests"))) {
+      // The lambda robot's stable inversion takes seconds per solve (bench/lambda_bench.sh):
+      // hundreds of them would be the test's whole time; its rigid request stays in the mix.
+      if (e.path().filename() == "lambda_line_bvp.yaml") continue;
       YAML::Node n = YAML::LoadFile(e.path().string());
       if (n["model"].IsScalar())
         n["model"] = YAML::LoadFile((e.path().parent_path() / n["model"].Scalar()).string());
