@@ -573,9 +573,10 @@ class Mutator {
  public:
   explicit Mutator(unsigned seed) : rng_(seed) {
     for (const auto& e : std::filesystem::directory_iterator(ex("requests"))) {
-      // The lambda robot's stable inversion takes seconds per solve (bench/lambda_bench.sh):
+      // The lambda robot's stable inversions take seconds per solve (bench/lambda_bench.sh):
       // hundreds of them would be the test's whole time; its rigid request stays in the mix.
-      if (e.path().filename() == "lambda_line_bvp.yaml") continue;
+      const std::string file = e.path().filename().string();
+      if (file.rfind("lambda_", 0) == 0 && file.find("_bvp") != std::string::npos) continue;
       YAML::Node n = YAML::LoadFile(e.path().string());
       if (n["model"].IsScalar())
         n["model"] = YAML::LoadFile((e.path().parent_path() / n["model"].Scalar()).string());

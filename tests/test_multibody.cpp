@@ -322,6 +322,14 @@ TEST(Multibody, DeflectionScaledOutputIsBetweenTheRigidMechanismAndTheRealPoint)
   EXPECT_GT(std::abs(y(xl) - y(x)), 1e-3);  // it is not the real point
 }
 
+TEST(Multibody, LambdaRobotBvpTracksTheEndEffectorOnAFigureEight) {
+  const Request req = load_request_file(test::example("requests/lambda_eight_bvp.yaml"));
+  const InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
+  EXPECT_LT(r.summary.replay_error_max, 1e-5);
+  EXPECT_LT(r.summary.extra.at("loop_closure_max"), 1e-10);
+}
+
 TEST(Multibody, LambdaRobotBvpTracksTheEndEffectorWithTheLoopClosed) {
   // examples/requests/lambda_line_bvp.yaml: seed 000's line at 0.3 of its size, non-minimum
   // phase: the drives move before the end-effector does, and the replay follows the path.
