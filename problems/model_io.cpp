@@ -40,6 +40,20 @@ int beam_elements(const Field& f, int modes, int fallback) {
   return n;
 }
 
+// A flexible beam's E, I, rho, modes (1..30), elements (default max(min_elements, 4 modes)),
+// zeta and h; the caller sets the length and the allowed keys.
+void parse_beam(const Field& b, int min_elements, BeamProperties& beam, int& modes, double& zeta,
+                double& h) {
+  beam.E = b.required("E").positive("Pa");
+  beam.I = b.required("I").positive("m^4");
+  beam.rho = b.required("rho").positive("kg/m");
+  modes = b.required("modes").integer_at_least(1);
+  if (modes > 30) b["modes"].fail("at most 30 flexible modes are supported");
+  beam.elements = beam_elements(b, modes, std::max(min_elements, 4 * modes));
+  zeta = b.has("zeta") ? b["zeta"].in_range(0.0, 1.0, "-") : 0.0;
+  h = b.non_negative_or("h", 0.0, "m");
+}
+
 // A sensor entry: name, kind, and the kind-specific fields allowed by `extra`.
 Sensor parse_sensor(const Field& f, const std::vector<std::string>& kinds,
                     std::set<std::string>& seen) {
@@ -123,15 +137,8 @@ std::shared_ptr<Model> load_serial_arm(const Field& root) {
       Field b = f["flexible"];
       b.only_keys({"E", "I", "rho", "modes", "zeta", "h", "elements"});
       L.flexible = true;
-      L.beam.E = b.required("E").positive("Pa");
-      L.beam.I = b.required("I").positive("m^4");
-      L.beam.rho = b.required("rho").positive("kg/m");
       L.beam.L = L.length;
-      L.modes = b.required("modes").integer_at_least(1);
-      if (L.modes > 30) b["modes"].fail("at most 30 flexible modes are supported");
-      L.beam.elements = beam_elements(b, L.modes, std::max(16, 4 * L.modes));
-      L.zeta = b.has("zeta") ? b["zeta"].in_range(0.0, 1.0, "-") : 0.0;
-      L.h = b.non_negative_or("h", 0.0, "m");
+      parse_beam(b, 16, L.beam, L.modes, L.zeta, L.h);
     } else {
       f.only_keys({"length", "mass", "com", "inertia"});
       L.mass = f.required("mass").positive("kg");
@@ -309,14 +316,7 @@ std::shared_ptr<Model> load_planar_multibody(const Field& root) {
       bf.only_keys({"length", "E", "I", "rho", "modes", "zeta", "h", "elements"});
       b.beam = true;
       b.props.L = bf.required("length").positive("m");
-      b.props.E = bf.required("E").positive("Pa");
-      b.props.I = bf.required("I").positive("m^4");
-      b.props.rho = bf.required("rho").positive("kg/m");
-      b.modes = bf.required("modes").integer_at_least(1);
-      if (b.modes > 30) bf["modes"].fail("at most 30 flexible modes are supported");
-      b.props.elements = beam_elements(bf, b.modes, std::max(24, 4 * b.modes));
-      b.zeta = bf.has("zeta") ? bf["zeta"].in_range(0.0, 1.0, "-") : 0.0;
-      b.h = bf.non_negative_or("h", 0.0, "m");
+      parse_beam(bf, 24, b.props, b.modes, b.zeta, b.h);
     } else {
       f.only_keys({"name", "mass", "com", "inertia"});
       b.mass = f.required("mass").positive("kg");

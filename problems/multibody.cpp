@@ -237,6 +237,33 @@ PlanarMultibody::PlanarMultibody(PlanarMultibodyParams p) : p_(std::move(p)) {
   if (inputs_.size() != input_joint_.size())
     throw std::invalid_argument("PlanarMultibody: one input name per active joint");
   sensors_ = p_.sensors;
+  for (size_t i = 0; i < indep_.size(); ++i)
+    z_is_eta_.push_back(std::find(jq_.begin(), jq_.end(), indep_[i]) == jq_.end());
+  // Per sensor its kind (no string compares per call), and the level of kinematics the
+  // sensors need: an independent joint reads z itself, the end-effector needs positions only.
+  static const std::vector<std::pair<std::string, MbSensor>> names = {
+      {"joint_position", MbSensor::joint_position},
+      {"joint_velocity", MbSensor::joint_velocity},
+      {"joint_acceleration", MbSensor::joint_acceleration},
+      {"point_x", MbSensor::point_x},
+      {"point_y", MbSensor::point_y},
+      {"point_vx", MbSensor::point_vx},
+      {"point_vy", MbSensor::point_vy},
+      {"point_ax", MbSensor::point_ax},
+      {"point_ay", MbSensor::point_ay},
+      {"angle", MbSensor::angle},
+      {"strain", MbSensor::strain},
+      {"deflection", MbSensor::deflection}};
+  for (const Sensor& s : sensors_) {
+    const auto it =
+        std::find_if(names.begin(), names.end(), [&](const auto& e) { return e.first == s.kind; });
+    if (it == names.end())
+      throw std::invalid_argument("PlanarMultibody: unknown sensor kind " + s.kind);
+    kinds_.push_back(it->second);
+    const bool joint = s.kind.rfind("joint_", 0) == 0;
+    if (!(joint && z_of_full_[jq_[s.index]] >= 0))
+      output_level_ = std::max(output_level_, static_cast<int>(s.level));
+  }
   q0_.resize(static_cast<Eigen::Index>(indep_.size()));
   for (size_t i = 0; i < indep_.size(); ++i) q0_(static_cast<Eigen::Index>(i)) = qf0_(indep_[i]);
   v0_ = Vec::Zero(q0_.size());
@@ -350,14 +377,9 @@ PlanarMultibody::Frame<S> PlanarMultibody::point(const Geom& g, const Frame<S>& 
 
 template <class S>
 void PlanarMultibody::forward(const S* q, const S* v, const S* a, int level, Frame<S>* B) const {
-  Frame<S> ground;
-  ground.px = ground.py = ground.s = ground.phi = 0.0;
-  ground.vx = ground.vy = ground.om = ground.ax = ground.ay = ground.al = 0.0;
-  ground.c = 1.0;
   for (size_t j = 0; j < p_.joints.size(); ++j) {
     const MbJoint& J = p_.joints[j];
-    const Frame<S>& Fp = J.at.body < 0 ? ground : B[J.at.body];
-    const Frame<S> P = point(joint_at_[j], Fp, q, v, a, level);
+    const Frame<S> P = point_at(joint_at_[j], B, q, v, a, level);
     Frame<S>& C = B[J.child];
     const int k = jq_[j];
     C = P;
@@ -423,15 +445,22 @@ void PlanarMultibody::reverse(const S* q, const Frame<S>* B, S* acc, S* r) const
 }
 
 template <class S>
-void PlanarMultibody::loop_residual(const S* q, const Frame<S>* B, S* c) const {
-  Frame<S> ground{};
+PlanarMultibody::Frame<S> PlanarMultibody::point_at(const Geom& g, const Frame<S>* B, const S* q,
+                                                    const S* v, const S* a, int level) const {
+  if (g.body >= 0) return point(g, B[g.body], q, v, a, level);
+  Frame<S> ground{};  // the world frame at rest
   ground.c = 1.0;
+  return point(g, ground, q, v, a, level);
+}
+
+template <class S>
+void PlanarMultibody::loop_difference(const S* q, const S* v, const S* a, int level,
+                                      const Frame<S>* B, S* c) const {
   for (size_t l = 0; l < loop_at_.size(); ++l) {
-    const Geom &ga = loop_at_[l][0], &gb = loop_at_[l][1];
-    const Frame<S> Pa = point(ga, ga.body < 0 ? ground : B[ga.body], q, q, q, 0);
-    const Frame<S> Pb = point(gb, gb.body < 0 ? ground : B[gb.body], q, q, q, 0);
-    c[2 * l] = Pa.px - Pb.px;
-    c[2 * l + 1] = Pa.py - Pb.py;
+    const Frame<S> Pa = point_at(loop_at_[l][0], B, q, v, a, level);
+    const Frame<S> Pb = point_at(loop_at_[l][1], B, q, v, a, level);
+    c[2 * l] = level == 0 ? Pa.px - Pb.px : Pa.ax - Pb.ax;
+    c[2 * l + 1] = level == 0 ? Pa.py - Pb.py : Pa.ay - Pb.ay;
   }
 }
 
@@ -461,7 +490,7 @@ void PlanarMultibody::close_loops_double(double* q, double* W) const {
     double det = 0;
     for (int it = 0; it < maxit; ++it) {
       forward<double>(qq, nullptr, nullptr, 0, B.data());
-      loop_residual(qq, B.data(), c.data());
+      loop_difference<double>(qq, nullptr, nullptr, 0, B.data(), c.data());
       jacobian_rows(qq, B.data(), C.data());
       Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxLoopRows, kMaxLoopRows> Cd(m_,
                                                                                               m_);
@@ -483,7 +512,7 @@ void PlanarMultibody::close_loops_double(double* q, double* W) const {
       if (!std::isfinite(step)) return false;
       if (step <= 1e-14 * size) {
         forward<double>(qq, nullptr, nullptr, 0, B.data());
-        loop_residual(qq, B.data(), c.data());
+        loop_difference<double>(qq, nullptr, nullptr, 0, B.data(), c.data());
         double worst = 0;
         for (int i = 0; i < m_; ++i) worst = std::max(worst, std::abs(c[i]));
         return worst <= 1e-11 && (det_sign0_ == 0 || (det < 0 ? -1 : 1) == det_sign0_);
@@ -572,7 +601,7 @@ void PlanarMultibody::close_loops(S* q) const {
     std::array<S, kMaxLoopRows> c;
     for (int it = 0; it < AdOrder<S>::value; ++it) {
       forward<S>(q, nullptr, nullptr, 0, B.data());
-      loop_residual(q, B.data(), c.data());
+      loop_difference<S>(q, nullptr, nullptr, 0, B.data(), c.data());
       for (int k = 0; k < m_; ++k) {
         S dx = 0.0;
         for (int i = 0; i < m_; ++i) dx += W[k * m_ + i] * c[i];
@@ -618,15 +647,7 @@ void PlanarMultibody::full_from_reduced(const S* z, const S* zd, const S* zdd, S
     return;
   }
   forward(q, v, a, 2, B);  // accelerations with a_d = 0: c̈ = C_z z̈ + Ċ v
-  Frame<S> ground{};
-  ground.c = 1.0;
-  for (size_t l = 0; l < loop_at_.size(); ++l) {
-    const Geom &ga = loop_at_[l][0], &gb = loop_at_[l][1];
-    const Frame<S> Pa = point(ga, ga.body < 0 ? ground : B[ga.body], q, v, a, 2);
-    const Frame<S> Pb = point(gb, gb.body < 0 ? ground : B[gb.body], q, v, a, 2);
-    rhs[2 * l] = Pa.ax - Pb.ax;
-    rhs[2 * l + 1] = Pa.ay - Pb.ay;
-  }
+  loop_difference(q, v, a, 2, B, rhs.data());
   solve_dependent(a);
   forward(q, v, a, 2, B);
 }
@@ -706,69 +727,74 @@ void PlanarMultibody::residual_t(double, const S* z, const S* zd, const S* zdd, 
   });
 }
 
+namespace {
+template <class S>
+S pick(MbSensor kind, const PlanarMultibody::Frame<S>& P) {
+  switch (kind) {
+    case MbSensor::point_x:
+      return P.px;
+    case MbSensor::point_y:
+      return P.py;
+    case MbSensor::point_vx:
+      return P.vx;
+    case MbSensor::point_vy:
+      return P.vy;
+    case MbSensor::point_ax:
+      return P.ax;
+    case MbSensor::point_ay:
+      return P.ay;
+    default:
+      return P.phi;
+  }
+}
+}  // namespace
+
 template <class S>
 void PlanarMultibody::outputs_t(const S* z, const S* zd, const S* zdd, S* y) const {
-  with_scratch<S>(3 * nf_ + m_ * nf_, [&](S* w) {
+  with_scratch<S>(9 * nf_ + 2 * m_ * nf_, [&](S* w) {  // q v a C | z ż z̈, q v a, C scaled
     S *q = w, *v = w + nf_, *a = w + 2 * nf_, *C = w + 3 * nf_;
     std::array<Frame<S>, kMaxBodies> B;
-    int level = 0;  // only what the sensors need (the end-effector: positions)
-    for (const Sensor& s : sensors_) {
-      const bool joint = s.kind.rfind("joint_", 0) == 0;
-      if (joint && z_of_full_[jq_[s.index]] >= 0) continue;  // an independent joint: z itself
-      level = std::max(level, static_cast<int>(s.level));
-    }
-    full_from_reduced(z, zd, zdd, q, v, a, B.data(), C, level);
-    Frame<S> ground{};
-    ground.c = 1.0;
+    full_from_reduced(z, zd, zdd, q, v, a, B.data(), C, output_level_);
+    // The mechanism with its deflections scaled (seed 001's λ-output): one state per scale.
+    S *zs = C + m_ * nf_, *qs = zs + 3 * nf_, *Cs = qs + 3 * nf_;
+    std::array<Frame<S>, kMaxBodies> Bs;
+    double scaled = 1.0;
     for (size_t i = 0; i < sensors_.size(); ++i) {
       const Sensor& s = sensors_[i];
-      const std::string& k = s.kind;
-      if (k == "joint_position" || k == "joint_velocity" || k == "joint_acceleration") {
+      const MbSensor kind = kinds_[i];
+      if (kind == MbSensor::joint_position || kind == MbSensor::joint_velocity ||
+          kind == MbSensor::joint_acceleration) {
         const int c = jq_[s.index];
-        y[i] = k == "joint_position" ? q[c] : k == "joint_velocity" ? v[c] : a[c];
+        y[i] = kind == MbSensor::joint_position   ? q[c]
+               : kind == MbSensor::joint_velocity ? v[c]
+                                                  : a[c];
         continue;
       }
       const Geom& g = sensor_at_[i];
-      if (k == "strain" || k == "deflection") {
-        const S w2 = dot(k == "strain" ? g.k : g.w, q + eta_[g.body]);
-        y[i] = k == "strain" ? S(0.5 * p_.bodies[g.body].h * w2) : w2;
+      if (kind == MbSensor::strain || kind == MbSensor::deflection) {
+        const S w2 = dot(kind == MbSensor::strain ? g.k : g.w, q + eta_[g.body]);
+        y[i] = kind == MbSensor::strain ? S(0.5 * p_.bodies[g.body].h * w2) : w2;
         continue;
       }
-      const double scale = i < p_.deflection_scale.size() ? p_.deflection_scale[i] : 1.0;
-      if (scale != 1.0) {  // the mechanism with its deflections scaled (seed 001's λ-output)
-        with_scratch<S>(6 * nf_ + m_ * nf_, [&](S* w2) {
-          S *zs = w2, *zds = w2 + nf_, *zdds = w2 + 2 * nf_, *qs = w2 + 3 * nf_, *vs = w2 + 4 * nf_,
-            *as = w2 + 5 * nf_, *Cs = w2 + 6 * nf_;
-          for (size_t k = 0; k < indep_.size(); ++k) {
-            const bool eta = std::find(jq_.begin(), jq_.end(), indep_[k]) == jq_.end();
-            const double f = eta ? scale : 1.0;
-            zs[k] = f * z[k];
-            zds[k] = f * zd[k];
-            zdds[k] = f * zdd[k];
-          }
-          std::array<Frame<S>, kMaxBodies> Bs;
-          full_from_reduced(zs, zds, zdds, qs, vs, as, Bs.data(), Cs, static_cast<int>(s.level));
-          const Frame<S> P =
-              point(g, g.body < 0 ? ground : Bs[g.body], qs, vs, as, static_cast<int>(s.level));
-          y[i] = k == "point_x"    ? P.px
-                 : k == "point_y"  ? P.py
-                 : k == "point_vx" ? P.vx
-                 : k == "point_vy" ? P.vy
-                 : k == "point_ax" ? P.ax
-                 : k == "point_ay" ? P.ay
-                                   : P.phi;
-        });
+      const double scale = p_.deflection_scale.empty() ? 1.0 : p_.deflection_scale[i];
+      if (scale == 1.0) {
+        y[i] = pick(kind, point_at(g, B.data(), q, v, a, static_cast<int>(s.level)));
         continue;
       }
-      const Frame<S> P =
-          point(g, g.body < 0 ? ground : B[g.body], q, v, a, static_cast<int>(s.level));
-      y[i] = k == "point_x"    ? P.px
-             : k == "point_y"  ? P.py
-             : k == "point_vx" ? P.vx
-             : k == "point_vy" ? P.vy
-             : k == "point_ax" ? P.ax
-             : k == "point_ay" ? P.ay
-                               : P.phi;
+      if (scale != scaled) {
+        const int nz = nq();
+        for (int k = 0; k < nz; ++k) {
+          const double f = z_is_eta_[k] ? scale : 1.0;
+          zs[k] = f * z[k];
+          zs[nz + k] = f * zd[k];
+          zs[2 * nz + k] = f * zdd[k];
+        }
+        full_from_reduced(zs, zs + nz, zs + 2 * nz, qs, qs + nf_, qs + 2 * nf_, Bs.data(), Cs,
+                          output_level_);
+        scaled = scale;
+      }
+      y[i] =
+          pick(kind, point_at(g, Bs.data(), qs, qs + nf_, qs + 2 * nf_, static_cast<int>(s.level)));
     }
   });
 }
@@ -800,7 +826,7 @@ Vec PlanarMultibody::constraints(const Vec& q) const {
   std::array<Frame<double>, kMaxBodies> B;
   forward<double>(q.data(), nullptr, nullptr, 0, B.data());
   Vec c(m_);
-  loop_residual(q.data(), B.data(), c.data());
+  loop_difference<double>(q.data(), nullptr, nullptr, 0, B.data(), c.data());
   return c;
 }
 
@@ -809,18 +835,8 @@ Vec PlanarMultibody::constraint_acceleration(const Vec& q, const Vec& v, const V
               "q, v, a");
   std::array<Frame<double>, kMaxBodies> B;
   forward(q.data(), v.data(), a.data(), 2, B.data());
-  Frame<double> ground{};
-  ground.c = 1.0;
   Vec c(m_);
-  for (size_t l = 0; l < loop_at_.size(); ++l) {
-    const Geom &ga = loop_at_[l][0], &gb = loop_at_[l][1];
-    const Frame<double> Pa =
-        point(ga, ga.body < 0 ? ground : B[ga.body], q.data(), v.data(), a.data(), 2);
-    const Frame<double> Pb =
-        point(gb, gb.body < 0 ? ground : B[gb.body], q.data(), v.data(), a.data(), 2);
-    c(2 * l) = Pa.ax - Pb.ax;
-    c(2 * l + 1) = Pa.ay - Pb.ay;
-  }
+  loop_difference(q.data(), v.data(), a.data(), 2, B.data(), c.data());
   return c;
 }
 
@@ -948,8 +964,7 @@ double PlanarMultibody::elastic_energy(const Vec& z) const {
 Mat PlanarMultibody::rigid_embedding() const {
   std::vector<int> cols;
   for (size_t i = 0; i < indep_.size(); ++i)
-    if (std::find(jq_.begin(), jq_.end(), indep_[i]) != jq_.end())
-      cols.push_back(static_cast<int>(i));
+    if (!z_is_eta_[i]) cols.push_back(static_cast<int>(i));
   Mat T = Mat::Zero(nq(), static_cast<Eigen::Index>(cols.size()));
   for (size_t k = 0; k < cols.size(); ++k) T(cols[k], static_cast<Eigen::Index>(k)) = 1;
   return T;

@@ -80,6 +80,21 @@ struct MbLoop {
   MbPoint a, b;
 };
 
+enum class MbSensor {
+  joint_position,
+  joint_velocity,
+  joint_acceleration,
+  point_x,
+  point_y,
+  point_vx,
+  point_vy,
+  point_ax,
+  point_ay,
+  angle,
+  strain,
+  deflection
+};
+
 struct PlanarMultibodyParams {
   std::string name = "planar_multibody";
   double gravity = 0;  ///< [m/s^2] along −y
@@ -180,8 +195,14 @@ class PlanarMultibody : public ModelT<PlanarMultibody> {
   template <class S>
   void add_point_force(const Geom& g, const Frame<S>* body, const S* q, const S& Fx, const S& Fy,
                        const S& Mphi, S* acc, S* r) const;
+  /// Point g of its body (or of the ground, at rest).
   template <class S>
-  void loop_residual(const S* q, const Frame<S>* body, S* c) const;
+  Frame<S> point_at(const Geom& g, const Frame<S>* body, const S* q, const S* v, const S* a,
+                    int level) const;
+  /// The loops' P_a − P_b: positions (level 0, c) or accelerations (level 2, c̈).
+  template <class S>
+  void loop_difference(const S* q, const S* v, const S* a, int level, const Frame<S>* body,
+                       S* c) const;
   /// Rows of C (m × n_f, row-major) at q.
   template <class S>
   void jacobian_rows(const S* q, const Frame<S>* body, S* C) const;
@@ -208,6 +229,9 @@ class PlanarMultibody : public ModelT<PlanarMultibody> {
   std::vector<Geom> joint_at_;                // per joint: its point on the parent
   std::vector<std::array<Geom, 2>> loop_at_;  // per loop
   std::vector<Geom> sensor_at_;               // per sensor
+  std::vector<MbSensor> kinds_;               // per sensor
+  int output_level_ = 0;                      // kinematics the sensors need (0, 1, 2)
+  std::vector<bool> z_is_eta_;                // per model coordinate: a modal coordinate
   Vec qf0_;                                   // assembled initial full configuration
   double det_sign0_ = 1;                      // sign of det C_d there (the assembly mode)
   std::uint64_t id_ = 0;                      // unique per instance (the closure memo's key)

@@ -322,29 +322,24 @@ TEST(Multibody, DeflectionScaledOutputIsBetweenTheRigidMechanismAndTheRealPoint)
   EXPECT_GT(std::abs(y(xl) - y(x)), 1e-3);  // it is not the real point
 }
 
-TEST(Multibody, LambdaRobotBvpTracksTheEndEffectorOnAFigureEight) {
-  const Request req = load_request_file(test::example("requests/lambda_eight_bvp.yaml"));
-  const InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
-  EXPECT_LT(r.summary.replay_error_max, 1e-5);
-  EXPECT_LT(r.summary.extra.at("loop_closure_max"), 1e-10);
-}
-
 TEST(Multibody, LambdaRobotBvpTracksTheEndEffectorWithTheLoopClosed) {
-  // examples/requests/lambda_line_bvp.yaml: seed 000's line at 0.3 of its size, non-minimum
-  // phase: the drives move before the end-effector does, and the replay follows the path.
-  const Request req = load_request_file(test::example("requests/lambda_line_bvp.yaml"));
-  const InversionResult r = invert(req);
-  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
-  EXPECT_LT(r.summary.replay_error_max, 1e-5);
-  EXPECT_LT(r.summary.extra.at("loop_closure_max"), 1e-10);
-  EXPECT_LT(r.summary.extra.at("loop_velocity_max"), 1e-10);
-  EXPECT_EQ(r.summary.extra.at("unstable_zeros"), 3.0);
-  const Trajectory& tr = r.trajectory;
-  double before = 0;  // drive force before the end-effector starts
-  for (Eigen::Index k = 0; k < tr.samples() && tr.t(k) < -0.01; ++k)
-    before = std::max(before, tr.u.row(k).cwiseAbs().maxCoeff());
-  EXPECT_GT(before, 0.1);
+  // seed 000's line at 0.3 of its size and a figure-eight (a = 0.04 m): non-minimum phase, the
+  // drives move before the end-effector does, and the replay follows the path.
+  for (const char* file : {"requests/lambda_line_bvp.yaml", "requests/lambda_eight_bvp.yaml"}) {
+    SCOPED_TRACE(file);
+    const Request req = load_request_file(test::example(file));
+    const InversionResult r = invert(req);
+    ASSERT_TRUE(r.summary.usable()) << r.summary.message;
+    EXPECT_LT(r.summary.replay_error_max, 1e-5);
+    EXPECT_LT(r.summary.extra.at("loop_closure_max"), 1e-10);
+    EXPECT_LT(r.summary.extra.at("loop_velocity_max"), 1e-10);
+    EXPECT_EQ(r.summary.extra.at("unstable_zeros"), 3.0);
+    const Trajectory& tr = r.trajectory;
+    double before = 0;  // drive force before the end-effector starts
+    for (Eigen::Index k = 0; k < tr.samples() && tr.t(k) < -0.01; ++k)
+      before = std::max(before, tr.u.row(k).cwiseAbs().maxCoeff());
+    EXPECT_GT(before, 0.1);
+  }
 }
 
 TEST(Multibody, Seed000StoryModel1InputsIntoModel2VersusModel2Inputs) {
