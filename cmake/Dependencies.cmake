@@ -4,6 +4,8 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
+# URDF (spatial arms): the field's parser, urdfdom.
+find_package(urdfdom REQUIRED CONFIG)
 # NLopt ships a C and a C++ config; the C++ one provides NLopt::nlopt_cxx (nlopt.hpp).
 find_package(NLopt REQUIRED CONFIG PATHS /usr/lib/x86_64-linux-gnu/cmake/nlopt_cxx NO_DEFAULT_PATH)
 # IDAS, never IDA: both export the same symbols and the linker would pick silently.

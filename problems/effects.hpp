@@ -150,6 +150,11 @@ class EffectModel : public ModelT<EffectModel> {
   std::shared_ptr<Model> with_parameters(
       const std::vector<std::pair<std::string, double>>& values) const override;
   std::optional<Spring> spring(int input) const override { return base_->spring(input); }
+  /// The base model's loops, on its own coordinates (the effects' ones come after them).
+  int constraint_count() const override { return base_->constraint_count(); }
+  std::array<double, 2> constraint_violation(const Vec& q, const Vec& v) const override {
+    return base_->constraint_violation(q.head(base_->nq()), v.head(base_->nq()));
+  }
   std::vector<ActuatorState> actuator_states() const;
   /// The same model without its backlash effects (and without input effects): the torque that
   /// crosses a gap is then the input itself. Its coordinates are these minus the motors.

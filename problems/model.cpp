@@ -1,3 +1,4 @@
+#include <limits>
 #include "problems/model.hpp"
 
 #include <array>
@@ -40,6 +41,47 @@ const ModelParameter& checked_parameter(const Model& model, const std::vector<Mo
   }
   throw InputError("model " + model.name() + " (" + model.type() + ") has no parameter " + name +
                    " (its parameters: " + join(names) + ")");
+}
+
+ModelParameter physical_parameter(const std::string& path, const std::string& unit, double value,
+                                  bool positive, ModelParameter::Kind kind, bool searched) {
+  ModelParameter m;
+  m.name = path;
+  m.path = path;
+  m.unit = unit;
+  m.value = value;
+  m.min = 0;
+  m.min_open = positive;
+  m.max = std::numeric_limits<double>::infinity();
+  m.kind = kind;
+  if (searched && value > 0) {
+    m.search_min = 0.1 * value;
+    m.search_max = 10 * value;
+  }
+  return m;
+}
+
+std::vector<ModelParameter> beam_parameters(const std::string& name_prefix,
+                                            const std::string& path_prefix, double E, double rho,
+                                            double zeta) {
+  using K = ModelParameter::Kind;
+  ModelParameter e = physical_parameter("E", "Pa", E, true, K::stiffness, true);
+  e.plausible_min = 0.5e9;
+  e.plausible_max = 4.2e11;
+  e.plausible_why = "Young's modulus of engineering solids, polymers to tungsten";
+  ModelParameter r = physical_parameter("rho", "kg/m", rho, true, K::mass, true);
+  ModelParameter z = physical_parameter("zeta", "-", zeta, false, K::damping, false);
+  z.max = 1;
+  z.search_min = 0;
+  z.search_max = 0.5;
+  z.plausible_max = 0.2;
+  z.plausible_why = "modal damping of a link structure";
+  std::vector<ModelParameter> out = {e, r, z};
+  for (ModelParameter& m : out) {
+    m.path = path_prefix + m.name;
+    m.name = name_prefix + m.name;
+  }
+  return out;
 }
 
 std::shared_ptr<Model> Model::with_parameters(

@@ -121,6 +121,17 @@ struct Spring {
   bool beam = false;             ///< a beam (distributed) rather than a joint spring
 };
 
+/// A parameter named and found at `path` in the model file: > 0 if `positive` (else >= 0), no
+/// upper bound; if `searched` and value > 0 the diagnosis searches it over 0.1..10 of its value.
+ModelParameter physical_parameter(const std::string& path, const std::string& unit, double value,
+                                  bool positive, ModelParameter::Kind kind, bool searched);
+/// A flexible beam's Young's modulus E, mass per length rho and modal damping ratio zeta, named
+/// `name_prefix` + "E" … and found at `path_prefix` + "E" …: E and rho searched over 0.1..10 of
+/// their values, zeta from 0 to 0.5 whatever its nominal value; plausible ranges of real links.
+std::vector<ModelParameter> beam_parameters(const std::string& name_prefix,
+                                            const std::string& path_prefix, double E, double rho,
+                                            double zeta);
+
 class Model;
 /// The parameter `name` of `list` if `value` is within its range; else InputError naming the
 /// model, the parameter, the value and the range.

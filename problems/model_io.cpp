@@ -10,12 +10,13 @@
 #include "problems/serial_arm.hpp"
 #include "problems/spring_chain.hpp"
 #include "problems/text.hpp"
+#include "problems/urdf_io.hpp"
 
 namespace flexinv {
 
 const std::vector<std::string>& model_types() {
   static const std::vector<std::string> t = {"flexible_link", "serial_arm", "spring_chain",
-                                             "planar_multibody"};
+                                             "planar_multibody", "spatial_arm"};
   return t;
 }
 
@@ -363,6 +364,7 @@ std::shared_ptr<Model> load_planar_multibody(const Field& root) {
     J.damping = f.non_negative_or("damping", 0.0,
                                   J.type == MbJoint::Type::prismatic ? "N s/m" : "N m s/rad");
     J.initial = f.number_or("initial", 0.0, J.type == MbJoint::Type::prismatic ? "m" : "rad");
+    J.source = static_cast<int>(j);
     joints.push_back(J);
   }
   for (size_t b = 0; b < p.bodies.size(); ++b)
@@ -494,6 +496,7 @@ std::shared_ptr<Model> load_model(const Field& root) {
   std::shared_ptr<Model> m = type == "flexible_link"  ? load_flexible_link(root)
                              : type == "serial_arm"   ? load_serial_arm(root)
                              : type == "spring_chain" ? load_spring_chain(root)
+                             : type == "spatial_arm"  ? load_spatial_arm(root)
                                                       : load_planar_multibody(root);
   m = with_effects(m, parse_effects(root["effects"], *m));
   check_unique_columns(*m, root);

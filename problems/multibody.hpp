@@ -73,6 +73,7 @@ struct MbJoint {
   bool active = false;
   double damping = 0;  ///< viscous [N m s/rad] or [N s/m]
   double initial = 0;
+  int source = -1;  ///< its index in the file's `joints:` (the loader orders them)
 };
 
 struct MbLoop {
@@ -123,6 +124,11 @@ class PlanarMultibody : public ModelT<PlanarMultibody> {
   int full_count() const { return nf_; }
   int constraint_count() const override { return 2 * static_cast<int>(p_.loops.size()); }
   std::array<double, 2> constraint_violation(const Vec& z, const Vec& zd) const override;
+  /// Bodies' masses and inertias, beams' E, rho, zeta, joints' damping (problems/
+  /// multibody_parameters.cpp), named bodies[NAME].mass, joints[NAME].damping, …
+  std::vector<ModelParameter> parameters() const override;
+  std::shared_ptr<Model> with_parameters(
+      const std::vector<std::pair<std::string, double>>& values) const override;
   const std::vector<std::string>& full_coordinates() const { return full_names_; }
   /// Index in q_f of each model coordinate (z), and of each dependent coordinate.
   const std::vector<int>& independent() const { return indep_; }

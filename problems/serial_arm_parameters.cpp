@@ -11,25 +11,6 @@ namespace {
 
 using K = ModelParameter::Kind;
 
-// The diagnosis searches a parameter within a factor of ten of its nominal value (log scale).
-ModelParameter arm_parameter(const std::string& name, const std::string& unit, double value,
-                             bool positive, K kind, bool searched) {
-  ModelParameter m;
-  m.name = name;
-  m.path = name;
-  m.unit = unit;
-  m.value = value;
-  m.min = 0;
-  m.min_open = positive;
-  m.max = std::numeric_limits<double>::infinity();
-  m.kind = kind;
-  if (searched && value > 0) {
-    m.search_min = 0.1 * value;
-    m.search_max = 10 * value;
-  }
-  return m;
-}
-
 // The field of p a parameter name refers to (null if none).
 double* arm_field(SerialArmParams& p, const std::string& name) {
   for (size_t i = 0; i < p.joints.size(); ++i) {
@@ -65,46 +46,34 @@ std::vector<ModelParameter> SerialArm::parameters() const {
     const ArmJoint& J = p_.joints[i];
     if (J.elastic) {
       out.push_back(
-          arm_parameter(j + "stiffness", "N m/rad", J.stiffness, true, K::stiffness, true));
-      out.push_back(arm_parameter(j + "damping", "N m s/rad", J.damping, false, K::damping, true));
+          physical_parameter(j + "stiffness", "N m/rad", J.stiffness, true, K::stiffness, true));
+      out.push_back(physical_parameter(j + "damping", "N m s/rad", J.damping, false, K::damping, true));
     }
     out.push_back(
-        arm_parameter(j + "motor_inertia", "kg m^2", J.motor_inertia, J.elastic, K::inertia, true));
+        physical_parameter(j + "motor_inertia", "kg m^2", J.motor_inertia, J.elastic, K::inertia, true));
     out.push_back(
-        arm_parameter(j + "motor_viscous", "N m s/rad", J.motor_viscous, false, K::damping, false));
-    out.push_back(arm_parameter(j + "gear_ratio", "-", J.gear_ratio, true, K::geometry, false));
-    out.push_back(arm_parameter(j + "mass", "kg", J.mass, false, K::mass, true));
+        physical_parameter(j + "motor_viscous", "N m s/rad", J.motor_viscous, false, K::damping, false));
+    out.push_back(physical_parameter(j + "gear_ratio", "-", J.gear_ratio, true, K::geometry, false));
+    out.push_back(physical_parameter(j + "mass", "kg", J.mass, false, K::mass, true));
   }
   for (size_t i = 0; i < p_.links.size(); ++i) {
     const std::string l = "links[" + std::to_string(i) + "].";
     if (p_.links[i].flexible) {
-      // A flexible link's beam: its modulus and mass per length over 0.1..10 of their values,
-      // its damping ratio from 0 to 0.5 whatever the nominal one (as a flexible_link's).
+      // A flexible link's beam: its modulus, mass per length and damping ratio.
       const ArmLink& L = p_.links[i];
-      ModelParameter E = arm_parameter(l + "E", "Pa", L.beam.E, true, K::stiffness, true);
-      E.plausible_min = 0.5e9;
-      E.plausible_max = 4.2e11;
-      E.plausible_why = "Young's modulus of engineering solids, polymers to tungsten";
-      ModelParameter rho = arm_parameter(l + "rho", "kg/m", L.beam.rho, true, K::mass, true);
-      ModelParameter zeta = arm_parameter(l + "zeta", "-", L.zeta, false, K::damping, false);
-      zeta.max = 1;
-      zeta.search_min = 0;
-      zeta.search_max = 0.5;
-      zeta.plausible_max = 0.2;
-      zeta.plausible_why = "modal damping of a link structure";
-      for (ModelParameter* m : {&E, &rho, &zeta}) {
-        m->path = "links[" + std::to_string(i) + "].flexible." + m->name.substr(l.size());
-        out.push_back(*m);
-      }
+      for (const ModelParameter& m :
+           beam_parameters(l, "links[" + std::to_string(i) + "].flexible.", L.beam.E, L.beam.rho,
+                           L.zeta))
+        out.push_back(m);
       continue;
     }
-    out.push_back(arm_parameter(l + "mass", "kg", p_.links[i].mass, true, K::mass, true));
+    out.push_back(physical_parameter(l + "mass", "kg", p_.links[i].mass, true, K::mass, true));
     out.push_back(
-        arm_parameter(l + "inertia", "kg m^2", p_.links[i].inertia, false, K::inertia, true));
+        physical_parameter(l + "inertia", "kg m^2", p_.links[i].inertia, false, K::inertia, true));
   }
-  out.push_back(arm_parameter("payload.mass", "kg", p_.payload_mass, false, K::mass, false));
+  out.push_back(physical_parameter("payload.mass", "kg", p_.payload_mass, false, K::mass, false));
   out.push_back(
-      arm_parameter("payload.inertia", "kg m^2", p_.payload_inertia, false, K::inertia, false));
+      physical_parameter("payload.inertia", "kg m^2", p_.payload_inertia, false, K::inertia, false));
   return out;
 }
 

@@ -4,7 +4,7 @@ set -euo pipefail
 PKGS=(build-essential cmake pkg-config git
       libeigen3-dev coinor-libipopt-dev libnlopt-dev libnlopt-cxx-dev libsundials-dev
       libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools default-jre-headless
-      libyaml-cpp-dev nlohmann-json3-dev libcli11-dev libfmt-dev
+      libyaml-cpp-dev nlohmann-json3-dev libcli11-dev libfmt-dev liburdfdom-dev
       libsqlite3-dev libhdf5-dev libmatio-dev libssl-dev
       libgtest-dev libbenchmark-dev python3-scipy
       cyclonedds-dev cyclonedds-tools tcpdump  # tests: another vendor's DDS; the secure wire
