@@ -282,10 +282,6 @@ std::shared_ptr<Model> load_spatial_arm(const Field& root) {
                                                   Ip * Eigen::Matrix3d::Identity());
   }
   for (size_t b = 0; b < lumps.size(); ++b) lumps[b].into(p.bodies[b]);
-  for (size_t b = 1; b < p.bodies.size(); ++b)
-    if (!(p.bodies[b].mass > 0))
-      root["urdf"].fail("the body moved by joint " + p.joints[b - 1].name +
-                        " has no mass (links " + join(p.bodies[b].merged) + ")");
   // Inputs and sensors.
   std::vector<std::string> def;
   for (const SpatialJoint& J : p.joints)

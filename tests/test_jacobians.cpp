@@ -90,7 +90,13 @@ void check_model(const Model& m) {
         ym = m.outputs(s.q - h * s.v, s.v, s.a);
     for (int i = 0; i < m.ny(); ++i) {
       const double fd = (yp[i] - 2 * y0[i] + ym[i]) / (h * h);
-      EXPECT_NEAR(Y[i].d.d, fd, 1e-5 * std::max(1.0, std::abs(fd))) << m.sensors()[i].name;
+      // The rounding of q ± h v, amplified by the sensor's gradient (a stiff spring's torque),
+      // divided by h²: the second difference cannot resolve less.
+      const double rounding =
+          4e-16 * (Yq.row(i).cwiseAbs() * (s.q.cwiseAbs().array() + 1.0).matrix()).value() /
+          (h * h);
+      EXPECT_NEAR(Y[i].d.d, fd, 1e-5 * std::max(1.0, std::abs(fd)) + rounding)
+          << m.sensors()[i].name;
       EXPECT_NEAR(Y[i].v.v, y0[i], 1e-12 * std::max(1.0, std::abs(y0[i])));
     }
   }
@@ -103,6 +109,9 @@ TEST(Jacobians, FlexibleLinkOsu) { check_model(*test::example_model("osu_arm"));
 TEST(Jacobians, SpongTwoLinkElasticJoints) { check_model(*test::example_model("spong_2link")); }
 TEST(Jacobians, FlexibleTwoLink) { check_model(*test::example_model("flexible_2link")); }
 TEST(Jacobians, SpringChain) { check_model(*test::example_model("chain3")); }
+TEST(Jacobians, SpatialArmSawyerElasticJoints) {
+  check_model(*test::example_model("sawyer_3dof_elastic"));
+}
 TEST(Jacobians, PlanarMultibodyWithLoops) {
   for (const char* n : {"four_bar", "slider_crank", "lambda_model1", "lambda_model2"})
     check_model(*test::example_model(n));
