@@ -21,8 +21,8 @@ namespace {
 
 using J = Jet<kPathMaxOrder>;
 
-const std::vector<std::string> kPathTypes = {"rest_to_rest", "waypoints",    "line",
-                                             "circle",       "figure_eight", "samples"};
+const std::vector<std::string> kPathTypes = {"rest_to_rest", "waypoints",    "line",       "circle",
+                                             "figure_eight", "oscillation", "samples"};
 
 std::string fmt(double x) {
   std::ostringstream os;
@@ -183,6 +183,58 @@ class RestToRest : public PathBase {
  private:
   Eigen::VectorXd start_, end_;
   double T_;
+  int order_;
+};
+
+// Seed 002's oscillating motion: a rest-to-rest step with a sine of the same step on top,
+// y = y0 + (y1 − y0) σ(τ) + A sin(2π n σ(τ)). σ's derivatives 1..p vanish at both ends, so
+// those of the composite do too: continuous up to derivative p, like the step.
+class Oscillation : public PathBase {
+ public:
+  Oscillation(Eigen::VectorXd start, Eigen::VectorXd end, Eigen::VectorXd amplitude, double cycles,
+              double duration, int order)
+      : start_(std::move(start)),
+        end_(std::move(end)),
+        amp_(std::move(amplitude)),
+        cycles_(cycles),
+        T_(duration),
+        order_(order) {}
+
+  int dim() const override { return static_cast<int>(start_.size()); }
+  double duration() const override { return T_; }
+  int continuity() const override { return (order_ - 1) / 2; }
+  std::string type_name() const override { return "oscillation"; }
+  std::string smoothness_hint(int needed) const override { return step_hint(order_, needed); }
+  std::string describe() const override {
+    return "oscillation of " + std::to_string(dim()) + " coordinates over " + fmt(T_) + " s (" +
+           fmt(cycles_) + " cycles, order " + std::to_string(order_) + ")";
+  }
+
+  void eval(double t, int max_order, Eigen::MatrixXd& out) const override {
+    check_order(max_order);
+    out.setZero(dim(), max_order + 1);
+    if (t <= 0 || t >= T_) {
+      out.col(0) = t <= 0 ? start_ : end_;
+      return;
+    }
+    std::array<double, kPathMaxOrder + 1> ds{};
+    smooth_step_derivatives(order_, t, T_, kPathMaxOrder, ds.data());
+    J sigma;  // σ(t) as a jet in t, then sin(2π n σ) by jet arithmetic
+    double fact = 1;
+    for (int k = 0; k <= kPathMaxOrder; ++k) {
+      if (k > 0) fact *= k;
+      sigma.c[static_cast<size_t>(k)] = ds[static_cast<size_t>(k)] / fact;
+    }
+    J s, c;
+    sincos(sigma * (2 * std::numbers::pi * cycles_), s, c);
+    for (int k = 0; k <= max_order; ++k)
+      out.col(k) = ds[static_cast<size_t>(k)] * (end_ - start_) + s.derivative(k) * amp_;
+    out.col(0) += start_;
+  }
+
+ private:
+  Eigen::VectorXd start_, end_, amp_;
+  double cycles_, T_;
   int order_;
 };
 
@@ -714,6 +766,17 @@ std::unique_ptr<Path> parse_rest_to_rest(const Field& f, int dim) {
   return std::make_unique<RestToRest>(start, end, T, read_step_order(f));
 }
 
+std::unique_ptr<Path> parse_oscillation(const Field& f, int dim) {
+  f.only_keys({"type", "start", "end", "amplitude", "cycles", "duration", "order"});
+  Eigen::VectorXd start = read_point(f.required("start"), dim);
+  Eigen::VectorXd end = f.has("end") ? read_point(f["end"], dim) : start;
+  Eigen::VectorXd amp = read_point(f.required("amplitude"), dim);
+  const double cycles = f.required("cycles").positive();
+  const double T = f.required("duration").positive("s");
+  const int order = f.has("order") ? read_step_order(f) : 7;
+  return std::make_unique<Oscillation>(start, end, amp, cycles, T, order);
+}
+
 std::unique_ptr<Path> parse_waypoints(const Field& f, int dim) {
   f.only_keys({"type", "points", "durations", "duration", "dwell", "order"});
   Field pf = f.required("points");
@@ -920,6 +983,7 @@ std::unique_ptr<Path> parse_path(const Field& field, int dim) {
   if (type == "line") return parse_line(field, dim);
   if (type == "circle") return parse_circle(field, dim);
   if (type == "figure_eight") return parse_figure_eight(field, dim);
+  if (type == "oscillation") return parse_oscillation(field, dim);
   return parse_samples(field, dim);
 }
 

@@ -202,6 +202,31 @@ TEST(RestToRest, Order7IsC3AndItsFourthDerivativeJumps) {
   EXPECT_NO_THROW(require_continuity(*p, 3, "req.yaml: path", "inversion"));
 }
 
+// Seed 002's oscillating motion: the closed form y0 + Δ σ + A sin(2π n σ) at a few times, its
+// derivatives by central differences, rest at both ends, the step's continuity.
+TEST(Oscillation, IsTheStepPlusASineOfTheStep) {
+  auto p = parse(
+      "path: {type: oscillation, start: [0.7, 0.1, 0.2], end: [0.6, -0.1, 0.3], amplitude: [0.0, "
+      "0.05, 0.03], cycles: 2, duration: 2.5}",
+      3);
+  EXPECT_EQ(p->continuity(), 3);  // order 7 by default, as seed 002's polynomial
+  for (double t : {0.3, 1.0, 1.25, 2.2}) {
+    const double tau = t / 2.5, s = tau * tau * tau * tau * (35 - 84 * tau + 70 * tau * tau - 20 * tau * tau * tau);
+    const Eigen::MatrixXd y = at(*p, t, 0);
+    EXPECT_NEAR(y(0, 0), 0.7 - 0.1 * s, 1e-14);
+    EXPECT_NEAR(y(1, 0), 0.1 - 0.2 * s + 0.05 * std::sin(2 * kPi * 2 * s), 1e-14);
+    EXPECT_NEAR(y(2, 0), 0.2 + 0.1 * s + 0.03 * std::sin(2 * kPi * 2 * s), 1e-14);
+  }
+  expect_fd_consistent(*p, {0.2, 0.9, 1.7, 2.4});
+  for (int k = 1; k <= 3; ++k) {
+    EXPECT_LT(at(*p, 1e-9).col(k).cwiseAbs().maxCoeff(), 1e-6) << k;
+    EXPECT_LT(at(*p, 2.5 - 1e-9).col(k).cwiseAbs().maxCoeff(), 1e-6) << k;
+  }
+  EXPECT_EQ(at(*p, 3.0)(1, 0), -0.1);
+  expect_contains(error_of([] { parse("path: {type: oscillation, start: [0], amplitude: [1], duration: 1}", 1); }),
+                  {"cycles"});
+}
+
 // ------------------------------------------------------------------------------ waypoints
 
 TEST(Waypoints, PassesPointsOnTimeAndRestsDuringDwell) {

@@ -285,5 +285,21 @@ TEST(SpatialArm, SawyerRigidAndDaeInversionsReplay) {
   }
 }
 
+// Held over the whole horizon the hand output's inverse is unique (minimum phase): optimal's
+// inputs are dae's, on the real seed-002 path.
+TEST(SpatialArm, SawyerOptimalEqualsDaeWhereTheInverseIsUnique) {
+  std::string base = read_text_file(test::example("requests/sawyer_dae.yaml"));
+  const Request dae = test::request_text(base);
+  base.replace(base.find("method: dae"), 11, "method: optimal");
+  const Request opt = test::request_text(base + "optimal: {servo_whole_horizon: true, rest_at_end: false}\n");
+  const InversionResult a = invert(dae), b = invert(opt);
+  ASSERT_TRUE(a.summary.usable()) << a.summary.message;
+  ASSERT_TRUE(b.summary.usable()) << b.summary.message;
+  ASSERT_EQ(a.trajectory.u.rows(), b.trajectory.u.rows());
+  const double peak = a.trajectory.u.cwiseAbs().maxCoeff();
+  EXPECT_LT((a.trajectory.u - b.trajectory.u).cwiseAbs().maxCoeff(), 1e-6 * peak);
+  EXPECT_LT(b.summary.replay_error_max, 1e-6);
+}
+
 }  // namespace
 }  // namespace flexinv
