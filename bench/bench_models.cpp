@@ -166,6 +166,8 @@ BENCHMARK_CAPTURE(BM_Residual, flexible_2link, "flexible_2link");
 BENCHMARK_CAPTURE(BM_Residual, chain3, "chain3");
 BENCHMARK_CAPTURE(BM_Residual, lambda_model1, "lambda_model1");
 BENCHMARK_CAPTURE(BM_Residual, lambda_model2, "lambda_model2");
+BENCHMARK_CAPTURE(BM_Residual, sawyer_3dof_elastic, "sawyer_3dof_elastic");
+BENCHMARK_CAPTURE(BM_Residual, sawyer_7dof_elastic, "sawyer_7dof_elastic");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, temsrad_3modes, "temsrad_arm");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, osu_4modes, "osu_arm");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, spong_2link, "spong_2link");
@@ -173,6 +175,8 @@ BENCHMARK_CAPTURE(BM_ResidualJacobian, flexible_2link, "flexible_2link");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, chain3, "chain3");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, lambda_model1, "lambda_model1");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, lambda_model2, "lambda_model2");
+BENCHMARK_CAPTURE(BM_ResidualJacobian, sawyer_3dof_elastic, "sawyer_3dof_elastic");
+BENCHMARK_CAPTURE(BM_ResidualJacobian, sawyer_7dof_elastic, "sawyer_7dof_elastic");
 BENCHMARK(BM_ServoResidual);
 BENCHMARK(BM_SimulateSingleLink)->Unit(benchmark::kMillisecond)->Iterations(3);
 BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, rigid, "rigid")

@@ -14,20 +14,11 @@ flexinv="$(realpath "${1:-build/clients/flexinv}")"
 repeats="${2:-3}"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
-req="$(pwd)/examples/requests/lambda_line_bvp.yaml"
-sed -e "s|\.\./models/|$(pwd)/examples/models/|" "$req" > "$work/bvp.yaml"
-echo "options: {replay: false}" >> "$work/bvp.yaml"
+. bench/solve_timing.sh
+bench_request examples/requests/lambda_line_bvp.yaml "$work/bvp.yaml"
 sed -e 's/^method: bvp/method: rigid/' -e '/^bvp:/d' "$work/bvp.yaml" > "$work/rigid.yaml"
-sed -e "s|\.\./models/|$(pwd)/examples/models/|" examples/requests/lambda_line_rigid.yaml > "$work/full_rigid.yaml"
-echo "options: {replay: false}" >> "$work/full_rigid.yaml"
-run() {  # best solve_s of REPEATS, and an extra
-  local best=1e9 json
-  for _ in $(seq "$repeats"); do
-    json=$("$flexinv" solve --json "$work/$1.yaml")
-    best=$(/usr/bin/python3 -c "import json,sys; d=json.loads(sys.argv[1]); assert d['status']=='ok', d['message']; print(min(float(sys.argv[2]), d['timings']['solve_s']))" "$json" "$best")
-  done
-  echo "$best $(/usr/bin/python3 -c "import json,sys; e=json.loads(sys.argv[1])['extra']; print(int(e.get('bvp_nodes', e.get('ipopt_iterations', 0))))" "$json")"
-}
+bench_request examples/requests/lambda_line_rigid.yaml "$work/full_rigid.yaml"
+run() { best_solve "$flexinv" "$work/$1.yaml" "$repeats"; }
 read -r t_rigid _ < <(run rigid)
 read -r t_bvp n_bvp < <(run bvp)
 read -r t_full _ < <(run full_rigid)
