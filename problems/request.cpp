@@ -1,5 +1,7 @@
 #include "problems/request.hpp"
 
+#include "problems/urdf_io.hpp"
+
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -10,6 +12,7 @@
 #include "problems/limits.hpp"
 #include "problems/model_io.hpp"
 #include "problems/text.hpp"
+#include "problems/urdf_io.hpp"
 
 namespace flexinv {
 
@@ -131,11 +134,13 @@ RequestParts request_parts(const Field& root) {
       mf.fail(std::string("cannot read the model file ") + e.what() +
               " (relative names are resolved against the request file's directory)");
     }
+    p.model_yaml = embed_urdf(p.model_yaml, p.model_origin, mp.parent_path());
   } else if (mf.is_map()) {
     YAML::Emitter em;
     em << mf.node();
     p.model_yaml = em.c_str();
     p.model_origin = root.file() + ": model";
+    if (!dir.empty()) p.model_yaml = embed_urdf(p.model_yaml, p.model_origin, dir);
   } else {
     mf.fail("expected a model file name or an inline model map");
   }

@@ -77,18 +77,16 @@ std::string urdf_type(const urdf::Joint& j) {
   }
 }
 
-// The URDF file a model refers to: relative to the model file, below its directory (a server
-// reads files only under its data directory, and the model file is there).
-std::string urdf_path(const Field& f) {
+// The URDF file a model refers to: relative to `dir` (the model file's directory), in it or
+// below it (a server reads files only under its data directory, and the model file is there).
+std::string urdf_path(const Field& f, const std::filesystem::path& dir) {
   const std::string name = f.text();
   const std::filesystem::path rel(name);
   if (rel.empty() || rel.is_absolute())
     f.fail("expected a path relative to the model file's directory");
   for (const auto& part : rel)
     if (part == "..") f.fail("the URDF must be in the model file's directory or below it (no '..')");
-  if (f.file().empty() || f.file().front() == '<')
-    f.fail("a model given as text cannot refer to a URDF file: write the model to a file");
-  return (std::filesystem::path(f.file()).parent_path() / rel).string();
+  return (dir / rel).string();
 }
 
 // Mass, centre of mass and inertia merged into one body.
@@ -115,18 +113,26 @@ struct Lump {
 }  // namespace
 
 std::shared_ptr<Model> load_spatial_arm(const Field& root) {
-  root.only_keys({"name", "type", "urdf", "base", "end_effector", "gravity", "joints", "payload",
-                  "inputs", "sensors", "effects", "notes"});
+  root.only_keys({"name", "type", "urdf", "urdf_xml", "base", "end_effector", "gravity", "joints",
+                  "payload", "inputs", "sensors", "effects", "notes"});
   SpatialArmParams p;
   p.name = root.has("name") ? root["name"].text() : "spatial_arm";
   p.gravity = root.has("gravity") ? root["gravity"].non_negative("m/s^2") : 0.0;
   const Field uf = root.required("urdf");
-  const std::string file = urdf_path(uf);
-  std::string xml;
-  try {
-    xml = read_text_file(file);
-  } catch (const InputError& e) {
-    uf.fail(e.what());
+  std::string xml, file;
+  if (root.has("urdf_xml")) {  // embedded by embed_urdf (a request's model: hashed, self-contained)
+    file = uf.text();
+    xml = root["urdf_xml"].text();
+  } else {
+    if (root.file().empty() || root.file().front() == '<' ||
+        root.file().find(": model") != std::string::npos)
+      uf.fail("a model given as text cannot refer to a URDF file: write the model to a file");
+    file = urdf_path(uf, std::filesystem::path(root.file()).parent_path());
+    try {
+      xml = read_text_file(file);
+    } catch (const InputError& e) {
+      uf.fail(e.what());
+    }
   }
   const urdf::ModelInterfaceSharedPtr U = parse_urdf(xml, file);
   // The chain: from the end-effector link up to the base.
@@ -365,6 +371,29 @@ std::shared_ptr<Model> load_spatial_arm(const Field& root) {
                   }()) +
                   (merged_locked.empty() ? "" : "; locked " + join(merged_locked));
   return std::make_shared<SpatialArm>(p);
+}
+
+std::string embed_urdf(const std::string& model_yaml, const std::string& origin,
+                       const std::filesystem::path& dir) {
+  YAML::Node n;
+  try {
+    n = YAML::Load(model_yaml);
+  } catch (const YAML::Exception&) {
+    return model_yaml;  // the model's loader reports it
+  }
+  if (!n.IsMap() || !n["type"] || !n["type"].IsScalar() || n["type"].Scalar() != "spatial_arm" ||
+      !n["urdf"] || !n["urdf"].IsScalar() || n["urdf_xml"])
+    return model_yaml;
+  const Field f(n["urdf"], origin, "urdf");
+  const std::string file = urdf_path(f, dir);
+  try {
+    n["urdf_xml"] = read_text_file(file);
+  } catch (const InputError& e) {
+    f.fail(e.what());
+  }
+  YAML::Emitter out;
+  out << n;
+  return out.c_str();
 }
 
 }  // namespace flexinv

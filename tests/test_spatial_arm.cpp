@@ -301,5 +301,29 @@ TEST(SpatialArm, SawyerOptimalEqualsDaeWhereTheInverseIsUnique) {
   EXPECT_LT(b.summary.replay_error_max, 1e-6);
 }
 
+// A request's model carries its URDF (as a samples path carries its CSV): a server parses it
+// without the file, and the request's hash changes with the URDF's content.
+TEST(SpatialArm, RequestsCarryTheirUrdfSoTheHashCoversIt) {
+  const fs::path dir = fs::temp_directory_path() / "flexinv_spatial_request";
+  fs::create_directories(dir / "models/urdf");
+  fs::create_directories(dir / "requests");
+  fs::copy_file(test::example("models/sawyer_3dof_elastic.yaml"), dir / "models/sawyer_3dof_elastic.yaml",
+                fs::copy_options::overwrite_existing);
+  std::string urdf = read_text_file(test::example("models/urdf/sawyer.urdf"));
+  std::ofstream(dir / "models/urdf/sawyer.urdf") << urdf;
+  fs::copy_file(test::example("requests/sawyer_rigid.yaml"), dir / "requests/r.yaml",
+                fs::copy_options::overwrite_existing);
+  const std::string req = (dir / "requests/r.yaml").string();
+  const RequestParts a = request_parts(Field::load_file(req));
+  EXPECT_NE(a.model_yaml.find("urdf_xml"), std::string::npos);
+  fs::remove(dir / "models/urdf/sawyer.urdf");  // the server has no file
+  const Request r = parse_request_parts(a, "<dds request>");
+  EXPECT_EQ(r.model->type(), "spatial_arm");
+  urdf.replace(urdf.find("<mass value=\"5.3213\"/>"), 22, "<mass value=\"5.4213\"/>");
+  std::ofstream(dir / "models/urdf/sawyer.urdf") << urdf;
+  const RequestParts b = request_parts(Field::load_file(req));
+  EXPECT_NE(canonical_text(a), canonical_text(b));
+}
+
 }  // namespace
 }  // namespace flexinv
