@@ -27,6 +27,13 @@ add_test(NAME Report.DiagnoseAndValidatePagesLoadInChromiumWithEveryChart
 set_tests_properties(Report.DiagnoseAndValidatePagesLoadInChromiumWithEveryChart
                      PROPERTIES TIMEOUT 300 LABELS diagnose)
 
+# Seed 002's rigid-vs-flexible comparison through the joint controllers, drawn and opened in
+# headless Chromium (issue #20).
+add_test(NAME Report.SawyerCompareFigureLoadsInChromium
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/report_compare.sh $<TARGET_FILE:flexinv>
+                 ${CMAKE_BINARY_DIR}/report_compare_test)
+set_tests_properties(Report.SawyerCompareFigureLoadsInChromium PROPERTIES TIMEOUT 300)
+
 # Integration tests of the DDS service: real server, client and controller processes on loopback,
 # each test on its own domain id (101..).
 find_package(HDF5 REQUIRED COMPONENTS C)

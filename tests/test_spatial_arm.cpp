@@ -325,5 +325,24 @@ TEST(SpatialArm, RequestsCarryTheirUrdfSoTheHashCoversIt) {
   EXPECT_NE(canonical_text(a), canonical_text(b));
 }
 
+// joint_pd: the inputs are motor-position commands; the torque the base model gets is
+// kp (q_c − q_M) − kd q̇_M on each motor coordinate.
+TEST(SpatialArm, JointPdTurnsTheInputsIntoMotorPositionCommands) {
+  auto pd = test::example_model("sawyer_3dof_pd");
+  auto base = test::example_model("sawyer_3dof_elastic");
+  ASSERT_EQ(pd->nq(), base->nq());
+  EXPECT_EQ(pd->input_units()[1], "rad");
+  const Vec q = pd->initial_q() + 0.1 * Vec::Random(pd->nq()), v = Vec::Random(pd->nq()),
+            a = Vec::Random(pd->nq());
+  Vec qc(3);
+  qc << 0.1, -0.5, 1.2;
+  const double kp[3] = {400, 400, 150}, kd[3] = {20, 20, 6};
+  const int motor[3] = {1, 3, 5};
+  Vec tau(3);
+  for (int i = 0; i < 3; ++i) tau[i] = kp[i] * (qc[i] - q[motor[i]]) - kd[i] * v[motor[i]];
+  EXPECT_LT((pd->residual(0.0, q, v, a, qc) - base->residual(0.0, q, v, a, tau)).cwiseAbs().maxCoeff(),
+            1e-12);
+}
+
 }  // namespace
 }  // namespace flexinv

@@ -21,6 +21,7 @@ const EffectType& motor_electrical_type();
 const EffectType& sensor_offset_type();
 const EffectType& input_gain_type();
 const EffectType& sensor_gain_type();
+const EffectType& joint_pd_type();
 
 const std::vector<const EffectType*>& effect_registry() {
   static const std::vector<const EffectType*> all = {
@@ -28,8 +29,8 @@ const std::vector<const EffectType*>& effect_registry() {
       &input_delay_type(),         &backlash_type(),
       &extra_mode_type(),          &amplitude_dependent_stiffness_type(),
       &actuator_saturation_type(), &input_gain_type(),
-      &motor_electrical_type(),    &sensor_gain_type(),
-      &sensor_offset_type()};
+      &motor_electrical_type(),    &joint_pd_type(),
+      &sensor_gain_type(),         &sensor_offset_type()};
   return all;
 }
 
