@@ -3,6 +3,7 @@
 #include <array>
 #include <stdexcept>
 
+#include "problems/effects.hpp"
 #include "problems/errors.hpp"
 
 namespace flexinv {
@@ -359,6 +360,47 @@ std::optional<Spring> SpatialArm::spring(int input) const {
   s.amplitude = Eigen::RowVector2d(1.0 / J.gear_ratio, -1.0);
   s.K = J.stiffness * s.amplitude.transpose() * s.amplitude;
   return s;
+}
+
+std::vector<ModelParameter> SpatialArm::parameters() const {
+  using K = ModelParameter::Kind;
+  std::vector<ModelParameter> out;
+  for (int i = 0; i < joints(); ++i) {
+    const SpatialJoint& J = p_.joints[static_cast<size_t>(i)];
+    const bool lin = J.type == SpatialJoint::Type::prismatic;
+    auto add = [&](const char* what, const std::string& unit, double value, bool positive, K kind,
+                   bool searched) {
+      ModelParameter m = physical_parameter("joints[" + J.name + "]." + what, unit, value, positive,
+                                            kind, searched);
+      m.path = "joints." + J.name + "." + what;
+      if (kind == K::inertia) m.actuator_input = i;
+      out.push_back(m);
+    };
+    if (J.elastic) {
+      add("stiffness", lin ? "N/m" : "N m/rad", J.stiffness, true, K::stiffness, true);
+      add("damping", lin ? "N s/m" : "N m s/rad", J.damping, false, K::damping, true);
+    }
+    add("motor_inertia", "kg m^2", J.motor_inertia, J.elastic, K::inertia, true);
+    add("motor_viscous", lin ? "N s/m" : "N m s/rad", J.motor_viscous, false, K::damping, false);
+  }
+  return out;
+}
+
+std::shared_ptr<Model> SpatialArm::with_parameters(
+    const std::vector<std::pair<std::string, double>>& values) const {
+  SpatialArmParams p = p_;
+  const std::vector<ModelParameter> list = parameters();
+  for (const auto& [name, x] : values) {
+    checked_parameter(*this, list, name, x);
+    for (SpatialJoint& J : p.joints) {
+      const std::string j = "joints[" + J.name + "].";
+      if (name == j + "stiffness") J.stiffness = x;
+      if (name == j + "damping") J.damping = x;
+      if (name == j + "motor_inertia") J.motor_inertia = x;
+      if (name == j + "motor_viscous") J.motor_viscous = x;
+    }
+  }
+  return with_effects(std::make_shared<SpatialArm>(p), effect_list());
 }
 
 #define FLEXINV_MODEL_CLASS SpatialArm

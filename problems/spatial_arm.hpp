@@ -103,6 +103,11 @@ class SpatialArm : public ModelT<SpatialArm> {
   double elastic_energy(const Vec& q) const override;
   Mat rigid_embedding() const override;
   std::optional<Spring> spring(int input) const override;
+  /// Every joint's spring, damper and rotor (what the URDF does not hold, and diagnose fits),
+  /// named joints[NAME].stiffness …, found in the file at joints.NAME.stiffness.
+  std::vector<ModelParameter> parameters() const override;
+  std::shared_ptr<Model> with_parameters(
+      const std::vector<std::pair<std::string, double>>& values) const override;
 
   /// World position of a point of body b (its frame's coordinates) at the link angles q.
   Eigen::Vector3d point(const Vec& q, int body, const Eigen::Vector3d& at) const;

@@ -34,6 +34,13 @@ add_test(NAME Report.SawyerCompareFigureLoadsInChromium
                  ${CMAKE_BINARY_DIR}/report_compare_test)
 set_tests_properties(Report.SawyerCompareFigureLoadsInChromium PROPERTIES TIMEOUT 300)
 
+# diagnose on a spatial arm: the Sawyer's springs recovered from recordings (issue #20).
+add_test(NAME Diagnose.SawyerSpringStiffnessFromARecording
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/sawyer_diagnose.sh $<TARGET_FILE:flexinv>
+                 ${CMAKE_BINARY_DIR}/sawyer_diagnose_test)
+set_tests_properties(Diagnose.SawyerSpringStiffnessFromARecording
+                     PROPERTIES TIMEOUT 300 LABELS diagnose)
+
 # Integration tests of the DDS service: real server, client and controller processes on loopback,
 # each test on its own domain id (101..).
 find_package(HDF5 REQUIRED COMPONENTS C)
