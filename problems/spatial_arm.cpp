@@ -270,6 +270,13 @@ void SpatialArm::outputs_t(const S* q, const S* v, const S* a, S* y) const {
       continue;
     }
     const int b = S_.index;
+    if (kind == SpatialSensor::rotation) {
+      // (R_body · F)(i, j) = Σ_k R(i, k) F(k, j).
+      const auto [i, j] = p_.entries[s];
+      const Eigen::Matrix3d& F = p_.frames[s];
+      y[s] = k.R[b](i, 0) * F(0, j) + k.R[b](i, 1) * F(1, j) + k.R[b](i, 2) * F(2, j);
+      continue;
+    }
     const V3<S> c = mul(k.R[b], p_.points[s]);
     V3<S> val;
     if (kind <= SpatialSensor::point_z)

@@ -24,6 +24,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <array>
 #include <string>
 #include <vector>
 
@@ -69,7 +70,8 @@ enum class SpatialSensor {
   point_vz,
   point_ax,
   point_ay,
-  point_az
+  point_az,
+  rotation  ///< entry (row, col) of the link frame's orientation in the world (axes as columns)
 };
 
 struct SpatialArmParams {
@@ -82,6 +84,9 @@ struct SpatialArmParams {
   std::vector<Sensor> sensors;
   std::vector<SpatialSensor> kinds;          ///< per sensor
   std::vector<Eigen::Vector3d> points;       ///< per sensor: the point in its body's frame
+  /// Per sensor (rotation): the sensor frame's axes in its body's frame, and the entry (row, col).
+  std::vector<Eigen::Matrix3d> frames;
+  std::vector<std::array<int, 2>> entries;
   std::string description;                   ///< where it came from (the URDF, locked joints)
 };
 

@@ -6,6 +6,7 @@
 #include <console_bridge/console.h>
 #include <urdf_parser/urdf_parser.h>
 
+#include <cmath>
 #include <filesystem>
 #include <map>
 #include <mutex>
@@ -310,7 +311,8 @@ std::shared_ptr<Model> load_spatial_arm(const Field& root) {
       {"point_y", SpatialSensor::point_y},             {"point_z", SpatialSensor::point_z},
       {"point_vx", SpatialSensor::point_vx},           {"point_vy", SpatialSensor::point_vy},
       {"point_vz", SpatialSensor::point_vz},           {"point_ax", SpatialSensor::point_ax},
-      {"point_ay", SpatialSensor::point_ay},           {"point_az", SpatialSensor::point_az}};
+      {"point_ay", SpatialSensor::point_ay},           {"point_az", SpatialSensor::point_az},
+      {"rotation", SpatialSensor::rotation}};
   std::vector<std::string> kind_names;
   for (const auto& k : kinds) kind_names.push_back(k.first);
   std::set<std::string> seen;
@@ -344,6 +346,24 @@ std::shared_ptr<Model> load_spatial_arm(const Field& root) {
                    kind == SpatialSensor::spring_torque)
                       ? Level::velocity
                       : Level::position;
+      } else if (kind == SpatialSensor::rotation) {
+        f.only_keys({"name", "kind", "link", "entry"});
+        const std::string link = f.required("link").text();
+        if (!body_of.count(link)) f["link"].fail("no link '" + link + "' below the base");
+        const Field ef = f.required("entry");
+        const std::vector<double> e = ef.numbers();
+        if (e.size() != 2 || e[0] != std::floor(e[0]) || e[1] != std::floor(e[1]) || e[0] < 0 ||
+            e[0] > 2 || e[1] < 0 || e[1] > 2)
+          ef.fail("expected [row, column], each 0, 1 or 2 (column j is the link's axis j in the world)");
+        s.index = body_of[link];
+        s.level = Level::position;
+        s.unit = "-";
+        p.sensors.push_back(s);
+        p.kinds.push_back(kind);
+        p.points.push_back(at);
+        p.frames.push_back(pose_in_body[link].R);
+        p.entries.push_back({static_cast<int>(e[0]), static_cast<int>(e[1])});
+        continue;
       } else {
         f.only_keys({"name", "kind", "link", "at"});
         const std::string link = f.required("link").text();
@@ -361,6 +381,8 @@ std::shared_ptr<Model> load_spatial_arm(const Field& root) {
       p.sensors.push_back(s);
       p.kinds.push_back(kind);
       p.points.push_back(at);
+      p.frames.push_back(Eigen::Matrix3d::Identity());
+      p.entries.push_back({0, 0});
     }
   }
   p.description = std::filesystem::path(file).filename().string() + ": " + base + " to " + ee +

@@ -20,18 +20,9 @@ for case in "right_j1 600 1" "right_j3 1100 2"; do
     "$root/examples/models/sawyer_3dof_pd.yaml" > "$work/truth.yaml"
   grep -q "stiffness: $k" "$work/truth.yaml"
   "$flexinv" simulate "$work/truth.yaml" -i "$work/u.csv" -o "$work/sim.csv" --interp cubic > /dev/null
-  /usr/bin/python3 - "$work" "$seed" <<'PY'
-import csv, random, sys
-work, seed = sys.argv[1], int(sys.argv[2])
-rng = random.Random(seed)
-noise = {"t": 0, "qc_j0": 0, "qc_j1": 0, "qc_j3": 0, "q_M0": 1e-5, "q_M1": 1e-5, "q_M3": 1e-5,
-         "q_L0": 1e-5, "q_L1": 1e-5, "q_L3": 1e-5, "hand_x": 1e-4, "hand_y": 1e-4, "hand_z": 1e-4}
-rows = list(csv.DictReader(open(f"{work}/sim.csv")))
-with open(f"{work}/rec.csv", "w") as f:
-    f.write(",".join(noise) + "\n")
-    for r in rows:
-        f.write(",".join(repr(float(r[c]) + s * rng.gauss(0, 1)) for c, s in noise.items()) + "\n")
-PY
+  /usr/bin/python3 "$root/scripts/add_noise.py" "$work/sim.csv" "$work/rec.csv" --seed "$seed" \
+    t=0 qc_j0=0 qc_j1=0 qc_j3=0 q_M0=1e-5 q_M1=1e-5 q_M3=1e-5 q_L0=1e-5 q_L1=1e-5 q_L3=1e-5 \
+    hand_x=1e-4 hand_y=1e-4 hand_z=1e-4
   "$flexinv" diagnose -q --json --model "$root/examples/models/sawyer_3dof_pd.yaml" \
     --data "$work/rec.csv" > "$work/diag.json"
   /usr/bin/python3 - "$work/diag.json" "$joint" "$k" <<'PY'

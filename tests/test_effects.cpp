@@ -110,9 +110,16 @@ TEST(Effects, JacobiansOfEveryEffectAgainstFiniteDifferences) {
   auto gap = temsrad("  - {type: backlash, width: 0.004, J_motor: 0.0008}\n");
   ASSERT_EQ(gap->nq(), 5);
   check_jacobians(*gap);  // the test state puts the motor 0.01·sin(5) rad from the hub: in contact
+  // Joint position controllers around the motors: the inputs become position commands.
+  auto pd = load_model_text(read_text_file(test::example("models/spong_2link.yaml")) +
+                                "\neffects:\n  - {type: joint_pd, input: tau1, kp: 300, kd: 4}\n"
+                                "  - {type: joint_pd, input: tau2, kp: 100, kd: 1}\n",
+                            "<spong pd>");
+  EXPECT_EQ(pd->input_units()[0], "rad");
+  check_jacobians(*pd);
   // Every registered effect that changes the equations is among the ones checked here.
   std::set<std::string> covered;
-  for (const Model* x : {m.get(), arm.get(), gap.get()})
+  for (const Model* x : {m.get(), arm.get(), gap.get(), pd.get()})
     for (const EffectSpec& e : x->effect_list()) covered.insert(e.type);
   for (const std::string& t : effect_types())
     if (!find_effect_type(t)->on_input_signal())

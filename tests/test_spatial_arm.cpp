@@ -344,5 +344,55 @@ TEST(SpatialArm, JointPdTurnsTheInputsIntoMotorPositionCommands) {
             1e-12);
 }
 
+// A prismatic joint: the cart-pole (cart along x, pole about y, its centre of mass l below the
+// pivot), and the pole frame's orientation as rotation-matrix entries.
+TEST(SpatialArm, CartPoleResidualIsTheClosedForm) {
+  auto m = urdf_model("cartpole", R"(<robot name="cartpole">
+  <link name="world"/>
+  <link name="cart"><inertial><mass value="3.0"/>
+    <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link>
+  <link name="pole"><inertial><origin xyz="0 0 -0.5"/><mass value="0.8"/>
+    <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.001"/></inertial></link>
+  <joint name="x" type="prismatic"><parent link="world"/><child link="cart"/><axis xyz="1 0 0"/>
+    <limit lower="-2" upper="2" effort="100" velocity="5"/></joint>
+  <joint name="theta" type="continuous"><parent link="cart"/><child link="pole"/><axis xyz="0 1 0"/></joint>
+</robot>)",
+                      R"(type: spatial_arm
+urdf: arm.urdf
+end_effector: pole
+gravity: 9.81
+joints: {x: {type: rigid}, theta: {type: rigid}}
+sensors:
+  - {name: pole_sin, kind: rotation, link: pole, entry: [0, 2]}
+  - {name: pole_cos, kind: rotation, link: pole, entry: [2, 2]}
+  - {name: bob_x, kind: point_x, link: pole, at: [0, 0, -0.5]}
+)");
+  EXPECT_EQ(m->coordinate_units()[0], "m");
+  EXPECT_EQ(m->inputs()[0], "F_x");
+  const double M = 3.0, mp = 0.8, l = 0.5, I = 0.02, g = 9.81;
+  for (double th : {-0.7, 0.2, 1.9}) {
+    Vec q(2), v(2), a(2), u(2);
+    q << 0.3, th;
+    v << -0.4, 1.1;
+    a << 0.9, -2.0;
+    u << 1.5, -0.3;
+    const double s = std::sin(th), c = std::cos(th);
+    const Vec r = m->residual(0.0, q, v, a, u);
+    EXPECT_NEAR(r[0], (M + mp) * a[0] - mp * l * c * a[1] + mp * l * s * v[1] * v[1] - u[0], 1e-12);
+    EXPECT_NEAR(r[1], (I + mp * l * l) * a[1] - mp * l * c * a[0] + mp * g * l * s - u[1], 1e-12);
+    const Vec y = m->outputs(q, v, a);
+    EXPECT_NEAR(y[0], s, 1e-15);
+    EXPECT_NEAR(y[1], c, 1e-15);
+    EXPECT_NEAR(y[2], 0.3 - l * s, 1e-15);
+  }
+  test::expect_contains(test::error_of([] {
+                          urdf_model("cartpole_bad", kPendulumUrdf,
+                                     "type: spatial_arm\nurdf: arm.urdf\nend_effector: rod\n"
+                                     "joints: {hinge: {type: rigid}}\nsensors:\n"
+                                     "  - {name: r, kind: rotation, link: rod, entry: [0, 3]}\n");
+                        }),
+                        {"entry", "[row, column]"});
+}
+
 }  // namespace
 }  // namespace flexinv
