@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <urdf_parser/urdf_parser.h>
 
+#include <complex>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -392,6 +393,92 @@ sensors:
                                      "  - {name: r, kind: rotation, link: rod, entry: [0, 3]}\n");
                         }),
                         {"entry", "[row, column]"});
+}
+
+// The spherical double pendulum: two gimbals in series (z then y, twice), a point mass below
+// each. Lagrange's equations from an independent description — the masses' positions written
+// with their own rotation matrices, M(q) = Σ m JᵀJ with J by complex steps (exact to rounding),
+// Ṁ v and ∂(½ vᵀMv)/∂q by central differences of M, ∂V/∂q by complex steps — against the
+// Newton–Euler residual.
+TEST(SpatialArm, SphericalDoublePendulumSatisfiesLagrangesEquations) {
+  const double m1 = 1.2, m2 = 0.7, l1 = 0.6, l2 = 0.45, g = 9.81;
+  auto model = urdf_model("spherical2", R"(<robot name="spherical2">
+  <link name="world"/><link name="g1"/><link name="g2"/>
+  <link name="b1"><inertial><origin xyz="0 0 -0.6"/><mass value="1.2"/>
+    <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+  <link name="b2"><inertial><origin xyz="0 0 -0.45"/><mass value="0.7"/>
+    <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+  <joint name="phi1" type="continuous"><parent link="world"/><child link="g1"/><axis xyz="0 0 1"/></joint>
+  <joint name="theta1" type="continuous"><parent link="g1"/><child link="b1"/><axis xyz="0 1 0"/></joint>
+  <joint name="phi2" type="continuous"><origin xyz="0 0 -0.6"/><parent link="b1"/><child link="g2"/><axis xyz="0 0 1"/></joint>
+  <joint name="theta2" type="continuous"><parent link="g2"/><child link="b2"/><axis xyz="0 1 0"/></joint>
+</robot>)",
+                          "type: spatial_arm\nurdf: arm.urdf\nend_effector: b2\ngravity: 9.81\n"
+                          "joints: {phi1: {type: rigid}, theta1: {type: rigid}, phi2: {type: rigid}, "
+                          "theta2: {type: rigid}}\n");
+  using C = std::complex<double>;
+  using M3c = Eigen::Matrix<C, 3, 3>;
+  using V3c = Eigen::Matrix<C, 3, 1>;
+  auto Rz = [](C a) {
+    M3c R;
+    R << std::cos(a), -std::sin(a), 0, std::sin(a), std::cos(a), 0, 0, 0, 1;
+    return R;
+  };
+  auto Ry = [](C a) {
+    M3c R;
+    R << std::cos(a), 0, std::sin(a), 0, 1, 0, -std::sin(a), 0, std::cos(a);
+    return R;
+  };
+  // The two masses' positions (stacked) at q.
+  auto positions = [&](const Eigen::Matrix<C, 4, 1>& q) {
+    const M3c R1 = Rz(q[0]) * Ry(q[1]), R2 = R1 * Rz(q[2]) * Ry(q[3]);
+    const V3c p1 = R1 * V3c(0, 0, -l1), p2 = p1 + R2 * V3c(0, 0, -l2);
+    Eigen::Matrix<C, 6, 1> p;
+    p << p1, p2;
+    return p;
+  };
+  const double hc = 1e-30;
+  auto jacobian = [&](const Vec& q) {
+    Mat J(6, 4);
+    for (int j = 0; j < 4; ++j) {
+      Eigen::Matrix<C, 4, 1> qc = q.cast<C>();
+      qc[j] += C(0, hc);
+      J.col(j) = positions(qc).imag() / hc;
+    }
+    return J;
+  };
+  const Eigen::Matrix<double, 6, 6> W =
+      (Eigen::Matrix<double, 6, 1>() << m1, m1, m1, m2, m2, m2).finished().asDiagonal();
+  auto mass = [&](const Vec& q) -> Mat {
+    const Mat J = jacobian(q);
+    return J.transpose() * W * J;
+  };
+  for (int trial = 0; trial < 3; ++trial) {
+    Vec q(4), v(4), a(4);
+    q << 0.3 + trial, 0.7, -0.4 * trial, 1.1;
+    v << 0.8, -0.5, 1.3, 0.4;
+    a << -0.6, 0.9, 0.2, -1.4;
+    const Mat M = mass(q);
+    const double h = 1e-6;
+    Mat Mdot = Mat::Zero(4, 4);
+    Vec dT = Vec::Zero(4);
+    for (int j = 0; j < 4; ++j) {
+      Vec qp = q, qm = q;
+      qp[j] += h;
+      qm[j] -= h;
+      const Mat dM = (mass(qp) - mass(qm)) / (2 * h);
+      Mdot += dM * v[j];
+      dT[j] = 0.5 * v.dot(dM * v);
+    }
+    // ∂V/∂q, V = g (m1 z1 + m2 z2), by the same complex steps.
+    const Mat J = jacobian(q);
+    const Vec dV = g * (m1 * J.row(2) + m2 * J.row(5)).transpose();
+    const Vec lagrange = M * a + Mdot * v - dT + dV;
+    const Vec r = model->residual(0.0, q, v, a, Vec::Zero(4));
+    EXPECT_LT((r - lagrange).cwiseAbs().maxCoeff(), 1e-8 * std::max(1.0, lagrange.cwiseAbs().maxCoeff()))
+        << "Newton-Euler " << r.transpose() << "\nLagrange     " << lagrange.transpose();
+    EXPECT_LT((model->mass_matrix(q) - M).cwiseAbs().maxCoeff(), 1e-12);
+  }
 }
 
 }  // namespace
