@@ -74,6 +74,25 @@ sensors:
   }
 }
 
+// A payload (point mass with an inertia) at the rod's end: the pendulum's closed form with it.
+TEST(SpatialArm, PayloadAddsItsMassAndInertia) {
+  auto m = urdf_model("payload", kPendulumUrdf, R"(type: spatial_arm
+urdf: arm.urdf
+end_effector: rod
+gravity: 9.81
+joints: {hinge: {type: rigid, motor_inertia: 0.01, gear_ratio: 5}}
+payload: {link: rod, mass: 0.5, at: [0.8, 0, 0], inertia: 0.001}
+)");
+  const double J = 0.03 + 2.0 * 0.16 + 0.5 * 0.64 + 0.001 + 0.01 * 25, G = 5, g = 9.81;
+  for (double th : {-0.4, 1.2}) {
+    const Vec q = Vec::Constant(1, th), v = Vec::Constant(1, 0.7), a = Vec::Constant(1, 1.3),
+              u = Vec::Constant(1, 0.2);
+    const double r = J * a[0] - (2.0 * 0.4 + 0.5 * 0.8) * g * std::cos(th) - G * u[0];
+    EXPECT_NEAR(m->residual(0.0, q, v, a, u)[0], r, 1e-12);
+  }
+  EXPECT_NEAR(spatial(m).total_mass(), 2.5, 1e-15);
+}
+
 // Two revolute joints with intersecting perpendicular axes (z, then y) and a point mass l below:
 // the spherical pendulum, T = ½ m l² (θ̇² + sin²θ φ̇²), V = −m g l cos θ.
 TEST(SpatialArm, SphericalPendulumResidualIsTheClosedForm) {
