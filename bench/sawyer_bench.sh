@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Seed 002's flexible-joint Sawyer (issue #20), examples/requests/sawyer_*.yaml: 2.5 s of the
 # oscillating path at 500 Hz, replays off, best of REPEATS, with the rigid inversion of the same
-# request as the same-run baseline: dae (target 20 ms) and optimal (target 2 s; collocated every
-# 10 ms with exact Hessians, as the shipped request).
+# request as the same-run baseline: dae (target 20 ms) and optimal (target 2 s; exact Hessians,
+# as the shipped request).
 #
 #   bash bench/sawyer_bench.sh [FLEXINV_BINARY] [REPEATS]
 set -euo pipefail

@@ -625,6 +625,16 @@ TEST(Optimal, IpoptsDerivativeCheckerPassesOnEveryModelType) {
     }
 }
 
+// The spatial arm (#20): its Newton–Euler residual and hand sensors on the same checker, first
+// and second order (the exact Hessian's per-point blocks from its Taylor jets).
+TEST(Optimal, IpoptsDerivativeCheckerPassesOnTheSpatialArm) {
+  const std::string report =
+      derivative_report("sawyer_3dof_elastic.yaml", {"hand_x", "hand_y", "hand_z"});
+  EXPECT_NE(report.find("Starting derivative checker"), std::string::npos) << report.substr(0, 2000);
+  EXPECT_NE(report.find("No errors detected by derivative checker"), std::string::npos)
+      << report.substr(0, 4000);
+}
+
 TEST(OptimalSpline, TheCubicBSplineIsAPartitionOfUnityWithItsDerivative) {
   const CubicBSpline sp(-0.5, 1.5, 12);
   Vec c(12);

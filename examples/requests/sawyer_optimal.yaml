@@ -10,7 +10,8 @@ pre_actuation: 0.25
 post_actuation: 0.5
 sample_rate: 500
 # The least elastic energy with the hand on the path over [0, 2.5 s] (seed 002's objective), from
-# rest to rest; collocated every 10 ms with exact Hessians: 12 Ipopt iterations, about 11 s on
-# this machine (the default 2 ms grid with limited-memory Hessians does not converge; the 2 s
-# target of issue #20 is not met yet). The inputs are interpolated to the 500 Hz grid.
-optimal: {collocation_rate: 100, exact_hessian: true}
+# rest to rest, with exact Hessians: 3 Ipopt iterations from dae's inverse, about 20 s on this
+# machine (the 2 s target of issue #20 is not met; limited-memory Hessians stall). Ipopt ends in
+# a restoration phase at a point feasible to 2e-13 and stationary to 1.6e-6, which flexinv
+# accepts at that level and says so; the replay tracks the hand to 4e-9 m.
+optimal: {exact_hessian: true}

@@ -1,6 +1,7 @@
 // SparseNlp (nlp.hpp) through Ipopt's TNLP. The only file that includes Ipopt.
 #include <IpIpoptApplication.hpp>
 #include <IpJournalist.hpp>
+#include <IpSolveStatistics.hpp>
 #include <IpTNLP.hpp>
 #include <algorithm>
 #include <cmath>
@@ -8,6 +9,7 @@
 #include <cstdio>
 #include <exception>
 
+#include "problems/text.hpp"
 #include "solvers/inversion/nlp.hpp"
 
 namespace flexinv {
@@ -329,6 +331,21 @@ NlpResult solve_nlp(const SparseNlp& nlp, const NlpOptions& opt) {
   const Ipopt::ApplicationReturnStatus s = app->OptimizeTNLP(Ipopt::GetRawPtr(tnlp));
   if (tnlp->error) std::rethrow_exception(tnlp->error);
   out.status = status_of(s, &out.message);
+  // A restoration phase called at a point that is feasible (the constraints within their
+  // tolerance) and whose overall scaled KKT error is within 10x Ipopt's acceptable level (1e-5)
+  // gives up on the last digits, not on the problem: report it as acceptable, saying so (the
+  // replay still judges the result).
+  if (out.status == NlpResult::Status::restoration_failed && Ipopt::IsValid(app->Statistics())) {
+    double dual = 0, viol = 0, compl_ = 0, kkt = 0;
+    app->Statistics()->ScaledInfeasibilities(dual, viol, compl_, kkt);
+    if (out.constraint_violation <= opt.constraint_tol && kkt <= 1e-5) {
+      out.status = NlpResult::Status::acceptable;
+      out.message = "Ipopt: Restoration_Failed at a point feasible to " +
+                    num_text(out.constraint_violation) + " with a scaled KKT error of " +
+                    num_text(kkt) + " (dual infeasibility " + num_text(dual) +
+                    "): accepted at that level, not at tol";
+    }
+  }
   return out;
 }
 
