@@ -162,6 +162,24 @@ TEST(Service, ClosedLoopLambdaRobotOverDdsIsBitIdenticalToSolve) {
   EXPECT_EQ(srv.wait(20), 0) << srv.output();
 }
 
+// A spatial arm from a URDF over DDS (#20): the request carries the URDF (urdf_xml), the server
+// needs no file, and the trajectory is flexinv solve's bit for bit — torques and commands.
+TEST(Service, SpatialArmFromUrdfOverDdsIsBitIdenticalToSolve) {
+  const int dom = 136;
+  Process srv = server(dom, tmp("sawyer", "server.log"));
+  for (const std::string req : {"requests/sawyer_dae.yaml", "requests/sawyer_pd_dae.yaml"}) {
+    const std::string a = tmp("sawyer", "request.csv"), b = tmp("sawyer", "solve.csv");
+    Process r = run({"request", ex(req), "--domain", std::to_string(dom), "-o", a, "--quiet"},
+                    tmp("sawyer", "r.log"));
+    ASSERT_EQ(r.wait(120), 0) << r.output();
+    Process s = run({"solve", ex(req), "-o", b}, tmp("sawyer", "s.log"));
+    ASSERT_EQ(s.wait(120), 0) << s.output();
+    EXPECT_EQ(slurp(a), slurp(b)) << req << ": the DDS trajectory differs from flexinv solve";
+  }
+  srv.kill(SIGTERM);
+  EXPECT_EQ(srv.wait(20), 0) << srv.output();
+}
+
 TEST(Service, LateControllerReceivesThePublishedTrajectoryAndPlaysIt) {
   const int dom = 102;
   Process srv = server(dom, tmp("late", "server.log"));
