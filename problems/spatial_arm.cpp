@@ -99,6 +99,21 @@ M3<S> rotation(const Eigen::Vector3d& a, const S& theta) {
   R(2, 2) = c + k * (a.z() * a.z());
   return R;
 }
+// A · Rot(a, θ): about ±z (URDF's usual joint axis) by its two columns, else the full product.
+template <class S>
+M3<S> rotated(const M3<S>& A, const Eigen::Vector3d& a, const S& theta) {
+  if (a.x() != 0 || a.y() != 0) return mul(A, rotation(a, theta));
+  S s, c;
+  sincos(theta, s, c);
+  if (a.z() < 0) s = -s;
+  M3<S> R;
+  for (int i = 0; i < 3; ++i) {
+    R(i, 0) = A(i, 0) * c + A(i, 1) * s;
+    R(i, 1) = A(i, 1) * c - A(i, 0) * s;
+    R(i, 2) = A(i, 2);
+  }
+  return R;
+}
 template <class S>
 V3<S> zero3() {
   return {S(0.0), S(0.0), S(0.0)};
@@ -106,14 +121,28 @@ V3<S> zero3() {
 
 }  // namespace
 
-template <class S>
+template <class S, int N>
 struct SpatialArm::Kin {
   // Per body, world frame: orientation, origin, angular velocity and acceleration, the origin's
-  // velocity and acceleration (with the base accelerating upwards by g when `gravity_up`).
-  std::array<M3<S>, kMaxSpatialJoints + 1> R;
-  std::array<V3<S>, kMaxSpatialJoints + 1> p, w, al, v, acc;
-  std::array<V3<S>, kMaxSpatialJoints> e;  // joint axes, world
+  // velocity and acceleration (the base accelerating upwards by g: gravity), and the joint axes.
+  std::array<M3<S>, N> R;
+  std::array<V3<S>, N> p, w, al, v, acc, e;
 };
+
+namespace {
+// f.template operator()<N>() with N the smallest of 4, 8, kMaxSpatialJoints + 1 that holds the
+// arm's bodies: the kinematics' arrays of AD scalars are zeroed on every call, and a 3-joint arm
+// should not pay for sixteen.
+template <class F>
+void with_bodies(int bodies, F&& f) {
+  if (bodies <= 4)
+    f.template operator()<4>();
+  else if (bodies <= 8)
+    f.template operator()<8>();
+  else
+    f.template operator()<kMaxSpatialJoints + 1>();
+}
+}  // namespace
 
 SpatialArm::SpatialArm(SpatialArmParams p) : p_(std::move(p)) {
   name_ = p_.name;
@@ -162,8 +191,8 @@ SpatialArm::SpatialArm(SpatialArmParams p) : p_(std::move(p)) {
   }
 }
 
-template <class S>
-void SpatialArm::kinematics(const S* q, const S* v, const S* a, int level, Kin<S>& k) const {
+template <class S, int N>
+void SpatialArm::kinematics(const S* q, const S* v, const S* a, int level, Kin<S, N>& k) const {
   const int n = joints();
   for (int i = 0; i < 9; ++i) k.R[0].m[static_cast<size_t>(i)] = S(i % 4 == 0 ? 1.0 : 0.0);
   k.p[0] = k.w[0] = k.al[0] = k.v[0] = zero3<S>();
@@ -178,7 +207,7 @@ void SpatialArm::kinematics(const S* q, const S* v, const S* a, int level, Kin<S
     V3<S> d = mul(k.R[i], J.p);
     const bool rev = J.type == SpatialJoint::Type::revolute;
     if (rev) {
-      k.R[b] = mul(Rj, rotation(J.axis, th));
+      k.R[b] = rotated(Rj, J.axis, th);
     } else {
       k.R[b] = Rj;
       d = d + scaled(e, th);
@@ -208,8 +237,13 @@ void SpatialArm::kinematics(const S* q, const S* v, const S* a, int level, Kin<S
 
 template <class S>
 void SpatialArm::residual_t(double, const S* q, const S* v, const S* a, const S* u, S* r) const {
+  with_bodies(joints() + 1, [&]<int N>() { residual_n<S, N>(q, v, a, u, r); });
+}
+
+template <class S, int N>
+void SpatialArm::residual_n(const S* q, const S* v, const S* a, const S* u, S* r) const {
   const int n = joints();
-  Kin<S> k;
+  Kin<S, N> k;
   kinematics(q, v, a, 2, k);
   // Backward sweep: force f and moment n (about the joint's child origin) each joint transmits.
   V3<S> f = zero3<S>(), m = zero3<S>(), p_child = zero3<S>();
@@ -219,9 +253,9 @@ void SpatialArm::residual_t(double, const S* q, const S* v, const S* a, const S*
     const V3<S> ac = k.acc[b] + cross(k.al[b], c) + cross(k.w[b], cross(k.w[b], c));
     const V3<S> F = scaled(ac, B.mass);
     const V3<S> Iw = inertia_times(k.R[b], B.inertia, k.w[b]);
-    const V3<S> N = inertia_times(k.R[b], B.inertia, k.al[b]) + cross(k.w[b], Iw);
+    const V3<S> Nb = inertia_times(k.R[b], B.inertia, k.al[b]) + cross(k.w[b], Iw);
     // m about p_b: own N + c × F + child's moment + (p_child − p_b) × f_child.
-    m = m + N + cross(c, F) + (b < n ? cross(p_child - k.p[b], f) : zero3<S>());
+    m = m + Nb + cross(c, F) + (b < n ? cross(p_child - k.p[b], f) : zero3<S>());
     f = f + F;
     p_child = k.p[b];
     const int i = b - 1;
@@ -243,9 +277,14 @@ void SpatialArm::residual_t(double, const S* q, const S* v, const S* a, const S*
 
 template <class S>
 void SpatialArm::outputs_t(const S* q, const S* v, const S* a, S* y) const {
+  with_bodies(joints() + 1, [&]<int N>() { outputs_n<S, N>(q, v, a, y); });
+}
+
+template <class S, int N>
+void SpatialArm::outputs_n(const S* q, const S* v, const S* a, S* y) const {
   int level = 0;
   for (const Sensor& s : sensors_) level = std::max(level, static_cast<int>(s.level));
-  Kin<S> k;
+  Kin<S, N> k;
   kinematics(q, v, a, level, k);
   k.acc[0] = zero3<S>();  // sensors measure the motion, not the gravity trick: redo below
   if (level >= 2) {
@@ -291,8 +330,8 @@ void SpatialArm::outputs_t(const S* q, const S* v, const S* a, S* y) const {
 }
 
 Eigen::Vector3d SpatialArm::point(const Vec& q, int body, const Eigen::Vector3d& at) const {
-  Kin<double> k;
-  kinematics<double>(q.data(), nullptr, nullptr, 0, k);
+  Kin<double, kMaxSpatialJoints + 1> k;
+  kinematics(q.data(), static_cast<const double*>(nullptr), static_cast<const double*>(nullptr), 0, k);
   const V3<double> c = mul(k.R[body], at);
   return {k.p[body].x + c.x, k.p[body].y + c.y, k.p[body].z + c.z};
 }
@@ -311,8 +350,8 @@ Eigen::Vector3d SpatialArm::center_of_mass(const Vec& q) const {
 }
 
 double SpatialArm::kinetic_energy(const Vec& q, const Vec& v) const {
-  Kin<double> k;
-  kinematics<double>(q.data(), v.data(), nullptr, 1, k);
+  Kin<double, kMaxSpatialJoints + 1> k;
+  kinematics(q.data(), v.data(), static_cast<const double*>(nullptr), 1, k);
   double T = 0;
   for (int b = 1; b <= joints(); ++b) {
     const SpatialBody& B = p_.bodies[static_cast<size_t>(b)];

@@ -10,8 +10,8 @@ pre_actuation: 0.25
 post_actuation: 0.5
 sample_rate: 500
 # The least elastic energy with the hand on the path over [0, 2.5 s] (seed 002's objective), from
-# rest to rest, with exact Hessians: 3 Ipopt iterations from dae's inverse, about 20 s on this
-# machine (the 2 s target of issue #20 is not met; limited-memory Hessians stall). Ipopt ends in
-# a restoration phase at a point feasible to 2e-13 and stationary to 1.6e-6, which flexinv
-# accepts at that level and says so; the replay tracks the hand to 4e-9 m.
-optimal: {exact_hessian: true}
+# rest to rest, with exact Hessians: 3 Ipopt iterations from dae's inverse, about 15 s on this
+# machine (the 2 s target of issue #20 is not met; limited-memory Hessians stall). tol 1e-5: the
+# dual infeasibility stalls between 1e-6 and 3e-5 at this optimum (rounding of the 68k-variable
+# KKT solves), so Ipopt's default 1e-8 is never reached; the replay tracks the hand to 4e-9 m.
+optimal: {exact_hessian: true, tol: 1e-5}
