@@ -1,5 +1,5 @@
-#include <limits>
 #include "problems/model.hpp"
+#include <limits>
 
 #include <array>
 #include <cmath>

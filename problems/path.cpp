@@ -21,7 +21,7 @@ namespace {
 
 using J = Jet<kPathMaxOrder>;
 
-const std::vector<std::string> kPathTypes = {"rest_to_rest", "waypoints",    "line",       "circle",
+const std::vector<std::string> kPathTypes = {"rest_to_rest", "waypoints",   "line",   "circle",
                                              "figure_eight", "oscillation", "samples"};
 
 std::string fmt(double x) {

@@ -47,13 +47,15 @@ std::vector<ModelParameter> SerialArm::parameters() const {
     if (J.elastic) {
       out.push_back(
           physical_parameter(j + "stiffness", "N m/rad", J.stiffness, true, K::stiffness, true));
-      out.push_back(physical_parameter(j + "damping", "N m s/rad", J.damping, false, K::damping, true));
+      out.push_back(
+          physical_parameter(j + "damping", "N m s/rad", J.damping, false, K::damping, true));
     }
+    out.push_back(physical_parameter(j + "motor_inertia", "kg m^2", J.motor_inertia, J.elastic,
+                                     K::inertia, true));
+    out.push_back(physical_parameter(j + "motor_viscous", "N m s/rad", J.motor_viscous, false,
+                                     K::damping, false));
     out.push_back(
-        physical_parameter(j + "motor_inertia", "kg m^2", J.motor_inertia, J.elastic, K::inertia, true));
-    out.push_back(
-        physical_parameter(j + "motor_viscous", "N m s/rad", J.motor_viscous, false, K::damping, false));
-    out.push_back(physical_parameter(j + "gear_ratio", "-", J.gear_ratio, true, K::geometry, false));
+        physical_parameter(j + "gear_ratio", "-", J.gear_ratio, true, K::geometry, false));
     out.push_back(physical_parameter(j + "mass", "kg", J.mass, false, K::mass, true));
   }
   for (size_t i = 0; i < p_.links.size(); ++i) {
@@ -61,9 +63,8 @@ std::vector<ModelParameter> SerialArm::parameters() const {
     if (p_.links[i].flexible) {
       // A flexible link's beam: its modulus, mass per length and damping ratio.
       const ArmLink& L = p_.links[i];
-      for (const ModelParameter& m :
-           beam_parameters(l, "links[" + std::to_string(i) + "].flexible.", L.beam.E, L.beam.rho,
-                           L.zeta))
+      for (const ModelParameter& m : beam_parameters(
+               l, "links[" + std::to_string(i) + "].flexible.", L.beam.E, L.beam.rho, L.zeta))
         out.push_back(m);
       continue;
     }
@@ -72,8 +73,8 @@ std::vector<ModelParameter> SerialArm::parameters() const {
         physical_parameter(l + "inertia", "kg m^2", p_.links[i].inertia, false, K::inertia, true));
   }
   out.push_back(physical_parameter("payload.mass", "kg", p_.payload_mass, false, K::mass, false));
-  out.push_back(
-      physical_parameter("payload.inertia", "kg m^2", p_.payload_inertia, false, K::inertia, false));
+  out.push_back(physical_parameter("payload.inertia", "kg m^2", p_.payload_inertia, false,
+                                   K::inertia, false));
   return out;
 }
 

@@ -265,11 +265,13 @@ void SpatialArm::residual_n(const S* q, const S* v, const S* a, const S* u, S* r
     const int it = idx_theta_[i];
     const double G = J.gear_ratio;
     if (!J.elastic) {
-      r[it] = tau + (J.motor_inertia * G * G) * a[it] + (J.motor_viscous * G * G) * v[it] - G * u[i];
+      r[it] =
+          tau + (J.motor_inertia * G * G) * a[it] + (J.motor_viscous * G * G) * v[it] - G * u[i];
       continue;
     }
     const int im = idx_motor_[i];
-    const S spring = J.stiffness * (q[im] * (1.0 / G) - q[it]) + J.damping * (v[im] * (1.0 / G) - v[it]);
+    const S spring =
+        J.stiffness * (q[im] * (1.0 / G) - q[it]) + J.damping * (v[im] * (1.0 / G) - v[it]);
     r[it] = tau - spring;
     r[im] = J.motor_inertia * a[im] + J.motor_viscous * v[im] + spring * (1.0 / G) - u[i];
   }
@@ -298,10 +300,18 @@ void SpatialArm::outputs_n(const S* q, const S* v, const S* a, S* y) const {
       const SpatialJoint& J = p_.joints[static_cast<size_t>(S_.index)];
       const int it = idx_theta_[S_.index], im = idx_motor_[S_.index];
       switch (kind) {
-        case SpatialSensor::joint_angle: y[s] = q[it]; break;
-        case SpatialSensor::joint_velocity: y[s] = v[it]; break;
-        case SpatialSensor::motor_angle: y[s] = q[im]; break;
-        case SpatialSensor::motor_velocity: y[s] = v[im]; break;
+        case SpatialSensor::joint_angle:
+          y[s] = q[it];
+          break;
+        case SpatialSensor::joint_velocity:
+          y[s] = v[it];
+          break;
+        case SpatialSensor::motor_angle:
+          y[s] = q[im];
+          break;
+        case SpatialSensor::motor_velocity:
+          y[s] = v[im];
+          break;
         default:
           y[s] = J.stiffness * (q[im] * (1.0 / J.gear_ratio) - q[it]) +
                  J.damping * (v[im] * (1.0 / J.gear_ratio) - v[it]);
@@ -331,7 +341,8 @@ void SpatialArm::outputs_n(const S* q, const S* v, const S* a, S* y) const {
 
 Eigen::Vector3d SpatialArm::point(const Vec& q, int body, const Eigen::Vector3d& at) const {
   Kin<double, kMaxSpatialJoints + 1> k;
-  kinematics(q.data(), static_cast<const double*>(nullptr), static_cast<const double*>(nullptr), 0, k);
+  kinematics(q.data(), static_cast<const double*>(nullptr), static_cast<const double*>(nullptr), 0,
+             k);
   const V3<double> c = mul(k.R[body], at);
   return {k.p[body].x + c.x, k.p[body].y + c.y, k.p[body].z + c.z};
 }
@@ -364,7 +375,8 @@ double SpatialArm::kinetic_energy(const Vec& q, const Vec& v) const {
     if (J.elastic)
       T += 0.5 * J.motor_inertia * v[idx_motor_[i]] * v[idx_motor_[i]];
     else
-      T += 0.5 * J.motor_inertia * J.gear_ratio * J.gear_ratio * v[idx_theta_[i]] * v[idx_theta_[i]];
+      T +=
+          0.5 * J.motor_inertia * J.gear_ratio * J.gear_ratio * v[idx_theta_[i]] * v[idx_theta_[i]];
   }
   return T;
 }

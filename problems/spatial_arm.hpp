@@ -35,9 +35,9 @@ namespace flexinv {
 struct SpatialBody {
   std::string name;  ///< the URDF link that defines its frame
   double mass = 0;
-  Eigen::Vector3d com = Eigen::Vector3d::Zero();           ///< in the body frame [m]
-  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();       ///< about the com, body axes [kg m^2]
-  std::vector<std::string> merged;                          ///< links merged into it
+  Eigen::Vector3d com = Eigen::Vector3d::Zero();      ///< in the body frame [m]
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();  ///< about the com, body axes [kg m^2]
+  std::vector<std::string> merged;                    ///< links merged into it
 };
 
 struct SpatialJoint {
@@ -47,12 +47,12 @@ struct SpatialJoint {
   Eigen::Vector3d p = Eigen::Vector3d::Zero();      ///< joint origin in the parent body [m]
   Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< unit, joint frame
   bool elastic = false;
-  double stiffness = 0;      ///< [N m/rad] or [N/m]
-  double damping = 0;        ///< spring damper
-  double motor_inertia = 0;  ///< rotor [kg m^2]
-  double motor_viscous = 0;  ///< rotor viscous friction
-  double gear_ratio = 1;     ///< motor angle / link angle
-  double initial = 0;        ///< link side, at the start
+  double stiffness = 0;                        ///< [N m/rad] or [N/m]
+  double damping = 0;                          ///< spring damper
+  double motor_inertia = 0;                    ///< rotor [kg m^2]
+  double motor_viscous = 0;                    ///< rotor viscous friction
+  double gear_ratio = 1;                       ///< motor angle / link angle
+  double initial = 0;                          ///< link side, at the start
   double lower = -INFINITY, upper = INFINITY;  ///< the URDF's limits (documentation, checks)
 };
 
@@ -76,18 +76,18 @@ enum class SpatialSensor {
 
 struct SpatialArmParams {
   std::string name = "spatial_arm";
-  double gravity = 0;  ///< [m/s^2] along −z of the base
+  double gravity = 0;               ///< [m/s^2] along −z of the base
   std::vector<SpatialBody> bodies;  ///< n + 1: the base, then one per joint
   std::vector<SpatialJoint> joints;
   std::vector<std::string> inputs;  ///< one per joint
   /// Sensor::index: the joint (joint sensors) or the body (point sensors).
   std::vector<Sensor> sensors;
-  std::vector<SpatialSensor> kinds;          ///< per sensor
-  std::vector<Eigen::Vector3d> points;       ///< per sensor: the point in its body's frame
+  std::vector<SpatialSensor> kinds;     ///< per sensor
+  std::vector<Eigen::Vector3d> points;  ///< per sensor: the point in its body's frame
   /// Per sensor (rotation): the sensor frame's axes in its body's frame, and the entry (row, col).
   std::vector<Eigen::Matrix3d> frames;
   std::vector<std::array<int, 2>> entries;
-  std::string description;                   ///< where it came from (the URDF, locked joints)
+  std::string description;  ///< where it came from (the URDF, locked joints)
 };
 
 class SpatialArm : public ModelT<SpatialArm> {

@@ -630,7 +630,8 @@ TEST(Optimal, IpoptsDerivativeCheckerPassesOnEveryModelType) {
 TEST(Optimal, IpoptsDerivativeCheckerPassesOnTheSpatialArm) {
   const std::string report =
       derivative_report("sawyer_3dof_elastic.yaml", {"hand_x", "hand_y", "hand_z"});
-  EXPECT_NE(report.find("Starting derivative checker"), std::string::npos) << report.substr(0, 2000);
+  EXPECT_NE(report.find("Starting derivative checker"), std::string::npos)
+      << report.substr(0, 2000);
   EXPECT_NE(report.find("No errors detected by derivative checker"), std::string::npos)
       << report.substr(0, 4000);
 }

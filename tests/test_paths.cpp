@@ -211,7 +211,8 @@ TEST(Oscillation, IsTheStepPlusASineOfTheStep) {
       3);
   EXPECT_EQ(p->continuity(), 3);  // order 7 by default, as seed 002's polynomial
   for (double t : {0.3, 1.0, 1.25, 2.2}) {
-    const double tau = t / 2.5, s = tau * tau * tau * tau * (35 - 84 * tau + 70 * tau * tau - 20 * tau * tau * tau);
+    const double tau = t / 2.5, s = tau * tau * tau * tau *
+                                    (35 - 84 * tau + 70 * tau * tau - 20 * tau * tau * tau);
     const Eigen::MatrixXd y = at(*p, t, 0);
     EXPECT_NEAR(y(0, 0), 0.7 - 0.1 * s, 1e-14);
     EXPECT_NEAR(y(1, 0), 0.1 - 0.2 * s + 0.05 * std::sin(2 * kPi * 2 * s), 1e-14);
@@ -223,7 +224,9 @@ TEST(Oscillation, IsTheStepPlusASineOfTheStep) {
     EXPECT_LT(at(*p, 2.5 - 1e-9).col(k).cwiseAbs().maxCoeff(), 1e-6) << k;
   }
   EXPECT_EQ(at(*p, 3.0)(1, 0), -0.1);
-  expect_contains(error_of([] { parse("path: {type: oscillation, start: [0], amplitude: [1], duration: 1}", 1); }),
+  expect_contains(error_of([] {
+                    parse("path: {type: oscillation, start: [0], amplitude: [1], duration: 1}", 1);
+                  }),
                   {"cycles"});
 }
 

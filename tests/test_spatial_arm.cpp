@@ -171,8 +171,8 @@ TEST(SpatialArm, PlanarSpecialCaseEqualsThePlanarSerialArm) {
   ASSERT_EQ(planar.coordinates().size(), arm.coordinates().size());
   std::srand(7);
   for (int trial = 0; trial < 5; ++trial) {
-    const Vec q = Vec::Random(arm.nq()), v = 2 * Vec::Random(arm.nq()), a = 3 * Vec::Random(arm.nq()),
-              u = Vec::Random(arm.nu());
+    const Vec q = Vec::Random(arm.nq()), v = 2 * Vec::Random(arm.nq()),
+              a = 3 * Vec::Random(arm.nq()), u = Vec::Random(arm.nu());
     const Vec rp = planar.residual(0.0, q, v, a, u), rs = arm.residual(0.0, q, v, a, u);
     EXPECT_LT((rp - rs).cwiseAbs().maxCoeff(), 1e-12 * std::max(1.0, rp.cwiseAbs().maxCoeff()))
         << "planar " << rp.transpose() << "\nspatial " << rs.transpose();
@@ -204,11 +204,13 @@ TEST(SpatialArm, SawyerModelHasTheUrdfsMassAndCentreOfMass) {
           const auto& o = J->parent_to_joint_origin_transform;
           double x, y, z, w;
           o.rotation.getQuaternion(x, y, z, w);
-          Eigen::Isometry3d Tj = T * Eigen::Translation3d(o.position.x, o.position.y, o.position.z) *
+          Eigen::Isometry3d Tj = T *
+                                 Eigen::Translation3d(o.position.x, o.position.y, o.position.z) *
                                  Eigen::Quaterniond(w, x, y, z);
           if (J->type == urdf::Joint::REVOLUTE || J->type == urdf::Joint::CONTINUOUS)
-            Tj = Tj * Eigen::AngleAxisd(angle.at(J->name),
-                                        Eigen::Vector3d(J->axis.x, J->axis.y, J->axis.z).normalized());
+            Tj = Tj *
+                 Eigen::AngleAxisd(angle.at(J->name),
+                                   Eigen::Vector3d(J->axis.x, J->axis.y, J->axis.z).normalized());
           walk(U->getLink(J->child_link_name), Tj);
         }
       };
@@ -274,13 +276,15 @@ TEST(SpatialArm, UrdfTheModelCannotRepresentIsRefusedByName) {
   test::expect_contains(msg("e5", floating, head + "joints: {hinge: {type: rigid}}\n"),
                         {"hinge", "floating"});
   test::expect_contains(
-      msg("e6", kPendulumUrdf, "type: spatial_arm\nurdf: ../arm.urdf\nend_effector: rod\njoints: {}\n"),
+      msg("e6", kPendulumUrdf,
+          "type: spatial_arm\nurdf: ../arm.urdf\nend_effector: rod\njoints: {}\n"),
       {"urdf", "no '..'"});
-  test::expect_contains(
-      test::error_of([] {
-        load_model_text("type: spatial_arm\nurdf: x.urdf\nend_effector: a\njoints: {}\n", "<request>");
-      }),
-      {"given as text cannot refer to a URDF"});
+  test::expect_contains(test::error_of([] {
+                          load_model_text(
+                              "type: spatial_arm\nurdf: x.urdf\nend_effector: a\njoints: {}\n",
+                              "<request>");
+                        }),
+                        {"given as text cannot refer to a URDF"});
   // A locked angle outside the URDF's limits.
   test::expect_contains(
       test::error_of([] {
@@ -293,12 +297,12 @@ TEST(SpatialArm, UrdfTheModelCannotRepresentIsRefusedByName) {
 
 TEST(SpatialArm, SawyerRigidAndDaeInversionsReplay) {
   for (const char* method : {"rigid", "dae"}) {
-    Request req = test::request_text(std::string("model: ../models/sawyer_3dof_elastic.yaml\nmethod: ") +
-                                     method +
-                                     "\noutput: [hand_x, hand_y, hand_z]\n"
-                                     "path: {type: rest_to_rest, start: [0.7127, 0.1603, 0.1234], "
-                                     "end: [0.6, -0.15, 0.3], duration: 2.0, order: 9}\n"
-                                     "pre_actuation: 0.2\npost_actuation: 0.5\nsample_rate: 500\n");
+    Request req = test::request_text(
+        std::string("model: ../models/sawyer_3dof_elastic.yaml\nmethod: ") + method +
+        "\noutput: [hand_x, hand_y, hand_z]\n"
+        "path: {type: rest_to_rest, start: [0.7127, 0.1603, 0.1234], "
+        "end: [0.6, -0.15, 0.3], duration: 2.0, order: 9}\n"
+        "pre_actuation: 0.2\npost_actuation: 0.5\nsample_rate: 500\n");
     const InversionResult r = invert(req);
     ASSERT_TRUE(r.summary.usable()) << method << ": " << r.summary.message;
     EXPECT_LT(r.summary.replay_error_max, std::string(method) == "rigid" ? 1e-8 : 1e-6) << method;
@@ -311,7 +315,8 @@ TEST(SpatialArm, SawyerOptimalEqualsDaeWhereTheInverseIsUnique) {
   std::string base = read_text_file(test::example("requests/sawyer_dae.yaml"));
   const Request dae = test::request_text(base);
   base.replace(base.find("method: dae"), 11, "method: optimal");
-  const Request opt = test::request_text(base + "optimal: {servo_whole_horizon: true, rest_at_end: false}\n");
+  const Request opt =
+      test::request_text(base + "optimal: {servo_whole_horizon: true, rest_at_end: false}\n");
   const InversionResult a = invert(dae), b = invert(opt);
   ASSERT_TRUE(a.summary.usable()) << a.summary.message;
   ASSERT_TRUE(b.summary.usable()) << b.summary.message;
@@ -327,8 +332,8 @@ TEST(SpatialArm, RequestsCarryTheirUrdfSoTheHashCoversIt) {
   const fs::path dir = fs::temp_directory_path() / "flexinv_spatial_request";
   fs::create_directories(dir / "models/urdf");
   fs::create_directories(dir / "requests");
-  fs::copy_file(test::example("models/sawyer_3dof_elastic.yaml"), dir / "models/sawyer_3dof_elastic.yaml",
-                fs::copy_options::overwrite_existing);
+  fs::copy_file(test::example("models/sawyer_3dof_elastic.yaml"),
+                dir / "models/sawyer_3dof_elastic.yaml", fs::copy_options::overwrite_existing);
   std::string urdf = read_text_file(test::example("models/urdf/sawyer.urdf"));
   std::ofstream(dir / "models/urdf/sawyer.urdf") << urdf;
   fs::copy_file(test::example("requests/sawyer_rigid.yaml"), dir / "requests/r.yaml",
@@ -360,8 +365,9 @@ TEST(SpatialArm, JointPdTurnsTheInputsIntoMotorPositionCommands) {
   const int motor[3] = {1, 3, 5};
   Vec tau(3);
   for (int i = 0; i < 3; ++i) tau[i] = kp[i] * (qc[i] - q[motor[i]]) - kd[i] * v[motor[i]];
-  EXPECT_LT((pd->residual(0.0, q, v, a, qc) - base->residual(0.0, q, v, a, tau)).cwiseAbs().maxCoeff(),
-            1e-12);
+  EXPECT_LT(
+      (pd->residual(0.0, q, v, a, qc) - base->residual(0.0, q, v, a, tau)).cwiseAbs().maxCoeff(),
+      1e-12);
 }
 
 // A prismatic joint: the cart-pole (cart along x, pole about y, its centre of mass l below the
@@ -421,7 +427,8 @@ sensors:
 // Newton–Euler residual.
 TEST(SpatialArm, SphericalDoublePendulumSatisfiesLagrangesEquations) {
   const double m1 = 1.2, m2 = 0.7, l1 = 0.6, l2 = 0.45, g = 9.81;
-  auto model = urdf_model("spherical2", R"(<robot name="spherical2">
+  auto model =
+      urdf_model("spherical2", R"(<robot name="spherical2">
   <link name="world"/><link name="g1"/><link name="g2"/>
   <link name="b1"><inertial><origin xyz="0 0 -0.6"/><mass value="1.2"/>
     <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
@@ -432,9 +439,9 @@ TEST(SpatialArm, SphericalDoublePendulumSatisfiesLagrangesEquations) {
   <joint name="phi2" type="continuous"><origin xyz="0 0 -0.6"/><parent link="b1"/><child link="g2"/><axis xyz="0 0 1"/></joint>
   <joint name="theta2" type="continuous"><parent link="g2"/><child link="b2"/><axis xyz="0 1 0"/></joint>
 </robot>)",
-                          "type: spatial_arm\nurdf: arm.urdf\nend_effector: b2\ngravity: 9.81\n"
-                          "joints: {phi1: {type: rigid}, theta1: {type: rigid}, phi2: {type: rigid}, "
-                          "theta2: {type: rigid}}\n");
+                 "type: spatial_arm\nurdf: arm.urdf\nend_effector: b2\ngravity: 9.81\n"
+                 "joints: {phi1: {type: rigid}, theta1: {type: rigid}, phi2: {type: rigid}, "
+                 "theta2: {type: rigid}}\n");
   using C = std::complex<double>;
   using M3c = Eigen::Matrix<C, 3, 3>;
   using V3c = Eigen::Matrix<C, 3, 1>;
@@ -494,7 +501,8 @@ TEST(SpatialArm, SphericalDoublePendulumSatisfiesLagrangesEquations) {
     const Vec dV = g * (m1 * J.row(2) + m2 * J.row(5)).transpose();
     const Vec lagrange = M * a + Mdot * v - dT + dV;
     const Vec r = model->residual(0.0, q, v, a, Vec::Zero(4));
-    EXPECT_LT((r - lagrange).cwiseAbs().maxCoeff(), 1e-8 * std::max(1.0, lagrange.cwiseAbs().maxCoeff()))
+    EXPECT_LT((r - lagrange).cwiseAbs().maxCoeff(),
+              1e-8 * std::max(1.0, lagrange.cwiseAbs().maxCoeff()))
         << "Newton-Euler " << r.transpose() << "\nLagrange     " << lagrange.transpose();
     EXPECT_LT((model->mass_matrix(q) - M).cwiseAbs().maxCoeff(), 1e-12);
   }
