@@ -6,6 +6,7 @@
 #include <console_bridge/console.h>
 #include <urdf_parser/urdf_parser.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <map>
@@ -96,6 +97,16 @@ std::string urdf_path(const Field& f, const std::filesystem::path& dir) {
   for (const auto& part : rel)
     if (part == "..")
       f.fail("the URDF must be in the model file's directory or below it (no '..')");
+  // Nor through a symbolic link that leads elsewhere.
+  std::error_code ec;
+  const auto real = std::filesystem::weakly_canonical(dir / rel, ec);
+  const auto home = std::filesystem::weakly_canonical(dir.empty() ? "." : dir, ec);
+  if (!ec) {
+    const auto [a, b] = std::mismatch(home.begin(), home.end(), real.begin(), real.end());
+    if (a != home.end())
+      f.fail("the URDF resolves to " + real.string() + ", outside the model file's directory " +
+             home.string() + " (a symbolic link?)");
+  }
   return (dir / rel).string();
 }
 

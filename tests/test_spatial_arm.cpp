@@ -279,6 +279,17 @@ TEST(SpatialArm, UrdfTheModelCannotRepresentIsRefusedByName) {
       msg("e6", kPendulumUrdf,
           "type: spatial_arm\nurdf: ../arm.urdf\nend_effector: rod\njoints: {}\n"),
       {"urdf", "no '..'"});
+  // A symbolic link under the model's directory that leads out of it.
+  {
+    const fs::path dir = fs::temp_directory_path() / "flexinv_spatial_link";
+    fs::create_directories(dir / "m");
+    std::ofstream(dir / "outside.urdf") << kPendulumUrdf;
+    fs::remove(dir / "m/arm.urdf");
+    fs::create_symlink(dir / "outside.urdf", dir / "m/arm.urdf");
+    std::ofstream(dir / "m/arm.yaml") << head << "joints: {hinge: {type: rigid}}\n";
+    test::expect_contains(test::error_of([&] { load_model_file((dir / "m/arm.yaml").string()); }),
+                          {"outside the model file's directory"});
+  }
   test::expect_contains(test::error_of([] {
                           load_model_text(
                               "type: spatial_arm\nurdf: x.urdf\nend_effector: a\njoints: {}\n",
