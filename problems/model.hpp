@@ -201,6 +201,12 @@ class Model {
       const std::vector<std::pair<std::string, double>>& values) const;
   /// The spring input k drives, if any (a rigid joint, a model without springs: none).
   virtual std::optional<Spring> spring(int input) const;
+  /// The same model with only the sensors `keep` (indices, in that order), where a model whose
+  /// sensors are costly to evaluate together can build one; else null. The servo constraints
+  /// use it: they evaluate every sensor on dual Taylor jets but need only the outputs.
+  virtual std::shared_ptr<const Model> with_sensors(const std::vector<int>&) const {
+    return nullptr;
+  }
 
   // --- kinematic loops (problems/multibody.hpp): none by default ------------------------------
   /// Holonomic constraints c(q_f) = 0 of the model's full description (2 per loop joint). A

@@ -126,6 +126,8 @@ class PlanarMultibody : public ModelT<PlanarMultibody> {
   std::array<double, 2> constraint_violation(const Vec& z, const Vec& zd) const override;
   /// Bodies' masses and inertias, beams' E, rho, zeta, joints' damping (problems/
   /// multibody_parameters.cpp), named bodies[NAME].mass, joints[NAME].damping, …
+  /// Only the sensors `keep` (the deflection-scaled ones close the loops once more per scale).
+  std::shared_ptr<const Model> with_sensors(const std::vector<int>& keep) const override;
   std::vector<ModelParameter> parameters() const override;
   std::shared_ptr<Model> with_parameters(
       const std::vector<std::pair<std::string, double>>& values) const override;

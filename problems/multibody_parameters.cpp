@@ -82,4 +82,18 @@ std::shared_ptr<Model> PlanarMultibody::with_parameters(
   return with_effects(std::make_shared<PlanarMultibody>(p), effect_list());
 }
 
+std::shared_ptr<const Model> PlanarMultibody::with_sensors(const std::vector<int>& keep) const {
+  PlanarMultibodyParams p = p_;
+  p.sensors.clear();
+  p.sensor_points.clear();
+  p.deflection_scale.clear();
+  for (int i : keep) {
+    const size_t k = static_cast<size_t>(i);
+    p.sensors.push_back(p_.sensors.at(k));
+    if (!p_.sensor_points.empty()) p.sensor_points.push_back(p_.sensor_points.at(k));
+    if (!p_.deflection_scale.empty()) p.deflection_scale.push_back(p_.deflection_scale.at(k));
+  }
+  return std::make_shared<PlanarMultibody>(p);
+}
+
 }  // namespace flexinv

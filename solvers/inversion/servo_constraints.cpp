@@ -193,12 +193,20 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
 ServoConstraints::ServoConstraints(std::shared_ptr<const Model> model, std::vector<int> outputs,
                                    const Vec& x, const Vec& u)
     : model_(std::move(model)), out_(std::move(outputs)) {
-  const Model& M = *model_;
-  const int n = M.nq(), m = M.nu(), nx = 2 * n;
-  if (m < 1 || static_cast<int>(out_.size()) != m)
+  if (model_->nu() < 1 || static_cast<int>(out_.size()) != model_->nu())
     throw std::invalid_argument("ServoConstraints: one output per input is needed");
   for (int o : out_)
-    if (o < 0 || o >= M.ny()) throw std::invalid_argument("ServoConstraints: no such sensor");
+    if (o < 0 || o >= model_->ny()) throw std::invalid_argument("ServoConstraints: no such sensor");
+  // Every evaluation below computes all of the model's sensors on dual Taylor jets: where the
+  // model can drop the others (a multibody's deflection-scaled sensors close its loops again),
+  // work on that copy, whose sensors are the outputs in order.
+  if (model_->ny() > model_->nu())
+    if (std::shared_ptr<const Model> only = model_->with_sensors(out_)) {
+      model_ = std::move(only);
+      for (int i = 0; i < static_cast<int>(out_.size()); ++i) out_[static_cast<size_t>(i)] = i;
+    }
+  const Model& M = *model_;
+  const int n = M.nq(), m = M.nu(), nx = 2 * n;
   // Sensitivities of every Taylor coefficient of every sensor to u and to x, on dual jets of
   // degree 4 first (relative degrees up to 4: every arm) and of the highest degree only if an
   // output is not found there. Both give the same coefficients up to order 4.
