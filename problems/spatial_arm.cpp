@@ -420,6 +420,24 @@ std::optional<Spring> SpatialArm::spring(int input) const {
   return s;
 }
 
+std::shared_ptr<const Model> SpatialArm::with_sensors(const std::vector<int>& keep) const {
+  SpatialArmParams p = p_;
+  p.sensors.clear();
+  p.kinds.clear();
+  p.points.clear();
+  p.frames.clear();
+  p.entries.clear();
+  for (int i : keep) {
+    const size_t k = static_cast<size_t>(i);
+    p.sensors.push_back(p_.sensors.at(k));
+    p.kinds.push_back(p_.kinds.at(k));
+    p.points.push_back(p_.points.at(k));
+    p.frames.push_back(p_.frames.at(k));
+    p.entries.push_back(p_.entries.at(k));
+  }
+  return std::make_shared<SpatialArm>(p);
+}
+
 std::vector<ModelParameter> SpatialArm::parameters() const {
   using K = ModelParameter::Kind;
   std::vector<ModelParameter> out;

@@ -110,6 +110,9 @@ class SpatialArm : public ModelT<SpatialArm> {
   std::optional<Spring> spring(int input) const override;
   /// Every joint's spring, damper and rotor (what the URDF does not hold, and diagnose fits),
   /// named joints[NAME].stiffness …, found in the file at joints.NAME.stiffness.
+  /// Only the sensors `keep`: the kinematics then run to the level those need (the hand's
+  /// position alone needs no velocities).
+  std::shared_ptr<const Model> with_sensors(const std::vector<int>& keep) const override;
   std::vector<ModelParameter> parameters() const override;
   std::shared_ptr<Model> with_parameters(
       const std::vector<std::pair<std::string, double>>& values) const override;
