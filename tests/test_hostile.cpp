@@ -578,8 +578,14 @@ class Mutator {
       const std::string file = e.path().filename().string();
       if (file.rfind("lambda_", 0) == 0 && file.find("_bvp") != std::string::npos) continue;
       YAML::Node n = YAML::LoadFile(e.path().string());
-      if (n["model"].IsScalar())
-        n["model"] = YAML::LoadFile((e.path().parent_path() / n["model"].Scalar()).string());
+      if (n["model"].IsScalar()) {
+        const auto model_file = e.path().parent_path() / n["model"].Scalar();
+        n["model"] = YAML::LoadFile(model_file.string());
+        // An inline model cannot name a URDF file: carry it, as a request file's model does.
+        if (n["model"]["urdf"] && !n["model"]["urdf_xml"])
+          n["model"]["urdf_xml"] =
+              read_text_file((model_file.parent_path() / n["model"]["urdf"].Scalar()).string());
+      }
       n["sample_rate"] = 50;  // fast solves: the point is the mix, not the work
       n["options"]["replay"] = false;
       base_.push_back(n);
