@@ -519,5 +519,40 @@ TEST(SpatialArm, SphericalDoublePendulumSatisfiesLagrangesEquations) {
   }
 }
 
+// What diagnose --apply writes: every physical parameter of the spatial arm and of the planar
+// multibody model set by name in the model file at its path, read back with that value (and
+// with_parameters gives the same model).
+TEST(SpatialArm, ParametersAreWrittenAtTheirPlacesInTheModelFile) {
+  for (const char* name : {"sawyer_3dof_elastic", "lambda_model2"}) {
+    const std::string file = test::example(std::string("models/") + name + ".yaml");
+    auto model = load_model_file(file);
+    const std::vector<ModelParameter> params = model->parameters();
+    ASSERT_GT(params.size(), 5u) << name;
+    std::vector<std::pair<std::string, double>> set;
+    for (const ModelParameter& p : params) set.emplace_back(p.name, 1.1 * p.value + 1e-3);
+    const std::string text = model_file_with(YAML::LoadFile(file), *model, {}, set);
+    // Written to a directory of its own with the URDF beside it, as in examples/models/.
+    const fs::path dir = fs::temp_directory_path() / "flexinv_spatial_written";
+    fs::create_directories(dir / "urdf");
+    fs::copy_file(test::example("models/urdf/sawyer.urdf"), dir / "urdf/sawyer.urdf",
+                  fs::copy_options::overwrite_existing);
+    const std::string out = (dir / "written.yaml").string();
+    std::ofstream(out) << text;
+    auto back = load_model_file(out);
+    const auto same = model->with_parameters(set);
+    const std::vector<ModelParameter> read = back->parameters();
+    ASSERT_EQ(read.size(), params.size()) << name;
+    for (size_t i = 0; i < params.size(); ++i)
+      EXPECT_NEAR(read[i].value, 1.1 * params[i].value + 1e-3, 1e-9 * (1 + params[i].value))
+          << name << " " << params[i].name << " at " << params[i].path;
+    const Vec q = back->initial_q(), v = Vec::Constant(back->nq(), 0.1),
+              a = Vec::Constant(back->nq(), -0.2), u = Vec::Constant(back->nu(), 0.3);
+    EXPECT_LT(
+        (back->residual(0.0, q, v, a, u) - same->residual(0.0, q, v, a, u)).cwiseAbs().maxCoeff(),
+        1e-9)
+        << name;
+  }
+}
+
 }  // namespace
 }  // namespace flexinv
