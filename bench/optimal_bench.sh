@@ -46,13 +46,10 @@ printf '%s\nmethod: optimal\noptimal: {collocation_rate: 250}\n' "$tip" > "$work
 printf '%s\nmethod: optimal\noptimal: {servo_whole_horizon: true, rest_at_end: false, collocation_rate: 250}\n' "$spong" > "$work/spong_coarse.yaml"
 printf '%s\nmethod: optimal\noptimal: {parametrisation: spline, servo_whole_horizon: true, rest_at_end: false}\n' "$spong" > "$work/spong_spline.yaml"
 # Best of REPEATS solve times (the summary's solve_s) and the optimal run's extras.
+. bench/solve_timing.sh
 run() {
-  local best=1e9 json
-  for _ in $(seq "$repeats"); do
-    json=$("$flexinv" solve --json "$work/$1.yaml")
-    best=$(/usr/bin/python3 -c "import json,sys; d=json.loads(sys.argv[1]); assert d['status']=='ok', d['message']; print(min(float(sys.argv[2]), d['timings']['solve_s']))" "$json" "$best")
-  done
-  echo "$best $(/usr/bin/python3 -c "import json,sys; e=json.loads(sys.argv[1])['extra']; print(int(e.get('ipopt_iterations',e.get('nlopt_evaluations',0))), e.get('objective',0), int(e.get('passes',0)))" "$json")"
+  best_solve_json "$flexinv" "$work/$1.yaml" "$repeats"
+  echo "$BEST $(/usr/bin/python3 -c "import json,sys; e=json.loads(sys.argv[1])['extra']; print(int(e.get('ipopt_iterations',e.get('nlopt_evaluations',0))), e.get('objective',0), int(e.get('passes',0)))" "$JSON")"
 }
 read -r t_bvp _ _ < <(run tip_bvp)
 read -r t_opt it_opt J_opt < <(run tip_optimal)

@@ -193,6 +193,8 @@ std::vector<CoulombFriction> coulomb_frictions(const Model& model);
 /// The model without its effects (the model itself if it has none that wrap it).
 const Model& bare_model(const Model& model);
 
+/// Input k's column of B = −∂r/∂u_k at the initial state (the generalized force of a unit input).
+Vec input_column(const Model& model, int input);
 /// The coordinate input k drives: the largest |∂r/∂u_k| entry at the initial state.
 int actuated_coordinate(const Model& model, int input);
 

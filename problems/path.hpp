@@ -14,6 +14,7 @@
 //                in general `order: 2p+1` (p = 3..8) is the step
 //                  σ(τ) = τ^{p+1} Σ_{j=0..p} C(p+j, j)(1−τ)^j,  C^p on ℝ,
 //                for inversions whose relative degree exceeds 4 (spring chains).
+//  oscillation   seed 002's motion: y0 + (y1 - y0)·σ(t/T) + A·sin(2π n σ(t/T)), as smooth as σ.
 //  waypoints     rest-to-rest segments through a list of points, with an optional dwell.
 //  line, circle, figure_eight (planar, 2 outputs)
 //                the arc length (for figure_eight the curve parameter φ) follows a speed

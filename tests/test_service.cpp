@@ -143,18 +143,16 @@ TEST(Service, DaeBvpAndOptimalOverDdsAreBitIdenticalCachedAndRefusedWithTheReaso
   EXPECT_EQ(srv.wait(20), 0) << srv.output();
 }
 
-// A model with a kinematic loop (issue #19): the lambda robot's rigid and stable inversions over
-// DDS, bit-identical to flexinv solve.
-TEST(Service, ClosedLoopLambdaRobotOverDdsIsBitIdenticalToSolve) {
-  const int dom = 135;
-  Process srv = server(dom, tmp("lambda", "server.log"));
-  for (const std::string req :
-       {"requests/lambda_line_rigid.yaml", "requests/lambda_line_bvp.yaml"}) {
-    const std::string a = tmp("lambda", "request.csv"), b = tmp("lambda", "solve.csv");
+// Each request through a server on domain `dom` and by flexinv solve: the same CSV, bit for bit.
+static void expect_dds_equals_solve(int dom, const std::string& tag,
+                                    const std::vector<std::string>& reqs) {
+  Process srv = server(dom, tmp(tag, "server.log"));
+  for (const std::string& req : reqs) {
+    const std::string a = tmp(tag, "request.csv"), b = tmp(tag, "solve.csv");
     Process r = run({"request", ex(req), "--domain", std::to_string(dom), "-o", a, "--quiet"},
-                    tmp("lambda", "r.log"));
+                    tmp(tag, "r.log"));
     ASSERT_EQ(r.wait(120), 0) << r.output();
-    Process s = run({"solve", ex(req), "-o", b}, tmp("lambda", "s.log"));
+    Process s = run({"solve", ex(req), "-o", b}, tmp(tag, "s.log"));
     ASSERT_EQ(s.wait(120), 0) << s.output();
     EXPECT_EQ(slurp(a), slurp(b)) << req << ": the DDS trajectory differs from flexinv solve";
   }
@@ -162,22 +160,17 @@ TEST(Service, ClosedLoopLambdaRobotOverDdsIsBitIdenticalToSolve) {
   EXPECT_EQ(srv.wait(20), 0) << srv.output();
 }
 
-// A spatial arm from a URDF over DDS (#20): the request carries the URDF (urdf_xml), the server
-// needs no file, and the trajectory is flexinv solve's bit for bit — torques and commands.
+// A model with a kinematic loop (issue #19): the lambda robot's rigid and stable inversions.
+TEST(Service, ClosedLoopLambdaRobotOverDdsIsBitIdenticalToSolve) {
+  expect_dds_equals_solve(135, "lambda",
+                          {"requests/lambda_line_rigid.yaml", "requests/lambda_line_bvp.yaml"});
+}
+
+// A spatial arm from a URDF (#20): the request carries the URDF (urdf_xml), the server needs no
+// file — torques and motor commands.
 TEST(Service, SpatialArmFromUrdfOverDdsIsBitIdenticalToSolve) {
-  const int dom = 136;
-  Process srv = server(dom, tmp("sawyer", "server.log"));
-  for (const std::string req : {"requests/sawyer_dae.yaml", "requests/sawyer_pd_dae.yaml"}) {
-    const std::string a = tmp("sawyer", "request.csv"), b = tmp("sawyer", "solve.csv");
-    Process r = run({"request", ex(req), "--domain", std::to_string(dom), "-o", a, "--quiet"},
-                    tmp("sawyer", "r.log"));
-    ASSERT_EQ(r.wait(120), 0) << r.output();
-    Process s = run({"solve", ex(req), "-o", b}, tmp("sawyer", "s.log"));
-    ASSERT_EQ(s.wait(120), 0) << s.output();
-    EXPECT_EQ(slurp(a), slurp(b)) << req << ": the DDS trajectory differs from flexinv solve";
-  }
-  srv.kill(SIGTERM);
-  EXPECT_EQ(srv.wait(20), 0) << srv.output();
+  expect_dds_equals_solve(136, "sawyer",
+                          {"requests/sawyer_dae.yaml", "requests/sawyer_pd_dae.yaml"});
 }
 
 TEST(Service, LateControllerReceivesThePublishedTrajectoryAndPlaysIt) {

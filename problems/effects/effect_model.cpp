@@ -38,13 +38,17 @@ int spec_input(const EffectSpec& spec, const Model& base) {
   return spec.input.empty() ? 0 : base.input_index(spec.input);
 }
 
-int actuated_coordinate(const Model& model, int input) {
+Vec input_column(const Model& model, int input) {
   Mat du;
   Vec a = Vec::Zero(model.nq()), u = Vec::Zero(model.nu());
   model.residual_jacobians(0.0, model.initial_q(), model.initial_v(), a, u, nullptr, nullptr,
                            nullptr, &du);
+  return -du.col(input);
+}
+
+int actuated_coordinate(const Model& model, int input) {
   int j;
-  du.col(input).cwiseAbs().maxCoeff(&j);
+  input_column(model, input).cwiseAbs().maxCoeff(&j);
   return j;
 }
 

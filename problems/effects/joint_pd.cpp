@@ -14,12 +14,9 @@ class JointPd : public EffectT<JointPd> {
  public:
   JointPd(const EffectSpec& e, const Model& base, int)
       : input_(spec_input(e, base)), kp_(e.get("kp")), kd_(e.get("kd")) {
-    Mat du;
-    const Vec z = Vec::Zero(base.nq());
-    base.residual_jacobians(0.0, base.initial_q(), z, z, Vec::Zero(base.nu()), nullptr, nullptr,
-                            nullptr, &du);
+    const Vec b = input_column(base, input_);
     for (int j = 0; j < base.nq(); ++j)
-      if (du(j, input_) != 0) b_.emplace_back(j, -du(j, input_));
+      if (b[j] != 0) b_.emplace_back(j, b[j]);
     unit_ = base.coordinate_units()[static_cast<size_t>(b_.empty() ? 0 : b_.front().first)];
   }
   void input_units(std::vector<std::string>& units) const override { units[input_] = unit_; }
@@ -49,11 +46,7 @@ class JointPdType final : public EffectType {
   }
   bool owns_actuator() const override { return true; }
   void complete(EffectSpec& e, const Model& base, const EffectFail& fail) const override {
-    Mat du;
-    const Vec z = Vec::Zero(base.nq());
-    base.residual_jacobians(0.0, base.initial_q(), z, z, Vec::Zero(base.nu()), nullptr, nullptr,
-                            nullptr, &du);
-    if (du.col(spec_input(e, base)).cwiseAbs().maxCoeff() == 0)
+    if (input_column(base, spec_input(e, base)).cwiseAbs().maxCoeff() == 0)
       fail("input", "this input drives no coordinate of the model");
   }
   std::unique_ptr<Effect> bind(const EffectSpec& e, const Model& base, int first) const override {
