@@ -1,8 +1,8 @@
 #include "problems/model.hpp"
-#include <limits>
 
 #include <array>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "problems/errors.hpp"

@@ -90,8 +90,9 @@ std::shared_ptr<const Model> PlanarMultibody::with_sensors(const std::vector<int
   for (int i : keep) {
     const size_t k = static_cast<size_t>(i);
     p.sensors.push_back(p_.sensors.at(k));
-    if (!p_.sensor_points.empty()) p.sensor_points.push_back(p_.sensor_points.at(k));
-    if (!p_.deflection_scale.empty()) p.deflection_scale.push_back(p_.deflection_scale.at(k));
+    // (Both lists may be shorter than the sensors': their defaults fill the rest.)
+    p.sensor_points.push_back(k < p_.sensor_points.size() ? p_.sensor_points[k] : MbPoint{});
+    p.deflection_scale.push_back(k < p_.deflection_scale.size() ? p_.deflection_scale[k] : 1.0);
   }
   return std::make_shared<PlanarMultibody>(p);
 }
