@@ -1,7 +1,8 @@
 # Command-line clients. They call the same library functions as the service.
 add_executable(flexinv flexinv_main.cpp commands.cpp compare_command.cpp diagnose_command.cpp
-               service_commands.cpp)
-target_link_libraries(flexinv PRIVATE flexinv_inversion flexinv_identification flexinv_service CLI11::CLI11
+               estimate_command.cpp service_commands.cpp)
+target_link_libraries(flexinv PRIVATE flexinv_inversion flexinv_identification flexinv_estimation
+                      flexinv_service CLI11::CLI11
                       nlohmann_json::nlohmann_json flexinv_warnings)
 
 # Example real-time client: subscribes to a trajectory and plays it with PD feedback.

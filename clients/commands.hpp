@@ -4,9 +4,11 @@
 #pragma once
 
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
+#include "solvers/estimation/estimate.hpp"
 #include "solvers/inversion/result.hpp"
 
 namespace flexinv::cli {
@@ -44,6 +46,15 @@ struct DiagnoseArgs {
   double min_explained = 0.3;
   int folds = 5;
   double t_from = -1e300, t_to = 1e300;  ///< the part of the recording used [s]
+};
+
+struct EstimateArgs {
+  std::string model, data, output, method = "ekf", report;
+  std::vector<std::string> use, sigma, initial, initial_sigma;  ///< all but use: name=value
+  double process_noise = -1, model_error = 0.01, decay_rate = 20, burn_in = 1.0;
+  int substeps = 0;
+  double t_from = -1e300, t_to = 1e300;
+  bool json = false;
 };
 
 struct ServeArgs {
@@ -87,5 +98,15 @@ int run_methods(bool json);
 int run_compare(const CompareArgs& a);
 int run_validate(const DiagnoseArgs& a);
 int run_diagnose(const DiagnoseArgs& a);
+int run_estimate(const EstimateArgs& a);
+
+/// The summary of an estimate (estimate_command.cpp): method, noise, consistency, design.
+nlohmann::json estimate_summary_json(const Model& model, const EstimateResult& r);
+/// The HTML report of `estimate` (diagnose_command.cpp, with the other reports): per sensor the
+/// measured signal where the file has it, the estimate with ±3σ (EKF), and the model driven open
+/// loop by the recorded inputs.
+void write_estimate_report(const std::string& path, const std::string& model_file,
+                           const std::string& data_file, const Model& model,
+                           const Measurement& data, const EstimateResult& r);
 
 }  // namespace flexinv::cli

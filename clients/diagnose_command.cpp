@@ -4,10 +4,12 @@
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "clients/commands.hpp"
 #include "problems/errors.hpp"
 #include "problems/model_io.hpp"
+#include "problems/text.hpp"
 #include "problems/yaml_field.hpp"
 #include "report_assets.hpp"
 #include "solvers/identification/diagnose.hpp"
@@ -233,6 +235,56 @@ ValidateOptions validate_options(const DiagnoseArgs& a) {
 }
 
 }  // namespace
+
+void write_estimate_report(const std::string& path, const std::string& model_file,
+                           const std::string& data_file, const Model& model,
+                           const Measurement& data, const EstimateResult& r) {
+  // The validation's page (measured vs the model driven as validate drives it), with the
+  // estimate of every sensor added, interpolated onto the page's time base.
+  json rep;
+  try {
+    const Validation v = validate(model, data, ValidateOptions{});
+    rep = report_json("estimate", model.name(), model_file, data_file, data, v, nullptr);
+    rep["approach"] = "Estimated by " + r.method + " from " + join(r.use) +
+                      "; the model signals are validate's (" + v.comparison.approach + ")";
+  } catch (const InputError& e) {
+    const Eigen::Index step = std::max<Eigen::Index>(1, (data.t.size() + 3999) / 4000);
+    rep = {{"title", "flexinv estimate — " + model_file + " vs " + data_file},
+           {"command", "estimate"},
+           {"model", {{"name", model.name()}, {"file", model_file}}},
+           {"data", {{"file", data_file}, {"rows", data.t.size()}, {"rate_hz", data.rate_hz()}}},
+           {"approach", "Estimated by " + r.method + " from " + join(r.use) +
+                            "; no model comparison: " + e.what()},
+           {"sensors", json::array()},
+           {"series", {{"t", thin(data.t, step)}, {"measured", json::object()}}}};
+    for (size_t c = 0; c < data.sensor_index.size(); ++c)
+      rep["series"]["measured"][model.sensors()[data.sensor_index[c]].name] =
+          thin(data.y.col(static_cast<Eigen::Index>(c)), step);
+  }
+  const std::vector<double> T = rep["series"]["t"].get<std::vector<double>>();
+  auto resample = [&](const Vec& y) {
+    std::vector<double> out(T.size());
+    for (size_t k = 0; k < T.size(); ++k) {
+      const double x = std::clamp((T[k] - r.t(0)) / (r.t(r.t.size() - 1) - r.t(0)), 0.0, 1.0) *
+                       double(r.t.size() - 1);
+      const Eigen::Index i = std::min<Eigen::Index>(static_cast<Eigen::Index>(x), r.t.size() - 2);
+      const double f = x - double(i);
+      out[k] = (1 - f) * y(i) + f * y(i + 1);
+    }
+    return out;
+  };
+  std::set<std::string> listed;
+  for (const json& s : rep["sensors"]) listed.insert(s["name"].get<std::string>());
+  for (int i = 0; i < model.ny(); ++i) {
+    const Sensor& s = model.sensors()[i];
+    if (!listed.count(s.name))
+      rep["sensors"].push_back({{"name", s.name}, {"unit", s.unit}, {"kind", "estimated"}});
+    rep["series"]["estimated"][s.name] = resample(r.y.col(i));
+    if (r.method == "ekf") rep["series"]["estimated_sigma"][s.name] = resample(r.sigma_y.col(i));
+  }
+  rep["estimate"] = estimate_summary_json(model, r);
+  write_report(path, rep);
+}
 
 int run_validate(const DiagnoseArgs& a) {
   return guarded([&] {

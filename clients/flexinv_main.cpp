@@ -123,6 +123,55 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   dia->add_flag("-q,--quiet", da.quiet, "no progress lines on stderr");
 
+  EstimateArgs es;
+  auto* est = app.add_subcommand(
+      "estimate", "estimate what was not measured (EKF or high-gain observer) from a recording");
+  est->add_option("--model", es.model, "model file (YAML, docs/models.md)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  est->add_option("--data", es.data, "measured run (CSV: t, inputs, sensors; docs/diagnose.md)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  est->add_option("--use", es.use, "the measured sensors the estimator uses (comma-separated)")
+      ->required()
+      ->delimiter(',');
+  est->add_option("--method", es.method, "ekf | high_gain")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"ekf", "high_gain"}));
+  est->add_option("-o,--output", es.output, "write the estimate (CSV, docs/estimate.md)");
+  est->add_option("--sigma", es.sigma,
+                  "measurement noise σ of a used sensor, name=value (default: from the data)")
+      ->delimiter(',');
+  est->add_option("--process-noise", es.process_noise,
+                  "γ [W] of the generalised-force noise (default: from innovation consistency)");
+  est->add_option("--model-error", es.model_error,
+                  "relative force error of the model that sets the floor of the process noise")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  est->add_option("--decay-rate", es.decay_rate, "high_gain: prescribed error decay rate α [1/s]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  est->add_option("--initial", es.initial,
+                  "initial estimate of a coordinate or velocity (name or name_dot)=value "
+                  "(default: the model's initial state)")
+      ->delimiter(',');
+  est->add_option("--initial-sigma", es.initial_sigma,
+                  "σ of the initial estimate of a coordinate or velocity, name=value (default: "
+                  "10 × the filter's steady-state σ)")
+      ->delimiter(',');
+  est->add_option("--substeps", es.substeps, "RK4 steps per sample (default 0: automatic)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1000));
+  est->add_option("--burn-in", es.burn_in,
+                  "time left out of the innovation statistics [s]")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  est->add_option("--from", es.t_from, "use the recording from this time on [s]");
+  est->add_option("--to", es.t_to, "use the recording up to this time [s]");
+  est->add_option("--report", es.report,
+                  "write an HTML report: measured, estimated (±σ) and open-loop model signals");
+  est->add_flag("--json", es.json, "print the summary as JSON");
+
   ServeArgs sv;
   auto* serve = app.add_subcommand("serve", "serve trajectories over DDS (docs/service.md)");
   serve->add_option("--domain", sv.domain, "DDS domain id")
@@ -221,5 +270,6 @@ int main(int argc, char** argv) {
   if (*cmp) return run_compare(ca);
   if (*val) return run_validate(va);
   if (*dia) return run_diagnose(da);
+  if (*est) return run_estimate(es);
   return run_solve(so);
 }

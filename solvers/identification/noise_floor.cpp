@@ -15,9 +15,9 @@ double median(std::vector<double> x) {
   return x[m];
 }
 
-/// The step of a quantised signal (an encoder's count), or 0 if it is not quantised: the
-/// smallest change between samples, of which (nearly) every change is a multiple.
-double quantum(const Vec& y) {
+}  // namespace
+
+double quantisation_step(const Vec& y) {
   std::vector<double> d;
   for (Eigen::Index k = 1; k < y.size(); ++k)
     if (y(k) != y(k - 1)) d.push_back(std::abs(y(k) - y(k - 1)));
@@ -28,7 +28,6 @@ double quantum(const Vec& y) {
   return multiples >= static_cast<long>(0.95 * static_cast<double>(d.size())) ? q : 0.0;
 }
 
-}  // namespace
 
 double white_noise_sigma(const Vec& y) {
   const Eigen::Index n = y.size();
@@ -41,7 +40,7 @@ double white_noise_sigma(const Vec& y) {
   const double sigma = 1.4826 * median(d4) / std::sqrt(70.0);
   // A quantised signal's error only changes when its count does (a resting encoder has a
   // constant error, which no derivative sees): q²/12 on the share of samples that change.
-  const double q = quantum(y);
+  const double q = quantisation_step(y);
   if (q == 0) return sigma;
   long changes = 0;
   for (Eigen::Index k = 1; k < n; ++k) changes += y(k) != y(k - 1);

@@ -22,6 +22,10 @@
 
 namespace flexinv {
 
+/// The step of a quantised signal (an encoder's count), or 0 if it is not quantised: the
+/// smallest change between samples, of which (nearly) every change is a multiple.
+double quantisation_step(const Vec& y);
+
 /// σ of the white noise in a sampled signal (see above); 0 for a signal without any.
 double white_noise_sigma(const Vec& y);
 

@@ -705,6 +705,12 @@ def run_scenario(name, out, duration=20.0, seed=1, replay=True, quiet=False, noi
         arr = np.column_stack(cols)
         for row in arr:
             f.write(",".join("%.10g" % v for v in row) + "\n")
+    # what the lab cannot measure, for the estimators' tests: the true hub angle (before the
+    # encoder's quantisation) and the tip deflection w(L) in the frame clamped at the hub
+    with open(os.path.join(out, "hidden.csv"), "w") as f:
+        f.write("t,theta_true,w_tip\n")
+        for row in np.column_stack([t, res["clean"]["theta_hub"], res["w_tip"]]):
+            f.write(",".join("%.10g" % v for v in row) + "\n")
     with open(os.path.join(out, "model.yaml"), "w") as f:
         f.write(model_yaml(name, sc))
     # visibility check: replay the recorded input open loop through the nominal plant
