@@ -106,7 +106,8 @@ int run_estimate(const EstimateArgs& a) {
       o.v0 = x0.tail(model->nq());
     }
     if (!a.initial_sigma.empty()) {
-      o.initial_sigma = state_values(a.initial_sigma, "--initial-sigma", Vec::Zero(2 * model->nq()));
+      o.initial_sigma =
+          state_values(a.initial_sigma, "--initial-sigma", Vec::Zero(2 * model->nq()));
       if ((o.initial_sigma.array() < 0).any())
         throw InputError("--initial-sigma: a σ must be >= 0");
     }

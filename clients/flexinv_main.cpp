@@ -162,8 +162,7 @@ int main(int argc, char** argv) {
   est->add_option("--substeps", es.substeps, "RK4 steps per sample (default 0: automatic)")
       ->capture_default_str()
       ->check(CLI::Range(0, 1000));
-  est->add_option("--burn-in", es.burn_in,
-                  "time left out of the innovation statistics [s]")
+  est->add_option("--burn-in", es.burn_in, "time left out of the innovation statistics [s]")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   est->add_option("--from", es.t_from, "use the recording from this time on [s]");

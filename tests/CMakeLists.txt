@@ -20,6 +20,16 @@ target_link_libraries(flexinv_diagnose_tests PRIVATE flexinv_identification flex
                       nlohmann_json::nlohmann_json)
 gtest_discover_tests(flexinv_diagnose_tests DISCOVERY_TIMEOUT 60
                      PROPERTIES TIMEOUT 600 LABELS diagnose)
+# State estimation (#21) on the same truth recordings and on the lambda robot.
+add_executable(flexinv_estimate_tests test_estimate.cpp)
+target_compile_definitions(flexinv_estimate_tests PRIVATE
+  FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FLEXINV_TRUTH_DIR="${CMAKE_BINARY_DIR}/truth"
+  FLEXINV_BINARY="$<TARGET_FILE:flexinv>")
+target_link_libraries(flexinv_estimate_tests PRIVATE flexinv_estimation flexinv_inversion
+                      GTest::gtest_main)
+add_dependencies(flexinv_estimate_tests flexinv)
+gtest_discover_tests(flexinv_estimate_tests DISCOVERY_TIMEOUT 60
+                     PROPERTIES TIMEOUT 600 LABELS estimate)
 # The HTML report in a real browser (Debian chromium, headless).
 add_test(NAME Report.DiagnoseAndValidatePagesLoadInChromiumWithEveryChart
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/report_diagnose.sh $<TARGET_FILE:flexinv>

@@ -29,15 +29,16 @@ namespace flexinv {
 
 struct EstimateOptions {
   EstimatorMethod method = EstimatorMethod::ekf;
-  std::vector<std::string> use;                           ///< measured sensors, by name
-  std::vector<std::pair<std::string, double>> sigma;      ///< σ overrides, by sensor name
-  double process_noise = -1;                              ///< γ [W]; < 0: from the data
+  std::vector<std::string> use;                       ///< measured sensors, by name
+  std::vector<std::pair<std::string, double>> sigma;  ///< σ overrides, by sensor name
+  double process_noise = -1;                          ///< γ [W]; < 0: from the data
   double model_error = 0.01;  ///< relative force error that sets γ's floor (data-derived γ only)
-  double decay_rate = 20;                                 ///< high_gain α [1/s]
-  int substeps = 0;                                       ///< 0: automatic
-  Vec q0, v0;                                             ///< initial estimate; empty: model's
-  Vec initial_sigma;  ///< its σ per state entry (q then v), 0: from the steady state (estimator.hpp)
-  double burn_in = 1.0;                                   ///< [s] left out of the consistency
+  double decay_rate = 20;     ///< high_gain α [1/s]
+  int substeps = 0;           ///< 0: automatic
+  Vec q0, v0;                 ///< initial estimate; empty: model's
+  Vec initial_sigma;          ///< its σ per state entry (q then v), 0: from the steady state
+                              ///< (estimator.hpp)
+  double burn_in = 1.0;       ///< [s] left out of the consistency
 };
 
 struct EstimateResult {
@@ -47,13 +48,13 @@ struct EstimateResult {
   Mat y, sigma_y;  ///< samples × ny: every sensor of the model
   Vec nis;         ///< normalised innovation squared per sample (EKF)
   std::vector<std::string> use;
-  std::vector<double> sigma;  ///< σ of each used sensor
+  std::vector<double> sigma;              ///< σ of each used sensor
   std::vector<std::string> sigma_source;  ///< "data", "data (quantisation q/√12)", "given"
   double process_noise = 0;
   bool process_noise_estimated = false;
-  double process_noise_floor = 0;        ///< from model_error
+  double process_noise_floor = 0;         ///< from model_error
   bool process_noise_from_floor = false;  ///< the floor was above the consistent value
-  double mean_nis = 0;  ///< after the burn-in (EKF)
+  double mean_nis = 0;                    ///< after the burn-in (EKF)
   /// Measured sensors the estimator did not use, and the mean over them of e² / (σ_ŷ² + σ²)
   /// after the burn-in (1 for a consistent estimate; EKF).
   std::vector<std::string> held_out;

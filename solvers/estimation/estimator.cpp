@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "problems/errors.hpp"
 #include "problems/text.hpp"
@@ -18,6 +19,29 @@ const char* estimator_method_name(EstimatorMethod m) {
   return m == EstimatorMethod::ekf ? "ekf" : "high_gain";
 }
 
+namespace {
+
+/// X^{1/2} and X^{-1/2} of a symmetric positive semi-definite X (eigenvalues floored).
+std::pair<Mat, Mat> sqrt_and_inverse(const Mat& X) {
+  Eigen::SelfAdjointEigenSolver<Mat> ex(0.5 * (X + X.transpose()));
+  const double top = ex.eigenvalues().cwiseAbs().maxCoeff();
+  const Vec lam = ex.eigenvalues().cwiseMax(1e-300 + 1e-30 * top);
+  const Mat& V = ex.eigenvectors();
+  return {V * lam.cwiseSqrt().asDiagonal() * V.transpose(),
+          V * lam.cwiseSqrt().cwiseInverse().asDiagonal() * V.transpose()};
+}
+
+/// Spectral radius of G in the state normalised by X (EigenSolver does not balance, and the raw
+/// matrix mixes rad, m and their rates over many orders of magnitude); NaN if it fails.
+double normalised_radius(const Mat& G, const Mat& X) {
+  const auto [s, si] = sqrt_and_inverse(X);
+  Eigen::EigenSolver<Mat> eig(si * G * s, false);
+  return eig.info() == Eigen::Success ? eig.eigenvalues().cwiseAbs().maxCoeff()
+                                      : std::numeric_limits<double>::quiet_NaN();
+}
+
+}  // namespace
+
 Mat solve_filter_dare(const Mat& F, const Mat& H, const Mat& Q, const Mat& R,
                       const std::string& what) {
   // Structure-preserving doubling (Chu, Fan, Lin 2005) on the control-form equation
@@ -28,16 +52,23 @@ Mat solve_filter_dare(const Mat& F, const Mat& H, const Mat& Q, const Mat& R,
   Mat G = H.transpose() * R.llt().solve(H);
   Mat X = 0.5 * (Q + Q.transpose());
   bool converged = false;
-  for (int it = 0; it < 80 && !converged; ++it) {
+  for (int it = 0; it < 200 && !converged; ++it) {
     Eigen::PartialPivLU<Mat> lu(I + G * X);
     const Mat WA = lu.solve(A), WG = lu.solve(G);
     Mat Xn = X + A.transpose() * X * WA;
     Mat Gn = G + A * WG * A.transpose();
     A = A * WA;
     if (!Xn.allFinite() || !Gn.allFinite() || !A.allFinite()) break;
-    converged = (Xn - X).norm() <= 1e-13 * Xn.norm();
+    // (A_k = the closed loop to the power 2^k: it vanishes only on the stabilising solution)
+    converged = (Xn - X).norm() <= 1e-13 * Xn.norm() && A.norm() <= 1e-12;
     X = 0.5 * (Xn + Xn.transpose());
     G = 0.5 * (Gn + Gn.transpose());
+  }
+  if (converged) {
+    // the stabilising solution: F (I − K H) inside the unit circle
+    const Mat S = H * X * H.transpose() + R;
+    const Mat K = X * H.transpose() * S.inverse();
+    converged = normalised_radius(F * (Mat::Identity(n, n) - K * H), X) < 1.0;
   }
   if (!converged || !X.allFinite())
     throw InputError(what +
@@ -101,8 +132,7 @@ Estimator::Estimator(std::shared_ptr<const Model> model, const EstimatorConfig& 
   auto mat = [](Mat& m, int r, int c) { m = Mat::Zero(r, c); };
   vec(xp_, N), vec(xc_, N), vec(x0_, N), vec(innov_, m_), vec(sv_, m_);
   vec(zero_, nq_), vec(r0_, nq_), vec(col_, nq_), vec(a_, nq_);
-  vec(k1_, N), vec(k2_, N), vec(k3_, N), vec(k4_, N), vec(xt_, N), vec(yall_, ny_),
-      vec(yuse_, m_);
+  vec(k1_, N), vec(k2_, N), vec(k3_, N), vec(k4_, N), vec(xt_, N), vec(yall_, ny_), vec(yuse_, m_);
   mat(M_, nq_, nq_), mat(Minv_, nq_, nq_), mat(Rq_, nq_, nq_), mat(Rv_, nq_, nq_);
   mat(Yq_, m_, nq_), mat(Yv_, m_, nq_), mat(Ya_, m_, nq_), mat(Hx_, m_, N), mat(Hall_, ny_, N);
   mat(HP_, ny_, N), mat(A_, N, N), mat(G_, N, N), mat(Qs_, N, N), mat(Qc_, N, N), mat(T_, N, N),
@@ -147,11 +177,12 @@ Estimator::Estimator(std::shared_ptr<const Model> model, const EstimatorConfig& 
   const Mat X = solve_filter_dare(F, H0, Qd, R_, what);
   P0_ = cfg_.initial_sigma_scale * cfg_.initial_sigma_scale * X;
   if (cfg_.initial_sigma.size() != 0 && cfg_.initial_sigma.size() != N)
-    throw InputError("estimator: " + std::to_string(cfg_.initial_sigma.size()) +
-                     " initial σ for " + std::to_string(N) + " state entries");
+    throw InputError("estimator: " + std::to_string(cfg_.initial_sigma.size()) + " initial σ for " +
+                     std::to_string(N) + " state entries");
   for (Eigen::Index i = 0; i < cfg_.initial_sigma.size(); ++i) {
     const double s = cfg_.initial_sigma(i);
-    if (!std::isfinite(s) || s < 0) throw InputError("estimator: initial σ " + num_text(s) + ": expected >= 0");
+    if (!std::isfinite(s) || s < 0)
+      throw InputError("estimator: initial σ " + num_text(s) + ": expected >= 0");
     if (s == 0) continue;
     P0_.row(i).setZero();
     P0_.col(i).setZero();
@@ -164,15 +195,11 @@ Estimator::Estimator(std::shared_ptr<const Model> model, const EstimatorConfig& 
     const double grow = std::exp(cfg_.decay_rate * h);
     const Mat Xh = solve_filter_dare(F * grow, H0, Qd, R_, what + " (high-gain design)");
     const Mat Sh = H0 * Xh * H0.transpose() + R_;
-    Kfix_ = (Sh.llt().solve(H0 * Xh)).transpose();
+    Kfix_ = (Sh.partialPivLu().solve(H0 * Xh)).transpose();
     const Mat Gx = F * (Mat::Identity(N, N) - Kfix_ * H0);
-    rho_ = Gx.eigenvalues().cwiseAbs().maxCoeff();
     // in the normalised state z = X^{-1/2} e
-    Eigen::SelfAdjointEigenSolver<Mat> ex(0.5 * (X + X.transpose()));
-    const Vec lam = ex.eigenvalues().cwiseMax(1e-300 * ex.eigenvalues().cwiseAbs().maxCoeff());
-    const Mat Xh12 = ex.eigenvectors() * lam.cwiseSqrt().asDiagonal() * ex.eigenvectors().transpose();
-    const Mat Xmh12 = ex.eigenvectors() * lam.cwiseSqrt().cwiseInverse().asDiagonal() *
-                      ex.eigenvectors().transpose();
+    rho_ = normalised_radius(Gx, X);
+    const auto [Xh12, Xmh12] = sqrt_and_inverse(X);
     const Mat Gc = Xmh12 * Gx * Xh12;
     // Lyapunov: Gcᵀ X_L Gc − X_L = −I by Smith's doubling; then V = eᵀ X_L e decreases under a
     // per-step perturbation ‖Δ‖ ≤ g ‖e‖ while g² p + 2 g c < 1 (p = ‖X_L‖, c = ‖X_L Gc‖).

@@ -46,14 +46,14 @@ const char* estimator_method_name(EstimatorMethod m);
 
 struct EstimatorConfig {
   EstimatorMethod method = EstimatorMethod::ekf;
-  std::vector<int> use;                ///< measured sensors (model indices)
-  std::vector<double> sigma;           ///< their noise σ (same order), each > 0
-  double rate_hz = 1000;               ///< sample rate of u and y
-  int substeps = 0;                    ///< RK4 steps per period; 0: from the fastest mode
-  double process_noise = 1e-6;         ///< γ [W]: generalised-force noise covariance γ M per second
-  double decay_rate = 20;              ///< high_gain: α [1/s]
-  Vec q0, v0;                          ///< initial estimate (empty: the model's initial state)
-  double initial_sigma_scale = 10;     ///< P₀ = scale² × the steady-state covariance at the start
+  std::vector<int> use;             ///< measured sensors (model indices)
+  std::vector<double> sigma;        ///< their noise σ (same order), each > 0
+  double rate_hz = 1000;            ///< sample rate of u and y
+  int substeps = 0;                 ///< RK4 steps per period; 0: from the fastest mode
+  double process_noise = 1e-6;      ///< γ [W]: generalised-force noise covariance γ M per second
+  double decay_rate = 20;           ///< high_gain: α [1/s]
+  Vec q0, v0;                       ///< initial estimate (empty: the model's initial state)
+  double initial_sigma_scale = 10;  ///< P₀ = scale² × the steady-state covariance at the start
   /// σ of the initial estimate per state entry (q then v; size 0 or 2 nq): entries > 0 replace
   /// that row and column of P₀ by σ² on the diagonal (a known initial uncertainty).
   Vec initial_sigma;

@@ -28,7 +28,6 @@ double quantisation_step(const Vec& y) {
   return multiples >= static_cast<long>(0.95 * static_cast<double>(d.size())) ? q : 0.0;
 }
 
-
 double white_noise_sigma(const Vec& y) {
   const Eigen::Index n = y.size();
   if (n < 8) return 0;
