@@ -2,7 +2,7 @@
 # assertions in the test suite). Run with scripts/bench.sh.
 add_executable(flexinv_bench bench_models.cpp)
 target_compile_definitions(flexinv_bench PRIVATE FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(flexinv_bench PRIVATE flexinv_inversion benchmark::benchmark)
+target_link_libraries(flexinv_bench PRIVATE flexinv_inversion flexinv_estimation benchmark::benchmark)
 
 # Service benchmark: spawns real servers (flexinv serve) on loopback domains 120..125.
 add_executable(flexinv_service_bench service_bench.cpp)

@@ -12,6 +12,7 @@
 
 #include "problems/model_io.hpp"
 #include "problems/request.hpp"
+#include "solvers/estimation/estimator.hpp"
 #include "solvers/inversion/invert.hpp"
 #include "solvers/inversion/servo_constraints.hpp"
 #include "solvers/simulation/simulate.hpp"
@@ -159,6 +160,35 @@ void BM_InvertFlexibleJointArm(benchmark::State& st, const std::string& method) 
 
 }  // namespace
 
+/// One estimator step (correct + predict at 1 kHz) measuring `use`, against the plain residual
+/// evaluation of the same model in the same run (`per_residual`). Issue #21: ≤ 20 µs.
+void BM_EstimatorStep(benchmark::State& st, const char* name, EstimatorMethod method,
+                      std::vector<std::string> use) {
+  auto m = model(name);
+  EstimatorConfig c;
+  c.method = method;
+  c.rate_hz = 1000;
+  for (const std::string& s : use) c.use.push_back(m->sensor_index(s));
+  c.sigma.assign(use.size(), 1e-5);
+  Estimator est(m, c);
+  Vec u = Vec::Constant(m->nu(), 0.01), y = Vec::Zero(static_cast<Eigen::Index>(use.size()));
+  const double res_s = residual_seconds(*m, point(*m));  // same-run baseline
+  double t = 0;
+  auto t1 = std::chrono::steady_clock::now();
+  for (auto _ : st) {
+    est.step(t, u.data(), y.data());
+    t += 1e-3;
+    benchmark::DoNotOptimize(est.x().data());
+  }
+  const double step_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count() /
+      static_cast<double>(st.iterations());
+  st.counters["nq"] = m->nq();
+  st.counters["substeps"] = est.substeps();
+  st.counters["step_us"] = step_s * 1e6;
+  st.counters["per_residual"] = step_s / res_s;
+}
+
 BENCHMARK_CAPTURE(BM_Residual, temsrad_3modes, "temsrad_arm");
 BENCHMARK_CAPTURE(BM_Residual, osu_4modes, "osu_arm");
 BENCHMARK_CAPTURE(BM_Residual, spong_2link, "spong_2link");
@@ -177,6 +207,21 @@ BENCHMARK_CAPTURE(BM_ResidualJacobian, lambda_model1, "lambda_model1");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, lambda_model2, "lambda_model2");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, sawyer_3dof_elastic, "sawyer_3dof_elastic");
 BENCHMARK_CAPTURE(BM_ResidualJacobian, sawyer_7dof_elastic, "sawyer_7dof_elastic");
+BENCHMARK_CAPTURE(BM_EstimatorStep, ekf_osu_link_4modes, "osu_arm", EstimatorMethod::ekf,
+                  {"theta_hub", "eps_base"})
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_EstimatorStep, high_gain_osu_link_4modes, "osu_arm",
+                  EstimatorMethod::high_gain, {"theta_hub", "eps_base"})
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_EstimatorStep, ekf_spong_2link, "spong_2link", EstimatorMethod::ekf,
+                  {"motor1", "motor2"})
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_EstimatorStep, high_gain_spong_2link, "spong_2link",
+                  EstimatorMethod::high_gain, {"motor1", "motor2"})
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_EstimatorStep, ekf_lambda_model2, "lambda_model2", EstimatorMethod::ekf,
+                  {"drive1", "drive2", "drive1_velocity", "drive2_velocity", "strain_below"})
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_ServoResidual);
 BENCHMARK(BM_SimulateSingleLink)->Unit(benchmark::kMillisecond)->Iterations(3);
 BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, rigid, "rigid")
