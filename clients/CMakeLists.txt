@@ -7,7 +7,8 @@ target_link_libraries(flexinv PRIVATE flexinv_inversion flexinv_identification f
 
 # Example real-time client: subscribes to a trajectory and plays it with PD feedback.
 add_executable(flexinv-controller controller_main.cpp)
-target_link_libraries(flexinv-controller PRIVATE flexinv_service CLI11::CLI11 flexinv_warnings)
+target_link_libraries(flexinv-controller PRIVATE flexinv_service flexinv_estimation CLI11::CLI11
+                      flexinv_warnings)
 
 # The HTML report of validate/diagnose: template + uPlot (pinned npm package, fetched into the
 # build tree) embedded as string constants at build time (clients/report/README.md).

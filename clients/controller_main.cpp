@@ -12,6 +12,13 @@
 // starts; a counting operator new proves it (`allocations_in_loop` must be 0). It reports the
 // tracking error of every sensor the trajectory carries and the loop-timing jitter.
 //
+// With --observer ekf|high_gain (solvers/estimation/estimator.hpp) it also estimates the state
+// from the plant's --use sensors (plus simulated --sensor-noise) in the same loop, after the
+// input of the tick is known, allocation-free like the rest of the loop; every
+// 1/--estimate-rate the estimate (coordinates, velocities, every sensor of --model, ±σ for the
+// EKF) is copied into a preallocated ring that another thread publishes on flexinv/estimate
+// (keyed by the trajectory id), and compared with the plant's sensors for the report.
+//
 // It plays only what is sane. Before the first tick (a refusal is exit code 3, with its reason):
 // the trajectory's model hash equals that of --model; every value is finite; time increases at
 // one uniform rate (--expect-rate if given); the duration is within --max-duration; inputs and
@@ -32,6 +39,7 @@
 #include <limits>
 #include <new>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <thread>
 
 #include "flexinv.h"
@@ -42,6 +50,7 @@
 #include "problems/yaml_field.hpp"
 #include "service/bus.hpp"
 #include "service/codec.hpp"
+#include "solvers/estimation/estimator.hpp"
 
 // --- allocation counter ----------------------------------------------------------------------
 // The replaced global operators pair malloc with free; GCC's -Wmismatched-new-delete cannot see
@@ -80,6 +89,11 @@ struct Args {
   double max_input_rate = std::numeric_limits<double>::infinity();
   double max_residual = 0.05;      ///< equations of motion along the trajectory, relative
   double max_tracking_error = -1;  ///< divergence guard; < 0: 0.2 × the reference's range + 0.01
+  // the observer (none unless --observer)
+  std::string observer;
+  std::vector<std::string> use, sensor_noise, sigma;  ///< sensor_noise / sigma: name=value
+  double estimate_rate = 100, process_noise = 1e-8, decay_rate = 20;
+  unsigned noise_seed = 1;
 };
 
 // A refusal of the trajectory before the first tick: exit code 3, the reason on stderr.
@@ -257,6 +271,42 @@ void check_equations(const Args& a, const Table2D& tr, const Model& m, const std
                   "): scaled inputs, or computed for another model?");
 }
 
+/// "name=value" with a finite value ≥ 0; InputError naming the option otherwise.
+std::pair<std::string, double> name_value(const std::string& item, const std::string& option) {
+  const size_t eq = item.find('=');
+  double v = std::nan("");
+  if (eq != std::string::npos && eq > 0) {
+    const std::string text = item.substr(eq + 1);
+    char* end = nullptr;
+    v = std::strtod(text.c_str(), &end);
+    if (text.empty() || end != text.c_str() + text.size()) v = std::nan("");
+  }
+  if (!std::isfinite(v) || v < 0)
+    throw InputError(option + " " + item + ": expected name=value with a finite value >= 0");
+  return {item.substr(0, eq), v};
+}
+
+// The observer of the loop: the estimator, the measured sensors of the plant, and the ring of
+// estimates that the publisher thread drains (the loop never writes to DDS itself).
+struct Observer {
+  struct Slot {
+    double t = 0;
+    long tick = 0;
+    Vec x, sigma_x, y, sigma_y;
+  };
+  std::unique_ptr<Estimator> est;
+  std::vector<int> plant_use;                   ///< plant sensor index of each measured sensor
+  std::vector<double> noise;                    ///< simulated noise σ of each
+  std::vector<int> compare_est, compare_plant;  ///< sensors of both models, for the report
+  bool needs_accel = false;
+  Vec y_meas, ys, sy, plant_acc;
+  std::vector<double> err_max, err_sq;
+  long compared = 0, every = 10;
+  std::vector<Slot> ring;
+  std::atomic<long> head{0}, tail{0}, dropped{0};
+  std::vector<double> step_us;
+};
+
 int run(const Args& a) {
   auto model = load_model_file(a.model);
   auto plant_model = a.plant.empty() ? model : load_model_file(a.plant);
@@ -270,6 +320,11 @@ int run(const Args& a) {
   // stopped delivering new ones once a few were on the bus.)
   Bus bus(a.domain, a.profile, "flexinv-controller", a.secure);
   auto* reader = bus.reader(bus.trajectory_topic(), keyed_reader_qos(Durability::transient_local));
+  // (the estimate's writer now, so that subscribers are matched while the trajectory arrives)
+  eprosima::fastdds::dds::DataWriter* estimate_writer =
+      a.observer.empty()
+          ? nullptr
+          : bus.writer(bus.estimate_topic(), writer_qos(false, 64, Durability::volatile_));
   flexinv_msgs::Trajectory msg, sample;
   eprosima::fastdds::dds::SampleInfo info;
   const auto wait_until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
@@ -358,6 +413,70 @@ int run(const Args& a) {
     if (c >= 0) ys.push_back(s), yc.push_back(c);
   }
   std::vector<double> err_max(ys.size(), 0.0), err_sq(ys.size(), 0.0);
+  // the observer, on --model, measuring the plant's --use sensors
+  Observer obs;
+  if (!a.observer.empty()) {
+    EstimatorConfig c;
+    c.method = parse_estimator_method(a.observer, "--observer");
+    c.rate_hz = a.rate;
+    c.process_noise = a.process_noise;
+    c.decay_rate = a.decay_rate;
+    if (a.use.empty()) throw InputError("--observer needs --use: the sensors it measures");
+    std::vector<std::pair<std::string, double>> noise, sigma;
+    for (const std::string& i : a.sensor_noise) noise.push_back(name_value(i, "--sensor-noise"));
+    for (const std::string& i : a.sigma) sigma.push_back(name_value(i, "--sigma"));
+    for (const auto& list : {noise, sigma})
+      for (const auto& [name, v] : list)
+        if (std::find(a.use.begin(), a.use.end(), name) == a.use.end())
+          throw InputError("--sensor-noise/--sigma " + name + ": not one of the --use sensors");
+    for (const std::string& name : a.use) {
+      const int se = model->sensor_index(name), sp = plant_model->sensor_index(name);
+      if (se < 0 || sp < 0)
+        throw InputError("--use " + name + ": " + (se < 0 ? a.model : a.plant) +
+                         " has no sensor '" + name + "'");
+      double sn = 0, sg = 0;
+      for (const auto& [k, v] : noise)
+        if (k == name) sn = v;
+      for (const auto& [k, v] : sigma)
+        if (k == name) sg = v;
+      c.use.push_back(se);
+      c.sigma.push_back(sg > 0 ? sg : sn > 0 ? sn : 1e-6);
+      obs.plant_use.push_back(sp);
+      obs.noise.push_back(sn);
+      obs.needs_accel = obs.needs_accel || plant_model->sensors()[sp].level == Level::acceleration;
+    }
+    // the estimate starts where the trajectory does (the robot is there), in --model's terms
+    c.q0 = Vec::Zero(model->nq());
+    c.v0 = Vec::Zero(model->nq());
+    for (int j = 0; j < model->nq(); ++j) {
+      const int cq0 = find_col(tr, model->coordinates()[j]);
+      const int cv0 = find_col(tr, model->coordinates()[j] + "_dot");
+      if (cq0 >= 0) c.q0[j] = tr.data(0, cq0);
+      if (cv0 >= 0) c.v0[j] = tr.data(0, cv0);
+    }
+    obs.est = std::make_unique<Estimator>(model, c);
+    for (int s = 0; s < model->ny(); ++s) {
+      const int sp = plant_model->sensor_index(model->sensors()[s].name);
+      if (sp >= 0) obs.compare_est.push_back(s), obs.compare_plant.push_back(sp);
+    }
+    obs.err_max.assign(obs.compare_est.size(), 0.0);
+    obs.err_sq.assign(obs.compare_est.size(), 0.0);
+    obs.y_meas = Vec::Zero(static_cast<Eigen::Index>(c.use.size()));
+    obs.ys = Vec::Zero(model->ny());
+    obs.sy = Vec::Zero(model->ny());
+    obs.plant_acc = Vec::Zero(n);
+    if (!(a.estimate_rate > 0 && a.estimate_rate <= a.rate))
+      throw InputError("--estimate-rate " + num_text(a.estimate_rate) +
+                       ": expected a rate > 0 and at most --rate " + num_text(a.rate));
+    obs.every = std::max(1L, std::lround(a.rate / a.estimate_rate));
+    obs.ring.resize(256);
+    for (auto& slot : obs.ring) {
+      slot.x = Vec::Zero(obs.est->n());
+      slot.sigma_x = Vec::Zero(obs.est->n());
+      slot.y = Vec::Zero(model->ny());
+      slot.sigma_y = Vec::Zero(model->ny());
+    }
+  }
   for (int i = 0; i < nu; ++i)
     if (!std::isfinite(kp[i]) || !std::isfinite(kd[i]))
       throw Refused("the gains of input " + model->inputs()[i] + " are not finite (kp " +
@@ -374,10 +493,53 @@ int run(const Args& a) {
   int stop_reason_input = -1;
   double stop_value = 0;
 
+  // The publisher of the estimates: drains the ring the loop fills (allocations happen here).
+  std::atomic<bool> loop_done{false};
+  long published = 0;
+  std::thread publisher;
+  if (obs.est) {
+    publisher = std::thread([&] {
+      flexinv_msgs::Estimate e;
+      e.trajectory_id(a.trajectory_id);
+      e.controller_id(host_process_id());
+      e.method(a.observer);
+      e.coordinate_names(model->coordinates());
+      std::vector<std::string> sn;
+      for (const Sensor& s : model->sensors()) sn.push_back(s.name);
+      e.sensor_names(sn);
+      const bool ekf = a.observer == "ekf";
+      for (;;) {
+        const bool last = loop_done.load(std::memory_order_acquire);
+        const long h = obs.head.load(std::memory_order_acquire);
+        for (long i = obs.tail.load(std::memory_order_relaxed); i < h; ++i) {
+          const Observer::Slot& slot = obs.ring[static_cast<size_t>(i) % obs.ring.size()];
+          e.t(slot.t);
+          e.tick(static_cast<uint64_t>(slot.tick));
+          e.x(std::vector<double>(slot.x.data(), slot.x.data() + slot.x.size()));
+          e.y(std::vector<double>(slot.y.data(), slot.y.data() + slot.y.size()));
+          if (ekf) {
+            e.sigma_x(std::vector<double>(slot.sigma_x.data(),
+                                          slot.sigma_x.data() + slot.sigma_x.size()));
+            e.sigma_y(std::vector<double>(slot.sigma_y.data(),
+                                          slot.sigma_y.data() + slot.sigma_y.size()));
+          }
+          estimate_writer->write(&e);
+          ++published;
+          obs.tail.store(i + 1, std::memory_order_release);
+        }
+        if (last && obs.tail.load() >= obs.head.load()) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      }
+    });
+  }
+  std::mt19937_64 noise_rng(a.noise_seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+
   // 3. The loop: nothing below allocates.
   const double period = 1.0 / a.rate;
   const long ticks = static_cast<long>(std::floor((t1 - t0) / period)) + 1;
   std::vector<double> jitter_us(static_cast<size_t>(ticks), 0.0);
+  if (obs.est) obs.step_us.assign(static_cast<size_t>(ticks), 0.0);
   std::vector<double> ff(nu), ref_q(nu), ref_v(nu);
   long overruns = 0;
   g_allocs = 0;
@@ -418,6 +580,50 @@ int run(const Args& a) {
       err_max[s] = std::max(err_max[s], e);
       err_sq[s] += e * e;
     }
+    if (obs.est) {
+      // the plant's measured sensors at this tick (before its step), with the simulated noise
+      timespec o0, o1;
+      clock_gettime(CLOCK_MONOTONIC, &o0);
+      const double* acc = P.zero.data();
+      if (obs.needs_accel) {
+        P.accel(P.q, P.v, obs.plant_acc);
+        acc = obs.plant_acc.data();
+        plant_model->outputs(P.q.data(), P.v.data(), acc, P.y.data());
+      }
+      for (size_t j = 0; j < obs.plant_use.size(); ++j)
+        obs.y_meas[static_cast<Eigen::Index>(j)] =
+            P.y[obs.plant_use[j]] + (obs.noise[j] > 0 ? obs.noise[j] * normal(noise_rng) : 0.0);
+      obs.est->step(t - t0, P.u.data(), obs.y_meas.data());
+      if (k % obs.every == 0) {
+        obs.est->sensors(t - t0, P.u.data(), obs.ys, obs.sy);
+        if (!obs.needs_accel) {  // the plant's sensors with its accelerations, to compare
+          P.accel(P.q, P.v, obs.plant_acc);
+          plant_model->outputs(P.q.data(), P.v.data(), obs.plant_acc.data(), P.y.data());
+        }
+        for (size_t i = 0; i < obs.compare_est.size(); ++i) {
+          const double e = std::abs(obs.ys[obs.compare_est[i]] - P.y[obs.compare_plant[i]]);
+          obs.err_max[i] = std::max(obs.err_max[i], e);
+          obs.err_sq[i] += e * e;
+        }
+        ++obs.compared;
+        const long h = obs.head.load(std::memory_order_relaxed);
+        if (h - obs.tail.load(std::memory_order_acquire) < static_cast<long>(obs.ring.size())) {
+          Observer::Slot& slot = obs.ring[static_cast<size_t>(h) % obs.ring.size()];
+          slot.t = t;
+          slot.tick = k;
+          slot.x = obs.est->x();
+          slot.sigma_x = obs.est->P().diagonal().cwiseMax(0.0).cwiseSqrt();
+          slot.y = obs.ys;
+          slot.sigma_y = obs.sy;
+          obs.head.store(h + 1, std::memory_order_release);
+        } else {
+          obs.dropped.fetch_add(1, std::memory_order_relaxed);  // the publisher fell behind
+        }
+      }
+      clock_gettime(CLOCK_MONOTONIC, &o1);
+      obs.step_us[static_cast<size_t>(k)] =
+          ((o1.tv_sec - o0.tv_sec) * 1e9 + (o1.tv_nsec - o0.tv_nsec)) / 1e3;
+    }
     for (int sub = 0; sub < a.substeps; ++sub) P.step(period / a.substeps);
     // wait for the next tick
     next.tv_nsec += static_cast<long>(period * 1e9);
@@ -433,6 +639,8 @@ int run(const Args& a) {
         ((now.tv_sec - next.tv_sec) * 1e9 + (now.tv_nsec - next.tv_nsec)) / 1e3;
   }
   g_count_allocs = false;
+  loop_done.store(true, std::memory_order_release);
+  if (publisher.joinable()) publisher.join();
   std::string stop_reason;
   if (stopped_at >= 0) {
     const int i = stop_reason_input;
@@ -470,6 +678,27 @@ int run(const Args& a) {
   for (size_t s = 0; s < ys.size(); ++s)
     j["tracking_error"][plant_model->sensors()[ys[s]].name] = {
         {"max", err_max[s]}, {"rms", std::sqrt(err_sq[s] / double(std::max(1L, played)))}};
+  if (obs.est) {
+    std::vector<double> st(obs.step_us.begin(), obs.step_us.begin() + std::max(1L, played));
+    std::sort(st.begin(), st.end());
+    double sm = 0;
+    for (double x : st) sm += x;
+    nlohmann::json o = {{"method", a.observer},
+                        {"use", a.use},
+                        {"substeps", obs.est->substeps()},
+                        {"estimate_rate_hz", a.rate / double(obs.every)},
+                        {"published", published},
+                        {"dropped", obs.dropped.load()},
+                        {"step_us",
+                         {{"mean", sm / double(st.size())},
+                          {"p99", st[static_cast<size_t>(0.99 * double(st.size() - 1))]},
+                          {"max", st.back()}}}};
+    for (size_t i = 0; i < obs.compare_est.size(); ++i)
+      o["estimate_error"][model->sensors()[obs.compare_est[i]].name] = {
+          {"max", obs.err_max[i]},
+          {"rms", std::sqrt(obs.err_sq[i] / double(std::max(1L, obs.compared)))}};
+    j["observer"] = o;
+  }
   if (a.json) {
     std::cout << j.dump(2) << "\n";
   } else {
@@ -480,6 +709,16 @@ int run(const Args& a) {
     for (size_t s = 0; s < ys.size(); ++s)
       std::printf("tracking %-12s max %.3e  rms %.3e\n", plant_model->sensors()[ys[s]].name.c_str(),
                   err_max[s], std::sqrt(err_sq[s] / double(std::max(1L, played))));
+    if (obs.est) {
+      std::printf("observer %s on %s: step mean %.1f us, p99 %.1f us; %ld estimates published\n",
+                  a.observer.c_str(), join(a.use).c_str(),
+                  j["observer"]["step_us"]["mean"].get<double>(),
+                  j["observer"]["step_us"]["p99"].get<double>(), published);
+      for (size_t i = 0; i < obs.compare_est.size(); ++i)
+        std::printf("estimate %-12s max %.3e  rms %.3e\n",
+                    model->sensors()[obs.compare_est[i]].name.c_str(), obs.err_max[i],
+                    std::sqrt(obs.err_sq[i] / double(std::max(1L, obs.compared))));
+    }
   }
   if (stopped_at >= 0) {
     std::cerr << "stopped: " << stop_reason << "\n";
@@ -537,6 +776,30 @@ int main(int argc, char** argv) {
   app.add_option("--max-tracking-error", a.max_tracking_error,
                  "divergence guard on the collocated coordinates (default: 0.2 x range + 0.01)")
       ->check(CLI::PositiveNumber);
+  app.add_option("--observer", a.observer,
+                 "estimate the state in the loop: ekf | high_gain (docs/estimate.md)")
+      ->check(CLI::IsMember({"ekf", "high_gain"}));
+  app.add_option("--use", a.use, "the plant's sensors the observer measures (comma-separated)")
+      ->delimiter(',');
+  app.add_option("--sensor-noise", a.sensor_noise,
+                 "white noise added to a measured sensor of the plant, name=σ")
+      ->delimiter(',');
+  app.add_option("--sigma", a.sigma,
+                 "the observer's measurement σ of a sensor, name=σ (default: its --sensor-noise, "
+                 "else 1e-6)")
+      ->delimiter(',');
+  app.add_option("--process-noise", a.process_noise, "the observer's process noise γ [W]")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--decay-rate", a.decay_rate, "high_gain: prescribed error decay rate α [1/s]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--estimate-rate", a.estimate_rate,
+                 "publish the estimate on flexinv/estimate at this rate [Hz]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--noise-seed", a.noise_seed, "seed of the simulated sensor noise")
+      ->capture_default_str();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -118,6 +118,7 @@ Bus::Bus(int domain, const std::string& profile_xml, const std::string& name,
   reg(new flexinv_msgs::CancelPubSubType());
   reg(new flexinv_msgs::ServerStatusPubSubType());
   reg(new flexinv_msgs::TrajectoryPubSubType());
+  reg(new flexinv_msgs::EstimatePubSubType());
   auto topic = [&](const char* n, const char* type) {
     Topic* t = participant_->create_topic(n, type, TOPIC_QOS_DEFAULT);
     if (!t) throw std::runtime_error(std::string("cannot create topic ") + n);
@@ -129,6 +130,7 @@ Bus::Bus(int domain, const std::string& profile_xml, const std::string& name,
   cancel_ = topic(kCancelTopic, "flexinv_msgs::Cancel");
   status_ = topic(kStatusTopic, "flexinv_msgs::ServerStatus");
   trajectory_ = topic(kTrajectoryTopic, "flexinv_msgs::Trajectory");
+  estimate_ = topic(kEstimateTopic, "flexinv_msgs::Estimate");
   pub_ = participant_->create_publisher(PUBLISHER_QOS_DEFAULT);
   sub_ = participant_->create_subscriber(SUBSCRIBER_QOS_DEFAULT);
   if (!pub_ || !sub_) throw std::runtime_error("cannot create the DDS publisher/subscriber");

@@ -10,6 +10,9 @@
 //                                                         server at once
 //   flexinv/trajectory  Trajectory    server → all       RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1
 //                                                         per trajectory id (keyed)
+//   flexinv/estimate    Estimate      controller → all   RELIABLE, volatile, KEEP_LAST 64 per
+//                                                         trajectory id (keyed): an observer's
+//                                                         state estimate
 //
 // The participant uses the loopback-only profile (service/dds_profile.hpp) unless an XML profile
 // file is given; large samples use dynamically sized history payloads.
@@ -38,6 +41,7 @@ inline constexpr const char* kProgressTopic = "flexinv/progress";
 inline constexpr const char* kCancelTopic = "flexinv/cancel";
 inline constexpr const char* kStatusTopic = "flexinv/status";
 inline constexpr const char* kTrajectoryTopic = "flexinv/trajectory";
+inline constexpr const char* kEstimateTopic = "flexinv/estimate";
 
 enum class Durability { volatile_, transient_local };
 
@@ -65,6 +69,7 @@ class Bus {
   dds::Topic* cancel_topic() const { return cancel_; }
   dds::Topic* status_topic() const { return status_; }
   dds::Topic* trajectory_topic() const { return trajectory_; }
+  dds::Topic* estimate_topic() const { return estimate_; }
   /// Text form of this participant's GUID prefix (the key of matching checks).
   std::string guid_prefix() const;
 
@@ -78,7 +83,7 @@ class Bus {
   dds::Publisher* pub_ = nullptr;
   dds::Subscriber* sub_ = nullptr;
   dds::Topic *request_ = nullptr, *reply_ = nullptr, *progress_ = nullptr, *cancel_ = nullptr,
-             *status_ = nullptr, *trajectory_ = nullptr;
+             *status_ = nullptr, *trajectory_ = nullptr, *estimate_ = nullptr;
 };
 
 /// "<hostname>-<pid>": the default id of servers and (with a counter) of clients.

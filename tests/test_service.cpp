@@ -10,10 +10,12 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "flexinv.h"
 #include "problems/errors.hpp"
 #include "problems/request.hpp"
 #include "problems/signal.hpp"
 #include "process.hpp"
+#include "service/bus.hpp"
 #include "service/client.hpp"
 #include "service/codec.hpp"
 #include "service/export.hpp"
@@ -197,6 +199,69 @@ TEST(Service, LateControllerReceivesThePublishedTrajectoryAndPlaysIt) {
                tmp("late", "none.log"));
   EXPECT_EQ(none.wait(30), 1);
   EXPECT_NE(none.output().find("no trajectory 'nope' on domain 102"), std::string::npos);
+}
+
+// #21 online: the controller runs an observer in its loop (allocation-free, still counted),
+// publishes the estimate on flexinv/estimate keyed by the trajectory id, and every published
+// estimate reaches a subscriber with names, values and (EKF) ±σ; the estimated tip deflection,
+// which the controller does not measure, follows the plant's within a few % of its swing. The
+// loop's jitter with and without the observer is in the report (bench: not asserted).
+TEST(Service, ControllerObserverPublishesItsEstimateOnTheBus) {
+  const int dom = 137;
+  Process srv = server(dom, tmp("observer", "server.log"));
+  Process r = run({"request", ex("requests/temsrad_rigid.yaml"), "--domain", std::to_string(dom),
+                   "--trajectory-id", "temsrad-observed", "--quiet"},
+                  tmp("observer", "r.log"));
+  ASSERT_EQ(r.wait(60), 0) << r.output();
+  Bus bus(dom, "", "estimate-subscriber");
+  auto* reader = bus.reader(bus.estimate_topic(), reader_qos(true, 0, Durability::volatile_));
+  for (const std::string method : {"ekf", "high_gain"}) {
+    Process ctl({kController, "--domain", std::to_string(dom), "--trajectory", "temsrad-observed",
+                 "--model", ex("models/temsrad_arm.yaml"), "--rate", "1000", "--observer", method,
+                 "--use", "theta_hub,eps_base", "--sensor-noise", "theta_hub=1e-5,eps_base=2e-7",
+                 "--estimate-rate", "100", "--json"},
+                tmp("observer", method + ".log"));
+    ASSERT_EQ(ctl.wait(60), 0) << ctl.output();
+    auto j = nlohmann::json::parse(ctl.output().substr(ctl.output().find('{')));
+    EXPECT_EQ(j["allocations_in_loop"].get<long>(), 0);
+    const auto& o = j["observer"];
+    EXPECT_EQ(o["published"].get<long>(), 201);  // 2 s at 100 Hz, from tick 0
+    EXPECT_EQ(o["dropped"].get<long>(), 0);
+    const double swing = j["tracking_error"]["w_tip"]["max"].get<double>();  // rigid ff: rings
+    EXPECT_LT(o["estimate_error"]["w_tip"]["max"].get<double>(), 0.05 * swing) << o.dump();
+    std::printf("%s: step mean %.1f us p99 %.1f us; jitter p99 %.1f us; w_tip error %.2e of %.2e\n",
+                method.c_str(), o["step_us"]["mean"].get<double>(),
+                o["step_us"]["p99"].get<double>(), j["jitter_us"]["p99"].get<double>(),
+                o["estimate_error"]["w_tip"]["max"].get<double>(), swing);
+    // every published estimate, in order, on the bus
+    flexinv_msgs::Estimate e;
+    eprosima::fastdds::dds::SampleInfo info;
+    long got = 0, last_tick = -1;
+    bool ordered = true;
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    while (got < 201 && std::chrono::steady_clock::now() < until) {
+      reader->wait_for_unread_message(eprosima::fastrtps::Duration_t(0.2));
+      while (reader->take_next_sample(&e, &info) == ReturnCode_t::RETCODE_OK) {
+        if (!info.valid_data || e.trajectory_id() != "temsrad-observed") continue;
+        ++got;
+        ordered = ordered && static_cast<long>(e.tick()) > last_tick;
+        last_tick = static_cast<long>(e.tick());
+        EXPECT_EQ(e.method(), method);
+        EXPECT_EQ(e.coordinate_names().size() * 2, e.x().size());
+        EXPECT_EQ(e.sensor_names().size(), e.y().size());
+        EXPECT_EQ(e.sigma_y().size(), method == "ekf" ? e.y().size() : 0u);
+      }
+    }
+    EXPECT_EQ(got, 201) << method;
+    EXPECT_TRUE(ordered);
+    EXPECT_EQ(last_tick, 2000);
+  }
+  // bad observer options: exit code 2 and the reason
+  Process bad({kController, "--domain", std::to_string(dom), "--trajectory", "temsrad-observed",
+               "--model", ex("models/temsrad_arm.yaml"), "--observer", "ekf", "--use", "elbow"},
+              tmp("observer", "bad.log"));
+  EXPECT_EQ(bad.wait(60), 2);
+  EXPECT_NE(bad.output().find("has no sensor 'elbow'"), std::string::npos) << bad.output();
 }
 
 TEST(Service, EightMegabyteTrajectoryArrivesIntactWithProgress) {
