@@ -30,6 +30,12 @@ target_link_libraries(flexinv_estimate_tests PRIVATE flexinv_estimation flexinv_
 add_dependencies(flexinv_estimate_tests flexinv)
 gtest_discover_tests(flexinv_estimate_tests DISCOVERY_TIMEOUT 60
                      PROPERTIES TIMEOUT 600 LABELS estimate)
+# The estimate's HTML report in a real browser (#21).
+add_test(NAME Report.EstimatePageShowsMeasuredEstimatedAndModelSignals
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/report_estimate.sh $<TARGET_FILE:flexinv>
+                 ${CMAKE_BINARY_DIR}/report_estimate_test)
+set_tests_properties(Report.EstimatePageShowsMeasuredEstimatedAndModelSignals
+                     PROPERTIES TIMEOUT 300 LABELS estimate)
 # The HTML report in a real browser (Debian chromium, headless).
 add_test(NAME Report.DiagnoseAndValidatePagesLoadInChromiumWithEveryChart
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/report_diagnose.sh $<TARGET_FILE:flexinv>
