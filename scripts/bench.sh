@@ -8,3 +8,4 @@ build/bench/flexinv_bench --benchmark_counters_tabular=true "$@"
 build/bench/flexinv_service_bench build/clients/flexinv
 build/bench/flexinv_bvp_bench bench
 bash bench/diagnose_bench.sh build/clients/flexinv
+bash bench/observer_bench.sh build

@@ -325,10 +325,15 @@ TEST(Estimate, LambdaEstimationTwoBeatsEstimationOne) {
       const int ex = model->sensor_index("ee_x"), ey = model->sensor_index("ee_y");
       const int tx = m2->sensor_index("ee_x"), ty = m2->sensor_index("ee_y");
       double loop = 0;
+      long inside = 0, counted = 0;
       for (Eigen::Index k = 0; k < r.t.size(); ++k) {
-        if (r.t(k) >= 0.1)
+        if (r.t(k) >= 0.1) {
           err[which] = std::max(err[which],
                                 std::hypot(r.y(k, ex) - sim.y(k, tx), r.y(k, ey) - sim.y(k, ty)));
+          inside += std::abs(r.y(k, ex) - sim.y(k, tx)) <= 3 * r.sigma_y(k, ex);
+          inside += std::abs(r.y(k, ey) - sim.y(k, ty)) <= 3 * r.sigma_y(k, ey);
+          counted += 2;
+        }
         const Vec x = r.x.row(k).transpose();
         const auto cv = model->constraint_violation(x.head(model->nq()), x.tail(model->nq()));
         loop = std::max({loop, cv[0], cv[1]});
@@ -337,6 +342,12 @@ TEST(Estimate, LambdaEstimationTwoBeatsEstimationOne) {
           "%-9s estimation-%d (on %s): end-effector error max %.3f mm, loops closed to %.1e\n",
           estimator_method_name(method), which + 1, model->name().c_str(), 1e3 * err[which], loop);
       EXPECT_LE(loop, 1e-10);
+      if (method == EstimatorMethod::ekf) {
+        std::printf("          end-effector inside its 3σ band %.2f %% of the time\n",
+                    100.0 * double(inside) / double(counted));
+        // estimation-2 runs on the plant's own model: its band must hold
+        if (which == 1) EXPECT_GE(double(inside) / double(counted), 0.99);
+      }
     }
     EXPECT_LE(err[1], 1e-3);
     EXPECT_LE(2 * err[1], err[0]) << "estimation-2 " << err[1] << " m vs estimation-1 " << err[0];

@@ -216,6 +216,7 @@ EstimateResult estimate(std::shared_ptr<const Model> model, const Measurement& d
     throw InputError("estimate: the " + res.method + " estimate of " + md.name() + " on " +
                      data.origin + " is not finite (the estimator diverged)");
   res.t = data.t;
+  res.u = data.u;
   res.x = std::move(r.x);
   res.sigma_x = std::move(r.sigma_x);
   res.y = std::move(r.y);
@@ -230,9 +231,11 @@ EstimateResult estimate(std::shared_ptr<const Model> model, const Measurement& d
 
 std::vector<std::string> estimate_columns(const Model& model, const EstimateResult& r) {
   std::vector<std::string> cols{"t"}, state;
+  for (const std::string& u : model.inputs()) cols.push_back(u);
   for (const std::string& c : model.coordinates()) state.push_back(c);
   for (const std::string& c : model.coordinates()) state.push_back(c + "_dot");
-  const std::set<std::string> taken(state.begin(), state.end());
+  std::set<std::string> taken(state.begin(), state.end());
+  taken.insert(model.inputs().begin(), model.inputs().end());
   std::vector<std::string> sensors;
   for (const Sensor& s : model.sensors())
     sensors.push_back(taken.count(s.name) || s.name == "t" || s.name == "nis" ? "sensor_" + s.name
@@ -249,14 +252,15 @@ std::vector<std::string> estimate_columns(const Model& model, const EstimateResu
 
 void write_estimate_csv(const std::string& path, const Model& model, const EstimateResult& r) {
   const std::vector<std::string> cols = estimate_columns(model, r);
-  const Eigen::Index n = r.t.size(), N = r.x.cols(), ny = r.y.cols();
+  const Eigen::Index n = r.t.size(), N = r.x.cols(), ny = r.y.cols(), nu = r.u.cols();
   Mat out(n, static_cast<Eigen::Index>(cols.size()));
   out.col(0) = r.t;
-  out.middleCols(1, N) = r.x;
-  out.middleCols(1 + N, ny) = r.y;
+  out.middleCols(1, nu) = r.u;
+  out.middleCols(1 + nu, N) = r.x;
+  out.middleCols(1 + nu + N, ny) = r.y;
   if (r.method == "ekf") {
-    out.middleCols(1 + N + ny, N) = r.sigma_x;
-    out.middleCols(1 + 2 * N + ny, ny) = r.sigma_y;
+    out.middleCols(1 + nu + N + ny, N) = r.sigma_x;
+    out.middleCols(1 + nu + 2 * N + ny, ny) = r.sigma_y;
     out.col(out.cols() - 1) = r.nis;
   }
   write_csv(path, cols, out);

@@ -44,6 +44,7 @@ struct EstimateOptions {
 struct EstimateResult {
   std::string method;
   Vec t;
+  Mat u;           ///< samples × nu: the inputs the estimator was given
   Mat x, sigma_x;  ///< samples × 2 nq: q then v (σ zero for high_gain)
   Mat y, sigma_y;  ///< samples × ny: every sensor of the model
   Vec nis;         ///< normalised innovation squared per sample (EKF)
@@ -70,9 +71,10 @@ struct EstimateResult {
 EstimateResult estimate(std::shared_ptr<const Model> model, const Measurement& data,
                         const EstimateOptions& opt);
 
-/// Column names of write_estimate_csv: t, each coordinate c and c_dot (as in trajectories),
-/// every sensor by name (sensor_<name> if it collides with a coordinate column), then for the
-/// EKF sigma_<column> for each of those, and nis.
+/// Column names of write_estimate_csv: t, the inputs, each coordinate c and c_dot (as in
+/// trajectories), every sensor by name (sensor_<name> if it collides with an input or coordinate
+/// column), then for the EKF sigma_<column> for each coordinate, velocity and sensor, and nis.
+/// With its inputs and sensors by name, the file is itself a data file (validate reads it).
 std::vector<std::string> estimate_columns(const Model& model, const EstimateResult& r);
 void write_estimate_csv(const std::string& path, const Model& model, const EstimateResult& r);
 
