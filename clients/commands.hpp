@@ -54,7 +54,7 @@ struct EstimateArgs {
   double process_noise = -1, model_error = 0.01, decay_rate = 20, burn_in = 1.0;
   int substeps = 0;
   double t_from = -1e300, t_to = 1e300;
-  bool json = false;
+  bool json = false, quiet = false;
 };
 
 struct ServeArgs {

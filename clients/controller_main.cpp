@@ -446,8 +446,8 @@ int run(const Args& a) {
       obs.needs_accel = obs.needs_accel || plant_model->sensors()[sp].level == Level::acceleration;
     }
     // the estimate starts where the trajectory does (the robot is there), in --model's terms
-    c.q0 = Vec::Zero(model->nq());
-    c.v0 = Vec::Zero(model->nq());
+    c.q0 = model->initial_q();
+    c.v0 = model->initial_v();
     for (int j = 0; j < model->nq(); ++j) {
       const int cq0 = find_col(tr, model->coordinates()[j]);
       const int cv0 = find_col(tr, model->coordinates()[j] + "_dot");
@@ -497,6 +497,15 @@ int run(const Args& a) {
   std::atomic<bool> loop_done{false};
   long published = 0;
   std::thread publisher;
+  // (joined however the loop ends: an exception must not destroy a joinable thread)
+  struct JoinAtExit {
+    std::atomic<bool>& done;
+    std::thread& thread;
+    ~JoinAtExit() {
+      done.store(true, std::memory_order_release);
+      if (thread.joinable()) thread.join();
+    }
+  } join_at_exit{loop_done, publisher};
   if (obs.est) {
     publisher = std::thread([&] {
       flexinv_msgs::Estimate e;
@@ -581,9 +590,14 @@ int run(const Args& a) {
       err_sq[s] += e * e;
     }
     if (obs.est) {
-      // the plant's measured sensors at this tick (before its step), with the simulated noise
+      // the plant's measured sensors at this tick (before its step), with the simulated noise;
+      // the observer's own time (step, sensors, the copy into the ring) is what step_us counts
       timespec o0, o1;
-      clock_gettime(CLOCK_MONOTONIC, &o0);
+      double spent_ns = 0;
+      auto lap = [&] {
+        clock_gettime(CLOCK_MONOTONIC, &o1);
+        spent_ns += double(o1.tv_sec - o0.tv_sec) * 1e9 + double(o1.tv_nsec - o0.tv_nsec);
+      };
       const double* acc = P.zero.data();
       if (obs.needs_accel) {
         P.accel(P.q, P.v, obs.plant_acc);
@@ -593,9 +607,13 @@ int run(const Args& a) {
       for (size_t j = 0; j < obs.plant_use.size(); ++j)
         obs.y_meas[static_cast<Eigen::Index>(j)] =
             P.y[obs.plant_use[j]] + (obs.noise[j] > 0 ? obs.noise[j] * normal(noise_rng) : 0.0);
+      clock_gettime(CLOCK_MONOTONIC, &o0);
       obs.est->step(t - t0, P.u.data(), obs.y_meas.data());
+      lap();
       if (k % obs.every == 0) {
+        clock_gettime(CLOCK_MONOTONIC, &o0);
         obs.est->sensors(t - t0, P.u.data(), obs.ys, obs.sy);
+        lap();
         if (!obs.needs_accel) {  // the plant's sensors with its accelerations, to compare
           P.accel(P.q, P.v, obs.plant_acc);
           plant_model->outputs(P.q.data(), P.v.data(), obs.plant_acc.data(), P.y.data());
@@ -606,6 +624,7 @@ int run(const Args& a) {
           obs.err_sq[i] += e * e;
         }
         ++obs.compared;
+        clock_gettime(CLOCK_MONOTONIC, &o0);
         const long h = obs.head.load(std::memory_order_relaxed);
         if (h - obs.tail.load(std::memory_order_acquire) < static_cast<long>(obs.ring.size())) {
           Observer::Slot& slot = obs.ring[static_cast<size_t>(h) % obs.ring.size()];
@@ -619,10 +638,9 @@ int run(const Args& a) {
         } else {
           obs.dropped.fetch_add(1, std::memory_order_relaxed);  // the publisher fell behind
         }
+        lap();
       }
-      clock_gettime(CLOCK_MONOTONIC, &o1);
-      obs.step_us[static_cast<size_t>(k)] =
-          ((o1.tv_sec - o0.tv_sec) * 1e9 + (o1.tv_nsec - o0.tv_nsec)) / 1e3;
+      obs.step_us[static_cast<size_t>(k)] = spent_ns / 1e3;
     }
     for (int sub = 0; sub < a.substeps; ++sub) P.step(period / a.substeps);
     // wait for the next tick
@@ -790,7 +808,7 @@ int main(int argc, char** argv) {
       ->delimiter(',');
   app.add_option("--process-noise", a.process_noise, "the observer's process noise γ [W]")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(CLI::PositiveNumber);
   app.add_option("--decay-rate", a.decay_rate, "high_gain: prescribed error decay rate α [1/s]")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);

@@ -54,7 +54,8 @@ json estimate_summary_json(const Model& model, const EstimateResult& r) {
             {"process_noise_w", r.process_noise},
             {"process_noise_estimated", r.process_noise_estimated},
             {"process_noise_floor_w", r.process_noise_floor},
-            {"process_noise_from_floor", r.process_noise_from_floor}};
+            {"process_noise_from_floor", r.process_noise_from_floor},
+            {"process_noise_bound", r.process_noise_bound}};
   if (r.method == "ekf") {
     j["mean_nis"] = finite_or_null(r.mean_nis);
     j["held_out"] = r.held_out;
@@ -81,6 +82,8 @@ int run_estimate(const EstimateArgs& a) {
     o.decay_rate = a.decay_rate;
     o.substeps = a.substeps;
     o.burn_in = a.burn_in;
+    if (!a.quiet && !a.json)
+      o.progress = [](const std::string& s) { std::fprintf(stderr, "%s\n", s.c_str()); };
     // --initial and --initial-sigma: name=value for a coordinate (q) or its rate (name_dot)
     auto state_values = [&](const std::vector<std::string>& items, const std::string& option,
                             Vec x) {
@@ -127,11 +130,15 @@ int run_estimate(const EstimateArgs& a) {
     for (size_t i = 0; i < r.use.size(); ++i)
       std::printf("%-16s %12.4g  %-28s %14.4g\n", r.use[i].c_str(), r.sigma[i],
                   r.sigma_source[i].c_str(), r.innovation_rms[i]);
-    std::printf("process noise   %.4g W%s\n", r.process_noise,
-                !r.process_noise_estimated ? " (given)"
-                : r.process_noise_from_floor
-                    ? " (the floor of --model-error: the data are consistent with less)"
-                    : " (from consistency; the --model-error floor is lower)");
+    const char* how =
+        !r.process_noise_estimated ? " (given)"
+        : r.process_noise_from_floor
+            ? " (the floor of --model-error: the data are consistent with less)"
+        : r.process_noise_bound == "upper"
+            ? " (the search's upper bound: NOT consistent — the model misses something large; "
+              "see flexinv diagnose)"
+            : " (from consistency; the --model-error floor is lower)";
+    std::printf("process noise   %.4g W%s\n", r.process_noise, how);
     if (r.method == "ekf")
       std::printf("mean NIS        %.3f (consistent: <= %zu, the number of used sensors)\n",
                   r.mean_nis, r.use.size());

@@ -170,6 +170,7 @@ int main(int argc, char** argv) {
   est->add_option("--report", es.report,
                   "write an HTML report: measured, estimated (±σ) and open-loop model signals");
   est->add_flag("--json", es.json, "print the summary as JSON");
+  est->add_flag("-q,--quiet", es.quiet, "no progress lines on stderr");
 
   ServeArgs sv;
   auto* serve = app.add_subcommand("serve", "serve trajectories over DDS (docs/service.md)");

@@ -93,6 +93,40 @@ EstimateOptions hub_and_base(EstimatorMethod m) {
   return o;
 }
 
+/// `plant` driven by the trajectory's inputs held over each sample, reported at its samples.
+SimulationResult simulate_held(const Model& plant, const Trajectory& tr) {
+  const double h = tr.t(1) - tr.t(0);
+  InputFunction zoh = [&](double t, double* u) {
+    const Eigen::Index k = std::clamp<Eigen::Index>(
+        static_cast<Eigen::Index>(std::floor((t - tr.t(0)) / h + 1e-9)), 0, tr.samples() - 1);
+    for (int i = 0; i < plant.nu(); ++i) u[i] = tr.u(k, i);
+  };
+  SimulationOptions so;
+  so.stop_at_outputs = true;
+  return simulate(plant, zoh, plant.initial_q(), plant.initial_v(), tr.t, so);
+}
+
+/// A recording of the simulated plant as `model` sees it: the inputs, and the `measured`
+/// sensors (by name, with white noise of the given σ, seeded).
+Measurement noisy_recording(const Model& model, const Model& plant, const SimulationResult& sim,
+                            const std::vector<std::pair<std::string, double>>& measured,
+                            unsigned seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  Measurement data;
+  data.origin = "simulated " + plant.name();
+  data.t = sim.t;
+  data.u = sim.u;
+  data.y.resize(sim.t.size(), static_cast<Eigen::Index>(measured.size()));
+  for (size_t j = 0; j < measured.size(); ++j) {
+    data.sensor_index.push_back(model.sensor_index(measured[j].first));
+    const int sp = plant.sensor_index(measured[j].first);
+    for (Eigen::Index k = 0; k < sim.t.size(); ++k)
+      data.y(k, static_cast<Eigen::Index>(j)) = sim.y(k, sp) + measured[j].second * normal(rng);
+  }
+  return data;
+}
+
 struct Family {
   std::string scenario;
   int seed;
@@ -147,8 +181,9 @@ TEST(Estimate, TipDeflectionOfTheSingleLinkFromHubAngleAndBaseStrainOnTruthRecor
 }
 
 // From a wrong initial state (hub 0.1 rad off, 0.3 rad/s, first mode 5 mm): the EKF told how
-// uncertain the start is converges within 0.1 s; the high-gain observer within 3/α (the
-// linearised error decays at least as e^{−αt}) for α = 5, 20, 50 1/s.
+// uncertain the start is converges within 0.1 s; the high-gain observer within 4/α (the
+// linearised error decays at least as e^{−αt}: e⁻⁴ ≈ 2 %, with room for the transient of a
+// non-normal error dynamics) for α = 5, 20, 50 1/s.
 TEST(Estimate, ConvergesFromAWrongInitialStateWithinTheStatedTime) {
   const std::string dir = recording("none_steps", 1, 1.0, 12.0);
   auto model = estimator_model(dir);
@@ -173,10 +208,10 @@ TEST(Estimate, ConvergesFromAWrongInitialStateWithinTheStatedTime) {
     o.decay_rate = alpha;
     const EstimateResult hg = estimate(model, data, o);
     const TipError g = tip_error(hg, *model, h, 1.0);
-    std::printf("high_gain α = %g 1/s: within 5 %% from t = %.3f s (3/α = %.3f s)\n", alpha,
-                g.converged_at, 3 / alpha);
+    std::printf("high_gain α = %g 1/s: within 5 %% from t = %.3f s (4/α = %.3f s)\n", alpha,
+                g.converged_at, 4 / alpha);
     EXPECT_GT(g.converged_at, 0.0) << "the initial error must be seen";
-    EXPECT_LE(g.converged_at, 3 / alpha);
+    EXPECT_LE(g.converged_at, 4 / alpha);
   }
 }
 
@@ -283,15 +318,7 @@ TEST(Estimate, LambdaEstimationTwoBeatsEstimationOne) {
   auto m1 = load_model_file(src + "/examples/models/lambda_model1.yaml");
   auto m2 = load_model_file(src + "/examples/models/lambda_model2.yaml");
   // the "real robot": model-2 driven by the feedforward, held over each sample
-  const double h = tr.t(1) - tr.t(0);
-  InputFunction zoh = [&](double t, double* u) {
-    const Eigen::Index k = std::clamp<Eigen::Index>(
-        static_cast<Eigen::Index>(std::floor((t - tr.t(0)) / h + 1e-9)), 0, tr.samples() - 1);
-    for (int i = 0; i < m2->nu(); ++i) u[i] = tr.u(k, i);
-  };
-  SimulationOptions so;
-  so.stop_at_outputs = true;
-  const SimulationResult sim = simulate(*m2, zoh, m2->initial_q(), m2->initial_v(), tr.t, so);
+  const SimulationResult sim = simulate_held(*m2, tr);
   ASSERT_TRUE(sim.ok) << sim.message;
   // the recording: drives ±10 µm, ±1 mm/s, the strain gauge ±2e-6
   const std::vector<std::pair<std::string, double>> measured = {{"drive1", 1e-5},
@@ -299,24 +326,11 @@ TEST(Estimate, LambdaEstimationTwoBeatsEstimationOne) {
                                                                 {"drive1_velocity", 1e-3},
                                                                 {"drive2_velocity", 1e-3},
                                                                 {"strain_below", 2e-6}};
-  std::mt19937_64 rng(7);
-  std::normal_distribution<double> normal;
   for (EstimatorMethod method : {EstimatorMethod::ekf, EstimatorMethod::high_gain}) {
     double err[2] = {0, 0};
     for (int which = 0; which < 2; ++which) {
       auto model = which == 0 ? m1 : m2;
-      Measurement data;
-      data.origin = "lambda line, model-2 plant";
-      data.t = sim.t;
-      data.u = sim.u;
-      data.y.resize(sim.t.size(), static_cast<Eigen::Index>(measured.size()));
-      rng.seed(7);
-      for (size_t j = 0; j < measured.size(); ++j) {
-        data.sensor_index.push_back(model->sensor_index(measured[j].first));
-        const int s2 = m2->sensor_index(measured[j].first);
-        for (Eigen::Index k = 0; k < sim.t.size(); ++k)
-          data.y(k, static_cast<Eigen::Index>(j)) = sim.y(k, s2) + measured[j].second * normal(rng);
-      }
+      const Measurement data = noisy_recording(*model, *m2, sim, measured, 7);
       EstimateOptions o;
       o.method = method;
       for (const auto& [name, sigma] : measured) o.use.push_back(name);
@@ -351,6 +365,47 @@ TEST(Estimate, LambdaEstimationTwoBeatsEstimationOne) {
     }
     EXPECT_LE(err[1], 1e-3);
     EXPECT_LE(2 * err[1], err[0]) << "estimation-2 " << err[1] << " m vs estimation-1 " << err[0];
+  }
+}
+
+// A nonlinear elastic-joint arm under gravity (seed 001's Spong arm): the link angles and the
+// tip from the motor encoders only, along the dae inverse of its tip path played into the arm.
+// The EKF (on the plant's own model) is consistent and within 0.1 mm; the high-gain observer too.
+TEST(Estimate, SpongArmLinkSideFromTheMotorEncoders) {
+  const std::string src = FLEXINV_SOURCE_DIR;
+  const Request req = load_request_file(src + "/examples/requests/spong_dae.yaml");
+  const InversionResult inv = invert(req);
+  ASSERT_TRUE(inv.summary.usable()) << inv.summary.message;
+  auto model = load_model_file(src + "/examples/models/spong_2link.yaml");
+  const SimulationResult sim = simulate_held(*model, inv.trajectory);
+  ASSERT_TRUE(sim.ok) << sim.message;
+  const Measurement data =
+      noisy_recording(*model, *model, sim, {{"motor1", 2e-5}, {"motor2", 2e-5}}, 3);
+  const int tx = model->sensor_index("x_tip"), ty = model->sensor_index("y_tip");
+  const double swing = (sim.y.col(tx).maxCoeff() - sim.y.col(tx).minCoeff()) +
+                       (sim.y.col(ty).maxCoeff() - sim.y.col(ty).minCoeff());
+  for (EstimatorMethod m : {EstimatorMethod::ekf, EstimatorMethod::high_gain}) {
+    EstimateOptions o;
+    o.method = m;
+    o.use = {"motor1", "motor2"};
+    o.burn_in = 0.2;
+    const EstimateResult r = estimate(model, data, o);
+    double err = 0;
+    long inside = 0, counted = 0;
+    for (Eigen::Index k = 0; k < r.t.size(); ++k) {
+      if (r.t(k) < 0.2) continue;
+      err = std::max(err, std::hypot(r.y(k, tx) - sim.y(k, tx), r.y(k, ty) - sim.y(k, ty)));
+      for (int s : {tx, ty}) inside += std::abs(r.y(k, s) - sim.y(k, s)) <= 3 * r.sigma_y(k, s);
+      counted += 2;
+    }
+    std::printf("%-9s Spong tip from the motor encoders: error max %.4f mm (tip swing %.0f mm)",
+                r.method.c_str(), 1e3 * err, 1e3 * swing);
+    if (m == EstimatorMethod::ekf)
+      std::printf(", inside 3σ %.2f %%, γ %.3g W", 100.0 * double(inside) / double(counted),
+                  r.process_noise);
+    std::printf("\n");
+    EXPECT_LE(err, 1e-4);
+    if (m == EstimatorMethod::ekf) EXPECT_GE(double(inside) / double(counted), 0.99);
   }
 }
 

@@ -79,7 +79,8 @@ Run run(std::shared_ptr<const Model> model, const Measurement& data, const Estim
     }
     if (full) {
       r.x.row(k) = est.x().transpose();
-      r.sigma_x.row(k) = est.P().diagonal().cwiseMax(0.0).cwiseSqrt().transpose();
+      if (cfg.method == EstimatorMethod::ekf)
+        r.sigma_x.row(k) = est.P().diagonal().cwiseMax(0.0).cwiseSqrt().transpose();
       r.y.row(k) = ys.transpose();
       r.sigma_y.row(k) = sy.transpose();
     }
@@ -168,6 +169,13 @@ EstimateResult estimate(std::shared_ptr<const Model> model, const Measurement& d
   }
   // process noise: given, or by innovation consistency (EKF's mean NIS = number of sensors)
   const double m = static_cast<double>(opt.use.size());
+  if (!(data.t(data.t.size() - 1) - data.t(0) > opt.burn_in))
+    throw InputError("estimate: --burn-in " + num_text(opt.burn_in) + " s leaves no sample of " +
+                     data.origin + " (" + num_text(data.t(data.t.size() - 1) - data.t(0)) +
+                     " s long) for the consistency statistics");
+  if (!(opt.model_error >= 0 && std::isfinite(opt.model_error)))
+    throw InputError("estimate: --model-error " + num_text(opt.model_error) +
+                     ": expected a finite relative error >= 0");
   if (opt.process_noise >= 0) {
     cfg.process_noise = opt.process_noise;
   } else {
@@ -176,7 +184,17 @@ EstimateResult estimate(std::shared_ptr<const Model> model, const Measurement& d
     probe.method = EstimatorMethod::ekf;
     auto excess = [&](double log_gamma) {
       probe.process_noise = std::pow(10.0, log_gamma);
-      const Run r = run(model, data, probe, columns, held, opt.burn_in, false, nullptr);
+      Run r;
+      try {
+        r = run(model, data, probe, columns, held, opt.burn_in, false, nullptr);
+      } catch (const InputError&) {
+        r.finite = false;  // no filter at this γ (a nearly singular design): too little noise
+      }
+      if (opt.progress)
+        opt.progress("estimate: process noise " + num_text(probe.process_noise) + " W: " +
+                     (r.finite ? "mean NIS " + num_text(r.mean_nis) +
+                                     (held.empty() ? "" : ", held out " + num_text(r.held_ratio))
+                               : std::string("the filter diverged")));
       // consistent on the innovations and on the held-out sensors
       return r.finite ? std::log(std::max(r.mean_nis / m, held.empty() ? 0.0 : r.held_ratio))
                       : 1e300;  // diverged: far too little noise
@@ -184,27 +202,32 @@ EstimateResult estimate(std::shared_ptr<const Model> model, const Measurement& d
     double lo = -16, hi = 4;
     if (excess(hi) > 0) {
       lo = hi;  // even 1e4 W leaves the innovations too large: take the largest
+      res.process_noise_bound = "upper";
     } else if (excess(lo) < 0) {
       hi = lo;  // the model needs no process noise at all: take the smallest
+      res.process_noise_bound = "lower";
     } else {
       for (int it = 0; it < 14; ++it) {
         const double mid = 0.5 * (lo + hi);
         (excess(mid) > 0 ? lo : hi) = mid;
       }
     }
-    cfg.process_noise = std::pow(10.0, 0.5 * (lo + hi));
-    // No model is exact, whatever the data can show: at least the noise of a force error of
-    // model_error × each input's RMS, γ = (ε u_rms)² / (rate · bᵀ M b) (b the input's column).
+    cfg.process_noise = std::pow(10.0, hi);  // the consistent end of the bracket
+    // No model is exact, whatever the data can show: at least the noise of a white force error
+    // of model_error × each input's RMS along its column b: the smallest γ with γ M ⪰
+    // (ε u_rms)² b bᵀ / rate, i.e. (ε u_rms)² bᵀ M⁻¹ b / rate (invariant to the input's scale).
     const Vec q0 = opt.q0.size() ? opt.q0 : md.initial_q();
     const Vec z = Vec::Zero(md.nq()), uz = Vec::Zero(md.nu());
     Mat Ru;
     md.residual_jacobians(0.0, q0, z, z, uz, nullptr, nullptr, nullptr, &Ru);
-    const Mat M = md.mass_matrix(q0);
+    const Eigen::LDLT<Mat> M(md.mass_matrix(q0));
     double floor = 0;
     for (int i = 0; i < md.nu(); ++i) {
       const double u_rms = std::sqrt(data.u.col(i).squaredNorm() / double(data.u.rows()));
-      const double bMb = Ru.col(i).dot(M * Ru.col(i));
-      if (bMb > 0) floor += std::pow(opt.model_error * u_rms, 2) / (data.rate_hz() * bMb);
+      const Vec b = Ru.col(i);
+      const double bMb = b.dot(M.solve(b));
+      if (bMb > 0 && std::isfinite(bMb))
+        floor += std::pow(opt.model_error * u_rms, 2) * bMb / data.rate_hz();
     }
     res.process_noise_floor = floor;
     if (floor > cfg.process_noise) cfg.process_noise = floor, res.process_noise_from_floor = true;

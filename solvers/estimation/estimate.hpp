@@ -12,11 +12,13 @@
 //    e² / (σ_ŷ² + σ²) at most 1. The second catches model error that the used sensors' noise
 //    hides (a truncated model is not perfect, however quiet it looks). Bisection in log γ over
 //    1e-16 … 1e4 W. No model is exact, whatever the data can show: γ is at least that of a
-//    force error of `model_error` (1 %) of each input's RMS, (ε u_rms)² / (rate · bᵀ M b) with b
-//    the input's column of the equations. The high-gain observer uses the same γ and σ to shape
-//    its gain.
+//    force error of `model_error` (1 %) of each input's RMS — the smallest γ with γ M ⪰ the
+//    covariance rate (ε u_rms)² b bᵀ / rate of that white force error, Σ_i (ε u_rms,i)² bᵢᵀ M⁻¹ bᵢ
+//    / rate, b the input's column of the equations (invariant to how an input is scaled). The
+//    high-gain observer uses the same γ and σ to shape its gain.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <utility>
@@ -39,13 +41,15 @@ struct EstimateOptions {
   Vec initial_sigma;          ///< its σ per state entry (q then v), 0: from the steady state
                               ///< (estimator.hpp)
   double burn_in = 1.0;       ///< [s] left out of the consistency
+  /// Called after each run of the process-noise search (each runs the filter over the record).
+  std::function<void(const std::string&)> progress;
 };
 
 struct EstimateResult {
   std::string method;
   Vec t;
   Mat u;           ///< samples × nu: the inputs the estimator was given
-  Mat x, sigma_x;  ///< samples × 2 nq: q then v (σ zero for high_gain)
+  Mat x, sigma_x;  ///< samples × 2 nq: q then v (σ zero for high_gain, which has no covariance)
   Mat y, sigma_y;  ///< samples × ny: every sensor of the model
   Vec nis;         ///< normalised innovation squared per sample (EKF)
   std::vector<std::string> use;
@@ -55,7 +59,10 @@ struct EstimateResult {
   bool process_noise_estimated = false;
   double process_noise_floor = 0;         ///< from model_error
   bool process_noise_from_floor = false;  ///< the floor was above the consistent value
-  double mean_nis = 0;                    ///< after the burn-in (EKF)
+  /// "" or why the search ended at a bound: "upper" (even 1e4 W leaves the filter inconsistent:
+  /// the model misses something large) or "lower" (consistent without any process noise)
+  std::string process_noise_bound;
+  double mean_nis = 0;  ///< after the burn-in (EKF)
   /// Measured sensors the estimator did not use, and the mean over them of e² / (σ_ŷ² + σ²)
   /// after the burn-in (1 for a consistent estimate; EKF).
   std::vector<std::string> held_out;

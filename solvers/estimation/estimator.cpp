@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 #include "problems/errors.hpp"
 #include "problems/text.hpp"
@@ -110,9 +111,10 @@ Estimator::Estimator(std::shared_ptr<const Model> model, const EstimatorConfig& 
     check_positive(cfg_.sigma[i], "measurement noise of '" + md.sensors()[cfg_.use[i]].name + "'",
                    "a finite σ > 0 in the sensor's unit");
   check_positive(cfg_.rate_hz, "estimator rate", "a finite rate > 0 [Hz]");
-  if (!(std::isfinite(cfg_.process_noise) && cfg_.process_noise >= 0))
+  if (!(std::isfinite(cfg_.process_noise) && cfg_.process_noise > 0))
     throw InputError("process noise = " + num_text(cfg_.process_noise) +
-                     ": expected a finite γ >= 0 [W]");
+                     ": expected a finite γ > 0 [W] (without process noise the filter would "
+                     "trust its model alone and ignore the measurements)");
   if (cfg_.method == EstimatorMethod::high_gain)
     check_positive(cfg_.decay_rate, "high-gain decay rate", "a finite α > 0 [1/s]");
   check_positive(cfg_.initial_sigma_scale, "initial σ scale", "a finite factor > 0");
@@ -150,6 +152,7 @@ Estimator::Estimator(std::shared_ptr<const Model> model, const EstimatorConfig& 
   // that scales P₀, and the high-gain design.
   const Vec u0 = Vec::Zero(std::max(1, nu_));
   const double h = 1.0 / cfg_.rate_hz;
+  dynamics(0.0, x0_.data(), x0_.data() + nq_, u0.data());
   linearise(0.0, x0_, u0.data(), 1);
   if (!A_.allFinite())
     throw InputError("estimator: the model's linearisation at the initial state is not finite");
@@ -193,7 +196,14 @@ Estimator::Estimator(std::shared_ptr<const Model> model, const EstimatorConfig& 
     // Steady-state gain of the dynamics scaled by e^{αh}: Φ₀(I − K H₀) then has spectral radius
     // ≤ e^{−αh}.
     const double grow = std::exp(cfg_.decay_rate * h);
-    const Mat Xh = solve_filter_dare(F * grow, H0, Qd, R_, what + " (high-gain design)");
+    Mat Xh;
+    try {
+      Xh = solve_filter_dare(F * grow, H0, Qd, R_, what);
+    } catch (const InputError&) {
+      throw InputError(what + ": no gain gives the decay rate α = " + num_text(cfg_.decay_rate) +
+                       " 1/s: a motion the measured sensors do not observe decays slower than "
+                       "that (lower --decay-rate, or measure it)");
+    }
     const Mat Sh = H0 * Xh * H0.transpose() + R_;
     Kfix_ = (Sh.partialPivLu().solve(H0 * Xh)).transpose();
     const Mat Gx = F * (Mat::Identity(N, N) - Kfix_ * H0);
@@ -243,9 +253,7 @@ void Estimator::accel(double t, const double* q, const double* v, const double* 
   ldlt_.solveInPlace(out);
 }
 
-void Estimator::linearise(double t, const Vec& x, const double* u, int sensors) {
-  const double* q = x.data();
-  const double* v = x.data() + nq_;
+void Estimator::dynamics(double t, const double* q, const double* v, const double* u) {
   accel(t, q, v, u, a_.data());
   Minv_.setIdentity();
   ldlt_.solveInPlace(Minv_);
@@ -265,6 +273,17 @@ void Estimator::linearise(double t, const Vec& x, const double* u, int sensors) 
   A_.topRightCorner(nq_, nq_).setIdentity();
   A_.bottomLeftCorner(nq_, nq_).noalias() -= Minv_ * Rq_;
   A_.bottomRightCorner(nq_, nq_).noalias() -= Minv_ * Rv_;
+}
+
+void Estimator::linearise(double t, const Vec& x, const double* u, int sensors) {
+  const double* q = x.data();
+  const double* v = x.data() + nq_;
+  if (sensors == 1 && !needs_accel_) {
+    // the used sensors' Jacobian only: none of them depends on the accelerations (or on A)
+    for (int i = 0; i < nq_; ++i) dq_[i] = Dual1(q[i]), dv_[i] = Dual1(v[i]), da_[i] = Dual1(0.0);
+  } else {
+    dynamics(t, q, v, u);
+  }
   if (sensors == 0) return;
   // Sensor Jacobians: ∂y/∂q, ∂y/∂v and, through the accelerations, ∂y/∂a ∂a/∂x.
   const bool all = sensors == 2;
@@ -304,7 +323,8 @@ void Estimator::substep_matrices(double hs) {
   T_.noalias() += (hs / 2) * A_ * T2_;
   G_.setIdentity();
   G_.noalias() += hs * A_ * T_;
-  // Its process noise: Qc = [0 0; 0 γ M⁻¹], integrated to third order in h over the substep.
+  // Its process noise: Qc = [0 0; 0 γ M⁻¹], ∫₀ʰ (I + Aτ) Qc (I + Aτ)ᵀ dτ over the substep
+  // (first order in the transition, positive semi-definite by construction).
   Qc_.setZero();
   Qc_.bottomRightCorner(nq_, nq_) = cfg_.process_noise * Minv_;
   T_.noalias() = A_ * Qc_;
@@ -392,6 +412,9 @@ void Estimator::step(double t, const double* u, const double* y) {
 }
 
 void Estimator::sensors(double t, const double* u, Vec& y, Vec& sigma_y) {
+  if (y.size() != ny_ || sigma_y.size() != ny_)
+    throw std::invalid_argument("Estimator::sensors: y and sigma_y need the model's " +
+                                std::to_string(ny_) + " entries");
   if (cfg_.method == EstimatorMethod::ekf) {
     linearise(t, xc_, u, 2);
     HP_.noalias() = Hall_ * Pc_;
@@ -402,7 +425,7 @@ void Estimator::sensors(double t, const double* u, Vec& y, Vec& sigma_y) {
   } else {
     accel(t, xc_.data(), xc_.data() + nq_, u, a_.data());
     model_->outputs(xc_.data(), xc_.data() + nq_, a_.data(), yall_.data());
-    y = yall_;
+    y.noalias() = yall_;
     sigma_y.setZero();
   }
 }

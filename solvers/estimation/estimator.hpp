@@ -83,14 +83,15 @@ class Estimator {
 
   /// The corrected estimate of the last step (before the first: the initial one).
   const Vec& x() const { return xc_; }
-  /// Its covariance (EKF; for high_gain the covariance the gain was designed for, constant).
+  /// Its covariance (EKF; for high_gain, which has none, P₀ = the EKF's initial one, constant).
   const Mat& P() const { return Pc_; }
   /// Innovation y − ŷ⁻ of the last step and its normalised square eᵀ S⁻¹ e (NIS).
   const Vec& innovation() const { return innov_; }
   double nis() const { return nis_; }
 
   /// Every sensor of the model at the corrected estimate (with the accelerations of input u) and
-  /// its σ from P (zero for high_gain). Allocation-free.
+  /// its σ from P (zero for high_gain). y and sigma_y must have the model's ny entries (then
+  /// allocation-free).
   void sensors(double t, const double* u, Vec& y, Vec& sigma_y);
 
   // --- the high-gain design ---------------------------------------------------------------
@@ -102,7 +103,10 @@ class Estimator {
 
  private:
   void accel(double t, const double* q, const double* v, const double* u, double* a);
-  /// A_ (and M_, Minv_, a_) at x; with `sensors`, Hx_ of the used sensors (all: Hall_).
+  /// A_ (and M_, Minv_, a_, the duals at the point) at (q, v, u).
+  void dynamics(double t, const double* q, const double* v, const double* u);
+  /// sensors 0: dynamics() at x; 1: Hx_ of the used sensors (and dynamics() only if one of them
+  /// needs the accelerations); 2: dynamics() and Hall_ of every sensor.
   void linearise(double t, const Vec& x, const double* u, int sensors);
   void substep_matrices(double hs);  ///< G_ (one RK4 substep of A_) and Qs_ (its noise)
   void predict_mean(double t, const double* u);
