@@ -4,7 +4,10 @@
 //      the baseline;
 //   2. sustained requests/s for small single-link requests with 1 and 2 workers (pipelined, two
 //      requests per worker in flight);
-//   3. server RSS before and after 10 000 requests.
+//   3. server RSS before and after 10 000 requests;
+//   4. bytes of replies each client receives with 1, 4 and 16 clients, each sending 10 requests
+//      (0.27 MB replies), replies in each client's own partition (#22) vs the shared partition
+//      (every client receives every reply; the baseline, measured in the same run).
 // Usage: flexinv_service_bench FLEXINV_BINARY [--requests N] [--isolation process|thread]
 #include <signal.h>
 #include <sys/wait.h>
@@ -13,6 +16,7 @@
 #include <fcntl.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -186,6 +190,59 @@ int main(int argc, char** argv) {
         "\n## server RSS\n\nafter warm-up (200 requests): %ld kB; after %ld more requests: %ld kB "
         "(growth %+ld kB, %.2f bytes/request)\n",
         before, n_rss, after, after - before, 1024.0 * (after - before) / double(n_rss));
+    stop(s);
+  }
+  // 4. per-client received bytes vs the number of clients
+  std::printf(
+      "\n## reply bytes received per client (10 requests each, 2000-row replies, 2 workers)\n\n"
+      "| clients | own partition: MB per client | foreign replies | shared partition: MB per "
+      "client | foreign replies | ratio shared/own |\n|---|---|---|---|---|---|\n");
+  {
+    pid_t s = spawn_server(bin, 126, 2);
+    for (int clients : {1, 4, 16}) {
+      double mb[2] = {0, 0};
+      long foreign[2] = {0, 0};
+      for (int shared = 0; shared < 2; ++shared) {
+        std::vector<double> bytes(static_cast<size_t>(clients), 0.0);
+        std::vector<long> fr(static_cast<size_t>(clients), 0);
+        std::vector<std::thread> ts;
+        std::atomic<int> ready{0};
+        for (int c = 0; c < clients; ++c)
+          ts.emplace_back([&, c] {
+            ClientOptions co;
+            co.domain = 126;
+            co.per_client_replies = shared == 0;
+            Client cl(co);
+            cl.wait_for_servers(1, 30);
+            // all clients listen before anyone asks: the shared partition then carries every
+            // reply to every client
+            ++ready;
+            while (ready.load() < clients)
+              std::this_thread::sleep_for(std::chrono::milliseconds(5));
+            std::this_thread::sleep_for(std::chrono::milliseconds(300));
+            const std::string sid = cl.servers().front().id;
+            for (int i = 0; i < 10; ++i) {
+              flexinv_msgs::Request m;
+              to_msg(temsrad(2000, 0.3 + 1e-6 * (1000 * clients + 100 * c + i + 50000 * shared)),
+                     m);
+              cl.send(m, sid);
+            }
+            for (int done = 0; done < 10;)
+              if (cl.next_reply(30.0)) ++done;
+            std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the others' last ones
+            const ClientTraffic t = cl.traffic();
+            bytes[static_cast<size_t>(c)] = t.reply_bytes;
+            fr[static_cast<size_t>(c)] = t.foreign_replies;
+          });
+        for (auto& t : ts) t.join();
+        double sum = 0;
+        for (double b : bytes) sum += b;
+        mb[shared] = sum / clients / 1e6;
+        for (long f : fr) foreign[shared] += f;
+      }
+      std::printf("| %d | %.2f | %ld | %.2f | %ld | %.1f |\n", clients, mb[0], foreign[0], mb[1],
+                  foreign[1], mb[1] / mb[0]);
+    }
     stop(s);
   }
   return 0;

@@ -160,6 +160,73 @@ DataReader* Bus::reader(TopicDescription* t, const DataReaderQos& q, DataReaderL
   return r;
 }
 
+DataWriter* Bus::writer_in(const std::string& partition, Topic* t, const DataWriterQos& q,
+                           DataWriterListener* l) {
+  Publisher* p = nullptr;
+  {
+    std::lock_guard<std::mutex> lk(partitions_mu_);
+    Publisher*& slot = partition_pubs_[partition];
+    if (!slot) {
+      PublisherQos pq = PUBLISHER_QOS_DEFAULT;
+      pq.partition().push_back(partition.c_str());
+      slot = participant_->create_publisher(pq);
+      if (!slot) {
+        partition_pubs_.erase(partition);
+        throw std::runtime_error("cannot create a publisher in partition " + partition);
+      }
+    }
+    p = slot;
+  }
+  DataWriter* w = p->create_datawriter(t, q, l);
+  if (!w)
+    throw std::runtime_error("cannot create a writer on " + t->get_name() + " in " + partition);
+  return w;
+}
+
+DataReader* Bus::reader_in(const std::string& partition, TopicDescription* t,
+                           const DataReaderQos& q, DataReaderListener* l) {
+  Subscriber* s = nullptr;
+  {
+    std::lock_guard<std::mutex> lk(partitions_mu_);
+    Subscriber*& slot = partition_subs_[partition];
+    if (!slot) {
+      SubscriberQos sq = SUBSCRIBER_QOS_DEFAULT;
+      sq.partition().push_back(partition.c_str());
+      slot = participant_->create_subscriber(sq);
+      if (!slot) {
+        partition_subs_.erase(partition);
+        throw std::runtime_error("cannot create a subscriber in partition " + partition);
+      }
+    }
+    s = slot;
+  }
+  DataReader* r = s->create_datareader(t, q, l);
+  if (!r)
+    throw std::runtime_error("cannot create a reader on " + t->get_name() + " in " + partition);
+  return r;
+}
+
+void Bus::delete_writer_in(DataWriter* w) {
+  if (!w) return;
+  Publisher* p = const_cast<Publisher*>(w->get_publisher());
+  p->delete_datawriter(w);
+  std::lock_guard<std::mutex> lk(partitions_mu_);
+  if (p->has_datawriters()) return;
+  for (auto it = partition_pubs_.begin(); it != partition_pubs_.end(); ++it)
+    if (it->second == p) {
+      participant_->delete_publisher(p);
+      partition_pubs_.erase(it);
+      break;
+    }
+}
+
+std::string client_partition(const std::string& client_id) {
+  if (client_id.empty() || client_id.size() > 200 ||
+      client_id.find_first_of("*?[]\\") != std::string::npos)
+    return "";
+  return "flexinv.client." + client_id;
+}
+
 std::string host_process_id() {
   char host[256] = "host";
   gethostname(host, sizeof host - 1);

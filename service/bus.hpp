@@ -28,6 +28,8 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/ContentFilteredTopic.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
+#include <map>
+#include <mutex>
 #include <set>
 #include <string>
 
@@ -77,14 +79,31 @@ class Bus {
                           dds::DataWriterListener* l = nullptr);
   dds::DataReader* reader(dds::TopicDescription* t, const dds::DataReaderQos& q,
                           dds::DataReaderListener* l = nullptr);
+  /// The same in one DDS partition (a publisher / subscriber per partition, made on first use):
+  /// a writer there reaches only readers in that partition. Thread-safe.
+  dds::DataWriter* writer_in(const std::string& partition, dds::Topic* t,
+                             const dds::DataWriterQos& q, dds::DataWriterListener* l = nullptr);
+  dds::DataReader* reader_in(const std::string& partition, dds::TopicDescription* t,
+                             const dds::DataReaderQos& q, dds::DataReaderListener* l = nullptr);
+  /// Deletes a writer made by writer_in (and its partition's publisher once that has none).
+  void delete_writer_in(dds::DataWriter* w);
 
  private:
   dds::DomainParticipant* participant_ = nullptr;
   dds::Publisher* pub_ = nullptr;
   dds::Subscriber* sub_ = nullptr;
+  std::mutex partitions_mu_;
+  std::map<std::string, dds::Publisher*> partition_pubs_;
+  std::map<std::string, dds::Subscriber*> partition_subs_;
   dds::Topic *request_ = nullptr, *reply_ = nullptr, *progress_ = nullptr, *cancel_ = nullptr,
              *status_ = nullptr, *trajectory_ = nullptr, *estimate_ = nullptr;
 };
+
+/// The partition of a client's replies and progress (issue #22: a client receives only its
+/// own): "flexinv.client.<client_id>", or "" (the shared default partition) if the id is empty,
+/// longer than 200 characters or holds a partition wildcard (* ? [ ] \), which would match other
+/// clients' partitions.
+std::string client_partition(const std::string& client_id);
 
 /// "<hostname>-<pid>": the default id of servers and (with a counter) of clients.
 std::string host_process_id();

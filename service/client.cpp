@@ -32,6 +32,7 @@ std::string default_client_id() {
 
 struct Client::Impl : public DataReaderListener, public DataWriterListener {
   ClientOptions o;
+  std::string partition;  ///< of this client's replies and progress; "" = the shared one
   std::unique_ptr<Bus> bus;
   DataWriter* req_w = nullptr;
   DataWriter* cancel_w = nullptr;
@@ -48,6 +49,7 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
   std::deque<flexinv_msgs::Reply> replies;
   std::deque<flexinv_msgs::Progress> progress;
   std::set<std::string> answered;  // request ids already returned
+  ClientTraffic traffic;           // under mu
   std::atomic<long> counter{0};
 
   // The participant goes first: until it is deleted its listener threads call into the members
@@ -58,6 +60,8 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
 
   explicit Impl(ClientOptions opt) : o(std::move(opt)) {
     if (o.client_id.empty()) o.client_id = default_client_id();
+    if (!o.secure_dir.empty()) o.per_client_replies = false;
+    partition = o.per_client_replies ? client_partition(o.client_id) : "";
     bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-client-" + o.client_id,
                                 o.secure_dir);
     try {
@@ -66,8 +70,15 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
       // Replies and progress for other clients are dropped here rather than by DDS content
       // filters: Fast DDS 2.9's SQL filters corrupt the heap when several filtered readers in
       // one process evaluate concurrently (seen with 4 clients in one test process).
-      bus->reader(bus->reply_topic(), reader_qos(true, 1, Durability::volatile_), this);
-      bus->reader(bus->progress_topic(), reader_qos(false, 64, Durability::volatile_), this);
+      if (partition.empty()) {
+        bus->reader(bus->reply_topic(), reader_qos(true, 1, Durability::volatile_), this);
+        bus->reader(bus->progress_topic(), reader_qos(false, 64, Durability::volatile_), this);
+      } else {
+        bus->reader_in(partition, bus->reply_topic(), reader_qos(true, 1, Durability::volatile_),
+                       this);
+        bus->reader_in(partition, bus->progress_topic(),
+                       reader_qos(false, 64, Durability::volatile_), this);
+      }
       bus->reader(bus->status_topic(), keyed_reader_qos(Durability::transient_local), this);
     } catch (...) {
       bus.reset();  // as in the destructor, which a throwing constructor does not reach
@@ -109,16 +120,29 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
     } else if (is(r, "flexinv_msgs::Reply")) {
       flexinv_msgs::Reply m;
       while (r->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
-        if (!info.valid_data || m.client_id() != o.client_id) continue;
+        if (!info.valid_data) continue;
         std::lock_guard<std::mutex> lk(mu);
+        ++traffic.replies;
+        traffic.reply_bytes += 8.0 * double(m.trajectory().data().size()) +
+                               double(m.message().size() + m.request_id().size() +
+                                      m.client_id().size() + m.request_hash().size());
+        if (m.client_id() != o.client_id) {
+          ++traffic.foreign_replies;
+          continue;
+        }
         replies.push_back(std::move(m));
         cv.notify_all();
       }
     } else if (is(r, "flexinv_msgs::Progress")) {
       flexinv_msgs::Progress m;
       while (r->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
-        if (!info.valid_data || m.client_id() != o.client_id) continue;
+        if (!info.valid_data) continue;
         std::lock_guard<std::mutex> lk(mu);
+        ++traffic.progress;
+        if (m.client_id() != o.client_id) {
+          ++traffic.foreign_progress;
+          continue;
+        }
         progress.push_back(m);
         if (progress.size() > 256) progress.pop_front();
         cv.notify_all();
@@ -140,7 +164,8 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
       v.workers = k.status.workers();
       v.served = k.status.served();
       v.age_s = std::chrono::duration<double>(now - k.seen).count();
-      v.reachable = req_matched.count(v.guid) > 0 && reply_matched.count(v.guid) > 0;
+      v.reachable =
+          req_matched.count(v.guid) > 0 && (!partition.empty() || reply_matched.count(v.guid) > 0);
       if (v.reachable && v.age_s < o.server_timeout_s && !k.status.shutting_down())
         out.push_back(v);
     }
@@ -156,6 +181,11 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
 Client::Client(ClientOptions opt) : impl_(std::make_unique<Impl>(std::move(opt))) {}
 Client::~Client() = default;
 const std::string& Client::id() const { return impl_->o.client_id; }
+bool Client::per_client_replies() const { return !impl_->partition.empty(); }
+ClientTraffic Client::traffic() const {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  return impl_->traffic;
+}
 
 std::string Client::new_request_id() {
   return impl_->o.client_id + "-" + std::to_string(++impl_->counter);
@@ -182,6 +212,7 @@ bool Client::wait_for_servers(size_t n, double timeout_s) const {
 void Client::send(flexinv_msgs::Request& req, const std::string& server_id) {
   req.client_id(impl_->o.client_id);
   req.target_server(server_id);
+  req.per_client_reply(!impl_->partition.empty());
   if (req.request_id().empty()) req.request_id(new_request_id());
   if (!impl_->req_w->write(&req))
     throw std::runtime_error("could not send request " + req.request_id());

@@ -27,14 +27,27 @@ struct ClientOptions {
   std::string secure_dir;         ///< DDS Security identity (docs/service.md), "" = none
   std::string client_id;          ///< "" = "<hostname>-<pid>-<n>"
   double server_timeout_s = 2.0;  ///< a server whose heartbeat is older is taken as gone
+  /// Replies and progress in this client's own partition (bus.hpp client_partition): it receives
+  /// only its own (#22), not every reply on the domain. Off with DDS Security (the lab's
+  /// permissions grant the shared partition), or when false: the shared partition, filtered here.
+  bool per_client_replies = true;
 };
 
 struct ServerView {
   std::string id, guid;
   unsigned queue_length = 0, queue_capacity = 0, busy_workers = 0, workers = 0;
   unsigned long long served = 0;
-  bool reachable = false;  ///< request and reply paths both matched
-  double age_s = 0;        ///< since its last heartbeat
+  /// Its request path matched (and, for replies in the shared partition, its reply writer: a
+  /// server makes a client's own reply writer when the client's first request arrives).
+  bool reachable = false;
+  double age_s = 0;  ///< since its last heartbeat
+};
+
+/// What reached this client's readers, its own and other clients' (before it keeps its own).
+struct ClientTraffic {
+  long replies = 0, foreign_replies = 0;
+  long progress = 0, foreign_progress = 0;
+  double reply_bytes = 0;  ///< payload of every reply received: trajectory doubles and strings
 };
 
 using ProgressFn = std::function<void(const flexinv_msgs::Progress&)>;
@@ -47,6 +60,9 @@ class Client {
   Client& operator=(const Client&) = delete;
 
   const std::string& id() const;
+  /// True if its replies come in its own partition (ClientOptions::per_client_replies).
+  bool per_client_replies() const;
+  ClientTraffic traffic() const;
   /// Live, reachable, not shutting down; least loaded first.
   std::vector<ServerView> servers() const;
   /// Waits until at least n servers are usable; false on timeout.

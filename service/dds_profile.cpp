@@ -37,6 +37,10 @@ DomainParticipantQos loopback_participant_qos(const std::string& name) {
   auto udp = std::make_shared<UDPv4TransportDescriptor>();
   udp->interfaceWhiteList.emplace_back("127.0.0.1");
   udp->receiveBufferSize = kUdpReceiveBufferBytes;  // raise receive buffers only
+  // Announcements go to the ports of participant ids 0 … kMaxLocalParticipants−1 on loopback.
+  // Fast DDS's default is 4: two participants that both got an id ≥ 4 (a server restarted while
+  // sixteen clients run) never announce to each other's port and never meet.
+  udp->maxInitialPeersRange = kMaxLocalParticipants;
   qos.transport().user_transports.push_back(shm);
   qos.transport().user_transports.push_back(udp);
   qos.transport().send_socket_buffer_size = 0;  // system default

@@ -15,6 +15,9 @@
 namespace flexinv::service {
 
 constexpr uint32_t kShmSegmentBytes = 16u * 1024u * 1024u;
+/// Participants on one domain of this host that find each other by unicast discovery on loopback
+/// (each announces to this many participant-id ports; docs/service.md *Staying on this host*).
+constexpr uint32_t kMaxLocalParticipants = 48;
 constexpr uint32_t kUdpReceiveBufferBytes = 8u * 1024u * 1024u;
 
 eprosima::fastdds::dds::DomainParticipantQos loopback_participant_qos(const std::string& name);

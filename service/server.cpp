@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <deque>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -81,7 +82,10 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   bool stop_requested = false;
 
   // The participant goes first: its listener threads call into the members declared after it.
-  ~Impl() override { bus.reset(); }
+  ~Impl() override {
+    stop_replier();  // (run() stops it; a server destroyed without running has none)
+    bus.reset();
+  }
 
   explicit Impl(ServerOptions opt) : o(std::move(opt)) {
     id = o.server_id.empty() ? host_process_id() : o.server_id;
@@ -136,20 +140,21 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         continue;
       }
       if (m.request_id().empty()) {
-        reply_error(m, "invalid", "request_id is empty", prefix_of_writer(info));
+        defer_error(m, "invalid", "request_id is empty", prefix_of_writer(info));
         continue;
       }
+      defer([this, m] { release_writers(acquire_writers(m)); });  // its writers, made meanwhile
       std::unique_lock<std::mutex> lk(mu);
       auto key = std::make_pair(m.client_id(), m.request_id());
       if (active.count(key)) continue;  // a retry of a request already queued or running here
       if (stopping) {
         lk.unlock();
-        reply_error(m, "shutdown", "server " + id + " is shutting down", prefix_of_writer(info));
+        defer_error(m, "shutdown", "server " + id + " is shutting down", prefix_of_writer(info));
         continue;
       }
       if (static_cast<int>(queue.size()) >= o.queue_capacity) {
         lk.unlock();
-        reply_error(m, "busy",
+        defer_error(m, "busy",
                     "server " + id + " queue is full (" + std::to_string(o.queue_capacity) +
                         " requests); retry later or on another server",
                     prefix_of_writer(info));
@@ -162,7 +167,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           lk.unlock();
           log("refused trajectory id " + m.trajectory_id() + " to " + who + " (owned by " +
               it->second + ")");
-          reply_error(m, "invalid",
+          defer_error(m, "invalid",
                       "trajectory_id '" + m.trajectory_id() +
                           "' belongs to another participant (the first to ask for it); choose "
                           "another id",
@@ -210,9 +215,52 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           if (mine(j)) j->cancel = true;
       }
       if (dropped)
-        reply_error(dropped->req, "cancelled", "cancelled before it started",
+        defer_error(dropped->req, "cancelled", "cancelled before it started",
                     dropped->client_prefix);
     }
+  }
+
+  // --- work the listener hands off ---------------------------------------------------------
+  // The DDS listener threads must not create entities (a per-client writer made inside
+  // on_data_available stalled the participant's discovery: clients no longer found the server),
+  // nor wait for a match: what they would send goes to the replier thread.
+  std::mutex defer_mu;
+  std::condition_variable defer_cv;
+  std::deque<std::function<void()>> deferred;
+  bool defer_stop = false;
+  std::thread replier;
+
+  void defer(std::function<void()> f) {
+    {
+      std::lock_guard<std::mutex> lk(defer_mu);
+      deferred.push_back(std::move(f));
+    }
+    defer_cv.notify_one();
+  }
+  void defer_error(const flexinv_msgs::Request& m, const std::string& status,
+                   const std::string& message, const std::string& prefix) {
+    defer([this, m, status, message, prefix] { reply_error(m, status, message, prefix); });
+  }
+  void reply_loop() {  // until stop_replier(), then what is left
+    for (;;) {
+      std::function<void()> f;
+      {
+        std::unique_lock<std::mutex> lk(defer_mu);
+        defer_cv.wait(lk, [&] { return defer_stop || !deferred.empty(); });
+        if (deferred.empty()) return;
+        f = std::move(deferred.front());
+        deferred.pop_front();
+      }
+      f();
+    }
+  }
+  void stop_replier() {
+    {
+      std::lock_guard<std::mutex> lk(defer_mu);
+      defer_stop = true;
+    }
+    defer_cv.notify_all();
+    if (replier.joinable()) replier.join();
   }
 
   // --- outgoing ---------------------------------------------------------------------------
@@ -254,9 +302,81 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     match_cv.wait_for(lk, std::chrono::seconds(5), [&] { return reply_readers.count(prefix) > 0; });
   }
 
-  void send_reply(flexinv_msgs::Reply& r, const std::string& prefix) {
+  // Per-client replies (#22): a client that asks for them (per_client_reply) gets its replies
+  // and progress through writers in its own partition (service/bus.hpp client_partition), made
+  // when its first request arrives (so they match during the solve) and kept for the most
+  // recent kMaxClientWriters clients; the others read the shared partition.
+  static constexpr size_t kMaxClientWriters = 256;
+  struct ClientWriters {
+    DataWriter* reply = nullptr;
+    DataWriter* progress = nullptr;
+    int in_use = 0;
+    unsigned long long last_used = 0;
+  };
+  std::mutex cw_mu;
+  std::map<std::string, ClientWriters> client_writers;  // by partition
+  unsigned long long cw_clock = 0;
+
+  /// The writers of m's client (made on first use), marked in use; null if it reads the shared
+  /// partition. Release with release_writers.
+  ClientWriters* acquire_writers(const flexinv_msgs::Request& m) {
+    if (!m.per_client_reply()) return nullptr;
+    const std::string part = client_partition(m.client_id());
+    if (part.empty()) return nullptr;
+    std::lock_guard<std::mutex> lk(cw_mu);
+    auto it = client_writers.find(part);
+    if (it == client_writers.end()) {
+      // the least recently used idle client's writers go when the table is full
+      if (client_writers.size() >= kMaxClientWriters) {
+        auto old = client_writers.end();
+        for (auto c = client_writers.begin(); c != client_writers.end(); ++c)
+          if (c->second.in_use == 0 &&
+              (old == client_writers.end() || c->second.last_used < old->second.last_used))
+            old = c;
+        if (old != client_writers.end()) {
+          // its matches leave the table of matched reply readers with it (listener off first)
+          old->second.reply->set_listener(nullptr);
+          std::vector<InstanceHandle_t> subs;
+          old->second.reply->get_matched_subscriptions(subs);
+          {
+            std::lock_guard<std::mutex> mk(match_mu);
+            for (const auto& h : subs) track_match(reply_readers, h, -1);
+          }
+          bus->delete_writer_in(old->second.reply);
+          bus->delete_writer_in(old->second.progress);
+          client_writers.erase(old);
+        }
+      }
+      ClientWriters w;
+      try {
+        w.reply = bus->writer_in(part, bus->reply_topic(),
+                                 writer_qos(true, 1, Durability::volatile_), this);
+        w.progress = bus->writer_in(part, bus->progress_topic(),
+                                    writer_qos(false, 64, Durability::volatile_));
+      } catch (const std::exception& e) {
+        bus->delete_writer_in(w.reply);
+        log(std::string("per-client writers for ") + m.client_id() + ": " + e.what() +
+            "; replying on the shared partition");
+        return nullptr;
+      }
+      it = client_writers.emplace(part, w).first;
+    }
+    ++it->second.in_use;
+    it->second.last_used = ++cw_clock;
+    return &it->second;
+  }
+  void release_writers(ClientWriters* w) {
+    if (!w) return;
+    std::lock_guard<std::mutex> lk(cw_mu);
+    --w->in_use;
+  }
+
+  void send_reply(const flexinv_msgs::Request& m, flexinv_msgs::Reply& r,
+                  const std::string& prefix) {
+    ClientWriters* w = acquire_writers(m);
     wait_reader_of(prefix);
-    reply_w->write(&r);
+    (w ? w->reply : reply_w)->write(&r);
+    release_writers(w);
   }
 
   void reply_error(const flexinv_msgs::Request& m, const std::string& status,
@@ -265,7 +385,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     fill_ids(m, r);
     r.status(status);
     r.message(message);
-    send_reply(r, prefix);
+    send_reply(m, r, prefix);
     log("request " + m.request_id() + " from " + m.client_id() + ": " + status + ": " + message);
   }
 
@@ -398,7 +518,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           r.status("ok");
           to_msg(s, r.summary());
           to_msg(st->table, "trajectory", r.trajectory());
-          send_reply(r, j.client_prefix);
+          send_reply(m, r, j.client_prefix);
           if (!m.trajectory_id().empty())
             publish_trajectory(r, st->method, st->model_name, parts.model_yaml);
           ++served;
@@ -459,7 +579,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           store->insert(st);
         }
       }
-      send_reply(r, j.client_prefix);
+      send_reply(m, r, j.client_prefix);
       // On the trajectory topic only under an id the client chose (a controller subscribes by
       // it): each id stays an instance of the topic for good, and request ids are unique.
       if (res.summary.usable() && !m.trajectory_id().empty())
@@ -519,7 +639,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       p.stage(j.stage);
       p.fraction(j.fraction);
     }
-    progress_w->write(&p);
+    ClientWriters* w = acquire_writers(j.req);
+    (w ? w->progress : progress_w)->write(&p);
+    release_writers(w);
   }
 
   void tick() {
@@ -550,6 +672,7 @@ void Server::run() {
   s.publish_status(false);
   for (int i = 0; i < s.o.workers; ++i) s.workers.emplace_back([&s] { s.work(); });
   s.ticker = std::thread([&s] { s.tick(); });
+  s.replier = std::thread([&s] { s.reply_loop(); });
   s.log("serving on domain " + std::to_string(s.o.domain) + " with " + std::to_string(s.o.workers) +
             " worker(s)" + (s.store ? ", store " + s.store->path() : std::string(", no store")),
         true);
@@ -571,6 +694,7 @@ void Server::run() {
                   j->client_prefix);
   for (auto& w : s.workers) w.join();
   s.ticker.join();
+  s.stop_replier();
   s.publish_status(true);
   s.log("stopped after serving " + std::to_string(s.served.load()) + " request(s)", true);
 }

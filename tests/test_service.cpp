@@ -350,6 +350,77 @@ TEST(Service, TwoHundredConcurrentRequestsFromFourClientsAllAnsweredOnce) {
   EXPECT_TRUE(srv.alive());
 }
 
+// #22: replies only to their requester. 16 clients (each its own participant) send 20 requests
+// each at once to one server; every client receives each of its 20 replies exactly once, right,
+// and nothing of anyone else's: its replies and progress come in its own partition. A client on
+// the shared partition (as before, and as another vendor's client) still gets its answer.
+TEST(Service, SixteenClientsEachReceiveOnlyTheirOwnReplies) {
+  const int dom = 138;
+  // the clients start first: the server, started after them, has the highest participant id on
+  // the domain and must still find every one (dds_profile.cpp: maxInitialPeersRange)
+  std::atomic<int> created{0};
+  constexpr int kClients = 16, kEach = 20;
+  std::atomic<int> wrong{0}, dup{0}, missing{0}, foreign{0}, extra{0};
+  auto client_thread = [&](int c) {
+    ClientOptions co;
+    co.domain = dom;
+    Client cl(co);
+    ++created;
+    EXPECT_TRUE(cl.per_client_replies());
+    ASSERT_TRUE(cl.wait_for_servers(1, 30)) << "client " << c;
+    const std::string sid = cl.servers().front().id;
+    std::map<std::string, double> expect;
+    for (int i = 0; i < kEach; ++i) {
+      const double end = 0.001 * (c * kEach + i + 1);
+      flexinv_msgs::Request m = small_request(end);
+      m.request_id(cl.new_request_id());
+      cl.send(m, sid);
+      expect[m.request_id()] = end;
+    }
+    std::set<std::string> done;
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(180);
+    while (done.size() < expect.size() && std::chrono::steady_clock::now() < until) {
+      auto r = cl.next_reply(1.0);
+      if (!r) continue;
+      if (done.count(r->request_id())) ++dup;
+      done.insert(r->request_id());
+      if (r->status() != "ok" ||
+          std::abs(last_value(*r, "theta_tip") - expect[r->request_id()]) > 1e-12)
+        ++wrong;
+    }
+    missing += static_cast<int>(expect.size() - done.size());
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));  // anything late would show
+    const ClientTraffic t = cl.traffic();
+    foreign += static_cast<int>(t.foreign_replies + t.foreign_progress);
+    extra += static_cast<int>(t.replies - kEach);  // each reply exactly once
+  };
+  std::vector<std::thread> ts;
+  for (int c = 0; c < kClients; ++c) ts.emplace_back(client_thread, c);
+  while (created.load() < kClients) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  Process srv =
+      server(dom, tmp("perclient", "server.log"), {"--workers", "2", "--queue", "400", "--quiet"});
+  for (auto& t : ts) t.join();
+  EXPECT_EQ(missing.load(), 0);
+  EXPECT_EQ(wrong.load(), 0);
+  EXPECT_EQ(dup.load(), 0);
+  EXPECT_EQ(foreign.load(), 0) << "replies or progress of other clients reached a client";
+  EXPECT_EQ(extra.load(), 0);
+  // the shared partition still answers (a client that does not ask for its own)
+  ClientOptions co;
+  co.domain = dom;
+  co.per_client_replies = false;
+  Client legacy(co);
+  EXPECT_FALSE(legacy.per_client_replies());
+  ASSERT_TRUE(legacy.wait_for_servers(1, 30));
+  flexinv_msgs::Request m = small_request(0.5);
+  m.request_id(legacy.new_request_id());
+  legacy.send(m, legacy.servers().front().id);
+  auto r = legacy.next_reply(60);
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->status(), "ok");
+  EXPECT_NEAR(last_value(*r, "theta_tip"), 0.5, 1e-12);
+}
+
 TEST(Service, ErrorRepliesForBadRequestsAndTheServerKeepsServing) {
   const int dom = 105;
   Process srv = server(dom, tmp("err", "server.log"),
