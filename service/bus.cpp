@@ -162,24 +162,26 @@ DataReader* Bus::reader(TopicDescription* t, const DataReaderQos& q, DataReaderL
 
 DataWriter* Bus::writer_in(const std::string& partition, Topic* t, const DataWriterQos& q,
                            DataWriterListener* l) {
-  Publisher* p = nullptr;
-  {
-    std::lock_guard<std::mutex> lk(partitions_mu_);
-    Publisher*& slot = partition_pubs_[partition];
+  // (under the lock throughout: delete_writer_in may delete a publisher left without writers)
+  std::lock_guard<std::mutex> lk(partitions_mu_);
+  Publisher*& slot = partition_pubs_[partition];
+  if (!slot) {
+    PublisherQos pq = PUBLISHER_QOS_DEFAULT;
+    pq.partition().push_back(partition.c_str());
+    slot = participant_->create_publisher(pq);
     if (!slot) {
-      PublisherQos pq = PUBLISHER_QOS_DEFAULT;
-      pq.partition().push_back(partition.c_str());
-      slot = participant_->create_publisher(pq);
-      if (!slot) {
-        partition_pubs_.erase(partition);
-        throw std::runtime_error("cannot create a publisher in partition " + partition);
-      }
+      partition_pubs_.erase(partition);
+      throw std::runtime_error("cannot create a publisher in partition " + partition);
     }
-    p = slot;
   }
-  DataWriter* w = p->create_datawriter(t, q, l);
-  if (!w)
+  DataWriter* w = slot->create_datawriter(t, q, l);
+  if (!w) {
+    if (!slot->has_datawriters()) {
+      participant_->delete_publisher(slot);
+      partition_pubs_.erase(partition);
+    }
     throw std::runtime_error("cannot create a writer on " + t->get_name() + " in " + partition);
+  }
   return w;
 }
 
@@ -208,9 +210,9 @@ DataReader* Bus::reader_in(const std::string& partition, TopicDescription* t,
 
 void Bus::delete_writer_in(DataWriter* w) {
   if (!w) return;
+  std::lock_guard<std::mutex> lk(partitions_mu_);
   Publisher* p = const_cast<Publisher*>(w->get_publisher());
   p->delete_datawriter(w);
-  std::lock_guard<std::mutex> lk(partitions_mu_);
   if (p->has_datawriters()) return;
   for (auto it = partition_pubs_.begin(); it != partition_pubs_.end(); ++it)
     if (it->second == p) {

@@ -76,7 +76,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   std::deque<flexinv_msgs::Trajectory> published_keys;  // key-only samples, oldest first
   std::mutex match_mu;
   std::condition_variable match_cv;
-  std::multiset<std::string> reply_readers;  // participant prefixes of matched reply readers
+  // participant prefixes of the reply readers each reply writer has matched
+  std::map<const DataWriter*, std::multiset<std::string>> reply_readers;
   std::mutex stop_mu;
   std::condition_variable stop_cv;
   bool stop_requested = false;
@@ -143,7 +144,6 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         defer_error(m, "invalid", "request_id is empty", prefix_of_writer(info));
         continue;
       }
-      defer([this, m] { release_writers(acquire_writers(m)); });  // its writers, made meanwhile
       std::unique_lock<std::mutex> lk(mu);
       auto key = std::make_pair(m.client_id(), m.request_id());
       if (active.count(key)) continue;  // a retry of a request already queued or running here
@@ -179,6 +179,12 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       j->req = m;
       j->client_prefix = prefix_of_writer(info);
       active.insert(key);
+      if (m.per_client_reply()) {  // its client's writers, made while it waits and solves
+        flexinv_msgs::Request ids;
+        ids.client_id(m.client_id());
+        ids.per_client_reply(true);
+        defer([this, ids] { release_writers(acquire_writers(ids)); });
+      }
       queue.push_back(j);
       cv.notify_one();
     }
@@ -233,13 +239,31 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   void defer(std::function<void()> f) {
     {
       std::lock_guard<std::mutex> lk(defer_mu);
-      deferred.push_back(std::move(f));
+      if (!defer_stop) {
+        // bounded: a flood of refusals must not grow the server (each may wait 5 s for a
+        // reader that never comes)
+        if (deferred.size() >= kMaxDeferred) {
+          ++deferred_dropped;
+          return;
+        }
+        deferred.push_back(std::move(f));
+        defer_cv.notify_one();
+        return;
+      }
     }
-    defer_cv.notify_one();
+    f();  // after the replier stopped (shutdown): on this thread, as before it existed
   }
+  static constexpr size_t kMaxDeferred = 1024;
+  unsigned long long deferred_dropped = 0;  // under defer_mu
   void defer_error(const flexinv_msgs::Request& m, const std::string& status,
                    const std::string& message, const std::string& prefix) {
-    defer([this, m, status, message, prefix] { reply_error(m, status, message, prefix); });
+    // (only what the reply needs: not the request's model and samples)
+    flexinv_msgs::Request ids;
+    ids.request_id(m.request_id());
+    ids.client_id(m.client_id());
+    ids.trajectory_id(m.trajectory_id());
+    ids.per_client_reply(m.per_client_reply());
+    defer([this, ids, status, message, prefix] { reply_error(ids, status, message, prefix); });
   }
   void reply_loop() {  // until stop_replier(), then what is left
     for (;;) {
@@ -251,7 +275,11 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         f = std::move(deferred.front());
         deferred.pop_front();
       }
-      f();
+      try {
+        f();
+      } catch (const std::exception& e) {
+        log(std::string("replier: ") + e.what());
+      }
     }
   }
   void stop_replier() {
@@ -290,16 +318,19 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   void on_publication_matched(DataWriter* w, const PublicationMatchedStatus& s) override {
     if (w->get_type().get_type_name() != "flexinv_msgs::Reply") return;
     std::lock_guard<std::mutex> lk(match_mu);
-    track_match(reply_readers, s.last_subscription_handle, s.current_count_change);
+    track_match(reply_readers[w], s.last_subscription_handle, s.current_count_change);
     match_cv.notify_all();
   }
 
   // A volatile reply reaches only readers the writer has already matched: wait (bounded) until
   // the requesting participant's reply reader is known to our writer.
-  void wait_reader_of(const std::string& prefix) {
+  void wait_reader_of(DataWriter* w, const std::string& prefix, const flexinv_msgs::Request& m) {
     if (prefix.empty()) return;
     std::unique_lock<std::mutex> lk(match_mu);
-    match_cv.wait_for(lk, std::chrono::seconds(5), [&] { return reply_readers.count(prefix) > 0; });
+    if (!match_cv.wait_for(lk, std::chrono::seconds(5),
+                           [&] { return reply_readers[w].count(prefix) > 0; }))
+      log("the reply reader of " + m.client_id() + " did not match within 5 s: the reply to " +
+          m.request_id() + " may not reach it");
   }
 
   // Per-client replies (#22): a client that asks for them (per_client_reply) gets its replies
@@ -320,7 +351,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   /// The writers of m's client (made on first use), marked in use; null if it reads the shared
   /// partition. Release with release_writers.
   ClientWriters* acquire_writers(const flexinv_msgs::Request& m) {
-    if (!m.per_client_reply()) return nullptr;
+    // (with DDS Security the lab's permissions grant the shared partition only)
+    if (!m.per_client_reply() || !o.secure_dir.empty()) return nullptr;
     const std::string part = client_partition(m.client_id());
     if (part.empty()) return nullptr;
     std::lock_guard<std::mutex> lk(cw_mu);
@@ -334,16 +366,14 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
               (old == client_writers.end() || c->second.last_used < old->second.last_used))
             old = c;
         if (old != client_writers.end()) {
-          // its matches leave the table of matched reply readers with it (listener off first)
-          old->second.reply->set_listener(nullptr);
-          std::vector<InstanceHandle_t> subs;
-          old->second.reply->get_matched_subscriptions(subs);
-          {
-            std::lock_guard<std::mutex> mk(match_mu);
-            for (const auto& h : subs) track_match(reply_readers, h, -1);
-          }
+          // (deleting a writer clears its listener: its matches go with it here)
+          const DataWriter* gone = old->second.reply;
           bus->delete_writer_in(old->second.reply);
           bus->delete_writer_in(old->second.progress);
+          {
+            std::lock_guard<std::mutex> mk(match_mu);
+            reply_readers.erase(gone);
+          }
           client_writers.erase(old);
         }
       }
@@ -356,7 +386,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       } catch (const std::exception& e) {
         bus->delete_writer_in(w.reply);
         log(std::string("per-client writers for ") + m.client_id() + ": " + e.what() +
-            "; replying on the shared partition");
+            "; its replies go to the shared partition, which that client does not read");
         return nullptr;
       }
       it = client_writers.emplace(part, w).first;
@@ -374,8 +404,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   void send_reply(const flexinv_msgs::Request& m, flexinv_msgs::Reply& r,
                   const std::string& prefix) {
     ClientWriters* w = acquire_writers(m);
-    wait_reader_of(prefix);
-    (w ? w->reply : reply_w)->write(&r);
+    DataWriter* writer = w ? w->reply : reply_w;
+    wait_reader_of(writer, prefix, m);
+    writer->write(&r);
     release_writers(w);
   }
 
@@ -658,7 +689,12 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         now = running;
       }
       for (auto& j : now) publish_progress(*j);
-      if (n++ % 2 == 0) publish_status(false);
+      bool shutting;
+      {
+        std::lock_guard<std::mutex> lk(mu);
+        shutting = stopping;
+      }
+      if (n++ % 2 == 0) publish_status(shutting);
     }
   }
 };
@@ -684,11 +720,12 @@ void Server::run() {
   std::deque<JobPtr> left;
   {
     std::lock_guard<std::mutex> lk(s.mu);
-    s.stopping = true;
+    s.stopping = true;  // (clients see it at once: they stop sending here)
     left.swap(s.queue);
     for (auto& j : s.running) j->cancel = true;
   }
   s.cv.notify_all();
+  s.publish_status(true);
   for (auto& j : left)
     s.reply_error(j->req, "shutdown", "server " + s.id + " shut down before the solve started",
                   j->client_prefix);

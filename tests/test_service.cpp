@@ -360,7 +360,7 @@ TEST(Service, SixteenClientsEachReceiveOnlyTheirOwnReplies) {
   // the domain and must still find every one (dds_profile.cpp: maxInitialPeersRange)
   std::atomic<int> created{0};
   constexpr int kClients = 16, kEach = 20;
-  std::atomic<int> wrong{0}, dup{0}, missing{0}, foreign{0}, extra{0};
+  std::atomic<int> wrong{0}, missing{0}, foreign{0}, extra{0}, no_progress{0};
   auto client_thread = [&](int c) {
     ClientOptions co;
     co.domain = dom;
@@ -382,17 +382,19 @@ TEST(Service, SixteenClientsEachReceiveOnlyTheirOwnReplies) {
     while (done.size() < expect.size() && std::chrono::steady_clock::now() < until) {
       auto r = cl.next_reply(1.0);
       if (!r) continue;
-      if (done.count(r->request_id())) ++dup;
       done.insert(r->request_id());
-      if (r->status() != "ok" ||
-          std::abs(last_value(*r, "theta_tip") - expect[r->request_id()]) > 1e-12)
+      const auto e = expect.find(r->request_id());
+      if (e == expect.end() || r->status() != "ok" ||
+          std::abs(last_value(*r, "theta_tip") - e->second) > 1e-12)
         ++wrong;
     }
     missing += static_cast<int>(expect.size() - done.size());
     std::this_thread::sleep_for(std::chrono::milliseconds(500));  // anything late would show
     const ClientTraffic t = cl.traffic();
     foreign += static_cast<int>(t.foreign_replies + t.foreign_progress);
-    extra += static_cast<int>(t.replies - kEach);  // each reply exactly once
+    // each reply exactly once (counted before the client drops repeats), and its progress
+    if (t.replies != kEach) ++extra;
+    if (t.progress < 1) ++no_progress;
   };
   std::vector<std::thread> ts;
   for (int c = 0; c < kClients; ++c) ts.emplace_back(client_thread, c);
@@ -402,9 +404,9 @@ TEST(Service, SixteenClientsEachReceiveOnlyTheirOwnReplies) {
   for (auto& t : ts) t.join();
   EXPECT_EQ(missing.load(), 0);
   EXPECT_EQ(wrong.load(), 0);
-  EXPECT_EQ(dup.load(), 0);
   EXPECT_EQ(foreign.load(), 0) << "replies or progress of other clients reached a client";
-  EXPECT_EQ(extra.load(), 0);
+  EXPECT_EQ(extra.load(), 0) << "clients that did not receive each of their replies exactly once";
+  EXPECT_EQ(no_progress.load(), 0) << "clients that received no progress";
   // the shared partition still answers (a client that does not ask for its own)
   ClientOptions co;
   co.domain = dom;
@@ -419,6 +421,7 @@ TEST(Service, SixteenClientsEachReceiveOnlyTheirOwnReplies) {
   ASSERT_TRUE(r.has_value());
   EXPECT_EQ(r->status(), "ok");
   EXPECT_NEAR(last_value(*r, "theta_tip"), 0.5, 1e-12);
+  EXPECT_EQ(legacy.traffic().foreign_replies, 0);  // the per-client replies did not reach it
 }
 
 TEST(Service, ErrorRepliesForBadRequestsAndTheServerKeepsServing) {
