@@ -52,23 +52,8 @@
 #include "service/codec.hpp"
 #include "solvers/estimation/estimator.hpp"
 
-// --- allocation counter ----------------------------------------------------------------------
-// The replaced global operators pair malloc with free; GCC's -Wmismatched-new-delete cannot see
-// that the pair is consistent once they are inlined into callers, so it is silenced here only.
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-// Counts the allocations of the control-loop thread only (DDS threads allocate on their own).
-static thread_local bool g_count_allocs = false;
-static std::atomic<long> g_allocs{0};
-void* operator new(std::size_t n) {
-  if (g_count_allocs) g_allocs.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) { return operator new(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+// The loop thread's allocations are counted (DDS threads allocate on their own).
+#include "clients/allocation_counter.hpp"
 
 namespace {
 
@@ -271,21 +256,6 @@ void check_equations(const Args& a, const Table2D& tr, const Model& m, const std
                   "): scaled inputs, or computed for another model?");
 }
 
-/// "name=value" with a finite value ≥ 0; InputError naming the option otherwise.
-std::pair<std::string, double> name_value(const std::string& item, const std::string& option) {
-  const size_t eq = item.find('=');
-  double v = std::nan("");
-  if (eq != std::string::npos && eq > 0) {
-    const std::string text = item.substr(eq + 1);
-    char* end = nullptr;
-    v = std::strtod(text.c_str(), &end);
-    if (text.empty() || end != text.c_str() + text.size()) v = std::nan("");
-  }
-  if (!std::isfinite(v) || v < 0)
-    throw InputError(option + " " + item + ": expected name=value with a finite value >= 0");
-  return {item.substr(0, eq), v};
-}
-
 // The observer of the loop: the estimator, the measured sensors of the plant, and the ring of
 // estimates that the publisher thread drains (the loop never writes to DDS itself).
 struct Observer {
@@ -425,6 +395,9 @@ int run(const Args& a) {
     std::vector<std::pair<std::string, double>> noise, sigma;
     for (const std::string& i : a.sensor_noise) noise.push_back(name_value(i, "--sensor-noise"));
     for (const std::string& i : a.sigma) sigma.push_back(name_value(i, "--sigma"));
+    for (const auto& list : {noise, sigma})
+      for (const auto& [name, v] : list)
+        if (v < 0) throw InputError("--sensor-noise/--sigma " + name + ": a σ must be >= 0");
     for (const auto& list : {noise, sigma})
       for (const auto& [name, v] : list)
         if (std::find(a.use.begin(), a.use.end(), name) == a.use.end())

@@ -16,24 +16,6 @@ using nlohmann::json;
 
 namespace {
 
-/// "name=value" → (name, value); InputError naming the option otherwise.
-std::pair<std::string, double> name_value(const std::string& item, const std::string& option) {
-  const size_t eq = item.find('=');
-  if (eq == std::string::npos || eq == 0)
-    throw InputError(option + " " + item + ": expected name=value");
-  const std::string name = item.substr(0, eq), text = item.substr(eq + 1);
-  double v = 0;
-  try {
-    size_t used = 0;
-    v = std::stod(text, &used);
-    if (used != text.size()) throw std::invalid_argument(text);
-  } catch (const std::exception&) {
-    throw InputError(option + " " + item + ": '" + text + "' is not a number");
-  }
-  if (!std::isfinite(v)) throw InputError(option + " " + item + ": the value must be finite");
-  return {name, v};
-}
-
 json finite_or_null(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
 
 }  // namespace

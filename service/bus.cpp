@@ -160,24 +160,38 @@ DataReader* Bus::reader(TopicDescription* t, const DataReaderQos& q, DataReaderL
   return r;
 }
 
+namespace {
+
+/// The publisher or subscriber of `partition` in `table`, made by `make(qos)` on first use
+/// (the caller holds the table's lock).
+template <class Entity, class Qos, class Make>
+Entity* in_partition(std::map<std::string, Entity*>& table, const std::string& partition, Qos qos,
+                     Make make) {
+  Entity*& slot = table[partition];
+  if (!slot) {
+    qos.partition().push_back(partition.c_str());
+    slot = make(qos);
+    if (!slot) {
+      table.erase(partition);
+      throw std::runtime_error("cannot create a publisher/subscriber in partition " + partition);
+    }
+  }
+  return slot;
+}
+
+}  // namespace
+
 DataWriter* Bus::writer_in(const std::string& partition, Topic* t, const DataWriterQos& q,
                            DataWriterListener* l) {
   // (under the lock throughout: delete_writer_in may delete a publisher left without writers)
   std::lock_guard<std::mutex> lk(partitions_mu_);
-  Publisher*& slot = partition_pubs_[partition];
-  if (!slot) {
-    PublisherQos pq = PUBLISHER_QOS_DEFAULT;
-    pq.partition().push_back(partition.c_str());
-    slot = participant_->create_publisher(pq);
-    if (!slot) {
-      partition_pubs_.erase(partition);
-      throw std::runtime_error("cannot create a publisher in partition " + partition);
-    }
-  }
-  DataWriter* w = slot->create_datawriter(t, q, l);
+  Publisher* p =
+      in_partition(partition_pubs_, partition, PUBLISHER_QOS_DEFAULT,
+                   [&](const PublisherQos& pq) { return participant_->create_publisher(pq); });
+  DataWriter* w = p->create_datawriter(t, q, l);
   if (!w) {
-    if (!slot->has_datawriters()) {
-      participant_->delete_publisher(slot);
+    if (!p->has_datawriters()) {
+      participant_->delete_publisher(p);
       partition_pubs_.erase(partition);
     }
     throw std::runtime_error("cannot create a writer on " + t->get_name() + " in " + partition);
@@ -187,21 +201,10 @@ DataWriter* Bus::writer_in(const std::string& partition, Topic* t, const DataWri
 
 DataReader* Bus::reader_in(const std::string& partition, TopicDescription* t,
                            const DataReaderQos& q, DataReaderListener* l) {
-  Subscriber* s = nullptr;
-  {
-    std::lock_guard<std::mutex> lk(partitions_mu_);
-    Subscriber*& slot = partition_subs_[partition];
-    if (!slot) {
-      SubscriberQos sq = SUBSCRIBER_QOS_DEFAULT;
-      sq.partition().push_back(partition.c_str());
-      slot = participant_->create_subscriber(sq);
-      if (!slot) {
-        partition_subs_.erase(partition);
-        throw std::runtime_error("cannot create a subscriber in partition " + partition);
-      }
-    }
-    s = slot;
-  }
+  std::lock_guard<std::mutex> lk(partitions_mu_);
+  Subscriber* s =
+      in_partition(partition_subs_, partition, SUBSCRIBER_QOS_DEFAULT,
+                   [&](const SubscriberQos& sq) { return participant_->create_subscriber(sq); });
   DataReader* r = s->create_datareader(t, q, l);
   if (!r)
     throw std::runtime_error("cannot create a reader on " + t->get_name() + " in " + partition);

@@ -8,13 +8,12 @@
 // estimator's step allocation-free; what cannot be observed refused by name.
 #include <gtest/gtest.h>
 
-#include <atomic>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <new>
 #include <random>
 
+#include "clients/allocation_counter.hpp"  // (this binary's only translation unit)
 #include "problems/errors.hpp"
 #include "problems/model_io.hpp"
 #include "problems/signal.hpp"
@@ -23,21 +22,6 @@
 #include "solvers/inversion/invert.hpp"
 #include "solvers/simulation/simulate.hpp"
 #include "truth_recording.hpp"
-
-// --- allocation counter (this test binary only) -----------------------------------------------
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-static thread_local bool g_count = false;
-static std::atomic<long> g_allocs{0};
-void* operator new(std::size_t n) {
-  if (g_count) g_allocs.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) { return operator new(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
 
 using namespace flexinv;
 using flexinv::truth::recording;
@@ -265,13 +249,13 @@ TEST(Estimate, StepIsAllocationFree) {
     Vec u = Vec::Constant(model->nu(), 0.01), y = Vec::Zero(c.use.size()), ys(model->ny()),
         sy(model->ny());
     g_allocs = 0;
-    g_count = true;
+    g_count_allocs = true;
     for (int k = 0; k < 500; ++k) {
       y[0] = 1e-4 * k;
       est.step(k * 1e-3, u.data(), y.data());
       est.sensors(k * 1e-3, u.data(), ys, sy);
     }
-    g_count = false;
+    g_count_allocs = false;
     EXPECT_EQ(g_allocs.load(), 0) << estimator_method_name(m);
     EXPECT_TRUE(est.x().allFinite());
   }

@@ -127,12 +127,10 @@ EstimateResult estimate(std::shared_ptr<const Model> model, const Measurement& d
     columns.push_back(c);
   }
   // measurement noise: given, or the column's white-noise floor (at least its quantisation)
-  std::set<std::string> given;
   for (const auto& [name, value] : opt.sigma) {
     if (std::find(opt.use.begin(), opt.use.end(), name) == opt.use.end())
       throw InputError("estimate: --sigma " + name + "=" + num_text(value) + ": '" + name +
                        "' is not one of the --use sensors");
-    given.insert(name);
   }
   auto column_sigma = [&](int c, std::string& source) {
     const Vec col = data.y.col(c);

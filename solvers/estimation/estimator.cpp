@@ -136,7 +136,7 @@ Estimator::Estimator(std::shared_ptr<const Model> model, const EstimatorConfig& 
   vec(zero_, nq_), vec(r0_, nq_), vec(col_, nq_), vec(a_, nq_);
   vec(k1_, N), vec(k2_, N), vec(k3_, N), vec(k4_, N), vec(xt_, N), vec(yall_, ny_), vec(yuse_, m_);
   mat(M_, nq_, nq_), mat(Minv_, nq_, nq_), mat(Rq_, nq_, nq_), mat(Rv_, nq_, nq_);
-  mat(Yq_, m_, nq_), mat(Yv_, m_, nq_), mat(Ya_, m_, nq_), mat(Hx_, m_, N), mat(Hall_, ny_, N);
+  mat(Hx_, m_, N), mat(Hall_, ny_, N);
   mat(HP_, ny_, N), mat(A_, N, N), mat(G_, N, N), mat(Qs_, N, N), mat(Qc_, N, N), mat(T_, N, N),
       mat(T2_, N, N), mat(R_, m_, m_), mat(S_, m_, m_), mat(K_, N, m_), mat(IKH_, N, N),
       mat(W_, m_, N), mat(PH_, N, m_), mat(KR_, N, m_), mat(Pp_, N, N), mat(Pc_, N, N);
@@ -314,7 +314,6 @@ void Estimator::linearise(double t, const Vec& x, const double* u, int sensors) 
 
 void Estimator::substep_matrices(double hs) {
   // One RK4 step of ẋ = A x: G = I + hA + (hA)²/2 + (hA)³/6 + (hA)⁴/24, by Horner.
-  const int N = 2 * nq_;
   T_.setIdentity();
   T_ += (hs / 4) * A_;
   T2_.setIdentity();
@@ -332,7 +331,6 @@ void Estimator::substep_matrices(double hs) {
   Qs_ += (0.5 * hs * hs) * T_;
   Qs_ += (0.5 * hs * hs) * T_.transpose();
   Qs_.noalias() += (hs * hs * hs / 3) * T_ * A_.transpose();
-  (void)N;
 }
 
 void Estimator::predict_mean(double t, const double* u) {
@@ -355,16 +353,15 @@ void Estimator::predict_mean(double t, const double* u) {
   }
 }
 
-void Estimator::measure(double t, const Vec& x, const double* u, bool accel_known, Vec& y_use) {
+void Estimator::measure(double t, const Vec& x, const double* u, Vec& y_use) {
   const double* q = x.data();
   const double* v = x.data() + nq_;
-  if (needs_accel_ && !accel_known) accel(t, q, v, u, a_.data());
+  if (needs_accel_) accel(t, q, v, u, a_.data());
   model_->outputs(q, v, needs_accel_ ? a_.data() : zero_.data(), yall_.data());
   for (int i = 0; i < m_; ++i) y_use[i] = yall_[cfg_.use[i]];
 }
 
 void Estimator::step(double t, const double* u, const double* y) {
-  const int N = 2 * nq_;
   if (cfg_.method == EstimatorMethod::ekf) {
     // correct, with the sensor Jacobian at the prediction
     linearise(t, xp_, u, 1);
@@ -401,13 +398,12 @@ void Estimator::step(double t, const double* u, const double* y) {
     Pp_ += T_;
     Pp_ *= 0.5;
   } else {
-    measure(t, xp_, u, false, yuse_);
+    measure(t, xp_, u, yuse_);
     for (int i = 0; i < m_; ++i) innov_[i] = y[i] - yuse_[i];
     xc_ = xp_;
     xc_.noalias() += Kfix_ * innov_;
     nis_ = 0;
   }
-  (void)N;
   predict_mean(t, u);
 }
 

@@ -110,7 +110,7 @@ class Estimator {
   void linearise(double t, const Vec& x, const double* u, int sensors);
   void substep_matrices(double hs);  ///< G_ (one RK4 substep of A_) and Qs_ (its noise)
   void predict_mean(double t, const double* u);
-  void measure(double t, const Vec& x, const double* u, bool accel_known, Vec& y_use);
+  void measure(double t, const Vec& x, const double* u, Vec& y_use);  ///< used sensors at x
 
   std::shared_ptr<const Model> model_;
   EstimatorConfig cfg_;
@@ -123,8 +123,8 @@ class Estimator {
   double nis_ = 0;
   // workspaces (all sized by the constructor)
   Vec zero_, r0_, col_, a_, k1_, k2_, k3_, k4_, xt_, yall_, yuse_, sv_;
-  Mat M_, Minv_, Rq_, Rv_, Yq_, Yv_, Ya_, A_, Hx_, Hall_, HP_, G_, Qs_, Qc_, T_, T2_, R_, S_, K_,
-      IKH_, W_, PH_, KR_;
+  Mat M_, Minv_, Rq_, Rv_, A_, Hx_, Hall_, HP_, G_, Qs_, Qc_, T_, T2_, R_, S_, K_, IKH_, W_, PH_,
+      KR_;
   Eigen::LDLT<Mat> ldlt_;
   Eigen::LLT<Mat> llt_;
   std::vector<Dual1> dq_, dv_, da_, du_, dr_, dy_;
