@@ -632,6 +632,10 @@ int run(const Args& a) {
   g_count_allocs = false;
   loop_done.store(true, std::memory_order_release);
   if (publisher.joinable()) publisher.join();
+  // Reliable delivery needs the writer alive until its last samples are acknowledged: exiting
+  // at once lost the final estimate to a subscriber on a loaded machine (CI).
+  if (estimate_writer)
+    estimate_writer->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(2.0));
   std::string stop_reason;
   if (stopped_at >= 0) {
     const int i = stop_reason_input;
