@@ -32,6 +32,9 @@ int guarded(const std::function<int()>& body) {
   } catch (const InfeasibleError& e) {
     std::cerr << "infeasible: " << e.what() << "\n";
     return 1;
+  } catch (const std::invalid_argument& e) {  // an option's value (service/network.hpp)
+    std::cerr << "error: " << e.what() << "\n";
+    return 2;
   } catch (const UnavailableError& e) {
     std::cerr << "unavailable: " << e.what() << "\n";
     return 1;

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "service/network.hpp"
 #include "solvers/estimation/estimate.hpp"
 #include "solvers/inversion/result.hpp"
 
@@ -59,7 +60,8 @@ struct EstimateArgs {
 
 struct ServeArgs {
   int domain = 0, workers = 1, queue = 64;
-  std::string store, profile, secure, id;
+  std::string store, secure, id;
+  service::Network net;
   double time_limit = 600;
   std::vector<std::string> models;     ///< NAME=FILE
   std::vector<std::string> data_dirs;  ///< directories a request may name files under
@@ -67,13 +69,15 @@ struct ServeArgs {
   bool quiet = false;
 };
 struct RequestArgs {
-  std::string request, output, profile, secure, trajectory_id;
+  std::string request, output, secure, trajectory_id;
+  service::Network net;
   int domain = 0;
   double timeout = 600;
   bool json = false, quiet = false;
 };
 struct BatchArgs {
-  std::string jobs, store, profile, secure;
+  std::string jobs, store, secure;
+  service::Network net;
   int domain = 0;
   double timeout = 3600;
   bool json = false;

@@ -54,6 +54,7 @@
 
 // The loop thread's allocations are counted (DDS threads allocate on their own).
 #include "clients/allocation_counter.hpp"
+#include "clients/network_options.hpp"
 
 namespace {
 
@@ -63,7 +64,8 @@ using Clock = std::chrono::steady_clock;
 
 struct Args {
   int domain = 0;
-  std::string profile, secure, trajectory_id, model, plant;
+  std::string secure, trajectory_id, model, plant;
+  Network net;
   double rate = 1000, bandwidth = 5, kp = -1, kd = -1, wait = 30;
   int substeps = 4;
   bool json = false;
@@ -288,7 +290,7 @@ int run(const Args& a) {
   // taken and dropped at once. (No content filter: Fast DDS 2.9's SQL filter evaluates on a
   // dynamic copy of each sample, which took minutes and gigabytes on a large trajectory and
   // stopped delivering new ones once a few were on the bus.)
-  Bus bus(a.domain, a.profile, "flexinv-controller", a.secure);
+  Bus bus(a.domain, a.net, "flexinv-controller", a.secure);
   auto* reader = bus.reader(bus.trajectory_topic(), keyed_reader_qos(Durability::transient_local));
   // (the estimate's writer now, so that subscribers are matched while the trajectory arrives)
   eprosima::fastdds::dds::DataWriter* estimate_writer =
@@ -736,7 +738,7 @@ int main(int argc, char** argv) {
   app.add_option("--domain", a.domain, "DDS domain id")
       ->capture_default_str()
       ->check(CLI::Range(0, 232));
-  app.add_option("--profile", a.profile, "Fast DDS XML profile file")->check(CLI::ExistingFile);
+  flexinv::cli::add_network_options(&app, a.net);
   app.add_option("--secure", a.secure,
                  "DDS Security: this participant's directory from scripts/make-lab-pki")
       ->check(CLI::ExistingDirectory);
@@ -812,6 +814,9 @@ int main(int argc, char** argv) {
     std::cerr << "refused: " << e.what() << "\n";
     return 3;
   } catch (const flexinv::InputError& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::invalid_argument& e) {  // a network option (service/network.hpp)
     std::cerr << "error: " << e.what() << "\n";
     return 2;
   } catch (const std::exception& e) {

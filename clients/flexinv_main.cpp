@@ -4,6 +4,7 @@
 #include <iostream>
 
 #include "clients/commands.hpp"
+#include "clients/network_options.hpp"
 #include "problems/limits.hpp"
 
 int main(int argc, char** argv) {
@@ -184,8 +185,7 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(1, 100000));
   serve->add_option("--store", sv.store, "SQLite trajectory store (cache and archive)");
-  serve->add_option("--profile", sv.profile, "Fast DDS XML profile file (default: loopback only)")
-      ->check(CLI::ExistingFile);
+  add_network_options(serve, sv.net);
   serve->add_option("--secure", sv.secure, kSecureHelp)->check(CLI::ExistingDirectory);
   serve->add_option("--id", sv.id, "server id (default: <hostname>-<pid>)");
   serve->add_option("--time-limit", sv.time_limit, "default per-request time limit [s]")
@@ -214,8 +214,7 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0, 232));
   request->add_option("--secure", rq.secure, kSecureHelp)->check(CLI::ExistingDirectory);
-  request->add_option("--profile", rq.profile, "Fast DDS XML profile file")
-      ->check(CLI::ExistingFile);
+  add_network_options(request, rq.net);
   request->add_option("-o,--output", rq.output, "write the trajectory as CSV (as solve -o)");
   request->add_option("--trajectory-id", rq.trajectory_id, "key on the trajectory topic");
   request->add_option("--timeout", rq.timeout, "give up after [s]")->capture_default_str();
@@ -231,7 +230,7 @@ int main(int argc, char** argv) {
   batch->add_option("--domain", ba.domain, "DDS domain id")
       ->capture_default_str()
       ->check(CLI::Range(0, 232));
-  batch->add_option("--profile", ba.profile, "Fast DDS XML profile file")->check(CLI::ExistingFile);
+  add_network_options(batch, ba.net);
   batch->add_option("--secure", ba.secure, kSecureHelp)->check(CLI::ExistingDirectory);
   batch->add_option("--timeout", ba.timeout, "give up after [s] (a rerun resumes)")
       ->capture_default_str();

@@ -56,7 +56,7 @@ int run_serve(const ServeArgs& a) {
     o.workers = a.workers;
     o.queue_capacity = a.queue;
     o.store_path = a.store;
-    o.profile_xml = a.profile;
+    o.network = a.net;
     o.secure_dir = a.secure;
     o.server_id = a.id;
     o.default_time_limit_s = a.time_limit;
@@ -96,7 +96,7 @@ int run_request(const RequestArgs& a) {
     Request local = load_request_parts(parts, a.request);
     ClientOptions co;
     co.domain = a.domain;
-    co.profile_xml = a.profile;
+    co.network = a.net;
     co.secure_dir = a.secure;
     Client client(co);
     flexinv_msgs::Request m;
@@ -257,13 +257,14 @@ int run_batch(const BatchArgs& a) {
     }
     std::fprintf(stderr, "batch: %zu jobs, %zu already in %s, %zu to compute\n", jobs.size(),
                  stored_before, a.store.c_str(), pending.size());
-    size_t done = 0, failed = 0, cache_hits = 0;
+    size_t done = 0, failed = 0, cache_hits = 0, resent = 0;
+    double elapsed_s = 0;
     std::vector<std::string> failures;
     std::map<std::string, unsigned long long> per_server;
     if (!pending.empty()) {
       ClientOptions co;
       co.domain = a.domain;
-      co.profile_xml = a.profile;
+      co.network = a.net;
       co.secure_dir = a.secure;
       Client client(co);
       if (!client.wait_for_servers(1, std::min(a.timeout, 30.0)))
@@ -292,6 +293,7 @@ int run_batch(const BatchArgs& a) {
           if (!live.count(it->second.server)) {
             pending.push_front(it->second.job);
             it = outstanding.erase(it);
+            ++resent;
           } else {
             ++it;
           }
@@ -320,6 +322,7 @@ int run_batch(const BatchArgs& a) {
             outstanding.erase(it);
             if (r->status() == "busy" || r->status() == "shutdown") {
               pending.push_back(j);
+              ++resent;
             } else if (r->status() == "ok") {
               store.insert(make_stored(jobs[j].parts, r->request_hash(), jobs[j].name,
                                        jobs[j].model_name, summary_of(*r, jobs[j].parts.outputs),
@@ -348,12 +351,16 @@ int run_batch(const BatchArgs& a) {
         }
       }
       if (tty) std::fprintf(stderr, "\n");
+      elapsed_s = std::chrono::duration<double>(Clock::now() - t0).count();
     }
     json j = {{"jobs", jobs.size()},
               {"already_stored", stored_before},
               {"computed", done},
               {"failed", failed},
               {"server_cache_hits", cache_hits},
+              {"resent", resent},
+              {"elapsed_s", elapsed_s},
+              {"requests_per_s", elapsed_s > 0 ? double(done + failed) / elapsed_s : 0.0},
               {"stored_total", store.count()},
               {"per_server", per_server},
               {"failures", failures}};

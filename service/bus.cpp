@@ -62,7 +62,12 @@ DataReaderQos keyed_reader_qos(Durability d) {
 }
 
 Bus::Bus(int domain, const std::string& profile_xml, const std::string& name,
-         const std::string& secure_dir) {
+         const std::string& secure_dir)
+    : Bus(domain, Network{profile_xml, {}, {}, {}}, name, secure_dir) {}
+
+Bus::Bus(int domain, const Network& net, const std::string& name, const std::string& secure_dir) {
+  check_network(net);
+  const std::string& profile_xml = net.profile_xml;
   // Trajectories are megabytes: by default glibc maps every such buffer freshly and returns it to
   // the kernel when freed, so each reply (its message, its serialisation, the trajectory sample)
   // pays a page fault per 4 KiB on first touch — milliseconds per megabyte here. Keeping freed
@@ -72,7 +77,7 @@ Bus::Bus(int domain, const std::string& profile_xml, const std::string& name,
   auto* f = DomainParticipantFactory::get_instance();
   DomainParticipantQos q;
   if (profile_xml.empty()) {
-    q = loopback_participant_qos(name);
+    q = participant_qos(net, name);
   } else {
     // The file's default participant profile: Fast DDS 2.9 applies it to the factory's default
     // QoS only when that default is reset after the built-in profiles were loaded (without the

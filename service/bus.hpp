@@ -33,6 +33,8 @@
 #include <set>
 #include <string>
 
+#include "service/network.hpp"
+
 namespace flexinv::service {
 
 namespace dds = eprosima::fastdds::dds;
@@ -60,6 +62,9 @@ class Bus {
   /// `secure_dir`: a participant's DDS Security identity (dds_profile.hpp add_security), or "".
   Bus(int domain, const std::string& profile_xml, const std::string& name,
       const std::string& secure_dir = "");
+  /// The same on the network `net` (service/network.hpp: this host, a lab network by peers or a
+  /// discovery server, or an XML profile). std::invalid_argument for a bad `net`.
+  Bus(int domain, const Network& net, const std::string& name, const std::string& secure_dir = "");
   ~Bus();
   Bus(const Bus&) = delete;
   Bus& operator=(const Bus&) = delete;

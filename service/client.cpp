@@ -62,8 +62,7 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
     if (o.client_id.empty()) o.client_id = default_client_id();
     if (!o.secure_dir.empty()) o.per_client_replies = false;
     partition = o.per_client_replies ? client_partition(o.client_id) : "";
-    bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-client-" + o.client_id,
-                                o.secure_dir);
+    bus = std::make_unique<Bus>(o.domain, o.network, "flexinv-client-" + o.client_id, o.secure_dir);
     try {
       req_w = bus->writer(bus->request_topic(), writer_qos(true, 1, Durability::volatile_), this);
       cancel_w = bus->writer(bus->cancel_topic(), writer_qos(true, 1, Durability::volatile_));

@@ -18,12 +18,13 @@
 #include <vector>
 
 #include "flexinv.h"
+#include "service/network.hpp"
 
 namespace flexinv::service {
 
 struct ClientOptions {
   int domain = 0;
-  std::string profile_xml;
+  Network network;                ///< this host (default), a lab network, or an XML profile
   std::string secure_dir;         ///< DDS Security identity (docs/service.md), "" = none
   std::string client_id;          ///< "" = "<hostname>-<pid>-<n>"
   double server_timeout_s = 2.0;  ///< a server whose heartbeat is older is taken as gone

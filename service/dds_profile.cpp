@@ -1,11 +1,14 @@
 #include "service/dds_profile.hpp"
 
+#include <arpa/inet.h>
+#include <fastdds/rtps/attributes/ServerAttributes.h>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
 #include <fastrtps/utils/IPLocator.h>
 
 #include <filesystem>
 #include <memory>
+#include <sstream>
 #include <stdexcept>
 
 namespace flexinv::service {
@@ -23,7 +26,125 @@ Locator_t loopback_udp() {
   IPLocator::setIPv4(l, 127, 0, 0, 1);
   return l;
 }
+
+bool dotted_ipv4(const std::string& a) {
+  in_addr x{};
+  return inet_pton(AF_INET, a.c_str(), &x) == 1;
+}
+
+Locator_t udp_at(const std::string& address, uint32_t port = 0) {
+  Locator_t l;
+  l.kind = LOCATOR_KIND_UDPv4;
+  IPLocator::setIPv4(l, address);
+  l.port = port;
+  return l;
+}
+
+// "ADDR[:PORT]" → (address, port); the port defaults to Fast DDS's 11811.
+std::pair<std::string, uint32_t> server_address(const std::string& s) {
+  const auto colon = s.rfind(':');
+  if (colon == std::string::npos) return {s, eprosima::fastdds::rtps::DEFAULT_ROS2_SERVER_PORT};
+  const std::string port = s.substr(colon + 1);
+  char* end = nullptr;
+  const long p = std::strtol(port.c_str(), &end, 10);
+  if (port.empty() || *end != '\0' || p < 1 || p > 65535)
+    throw std::invalid_argument("--discovery-server " + s + ": port '" + port +
+                                "' is not a number in 1..65535");
+  return {s.substr(0, colon), static_cast<uint32_t>(p)};
+}
+
+void common_discovery(DomainParticipantQos& qos) {
+  auto& builtin = qos.wire_protocol().builtin;
+  // A crashed peer is forgotten after 3 s (default 20 s): failover and cleanup depend on it.
+  builtin.discovery_config.leaseDuration = eprosima::fastrtps::Duration_t(3, 0);
+  builtin.discovery_config.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(1, 0);
+  // Unicast only: no multicast locator is announced or listened on.
+  builtin.metatrafficMulticastLocatorList.clear();
+  qos.wire_protocol().default_multicast_locator_list.clear();
+  qos.transport().send_socket_buffer_size = 0;  // system default
+}
+
+std::shared_ptr<UDPv4TransportDescriptor> udp_on(const std::string& address) {
+  auto udp = std::make_shared<UDPv4TransportDescriptor>();
+  udp->interfaceWhiteList.emplace_back(address);
+  udp->receiveBufferSize = kUdpReceiveBufferBytes;  // raise receive buffers only
+  // Announcements go to the ports of participant ids 0 … kMaxLocalParticipants−1 of each peer.
+  // Fast DDS's default is 4: two participants that both got an id ≥ 4 (a server restarted while
+  // sixteen clients run) never announce to each other's port and never meet.
+  udp->maxInitialPeersRange = kMaxLocalParticipants;
+  return udp;
+}
 }  // namespace
+
+void check_network(const Network& n) {
+  if (!n.profile_xml.empty() &&
+      (!n.address.empty() || !n.peers.empty() || !n.discovery_server.empty()))
+    throw std::invalid_argument(
+        "--profile " + n.profile_xml +
+        ": an XML profile configures the transports itself; give either it or "
+        "--address/--peers/--discovery-server");
+  if (n.address.empty()) {
+    if (!n.peers.empty() || !n.discovery_server.empty())
+      throw std::invalid_argument(
+          std::string(n.peers.empty() ? "--discovery-server" : "--peers") +
+          " needs --address: this host's IPv4 address on the lab network (the only interface "
+          "flexinv then uses)");
+    return;
+  }
+  if (!dotted_ipv4(n.address))
+    throw std::invalid_argument("--address '" + n.address +
+                                "': expected this host's IPv4 address in dotted form (a.b.c.d)");
+  if (!n.peers.empty() && !n.discovery_server.empty())
+    throw std::invalid_argument(
+        "--peers and --discovery-server: give one (peers: every host announces to every other; "
+        "a discovery server: every host to it)");
+  for (const std::string& p : n.peers)
+    if (!dotted_ipv4(p))
+      throw std::invalid_argument("--peers: '" + p + "' is not an IPv4 address (a.b.c.d)");
+  if (!n.discovery_server.empty()) {
+    const auto [a, port] = server_address(n.discovery_server);
+    if (!dotted_ipv4(a))
+      throw std::invalid_argument("--discovery-server " + n.discovery_server + ": '" + a +
+                                  "' is not an IPv4 address (expected ADDR[:PORT])");
+  }
+}
+
+DomainParticipantQos participant_qos(const Network& n, const std::string& name) {
+  check_network(n);
+  if (n.address.empty()) return loopback_participant_qos(name);
+  DomainParticipantQos qos;
+  qos.name(name);
+  // UDP on the lab interface only. No shared memory: hosts share none, and on one machine (the
+  // network-namespace tests) it would connect "hosts" that the network separates.
+  qos.transport().use_builtin_transports = false;
+  auto udp = udp_on(n.address);
+  // and loopback: Fast DDS sends to a participant of this host at 127.0.0.1 whatever address it
+  // announced (a discovery server on this host answered there, and was never heard).
+  udp->interfaceWhiteList.emplace_back("127.0.0.1");
+  qos.transport().user_transports.push_back(udp);
+  common_discovery(qos);
+  auto& builtin = qos.wire_protocol().builtin;
+  builtin.metatrafficUnicastLocatorList.clear();
+  builtin.metatrafficUnicastLocatorList.push_back(udp_at(n.address));
+  qos.wire_protocol().default_unicast_locator_list.clear();
+  qos.wire_protocol().default_unicast_locator_list.push_back(udp_at(n.address));
+  builtin.initialPeersList.clear();
+  if (n.discovery_server.empty()) {
+    // This host (its other participants) and every peer.
+    builtin.initialPeersList.push_back(udp_at(n.address));
+    for (const std::string& p : n.peers) builtin.initialPeersList.push_back(udp_at(p));
+  } else {
+    // A client of `fast-discovery-server -i 0 -l ADDR -p PORT` (its well-known GUID prefix).
+    const auto [a, port] = server_address(n.discovery_server);
+    eprosima::fastdds::rtps::RemoteServerAttributes server;
+    server.ReadguidPrefix(eprosima::fastdds::rtps::DEFAULT_ROS2_SERVER_GUIDPREFIX);
+    server.metatrafficUnicastLocatorList.push_back(udp_at(a, port));
+    builtin.discovery_config.discoveryProtocol =
+        eprosima::fastrtps::rtps::DiscoveryProtocol_t::CLIENT;
+    builtin.discovery_config.m_DiscoveryServers.push_back(server);
+  }
+  return qos;
+}
 
 DomainParticipantQos loopback_participant_qos(const std::string& name) {
   DomainParticipantQos qos;
@@ -34,28 +155,14 @@ DomainParticipantQos loopback_participant_qos(const std::string& name) {
   // The default message size (one UDP datagram) is kept on purpose: a reader whose shared-memory
   // port vanished (a killed process) is then served over UDP, and fragments sized for shared
   // memory would not fit there (Fast DDS 2.9 loops on "Buffer too small" and stalls the writer).
-  auto udp = std::make_shared<UDPv4TransportDescriptor>();
-  udp->interfaceWhiteList.emplace_back("127.0.0.1");
-  udp->receiveBufferSize = kUdpReceiveBufferBytes;  // raise receive buffers only
-  // Announcements go to the ports of participant ids 0 … kMaxLocalParticipants−1 on loopback.
-  // Fast DDS's default is 4: two participants that both got an id ≥ 4 (a server restarted while
-  // sixteen clients run) never announce to each other's port and never meet.
-  udp->maxInitialPeersRange = kMaxLocalParticipants;
   qos.transport().user_transports.push_back(shm);
-  qos.transport().user_transports.push_back(udp);
-  qos.transport().send_socket_buffer_size = 0;  // system default
-
+  qos.transport().user_transports.push_back(udp_on("127.0.0.1"));
+  common_discovery(qos);
   auto& builtin = qos.wire_protocol().builtin;
-  // A crashed peer is forgotten after 3 s (default 20 s): failover and cleanup depend on it.
-  builtin.discovery_config.leaseDuration = eprosima::fastrtps::Duration_t(3, 0);
-  builtin.discovery_config.leaseDuration_announcementperiod = eprosima::fastrtps::Duration_t(1, 0);
   builtin.initialPeersList.clear();
   builtin.initialPeersList.push_back(loopback_udp());
-  // Unicast-only discovery on loopback: no multicast locator is announced or listened on.
-  builtin.metatrafficMulticastLocatorList.clear();
   builtin.metatrafficUnicastLocatorList.clear();
   builtin.metatrafficUnicastLocatorList.push_back(loopback_udp());
-  qos.wire_protocol().default_multicast_locator_list.clear();
   qos.wire_protocol().default_unicast_locator_list.clear();
   qos.wire_protocol().default_unicast_locator_list.push_back(loopback_udp());
   return qos;

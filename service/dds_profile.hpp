@@ -6,11 +6,14 @@
 // that crashed peers are forgotten quickly (failover). Messages keep the default size of one UDP
 // datagram (see dds_profile.cpp). Shared memory alone was tried and dropped: after a kill -9,
 // stale shared-memory ports stopped new participants from discovering the others. Reaching other
-// hosts is an explicit choice: an XML profile file (`--profile`).
+// hosts is an explicit choice (network.hpp): this host's address with the other hosts' (--peers)
+// or a discovery server, or an XML profile file (`--profile`).
 #pragma once
 
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
 #include <string>
+
+#include "service/network.hpp"
 
 namespace flexinv::service {
 
@@ -21,6 +24,13 @@ constexpr uint32_t kMaxLocalParticipants = 48;
 constexpr uint32_t kUdpReceiveBufferBytes = 8u * 1024u * 1024u;
 
 eprosima::fastdds::dds::DomainParticipantQos loopback_participant_qos(const std::string& name);
+
+/// The QoS for `n` (not for an XML profile, which Bus loads): the loopback profile when no
+/// address is given; else UDPv4 on that address only (no shared memory, no multicast), with
+/// initial peers (this address and every peer's) or as a client of the discovery server, and the
+/// same 3 s lease. check_network's errors.
+eprosima::fastdds::dds::DomainParticipantQos participant_qos(const Network& n,
+                                                             const std::string& name);
 
 /// The files of one participant's DDS Security identity (scripts/make-lab-pki, docs/service.md
 /// "DDS Security"), all in one directory.

@@ -93,7 +93,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     if (o.workers < 1) throw InputError("serve: --workers must be >= 1");
     if (o.queue_capacity < 1) throw InputError("serve: --queue must be >= 1");
     if (!o.store_path.empty()) store = std::make_unique<TrajectoryStore>(o.store_path);
-    bus = std::make_unique<Bus>(o.domain, o.profile_xml, "flexinv-server-" + id, o.secure_dir);
+    bus = std::make_unique<Bus>(o.domain, o.network, "flexinv-server-" + id, o.secure_dir);
     try {
       bus->reader(bus->request_topic(), reader_qos(true, 1, Durability::volatile_), this);
       bus->reader(bus->cancel_topic(), reader_qos(true, 1, Durability::volatile_), this);

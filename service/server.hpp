@@ -23,16 +23,18 @@
 #include <string>
 #include <vector>
 
+#include "service/network.hpp"
+
 namespace flexinv::service {
 
 struct ServerOptions {
   int domain = 0;
   int workers = 1;
   int queue_capacity = 64;
-  std::string store_path;   ///< "" = no store
-  std::string profile_xml;  ///< "" = loopback-only profile
-  std::string secure_dir;   ///< DDS Security identity (docs/service.md), "" = none
-  std::string server_id;    ///< "" = "<hostname>-<pid>"
+  std::string store_path;  ///< "" = no store
+  Network network;         ///< this host (default), a lab network, or an XML profile
+  std::string secure_dir;  ///< DDS Security identity (docs/service.md), "" = none
+  std::string server_id;   ///< "" = "<hostname>-<pid>"
   double default_time_limit_s = 600;
   std::map<std::string, std::string> models;  ///< registered name → model YAML text
   int max_published_trajectories = 32;        ///< kept on the trajectory topic for late joiners

@@ -69,7 +69,8 @@ idlc_generate(TARGET flexinv_cyclone_types FILES ${PROJECT_SOURCE_DIR}/idl/flexi
 add_executable(flexinv_cyclone_client ${PROJECT_SOURCE_DIR}/clients/examples/cyclone_client.c)
 target_link_libraries(flexinv_cyclone_client PRIVATE flexinv_cyclone_types CycloneDDS::ddsc)
 
-add_executable(flexinv_service_tests test_service.cpp test_hostile.cpp test_interop.cpp)
+add_executable(flexinv_service_tests test_service.cpp test_hostile.cpp test_interop.cpp
+               test_multihost.cpp)
 target_compile_definitions(flexinv_service_tests PRIVATE
   FLEXINV_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FLEXINV_BINARY="$<TARGET_FILE:flexinv>"
   FLEXINV_CONTROLLER="$<TARGET_FILE:flexinv-controller>"
