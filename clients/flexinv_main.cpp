@@ -6,9 +6,17 @@
 #include "clients/commands.hpp"
 #include "clients/network_options.hpp"
 #include "problems/limits.hpp"
+#include "service/worker.hpp"
 
 int main(int argc, char** argv) {
   using namespace flexinv::cli;
+  // A server's worker process (service/worker.hpp): not a command for users.
+  if (argc == 3 && std::string(argv[1]) == "__worker") {
+    char* end = nullptr;
+    const long fd = std::strtol(argv[2], &end, 10);
+    if (*end != '\0' || fd < 3) return 2;
+    return flexinv::service::worker_main(static_cast<int>(fd));
+  }
   const char* kSecureHelp =
       "DDS Security: this participant's directory from scripts/make-lab-pki (docs/service.md)";
   CLI::App app{"flexinv: feedforward inversion for flexible manipulators (docs/cli.md)"};

@@ -53,7 +53,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   std::string id;
   std::unique_ptr<Bus> bus;
   std::unique_ptr<TrajectoryStore> store;
-  ModelCache models;  // the same models arrive again and again: parse each once
+  ModelCache models;                 // the same models arrive again and again: parse each once
+  std::unique_ptr<WorkerPool> pool;  // o.isolate: one worker process per server thread
   DataWriter* reply_w = nullptr;
   DataWriter* progress_w = nullptr;
   DataWriter* status_w = nullptr;
@@ -93,6 +94,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     if (o.workers < 1) throw InputError("serve: --workers must be >= 1");
     if (o.queue_capacity < 1) throw InputError("serve: --queue must be >= 1");
     if (!o.store_path.empty()) store = std::make_unique<TrajectoryStore>(o.store_path);
+    if (o.isolate)
+      pool = std::make_unique<WorkerPool>(static_cast<size_t>(o.workers), o.worker_executable);
     bus = std::make_unique<Bus>(o.domain, o.network, "flexinv-server-" + id, o.secure_dir);
     try {
       bus->reader(bus->request_topic(), reader_qos(true, 1, Durability::volatile_), this);
@@ -493,7 +496,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   }
 
   // --- work -------------------------------------------------------------------------------
-  void work() {
+  void work(size_t slot) {
+    std::string why;
+    if (pool && !pool->ensure(slot, &why)) log("worker " + std::to_string(slot) + ": " + why);
     for (;;) {
       JobPtr j;
       {
@@ -504,7 +509,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         queue.pop_front();
         running.push_back(j);
       }
-      process(*j);
+      process(*j, slot);
       // The heap keeps freed memory for the next reply (bus.cpp); after a reply far above the
       // usual sizes, it goes back to the system so that one request does not set the server's
       // size for good.
@@ -515,7 +520,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     }
   }
 
-  void process(Job& j) {
+  void process(Job& j, size_t slot) {
     const flexinv_msgs::Request& m = j.req;
     const auto t0 = Clock::now();
     flexinv_msgs::Reply r;
@@ -586,7 +591,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       }
       publish_progress(j);  // every solve reports its start, however short; then every 0.25 s
       // The solve runs in a worker process: nothing it does can end this server.
-      WorkerOutcome res = o.isolate ? solve_in_worker(req, ctl) : solve_in_thread(req, ctl);
+      WorkerOutcome res = pool ? pool->solve(slot, parts, "request " + m.request_id(), ctl)
+                               : solve_in_thread(req, ctl);
       if (res.status == "crashed") {
         {
           std::lock_guard<std::mutex> lk(mu);
@@ -706,7 +712,8 @@ const std::string& Server::id() const { return impl_->id; }
 void Server::run() {
   Impl& s = *impl_;
   s.publish_status(false);
-  for (int i = 0; i < s.o.workers; ++i) s.workers.emplace_back([&s] { s.work(); });
+  for (int i = 0; i < s.o.workers; ++i)
+    s.workers.emplace_back([&s, i] { s.work(static_cast<size_t>(i)); });
   s.ticker = std::thread([&s] { s.tick(); });
   s.replier = std::thread([&s] { s.reply_loop(); });
   s.log("serving on domain " + std::to_string(s.o.domain) + " with " + std::to_string(s.o.workers) +

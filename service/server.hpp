@@ -43,6 +43,8 @@ struct ServerOptions {
   std::vector<std::string> data_dirs;
   /// Each solve in a worker process (service/worker.hpp); false: in the server's thread.
   bool isolate = true;
+  /// The worker processes' program (`EXE __worker FD`: `flexinv`); "" = this process's own.
+  std::string worker_executable;
   bool quiet = false;
 };
 

@@ -3,7 +3,9 @@
 #include <malloc.h>
 #include <poll.h>
 #include <signal.h>
+#include <spawn.h>
 #include <sys/resource.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -13,6 +15,7 @@
 #include <fstream>
 #include <new>
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "problems/errors.hpp"
 #include "problems/limits.hpp"
@@ -29,6 +32,8 @@ using Clock = std::chrono::steady_clock;
 // 'P' progress: fraction (8 bytes) + stage; 'R' result; 'E' error: status + message.
 class Frame {
  public:
+  Frame() : buf_(9, '\0') {}  // the header, filled in by send
+  void reserve(size_t n) { buf_.reserve(9 + n); }
   void str(const std::string& s) {
     u64(s.size());
     buf_.append(s);
@@ -38,13 +43,13 @@ class Frame {
   void doubles(const double* p, size_t n) {
     buf_.append(reinterpret_cast<const char*>(p), n * sizeof(double));
   }
-  bool send(int fd, char type) const {
-    std::string out(1, type);
-    const uint64_t n = buf_.size();
-    out.append(reinterpret_cast<const char*>(&n), sizeof n);
-    out.append(buf_);
-    for (size_t done = 0; done < out.size();) {
-      const ssize_t w = ::write(fd, out.data() + done, out.size() - done);
+  bool send(int fd, char type) {
+    buf_[0] = type;
+    const uint64_t n = buf_.size() - 9;
+    std::memcpy(buf_.data() + 1, &n, sizeof n);
+    for (size_t done = 0; done < buf_.size();) {
+      // (a socket: MSG_NOSIGNAL, so that a peer gone is an error here, not SIGPIPE)
+      const ssize_t w = ::send(fd, buf_.data() + done, buf_.size() - done, MSG_NOSIGNAL);
       if (w < 0 && errno == EINTR) continue;
       if (w <= 0) return false;
       done += static_cast<size_t>(w);
@@ -87,14 +92,20 @@ class Reader {
   size_t pos_ = 0;
 };
 
+// The soft RLIMIT_AS: this process's size now plus extra_bytes; extra_bytes <= 0: the hard limit.
 void set_address_space_limit(double extra_bytes) {
-  if (!(extra_bytes > 0)) return;
+  rlimit rl{};
+  getrlimit(RLIMIT_AS, &rl);
+  if (!(extra_bytes > 0)) {
+    rl.rlim_cur = rl.rlim_max;
+    setrlimit(RLIMIT_AS, &rl);
+    return;
+  }
   std::ifstream statm("/proc/self/statm");
   double pages = 0;
   statm >> pages;
   const double limit = pages * static_cast<double>(sysconf(_SC_PAGESIZE)) + extra_bytes;
-  rlimit rl{};
-  rl.rlim_cur = rl.rlim_max = static_cast<rlim_t>(limit);
+  rl.rlim_cur = std::min<rlim_t>(static_cast<rlim_t>(limit), rl.rlim_max);
   setrlimit(RLIMIT_AS, &rl);
 }
 
@@ -139,45 +150,6 @@ WorkerOutcome solve_here(const Request& req, const SolveControl& ctl, double mem
   }
 }
 
-// The child: solve, answer, exit without running any destructor of the parent's objects.
-[[noreturn]] void child(int fd, const Request& req, const WorkerControl& control) {
-  set_address_space_limit(control.memory_bytes);
-  // The heap's free pages are shared with the server after the fork: reusing them costs a copy
-  // per page. Large blocks come from fresh mappings instead (first touch only).
-  mallopt(M_MMAP_THRESHOLD, 64 << 10);
-  SolveControl ctl;
-  ctl.deadline = control.deadline;
-  Clock::time_point last{};
-  std::string last_stage;
-  ctl.progress = [&](const char* stage, double f) {
-    const auto now = Clock::now();
-    if (stage == last_stage && now - last < std::chrono::milliseconds(100)) return;
-    last = now;
-    last_stage = stage;
-    Frame p;
-    p.f64(f);
-    p.str(stage);
-    p.send(fd, 'P');
-  };
-  const WorkerOutcome o = solve_here(req, ctl, control.memory_bytes);
-  Frame r;
-  if (o.status == "solved") {
-    const Table2D& t = o.table;
-    r.str(summary_to_json(o.summary).dump());
-    r.u64(t.columns.size());
-    for (size_t c = 0; c < t.columns.size(); ++c) r.str(t.columns[c]), r.str(t.units[c]);
-    r.u64(static_cast<uint64_t>(t.data.rows()));
-    r.doubles(t.data.data(), static_cast<size_t>(t.data.size()));  // column-major
-    r.send(fd, 'R');
-  } else {
-    r.str(o.status);
-    r.str(o.message);
-    r.send(fd, 'E');
-  }
-  ::close(fd);
-  _exit(0);
-}
-
 WorkerOutcome ended(const std::string& status, const std::string& message) {
   WorkerOutcome o;
   o.status = status;
@@ -202,67 +174,277 @@ WorkerOutcome decode_result(const std::string& payload) {
   return o;
 }
 
+// Reads one whole frame from a blocking fd: false at end of file (or an error).
+bool read_frame(int fd, char* type, std::string* payload) {
+  auto read_all = [fd](char* p, size_t n) {
+    for (size_t done = 0; done < n;) {
+      const ssize_t got = ::read(fd, p + done, n - done);
+      if (got < 0 && errno == EINTR) continue;
+      if (got <= 0) return false;
+      done += static_cast<size_t>(got);
+    }
+    return true;
+  };
+  char head[9];
+  if (!read_all(head, sizeof head)) return false;
+  *type = head[0];
+  uint64_t n = 0;
+  std::memcpy(&n, head + 1, sizeof n);
+  if (n > (uint64_t{1} << 34)) return false;  // not a frame of ours
+  payload->resize(n);
+  return read_all(payload->data(), n);
+}
+
+double resident_bytes() {
+  std::ifstream statm("/proc/self/statm");
+  double size = 0, resident = 0;
+  statm >> size >> resident;
+  return resident * static_cast<double>(sysconf(_SC_PAGESIZE));
+}
+
+// 'Q' request: origin, the parts, the deadline (steady clock: CLOCK_MONOTONIC, the same in every
+// process of the machine) and the memory budget.
+void encode_request(Frame& f, const RequestParts& p, const std::string& origin,
+                    const WorkerControl& c) {
+  f.str(origin);
+  f.str(p.model_yaml);
+  f.str(p.model_origin);
+  f.str(p.method);
+  f.u64(p.outputs.size());
+  for (const std::string& o : p.outputs) f.str(o);
+  f.str(p.path_yaml);
+  f.f64(p.pre_actuation);
+  f.f64(p.post_actuation);
+  f.f64(p.sample_rate);
+  f.str(p.options_yaml);
+  f.str(p.method_options_yaml);
+  f.u64(static_cast<uint64_t>(c.deadline.time_since_epoch().count()));
+  f.f64(c.memory_bytes);
+}
+
 }  // namespace
 
-WorkerOutcome solve_in_worker(const Request& req, const WorkerControl& control) {
-  int fds[2];
-  if (::pipe(fds) != 0)
-    return ended("crashed", std::string("cannot create a pipe: ") + strerror(errno));
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    ::close(fds[0]);
-    ::close(fds[1]);
-    return ended("crashed", std::string("cannot fork a worker: ") + strerror(errno));
+// ------------------------------------------------------------------------------------------------
+// The worker process.
+int worker_main(int fd) {
+  // Only FD is ours: whatever else the server had open without close-on-exec stays with it.
+  for (int other = 3; other < 1024; ++other)
+    if (other != fd) ::close(other);
+  ::signal(SIGPIPE, SIG_IGN);  // a server gone: the write fails, the loop ends
+  ::signal(SIGINT, SIG_IGN);   // Ctrl-C reaches the server, which shuts down and closes FD
+  ModelCache models;
+  // Freed memory stays in the heap for the next solve (as in every participant, bus.cpp: a
+  // fresh mapping costs a page fault per 4 KiB); after a large solve it is returned below.
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
+  char type = 0;
+  std::string payload;
+  while (read_frame(fd, &type, &payload)) {
+    if (type != 'Q') return 3;
+    Reader q(payload);
+    const std::string origin = q.str();
+    RequestParts parts;
+    parts.model_yaml = q.str();
+    parts.model_origin = q.str();
+    parts.method = q.str();
+    parts.outputs.resize(q.u64());
+    for (std::string& o : parts.outputs) o = q.str();
+    parts.path_yaml = q.str();
+    parts.pre_actuation = q.f64();
+    parts.post_actuation = q.f64();
+    parts.sample_rate = q.f64();
+    parts.options_yaml = q.str();
+    parts.method_options_yaml = q.str();
+    const Clock::time_point deadline{Clock::duration(static_cast<Clock::rep>(q.u64()))};
+    const double memory_bytes = q.f64();
+    payload.clear();
+    payload.shrink_to_fit();
+
+    SolveControl ctl;
+    ctl.deadline = deadline;
+    Clock::time_point last{};
+    std::string last_stage;
+    ctl.progress = [&](const char* stage, double f) {
+      const auto now = Clock::now();
+      if (stage == last_stage && now - last < std::chrono::milliseconds(100)) return;
+      last = now;
+      last_stage = stage;
+      Frame p;
+      p.f64(f);
+      p.str(stage);
+      p.send(fd, 'P');
+    };
+    set_address_space_limit(memory_bytes);
+    WorkerOutcome o;
+    try {
+      const Request req = load_request_parts(parts, origin, &models);
+      o = solve_here(req, ctl, memory_bytes);
+    } catch (...) {
+      o = outcome_of(std::current_exception(), memory_bytes);
+    }
+    set_address_space_limit(0);
+    Frame r;
+    const char kind = o.status == "solved" ? 'R' : 'E';
+    if (kind == 'R') {
+      const Table2D& t = o.table;
+      r.reserve(static_cast<size_t>(t.data.size()) * sizeof(double) + 64 * t.columns.size() + 4096);
+      r.str(summary_to_json(o.summary).dump());
+      r.u64(t.columns.size());
+      for (size_t c = 0; c < t.columns.size(); ++c) r.str(t.columns[c]), r.str(t.units[c]);
+      r.u64(static_cast<uint64_t>(t.data.rows()));
+      r.doubles(t.data.data(), static_cast<size_t>(t.data.size()));  // column-major
+    } else {
+      r.str(o.status);
+      r.str(o.message);
+    }
+    o = WorkerOutcome{};
+    bool recycle = false;
+    if (resident_bytes() > kWorkerTrimBytes) {
+      malloc_trim(0);
+      recycle = resident_bytes() > kWorkerRecycleBytes;
+    }
+    if (recycle) Frame{}.send(fd, 'X');  // before the answer: the server then waits for the exit
+    if (!r.send(fd, kind)) return 0;
+    if (recycle) return 0;
   }
-  if (pid == 0) {
-    ::close(fds[0]);
-    child(fds[1], req, control);
+  return 0;
+}
+
+// ------------------------------------------------------------------------------------------------
+// The server's side.
+WorkerPool::WorkerPool(size_t slots, std::string executable)
+    : executable_(std::move(executable)), slots_(slots) {
+  if (executable_.empty()) {
+    char buf[4096];
+    const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
+    if (n > 0) executable_.assign(buf, static_cast<size_t>(n));
   }
-  ::close(fds[1]);
-  const int fd = fds[0];
+}
+
+WorkerPool::~WorkerPool() {
+  for (Slot& s : slots_) {
+    if (s.fd >= 0) ::close(s.fd);  // an idle worker reads end of file and exits
+    s.fd = -1;
+  }
+  for (Slot& s : slots_) {
+    if (s.pid <= 0) continue;
+    // a worker still solving (the server stops after cancelling) is not waited for
+    const auto until = Clock::now() + std::chrono::seconds(2);
+    int st = 0;
+    while (::waitpid(s.pid, &st, WNOHANG) == 0 && Clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    if (::waitpid(s.pid, &st, WNOHANG) == 0) {
+      ::kill(s.pid, SIGKILL);
+      ::waitpid(s.pid, &st, 0);
+    }
+    s.pid = -1;
+  }
+}
+
+long WorkerPool::started() const {
+  std::lock_guard<std::mutex> lk(mu_);
+  return started_;
+}
+
+void WorkerPool::end(Slot& s, int* status) {
+  if (s.fd >= 0) ::close(s.fd);
+  s.fd = -1;
+  int st = 0;
+  if (s.pid > 0)
+    while (::waitpid(s.pid, &st, 0) < 0 && errno == EINTR) {
+    }
+  s.pid = -1;
+  if (status) *status = st;
+}
+
+bool WorkerPool::ensure(size_t slot, std::string* why) {
+  Slot& s = slots_.at(slot);
+  if (s.pid > 0) return true;
+  int sv[2];
+  if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, sv) != 0) {
+    if (why) *why = std::string("cannot create a socket pair: ") + strerror(errno);
+    return false;
+  }
+  // the worker's end as fd 3 (dup2 clears close-on-exec; the server's end stays closed there)
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_adddup2(&fa, sv[1], 3);
+  std::string exe = executable_, verb = "__worker", fdarg = "3";
+  char* argv[] = {exe.data(), verb.data(), fdarg.data(), nullptr};
+  pid_t pid = -1;
+  const int rc = ::posix_spawn(&pid, exe.c_str(), &fa, nullptr, argv, environ);
+  posix_spawn_file_actions_destroy(&fa);
+  ::close(sv[1]);
+  if (rc != 0) {
+    ::close(sv[0]);
+    if (why) *why = "cannot start a worker process (" + exe + "): " + strerror(rc);
+    return false;
+  }
+  s.pid = pid;
+  s.fd = sv[0];
+  std::lock_guard<std::mutex> lk(mu_);
+  ++started_;
+  return true;
+}
+
+WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const std::string& origin,
+                                const WorkerControl& control) {
+  std::string why;
+  if (!ensure(slot, &why)) return ended("crashed", why);
+  Slot& s = slots_[slot];
+  Frame q;
+  encode_request(q, parts, origin, control);
+  if (!q.send(s.fd, 'Q')) {
+    // it ended while idle (killed from outside): once more with a fresh one
+    end(s, nullptr);
+    if (!ensure(slot, &why)) return ended("crashed", why);
+    if (!q.send(s.fd, 'Q')) {
+      int st = 0;
+      end(s, &st);
+      return ended("crashed", "a fresh worker process did not take the request");
+    }
+  }
+  const int fd = s.fd;
   WorkerOutcome out;
-  std::string buf;
-  bool answered = false, killed = false;
+  bool answered = false, killed = false, recycle = false;
   std::string kill_status, kill_message;
-  const auto grace = std::chrono::seconds(5);  // past the deadline, for the child to say so
-  char chunk[1 << 16];
-  auto drain = [&] {  // the whole frames in buf
-    while (buf.size() >= 9) {
-      uint64_t n = 0;
-      std::memcpy(&n, buf.data() + 1, sizeof n);
-      if (buf.size() < 9 + n) break;
-      const char type = buf[0];
-      const std::string payload = buf.substr(9, n);
-      buf.erase(0, 9 + n);
-      try {
-        if (type == 'P' && control.progress) {
-          Reader r(payload);
-          const double f = r.f64();
-          control.progress(r.str(), f);
-        } else if (type == 'R') {
-          out = decode_result(payload);
-          answered = true;
-        } else if (type == 'E') {
-          Reader r(payload);
-          out.status = r.str();
-          out.message = r.str();
-          answered = true;
-        }
-      } catch (const std::exception& e) {
-        out = ended("crashed", std::string("the worker's answer could not be read: ") + e.what());
+  const auto grace = std::chrono::seconds(5);  // past the deadline, for the worker to say so
+  // Frames are read straight into their payload (a megabyte result: one copy out of the kernel).
+  char head[9];
+  size_t head_got = 0, payload_got = 0;
+  std::string payload;
+  auto take = [&](char type) {
+    try {
+      if (type == 'P' && control.progress) {
+        Reader r(payload);
+        const double f = r.f64();
+        control.progress(r.str(), f);
+      } else if (type == 'X') {
+        recycle = true;
+      } else if (type == 'R') {
+        out = decode_result(payload);
+        answered = true;
+      } else if (type == 'E') {
+        Reader r(payload);
+        out.status = r.str();
+        out.message = r.str();
         answered = true;
       }
+    } catch (const std::exception& e) {
+      out = ended("crashed", std::string("the worker's answer could not be read: ") + e.what());
+      answered = true;
+      recycle = true;  // no longer in step with it
     }
   };
-  for (;;) {
-    drain();
+  bool eof = false;
+  while (!answered) {
     if (!killed && control.cancel && control.cancel->load()) {
-      ::kill(pid, SIGKILL);
+      ::kill(s.pid, SIGKILL);
       killed = true;
       kill_status = "cancelled", kill_message = "cancelled during the solve";
     }
     if (!killed && Clock::now() > control.deadline + grace) {
-      ::kill(pid, SIGKILL);
+      ::kill(s.pid, SIGKILL);
       killed = true;
       kill_status = "timeout", kill_message = "the solve passed its time limit and was stopped";
     }
@@ -270,18 +452,50 @@ WorkerOutcome solve_in_worker(const Request& req, const WorkerControl& control) 
     const int ready = ::poll(&p, 1, 100);
     if (ready < 0 && errno == EINTR) continue;
     if (ready <= 0) continue;
-    const ssize_t got = ::read(fd, chunk, sizeof chunk);
-    if (got < 0 && errno == EINTR) continue;
-    if (got <= 0) break;  // the child closed the pipe (answered and exited, or died)
-    buf.append(chunk, static_cast<size_t>(got));
+    // drain what is there without blocking, then poll again
+    for (;;) {
+      ssize_t got;
+      if (head_got < sizeof head) {
+        got = ::recv(fd, head + head_got, sizeof head - head_got, MSG_DONTWAIT);
+      } else {
+        got = ::recv(fd, payload.data() + payload_got, payload.size() - payload_got, MSG_DONTWAIT);
+      }
+      if (got < 0 && errno == EINTR) continue;
+      if (got < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) break;
+      if (got <= 0) {  // the worker closed its end: it died
+        eof = true;
+        break;
+      }
+      if (head_got < sizeof head) {
+        head_got += static_cast<size_t>(got);
+        if (head_got < sizeof head) continue;
+        uint64_t n = 0;
+        std::memcpy(&n, head + 1, sizeof n);
+        if (n > (uint64_t{1} << 34)) {
+          out = ended("crashed", "the worker's answer could not be read: a frame of " +
+                                     std::to_string(n) + " bytes");
+          answered = recycle = true;
+          break;
+        }
+        payload.assign(static_cast<size_t>(n), '\0');
+        payload_got = 0;
+      } else {
+        payload_got += static_cast<size_t>(got);
+      }
+      if (head_got == sizeof head && payload_got == payload.size()) {
+        take(head[0]);
+        head_got = 0;
+        if (answered) break;
+      }
+    }
+    if (eof) break;
   }
-  drain();
-  ::close(fd);
+  if (answered && !recycle && !killed) return out;  // the worker waits for the next request
   int st = 0;
-  while (::waitpid(pid, &st, 0) < 0 && errno == EINTR) {
-  }
-  if (killed && !answered) return ended(kill_status, kill_message);
+  if (!eof && !killed && !recycle) ::kill(s.pid, SIGKILL);
+  end(s, &st);
   if (answered) return out;
+  if (killed) return ended(kill_status, kill_message);
   if (WIFSIGNALED(st))
     return ended("crashed", "the solve ended its worker process by signal " +
                                 std::to_string(WTERMSIG(st)) + " (" + strsignal(WTERMSIG(st)) +

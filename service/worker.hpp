@@ -1,16 +1,24 @@
-// One solve in a worker process: whatever a request does to the process that solves it — a crash,
-// an abort, memory beyond the budget, a hang past its time limit — ends the worker, not the
-// server. The server parses and checks the request (bounded by problems/limits.hpp), forks, and
-// the child inverts it and sends back progress and the result through a pipe, then exits (so a
-// large solve's memory goes back to the system with it). The child's address space is limited
-// to its size at the fork plus the memory budget: an allocation beyond fails in the child.
+// Each solve in a worker process: whatever a request does to the process that solves it — a
+// crash, an abort, memory beyond the budget, a hang past its time limit — ends the worker, not the
+// server. The server parses and checks the request (bounded by problems/limits.hpp) and hands its
+// parts to one of its worker processes: long-lived `flexinv __worker FD` processes (the server's
+// own program, started with posix_spawn — the multithreaded server is never forked), one per
+// server thread, each solving one request at a time sent through a socket pair and answering
+// progress and the result the same way. A worker that ends (a crash, a kill for cancel or
+// timeout) is replaced by a new one for the next request; one whose memory grew past
+// kWorkerRecycleBytes after a large solve exits after answering and is replaced too (the
+// memory goes back to the system with it). Each solve's address space is limited to the
+// worker's size at its start plus the memory budget: an allocation beyond fails in the worker.
 #pragma once
 
+#include <sys/types.h>
 #include <atomic>
 #include <chrono>
 #include <exception>
 #include <functional>
+#include <mutex>
 #include <string>
+#include <vector>
 
 #include "problems/request.hpp"
 #include "service/codec.hpp"
@@ -41,8 +49,49 @@ struct WorkerControl {
 /// of errors to reply statuses, for the worker and for the server's own parsing.
 WorkerOutcome outcome_of(std::exception_ptr error, double memory_bytes);
 
-/// Inverts `req` in a forked child; never throws for anything the child does.
-WorkerOutcome solve_in_worker(const Request& req, const WorkerControl& control);
+/// A worker process whose resident memory after a solve (and malloc_trim) is above this exits
+/// after answering; the next request starts a fresh one.
+constexpr double kWorkerRecycleBytes = 256.0 * 1024 * 1024;
+/// Above this resident size after a solve, a worker returns its freed heap (malloc_trim); below,
+/// it keeps it for the next solve (fresh pages cost a fault per 4 KiB).
+constexpr double kWorkerTrimBytes = 64.0 * 1024 * 1024;
+
+/// The server's worker processes, one slot per server thread (a slot is used by one thread at a
+/// time). Thread-safe across slots.
+class WorkerPool {
+ public:
+  /// `executable`: a program whose `main` runs worker_main for `EXECUTABLE __worker FD`
+  /// (`flexinv`); "" = this process's own (/proc/self/exe).
+  WorkerPool(size_t slots, std::string executable = "");
+  ~WorkerPool();  ///< closes the sockets (idle workers exit at once) and reaps every worker
+  WorkerPool(const WorkerPool&) = delete;
+  WorkerPool& operator=(const WorkerPool&) = delete;
+
+  /// Starts slot `slot`'s process if it has none (a server thread does at start-up, so that the
+  /// first request does not wait for it). False, with the reason in *why, if it cannot.
+  bool ensure(size_t slot, std::string* why = nullptr);
+  /// Inverts the request in slot `slot`'s process; never throws for anything the worker does.
+  WorkerOutcome solve(size_t slot, const RequestParts& parts, const std::string& origin,
+                      const WorkerControl& control);
+  /// Worker processes started so far (one per slot unless some ended).
+  long started() const;
+
+ private:
+  struct Slot {
+    pid_t pid = -1;
+    int fd = -1;
+  };
+  void end(Slot& s, int* status);
+  std::string executable_;
+  std::vector<Slot> slots_;
+  mutable std::mutex mu_;  // started_
+  long started_ = 0;
+};
+
+/// The worker process (`flexinv __worker FD`): solves the requests that arrive on FD until it
+/// closes; returns the process's exit code.
+int worker_main(int fd);
+
 /// The same in the calling thread (`serve --isolation thread`): faster, but a crash in the solve
 /// ends the process.
 WorkerOutcome solve_in_thread(const Request& req, const WorkerControl& control);

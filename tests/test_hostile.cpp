@@ -184,33 +184,6 @@ TEST(Hostile, DiagnoseBlocksAndDegenerateGridsAndNonFiniteResultsAreErrors) {
 
 // The worker process (service/worker.hpp) against the solve in this thread: the same result bit
 // for bit, and an address space limited to the budget.
-TEST(Worker, SolvesAsTheThreadDoesAndFailsBeyondItsMemoryBudgetNamingIt) {
-  // 200 001 samples: 27 MB a copy of the trajectory, far beyond a budget of 4 MiB (the budget
-  // bounds the address space the worker adds to its fork: memory the server's heap already has
-  // free is not counted, so this runs first)
-  const Request big = load_request_text("model: " + ex("models/temsrad_arm.yaml") +
-                                            "\nmethod: rigid\noutput: theta_tip\npath: {type: "
-                                            "rest_to_rest, start: [0], end: [0.5], duration: 10}"
-                                            "\nsample_rate: 20000\noptions: {replay: false}\n",
-                                        "<big>");
-  WorkerControl c;
-  c.deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  c.memory_bytes = 4.0 * 1024 * 1024;
-  const WorkerOutcome tight = solve_in_worker(big, c);
-  EXPECT_EQ(tight.status, "failed") << tight.message;
-  EXPECT_NE(tight.message.find("the solve needed more memory than its budget of 4 MiB"),
-            std::string::npos)
-      << tight.message;
-  const Request req = load_request_file(ex("requests/temsrad_rigid.yaml"));
-  c.memory_bytes = 1024.0 * 1024 * 1024;
-  const WorkerOutcome in_worker = solve_in_worker(req, c), here = solve_in_thread(req, c);
-  ASSERT_EQ(in_worker.status, "solved") << in_worker.message;
-  ASSERT_EQ(here.status, "solved") << here.message;
-  EXPECT_EQ(in_worker.table.columns, here.table.columns);
-  EXPECT_EQ(in_worker.table.data, here.table.data);
-  EXPECT_EQ(in_worker.summary.path_error_max, here.summary.path_error_max);
-}
-
 namespace {
 
 flexinv_msgs::Request message_of(const std::string& yaml) {
@@ -223,6 +196,14 @@ flexinv_msgs::Request message_of(const std::string& yaml) {
 std::string temsrad_yaml(const std::string& path, const std::string& extra = "") {
   return "model: " + ex("models/temsrad_arm.yaml") + "\n" + kRigid + "path: " + path +
          "\nsample_rate: 100\noptions: {replay: false}\n" + extra;
+}
+
+// A process's scheduler state: 'R' running, 'S' sleeping (an idle worker waits in read), …
+char state_of(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto close = all.rfind(')');
+  return close == std::string::npos || close + 2 >= all.size() ? '?' : all[close + 2];
 }
 
 // The worker processes of a server: its children.
@@ -238,6 +219,62 @@ std::vector<pid_t> children_of(pid_t pid) {
 }
 
 }  // namespace
+
+// The worker processes of `serve --isolation process`: a pool of `flexinv __worker` processes,
+// reused from one request to the next, each solve bounded by the memory budget (beyond the
+// worker's size at the solve's start), the same results as a solve in the thread, and a worker
+// that dies replaced for the next request.
+TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetNamingIt) {
+  const std::string kRigidTemsrad =
+      "model: " + ex("models/temsrad_arm.yaml") +
+      "\nmethod: rigid\noutput: theta_tip\npath: {type: rest_to_rest, start: [0], end: [0.5], "
+      "duration: 10}\noptions: {replay: false}\n";
+  // 200 001 samples: 27 MB a copy of the trajectory, far beyond a budget of 4 MiB
+  const RequestParts big =
+      request_parts(Field::load_string(kRigidTemsrad + "sample_rate: 20000\n", "<big>"));
+  WorkerPool pool(1, kBin);
+  WorkerControl c;
+  c.deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  c.memory_bytes = 4.0 * 1024 * 1024;
+  const WorkerOutcome tight = pool.solve(0, big, "<big>", c);
+  EXPECT_EQ(tight.status, "failed") << tight.message;
+  EXPECT_NE(tight.message.find("the solve needed more memory than its budget of 4 MiB"),
+            std::string::npos)
+      << tight.message;
+  // the same worker then solves as the thread does, again and again
+  const RequestParts parts = request_parts(Field::load_file(ex("requests/temsrad_rigid.yaml")));
+  const Request req = load_request_parts(parts, "<temsrad>");
+  c.memory_bytes = 1024.0 * 1024 * 1024;
+  const WorkerOutcome here = solve_in_thread(req, c);
+  ASSERT_EQ(here.status, "solved") << here.message;
+  for (int i = 0; i < 5; ++i) {
+    const WorkerOutcome in_worker = pool.solve(0, parts, "<temsrad>", c);
+    ASSERT_EQ(in_worker.status, "solved") << in_worker.message;
+    EXPECT_EQ(in_worker.table.columns, here.table.columns);
+    EXPECT_EQ(in_worker.table.data, here.table.data);
+    EXPECT_EQ(in_worker.summary.path_error_max, here.summary.path_error_max);
+  }
+  EXPECT_EQ(pool.started(), 1) << "one worker process for all six requests";
+  // the big request with room: solved, and the worker (now large) is replaced after answering
+  c.memory_bytes = 0;
+  const WorkerOutcome roomy = pool.solve(0, big, "<big>", c);
+  EXPECT_EQ(roomy.status, "solved") << roomy.message;
+  EXPECT_EQ(pool.solve(0, parts, "<temsrad>", c).table.data, here.table.data);
+  // a worker killed while idle: the next request starts a fresh one and is solved
+  std::vector<pid_t> kids = children_of(getpid());
+  ASSERT_EQ(kids.size(), 1u);
+  ::kill(kids[0], SIGKILL);
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_EQ(pool.solve(0, parts, "<temsrad>", c).status, "solved");
+  // a cancelled solve ends its worker: "cancelled", and the next one is solved
+  std::atomic<bool> cancel{true};
+  WorkerControl cc = c;
+  cc.cancel = &cancel;
+  EXPECT_EQ(pool.solve(0, big, "<big>", cc).status, "cancelled");
+  EXPECT_EQ(pool.solve(0, parts, "<temsrad>", c).status, "solved");
+  std::printf("worker processes started: %ld\n", pool.started());
+  EXPECT_GE(pool.started(), 3);
+}
 
 TEST(Hostile, TheOverflowRequestAndACrashingSolveLeaveTwoServersUp) {
   const int dom = 121;
@@ -260,7 +297,14 @@ TEST(Hostile, TheOverflowRequestAndACrashingSolveLeaveTwoServersUp) {
   EXPECT_TRUE(a.alive());
   EXPECT_TRUE(b.alive());
   // 2. A solve that crashes (here: its worker is sent SIGSEGV while it solves) is answered by
-  // the server it ran on, which goes on; it is not re-sent to the other server.
+  // the server it ran on, which goes on; it is not re-sent to the other server. (Each server
+  // has one worker process waiting: only the one that is running is the solving one.)
+  for (Process* p : {&a, &b}) {
+    for (int i = 0; i < 500 && children_of(p->pid()).empty(); ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    ASSERT_EQ(children_of(p->pid()).size(), 1u) << "one worker process per server thread";
+  }
+  const std::vector<pid_t> idle_a = children_of(a.pid()), idle_b = children_of(b.pid());
   flexinv_msgs::Request slow = message_of(
       "model: " + ex("models/spong_2link.yaml") +
       "\nmethod: rigid\noutput: [x_tip, y_tip]\npath: {type: rest_to_rest, start: [1.5, 0.2], "
@@ -271,6 +315,7 @@ TEST(Hostile, TheOverflowRequestAndACrashingSolveLeaveTwoServersUp) {
     for (int i = 0; i < 600 && on.empty(); ++i) {
       for (Process* p : {&a, &b})
         for (pid_t c : children_of(p->pid())) {
+          if (state_of(c) != 'R' || !on.empty()) continue;
           ::kill(c, SIGSEGV);
           on = p == &a ? "srv-a" : "srv-b";
         }
@@ -300,6 +345,11 @@ TEST(Hostile, TheOverflowRequestAndACrashingSolveLeaveTwoServersUp) {
   EXPECT_NE(r2->message().find("ended a worker of server " + on + " abnormally before"),
             std::string::npos)
       << r2->message();
+  // the crashed worker was replaced, the other server's worker is the one it had (reused)
+  for (int i = 0; i < 500 && children_of((on == "srv-a" ? a : b).pid()).empty(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_NE(children_of((on == "srv-a" ? a : b).pid()), on == "srv-a" ? idle_a : idle_b);
+  EXPECT_EQ(children_of((on == "srv-a" ? b : a).pid()), on == "srv-a" ? idle_b : idle_a);
   // and both serve
   for (const char* id : {"srv-a", "srv-b"}) {
     flexinv_msgs::Request ok =
