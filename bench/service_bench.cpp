@@ -1,7 +1,9 @@
 // Service benchmark (real `flexinv serve` processes on loopback, domain 120+):
 //   1. request→reply overhead beyond the solve for 10 KB, 1 MB and 8 MB trajectories: the round
 //      trip minus the server's own solve time, and the same request solved locally in this run as
-//      the baseline;
+//      the baseline; beside it, in the same run, a memcpy of the trajectory's bytes and a bare
+//      Fast DDS round trip (a small Request out, a Reply of the same size back, from an echo
+//      process on the same loopback profile: what DDS itself costs);
 //   2. sustained requests/s for small single-link requests with 1 and 2 workers (pipelined, two
 //      requests per worker in flight);
 //   3. server RSS before and after 10 000 requests;
@@ -10,6 +12,7 @@
 //      (every client receives every reply; the baseline, measured in the same run).
 // Usage: flexinv_service_bench FLEXINV_BINARY [--requests N] [--isolation process|thread]
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -28,6 +31,7 @@
 #include <vector>
 
 #include "problems/request.hpp"
+#include "service/bus.hpp"
 #include "service/client.hpp"
 #include "service/codec.hpp"
 #include "solvers/inversion/invert.hpp"
@@ -81,6 +85,69 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// The bare DDS baseline: a process that answers each Request on `domain` with a Reply carrying
+// `request.time_limit_s()` doubles (the size asked for), on the shared reply partition.
+pid_t spawn_echo(int domain) {
+  pid_t p = fork();
+  if (p != 0) return p;
+  prctl(PR_SET_PDEATHSIG, SIGKILL);
+  {
+    Bus bus(domain, "", "bench-echo");
+    auto* w = bus.writer(bus.reply_topic(), writer_qos(true, 1, Durability::volatile_));
+    auto* r = bus.reader(bus.request_topic(), reader_qos(true, 1, Durability::volatile_));
+    flexinv_msgs::Request q;
+    flexinv_msgs::Reply a;
+    eprosima::fastdds::dds::SampleInfo info;
+    for (;;) {
+      r->wait_for_unread_message(eprosima::fastrtps::Duration_t(1, 0));
+      while (r->take_next_sample(&q, &info) == ReturnCode_t::RETCODE_OK) {
+        if (!info.valid_data) continue;
+        if (q.request_id() == "stop") _exit(0);
+        a.request_id(q.request_id());
+        a.trajectory().data().assign(static_cast<size_t>(q.time_limit_s()), 1.0);
+        w->write(&a);
+      }
+    }
+  }
+}
+
+// Median round trip [ms] of 5 requests answered by the echo process with `doubles` doubles.
+double dds_round_trip(eprosima::fastdds::dds::DataWriter* w, eprosima::fastdds::dds::DataReader* r,
+                      size_t doubles, int& n) {
+  std::vector<double> ms;
+  flexinv_msgs::Request q;
+  flexinv_msgs::Reply a;
+  eprosima::fastdds::dds::SampleInfo info;
+  for (int rep = 0; rep < 6; ++rep) {
+    q.request_id("echo-" + std::to_string(++n));
+    q.time_limit_s(static_cast<double>(doubles));
+    const auto t0 = Clock::now();
+    w->write(&q);
+    for (bool got = false; !got;) {
+      r->wait_for_unread_message(eprosima::fastrtps::Duration_t(5, 0));
+      while (r->take_next_sample(&a, &info) == ReturnCode_t::RETCODE_OK)
+        got = got || (info.valid_data && a.request_id() == q.request_id());
+    }
+    if (rep > 0)  // the first one of each size: buffers of that size made
+      ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+  }
+  return median(ms);
+}
+
+// Median time [ms] to copy `bytes` into a buffer already touched (the best any copy can do).
+double memcpy_ms(size_t bytes) {
+  std::vector<char> a(bytes, 1), b(bytes, 0);
+  std::vector<double> ms;
+  for (int rep = 0; rep < 9; ++rep) {
+    const auto t0 = Clock::now();
+    std::memcpy(b.data(), a.data(), bytes);
+    ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+  }
+  volatile char sink = b[bytes / 2];
+  (void)sink;
+  return median(ms);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -100,9 +167,24 @@ int main(int argc, char** argv) {
   std::printf("## request -> reply overhead beyond the solve (1 worker, loopback)\n\n");
   std::printf(
       "| trajectory | rows | local solve [ms] | round trip [ms] | server solve [ms] | overhead "
-      "[ms] |\n|---|---|---|---|---|---|\n");
+      "[ms] | bare Fast DDS round trip [ms] | memcpy [ms] |\n|---|---|---|---|---|---|---|---|\n");
   {
+    pid_t echo = spawn_echo(119);  // (forked before this process has DDS threads)
     pid_t s = spawn_server(bin, 120, 1);
+    Bus echo_bus(119, "", "bench-echo-client");
+    auto* echo_w =
+        echo_bus.writer(echo_bus.request_topic(), writer_qos(true, 1, Durability::volatile_));
+    auto* echo_r =
+        echo_bus.reader(echo_bus.reply_topic(), reader_qos(true, 1, Durability::volatile_));
+    for (int i = 0; i < 200; ++i) {  // matched both ways
+      eprosima::fastdds::dds::PublicationMatchedStatus pm;
+      eprosima::fastdds::dds::SubscriptionMatchedStatus sm;
+      echo_w->get_publication_matched_status(pm);
+      echo_r->get_subscription_matched_status(sm);
+      if (pm.current_count > 0 && sm.current_count > 0) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    int echo_n = 0;
     ClientOptions co;
     co.domain = 120;
     Client cl(co);
@@ -125,10 +207,19 @@ int main(int argc, char** argv) {
         srv.push_back(1e3 * r.summary().solve_time_s());
         over.push_back(ms - 1e3 * r.summary().solve_time_s());
       }
-      std::printf("| %.2f MB | %ld | %.3f | %.3f | %.3f | %.3f |\n", rows * bytes_per_row / 1e6,
-                  rows, median(local), median(rt), median(srv), median(over));
+      const size_t doubles = static_cast<size_t>(rows * bytes_per_row / 8);
+      const double dds_ms = dds_round_trip(echo_w, echo_r, doubles, echo_n);
+      std::printf("| %.2f MB | %ld | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f |\n",
+                  rows * bytes_per_row / 1e6, rows, median(local), median(rt), median(srv),
+                  median(over), dds_ms, memcpy_ms(doubles * 8));
     }
     stop(s);
+    {
+      flexinv_msgs::Request q;
+      q.request_id("stop");
+      echo_w->write(&q);
+    }
+    waitpid(echo, nullptr, 0);
   }
 
   // 2. sustained throughput

@@ -8,6 +8,7 @@ PKGS=(build-essential cmake pkg-config git
       libsqlite3-dev libhdf5-dev libmatio-dev libssl-dev
       libgtest-dev libbenchmark-dev python3-scipy
       cyclonedds-dev cyclonedds-tools tcpdump  # tests: another vendor's DDS; the secure wire
+      iproute2  # tests: several hosts as network namespaces (scripts/netns-lab)
       nodejs chromium)  # node/npm: uPlot for the HTML report at build time; chromium: its test
 missing=()
 for p in "${PKGS[@]}"; do
