@@ -253,6 +253,40 @@ int main(int argc, char** argv) {
   }
   std::printf("\nratio 2 workers / 1 worker: %.2f\n", rate[2] / rate[1]);
 
+  // 2b. 1 MB replies with and without a trajectory id: the trajectory topic is written by a
+  // thread of its own (#22), not by the solver thread between two requests.
+  std::printf(
+      "\n## 1 MB replies (7352 rows), 1 worker, 2 in flight: without / with a trajectory id\n\n"
+      "| trajectory id | requests | wall [s] | requests/s |\n|---|---|---|---|\n");
+  {
+    pid_t s = spawn_server(bin, 124, 1);
+    ClientOptions co;
+    co.domain = 124;
+    Client cl(co);
+    cl.wait_for_servers(1, 20);
+    const std::string sid = cl.servers().front().id;
+    std::map<bool, double> r1;
+    for (bool tid : {false, true, false, true}) {  // twice each, alternating; the second counts
+      const int N = 30;
+      int sent = 0, done = 0;
+      auto t0 = Clock::now();
+      while (done < N) {
+        while (sent < N && sent - done < 2) {
+          flexinv_msgs::Request m;
+          to_msg(temsrad(7352, 0.2 + 1e-7 * sent + (tid ? 1e-3 : 0)), m);
+          if (tid) m.trajectory_id("bench-" + std::to_string(sent % 4));
+          cl.send(m, sid);
+          ++sent;
+        }
+        if (auto r = cl.next_reply(10.0)) ++done;
+      }
+      r1[tid] = N / std::chrono::duration<double>(Clock::now() - t0).count();
+    }
+    for (bool tid : {false, true})
+      std::printf("| %s | 30 | %.2f | %.1f |\n", tid ? "yes" : "no", 30 / r1[tid], r1[tid]);
+    stop(s);
+  }
+
   // 3. RSS before/after
   {
     pid_t s = spawn_server(bin, 125, 2);

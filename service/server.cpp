@@ -85,7 +85,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
 
   // The participant goes first: its listener threads call into the members declared after it.
   ~Impl() override {
-    stop_replier();  // (run() stops it; a server destroyed without running has none)
+    stop_replier();  // (run() stops them; a server destroyed without running has none)
+    stop_publisher();
     bus.reset();
   }
 
@@ -423,7 +424,19 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     log("request " + m.request_id() + " from " + m.client_id() + ": " + status + ": " + message);
   }
 
-  void publish_trajectory(const flexinv_msgs::Reply& r, const std::string& method,
+  // --- the trajectory topic, off the solver threads ------------------------------------------
+  // Publishing a trajectory costs its serialisation (~5 ms of server CPU per MB): a thread of its
+  // own writes it, so that a solver thread takes its next request as soon as the reply is sent.
+  // Bounded: a solver thread waits while kMaxPendingTrajectories are still to be written.
+  std::mutex pub_mu;
+  std::condition_variable pub_cv;
+  std::deque<flexinv_msgs::Trajectory> pending_trajectories;
+  bool pub_stop = false;
+  std::thread trajectory_publisher;
+  static constexpr size_t kMaxPendingTrajectories = 8;
+
+  // The reply's trajectory (moved out of `r`, which has been sent) under its trajectory id.
+  void publish_trajectory(flexinv_msgs::Reply& r, const std::string& method,
                           const std::string& model_name, const std::string& model_yaml) {
     flexinv_msgs::Trajectory t;
     t.trajectory_id(r.trajectory_id());
@@ -431,13 +444,52 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     t.method(method);
     t.model_name(model_name);
     t.model_hash(model_hash(model_yaml));
-    t.data(r.trajectory());
+    t.data(std::move(r.trajectory()));
+    {
+      std::unique_lock<std::mutex> lk(pub_mu);
+      pub_cv.wait(
+          lk, [&] { return pub_stop || pending_trajectories.size() < kMaxPendingTrajectories; });
+      if (!pub_stop) {
+        pending_trajectories.push_back(std::move(t));
+        pub_cv.notify_all();
+        return;
+      }
+    }
+    write_trajectory(t);  // after the publisher stopped: here
+  }
+  void publish_loop() {  // until stop_publisher(), then what is left
+    for (;;) {
+      flexinv_msgs::Trajectory t;
+      {
+        std::unique_lock<std::mutex> lk(pub_mu);
+        pub_cv.wait(lk, [&] { return pub_stop || !pending_trajectories.empty(); });
+        if (pending_trajectories.empty()) return;
+        t = std::move(pending_trajectories.front());
+        pending_trajectories.pop_front();
+        pub_cv.notify_all();
+      }
+      try {
+        write_trajectory(t);
+      } catch (const std::exception& e) {
+        log(std::string("trajectory publisher: ") + e.what());
+      }
+    }
+  }
+  void stop_publisher() {
+    {
+      std::lock_guard<std::mutex> lk(pub_mu);
+      pub_stop = true;
+    }
+    pub_cv.notify_all();
+    if (trajectory_publisher.joinable()) trajectory_publisher.join();
+  }
+  void write_trajectory(flexinv_msgs::Trajectory& t) {
     std::lock_guard<std::mutex> lk(traj_mu);
     if (!traj_w->write(&t))
       log("could not publish trajectory " + t.trajectory_id() + " (the writer's history is full)",
           true);
     flexinv_msgs::Trajectory key;
-    key.trajectory_id(r.trajectory_id());
+    key.trajectory_id(t.trajectory_id());
     for (auto it = published_keys.begin(); it != published_keys.end(); ++it)
       if (it->trajectory_id() == key.trajectory_id()) {
         published_keys.erase(it);
@@ -619,9 +671,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       send_reply(m, r, j.client_prefix);
       // On the trajectory topic only under an id the client chose (a controller subscribes by
       // it): each id stays an instance of the topic for good, and request ids are unique.
+      j.large = r.trajectory().data().size() * sizeof(double) > (64u << 20);
       if (res.summary.usable() && !m.trajectory_id().empty())
         publish_trajectory(r, req.method, model_name, parts.model_yaml);
-      j.large = r.trajectory().data().size() * sizeof(double) > (64u << 20);
       ++served;
       log("request " + m.request_id() + " from " + m.client_id() + ": " + r.status() + " (" +
           std::to_string(std::chrono::duration<double, std::milli>(Clock::now() - t0).count()) +
@@ -716,6 +768,7 @@ void Server::run() {
     s.workers.emplace_back([&s, i] { s.work(static_cast<size_t>(i)); });
   s.ticker = std::thread([&s] { s.tick(); });
   s.replier = std::thread([&s] { s.reply_loop(); });
+  s.trajectory_publisher = std::thread([&s] { s.publish_loop(); });
   s.log("serving on domain " + std::to_string(s.o.domain) + " with " + std::to_string(s.o.workers) +
             " worker(s)" + (s.store ? ", store " + s.store->path() : std::string(", no store")),
         true);
@@ -738,6 +791,7 @@ void Server::run() {
                   j->client_prefix);
   for (auto& w : s.workers) w.join();
   s.ticker.join();
+  s.stop_publisher();  // (what the solvers answered is on the topic before the last status)
   s.stop_replier();
   s.publish_status(true);
   s.log("stopped after serving " + std::to_string(s.served.load()) + " request(s)", true);
