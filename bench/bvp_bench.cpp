@@ -16,6 +16,7 @@
 #include <sstream>
 #include <string>
 
+#include "problems/limits.hpp"
 #include "problems/model_io.hpp"
 #include "problems/request.hpp"
 #include "problems/signal.hpp"
@@ -65,6 +66,7 @@ double best_of(int reps, F&& f) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  flexinv::reuse_freed_memory();  // as the CLI and the server's worker processes do
   const std::string script_dir = argc > 1 ? argv[1] : std::string(FLEXINV_SOURCE_DIR) + "/bench";
   // --- side by side with scipy: 3 modes, 1 kHz ------------------------------------------------
   Request req = link_request(3, 1000);

@@ -10,6 +10,7 @@
 
 int main(int argc, char** argv) {
   using namespace flexinv::cli;
+  flexinv::reuse_freed_memory();  // (problems/limits.hpp: commands that solve many times)
   // A server's worker process (service/worker.hpp): not a command for users.
   if (argc == 3 && std::string(argv[1]) == "__worker") {
     char* end = nullptr;

@@ -1,5 +1,6 @@
 #include "problems/limits.hpp"
 
+#include <malloc.h>
 #include <sys/stat.h>
 
 #include <cmath>
@@ -18,6 +19,11 @@ ResourceLimits g_limits;
 
 const ResourceLimits& resource_limits() { return g_limits; }
 void set_resource_limits(const ResourceLimits& limits) { g_limits = limits; }
+
+void reuse_freed_memory() {
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
+}
 
 std::string format_bytes(double bytes) {
   const char* unit[] = {"B", "KiB", "MiB", "GiB", "TiB", "PiB"};

@@ -27,6 +27,13 @@ const ResourceLimits& resource_limits();
 /// Call once at start-up, before any thread reads the limits.
 void set_resource_limits(const ResourceLimits& limits);
 
+/// Keeps freed memory in the heap for the next allocation of its size, up to 512 MiB (glibc
+/// otherwise maps each buffer above its threshold afresh and returns it when freed, and every
+/// 4 KiB page then costs a fault on first touch: a fifth of `bvp`'s time at 8 modes and 4 kHz,
+/// milliseconds per megabyte of a reply). For processes that solve or send again and again: the
+/// CLI, the server and its worker processes, every DDS participant, the benchmarks.
+void reuse_freed_memory();
+
 /// "1.5 GiB", "512 MiB", "12 KiB", "100 B".
 std::string format_bytes(double bytes);
 

@@ -1,7 +1,6 @@
 #include "service/bus.hpp"
 
 #include <fastdds/rtps/common/InstanceHandle.h>
-#include <malloc.h>
 #include <unistd.h>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
@@ -11,6 +10,7 @@
 
 #include "flexinvPubSubTypes.h"
 #include "flexinvTypeObject.h"
+#include "problems/limits.hpp"
 #include "service/dds_profile.hpp"
 
 namespace flexinv::service {
@@ -72,8 +72,7 @@ Bus::Bus(int domain, const Network& net, const std::string& name, const std::str
   // the kernel when freed, so each reply (its message, its serialisation, the trajectory sample)
   // pays a page fault per 4 KiB on first touch — milliseconds per megabyte here. Keeping freed
   // memory in the heap lets the next reply reuse it (RSS stays bounded: the same sizes recur).
-  mallopt(M_MMAP_THRESHOLD, 256 << 20);
-  mallopt(M_TRIM_THRESHOLD, 512 << 20);
+  reuse_freed_memory();
   auto* f = DomainParticipantFactory::get_instance();
   DomainParticipantQos q;
   if (profile_xml.empty()) {

@@ -233,10 +233,8 @@ int worker_main(int fd) {
   ::signal(SIGPIPE, SIG_IGN);  // a server gone: the write fails, the loop ends
   ::signal(SIGINT, SIG_IGN);   // Ctrl-C reaches the server, which shuts down and closes FD
   ModelCache models;
-  // Freed memory stays in the heap for the next solve (as in every participant, bus.cpp: a
-  // fresh mapping costs a page fault per 4 KiB); after a large solve it is returned below.
-  mallopt(M_MMAP_THRESHOLD, 256 << 20);
-  mallopt(M_TRIM_THRESHOLD, 512 << 20);
+  // Freed memory stays in the heap for the next solve; after a large solve it is returned below.
+  reuse_freed_memory();
   char type = 0;
   std::string payload;
   while (read_frame(fd, &type, &payload)) {
