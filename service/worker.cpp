@@ -312,11 +312,9 @@ int worker_main(int fd) {
 // The server's side.
 WorkerPool::WorkerPool(size_t slots, std::string executable)
     : executable_(std::move(executable)), slots_(slots) {
-  if (executable_.empty()) {
-    char buf[4096];
-    const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
-    if (n > 0) executable_.assign(buf, static_cast<size_t>(n));
-  }
+  // This process's own program — the file it was started from, even if a rebuild has replaced or
+  // deleted it since (the workers must speak the server's protocol).
+  if (executable_.empty()) executable_ = "/proc/self/exe";
 }
 
 WorkerPool::~WorkerPool() {
@@ -387,15 +385,17 @@ bool WorkerPool::ensure(size_t slot, std::string* why) {
 
 WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const std::string& origin,
                                 const WorkerControl& control) {
+  // (a worker that cannot be started is the server's trouble, not the request's: "failed", and
+  // the request is not refused later as one that crashed its worker)
   std::string why;
-  if (!ensure(slot, &why)) return ended("crashed", why);
+  if (!ensure(slot, &why)) return ended("failed", why);
   Slot& s = slots_[slot];
   Frame q;
   encode_request(q, parts, origin, control);
   if (!q.send(s.fd, 'Q')) {
     // it ended while idle (killed from outside): once more with a fresh one
     end(s, nullptr);
-    if (!ensure(slot, &why)) return ended("crashed", why);
+    if (!ensure(slot, &why)) return ended("failed", why);
     if (!q.send(s.fd, 'Q')) {
       int st = 0;
       end(s, &st);

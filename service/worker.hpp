@@ -61,7 +61,8 @@ constexpr double kWorkerTrimBytes = 64.0 * 1024 * 1024;
 class WorkerPool {
  public:
   /// `executable`: a program whose `main` runs worker_main for `EXECUTABLE __worker FD`
-  /// (`flexinv`); "" = this process's own (/proc/self/exe).
+  /// (`flexinv`); "" = this process's own (/proc/self/exe: the file it started from, even if
+  /// replaced since). A worker that cannot be started answers "failed", naming why.
   WorkerPool(size_t slots, std::string executable = "");
   ~WorkerPool();  ///< closes the sockets (idle workers exit at once) and reaps every worker
   WorkerPool(const WorkerPool&) = delete;

@@ -27,7 +27,9 @@ void GridDriver::record(Eigen::Index k, double t, const Vec& q, const Vec& v, co
   tr.q.row(k) = q.transpose();
   tr.v.row(k) = v.transpose();
   tr.u.row(k) = u.transpose();
-  tr.y.row(k) = req_.model->outputs(q, v, a).transpose();
+  y_.resize(req_.model->ny());  // (kept between samples: no allocation per sample)
+  req_.model->outputs(q.data(), v.data(), a.data(), y_.data());
+  tr.y.row(k) = y_.transpose();
   residual_max_ = std::max(residual_max_, residual);
   if (!in_window(t)) return;
   for (size_t i = 0; i < req_.output_index.size(); ++i)

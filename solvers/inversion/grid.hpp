@@ -77,6 +77,7 @@ class GridDriver {
   InversionResult fail(Termination why, const std::string& message);
 
  private:
+  Vec y_;  // record()'s sensors
   const Request& req_;
   Eigen::Index N_;
   Clock::time_point started_;

@@ -12,6 +12,7 @@
 #include "problems/errors.hpp"
 #include "problems/path.hpp"
 #include "problems/text.hpp"
+#include "solvers/inversion/transcription.hpp"
 #include "solvers/numerics/hermite.hpp"
 #include "solvers/simulation/replay.hpp"
 
@@ -77,6 +78,7 @@ ServoInverse::ServoInverse(std::shared_ptr<const Model> model, std::vector<int> 
   }
   for (int i = 0; i < nx; ++i)
     if (!std::binary_search(S_.begin(), S_.end(), i)) N_.push_back(i);
+  setup_linear(t0);
   if (N_.empty()) return;
   // Zero dynamics, linearised at the rest state.
   const int nz = this->nz();
@@ -85,6 +87,44 @@ ServoInverse::ServoInverse(std::shared_ptr<const Model> model, std::vector<int> 
   z0.tail(sv.m()) = u0_;
   Azd_ = internal_jacobian(t0, z0);
   zd_ = Eigen::EigenSolver<Mat>(Azd_, false).eigenvalues();
+}
+
+void ServoInverse::setup_linear(double t0) {
+  const Model& M = *model_;
+  if (!M.is_linear() || !outputs_linear(M, out_)) return;
+  const ServoConstraints& sv = *servo_;
+  const int nx = 2 * M.nq(), m = sv.m(), nF = sv.p() + m, K = sv.max_relative_degree() + 1;
+  auto A = std::make_unique<Affine>();
+  const Vec x0 = Vec::Zero(nx), u0 = Vec::Zero(m);
+  const Mat Y0 = Mat::Zero(m, K);
+  A->F0 = sv.residual(Y0, x0, u0);
+  A->J = sv.jacobian(x0_, u0_);
+  A->P.resize(nF, m * K);
+  for (int k = 0; k < K; ++k)
+    for (int i = 0; i < m; ++i) {
+      Mat Y = Y0;
+      Y(i, k) = 1;
+      A->P.col(k * m + i) = sv.residual(Y, x0, u0) - A->F0;
+    }
+  // The affine form must reproduce the constraints elsewhere (else: the general solve).
+  Mat Yd;
+  path_->eval(t0 + 0.37, sv.max_relative_degree(), Yd);
+  Vec x1 = x0_, u1 = u0_;
+  for (int i = 0; i < nx; ++i) x1[i] += 0.1 * (i + 1);
+  u1.array() += 0.3;
+  const Vec F1 = sv.residual(Yd, x1, u1);
+  Vec z1(nx + m);
+  z1 << x1, u1;
+  const Vec Yv = Eigen::Map<const Vec>(Yd.data(), m * K);
+  const Vec F1_affine = A->F0 + A->J * z1 + A->P * Yv;
+  if (!((F1 - F1_affine).cwiseAbs().maxCoeff() <= 1e-9 * (1 + F1.cwiseAbs().maxCoeff()))) return;
+  Mat B(nF, nF);
+  for (int c = 0; c < sv.p(); ++c) B.col(c) = A->J.col(S_[c]);
+  B.rightCols(m) = A->J.rightCols(m);
+  Eigen::FullPivLU<Mat> lu(B);
+  if (!lu.isInvertible()) return;
+  A->H = lu.inverse();
+  linear_ = std::move(A);
 }
 
 Mat ServoInverse::internal_jacobian(double t, const Vec& z) const {
@@ -178,6 +218,46 @@ void ServoInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout,
 void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, Work& w, Vec* Fout,
                                        ServoConstraints::Instant* at) const {
   const int m = servo_->m(), nS = servo_->p();
+  if (linear_ && Yd.rows() == m && Yd.cols() * m == linear_->P.cols()) {
+    // Affine constraints: x_S and u in one solve, then the residual there (round-off).
+    const Affine& A = *linear_;
+    const int nx = static_cast<int>(x.size());
+    const Eigen::Map<const Vec> yd(Yd.data(), Yd.size());
+    w.z.resize(nx + m);
+    w.z << x, u;
+    // (plain loops: at these sizes Eigen's general kernels spend more on set-up than arithmetic)
+    const auto affine = [&] {  // w.F = F0 + J z + P yd
+      w.F = A.F0;
+      for (Eigen::Index c = 0; c < A.J.cols(); ++c)
+        for (Eigen::Index r = 0; r < A.J.rows(); ++r) w.F[r] += A.J(r, c) * w.z[c];
+      for (Eigen::Index c = 0; c < A.P.cols(); ++c)
+        if (yd[c] != 0)
+          for (Eigen::Index r = 0; r < A.P.rows(); ++r) w.F[r] += A.P(r, c) * yd[c];
+    };
+    affine();
+    w.d.setZero(nS + m);
+    for (Eigen::Index c = 0; c < A.H.cols(); ++c)
+      for (Eigen::Index r = 0; r < A.H.rows(); ++r) w.d[r] -= A.H(r, c) * w.F[c];
+    for (int c = 0; c < nS; ++c) w.z[S_[c]] += w.d[c];
+    w.z.tail(m) += w.d.tail(m);
+    affine();
+    double pos = 0;
+    for (int i = 0, row = 0; i < m; row += servo_->relative_degrees()[i], ++i)
+      pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? w.F[row] : w.F[nS + i]) /
+                              (1 + std::abs(Yd(i, 0))));
+    if (w.z.allFinite() && pos <= 1e-9) {
+      x = w.z.head(nx);
+      u = w.z.tail(m);
+      if (Fout) *Fout = w.F;
+      if (at) {  // a = 0 − M⁻¹ r(t, q, v, 0, u): exact for a linear model, M constant
+        const int n = model_->nq();
+        if (at->a.size() != n) at->M.compute(model_->mass_matrix(x.head(n)));
+        at->a.setZero(n);
+      }
+      return;
+    }
+    // not at round-off (cannot happen for affine constraints): the general solve reports it
+  }
   auto refresh = [&] {
     Mat J = servo_->jacobian(x, u), A(nS + m, nS + m);
     for (int c = 0; c < nS; ++c) A.col(c) = J.col(S_[c]);
@@ -303,15 +383,25 @@ void ServoSampler::record(Eigen::Index k, double t, Vec& x, Vec& u) {
   const std::vector<int>& Nd = inv_.differential();
   const ServoConstraints& sv = inv_.servo();
   inv_.solve_algebraic(t, x, u, work_, &F_, &at_);
-  const Vec q = x.head(n), v = x.tail(n);
+  q_ = x.head(n);
+  v_ = x.tail(n);
   // The accelerations at the returned point: one Newton step on r(q, v, a, u) = 0 (linear in a)
   // from those of the last evaluation (at most a 1e-11 relative step away), with its mass matrix.
-  const Vec a = at_.a.size() == n ? Vec(at_.a - at_.M.solve(M.residual(t, q, v, at_.a, u)))
-                                  : M.accelerations(t, q, v, u);
+  if (at_.a.size() == n) {
+    a_ = at_.a;
+    r_.resize(n);
+    M.residual(t, q_.data(), v_.data(), a_.data(), u.data(), r_.data());
+    at_.M.solve_in_place(r_);
+    a_ -= r_;
+  } else {
+    a_ = M.accelerations(t, q_, v_, u);
+  }
   // The proof of the sample: the equations of motion at (q, v, a, u), the path error (at the
   // path derivatives of the last evaluation), and the servo constraint order by order (F_).
-  grid_.record(k, t, q, v, a, u, M.residual(t, q, v, a, u).cwiseAbs().maxCoeff(), work_.Yd);
-  for (size_t j = 0; j < Nd.size(); ++j) dXN(k, j) = Nd[j] < n ? v[Nd[j]] : a[Nd[j] - n];
+  r_.resize(n);
+  M.residual(t, q_.data(), v_.data(), a_.data(), u.data(), r_.data());
+  grid_.record(k, t, q_, v_, a_, u, r_.cwiseAbs().maxCoeff(), work_.Yd);
+  for (size_t j = 0; j < Nd.size(); ++j) dXN(k, j) = Nd[j] < n ? v_[Nd[j]] : a_[Nd[j] - n];
   for (int i = 0, row = 0; i < m; ++i) {
     const int r = sv.relative_degrees()[i];
     for (int o = 0; o < r; ++o, ++row) servo_max_[o] = std::max(servo_max_[o], std::abs(F_[row]));
@@ -339,6 +429,7 @@ InversionResult ServoSampler::finish(const SolveControl& control) {
   s.extra["servo_evaluations_per_sample"] =
       static_cast<double>(work_.evaluations) / static_cast<double>(std::max<Eigen::Index>(N, 1));
   s.extra["servo_jacobians"] = static_cast<double>(work_.jacobians);
+  s.extra["servo_affine"] = inv.linear() ? 1 : 0;  // samples by one fixed solve (linear model)
   s.extra["internal_dynamics_dim"] = nN;
   ReplayInput replay;
   replay.model = &M;

@@ -68,7 +68,12 @@ class ServoInverse {
     Mat Yd;                               // path derivatives
     Vec d, Hy;                            // step, H · ΔF
     Eigen::RowVectorXd dH;                // dᵀ H
+    Vec z, F;                             // [x; u] and the residual (linear models)
   };
+  /// True if the servo constraints are affine in (x, u, Yd) (a linear model with linear
+  /// outputs, checked at construction): each sample is then one solve with a fixed matrix, no
+  /// evaluation of the constraints on Taylor jets.
+  bool linear() const { return linear_ != nullptr; }
   /// Solves φ = 0, ψ = 0 at t for x_S and u, x_N = x[differential()] fixed; x and u hold the
   /// guess on entry. Throws InfeasibleError (out of reach, singular) with the time. If F is
   /// given it receives the residual [φ; ψ] of the last evaluation (before the last, tiny step),
@@ -98,6 +103,14 @@ class ServoInverse {
   std::vector<int> N_, S_;
   Eigen::VectorXcd zd_;
   Mat Azd_;
+  // [φ; ψ](x, u; Yd) = F0 + J [x; u] + P vec(Yd) for a linear model (linear()): J and P taken
+  // from the constraints themselves, H the inverse of J's columns of x_S and u.
+  struct Affine {
+    Vec F0;
+    Mat J, P, H;
+  };
+  std::unique_ptr<const Affine> linear_;
+  void setup_linear(double t0);
 };
 
 /// The samples of a servo-constraint inversion (dae, bvp) on the grid driver: each sample is
@@ -125,6 +138,7 @@ class ServoSampler {
   ServoInverse::Work work_;
   ServoConstraints::Instant at_;
   Vec F_;                          // servo residual of the last sample
+  Vec q_, v_, a_, r_;              // the sample's state, accelerations, equation residual
   std::vector<double> servo_max_;  // per derivative order
 };
 
