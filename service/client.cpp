@@ -1,5 +1,7 @@
 #include "service/client.hpp"
 
+#include "service/dds_profile.hpp"
+
 #include <algorithm>
 #include <atomic>
 #include <condition_variable>
@@ -60,7 +62,14 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
 
   explicit Impl(ClientOptions opt) : o(std::move(opt)) {
     if (o.client_id.empty()) o.client_id = default_client_id();
-    if (!o.secure_dir.empty()) o.per_client_replies = false;
+    // With DDS Security the client's id starts with its certificate's name: its reply partition
+    // flexinv.client.<name>.… is then the only one the lab's permissions let it read
+    // (scripts/make-lab-pki), so no authenticated client can read another's replies.
+    if (!o.secure_dir.empty()) {
+      const std::string cn = certificate_common_name(o.secure_dir);
+      if (o.client_id.rfind(cn + ".", 0) != 0) o.client_id = cn + "." + o.client_id;
+      o.per_client_replies = true;
+    }
     partition = o.per_client_replies ? client_partition(o.client_id) : "";
     bus = std::make_unique<Bus>(o.domain, o.network, "flexinv-client-" + o.client_id, o.secure_dir);
     try {

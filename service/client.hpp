@@ -29,8 +29,9 @@ struct ClientOptions {
   std::string client_id;          ///< "" = "<hostname>-<pid>-<n>"
   double server_timeout_s = 2.0;  ///< a server whose heartbeat is older is taken as gone
   /// Replies and progress in this client's own partition (bus.hpp client_partition): it receives
-  /// only its own (#22), not every reply on the domain. Off with DDS Security (the lab's
-  /// permissions grant the shared partition), or when false: the shared partition, filtered here.
+  /// only its own (#22), not every reply on the domain. When false: the shared partition,
+  /// filtered here. Always on with DDS Security: the client id is prefixed with the
+  /// certificate's name, and the lab's permissions let a client read only its own partitions.
   bool per_client_replies = true;
 };
 

@@ -5,6 +5,8 @@
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
 #include <fastrtps/utils/IPLocator.h>
+#include <openssl/pem.h>
+#include <openssl/x509.h>
 
 #include <filesystem>
 #include <memory>
@@ -191,6 +193,21 @@ void add_security(DomainParticipantQos& q, const std::string& dir) {
   p.emplace_back("dds.sec.access.builtin.Access-Permissions.governance", file("governance.p7s"));
   p.emplace_back("dds.sec.access.builtin.Access-Permissions.permissions", file("permissions.p7s"));
   p.emplace_back("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
+}
+
+std::string certificate_common_name(const std::string& dir) {
+  const std::string path = (std::filesystem::path(dir) / "cert.pem").string();
+  FILE* f = std::fopen(path.c_str(), "r");
+  if (!f) throw std::runtime_error("--secure " + dir + ": cannot read cert.pem");
+  X509* cert = PEM_read_X509(f, nullptr, nullptr, nullptr);
+  std::fclose(f);
+  if (!cert) throw std::runtime_error(path + ": not a PEM certificate");
+  char cn[256] = "";
+  const int n = X509_NAME_get_text_by_NID(X509_get_subject_name(cert), NID_commonName, cn,
+                                          static_cast<int>(sizeof cn));
+  X509_free(cert);
+  if (n <= 0) throw std::runtime_error(path + ": the certificate's subject has no CN");
+  return std::string(cn, static_cast<size_t>(n));
 }
 
 }  // namespace flexinv::service

@@ -42,4 +42,9 @@ inline constexpr const char* kSecurityFiles[] = {"ca.pem", "cert.pem", "key.pem"
 /// participant's permissions) and AES-GCM-GMAC. std::runtime_error naming the first missing file.
 void add_security(eprosima::fastdds::dds::DomainParticipantQos& q, const std::string& dir);
 
+/// The common name (CN) of the certificate `dir`/cert.pem: a secure client's replies come in a
+/// partition named after it (bus.hpp client_partition), the only one its permissions let it read
+/// (scripts/make-lab-pki). std::runtime_error if the file is missing or has no CN.
+std::string certificate_common_name(const std::string& dir);
+
 }  // namespace flexinv::service

@@ -355,8 +355,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   /// The writers of m's client (made on first use), marked in use; null if it reads the shared
   /// partition. Release with release_writers.
   ClientWriters* acquire_writers(const flexinv_msgs::Request& m) {
-    // (with DDS Security the lab's permissions grant the shared partition only)
-    if (!m.per_client_reply() || !o.secure_dir.empty()) return nullptr;
+    if (!m.per_client_reply()) return nullptr;
     const std::string part = client_partition(m.client_id());
     if (part.empty()) return nullptr;
     std::lock_guard<std::mutex> lk(cw_mu);

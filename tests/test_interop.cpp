@@ -200,10 +200,34 @@ TEST(Security, OnlyParticipantsOfTheLabsCaWithTheirPermissionsTakePart) {
     ao.secure_dir = (lab / "alice").string();
     bo.secure_dir = (lab / "bob").string();
     ao.client_id = "alice-1";
-    bo.client_id = "alice-1";  // forged
+    bo.client_id = "alice-1";  // the same id: each is prefixed with its certificate's name
     Client a(ao), b(bo);
+    EXPECT_EQ(a.id(), "alice.alice-1");
+    EXPECT_EQ(b.id(), "bob.alice-1");
+    EXPECT_TRUE(a.per_client_replies());
     ASSERT_TRUE(a.wait_for_servers(1, 20));
     ASSERT_TRUE(b.wait_for_servers(1, 20));
+    // #22: replies come in each client's own partition, and the lab's permissions let Bob read
+    // only his: a reader of Alice's partition is refused to him (here and by every peer).
+    Bus bob_bus(dom, "", "bob-reader", (lab / "bob").string());
+    EXPECT_THROW(bob_bus.reader_in(client_partition(a.id()), bob_bus.reply_topic(),
+                                   reader_qos(true, 1, Durability::volatile_)),
+                 std::runtime_error);
+    EXPECT_THROW(bob_bus.reader_in(client_partition(a.id()), bob_bus.progress_topic(),
+                                   reader_qos(false, 64, Durability::volatile_)),
+                 std::runtime_error);
+    EXPECT_NO_THROW(bob_bus.reader_in(client_partition(b.id()), bob_bus.reply_topic(),
+                                      reader_qos(true, 1, Durability::volatile_)));
+    // The shared partition (where a server answers clients that do not ask for their own, e.g.
+    // other vendors' clients) Fast DDS 2.9 lets him read despite the permissions (it does not
+    // check an entity in the default partition against partition rules): but no reply to
+    // Alice's flexinv client is written there (checked below).
+    auto* shared_reader =
+        bob_bus.reader(bob_bus.reply_topic(), reader_qos(true, 1, Durability::volatile_));
+    // Bob forges a cancel of Alice's solve with her client and request ids (by hand: his own
+    // client would send his id).
+    auto* forged_cancel =
+        bob_bus.writer(bob_bus.cancel_topic(), writer_qos(true, 1, Durability::volatile_));
     flexinv::RequestParts big = flexinv::request_parts(flexinv::Field::load_string(
         "model: " + ex("models/spong_2link.yaml") +
             "\nmethod: rigid\noutput: [x_tip, y_tip]\npath: {type: rest_to_rest, start: [1.5, "
@@ -216,16 +240,26 @@ TEST(Security, OnlyParticipantsOfTheLabsCaWithTheirPermissionsTakePart) {
     const std::string sid = a.servers().front().id;
     a.send(m, sid);
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
-    b.cancel("alice-long");
+    flexinv_msgs::Cancel forged;
+    forged.request_id("alice-long");
+    forged.client_id(a.id());
+    forged_cancel->write(&forged);
     auto r = a.next_reply(120);
     ASSERT_TRUE(r);
     EXPECT_EQ(r->request_id(), "alice-long");
     EXPECT_EQ(r->status(), "ok") << r->message();
     EXPECT_TRUE(srv.wait_for_output("ignored a cancel of alice-long", 5)) << srv.output();
+    {
+      flexinv_msgs::Reply seen;
+      eprosima::fastdds::dds::SampleInfo info;
+      int foreign = 0;
+      while (shared_reader->take_next_sample(&seen, &info) == ReturnCode_t::RETCODE_OK)
+        foreign += info.valid_data;
+      EXPECT_EQ(foreign, 0) << "a reply to Alice reached Bob's reader of the shared partition";
+    }
     flexinv_msgs::Request t = small_message(req);
     t.trajectory_id("alice-trajectory");
     t.request_id("bob-takeover");
-    // (Bob's forged client id also brings him Alice's replies: pick each by request id.)
     auto reply_to = [](Client& c, const std::string& id) {
       for (int i = 0; i < 10; ++i) {
         auto r = c.next_reply(30);
