@@ -82,10 +82,18 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
         bus->reader(bus->reply_topic(), reader_qos(true, 1, Durability::volatile_), this);
         bus->reader(bus->progress_topic(), reader_qos(false, 64, Durability::volatile_), this);
       } else {
-        bus->reader_in(partition, bus->reply_topic(), reader_qos(true, 1, Durability::volatile_),
-                       this);
-        bus->reader_in(partition, bus->progress_topic(),
-                       reader_qos(false, 64, Durability::volatile_), this);
+        try {
+          bus->reader_in(partition, bus->reply_topic(), reader_qos(true, 1, Durability::volatile_),
+                         this);
+          bus->reader_in(partition, bus->progress_topic(),
+                         reader_qos(false, 64, Durability::volatile_), this);
+        } catch (const std::runtime_error& e) {
+          if (o.secure_dir.empty()) throw;
+          throw std::runtime_error(
+              std::string(e.what()) + ": the permissions of " + o.secure_dir +
+              " do not allow reading replies in partition " + partition +
+              " (permissions made before #22 lack it: make them again with scripts/make-lab-pki)");
+        }
       }
       bus->reader(bus->status_topic(), keyed_reader_qos(Durability::transient_local), this);
     } catch (...) {
