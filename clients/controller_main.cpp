@@ -727,6 +727,8 @@ int run(const Args& a) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // (as flexinv: ROS 2's discovery-server variable would send to an address not given here)
+  ::unsetenv("ROS_DISCOVERY_SERVER");
   CLI::App app{"flexinv-controller: play a trajectory from the DDS service with PD feedback"};
   Args a;
   app.add_option("--trajectory", a.trajectory_id, "trajectory id to subscribe to")->required();

@@ -1,6 +1,7 @@
 // flexinv — feedforward inputs and state trajectories for flexible manipulators.
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <cstdlib>
 #include <iostream>
 
 #include "clients/commands.hpp"
@@ -11,6 +12,9 @@
 int main(int argc, char** argv) {
   using namespace flexinv::cli;
   flexinv::reuse_freed_memory();  // (problems/limits.hpp: commands that solve many times)
+  // Fast DDS turns participants into clients of the discovery server this names (ROS 2's
+  // variable), which would send to an address nobody gave flexinv: --discovery-server it is.
+  ::unsetenv("ROS_DISCOVERY_SERVER");
   // A server's worker process (service/worker.hpp): not a command for users.
   if (argc == 3 && std::string(argv[1]) == "__worker") {
     char* end = nullptr;

@@ -29,9 +29,13 @@ Locator_t loopback_udp() {
   return l;
 }
 
+// A unicast IPv4 address in dotted form: not multicast (224/4), broadcast or 0.0.0.0, which
+// would send discovery to a group, to everyone, or to every interface.
 bool dotted_ipv4(const std::string& a) {
   in_addr x{};
-  return inet_pton(AF_INET, a.c_str(), &x) == 1;
+  if (inet_pton(AF_INET, a.c_str(), &x) != 1) return false;
+  const uint32_t h = ntohl(x.s_addr);
+  return !IN_MULTICAST(h) && h != INADDR_BROADCAST && h != INADDR_ANY;
 }
 
 Locator_t udp_at(const std::string& address, uint32_t port = 0) {
@@ -94,15 +98,19 @@ void check_network(const Network& n) {
     return;
   }
   if (!dotted_ipv4(n.address))
-    throw std::invalid_argument("--address '" + n.address +
-                                "': expected this host's IPv4 address in dotted form (a.b.c.d)");
+    throw std::invalid_argument(
+        "--address '" + n.address +
+        "': expected this host's unicast IPv4 address in dotted form (a.b.c.d; not multicast, "
+        "broadcast or 0.0.0.0)");
   if (!n.peers.empty() && !n.discovery_server.empty())
     throw std::invalid_argument(
         "--peers and --discovery-server: give one (peers: every host announces to every other; "
         "a discovery server: every host to it)");
   for (const std::string& p : n.peers)
     if (!dotted_ipv4(p))
-      throw std::invalid_argument("--peers: '" + p + "' is not an IPv4 address (a.b.c.d)");
+      throw std::invalid_argument(
+          "--peers: '" + p +
+          "' is not a unicast IPv4 address (a.b.c.d; not multicast, broadcast or 0.0.0.0)");
   if (!n.discovery_server.empty()) {
     const auto [a, port] = server_address(n.discovery_server);
     if (!dotted_ipv4(a))

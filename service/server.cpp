@@ -426,13 +426,16 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   // --- the trajectory topic, off the solver threads ------------------------------------------
   // Publishing a trajectory costs its serialisation (~5 ms of server CPU per MB): a thread of its
   // own writes it, so that a solver thread takes its next request as soon as the reply is sent.
-  // Bounded: a solver thread waits while kMaxPendingTrajectories are still to be written.
+  // Bounded: a solver thread waits while kMaxPendingTrajectories, or kMaxPendingBytes of data,
+  // are still to be written (one trajectory alone always passes).
   std::mutex pub_mu;
   std::condition_variable pub_cv;
   std::deque<flexinv_msgs::Trajectory> pending_trajectories;
   bool pub_stop = false;
   std::thread trajectory_publisher;
   static constexpr size_t kMaxPendingTrajectories = 8;
+  static constexpr size_t kMaxPendingBytes = size_t{256} << 20;
+  size_t pending_bytes = 0;  // under pub_mu
 
   // The reply's trajectory (moved out of `r`, which has been sent) under its trajectory id.
   void publish_trajectory(flexinv_msgs::Reply& r, const std::string& method,
@@ -446,9 +449,13 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     t.data(std::move(r.trajectory()));
     {
       std::unique_lock<std::mutex> lk(pub_mu);
-      pub_cv.wait(
-          lk, [&] { return pub_stop || pending_trajectories.size() < kMaxPendingTrajectories; });
+      pub_cv.wait(lk, [&] {
+        return pub_stop || pending_trajectories.empty() ||
+               (pending_trajectories.size() < kMaxPendingTrajectories &&
+                pending_bytes < kMaxPendingBytes);
+      });
       if (!pub_stop) {
+        pending_bytes += t.data().data().size() * sizeof(double);
         pending_trajectories.push_back(std::move(t));
         pub_cv.notify_all();
         return;
@@ -465,6 +472,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         if (pending_trajectories.empty()) return;
         t = std::move(pending_trajectories.front());
         pending_trajectories.pop_front();
+        pending_bytes -= t.data().data().size() * sizeof(double);
         pub_cv.notify_all();
       }
       try {
@@ -623,9 +631,11 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       }
       Request req = load_request_parts(parts, "request " + m.request_id(), &models);
       if (model_name.empty()) model_name = req.model->name();
-      const double limit = m.time_limit_s() > 0 ? m.time_limit_s()
-                           : req.time_limit > 0 ? req.time_limit
-                                                : o.default_time_limit_s;
+      // (at most 10^7 s, about 116 days: a larger or infinite limit from any participant would
+      // overflow the deadline's clock)
+      const double limit = std::min(1e7, m.time_limit_s() > 0 ? m.time_limit_s()
+                                         : req.time_limit > 0 ? req.time_limit
+                                                              : o.default_time_limit_s);
       WorkerControl ctl;
       ctl.cancel = &j.cancel;
       ctl.deadline =

@@ -92,12 +92,18 @@ class Reader {
   size_t pos_ = 0;
 };
 
-// The soft RLIMIT_AS: this process's size now plus extra_bytes; extra_bytes <= 0: the hard limit.
+// The soft RLIMIT_AS: this process's size now plus extra_bytes; extra_bytes <= 0: the soft
+// limit the process started with.
 void set_address_space_limit(double extra_bytes) {
+  static const rlim_t initial = [] {
+    rlimit r{};
+    getrlimit(RLIMIT_AS, &r);
+    return r.rlim_cur;
+  }();
   rlimit rl{};
   getrlimit(RLIMIT_AS, &rl);
   if (!(extra_bytes > 0)) {
-    rl.rlim_cur = rl.rlim_max;
+    rl.rlim_cur = initial;
     setrlimit(RLIMIT_AS, &rl);
     return;
   }
@@ -228,8 +234,8 @@ void encode_request(Frame& f, const RequestParts& p, const std::string& origin,
 // The worker process.
 int worker_main(int fd) {
   // Only FD is ours: whatever else the server had open without close-on-exec stays with it.
-  for (int other = 3; other < 1024; ++other)
-    if (other != fd) ::close(other);
+  if (fd > 3) ::close_range(3, static_cast<unsigned>(fd) - 1, 0);
+  ::close_range(static_cast<unsigned>(fd) + 1, ~0U, 0);
   ::signal(SIGPIPE, SIG_IGN);  // a server gone: the write fails, the loop ends
   ::signal(SIGINT, SIG_IGN);   // Ctrl-C reaches the server, which shuts down and closes FD
   ModelCache models;
@@ -286,7 +292,9 @@ int worker_main(int fd) {
     if (kind == 'R') {
       const Table2D& t = o.table;
       r.reserve(static_cast<size_t>(t.data.size()) * sizeof(double) + 64 * t.columns.size() + 4096);
-      r.str(summary_to_json(o.summary).dump());
+      // (non-finite numbers become null; a name that is not UTF-8 is replaced, not thrown on)
+      r.str(summary_to_json(o.summary).dump(-1, ' ', false,
+                                            nlohmann::json::error_handler_t::replace));
       r.u64(t.columns.size());
       for (size_t c = 0; c < t.columns.size(); ++c) r.str(t.columns[c]), r.str(t.units[c]);
       r.u64(static_cast<uint64_t>(t.data.rows()));
@@ -322,16 +330,18 @@ WorkerPool::~WorkerPool() {
     if (s.fd >= 0) ::close(s.fd);  // an idle worker reads end of file and exits
     s.fd = -1;
   }
+  // Workers still solving (the server cancels before it stops) get 2 s in all, then SIGKILL.
+  const auto until = Clock::now() + std::chrono::seconds(2);
   for (Slot& s : slots_) {
     if (s.pid <= 0) continue;
-    // a worker still solving (the server stops after cancelling) is not waited for
-    const auto until = Clock::now() + std::chrono::seconds(2);
     int st = 0;
-    while (::waitpid(s.pid, &st, WNOHANG) == 0 && Clock::now() < until)
+    pid_t r = 0;
+    while ((r = ::waitpid(s.pid, &st, WNOHANG)) == 0 && Clock::now() < until)
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    if (::waitpid(s.pid, &st, WNOHANG) == 0) {
+    if (r == 0) {
       ::kill(s.pid, SIGKILL);
-      ::waitpid(s.pid, &st, 0);
+      while (::waitpid(s.pid, &st, 0) < 0 && errno == EINTR) {
+      }
     }
     s.pid = -1;
   }
@@ -367,8 +377,19 @@ bool WorkerPool::ensure(size_t slot, std::string* why) {
   posix_spawn_file_actions_adddup2(&fa, sv[1], 3);
   std::string exe = executable_, verb = "__worker", fdarg = "3";
   char* argv[] = {exe.data(), verb.data(), fdarg.data(), nullptr};
+  // an empty signal mask and default dispositions (the server blocks SIGINT/SIGTERM in its
+  // threads: a worker must still end on SIGTERM)
+  posix_spawnattr_t at;
+  posix_spawnattr_init(&at);
+  sigset_t none, all;
+  sigemptyset(&none);
+  sigfillset(&all);
+  posix_spawnattr_setsigmask(&at, &none);
+  posix_spawnattr_setsigdefault(&at, &all);
+  posix_spawnattr_setflags(&at, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
   pid_t pid = -1;
-  const int rc = ::posix_spawn(&pid, exe.c_str(), &fa, nullptr, argv, environ);
+  const int rc = ::posix_spawn(&pid, exe.c_str(), &fa, &at, argv, environ);
+  posix_spawnattr_destroy(&at);
   posix_spawn_file_actions_destroy(&fa);
   ::close(sv[1]);
   if (rc != 0) {
@@ -388,6 +409,14 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
   // (a worker that cannot be started is the server's trouble, not the request's: "failed", and
   // the request is not refused later as one that crashed its worker)
   std::string why;
+  {
+    Slot& idle = slots_.at(slot);
+    int st = 0;
+    if (idle.pid > 0 && ::waitpid(idle.pid, &st, WNOHANG) == idle.pid) {  // ended while idle
+      idle.pid = -1;
+      end(idle, nullptr);
+    }
+  }
   if (!ensure(slot, &why)) return ended("failed", why);
   Slot& s = slots_[slot];
   Frame q;
@@ -399,7 +428,7 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
     if (!q.send(s.fd, 'Q')) {
       int st = 0;
       end(s, &st);
-      return ended("crashed", "a fresh worker process did not take the request");
+      return ended("failed", "a fresh worker process did not take the request");
     }
   }
   const int fd = s.fd;
@@ -407,97 +436,122 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
   bool answered = false, killed = false, recycle = false;
   std::string kill_status, kill_message;
   const auto grace = std::chrono::seconds(5);  // past the deadline, for the worker to say so
+  // No answer is larger than the solve's memory allows (a header beyond is not ours).
+  const double cap = std::max(double(1u << 30), 2 * control.memory_bytes + double(64u << 20));
   // Frames are read straight into their payload (a megabyte result: one copy out of the kernel).
   char head[9];
   size_t head_got = 0, payload_got = 0;
   std::string payload;
+  // An answer that cannot be read is the worker's fault or ours, not surely the request's:
+  // "failed" (the request is not refused later), and the worker, out of step, is replaced.
+  auto unreadable = [&](const std::string& why) {
+    out = ended("failed", "the worker's answer could not be read: " + why);
+    answered = recycle = true;
+  };
   auto take = [&](char type) {
+    std::string stage;
+    double fraction = 0;
     try {
-      if (type == 'P' && control.progress) {
-        Reader r(payload);
-        const double f = r.f64();
-        control.progress(r.str(), f);
+      Reader r(payload);
+      if (type == 'P') {
+        fraction = r.f64();
+        stage = r.str();
       } else if (type == 'X') {
         recycle = true;
       } else if (type == 'R') {
         out = decode_result(payload);
         answered = true;
       } else if (type == 'E') {
-        Reader r(payload);
         out.status = r.str();
         out.message = r.str();
         answered = true;
+      } else {
+        unreadable(std::string("a frame of type ") + std::to_string(int(type)));
       }
     } catch (const std::exception& e) {
-      out = ended("crashed", std::string("the worker's answer could not be read: ") + e.what());
-      answered = true;
-      recycle = true;  // no longer in step with it
+      unreadable(e.what());
     }
+    if (type == 'P' && !answered && control.progress) control.progress(stage, fraction);
   };
   bool eof = false;
-  while (!answered) {
-    if (!killed && control.cancel && control.cancel->load()) {
-      ::kill(s.pid, SIGKILL);
-      killed = true;
-      kill_status = "cancelled", kill_message = "cancelled during the solve";
-    }
-    if (!killed && Clock::now() > control.deadline + grace) {
-      ::kill(s.pid, SIGKILL);
-      killed = true;
-      kill_status = "timeout", kill_message = "the solve passed its time limit and was stopped";
-    }
-    pollfd p{fd, POLLIN, 0};
-    const int ready = ::poll(&p, 1, 100);
-    if (ready < 0 && errno == EINTR) continue;
-    if (ready <= 0) continue;
-    // drain what is there without blocking, then poll again
-    for (;;) {
-      ssize_t got;
-      if (head_got < sizeof head) {
-        got = ::recv(fd, head + head_got, sizeof head - head_got, MSG_DONTWAIT);
-      } else {
-        got = ::recv(fd, payload.data() + payload_got, payload.size() - payload_got, MSG_DONTWAIT);
+  try {
+    while (!answered) {
+      if (!killed && control.cancel && control.cancel->load()) {
+        ::kill(s.pid, SIGKILL);
+        killed = true;
+        kill_status = "cancelled", kill_message = "cancelled during the solve";
       }
-      if (got < 0 && errno == EINTR) continue;
-      if (got < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) break;
-      if (got <= 0) {  // the worker closed its end: it died
-        eof = true;
-        break;
+      if (!killed && Clock::now() > control.deadline + grace) {
+        ::kill(s.pid, SIGKILL);
+        killed = true;
+        kill_status = "timeout", kill_message = "the solve passed its time limit and was stopped";
       }
-      if (head_got < sizeof head) {
-        head_got += static_cast<size_t>(got);
-        if (head_got < sizeof head) continue;
-        uint64_t n = 0;
-        std::memcpy(&n, head + 1, sizeof n);
-        if (n > (uint64_t{1} << 34)) {
-          out = ended("crashed", "the worker's answer could not be read: a frame of " +
-                                     std::to_string(n) + " bytes");
-          answered = recycle = true;
+      pollfd p{fd, POLLIN, 0};
+      const int ready = ::poll(&p, 1, 100);
+      if (ready < 0 && errno == EINTR) continue;
+      if (ready <= 0) continue;
+      // drain what is there without blocking (at most 64 frames: cancel and the deadline are
+      // checked in between), then poll again
+      for (int frames = 0; frames < 64;) {
+        ssize_t got;
+        if (head_got < sizeof head) {
+          got = ::recv(fd, head + head_got, sizeof head - head_got, MSG_DONTWAIT);
+        } else {
+          got =
+              ::recv(fd, payload.data() + payload_got, payload.size() - payload_got, MSG_DONTWAIT);
+        }
+        if (got < 0 && errno == EINTR) continue;
+        if (got < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) break;
+        if (got <= 0) {  // the worker closed its end: it died
+          eof = true;
           break;
         }
-        payload.assign(static_cast<size_t>(n), '\0');
-        payload_got = 0;
-      } else {
-        payload_got += static_cast<size_t>(got);
+        if (head_got < sizeof head) {
+          head_got += static_cast<size_t>(got);
+          if (head_got < sizeof head) continue;
+          uint64_t n = 0;
+          std::memcpy(&n, head + 1, sizeof n);
+          if (double(n) > cap) {
+            unreadable("a frame of " + std::to_string(n) + " bytes");
+            break;
+          }
+          payload.assign(static_cast<size_t>(n), '\0');
+          payload_got = 0;
+        } else {
+          payload_got += static_cast<size_t>(got);
+        }
+        if (head_got == sizeof head && payload_got == payload.size()) {
+          take(head[0]);
+          head_got = 0;
+          ++frames;
+          if (answered) break;
+        }
       }
-      if (head_got == sizeof head && payload_got == payload.size()) {
-        take(head[0]);
-        head_got = 0;
-        if (answered) break;
-      }
+      if (eof) break;
     }
-    if (eof) break;
+  } catch (const std::exception& e) {  // (bad_alloc of a payload, the progress callback)
+    ::kill(s.pid, SIGKILL);
+    end(s, nullptr);
+    return ended("failed", std::string("reading the worker's answer: ") + e.what());
   }
   if (answered && !recycle && !killed) return out;  // the worker waits for the next request
   int st = 0;
-  if (!eof && !killed && !recycle) ::kill(s.pid, SIGKILL);
+  // (a recycling worker is exiting anyway; one out of step may still be solving)
+  if (!eof) ::kill(s.pid, SIGKILL);
   end(s, &st);
   if (answered) return out;
   if (killed) return ended(kill_status, kill_message);
-  if (WIFSIGNALED(st))
-    return ended("crashed", "the solve ended its worker process by signal " +
-                                std::to_string(WTERMSIG(st)) + " (" + strsignal(WTERMSIG(st)) +
-                                ")");
+  if (WIFSIGNALED(st)) {
+    const int sig = WTERMSIG(st);
+    const std::string how = "by signal " + std::to_string(sig) + " (" + strsignal(sig) + ")";
+    // What a solve does to its process: a fault or an abort. Other signals (SIGKILL from the
+    // kernel's OOM killer or an operator, SIGTERM, SIGHUP) came from outside: not the request's
+    // fault, so it is not refused later.
+    if (sig == SIGSEGV || sig == SIGBUS || sig == SIGILL || sig == SIGFPE || sig == SIGABRT ||
+        sig == SIGSYS || sig == SIGXCPU || sig == SIGXFSZ)
+      return ended("crashed", "the solve ended its worker process " + how);
+    return ended("failed", "the worker process was ended from outside " + how);
+  }
   return ended("crashed", "the solve's worker process exited with code " +
                               std::to_string(WEXITSTATUS(st)) + " without an answer");
 }

@@ -3,11 +3,11 @@
 // 127.0.0.1, with no multicast. The lab network's QoS uses only the address it is given.
 #include <gtest/gtest.h>
 
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastrtps/utils/IPLocator.h>
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/DomainParticipantListener.hpp>
-#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 
 #include <atomic>
 #include <chrono>
@@ -135,4 +135,9 @@ TEST(DdsProfile, LabNetworkQosUsesOnlyTheGivenAddressAndPeersOrTheDiscoveryServe
   EXPECT_NE(refused(Network{"", "10.0.0.1", {}, "10.0.0.2:0"}).find("port '0'"), std::string::npos);
   EXPECT_NE(refused(Network{"", "10.0.0.1", {}, "name:11811"}).find("'name' is not an IPv4"),
             std::string::npos);
+  // no multicast, broadcast or "any" address: discovery would go to a group or to everyone
+  for (const char* a : {"239.255.0.1", "224.0.0.1", "255.255.255.255", "0.0.0.0"}) {
+    EXPECT_NE(refused(Network{"", a, {}, ""}).find("unicast"), std::string::npos) << a;
+    EXPECT_NE(refused(Network{"", "10.0.0.1", {a}, ""}).find("unicast"), std::string::npos) << a;
+  }
 }

@@ -345,11 +345,6 @@ TEST(Hostile, TheOverflowRequestAndACrashingSolveLeaveTwoServersUp) {
   EXPECT_NE(r2->message().find("ended a worker of server " + on + " abnormally before"),
             std::string::npos)
       << r2->message();
-  // the crashed worker was replaced, the other server's worker is the one it had (reused)
-  for (int i = 0; i < 500 && children_of((on == "srv-a" ? a : b).pid()).empty(); ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  EXPECT_NE(children_of((on == "srv-a" ? a : b).pid()), on == "srv-a" ? idle_a : idle_b);
-  EXPECT_EQ(children_of((on == "srv-a" ? b : a).pid()), on == "srv-a" ? idle_b : idle_a);
   // and both serve
   for (const char* id : {"srv-a", "srv-b"}) {
     flexinv_msgs::Request ok =
@@ -360,6 +355,12 @@ TEST(Hostile, TheOverflowRequestAndACrashingSolveLeaveTwoServersUp) {
     ASSERT_TRUE(ro.has_value());
     EXPECT_EQ(ro->status(), "ok") << ro->message();
   }
+  // the crashed server solved that in a new worker process; the other in the one it had
+  const std::vector<pid_t> now_crashed = children_of((on == "srv-a" ? a : b).pid()),
+                           now_other = children_of((on == "srv-a" ? b : a).pid());
+  ASSERT_EQ(now_crashed.size(), 1u);
+  EXPECT_NE(now_crashed, on == "srv-a" ? idle_a : idle_b);
+  EXPECT_EQ(now_other, on == "srv-a" ? idle_b : idle_a);
 }
 
 TEST(Hostile, AServerReadsFilesOnlyUnderItsDataDirsAndNeverEchoesThem) {

@@ -243,6 +243,12 @@ TEST(Security, OnlyParticipantsOfTheLabsCaWithTheirPermissionsTakePart) {
     flexinv_msgs::Cancel forged;
     forged.request_id("alice-long");
     forged.client_id(a.id());
+    for (int i = 0; i < 400; ++i) {  // (the secure handshake with the server takes a while)
+      eprosima::fastdds::dds::PublicationMatchedStatus pm;
+      forged_cancel->get_publication_matched_status(pm);
+      if (pm.current_count > 0) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
     forged_cancel->write(&forged);
     auto r = a.next_reply(120);
     ASSERT_TRUE(r);

@@ -44,6 +44,18 @@ class NetnsLab {
     return a;
   }
   void cut(int i) const { sh(kLab + " cut " + name_ + " " + std::to_string(i)); }
+  // The multicast groups host i's eth0 has joined (/proc/net/igmp, hex, space-separated).
+  std::string multicast_groups(int i) const {
+    const std::string out = tmp("multihost", "igmp" + std::to_string(i));
+    sh("/usr/sbin/ip netns exec " + name_ + "-h" + std::to_string(i) +
+       " awk '/^[0-9]/ {dev=$2} dev==\"eth0\" && length($1)==8 && $1 ~ /^[0-9A-F]+$/ {print $1}' /proc/net/igmp "
+       "> " +
+       out);
+    std::ifstream in(out);
+    std::string g, all;
+    while (in >> g) all += (all.empty() ? "" : " ") + g;
+    return all;
+  }
 
  private:
   std::string name_;
@@ -93,6 +105,9 @@ TEST(MultiHost, ABatchOfThreeHundredOverThreeHostsSurvivesOneHostRemovedHalfway)
                          dir + "/srv" + std::to_string(h) + ".log");
     ASSERT_TRUE(servers.back().wait_for_output("serving on domain", 20)) << servers.back().output();
   }
+  // No participant joined a multicast group: each host's interface is in 224.0.0.1 (all hosts,
+  // the kernel's) and nothing else.
+  for (int h = 0; h <= 3; ++h) EXPECT_EQ(lab.multicast_groups(h), "010000E0") << "host " << h;
   Process batch(lab.on(0, {kBin, "batch", small_grid(dir, 300), "--store", dir + "/lab.db",
                            "--domain", std::to_string(dom), "--address", lab.addr(0),
                            "--discovery-server", ds, "--json", "--timeout", "300"}),
@@ -164,7 +179,7 @@ TEST(MultiHost, PeersFindEachOtherAcrossHostsAndBadNetworkOptionsAreRefused) {
   const std::vector<Bad> bad = {
       {{"--peers", "10.250.140.2"}, "--peers needs --address"},
       {{"--discovery-server", "10.250.140.1"}, "--discovery-server needs --address"},
-      {{"--address", "host-a"}, "--address 'host-a': expected this host's IPv4 address"},
+      {{"--address", "host-a"}, "--address 'host-a': expected this host's unicast IPv4 address"},
       {{"--address", "10.250.140.1", "--peers", "10.250.140.2,nope"}, "--peers: 'nope' is not"},
       {{"--address", "10.250.140.1", "--discovery-server", "10.250.140.1:99999"},
        "port '99999' is not a number in 1..65535"},
