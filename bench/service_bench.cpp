@@ -11,6 +11,7 @@
 //      (0.27 MB replies), replies in each client's own partition (#22) vs the shared partition
 //      (every client receives every reply; the baseline, measured in the same run).
 // Usage: flexinv_service_bench FLEXINV_BINARY [--requests N] [--isolation process|thread]
+//        [--only overhead]   (section 1 alone)
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
@@ -22,6 +23,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <map>
@@ -158,9 +160,12 @@ int main(int argc, char** argv) {
   }
   const std::string bin = argv[1];
   long n_rss = 10000;
+  bool only_overhead = false;
   for (int i = 2; i + 1 < argc; i += 2) {
     if (std::strcmp(argv[i], "--requests") == 0) n_rss = std::stol(argv[i + 1]);
     if (std::strcmp(argv[i], "--isolation") == 0) g_isolation = argv[i + 1];
+    if (std::strcmp(argv[i], "--only") == 0)
+      only_overhead = std::strcmp(argv[i + 1], "overhead") == 0;
   }
 
   // 1. overhead vs size
@@ -190,7 +195,14 @@ int main(int argc, char** argv) {
     Client cl(co);
     cl.wait_for_servers(1, 20);
     const long bytes_per_row = 17 * 8;
-    for (long target : {10'000L, 1'000'000L, 8'000'000L}) {
+    const char* sizes_env = std::getenv("FLEXINV_BENCH_SIZES");  // e.g. "250000,1000000"
+    std::vector<long> sizes = {10'000L, 1'000'000L, 8'000'000L};
+    if (sizes_env) {
+      sizes.clear();
+      std::stringstream ss(sizes_env);
+      for (std::string tok; std::getline(ss, tok, ',');) sizes.push_back(std::stol(tok));
+    }
+    for (long target : sizes) {
       const long rows = target / bytes_per_row;
       std::vector<double> rt, srv, local, over;
       for (int rep = 0; rep < 5; ++rep) {
@@ -221,6 +233,8 @@ int main(int argc, char** argv) {
     }
     waitpid(echo, nullptr, 0);
   }
+
+  if (only_overhead) return 0;
 
   // 2. sustained throughput
   std::printf(
