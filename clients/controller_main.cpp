@@ -68,6 +68,7 @@ struct Args {
   Network net;
   double rate = 1000, bandwidth = 5, kp = -1, kd = -1, wait = 30;
   int substeps = 4;
+  int estimate_subscribers = 0;  // wait for this many readers of the estimate before tick 0
   bool json = false;
   // what is played: checked before the first tick (docs/service.md, "The controller")
   double expect_rate = 0;  ///< [Hz] the trajectory's sample rate, 0 = any uniform rate
@@ -296,7 +297,8 @@ int run(const Args& a) {
   eprosima::fastdds::dds::DataWriter* estimate_writer =
       a.observer.empty()
           ? nullptr
-          : bus.writer(bus.estimate_topic(), writer_qos(false, 64, Durability::volatile_));
+          // (1024 deep: a reader may lag 10 s at 100 Hz before a reliable sample is replaced)
+          : bus.writer(bus.estimate_topic(), writer_qos(false, 1024, Durability::volatile_));
   flexinv_msgs::Trajectory msg, sample;
   eprosima::fastdds::dds::SampleInfo info;
   const auto wait_until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
@@ -318,6 +320,21 @@ int run(const Args& a) {
     std::cerr << "error: no trajectory '" << a.trajectory_id << "' on domain " << a.domain
               << " within " << a.wait << " s\n";
     return 1;
+  }
+  // The estimate is volatile: a reader that must see it from tick 0 (a logger) is waited for.
+  if (estimate_writer && a.estimate_subscribers > 0) {
+    eprosima::fastdds::dds::PublicationMatchedStatus pm;
+    for (;;) {
+      estimate_writer->get_publication_matched_status(pm);
+      if (pm.current_count >= a.estimate_subscribers) break;
+      if (Clock::now() > wait_until) {
+        std::cerr << "error: " << pm.current_count << " of " << a.estimate_subscribers
+                  << " estimate subscriber(s) on domain " << a.domain << " within " << a.wait
+                  << " s\n";
+        return 1;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
   }
   const std::string expected_hash = model_hash(read_text_file(a.model));
   if (!msg.model_hash().empty() && msg.model_hash() != expected_hash)
@@ -793,6 +810,11 @@ int main(int argc, char** argv) {
   app.add_option("--decay-rate", a.decay_rate, "high_gain: prescribed error decay rate α [1/s]")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  app.add_option("--estimate-subscribers", a.estimate_subscribers,
+                 "with --observer: wait (within --wait) for this many readers of flexinv/estimate "
+                 "before the first tick, so that they receive every estimate")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1000));
   app.add_option("--estimate-rate", a.estimate_rate,
                  "publish the estimate on flexinv/estimate at this rate [Hz]")
       ->capture_default_str()

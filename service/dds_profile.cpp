@@ -22,13 +22,6 @@ using eprosima::fastrtps::rtps::IPLocator;
 using eprosima::fastrtps::rtps::Locator_t;
 
 namespace {
-Locator_t loopback_udp() {
-  Locator_t l;
-  l.kind = LOCATOR_KIND_UDPv4;
-  IPLocator::setIPv4(l, 127, 0, 0, 1);
-  return l;
-}
-
 // A unicast IPv4 address in dotted form: not multicast (224/4), broadcast or 0.0.0.0, which
 // would send discovery to a group, to everyone, or to every interface.
 bool dotted_ipv4(const std::string& a) {
@@ -170,11 +163,11 @@ DomainParticipantQos loopback_participant_qos(const std::string& name) {
   common_discovery(qos);
   auto& builtin = qos.wire_protocol().builtin;
   builtin.initialPeersList.clear();
-  builtin.initialPeersList.push_back(loopback_udp());
+  builtin.initialPeersList.push_back(udp_at("127.0.0.1"));
   builtin.metatrafficUnicastLocatorList.clear();
-  builtin.metatrafficUnicastLocatorList.push_back(loopback_udp());
+  builtin.metatrafficUnicastLocatorList.push_back(udp_at("127.0.0.1"));
   qos.wire_protocol().default_unicast_locator_list.clear();
-  qos.wire_protocol().default_unicast_locator_list.push_back(loopback_udp());
+  qos.wire_protocol().default_unicast_locator_list.push_back(udp_at("127.0.0.1"));
   return qos;
 }
 

@@ -216,10 +216,26 @@ TEST(Service, ControllerObserverPublishesItsEstimateOnTheBus) {
   Bus bus(dom, "", "estimate-subscriber");
   auto* reader = bus.reader(bus.estimate_topic(), reader_qos(true, 0, Durability::volatile_));
   for (const std::string method : {"ekf", "high_gain"}) {
-    Process ctl({kController, "--domain", std::to_string(dom), "--trajectory", "temsrad-observed",
-                 "--model", ex("models/temsrad_arm.yaml"), "--rate", "1000", "--observer", method,
-                 "--use", "theta_hub,eps_base", "--sensor-noise", "theta_hub=1e-5,eps_base=2e-7",
-                 "--estimate-rate", "100", "--json"},
+    Process ctl({kController,
+                 "--domain",
+                 std::to_string(dom),
+                 "--trajectory",
+                 "temsrad-observed",
+                 "--model",
+                 ex("models/temsrad_arm.yaml"),
+                 "--rate",
+                 "1000",
+                 "--observer",
+                 method,
+                 "--use",
+                 "theta_hub,eps_base",
+                 "--sensor-noise",
+                 "theta_hub=1e-5,eps_base=2e-7",
+                 "--estimate-rate",
+                 "100",
+                 "--estimate-subscribers",
+                 "1",
+                 "--json"},
                 tmp("observer", method + ".log"));
     ASSERT_EQ(ctl.wait(60), 0) << ctl.output();
     auto j = nlohmann::json::parse(ctl.output().substr(ctl.output().find('{')));
