@@ -67,6 +67,11 @@ Bus::Bus(int domain, const std::string& profile_xml, const std::string& name,
 
 Bus::Bus(int domain, const Network& net, const std::string& name, const std::string& secure_dir) {
   check_network(net);
+  if (!secure_dir.empty() && !net.discovery_server.empty())
+    throw std::invalid_argument(
+        "--secure with --discovery-server: Fast DDS 2.9 aborts a secure client of a discovery "
+        "server (an assertion in its SecurityManager::encode_rtps_message); with DDS Security "
+        "give the other hosts with --peers");
   const std::string& profile_xml = net.profile_xml;
   // Trajectories are megabytes: by default glibc maps every such buffer freshly and returns it to
   // the kernel when freed, so each reply (its message, its serialisation, the trajectory sample)

@@ -48,7 +48,8 @@ class NetnsLab {
   std::string multicast_groups(int i) const {
     const std::string out = tmp("multihost", "igmp" + std::to_string(i));
     sh("/usr/sbin/ip netns exec " + name_ + "-h" + std::to_string(i) +
-       " awk '/^[0-9]/ {dev=$2} dev==\"eth0\" && length($1)==8 && $1 ~ /^[0-9A-F]+$/ {print $1}' /proc/net/igmp "
+       " awk '/^[0-9]/ {dev=$2} dev==\"eth0\" && length($1)==8 && $1 ~ /^[0-9A-F]+$/ {print $1}' "
+       "/proc/net/igmp "
        "> " +
        out);
     std::ifstream in(out);
@@ -150,7 +151,8 @@ TEST(MultiHost, ABatchOfThreeHundredOverThreeHostsSurvivesOneHostRemovedHalfway)
   EXPECT_TRUE(store.verify(&why)) << why;
 }
 
-// Configured peers instead of a discovery server; and the network options' errors.
+// Configured peers instead of a discovery server, also with DDS Security; and the network
+// options' errors.
 TEST(MultiHost, PeersFindEachOtherAcrossHostsAndBadNetworkOptionsAreRefused) {
   const int dom = 140;
   NetnsLab lab("fxinv140", 3, 140);
@@ -196,6 +198,33 @@ TEST(MultiHost, PeersFindEachOtherAcrossHostsAndBadNetworkOptionsAreRefused) {
     EXPECT_EQ(p.wait(30), 2) << p.output();
     EXPECT_NE(p.output().find(b.says), std::string::npos) << p.output();
   }
+  // DDS Security across hosts: with peers (a secure client of Fast DDS 2.9's discovery server
+  // aborts in its SecurityManager: refused before anything is created)
+  const std::filesystem::path pki = std::filesystem::path(tmp("peers", "lab"));
+  std::filesystem::remove_all(pki);
+  Process mk(std::vector<std::string>{std::string(FLEXINV_SOURCE_DIR) + "/scripts/make-lab-pki",
+                                      pki.string(), "server:srv1", "client:alice"},
+             tmp("peers", "pki.log"));
+  ASSERT_EQ(mk.wait(60), 0) << mk.output();
+  Process ssrv(
+      lab.on(1, {kBin, "serve", "--domain", std::to_string(dom + 1), "--address", lab.addr(1),
+                 "--peers", peers, "--id", "secure-h1", "--secure", (pki / "srv1").string()}),
+      tmp("peers", "ssrv.log"));
+  ASSERT_TRUE(ssrv.wait_for_output("serving on domain", 20)) << ssrv.output();
+  Process sr(
+      lab.on(0, {kBin, "request", ex("requests/temsrad_rigid.yaml"), "--domain",
+                 std::to_string(dom + 1), "--address", lab.addr(0), "--peers", peers, "--secure",
+                 (pki / "alice").string(), "--json", "--quiet", "--timeout", "30"}),
+      tmp("peers", "sr.log"));
+  ASSERT_EQ(sr.wait(60), 0) << sr.output() << "\n--- server:\n" << ssrv.output();
+  EXPECT_EQ(json_of(sr)["server"], "secure-h1");
+  Process sds = run({"request", ex("requests/temsrad_rigid.yaml"), "--domain",
+                     std::to_string(dom + 1), "--address", "10.250.140.1", "--discovery-server",
+                     "10.250.140.1", "--secure", (pki / "alice").string(), "--timeout", "3"},
+                    tmp("peers", "sds.log"));
+  EXPECT_EQ(sds.wait(30), 2) << sds.output();
+  EXPECT_NE(sds.output().find("--secure with --discovery-server"), std::string::npos)
+      << sds.output();
   // the controller takes the same options
   Process c({kController, "--trajectory", "x", "--model", ex("models/temsrad_arm.yaml"),
              "--address", "10.250.140.1", "--peers", "x"},
