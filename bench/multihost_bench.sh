@@ -57,7 +57,7 @@ run_hosts() {  # $1 = number of server hosts
   for ((h = 1; h <= k; ++h)); do wait_serving "$work/srv$h.log"; done
   rm -f "$work/lab.db"*
   "$lab" exec $name 0 "$bin" batch "$work/jobs.yaml" --store "$work/lab.db" --domain $dom \
-    --address "$(a 0)" --discovery-server "$ds" --json --timeout 600 >"$work/batch$k.json" 2>"$work/batch$k.log"
+    --address "$(a 0)" --discovery-server "$ds" --servers "$k" --json --timeout 600 >"$work/batch$k.json" 2>"$work/batch$k.log"
   result[$k]=$(rate "$work/batch$k.json")
   kill "${pids[@]}" 2>/dev/null || true
   wait "${pids[@]}" 2>/dev/null || true

@@ -79,6 +79,7 @@ struct BatchArgs {
   std::string jobs, store, secure;
   service::Network net;
   int domain = 0;
+  int servers = 1;  ///< reachable servers to wait for before the first request
   double timeout = 3600;
   bool json = false;
 };

@@ -244,6 +244,12 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0, 232));
   add_network_options(batch, ba.net);
+  batch
+      ->add_option("--servers", ba.servers,
+                   "wait until this many servers are reachable before the first request (servers "
+                   "found later take work too)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 10000));
   batch->add_option("--secure", ba.secure, kSecureHelp)->check(CLI::ExistingDirectory);
   batch->add_option("--timeout", ba.timeout, "give up after [s] (a rerun resumes)")
       ->capture_default_str();

@@ -18,6 +18,7 @@
 #include "problems/errors.hpp"
 #include "problems/limits.hpp"
 #include "problems/signal.hpp"
+#include "problems/text.hpp"
 #include "service/client.hpp"
 #include "service/codec.hpp"
 #include "service/export.hpp"
@@ -270,6 +271,13 @@ int run_batch(const BatchArgs& a) {
       if (!client.wait_for_servers(1, std::min(a.timeout, 30.0)))
         throw UnavailableError("no flexinv server on domain " + std::to_string(a.domain) +
                                " (is `flexinv serve` running, with the same --domain?)");
+      // (a campaign over several hosts starts when they are all there; later ones join anyway)
+      if (a.servers > 1 &&
+          !client.wait_for_servers(static_cast<size_t>(a.servers), std::min(a.timeout, 60.0)))
+        throw UnavailableError(
+            std::to_string(client.servers().size()) + " of the " + std::to_string(a.servers) +
+            " servers asked for (--servers) on domain " + std::to_string(a.domain) + " within " +
+            num_text(std::min(a.timeout, 60.0)) + " s");
       struct Out {
         size_t job;
         std::string server;

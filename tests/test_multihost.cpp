@@ -109,10 +109,11 @@ TEST(MultiHost, ABatchOfThreeHundredOverThreeHostsSurvivesOneHostRemovedHalfway)
   // No participant joined a multicast group: each host's interface is in 224.0.0.1 (all hosts,
   // the kernel's) and nothing else.
   for (int h = 0; h <= 3; ++h) EXPECT_EQ(lab.multicast_groups(h), "010000E0") << "host " << h;
-  Process batch(lab.on(0, {kBin, "batch", small_grid(dir, 300), "--store", dir + "/lab.db",
-                           "--domain", std::to_string(dom), "--address", lab.addr(0),
-                           "--discovery-server", ds, "--json", "--timeout", "300"}),
-                dir + "/batch.log");
+  Process batch(
+      lab.on(0, {kBin, "batch", small_grid(dir, 300), "--store", dir + "/lab.db", "--domain",
+                 std::to_string(dom), "--address", lab.addr(0), "--discovery-server", ds,
+                 "--servers", "3", "--json", "--timeout", "300"}),
+      dir + "/batch.log");
   // half stored: remove host 2
   long at_cut = 0;
   for (int i = 0; i < 3000 && at_cut < 150; ++i) {
