@@ -226,6 +226,7 @@ void encode_request(Frame& f, const RequestParts& p, const std::string& origin,
   f.str(p.method_options_yaml);
   f.u64(static_cast<uint64_t>(c.deadline.time_since_epoch().count()));
   f.f64(c.memory_bytes);
+  f.f64(c.recycle_bytes);
 }
 
 }  // namespace
@@ -261,6 +262,7 @@ int worker_main(int fd) {
     parts.method_options_yaml = q.str();
     const Clock::time_point deadline{Clock::duration(static_cast<Clock::rep>(q.u64()))};
     const double memory_bytes = q.f64();
+    const double recycle_bytes = q.f64();
     payload.clear();
     payload.shrink_to_fit();
 
@@ -305,9 +307,9 @@ int worker_main(int fd) {
     }
     o = WorkerOutcome{};
     bool recycle = false;
-    if (resident_bytes() > kWorkerTrimBytes) {
+    if (resident_bytes() > std::min(kWorkerTrimBytes, recycle_bytes)) {
       malloc_trim(0);
-      recycle = resident_bytes() > kWorkerRecycleBytes;
+      recycle = resident_bytes() > recycle_bytes;
     }
     if (recycle) Frame{}.send(fd, 'X');  // before the answer: the server then waits for the exit
     if (!r.send(fd, kind)) return 0;

@@ -37,24 +37,27 @@ struct WorkerOutcome {
   Table2D table;
 };
 
-struct WorkerControl {
-  const std::atomic<bool>* cancel = nullptr;  ///< the worker is killed when it turns true
-  std::chrono::steady_clock::time_point deadline;
-  std::function<void(const std::string& stage, double fraction)> progress;
-  double memory_bytes = 0;  ///< address space granted beyond the fork's, 0 = unlimited
-};
-
-/// The outcome of a thrown exception (InputError → "invalid", InfeasibleError → "infeasible",
-/// CancelledError → "timeout"/"cancelled", bad_alloc and the rest → "failed"): the one mapping
-/// of errors to reply statuses, for the worker and for the server's own parsing.
-WorkerOutcome outcome_of(std::exception_ptr error, double memory_bytes);
-
 /// A worker process whose resident memory after a solve (and malloc_trim) is above this exits
 /// after answering; the next request starts a fresh one.
 constexpr double kWorkerRecycleBytes = 256.0 * 1024 * 1024;
 /// Above this resident size after a solve, a worker returns its freed heap (malloc_trim); below,
 /// it keeps it for the next solve (fresh pages cost a fault per 4 KiB).
 constexpr double kWorkerTrimBytes = 64.0 * 1024 * 1024;
+
+struct WorkerControl {
+  const std::atomic<bool>* cancel = nullptr;  ///< the worker is killed when it turns true
+  std::chrono::steady_clock::time_point deadline;
+  std::function<void(const std::string& stage, double fraction)> progress;
+  double memory_bytes = 0;  ///< address space granted beyond the fork's, 0 = unlimited
+  /// A worker process whose resident memory after the solve is above this exits after
+  /// answering (the next request starts a fresh one); kWorkerRecycleBytes by default.
+  double recycle_bytes = kWorkerRecycleBytes;
+};
+
+/// The outcome of a thrown exception (InputError → "invalid", InfeasibleError → "infeasible",
+/// CancelledError → "timeout"/"cancelled", bad_alloc and the rest → "failed"): the one mapping
+/// of errors to reply statuses, for the worker and for the server's own parsing.
+WorkerOutcome outcome_of(std::exception_ptr error, double memory_bytes);
 
 /// The server's worker processes, one slot per server thread (a slot is used by one thread at a
 /// time). Thread-safe across slots.

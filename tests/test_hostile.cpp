@@ -273,7 +273,19 @@ TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetN
   EXPECT_EQ(pool.solve(0, big, "<big>", cc).status, "cancelled");
   EXPECT_EQ(pool.solve(0, parts, "<temsrad>", c).status, "solved");
   std::printf("worker processes started: %ld\n", pool.started());
-  EXPECT_GE(pool.started(), 3);
+  EXPECT_EQ(pool.started(), 3);  // the first, after the kill, after the cancel
+  // a worker above its recycle size after a solve answers, then exits: the next is a new one
+  WorkerControl small = c;
+  small.recycle_bytes = 1.0;  // (every worker is above a byte)
+  const std::vector<pid_t> before = children_of(getpid());
+  EXPECT_EQ(pool.solve(0, parts, "<temsrad>", small).table.data, here.table.data);
+  EXPECT_EQ(pool.started(), 3);  // answered by the same worker, which then left
+  for (int i = 0; i < 200 && !children_of(getpid()).empty(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  EXPECT_TRUE(children_of(getpid()).empty()) << "the recycled worker was reaped";
+  EXPECT_EQ(pool.solve(0, parts, "<temsrad>", c).status, "solved");
+  EXPECT_EQ(pool.started(), 4);
+  EXPECT_NE(children_of(getpid()), before);
 }
 
 TEST(Hostile, TheOverflowRequestAndACrashingSolveLeaveTwoServersUp) {
