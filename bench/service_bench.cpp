@@ -26,6 +26,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <sstream>
 #include <string>
@@ -134,6 +135,24 @@ double dds_round_trip(eprosima::fastdds::dds::DataWriter* w, eprosima::fastdds::
       ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
   }
   return median(ms);
+}
+
+// Sends n requests to one server, `in_flight` at a time (make(i, m) fills the i-th), and waits
+// for every reply; the wall time [s].
+double pipelined(Client& cl, const std::string& sid, long n, long in_flight,
+                 const std::function<void(long, flexinv_msgs::Request&)>& make) {
+  long sent = 0, done = 0;
+  const auto t0 = Clock::now();
+  while (done < n) {
+    while (sent < n && sent - done < in_flight) {
+      flexinv_msgs::Request m;
+      make(sent, m);
+      cl.send(m, sid);
+      ++sent;
+    }
+    if (cl.next_reply(10.0)) ++done;
+  }
+  return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
 // Median time [ms] to copy `bytes` into a buffer already touched (the best any copy can do).
@@ -249,26 +268,17 @@ int main(int argc, char** argv) {
     cl.wait_for_servers(1, 20);
     const std::string sid = cl.servers().front().id;
     const int N = 2000;
-    int sent = 0, done = 0;
-    auto t0 = Clock::now();
-    while (done < N) {
-      while (sent < N && sent - done < 2 * workers) {
-        flexinv_msgs::Request m;
-        to_msg(temsrad(101, 0.1 + 1e-7 * sent), m);
-        cl.send(m, sid);
-        ++sent;
-      }
-      if (auto r = cl.next_reply(5.0)) ++done;
-    }
-    const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+    const double wall = pipelined(cl, sid, N, 2 * workers, [](long i, flexinv_msgs::Request& m) {
+      to_msg(temsrad(101, 0.1 + 1e-7 * double(i)), m);
+    });
     rate[workers] = N / wall;
     std::printf("| %d | %d | %.2f | %.0f |\n", workers, N, wall, N / wall);
     stop(s);
   }
   std::printf("\nratio 2 workers / 1 worker: %.2f\n", rate[2] / rate[1]);
 
-  // 2b. 1 MB replies with and without a trajectory id: the trajectory topic is written by a
-  // thread of its own (#22), not by the solver thread between two requests.
+  // 2b. 1 MB replies with and without a trajectory id: what writing each to the trajectory topic
+  // (after the reply) costs the solver thread.
   std::printf(
       "\n## 1 MB replies (7352 rows), 1 worker, 2 in flight: without / with a trajectory id\n\n"
       "| trajectory id | requests | wall [s] | requests/s |\n|---|---|---|---|\n");
@@ -282,19 +292,10 @@ int main(int argc, char** argv) {
     std::map<bool, double> r1;
     for (bool tid : {false, true, false, true}) {  // twice each, alternating; the second counts
       const int N = 30;
-      int sent = 0, done = 0;
-      auto t0 = Clock::now();
-      while (done < N) {
-        while (sent < N && sent - done < 2) {
-          flexinv_msgs::Request m;
-          to_msg(temsrad(7352, 0.2 + 1e-7 * sent + (tid ? 1e-3 : 0)), m);
-          if (tid) m.trajectory_id("bench-" + std::to_string(sent % 4));
-          cl.send(m, sid);
-          ++sent;
-        }
-        if (auto r = cl.next_reply(10.0)) ++done;
-      }
-      r1[tid] = N / std::chrono::duration<double>(Clock::now() - t0).count();
+      r1[tid] = N / pipelined(cl, sid, N, 2, [tid](long i, flexinv_msgs::Request& m) {
+                  to_msg(temsrad(7352, 0.2 + 1e-7 * double(i) + (tid ? 1e-3 : 0)), m);
+                  if (tid) m.trajectory_id("bench-" + std::to_string(i % 4));
+                });
     }
     for (bool tid : {false, true})
       std::printf("| %s | 30 | %.2f | %.1f |\n", tid ? "yes" : "no", 30 / r1[tid], r1[tid]);
@@ -310,16 +311,9 @@ int main(int argc, char** argv) {
     cl.wait_for_servers(1, 20);
     const std::string sid = cl.servers().front().id;
     auto run = [&](long n, long offset) {
-      long sent = 0, done = 0;
-      while (done < n) {
-        while (sent < n && sent - done < 4) {
-          flexinv_msgs::Request m;
-          to_msg(temsrad(101, 0.2 + 1e-8 * (offset + sent)), m);
-          cl.send(m, sid);
-          ++sent;
-        }
-        if (cl.next_reply(5.0)) ++done;
-      }
+      pipelined(cl, sid, n, 4, [offset](long i, flexinv_msgs::Request& m) {
+        to_msg(temsrad(101, 0.2 + 1e-8 * double(offset + i)), m);
+      });
     };
     run(200, 0);  // warm up: pools and caches reach their working size
     const long before = rss_kb(s);

@@ -59,6 +59,8 @@ struct Request {
 /// A request as text and numbers: what travels over DDS, what the store hashes, and what both
 /// `flexinv solve` and the service turn into a Request through the same function (so both give
 /// bit-identical trajectories).
+/// (A field added here goes into service/codec.cpp to_msg/from_msg, the DDS message, and into
+/// service/worker.cpp request_fields, the worker processes' frame.)
 struct RequestParts {
   std::string model_yaml;    ///< the model as YAML text
   std::string model_origin;  ///< where it came from, for messages

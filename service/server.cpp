@@ -85,8 +85,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
 
   // The participant goes first: its listener threads call into the members declared after it.
   ~Impl() override {
-    stop_replier();  // (run() stops them; a server destroyed without running has none)
-    stop_publisher();
+    stop_replier();  // (run() stops it; a server destroyed without running has none)
     bus.reset();
   }
 
@@ -423,21 +422,11 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     log("request " + m.request_id() + " from " + m.client_id() + ": " + status + ": " + message);
   }
 
-  // --- the trajectory topic, off the solver threads ------------------------------------------
-  // Publishing a trajectory costs its serialisation (~5 ms of server CPU per MB): a thread of its
-  // own writes it, so that a solver thread takes its next request as soon as the reply is sent.
-  // Bounded: a solver thread waits while kMaxPendingTrajectories, or kMaxPendingBytes of data,
-  // are still to be written (one trajectory alone always passes).
-  std::mutex pub_mu;
-  std::condition_variable pub_cv;
-  std::deque<flexinv_msgs::Trajectory> pending_trajectories;
-  bool pub_stop = false;
-  std::thread trajectory_publisher;
-  static constexpr size_t kMaxPendingTrajectories = 8;
-  static constexpr size_t kMaxPendingBytes = size_t{256} << 20;
-  size_t pending_bytes = 0;  // under pub_mu
-
-  // The reply's trajectory (moved out of `r`, which has been sent) under its trajectory id.
+  // --- the trajectory topic ---------------------------------------------------------------
+  // Written by the solver thread after the reply has gone to its requester (so it is not in the
+  // reply path; the next request waits for it: ≈ 3 % of the throughput at 1 MB, service bench
+  // section 2b — a thread of its own for it was measured and gained nothing).
+  // The reply's trajectory is moved out of `r`, which has been sent.
   void publish_trajectory(flexinv_msgs::Reply& r, const std::string& method,
                           const std::string& model_name, const std::string& model_yaml) {
     flexinv_msgs::Trajectory t;
@@ -447,48 +436,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     t.model_name(model_name);
     t.model_hash(model_hash(model_yaml));
     t.data(std::move(r.trajectory()));
-    {
-      std::unique_lock<std::mutex> lk(pub_mu);
-      pub_cv.wait(lk, [&] {
-        return pub_stop || pending_trajectories.empty() ||
-               (pending_trajectories.size() < kMaxPendingTrajectories &&
-                pending_bytes < kMaxPendingBytes);
-      });
-      if (!pub_stop) {
-        pending_bytes += t.data().data().size() * sizeof(double);
-        pending_trajectories.push_back(std::move(t));
-        pub_cv.notify_all();
-        return;
-      }
-    }
-    write_trajectory(t);  // after the publisher stopped: here
-  }
-  void publish_loop() {  // until stop_publisher(), then what is left
-    for (;;) {
-      flexinv_msgs::Trajectory t;
-      {
-        std::unique_lock<std::mutex> lk(pub_mu);
-        pub_cv.wait(lk, [&] { return pub_stop || !pending_trajectories.empty(); });
-        if (pending_trajectories.empty()) return;
-        t = std::move(pending_trajectories.front());
-        pending_trajectories.pop_front();
-        pending_bytes -= t.data().data().size() * sizeof(double);
-        pub_cv.notify_all();
-      }
-      try {
-        write_trajectory(t);
-      } catch (const std::exception& e) {
-        log(std::string("trajectory publisher: ") + e.what());
-      }
-    }
-  }
-  void stop_publisher() {
-    {
-      std::lock_guard<std::mutex> lk(pub_mu);
-      pub_stop = true;
-    }
-    pub_cv.notify_all();
-    if (trajectory_publisher.joinable()) trajectory_publisher.join();
+    write_trajectory(t);
   }
   void write_trajectory(flexinv_msgs::Trajectory& t) {
     std::lock_guard<std::mutex> lk(traj_mu);
@@ -777,7 +725,6 @@ void Server::run() {
     s.workers.emplace_back([&s, i] { s.work(static_cast<size_t>(i)); });
   s.ticker = std::thread([&s] { s.tick(); });
   s.replier = std::thread([&s] { s.reply_loop(); });
-  s.trajectory_publisher = std::thread([&s] { s.publish_loop(); });
   s.log("serving on domain " + std::to_string(s.o.domain) + " with " + std::to_string(s.o.workers) +
             " worker(s)" + (s.store ? ", store " + s.store->path() : std::string(", no store")),
         true);
@@ -800,7 +747,6 @@ void Server::run() {
                   j->client_prefix);
   for (auto& w : s.workers) w.join();
   s.ticker.join();
-  s.stop_publisher();  // (what the solvers answered is on the topic before the last status)
   s.stop_replier();
   s.publish_status(true);
   s.log("stopped after serving " + std::to_string(s.served.load()) + " request(s)", true);

@@ -208,22 +208,47 @@ double resident_bytes() {
   return resident * static_cast<double>(sysconf(_SC_PAGESIZE));
 }
 
+// Every field of the request's parts, in the order of the 'Q' frame: the one list that writing
+// (Put) and reading (Take) go through.
+template <class V, class Parts>
+void request_fields(V& v, Parts& p) {
+  v.text(p.model_yaml);
+  v.text(p.model_origin);
+  v.text(p.method);
+  v.texts(p.outputs);
+  v.text(p.path_yaml);
+  v.number(p.pre_actuation);
+  v.number(p.post_actuation);
+  v.number(p.sample_rate);
+  v.text(p.options_yaml);
+  v.text(p.method_options_yaml);
+}
+struct Put {
+  Frame& f;
+  void text(const std::string& s) { f.str(s); }
+  void texts(const std::vector<std::string>& v) {
+    f.u64(v.size());
+    for (const std::string& s : v) f.str(s);
+  }
+  void number(double x) { f.f64(x); }
+};
+struct Take {
+  Reader& r;
+  void text(std::string& s) { s = r.str(); }
+  void texts(std::vector<std::string>& v) {
+    v.resize(r.u64());
+    for (std::string& s : v) s = r.str();
+  }
+  void number(double& x) { x = r.f64(); }
+};
+
 // 'Q' request: origin, the parts, the deadline (steady clock: CLOCK_MONOTONIC, the same in every
-// process of the machine) and the memory budget.
+// process of the machine), the memory budget and the recycling size.
 void encode_request(Frame& f, const RequestParts& p, const std::string& origin,
                     const WorkerControl& c) {
   f.str(origin);
-  f.str(p.model_yaml);
-  f.str(p.model_origin);
-  f.str(p.method);
-  f.u64(p.outputs.size());
-  for (const std::string& o : p.outputs) f.str(o);
-  f.str(p.path_yaml);
-  f.f64(p.pre_actuation);
-  f.f64(p.post_actuation);
-  f.f64(p.sample_rate);
-  f.str(p.options_yaml);
-  f.str(p.method_options_yaml);
+  Put put{f};
+  request_fields(put, p);
   f.u64(static_cast<uint64_t>(c.deadline.time_since_epoch().count()));
   f.f64(c.memory_bytes);
   f.f64(c.recycle_bytes);
@@ -249,17 +274,8 @@ int worker_main(int fd) {
     Reader q(payload);
     const std::string origin = q.str();
     RequestParts parts;
-    parts.model_yaml = q.str();
-    parts.model_origin = q.str();
-    parts.method = q.str();
-    parts.outputs.resize(q.u64());
-    for (std::string& o : parts.outputs) o = q.str();
-    parts.path_yaml = q.str();
-    parts.pre_actuation = q.f64();
-    parts.post_actuation = q.f64();
-    parts.sample_rate = q.f64();
-    parts.options_yaml = q.str();
-    parts.method_options_yaml = q.str();
+    Take take{q};
+    request_fields(take, parts);
     const Clock::time_point deadline{Clock::duration(static_cast<Clock::rep>(q.u64()))};
     const double memory_bytes = q.f64();
     const double recycle_bytes = q.f64();

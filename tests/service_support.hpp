@@ -6,11 +6,13 @@
 
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "process.hpp"
+#include "service/store.hpp"
 
 namespace flexinv::test {
 
@@ -46,6 +48,31 @@ inline Process run(const std::vector<std::string>& args, const std::string& log)
   std::vector<std::string> a = {kBin};
   a.insert(a.end(), args.begin(), args.end());
   return Process(a, log);
+}
+
+// A batch file in `dir`: n rest-to-rest moves of the Spong arm (rigid, x_tip/y_tip) at `rate`,
+// durations 1 s, 1 s + step, …
+inline std::string grid_jobs(const std::string& dir, int n, int rate = 1000, double step = 0.05) {
+  const std::string p = dir + "/jobs.yaml";
+  std::ofstream f(p);
+  f << "request:\n  model: " << ex("models/spong_2link.yaml") << "\n  method: rigid\n"
+    << "  output: [x_tip, y_tip]\n"
+    << "  path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 2.0}\n"
+    << "  sample_rate: " << rate << "\ngrid:\n  path.duration: [";
+  for (int i = 0; i < n; ++i) f << (i ? ", " : "") << 1.0 + step * i;
+  f << "]\n";
+  return p;
+}
+
+// The store `db` holds n trajectories, each request once, and passes its own check.
+inline void expect_stored_once(const std::string& db, long n) {
+  flexinv::service::TrajectoryStore store(db);
+  EXPECT_EQ(store.count(), n);
+  std::set<std::string> hashes;
+  for (const auto& r : store.list()) hashes.insert(r.request_hash);
+  EXPECT_EQ(static_cast<long>(hashes.size()), n);
+  std::string why;
+  EXPECT_TRUE(store.verify(&why)) << why;
 }
 
 }  // namespace flexinv::test

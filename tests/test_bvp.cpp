@@ -373,6 +373,8 @@ TEST(StableInversion, MatchesTheExactFrequencyDomainInverse) {
   EXPECT_LT(r.summary.extra.at("truncation_start"), 1e-12);
   EXPECT_LT(r.summary.extra.at("truncation_end"), 1e-12);
   EXPECT_EQ(r.summary.extra.at("bvp_dichotomy"), 1.0);  // a linear model: solved by its dichotomy
+  // ... and its samples completed by the affine servo solve (this FFT check holds it to physics)
+  EXPECT_EQ(r.summary.extra.at("servo_affine"), 1.0);
 }
 
 // The dichotomy (exact for the forcing's cubic interpolant between samples) and the collocation

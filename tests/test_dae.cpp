@@ -73,6 +73,7 @@ TEST(Dae, SpringChainMatchesTheClosedFormInverse) {
   ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   EXPECT_EQ(r.summary.extra.at("relative_degree"), 6);
   EXPECT_EQ(r.summary.extra.at("internal_dynamics_dim"), 0);
+  EXPECT_EQ(r.summary.extra.at("servo_affine"), 1.0);  // linear: the closed form checks it
   const double m1 = 1, m2 = 2, m3 = 0.5, k1 = 100, k2 = 40;
   double err_u = 0, err_q = 0, u_max = 0;
   Eigen::MatrixXd Y;
@@ -117,6 +118,7 @@ TEST(Dae, FlexibleJointArmReplaysWithinOneMicrometre) {
   ASSERT_TRUE(r.summary.usable()) << r.summary.message;
   EXPECT_EQ(r.summary.extra.at("relative_degree"), 4);
   EXPECT_EQ(r.summary.extra.at("internal_dynamics_dim"), 0);
+  EXPECT_EQ(r.summary.extra.at("servo_affine"), 0.0);  // nonlinear: the quasi-Newton solve
   EXPECT_LT(r.summary.path_error_max, 1e-8);
   // The servo constraint and its derivatives on the returned grid, order by order [m/s^k].
   EXPECT_LT(r.summary.extra.at("servo_residual_d0"), 1e-8);

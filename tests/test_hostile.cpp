@@ -255,6 +255,15 @@ TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetN
     EXPECT_EQ(in_worker.summary.path_error_max, here.summary.path_error_max);
   }
   EXPECT_EQ(pool.started(), 1) << "one worker process for all six requests";
+  // every field of a request reaches the worker (pre/post-actuation shape the grid here)
+  const RequestParts bvp = request_parts(Field::load_file(ex("requests/temsrad_tip_bvp.yaml")));
+  ASSERT_GT(bvp.pre_actuation, 0);
+  const WorkerOutcome bvp_here = solve_in_thread(load_request_parts(bvp, "<bvp>"), c);
+  const WorkerOutcome bvp_worker = pool.solve(0, bvp, "<bvp>", c);
+  ASSERT_EQ(bvp_worker.status, "solved") << bvp_worker.message;
+  EXPECT_EQ(bvp_worker.table.data, bvp_here.table.data);
+  EXPECT_EQ(bvp_worker.summary.t_start, bvp_here.summary.t_start);
+  EXPECT_EQ(pool.started(), 1);
   // the big request with room: solved, and the worker (now large) is replaced after answering
   c.memory_bytes = 0;
   const WorkerOutcome roomy = pool.solve(0, big, "<big>", c);

@@ -7,7 +7,6 @@
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
-#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -64,18 +63,6 @@ class NetnsLab {
   bool ok_ = false;
 };
 
-std::string small_grid(const std::string& dir, int n) {
-  const std::string p = dir + "/jobs.yaml";
-  std::ofstream f(p);
-  f << "request:\n  model: " << ex("models/spong_2link.yaml") << "\n  method: rigid\n"
-    << "  output: [x_tip, y_tip]\n"
-    << "  path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 2.0}\n"
-    << "  sample_rate: 200\ngrid:\n  path.duration: [";
-  for (int i = 0; i < n; ++i) f << (i ? ", " : "") << 1.0 + 0.01 * i;
-  f << "]\n";
-  return p;
-}
-
 nlohmann::json json_of(const Process& p) {
   const std::string out = p.output();
   return nlohmann::json::parse(out.substr(out.find('{')));
@@ -110,9 +97,9 @@ TEST(MultiHost, ABatchOfThreeHundredOverThreeHostsSurvivesOneHostRemovedHalfway)
   // the kernel's) and nothing else.
   for (int h = 0; h <= 3; ++h) EXPECT_EQ(lab.multicast_groups(h), "010000E0") << "host " << h;
   Process batch(
-      lab.on(0, {kBin, "batch", small_grid(dir, 300), "--store", dir + "/lab.db", "--domain",
-                 std::to_string(dom), "--address", lab.addr(0), "--discovery-server", ds,
-                 "--servers", "3", "--json", "--timeout", "300"}),
+      lab.on(0, {kBin, "batch", grid_jobs(dir, 300, 200, 0.01), "--store", dir + "/lab.db",
+                 "--domain", std::to_string(dom), "--address", lab.addr(0), "--discovery-server",
+                 ds, "--servers", "3", "--json", "--timeout", "300"}),
       dir + "/batch.log");
   // half stored: remove host 2
   long at_cut = 0;
@@ -143,13 +130,7 @@ TEST(MultiHost, ABatchOfThreeHundredOverThreeHostsSurvivesOneHostRemovedHalfway)
   // resent: only the jobs in flight on host 2 (two per worker)
   EXPECT_LE(j["resent"].get<int>(), 2) << j.dump();
   EXPECT_TRUE(servers[1].alive()) << "host 2's server was cut off, not killed";
-  TrajectoryStore store(dir + "/lab.db");
-  EXPECT_EQ(store.count(), 300);
-  std::set<std::string> hashes;
-  for (const auto& r : store.list()) hashes.insert(r.request_hash);
-  EXPECT_EQ(hashes.size(), 300u);
-  std::string why;
-  EXPECT_TRUE(store.verify(&why)) << why;
+  expect_stored_once(dir + "/lab.db", 300);
 }
 
 // Configured peers instead of a discovery server, also with DDS Security; and the network

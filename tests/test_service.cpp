@@ -538,20 +538,6 @@ TEST(Service, ShutdownAnswersTheRequestInFlight) {
   EXPECT_EQ(srv.wait(30), 0) << srv.output();
 }
 
-namespace {
-std::string grid_jobs(const std::string& dir, int n, int rate = 1000) {
-  const std::string p = dir + "/jobs.yaml";
-  std::ofstream f(p);
-  f << "request:\n  model: " << ex("models/spong_2link.yaml") << "\n  method: rigid\n"
-    << "  output: [x_tip, y_tip]\n"
-    << "  path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 2.0}\n"
-    << "  sample_rate: " << rate << "\ngrid:\n  path.duration: [";
-  for (int i = 0; i < n; ++i) f << (i ? ", " : "") << 1.0 + 0.05 * i;
-  f << "]\n";
-  return p;
-}
-}  // namespace
-
 TEST(Service, TwoServersOneKilledDuringABatchOfFifty) {
   const int dom = 108;
   const std::string dir = std::filesystem::path(tmp("two", "x")).parent_path();
@@ -569,13 +555,7 @@ TEST(Service, TwoServersOneKilledDuringABatchOfFifty) {
   auto j = nlohmann::json::parse(batch.output().substr(batch.output().find('{')));
   EXPECT_EQ(j["computed"].get<int>(), 50);
   EXPECT_EQ(j["failed"].get<int>(), 0);
-  TrajectoryStore store(dir + "/lab.db");
-  EXPECT_EQ(store.count(), 50);
-  std::set<std::string> hashes;
-  for (const auto& r : store.list()) hashes.insert(r.request_hash);
-  EXPECT_EQ(hashes.size(), 50u);
-  std::string why;
-  EXPECT_TRUE(store.verify(&why)) << why;
+  expect_stored_once(dir + "/lab.db", 50);
 }
 
 TEST(Service, StoreSurvivesKill9AndTheBatchResumes) {
