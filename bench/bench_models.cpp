@@ -81,22 +81,30 @@ void BM_ResidualJacobian(benchmark::State& st, const char* name) {
   st.counters["jac_per_residual"] = jac_s / res_s;
 }
 
-// One evaluation of the servo constraints of the Spong arm's tip (relative degree 4: the
-// accelerations and their first two time derivatives by Taylor jets, the tip's jets to order 4),
-// what the dae inversion spends most of its time on; the plain residual is the baseline.
-void BM_ServoResidual(benchmark::State& st) {
-  auto m = model("spong_2link");
+// One evaluation of the servo constraints of an output (the Spong arm's tip: relative degree 4,
+// the accelerations and their first two time derivatives by Taylor jets, the tip's jets to order
+// 4; the Sawyer's hand: relative degree 3), and their exact Jacobian in [x; u] (dual jets): what
+// the dae inversion spends most of its time on; the plain residual is the baseline.
+void BM_ServoConstraints(benchmark::State& st, const char* name, std::vector<std::string> outputs,
+                         bool jacobian) {
+  auto m = model(name);
   Point p = point(*m);
-  const std::vector<int> out{m->sensor_index("x_tip"), m->sensor_index("y_tip")};
+  std::vector<int> out;
+  for (const std::string& o : outputs) out.push_back(m->sensor_index(o));
   Vec x(2 * m->nq());
   x << p.q, p.v;
   ServoConstraints sv(m, out, x, p.u);
-  Mat Yd = Mat::Zero(2, sv.max_relative_degree() + 1);
+  Mat Yd = Mat::Zero(static_cast<Eigen::Index>(out.size()), sv.max_relative_degree() + 1);
   const double res_s = residual_seconds(*m, p);
   auto t1 = std::chrono::steady_clock::now();
   for (auto _ : st) {
-    Vec F = sv.residual(Yd, x, p.u);
-    benchmark::DoNotOptimize(F.data());
+    if (jacobian) {
+      Mat J = sv.jacobian(x, p.u);
+      benchmark::DoNotOptimize(J.data());
+    } else {
+      Vec F = sv.residual(Yd, x, p.u);
+      benchmark::DoNotOptimize(F.data());
+    }
   }
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count() /
                    static_cast<double>(st.iterations());
@@ -222,7 +230,13 @@ BENCHMARK_CAPTURE(BM_EstimatorStep, high_gain_spong_2link, "spong_2link",
 BENCHMARK_CAPTURE(BM_EstimatorStep, ekf_lambda_model2, "lambda_model2", EstimatorMethod::ekf,
                   {"drive1", "drive2", "drive1_velocity", "drive2_velocity", "strain_below"})
     ->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_ServoResidual);
+BENCHMARK_CAPTURE(BM_ServoConstraints, residual_spong_tip, "spong_2link", {"x_tip", "y_tip"},
+                  false);
+BENCHMARK_CAPTURE(BM_ServoConstraints, jacobian_spong_tip, "spong_2link", {"x_tip", "y_tip"}, true);
+BENCHMARK_CAPTURE(BM_ServoConstraints, residual_sawyer_hand, "sawyer_3dof_elastic",
+                  {"hand_x", "hand_y", "hand_z"}, false);
+BENCHMARK_CAPTURE(BM_ServoConstraints, jacobian_sawyer_hand, "sawyer_3dof_elastic",
+                  {"hand_x", "hand_y", "hand_z"}, true);
 BENCHMARK(BM_SimulateSingleLink)->Unit(benchmark::kMillisecond)->Iterations(3);
 BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, rigid, "rigid")
     ->Unit(benchmark::kMillisecond)

@@ -8,7 +8,9 @@
 
 namespace flexinv {
 
-namespace {
+// The vector algebra of the sweeps (a named namespace: SpatialArm::Kin, a class member, holds
+// these types, which an anonymous namespace would give internal linkage).
+namespace spatial_detail {
 
 // Joints of one chain the stack buffers hold (the 7-joint arms of labs with room to spare).
 constexpr int kMaxSpatialJoints = 16;
@@ -18,23 +20,23 @@ struct V3 {
   S x, y, z;
 };
 template <class S>
-V3<S> operator+(const V3<S>& a, const V3<S>& b) {
+FLEXINV_AD_INLINE V3<S> operator+(const V3<S>& a, const V3<S>& b) {
   return {a.x + b.x, a.y + b.y, a.z + b.z};
 }
 template <class S>
-V3<S> operator-(const V3<S>& a, const V3<S>& b) {
+FLEXINV_AD_INLINE V3<S> operator-(const V3<S>& a, const V3<S>& b) {
   return {a.x - b.x, a.y - b.y, a.z - b.z};
 }
 template <class S, class T>
-V3<S> scaled(const V3<S>& a, const T& s) {
+FLEXINV_AD_INLINE V3<S> scaled(const V3<S>& a, const T& s) {
   return {a.x * s, a.y * s, a.z * s};
 }
 template <class S>
-V3<S> cross(const V3<S>& a, const V3<S>& b) {
+FLEXINV_AD_INLINE V3<S> cross(const V3<S>& a, const V3<S>& b) {
   return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
 }
 template <class S>
-S dot3(const V3<S>& a, const V3<S>& b) {
+FLEXINV_AD_INLINE S dot3(const V3<S>& a, const V3<S>& b) {
   return a.x * b.x + a.y * b.y + a.z * b.z;
 }
 // Row-major 3 × 3.
@@ -45,13 +47,13 @@ struct M3 {
   S& operator()(int i, int j) { return m[3 * i + j]; }
 };
 template <class S>
-V3<S> mul(const M3<S>& R, const V3<S>& a) {
+FLEXINV_AD_INLINE V3<S> mul(const M3<S>& R, const V3<S>& a) {
   return {R(0, 0) * a.x + R(0, 1) * a.y + R(0, 2) * a.z,
           R(1, 0) * a.x + R(1, 1) * a.y + R(1, 2) * a.z,
           R(2, 0) * a.x + R(2, 1) * a.y + R(2, 2) * a.z};
 }
 template <class S>
-V3<S> mul(const M3<S>& R, const Eigen::Vector3d& a) {
+FLEXINV_AD_INLINE V3<S> mul(const M3<S>& R, const Eigen::Vector3d& a) {
   return {R(0, 0) * a.x() + R(0, 1) * a.y() + R(0, 2) * a.z(),
           R(1, 0) * a.x() + R(1, 1) * a.y() + R(1, 2) * a.z(),
           R(2, 0) * a.x() + R(2, 1) * a.y() + R(2, 2) * a.z()};
@@ -72,7 +74,7 @@ M3<S> mul(const M3<S>& A, const M3<S>& B) {
 }
 // R (body axes) I Rᵀ applied to w: R (I (Rᵀ w)).
 template <class S>
-V3<S> inertia_times(const M3<S>& R, const Eigen::Matrix3d& I, const V3<S>& w) {
+FLEXINV_AD_INLINE V3<S> inertia_times(const M3<S>& R, const Eigen::Matrix3d& I, const V3<S>& w) {
   const V3<S> b = {R(0, 0) * w.x + R(1, 0) * w.y + R(2, 0) * w.z,
                    R(0, 1) * w.x + R(1, 1) * w.y + R(2, 1) * w.z,
                    R(0, 2) * w.x + R(1, 2) * w.y + R(2, 2) * w.z};
@@ -115,11 +117,13 @@ M3<S> rotated(const M3<S>& A, const Eigen::Vector3d& a, const S& theta) {
   return R;
 }
 template <class S>
-V3<S> zero3() {
+FLEXINV_AD_INLINE V3<S> zero3() {
   return {S(0.0), S(0.0), S(0.0)};
 }
 
-}  // namespace
+}  // namespace spatial_detail
+
+using namespace spatial_detail;
 
 template <class S, int N>
 struct SpatialArm::Kin {
@@ -192,11 +196,12 @@ SpatialArm::SpatialArm(SpatialArmParams p) : p_(std::move(p)) {
 }
 
 template <class S, int N>
-void SpatialArm::kinematics(const S* q, const S* v, const S* a, int level, Kin<S, N>& k) const {
+void SpatialArm::kinematics(const S* q, const S* v, const S* a, int level, Kin<S, N>& k,
+                            bool gravity) const {
   const int n = joints();
   for (int i = 0; i < 9; ++i) k.R[0].m[static_cast<size_t>(i)] = S(i % 4 == 0 ? 1.0 : 0.0);
   k.p[0] = k.w[0] = k.al[0] = k.v[0] = zero3<S>();
-  k.acc[0] = {S(0.0), S(0.0), S(p_.gravity)};
+  k.acc[0] = {S(0.0), S(0.0), S(gravity ? p_.gravity : 0.0)};
   for (int i = 0; i < n; ++i) {
     const SpatialJoint& J = p_.joints[static_cast<size_t>(i)];
     const int b = i + 1;
@@ -240,11 +245,11 @@ void SpatialArm::residual_t(double, const S* q, const S* v, const S* a, const S*
   with_bodies(joints() + 1, [&]<int N>() { residual_n<S, N>(q, v, a, u, r); });
 }
 
-template <class S, int N>
+template <class S, int N, bool Inertial>
 void SpatialArm::residual_n(const S* q, const S* v, const S* a, const S* u, S* r) const {
   const int n = joints();
   Kin<S, N> k;
-  kinematics(q, v, a, 2, k);
+  kinematics(q, v, a, 2, k, !Inertial);
   // Backward sweep: force f and moment n (about the joint's child origin) each joint transmits.
   V3<S> f = zero3<S>(), m = zero3<S>(), p_child = zero3<S>();
   for (int b = n; b >= 1; --b) {
@@ -264,6 +269,11 @@ void SpatialArm::residual_n(const S* q, const S* v, const S* a, const S* u, S* r
     const S tau = J.type == SpatialJoint::Type::revolute ? dot3(e, m) : dot3(e, f);
     const int it = idx_theta_[i];
     const double G = J.gear_ratio;
+    if constexpr (Inertial) {  // M(q) a: no gravity, spring, damper, friction or input
+      r[it] = J.elastic ? tau : tau + (J.motor_inertia * G * G) * a[it];
+      if (J.elastic) r[idx_motor_[i]] = J.motor_inertia * a[idx_motor_[i]];
+      continue;
+    }
     if (!J.elastic) {
       r[it] =
           tau + (J.motor_inertia * G * G) * a[it] + (J.motor_viscous * G * G) * v[it] - G * u[i];
@@ -275,6 +285,30 @@ void SpatialArm::residual_n(const S* q, const S* v, const S* a, const S* u, S* r
     r[it] = tau - spring;
     r[im] = J.motor_inertia * a[im] + J.motor_viscous * v[im] + spring * (1.0 / G) - u[i];
   }
+}
+
+Mat SpatialArm::mass_matrix(const Vec& q) const {
+  // Column j is the residual's inertial part at v = 0, a = e_j: one Newton–Euler sweep in plain
+  // numbers per column (the motor rows diagonal), exact like the AD one — no large static terms
+  // (a stiff spring's k δ) to cancel.
+  const int n = nq();
+  Mat M = Mat::Zero(n, n);
+  with_scratch<double>(3 * n, [&](double* buf) {
+    double *va = buf, *vz = buf + n, *r = buf + 2 * n;
+    std::fill(va, va + 2 * n, 0.0);
+    with_bodies(joints() + 1, [&]<int N>() {
+      for (int i = 0; i < joints(); ++i) {
+        const int j = idx_theta_[i];
+        va[j] = 1.0;
+        std::fill(r, r + n, 0.0);
+        residual_n<double, N, true>(q.data(), vz, va, nullptr, r);
+        va[j] = 0.0;
+        for (int row = 0; row < n; ++row) M(row, j) = r[row];
+        if (idx_motor_[i] >= 0) M(idx_motor_[i], idx_motor_[i]) = p_.joints[i].motor_inertia;
+      }
+    });
+  });
+  return 0.5 * (M + M.transpose());
 }
 
 template <class S>

@@ -6,6 +6,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <map>
 
 #include <random>
 #include "model_fixtures.hpp"
@@ -234,12 +235,16 @@ path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 1.0, or
 
 // The Jacobian of [φ; ψ] from dual jets against central differences of the Taylor values.
 TEST(Dae, ServoJacobiansMatchCentralDifferences) {
-  for (const char* name : {"spong_2link", "temsrad_arm"}) {
+  // Relative degrees 4, 2, 3 (jets of degree 4) and 6 (the spring chain's far mass: degree 8).
+  const std::map<std::string, std::vector<std::string>> outputs{
+      {"spong_2link", {"x_tip", "y_tip"}},
+      {"temsrad_arm", {"theta_hub"}},
+      {"sawyer_3dof_elastic", {"hand_x", "hand_y", "hand_z"}},
+      {"chain3", {"p3"}}};
+  for (const auto& [name, sensors] : outputs) {
     auto model = test::example_model(name);
-    std::vector<int> out =
-        std::string(name) == "spong_2link"
-            ? std::vector<int>{model->sensor_index("x_tip"), model->sensor_index("y_tip")}
-            : std::vector<int>{model->sensor_index("theta_hub")};
+    std::vector<int> out;
+    for (const std::string& s : sensors) out.push_back(model->sensor_index(s));
     const int n = model->nq(), m = model->nu();
     Eigen::VectorXd x(2 * n), u(m);
     for (int i = 0; i < 2 * n; ++i)

@@ -65,6 +65,10 @@ void check_model(const Model& m) {
     EXPECT_GT(Eigen::SelfAdjointEigenSolver<Mat>(Ja).eigenvalues().minCoeff(), 0.0) << m.name();
     const double T = m.kinetic_energy(s.q, s.v);
     EXPECT_NEAR(0.5 * s.v.dot(Ja * s.v), T, 1e-12 * std::max(1.0, std::abs(T))) << m.name();
+    // A model's own mass matrix (the spatial arm's Newton–Euler sweeps, the serial arm's
+    // Lagrangian gradient) is ∂r/∂a.
+    EXPECT_LT((m.mass_matrix(s.q) - Ja).cwiseAbs().maxCoeff(), 1e-12 * Ja.cwiseAbs().maxCoeff())
+        << m.name() << " mass_matrix";
     // Sensor Jacobians.
     Mat Yq, Yv, Ya;
     m.output_jacobians(s.q, s.v, s.a, &Yq, &Yv, &Ya);

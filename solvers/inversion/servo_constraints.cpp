@@ -46,7 +46,9 @@ double factorial(int k) {
 // them. With dual jets, (dx, du) is the seeded direction and the dual parts are the directional
 // derivatives. The dual part of α_k needs a second pass: after the first the value is exact but
 // the dual part lacks the term of M's own derivative, which the second pass's residual supplies
-// (the residual is linear in α_k, so two Newton steps are exact).
+// (the residual is linear in α_k, so two Newton steps are exact) — unless the values are given
+// (`alpha`, from plain jets at the same point: jacobian() computes them once for all columns),
+// when the first pass's residual already carries that term and one pass is exact.
 //
 // Cost: M(q_0) once, order 0 in plain numbers, order k >= 1 of plain jets by the residual along
 // the motion on jets of degree k + 1 (degree 8 beyond order 2; the time derivative in the
@@ -55,7 +57,7 @@ double factorial(int k) {
 // plain jets), and only the sensors see the full degree SO.
 template <class SR, class SO>
 void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
-                            Instant* at) const {
+                            Instant* at, const SmallLU* mass, Alpha* alpha) const {
   using TR = JetTraits<SR>;
   using TO = JetTraits<SO>;
   static_assert(TR::dual == TO::dual, "residual and sensor jets must both be dual or plain");
@@ -86,10 +88,12 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
   auto seed_u = [&](int j) { return du ? (*du)[j] : 0.0; };
   // Fixed-capacity workspaces for the Taylor coefficients (the mass matrix still allocates; its
   // LU reuses the caller's Instant).
-  using Coeffs =
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCoordinates, kMaxRelativeDegree>;
   using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxCoordinates, 1>;
-  Coeffs av = Coeffs::Zero(n, std::max(depth_, 1)), ad = av;  // α_k: value, dual part
+  Alpha av = Alpha::Zero(n, std::max(depth_, 1)), ad = av;  // α_k: value, dual part
+  // Dual jets from known values: one pass per order (the first already has the exact value).
+  const bool known = dual && alpha && alpha->rows() == n && alpha->cols() == av.cols();
+  if (known) av = *alpha;
+  const int passes = dual && !known ? 2 : 1;
   // The jets of q(τ), q̇(τ), q̈(τ) from x (seeded along dx) and the acceleration coefficients
   // α_0..α_last (value, dual part), truncated at the jets' degree: what every order and the
   // sensors are evaluated on.
@@ -114,8 +118,9 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
     // M(q_0) by automatic differentiation: a difference r(a = e_j) − r(a = 0) would carry the
     // round-off of the large static terms (k/J_m of a stiff joint) into every coefficient.
     SmallLU local;
-    SmallLU& lu = at ? at->M : local;  // factorised in place of the caller's previous one
-    lu.compute(M.mass_matrix(x.head(n)));
+    SmallLU& own = at ? at->M : local;  // factorised in place of the caller's previous one
+    if (!mass) own.compute(M.mass_matrix(x.head(n)));
+    const SmallLU& lu = mass ? *mass : own;
     Column rv(n), rd(n);
     auto correct = [&](int k) {
       lu.solve_in_place(rv);
@@ -133,7 +138,7 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
         v[i] = make(x[n + i], seed_x(n + i));
       }
       for (int j = 0; j < m; ++j) uu[j] = make(u[j], seed_u(j));
-      for (int pass = 0; pass < (dual ? 2 : 1); ++pass) {
+      for (int pass = 0; pass < passes; ++pass) {
         for (int i = 0; i < n; ++i) a[i] = make(av(i, 0), ad(i, 0));
         M.residual(0.0, q, v, a, uu, r);
         for (int i = 0; i < n; ++i) rv[i] = cval(r[i]), rd[i] = cder(r[i]);
@@ -172,7 +177,7 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
           TR::add(U[j], 0, u[j], seed_u(j));
         }
         for (int k = 1; k < depth_; ++k)
-          for (int pass = 0; pass < 2; ++pass) {  // two passes: see above
+          for (int pass = 0; pass < passes; ++pass) {  // two passes: see above
             motion(Q, V, A, k);
             M.residual(0.0, Q, V, A, U, R);
             for (int i = 0; i < n; ++i) rv[i] = TR::value(R[i], k), rd[i] = TR::deriv(R[i], k);
@@ -181,6 +186,7 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
       });
     }
     if (at) at->a = av.col(0);
+    if (!dual && alpha) *alpha = av;
   }
   // The sensors on jets of the full degree.
   with_scratch<SO>(3 * n, [&](SO* buf) {
@@ -321,16 +327,29 @@ Mat ServoConstraints::jacobian(const Vec& x, const Vec& u) const {
     for (int i = 0; i < m; ++i) J(row++, c) = Y[out_[i]].d.c[rel_[i]] * factorial(rel_[i]);
   };
   const bool small = low_degree();
+  // M(q_0) and the values of the acceleration coefficients are the same for every column:
+  // computed once, by plain jets (each column then needs one dual pass per order).
+  Instant at;
+  Alpha alpha;
+  if (small) {
+    std::vector<Taylor4> Y(model_->ny());
+    jets<Taylor2, Taylor4>(x, u, nullptr, nullptr, Y.data(), &at, nullptr, &alpha);
+  } else {
+    std::vector<Taylor8> Y(model_->ny());
+    jets<Taylor8, Taylor8>(x, u, nullptr, nullptr, Y.data(), &at, nullptr, &alpha);
+  }
+  const SmallLU* Mq = depth_ > 0 ? &at.M : nullptr;
+  Alpha* values = depth_ > 0 ? &alpha : nullptr;
   std::vector<DTaylor4> Y4(small ? model_->ny() : 0);
   std::vector<DTaylor8> Y8(small ? 0 : model_->ny());
   Vec dx = Vec::Zero(nx), du = Vec::Zero(m);
   for (int c = 0; c < nx + m; ++c) {
     (c < nx ? dx[c] : du[c - nx]) = 1.0;
     if (small) {
-      jets<DTaylor2, DTaylor4>(x, u, &dx, &du, Y4.data());
+      jets<DTaylor2, DTaylor4>(x, u, &dx, &du, Y4.data(), nullptr, Mq, values);
       column(c, Y4);
     } else {
-      jets<DTaylor8, DTaylor8>(x, u, &dx, &du, Y8.data());
+      jets<DTaylor8, DTaylor8>(x, u, &dx, &du, Y8.data(), nullptr, Mq, values);
       column(c, Y8);
     }
     (c < nx ? dx[c] : du[c - nx]) = 0.0;

@@ -65,10 +65,16 @@ class ServoConstraints {
   Mat jacobian(const Vec& x, const Vec& u) const;
 
  private:
-  /// Sensor jets at (x, u), directional derivatives along (dx, du) if dual.
+  /// The acceleration coefficients α_0..α_{depth−1} of the motion (column k: α_k).
+  using Alpha =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCoordinates, kMaxRelativeDegree>;
+  /// Sensor jets at (x, u), directional derivatives along (dx, du) if dual. `mass`: M(q_0)
+  /// already factorised (else it is factorised here, into `at` if given). `alpha`: plain jets
+  /// write the coefficients there; dual jets read them (the values of the same point), which
+  /// leaves one pass per order for the dual parts instead of two.
   template <class SR, class SO>
-  void jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
-            Instant* at = nullptr) const;
+  void jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y, Instant* at = nullptr,
+            const SmallLU* mass = nullptr, Alpha* alpha = nullptr) const;
   /// Jets of degree 4 suffice for the sensors (and degrees 2, 3 for the equations of motion).
   bool low_degree() const { return depth_ <= 3 && rmax_ <= 4; }
   std::shared_ptr<const Model> model_;
