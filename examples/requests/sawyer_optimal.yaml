@@ -10,8 +10,9 @@ pre_actuation: 0.25
 post_actuation: 0.5
 sample_rate: 500
 # The least elastic energy with the hand on the path over [0, 2.5 s] (seed 002's objective), from
-# rest to rest, with exact Hessians: 3 Ipopt iterations from dae's inverse, about 15 s on this
-# machine (the 2 s target of issue #20 is not met; limited-memory Hessians stall). tol 1e-5: the
-# dual infeasibility stalls between 1e-6 and 3e-5 at this optimum (rounding of the 68k-variable
-# KKT solves), so Ipopt's default 1e-8 is never reached; the replay tracks the hand to 4e-9 m.
+# rest to rest, with exact Hessians: 5 Ipopt iterations from dae's inverse (the hand is minimum
+# phase), about 7 s on this machine (the 2 s target of issue #20 is not met; limited-memory
+# Hessians stall), elastic energy 0.56102. tol 1e-5: the 5th iteration meets it at 4e-8. (Until
+# 2026-12-24 Ipopt started from least-squares multipliers and "converged" at 1e-5 after 2
+# iterations 1 % above this minimum; from 0 it does not.) The replay tracks the hand to 2e-8 m.
 optimal: {exact_hessian: true, tol: 1e-5}

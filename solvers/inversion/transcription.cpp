@@ -614,26 +614,65 @@ void HermiteSimpson::hessian_values(const Vec& x, double sigma, const Vec& lambd
 
 namespace {
 
-/// The symmetric matrix of the quadratic form φ(d) = dᵀ H d on the first `dim` coordinates, from
-/// φ at e_i and e_i + e_j (polarisation); φ(d) gets d as a block()-sized vector.
+/// H += the symmetric matrix of the quadratic form φ(d) = dᵀ H d on the point's variables, from
+/// φ at e_i and e_i + e_j (polarisation) over the pairs that can be nonzero; φ(d) gets d as a
+/// block()-sized vector.
 template <class F>
-void polarise(int dim, int size, F&& phi, Mat& H) {
-  Vec d = Vec::Zero(size), diag(dim);
-  for (int i = 0; i < dim; ++i) {
+void polarise(int size, F&& phi, Mat& H, const HessianPattern& live) {
+  Vec d = Vec::Zero(size), diag = Vec::Zero(size);
+  for (int i : live.diagonal) {
     d[i] = 1;
     diag[i] = phi(d);
     d[i] = 0;
-  }
-  for (int i = 0; i < dim; ++i) {
     H(i, i) += diag[i];
-    for (int j = 0; j < i; ++j) {
-      d[i] = d[j] = 1;
-      const double h = 0.5 * (phi(d) - diag[i] - diag[j]);
-      d[i] = d[j] = 0;
-      H(i, j) += h;
-      H(j, i) += h;
-    }
   }
+  for (const auto& [i, j] : live.pairs) {
+    d[i] = d[j] = 1;
+    const double h = 0.5 * (phi(d) - diag[i] - diag[j]);
+    d[i] = d[j] = 0;
+    H(i, j) += h;
+    H(j, i) += h;
+  }
+}
+
+HessianPattern all_pairs(int dim) {
+  HessianPattern p;
+  for (int i = 0; i < dim; ++i) {
+    p.diagonal.push_back(i);
+    for (int j = 0; j < i; ++j) p.pairs.emplace_back(i, j);
+  }
+  return p;
+}
+
+/// The entries of a family of quadratic forms that can be nonzero: each form polarised in full
+/// at three random points with random weights (make(z, weights) returns φ for the point values
+/// z); what is exactly zero at all three is structural and skipped — the second derivatives in
+/// the accelerations and inputs, which the equations of motion are affine in, and those of
+/// coordinates that enter linearly (an elastic joint's motor side). Being zero at three random
+/// points by accident would take a term that vanishes on a region (a dead zone) — and then the
+/// Hessian only steers Ipopt's steps, not its solution, which the exact Jacobian fixes.
+template <class MakePhi>
+HessianPattern probe_pattern(const Model& M, int dim, int size, int weights, MakePhi&& make) {
+  const int n = M.nq();
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> U(-1, 1);
+  Mat seen = Mat::Zero(size, size);
+  const HessianPattern all = all_pairs(dim);
+  for (int trial = 0; trial < 3; ++trial) {
+    Vec z(size), w(weights);
+    for (int i = 0; i < size; ++i) z[i] = (i < n ? M.initial_q()[i] : 0.0) + 0.5 * U(rng);
+    for (int i = 0; i < weights; ++i) w[i] = U(rng);
+    Mat H = Mat::Zero(size, size);
+    polarise(size, make(z.data(), w.data()), H, all);
+    seen += H.cwiseAbs();
+  }
+  HessianPattern live;
+  std::vector<char> used(static_cast<size_t>(dim), 0);
+  for (const auto& [i, j] : all.pairs)
+    if (seen(i, j) != 0) live.pairs.emplace_back(i, j), used[i] = used[j] = 1;
+  for (int i = 0; i < dim; ++i)
+    if (used[i] || seen(i, i) != 0) live.diagonal.push_back(i);
+  return live;
 }
 
 }  // namespace
@@ -652,18 +691,19 @@ void HermiteSimpson::point_hessian(const Vec& x, int p, double sigma, const Vec&
   // The equations of motion: Σ_k λ_k ∇² r_k, from r(z + s d) on Taylor2 jets in s.
   {
     std::vector<Taylor2> arg(w), r(n_);
-    const double* lam = lambda.data() + p * n_;
-    polarise(
-        w, w,
-        [&](const Vec& d) {
-          for (int i = 0; i < w; ++i) arg[i] = Taylor2{}, arg[i].c[0] = z[i], arg[i].c[1] = d[i];
-          M.residual(point_time(p), arg.data(), arg.data() + n_, arg.data() + 2 * n_,
-                     arg.data() + 3 * n_, r.data());
-          double f = 0;
-          for (int k = 0; k < n_; ++k) f += lam[k] * 2 * r[k].c[2];
-          return f;
-        },
-        H);
+    const double t = point_time(p);
+    auto form = [&](const double* zz, const double* lam) {
+      return [&, zz, lam](const Vec& d) {
+        for (int i = 0; i < w; ++i) arg[i] = Taylor2{}, arg[i].c[0] = zz[i], arg[i].c[1] = d[i];
+        M.residual(t, arg.data(), arg.data() + n_, arg.data() + 2 * n_, arg.data() + 3 * n_,
+                   r.data());
+        double f = 0;
+        for (int k = 0; k < n_; ++k) f += lam[k] * 2 * r[k].c[2];
+        return f;
+      };
+    };
+    if (!residual_pattern_) residual_pattern_ = probe_pattern(M, w, w, n_, form);
+    polarise(w, form(z, lambda.data() + p * n_), H, *residual_pattern_);
   }
   // Sensors at the position level of (q, v, a) — the tracking terms, the sensor-bound rows, the
   // servo rows of sensors not at the position level: their weights on ∇² y_j from y(z + s d).
@@ -690,17 +730,18 @@ void HermiteSimpson::point_hessian(const Vec& x, int p, double sigma, const Vec&
     for (int j = 0; j < m_; ++j) wy[req_.output_index[j]] += lambda[servo_row_[si] + j];
   if (wy.cwiseAbs().maxCoeff() > 0) {
     std::vector<Taylor4> arg(3 * n_), y(ny);
-    polarise(
-        3 * n_, w,
-        [&](const Vec& d) {
-          for (int i = 0; i < 3 * n_; ++i)
-            arg[i] = Taylor4{}, arg[i].c[0] = z[i], arg[i].c[1] = d[i];
-          M.outputs(arg.data(), arg.data() + n_, arg.data() + 2 * n_, y.data());
-          double f = 0;
-          for (int j = 0; j < ny; ++j) f += wy[j] * y[j].derivative(2);
-          return f;
-        },
-        H);
+    auto form = [&](const double* zz, const double* wt) {
+      return [&, zz, wt](const Vec& d) {
+        for (int i = 0; i < 3 * n_; ++i)
+          arg[i] = Taylor4{}, arg[i].c[0] = zz[i], arg[i].c[1] = d[i];
+        M.outputs(arg.data(), arg.data() + n_, arg.data() + 2 * n_, y.data());
+        double f = 0;
+        for (int j = 0; j < ny; ++j) f += wt[j] * y[j].derivative(2);
+        return f;
+      };
+    };
+    if (!sensor_pattern_) sensor_pattern_ = probe_pattern(M, 3 * n_, w, ny, form);
+    polarise(w, form(z, wy.data()), H, *sensor_pattern_);
   }
   // The servo rows at the acceleration level: λ on ∇² of y^(L) = L! C_{0,L}, L = lo..hi, where
   // Y(s, τ) = y(q + s d_q + (v + s d_v) τ + (a + s d_a) τ²/2) = Σ C_{b,L} s^b τ^L. On the line
@@ -709,28 +750,31 @@ void HermiteSimpson::point_hessian(const Vec& x, int p, double sigma, const Vec&
   if (si >= 0 && acceleration_level_) {
     std::vector<Taylor4> q(n_), v(n_), a(n_), y(ny);
     for (int i = 0; i < n_; ++i) v[i] = Taylor4{}, a[i] = Taylor4{};
-    const int lo = servo_lo_[si], hi = servo_hi_[si];
-    polarise(
-        3 * n_, w,
-        [&](const Vec& d) {
+    // λ of output j's derivative L at lam[(L − lo) m + j].
+    auto form_for = [&](int lo, int hi) {
+      return [&, lo, hi](const double* zz, const double* lam) {
+        // α = 0 does not see d: its coefficients once per point.
+        return [&, zz, lam, lo, hi, P0 = std::array<double, 3>{},
+                have0 = false](const Vec& d) mutable {
           double P[5][3];  // ε^(L+2) coefficients at α = 0, 1, −1, 2, −2
           const double alphas[5] = {0, 1, -1, 2, -2};
-          for (int k = 0; k < 5; ++k) {
+          for (int k = have0 ? 1 : 0; k < 5; ++k) {
             const double al = alphas[k];
             for (int i = 0; i < n_; ++i) {
               q[i] = Taylor4{};
-              q[i].c[0] = z[i];
-              q[i].c[1] = al * d[i] + z[n_ + i];
-              q[i].c[2] = al * d[n_ + i] + 0.5 * z[2 * n_ + i];
+              q[i].c[0] = zz[i];
+              q[i].c[1] = al * d[i] + zz[n_ + i];
+              q[i].c[2] = al * d[n_ + i] + 0.5 * zz[2 * n_ + i];
               q[i].c[3] = 0.5 * al * d[2 * n_ + i];
             }
             M.outputs(q.data(), v.data(), a.data(), y.data());
             for (int L = 0; L < 3; ++L) P[k][L] = 0;
             for (int L = lo; L <= hi; ++L)
               for (int j = 0; j < m_; ++j)
-                P[k][L] +=
-                    lambda[servo_row_[si] + (L - lo) * m_ + j] * y[req_.output_index[j]].c[L + 2];
+                P[k][L] += lam[(L - lo) * m_ + j] * y[req_.output_index[j]].c[L + 2];
+            if (k == 0) std::copy(P[0], P[0] + 3, P0.begin()), have0 = true;
           }
+          std::copy(P0.begin(), P0.end(), P[0]);
           double f = 0;
           for (int L = lo; L <= hi; ++L) {
             const double C0 = P[0][L], E1 = 0.5 * (P[1][L] + P[2][L]),
@@ -739,8 +783,13 @@ void HermiteSimpson::point_hessian(const Vec& x, int p, double sigma, const Vec&
             f += 2 * (L == 2 ? 2 : 1) * C2;
           }
           return f;
-        },
-        H);
+        };
+      };
+    };
+    // The pattern over every order a servo point constrains (0..2): a superset of each point's.
+    if (!servo_pattern_) servo_pattern_ = probe_pattern(M, 3 * n_, w, 3 * m_, form_for(0, 2));
+    polarise(w, form_for(servo_lo_[si], servo_hi_[si])(z, lambda.data() + servo_row_[si]), H,
+             *servo_pattern_);
   }
 }
 

@@ -44,6 +44,8 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <optional>
+#include <utility>
 #include <vector>
 
 #include "problems/request.hpp"
@@ -119,6 +121,13 @@ struct TranscriptionSettings {
   double vibration_weight = 0;
   /// Nonlinear models: the exact Hessian of the Lagrangian (else Ipopt's limited-memory one).
   bool exact_hessian = false;
+};
+
+/// The second derivatives of a point's quadratic form that can be nonzero: the diagonal entries
+/// to evaluate and the pairs (i > j) off the diagonal (HermiteSimpson::point_hessian).
+struct HessianPattern {
+  std::vector<int> diagonal;
+  std::vector<std::pair<int, int>> pairs;
 };
 
 class HermiteSimpson final : public SparseNlp {
@@ -197,6 +206,9 @@ class HermiteSimpson final : public SparseNlp {
   /// The exact Hessian of the Lagrangian's part at point p (block() × block(), symmetric), the
   /// objective's without the rate term; nonlinear models.
   void point_hessian(const Vec& x, int p, double sigma, const Vec& lambda, Mat& H) const;
+  /// Its structural sparsity per part (equations of motion, position-level sensors, servo rows
+  /// at the acceleration level), probed at the first call (calls are not concurrent).
+  mutable std::optional<HessianPattern> residual_pattern_, sensor_pattern_, servo_pattern_;
   /// The objective's tracking terms w (1/T_h) ∫ |y_sel − y_d(t')|² dt: the soft servo (the
   /// window's points, t' = t) and the residual vibration (after the window, t' = T).
   struct Tracked {
