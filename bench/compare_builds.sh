@@ -18,7 +18,7 @@ trap 'rm -rf "$work"' EXIT
 for r in $(seq "$ROUNDS"); do
   for side in ref new; do
     b=$REF; [ $side = new ] && b=$NEW
-    "$b/bench/flexinv_bench" --benchmark_filter='ResidualJacobian|ServoResidual|Invert' \
+    "$b/bench/flexinv_bench" --benchmark_filter='ResidualJacobian|ServoConstraints|Invert' \
       --benchmark_format=json --benchmark_min_time=0.3 > "$work/models_${side}_$r.json" 2>/dev/null
     "$b/bench/flexinv_bvp_bench" bench > "$work/bvp_${side}_$r.txt" 2>/dev/null
     t0=$(date +%s.%N)
