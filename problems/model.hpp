@@ -207,6 +207,9 @@ class Model {
   virtual std::shared_ptr<const Model> with_sensors(const std::vector<int>&) const {
     return nullptr;
   }
+  /// Whether residual_along is the model's own (cheaper on time jets than residual(); else the
+  /// same function, and a first-order coefficient is better had from a Dual1 evaluation).
+  virtual bool has_own_residual_along() const = 0;
 
   // --- kinematic loops (problems/multibody.hpp): none by default ------------------------------
   /// Holonomic constraints c(q_f) = 0 of the model's full description (2 per loop joint). A
@@ -283,6 +286,10 @@ class ModelT : public Model {
 #undef FLEXINV_OVERRIDE_RESIDUAL
 #undef FLEXINV_OVERRIDE_OUTPUTS
 #undef FLEXINV_OVERRIDE_ALONG
+  bool has_own_residual_along() const override {
+    const Taylor2* j = nullptr;
+    return requires { self().residual_along_t(0.0, j, j, j, j, nullptr); };
+  }
   using Model::outputs;
   using Model::residual;
 

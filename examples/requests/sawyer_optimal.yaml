@@ -10,9 +10,12 @@ pre_actuation: 0.25
 post_actuation: 0.5
 sample_rate: 500
 # The least elastic energy with the hand on the path over [0, 2.5 s] (seed 002's objective), from
-# rest to rest, with exact Hessians: 5 Ipopt iterations from dae's inverse (the hand is minimum
-# phase), about 7 s on this machine (the 2 s target of issue #20 is not met; limited-memory
-# Hessians stall), elastic energy 0.56102. tol 1e-5: the 5th iteration meets it at 4e-8. (Until
-# 2026-12-24 Ipopt started from least-squares multipliers and "converged" at 1e-5 after 2
-# iterations 1 % above this minimum; from 0 it does not.) The replay tracks the hand to 2e-8 m.
+# rest to rest, with exact Hessians: 2 Ipopt iterations from dae's inverse (the hand is minimum
+# phase), about 3.5 s on this machine (the 2 s target of issue #20 is not met), elastic energy
+# 0.56642. That point is stationary to tol 1e-5 but not the least energy: the problem is nonconvex
+# there (Ipopt regularises the Hessian by about 1e-3 at every step) and slopes gently; with
+# tol: 1e-7 Ipopt crawls, then leaves with one long step and ends at 0.56102 (1 % less) after 28
+# iterations, 31 s, with other inputs: up to 2 N m apart on the path window and 15 N m outside
+# it (another pre- and post-actuation). tol 1e-5 stays the shipped one: the cheap stationary
+# point, stated as such. The replay tracks the hand to 2e-8 m.
 optimal: {exact_hessian: true, tol: 1e-5}

@@ -87,8 +87,27 @@ std::string integrate_internal_dynamics(const ServoInverse& inv, GridDriver& gri
   IDASStolerances(ida.mem(), opt.number("rtol"), opt.number("atol"));
   IDASetSuppressAlg(ida.mem(), SUNTRUE);
   IDASetMaxNumSteps(ida.mem(), opt.integer("max_steps"));
-  if (N > 1)
-    IDASetStopTime(ida.mem(), t0 + static_cast<double>(N - 1) * (1.0 / grid.request().sample_rate));
+  const double period = 1.0 / grid.request().sample_rate;
+  const double t_last = t0 + static_cast<double>(N - 1) * period;
+  // First steps of a twentieth of the output period (IDAS's own guess was 2e-6 s at 500 Hz, and
+  // each doubling towards the period a new Jacobian), and the iteration matrix kept until cj is
+  // off by 90 % (IDAS scales the correction for the mismatch) rather than 25 %: on the Sawyer 91
+  // → 73 Jacobians, 33 → 31 ms; its joint-PD variant 35 → 31 ms, the TEMSRAD hub 6.4 → 5.9 ms.
+  IDASetInitStep(ida.mem(), period / 20);
+  IDASetDeltaCjLSetup(ida.mem(), 0.9);
+  // The path's ends, where it leaves and reaches rest: there its derivative of order
+  // continuity() + 1 jumps, and so does one of the internal dynamics'. IDAS stops at each and
+  // restarts its BDF history (IDAReInit): stepping across, the high-order formula's error test
+  // failed until the step had shrunk to 1e-5 s and the order to 1 (the Sawyer: about half of
+  // its Jacobians and convergence failures were at the two kinks).
+  std::vector<double> kinks;
+  for (double b : {0.0, grid.request().path->duration()})
+    if (b > t0 + 1e-9 * period && b < t_last - 1e-9 * period) kinks.push_back(b);
+  size_t next_kink = 0;
+  auto set_stop = [&] {
+    IDASetStopTime(ida.mem(), next_kink < kinks.size() ? kinks[next_kink] : t_last);
+  };
+  if (N > 1) set_stop();
   std::string failure;
   grid.run(
       control,
@@ -98,14 +117,22 @@ std::string integrate_internal_dynamics(const ServoInverse& inv, GridDriver& gri
         // IDAS's steps and the inputs by ~1e-9 relative (checked: scripts/check_outputs.sh).
         const double t = t0 + static_cast<double>(k) * (1.0 / grid.request().sample_rate);
         sunrealtype tret = 0;
-        const int flag = IDASolve(ida.mem(), t, &tret, ida.y(), ida.yp(), IDA_NORMAL);
-        if (c.error) std::rethrow_exception(c.error);
-        if (flag < 0) {
-          *stop =
-              flag == IDA_TOO_MUCH_WORK ? Termination::step_limit : Termination::integrator_failure;
-          failure = "dae: IDAS stopped integrating the internal dynamics at t = " + num_text(tret) +
-                    " s (" + ida_flag_text(flag) + ")";
-          return;
+        for (;;) {
+          const int flag = IDASolve(ida.mem(), t, &tret, ida.y(), ida.yp(), IDA_NORMAL);
+          if (c.error) std::rethrow_exception(c.error);
+          if (flag < 0) {
+            *stop = flag == IDA_TOO_MUCH_WORK ? Termination::step_limit
+                                              : Termination::integrator_failure;
+            failure =
+                "dae: IDAS stopped integrating the internal dynamics at t = " + num_text(tret) +
+                " s (" + ida_flag_text(flag) + ")";
+            return;
+          }
+          if (flag != IDA_TSTOP_RETURN || next_kink >= kinks.size()) break;
+          IDAReInit(ida.mem(), tret, ida.y(), ida.yp());  // at a kink: a fresh history
+          ++next_kink;
+          set_stop();
+          if (tret >= t - 1e-9 * period) break;
         }
         x = z.head(nx);  // x_N from IDAS; x_S and u are projected onto the constraints
         u = z.tail(m);

@@ -273,11 +273,9 @@ NlpResult solve_nlp(const SparseNlp& nlp, const NlpOptions& opt) {
   o.SetIntegerValue("mumps_mem_percent", 50);
   if (nlp.has_hessian() && !nlp.is_qp()) {
     // Exact Hessians of a nonlinear problem: the first step from multipliers 0 (the Hessian is
-    // then the objective's, the elastic energy's) rather than their least-squares estimate.
-    // From dae's start on the Sawyer, the estimate's multipliers sent Ipopt along a flat
-    // valley: "converged" at tol 1e-5 after 2 iterations 1 % above the least energy, then 86
-    // iterations at 1e-8; from 0 it reaches the minimum (0.56102) in 5, and saves a
-    // factorisation of its own (0.2 s plus a symbolic analysis).
+    // then the objective's) rather than their least-squares estimate, which costs a
+    // factorisation and a symbolic analysis of its own (the Sawyer: 0.8 s of 4.3) and did not
+    // lead anywhere better (see sawyer_optimal.yaml on where that problem is nonconvex).
     o.SetNumericValue("constr_mult_init_max", 0);
   }
   if (!nlp.has_hessian()) o.SetStringValue("hessian_approximation", "limited-memory");

@@ -160,8 +160,27 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
       };
       // depth_ <= kMaxRelativeDegree − 1 (relative degree plus sensor level <= 8), so k < 8.
       static_assert(kMaxRelativeDegree <= 8, "orders beyond 7 need jets above degree 8");
+      // Order 1 of a model without its own residual_along: r's first Taylor coefficient is its
+      // derivative along (v, α_0, α_1 = 0), one Dual1 evaluation (a third of a Taylor2 one).
+      auto first_order = [&] {
+        with_scratch<Dual1>(4 * n + m, [&](Dual1* buf) {
+          Dual1 *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
+          for (int i = 0; i < n; ++i) {
+            Q[i] = Dual1(x[i], x[n + i]);
+            V[i] = Dual1(x[n + i], av(i, 0));
+            A[i] = Dual1(av(i, 0), 0.0);
+          }
+          for (int j = 0; j < m; ++j) U[j] = Dual1(u[j], 0.0);
+          M.residual(0.0, Q, V, A, U, R);
+          for (int i = 0; i < n; ++i) rv[i] = R[i].d;
+        });
+        correct(1);
+      };
+      const bool own_along = M.has_own_residual_along();
       for (int k = 1; k < depth_; ++k) {
-        if (k == 1)
+        if (k == 1 && !own_along)
+          first_order();
+        else if (k == 1)
           along.template operator()<2>(k);
         else if (k == 2)
           along.template operator()<3>(k);
