@@ -288,7 +288,8 @@ class ModelT : public Model {
 #undef FLEXINV_OVERRIDE_ALONG
   bool has_own_residual_along() const override {
     const Taylor2* j = nullptr;
-    return requires { self().residual_along_t(0.0, j, j, j, j, nullptr); };
+    Taylor2* r = nullptr;
+    return requires { self().residual_along_t(0.0, j, j, j, j, r); };
   }
   using Model::outputs;
   using Model::residual;

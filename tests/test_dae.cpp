@@ -271,6 +271,16 @@ TEST(Dae, ServoJacobiansMatchCentralDifferences) {
   }
 }
 
+// The servo constraints' first-order coefficient: the serial arm's own residual along a motion
+// (its d/dt ∂L/∂v from the jet), the spatial arm's and the flexible link's by one Dual1 pass —
+// both checked above against central differences through the Jacobian and by every replay.
+TEST(Dae, ModelsSayWhetherTheyHaveTheirOwnResidualAlongAMotion) {
+  EXPECT_TRUE(test::example_model("spong_2link")->has_own_residual_along());
+  EXPECT_TRUE(test::example_model("flexible_2link")->has_own_residual_along());
+  EXPECT_FALSE(test::example_model("sawyer_3dof_elastic")->has_own_residual_along());
+  EXPECT_FALSE(test::example_model("temsrad_arm")->has_own_residual_along());
+}
+
 // Seed 002's Fig. 2 as a test: on the flexible-joint arm the rigid input leaves the springs
 // ringing after the motion; the flexible (dae) input does not.
 TEST(Compare, RigidInputLeavesResidualVibrationThatTheDaeInputRemoves) {
