@@ -196,12 +196,11 @@ SpatialArm::SpatialArm(SpatialArmParams p) : p_(std::move(p)) {
 }
 
 template <class S, int N>
-void SpatialArm::kinematics(const S* q, const S* v, const S* a, int level, Kin<S, N>& k,
-                            bool gravity) const {
+void SpatialArm::kinematics(const S* q, const S* v, const S* a, int level, Kin<S, N>& k) const {
   const int n = joints();
   for (int i = 0; i < 9; ++i) k.R[0].m[static_cast<size_t>(i)] = S(i % 4 == 0 ? 1.0 : 0.0);
   k.p[0] = k.w[0] = k.al[0] = k.v[0] = zero3<S>();
-  k.acc[0] = {S(0.0), S(0.0), S(gravity ? p_.gravity : 0.0)};
+  k.acc[0] = {S(0.0), S(0.0), S(p_.gravity)};
   for (int i = 0; i < n; ++i) {
     const SpatialJoint& J = p_.joints[static_cast<size_t>(i)];
     const int b = i + 1;
@@ -245,11 +244,11 @@ void SpatialArm::residual_t(double, const S* q, const S* v, const S* a, const S*
   with_bodies(joints() + 1, [&]<int N>() { residual_n<S, N>(q, v, a, u, r); });
 }
 
-template <class S, int N, bool Inertial>
+template <class S, int N>
 void SpatialArm::residual_n(const S* q, const S* v, const S* a, const S* u, S* r) const {
   const int n = joints();
   Kin<S, N> k;
-  kinematics(q, v, a, 2, k, !Inertial);
+  kinematics(q, v, a, 2, k);
   // Backward sweep: force f and moment n (about the joint's child origin) each joint transmits.
   V3<S> f = zero3<S>(), m = zero3<S>(), p_child = zero3<S>();
   for (int b = n; b >= 1; --b) {
@@ -269,11 +268,6 @@ void SpatialArm::residual_n(const S* q, const S* v, const S* a, const S* u, S* r
     const S tau = J.type == SpatialJoint::Type::revolute ? dot3(e, m) : dot3(e, f);
     const int it = idx_theta_[i];
     const double G = J.gear_ratio;
-    if constexpr (Inertial) {  // M(q) a: no gravity, spring, damper, friction or input
-      r[it] = J.elastic ? tau : tau + (J.motor_inertia * G * G) * a[it];
-      if (J.elastic) r[idx_motor_[i]] = J.motor_inertia * a[idx_motor_[i]];
-      continue;
-    }
     if (!J.elastic) {
       r[it] =
           tau + (J.motor_inertia * G * G) * a[it] + (J.motor_viscous * G * G) * v[it] - G * u[i];
@@ -288,27 +282,73 @@ void SpatialArm::residual_n(const S* q, const S* v, const S* a, const S* u, S* r
 }
 
 Mat SpatialArm::mass_matrix(const Vec& q) const {
-  // Column j is the residual's inertial part at v = 0, a = e_j: one Newton–Euler sweep in plain
-  // numbers per column (the motor rows diagonal), exact like the AD one — no large static terms
-  // (a stiff spring's k δ) to cancel.
-  const int n = nq();
+  // The composite-rigid-body algorithm on the world kinematics (positions once): column j is
+  // what every joint i <= j transmits when joint j alone accelerates at unit rate (v = 0), i.e.
+  // the inertial force and moment of the bodies beyond j, C_j, moving as one rigid body — about
+  // the axis through joint j's origin o_j (revolute) or along e_j (prismatic). In plain numbers,
+  // exact like the AD one, and no large static terms (a stiff spring's k δ) to cancel.
+  using E3 = Eigen::Vector3d;
+  const int n = nq(), nj = joints();
   Mat M = Mat::Zero(n, n);
-  with_scratch<double>(3 * n, [&](double* buf) {
-    double *va = buf, *vz = buf + n, *r = buf + 2 * n;
-    std::fill(va, va + 2 * n, 0.0);
-    with_bodies(joints() + 1, [&]<int N>() {
-      for (int i = 0; i < joints(); ++i) {
-        const int j = idx_theta_[i];
-        va[j] = 1.0;
-        std::fill(r, r + n, 0.0);
-        residual_n<double, N, true>(q.data(), vz, va, nullptr, r);
-        va[j] = 0.0;
-        for (int row = 0; row < n; ++row) M(row, j) = r[row];
-        if (idx_motor_[i] >= 0) M(idx_motor_[i], idx_motor_[i]) = p_.joints[i].motor_inertia;
+  with_bodies(nj + 1, [&]<int N>() {
+    Kin<double, N> k;
+    kinematics(q.data(), static_cast<const double*>(nullptr), static_cast<const double*>(nullptr),
+               0, k);
+    auto e3 = [](const V3<double>& v) { return E3(v.x, v.y, v.z); };
+    // C_j's mass, first moment Σ m c and inertia about the world origin, from the tip down.
+    std::array<double, N> mass{};
+    std::array<E3, N> first;
+    std::array<Eigen::Matrix3d, N> inertia;
+    double mc = 0;
+    E3 hc = E3::Zero();
+    Eigen::Matrix3d Ic = Eigen::Matrix3d::Zero();
+    for (int b = nj; b >= 1; --b) {
+      const SpatialBody& B = p_.bodies[static_cast<size_t>(b)];
+      Eigen::Matrix3d R;
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) R(r, c) = k.R[b](r, c);
+      const E3 c = e3(k.p[b]) + R * B.com;
+      mc += B.mass;
+      hc += B.mass * c;
+      Ic += R * B.inertia * R.transpose() +
+            B.mass * (c.squaredNorm() * Eigen::Matrix3d::Identity() - c * c.transpose());
+      mass[b - 1] = mc, first[b - 1] = hc, inertia[b - 1] = Ic;
+    }
+    for (int j = 0; j < nj; ++j) {
+      const E3 e = e3(k.e[static_cast<size_t>(j)]), o = e3(k.p[j + 1]);
+      const double m = mass[j];
+      const E3 h = first[j] - m * o;  // first moment about o
+      E3 f, mo;                       // force, moment about o
+      if (p_.joints[static_cast<size_t>(j)].type == SpatialJoint::Type::revolute) {
+        // Inertia about o: I_O − 2 (h_O·o) 1 + h_O oᵀ + o h_Oᵀ + m (|o|² 1 − o oᵀ).
+        const E3& hO = first[j];
+        const Eigen::Matrix3d Io =
+            inertia[j] - 2 * hO.dot(o) * Eigen::Matrix3d::Identity() + hO * o.transpose() +
+            o * hO.transpose() +
+            m * (o.squaredNorm() * Eigen::Matrix3d::Identity() - o * o.transpose());
+        f = e.cross(h);
+        mo = Io * e;
+      } else {
+        f = m * e;
+        mo = h.cross(e);
       }
-    });
+      for (int i = 0; i <= j; ++i) {
+        const E3 ei = e3(k.e[static_cast<size_t>(i)]), oi = e3(k.p[i + 1]);
+        const double Mij = p_.joints[static_cast<size_t>(i)].type == SpatialJoint::Type::revolute
+                               ? ei.dot(mo + (o - oi).cross(f))
+                               : ei.dot(f);
+        M(idx_theta_[i], idx_theta_[j]) = M(idx_theta_[j], idx_theta_[i]) = Mij;
+      }
+    }
   });
-  return 0.5 * (M + M.transpose());
+  for (int i = 0; i < nj; ++i) {  // the rotors (Spong: their kinetic energy alone)
+    const SpatialJoint& J = p_.joints[static_cast<size_t>(i)];
+    if (J.elastic)
+      M(idx_motor_[i], idx_motor_[i]) = J.motor_inertia;
+    else
+      M(idx_theta_[i], idx_theta_[i]) += J.motor_inertia * J.gear_ratio * J.gear_ratio;
+  }
+  return M;
 }
 
 template <class S>

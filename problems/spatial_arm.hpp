@@ -103,7 +103,7 @@ class SpatialArm : public ModelT<SpatialArm> {
   template <class S>
   void outputs_t(const S* q, const S* v, const S* a, S* y) const;
 
-  /// M(q) by one Newton–Euler sweep per joint (inertial terms only), not by AD.
+  /// M(q) by the composite-rigid-body algorithm on the positions, not by AD.
   Mat mass_matrix(const Vec& q) const override;
   double kinetic_energy(const Vec& q, const Vec& v) const override;
   double potential_energy(const Vec& q) const override;
@@ -126,15 +126,14 @@ class SpatialArm : public ModelT<SpatialArm> {
   Eigen::Vector3d center_of_mass(const Vec& q) const;
 
  private:
-  template <class S, int N, bool Inertial = false>
+  template <class S, int N>
   void residual_n(const S* q, const S* v, const S* a, const S* u, S* r) const;
   template <class S, int N>
   void outputs_n(const S* q, const S* v, const S* a, S* y) const;
   template <class S, int N>
   struct Kin;  // world kinematics of every body (N >= bodies: stack arrays sized to the arm)
   template <class S, int N>
-  void kinematics(const S* q, const S* v, const S* a, int level, Kin<S, N>& k,
-                  bool gravity = true) const;
+  void kinematics(const S* q, const S* v, const S* a, int level, Kin<S, N>& k) const;
   SpatialArmParams p_;
   std::vector<int> idx_theta_, idx_motor_;
 };

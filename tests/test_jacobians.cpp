@@ -116,6 +116,7 @@ TEST(Jacobians, SpringChain) { check_model(*test::example_model("chain3")); }
 TEST(Jacobians, SpatialArmSawyerElasticJoints) {
   check_model(*test::example_model("sawyer_3dof_elastic"));
   check_model(*test::example_model("sawyer_3dof_pd"));  // with the joint_pd effect
+  check_model(*test::example_model("sawyer_7dof_elastic"));
 }
 TEST(Jacobians, PlanarMultibodyWithLoops) {
   for (const char* n : {"four_bar", "slider_crank", "lambda_model1", "lambda_model2"})

@@ -421,6 +421,12 @@ sensors:
     EXPECT_NEAR(y[0], s, 1e-15);
     EXPECT_NEAR(y[1], c, 1e-15);
     EXPECT_NEAR(y[2], 0.3 - l * s, 1e-15);
+    // The composite-rigid-body mass matrix (a prismatic and a revolute joint) in closed form.
+    const Mat Mq = m->mass_matrix(q);
+    EXPECT_NEAR(Mq(0, 0), M + mp, 1e-12);
+    EXPECT_NEAR(Mq(0, 1), -mp * l * c, 1e-12);
+    EXPECT_NEAR(Mq(1, 0), -mp * l * c, 1e-12);
+    EXPECT_NEAR(Mq(1, 1), I + mp * l * l, 1e-12);
   }
   test::expect_contains(test::error_of([] {
                           urdf_model("cartpole_bad", kPendulumUrdf,
