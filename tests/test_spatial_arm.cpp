@@ -307,7 +307,8 @@ TEST(SpatialArm, UrdfTheModelCannotRepresentIsRefusedByName) {
 }
 
 TEST(SpatialArm, SawyerRigidAndDaeInversionsReplay) {
-  for (const char* method : {"rigid", "dae"}) {
+  // bvp too: the hand is minimum phase, so its stable inverse is the causal one (dae's).
+  for (const char* method : {"rigid", "dae", "bvp"}) {
     Request req = test::request_text(
         std::string("model: ../models/sawyer_3dof_elastic.yaml\nmethod: ") + method +
         "\noutput: [hand_x, hand_y, hand_z]\n"
@@ -317,6 +318,10 @@ TEST(SpatialArm, SawyerRigidAndDaeInversionsReplay) {
     const InversionResult r = invert(req);
     ASSERT_TRUE(r.summary.usable()) << method << ": " << r.summary.message;
     EXPECT_LT(r.summary.replay_error_max, std::string(method) == "rigid" ? 1e-8 : 1e-6) << method;
+    if (std::string(method) == "bvp")
+      EXPECT_NE(r.summary.message.find("minimum phase: the stable inverse is the causal one"),
+                std::string::npos)
+          << r.summary.message;
   }
 }
 

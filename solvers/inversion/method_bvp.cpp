@@ -561,10 +561,18 @@ InversionResult BvpMethod::solve(const Request& req_in, const MethodOptions& opt
                                  const SolveControl& control) const {
   const auto started = GridDriver::Clock::now();
   std::unique_ptr<StableInversionBvp> S = stable_inversion_bvp(req_in);
-  if (S->d == 0) {  // a flat output has no internal dynamics: the causal inverse is the only one
+  // A flat output has no internal dynamics, and a minimum-phase one of a nonlinear model has
+  // its whole internal state fixed at the start: either way the stable inverse is the causal
+  // one, which dae integrates forward (IDAS at rtol 1e-10, in a fraction of the collocation's
+  // time: the Sawyer's hand 0.06 s vs 1.5 s). A linear model's minimum-phase output keeps the
+  // dichotomy, which is exact.
+  if (S->d == 0 || (S->unstable == 0 && !S->inv->linear())) {
     const DaeMethod dae;
-    InversionResult res = dae.solve(req_in, default_options(dae), control);
+    InversionResult res = dae.solve(S->d == 0 ? req_in : S->req, default_options(dae), control);
     res.summary.method = name();
+    if (S->d > 0)
+      res.summary.message =
+          "minimum phase: the stable inverse is the causal one (as dae); " + res.summary.message;
     return res;
   }
   S->options.tol = options.number("tol");

@@ -115,7 +115,7 @@ std::string integrate_internal_dynamics(const ServoInverse& inv, GridDriver& gri
         if (!failure.empty()) return;
         // t0 + k·(1/rate), not the driver's t0 + k/rate: the two differ by an ulp, which moves
         // IDAS's steps and the inputs by ~1e-9 relative (checked: scripts/check_outputs.sh).
-        const double t = t0 + static_cast<double>(k) * (1.0 / grid.request().sample_rate);
+        const double t = t0 + static_cast<double>(k) * period;
         sunrealtype tret = 0;
         for (;;) {
           const int flag = IDASolve(ida.mem(), t, &tret, ida.y(), ida.yp(), IDA_NORMAL);

@@ -14,7 +14,6 @@
 #include "solvers/inversion/method.hpp"
 #include "solvers/inversion/method_rigid.hpp"
 #include "solvers/inversion/optimal_spline.hpp"
-#include "solvers/inversion/servo_inverse.hpp"
 #include "solvers/inversion/transcription.hpp"
 
 namespace flexinv {
@@ -61,17 +60,6 @@ Mat method_start(const Request& req, const HermiteSimpson& nlp, const Transcript
   if (nlp.is_qp() || s.servo_weight > 0) return {};
   Request r = req;
   r.method = s.servo_whole_horizon ? "dae" : "bvp";
-  try {
-    // A minimum-phase output: bvp's inverse on the window is dae's (the internal dynamics start
-    // at rest with the path), which IDAS integrates forward in a fraction of the collocation's
-    // time (the Sawyer's hand: 0.06 s vs 1.5 s).
-    if (r.method == "bvp" &&
-        ServoInverse(req.model, req.output_index, req.path, req.t_start(), req.origin)
-            .unstable_zero_dynamics()
-            .empty())
-      r.method = "dae";
-  } catch (const std::exception&) {  // no relative degree, …: bvp says why, or rigid
-  }
   r.method_options.reset();
   r.replay = false;
   r.sample_rate = 2 * req.sample_rate;

@@ -161,7 +161,8 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
       // depth_ <= kMaxRelativeDegree − 1 (relative degree plus sensor level <= 8), so k < 8.
       static_assert(kMaxRelativeDegree <= 8, "orders beyond 7 need jets above degree 8");
       // Order 1 of a model without its own residual_along: r's first Taylor coefficient is its
-      // derivative along (v, α_0, α_1 = 0), one Dual1 evaluation (a third of a Taylor2 one).
+      // derivative along (v, α_0, α_1 = 0), one Dual1 evaluation (cheaper than a Taylor2 one:
+      // the Sawyer's servo residual 3.2 → 2.2 µs).
       auto first_order = [&] {
         with_scratch<Dual1>(4 * n + m, [&](Dual1* buf) {
           Dual1 *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
@@ -196,7 +197,7 @@ void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec
           TR::add(U[j], 0, u[j], seed_u(j));
         }
         for (int k = 1; k < depth_; ++k)
-          for (int pass = 0; pass < passes; ++pass) {  // two passes: see above
+          for (int pass = 0; pass < passes; ++pass) {  // one or two: see above
             motion(Q, V, A, k);
             M.residual(0.0, Q, V, A, U, R);
             for (int i = 0; i < n; ++i) rv[i] = TR::value(R[i], k), rd[i] = TR::deriv(R[i], k);
