@@ -83,15 +83,21 @@ static int request(dds_entity_t pp, char** argv) {
   dds_entity_t r = dds_create_reader(pp, rp_t, q, NULL);
   dds_delete_qos(q);
   if (w < 0 || r < 0) return 2;
-  /* Wait for a server's request reader (the server answers what it reads). */
+  /* Wait for a server's request reader (the server answers what it reads) and for its reply
+     writer: the reply is volatile, and a reader that learns of the writer only after the reply
+     was written does not get it (the server waits for its side of the match, this for ours). */
   dds_set_status_mask(w, DDS_PUBLICATION_MATCHED_STATUS);
+  dds_set_status_mask(r, DDS_SUBSCRIPTION_MATCHED_STATUS);
   const double t0 = now();
   for (;;) {
     dds_publication_matched_status_t st;
+    dds_subscription_matched_status_t sr;
     dds_get_publication_matched_status(w, &st);
-    if (st.current_count > 0) break;
+    dds_get_subscription_matched_status(r, &sr);
+    if (st.current_count > 0 && sr.current_count > 0) break;
     if (now() - t0 > 30) {
-      fprintf(stderr, "no flexinv server matched within 30 s\n");
+      fprintf(stderr, "no flexinv server matched within 30 s (request reader %d, reply writer %d)\n",
+              (int)st.current_count, (int)sr.current_count);
       return 3;
     }
     dds_sleepfor(DDS_MSECS(20));
