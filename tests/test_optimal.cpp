@@ -636,6 +636,65 @@ TEST(Optimal, IpoptsDerivativeCheckerPassesOnTheSpatialArm) {
       << report.substr(0, 4000);
 }
 
+// The lambda robot (#19): its loop closed in the residual and the sensors, the servo rows on the
+// copy of the model with the outputs as its only sensors, their Hessian from q-directions alone.
+// Ipopt's checker takes minutes on it (and its beams' residual gradients of ~1e5 need a larger
+// step than Ipopt's 1e-8 there), so the Hessian of the Lagrangian, σ ∇²f + Σ λ_k ∇²g_k, is checked
+// directly against central differences of its exact gradient σ ∇f + Jᵀλ in every variable of three
+// points: before the path window (equations of motion only), its first point (servo rows on y, ẏ,
+// ÿ) and one inside it (ÿ).
+TEST(Optimal, TheLambdaRobotsExactHessianIsItsGradientsCentralDifference) {
+  const Request req = test::request_text(
+      "model: ../models/lambda_model1.yaml\nmethod: optimal\noutput: [ee_x, ee_y]\n"
+      "path: {type: line, start: [0.5, 0.8660], end: [0.52, 0.856], max_speed: 0.5}\n"
+      "pre_actuation: 0.02\npost_actuation: 0.02\nsample_rate: 100\n");
+  TranscriptionSettings s;
+  s.exact_hessian = true;
+  HermiteSimpson nlp(req, s);
+  Vec x;
+  nlp.start(x);
+  for (Eigen::Index i = 0; i < x.size(); ++i) x[i] += 1e-2 * std::sin(1.0 + 0.7 * i);
+  Vec lambda(nlp.constraints());
+  for (Eigen::Index k = 0; k < lambda.size(); ++k) lambda[k] = std::cos(0.3 + 1.1 * k);
+  const double sigma = 0.7;
+  std::vector<int> jr, jc, hr, hc;
+  nlp.jacobian_structure(jr, jc);
+  nlp.hessian_structure(hr, hc);
+  auto lagrangian_gradient = [&](const Vec& at) {
+    Vec g;
+    nlp.gradient(at, g);
+    std::vector<double> jv(jr.size());
+    nlp.jacobian_values(at, jv.data());
+    g *= sigma;
+    for (size_t e = 0; e < jv.size(); ++e) g[jc[e]] += lambda[jr[e]] * jv[e];
+    return g;
+  };
+  std::vector<double> hv(hr.size());
+  nlp.hessian_values(x, sigma, lambda, hv.data());
+  Mat H = Mat::Zero(x.size(), x.size());
+  for (size_t e = 0; e < hv.size(); ++e) {
+    H(hr[e], hc[e]) += hv[e];
+    if (hr[e] != hc[e]) H(hc[e], hr[e]) += hv[e];
+  }
+  // t = −0.015 s, 0 (the window's first point), 0.01 s
+  int checked = 0;
+  for (int p : {1, 4, 6}) {
+    for (int c = 0; c < nlp.block(); ++c) {
+      const int i = nlp.at(p) + c;
+      const double h = 1e-5 * std::max(1.0, std::abs(x[i]));
+      Vec xp = x, xm = x;
+      xp[i] += h;
+      xm[i] -= h;
+      const Vec fd = (lagrangian_gradient(xp) - lagrangian_gradient(xm)) / (2 * h);
+      const double scale = std::max(1.0, fd.cwiseAbs().maxCoeff());
+      const double err = (fd - H.col(i)).cwiseAbs().maxCoeff() / scale;
+      EXPECT_LT(err, 1e-6) << "point " << p << " variable " << c << ": column max " << scale;
+      ++checked;
+    }
+  }
+  EXPECT_EQ(checked, 3 * nlp.block());
+}
+
 TEST(OptimalSpline, TheCubicBSplineIsAPartitionOfUnityWithItsDerivative) {
   const CubicBSpline sp(-0.5, 1.5, 12);
   Vec c(12);

@@ -63,11 +63,13 @@ Mat method_start(const Request& req, const HermiteSimpson& nlp, const Transcript
   r.method_options.reset();
   r.replay = false;
   r.sample_rate = 2 * req.sample_rate;
-  // Worth it only when cheap: dae and bvp take 0.01-0.4 s where they apply, and bvp failing on a
-  // large motion of the flexible 2-link arm took 7 s; so at most 2 s, then the rigid start.
+  // Worth it only when cheap: dae and bvp take 0.01-0.2 s where they apply (the flexible 2-link
+  // tip 0.11 s, the Sawyer's hand 0.06 s), bvp failing on a large motion of the flexible 2-link
+  // arm took 7 s, and on the lambda robot it needs 1.2 s for a third of seed 000's line and fails
+  // on the whole one after 19 s; so at most 0.5 s, then the rigid start.
   SolveControl budget = control;
   budget.deadline =
-      std::min(control.deadline, SolveControl::Clock::now() + std::chrono::seconds(2));
+      std::min(control.deadline, SolveControl::Clock::now() + std::chrono::milliseconds(500));
   try {
     const CheckedMethod m = check_method(r);
     const InversionResult inv = m.method->solve(r, m.options, budget);

@@ -114,6 +114,8 @@ void output_jets(const Model& M, const double* z, Mat* Y, std::array<Mat, 3>* J)
       for (int k = 0; k < 3; ++k) (*Y)(j, k) = y[j].derivative(k);
   }
   if (J) {
+    // Seeded in q alone: with y a function of q, ẏ = y' v and ÿ = y' a + y''[v, v], so
+    // ∂ẏ/∂v = ∂y/∂q, ∂ÿ/∂v = 2 ∂ẏ/∂q, ∂ÿ/∂a = ∂y/∂q (and y, ẏ do not depend on a, y not on v).
     for (Mat& Jk : *J) Jk.setZero(ny, 3 * n);
     std::vector<DTaylor4> q(n), v(n), a(n), y(ny);
     for (int i = 0; i < n; ++i) {
@@ -121,16 +123,19 @@ void output_jets(const Model& M, const double* z, Mat* Y, std::array<Mat, 3>* J)
       v[i].v.c[0] = z[n + i], v[i].v.c[1] = z[2 * n + i];
       a[i].v.c[0] = z[2 * n + i];
     }
-    for (int d = 0; d < 3 * n; ++d) {
-      for (int i = 0; i < n; ++i) q[i].d = v[i].d = a[i].d = Taylor4{};
-      const int i = d % n, level = d / n;  // seed q_i (0), v_i (1) or a_i (2)
-      // q(τ) = q + v τ + a τ²/2: a direction in v moves the τ coefficient, in a the τ²'s.
-      q[i].d.c[level] = level == 2 ? 0.5 : 1.0;
-      if (level >= 1) v[i].d.c[level - 1] = 1.0;
-      if (level == 2) a[i].d.c[0] = 1.0;
+    for (int i = 0; i < n; ++i) {
+      for (int k = 0; k < n; ++k) q[k].d = Taylor4{};
+      q[i].d.c[0] = 1.0;
       M.outputs(q.data(), v.data(), a.data(), y.data());
-      for (int j = 0; j < ny; ++j)
-        for (int k = 0; k < 3; ++k) (*J)[k](j, d) = y[j].d.derivative(k);
+      for (int j = 0; j < ny; ++j) {
+        const double d0 = y[j].d.derivative(0), d1 = y[j].d.derivative(1);
+        (*J)[0](j, i) = d0;
+        (*J)[1](j, i) = d1;
+        (*J)[2](j, i) = y[j].d.derivative(2);
+        (*J)[1](j, n + i) = d0;
+        (*J)[2](j, n + i) = 2 * d1;
+        (*J)[2](j, 2 * n + i) = d0;
+      }
     }
   }
 }
@@ -153,6 +158,13 @@ HermiteSimpson::HermiteSimpson(const Request& req, const TranscriptionSettings& 
   for (const SensorBound& b : s_.sensor_bounds) watched.push_back(b.sensor);
   sensors_linear_ = outputs_linear(M, watched);
   K_ = elastic_stiffness_of(M, req.origin);
+  servo_model_ = req.model;
+  servo_index_ = req.output_index;
+  if (M.ny() > m_)
+    if (std::shared_ptr<const Model> only = M.with_sensors(req.output_index)) {
+      servo_model_ = std::move(only);
+      for (int j = 0; j < m_; ++j) servo_index_[static_cast<size_t>(j)] = j;
+    }
   acceleration_level_ = true;
   for (int j : req.output_index)
     if (M.sensors()[j].level != Level::position) acceleration_level_ = false;
@@ -403,21 +415,21 @@ void HermiteSimpson::constraint_values(const Vec& x, Vec& g) const {
     row += 4 * n_;
   }
   Mat Yd, Y;
-  Vec y(M.ny());
+  Vec y(M.ny()), ys(servo_model_->ny());
   for (size_t s = 0; s < servo_point_.size(); ++s) {
     const int p = servo_point_[s];
     const double* z = x.data() + at(p);
     if (!acceleration_level_) {
-      M.outputs(z, z + n_, z + 2 * n_, y.data());
+      servo_model_->outputs(z, z + n_, z + 2 * n_, ys.data());
       req_.path->eval(point_time(p), 0, Yd);
-      for (int j = 0; j < m_; ++j) g[row + j] = y[req_.output_index[j]] - Yd(j, 0);
+      for (int j = 0; j < m_; ++j) g[row + j] = ys[servo_index_[j]] - Yd(j, 0);
       row += m_;
       continue;
     }
-    output_jets(M, z, &Y, nullptr);
+    output_jets(*servo_model_, z, &Y, nullptr);
     req_.path->eval(point_time(p), 2, Yd);
     for (int k = servo_lo_[s]; k <= servo_hi_[s]; ++k) {
-      for (int j = 0; j < m_; ++j) g[row + j] = Y(req_.output_index[j], k) - Yd(j, k);
+      for (int j = 0; j < m_; ++j) g[row + j] = Y(servo_index_[j], k) - Yd(j, k);
       row += m_;
     }
   }
@@ -508,19 +520,20 @@ void HermiteSimpson::jacobian_values(const Vec& x, double* val) const {
     const int p = servo_point_[s];
     const Vec z = x.segment(at(p), block());
     if (!acceleration_level_) {
-      M.output_jacobians(z.head(n_), z.segment(n_, n_), z.segment(2 * n_, n_), &dq, &dv, &da);
+      servo_model_->output_jacobians(z.head(n_), z.segment(n_, n_), z.segment(2 * n_, n_), &dq, &dv,
+                                     &da);
       for (int j = 0; j < m_; ++j) {
-        const int o = req_.output_index[j];
+        const int o = servo_index_[j];
         for (int c = 0; c < n_; ++c) val[k++] = dq(o, c);
         for (int c = 0; c < n_; ++c) val[k++] = dv(o, c);
         for (int c = 0; c < n_; ++c) val[k++] = da(o, c);
       }
       continue;
     }
-    output_jets(M, z.data(), nullptr, &J);
+    output_jets(*servo_model_, z.data(), nullptr, &J);
     for (int lv = servo_lo_[s]; lv <= servo_hi_[s]; ++lv)
       for (int j = 0; j < m_; ++j)
-        for (int c = 0; c < 3 * n_; ++c) val[k++] = J[lv](req_.output_index[j], c);
+        for (int c = 0; c < 3 * n_; ++c) val[k++] = J[lv](servo_index_[j], c);
   }
   if (!s_.sensor_bounds.empty())
     for (int p = 0; p < P_; ++p) {
@@ -743,53 +756,97 @@ void HermiteSimpson::point_hessian(const Vec& x, int p, double sigma, const Vec&
     if (!sensor_pattern_) sensor_pattern_ = probe_pattern(M, 3 * n_, w, ny, form);
     polarise(w, form(z, wy.data()), H, *sensor_pattern_);
   }
-  // The servo rows at the acceleration level: λ on ∇² of y^(L) = L! C_{0,L}, L = lo..hi, where
-  // Y(s, τ) = y(q + s d_q + (v + s d_v) τ + (a + s d_a) τ²/2) = Σ C_{b,L} s^b τ^L. On the line
+  // The servo rows at the acceleration level, λ_L on y^(L) = d^L/dt^L y(q + v τ + a τ²/2) for
+  // L = lo..hi. With y a function of q alone their second derivatives all come from q-Hessians
+  // F_L = ∇²_q y^(L) (v, a fixed): y^(1) = y' v, y^(2) = y' a + y''[v, v], so
+  //   L = 0: qq F_0;  L = 1: qq F_1, qv F_0;  L = 2: qq F_2, qv 2 F_1, vv 2 F_0, qa F_0
+  // (the rest zero: aa, av; y^(L) is affine in a and at most quadratic in v). F_L[d, d] is from
+  // Y(s, τ) = y(q + s d + v τ + a τ²/2) = Σ C_{b,L} s^b τ^L: F_L[d, d] = 2 L! C_{2,L}. On the line
   // (s, τ) = (α ε, ε) the ε^(L+2) coefficient is Σ_b α^b C_{b,L+2−b}, a polynomial of degree
-  // <= 4 in α; at α = 0, ±1, ±2 its α² coefficient is C_{2,L}, and ∇²[d, d] y^(L) = 2 L! C_{2,L}.
+  // <= 4 in α; at α = 0, ±1, ±2 its α² coefficient is C_{2,L}. So nq(nq+1)/2 directions in q
+  // alone, four jets each (α = 0 does not see d: once per point).
   if (si >= 0 && acceleration_level_) {
-    std::vector<Taylor4> q(n_), v(n_), a(n_), y(ny);
+    const Model& Ms = *servo_model_;
+    const int lo = servo_lo_[si], hi = servo_hi_[si];
+    const double* lam =
+        lambda.data() + servo_row_[si];  // λ of derivative L, output j: lam[(L − lo) m + j]
+    std::vector<Taylor4> q(n_), v(n_), a(n_), y(Ms.ny());
     for (int i = 0; i < n_; ++i) v[i] = Taylor4{}, a[i] = Taylor4{};
-    // λ of output j's derivative L at lam[(L − lo) m + j].
-    auto form_for = [&](int lo, int hi) {
-      return [&, lo, hi](const double* zz, const double* lam) {
-        // α = 0 does not see d: its coefficients once per point.
-        return [&, zz, lam, lo, hi, P0 = std::array<double, 3>{},
-                have0 = false](const Vec& d) mutable {
-          double P[5][3];  // ε^(L+2) coefficients at α = 0, 1, −1, 2, −2
-          const double alphas[5] = {0, 1, -1, 2, -2};
-          for (int k = have0 ? 1 : 0; k < 5; ++k) {
-            const double al = alphas[k];
-            for (int i = 0; i < n_; ++i) {
-              q[i] = Taylor4{};
-              q[i].c[0] = zz[i];
-              q[i].c[1] = al * d[i] + zz[n_ + i];
-              q[i].c[2] = al * d[n_ + i] + 0.5 * zz[2 * n_ + i];
-              q[i].c[3] = 0.5 * al * d[2 * n_ + i];
-            }
-            M.outputs(q.data(), v.data(), a.data(), y.data());
-            for (int L = 0; L < 3; ++L) P[k][L] = 0;
-            for (int L = lo; L <= hi; ++L)
-              for (int j = 0; j < m_; ++j)
-                P[k][L] += lam[(L - lo) * m_ + j] * y[req_.output_index[j]].c[L + 2];
-            if (k == 0) std::copy(P[0], P[0] + 3, P0.begin()), have0 = true;
-          }
-          std::copy(P0.begin(), P0.end(), P[0]);
-          double f = 0;
-          for (int L = lo; L <= hi; ++L) {
-            const double C0 = P[0][L], E1 = 0.5 * (P[1][L] + P[2][L]),
-                         E2 = 0.5 * (P[3][L] + P[4][L]);
-            const double C2 = (16 * (E1 - C0) - (E2 - C0)) / 12;
-            f += 2 * (L == 2 ? 2 : 1) * C2;
-          }
-          return f;
-        };
-      };
+    // The λ-weighted ε^(L+2) coefficients at α, for the weights of rows L (y^(L)'s Hessian
+    // parts) against each F_K: out[K][L] = Σ_j lam_L,j C_{...}(F_K's coefficient of output j).
+    // Only Σ_j λ_L,j F_K,j is needed, for the pairs (K, L) listed above.
+    auto coefficients = [&](const Vec& d, double al, double out[3][3]) {
+      for (int i = 0; i < n_; ++i) {
+        q[i] = Taylor4{};
+        q[i].c[0] = z[i];
+        q[i].c[1] = al * d[i] + z[n_ + i];
+        q[i].c[2] = 0.5 * z[2 * n_ + i];
+      }
+      Ms.outputs(q.data(), v.data(), a.data(), y.data());
+      for (int K = 0; K < 3; ++K)
+        for (int L = lo; L <= hi; ++L) {
+          double c = 0;
+          for (int j = 0; j < m_; ++j) c += lam[(L - lo) * m_ + j] * y[servo_index_[j]].c[K + 2];
+          out[K][L] = c;
+        }
     };
-    // The pattern over every order a servo point constrains (0..2): a superset of each point's.
-    if (!servo_pattern_) servo_pattern_ = probe_pattern(M, 3 * n_, w, 3 * m_, form_for(0, 2));
-    polarise(w, form_for(servo_lo_[si], servo_hi_[si])(z, lambda.data() + servo_row_[si]), H,
-             *servo_pattern_);
+    double P0[3][3] = {};
+    {
+      const Vec none = Vec::Zero(n_);
+      coefficients(none, 0, P0);
+    }
+    // G[K][L](d) = Σ_j λ_L,j F_K,j[d, d]
+    auto forms = [&](const Vec& d, double G[3][3]) {
+      double P[4][3][3];
+      const double alphas[4] = {1, -1, 2, -2};
+      for (int k = 0; k < 4; ++k) coefficients(d, alphas[k], P[k]);
+      for (int K = 0; K < 3; ++K)
+        for (int L = lo; L <= hi; ++L) {
+          const double C0 = P0[K][L], E1 = 0.5 * (P[0][K][L] + P[1][K][L]),
+                       E2 = 0.5 * (P[2][K][L] + P[3][K][L]);
+          G[K][L] = 2 * (K == 2 ? 2 : 1) * (16 * (E1 - C0) - (E2 - C0)) / 12;
+        }
+    };
+    // Which F_K enters which block with which factor, for row L.
+    auto add = [&](int i, int j, const double G[3][3]) {  // entry (i, j) of the q-forms, i >= j
+      double qq = 0, qv = 0, vv = 0, qa = 0;
+      for (int L = lo; L <= hi; ++L) {
+        qq += G[L][L];
+        if (L == 1) qv += G[0][1];
+        if (L == 2) qv += 2 * G[1][2], vv += 2 * G[0][2], qa += G[0][2];
+      }
+      auto put = [&](int r, int c, double h) {
+        H(r, c) += h;
+        if (r != c) H(c, r) += h;
+      };
+      put(i, j, qq);
+      put(n_ + i, n_ + j, vv);
+      // qv, qa: F symmetric in (i, j), so both (q_i, v_j) and (q_j, v_i)
+      put(i, n_ + j, qv);
+      put(i, 2 * n_ + j, qa);
+      if (i != j) put(j, n_ + i, qv), put(j, 2 * n_ + i, qa);
+    };
+    std::vector<std::array<double, 9>> diag(static_cast<size_t>(n_));
+    Vec d = Vec::Zero(n_);
+    double G[3][3], Gi[3][3];
+    for (int i = 0; i < n_; ++i) {
+      d[i] = 1;
+      forms(d, G);
+      d[i] = 0;
+      for (int K = 0; K < 3; ++K)
+        for (int L = 0; L < 3; ++L) diag[i][3 * K + L] = L >= lo && L <= hi ? G[K][L] : 0;
+      add(i, i, G);
+    }
+    for (int i = 0; i < n_; ++i)
+      for (int j = 0; j < i; ++j) {
+        d[i] = d[j] = 1;
+        forms(d, G);
+        d[i] = d[j] = 0;
+        for (int K = 0; K < 3; ++K)
+          for (int L = lo; L <= hi; ++L)
+            Gi[K][L] = 0.5 * (G[K][L] - diag[i][3 * K + L] - diag[j][3 * K + L]);
+        add(i, j, Gi);
+      }
   }
 }
 

@@ -44,6 +44,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -203,12 +204,17 @@ class HermiteSimpson final : public SparseNlp {
   std::vector<int> servo_point_;          ///< the points with a servo constraint, in row order
   std::vector<int> servo_lo_, servo_hi_;  ///< the derivative orders constrained there
   std::vector<int> servo_row_;            ///< the first row of each servo point's rows
+  /// The model the servo rows evaluate: a copy with the outputs as its only sensors where the
+  /// model can make one (a multibody's other sensors close its loops again at higher levels),
+  /// else the request's model; servo_index_[j] is output j among its sensors.
+  std::shared_ptr<const Model> servo_model_;
+  std::vector<int> servo_index_;
   /// The exact Hessian of the Lagrangian's part at point p (block() × block(), symmetric), the
   /// objective's without the rate term; nonlinear models.
   void point_hessian(const Vec& x, int p, double sigma, const Vec& lambda, Mat& H) const;
   /// Its structural sparsity per part (equations of motion, position-level sensors, servo rows
   /// at the acceleration level), probed at the first call (calls are not concurrent).
-  mutable std::optional<HessianPattern> residual_pattern_, sensor_pattern_, servo_pattern_;
+  mutable std::optional<HessianPattern> residual_pattern_, sensor_pattern_;
   /// The objective's tracking terms w (1/T_h) ∫ |y_sel − y_d(t')|² dt: the soft servo (the
   /// window's points, t' = t) and the residual vibration (after the window, t' = T).
   struct Tracked {
