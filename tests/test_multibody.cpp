@@ -44,6 +44,17 @@ std::array<double, 4> loop_violation(const PlanarMultibody& m, const Vec& z, con
 
 double wrap(double x) { return std::remainder(x, 2 * M_PI); }
 
+/// det D of the end-effector output (ee_x, ee_y) at coordinates z, D = ∂ÿ/∂u = C_y M⁻¹ B: it
+/// depends on z alone.
+double decoupling_determinant(const Model& m, const Vec& z) {
+  const int ix = m.sensor_index("ee_x");
+  const Vec zero = Vec::Zero(m.nq()), u = Vec::Zero(m.nu());
+  Mat Ja, Ju, Yq;
+  m.residual_jacobians(0.0, z, zero, zero, u, nullptr, nullptr, &Ja, &Ju);
+  m.output_jacobians(z, zero, zero, &Yq, nullptr, nullptr);
+  return (Yq.middleRows(ix, 2) * Ja.inverse() * (-Ju)).determinant();
+}
+
 }  // namespace
 
 TEST(Multibody, FourBarRockerAngleIsTheCircleIntersection) {
@@ -342,6 +353,37 @@ TEST(Multibody, LambdaRobotBvpTracksTheEndEffectorWithTheLoopClosed) {
   }
 }
 
+TEST(Multibody, LambdaRobotOptimalInvertsSeed000FullPathsWithTheLoopClosed) {
+  // The whole line (1.24 m/s) and figure-eight (1.02 m/s), beyond bvp's reach: along either the
+  // end-effector's decoupling matrix changes sign with the deflection (its relative degree does
+  // not hold: LambdaEndEffectorDecouplingChangesSignWithTheDeflection). optimal needs no relative
+  // degree: the end-effector stays on the path, the replay follows it, the loop stays closed, and
+  // the drives move before the end-effector does.
+  for (const char* file :
+       {"requests/lambda_line_optimal.yaml", "requests/lambda_eight_optimal.yaml"}) {
+    SCOPED_TRACE(file);
+    const Request req = load_request_file(test::example(file));
+    const InversionResult r = invert(req);
+    ASSERT_TRUE(r.summary.usable()) << r.summary.message;
+    EXPECT_LT(r.summary.path_error_max, 1e-6);
+    EXPECT_LT(r.summary.replay_error_max, 1e-5);
+    EXPECT_LT(r.summary.extra.at("loop_closure_max"), 1e-10);
+    EXPECT_LT(r.summary.extra.at("loop_velocity_max"), 1e-10);
+    const Trajectory& tr = r.trajectory;
+    double lo = INFINITY, hi = -INFINITY;
+    for (Eigen::Index k = 0; k < tr.samples(); k += 5) {
+      const double d = decoupling_determinant(*req.model, tr.q.row(k).transpose());
+      lo = std::min(lo, d), hi = std::max(hi, d);
+    }
+    EXPECT_LT(lo, 0.0);
+    EXPECT_GT(hi, 0.0);
+    double before = 0;
+    for (Eigen::Index k = 0; k < tr.samples() && tr.t(k) < -0.01; ++k)
+      before = std::max(before, tr.u.row(k).cwiseAbs().maxCoeff());
+    EXPECT_GT(before, 0.1);
+  }
+}
+
 TEST(Multibody, Seed000StoryModel1InputsIntoModel2VersusModel2Inputs) {
   // `flexinv compare --plant lambda_model2.yaml`: bvp's feedforward from model-1 played into
   // model-2 (the "real robot") versus bvp's from model-2 itself: the maximum tracking error and
@@ -370,15 +412,10 @@ TEST(Multibody, LambdaEndEffectorDecouplingChangesSignWithTheDeflection) {
   // invertible): D = ∂ÿ_ee/∂u = C_y M⁻¹ B is nearly singular at rest and its determinant changes
   // sign with about 1 cm of the first mode's deflection (the full line deflects it ~4 cm).
   auto m = test::example_model("lambda_model1");
-  const int ix = m->sensor_index("ee_x");
   auto det_D = [&](double eta1) {
     Vec z = m->initial_q();
     z[2] += eta1;  // long_eta1
-    const Vec zero = Vec::Zero(m->nq()), u = Vec::Zero(m->nu());
-    Mat Ja, Ju, Yq;
-    m->residual_jacobians(0.0, z, zero, zero, u, nullptr, nullptr, &Ja, &Ju);
-    m->output_jacobians(z, zero, zero, &Yq, nullptr, nullptr);
-    return (Yq.middleRows(ix, 2) * Ja.inverse() * (-Ju)).determinant();
+    return decoupling_determinant(*m, z);
   };
   ASSERT_EQ(m->coordinates()[2], "long_eta1");
   EXPECT_LT(det_D(0.0), 0.0);

@@ -695,6 +695,39 @@ TEST(Optimal, TheLambdaRobotsExactHessianIsItsGradientsCentralDifference) {
   EXPECT_EQ(checked, 3 * nlp.block());
 }
 
+TEST(Optimal, OnTheLambdaRobotsWindowItNeedsNoMoreElasticEnergyThanStableInversion) {
+  // A third of seed 000's line (bvp inverts it): bvp's inverse holds the end-effector on the
+  // window and is at rest at both ends up to its truncation, so it is nearly feasible for
+  // optimal, whose least energy (on its 200 Hz collocation, the output at 1 kHz) is no higher
+  // and of the same order; both replays track the line.
+  const Request breq = load_request_file(test::example("requests/lambda_line_bvp.yaml"));
+  std::stringstream file;
+  file << std::ifstream(test::example("requests/lambda_line_bvp.yaml")).rdbuf();
+  std::string text = file.str();
+  text.replace(text.find("method: bvp"), 11, "method: optimal");
+  text.replace(text.find("bvp: {tol: 0.01}"), 16,
+               "optimal: {exact_hessian: true, collocation_rate: 200}");
+  const InversionResult bvp = invert(breq);
+  const InversionResult opt = solved(text);
+  ASSERT_TRUE(bvp.summary.usable()) << bvp.summary.message;
+  EXPECT_LE(bvp.summary.replay_error_max, 1e-5);
+  EXPECT_LE(opt.summary.replay_error_max, 1e-5);
+  EXPECT_LE(opt.summary.path_error_max, 1e-6);
+  EXPECT_LE(opt.summary.extra.at("loop_closure_max"), 1e-10);
+  const Mat K = HermiteSimpson(breq, {}).elastic_stiffness();
+  auto J = [&](const InversionResult& r) {  // trapezoid on the 1 kHz samples (an even count)
+    const Trajectory& tr = r.trajectory;
+    double e = 0;
+    for (Eigen::Index k = 0; k + 1 < tr.samples(); ++k) {
+      const Vec a = tr.q.row(k).transpose(), b = tr.q.row(k + 1).transpose();
+      e += 0.25 * (a.dot(K * a) + b.dot(K * b)) * (tr.t[k + 1] - tr.t[k]);
+    }
+    return e / (tr.t[tr.samples() - 1] - tr.t[0]) + rate_cost(tr, opt, *breq.model);
+  };
+  EXPECT_LE(J(opt), J(bvp) * (1 + 1e-3)) << "bvp " << J(bvp) << " optimal " << J(opt);
+  EXPECT_GT(J(opt), 0.5 * J(bvp));
+}
+
 TEST(OptimalSpline, TheCubicBSplineIsAPartitionOfUnityWithItsDerivative) {
   const CubicBSpline sp(-0.5, 1.5, 12);
   Vec c(12);

@@ -11,7 +11,7 @@ post_actuation: 0.5
 sample_rate: 500
 # The least elastic energy with the hand on the path over [0, 2.5 s] (seed 002's objective), from
 # rest to rest, with exact Hessians: 2 Ipopt iterations from bvp's inverse (the hand is minimum
-# phase: dae's), about 3.5 s on this machine (the 2 s target of issue #20 is not met), elastic energy
+# phase: dae's), about 2.8 s on this machine (the 2 s target of issue #20 is not met), elastic energy
 # 0.56642. That point is stationary to tol 1e-5 but not the least energy: the problem is nonconvex
 # there (Ipopt regularises the Hessian by about 1e-3 at every step) and slopes gently; with
 # tol: 1e-7 Ipopt crawls, then leaves with one long step and ends at 0.56102 (1 % less) after 28

@@ -35,9 +35,10 @@
 // every point. The Hessian of the Lagrangian is exact: for models whose equations and sensors are
 // linear (a QP) only the objective's; for the others with exact_hessian the constraints' too, per
 // point from second directional derivatives of the model's Taylor jets (polarisation: H_ij =
-// ½ (D²[e_i + e_j] − D²[e_i] − D²[e_j]); for the servo rows y^(L)(q, v, a), L <= 2, the jet runs
-// along the line (s, τ) = (α ε, ε) of the plane of the direction s and the time τ, and five α
-// separate the coefficient of s²τ^L); without it Ipopt approximates it (limited-memory).
+// ½ (D²[e_i + e_j] − D²[e_i] − D²[e_j]); for the servo rows y^(L)(q, v, a), L <= 2, of a
+// position-level output every block from the q-Hessians of y, ẏ, ÿ — the jet runs along the line
+// (s, τ) = (α ε, ε) of the plane of a q-direction s and the time τ, and five α separate the
+// coefficient of s²τ^L); without it Ipopt approximates it (limited-memory).
 #pragma once
 
 #include <algorithm>
