@@ -749,6 +749,31 @@ double accel_time_or_default(const Field& f, double length, double max_speed) {
                              : SpeedProfile::default_accel_time(length, max_speed);
 }
 
+/// The peak speed and ramp time of a profiled curve whose profile runs over `length` (metres, or
+/// the figure-eight's parameter), a profile rate of 1 being `speed_per_rate` m/s: from
+/// `max_speed` [m/s], or from `duration` [s], the cruise speed that makes the path last exactly
+/// that long (T = T_a + length / rate; default T_a = min(0.5 s, T/4), as max_speed's default).
+struct ProfileSpeed {
+  double max_speed, accel_time;
+};
+ProfileSpeed read_profile_speed(const Field& f, double length, double speed_per_rate) {
+  if (f.has("max_speed") && f.has("duration"))
+    f["duration"].fail("give either max_speed: or duration:, not both");
+  if (f.has("duration")) {
+    Field df = f["duration"];
+    const double T = df.positive("s");
+    const double Ta = f.has("accel_time") ? f["accel_time"].positive("s") : std::min(0.5, T / 4);
+    if (T < 2 * Ta)
+      df.fail("is shorter than the ramps up and down (2 accel_time = " + fmt(2 * Ta) +
+              " s): lengthen it or shorten accel_time");
+    return {length / (T - Ta) * speed_per_rate, Ta};
+  }
+  if (!f.has("max_speed"))
+    throw InputError(f.where() + ": missing max_speed: [m/s] (or duration: [s], the path's)");
+  const double vmax = f["max_speed"].positive("m/s");
+  return {vmax, accel_time_or_default(f, length, vmax / speed_per_rate)};
+}
+
 void require_planar(const Field& f, int dim) {
   if (dim != 2) {
     f.required("type").fail(
@@ -811,7 +836,7 @@ std::unique_ptr<Path> parse_waypoints(const Field& f, int dim) {
 
 std::unique_ptr<Path> parse_line(const Field& f, int dim) {
   require_planar(f, dim);
-  f.only_keys({"type", "start", "end", "max_speed", "accel_time"});
+  f.only_keys({"type", "start", "end", "max_speed", "duration", "accel_time"});
   Eigen::Vector2d start = read_point(f.required("start"), 2, "m");
   Field ef = f.required("end");
   Eigen::Vector2d end = read_point(ef, 2, "m");
@@ -819,15 +844,14 @@ std::unique_ptr<Path> parse_line(const Field& f, int dim) {
     throw InputError(ef.where() + " = " + fmt_list({end.x(), end.y()}) +
                      ": coincides with start; a line needs two distinct points");
   }
-  double vmax = f.required("max_speed").positive("m/s");
-  double Ta = accel_time_or_default(f, (end - start).norm(), vmax);
-  return std::make_unique<Line>(start, end, vmax, Ta);
+  const ProfileSpeed sp = read_profile_speed(f, (end - start).norm(), 1.0);
+  return std::make_unique<Line>(start, end, sp.max_speed, sp.accel_time);
 }
 
 std::unique_ptr<Path> parse_circle(const Field& f, int dim) {
   require_planar(f, dim);
-  f.only_keys(
-      {"type", "center", "radius", "start_angle", "turns", "angle", "max_speed", "accel_time"});
+  f.only_keys({"type", "center", "radius", "start_angle", "turns", "angle", "max_speed", "duration",
+               "accel_time"});
   Eigen::Vector2d center = read_point(f.required("center"), 2, "m");
   double r = f.required("radius").positive("m");
   double a0 = f.number_or("start_angle", 0.0, "rad");
@@ -839,22 +863,20 @@ std::unique_ptr<Path> parse_circle(const Field& f, int dim) {
     sweep = af.number("rad");
     if (sweep == 0) af.fail("must not be 0 (total swept angle; negative means clockwise) [rad]");
   }
-  double vmax = f.required("max_speed").positive("m/s");
-  double Ta = accel_time_or_default(f, r * std::abs(sweep), vmax);
-  return std::make_unique<Circle>(center, r, a0, sweep, vmax, Ta);
+  const ProfileSpeed sp = read_profile_speed(f, r * std::abs(sweep), 1.0);
+  return std::make_unique<Circle>(center, r, a0, sweep, sp.max_speed, sp.accel_time);
 }
 
 std::unique_ptr<Path> parse_figure_eight(const Field& f, int dim) {
   require_planar(f, dim);
-  f.only_keys({"type", "center", "a", "loops", "max_speed", "accel_time"});
+  f.only_keys({"type", "center", "a", "loops", "max_speed", "duration", "accel_time"});
   Eigen::Vector2d center = read_point(f.required("center"), 2, "m");
   double a = f.required("a").positive("m");
   double loops = f.positive_or("loops", 1.0);
-  double vmax = f.required("max_speed").positive("m/s");
-  // accel_time defaults from the parameter profile (length 2π·loops, rate v_max/(√2 a)).
-  double Ta =
-      accel_time_or_default(f, 2 * std::numbers::pi * loops, vmax / (std::numbers::sqrt2 * a));
-  return std::make_unique<FigureEight>(center, a, loops, vmax, Ta);
+  // The profile runs in the parameter (length 2π·loops, rate v_max/(√2 a)).
+  const ProfileSpeed sp =
+      read_profile_speed(f, 2 * std::numbers::pi * loops, std::numbers::sqrt2 * a);
+  return std::make_unique<FigureEight>(center, a, loops, sp.max_speed, sp.accel_time);
 }
 
 std::unique_ptr<Path> parse_samples(const Field& f, int dim) {

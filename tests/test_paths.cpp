@@ -15,6 +15,7 @@
 
 #include "problems/jet.hpp"
 #include "problems/path.hpp"
+#include "problems/text.hpp"
 
 namespace flexinv {
 namespace {
@@ -335,6 +336,63 @@ TEST(FigureEight, FollowsLemniscateWithinSpeedLimit) {
   EXPECT_NEAR((at(*p, 0).col(0) - Eigen::Vector2d(0.5, 0)).norm(), 0, 1e-15);
   EXPECT_NEAR((at(*p, p->duration()).col(0) - Eigen::Vector2d(0.5, 0)).norm(), 0, 1e-15);
   expect_fd_consistent(*p, {0.07, 0.3, 1.7, 3.1, p->duration() - 0.2});
+}
+
+TEST(PlanarPaths, ADurationGivesThePathThatLongAndTheSameProfileAsItsMaxSpeed) {
+  // duration instead of max_speed: the cruise speed that makes the path last exactly that long
+  // (a collocation grid's nodes can then carry the path's ends). The same path as the
+  // max_speed that gives that duration, to rounding.
+  const double L = std::hypot(0.3, 0.1), Ta = 0.15, T = 0.405;
+  auto by_t = parse(
+      "path: {type: line, start: [0.5, 0.866], end: [0.8, 0.766], duration: 0.405, accel_time: "
+      "0.15}",
+      2);
+  auto by_v = parse("path: {type: line, start: [0.5, 0.866], end: [0.8, 0.766], max_speed: " +
+                        num_text(L / (T - Ta), 17) + ", accel_time: 0.15}",
+                    2);
+  EXPECT_NEAR(by_t->duration(), T, 1e-15);
+  EXPECT_NEAR(max_speed_on_grid(*by_t), L / (T - Ta), 1e-9);
+  for (double t : {0.05, 0.2, 0.3, 0.4})
+    EXPECT_LT((at(*by_t, t, 2) - at(*by_v, t, 2)).cwiseAbs().maxCoeff(), 1e-12) << t;
+  // default accel_time min(0.5 s, T/4), as max_speed's L/(3 v): the same path
+  auto d4 = parse("path: {type: line, start: [0, 0], end: [0.4, 0], duration: 1.2}", 2);
+  auto v4 =
+      parse("path: {type: line, start: [0, 0], end: [0.4, 0], max_speed: 0.4444444444444444}", 2);
+  EXPECT_NEAR(d4->duration(), 1.2, 1e-15);
+  EXPECT_NEAR(v4->duration(), 1.2, 1e-12);
+  EXPECT_LT((at(*d4, 0.5, 2) - at(*v4, 0.5, 2)).cwiseAbs().maxCoeff(), 1e-12);
+  // a circle and a figure-eight (whose profile runs in its parameter)
+  auto c = parse("path: {type: circle, center: [0, 0], radius: 0.2, duration: 2.0}", 2);
+  EXPECT_NEAR(c->duration(), 2.0, 1e-15);
+  EXPECT_NEAR((at(*c, 2.0, 0).col(0) - Eigen::Vector2d(0.2, 0)).norm(), 0, 1e-14);
+  auto e = parse(
+      "path: {type: figure_eight, center: [0.5, 0.866], a: 0.12, duration: 1.245, accel_time: "
+      "0.2}",
+      2);
+  EXPECT_NEAR(e->duration(), 1.245, 1e-15);
+  const double v8 = 2 * kPi / (1.245 - 0.2) * std::numbers::sqrt2 * 0.12;  // 1.0204 m/s
+  EXPECT_LE(max_speed_on_grid(*e), v8 * (1 + 1e-9));
+  EXPECT_GE(max_speed_on_grid(*e), 0.99 * v8);
+  // what it cannot be
+  expect_contains(error_of([] {
+                    parse(
+                        "path: {type: line, start: [0, 0], end: [1, 0], max_speed: 1, "
+                        "duration: 2}",
+                        2);
+                  }),
+                  {"req.yaml", "path.duration", "max_speed", "not both"});
+  expect_contains(error_of([] { parse("path: {type: line, start: [0, 0], end: [1, 0]}", 2); }),
+                  {"req.yaml", "path", "missing max_speed", "or duration"});
+  expect_contains(error_of([] {
+                    parse(
+                        "path: {type: figure_eight, center: [0, 0], a: 0.1, duration: 0.3, "
+                        "accel_time: 0.2}",
+                        2);
+                  }),
+                  {"path.duration = 0.3", "2 accel_time = 0.4 s"});
+  expect_contains(
+      error_of([] { parse("path: {type: circle, center: [0, 0], radius: 1, duration: -1}", 2); }),
+      {"path.duration = -1"});
 }
 
 TEST(PlanarPaths, RejectNonPlanarRequests) {

@@ -8,7 +8,7 @@
 model: ../models/lambda_model1.yaml
 method: bvp
 output: [ee_x, ee_y]
-path: {type: line, start: [0.5, 0.8660], end: [0.59, 0.8360], max_speed: 0.3720326659021622, accel_time: 0.15}
+path: {type: line, start: [0.5, 0.8660], end: [0.59, 0.8360], duration: 0.405, accel_time: 0.15}
 pre_actuation: 0.3
 post_actuation: 0.3
 sample_rate: 1000

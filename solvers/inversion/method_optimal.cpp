@@ -117,7 +117,9 @@ Request collocation_request(const Request& req, double rate) {
                      "the path window and the horizon's ends must be on its nodes: "
                      "pre_actuation, the path's duration and post_actuation must be "
                      "multiples of 1/collocation_rate (" +
-                     num_text(1 / rate) + " s)");
+                     num_text(1 / rate) +
+                     " s; a line, circle or figure_eight can be given its duration: instead of "
+                     "max_speed:)");
   Request c = req;
   c.sample_rate = rate;
   return c;
