@@ -17,5 +17,7 @@ sample_rate: 500
 # tol: 1e-7 Ipopt crawls, then leaves with one long step and ends at 0.56102 (1 % less) after 28
 # iterations, 31 s, with other inputs: up to 2 N m apart on the path window and 15 N m outside
 # it (another pre- and post-actuation). tol 1e-5 stays the shipped one: the cheap stationary
-# point, stated as such. The replay tracks the hand to 2e-8 m.
+# point, stated as such. The replay tracks the hand to 2e-8 m. Collocated at 100 Hz
+# (collocation_rate: 100, the output still at 500 Hz) Ipopt reaches the least energy, 0.56102, in
+# 4 iterations and 0.6 s, the replay within 1.3e-5 m (bench/sawyer_bench.sh).
 optimal: {exact_hessian: true, tol: 1e-5}
