@@ -220,6 +220,7 @@ void StableInversionBvp::add_forcing(double t, double* out, bool overwrite) cons
 }
 
 void StableInversionBvp::prepare_warm_starts(const BvpSolution& guess) {
+  solved_.clear();
   // The algebraic states along the guess, one per millisecond, solved in time order from the
   // start rest: every evaluation of f starts its Newton there (not from wherever the previous
   // evaluation, perhaps a rejected trial step, ended: that could be another branch).
@@ -244,23 +245,31 @@ void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Ma
   const std::vector<int>& Nd = inv->differential();
   const long nb = static_cast<long>(warm_x_.size());
   const long b = std::clamp(static_cast<long>(std::lround((t - t0) * 1000)), 0L, nb - 1);
-  Vec x = warm_x_[b], u = warm_u_[b];
-  for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
-  try {
-    inv->solve_algebraic(t, x, u, work_);
-  } catch (const InfeasibleError&) {
-    // Internal states the constraints cannot meet (a trial step of Newton's line search went too
-    // far): not finite, so the solver halves the step; the quasi-Newton matrix starts afresh.
-    work_.have = false;
-    for (int j = 0; j < d; ++j) out[j] = std::nan("");
-    if (J) J->setConstant(d, d, std::nan(""));
-    return;
+  const Eigen::Map<const Vec> yv(y, d);
+  auto hit = solved_.find(t);
+  if (hit == solved_.end() || hit->second.y != yv) {
+    Vec x = warm_x_[b], u = warm_u_[b];
+    for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
+    try {
+      inv->solve_algebraic(t, x, u, work_);
+    } catch (const InfeasibleError&) {
+      // Internal states the constraints cannot meet (a trial step of Newton's line search went
+      // too far): not finite, so the solver halves the step; the quasi-Newton matrix starts
+      // afresh.
+      work_.have = false;
+      for (int j = 0; j < d; ++j) out[j] = std::nan("");
+      if (J) J->setConstant(d, d, std::nan(""));
+      return;
+    }
+    if (solved_.size() > 100000) solved_.clear();  // meshes refined many times: start afresh
+    Vec a = M.accelerations(t, x.head(n), x.tail(n), u);
+    hit = solved_.insert_or_assign(t, Solved{yv, std::move(x), std::move(u), std::move(a)}).first;
   }
-  const Vec a = M.accelerations(t, x.head(n), x.tail(n), u);
-  for (int j = 0; j < d; ++j) out[j] = Nd[j] < n ? x[n + Nd[j]] : a[Nd[j] - n];
+  const Solved& s = hit->second;
+  for (int j = 0; j < d; ++j) out[j] = Nd[j] < n ? s.x[n + Nd[j]] : s.a[Nd[j] - n];
   if (J) {
     Vec z(inv->nz());
-    z << x, a, u;
+    z << s.x, s.a, s.u;
     *J = inv->internal_jacobian(t, z);
   }
 }

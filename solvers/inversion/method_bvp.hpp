@@ -31,6 +31,7 @@
 #pragma once
 
 #include <memory>
+#include <unordered_map>
 
 #include "problems/request.hpp"
 #include "solvers/inversion/method.hpp"
@@ -93,6 +94,12 @@ struct StableInversionBvp {
   ServoInverse::Work work_;
   // Warm starts of the algebraic solve, per millisecond of the interval.
   std::vector<Vec> warm_x_, warm_u_;
+  // The last algebraic solve at each time, by t: the collocation evaluates the Jacobian at the
+  // points (nodes, midpoints) and states where it has just evaluated the right-hand side.
+  struct Solved {
+    Vec y, x, u, a;
+  };
+  std::unordered_map<double, Solved> solved_;
 };
 
 /// Sets up the stable inversion of a request (InfeasibleError for what it cannot invert).
