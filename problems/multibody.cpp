@@ -599,8 +599,8 @@ void PlanarMultibody::close_loops(S* q) const {
   } else if constexpr (IsDual<S>::value) {
     // The value part closed on its own (a cheaper scalar), then the derivative part, which is
     // linear: C(q) q' = 0, i.e. q'_d = −G q'_i with G = C_d⁻¹ C_i at the closed value (in its
-    // scalar). The directional passes of a Jacobian share the value part: the last one's closure
-    // and G are kept per thread (by the model and the value's bits; a hit is what the
+    // scalar). The directional passes of a Jacobian share the value part: the last closures and
+    // their G are kept per thread (by the model and the value's bits; a hit is what the
     // computation gives, so results never depend on it).
     using T = decltype(S{}.v);
     const int ni = static_cast<int>(indep_.size());
@@ -610,41 +610,58 @@ void PlanarMultibody::close_loops(S* q) const {
       std::array<T, kMaxLoopRows * kMaxCoordinates> G;  // m × ni, row-major
       bool finite = false;
     };
-    thread_local ValueMemo memo;
-    bool hit = memo.model == id_;
-    for (int k = 0; k < ni && hit; ++k)
-      hit = std::memcmp(&memo.key[k], &q[indep_[k]].v, sizeof(T)) == 0;
-    if (!hit) {
-      memo.model = 0;
+    // Two entries: a model with deflection-scaled sensors closes its loops at two values per pass.
+    thread_local std::array<ValueMemo, 2> memos;
+    thread_local unsigned next = 0;
+    ValueMemo* memo = nullptr;
+    for (ValueMemo& e : memos) {
+      bool hit = e.model == id_;
+      for (int k = 0; k < ni && hit; ++k)
+        hit = std::memcmp(&e.key[k], &q[indep_[k]].v, sizeof(T)) == 0;
+      if (hit) memo = &e;
+    }
+    if (!memo) {
+      memo = &memos[next++ & 1u];
+      memo->model = 0;
       std::array<T, kMaxCoordinates> qv;
       for (int i = 0; i < nf_; ++i) qv[i] = q[i].v;
       close_loops<T>(qv.data());
-      memo.closed = qv;
-      memo.finite = std::isfinite(value_of(qv[dep_[0]]));
-      if (memo.finite) {
+      memo->closed = qv;
+      memo->finite = std::isfinite(value_of(qv[dep_[0]]));
+      if (memo->finite) {
         std::array<Frame<T>, kMaxBodies> B;
         forward<T>(qv.data(), nullptr, nullptr, 0, B.data());
         std::array<T, kMaxLoopRows * kMaxCoordinates> C;
         jacobian_rows<T>(qv.data(), B.data(), C.data());
-        std::array<T, kMaxLoopRows * kMaxLoopRows> A;
+        // G = C_d⁻¹ C_i: C_d factorised once (its inverse, column by column of the identity).
+        std::array<T, kMaxLoopRows * kMaxLoopRows> Cd, W;
         std::array<T, kMaxLoopRows> col;
-        for (int c = 0; c < ni; ++c) {
+        for (int c = 0; c < m_; ++c) {
           for (int i = 0; i < m_; ++i) {
-            col[i] = C[i * nf_ + indep_[c]];
-            for (int k = 0; k < m_; ++k) A[i * m_ + k] = C[i * nf_ + dep_[k]];
+            col[i] = i == c ? T(1.0) : T(0.0);
+            for (int k = 0; k < m_; ++k) Cd[i * m_ + k] = C[i * nf_ + dep_[k]];
           }
-          small_solve(m_, A.data(), col.data());
-          for (int k = 0; k < m_; ++k) memo.G[k * ni + c] = col[k];
+          small_solve(m_, Cd.data(), col.data());
+          for (int k = 0; k < m_; ++k) W[k * m_ + c] = col[k];
         }
+        for (int k = 0; k < m_; ++k)
+          for (int c = 0; c < ni; ++c) {
+            T g = 0.0;
+            for (int i = 0; i < m_; ++i) g += W[k * m_ + i] * C[i * nf_ + indep_[c]];
+            memo->G[k * ni + c] = g;
+          }
       }
-      for (int k = 0; k < ni; ++k) memo.key[k] = q[indep_[k]].v;
-      memo.model = id_;
+      for (int k = 0; k < ni; ++k) memo->key[k] = q[indep_[k]].v;
+      memo->model = id_;
     }
-    for (int d : dep_) q[d].v = memo.closed[d];
-    if (!memo.finite) return;
+    for (int d : dep_) q[d].v = memo->closed[d];
+    if (!memo->finite) {
+      for (int d : dep_) q[d].d = T(std::nan(""));
+      return;
+    }
     for (int k = 0; k < m_; ++k) {
       T r = 0.0;
-      for (int c = 0; c < ni; ++c) r -= memo.G[k * ni + c] * q[indep_[c]].d;
+      for (int c = 0; c < ni; ++c) r -= memo->G[k * ni + c] * q[indep_[c]].d;
       q[dep_[k]].d = r;
     }
   } else {

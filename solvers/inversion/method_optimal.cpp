@@ -117,9 +117,11 @@ Request collocation_request(const Request& req, double rate) {
                      "the path window and the horizon's ends must be on its nodes: "
                      "pre_actuation, the path's duration and post_actuation must be "
                      "multiples of 1/collocation_rate (" +
-                     num_text(1 / rate) +
-                     " s; a line, circle or figure_eight can be given its duration: instead of "
-                     "max_speed:)");
+                     num_text(1 / rate) + " s; the path's is " + num_text(req.path->duration()) +
+                     (on_nodes(req.path->duration())
+                          ? ")"
+                          : ": a line, circle or figure_eight can be given its duration: "
+                            "instead of max_speed:)"));
   Request c = req;
   c.sample_rate = rate;
   return c;
