@@ -633,7 +633,7 @@ void PlanarMultibody::close_loops(S* q) const {
         forward<T>(qv.data(), nullptr, nullptr, 0, B.data());
         std::array<T, kMaxLoopRows * kMaxCoordinates> C;
         jacobian_rows<T>(qv.data(), B.data(), C.data());
-        // G = C_d⁻¹ C_i: C_d factorised once (its inverse, column by column of the identity).
+        // G = C_d⁻¹ C_i, by C_d⁻¹ (m solves of the small system) times C_i.
         std::array<T, kMaxLoopRows * kMaxLoopRows> Cd, W;
         std::array<T, kMaxLoopRows> col;
         for (int c = 0; c < m_; ++c) {

@@ -744,11 +744,6 @@ class Samples : public PathBase {
 // ---------------------------------------------------------------------------------------------
 // Parsers.
 
-double accel_time_or_default(const Field& f, double length, double max_speed) {
-  return f.has("accel_time") ? f["accel_time"].positive("s")
-                             : SpeedProfile::default_accel_time(length, max_speed);
-}
-
 /// The peak speed and ramp time of a profiled curve whose profile runs over `length` (metres, or
 /// the figure-eight's parameter), a profile rate of 1 being `speed_per_rate` m/s: from
 /// `max_speed` [m/s], or from `duration` [s], the cruise speed that makes the path last exactly
@@ -771,7 +766,9 @@ ProfileSpeed read_profile_speed(const Field& f, double length, double speed_per_
   if (!f.has("max_speed"))
     throw InputError(f.where() + ": missing max_speed: [m/s] (or duration: [s], the path's)");
   const double vmax = f["max_speed"].positive("m/s");
-  return {vmax, accel_time_or_default(f, length, vmax / speed_per_rate)};
+  return {vmax, f.has("accel_time")
+                    ? f["accel_time"].positive("s")
+                    : SpeedProfile::default_accel_time(length, vmax / speed_per_rate)};
 }
 
 void require_planar(const Field& f, int dim) {

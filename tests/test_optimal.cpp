@@ -637,13 +637,14 @@ TEST(Optimal, IpoptsDerivativeCheckerPassesOnTheSpatialArm) {
 }
 
 // The lambda robot (#19): its loop closed in the residual and the sensors, the servo rows on the
-// copy of the model with the outputs as its only sensors, their Hessian from q-directions alone.
+// copy of the model with the outputs as its only sensors, their Jacobian and Hessian from
+// q-directions alone.
 // Ipopt's checker takes minutes on it (and its beams' residual gradients of ~1e5 need a larger
 // step than Ipopt's 1e-8 there), so the Hessian of the Lagrangian, σ ∇²f + Σ λ_k ∇²g_k, is checked
-// directly against central differences of its exact gradient σ ∇f + Jᵀλ in every variable of three
-// points: before the path window (equations of motion only), its first point (servo rows on y, ẏ,
-// ÿ) and one inside it (ÿ).
-TEST(Optimal, TheLambdaRobotsExactHessianIsItsGradientsCentralDifference) {
+// directly against central differences of its exact gradient σ ∇f + Jᵀλ, and the Jacobian
+// against those of the constraints, in every variable of three points: before the path window
+// (equations of motion only), its first point (servo rows on y, ẏ, ÿ) and one inside it (ÿ).
+TEST(Optimal, TheLambdaRobotsExactDerivativesAreCentralDifferences) {
   const Request req = test::request_text(
       "model: ../models/lambda_model1.yaml\nmethod: optimal\noutput: [ee_x, ee_y]\n"
       "path: {type: line, start: [0.5, 0.8660], end: [0.52, 0.856], max_speed: 0.5}\n"
@@ -676,6 +677,12 @@ TEST(Optimal, TheLambdaRobotsExactHessianIsItsGradientsCentralDifference) {
     H(hr[e], hc[e]) += hv[e];
     if (hr[e] != hc[e]) H(hc[e], hr[e]) += hv[e];
   }
+  // The Jacobian itself against central differences of the constraints (the loop closure, the
+  // servo rows' Jacobian seeded in q alone).
+  std::vector<double> jv(jr.size());
+  nlp.jacobian_values(x, jv.data());
+  Mat Jd = Mat::Zero(nlp.constraints(), x.size());
+  for (size_t e = 0; e < jv.size(); ++e) Jd(jr[e], jc[e]) += jv[e];
   // t = −0.015 s, 0 (the window's first point), 0.01 s
   int checked = 0;
   for (int p : {1, 4, 6}) {
@@ -689,6 +696,13 @@ TEST(Optimal, TheLambdaRobotsExactHessianIsItsGradientsCentralDifference) {
       const double scale = std::max(1.0, fd.cwiseAbs().maxCoeff());
       const double err = (fd - H.col(i)).cwiseAbs().maxCoeff() / scale;
       EXPECT_LT(err, 1e-6) << "point " << p << " variable " << c << ": column max " << scale;
+      Vec gp, gm;
+      nlp.constraint_values(xp, gp);
+      nlp.constraint_values(xm, gm);
+      const Vec gfd = (gp - gm) / (2 * h);
+      const double gscale = std::max(1.0, gfd.cwiseAbs().maxCoeff());
+      EXPECT_LT((gfd - Jd.col(i)).cwiseAbs().maxCoeff() / gscale, 1e-7)
+          << "Jacobian, point " << p << " variable " << c;
       ++checked;
     }
   }

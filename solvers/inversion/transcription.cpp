@@ -627,25 +627,38 @@ void HermiteSimpson::hessian_values(const Vec& x, double sigma, const Vec& lambd
 
 namespace {
 
-/// H += the symmetric matrix of the quadratic form φ(d) = dᵀ H d on the point's variables, from
-/// φ at e_i and e_i + e_j (polarisation) over the pairs that can be nonzero; φ(d) gets d as a
-/// block()-sized vector.
-template <class F>
-void polarise(int size, F&& phi, Mat& H, const HessianPattern& live) {
-  Vec d = Vec::Zero(size), diag = Vec::Zero(size);
+/// The entries (i, j) of a family of K quadratic forms φ_k(d) = dᵀ F_k d on `size` variables,
+/// from φ at e_i and e_i + e_j (polarisation) over the pairs that can be nonzero: φ(d) returns
+/// the K values as a std::array, put(i, j, F_ij) receives each entry once (i >= j).
+template <size_t K, class F, class Put>
+void polarise_forms(int size, F&& phi, const HessianPattern& live, Put&& put) {
+  Vec d = Vec::Zero(size);
+  std::vector<std::array<double, K>> diag(static_cast<size_t>(size), std::array<double, K>{});
   for (int i : live.diagonal) {
     d[i] = 1;
     diag[i] = phi(d);
     d[i] = 0;
-    H(i, i) += diag[i];
+    put(i, i, diag[i]);
   }
   for (const auto& [i, j] : live.pairs) {
     d[i] = d[j] = 1;
-    const double h = 0.5 * (phi(d) - diag[i] - diag[j]);
+    std::array<double, K> h = phi(d);
     d[i] = d[j] = 0;
-    H(i, j) += h;
-    H(j, i) += h;
+    for (size_t k = 0; k < K; ++k) h[k] = 0.5 * (h[k] - diag[i][k] - diag[j][k]);
+    put(i, j, h);
   }
+}
+
+/// H += the symmetric matrix of the quadratic form φ(d) = dᵀ H d on the point's variables
+/// (polarise_forms with one form); φ(d) gets d as a block()-sized vector.
+template <class F>
+void polarise(int size, F&& phi, Mat& H, const HessianPattern& live) {
+  polarise_forms<1>(
+      size, [&](const Vec& d) { return std::array<double, 1>{phi(d)}; }, live,
+      [&](int i, int j, const std::array<double, 1>& h) {
+        H(i, j) += h[0];
+        if (i != j) H(j, i) += h[0];
+      });
 }
 
 HessianPattern all_pairs(int dim) {
@@ -768,14 +781,12 @@ void HermiteSimpson::point_hessian(const Vec& x, int p, double sigma, const Vec&
   if (si >= 0 && acceleration_level_) {
     const Model& Ms = *servo_model_;
     const int lo = servo_lo_[si], hi = servo_hi_[si];
-    const double* lam =
-        lambda.data() + servo_row_[si];  // λ of derivative L, output j: lam[(L − lo) m + j]
+    const double* lam = lambda.data() + servo_row_[si];  // row (L − lo) m + j: y_j^(L)
     std::vector<Taylor4> q(n_), v(n_), a(n_), y(Ms.ny());
     for (int i = 0; i < n_; ++i) v[i] = Taylor4{}, a[i] = Taylor4{};
-    // The λ-weighted ε^(L+2) coefficients at α, for the weights of rows L (y^(L)'s Hessian
-    // parts) against each F_K: out[K][L] = Σ_j lam_L,j C_{...}(F_K's coefficient of output j).
-    // Only Σ_j λ_L,j F_K,j is needed, for the pairs (K, L) listed above.
-    auto coefficients = [&](const Vec& d, double al, double out[3][3]) {
+    // P[K][L] = Σ_j λ_L,j [ε^(K+2)] y_j(q + (α d + v) ε + a ε²/2), for the rows L of this point.
+    using Table = std::array<std::array<double, 3>, 3>;
+    auto coefficients = [&](const Vec& d, double al) {
       for (int i = 0; i < n_; ++i) {
         q[i] = Taylor4{};
         q[i].c[0] = z[i];
@@ -783,70 +794,48 @@ void HermiteSimpson::point_hessian(const Vec& x, int p, double sigma, const Vec&
         q[i].c[2] = 0.5 * z[2 * n_ + i];
       }
       Ms.outputs(q.data(), v.data(), a.data(), y.data());
+      Table P{};
+      for (int K = 0; K < 3; ++K)
+        for (int L = lo; L <= hi; ++L)
+          for (int j = 0; j < m_; ++j)
+            P[K][L] += lam[(L - lo) * m_ + j] * y[servo_index_[j]].c[K + 2];
+      return P;
+    };
+    const Table P0 = coefficients(Vec::Zero(n_), 0);  // α = 0 does not see d
+    // The forms G_KL[d, d] = Σ_j λ_L,j F_K,j[d, d] (index 3 K + L), F_K[d, d] = 2 K! C_{2,K}.
+    auto forms = [&](const Vec& d) {
+      const Table P1 = coefficients(d, 1), Pm1 = coefficients(d, -1), P2 = coefficients(d, 2),
+                  Pm2 = coefficients(d, -2);
+      std::array<double, 9> G{};
       for (int K = 0; K < 3; ++K)
         for (int L = lo; L <= hi; ++L) {
-          double c = 0;
-          for (int j = 0; j < m_; ++j) c += lam[(L - lo) * m_ + j] * y[servo_index_[j]].c[K + 2];
-          out[K][L] = c;
+          const double C0 = P0[K][L], E1 = 0.5 * (P1[K][L] + Pm1[K][L]),
+                       E2 = 0.5 * (P2[K][L] + Pm2[K][L]);
+          G[3 * K + L] = 2 * (K == 2 ? 2 : 1) * (16 * (E1 - C0) - (E2 - C0)) / 12;
         }
+      return G;
     };
-    double P0[3][3] = {};
-    {
-      const Vec none = Vec::Zero(n_);
-      coefficients(none, 0, P0);
-    }
-    // G[K][L](d) = Σ_j λ_L,j F_K,j[d, d]
-    auto forms = [&](const Vec& d, double G[3][3]) {
-      double P[4][3][3];
-      const double alphas[4] = {1, -1, 2, -2};
-      for (int k = 0; k < 4; ++k) coefficients(d, alphas[k], P[k]);
-      for (int K = 0; K < 3; ++K)
-        for (int L = lo; L <= hi; ++L) {
-          const double C0 = P0[K][L], E1 = 0.5 * (P[0][K][L] + P[1][K][L]),
-                       E2 = 0.5 * (P[2][K][L] + P[3][K][L]);
-          G[K][L] = 2 * (K == 2 ? 2 : 1) * (16 * (E1 - C0) - (E2 - C0)) / 12;
-        }
-    };
-    // Which F_K enters which block with which factor, for row L.
-    auto add = [&](int i, int j, const double G[3][3]) {  // entry (i, j) of the q-forms, i >= j
+    // Entry (i, j) of the q-forms into the blocks, by the table above; F symmetric in (i, j),
+    // so the q-v and q-a blocks get both (q_i, ·_j) and (q_j, ·_i).
+    auto put = [&](int i, int j, const std::array<double, 9>& G) {
       double qq = 0, qv = 0, vv = 0, qa = 0;
       for (int L = lo; L <= hi; ++L) {
-        qq += G[L][L];
-        if (L == 1) qv += G[0][1];
-        if (L == 2) qv += 2 * G[1][2], vv += 2 * G[0][2], qa += G[0][2];
+        qq += G[3 * L + L];
+        if (L == 1) qv += G[3 * 0 + 1];
+        if (L == 2) qv += 2 * G[3 * 1 + 2], vv += 2 * G[3 * 0 + 2], qa += G[3 * 0 + 2];
       }
-      auto put = [&](int r, int c, double h) {
+      auto sym = [&](int r, int c, double h) {
         H(r, c) += h;
         if (r != c) H(c, r) += h;
       };
-      put(i, j, qq);
-      put(n_ + i, n_ + j, vv);
-      // qv, qa: F symmetric in (i, j), so both (q_i, v_j) and (q_j, v_i)
-      put(i, n_ + j, qv);
-      put(i, 2 * n_ + j, qa);
-      if (i != j) put(j, n_ + i, qv), put(j, 2 * n_ + i, qa);
+      sym(i, j, qq);
+      sym(n_ + i, n_ + j, vv);
+      sym(i, n_ + j, qv);
+      sym(i, 2 * n_ + j, qa);
+      if (i != j) sym(j, n_ + i, qv), sym(j, 2 * n_ + i, qa);
     };
-    std::vector<std::array<double, 9>> diag(static_cast<size_t>(n_));
-    Vec d = Vec::Zero(n_);
-    double G[3][3], Gi[3][3];
-    for (int i = 0; i < n_; ++i) {
-      d[i] = 1;
-      forms(d, G);
-      d[i] = 0;
-      for (int K = 0; K < 3; ++K)
-        for (int L = 0; L < 3; ++L) diag[i][3 * K + L] = L >= lo && L <= hi ? G[K][L] : 0;
-      add(i, i, G);
-    }
-    for (int i = 0; i < n_; ++i)
-      for (int j = 0; j < i; ++j) {
-        d[i] = d[j] = 1;
-        forms(d, G);
-        d[i] = d[j] = 0;
-        for (int K = 0; K < 3; ++K)
-          for (int L = lo; L <= hi; ++L)
-            Gi[K][L] = 0.5 * (G[K][L] - diag[i][3 * K + L] - diag[j][3 * K + L]);
-        add(i, j, Gi);
-      }
+    if (!servo_pattern_) servo_pattern_ = all_pairs(n_);
+    polarise_forms<9>(n_, forms, *servo_pattern_, put);
   }
 }
 

@@ -213,9 +213,10 @@ class HermiteSimpson final : public SparseNlp {
   /// The exact Hessian of the Lagrangian's part at point p (block() × block(), symmetric), the
   /// objective's without the rate term; nonlinear models.
   void point_hessian(const Vec& x, int p, double sigma, const Vec& lambda, Mat& H) const;
-  /// Its structural sparsity per part (equations of motion, position-level sensors, servo rows
-  /// at the acceleration level), probed at the first call (calls are not concurrent).
-  mutable std::optional<HessianPattern> residual_pattern_, sensor_pattern_;
+  /// Its structural sparsity per part (equations of motion, position-level sensors), probed at
+  /// the first call (calls are not concurrent); the servo rows at the acceleration level: every
+  /// pair of q-directions.
+  mutable std::optional<HessianPattern> residual_pattern_, sensor_pattern_, servo_pattern_;
   /// The objective's tracking terms w (1/T_h) ∫ |y_sel − y_d(t')|² dt: the soft servo (the
   /// window's points, t' = t) and the residual vibration (after the window, t' = T).
   struct Tracked {
