@@ -1,17 +1,28 @@
 // The SUNDIALS objects of one IDAS integration with a dense linear solver, created together and
 // freed in every case (also when a callback's exception unwinds through the caller). SUNDIALS
 // 6.4 needs a SUNContext for every object; link IDAS, never IDA (both export the same symbols).
+//
+// Debian 12's SUNDIALS 6.4.1 is built without optimisation (-O0: every loop keeps its indices on
+// the stack; its dense LU solve takes 12 500 instructions for 21 unknowns). The integrator's
+// vector operations and its dense LU are therefore this project's own, compiled here: the same
+// arithmetic in the same order (identical results), 3–10× fewer instructions.
 #pragma once
 
 #include <idas/idas.h>
 #include <nvector/nvector_serial.h>
-#include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
 #include <cstdlib>
 #include <string>
 
 namespace flexinv {
+
+/// Replaces the operations of a serial vector (and of every vector later cloned from it) with
+/// compiled ones: the same results as SUNDIALS' (see above), also the fused ones it leaves off.
+void use_compiled_vector_ops(N_Vector v);
+/// A direct linear solver for a dense SUNMatrix: LU with partial pivoting in place, as
+/// SUNLinSol_Dense (the same pivots and arithmetic), compiled here.
+SUNLinearSolver dense_lu_solver(SUNContext ctx);
 
 class IdaWorkspace {
  public:
@@ -21,8 +32,11 @@ class IdaWorkspace {
     y_ = N_VNew_Serial(n, ctx_);
     yp_ = N_VNew_Serial(n, ctx_);
     if (with_id) id_ = N_VNew_Serial(n, ctx_);
+    use_compiled_vector_ops(y_);  // IDAS clones its own vectors from y (and keeps their ops)
+    use_compiled_vector_ops(yp_);
+    if (id_) use_compiled_vector_ops(id_);
     A_ = SUNDenseMatrix(n, n, ctx_);
-    ls_ = SUNLinSol_Dense(y_, A_, ctx_);
+    ls_ = dense_lu_solver(ctx_);
     mem_ = IDACreate(ctx_);
   }
   ~IdaWorkspace() {
