@@ -201,6 +201,38 @@ TEST(Dae, HubAngleOfTheFlexibleLinkHasTheClampedBeamAsZeroDynamics) {
     EXPECT_LT(std::abs(g[i] - e[i]), 1e-8 * std::abs(e[i])) << i;
 }
 
+// IDAS's iteration matrix takes the servo rows by forward differences on a nonlinear model (3x
+// cheaper than the dual jets): on the Sawyer it must be the exact Jacobian to the accuracy of a
+// difference quotient, at a state off the path's rest; a linear model's (the flexible link's
+// hub) are its constant exact Jacobian.
+TEST(Dae, IdasIterationMatrixIsTheExactJacobianToDifferenceAccuracy) {
+  for (const char* name : {"sawyer_dae", "temsrad_hub_dae"}) {
+    SCOPED_TRACE(name);
+    Request req = load_request_file(test::example(std::string("requests/") + name + ".yaml"));
+    ServoInverse inv(req.model, req.output_index, req.path, 0.0, req.origin);
+    ASSERT_FALSE(inv.differential().empty());
+    const int n = req.model->nq(), nx = 2 * n;
+    Eigen::VectorXd z = Eigen::VectorXd::Zero(inv.nz());
+    z.head(nx) = inv.x0();
+    z.tail(req.model->nu()) = inv.u0();
+    std::mt19937 gen(7);
+    std::uniform_real_distribution<double> jitter(-0.05, 0.05);
+    for (int i = 0; i < inv.nz(); ++i) z[i] += jitter(gen);
+    const double t = 0.3 * req.path->duration(), cj = 250.0;
+    Eigen::MatrixXd exact, iteration;
+    inv.dae_jacobian(t, z, cj, exact);
+    inv.dae_jacobian(t, z, cj, iteration, true);
+    ASSERT_EQ(exact.rows(), iteration.rows());
+    const double tol = inv.linear() ? 1e-10 : 1e-5;
+    for (Eigen::Index r = 0; r < exact.rows(); ++r) {
+      const double scale = exact.row(r).cwiseAbs().maxCoeff();
+      EXPECT_LT((iteration.row(r) - exact.row(r)).cwiseAbs().maxCoeff(), tol * (1 + scale))
+          << "row " << r;
+    }
+    if (!inv.linear()) EXPECT_GT((iteration - exact).cwiseAbs().maxCoeff(), 0.0);  // differences
+  }
+}
+
 TEST(Dae, NonMinimumPhaseTipIsRejectedWithItsUnstableZerosAndPointsToBvp) {
   Request req = load_request_file(test::example("requests/temsrad_tip_dae.yaml"));
   std::string msg = inversion_error<InfeasibleError>(req);

@@ -183,12 +183,13 @@ void ServoInverse::dae_residual(double t, const Vec& z, const Vec& zp, Vec& F) c
   F.resize(nz());
   for (int j = 0; j < nN; ++j) F[j] = zp[N_[j]] - z[derivative_column(N_[j])];
   M.residual(t, z.data(), z.data() + n, z.data() + nx, z.data() + 3 * n, F.data() + nN);
-  Mat Yd;
+  thread_local Mat Yd;
   path_->eval(t, servo_->max_relative_degree(), Yd);
   F.tail(servo_->p() + m) = servo_->residual(Yd, z.head(nx), z.tail(m));
 }
 
-void ServoInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J) const {
+void ServoInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J,
+                                bool iteration_matrix) const {
   const Model& M = *model_;
   const int n = M.nq(), m = M.nu(), nx = 2 * n, nN = static_cast<int>(N_.size());
   J.setZero(nz(), nz());
@@ -203,10 +204,36 @@ void ServoInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J) const
   J.block(nN, n, n, n) = Rv;
   J.block(nN, nx, n, n) = Ra;
   J.block(nN, 3 * n, n, m) = Ru;
-  Mat Js = servo_->jacobian(z.head(nx), u);
   const int ns = servo_->p() + m;
+  if (linear_) {  // affine constraints: their Jacobian is a constant, exact
+    J.block(nN + n, 0, ns, nx) = linear_->J.leftCols(nx);
+    J.block(nN + n, 3 * n, ns, m) = linear_->J.rightCols(m);
+    return;
+  }
+  if (iteration_matrix && difference_servo_rows(t, z, J.block(nN + n, 0, ns, nz()))) return;
+  Mat Js = servo_->jacobian(z.head(nx), u);
   J.block(nN + n, 0, ns, nx) = Js.leftCols(nx);
   J.block(nN + n, 3 * n, ns, m) = Js.rightCols(m);
+}
+
+bool ServoInverse::difference_servo_rows(double t, const Vec& z, Eigen::Block<Mat> rows) const {
+  const int n = model_->nq(), nx = 2 * n, m = model_->nu();
+  thread_local Mat Yd;
+  path_->eval(t, servo_->max_relative_degree(), Yd);
+  Vec x = z.head(nx), u = z.tail(m);
+  const Vec F0 = servo_->residual(Yd, x, u);
+  if (!F0.allFinite()) return false;
+  for (int c = 0; c < nx + m; ++c) {
+    double& w = c < nx ? x[c] : u[c - nx];
+    const double w0 = w;
+    w = w0 + 1.5e-8 * std::max(1.0, std::abs(w0));  // √ε relative
+    const double h = w - w0;                        // the step actually taken
+    const Vec F1 = servo_->residual(Yd, x, u);
+    w = w0;
+    if (!F1.allFinite()) return false;
+    rows.col(c < nx ? c : 3 * n + (c - nx)) = (F1 - F0) / h;
+  }
+  return true;
 }
 
 void ServoInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout,

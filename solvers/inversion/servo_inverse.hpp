@@ -87,8 +87,12 @@ class ServoInverse {
   // The index-1 system for IDAS, z = [x; a; u] (3n + m), rows [ẋ_N; r; φ; ψ].
   int nz() const { return 3 * model_->nq() + model_->nu(); }
   void dae_residual(double t, const Vec& z, const Vec& zp, Vec& F) const;
-  /// ∂F/∂z + cj ∂F/∂ż.
-  void dae_jacobian(double t, const Vec& z, double cj, Mat& J) const;
+  /// ∂F/∂z + cj ∂F/∂ż, exact (dual jets; affine constraints: their constant matrix). With
+  /// `iteration_matrix` the servo rows of a nonlinear model are forward differences of the
+  /// constraints instead — one evaluation per column, a third of a dual pass, accurate to about
+  /// 1e-7 relative: what IDAS's Newton iteration needs (its solution does not depend on it),
+  /// not what the zero dynamics are computed from.
+  void dae_jacobian(double t, const Vec& z, double cj, Mat& J, bool iteration_matrix = false) const;
   /// ∂ẋ_N/∂x_N of the internal dynamics at (t, z), the algebraic equations eliminated.
   Mat internal_jacobian(double t, const Vec& z) const;
   /// Column of z holding the derivative of state component i (v_i or a_i).
@@ -111,6 +115,9 @@ class ServoInverse {
   };
   std::unique_ptr<const Affine> linear_;
   void setup_linear(double t0);
+  /// The servo rows of dae_jacobian by forward differences (columns of a, zero, untouched);
+  /// false if an evaluation was not finite (the caller then takes the exact ones).
+  bool difference_servo_rows(double t, const Vec& z, Eigen::Block<Mat> rows) const;
 };
 
 /// The samples of a servo-constraint inversion (dae, bvp) on the grid driver: each sample is
