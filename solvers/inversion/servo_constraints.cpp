@@ -56,7 +56,7 @@ double factorial(int k) {
 // low degree SR (coefficient k of the residual needs only coefficients <= k; SR is unused for
 // plain jets), and only the sensors see the full degree SO.
 template <class SR, class SO>
-void ServoConstraints::jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y,
+void ServoConstraints::jets(In x, In u, const Vec* dx, const Vec* du, SO* y,
                             Instant* at, const SmallLU* mass, Alpha* alpha) const {
   using TR = JetTraits<SR>;
   using TO = JetTraits<SO>;
@@ -305,9 +305,10 @@ ServoConstraints::ServoConstraints(std::shared_ptr<const Model> model, std::vect
   depth_ = std::max(need - 1, 0);
 }
 
-Mat ServoConstraints::output_derivatives(const Vec& x, const Vec& u, Instant* at) const {
+ServoConstraints::Derivatives ServoConstraints::output_derivatives(In x, In u,
+                                                                  Instant* at) const {
   const int m = this->m(), ny = model_->ny();
-  Mat D = Mat::Zero(m, rmax_ + 1);
+  Derivatives D = Derivatives::Zero(m, rmax_ + 1);
   auto fill = [&](auto& Y) {
     for (int i = 0; i < m; ++i)
       for (int k = 0; k <= rel_[i]; ++k) D(i, k) = Y[out_[i]].c[k] * factorial(k);
@@ -326,15 +327,20 @@ Mat ServoConstraints::output_derivatives(const Vec& x, const Vec& u, Instant* at
   return D;
 }
 
-Vec ServoConstraints::residual(const Mat& Yd, const Vec& x, const Vec& u, Instant* at) const {
-  if (at) at->a.resize(0);
-  const Mat D = output_derivatives(x, u, at);
+Vec ServoConstraints::residual(const Mat& Yd, In x, In u, Instant* at) const {
   Vec r(p_ + m());
+  residual(Yd, x, u, r, at);
+  return r;
+}
+
+void ServoConstraints::residual(const Mat& Yd, In x, In u, Eigen::Ref<Vec> r,
+                                Instant* at) const {
+  if (at) at->a.resize(0);
+  const Derivatives D = output_derivatives(x, u, at);
   int row = 0;
   for (int i = 0; i < m(); ++i)
     for (int k = 0; k < rel_[i]; ++k) r[row++] = D(i, k) - Yd(i, k);
   for (int i = 0; i < m(); ++i) r[row++] = D(i, rel_[i]) - Yd(i, rel_[i]);
-  return r;
 }
 
 Mat ServoConstraints::jacobian(const Vec& x, const Vec& u) const {

@@ -58,9 +58,16 @@ class ServoConstraints {
     SmallLU M;
   };
   /// Output derivatives: D(i, k) = y_i^(k)(x, u), k = 0..r_i (columns beyond r_i are zero).
-  Mat output_derivatives(const Vec& x, const Vec& u, Instant* at = nullptr) const;
+  using Derivatives = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCoordinates,
+                                    kMaxRelativeDegree + 1>;
+  /// States and inputs: any contiguous vector (a segment of a larger one is not copied).
+  using In = const Eigen::Ref<const Vec>&;
+  Derivatives output_derivatives(In x, In u, Instant* at = nullptr) const;
   /// [φ; ψ] (p + m) for the path derivatives Yd(i, k) = y_d,i^(k)(t), k = 0..max relative degree.
-  Vec residual(const Mat& Yd, const Vec& x, const Vec& u, Instant* at = nullptr) const;
+  Vec residual(const Mat& Yd, In x, In u, Instant* at = nullptr) const;
+  /// The same into r (p + m entries; no allocation).
+  void residual(const Mat& Yd, In x, In u, Eigen::Ref<Vec> r,
+                Instant* at = nullptr) const;
   /// Jacobian of [φ; ψ] with respect to [x; u]: (p + m) × (nx + m), exact (dual jets).
   Mat jacobian(const Vec& x, const Vec& u) const;
 
@@ -73,7 +80,7 @@ class ServoConstraints {
   /// write the coefficients there; dual jets read them (the values of the same point), which
   /// leaves one pass per order for the dual parts instead of two.
   template <class SR, class SO>
-  void jets(const Vec& x, const Vec& u, const Vec* dx, const Vec* du, SO* y, Instant* at = nullptr,
+  void jets(In x, In u, const Vec* dx, const Vec* du, SO* y, Instant* at = nullptr,
             const SmallLU* mass = nullptr, Alpha* alpha = nullptr) const;
   /// Jets of degree 4 suffice for the sensors (and degrees 2, 3 for the equations of motion).
   bool low_degree() const { return depth_ <= 3 && rmax_ <= 4; }

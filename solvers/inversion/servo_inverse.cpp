@@ -185,7 +185,7 @@ void ServoInverse::dae_residual(double t, const Vec& z, const Vec& zp, Vec& F) c
   M.residual(t, z.data(), z.data() + n, z.data() + nx, z.data() + 3 * n, F.data() + nN);
   thread_local Mat Yd;
   path_->eval(t, servo_->max_relative_degree(), Yd);
-  F.tail(servo_->p() + m) = servo_->residual(Yd, z.head(nx), z.tail(m));
+  servo_->residual(Yd, z.head(nx), z.tail(m), F.tail(servo_->p() + m));
 }
 
 void ServoInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J,
@@ -306,7 +306,10 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
   // one; a sample then costs a single evaluation when the extrapolated guess is good), or the
   // steps no longer contract at a size below 1e-10 relative (1e-8 with a fresh Jacobian): the
   // residual is at its round-off floor.
-  Vec F = servo_->residual(Yd, x, u, at);
+  Vec& F = w.Fa;
+  F.resize(nS + m);
+  w.Fb.resize(nS + m);
+  servo_->residual(Yd, x, u, F, at);
   ++w.evaluations;
   bool fresh = false, converged = false, floor = false;
   double prev = std::numeric_limits<double>::infinity();
@@ -336,7 +339,8 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
       }
     }
     prev = size;
-    Vec Fn = servo_->residual(Yd, x, u, at);
+    Vec& Fn = w.Fb;
+    servo_->residual(Yd, x, u, Fn, at);
     ++w.evaluations;
     w.Hy.noalias() = w.H * (Fn - F);
     const double den = d.dot(w.Hy);
@@ -349,7 +353,7 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
   }
   // Whatever the iteration did, the result must satisfy the position-level constraint (a path
   // out of reach ends with steps that no longer contract but a residual that does not vanish).
-  if (!converged) F = servo_->residual(Yd, x, u, at), ++w.evaluations;
+  if (!converged) servo_->residual(Yd, x, u, F, at), ++w.evaluations;
   double pos = 0;
   for (int i = 0, row = 0; i < m; row += servo_->relative_degrees()[i], ++i)
     pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? F[row] : F[nS + i]) /

@@ -69,6 +69,7 @@ class ServoInverse {
     Vec d, Hy;                            // step, H · ΔF
     Eigen::RowVectorXd dH;                // dᵀ H
     Vec z, F;                             // [x; u] and the residual (linear models)
+    Vec Fa, Fb;                           // residuals of the iteration (nonlinear models)
   };
   /// True if the servo constraints are affine in (x, u, Yd) (a linear model with linear
   /// outputs, checked at construction): each sample is then one solve with a fixed matrix, no
