@@ -186,7 +186,7 @@ InversionResult DaeMethod::solve(const Request& req, const MethodOptions& opt,
   long ida_steps = 0;
   if (inv.differential().empty()) {
     // Flat output: the algebraic equations at every sample, started from an extrapolation
-    // (quintic: often within the Newton tolerance already).
+    // (quartic: often within the Newton tolerance already).
     Vec x = inv.x0(), u = inv.u0();
     grid.run(control, [&](Eigen::Index k, double) {
       if (k >= 1) samples.extrapolate(k, x, u);

@@ -381,9 +381,9 @@ namespace {
 // Row k of R predicted from the rows before (see ServoSampler::extrapolate).
 template <class Out>
 void extrapolate_row(const Mat& R, Eigen::Index k, Out&& out) {
-  if (k >= 6)
-    out = 6 * R.row(k - 1) - 15 * R.row(k - 2) + 20 * R.row(k - 3) - 15 * R.row(k - 4) +
-          6 * R.row(k - 5) - R.row(k - 6);
+  if (k >= 5)
+    out =
+        5 * R.row(k - 1) - 10 * R.row(k - 2) + 10 * R.row(k - 3) - 5 * R.row(k - 4) + R.row(k - 5);
   else if (k >= 4)
     out = 4 * R.row(k - 1) - 6 * R.row(k - 2) + 4 * R.row(k - 3) - R.row(k - 4);
   else

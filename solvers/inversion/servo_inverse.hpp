@@ -134,7 +134,12 @@ class ServoSampler {
   /// Summary, peaks, and the replay from the state of sample 0.
   InversionResult finish(const SolveControl& control);
   /// State x = [q; v] and input of sample k predicted from the samples before by polynomial
-  /// extrapolation (quintic when 6 exist, cubic when 4, else the last): the Newton start.
+  /// extrapolation (quartic when 5 exist, cubic when 4, else the last): the Newton start. Not
+  /// quintic: the samples' round-off (1e-13 to 1e-12 relative in a flexible-joint arm's motor
+  /// angles), amplified by the extrapolation's weights (Σ|w| 31 for quartic, 63 for quintic),
+  /// then decides whether the first step is below the quasi-Newton's acceptance: quartic needs
+  /// 9 % fewer evaluations on the Spong arm, 2–3 % fewer in bvp, degrees 3, 5, 6, 7 and least
+  /// squares fits of 4 to 9 samples more.
   void extrapolate(Eigen::Index k, Vec& x, Vec& u) const;
   /// State x = [q; v] of a recorded sample.
   Vec state(Eigen::Index k) const;
