@@ -17,8 +17,10 @@
 #include <array>
 #include <initializer_list>
 #include <memory>
+#include <new>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "problems/dual.hpp"
@@ -32,21 +34,24 @@ struct EffectSpec;  // problems/effects.hpp
 /// evaluating a model never allocates (real-time loops call them).
 constexpr int kMaxCoordinates = 64;
 
-/// Calls f(S* buffer) with `count` default-initialised scalars on the stack, from the smallest
-/// of a few fixed sizes that fits (on the heap beyond 4 kMaxCoordinates): a small model does not
-/// pay for zeroing arrays sized for the largest (which, for jets of nested duals, costs more than
-/// their arithmetic).
+/// Calls f(S* buffer) with `count` default-initialised scalars on the stack (on the heap beyond
+/// 4 kMaxCoordinates). Only those `count` are initialised, in storage sized for the largest:
+/// zeroing whole arrays (64 jets for a 4-coordinate arm) cost more than the arithmetic on them.
 template <class S, class F>
 void with_scratch(int count, F&& f) {
+  static_assert(std::is_trivially_destructible_v<S>, "scratch scalars are never destroyed");
+  auto on_stack = [&]<int Cap>() {
+    alignas(S) unsigned char raw[sizeof(S) * Cap];
+    S* b = reinterpret_cast<S*>(raw);
+    for (int i = 0; i < count; ++i) new (b + i) S();
+    f(b);
+  };
   if (count <= 16) {
-    std::array<S, 16> b;
-    f(b.data());
+    on_stack.template operator()<16>();
   } else if (count <= 64) {
-    std::array<S, 64> b;
-    f(b.data());
+    on_stack.template operator()<64>();
   } else if (count <= 4 * kMaxCoordinates) {
-    std::array<S, 4 * kMaxCoordinates> b;
-    f(b.data());
+    on_stack.template operator()<4 * kMaxCoordinates>();
   } else {
     std::vector<S> b(static_cast<size_t>(count));
     f(b.data());
