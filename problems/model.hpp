@@ -58,6 +58,26 @@ void with_scratch(int count, F&& f) {
   }
 }
 
+/// Stack storage for up to N scalars of which only the first `used` are default-initialised
+/// (the rest never touched): for per-body or per-loop arrays sized for the largest model.
+template <class T, int N>
+class ScratchArray {
+ public:
+  static_assert(std::is_trivially_destructible_v<T>, "scratch scalars are never destroyed");
+  explicit ScratchArray(int used) {
+    for (int i = 0; i < used; ++i) new (data() + i) T();
+  }
+  ScratchArray(const ScratchArray&) = delete;
+  ScratchArray& operator=(const ScratchArray&) = delete;
+  T* data() { return reinterpret_cast<T*>(raw_); }
+  const T* data() const { return reinterpret_cast<const T*>(raw_); }
+  T& operator[](int i) { return data()[i]; }
+  const T& operator[](int i) const { return data()[i]; }
+
+ private:
+  alignas(T) unsigned char raw_[sizeof(T) * N];
+};
+
 using Vec = Eigen::VectorXd;
 using Mat = Eigen::MatrixXd;
 

@@ -468,7 +468,7 @@ void PlanarMultibody::loop_difference(const S* q, const S* v, const S* a, int le
 template <class S>
 void PlanarMultibody::jacobian_rows(const S* q, const Frame<S>* B, S* C) const {
   const int nb = static_cast<int>(p_.bodies.size());
-  std::array<S, 3 * kMaxBodies> acc;
+  ScratchArray<S, 3 * kMaxBodies> acc(3 * nb);
   for (size_t l = 0; l < loop_at_.size(); ++l)
     for (int d = 0; d < 2; ++d) {
       S* row = C + (2 * l + d) * nf_;
@@ -623,19 +623,19 @@ void PlanarMultibody::close_loops(S* q) const {
     if (!memo) {
       memo = &memos[next++ & 1u];
       memo->model = 0;
-      std::array<T, kMaxCoordinates> qv;
+      ScratchArray<T, kMaxCoordinates> qv(nf_);
       for (int i = 0; i < nf_; ++i) qv[i] = q[i].v;
       close_loops<T>(qv.data());
-      memo->closed = qv;
+      for (int i = 0; i < nf_; ++i) memo->closed[i] = qv[i];
       memo->finite = std::isfinite(value_of(qv[dep_[0]]));
       if (memo->finite) {
-        std::array<Frame<T>, kMaxBodies> B;
+        ScratchArray<Frame<T>, kMaxBodies> B(static_cast<int>(p_.bodies.size()));
         forward<T>(qv.data(), nullptr, nullptr, 0, B.data());
-        std::array<T, kMaxLoopRows * kMaxCoordinates> C;
+        ScratchArray<T, kMaxLoopRows * kMaxCoordinates> C(m_ * nf_);
         jacobian_rows<T>(qv.data(), B.data(), C.data());
         // G = C_d⁻¹ C_i, by C_d⁻¹ (m solves of the small system) times C_i.
-        std::array<T, kMaxLoopRows * kMaxLoopRows> Cd, W;
-        std::array<T, kMaxLoopRows> col;
+        ScratchArray<T, kMaxLoopRows * kMaxLoopRows> Cd(m_ * m_), W(m_ * m_);
+        ScratchArray<T, kMaxLoopRows> col(m_);
         for (int c = 0; c < m_; ++c) {
           for (int i = 0; i < m_; ++i) {
             col[i] = i == c ? T(1.0) : T(0.0);
@@ -671,8 +671,8 @@ void PlanarMultibody::close_loops(S* q) const {
     close_loops_double(qv.data(), W.data());
     for (int d : dep_) q[d] = qv[d];
     if (!std::isfinite(qv[dep_[0]])) return;
-    std::array<Frame<S>, kMaxBodies> B;
-    std::array<S, kMaxLoopRows> c;
+    ScratchArray<Frame<S>, kMaxBodies> B(static_cast<int>(p_.bodies.size()));
+    ScratchArray<S, kMaxLoopRows> c(m_);
     for (int it = 0; it < AdOrder<S>::value; ++it) {
       forward<S>(q, nullptr, nullptr, 0, B.data());
       loop_difference<S>(q, nullptr, nullptr, 0, B.data(), c.data());
@@ -702,8 +702,8 @@ void PlanarMultibody::full_from_reduced(const S* z, const S* zd, const S* zdd, S
   forward<S>(q, nullptr, nullptr, 0, B);
   if (level == 0) return;
   jacobian_rows(q, B, C);
-  std::array<S, kMaxLoopRows * kMaxLoopRows> A;
-  std::array<S, kMaxLoopRows> rhs;
+  ScratchArray<S, kMaxLoopRows * kMaxLoopRows> A(m_ * m_);
+  ScratchArray<S, kMaxLoopRows> rhs(m_);
   auto solve_dependent = [&](S* x) {  // x[dep] = −C_d⁻¹ rhs
     for (int i = 0; i < m_; ++i)
       for (int k = 0; k < m_; ++k) A[i * m_ + k] = C[i * nf_ + dep_[k]];
@@ -734,7 +734,7 @@ void PlanarMultibody::full_residual_t(const S* q, const S* v, const S* a, const 
   const int nb = static_cast<int>(p_.bodies.size());
   const double g = p_.gravity;
   for (int i = 0; i < nf_; ++i) r[i] = 0.0;
-  std::array<S, 3 * kMaxBodies> acc;
+  ScratchArray<S, 3 * kMaxBodies> acc(3 * nb);
   for (int b = 0; b < nb; ++b) {
     const MbBody& body = p_.bodies[b];
     const Frame<S>& F = B[b];
@@ -783,12 +783,12 @@ void PlanarMultibody::residual_t(double, const S* z, const S* zd, const S* zdd, 
                                  S* r) const {
   with_scratch<S>(4 * nf_ + m_ * nf_, [&](S* w) {
     S *q = w, *v = w + nf_, *a = w + 2 * nf_, *rf = w + 3 * nf_, *C = w + 4 * nf_;
-    std::array<Frame<S>, kMaxBodies> B;
+    ScratchArray<Frame<S>, kMaxBodies> B(static_cast<int>(p_.bodies.size()));
     full_from_reduced(z, zd, zdd, q, v, a, B.data(), C);
     full_residual_t(q, v, a, u, B.data(), rf);
     if (m_ > 0) {  // λ = −C_d⁻ᵀ r_d; r_f + Cᵀλ
-      std::array<S, kMaxLoopRows * kMaxLoopRows> A;
-      std::array<S, kMaxLoopRows> lam;
+      ScratchArray<S, kMaxLoopRows * kMaxLoopRows> A(m_ * m_);
+      ScratchArray<S, kMaxLoopRows> lam(m_);
       for (int i = 0; i < m_; ++i) {
         lam[i] = -rf[dep_[i]];
         for (int k = 0; k < m_; ++k) A[i * m_ + k] = C[k * nf_ + dep_[i]];
@@ -827,11 +827,11 @@ template <class S>
 void PlanarMultibody::outputs_t(const S* z, const S* zd, const S* zdd, S* y) const {
   with_scratch<S>(9 * nf_ + 2 * m_ * nf_, [&](S* w) {  // q v a C | z ż z̈, q v a, C scaled
     S *q = w, *v = w + nf_, *a = w + 2 * nf_, *C = w + 3 * nf_;
-    std::array<Frame<S>, kMaxBodies> B;
+    ScratchArray<Frame<S>, kMaxBodies> B(static_cast<int>(p_.bodies.size()));
     full_from_reduced(z, zd, zdd, q, v, a, B.data(), C, output_level_);
     // The mechanism with its deflections scaled (seed 001's λ-output): one state per scale.
     S *zs = C + m_ * nf_, *qs = zs + 3 * nf_, *Cs = qs + 3 * nf_;
-    std::array<Frame<S>, kMaxBodies> Bs;
+    ScratchArray<Frame<S>, kMaxBodies> Bs(static_cast<int>(p_.bodies.size()));
     double scaled = 1.0;
     for (size_t i = 0; i < sensors_.size(); ++i) {
       const Sensor& s = sensors_[i];
@@ -954,24 +954,38 @@ Vec PlanarMultibody::multipliers(double t, const Vec& z, const Vec& zd, const Ve
 }
 
 Mat PlanarMultibody::mass_matrix(const Vec& z) const {
-  const int n = nq();
-  Vec q, v, a;
-  const Vec zero = Vec::Zero(n);
-  full_state(z, zero, zero, q, v, a);
+  const int n = nq(), nb = static_cast<int>(p_.bodies.size());
+  check_sizes("PlanarMultibody::mass_matrix", {{&z, n}}, "z");
+  // The closed configuration and its body frames (positions only: v = a = 0), and C there.
+  std::array<double, kMaxCoordinates> q, v, a, zero{}, uf{};
+  ScratchArray<Frame<double>, kMaxBodies> B(nb);
+  full_from_reduced<double>(z.data(), zero.data(), zero.data(), q.data(), v.data(), a.data(),
+                            B.data(), nullptr, 0);
   Mat R = Mat::Zero(nf_, n);  // ∂q_f/∂z
   for (int i = 0; i < n; ++i) R(indep_[i], i) = 1;
   if (m_ > 0) {
-    const Mat C = constraint_jacobian(q);
+    std::array<double, kMaxLoopRows * kMaxCoordinates> C;  // m × n_f, row-major
+    jacobian_rows(q.data(), B.data(), C.data());
     Mat Cd(m_, m_), Cz(m_, n);
-    for (int k = 0; k < m_; ++k) Cd.col(k) = C.col(dep_[k]);
-    for (int i = 0; i < n; ++i) Cz.col(i) = C.col(indep_[i]);
+    for (int k = 0; k < m_; ++k) {
+      for (int j = 0; j < m_; ++j) Cd(k, j) = C[k * nf_ + dep_[j]];
+      for (int i = 0; i < n; ++i) Cz(k, i) = C[k * nf_ + indep_[i]];
+    }
     const Mat X = -Cd.partialPivLu().solve(Cz);
     for (int k = 0; k < m_; ++k) R.row(dep_[k]) = X.row(k);
   }
-  const Vec vf = Vec::Zero(nf_), uf = Vec::Zero(nu());
-  const Vec r0 = full_residual(0.0, q, vf, vf, uf);  // at rest: M_f a is linear in a
+  // M_f R column by column: the full residual at rest is affine in a, so each column is the
+  // residual at a = R e_i less the one at a = 0 (the same frames' positions every time).
+  Vec r0(nf_), ri(nf_);
+  forward<double>(q.data(), zero.data(), zero.data(), 2, B.data());
+  full_residual_t<double>(q.data(), zero.data(), zero.data(), uf.data(), B.data(), r0.data());
   Mat MR(nf_, n);
-  for (int i = 0; i < n; ++i) MR.col(i) = full_residual(0.0, q, vf, R.col(i), uf) - r0;
+  for (int i = 0; i < n; ++i) {
+    const double* ai = R.col(i).data();
+    forward<double>(q.data(), zero.data(), ai, 2, B.data());
+    full_residual_t<double>(q.data(), zero.data(), ai, uf.data(), B.data(), ri.data());
+    MR.col(i) = ri - r0;
+  }
   Mat M = R.transpose() * MR;
   return 0.5 * (M + M.transpose());
 }
