@@ -56,8 +56,8 @@ double factorial(int k) {
 // low degree SR (coefficient k of the residual needs only coefficients <= k; SR is unused for
 // plain jets), and only the sensors see the full degree SO.
 template <class SR, class SO>
-void ServoConstraints::jets(In x, In u, const Vec* dx, const Vec* du, SO* y,
-                            Instant* at, const SmallLU* mass, Alpha* alpha) const {
+void ServoConstraints::jets(In x, In u, const Vec* dx, const Vec* du, SO* y, Instant* at,
+                            const SmallLU* mass, Alpha* alpha) const {
   using TR = JetTraits<SR>;
   using TO = JetTraits<SO>;
   static_assert(TR::dual == TO::dual, "residual and sensor jets must both be dual or plain");
@@ -305,15 +305,19 @@ ServoConstraints::ServoConstraints(std::shared_ptr<const Model> model, std::vect
   depth_ = std::max(need - 1, 0);
 }
 
-ServoConstraints::Derivatives ServoConstraints::output_derivatives(In x, In u,
-                                                                  Instant* at) const {
+ServoConstraints::Derivatives ServoConstraints::output_derivatives(In x, In u, Instant* at) const {
   const int m = this->m(), ny = model_->ny();
   Derivatives D = Derivatives::Zero(m, rmax_ + 1);
   auto fill = [&](auto& Y) {
     for (int i = 0; i < m; ++i)
       for (int k = 0; k <= rel_[i]; ++k) D(i, k) = Y[out_[i]].c[k] * factorial(k);
   };
-  if (low_degree()) {
+  if (third_degree()) {
+    with_scratch<Taylor3>(ny, [&](Taylor3* Y) {
+      jets<Taylor2, Taylor3>(x, u, nullptr, nullptr, Y, at);
+      fill(Y);
+    });
+  } else if (low_degree()) {
     with_scratch<Taylor4>(ny, [&](Taylor4* Y) {
       jets<Taylor2, Taylor4>(x, u, nullptr, nullptr, Y, at);
       fill(Y);
@@ -333,8 +337,7 @@ Vec ServoConstraints::residual(const Mat& Yd, In x, In u, Instant* at) const {
   return r;
 }
 
-void ServoConstraints::residual(const Mat& Yd, In x, In u, Eigen::Ref<Vec> r,
-                                Instant* at) const {
+void ServoConstraints::residual(const Mat& Yd, In x, In u, Eigen::Ref<Vec> r, Instant* at) const {
   if (at) at->a.resize(0);
   const Derivatives D = output_derivatives(x, u, at);
   int row = 0;

@@ -66,8 +66,7 @@ class ServoConstraints {
   /// [φ; ψ] (p + m) for the path derivatives Yd(i, k) = y_d,i^(k)(t), k = 0..max relative degree.
   Vec residual(const Mat& Yd, In x, In u, Instant* at = nullptr) const;
   /// The same into r (p + m entries; no allocation).
-  void residual(const Mat& Yd, In x, In u, Eigen::Ref<Vec> r,
-                Instant* at = nullptr) const;
+  void residual(const Mat& Yd, In x, In u, Eigen::Ref<Vec> r, Instant* at = nullptr) const;
   /// Jacobian of [φ; ψ] with respect to [x; u]: (p + m) × (nx + m), exact (dual jets).
   Mat jacobian(const Vec& x, const Vec& u) const;
 
@@ -84,6 +83,9 @@ class ServoConstraints {
             const SmallLU* mass = nullptr, Alpha* alpha = nullptr) const;
   /// Jets of degree 4 suffice for the sensors (and degrees 2, 3 for the equations of motion).
   bool low_degree() const { return depth_ <= 3 && rmax_ <= 4; }
+  /// Degree 3 suffices (relative degree 3, position outputs: an elastic-joint arm with joint
+  /// damping): sensor jets of degree 3 cost two thirds of degree 4's.
+  bool third_degree() const { return depth_ <= 2 && rmax_ <= 3; }
   std::shared_ptr<const Model> model_;
   std::vector<int> out_, rel_;
   int p_ = 0, rmax_ = 0, depth_ = 0;  // depth: acceleration coefficients computed
