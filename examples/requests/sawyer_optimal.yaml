@@ -10,14 +10,14 @@ pre_actuation: 0.25
 post_actuation: 0.5
 sample_rate: 500
 # The least elastic energy with the hand on the path over [0, 2.5 s] (seed 002's objective), from
-# rest to rest, with exact Hessians: 2 Ipopt iterations from bvp's inverse (the hand is minimum
-# phase: dae's), about 2.8 s on this machine (the 2 s target of issue #20 is not met), elastic energy
-# 0.56642. That point is stationary to tol 1e-5 but not the least energy: the problem is nonconvex
-# there (Ipopt regularises the Hessian by about 1e-3 at every step) and slopes gently; with
-# tol: 1e-7 Ipopt crawls, then leaves with one long step and ends at 0.56102 (1 % less) after 28
-# iterations, 31 s, with other inputs: up to 2 N m apart on the path window and 15 N m outside
-# it (another pre- and post-actuation). tol 1e-5 stays the shipped one: the cheap stationary
-# point, stated as such. The replay tracks the hand to 2e-8 m. Collocated at 100 Hz
+# rest to rest, with exact Hessians, started from bvp's inverse (the hand is minimum phase: dae's).
+# The problem is nonconvex there (Ipopt regularises the Hessian by about 1e-3 at every step) and
+# has a stationary point at elastic energy 0.56642, 1 % above the least, 0.56102: which of the two
+# tol 1e-5 stops at depends on the start's last digits. From today's start Ipopt reaches the least
+# energy, 0.56102, in 9 iterations, about 8 s on this machine (the 2 s target of issue #20 is not
+# met on this 500 Hz grid); until dae's iteration matrix became a difference quotient (2026-12-24,
+# the start moved by about 1e-10) it stopped at 0.56642 after 2 iterations, 2.8 s, and needed
+# tol: 1e-7 and 31 s to reach 0.56102. The replay tracks the hand to 2e-8 m. Collocated at 100 Hz
 # (collocation_rate: 100, the output still at 500 Hz) Ipopt reaches the least energy, 0.56102, in
-# 4 iterations and 0.6 s, the replay within 1.3e-5 m (bench/sawyer_bench.sh).
+# 4 iterations and 0.7 s, the replay within 1.3e-5 m (bench/sawyer_bench.sh).
 optimal: {exact_hessian: true, tol: 1e-5}
