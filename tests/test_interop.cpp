@@ -349,11 +349,21 @@ TEST(Security, ASecureControllerPlaysTheServersTrajectoryAndTheWireCarriesNoPlai
   const auto j = nlohmann::json::parse(ctl.output().substr(ctl.output().find('{')));
   EXPECT_EQ(j["ticks"].get<long>(), 1001);  // 1 s of trajectory played at 1 kHz
   Process open_srv = server(plain_dom, tmp("wire", "open_server.log"), {"--profile", profile});
-  Process bob = run({"request", request_of(open_model), "--domain", std::to_string(plain_dom),
-                     "--profile", profile, "--quiet", "--timeout", "60"},
-                    tmp("wire", "bob.log"));
-  ASSERT_EQ(bob.wait(90), 0) << bob.output();
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  // The control: an unsecured request must be seen in clear. Under load (ctest -j) tcpdump
+  // can miss its few datagrams (kernel drops, or not yet written when stopped): wait until the
+  // capture holds it, and ask again if it never arrives — the control proves the capture works,
+  // it is not what is tested (that is the secret's absence from the whole capture).
+  bool seen = false;
+  for (int attempt = 0; attempt < 3 && !seen; ++attempt) {
+    Process bob = run({"request", request_of(open_model), "--domain", std::to_string(plain_dom),
+                       "--profile", profile, "--quiet", "--timeout", "60"},
+                      tmp("wire", "bob" + std::to_string(attempt) + ".log"));
+    ASSERT_EQ(bob.wait(90), 0) << bob.output();
+    for (int i = 0; i < 50 && !seen; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      seen = slurp(cap).find(open_) != std::string::npos;
+    }
+  }
   dump.kill(SIGINT);
   dump.wait(20);
   const std::string wire = slurp(cap);
