@@ -34,30 +34,6 @@ struct EffectSpec;  // problems/effects.hpp
 /// evaluating a model never allocates (real-time loops call them).
 constexpr int kMaxCoordinates = 64;
 
-/// Calls f(S* buffer) with `count` default-initialised scalars on the stack (on the heap beyond
-/// 4 kMaxCoordinates). Only those `count` are initialised, in storage sized for the largest:
-/// zeroing whole arrays (64 jets for a 4-coordinate arm) cost more than the arithmetic on them.
-template <class S, class F>
-void with_scratch(int count, F&& f) {
-  static_assert(std::is_trivially_destructible_v<S>, "scratch scalars are never destroyed");
-  auto on_stack = [&]<int Cap>() {
-    alignas(S) unsigned char raw[sizeof(S) * Cap];
-    S* b = reinterpret_cast<S*>(raw);
-    for (int i = 0; i < count; ++i) new (b + i) S();
-    f(b);
-  };
-  if (count <= 16) {
-    on_stack.template operator()<16>();
-  } else if (count <= 64) {
-    on_stack.template operator()<64>();
-  } else if (count <= 4 * kMaxCoordinates) {
-    on_stack.template operator()<4 * kMaxCoordinates>();
-  } else {
-    std::vector<S> b(static_cast<size_t>(count));
-    f(b.data());
-  }
-}
-
 /// Stack storage for up to N scalars of which only the first `used` are default-initialised
 /// (the rest never touched): for per-body or per-loop arrays sized for the largest model.
 template <class T, int N>
@@ -77,6 +53,28 @@ class ScratchArray {
  private:
   alignas(T) unsigned char raw_[sizeof(T) * N];
 };
+
+/// Calls f(S* buffer) with `count` default-initialised scalars on the stack, in the smallest of a
+/// few fixed sizes that fits (on the heap beyond 4 kMaxCoordinates). Only those `count` are
+/// initialised (ScratchArray): zeroing whole arrays (64 jets for a 4-coordinate arm's 18) cost
+/// more than the arithmetic on them.
+template <class S, class F>
+void with_scratch(int count, F&& f) {
+  auto on_stack = [&]<int Cap>() {
+    ScratchArray<S, Cap> b(count);
+    f(b.data());
+  };
+  if (count <= 16) {
+    on_stack.template operator()<16>();
+  } else if (count <= 64) {
+    on_stack.template operator()<64>();
+  } else if (count <= 4 * kMaxCoordinates) {
+    on_stack.template operator()<4 * kMaxCoordinates>();
+  } else {
+    std::vector<S> b(static_cast<size_t>(count));
+    f(b.data());
+  }
+}
 
 using Vec = Eigen::VectorXd;
 using Mat = Eigen::MatrixXd;

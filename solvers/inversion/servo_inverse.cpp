@@ -223,12 +223,13 @@ bool ServoInverse::difference_servo_rows(double t, const Vec& z, Eigen::Block<Ma
   Vec x = z.head(nx), u = z.tail(m);
   const Vec F0 = servo_->residual(Yd, x, u);
   if (!F0.allFinite()) return false;
+  Vec F1(F0.size());
   for (int c = 0; c < nx + m; ++c) {
     double& w = c < nx ? x[c] : u[c - nx];
     const double w0 = w;
     w = w0 + 1.5e-8 * std::max(1.0, std::abs(w0));  // √ε relative
     const double h = w - w0;                        // the step actually taken
-    const Vec F1 = servo_->residual(Yd, x, u);
+    servo_->residual(Yd, x, u, F1);
     w = w0;
     if (!F1.allFinite()) return false;
     rows.col(c < nx ? c : 3 * n + (c - nx)) = (F1 - F0) / h;
