@@ -1,5 +1,6 @@
 // Service benchmark (real `flexinv serve` processes on loopback, domain 120+):
-//   1. request→reply overhead beyond the solve for 10 KB, 1 MB and 8 MB trajectories: the round
+//   1. request→reply overhead beyond the solve for 10 KB, 1 MB and 8 MB trajectories (after a
+//      warm-up of kSharedReplySamples requests of each size): the round
 //      trip minus the server's own solve time, and the same request solved locally in this run as
 //      the baseline; beside it, in the same run, a memcpy of the trajectory's bytes and a bare
 //      Fast DDS round trip (a small Request out, a Reply of the same size back, from an echo
@@ -97,6 +98,9 @@ pid_t spawn_echo(int domain) {
   {
     Bus bus(domain, "", "bench-echo");
     auto* w = bus.writer(bus.reply_topic(), writer_qos(true, 1, Durability::volatile_));
+    auto* ws = bus.writer(bus.shared_reply_topic(), shared_reply_writer_qos());
+    std::string why;
+    if (!prepare_data_sharing_pool(ws, &why)) std::fprintf(stderr, "echo: %s\n", why.c_str());
     auto* r = bus.reader(bus.request_topic(), reader_qos(true, 1, Durability::volatile_));
     flexinv_msgs::Request q;
     flexinv_msgs::Reply a;
@@ -108,22 +112,25 @@ pid_t spawn_echo(int domain) {
         if (q.request_id() == "stop") _exit(0);
         a.request_id(q.request_id());
         a.trajectory().data().assign(static_cast<size_t>(q.time_limit_s()), 1.0);
-        w->write(&a);
+        // per_client_reply: the data-sharing path (bus.hpp kSharedReplyTopic) where it fits
+        (q.per_client_reply() && fits_shared_reply(a) ? ws : w)->write(&a);
       }
     }
   }
 }
 
-// Median round trip [ms] of 5 requests answered by the echo process with `doubles` doubles.
+// Median round trip [ms] of 5 requests answered by the echo process with `doubles` doubles
+// (after kSharedReplySamples untimed), on flexinv/reply or (`shared`) by data sharing.
 double dds_round_trip(eprosima::fastdds::dds::DataWriter* w, eprosima::fastdds::dds::DataReader* r,
-                      size_t doubles, int& n) {
+                      size_t doubles, int& n, bool shared) {
   std::vector<double> ms;
   flexinv_msgs::Request q;
   flexinv_msgs::Reply a;
   eprosima::fastdds::dds::SampleInfo info;
-  for (int rep = 0; rep < 6; ++rep) {
+  for (int rep = 0; rep < 5 + kSharedReplySamples; ++rep) {
     q.request_id("echo-" + std::to_string(++n));
     q.time_limit_s(static_cast<double>(doubles));
+    q.per_client_reply(shared);
     const auto t0 = Clock::now();
     w->write(&q);
     for (bool got = false; !got;) {
@@ -131,7 +138,7 @@ double dds_round_trip(eprosima::fastdds::dds::DataWriter* w, eprosima::fastdds::
       while (r->take_next_sample(&a, &info) == ReturnCode_t::RETCODE_OK)
         got = got || (info.valid_data && a.request_id() == q.request_id());
     }
-    if (rep > 0)  // the first one of each size: buffers of that size made
+    if (rep >= kSharedReplySamples)  // the first ones of each size: buffers of that size made
       ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
   }
   return median(ms);
@@ -191,7 +198,8 @@ int main(int argc, char** argv) {
   std::printf("## request -> reply overhead beyond the solve (1 worker, loopback)\n\n");
   std::printf(
       "| trajectory | rows | local solve [ms] | round trip [ms] | server solve [ms] | overhead "
-      "[ms] | bare Fast DDS round trip [ms] | memcpy [ms] |\n|---|---|---|---|---|---|---|---|\n");
+      "[ms] | bare Fast DDS round trip [ms] | the same by data sharing [ms] | memcpy [ms] "
+      "|\n|---|---|---|---|---|---|---|---|---|\n");
   {
     pid_t echo = spawn_echo(119);  // (forked before this process has DDS threads)
     pid_t s = spawn_server(bin, 120, 1);
@@ -200,12 +208,18 @@ int main(int argc, char** argv) {
         echo_bus.writer(echo_bus.request_topic(), writer_qos(true, 1, Durability::volatile_));
     auto* echo_r =
         echo_bus.reader(echo_bus.reply_topic(), reader_qos(true, 1, Durability::volatile_));
+    auto* echo_rs = echo_bus.reader(echo_bus.shared_reply_topic(), shared_reply_reader_qos());
     for (int i = 0; i < 200; ++i) {  // matched both ways
       eprosima::fastdds::dds::PublicationMatchedStatus pm;
       eprosima::fastdds::dds::SubscriptionMatchedStatus sm;
       echo_w->get_publication_matched_status(pm);
       echo_r->get_subscription_matched_status(sm);
-      if (pm.current_count > 0 && sm.current_count > 0) break;
+      eprosima::fastdds::dds::SubscriptionMatchedStatus ss;
+      echo_rs->get_subscription_matched_status(ss);
+      if (pm.current_count > 0 && sm.current_count > 0 && ss.current_count > 0) {
+        prepare_data_sharing_reader(ss.last_publication_handle);
+        break;
+      }
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     int echo_n = 0;
@@ -224,6 +238,13 @@ int main(int argc, char** argv) {
     for (long target : sizes) {
       const long rows = target / bytes_per_row;
       std::vector<double> rt, srv, local, over;
+      // Warm-up, untimed: the first kSharedReplySamples replies of a size land in fresh samples
+      // of the server's shared-memory pool and take 1-3 ms longer each (docs/service.md).
+      for (int rep = 0; rep < kSharedReplySamples; ++rep) {
+        flexinv_msgs::Request m;
+        to_msg(temsrad(rows, 0.4 + 1e-6 * rep), m);
+        cl.solve(m, 60);
+      }
       for (int rep = 0; rep < 5; ++rep) {
         RequestParts p = temsrad(rows, 0.5 + 1e-6 * rep);  // distinct requests
         auto t0 = Clock::now();
@@ -239,10 +260,15 @@ int main(int argc, char** argv) {
         over.push_back(ms - 1e3 * r.summary().solve_time_s());
       }
       const size_t doubles = static_cast<size_t>(rows * bytes_per_row / 8);
-      const double dds_ms = dds_round_trip(echo_w, echo_r, doubles, echo_n);
-      std::printf("| %.2f MB | %ld | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f |\n",
+      const double dds_ms = dds_round_trip(echo_w, echo_r, doubles, echo_n, false);
+      const size_t shared_doubles = (kSharedReplyBytes - 4096) / 8;
+      const std::string ds_ms =
+          doubles <= shared_doubles
+              ? std::to_string(dds_round_trip(echo_w, echo_rs, doubles, echo_n, true)).substr(0, 5)
+              : "-";
+      std::printf("| %.2f MB | %ld | %.3f | %.3f | %.3f | %.3f | %.3f | %s | %.3f |\n",
                   rows * bytes_per_row / 1e6, rows, median(local), median(rt), median(srv),
-                  median(over), dds_ms, memcpy_ms(doubles * 8));
+                  median(over), dds_ms, ds_ms.c_str(), memcpy_ms(doubles * 8));
     }
     stop(s);
     {

@@ -5,6 +5,16 @@
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
 
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 
@@ -17,6 +27,137 @@ namespace flexinv::service {
 
 using namespace eprosima::fastdds::dds;
 using eprosima::fastrtps::rtps::DYNAMIC_RESERVE_MEMORY_MODE;
+using eprosima::fastrtps::rtps::PREALLOCATED_MEMORY_MODE;
+
+namespace {
+
+// The Reply's generated serialisation under a bounded type (bus.hpp kSharedReplyType): a reply
+// beyond the bound fails to serialise (the writer then refuses it; fits_shared_reply says so
+// before).
+class SharedReplyPubSubType : public flexinv_msgs::ReplyPubSubType {
+ public:
+  SharedReplyPubSubType() {
+    setName(kSharedReplyType);
+    m_typeSize = kSharedReplyBytes;
+  }
+  bool is_bounded() const override { return true; }
+};
+
+}  // namespace
+
+bool fits_shared_reply(const flexinv_msgs::Reply& r) {
+  return flexinv_msgs::Reply::getCdrSerializedSize(r) + 8 <= kSharedReplyBytes;
+}
+
+DataWriterQos shared_reply_writer_qos() {
+  // Keep all: a keep-last writer lost replies under load (4 clients x 50 requests: 42 never
+  // arrived). One thread at a time may write it (server.cpp send_reply): Fast DDS 2.9 aborts
+  // (DataWriterHistory::prepare_change: assertion `!m_isHistoryFull`) when two threads write a
+  // keep-all data-sharing writer whose history is full.
+  DataWriterQos q = writer_qos(true, 1, Durability::volatile_);
+  q.data_sharing().automatic();
+  q.endpoint().history_memory_policy = PREALLOCATED_MEMORY_MODE;
+  q.resource_limits().max_samples = kSharedReplySamples - 1;
+  q.resource_limits().allocated_samples = kSharedReplySamples - 1;
+  q.resource_limits().extra_samples = 1;
+  // A pool sample is reused only once its reader has taken it: a client that stopped taking
+  // holds the writer at most this long, and the reply then goes on flexinv/reply.
+  q.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(0, 500'000'000);
+  return q;
+}
+
+DataReaderQos shared_reply_reader_qos() {
+  DataReaderQos q = reader_qos(true, 1, Durability::volatile_);
+  q.data_sharing().automatic();
+  return q;
+}
+
+namespace {
+
+// Page tables for every mapping of `path` in this process, writable or readable (Linux 5.14's
+// MADV_POPULATE_*; without it the pages fault in at first use, as before).
+void populate_mappings_of(const std::string& path, bool writable) {
+  std::ifstream maps("/proc/self/maps");
+  for (std::string line; std::getline(maps, line);) {
+    if (line.size() < path.size() ||
+        line.compare(line.size() - path.size(), path.size(), path) != 0)
+      continue;
+    unsigned long from = 0, to = 0;
+    if (std::sscanf(line.c_str(), "%lx-%lx", &from, &to) != 2) continue;
+    ::madvise(reinterpret_cast<void*>(from), to - from,
+              writable ? MADV_POPULATE_WRITE : MADV_POPULATE_READ);
+  }
+}
+
+std::string pool_path(const eprosima::fastrtps::rtps::GUID_t& writer) {
+  std::ostringstream name;
+  name << "/dev/shm/fast_datasharing_" << writer.guidPrefix << "_" << writer.entityId;
+  return name.str();
+}
+
+}  // namespace
+
+bool prepare_data_sharing_pool(DataWriter* w, std::string* why) {
+  const std::string path = pool_path(w->guid());
+  const int fd = ::open(path.c_str(), O_RDWR | O_CLOEXEC);
+  if (fd < 0) {
+    *why = path + ": " + std::strerror(errno);
+    return false;
+  }
+  struct stat st {};
+  int rc = ::fstat(fd, &st);
+  if (rc == 0) rc = ::fallocate(fd, 0, 0, st.st_size);
+  const int err = errno;
+  ::close(fd);
+  if (rc != 0) {
+    *why = path + ": fallocate: " + std::strerror(err);
+    return false;
+  }
+  populate_mappings_of(path, true);
+  return true;
+}
+
+void prepare_data_sharing_reader(const InstanceHandle_t& writer) {
+  eprosima::fastrtps::rtps::GUID_t g;
+  eprosima::fastrtps::rtps::iHandle2GUID(g, writer);
+  populate_mappings_of(pool_path(g), false);
+}
+
+int remove_stale_data_sharing_pools(double min_age_s, const std::string& dir) {
+  namespace fs = std::filesystem;
+  const std::string stem = "fast_datasharing_";
+  std::vector<fs::path> candidates;
+  const auto now = fs::file_time_type::clock::now();
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    struct stat st {};
+    if (name.rfind(stem, 0) != 0 || ::stat(e.path().c_str(), &st) != 0 || st.st_uid != getuid())
+      continue;
+    const auto age = now - fs::last_write_time(e.path(), ec);
+    if (!ec && std::chrono::duration<double>(age).count() >= min_age_s)
+      candidates.push_back(e.path());
+  }
+  if (candidates.empty()) return 0;
+  // Every pool some process maps (its writer, or a reader still matched to it).
+  std::set<std::string> mapped;
+  for (const auto& p : fs::directory_iterator("/proc", ec)) {
+    const std::string pid = p.path().filename().string();
+    if (pid.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream maps(p.path() / "maps");
+    for (std::string line; std::getline(maps, line);) {
+      const auto at = line.find(stem);
+      if (at == std::string::npos) continue;
+      std::string name = line.substr(at);
+      if (const auto sp = name.find(' '); sp != std::string::npos) name.resize(sp);
+      mapped.insert(name);
+    }
+  }
+  int removed = 0;
+  for (const auto& c : candidates)
+    if (!mapped.count(c.filename().string()) && fs::remove(c, ec)) ++removed;
+  return removed;
+}
 
 DataWriterQos writer_qos(bool keep_all, int depth, Durability d) {
   DataWriterQos q = DATAWRITER_QOS_DEFAULT;
@@ -128,6 +269,11 @@ Bus::Bus(int domain, const Network& net, const std::string& name, const std::str
   reg(new flexinv_msgs::ServerStatusPubSubType());
   reg(new flexinv_msgs::TrajectoryPubSubType());
   reg(new flexinv_msgs::EstimatePubSubType());
+  // Data sharing on this host's loopback profile only: with an address (the lab network) the
+  // participants are other hosts (or network namespaces of this one, which must not meet through
+  // /dev/shm), and with DDS Security a pool is a plain file.
+  const bool data_sharing = net.loopback() && secure_dir.empty();
+  if (data_sharing) reg(new SharedReplyPubSubType());
   auto topic = [&](const char* n, const char* type) {
     Topic* t = participant_->create_topic(n, type, TOPIC_QOS_DEFAULT);
     if (!t) throw std::runtime_error(std::string("cannot create topic ") + n);
@@ -140,6 +286,7 @@ Bus::Bus(int domain, const Network& net, const std::string& name, const std::str
   status_ = topic(kStatusTopic, "flexinv_msgs::ServerStatus");
   trajectory_ = topic(kTrajectoryTopic, "flexinv_msgs::Trajectory");
   estimate_ = topic(kEstimateTopic, "flexinv_msgs::Estimate");
+  if (data_sharing) shared_reply_ = topic(kSharedReplyTopic, kSharedReplyType);
   pub_ = participant_->create_publisher(PUBLISHER_QOS_DEFAULT);
   sub_ = participant_->create_subscriber(SUBSCRIBER_QOS_DEFAULT);
   if (!pub_ || !sub_) throw std::runtime_error("cannot create the DDS publisher/subscriber");

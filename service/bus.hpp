@@ -3,6 +3,9 @@
 //   flexinv/request     Request       client → servers   RELIABLE, KEEP_ALL, volatile
 //   flexinv/reply       Reply         server → client    RELIABLE, KEEP_ALL, volatile; clients
 //                                                         keep those with their client_id
+//   flexinv/reply_shm   SharedReply   server → client    the same Reply by Fast DDS data sharing
+//                                                         (this host's flexinv clients, replies of
+//                                                         ≤ kSharedReplyBytes; see below)
 //   flexinv/progress    Progress      server → client    RELIABLE, KEEP_LAST 64
 //   flexinv/cancel      Cancel        client → servers   RELIABLE, KEEP_ALL
 //   flexinv/status      ServerStatus  server → all       RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1 per
@@ -33,6 +36,7 @@
 #include <set>
 #include <string>
 
+#include "flexinv.h"
 #include "service/network.hpp"
 
 namespace flexinv::service {
@@ -46,6 +50,38 @@ inline constexpr const char* kCancelTopic = "flexinv/cancel";
 inline constexpr const char* kStatusTopic = "flexinv/status";
 inline constexpr const char* kTrajectoryTopic = "flexinv/trajectory";
 inline constexpr const char* kEstimateTopic = "flexinv/estimate";
+
+// Replies through Fast DDS data sharing (issue #22: a megabyte's round trip in fragments through
+// the shared-memory transport took 2.7 ms): the writer serialises the reply once into a pool in
+// /dev/shm that the reader of the same host maps, and sends only a notice. Data sharing needs a
+// bounded, unkeyed type and a preallocated pool, so `flexinv_msgs::SharedReply` is the Reply's
+// own CDR under a type whose bound is kSharedReplyBytes; a reply above it, a client of another
+// vendor or host, and DDS Security (the pool is a plain file) use flexinv/reply as before.
+inline constexpr const char* kSharedReplyTopic = "flexinv/reply_shm";
+inline constexpr const char* kSharedReplyType = "flexinv_msgs::SharedReply";
+/// The largest reply (its CDR) that goes by data sharing: 30 s of a 17-column trajectory at
+/// 1 kHz. A server's pool per client is kSharedReplySamples of them (pages used only as written).
+constexpr uint32_t kSharedReplyBytes = 4u * 1024u * 1024u;
+constexpr int kSharedReplySamples = 3;
+/// True if `r` fits kSharedReplyBytes.
+bool fits_shared_reply(const flexinv_msgs::Reply& r);
+/// QoS of a server's shared-memory reply writer and of a client's reader.
+dds::DataWriterQos shared_reply_writer_qos();
+dds::DataReaderQos shared_reply_reader_qos();
+/// Makes writer `w`'s data-sharing pool ready before the first reply: every page allocated
+/// (fallocate on its /dev/shm file: a page that could not be allocated at first write, /dev/shm
+/// being full, would end the process with SIGBUS) and mapped (MADV_POPULATE_WRITE: each page
+/// first touched in the reply path cost a fault of ≈ 10 µs here, 2.5 ms for a megabyte into a
+/// fresh sample). False, with the reason, if it cannot (no such file: data sharing not in use;
+/// ENOSPC).
+bool prepare_data_sharing_pool(dds::DataWriter* w, std::string* why);
+/// The same for a reader's mapping of the pool of the matched writer `writer` (readable).
+void prepare_data_sharing_reader(const dds::InstanceHandle_t& writer);
+/// Removes the data-sharing pools (/dev/shm/fast_datasharing_*) that a killed writer left: files
+/// of this user, mapped by no process, older than `min_age_s` (a live writer maps its pool from
+/// its creation on). Fast DDS removes a pool when its writer is deleted, never after a kill -9,
+/// and `fastdds shm clean` does not know them. Returns how many were removed.
+int remove_stale_data_sharing_pools(double min_age_s = 10.0, const std::string& dir = "/dev/shm");
 
 enum class Durability { volatile_, transient_local };
 
@@ -77,6 +113,9 @@ class Bus {
   dds::Topic* status_topic() const { return status_; }
   dds::Topic* trajectory_topic() const { return trajectory_; }
   dds::Topic* estimate_topic() const { return estimate_; }
+  /// flexinv/reply_shm, or null where data sharing is not used (another network than this
+  /// host's loopback profile, an XML profile, DDS Security).
+  dds::Topic* shared_reply_topic() const { return shared_reply_; }
   /// Text form of this participant's GUID prefix (the key of matching checks).
   std::string guid_prefix() const;
 
@@ -101,7 +140,8 @@ class Bus {
   std::map<std::string, dds::Publisher*> partition_pubs_;
   std::map<std::string, dds::Subscriber*> partition_subs_;
   dds::Topic *request_ = nullptr, *reply_ = nullptr, *progress_ = nullptr, *cancel_ = nullptr,
-             *status_ = nullptr, *trajectory_ = nullptr, *estimate_ = nullptr;
+             *status_ = nullptr, *trajectory_ = nullptr, *estimate_ = nullptr,
+             *shared_reply_ = nullptr;
 };
 
 /// The partition of a client's replies and progress (issue #22: a client receives only its

@@ -38,6 +38,7 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
   std::unique_ptr<Bus> bus;
   DataWriter* req_w = nullptr;
   DataWriter* cancel_w = nullptr;
+  DataReader* shared_r = nullptr;  ///< flexinv/reply_shm (bus.hpp), or null
 
   mutable std::mutex mu;
   mutable std::condition_variable cv;
@@ -87,6 +88,10 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
                          this);
           bus->reader_in(partition, bus->progress_topic(),
                          reader_qos(false, 64, Durability::volatile_), this);
+          // and by data sharing from servers of this host (bus.hpp kSharedReplyTopic)
+          if (bus->shared_reply_topic())
+            shared_r = bus->reader_in(partition, bus->shared_reply_topic(),
+                                      shared_reply_reader_qos(), this);
         } catch (const std::runtime_error& e) {
           if (o.secure_dir.empty()) throw;
           throw std::runtime_error(
@@ -117,6 +122,8 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
   }
 
   void on_subscription_matched(DataReader* r, const SubscriptionMatchedStatus& s) override {
+    if (is(r, kSharedReplyType) && s.current_count_change > 0)
+      prepare_data_sharing_reader(s.last_publication_handle);
     if (!is(r, "flexinv_msgs::Reply")) return;
     std::lock_guard<std::mutex> lk(mu);
     track_match(reply_matched, s.last_publication_handle, s.current_count_change);
@@ -133,12 +140,14 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
         known[s.server_id()] = {s, Clock::now()};
         cv.notify_all();
       }
-    } else if (is(r, "flexinv_msgs::Reply")) {
+    } else if (is(r, "flexinv_msgs::Reply") || is(r, kSharedReplyType)) {
+      const bool shared = is(r, kSharedReplyType);
       flexinv_msgs::Reply m;
       while (r->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
-        if (!info.valid_data) continue;
+        if (!info.valid_data || (shared && m.request_id().empty())) continue;  // (a hello)
         std::lock_guard<std::mutex> lk(mu);
         ++traffic.replies;
+        if (shared) ++traffic.shared_memory_replies;
         traffic.reply_bytes += 8.0 * double(m.trajectory().data().size()) +
                                double(m.message().size() + m.request_id().size() +
                                       m.client_id().size() + m.request_hash().size());
@@ -267,6 +276,14 @@ std::optional<flexinv_msgs::Reply> Client::next_reply(double timeout_s,
     }
     if (Clock::now() >= until) return std::nullopt;
     s.cv.wait_until(lk, std::min(until, Clock::now() + std::chrono::milliseconds(100)));
+    if (s.shared_r && s.replies.empty()) {
+      // Fast DDS 2.9's data-sharing reader misses a notice now and then under load (4 clients x
+      // 50 requests: a few replies sat unread, and their pool samples blocked the writer): what
+      // it holds is taken here too.
+      lk.unlock();
+      s.on_data_available(s.shared_r);
+      lk.lock();
+    }
   }
 }
 

@@ -48,6 +48,7 @@ struct ServerView {
 /// What reached this client's readers, its own and other clients' (before it keeps its own).
 struct ClientTraffic {
   long replies = 0, foreign_replies = 0;
+  long shared_memory_replies = 0;  ///< of `replies`, those by data sharing (flexinv/reply_shm)
   long progress = 0, foreign_progress = 0;
   double reply_bytes = 0;  ///< payload of every reply received: trajectory doubles and strings
 };

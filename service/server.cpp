@@ -1,6 +1,7 @@
 #include "service/server.hpp"
 
 #include <malloc.h>
+#include <sys/statvfs.h>
 
 #include <atomic>
 #include <chrono>
@@ -96,6 +97,12 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     if (!o.store_path.empty()) store = std::make_unique<TrajectoryStore>(o.store_path);
     if (o.isolate)
       pool = std::make_unique<WorkerPool>(static_cast<size_t>(o.workers), o.worker_executable);
+    if (o.network.loopback()) {
+      const int stale = remove_stale_data_sharing_pools();
+      if (stale > 0)
+        log("removed " + std::to_string(stale) +
+            " shared-memory reply pool(s) of killed servers from /dev/shm");
+    }
     bus = std::make_unique<Bus>(o.domain, o.network, "flexinv-server-" + id, o.secure_dir);
     try {
       bus->reader(bus->request_topic(), reader_qos(true, 1, Durability::volatile_), this);
@@ -319,7 +326,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   }
 
   void on_publication_matched(DataWriter* w, const PublicationMatchedStatus& s) override {
-    if (w->get_type().get_type_name() != "flexinv_msgs::Reply") return;
+    const std::string type = w->get_type().get_type_name();
+    if (type != "flexinv_msgs::Reply" && type != kSharedReplyType) return;
     std::lock_guard<std::mutex> lk(match_mu);
     track_match(reply_readers[w], s.last_subscription_handle, s.current_count_change);
     match_cv.notify_all();
@@ -344,6 +352,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   struct ClientWriters {
     DataWriter* reply = nullptr;
     DataWriter* progress = nullptr;
+    DataWriter* shared = nullptr;  ///< flexinv/reply_shm (bus.hpp), or null
+    bool greeted = false;          ///< its hello written (under shared_mu)
+    std::shared_ptr<std::mutex> shared_mu = std::make_shared<std::mutex>();  ///< one writer at once
     int in_use = 0;
     unsigned long long last_used = 0;
   };
@@ -370,11 +381,17 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         if (old != client_writers.end()) {
           // (deleting a writer clears its listener: its matches go with it here)
           const DataWriter* gone = old->second.reply;
+          const DataWriter* gone_shared = old->second.shared;
           bus->delete_writer_in(old->second.reply);
           bus->delete_writer_in(old->second.progress);
+          if (old->second.shared) {
+            bus->delete_writer_in(old->second.shared);
+            --shared_writers;
+          }
           {
             std::lock_guard<std::mutex> mk(match_mu);
             reply_readers.erase(gone);
+            reply_readers.erase(gone_shared);
           }
           client_writers.erase(old);
         }
@@ -391,6 +408,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
             "; its replies go to the shared partition, which that client does not read");
         return nullptr;
       }
+      w.shared = make_shared_writer(part);
       it = client_writers.emplace(part, w).first;
     }
     ++it->second.in_use;
@@ -403,12 +421,72 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     --w->in_use;
   }
 
+  // A client's shared-memory reply writer (bus.hpp kSharedReplyTopic), for at most
+  // kMaxSharedWriters clients at once and while /dev/shm has room for its pool four times over
+  // (a full tmpfs would end the server with SIGBUS when a pool page is first written); null
+  // otherwise, and the client's replies go on flexinv/reply. Requires cw_mu.
+  static constexpr int kMaxSharedWriters = 16;
+  int shared_writers = 0;  // under cw_mu
+  DataWriter* make_shared_writer(const std::string& part) {
+    if (!bus->shared_reply_topic() || shared_writers >= kMaxSharedWriters) return nullptr;
+    struct statvfs fs {};
+    if (::statvfs("/dev/shm", &fs) != 0 ||
+        double(fs.f_bavail) * double(fs.f_frsize) <
+            4.0 * kSharedReplySamples * double(kSharedReplyBytes))
+      return nullptr;
+    try {
+      DataWriter* w =
+          bus->writer_in(part, bus->shared_reply_topic(), shared_reply_writer_qos(), this);
+      std::string why;
+      if (!prepare_data_sharing_pool(w, &why)) {
+        log("no shared-memory replies for " + part + ": " + why);
+        bus->delete_writer_in(w);
+        return nullptr;
+      }
+      ++shared_writers;
+      return w;
+    } catch (const std::exception& e) {
+      log(std::string("no shared-memory reply writer in ") + part + ": " + e.what());
+      return nullptr;
+    }
+  }
+
+  // By data sharing where the requesting participant has matched the client's shared-memory
+  // reader and the reply fits the bound; else (or if the client has not taken its last replies
+  // within the writer's blocking time) on flexinv/reply.
   void send_reply(const flexinv_msgs::Request& m, flexinv_msgs::Reply& r,
                   const std::string& prefix) {
     ClientWriters* w = acquire_writers(m);
-    DataWriter* writer = w ? w->reply : reply_w;
-    wait_reader_of(writer, prefix, m);
-    writer->write(&r);
+    bool sent = false;
+    if (w && w->shared && !prefix.empty() && fits_shared_reply(r)) {
+      bool matched = false;
+      {
+        std::lock_guard<std::mutex> lk(match_mu);
+        matched = reply_readers[w->shared].count(prefix) > 0;
+      }
+      if (matched) {
+        // Fast DDS 2.9 lost data-sharing samples (1 in 200 under 4 clients x 50 requests) that
+        // were written while the reader still held unacknowledged ones, or right after the
+        // writer had matched a reader not yet ready for it: a reply goes by data sharing only
+        // when everything written before has been acknowledged, starting with an empty hello
+        // (no request id: clients ignore it). A hello that is lost keeps the client on
+        // flexinv/reply, which is reliable.
+        std::lock_guard<std::mutex> lk(*w->shared_mu);
+        if (!w->greeted) {
+          flexinv_msgs::Reply hello;
+          hello.server_id(id);
+          w->greeted = w->shared->write(&hello);
+        } else if (w->shared->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(0, 0)) ==
+                   ReturnCode_t::RETCODE_OK) {
+          sent = w->shared->write(&r);
+        }
+      }
+    }
+    if (!sent) {
+      DataWriter* writer = w ? w->reply : reply_w;
+      wait_reader_of(writer, prefix, m);
+      writer->write(&r);
+    }
     release_writers(w);
   }
 
@@ -598,7 +676,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         std::lock_guard<std::mutex> lk(j.mu);
         j.stage = "start";
       }
-      publish_progress(j);  // every solve reports its start, however short; then every 0.25 s
+      // every solve reports its start, however short (by the replier thread: 0.1-0.2 ms out of
+      // the request's path); then every 0.25 s
+      publish_progress(j, true);
       // The solve runs in a worker process: nothing it does can end this server.
       WorkerOutcome res = pool ? pool->solve(slot, parts, "request " + m.request_id(), ctl)
                                : solve_in_thread(req, ctl);
@@ -675,7 +755,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     status_w->write(&s);
   }
 
-  void publish_progress(Job& j) {
+  /// `later`: written by the replier thread, not in the caller's path (a solve's start).
+  void publish_progress(Job& j, bool later = false) {
     flexinv_msgs::Progress p;
     p.request_id(j.req.request_id());
     p.client_id(j.req.client_id());
@@ -684,6 +765,16 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       std::lock_guard<std::mutex> lk(j.mu);
       p.stage(j.stage);
       p.fraction(j.fraction);
+    }
+    if (later) {
+      flexinv_msgs::Request ids;  // what acquire_writers needs
+      ids.client_id(j.req.client_id());
+      ids.per_client_reply(j.req.per_client_reply());
+      return defer([this, p, ids]() mutable {
+        ClientWriters* w = acquire_writers(ids);
+        (w ? w->progress : progress_w)->write(&p);
+        release_writers(w);
+      });
     }
     ClientWriters* w = acquire_writers(j.req);
     (w ? w->progress : progress_w)->write(&p);

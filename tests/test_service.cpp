@@ -317,6 +317,102 @@ TEST(Service, EightMegabyteTrajectoryArrivesIntactWithProgress) {
     EXPECT_LT(progress_times[i] - progress_times[i - 1], 0.5);
 }
 
+namespace {
+
+// A rigid TEMSRAD request of `rows` samples (17 columns: 136 bytes a row), no replay.
+flexinv_msgs::Request temsrad_rows(long rows, double end) {
+  std::ostringstream y;
+  y.precision(17);
+  y << "model: " << ex("models/temsrad_arm.yaml") << "\nmethod: rigid\noutput: theta_tip\n"
+    << "path: {type: rest_to_rest, start: [0], end: [" << end << "], duration: 1.0}\n"
+    << "sample_rate: " << (rows - 1) << "\noptions: {replay: false}\n";
+  RequestParts parts = request_parts(Field::load_string(y.str(), "<test>"));
+  flexinv_msgs::Request m;
+  to_msg(parts, m);
+  return m;
+}
+
+// The data-sharing segments (/dev/shm/fast_datasharing_<GUID prefix>_<entity id>) of the
+// participant `guid` that process `pid` maps: a writer's pool, a reader's notice segment.
+std::set<std::string> pools_of(pid_t pid, const std::string& guid) {
+  std::set<std::string> out;
+  std::ifstream maps("/proc/" + std::to_string(pid) + "/maps");
+  const std::string stem = "/dev/shm/fast_datasharing_" + guid + "_";
+  for (std::string line; std::getline(maps, line);)
+    if (const auto at = line.find(stem); at != std::string::npos)
+      out.insert(line.substr(at, line.find(' ', at) - at));
+  return out;
+}
+
+bool same_as_local(const flexinv_msgs::Reply& r, const flexinv_msgs::Request& m) {
+  InversionResult local = invert(load_request_parts(from_msg(m), "<local>"));
+  Table2D t = from_msg(r.trajectory());
+  Table2D l = table_of(local.trajectory);
+  return r.status() == "ok" && t.columns == l.columns && t.data.rows() == l.data.rows() &&
+         (t.data - l.data).cwiseAbs().maxCoeff() == 0.0;
+}
+
+}  // namespace
+
+// Issue #22: a megabyte reply goes by Fast DDS data sharing (flexinv/reply_shm) to a client of
+// this host, one above kSharedReplyBytes as before; both bit-identical to the local solve. The
+// pool a killed server leaves in /dev/shm is removed, the pool of a live one is not (and it
+// keeps serving through it).
+TEST(Service, MegabyteRepliesGoByDataSharingAndAKilledServersPoolIsRemoved) {
+  const int dom = 113;
+  Process a = server(dom, tmp("datasharing", "a.log"), {"--id", "srv-a"});
+  std::set<std::string> pools_a;
+  {
+    ClientOptions co;
+    co.domain = dom;
+    Client cl(co);
+    ASSERT_TRUE(cl.wait_for_servers(1, 30));
+    for (int i = 0; i < 3; ++i) {
+      flexinv_msgs::Request m = temsrad_rows(7352, 0.5 + 0.01 * i);  // 1.0 MB
+      flexinv_msgs::Reply r = cl.solve(m, 60);
+      EXPECT_TRUE(same_as_local(r, m)) << r.status() << ": " << r.message();
+      EXPECT_GT(r.trajectory().data().size() * 8, 999'000u);
+    }
+    // (the first may go on flexinv/reply: the client's writers are made when its first request
+    // arrives, and must match during the solve)
+    const long shared = cl.traffic().shared_memory_replies;
+    EXPECT_GE(shared, 2) << "megabyte replies did not come by data sharing";
+    flexinv_msgs::Request big = temsrad_rows(40000, 0.4);  // 5.4 MB > kSharedReplyBytes
+    flexinv_msgs::Reply r = cl.solve(big, 60);
+    EXPECT_TRUE(same_as_local(r, big)) << r.status() << ": " << r.message();
+    EXPECT_EQ(cl.traffic().shared_memory_replies, shared) << "a reply beyond the bound";
+    EXPECT_EQ(cl.traffic().replies, 4);
+    pools_a = pools_of(a.pid(), cl.servers().front().guid);
+    ASSERT_FALSE(pools_a.empty()) << "the server maps no data-sharing pool";
+    a.kill(SIGKILL);
+    a.wait(10);
+  }
+  for (const auto& f : pools_a) EXPECT_TRUE(std::filesystem::exists(f)) << f << " (kill -9)";
+  // a live server with a pool of its own
+  Process b = server(dom, tmp("datasharing", "b.log"), {"--id", "srv-b"});
+  ClientOptions co;
+  co.domain = dom;
+  Client cl(co);
+  ASSERT_TRUE(cl.wait_for_servers(1, 30));
+  for (int i = 0; i < 2; ++i) {
+    flexinv_msgs::Request m = temsrad_rows(7352, 0.3 + 0.01 * i);
+    EXPECT_TRUE(same_as_local(cl.solve(m, 60), m));
+  }
+  const std::set<std::string> pools_b = pools_of(b.pid(), cl.servers().front().guid);
+  ASSERT_FALSE(pools_b.empty());
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  EXPECT_GE(remove_stale_data_sharing_pools(1.0), static_cast<int>(pools_a.size()));
+  for (const auto& f : pools_a) EXPECT_FALSE(std::filesystem::exists(f)) << f << " was left";
+  for (const auto& f : pools_b) EXPECT_TRUE(std::filesystem::exists(f)) << f << " of a live server";
+  const long before = cl.traffic().shared_memory_replies;
+  flexinv_msgs::Request m = temsrad_rows(7352, 0.2);
+  EXPECT_TRUE(same_as_local(cl.solve(m, 60), m));
+  EXPECT_EQ(cl.traffic().shared_memory_replies, before + 1);
+  b.kill(SIGTERM);
+  EXPECT_EQ(b.wait(20), 0) << b.output();
+  for (const auto& f : pools_b) EXPECT_FALSE(std::filesystem::exists(f)) << f << " after SIGTERM";
+}
+
 TEST(Service, TwoHundredConcurrentRequestsFromFourClientsAllAnsweredOnce) {
   const int dom = 104;
   Process srv =
