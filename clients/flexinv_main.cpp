@@ -16,11 +16,16 @@ int main(int argc, char** argv) {
   // variable), which would send to an address nobody gave flexinv: --discovery-server it is.
   ::unsetenv("ROS_DISCOVERY_SERVER");
   // A server's worker process (service/worker.hpp): not a command for users.
-  if (argc == 3 && std::string(argv[1]) == "__worker") {
+  if ((argc == 3 || argc == 4) && std::string(argv[1]) == "__worker") {
     char* end = nullptr;
     const long fd = std::strtol(argv[2], &end, 10);
     if (*end != '\0' || fd < 3) return 2;
-    return flexinv::service::worker_main(static_cast<int>(fd));
+    long result_fd = -1;
+    if (argc == 4) {
+      result_fd = std::strtol(argv[3], &end, 10);
+      if (*end != '\0' || result_fd != fd + 1) return 2;
+    }
+    return flexinv::service::worker_main(static_cast<int>(fd), static_cast<int>(result_fd));
   }
   const char* kSecureHelp =
       "DDS Security: this participant's directory from scripts/make-lab-pki (docs/service.md)";

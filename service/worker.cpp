@@ -4,11 +4,13 @@
 #include <poll.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/mman.h>
 #include <sys/resource.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdint>
 #include <cstring>
@@ -42,6 +44,17 @@ class Frame {
   void f64(double x) { buf_.append(reinterpret_cast<const char*>(&x), sizeof x); }
   void doubles(const double* p, size_t n) {
     buf_.append(reinterpret_cast<const char*>(p), n * sizeof(double));
+  }
+  size_t payload_size() const { return buf_.size() - 9; }
+  /// The payload into `fd` from offset 0 (the file keeps its size if larger).
+  bool write_payload(int fd) const {
+    for (size_t done = 9; done < buf_.size();) {
+      const ssize_t w = ::pwrite(fd, buf_.data() + done, buf_.size() - done, off_t(done - 9));
+      if (w < 0 && errno == EINTR) continue;
+      if (w <= 0) return false;
+      done += static_cast<size_t>(w);
+    }
+    return true;
   }
   bool send(int fd, char type) {
     buf_[0] = type;
@@ -258,10 +271,11 @@ void encode_request(Frame& f, const RequestParts& p, const std::string& origin,
 
 // ------------------------------------------------------------------------------------------------
 // The worker process.
-int worker_main(int fd) {
-  // Only FD is ours: whatever else the server had open without close-on-exec stays with it.
+int worker_main(int fd, int result_fd) {
+  // Only FD (and FD+1) are ours: whatever else the server had open without close-on-exec stays
+  // with it.
   if (fd > 3) ::close_range(3, static_cast<unsigned>(fd) - 1, 0);
-  ::close_range(static_cast<unsigned>(fd) + 1, ~0U, 0);
+  ::close_range(static_cast<unsigned>(std::max(fd, result_fd)) + 1, ~0U, 0);
   ::signal(SIGPIPE, SIG_IGN);  // a server gone: the write fails, the loop ends
   ::signal(SIGINT, SIG_IGN);   // Ctrl-C reaches the server, which shuts down and closes FD
   ModelCache models;
@@ -328,7 +342,14 @@ int worker_main(int fd) {
       recycle = resident_bytes() > recycle_bytes;
     }
     if (recycle) Frame{}.send(fd, 'X');  // before the answer: the server then waits for the exit
-    if (!r.send(fd, kind)) return 0;
+    if (kind == 'R' && result_fd >= 0 && r.payload_size() >= kResultByMemfdBytes &&
+        r.write_payload(result_fd)) {
+      Frame m;  // 'M': the result is in the memfd, this many bytes from its start
+      m.u64(r.payload_size());
+      if (!m.send(fd, 'M')) return 0;
+    } else if (!r.send(fd, kind)) {
+      return 0;
+    }
     if (recycle) return 0;
   }
   return 0;
@@ -373,6 +394,8 @@ long WorkerPool::started() const {
 void WorkerPool::end(Slot& s, int* status) {
   if (s.fd >= 0) ::close(s.fd);
   s.fd = -1;
+  if (s.memfd >= 0) ::close(s.memfd);
+  s.memfd = -1;
   int st = 0;
   if (s.pid > 0)
     while (::waitpid(s.pid, &st, 0) < 0 && errno == EINTR) {
@@ -389,12 +412,16 @@ bool WorkerPool::ensure(size_t slot, std::string* why) {
     if (why) *why = std::string("cannot create a socket pair: ") + strerror(errno);
     return false;
   }
-  // the worker's end as fd 3 (dup2 clears close-on-exec; the server's end stays closed there)
+  // the worker's end as fd 3 and the slot's memfd for large results as fd 4 (dup2 clears
+  // close-on-exec; the server's end stays closed there); without a memfd, results go by socket
+  const int memfd = ::memfd_create("flexinv-result", MFD_CLOEXEC);
   posix_spawn_file_actions_t fa;
   posix_spawn_file_actions_init(&fa);
   posix_spawn_file_actions_adddup2(&fa, sv[1], 3);
-  std::string exe = executable_, verb = "__worker", fdarg = "3";
-  char* argv[] = {exe.data(), verb.data(), fdarg.data(), nullptr};
+  if (memfd >= 0) posix_spawn_file_actions_adddup2(&fa, memfd, 4);
+  std::string exe = executable_, verb = "__worker", fdarg = "3", memfdarg = "4";
+  char* argv[] = {exe.data(), verb.data(), fdarg.data(), memfd >= 0 ? memfdarg.data() : nullptr,
+                  nullptr};
   // an empty signal mask and default dispositions (the server blocks SIGINT/SIGTERM in its
   // threads: a worker must still end on SIGTERM)
   posix_spawnattr_t at;
@@ -412,11 +439,13 @@ bool WorkerPool::ensure(size_t slot, std::string* why) {
   ::close(sv[1]);
   if (rc != 0) {
     ::close(sv[0]);
+    if (memfd >= 0) ::close(memfd);
     if (why) *why = "cannot start a worker process (" + exe + "): " + strerror(rc);
     return false;
   }
   s.pid = pid;
   s.fd = sv[0];
+  s.memfd = memfd;
   std::lock_guard<std::mutex> lk(mu_);
   ++started_;
   return true;
@@ -478,6 +507,22 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
         recycle = true;
       } else if (type == 'R') {
         out = decode_result(payload);
+        answered = true;
+      } else if (type == 'M') {  // the result in the slot's memfd
+        const uint64_t n = r.u64();
+        if (s.memfd < 0 || double(n) > cap)
+          throw std::runtime_error("a result of " + std::to_string(n) + " bytes");
+        std::string result(static_cast<size_t>(n), '\0');
+        for (size_t done = 0; done < result.size();) {
+          const ssize_t got =
+              ::pread(s.memfd, result.data() + done, result.size() - done, off_t(done));
+          if (got < 0 && errno == EINTR) continue;
+          if (got <= 0) throw std::runtime_error("the result's memfd ended early");
+          done += static_cast<size_t>(got);
+        }
+        // (its pages stay for the next result of this slot, unless this one was large)
+        if (n > (64u << 20)) (void)::ftruncate(s.memfd, 0);
+        out = decode_result(result);
         answered = true;
       } else if (type == 'E') {
         out.status = r.str();

@@ -84,6 +84,7 @@ class WorkerPool {
   struct Slot {
     pid_t pid = -1;
     int fd = -1;
+    int memfd = -1;  ///< the worker's large results (worker_main), or -1
   };
   void end(Slot& s, int* status);
   std::string executable_;
@@ -92,9 +93,15 @@ class WorkerPool {
   long started_ = 0;
 };
 
-/// The worker process (`flexinv __worker FD`): solves the requests that arrive on FD until it
-/// closes; returns the process's exit code.
-int worker_main(int fd);
+/// The worker process (`flexinv __worker FD [FD+1]`): solves the requests that arrive on FD until
+/// it closes; returns the process's exit code. FD+1, if given, is the slot's memfd: a result of
+/// kResultByMemfdBytes or more is written there and only its size goes through FD.
+int worker_main(int fd, int result_fd = -1);
+
+/// Results from this size on go through the slot's memfd: one copy in and one out, where the
+/// socket (its buffer ~208 KiB, not raisable without CAP_NET_ADMIN) took 0.35 ms for a megabyte
+/// in five hand-overs between the two processes.
+constexpr size_t kResultByMemfdBytes = 64 * 1024;
 
 /// The same in the calling thread (`serve --isolation thread`): faster, but a crash in the solve
 /// ends the process.
