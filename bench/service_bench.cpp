@@ -1,6 +1,6 @@
 // Service benchmark (real `flexinv serve` processes on loopback, domain 120+):
 //   1. request→reply overhead beyond the solve for 10 KB, 1 MB and 8 MB trajectories (after a
-//      warm-up of kSharedReplySamples requests of each size): the round
+//      warm-up of kSharedReplySamples + 2 requests of each size): the round
 //      trip minus the server's own solve time, and the same request solved locally in this run as
 //      the baseline; beside it, in the same run, a memcpy of the trajectory's bytes and a bare
 //      Fast DDS round trip (a small Request out, a Reply of the same size back, from an echo
@@ -238,9 +238,10 @@ int main(int argc, char** argv) {
     for (long target : sizes) {
       const long rows = target / bytes_per_row;
       std::vector<double> rt, srv, local, over;
-      // Warm-up, untimed: the first kSharedReplySamples replies of a size land in fresh samples
-      // of the server's shared-memory pool and take 1-3 ms longer each (docs/service.md).
-      for (int rep = 0; rep < kSharedReplySamples; ++rep) {
+      // Warm-up, untimed: a client's first large reply has the server make its shared-memory
+      // pool, the second greets its reader, and the next kSharedReplySamples land in fresh pool
+      // samples and take 1-3 ms longer each (docs/service.md).
+      for (int rep = 0; rep < kSharedReplySamples + 2; ++rep) {
         flexinv_msgs::Request m;
         to_msg(temsrad(rows, 0.4 + 1e-6 * rep), m);
         cl.solve(m, 60);

@@ -63,6 +63,9 @@ inline constexpr const char* kSharedReplyType = "flexinv_msgs::SharedReply";
 /// 1 kHz. A server's pool per client is kSharedReplySamples of them (pages used only as written).
 constexpr uint32_t kSharedReplyBytes = 4u * 1024u * 1024u;
 constexpr int kSharedReplySamples = 3;
+/// A client gets a shared-memory writer (and its pool) once a reply to it is this large; smaller
+/// replies gain little (10 KB: 0.19 → 0.13 ms).
+constexpr size_t kSharedReplyMinBytes = 256 * 1024;
 /// True if `r` fits kSharedReplyBytes.
 bool fits_shared_reply(const flexinv_msgs::Reply& r);
 /// QoS of a server's shared-memory reply writer and of a client's reader.

@@ -354,6 +354,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     DataWriter* progress = nullptr;
     DataWriter* shared = nullptr;  ///< flexinv/reply_shm (bus.hpp), or null
     bool greeted = false;          ///< its hello written (under shared_mu)
+    bool shared_asked = false;     ///< `shared` asked of the replier thread (under cw_mu)
     std::shared_ptr<std::mutex> shared_mu = std::make_shared<std::mutex>();  ///< one writer at once
     int in_use = 0;
     unsigned long long last_used = 0;
@@ -408,7 +409,6 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
             "; its replies go to the shared partition, which that client does not read");
         return nullptr;
       }
-      w.shared = make_shared_writer(part);
       it = client_writers.emplace(part, w).first;
     }
     ++it->second.in_use;
@@ -451,6 +451,15 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     }
   }
 
+  // The shared-memory writer of m's client, if its writers are still there (the replier thread).
+  void add_shared_writer(const flexinv_msgs::Request& m) {
+    std::lock_guard<std::mutex> lk(cw_mu);
+    const std::string part = client_partition(m.client_id());
+    auto it = client_writers.find(part);
+    if (it != client_writers.end() && !it->second.shared)
+      it->second.shared = make_shared_writer(part);
+  }
+
   // By data sharing where the requesting participant has matched the client's shared-memory
   // reader and the reply fits the bound; else (or if the client has not taken its last replies
   // within the writer's blocking time) on flexinv/reply.
@@ -458,11 +467,27 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
                   const std::string& prefix) {
     ClientWriters* w = acquire_writers(m);
     bool sent = false;
-    if (w && w->shared && !prefix.empty() && fits_shared_reply(r)) {
+    DataWriter* shared = nullptr;
+    if (w) {
+      std::lock_guard<std::mutex> lk(cw_mu);
+      shared = w->shared;
+      // A client's pool (12 MiB) only once its replies are large: made by the replier thread,
+      // used from a later reply on.
+      if (!shared && !w->shared_asked && bus->shared_reply_topic() &&
+          r.trajectory().data().size() * sizeof(double) >= kSharedReplyMinBytes &&
+          fits_shared_reply(r)) {
+        w->shared_asked = true;
+        flexinv_msgs::Request ids;
+        ids.client_id(m.client_id());
+        ids.per_client_reply(true);
+        defer([this, ids] { add_shared_writer(ids); });
+      }
+    }
+    if (shared && !prefix.empty() && fits_shared_reply(r)) {
       bool matched = false;
       {
         std::lock_guard<std::mutex> lk(match_mu);
-        matched = reply_readers[w->shared].count(prefix) > 0;
+        matched = reply_readers[shared].count(prefix) > 0;
       }
       if (matched) {
         // Fast DDS 2.9 lost data-sharing samples (1 in 200 under 4 clients x 50 requests) that
@@ -475,10 +500,10 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         if (!w->greeted) {
           flexinv_msgs::Reply hello;
           hello.server_id(id);
-          w->greeted = w->shared->write(&hello);
-        } else if (w->shared->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(0, 0)) ==
+          w->greeted = shared->write(&hello);
+        } else if (shared->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(0, 0)) ==
                    ReturnCode_t::RETCODE_OK) {
-          sent = w->shared->write(&r);
+          sent = shared->write(&r);
         }
       }
     }

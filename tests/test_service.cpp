@@ -367,21 +367,21 @@ TEST(Service, MegabyteRepliesGoByDataSharingAndAKilledServersPoolIsRemoved) {
     co.domain = dom;
     Client cl(co);
     ASSERT_TRUE(cl.wait_for_servers(1, 30));
-    for (int i = 0; i < 3; ++i) {
+    for (int i = 0; i < 4; ++i) {
       flexinv_msgs::Request m = temsrad_rows(7352, 0.5 + 0.01 * i);  // 1.0 MB
       flexinv_msgs::Reply r = cl.solve(m, 60);
       EXPECT_TRUE(same_as_local(r, m)) << r.status() << ": " << r.message();
       EXPECT_GT(r.trajectory().data().size() * 8, 999'000u);
     }
-    // (the first may go on flexinv/reply: the client's writers are made when its first request
-    // arrives, and must match during the solve)
+    // (the first two go on flexinv/reply: the first has the server make the client's pool, the
+    // second greets its reader — bus.hpp, server.cpp send_reply)
     const long shared = cl.traffic().shared_memory_replies;
     EXPECT_GE(shared, 2) << "megabyte replies did not come by data sharing";
     flexinv_msgs::Request big = temsrad_rows(40000, 0.4);  // 5.4 MB > kSharedReplyBytes
     flexinv_msgs::Reply r = cl.solve(big, 60);
     EXPECT_TRUE(same_as_local(r, big)) << r.status() << ": " << r.message();
     EXPECT_EQ(cl.traffic().shared_memory_replies, shared) << "a reply beyond the bound";
-    EXPECT_EQ(cl.traffic().replies, 4);
+    EXPECT_EQ(cl.traffic().replies, 5);
     pools_a = pools_of(a.pid(), cl.servers().front().guid);
     ASSERT_FALSE(pools_a.empty()) << "the server maps no data-sharing pool";
     a.kill(SIGKILL);
