@@ -38,7 +38,6 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
   std::unique_ptr<Bus> bus;
   DataWriter* req_w = nullptr;
   DataWriter* cancel_w = nullptr;
-  DataReader* shared_r = nullptr;  ///< flexinv/reply_shm (bus.hpp), or null
 
   mutable std::mutex mu;
   mutable std::condition_variable cv;
@@ -90,8 +89,7 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
                          reader_qos(false, 64, Durability::volatile_), this);
           // and by data sharing from servers of this host (bus.hpp kSharedReplyTopic)
           if (bus->shared_reply_topic())
-            shared_r = bus->reader_in(partition, bus->shared_reply_topic(),
-                                      shared_reply_reader_qos(), this);
+            bus->reader_in(partition, bus->shared_reply_topic(), shared_reply_reader_qos(), this);
         } catch (const std::runtime_error& e) {
           if (o.secure_dir.empty()) throw;
           throw std::runtime_error(
@@ -276,14 +274,6 @@ std::optional<flexinv_msgs::Reply> Client::next_reply(double timeout_s,
     }
     if (Clock::now() >= until) return std::nullopt;
     s.cv.wait_until(lk, std::min(until, Clock::now() + std::chrono::milliseconds(100)));
-    if (s.shared_r && s.replies.empty()) {
-      // Fast DDS 2.9's data-sharing reader misses a notice now and then under load (4 clients x
-      // 50 requests: a few replies sat unread, and their pool samples blocked the writer): what
-      // it holds is taken here too.
-      lk.unlock();
-      s.on_data_available(s.shared_r);
-      lk.lock();
-    }
   }
 }
 

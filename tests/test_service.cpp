@@ -413,6 +413,67 @@ TEST(Service, MegabyteRepliesGoByDataSharingAndAKilledServersPoolIsRemoved) {
   for (const auto& f : pools_b) EXPECT_FALSE(std::filesystem::exists(f)) << f << " after SIGTERM";
 }
 
+// Fast DDS 2.9 lost data-sharing samples under concurrent writes (docs/service.md, *Replies by
+// data sharing*): 4 clients x 15 requests of 0.33 MB replies at once, each answered exactly once
+// and right, many of them by data sharing.
+TEST(Service, ConcurrentLargeRepliesByDataSharingAllArriveOnce) {
+  const int dom = 114;
+  Process srv =
+      server(dom, tmp("dsconc", "server.log"), {"--workers", "2", "--queue", "8", "--quiet"});
+  std::atomic<int> ok{0}, wrong{0}, extra{0};
+  std::atomic<long> shared{0};
+  constexpr int kEach = 25;
+  auto client_thread = [&](int c) {
+    ClientOptions co;
+    co.domain = dom;
+    Client cl(co);
+    ASSERT_TRUE(cl.wait_for_servers(1, 30));
+    const std::string sid = cl.servers().front().id;
+    std::map<std::string, double> expect;
+    std::map<std::string, flexinv_msgs::Request> sent;
+    for (int i = 0; i < kEach; ++i) {
+      const double end = 0.01 * (c * kEach + i + 1);
+      flexinv_msgs::Request m = temsrad_rows(2400, end);
+      m.request_id(cl.new_request_id());
+      cl.send(m, sid);  // all at once: the queue overflows and answers busy
+      expect[m.request_id()] = end;
+      sent[m.request_id()] = m;
+    }
+    std::set<std::string> done;
+    long busy = 0;
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+    while (done.size() < expect.size() && std::chrono::steady_clock::now() < until) {
+      auto r = cl.next_reply(1.0);
+      if (!r) continue;
+      if (r->status() == "busy") {  // retry later
+        ++busy;
+        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+        cl.send(sent[r->request_id()], sid);
+        continue;
+      }
+      done.insert(r->request_id());
+      const auto e = expect.find(r->request_id());
+      if (e == expect.end() || r->status() != "ok" ||
+          std::abs(last_value(*r, "theta_tip") - e->second) > 1e-12)
+        ++wrong;
+      else
+        ++ok;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    if (cl.traffic().replies != kEach + busy) ++extra;
+    shared += cl.traffic().shared_memory_replies;
+  };
+  std::vector<std::thread> ts;
+  for (int c = 0; c < 4; ++c) ts.emplace_back(client_thread, c);
+  for (auto& t : ts) t.join();
+  EXPECT_EQ(ok.load(), 4 * kEach);
+  EXPECT_EQ(wrong.load(), 0);
+  EXPECT_EQ(extra.load(), 0) << "clients that did not receive each reply exactly once";
+  EXPECT_GE(shared.load(), 12) << "too few replies by data sharing to test it";
+  RecordProperty("shared_memory_replies", std::to_string(shared.load()));
+  EXPECT_TRUE(srv.alive());
+}
+
 TEST(Service, TwoHundredConcurrentRequestsFromFourClientsAllAnsweredOnce) {
   const int dom = 104;
   Process srv =
