@@ -460,9 +460,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       it->second.shared = make_shared_writer(part);
   }
 
-  // By data sharing where the requesting participant has matched the client's shared-memory
-  // reader and the reply fits the bound; else (or if the client has not taken its last replies
-  // within the writer's blocking time) on flexinv/reply.
+  // By data sharing where the client has a shared-memory writer whose reader (the requesting
+  // participant's) has matched and acknowledged everything written before, and the reply fits
+  // the bound; else on flexinv/reply.
   void send_reply(const flexinv_msgs::Request& m, flexinv_msgs::Reply& r,
                   const std::string& prefix) {
     ClientWriters* w = acquire_writers(m);
@@ -490,7 +490,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         matched = reply_readers[shared].count(prefix) > 0;
       }
       if (matched) {
-        // Fast DDS 2.9 lost data-sharing samples (1 in 200 under 4 clients x 50 requests) that
+        // Fast DDS 2.9 lost data-sharing samples (1-5 of 200 under 4 clients x 50 requests) that
         // were written while the reader still held unacknowledged ones, or right after the
         // writer had matched a reader not yet ready for it: a reply goes by data sharing only
         // when everything written before has been acknowledged, starting with an empty hello
