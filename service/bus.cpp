@@ -60,8 +60,8 @@ DataWriterQos shared_reply_writer_qos() {
   q.resource_limits().max_samples = kSharedReplySamples - 1;
   q.resource_limits().allocated_samples = kSharedReplySamples - 1;
   q.resource_limits().extra_samples = 1;
-  // A pool sample is reused only once its reader has taken it: a client that stopped taking
-  // holds the writer at most this long, and the reply then goes on flexinv/reply.
+  // (server.cpp writes only when everything before is acknowledged, so a write finds a free
+  // pool sample; were none free, it would give up after this, and the reply go on flexinv/reply)
   q.reliability().max_blocking_time = eprosima::fastrtps::Duration_t(0, 500'000'000);
   return q;
 }

@@ -97,14 +97,14 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     if (!o.store_path.empty()) store = std::make_unique<TrajectoryStore>(o.store_path);
     if (o.isolate)
       pool = std::make_unique<WorkerPool>(static_cast<size_t>(o.workers), o.worker_executable);
-    if (o.network.loopback()) {
-      const int stale = remove_stale_data_sharing_pools();
-      if (stale > 0)
-        log("removed " + std::to_string(stale) +
-            " shared-memory reply pool(s) of killed servers from /dev/shm");
-    }
     bus = std::make_unique<Bus>(o.domain, o.network, "flexinv-server-" + id, o.secure_dir);
     try {
+      if (bus->shared_reply_topic()) {  // where this server uses data sharing
+        const int stale = remove_stale_data_sharing_pools();
+        if (stale > 0)
+          log("removed " + std::to_string(stale) +
+              " shared-memory reply pool(s) of killed servers from /dev/shm");
+      }
       bus->reader(bus->request_topic(), reader_qos(true, 1, Durability::volatile_), this);
       bus->reader(bus->cancel_topic(), reader_qos(true, 1, Durability::volatile_), this);
       reply_w = bus->writer(bus->reply_topic(), writer_qos(true, 1, Durability::volatile_), this);
@@ -422,9 +422,10 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   }
 
   // A client's shared-memory reply writer (bus.hpp kSharedReplyTopic), for at most
-  // kMaxSharedWriters clients at once and while /dev/shm has room for its pool four times over
-  // (a full tmpfs would end the server with SIGBUS when a pool page is first written); null
-  // otherwise, and the client's replies go on flexinv/reply. Requires cw_mu.
+  // kMaxSharedWriters clients at once and while /dev/shm keeps room for four more pools after it
+  // (the shared-memory transport's segments of every participant of this host are there too,
+  // and a full tmpfs ends a process with SIGBUS at a page's first write); null otherwise, and
+  // the client's replies go on flexinv/reply. Requires cw_mu.
   static constexpr int kMaxSharedWriters = 16;
   int shared_writers = 0;  // under cw_mu
   DataWriter* make_shared_writer(const std::string& part) {
@@ -468,14 +469,14 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     ClientWriters* w = acquire_writers(m);
     bool sent = false;
     DataWriter* shared = nullptr;
-    if (w) {
+    const bool fits = w && bus->shared_reply_topic() && fits_shared_reply(r);
+    if (fits) {
       std::lock_guard<std::mutex> lk(cw_mu);
       shared = w->shared;
       // A client's pool (12 MiB) only once its replies are large: made by the replier thread,
       // used from a later reply on.
-      if (!shared && !w->shared_asked && bus->shared_reply_topic() &&
-          r.trajectory().data().size() * sizeof(double) >= kSharedReplyMinBytes &&
-          fits_shared_reply(r)) {
+      if (!shared && !w->shared_asked &&
+          r.trajectory().data().size() * sizeof(double) >= kSharedReplyMinBytes) {
         w->shared_asked = true;
         flexinv_msgs::Request ids;
         ids.client_id(m.client_id());
@@ -483,7 +484,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         defer([this, ids] { add_shared_writer(ids); });
       }
     }
-    if (shared && !prefix.empty() && fits_shared_reply(r)) {
+    if (shared && !prefix.empty()) {
       bool matched = false;
       {
         std::lock_guard<std::mutex> lk(match_mu);

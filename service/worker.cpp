@@ -30,6 +30,19 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// Moves n bytes by op(done, left) (read, write, send, pread, pwrite from `done` on), retried
+// after signals: false at end of file or an error.
+template <class Op>
+bool all_bytes(size_t n, Op op) {
+  for (size_t done = 0; done < n;) {
+    const ssize_t got = op(done, n - done);
+    if (got < 0 && errno == EINTR) continue;
+    if (got <= 0) return false;
+    done += static_cast<size_t>(got);
+  }
+  return true;
+}
+
 // Frames on the pipe: one type byte, a 64-bit length, the payload.
 // 'P' progress: fraction (8 bytes) + stage; 'R' result; 'E' error: status + message.
 class Frame {
@@ -48,26 +61,18 @@ class Frame {
   size_t payload_size() const { return buf_.size() - 9; }
   /// The payload into `fd` from offset 0 (the file keeps its size if larger).
   bool write_payload(int fd) const {
-    for (size_t done = 9; done < buf_.size();) {
-      const ssize_t w = ::pwrite(fd, buf_.data() + done, buf_.size() - done, off_t(done - 9));
-      if (w < 0 && errno == EINTR) continue;
-      if (w <= 0) return false;
-      done += static_cast<size_t>(w);
-    }
-    return true;
+    return all_bytes(payload_size(), [&](size_t done, size_t left) {
+      return ::pwrite(fd, buf_.data() + 9 + done, left, off_t(done));
+    });
   }
   bool send(int fd, char type) {
     buf_[0] = type;
     const uint64_t n = buf_.size() - 9;
     std::memcpy(buf_.data() + 1, &n, sizeof n);
-    for (size_t done = 0; done < buf_.size();) {
-      // (a socket: MSG_NOSIGNAL, so that a peer gone is an error here, not SIGPIPE)
-      const ssize_t w = ::send(fd, buf_.data() + done, buf_.size() - done, MSG_NOSIGNAL);
-      if (w < 0 && errno == EINTR) continue;
-      if (w <= 0) return false;
-      done += static_cast<size_t>(w);
-    }
-    return true;
+    // (a socket: MSG_NOSIGNAL, so that a peer gone is an error here, not SIGPIPE)
+    return all_bytes(buf_.size(), [&](size_t done, size_t left) {
+      return ::send(fd, buf_.data() + done, left, MSG_NOSIGNAL);
+    });
   }
 
  private:
@@ -196,13 +201,7 @@ WorkerOutcome decode_result(const std::string& payload) {
 // Reads one whole frame from a blocking fd: false at end of file (or an error).
 bool read_frame(int fd, char* type, std::string* payload) {
   auto read_all = [fd](char* p, size_t n) {
-    for (size_t done = 0; done < n;) {
-      const ssize_t got = ::read(fd, p + done, n - done);
-      if (got < 0 && errno == EINTR) continue;
-      if (got <= 0) return false;
-      done += static_cast<size_t>(got);
-    }
-    return true;
+    return all_bytes(n, [&](size_t done, size_t left) { return ::read(fd, p + done, left); });
   };
   char head[9];
   if (!read_all(head, sizeof head)) return false;
@@ -513,13 +512,10 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
         if (s.memfd < 0 || double(n) > cap)
           throw std::runtime_error("a result of " + std::to_string(n) + " bytes");
         std::string result(static_cast<size_t>(n), '\0');
-        for (size_t done = 0; done < result.size();) {
-          const ssize_t got =
-              ::pread(s.memfd, result.data() + done, result.size() - done, off_t(done));
-          if (got < 0 && errno == EINTR) continue;
-          if (got <= 0) throw std::runtime_error("the result's memfd ended early");
-          done += static_cast<size_t>(got);
-        }
+        if (!all_bytes(result.size(), [&](size_t done, size_t left) {
+              return ::pread(s.memfd, result.data() + done, left, off_t(done));
+            }))
+          throw std::runtime_error("the result's memfd ended early");
         // (its pages stay for the next result of this slot, unless this one was large)
         if (n > (64u << 20)) (void)::ftruncate(s.memfd, 0);
         out = decode_result(result);

@@ -77,6 +77,40 @@ double last_value(const flexinv_msgs::Reply& r, const std::string& column) {
   return NAN;
 }
 
+// A rigid TEMSRAD request of `rows` samples (17 columns: 136 bytes a row), no replay.
+flexinv_msgs::Request temsrad_rows(long rows, double end) {
+  std::ostringstream y;
+  y.precision(17);
+  y << "model: " << ex("models/temsrad_arm.yaml") << "\nmethod: rigid\noutput: theta_tip\n"
+    << "path: {type: rest_to_rest, start: [0], end: [" << end << "], duration: 1.0}\n"
+    << "sample_rate: " << (rows - 1) << "\noptions: {replay: false}\n";
+  RequestParts parts = request_parts(Field::load_string(y.str(), "<test>"));
+  flexinv_msgs::Request m;
+  to_msg(parts, m);
+  return m;
+}
+
+// The data-sharing segments (/dev/shm/fast_datasharing_<GUID prefix>_<entity id>) of the
+// participant `guid` that process `pid` maps: a writer's pool, a reader's notice segment.
+std::set<std::string> pools_of(pid_t pid, const std::string& guid) {
+  std::set<std::string> out;
+  std::ifstream maps("/proc/" + std::to_string(pid) + "/maps");
+  const std::string stem = "/dev/shm/fast_datasharing_" + guid + "_";
+  for (std::string line; std::getline(maps, line);)
+    if (const auto at = line.find(stem); at != std::string::npos)
+      out.insert(line.substr(at, line.find(' ', at) - at));
+  return out;
+}
+
+// The reply is "ok" and its trajectory the local solve of m, value by value.
+bool same_as_local(const flexinv_msgs::Reply& r, const flexinv_msgs::Request& m) {
+  InversionResult local = invert(load_request_parts(from_msg(m), "<local>"));
+  Table2D t = from_msg(r.trajectory());
+  Table2D l = table_of(local.trajectory);
+  return r.status() == "ok" && t.columns == l.columns && t.data.rows() == l.data.rows() &&
+         (t.data - l.data).cwiseAbs().maxCoeff() == 0.0;
+}
+
 }  // namespace
 
 TEST(Service, RequestOverDdsIsBitIdenticalToSolveAndCached) {
@@ -301,13 +335,7 @@ TEST(Service, EightMegabyteTrajectoryArrivesIntactWithProgress) {
   ASSERT_EQ(r.status(), "ok") << r.message();
   const size_t bytes = r.trajectory().data().size() * sizeof(double);
   EXPECT_GT(bytes, 8u * 1000 * 1000);
-  // compare with the local computation, value by value
-  InversionResult local = invert(load_request_file(req));
-  Table2D t = from_msg(r.trajectory());
-  Table2D l = table_of(local.trajectory);
-  ASSERT_EQ(t.data.rows(), l.data.rows());
-  ASSERT_EQ(t.columns, l.columns);
-  EXPECT_EQ((t.data - l.data).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_TRUE(same_as_local(r, m)) << "not the local computation, value by value";
   // progress when the solve starts, then every 0.25 s while it runs (solve, replay and transfer
   // take about 0.7 s here)
   ASSERT_GE(progress_times.size(), took > 1.0 ? 2u : 1u)
@@ -316,43 +344,6 @@ TEST(Service, EightMegabyteTrajectoryArrivesIntactWithProgress) {
   for (size_t i = 1; i < progress_times.size(); ++i)
     EXPECT_LT(progress_times[i] - progress_times[i - 1], 0.5);
 }
-
-namespace {
-
-// A rigid TEMSRAD request of `rows` samples (17 columns: 136 bytes a row), no replay.
-flexinv_msgs::Request temsrad_rows(long rows, double end) {
-  std::ostringstream y;
-  y.precision(17);
-  y << "model: " << ex("models/temsrad_arm.yaml") << "\nmethod: rigid\noutput: theta_tip\n"
-    << "path: {type: rest_to_rest, start: [0], end: [" << end << "], duration: 1.0}\n"
-    << "sample_rate: " << (rows - 1) << "\noptions: {replay: false}\n";
-  RequestParts parts = request_parts(Field::load_string(y.str(), "<test>"));
-  flexinv_msgs::Request m;
-  to_msg(parts, m);
-  return m;
-}
-
-// The data-sharing segments (/dev/shm/fast_datasharing_<GUID prefix>_<entity id>) of the
-// participant `guid` that process `pid` maps: a writer's pool, a reader's notice segment.
-std::set<std::string> pools_of(pid_t pid, const std::string& guid) {
-  std::set<std::string> out;
-  std::ifstream maps("/proc/" + std::to_string(pid) + "/maps");
-  const std::string stem = "/dev/shm/fast_datasharing_" + guid + "_";
-  for (std::string line; std::getline(maps, line);)
-    if (const auto at = line.find(stem); at != std::string::npos)
-      out.insert(line.substr(at, line.find(' ', at) - at));
-  return out;
-}
-
-bool same_as_local(const flexinv_msgs::Reply& r, const flexinv_msgs::Request& m) {
-  InversionResult local = invert(load_request_parts(from_msg(m), "<local>"));
-  Table2D t = from_msg(r.trajectory());
-  Table2D l = table_of(local.trajectory);
-  return r.status() == "ok" && t.columns == l.columns && t.data.rows() == l.data.rows() &&
-         (t.data - l.data).cwiseAbs().maxCoeff() == 0.0;
-}
-
-}  // namespace
 
 // Issue #22: a megabyte reply goes by Fast DDS data sharing (flexinv/reply_shm) to a client of
 // this host, one above kSharedReplyBytes as before; both bit-identical to the local solve. The
