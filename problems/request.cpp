@@ -198,6 +198,17 @@ Request parse_request_parts(const RequestParts& p, const std::string& origin, Mo
   return load_request_core(Field(root, origin), p.model_yaml, p.model_origin, cache);
 }
 
+double time_limit_of(const RequestParts& p, const std::string& origin) {
+  // (not parsed when its text cannot name the key: a YAML key is spelt out but for escapes)
+  if (p.options_yaml.find("time_limit") == std::string::npos &&
+      p.options_yaml.find('\\') == std::string::npos)
+    return 0;
+  YAML::Node root(YAML::NodeType::Map);
+  root["options"] = parse_part(p.options_yaml, origin, "options");
+  const Field o = Field(root, origin)["options"];
+  return o.is_map() && o.has("time_limit") ? o["time_limit"].non_negative("s") : 0.0;
+}
+
 std::string canonical_text(const RequestParts& p) {
   // Numbers with 17 significant digits: equal requests give equal text, and vice versa.
   char num[3][40];

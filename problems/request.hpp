@@ -92,6 +92,9 @@ class ModelCache {
 /// request; `origin` names the request in messages. With a cache, the model comes from it.
 Request parse_request_parts(const RequestParts& parts, const std::string& origin,
                             ModelCache* cache = nullptr);
+/// The parts' options.time_limit [s], 0 if none, checked as parse_request_parts checks it: what
+/// a server that leaves the parse to a worker process needs before the solve.
+double time_limit_of(const RequestParts& parts, const std::string& origin);
 /// Canonical text of the parts (the store's hash input).
 std::string canonical_text(const RequestParts& parts);
 

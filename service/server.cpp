@@ -13,6 +13,7 @@
 #include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -94,6 +95,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     id = o.server_id.empty() ? host_process_id() : o.server_id;
     if (o.workers < 1) throw InputError("serve: --workers must be >= 1");
     if (o.queue_capacity < 1) throw InputError("serve: --queue must be >= 1");
+    spare_tables.resize(static_cast<size_t>(o.workers));
     if (!o.store_path.empty()) store = std::make_unique<TrajectoryStore>(o.store_path);
     if (o.isolate)
       pool = std::make_unique<WorkerPool>(static_cast<size_t>(o.workers), o.worker_executable);
@@ -189,7 +191,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       j->req = m;
       j->client_prefix = prefix_of_writer(info);
       active.insert(key);
-      if (m.per_client_reply()) {  // its client's writers, made while it waits and solves
+      if (m.per_client_reply() && !has_writers(m.client_id())) {
+        // its client's writers, made while it waits and solves
         flexinv_msgs::Request ids;
         ids.client_id(m.client_id());
         ids.per_client_reply(true);
@@ -415,6 +418,13 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     it->second.last_used = ++cw_clock;
     return &it->second;
   }
+  /// Whether a client's writers are there; false also while another thread holds cw_mu (for the
+  /// listener threads, which must not wait for it: cw_mu is held while writers are made, and
+  /// making one needs what a listener thread holds — waiting here stalled discovery).
+  bool has_writers(const std::string& client_id) {
+    std::unique_lock<std::mutex> lk(cw_mu, std::try_to_lock);
+    return lk.owns_lock() && client_writers.count(client_partition(client_id)) > 0;
+  }
   void release_writers(ClientWriters* w) {
     if (!w) return;
     std::lock_guard<std::mutex> lk(cw_mu);
@@ -570,6 +580,11 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   // A samples file named by a request is read only under a --data-dir, into the request
   // (`data:`) before it is hashed, so that the cache is keyed by the content.
   void admit_files(RequestParts& parts, const std::string& rid) {
+    // (a path that names no file is the common case: not parsed here; its text names "file" as
+    // a key in every YAML spelling but escapes, which `\` finds)
+    if (parts.path_yaml.find("file") == std::string::npos &&
+        parts.path_yaml.find('\\') == std::string::npos)
+      return;
     YAML::Node path;
     try {
       path = YAML::Load(parts.path_yaml);
@@ -607,6 +622,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   }
 
   // --- work -------------------------------------------------------------------------------
+  static constexpr size_t kSpareTableBytes = 16u << 20;
+  std::vector<std::vector<double>> spare_tables;  // per server thread (slot)
   void work(size_t slot) {
     std::string why;
     if (pool && !pool->ensure(slot, &why)) log("worker " + std::to_string(slot) + ": " + why);
@@ -681,12 +698,16 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
                            hash.substr(0, 12) + ") ended a worker of server " + id +
                            " abnormally before (" + p->second + "); it is refused");
       }
-      Request req = load_request_parts(parts, "request " + m.request_id(), &models);
-      if (model_name.empty()) model_name = req.model->name();
+      // A worker process parses and checks the request itself (and reports what is wrong with
+      // it): here only the time limit is read. A solve in this thread needs it parsed here.
+      const std::string origin = "request " + m.request_id();
+      std::optional<Request> req;
+      if (!pool) req = load_request_parts(parts, origin, &models);
+      const double asked = req ? req->time_limit : time_limit_of(parts, origin);
       // (at most 10^7 s, about 116 days: a larger or infinite limit from any participant would
       // overflow the deadline's clock)
       const double limit = std::min(1e7, m.time_limit_s() > 0 ? m.time_limit_s()
-                                         : req.time_limit > 0 ? req.time_limit
+                                         : asked > 0          ? asked
                                                               : o.default_time_limit_s);
       WorkerControl ctl;
       ctl.cancel = &j.cancel;
@@ -702,12 +723,19 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         std::lock_guard<std::mutex> lk(j.mu);
         j.stage = "start";
       }
-      // every solve reports its start, however short (by the replier thread: 0.1-0.2 ms out of
-      // the request's path); then every 0.25 s
-      publish_progress(j, true);
+      // Every solve reports its start, however short; then every 0.25 s. Written while the
+      // worker process parses the request; in a thread solve by the replier thread (0.1-0.2 ms
+      // out of the request's path either way: handing it to the replier thread costs as much in
+      // the path when its wake-up preempts this thread, as it did for a worker process's solve).
+      ctl.started = [this, &j] { publish_progress(j, pool == nullptr); };
+      // (the store keeps the table: then it comes as a table, to the reply by to_msg)
+      r.trajectory().name("trajectory");
+      if (!store) {
+        ctl.table_to = &r.trajectory();
+        r.trajectory().data().swap(spare_tables[slot]);  // (its pages are warm: see below)
+      }
       // The solve runs in a worker process: nothing it does can end this server.
-      WorkerOutcome res = pool ? pool->solve(slot, parts, "request " + m.request_id(), ctl)
-                               : solve_in_thread(req, ctl);
+      WorkerOutcome res = pool ? pool->solve(slot, parts, origin, ctl) : solve_in_thread(*req, ctl);
       if (res.status == "crashed") {
         {
           std::lock_guard<std::mutex> lk(mu);
@@ -718,10 +746,16 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
             "; server " + id + " goes on, and refuses this request from now on (it is not re-sent)";
       }
       if (res.status != "solved") return reply_outcome(m, res, j.client_prefix);
+      // (the model a worker process has just parsed and solved with: from the cache after the
+      // first time; only for the store and the trajectory topic)
+      const bool keep = res.summary.usable() && (store || !m.trajectory_id().empty());
+      if (keep && model_name.empty())
+        model_name =
+            req ? req->model->name() : models.load(parts.model_yaml, parts.model_origin)->name();
       r.status(res.summary.status());
       r.message(res.summary.message);
       to_msg(res.summary, r.summary());
-      to_msg(res.table, "trajectory", r.trajectory());
+      if (!ctl.table_to) to_msg(res.table, "trajectory", r.trajectory());
       if (res.summary.usable() && store) {
         StoredTrajectory st = make_stored(parts, hash, m.trajectory_id(), model_name, res.summary,
                                           std::move(res.table));
@@ -736,7 +770,11 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       // it): each id stays an instance of the topic for good, and request ids are unique.
       j.large = r.trajectory().data().size() * sizeof(double) > (64u << 20);
       if (res.summary.usable() && !m.trajectory_id().empty())
-        publish_trajectory(r, req.method, model_name, parts.model_yaml);
+        publish_trajectory(r, parts.method, model_name, parts.model_yaml);
+      // The next reply's numbers go where this one's were, up to kSpareTableBytes: memory
+      // already in the caches, and not cleared again where the next is no larger.
+      if (ctl.table_to && r.trajectory().data().capacity() * sizeof(double) <= kSpareTableBytes)
+        spare_tables[slot].swap(r.trajectory().data());
       ++served;
       log("request " + m.request_id() + " from " + m.client_id() + ": " + r.status() + " (" +
           std::to_string(std::chrono::duration<double, std::milli>(Clock::now() - t0).count()) +

@@ -1,5 +1,6 @@
 #include "service/worker.hpp"
 
+#include <fcntl.h>
 #include <malloc.h>
 #include <poll.h>
 #include <signal.h>
@@ -7,16 +8,19 @@
 #include <sys/mman.h>
 #include <sys/resource.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
-#include <fstream>
 #include <new>
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <string_view>
 #include <thread>
 
 #include "problems/errors.hpp"
@@ -55,16 +59,15 @@ class Frame {
   }
   void u64(uint64_t x) { buf_.append(reinterpret_cast<const char*>(&x), sizeof x); }
   void f64(double x) { buf_.append(reinterpret_cast<const char*>(&x), sizeof x); }
-  void doubles(const double* p, size_t n) {
-    buf_.append(reinterpret_cast<const char*>(p), n * sizeof(double));
+  /// Zeros up to a payload size that is a multiple of `to`.
+  void pad(size_t to) { buf_.append((to - payload_size() % to) % to, '\0'); }
+  /// n more bytes at the end, to be written.
+  char* grow(size_t n) {
+    buf_.resize(buf_.size() + n);
+    return buf_.data() + buf_.size() - n;
   }
   size_t payload_size() const { return buf_.size() - 9; }
-  /// The payload into `fd` from offset 0 (the file keeps its size if larger).
-  bool write_payload(int fd) const {
-    return all_bytes(payload_size(), [&](size_t done, size_t left) {
-      return ::pwrite(fd, buf_.data() + 9 + done, left, off_t(done));
-    });
-  }
+  const char* payload() const { return buf_.data() + 9; }
   bool send(int fd, char type) {
     buf_[0] = type;
     const uint64_t n = buf_.size() - 9;
@@ -81,7 +84,7 @@ class Frame {
 
 class Reader {
  public:
-  explicit Reader(const std::string& s) : s_(s) {}
+  explicit Reader(std::string_view s) : s_(s) {}
   uint64_t u64() {
     uint64_t x = 0;
     take(&x, sizeof x);
@@ -95,9 +98,16 @@ class Reader {
   std::string str() {
     const uint64_t n = u64();
     if (n > s_.size() - pos_) throw std::runtime_error("worker frame: string beyond the frame");
-    std::string out = s_.substr(pos_, n);
+    std::string out(s_.substr(pos_, n));
     pos_ += n;
     return out;
+  }
+  size_t position() const { return pos_; }
+  /// The next n bytes in place.
+  const char* view(size_t n) {
+    if (n > s_.size() - pos_) throw std::runtime_error("worker frame: truncated");
+    pos_ += n;
+    return s_.data() + pos_ - n;
   }
   void take(void* p, size_t n) {
     if (n > s_.size() - pos_) throw std::runtime_error("worker frame: truncated");
@@ -106,9 +116,88 @@ class Reader {
   }
 
  private:
-  const std::string& s_;
+  std::string_view s_;
   size_t pos_ = 0;
 };
+
+}  // namespace
+
+// A slot's memfd, mapped (MAP_SHARED) by the worker and by the server: a large result is written
+// into it once by the worker and read from it once by the server, and its pages stay in place
+// for the next one (a fresh page costs a fault). The file is sealed against shrinking when made
+// (WorkerPool::ensure): neither side's mapping can reach past its end (no SIGBUS), and the pages
+// of a result far above the usual sizes are given back by punching them out (release).
+class ResultMap {
+ public:
+  explicit ResultMap(int fd) : fd_(fd) {}
+  ~ResultMap() { unmap(); }
+  ResultMap(const ResultMap&) = delete;
+  ResultMap& operator=(const ResultMap&) = delete;
+  /// The first n bytes to write, the file grown to hold them (the worker); null if it cannot be.
+  char* writable(size_t n) {
+    const off_t size = file_size();
+    if (size < 0) return nullptr;
+    if (static_cast<size_t>(size) < n) {
+      const size_t grown = (n + (size_t{1} << 20) - 1) & ~((size_t{1} << 20) - 1);  // MiB steps
+      if (::ftruncate(fd_, off_t(grown)) != 0) return nullptr;
+    }
+    return map(n, PROT_READ | PROT_WRITE) ? p_ : nullptr;
+  }
+  /// The first n bytes to read (the server); null if the file is shorter.
+  const char* readable(size_t n) {
+    const off_t size = file_size();
+    if (size < 0 || static_cast<size_t>(size) < n) return nullptr;
+    return map(n, PROT_READ) ? p_ : nullptr;
+  }
+  /// The file's pages back to the system (its size stays; what is read next is written first).
+  void release() {
+    const off_t size = file_size();
+    if (size > 0) (void)::fallocate(fd_, FALLOC_FL_PUNCH_HOLE | FALLOC_FL_KEEP_SIZE, 0, size);
+  }
+
+ private:
+  off_t file_size() const {
+    struct stat st {};
+    return ::fstat(fd_, &st) == 0 ? st.st_size : -1;
+  }
+  // At least n bytes mapped: the whole file, mapped again if it has grown past the mapping.
+  bool map(size_t n, int prot) {
+    if (p_ && len_ >= n) return true;
+    unmap();
+    const off_t size = file_size();
+    if (size < 0 || static_cast<size_t>(size) < n) return false;
+    void* p = ::mmap(nullptr, static_cast<size_t>(size), prot, MAP_SHARED, fd_, 0);
+    if (p == MAP_FAILED) return false;
+    p_ = static_cast<char*>(p);
+    len_ = static_cast<size_t>(size);
+    return true;
+  }
+  void unmap() {
+    if (p_) ::munmap(p_, len_);
+    p_ = nullptr;
+    len_ = 0;
+  }
+  int fd_;
+  char* p_ = nullptr;
+  size_t len_ = 0;
+};
+
+namespace {
+
+// This process's size and resident size [bytes], from /proc/self/statm (kept open: read in a
+// solve's path, twice per request).
+std::pair<double, double> memory_size() {
+  static const int fd = ::open("/proc/self/statm", O_RDONLY | O_CLOEXEC);
+  char b[160];
+  const ssize_t n = fd >= 0 ? ::pread(fd, b, sizeof b - 1, 0) : -1;
+  if (n <= 0) return {0, 0};
+  b[n] = '\0';
+  double size = 0, resident = 0;
+  std::sscanf(b, "%lf %lf", &size, &resident);
+  const double page = static_cast<double>(sysconf(_SC_PAGESIZE));
+  return {size * page, resident * page};
+}
+double resident_bytes() { return memory_size().second; }
 
 // The soft RLIMIT_AS: this process's size now plus extra_bytes; extra_bytes <= 0: the soft
 // limit the process started with.
@@ -125,10 +214,7 @@ void set_address_space_limit(double extra_bytes) {
     setrlimit(RLIMIT_AS, &rl);
     return;
   }
-  std::ifstream statm("/proc/self/statm");
-  double pages = 0;
-  statm >> pages;
-  const double limit = pages * static_cast<double>(sysconf(_SC_PAGESIZE)) + extra_bytes;
+  const double limit = memory_size().first + extra_bytes;
   rl.rlim_cur = std::min<rlim_t>(static_cast<rlim_t>(limit), rl.rlim_max);
   setrlimit(RLIMIT_AS, &rl);
 }
@@ -181,7 +267,41 @@ WorkerOutcome ended(const std::string& status, const std::string& message) {
   return o;
 }
 
-WorkerOutcome decode_result(const std::string& payload) {
+// The numbers of a trajectory's table row by row (the reply's layout, to_msg), in
+// Trajectory::table()'s column order (t, u, q, v, y), from `to` on.
+void write_rows(const Trajectory& tr, char* to) {
+  const Mat* blocks[] = {&tr.u, &tr.q, &tr.v, &tr.y};
+  for (Eigen::Index k = 0; k < tr.samples(); ++k) {
+    std::memcpy(to, &tr.t[k], sizeof(double));
+    to += sizeof(double);
+    for (const Mat* b : blocks)
+      for (Eigen::Index c = 0; c < b->cols(); ++c, to += sizeof(double))
+        std::memcpy(to, &(*b)(k, c), sizeof(double));
+  }
+}
+
+// An 'R' payload's head (decode_result): the summary as JSON, the table's columns and units and
+// its rows, padded to 8 bytes; *table_bytes, the size of its numbers, which follow row by row
+// (write_rows). False if the trajectory's blocks do not match its names.
+bool result_head(Frame& f, const Summary& summary, const Trajectory& tr, size_t* table_bytes) {
+  const std::vector<std::string> columns = tr.columns(), units = tr.units();
+  const Eigen::Index rows = tr.samples();
+  bool match =
+      units.size() == columns.size() &&
+      columns.size() == static_cast<size_t>(1 + tr.u.cols() + 2 * tr.q.cols() + tr.y.cols());
+  for (const Mat* b : {&tr.u, &tr.q, &tr.v, &tr.y}) match &= b->rows() == rows;
+  if (!match || tr.v.cols() != tr.q.cols()) return false;
+  // (non-finite numbers become null; a name that is not UTF-8 is replaced, not thrown on)
+  f.str(summary_to_json(summary).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
+  f.u64(columns.size());
+  for (size_t c = 0; c < columns.size(); ++c) f.str(columns[c]), f.str(units[c]);
+  f.u64(static_cast<uint64_t>(rows));
+  f.pad(sizeof(double));
+  *table_bytes = static_cast<size_t>(rows) * columns.size() * sizeof(double);
+  return true;
+}
+
+WorkerOutcome decode_result(std::string_view payload, flexinv_msgs::Matrix* table_to) {
   WorkerOutcome o;
   Reader r(payload);
   o.status = "solved";
@@ -193,8 +313,25 @@ WorkerOutcome decode_result(const std::string& payload) {
     o.table.units.push_back(r.str());
   }
   const uint64_t rows = r.u64();
-  o.table.data.resize(static_cast<Eigen::Index>(rows), static_cast<Eigen::Index>(cols));
-  r.take(o.table.data.data(), static_cast<size_t>(rows * cols) * sizeof(double));
+  r.view((sizeof(double) - r.position() % sizeof(double)) % sizeof(double));  // (the padding)
+  const size_t bytes = static_cast<size_t>(rows * cols) * sizeof(double);
+  const char* from = r.view(bytes);
+  if (!table_to) {
+    using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    o.table.data = Eigen::Map<const RowMajor>(reinterpret_cast<const double*>(from),
+                                              static_cast<Eigen::Index>(rows),
+                                              static_cast<Eigen::Index>(cols));
+    return o;
+  }
+  // Straight into the reply's matrix (to_msg's layout)
+  std::vector<double>& d = table_to->data();
+  d.resize(static_cast<size_t>(rows * cols));
+  std::memcpy(d.data(), from, bytes);
+  table_to->rows(static_cast<uint32_t>(rows));
+  table_to->cols(static_cast<uint32_t>(cols));
+  table_to->columns(std::move(o.table.columns));
+  table_to->units(std::move(o.table.units));
+  o.table = Table2D{};
   return o;
 }
 
@@ -211,13 +348,6 @@ bool read_frame(int fd, char* type, std::string* payload) {
   if (n > (uint64_t{1} << 34)) return false;  // not a frame of ours
   payload->resize(n);
   return read_all(payload->data(), n);
-}
-
-double resident_bytes() {
-  std::ifstream statm("/proc/self/statm");
-  double size = 0, resident = 0;
-  statm >> size >> resident;
-  return resident * static_cast<double>(sysconf(_SC_PAGESIZE));
 }
 
 // Every field of the request's parts, in the order of the 'Q' frame: the one list that writing
@@ -255,7 +385,8 @@ struct Take {
 };
 
 // 'Q' request: origin, the parts, the deadline (steady clock: CLOCK_MONOTONIC, the same in every
-// process of the machine), the memory budget and the recycling size.
+// process of the machine), the solve's memory grant, the recycling size and the server's
+// resource limits (problems/limits.hpp: the worker parses and checks the request under them).
 void encode_request(Frame& f, const RequestParts& p, const std::string& origin,
                     const WorkerControl& c) {
   f.str(origin);
@@ -264,6 +395,12 @@ void encode_request(Frame& f, const RequestParts& p, const std::string& origin,
   f.u64(static_cast<uint64_t>(c.deadline.time_since_epoch().count()));
   f.f64(c.memory_bytes);
   f.f64(c.recycle_bytes);
+  const ResourceLimits& l = resource_limits();
+  f.f64(l.memory_bytes);
+  f.f64(l.max_samples);
+  f.f64(l.max_yaml_bytes);
+  f.f64(l.max_csv_bytes);
+  f.f64(l.max_batch_jobs);
 }
 
 }  // namespace
@@ -278,6 +415,8 @@ int worker_main(int fd, int result_fd) {
   ::signal(SIGPIPE, SIG_IGN);  // a server gone: the write fails, the loop ends
   ::signal(SIGINT, SIG_IGN);   // Ctrl-C reaches the server, which shuts down and closes FD
   ModelCache models;
+  std::optional<ResultMap> map;
+  if (result_fd >= 0) map.emplace(result_fd);
   // Freed memory stays in the heap for the next solve; after a large solve it is returned below.
   reuse_freed_memory();
   char type = 0;
@@ -292,6 +431,13 @@ int worker_main(int fd, int result_fd) {
     const Clock::time_point deadline{Clock::duration(static_cast<Clock::rep>(q.u64()))};
     const double memory_bytes = q.f64();
     const double recycle_bytes = q.f64();
+    ResourceLimits limits;  // the server's (this process has no other thread to read them)
+    limits.memory_bytes = q.f64();
+    limits.max_samples = q.f64();
+    limits.max_yaml_bytes = q.f64();
+    limits.max_csv_bytes = q.f64();
+    limits.max_batch_jobs = q.f64();
+    set_resource_limits(limits);
     payload.clear();
     payload.shrink_to_fit();
 
@@ -310,43 +456,47 @@ int worker_main(int fd, int result_fd) {
       p.send(fd, 'P');
     };
     set_address_space_limit(memory_bytes);
-    WorkerOutcome o;
+    std::optional<InversionResult> res;
+    WorkerOutcome o;  // an error's status and message
     try {
       const Request req = load_request_parts(parts, origin, &models);
-      o = solve_here(req, ctl, memory_bytes);
+      res = invert(req, ctl);
     } catch (...) {
       o = outcome_of(std::current_exception(), memory_bytes);
     }
     set_address_space_limit(0);
     Frame r;
-    const char kind = o.status == "solved" ? 'R' : 'E';
-    if (kind == 'R') {
-      const Table2D& t = o.table;
-      r.reserve(static_cast<size_t>(t.data.size()) * sizeof(double) + 64 * t.columns.size() + 4096);
-      // (non-finite numbers become null; a name that is not UTF-8 is replaced, not thrown on)
-      r.str(summary_to_json(o.summary).dump(-1, ' ', false,
-                                            nlohmann::json::error_handler_t::replace));
-      r.u64(t.columns.size());
-      for (size_t c = 0; c < t.columns.size(); ++c) r.str(t.columns[c]), r.str(t.units[c]);
-      r.u64(static_cast<uint64_t>(t.data.rows()));
-      r.doubles(t.data.data(), static_cast<size_t>(t.data.size()));  // column-major
-    } else {
+    size_t table_bytes = 0;  // the numbers after r's payload ('R')
+    if (res && !result_head(r, res->summary, res->trajectory, &table_bytes)) {
+      o = ended("failed", "internal error: the trajectory's columns do not match its names");
+      res.reset();
+    }
+    const bool solved = res.has_value();
+    if (!solved) {
       r.str(o.status);
       r.str(o.message);
     }
-    o = WorkerOutcome{};
+    // A large result straight into the slot's mapped memfd; else after the head, by socket.
+    const size_t n = r.payload_size() + table_bytes;
+    char* to = solved && map && n >= kResultByMemfdBytes ? map->writable(n) : nullptr;
+    if (to) {
+      std::memcpy(to, r.payload(), r.payload_size());
+      write_rows(res->trajectory, to + r.payload_size());
+    } else if (solved) {
+      write_rows(res->trajectory, r.grow(table_bytes));
+    }
+    res.reset();
     bool recycle = false;
     if (resident_bytes() > std::min(kWorkerTrimBytes, recycle_bytes)) {
       malloc_trim(0);
       recycle = resident_bytes() > recycle_bytes;
     }
     if (recycle) Frame{}.send(fd, 'X');  // before the answer: the server then waits for the exit
-    if (kind == 'R' && result_fd >= 0 && r.payload_size() >= kResultByMemfdBytes &&
-        r.write_payload(result_fd)) {
+    if (to) {
       Frame m;  // 'M': the result is in the memfd, this many bytes from its start
-      m.u64(r.payload_size());
+      m.u64(n);
       if (!m.send(fd, 'M')) return 0;
-    } else if (!r.send(fd, kind)) {
+    } else if (!r.send(fd, solved ? 'R' : 'E')) {
       return 0;
     }
     if (recycle) return 0;
@@ -393,6 +543,7 @@ long WorkerPool::started() const {
 void WorkerPool::end(Slot& s, int* status) {
   if (s.fd >= 0) ::close(s.fd);
   s.fd = -1;
+  s.map.reset();
   if (s.memfd >= 0) ::close(s.memfd);
   s.memfd = -1;
   int st = 0;
@@ -413,7 +564,12 @@ bool WorkerPool::ensure(size_t slot, std::string* why) {
   }
   // the worker's end as fd 3 and the slot's memfd for large results as fd 4 (dup2 clears
   // close-on-exec; the server's end stays closed there); without a memfd, results go by socket
-  const int memfd = ::memfd_create("flexinv-result", MFD_CLOEXEC);
+  // (sealed against shrinking: see ResultMap)
+  int memfd = ::memfd_create("flexinv-result", MFD_CLOEXEC | MFD_ALLOW_SEALING);
+  if (memfd >= 0 && ::fcntl(memfd, F_ADD_SEALS, F_SEAL_SHRINK | F_SEAL_SEAL) != 0) {
+    ::close(memfd);
+    memfd = -1;
+  }
   posix_spawn_file_actions_t fa;
   posix_spawn_file_actions_init(&fa);
   posix_spawn_file_actions_adddup2(&fa, sv[1], 3);
@@ -445,6 +601,7 @@ bool WorkerPool::ensure(size_t slot, std::string* why) {
   s.pid = pid;
   s.fd = sv[0];
   s.memfd = memfd;
+  if (memfd >= 0) s.map = std::make_shared<ResultMap>(memfd);
   std::lock_guard<std::mutex> lk(mu_);
   ++started_;
   return true;
@@ -477,6 +634,7 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
       return ended("failed", "a fresh worker process did not take the request");
     }
   }
+  if (control.started) control.started();
   const int fd = s.fd;
   WorkerOutcome out;
   bool answered = false, killed = false, recycle = false;
@@ -505,20 +663,17 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
       } else if (type == 'X') {
         recycle = true;
       } else if (type == 'R') {
-        out = decode_result(payload);
+        out = decode_result(payload, control.table_to);
         answered = true;
       } else if (type == 'M') {  // the result in the slot's memfd
         const uint64_t n = r.u64();
-        if (s.memfd < 0 || double(n) > cap)
-          throw std::runtime_error("a result of " + std::to_string(n) + " bytes");
-        std::string result(static_cast<size_t>(n), '\0');
-        if (!all_bytes(result.size(), [&](size_t done, size_t left) {
-              return ::pread(s.memfd, result.data() + done, left, off_t(done));
-            }))
-          throw std::runtime_error("the result's memfd ended early");
+        const char* p = s.map && double(n) <= cap ? s.map->readable(n) : nullptr;
+        if (!p)
+          throw std::runtime_error("a result of " + std::to_string(n) +
+                                   " bytes, which the slot's memfd does not hold");
+        out = decode_result(std::string_view(p, n), control.table_to);
         // (its pages stay for the next result of this slot, unless this one was large)
-        if (n > (64u << 20)) (void)::ftruncate(s.memfd, 0);
-        out = decode_result(result);
+        if (n > kKeptResultBytes) s.map->release();
         answered = true;
       } else if (type == 'E') {
         out.status = r.str();
@@ -621,7 +776,13 @@ WorkerOutcome solve_in_thread(const Request& req, const WorkerControl& control) 
   ctl.deadline = control.deadline;
   if (control.progress)
     ctl.progress = [&](const char* stage, double f) { control.progress(stage, f); };
-  return solve_here(req, ctl, control.memory_bytes);
+  if (control.started) control.started();
+  WorkerOutcome o = solve_here(req, ctl, control.memory_bytes);
+  if (control.table_to && o.status == "solved") {
+    to_msg(o.table, control.table_to->name(), *control.table_to);
+    o.table = Table2D{};
+  }
+  return o;
 }
 
 }  // namespace flexinv::service

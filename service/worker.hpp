@@ -1,11 +1,13 @@
 // Each solve in a worker process: whatever a request does to the process that solves it — a
 // crash, an abort, memory beyond the budget, a hang past its time limit — ends the worker, not the
-// server. The server parses and checks the request (bounded by problems/limits.hpp) and hands its
-// parts to one of its worker processes: long-lived `flexinv __worker FD` processes (the server's
-// own program, started with posix_spawn — the multithreaded server is never forked), one per
-// server thread, each solving one request at a time sent through a socket pair and answering
-// progress and the result the same way. A worker that ends (a crash, a kill for cancel or
-// timeout) is replaced by a new one for the next request; one whose memory grew past
+// server. The server hands the request's parts (RequestParts: texts, read only for the hash, the
+// time limit and files under --data-dir) to one of its worker processes, which parses and checks
+// it under the server's limits (problems/limits.hpp) and solves it: long-lived
+// `flexinv __worker FD [FD+1]` processes (the server's own program, started with posix_spawn —
+// the multithreaded server is never forked), one per server thread, each solving one request at
+// a time sent through a socket pair and answering progress and the result the same way (a large
+// result through the slot's memfd, mapped by both: ResultMap). A worker that ends (a crash, a kill
+// for cancel or timeout) is replaced by a new one for the next request; one whose memory grew past
 // kWorkerRecycleBytes after a large solve exits after answering and is replaced too (the
 // memory goes back to the system with it). Each solve's address space is limited to the
 // worker's size at its start plus the memory budget: an allocation beyond fails in the worker.
@@ -16,6 +18,7 @@
 #include <chrono>
 #include <exception>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -48,6 +51,13 @@ struct WorkerControl {
   const std::atomic<bool>* cancel = nullptr;  ///< the worker is killed when it turns true
   std::chrono::steady_clock::time_point deadline;
   std::function<void(const std::string& stage, double fraction)> progress;
+  /// Called once the solve has started: in WorkerPool::solve right after the request went to the
+  /// worker process (what the caller does here overlaps the worker's parse), in solve_in_thread
+  /// before the solve.
+  std::function<void()> started;
+  /// If set, a solved table goes straight into this message matrix (its name kept), row by row
+  /// as to_msg writes it, and the outcome's table stays empty: one copy of the numbers less.
+  flexinv_msgs::Matrix* table_to = nullptr;
   double memory_bytes = 0;  ///< address space granted beyond the fork's, 0 = unlimited
   /// A worker process whose resident memory after the solve is above this exits after
   /// answering (the next request starts a fresh one); kWorkerRecycleBytes by default.
@@ -58,6 +68,8 @@ struct WorkerControl {
 /// CancelledError → "timeout"/"cancelled", bad_alloc and the rest → "failed"): the one mapping
 /// of errors to reply statuses, for the worker and for the server's own parsing.
 WorkerOutcome outcome_of(std::exception_ptr error, double memory_bytes);
+
+class ResultMap;
 
 /// The server's worker processes, one slot per server thread (a slot is used by one thread at a
 /// time). Thread-safe across slots.
@@ -84,7 +96,8 @@ class WorkerPool {
   struct Slot {
     pid_t pid = -1;
     int fd = -1;
-    int memfd = -1;  ///< the worker's large results (worker_main), or -1
+    int memfd = -1;                  ///< the worker's large results (worker_main), or -1
+    std::shared_ptr<ResultMap> map;  ///< memfd mapped, or null
   };
   void end(Slot& s, int* status);
   std::string executable_;
@@ -102,6 +115,9 @@ int worker_main(int fd, int result_fd = -1);
 /// socket (its buffer ~208 KiB, not raisable without CAP_NET_ADMIN) took 0.35 ms for a megabyte
 /// in five hand-overs between the two processes.
 constexpr size_t kResultByMemfdBytes = 64 * 1024;
+/// A slot's memfd keeps its pages (mapped by the worker and the server) for the next result
+/// unless the last was larger than this: then they go back to the system.
+constexpr size_t kKeptResultBytes = 16u << 20;
 
 /// The same in the calling thread (`serve --isolation thread`): faster, but a crash in the solve
 /// ends the process.

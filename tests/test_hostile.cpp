@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "problems/errors.hpp"
+#include "problems/limits.hpp"
 #include "problems/request.hpp"
 #include "problems/signal.hpp"
 #include "process.hpp"
@@ -295,6 +296,17 @@ TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetN
   EXPECT_EQ(pool.solve(0, parts, "<temsrad>", c).status, "solved");
   EXPECT_EQ(pool.started(), 4);
   EXPECT_NE(children_of(getpid()), before);
+  // the worker parses and checks under the server's limits (--memory-budget), not its own
+  const ResourceLimits was = resource_limits();
+  ResourceLimits tiny = was;
+  tiny.memory_bytes = 1024.0 * 1024;
+  set_resource_limits(tiny);
+  const WorkerOutcome refused = pool.solve(0, big, "<big>", c);
+  set_resource_limits(was);
+  EXPECT_EQ(refused.status, "invalid") << refused.message;
+  EXPECT_NE(refused.message.find("above the memory budget of 1 MiB"), std::string::npos)
+      << refused.message;
+  EXPECT_EQ(pool.solve(0, big, "<big>", c).status, "solved");  // and under the default again
 }
 
 TEST(Hostile, TheOverflowRequestAndACrashingSolveLeaveTwoServersUp) {

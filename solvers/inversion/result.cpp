@@ -78,6 +78,10 @@ Termination termination_from_name(const std::string& name) {
 }
 
 std::string first_non_finite(const Trajectory& tr) {
+  // (the common case by whole columns, vectorised; the first one sample by sample)
+  if (tr.t.allFinite() && tr.u.allFinite() && tr.q.allFinite() && tr.v.allFinite() &&
+      tr.y.allFinite())
+    return "";
   const std::vector<std::string> names = tr.columns();
   const Mat* blocks[] = {&tr.u, &tr.q, &tr.v, &tr.y};
   for (Eigen::Index k = 0; k < tr.t.size(); ++k) {
