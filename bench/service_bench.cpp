@@ -13,6 +13,8 @@
 //      (every client receives every reply; the baseline, measured in the same run).
 // Usage: flexinv_service_bench FLEXINV_BINARY [--requests N] [--isolation process|thread]
 //        [--only overhead]   (section 1 alone)
+//        env FLEXINV_BENCH_SIZES=10000,1000000 (section 1's sizes in bytes), FLEXINV_BENCH_REPS=N
+//        (its timed requests per size, 5 by default: the median is reported)
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
@@ -105,11 +107,12 @@ pid_t spawn_echo(int domain) {
     flexinv_msgs::Request q;
     flexinv_msgs::Reply a;
     eprosima::fastdds::dds::SampleInfo info;
-    for (;;) {
+    for (bool stop = false; !stop;) {
       r->wait_for_unread_message(eprosima::fastrtps::Duration_t(1, 0));
-      while (r->take_next_sample(&q, &info) == ReturnCode_t::RETCODE_OK) {
+      while (!stop && r->take_next_sample(&q, &info) == ReturnCode_t::RETCODE_OK) {
         if (!info.valid_data) continue;
-        if (q.request_id() == "stop") _exit(0);
+        // (the participant is deleted on the way out: its shared memory goes with it)
+        if ((stop = q.request_id() == "stop")) break;
         a.request_id(q.request_id());
         a.trajectory().data().assign(static_cast<size_t>(q.time_limit_s()), 1.0);
         // per_client_reply: the data-sharing path (bus.hpp kSharedReplyTopic) where it fits
@@ -117,6 +120,7 @@ pid_t spawn_echo(int domain) {
       }
     }
   }
+  _exit(0);
 }
 
 // Median round trip [ms] of 5 requests answered by the echo process with `doubles` doubles
@@ -228,6 +232,8 @@ int main(int argc, char** argv) {
     Client cl(co);
     cl.wait_for_servers(1, 20);
     const long bytes_per_row = 17 * 8;
+    const char* reps_env = std::getenv("FLEXINV_BENCH_REPS");  // timed requests per size
+    const int reps = reps_env ? std::max(1, std::atoi(reps_env)) : 5;
     const char* sizes_env = std::getenv("FLEXINV_BENCH_SIZES");  // e.g. "250000,1000000"
     std::vector<long> sizes = {10'000L, 1'000'000L, 8'000'000L};
     if (sizes_env) {
@@ -246,7 +252,7 @@ int main(int argc, char** argv) {
         to_msg(temsrad(rows, 0.4 + 1e-6 * rep), m);
         cl.solve(m, 60);
       }
-      for (int rep = 0; rep < 5; ++rep) {
+      for (int rep = 0; rep < reps; ++rep) {
         RequestParts p = temsrad(rows, 0.5 + 1e-6 * rep);  // distinct requests
         auto t0 = Clock::now();
         InversionResult lr = invert(load_request_parts(p, "<bench>"));

@@ -44,7 +44,8 @@ struct Job {
   std::mutex mu;
   std::string stage = "queued";
   double fraction = 0;
-  bool large = false;  // its reply was large: give the memory back after it
+  bool large = false;         // its reply was large: give the memory back after it
+  bool worker_woken = false;  // WorkerPool::wake told a worker of it (under Impl::mu)
 };
 using JobPtr = std::shared_ptr<Job>;
 
@@ -66,6 +67,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   std::condition_variable cv;
   std::deque<JobPtr> queue;
   std::vector<JobPtr> running;
+  std::vector<size_t> idle_slots;                        // of the server threads waiting for a job
   std::set<std::pair<std::string, std::string>> active;  // (client, request) queued or running
   // With DDS Security: each trajectory id's owner, the authenticated identity that first asked
   // for it (identity_of).
@@ -199,6 +201,13 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         defer([this, ids] { release_writers(acquire_writers(ids)); });
       }
       queue.push_back(j);
+      // With one server thread idle, the one notify_one wakes: its worker process is told now,
+      // so that it is awake by the time the request reaches it (WorkerPool::wake). (An idle slot's
+      // thread leaves its worker alone until it takes a job: it registers idle under mu.)
+      if (pool && idle_slots.size() == 1) {
+        pool->wake(idle_slots.front());
+        j->worker_woken = true;
+      }
       cv.notify_one();
     }
   }
@@ -631,12 +640,16 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       JobPtr j;
       {
         std::unique_lock<std::mutex> lk(mu);
+        idle_slots.push_back(slot);
         cv.wait(lk, [&] { return stopping || !queue.empty(); });
+        idle_slots.erase(std::find(idle_slots.begin(), idle_slots.end(), slot));
         if (stopping) return;  // queued jobs are answered by stop()
         j = queue.front();
         queue.pop_front();
         running.push_back(j);
       }
+      // its worker process waits awake while this thread prepares the request (WorkerPool::wake)
+      if (pool && !j->worker_woken) pool->wake(slot);
       process(*j, slot);
       // The heap keeps freed memory for the next reply (bus.cpp); after a reply far above the
       // usual sizes, it goes back to the system so that one request does not set the server's

@@ -422,6 +422,13 @@ int worker_main(int fd, int result_fd) {
   char type = 0;
   std::string payload;
   while (read_frame(fd, &type, &payload)) {
+    if (type == 'W') {  // a request is on its way (WorkerPool::wake): wait for it awake
+      const auto until = Clock::now() + kAwakeAfterWake;
+      pollfd p{fd, POLLIN, 0};
+      while (::poll(&p, 1, 0) == 0 && Clock::now() < until) {
+      }
+      continue;
+    }
     if (type != 'Q') return 3;
     Reader q(payload);
     const std::string origin = q.str();
@@ -533,6 +540,13 @@ WorkerPool::~WorkerPool() {
     }
     s.pid = -1;
   }
+}
+
+void WorkerPool::wake(size_t slot) {
+  const Slot& s = slots_.at(slot);
+  if (s.pid <= 0 || s.fd < 0) return;
+  char frame[9] = {'W'};  // (no payload; a worker gone is solve()'s to find)
+  (void)::send(s.fd, frame, sizeof frame, MSG_DONTWAIT | MSG_NOSIGNAL);
 }
 
 long WorkerPool::started() const {

@@ -91,6 +91,11 @@ class WorkerPool {
                       const WorkerControl& control);
   /// Worker processes started so far (one per slot unless some ended).
   long started() const;
+  /// Tells slot `slot`'s worker that a request is coming: it waits for it awake (polling, at
+  /// most kAwakeAfterWake) instead of asleep, and is not woken from sleep when it arrives — on
+  /// this kind of VM a sleeping process's wake-up costs 50-150 us. For the thread that is about
+  /// to prepare a request for the slot.
+  void wake(size_t slot);
 
  private:
   struct Slot {
@@ -115,6 +120,8 @@ int worker_main(int fd, int result_fd = -1);
 /// socket (its buffer ~208 KiB, not raisable without CAP_NET_ADMIN) took 0.35 ms for a megabyte
 /// in five hand-overs between the two processes.
 constexpr size_t kResultByMemfdBytes = 64 * 1024;
+/// How long a worker told that a request is coming (WorkerPool::wake) waits for it awake.
+constexpr std::chrono::microseconds kAwakeAfterWake{2000};
 /// A slot's memfd keeps its pages (mapped by the worker and the server) for the next result
 /// unless the last was larger than this: then they go back to the system.
 constexpr size_t kKeptResultBytes = 16u << 20;

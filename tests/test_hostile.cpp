@@ -256,6 +256,14 @@ TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetN
     EXPECT_EQ(in_worker.summary.path_error_max, here.summary.path_error_max);
   }
   EXPECT_EQ(pool.started(), 1) << "one worker process for all six requests";
+  // told of a request that comes (twice), or of one that never comes: the worker goes on
+  pool.wake(0);
+  pool.wake(0);
+  EXPECT_EQ(pool.solve(0, parts, "<temsrad>", c).table.data, here.table.data);
+  pool.wake(0);
+  std::this_thread::sleep_for(2 * kAwakeAfterWake + std::chrono::milliseconds(5));
+  EXPECT_EQ(pool.solve(0, parts, "<temsrad>", c).table.data, here.table.data);
+  EXPECT_EQ(pool.started(), 1);
   // every field of a request reaches the worker (pre/post-actuation shape the grid here)
   const RequestParts bvp = request_parts(Field::load_file(ex("requests/temsrad_tip_bvp.yaml")));
   ASSERT_GT(bvp.pre_actuation, 0);
