@@ -141,6 +141,9 @@ class ResultMap {
       const size_t grown = (n + (size_t{1} << 20) - 1) & ~((size_t{1} << 20) - 1);  // MiB steps
       if (::ftruncate(fd_, off_t(grown)) != 0) return nullptr;
     }
+    // its pages allocated now (a few µs where they are): a write to a page that memory cannot
+    // back would end the worker with SIGBUS; then the result goes by the socket instead
+    if (::fallocate(fd_, 0, 0, off_t(n)) != 0) return nullptr;
     return map(n, PROT_READ | PROT_WRITE) ? p_ : nullptr;
   }
   /// The first n bytes to read (the server); null if the file is shorter.
