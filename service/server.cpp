@@ -736,10 +736,10 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         std::lock_guard<std::mutex> lk(j.mu);
         j.stage = "start";
       }
-      // Every solve reports its start, however short; then every 0.25 s. Written while the
-      // worker process parses the request; in a thread solve by the replier thread (0.1-0.2 ms
-      // out of the request's path either way: handing it to the replier thread costs as much in
-      // the path when its wake-up preempts this thread, as it did for a worker process's solve).
+      // Every solve reports its start, however short; then every 0.25 s. With a worker process
+      // this thread writes it once the request is there, while the worker parses it (handing it
+      // to the replier thread cost 0.19 ms in the path: its wake-up preempted this thread); a
+      // solve in this thread leaves it to the replier thread.
       ctl.started = [this, &j] { publish_progress(j, pool == nullptr); };
       // (the store keeps the table: then it comes as a table, to the reply by to_msg)
       r.trajectory().name("trajectory");

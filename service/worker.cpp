@@ -317,6 +317,8 @@ WorkerOutcome decode_result(std::string_view payload, flexinv_msgs::Matrix* tabl
   }
   const uint64_t rows = r.u64();
   r.view((sizeof(double) - r.position() % sizeof(double)) % sizeof(double));  // (the padding)
+  if (cols > 0 && rows > payload.size() / sizeof(double) / cols)
+    throw std::runtime_error("worker frame: a table larger than the frame");
   const size_t bytes = static_cast<size_t>(rows * cols) * sizeof(double);
   const char* from = r.view(bytes);
   if (!table_to) {
