@@ -14,6 +14,7 @@
 
 #include "problems/errors.hpp"
 #include "problems/limits.hpp"
+#include "problems/model_io.hpp"
 #include "problems/request.hpp"
 #include "problems/signal.hpp"
 #include "process.hpp"
@@ -23,6 +24,7 @@
 #include "service/worker.hpp"
 #include "service_support.hpp"
 #include "solvers/inversion/invert.hpp"
+#include "solvers/inversion/result.hpp"
 
 using namespace flexinv;
 using namespace flexinv::service;
@@ -146,6 +148,28 @@ TEST(Hostile, EveryOversizedInputIsRefusedWithItsLimitInBoundedMemory) {
   EXPECT_EQ(small.wait(60), 2);
   EXPECT_NE(small.output().find("above the memory budget of 1.02 MiB"), std::string::npos)
       << small.output();
+}
+
+// The check that keeps a non-finite number out of every result (invert): the first NaN or
+// infinity by column name and time, and nothing for finite numbers too large to be summed.
+TEST(Hostile, FirstNonFiniteNamesTheColumnAndTimeAndPassesHugeFiniteValues) {
+  const auto model = load_model_file(ex("models/temsrad_arm.yaml"));
+  Trajectory tr = Trajectory::for_model(*model, 50);
+  tr.t = Vec::LinSpaced(50, 0.0, 0.049);
+  tr.q.setConstant(1e308);  // finite, but their sum is not
+  tr.v.setConstant(-1e308);
+  EXPECT_EQ(first_non_finite(tr), "");
+  const std::vector<std::string> names = tr.columns();
+  tr.v(30, 0) = std::nan("");
+  tr.y(40, tr.y.cols() - 1) = INFINITY;
+  const std::string v_at_30 = first_non_finite(tr);
+  EXPECT_NE(v_at_30.find(tr.coordinate_names[0] + "_dot = nan at t = 0.03 s (sample 30)"),
+            std::string::npos)
+      << v_at_30;
+  tr.v(30, 0) = 0;
+  const std::string y_at_40 = first_non_finite(tr);
+  EXPECT_NE(y_at_40.find(names.back() + " = inf"), std::string::npos) << y_at_40;
+  EXPECT_NE(y_at_40.find("(sample 40)"), std::string::npos) << y_at_40;
 }
 
 TEST(Hostile, DiagnoseBlocksAndDegenerateGridsAndNonFiniteResultsAreErrors) {

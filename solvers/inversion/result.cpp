@@ -78,9 +78,10 @@ Termination termination_from_name(const std::string& name) {
 }
 
 std::string first_non_finite(const Trajectory& tr) {
-  // (the common case by whole columns, vectorised; the first one sample by sample)
-  if (tr.t.allFinite() && tr.u.allFinite() && tr.q.allFinite() && tr.v.allFinite() &&
-      tr.y.allFinite())
+  // The common case by vectorised sums (a NaN or an infinity makes its block's sum non-finite;
+  // a sum that overflows only sends it to the search); the first one sample by sample.
+  if (std::isfinite(tr.t.sum()) && std::isfinite(tr.u.sum()) && std::isfinite(tr.q.sum()) &&
+      std::isfinite(tr.v.sum()) && std::isfinite(tr.y.sum()))
     return "";
   const std::vector<std::string> names = tr.columns();
   const Mat* blocks[] = {&tr.u, &tr.q, &tr.v, &tr.y};
