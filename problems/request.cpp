@@ -198,11 +198,12 @@ Request parse_request_parts(const RequestParts& p, const std::string& origin, Mo
   return load_request_core(Field(root, origin), p.model_yaml, p.model_origin, cache);
 }
 
+bool yaml_may_name(const std::string& text, const std::string& key) {
+  return text.find(key) != std::string::npos || text.find('\\') != std::string::npos;
+}
+
 double time_limit_of(const RequestParts& p, const std::string& origin) {
-  // (not parsed when its text cannot name the key: a YAML key is spelt out but for escapes)
-  if (p.options_yaml.find("time_limit") == std::string::npos &&
-      p.options_yaml.find('\\') == std::string::npos)
-    return 0;
+  if (!yaml_may_name(p.options_yaml, "time_limit")) return 0;
   YAML::Node root(YAML::NodeType::Map);
   root["options"] = parse_part(p.options_yaml, origin, "options");
   const Field o = Field(root, origin)["options"];

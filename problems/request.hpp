@@ -92,6 +92,9 @@ class ModelCache {
 /// request; `origin` names the request in messages. With a cache, the model comes from it.
 Request parse_request_parts(const RequestParts& parts, const std::string& origin,
                             ModelCache* cache = nullptr);
+/// Whether YAML text can name `key` at all: it is spelt out in every YAML spelling of it but
+/// an escape (which needs a backslash). False: a parse looking for it can be skipped.
+bool yaml_may_name(const std::string& text, const std::string& key);
 /// The parts' options.time_limit [s], 0 if none, checked as parse_request_parts checks it: what
 /// a server that leaves the parse to a worker process needs before the solve.
 double time_limit_of(const RequestParts& parts, const std::string& origin);

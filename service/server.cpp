@@ -589,11 +589,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   // A samples file named by a request is read only under a --data-dir, into the request
   // (`data:`) before it is hashed, so that the cache is keyed by the content.
   void admit_files(RequestParts& parts, const std::string& rid) {
-    // (a path that names no file is the common case: not parsed here; its text names "file" as
-    // a key in every YAML spelling but escapes, which `\` finds)
-    if (parts.path_yaml.find("file") == std::string::npos &&
-        parts.path_yaml.find('\\') == std::string::npos)
-      return;
+    if (!yaml_may_name(parts.path_yaml, "file")) return;  // (the common case: not parsed)
     YAML::Node path;
     try {
       path = YAML::Load(parts.path_yaml);
@@ -631,7 +627,6 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   }
 
   // --- work -------------------------------------------------------------------------------
-  static constexpr size_t kSpareTableBytes = 16u << 20;
   std::vector<std::vector<double>> spare_tables;  // per server thread (slot)
   void work(size_t slot) {
     std::string why;
@@ -784,9 +779,10 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       j.large = r.trajectory().data().size() * sizeof(double) > (64u << 20);
       if (res.summary.usable() && !m.trajectory_id().empty())
         publish_trajectory(r, parts.method, model_name, parts.model_yaml);
-      // The next reply's numbers go where this one's were, up to kSpareTableBytes: memory
-      // already in the caches, and not cleared again where the next is no larger.
-      if (ctl.table_to && r.trajectory().data().capacity() * sizeof(double) <= kSpareTableBytes)
+      // The next reply's numbers go where this one's were, up to the size a worker's memfd
+      // keeps too: memory already in the caches, and not cleared again where the next is no
+      // larger.
+      if (ctl.table_to && r.trajectory().data().capacity() * sizeof(double) <= kKeptResultBytes)
         spare_tables[slot].swap(r.trajectory().data());
       ++served;
       log("request " + m.request_id() + " from " + m.client_id() + ": " + r.status() + " (" +

@@ -248,21 +248,6 @@ WorkerOutcome outcome_of(std::exception_ptr error, double memory_bytes) {
 
 namespace {
 
-// A solve run in this process.
-WorkerOutcome solve_here(const Request& req, const SolveControl& ctl, double memory_bytes) {
-  try {
-    InversionResult res = invert(req, ctl);
-    WorkerOutcome o;
-    o.status = "solved";
-    o.summary = res.summary;
-    o.message = res.summary.message;
-    o.table = table_of(res.trajectory);
-    return o;
-  } catch (...) {
-    return outcome_of(std::current_exception(), memory_bytes);
-  }
-}
-
 WorkerOutcome ended(const std::string& status, const std::string& message) {
   WorkerOutcome o;
   o.status = status;
@@ -286,14 +271,20 @@ void write_rows(const Trajectory& tr, char* to) {
 // An 'R' payload's head (decode_result): the summary as JSON, the table's columns and units and
 // its rows, padded to 8 bytes; *table_bytes, the size of its numbers, which follow row by row
 // (write_rows). False if the trajectory's blocks do not match its names.
+// Whether the trajectory's blocks have its samples as rows and its names as columns (what
+// write_rows relies on).
+bool rows_match_names(const Trajectory& tr) {
+  bool match =
+      tr.units().size() == tr.columns().size() && tr.v.cols() == tr.q.cols() &&
+      tr.columns().size() == static_cast<size_t>(1 + tr.u.cols() + 2 * tr.q.cols() + tr.y.cols());
+  for (const Mat* b : {&tr.u, &tr.q, &tr.v, &tr.y}) match &= b->rows() == tr.samples();
+  return match;
+}
+
 bool result_head(Frame& f, const Summary& summary, const Trajectory& tr, size_t* table_bytes) {
+  if (!rows_match_names(tr)) return false;
   const std::vector<std::string> columns = tr.columns(), units = tr.units();
   const Eigen::Index rows = tr.samples();
-  bool match =
-      units.size() == columns.size() &&
-      columns.size() == static_cast<size_t>(1 + tr.u.cols() + 2 * tr.q.cols() + tr.y.cols());
-  for (const Mat* b : {&tr.u, &tr.q, &tr.v, &tr.y}) match &= b->rows() == rows;
-  if (!match || tr.v.cols() != tr.q.cols()) return false;
   // (non-finite numbers become null; a name that is not UTF-8 is replaced, not thrown on)
   f.str(summary_to_json(summary).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
   f.u64(columns.size());
@@ -796,12 +787,31 @@ WorkerOutcome solve_in_thread(const Request& req, const WorkerControl& control) 
   if (control.progress)
     ctl.progress = [&](const char* stage, double f) { control.progress(stage, f); };
   if (control.started) control.started();
-  WorkerOutcome o = solve_here(req, ctl, control.memory_bytes);
-  if (control.table_to && o.status == "solved") {
-    to_msg(o.table, control.table_to->name(), *control.table_to);
-    o.table = Table2D{};
+  WorkerOutcome o;
+  try {
+    const InversionResult res = invert(req, ctl);
+    o.status = "solved";
+    o.summary = res.summary;
+    o.message = res.summary.message;
+    const Trajectory& tr = res.trajectory;
+    if (!control.table_to) {
+      o.table = table_of(tr);
+      return o;
+    }
+    // straight into the reply's matrix, row by row as from a worker process (write_rows)
+    if (!rows_match_names(tr))
+      return ended("failed", "internal error: the trajectory's columns do not match its names");
+    flexinv_msgs::Matrix& m = *control.table_to;
+    m.columns(tr.columns());
+    m.units(tr.units());
+    m.rows(static_cast<uint32_t>(tr.samples()));
+    m.cols(static_cast<uint32_t>(m.columns().size()));
+    m.data().resize(static_cast<size_t>(tr.samples()) * m.columns().size());
+    write_rows(tr, reinterpret_cast<char*>(m.data().data()));
+    return o;
+  } catch (...) {
+    return outcome_of(std::current_exception(), control.memory_bytes);
   }
-  return o;
 }
 
 }  // namespace flexinv::service

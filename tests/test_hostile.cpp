@@ -280,6 +280,24 @@ TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetN
     EXPECT_EQ(in_worker.summary.path_error_max, here.summary.path_error_max);
   }
   EXPECT_EQ(pool.started(), 1) << "one worker process for all six requests";
+  // the table straight into a reply's matrix (WorkerControl::table_to), in the thread and from
+  // the worker, as to_msg writes the table
+  flexinv_msgs::Matrix expected, from_thread, from_worker;
+  to_msg(here.table, "trajectory", expected);
+  WorkerControl into = c;
+  into.table_to = &from_thread;
+  from_thread.name("trajectory");
+  EXPECT_TRUE(solve_in_thread(req, into).table.columns.empty());
+  into.table_to = &from_worker;
+  from_worker.name("trajectory");
+  EXPECT_TRUE(pool.solve(0, parts, "<temsrad>", into).table.columns.empty());
+  for (const flexinv_msgs::Matrix* got : {&from_thread, &from_worker}) {
+    EXPECT_EQ(got->data(), expected.data());
+    EXPECT_EQ(got->columns(), expected.columns());
+    EXPECT_EQ(got->units(), expected.units());
+    EXPECT_EQ(got->rows(), expected.rows());
+    EXPECT_EQ(got->cols(), expected.cols());
+  }
   // told of a request that comes (twice), or of one that never comes: the worker goes on
   pool.wake(0);
   pool.wake(0);
