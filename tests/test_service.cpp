@@ -405,7 +405,7 @@ TEST(Service, MegabyteRepliesGoByDataSharingAndAKilledServersPoolIsRemoved) {
 }
 
 // Fast DDS 2.9 lost data-sharing samples under concurrent writes (docs/service.md, *Replies by
-// data sharing*): 4 clients x 15 requests of 0.33 MB replies at once, each answered exactly once
+// data sharing*): 4 clients x 25 requests of 0.33 MB replies at once, each answered exactly once
 // and right, many of them by data sharing.
 TEST(Service, ConcurrentLargeRepliesByDataSharingAllArriveOnce) {
   const int dom = 114;
