@@ -84,7 +84,8 @@ using Mat = Eigen::MatrixXd;
 // derivatives y, ẏ, …, y^(r) along the motion and their exact Jacobians. Degrees 2 and 3 (equations
 // of motion along the motion, orders 1 and 2; their Jacobians on degree 2) with degree 4 (sensors)
 // serve relative degrees up to 4 (rigid and flexible-joint arms; sensors on degree 3 where 3
-// suffices: damped elastic joints), degree 8 up to 8 (spring chains).
+// suffices: damped elastic joints, on degree 2 where 2 does: position outputs of relative degree
+// 2, rigid arms and the lambda robot), degree 8 up to 8 (spring chains).
 using Taylor2 = Jet<2>;
 using Taylor3 = Jet<3>;
 using Taylor4 = Jet<4>;
@@ -97,8 +98,10 @@ using DTaylor8 = Dual<Taylor8>;
 // along a motion (Model::residual_along).
 #define FLEXINV_RESIDUAL_SCALARS(X) \
   X(double) X(Dual1) X(Taylor2) X(Taylor3) X(Taylor8) X(DTaylor2) X(DTaylor8)
-#define FLEXINV_OUTPUT_SCALARS(X) \
-  X(double) X(Dual1) X(Dual2) X(Taylor3) X(Taylor4) X(Taylor8) X(DTaylor4) X(DTaylor8)
+#define FLEXINV_OUTPUT_SCALARS(X)                                                       \
+  X(double)                                                                             \
+  X(Dual1) X(Dual2) X(Taylor2) X(Taylor3) X(Taylor4) X(Taylor8) X(DTaylor2) X(DTaylor4) \
+      X(DTaylor8)
 #define FLEXINV_ALONG_SCALARS(X) X(Taylor2) X(Taylor3) X(Taylor8)
 
 /// Whether a sensor depends on positions only, or also on velocities / accelerations.

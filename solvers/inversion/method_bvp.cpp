@@ -221,57 +221,123 @@ void StableInversionBvp::add_forcing(double t, double* out, bool overwrite) cons
 
 void StableInversionBvp::prepare_warm_starts(const BvpSolution& guess) {
   solved_.clear();
-  // The algebraic states along the guess, one per millisecond, solved in time order from the
-  // start rest: every evaluation of f starts its Newton there (not from wherever the previous
-  // evaluation, perhaps a rejected trial step, ended: that could be another branch).
-  const size_t nb = static_cast<size_t>(std::ceil((t1 - t0) * 1000)) + 1;
+  tangents_.clear();
+  warm_.clear();
+  // The algebraic states along the guess at its nodes and midpoints (where the collocation
+  // evaluates f first), solved in time order from the start rest: an evaluation at a time without
+  // a Jacobian of its own starts from the nearest of them (not from wherever the previous
+  // evaluation, perhaps a rejected trial step, ended: that could be another branch). At the nodes
+  // the guess is the first iterate: those solves are its first evaluations of f.
+  const Model& M = *req.model;
+  const int n = M.nq();
   const std::vector<int>& Nd = inv->differential();
-  warm_x_.assign(nb, Vec());
-  warm_u_.assign(nb, Vec());
   Vec x = inv->x0(), u = inv->u0();
-  for (size_t b = 0; b < nb; ++b) {
-    const double t = std::min(t0 + static_cast<double>(b) / 1000, t1);
-    const Vec y = guess.eval(t);
-    for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
-    inv->solve_algebraic(t, x, u, work_);
-    warm_x_[b] = x;
-    warm_u_[b] = u;
-  }
+  const Eigen::Index m = guess.x.size();
+  warm_.reserve(static_cast<size_t>(2 * m));
+  for (Eigen::Index i = 0; i < m; ++i)
+    for (int half = 0; half < (i + 1 < m ? 2 : 1); ++half) {
+      const double t = half ? 0.5 * (guess.x[i] + guess.x[i + 1]) : guess.x[i];
+      const Vec y = half ? guess.eval(t) : Vec(guess.y.col(i));
+      for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
+      inv->solve_algebraic(t, x, u, work_);
+      warm_.push_back(Warm{t, y, x, u});
+      if (!half)
+        solved_.insert_or_assign(t, Solved{y, x, u, M.accelerations(t, x.head(n), x.tail(n), u)});
+    }
 }
 
 void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Mat* J) {
   const Model& M = *req.model;
   const int n = M.nq();
   const std::vector<int>& Nd = inv->differential();
-  const long nb = static_cast<long>(warm_x_.size());
-  const long b = std::clamp(static_cast<long>(std::lround((t - t0) * 1000)), 0L, nb - 1);
   const Eigen::Map<const Vec> yv(y, d);
   auto hit = solved_.find(t);
+  // The last Jacobian at this time, else the one nearest in time.
+  auto tangent = tangents_.lower_bound(t);
+  const bool own = tangent != tangents_.end() && tangent->first == t;
+  if (!own && !tangents_.empty() &&
+      (tangent == tangents_.end() ||
+       (tangent != tangents_.begin() && t - std::prev(tangent)->first < tangent->first - t)))
+    --tangent;
   if (hit == solved_.end() || hit->second.y != yv) {
-    Vec x = warm_x_[b], u = warm_u_[b];
-    for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
-    try {
-      inv->solve_algebraic(t, x, u, work_);
-    } catch (const InfeasibleError&) {
-      // Internal states the constraints cannot meet (a trial step of Newton's line search went
-      // too far): not finite, so the solver halves the step; the quasi-Newton matrix starts
-      // afresh.
-      work_.have = false;
-      for (int j = 0; j < d; ++j) out[j] = std::nan("");
-      if (J) J->setConstant(d, d, std::nan(""));
-      return;
+    // Start: along the tangent of this time's last Jacobian (a Newton iterate of the
+    // collocation: first-order accurate for the next one), else from the nearest point solved
+    // along the guess, moved along the nearest tangent.
+    const Warm* w = nullptr;
+    const Tangent* tg = own ? &tangent->second : nullptr;
+    Vec x, u;
+    auto start_at_warm = [&] {
+      auto it = std::lower_bound(warm_.begin(), warm_.end(), t,
+                                 [](const Warm& a, double tq) { return a.t < tq; });
+      if (it == warm_.end() || (it != warm_.begin() && t - std::prev(it)->t < it->t - t)) --it;
+      w = &*it;
+      x = w->x;
+      u = w->u;
+    };
+    if (!tg) {
+      start_at_warm();
+      if (!tangents_.empty()) tg = &tangent->second;
+    }
+    if (tg) {
+      const Vec z = w ? Vec(tg->dz * (yv - w->y)) : Vec(tg->z + tg->dz * (yv - tg->y));
+      if (w) {
+        x += z.head(2 * n);
+        u += z.tail(M.nu());
+      } else {
+        x = z.head(2 * n);
+        u = z.tail(M.nu());
+      }
+      if (tg->H.allFinite()) work_.H = tg->H, work_.have = true;
+    }
+    for (bool retried = false;; retried = true) {
+      for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
+      try {
+        inv->solve_algebraic(t, x, u, work_, nullptr, &at_);
+        break;
+      } catch (const InfeasibleError&) {
+        work_.have = false;
+        if (!retried && tg) {  // the tangent led astray: once more from the guess alone
+          start_at_warm();
+          continue;
+        }
+        // Internal states the constraints cannot meet (a trial step of Newton's line search
+        // went too far): not finite, so the solver halves the step.
+        for (int j = 0; j < d; ++j) out[j] = std::nan("");
+        if (J) J->setConstant(d, d, std::nan(""));
+        return;
+      }
     }
     if (solved_.size() > 100000) solved_.clear();  // meshes refined many times: start afresh
-    Vec a = M.accelerations(t, x.head(n), x.tail(n), u);
+    // The accelerations of the solve's last evaluation (before its last step, below 1e-11
+    // relative), else (outputs that need none) from the equations of motion.
+    Vec a =
+        at_.a.size() == n && !inv->linear() ? at_.a : M.accelerations(t, x.head(n), x.tail(n), u);
     hit = solved_.insert_or_assign(t, Solved{yv, std::move(x), std::move(u), std::move(a)}).first;
   }
   const Solved& s = hit->second;
   for (int j = 0; j < d; ++j) out[j] = Nd[j] < n ? s.x[n + Nd[j]] : s.a[Nd[j] - n];
-  if (J) {
-    Vec z(inv->nz());
-    z << s.x, s.a, s.u;
-    *J = inv->internal_jacobian(t, z);
+  if (!J) return;
+  // This time's last Jacobian is kept while the state stays within kJacobianReuse of where it
+  // was taken (relative): that is Newton's matrix only, the residual and the convergence test
+  // stay exact.
+  if (own) {
+    const Tangent& tg = tangent->second;
+    double moved = 0;
+    for (int j = 0; j < d; ++j)
+      moved = std::max(moved, std::abs(y[j] - tg.y[j]) / (1 + std::abs(y[j])));
+    if (moved <= kJacobianReuse) {
+      *J = tg.J;
+      return;
+    }
   }
+  Tangent tg;
+  tg.y = yv;
+  tg.z.resize(inv->nz());
+  tg.z << s.x, s.a, s.u;
+  tg.J = inv->internal_jacobian(t, tg.z, &tg.dz, &tg.H);
+  *J = tg.J;
+  if (tangents_.size() > 100000) tangents_.clear();
+  tangents_.insert_or_assign(t, std::move(tg));
 }
 
 namespace {
@@ -419,7 +485,7 @@ BvpProblem StableInversionBvp::problem() {
 BvpProblem StableInversionBvp::nonlinear_problem() {
   BvpProblem P = problem();
   if (linear) return P;
-  if (warm_x_.empty()) throw std::logic_error("nonlinear_problem: prepare_warm_starts first");
+  if (warm_.empty()) throw std::logic_error("nonlinear_problem: prepare_warm_starts first");
   P.f = [this](double t, const double* y, const double*, double* out) {
     internal_rhs(t, y, out, nullptr);
   };

@@ -23,13 +23,18 @@
 // Nonlinear models (serial arms) are solved in two
 // stages: the internal dynamics linearised at the start rest give a first solution; from it,
 // Newton on the nonlinear problem, where every evaluation of f solves the algebraic equations
-// for x_S and u (warm-started from the nearest time already solved) and the Jacobian is the exact
-// one of the internal dynamics (ServoInverse::internal_jacobian). If Newton fails from the linear
+// for x_S and u and the Jacobian is the exact one of the internal dynamics
+// (ServoInverse::internal_jacobian). Each Jacobian also gives the algebraic states' tangent
+// ∂z/∂x_N and the inverse Jacobian of the algebraic equations: the next solve at that time (the
+// next Newton iterate) starts along that tangent with that matrix — three evaluations of the
+// servo constraints where a start from the first solution took seven —, and the Jacobian is kept
+// while the state stays within 1e-3 of where it was taken. If Newton fails from the linear
 // solution, continuation in the size of the motion: the path shrunk towards its start by s, s
 // growing to 1, each solve started from the last. (Blending f_lin and f does not help: the
 // nonlinear f has poles along the linear solution of a large motion.)
 #pragma once
 
+#include <map>
 #include <memory>
 #include <unordered_map>
 
@@ -92,14 +97,26 @@ struct StableInversionBvp {
   Mat E_;
   Mat Yd0_;  ///< path derivatives the forcing is linearised about
   ServoInverse::Work work_;
-  // Warm starts of the algebraic solve, per millisecond of the interval.
-  std::vector<Vec> warm_x_, warm_u_;
+  ServoConstraints::Instant at_;  // accelerations of the last algebraic solve
+  // Algebraic states along the first solution, by time (prepare_warm_starts).
+  struct Warm {
+    double t;
+    Vec y, x, u;
+  };
+  std::vector<Warm> warm_;
   // The last algebraic solve at each time, by t: the collocation evaluates the Jacobian at the
   // points (nodes, midpoints) and states where it has just evaluated the right-hand side.
   struct Solved {
     Vec y, x, u, a;
   };
   std::unordered_map<double, Solved> solved_;
+  // The last Jacobian at each time, with the point it was taken at and ∂z/∂x_N there.
+  struct Tangent {
+    Vec y, z;
+    Mat J, dz, H;
+  };
+  std::map<double, Tangent> tangents_;
+  static constexpr double kJacobianReuse = 1e-3;
 };
 
 /// Sets up the stable inversion of a request (InfeasibleError for what it cannot invert).

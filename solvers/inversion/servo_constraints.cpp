@@ -312,7 +312,12 @@ ServoConstraints::Derivatives ServoConstraints::output_derivatives(In x, In u, I
     for (int i = 0; i < m; ++i)
       for (int k = 0; k <= rel_[i]; ++k) D(i, k) = Y[out_[i]].c[k] * factorial(k);
   };
-  if (third_degree()) {
+  if (second_degree()) {
+    with_scratch<Taylor2>(ny, [&](Taylor2* Y) {
+      jets<Taylor2, Taylor2>(x, u, nullptr, nullptr, Y, at);
+      fill(Y);
+    });
+  } else if (third_degree()) {
     with_scratch<Taylor3>(ny, [&](Taylor3* Y) {
       jets<Taylor2, Taylor3>(x, u, nullptr, nullptr, Y, at);
       fill(Y);
@@ -355,12 +360,15 @@ Mat ServoConstraints::jacobian(const Vec& x, const Vec& u) const {
       for (int k = 0; k < rel_[i]; ++k) J(row++, c) = Y[out_[i]].d.c[k] * factorial(k);
     for (int i = 0; i < m; ++i) J(row++, c) = Y[out_[i]].d.c[rel_[i]] * factorial(rel_[i]);
   };
-  const bool small = low_degree();
+  const bool second = second_degree(), small = low_degree();
   // M(q_0) and the values of the acceleration coefficients are the same for every column:
   // computed once, by plain jets (each column then needs one dual pass per order).
   Instant at;
   Alpha alpha;
-  if (small) {
+  if (second) {
+    std::vector<Taylor2> Y(model_->ny());
+    jets<Taylor2, Taylor2>(x, u, nullptr, nullptr, Y.data(), &at, nullptr, &alpha);
+  } else if (small) {
     std::vector<Taylor4> Y(model_->ny());
     jets<Taylor2, Taylor4>(x, u, nullptr, nullptr, Y.data(), &at, nullptr, &alpha);
   } else {
@@ -369,12 +377,16 @@ Mat ServoConstraints::jacobian(const Vec& x, const Vec& u) const {
   }
   const SmallLU* Mq = depth_ > 0 ? &at.M : nullptr;
   Alpha* values = depth_ > 0 ? &alpha : nullptr;
-  std::vector<DTaylor4> Y4(small ? model_->ny() : 0);
+  std::vector<DTaylor2> Y2(second ? model_->ny() : 0);
+  std::vector<DTaylor4> Y4(small && !second ? model_->ny() : 0);
   std::vector<DTaylor8> Y8(small ? 0 : model_->ny());
   Vec dx = Vec::Zero(nx), du = Vec::Zero(m);
   for (int c = 0; c < nx + m; ++c) {
     (c < nx ? dx[c] : du[c - nx]) = 1.0;
-    if (small) {
+    if (second) {
+      jets<DTaylor2, DTaylor2>(x, u, &dx, &du, Y2.data(), nullptr, Mq, values);
+      column(c, Y2);
+    } else if (small) {
       jets<DTaylor2, DTaylor4>(x, u, &dx, &du, Y4.data(), nullptr, Mq, values);
       column(c, Y4);
     } else {

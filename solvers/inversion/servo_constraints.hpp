@@ -86,6 +86,10 @@ class ServoConstraints {
   /// Degree 3 suffices (relative degree 3, position outputs: an elastic-joint arm with joint
   /// damping): sensor jets of degree 3 cost two thirds of degree 4's.
   bool third_degree() const { return depth_ <= 2 && rmax_ <= 3; }
+  /// Degree 2 suffices (relative degree 2 at most, accelerations of order 0 only: position
+  /// outputs of rigid arms, the lambda robot's end-effector): the sensors' jets and their
+  /// Jacobian's dual jets at degree 2, not 3 and 4.
+  bool second_degree() const { return depth_ <= 1 && rmax_ <= 2; }
   std::shared_ptr<const Model> model_;
   std::vector<int> out_, rel_;
   int p_ = 0, rmax_ = 0, depth_ = 0;  // depth: acceleration coefficients computed

@@ -127,7 +127,7 @@ void ServoInverse::setup_linear(double t0) {
   linear_ = std::move(A);
 }
 
-Mat ServoInverse::internal_jacobian(double t, const Vec& z) const {
+Mat ServoInverse::internal_jacobian(double t, const Vec& z, Mat* dz, Mat* H) const {
   // Rows/columns of ẋ_N against the algebraic rest: ẋ_N = −(G_NN x_N + G_NW w) with
   // G_AN x_N + G_AW w = 0.
   const int nz = this->nz(), nN = static_cast<int>(N_.size()), nW = nz - nN;
@@ -145,7 +145,20 @@ Mat ServoInverse::internal_jacobian(double t, const Vec& z) const {
     for (int c = 0; c < nN; ++c) GAN(r, c) = G(nN + r, N_[c]);
     for (int c = 0; c < nW; ++c) GAW(r, c) = G(nN + r, W[c]);
   }
-  return -(GNN - GNW * GAW.fullPivLu().solve(GAN));
+  const Mat dW = -GAW.fullPivLu().solve(GAN);  // ∂w/∂x_N
+  if (dz) {
+    dz->setZero(nz, nN);
+    for (int c = 0; c < nN; ++c) (*dz)(N_[c], c) = 1.0;
+    for (int r = 0; r < nW; ++r) dz->row(W[r]) = dW.row(r);
+  }
+  if (H) {
+    const int n = model_->nq(), nS = servo_->p(), m = servo_->m(), r0 = nN + n;
+    Mat A(nS + m, nS + m);
+    for (int c = 0; c < nS; ++c) A.col(c) = G.block(r0, S_[c], nS + m, 1);
+    A.rightCols(m) = G.block(r0, 3 * n, nS + m, m);
+    *H = A.fullPivLu().inverse();
+  }
+  return -(GNN + GNW * dW);
 }
 
 std::vector<std::complex<double>> ServoInverse::unstable_zero_dynamics() const {

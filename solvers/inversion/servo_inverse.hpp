@@ -94,8 +94,11 @@ class ServoInverse {
   /// 1e-7 relative: what IDAS's Newton iteration needs (its solution does not depend on it),
   /// not what the zero dynamics are computed from.
   void dae_jacobian(double t, const Vec& z, double cj, Mat& J, bool iteration_matrix = false) const;
-  /// ∂ẋ_N/∂x_N of the internal dynamics at (t, z), the algebraic equations eliminated.
-  Mat internal_jacobian(double t, const Vec& z) const;
+  /// ∂ẋ_N/∂x_N of the internal dynamics at (t, z), the algebraic equations eliminated; with
+  /// `dz` also ∂z/∂x_N (nz × |N|: the identity in the rows of x_N, the algebraic rest's response
+  /// in the others), the tangent along which an algebraic solve at a nearby x_N starts; with
+  /// `H` the inverse Jacobian that solve iterates with (of [φ; ψ] in x_S and u, Work::H).
+  Mat internal_jacobian(double t, const Vec& z, Mat* dz = nullptr, Mat* H = nullptr) const;
   /// Column of z holding the derivative of state component i (v_i or a_i).
   int derivative_column(int i) const;
 

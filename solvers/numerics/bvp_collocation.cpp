@@ -138,7 +138,9 @@ class Collocation {
   }
 
   /// RMS of the relative collocation residual on each interval.
-  Vec rms_residuals(const Mat& Y, const Mat& F, const Vec& p) const {
+  /// Ymid: the nodes' cubic at the midpoints, as residual() computed it (the same rounding:
+  /// its f there is the one residual() evaluated).
+  Vec rms_residuals(const Mat& Y, const Mat& F, const Mat& Ymid, const Vec& p) const {
     const int m = m_;
     Vec rms(m - 1);
     const double s1 = 0.5 - 0.5 * std::sqrt(3.0 / 7.0), s2 = 0.5 + 0.5 * std::sqrt(3.0 / 7.0);
@@ -149,6 +151,7 @@ class Collocation {
       for (auto [s, w] :
            {std::pair{s1, 49.0 / 90}, std::pair{0.5, 32.0 / 45}, std::pair{s2, 49.0 / 90}}) {
         cubic_hermite(Y.col(i), F.col(i), Y.col(i + 1), F.col(i + 1), h, s, y, &yp);
+        if (s == 0.5) y = Ymid.col(i);
         f_into(x_[i] + s * h, y.data(), p, fx);
         Vec r = (yp - fx).cwiseQuotient((1.0 + fx.cwiseAbs().array()).matrix());
         acc += w * r.squaredNorm();
@@ -262,14 +265,14 @@ BvpStatus newton(const BvpProblem& P, const Vec& x, Mat& Y, Vec& p, const BvpOpt
     const double dn = scaled_max(d, z);
     double alpha = 1.0;
     bool accepted = false;
-    Vec zt, Rt;
+    Vec zt, Rt, dt;
     double dtn = 0;
     for (int ls = 0; ls < 8; ++ls, alpha *= 0.5) {
       zt = z + alpha * d;
       unpack(zt, Y, p);
       Rt = C.residual(Y, p, F, Ymid);
       if (!Rt.allFinite()) continue;
-      const Vec dt = -solve(Rt);
+      dt = -solve(Rt);
       dtn = scaled_max(dt, zt);
       // Accept when the simplified Newton step shrinks (affine invariant) or, failing that, the
       // residual does (strongly nonlinear boundary conditions, where the old Jacobian is poor).
@@ -287,8 +290,14 @@ BvpStatus newton(const BvpProblem& P, const Vec& x, Mat& Y, Vec& p, const BvpOpt
     z = zt;
     R = Rt;
     // Converged when the full step was small, or the next (simplified) step is: for a linear
-    // problem the first full step is exact and the second is at round-off.
-    if (alpha == 1.0 && (dn <= step_tol || dtn <= step_tol)) return BvpStatus::converged;
+    // problem the first full step is exact and the second is at round-off. That simplified step
+    // is taken too (its residual is the caller's next evaluation): with a Jacobian that is not
+    // the exact one at the last iterate (a problem that keeps its Jacobians while the state
+    // barely moves) the error left is then below dtn by the contraction, not about dtn.
+    if (alpha == 1.0 && (dn <= step_tol || dtn <= step_tol)) {
+      unpack(zt + dt, Y, p);
+      return BvpStatus::converged;
+    }
   }
   unpack(z, Y, p);
   why = "Newton's method did not converge in " + std::to_string(opt.max_newton) + " iterations";
@@ -351,10 +360,10 @@ BvpSolution solve_bvp_impl(const BvpProblem& P, const Vec& x0, const Mat& y0, co
     if (st != BvpStatus::converged) {
       sol.status = st;
       sol.message = why + " (mesh of " + std::to_string(x.size()) + " nodes)";
-      sol.rms_residuals = C.rms_residuals(Y, F, p);
+      sol.rms_residuals = C.rms_residuals(Y, F, Ymid, p);
       return sol;
     }
-    Vec rms = C.rms_residuals(Y, F, p);
+    Vec rms = C.rms_residuals(Y, F, Ymid, p);
     sol.rms_residuals = rms;
     if (rms.maxCoeff() <= opt.tol && sol.bc_residual <= bc_tol) {
       sol.status = BvpStatus::converged;
