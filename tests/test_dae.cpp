@@ -267,12 +267,16 @@ path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 1.0, or
 
 // The Jacobian of [φ; ψ] from dual jets against central differences of the Taylor values.
 TEST(Dae, ServoJacobiansMatchCentralDifferences) {
-  // Relative degrees 4, 2, 3 (jets of degree 4) and 6 (the spring chain's far mass: degree 8).
+  // Relative degrees 4, 2, 3 (jets of degree 4), 6 (the spring chain's far mass: degree 8) and 2
+  // with accelerations of order 0 only (degree-2 jets: the flexible arm's tip; the lambda robot's
+  // loop, closed by Newton's method, is too noisy for one difference step over all its columns:
+  // its Jacobian is checked against the dual one below and by the multibody tests).
   const std::map<std::string, std::vector<std::string>> outputs{
       {"spong_2link", {"x_tip", "y_tip"}},
       {"temsrad_arm", {"theta_hub"}},
       {"sawyer_3dof_elastic", {"hand_x", "hand_y", "hand_z"}},
-      {"chain3", {"p3"}}};
+      {"chain3", {"p3"}},
+      {"flexible_2link", {"x_tip", "y_tip"}}};
   for (const auto& [name, sensors] : outputs) {
     auto model = test::example_model(name);
     std::vector<int> out;
@@ -300,6 +304,40 @@ TEST(Dae, ServoJacobiansMatchCentralDifferences) {
         EXPECT_NEAR(J(r, c), fd[r], 1e-7 * (1 + std::abs(J(r, c))) + 1e-15 * std::abs(F0[r]) / h)
             << name << " row " << r << " column " << c;
     }
+  }
+}
+
+// Where the outputs see the accelerations of order 0 only, the Jacobian by the chain rule through
+// the residual's Jacobians (what the stable inversion's collocation uses) is the dual jets' one;
+// other depths decline.
+TEST(Dae, ServoJacobianByTheChainRuleIsTheDualOne) {
+  const std::map<std::string, std::vector<std::string>> outputs{
+      {"flexible_2link", {"x_tip", "y_tip"}},
+      {"lambda_model1", {"ee_x", "ee_y"}},
+      {"spong_2link", {"x_tip", "y_tip"}}};
+  for (const auto& [name, sensors] : outputs) {
+    auto model = test::example_model(name);
+    std::vector<int> out;
+    for (const std::string& s : sensors) out.push_back(model->sensor_index(s));
+    const int n = model->nq(), m = model->nu();
+    Eigen::VectorXd x(2 * n), u(m);
+    for (int i = 0; i < 2 * n; ++i)
+      x[i] = (i < n ? model->initial_q()[i] : 0.0) + 0.05 * std::sin(1.0 + i);
+    for (int j = 0; j < m; ++j) u[j] = 0.3 + 0.1 * j;
+    ServoConstraints sc(model, out, x, u);
+    const Eigen::VectorXd q = x.head(n), v = x.tail(n);
+    const Eigen::VectorXd a = model->accelerations(0.0, q, v, u);  // the consistent point
+    Eigen::MatrixXd Rq, Rv, Ra, Ru;
+    model->residual_jacobians(0.0, q, v, a, u, &Rq, &Rv, &Ra, &Ru);
+    const Eigen::MatrixXd Jc = sc.jacobian(x, a, Rq, Rv, Ra, Ru);
+    if (name == "spong_2link") {  // relative degree 4: accelerations of order 2 are seen
+      EXPECT_EQ(Jc.size(), 0) << name;
+      continue;
+    }
+    const Eigen::MatrixXd J = sc.jacobian(x, u);
+    ASSERT_EQ(Jc.rows(), J.rows()) << name;
+    ASSERT_EQ(Jc.cols(), J.cols()) << name;
+    EXPECT_LE((Jc - J).cwiseAbs().maxCoeff(), 1e-10 * (1 + J.cwiseAbs().maxCoeff())) << name;
   }
 }
 

@@ -231,13 +231,20 @@ void StableInversionBvp::prepare_warm_starts(const BvpSolution& guess) {
   const Model& M = *req.model;
   const int n = M.nq();
   const std::vector<int>& Nd = inv->differential();
-  Vec x = inv->x0(), u = inv->u0();
+  Vec x = inv->x0(), u = inv->u0(), y_last = xr0;
+  const Mat& dz = inv->rest_tangent();  // each start: the last point moved along it
   const Eigen::Index m = guess.x.size();
   warm_.reserve(static_cast<size_t>(2 * m));
   for (Eigen::Index i = 0; i < m; ++i)
     for (int half = 0; half < (i + 1 < m ? 2 : 1); ++half) {
       const double t = half ? 0.5 * (guess.x[i] + guess.x[i + 1]) : guess.x[i];
       const Vec y = half ? guess.eval(t) : Vec(guess.y.col(i));
+      if (dz.rows() == inv->nz()) {
+        const Vec step = dz * (y - y_last);
+        x += step.head(2 * n);
+        u += step.tail(u.size());
+      }
+      y_last = y;
       for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
       inv->solve_algebraic(t, x, u, work_);
       warm_.push_back(Warm{t, y, x, u});
@@ -338,6 +345,20 @@ void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Ma
   *J = tg.J;
   if (tangents_.size() > 100000) tangents_.clear();
   tangents_.insert_or_assign(t, std::move(tg));
+}
+
+void StableInversionBvp::follow_tangent(double t, const Vec& dxN, Vec& x, Vec& u,
+                                        ServoInverse::Work* w) const {
+  if (tangents_.empty()) return;
+  auto it = tangents_.lower_bound(t);
+  if (it == tangents_.end() ||
+      (it != tangents_.begin() && t - std::prev(it)->first < it->first - t))
+    --it;
+  const Vec dz = it->second.dz * dxN;
+  const int nx = static_cast<int>(x.size());
+  x += dz.head(nx);
+  u += dz.tail(u.size());
+  if (w && it->second.H.allFinite()) w->H = it->second.H, w->have = true;
 }
 
 namespace {
@@ -489,6 +510,7 @@ BvpProblem StableInversionBvp::nonlinear_problem() {
   P.f = [this](double t, const double* y, const double*, double* out) {
     internal_rhs(t, y, out, nullptr);
   };
+  work_.step_tol = std::clamp(1e-6 * options.tol, 1e-11, 1e-9);
   P.jac = [this](double t, const double* y, const double*, double* dfdy, double*) {
     Vec f(d);
     Mat J;
@@ -669,8 +691,13 @@ InversionResult BvpMethod::solve(const Request& req_in, const MethodOptions& opt
   grid.run(
       control,
       [&](Eigen::Index k, double t) {
-        if (k >= 1) samples.extrapolate(k, x, u);  // x_S and u: extrapolated; x_N from the BVP
         const Vec xn = sol.eval(t);
+        if (k >= 1) {  // x_S and u: extrapolated, moved along the tangent; x_N from the BVP
+          samples.extrapolate(k, x, u);
+          Vec dxN(S->d);
+          for (int j = 0; j < S->d; ++j) dxN[j] = xn[j] - x[Nd[j]];
+          S->follow_tangent(t, dxN, x, u, &samples.work());
+        }
         for (int j = 0; j < S->d; ++j) x[Nd[j]] = xn[j];
         samples.record(k, t, x, u);
       },

@@ -28,7 +28,7 @@
 // ∂z/∂x_N and the inverse Jacobian of the algebraic equations: the next solve at that time (the
 // next Newton iterate) starts along that tangent with that matrix — three evaluations of the
 // servo constraints where a start from the first solution took seven —, and the Jacobian is kept
-// while the state stays within 1e-3 of where it was taken. If Newton fails from the linear
+// while the state stays within 3e-3 of where it was taken. If Newton fails from the linear
 // solution, continuation in the size of the motion: the path shrunk towards its start by s, s
 // growing to 1, each solve started from the last. (Blending f_lin and f does not help: the
 // nonlinear f has poles along the linear solution of a large motion.)
@@ -86,6 +86,13 @@ struct StableInversionBvp {
   /// tolerance (relative to max |g|: an output grid too coarse for the path), for relative
   /// degree 8 (ġ would need the path's 9th derivative) and for fewer than 2 samples.
   bool solve_by_dichotomy(BvpSolution& out) const;
+  /// Moves the algebraic part of a start (x, u) at t along the tangent ∂z/∂x_N of the
+  /// collocation's Jacobian nearest in time, for a change dxN of the internal states: the
+  /// output grid's samples extrapolate (x, u) from the samples before, and the internal states
+  /// the BVP solution gives differ from their extrapolation by the kinks of its piecewise cubic
+  /// (no-op for a linear model: no Jacobians kept).
+  void follow_tangent(double t, const Vec& dxN, Vec& x, Vec& u,
+                      ServoInverse::Work* w = nullptr) const;
 
  private:
   friend std::unique_ptr<StableInversionBvp> stable_inversion_bvp(const Request&);
@@ -116,7 +123,7 @@ struct StableInversionBvp {
     Mat J, dz, H;
   };
   std::map<double, Tangent> tangents_;
-  static constexpr double kJacobianReuse = 1e-3;
+  static constexpr double kJacobianReuse = 3e-3;
 };
 
 /// Sets up the stable inversion of a request (InfeasibleError for what it cannot invert).

@@ -398,6 +398,40 @@ Mat ServoConstraints::jacobian(const Vec& x, const Vec& u) const {
   return J;
 }
 
+Mat ServoConstraints::jacobian(const Vec& x, const Vec& a, const Mat& Rq, const Mat& Rv,
+                               const Mat& Ra, const Mat& Ru) const {
+  if (!(depth_ == 1 && second_degree())) return Mat();
+  const Model& M = *model_;
+  const int n = M.nq(), nx = 2 * n, m = this->m();
+  Mat R(n, nx + m);
+  R << Rq, Rv, Ru;
+  const Mat D = Ra.partialPivLu().solve(-R);  // ∂α_0/∂(x, u)
+  Mat J(p_ + m, nx + m);
+  std::vector<DTaylor2> Y(M.ny());
+  with_scratch<DTaylor2>(3 * n, [&](DTaylor2* buf) {
+    DTaylor2 *Q = buf, *V = buf + n, *A = buf + 2 * n;
+    for (int c = 0; c < nx + m; ++c) {
+      // The motion's jets q + v τ + α_0 τ²/2, v + α_0 τ, α_0 along (e_c, D_c).
+      for (int i = 0; i < n; ++i) {
+        const double dq = c == i ? 1.0 : 0.0, dv = c == n + i ? 1.0 : 0.0, da = D(i, c);
+        Q[i] = V[i] = A[i] = DTaylor2(0.0);
+        Q[i].v.c = {x[i], x[n + i], 0.5 * a[i]};
+        Q[i].d.c = {dq, dv, 0.5 * da};
+        V[i].v.c = {x[n + i], a[i], 0.0};
+        V[i].d.c = {dv, da, 0.0};
+        A[i].v.c[0] = a[i];
+        A[i].d.c[0] = da;
+      }
+      M.outputs(Q, V, A, Y.data());
+      int row = 0;
+      for (int i = 0; i < m; ++i)
+        for (int k = 0; k < rel_[i]; ++k) J(row++, c) = Y[out_[i]].d.c[k] * factorial(k);
+      for (int i = 0; i < m; ++i) J(row++, c) = Y[out_[i]].d.c[rel_[i]] * factorial(rel_[i]);
+    }
+  });
+  return J;
+}
+
 RestState rest_state(const Model& model, const std::vector<int>& outputs, double t, const Vec& y_d,
                      const Vec& guess) {
   const int n = model.nq(), m = model.nu();

@@ -69,6 +69,14 @@ class ServoConstraints {
   void residual(const Mat& Yd, In x, In u, Eigen::Ref<Vec> r, Instant* at = nullptr) const;
   /// Jacobian of [φ; ψ] with respect to [x; u]: (p + m) × (nx + m), exact (dual jets).
   Mat jacobian(const Vec& x, const Vec& u) const;
+  /// The same by the chain rule where the outputs see the accelerations α_0 only (depth 1,
+  /// second_degree(): position outputs of relative degree 2): y^(k)(x, α_0) with α_0 = a(x, u)
+  /// from r(q, v, a, u) = 0, so J = ∂Y/∂x + ∂Y/∂α_0 · ∂α_0/∂(x, u), ∂α_0/∂(x, u) = −R_a⁻¹
+  /// [R_q R_v R_u] from the residual's Jacobians at (x, a, u), which the caller has: one dual
+  /// pass of the sensors per column instead of one of the equations of motion and one of the
+  /// sensors. `a` must be α_0(x, u) (a consistent point). Empty (use the other) for other depths.
+  Mat jacobian(const Vec& x, const Vec& a, const Mat& Rq, const Mat& Rv, const Mat& Ra,
+               const Mat& Ru) const;
 
  private:
   /// The acceleration coefficients α_0..α_{depth−1} of the motion (column k: α_k).

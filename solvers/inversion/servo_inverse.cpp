@@ -85,7 +85,7 @@ ServoInverse::ServoInverse(std::shared_ptr<const Model> model, std::vector<int> 
   Vec z0 = Vec::Zero(nz);
   z0.head(nx) = x0_;
   z0.tail(sv.m()) = u0_;
-  Azd_ = internal_jacobian(t0, z0);
+  Azd_ = internal_jacobian(t0, z0, &rest_dz_);
   zd_ = Eigen::EigenSolver<Mat>(Azd_, false).eigenvalues();
 }
 
@@ -132,7 +132,7 @@ Mat ServoInverse::internal_jacobian(double t, const Vec& z, Mat* dz, Mat* H) con
   // G_AN x_N + G_AW w = 0.
   const int nz = this->nz(), nN = static_cast<int>(N_.size()), nW = nz - nN;
   Mat G;
-  dae_jacobian(t, z, 0.0, G);
+  dae_jacobian(t, z, 0.0, G, false, true);
   std::vector<int> W;
   for (int c = 0; c < nz; ++c)
     if (std::find(N_.begin(), N_.end(), c) == N_.end()) W.push_back(c);
@@ -201,8 +201,8 @@ void ServoInverse::dae_residual(double t, const Vec& z, const Vec& zp, Vec& F) c
   servo_->residual(Yd, z.head(nx), z.tail(m), F.tail(servo_->p() + m));
 }
 
-void ServoInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J,
-                                bool iteration_matrix) const {
+void ServoInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J, bool iteration_matrix,
+                                bool consistent) const {
   const Model& M = *model_;
   const int n = M.nq(), m = M.nu(), nx = 2 * n, nN = static_cast<int>(N_.size());
   J.setZero(nz(), nz());
@@ -224,7 +224,9 @@ void ServoInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J,
     return;
   }
   if (iteration_matrix && difference_servo_rows(t, z, J.block(nN + n, 0, ns, nz()))) return;
-  Mat Js = servo_->jacobian(z.head(nx), u);
+  Mat Js;
+  if (consistent) Js = servo_->jacobian(z.head(nx), a, Rq, Rv, Ra, Ru);
+  if (Js.size() == 0) Js = servo_->jacobian(z.head(nx), u);
   J.block(nN + n, 0, ns, nx) = Js.leftCols(nx);
   J.block(nN + n, 3 * n, ns, m) = Js.rightCols(m);
 }
@@ -336,7 +338,7 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
     double size = 0;
     for (int c = 0; c < nS; ++c) size = std::max(size, std::abs(d[c]) / (1 + std::abs(x[S_[c]])));
     size = std::max(size, d.tail(m).cwiseAbs().maxCoeff() / (1 + u.cwiseAbs().maxCoeff()));
-    if (size <= 1e-11) {  // see above
+    if (size <= w.step_tol) {  // see above
       converged = true;
       break;
     }
@@ -372,7 +374,7 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
   for (int i = 0, row = 0; i < m; row += servo_->relative_degrees()[i], ++i)
     pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? F[row] : F[nS + i]) /
                             (1 + std::abs(Yd(i, 0))));
-  if ((converged || floor) && F.allFinite() && pos <= 1e-9) {
+  if ((converged || floor) && F.allFinite() && pos <= std::max(1e-9, 100 * w.step_tol)) {
     if (Fout) *Fout = F;
     return;
   }

@@ -54,6 +54,8 @@ class ServoInverse {
   /// (ẋ_N = A (x_N − x_N,rest) to first order, the output held).
   const Eigen::VectorXcd& zero_dynamics() const { return zd_; }
   const Mat& zero_dynamics_matrix() const { return Azd_; }
+  /// ∂z/∂x_N at the rest state (internal_jacobian's tangent there; empty for a flat output).
+  const Mat& rest_tangent() const { return rest_dz_; }
   /// Eigenvalues with positive real part, by increasing real part.
   std::vector<std::complex<double>> unstable_zero_dynamics() const;
   /// Throws InfeasibleError (with the unstable eigenvalues and the advice to use bvp) for a
@@ -65,11 +67,15 @@ class ServoInverse {
     Mat H;
     bool have = false;
     long evaluations = 0, jacobians = 0;  ///< servo-constraint evaluations / exact Jacobians
-    Mat Yd;                               // path derivatives
-    Vec d, Hy;                            // step, H · ΔF
-    Eigen::RowVectorXd dH;                // dᵀ H
-    Vec z, F;                             // [x; u] and the residual (linear models)
-    Vec Fa, Fb;                           // residuals of the iteration (nonlinear models)
+    /// A step below this (relative) ends the iteration without another evaluation. 1e-11: the
+    /// samples of a trajectory; the stable inversion's collocation, whose tolerance is far
+    /// coarser, asks less of the evaluations of its right-hand side.
+    double step_tol = 1e-11;
+    Mat Yd;                 // path derivatives
+    Vec d, Hy;              // step, H · ΔF
+    Eigen::RowVectorXd dH;  // dᵀ H
+    Vec z, F;               // [x; u] and the residual (linear models)
+    Vec Fa, Fb;             // residuals of the iteration (nonlinear models)
   };
   /// True if the servo constraints are affine in (x, u, Yd) (a linear model with linear
   /// outputs, checked at construction): each sample is then one solve with a fixed matrix, no
@@ -93,7 +99,11 @@ class ServoInverse {
   /// constraints instead — one evaluation per column, a third of a dual pass, accurate to about
   /// 1e-7 relative: what IDAS's Newton iteration needs (its solution does not depend on it),
   /// not what the zero dynamics are computed from.
-  void dae_jacobian(double t, const Vec& z, double cj, Mat& J, bool iteration_matrix = false) const;
+  /// `consistent`: z is on the constraints' accelerations (a = α_0(x, u), as every point the
+  /// algebraic equations were solved at), which lets the servo rows of an output of relative
+  /// degree 2 follow from the residual's Jacobians by the chain rule (ServoConstraints).
+  void dae_jacobian(double t, const Vec& z, double cj, Mat& J, bool iteration_matrix = false,
+                    bool consistent = false) const;
   /// ∂ẋ_N/∂x_N of the internal dynamics at (t, z), the algebraic equations eliminated; with
   /// `dz` also ∂z/∂x_N (nz × |N|: the identity in the rows of x_N, the algebraic rest's response
   /// in the others), the tangent along which an algebraic solve at a nearby x_N starts; with
@@ -110,7 +120,7 @@ class ServoInverse {
   Vec x0_, u0_;
   std::vector<int> N_, S_;
   Eigen::VectorXcd zd_;
-  Mat Azd_;
+  Mat Azd_, rest_dz_;
   // [φ; ψ](x, u; Yd) = F0 + J [x; u] + P vec(Yd) for a linear model (linear()): J and P taken
   // from the constraints themselves, H the inverse of J's columns of x_S and u.
   struct Affine {
@@ -144,6 +154,8 @@ class ServoSampler {
   /// 9 % fewer evaluations on the Spong arm, 2–3 % fewer in bvp, degrees 3, 5, 6, 7 and least
   /// squares fits of 4 to 9 samples more.
   void extrapolate(Eigen::Index k, Vec& x, Vec& u) const;
+  /// The algebraic solves' workspace (a caller with a better inverse Jacobian may set it).
+  ServoInverse::Work& work() { return work_; }
   /// State x = [q; v] of a recorded sample.
   Vec state(Eigen::Index k) const;
   Mat dXN;  ///< ẋ_N per sample (for interpolation)

@@ -268,6 +268,7 @@ BvpStatus newton(const BvpProblem& P, const Vec& x, Mat& Y, Vec& p, const BvpOpt
     Vec zt, Rt, dt;
     double dtn = 0;
     for (int ls = 0; ls < 8; ++ls, alpha *= 0.5) {
+      if (opt.check) opt.check();  // each trial is a sweep of f over the mesh
       zt = z + alpha * d;
       unpack(zt, Y, p);
       Rt = C.residual(Y, p, F, Ymid);
@@ -347,6 +348,7 @@ BvpSolution solve_bvp_impl(const BvpProblem& P, const Vec& x0, const Mat& y0, co
   int stalled = 0;
   for (int refinement = 0;; ++refinement) {
     std::string why;
+    if (opt.check) opt.check();
     BvpStatus st = newton(P, x, Y, p, opt, sol.newton_iterations, why);
     Collocation C(P, x);
     Mat F, Ymid;

@@ -47,7 +47,8 @@ struct BvpOptions {
   double bc_tol = 0;  ///< max |g|; 0: tol
   int max_nodes = 10000;
   int max_newton = 30;  ///< Newton iterations per mesh
-  /// Called before every Newton iteration (e.g. to throw on cancellation); may be empty.
+  /// Called before every Newton iteration and every trial step of its line search (each a
+  /// sweep of f or of its Jacobian over the mesh; e.g. to throw on cancellation); may be empty.
   std::function<void()> check;
 };
 
