@@ -253,7 +253,8 @@ void StableInversionBvp::prepare_warm_starts(const BvpSolution& guess) {
     }
 }
 
-void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Mat* J) {
+void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Mat* J,
+                                      bool estimate) {
   const Model& M = *req.model;
   const int n = M.nq();
   const std::vector<int>& Nd = inv->differential();
@@ -296,10 +297,13 @@ void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Ma
       }
       if (tg->H.allFinite()) work_.H = tg->H, work_.have = true;
     }
+    const double step_tol = work_.step_tol;
+    if (estimate) work_.step_tol = std::clamp(1e-4 * options.tol, step_tol, 1e-7);
     for (bool retried = false;; retried = true) {
       for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
       try {
         inv->solve_algebraic(t, x, u, work_, nullptr, &at_);
+        work_.step_tol = step_tol;
         break;
       } catch (const InfeasibleError&) {
         work_.have = false;
@@ -309,10 +313,17 @@ void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Ma
         }
         // Internal states the constraints cannot meet (a trial step of Newton's line search
         // went too far): not finite, so the solver halves the step.
+        work_.step_tol = step_tol;
         for (int j = 0; j < d; ++j) out[j] = std::nan("");
         if (J) J->setConstant(d, d, std::nan(""));
         return;
       }
+    }
+    if (estimate) {
+      const Vec a =
+          at_.a.size() == n && !inv->linear() ? at_.a : M.accelerations(t, x.head(n), x.tail(n), u);
+      for (int j = 0; j < d; ++j) out[j] = Nd[j] < n ? x[n + Nd[j]] : a[Nd[j] - n];
+      return;
     }
     if (solved_.size() > 100000) solved_.clear();  // meshes refined many times: start afresh
     // The accelerations of the solve's last evaluation (before its last step, below 1e-11
@@ -509,6 +520,9 @@ BvpProblem StableInversionBvp::nonlinear_problem() {
   if (warm_.empty()) throw std::logic_error("nonlinear_problem: prepare_warm_starts first");
   P.f = [this](double t, const double* y, const double*, double* out) {
     internal_rhs(t, y, out, nullptr);
+  };
+  P.f_estimate = [this](double t, const double* y, const double*, double* out) {
+    internal_rhs(t, y, out, nullptr, true);
   };
   work_.step_tol = std::clamp(1e-6 * options.tol, 1e-11, 1e-9);
   P.jac = [this](double t, const double* y, const double*, double* dfdy, double*) {

@@ -99,7 +99,9 @@ struct StableInversionBvp {
   Vec forcing_for(const Mat& Yd);  ///< one algebraic solve for path derivatives Yd
   void add_forcing(double t, double* out, bool overwrite) const;
   /// ẋ_N of the nonlinear internal dynamics at (t, x_N = y), and optionally its Jacobian.
-  void internal_rhs(double t, const double* y, double* out, Mat* J);
+  /// `estimate`: for the mesh selection's residual estimate only: the algebraic equations
+  /// solved to 1e-4 of the collocation tolerance, and not kept.
+  void internal_rhs(double t, const double* y, double* out, Mat* J, bool estimate = false);
   Vec g0_;
   Mat E_;
   Mat Yd0_;  ///< path derivatives the forcing is linearised about

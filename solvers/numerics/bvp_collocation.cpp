@@ -151,8 +151,14 @@ class Collocation {
       for (auto [s, w] :
            {std::pair{s1, 49.0 / 90}, std::pair{0.5, 32.0 / 45}, std::pair{s2, 49.0 / 90}}) {
         cubic_hermite(Y.col(i), F.col(i), Y.col(i + 1), F.col(i + 1), h, s, y, &yp);
-        if (s == 0.5) y = Ymid.col(i);
-        f_into(x_[i] + s * h, y.data(), p, fx);
+        if (s == 0.5) {
+          y = Ymid.col(i);
+          f_into(x_[i] + s * h, y.data(), p, fx);
+        } else if (P_.f_estimate) {
+          P_.f_estimate(x_[i] + s * h, y.data(), p.data(), fx.data());
+        } else {
+          f_into(x_[i] + s * h, y.data(), p, fx);
+        }
         Vec r = (yp - fx).cwiseQuotient((1.0 + fx.cwiseAbs().array()).matrix());
         acc += w * r.squaredNorm();
       }

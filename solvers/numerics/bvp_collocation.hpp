@@ -37,6 +37,9 @@ struct BvpProblem {
   /// Optional exact Jacobians of f: dfdy (n × n), dfdp (n × k), column-major; without them
   /// central differences are used.
   std::function<void(double x, const double* y, const double* p, double* dfdy, double* dfdp)> jac;
+  /// Optional f for the residual estimate that selects the mesh only (between an interval's
+  /// nodes and midpoint), computed to a small fraction of tol rather than to round-off; empty: f.
+  std::function<void(double x, const double* y, const double* p, double* out)> f_estimate;
 };
 
 enum class BvpStatus { converged = 0, mesh_limit = 1, singular_jacobian = 2, newton_failure = 3 };
