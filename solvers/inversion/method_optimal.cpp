@@ -65,8 +65,8 @@ Mat method_start(const Request& req, const HermiteSimpson& nlp, const Transcript
   r.sample_rate = 2 * req.sample_rate;
   // Worth it only when cheap: dae and bvp take 0.01-0.2 s where they apply (the flexible 2-link
   // tip 0.11 s, the Sawyer's hand 0.06 s), bvp failing on a large motion of the flexible 2-link
-  // arm took 7 s, and on the lambda robot it needs 1.2 s for a third of seed 000's line and fails
-  // on the whole one after 19 s; so at most 0.5 s, then the rigid start.
+  // arm took 7 s, and on the lambda robot it needs 0.2 s for a third of seed 000's line and fails
+  // on the whole one after 2.5 min; so at most 0.5 s, then the rigid start.
   SolveControl budget = control;
   budget.deadline =
       std::min(control.deadline, SolveControl::Clock::now() + std::chrono::milliseconds(500));
