@@ -341,6 +341,43 @@ TEST(Dae, ServoJacobianByTheChainRuleIsTheDualOne) {
   }
 }
 
+// An evaluation near the last one (depth 1: the accelerations of order 0 only) refines them on
+// the last one's mass-matrix factors instead of forming M(q) again: the same residual and
+// accelerations as a fresh evaluation, to round-off (the lambda robot's residual closes its loop
+// by Newton's method: ~1e-12 relative); far away, fresh factors.
+TEST(Dae, ServoResidualRefinedOnNearbyFactorsIsTheFreshOne) {
+  const std::map<std::string, std::vector<std::string>> outputs{
+      {"flexible_2link", {"x_tip", "y_tip"}}, {"lambda_model1", {"ee_x", "ee_y"}}};
+  for (const auto& [name, sensors] : outputs) {
+    auto model = test::example_model(name);
+    std::vector<int> out;
+    for (const std::string& s : sensors) out.push_back(model->sensor_index(s));
+    const int n = model->nq(), m = model->nu();
+    Eigen::VectorXd x(2 * n), u(m);
+    for (int i = 0; i < 2 * n; ++i)
+      x[i] = (i < n ? model->initial_q()[i] : 0.0) + 0.05 * std::sin(1.0 + i);
+    for (int j = 0; j < m; ++j) u[j] = 0.3 + 0.1 * j;
+    ServoConstraints sc(model, out, x, u);
+    const Eigen::MatrixXd Yd = Eigen::MatrixXd::Zero(m, sc.max_relative_degree() + 1);
+    ServoConstraints::Instant at;
+    sc.residual(Yd, x, u, &at);  // factors at x
+    ASSERT_EQ(at.qM.size(), n) << name;
+    for (double dq : {1e-9, 1e-7, 1e-3}) {  // the last: too far, factorised afresh
+      Eigen::VectorXd xn = x;
+      for (int i = 0; i < 2 * n; ++i) xn[i] += dq * std::cos(2.0 + i);
+      ServoConstraints::Instant fresh, near = at;
+      const Eigen::VectorXd Fr = sc.residual(Yd, xn, u, &near), Ff = sc.residual(Yd, xn, u, &fresh);
+      EXPECT_LE((Fr - Ff).cwiseAbs().maxCoeff(), 1e-10 * (1 + Ff.cwiseAbs().maxCoeff()))
+          << name << " dq " << dq;
+      EXPECT_LE((near.a - fresh.a).cwiseAbs().maxCoeff(),
+                1e-10 * (1 + fresh.a.cwiseAbs().maxCoeff()))
+          << name << " dq " << dq;
+      const bool refactorised = (near.qM - xn.head(n)).cwiseAbs().maxCoeff() == 0.0;
+      EXPECT_EQ(refactorised, dq > 1e-6) << name << " dq " << dq;
+    }
+  }
+}
+
 // The servo constraints' first-order coefficient: the serial arm's own residual along a motion
 // (its d/dt ∂L/∂v from the jet), the spatial arm's and the flexible link's by one Dual1 pass —
 // both checked above against central differences through the Jacobian and by every replay.

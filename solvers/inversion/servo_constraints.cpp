@@ -119,7 +119,22 @@ void ServoConstraints::jets(In x, In u, const Vec* dx, const Vec* du, SO* y, Ins
     // round-off of the large static terms (k/J_m of a stiff joint) into every coefficient.
     SmallLU local;
     SmallLU& own = at ? at->M : local;  // factorised in place of the caller's previous one
-    if (!mass) own.compute(M.mass_matrix(x.head(n)));
+    // α_0 alone (depth 1, plain jets) with the caller's factors from positions within 1e-6
+    // (relative) of these: iterative refinement, each pass one residual where M(q) costs one
+    // per coordinate; M's change contracts it by about that distance per pass.
+    bool refine = false;
+    if (!mass && !dual && depth_ == 1 && at && at->qM.size() == n && at->a_last.size() == n) {
+      double far = 0;
+      for (int i = 0; i < n; ++i)
+        far = std::max(far, std::abs(x[i] - at->qM[i]) / (1 + std::abs(x[i])));
+      refine = far <= 1e-6;
+    }
+    auto factorise = [&] {
+      own.compute(M.mass_matrix(x.head(n)));
+      if (at) at->qM = x.head(n);
+    };
+    if (!mass && !refine) factorise();
+    if (refine) av.col(0) = at->a_last;
     const SmallLU& lu = mass ? *mass : own;
     Column rv(n), rd(n);
     auto correct = [&](int k) {
@@ -138,11 +153,20 @@ void ServoConstraints::jets(In x, In u, const Vec* dx, const Vec* du, SO* y, Ins
         v[i] = make(x[n + i], seed_x(n + i));
       }
       for (int j = 0; j < m; ++j) uu[j] = make(u[j], seed_u(j));
-      for (int pass = 0; pass < passes; ++pass) {
+      double last = INFINITY;
+      for (int pass = 0; pass < (refine ? 5 : passes); ++pass) {
         for (int i = 0; i < n; ++i) a[i] = make(av(i, 0), ad(i, 0));
         M.residual(0.0, q, v, a, uu, r);
         for (int i = 0; i < n; ++i) rv[i] = cval(r[i]), rd[i] = cder(r[i]);
         correct(0);
+        if (!refine) continue;
+        // Done when the next correction (this one times the contraction seen) is below
+        // round-off; after four passes that did not get there, exact factors and one more.
+        const double step = rv.cwiseAbs().maxCoeff(),
+                     scale = 1e-16 * (1 + av.col(0).cwiseAbs().maxCoeff());
+        if (step <= scale || (std::isfinite(last) && step * step <= scale * last)) break;
+        last = step;
+        if (pass == 3) factorise();
       }
     });
     if constexpr (!dual) {
@@ -205,7 +229,7 @@ void ServoConstraints::jets(In x, In u, const Vec* dx, const Vec* du, SO* y, Ins
           }
       });
     }
-    if (at) at->a = av.col(0);
+    if (at) at->a = at->a_last = av.col(0);
     if (!dual && alpha) *alpha = av;
   }
   // The sensors on jets of the full degree.

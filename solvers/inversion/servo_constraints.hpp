@@ -56,6 +56,10 @@ class ServoConstraints {
   struct Instant {
     Vec a;
     SmallLU M;
+    /// Where M was factorised, and the accelerations of the last evaluation that computed them
+    /// (kept when `a` is cleared): a next evaluation within 1e-6 of qM refines α_0 from them on
+    /// these factors instead of forming M(q) again (depth 1; the others need the exact M).
+    Vec qM, a_last;
   };
   /// Output derivatives: D(i, k) = y_i^(k)(x, u), k = 0..r_i (columns beyond r_i are zero).
   using Derivatives = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCoordinates,
