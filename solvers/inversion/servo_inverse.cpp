@@ -294,7 +294,10 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
       if (Fout) *Fout = w.F;
       if (at) {  // a = 0 − M⁻¹ r(t, q, v, 0, u): exact for a linear model, M constant
         const int n = model_->nq();
-        if (at->a.size() != n) at->M.compute(model_->mass_matrix(x.head(n)));
+        if (at->a.size() != n) {
+          at->M.compute(model_->mass_matrix(x.head(n)));
+          at->qM = x.head(n);  // where these factors are from (ServoConstraints::Instant)
+        }
         at->a.setZero(n);
       }
       return;
