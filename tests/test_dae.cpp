@@ -265,6 +265,36 @@ path: {type: rest_to_rest, start: [1.5, 0.2], end: [1.0, 0.8], duration: 1.0, or
                         "needs derivative 4", "order: 9"});
 }
 
+// The servo constraints of a model's sensors at a state off its rest (positions, velocities and
+// inputs all non-zero): where the tests below take their Jacobians.
+struct ServoPoint {
+  std::shared_ptr<Model> model;
+  Eigen::VectorXd x, u;
+  ServoConstraints sc;
+  ServoPoint(const std::string& name, const std::vector<std::string>& sensors)
+      : model(test::example_model(name)),
+        x(state(*model)),
+        u(inputs(*model)),
+        sc(model, indices(*model, sensors), x, u) {}
+  static Eigen::VectorXd state(const Model& model) {
+    const int n = model.nq();
+    Eigen::VectorXd x(2 * n);
+    for (int i = 0; i < 2 * n; ++i)
+      x[i] = (i < n ? model.initial_q()[i] : 0.0) + 0.05 * std::sin(1.0 + i);
+    return x;
+  }
+  static Eigen::VectorXd inputs(const Model& model) {
+    Eigen::VectorXd u(model.nu());
+    for (int j = 0; j < model.nu(); ++j) u[j] = 0.3 + 0.1 * j;
+    return u;
+  }
+  static std::vector<int> indices(const Model& model, const std::vector<std::string>& sensors) {
+    std::vector<int> out;
+    for (const std::string& s : sensors) out.push_back(model.sensor_index(s));
+    return out;
+  }
+};
+
 // The Jacobian of [φ; ψ] from dual jets against central differences of the Taylor values.
 TEST(Dae, ServoJacobiansMatchCentralDifferences) {
   // Relative degrees 4, 2, 3 (jets of degree 4), 6 (the spring chain's far mass: degree 8) and 2
@@ -278,15 +308,11 @@ TEST(Dae, ServoJacobiansMatchCentralDifferences) {
       {"chain3", {"p3"}},
       {"flexible_2link", {"x_tip", "y_tip"}}};
   for (const auto& [name, sensors] : outputs) {
-    auto model = test::example_model(name);
-    std::vector<int> out;
-    for (const std::string& s : sensors) out.push_back(model->sensor_index(s));
+    const ServoPoint p(name, sensors);
+    const std::shared_ptr<Model>& model = p.model;
+    const Eigen::VectorXd &x = p.x, &u = p.u;
     const int n = model->nq(), m = model->nu();
-    Eigen::VectorXd x(2 * n), u(m);
-    for (int i = 0; i < 2 * n; ++i)
-      x[i] = (i < n ? model->initial_q()[i] : 0.0) + 0.05 * std::sin(1.0 + i);
-    for (int j = 0; j < m; ++j) u[j] = 0.3 + 0.1 * j;
-    ServoConstraints sc(model, out, x, u);
+    const ServoConstraints& sc = p.sc;
     Eigen::MatrixXd J = sc.jacobian(x, u);
     Eigen::MatrixXd Yd = Eigen::MatrixXd::Zero(m, sc.max_relative_degree() + 1);
     const Eigen::VectorXd F0 = sc.residual(Yd, x, u);
@@ -308,23 +334,19 @@ TEST(Dae, ServoJacobiansMatchCentralDifferences) {
 }
 
 // Where the outputs see the accelerations of order 0 only, the Jacobian by the chain rule through
-// the residual's Jacobians (what the stable inversion's collocation uses) is the dual jets' one;
-// other depths decline.
+// the residual's Jacobians (what the stable inversion's collocation uses) is the dual jets' one
+// and the difference quotients'; other depths decline.
 TEST(Dae, ServoJacobianByTheChainRuleIsTheDualOne) {
   const std::map<std::string, std::vector<std::string>> outputs{
       {"flexible_2link", {"x_tip", "y_tip"}},
       {"lambda_model1", {"ee_x", "ee_y"}},
       {"spong_2link", {"x_tip", "y_tip"}}};
   for (const auto& [name, sensors] : outputs) {
-    auto model = test::example_model(name);
-    std::vector<int> out;
-    for (const std::string& s : sensors) out.push_back(model->sensor_index(s));
+    const ServoPoint p(name, sensors);
+    const std::shared_ptr<Model>& model = p.model;
+    const Eigen::VectorXd &x = p.x, &u = p.u;
     const int n = model->nq(), m = model->nu();
-    Eigen::VectorXd x(2 * n), u(m);
-    for (int i = 0; i < 2 * n; ++i)
-      x[i] = (i < n ? model->initial_q()[i] : 0.0) + 0.05 * std::sin(1.0 + i);
-    for (int j = 0; j < m; ++j) u[j] = 0.3 + 0.1 * j;
-    ServoConstraints sc(model, out, x, u);
+    const ServoConstraints& sc = p.sc;
     const Eigen::VectorXd q = x.head(n), v = x.tail(n);
     const Eigen::VectorXd a = model->accelerations(0.0, q, v, u);  // the consistent point
     Eigen::MatrixXd Rq, Rv, Ra, Ru;
@@ -338,6 +360,24 @@ TEST(Dae, ServoJacobianByTheChainRuleIsTheDualOne) {
     ASSERT_EQ(Jc.rows(), J.rows()) << name;
     ASSERT_EQ(Jc.cols(), J.cols()) << name;
     EXPECT_LE((Jc - J).cwiseAbs().maxCoeff(), 1e-10 * (1 + J.cwiseAbs().maxCoeff())) << name;
+    // And against the constraints themselves: Richardson-extrapolated central differences at
+    // 1e-4 (the lambda robot's loop, closed by Newton's method to ~1e-12, is too noisy for one
+    // step of 1e-6 over all its columns; truncation here is O(h^4)).
+    const Eigen::MatrixXd Yd = Eigen::MatrixXd::Zero(m, sc.max_relative_degree() + 1);
+    auto central = [&](int c, double h) {
+      Eigen::VectorXd xp = x, xm = x, up = u, um = u;
+      if (c < 2 * n)
+        xp[c] += h, xm[c] -= h;
+      else
+        up[c - 2 * n] += h, um[c - 2 * n] -= h;
+      return Eigen::VectorXd((sc.residual(Yd, xp, up) - sc.residual(Yd, xm, um)) / (2 * h));
+    };
+    for (int c = 0; c < 2 * n + m; ++c) {
+      const Eigen::VectorXd fd = (4 * central(c, 5e-5) - central(c, 1e-4)) / 3;
+      for (Eigen::Index r = 0; r < Jc.rows(); ++r)
+        EXPECT_NEAR(Jc(r, c), fd[r], 1e-6 * (1 + std::abs(Jc(r, c))))
+            << name << " row " << r << " column " << c;
+    }
   }
 }
 
@@ -349,15 +389,11 @@ TEST(Dae, ServoResidualRefinedOnNearbyFactorsIsTheFreshOne) {
   const std::map<std::string, std::vector<std::string>> outputs{
       {"flexible_2link", {"x_tip", "y_tip"}}, {"lambda_model1", {"ee_x", "ee_y"}}};
   for (const auto& [name, sensors] : outputs) {
-    auto model = test::example_model(name);
-    std::vector<int> out;
-    for (const std::string& s : sensors) out.push_back(model->sensor_index(s));
+    const ServoPoint p(name, sensors);
+    const std::shared_ptr<Model>& model = p.model;
+    const Eigen::VectorXd &x = p.x, &u = p.u;
     const int n = model->nq(), m = model->nu();
-    Eigen::VectorXd x(2 * n), u(m);
-    for (int i = 0; i < 2 * n; ++i)
-      x[i] = (i < n ? model->initial_q()[i] : 0.0) + 0.05 * std::sin(1.0 + i);
-    for (int j = 0; j < m; ++j) u[j] = 0.3 + 0.1 * j;
-    ServoConstraints sc(model, out, x, u);
+    const ServoConstraints& sc = p.sc;
     const Eigen::MatrixXd Yd = Eigen::MatrixXd::Zero(m, sc.max_relative_degree() + 1);
     ServoConstraints::Instant at;
     sc.residual(Yd, x, u, &at);  // factors at x

@@ -219,117 +219,117 @@ void StableInversionBvp::add_forcing(double t, double* out, bool overwrite) cons
                        Eigen::Map<const Vec>(Yd0_.data(), Yd0_.size()));
 }
 
+namespace {
+// Of a time-ordered container (not empty), the entry nearest to t, from `it`, the first entry
+// not before t; `time` gives an entry's time.
+template <class It, class Time>
+It nearest_in_time(It begin, It end, It it, double t, Time time) {
+  if (it == end || (it != begin && t - time(*std::prev(it)) < time(*it) - t)) --it;
+  return it;
+}
+}  // namespace
+
+Vec StableInversionBvp::solved_accelerations(double t, const Vec& x, const Vec& u) const {
+  const Model& M = *req.model;
+  const int n = M.nq();
+  // Those of the solve's last evaluation (before its last step, below its step tolerance), else
+  // (outputs that need none; affine constraints) from the equations of motion.
+  if (at_.a.size() == n && !inv->linear()) return at_.a;
+  return M.accelerations(t, x.head(n), x.tail(n), u);
+}
+
 void StableInversionBvp::prepare_warm_starts(const BvpSolution& guess) {
   solved_.clear();
   tangents_.clear();
   warm_.clear();
   // The algebraic states along the guess at its nodes and midpoints (where the collocation
-  // evaluates f first), solved in time order from the start rest: an evaluation at a time without
-  // a Jacobian of its own starts from the nearest of them (not from wherever the previous
-  // evaluation, perhaps a rejected trial step, ended: that could be another branch). At the nodes
-  // the guess is the first iterate: those solves are its first evaluations of f.
-  const Model& M = *req.model;
-  const int n = M.nq();
+  // evaluates f first), solved in time order from the start rest, each started from the last
+  // moved along the rest state's tangent: an evaluation at a time without a Jacobian of its own
+  // starts from the nearest of them (not from wherever the previous evaluation, perhaps a
+  // rejected trial step, ended: that could be another branch). At the nodes the guess is the
+  // first iterate: those solves are its first evaluations of f.
   const std::vector<int>& Nd = inv->differential();
   Vec x = inv->x0(), u = inv->u0(), y_last = xr0;
-  const Mat& dz = inv->rest_tangent();  // each start: the last point moved along it
+  const Mat& dz = inv->rest_tangent();
   const Eigen::Index m = guess.x.size();
   warm_.reserve(static_cast<size_t>(2 * m));
   for (Eigen::Index i = 0; i < m; ++i)
     for (int half = 0; half < (i + 1 < m ? 2 : 1); ++half) {
       const double t = half ? 0.5 * (guess.x[i] + guess.x[i + 1]) : guess.x[i];
       const Vec y = half ? guess.eval(t) : Vec(guess.y.col(i));
-      if (dz.rows() == inv->nz()) {
-        const Vec step = dz * (y - y_last);
-        x += step.head(2 * n);
-        u += step.tail(u.size());
-      }
+      if (dz.rows() == inv->nz()) move_along(dz, y - y_last, x, u);
       y_last = y;
       for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
-      inv->solve_algebraic(t, x, u, work_);
+      inv->solve_algebraic(t, x, u, work_, nullptr, &at_);
       warm_.push_back(Warm{t, y, x, u});
-      if (!half)
-        solved_.insert_or_assign(t, Solved{y, x, u, M.accelerations(t, x.head(n), x.tail(n), u)});
+      if (!half) solved_.insert_or_assign(t, Solved{y, x, u, solved_accelerations(t, x, u)});
     }
+}
+
+void StableInversionBvp::move_along(const Mat& dz, const Vec& dxN, Vec& x, Vec& u) {
+  const Vec step = dz * dxN;
+  x += step.head(x.size());
+  u += step.tail(u.size());
 }
 
 void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Mat* J,
                                       bool estimate) {
-  const Model& M = *req.model;
-  const int n = M.nq();
+  const int n = req.model->nq();
   const std::vector<int>& Nd = inv->differential();
   const Eigen::Map<const Vec> yv(y, d);
   auto hit = solved_.find(t);
-  // The last Jacobian at this time, else the one nearest in time.
-  auto tangent = tangents_.lower_bound(t);
-  const bool own = tangent != tangents_.end() && tangent->first == t;
-  if (!own && !tangents_.empty() &&
-      (tangent == tangents_.end() ||
-       (tangent != tangents_.begin() && t - std::prev(tangent)->first < tangent->first - t)))
-    --tangent;
+  const auto own = tangents_.find(t);  // this time's last Jacobian
   if (hit == solved_.end() || hit->second.y != yv) {
     // Start: along the tangent of this time's last Jacobian (a Newton iterate of the
     // collocation: first-order accurate for the next one), else from the nearest point solved
-    // along the guess, moved along the nearest tangent.
-    const Warm* w = nullptr;
-    const Tangent* tg = own ? &tangent->second : nullptr;
+    // along the guess, moved along the nearest tangent; with that tangent's inverse Jacobian.
     Vec x, u;
     auto start_at_warm = [&] {
-      auto it = std::lower_bound(warm_.begin(), warm_.end(), t,
-                                 [](const Warm& a, double tq) { return a.t < tq; });
-      if (it == warm_.end() || (it != warm_.begin() && t - std::prev(it)->t < it->t - t)) --it;
-      w = &*it;
-      x = w->x;
-      u = w->u;
+      const auto time = [](const Warm& e) { return e.t; };
+      const auto first = std::lower_bound(warm_.begin(), warm_.end(), t,
+                                          [&](const Warm& e, double tq) { return time(e) < tq; });
+      const Warm& w = *nearest_in_time(warm_.begin(), warm_.end(), first, t, time);
+      x = w.x;
+      u = w.u;
+      return Vec(yv - w.y);
     };
-    if (!tg) {
-      start_at_warm();
-      if (!tangents_.empty()) tg = &tangent->second;
+    if (own != tangents_.end()) {
+      x = own->second.z.head(2 * n);
+      u = own->second.z.tail(req.model->nu());
+      follow_tangent(t, yv - own->second.y, x, u, &work_);
+    } else {
+      const Vec dxN = start_at_warm();
+      follow_tangent(t, dxN, x, u, &work_);
     }
-    if (tg) {
-      const Vec z = w ? Vec(tg->dz * (yv - w->y)) : Vec(tg->z + tg->dz * (yv - tg->y));
-      if (w) {
-        x += z.head(2 * n);
-        u += z.tail(M.nu());
-      } else {
-        x = z.head(2 * n);
-        u = z.tail(M.nu());
-      }
-      if (tg->H.allFinite()) work_.H = tg->H, work_.have = true;
-    }
-    const double step_tol = work_.step_tol;
-    if (estimate) work_.step_tol = std::clamp(1e-4 * options.tol, step_tol, 1e-7);
+    struct Restore {  // the step tolerance of f's evaluations, whatever the solve does
+      double &v, old;
+      ~Restore() { v = old; }
+    } restore{work_.step_tol, work_.step_tol};
+    if (estimate) work_.step_tol = std::clamp(1e-4 * options.tol, restore.old, 1e-7);
     for (bool retried = false;; retried = true) {
       for (int j = 0; j < d; ++j) x[Nd[j]] = y[j];
       try {
         inv->solve_algebraic(t, x, u, work_, nullptr, &at_);
-        work_.step_tol = step_tol;
         break;
       } catch (const InfeasibleError&) {
         work_.have = false;
-        if (!retried && tg) {  // the tangent led astray: once more from the guess alone
+        if (!retried && !tangents_.empty()) {  // the tangent led astray: from the guess alone
           start_at_warm();
           continue;
         }
         // Internal states the constraints cannot meet (a trial step of Newton's line search
         // went too far): not finite, so the solver halves the step.
-        work_.step_tol = step_tol;
         for (int j = 0; j < d; ++j) out[j] = std::nan("");
         if (J) J->setConstant(d, d, std::nan(""));
         return;
       }
     }
-    if (estimate) {
-      const Vec a =
-          at_.a.size() == n && !inv->linear() ? at_.a : M.accelerations(t, x.head(n), x.tail(n), u);
+    Vec a = solved_accelerations(t, x, u);
+    if (estimate) {  // not kept: not solved to the precision the collocation's f is
       for (int j = 0; j < d; ++j) out[j] = Nd[j] < n ? x[n + Nd[j]] : a[Nd[j] - n];
       return;
     }
     if (solved_.size() > 100000) solved_.clear();  // meshes refined many times: start afresh
-    // The accelerations of the solve's last evaluation (before its last step, below 1e-11
-    // relative), else (outputs that need none) from the equations of motion.
-    Vec a =
-        at_.a.size() == n && !inv->linear() ? at_.a : M.accelerations(t, x.head(n), x.tail(n), u);
     hit = solved_.insert_or_assign(t, Solved{yv, std::move(x), std::move(u), std::move(a)}).first;
   }
   const Solved& s = hit->second;
@@ -338,8 +338,8 @@ void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Ma
   // This time's last Jacobian is kept while the state stays within kJacobianReuse of where it
   // was taken (relative): that is Newton's matrix only, the residual and the convergence test
   // stay exact.
-  if (own) {
-    const Tangent& tg = tangent->second;
+  if (own != tangents_.end()) {
+    const Tangent& tg = own->second;
     double moved = 0;
     for (int j = 0; j < d; ++j)
       moved = std::max(moved, std::abs(y[j] - tg.y[j]) / (1 + std::abs(y[j])));
@@ -361,15 +361,11 @@ void StableInversionBvp::internal_rhs(double t, const double* y, double* out, Ma
 void StableInversionBvp::follow_tangent(double t, const Vec& dxN, Vec& x, Vec& u,
                                         ServoInverse::Work* w) const {
   if (tangents_.empty()) return;
-  auto it = tangents_.lower_bound(t);
-  if (it == tangents_.end() ||
-      (it != tangents_.begin() && t - std::prev(it)->first < it->first - t))
-    --it;
-  const Vec dz = it->second.dz * dxN;
-  const int nx = static_cast<int>(x.size());
-  x += dz.head(nx);
-  u += dz.tail(u.size());
-  if (w && it->second.H.allFinite()) w->H = it->second.H, w->have = true;
+  const Tangent& tg = nearest_in_time(tangents_.begin(), tangents_.end(), tangents_.lower_bound(t),
+                                      t, [](const auto& e) { return e.first; })
+                          ->second;
+  move_along(tg.dz, dxN, x, u);
+  if (w && tg.H.allFinite()) w->H = tg.H, w->have = true;
 }
 
 namespace {

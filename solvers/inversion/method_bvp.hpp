@@ -102,6 +102,10 @@ struct StableInversionBvp {
   /// `estimate`: for the mesh selection's residual estimate only: the algebraic equations
   /// solved to 1e-4 of the collocation tolerance, and not kept.
   void internal_rhs(double t, const double* y, double* out, Mat* J, bool estimate = false);
+  /// The accelerations at a point the algebraic equations were just solved at (into at_).
+  Vec solved_accelerations(double t, const Vec& x, const Vec& u) const;
+  /// (x, u) += the x and u rows of dz · dxN (dz: a tangent ∂z/∂x_N, z = [x; a; u]).
+  static void move_along(const Mat& dz, const Vec& dxN, Vec& x, Vec& u);
   Vec g0_;
   Mat E_;
   Mat Yd0_;  ///< path derivatives the forcing is linearised about

@@ -375,15 +375,18 @@ void ServoConstraints::residual(const Mat& Yd, In x, In u, Eigen::Ref<Vec> r, In
   for (int i = 0; i < m(); ++i) r[row++] = D(i, rel_[i]) - Yd(i, rel_[i]);
 }
 
+template <class SO>
+void ServoConstraints::jacobian_column(Mat& J, int c, const SO* Y) const {
+  int row = 0;  // rows [φ; ψ]: the dual parts of the outputs' Taylor coefficients, as y^(k)
+  for (int i = 0; i < m(); ++i)
+    for (int k = 0; k < rel_[i]; ++k) J(row++, c) = Y[out_[i]].d.c[k] * factorial(k);
+  for (int i = 0; i < m(); ++i) J(row++, c) = Y[out_[i]].d.c[rel_[i]] * factorial(rel_[i]);
+}
+
 Mat ServoConstraints::jacobian(const Vec& x, const Vec& u) const {
   const int nx = this->nx(), m = this->m();
   Mat J(p_ + m, nx + m);
-  auto column = [&](int c, auto& Y) {
-    int row = 0;
-    for (int i = 0; i < m; ++i)
-      for (int k = 0; k < rel_[i]; ++k) J(row++, c) = Y[out_[i]].d.c[k] * factorial(k);
-    for (int i = 0; i < m; ++i) J(row++, c) = Y[out_[i]].d.c[rel_[i]] * factorial(rel_[i]);
-  };
+  auto column = [&](int c, const auto& Y) { jacobian_column(J, c, Y.data()); };
   const bool second = second_degree(), small = low_degree();
   // M(q_0) and the values of the acceleration coefficients are the same for every column:
   // computed once, by plain jets (each column then needs one dual pass per order).
@@ -447,10 +450,7 @@ Mat ServoConstraints::jacobian(const Vec& x, const Vec& a, const Mat& Rq, const 
         A[i].d.c[0] = da;
       }
       M.outputs(Q, V, A, Y.data());
-      int row = 0;
-      for (int i = 0; i < m; ++i)
-        for (int k = 0; k < rel_[i]; ++k) J(row++, c) = Y[out_[i]].d.c[k] * factorial(k);
-      for (int i = 0; i < m; ++i) J(row++, c) = Y[out_[i]].d.c[rel_[i]] * factorial(rel_[i]);
+      jacobian_column(J, c, Y.data());
     }
   });
   return J;

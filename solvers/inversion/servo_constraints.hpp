@@ -93,6 +93,9 @@ class ServoConstraints {
   template <class SR, class SO>
   void jets(In x, In u, const Vec* dx, const Vec* du, SO* y, Instant* at = nullptr,
             const SmallLU* mass = nullptr, Alpha* alpha = nullptr) const;
+  /// Column c of the Jacobian of [φ; ψ] from the sensors' dual jets along that column.
+  template <class SO>
+  void jacobian_column(Mat& J, int c, const SO* Y) const;
   /// Jets of degree 4 suffice for the sensors (and degrees 2, 3 for the equations of motion).
   bool low_degree() const { return depth_ <= 3 && rmax_ <= 4; }
   /// Degree 3 suffices (relative degree 3, position outputs: an elastic-joint arm with joint
