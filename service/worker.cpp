@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <malloc.h>
 #include <poll.h>
+#include <sched.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/mman.h>
@@ -47,8 +48,10 @@ bool all_bytes(size_t n, Op op) {
   return true;
 }
 
-// Frames on the pipe: one type byte, a 64-bit length, the payload.
-// 'P' progress: fraction (8 bytes) + stage; 'R' result; 'E' error: status + message.
+// Frames on the socket: one type byte, a 64-bit length, the payload. From the server: 'Q' a
+// request, 'W' one is coming. From the worker: 'P' progress: fraction (8 bytes) + stage; 'F' a
+// large result is coming; 'X' exiting after this answer; the answer: 'R' result, 'M' result in
+// the memfd (its size), 'E' error: status + message.
 class Frame {
  public:
   Frame() : buf_(9, '\0') {}  // the header, filled in by send
@@ -141,11 +144,17 @@ class ResultMap {
       const size_t grown = (n + (size_t{1} << 20) - 1) & ~((size_t{1} << 20) - 1);  // MiB steps
       if (::ftruncate(fd_, off_t(grown)) != 0) return nullptr;
     }
-    // its pages allocated now (a few µs where they are): a write to a page that memory cannot
-    // back would end the worker with SIGBUS; then the result goes by the socket instead
-    if (::fallocate(fd_, 0, 0, off_t(n)) != 0) return nullptr;
+    // its pages allocated now: a write to a page that memory cannot back would end the worker
+    // with SIGBUS; then the result goes by the socket instead. (Only beyond those allocated
+    // before and not released since: 47 us for a megabyte already there.)
+    if (n > allocated_) {
+      if (::fallocate(fd_, 0, 0, off_t(n)) != 0) return nullptr;
+      allocated_ = n;
+    }
     return map(n, PROT_READ | PROT_WRITE) ? p_ : nullptr;
   }
+  /// The worker's note that the server has released the pages (they are allocated again first).
+  void released() { allocated_ = 0; }
   /// The first n bytes to read (the server); null if the file is shorter.
   const char* readable(size_t n) {
     const off_t size = file_size();
@@ -183,6 +192,7 @@ class ResultMap {
   int fd_;
   char* p_ = nullptr;
   size_t len_ = 0;
+  size_t allocated_ = 0;  // the worker's: bytes from the start surely backed by pages
 };
 
 namespace {
@@ -256,21 +266,23 @@ WorkerOutcome ended(const std::string& status, const std::string& message) {
 }
 
 // The numbers of a trajectory's table row by row (the reply's layout, to_msg), in
-// Trajectory::table()'s column order (t, u, q, v, y), from `to` on.
+// Trajectory::table()'s column order (t, u, q, v, y), from `to` on: a transpose of the
+// column-major blocks, in blocks of rows whose destination stays in the L1 cache (2x faster than
+// row by row: 33 vs 58 us for 7352 rows x 17 columns).
 void write_rows(const Trajectory& tr, char* to) {
-  const Mat* blocks[] = {&tr.u, &tr.q, &tr.v, &tr.y};
-  for (Eigen::Index k = 0; k < tr.samples(); ++k) {
-    std::memcpy(to, &tr.t[k], sizeof(double));
-    to += sizeof(double);
-    for (const Mat* b : blocks)
-      for (Eigen::Index c = 0; c < b->cols(); ++c, to += sizeof(double))
-        std::memcpy(to, &(*b)(k, c), sizeof(double));
+  std::vector<const double*> from{tr.t.data()};
+  for (const Mat* b : {&tr.u, &tr.q, &tr.v, &tr.y})
+    for (Eigen::Index c = 0; c < b->cols(); ++c) from.push_back(b->data() + c * b->rows());
+  const size_t n = static_cast<size_t>(tr.samples()), cols = from.size();
+  constexpr size_t kRowsPerBlock = 64;
+  for (size_t k0 = 0; k0 < n; k0 += kRowsPerBlock) {
+    const size_t k1 = std::min(n, k0 + kRowsPerBlock);
+    for (size_t c = 0; c < cols; ++c)
+      for (size_t k = k0; k < k1; ++k)  // (memcpy: `to` need not be aligned for doubles)
+        std::memcpy(to + (k * cols + c) * sizeof(double), from[c] + k, sizeof(double));
   }
 }
 
-// An 'R' payload's head (decode_result): the summary as JSON, the table's columns and units and
-// its rows, padded to 8 bytes; *table_bytes, the size of its numbers, which follow row by row
-// (write_rows). False if the trajectory's blocks do not match its names.
 // Whether the trajectory's blocks have its samples as rows and its names as columns (what
 // write_rows relies on).
 bool rows_match_names(const Trajectory& tr) {
@@ -281,6 +293,9 @@ bool rows_match_names(const Trajectory& tr) {
   return match;
 }
 
+// An 'R' payload's head (decode_result): the summary as JSON, the table's columns and units and
+// its rows, padded to 8 bytes; *table_bytes, the size of its numbers, which follow row by row
+// (write_rows). False if the trajectory's blocks do not match its names.
 bool result_head(Frame& f, const Summary& summary, const Trajectory& tr, size_t* table_bytes) {
   if (!rows_match_names(tr)) return false;
   const std::vector<std::string> columns = tr.columns(), units = tr.units();
@@ -381,10 +396,11 @@ struct Take {
 };
 
 // 'Q' request: origin, the parts, the deadline (steady clock: CLOCK_MONOTONIC, the same in every
-// process of the machine), the solve's memory grant, the recycling size and the server's
-// resource limits (problems/limits.hpp: the worker parses and checks the request under them).
+// process of the machine), the solve's memory grant, the recycling size, the server's resource
+// limits (problems/limits.hpp: the worker parses and checks the request under them) and whether
+// the server has released the memfd's pages since the last request (ResultMap::release).
 void encode_request(Frame& f, const RequestParts& p, const std::string& origin,
-                    const WorkerControl& c) {
+                    const WorkerControl& c, bool released) {
   f.str(origin);
   Put put{f};
   request_fields(put, p);
@@ -397,6 +413,7 @@ void encode_request(Frame& f, const RequestParts& p, const std::string& origin,
   f.f64(l.max_yaml_bytes);
   f.f64(l.max_csv_bytes);
   f.f64(l.max_batch_jobs);
+  f.u64(released ? 1 : 0);  // the slot's memfd pages released since the last request
 }
 
 }  // namespace
@@ -421,8 +438,8 @@ int worker_main(int fd, int result_fd) {
     if (type == 'W') {  // a request is on its way (WorkerPool::wake): wait for it awake
       const auto until = Clock::now() + kAwakeAfterWake;
       pollfd p{fd, POLLIN, 0};
-      while (::poll(&p, 1, 0) == 0 && Clock::now() < until) {
-      }
+      while (::poll(&p, 1, 0) == 0 && Clock::now() < until)
+        sched_yield();  // (to a thread waiting for this core: the server's, that sends it)
       continue;
     }
     if (type != 'Q') return 3;
@@ -441,6 +458,7 @@ int worker_main(int fd, int result_fd) {
     limits.max_csv_bytes = q.f64();
     limits.max_batch_jobs = q.f64();
     set_resource_limits(limits);
+    if (q.u64() != 0 && map) map->released();
     payload.clear();
     payload.shrink_to_fit();
 
@@ -459,11 +477,18 @@ int worker_main(int fd, int result_fd) {
       p.send(fd, 'P');
     };
     set_address_space_limit(memory_bytes);
+    std::optional<Request> req;  // (destroyed after the answer: not in its path)
     std::optional<InversionResult> res;
     WorkerOutcome o;  // an error's status and message
     try {
-      const Request req = load_request_parts(parts, origin, &models);
-      res = invert(req, ctl);
+      req.emplace(load_request_parts(parts, origin, &models));
+      res = invert(*req, ctl);
+      // A large result takes a while to write: the server is told now, so that it waits for
+      // it awake (a sleeping thread's wake-up costs 50-150 us on this kind of VM).
+      const Trajectory& tr = res->trajectory;
+      if (map && double(tr.samples()) * double(tr.columns().size()) * sizeof(double) >=
+                     double(kResultByMemfdBytes))
+        Frame{}.send(fd, 'F');
     } catch (...) {
       o = outcome_of(std::current_exception(), memory_bytes);
     }
@@ -503,6 +528,7 @@ int worker_main(int fd, int result_fd) {
       return 0;
     }
     if (recycle) return 0;
+    req.reset();
   }
   return 0;
 }
@@ -556,6 +582,7 @@ void WorkerPool::end(Slot& s, int* status) {
   s.map.reset();
   if (s.memfd >= 0) ::close(s.memfd);
   s.memfd = -1;
+  s.released = false;
   int st = 0;
   if (s.pid > 0)
     while (::waitpid(s.pid, &st, 0) < 0 && errno == EINTR) {
@@ -633,7 +660,8 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
   if (!ensure(slot, &why)) return ended("failed", why);
   Slot& s = slots_[slot];
   Frame q;
-  encode_request(q, parts, origin, control);
+  encode_request(q, parts, origin, control, s.released);
+  s.released = false;
   if (!q.send(s.fd, 'Q')) {
     // it ended while idle (killed from outside): once more with a fresh one
     end(s, nullptr);
@@ -648,6 +676,9 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
   const int fd = s.fd;
   WorkerOutcome out;
   bool answered = false, killed = false, recycle = false;
+  // Since when the worker has said its answer is coming ('F'): then this thread waits for it
+  // awake, for at most kAwakeAfterWake.
+  std::optional<Clock::time_point> finishing;
   std::string kill_status, kill_message;
   const auto grace = std::chrono::seconds(5);  // past the deadline, for the worker to say so
   // No answer is larger than the solve's memory allows (a header beyond is not ours).
@@ -672,6 +703,8 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
         stage = r.str();
       } else if (type == 'X') {
         recycle = true;
+      } else if (type == 'F') {
+        finishing = Clock::now();
       } else if (type == 'R') {
         out = decode_result(payload, control.table_to);
         answered = true;
@@ -683,7 +716,10 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
                                    " bytes, which the slot's memfd does not hold");
         out = decode_result(std::string_view(p, n), control.table_to);
         // (its pages stay for the next result of this slot, unless this one was large)
-        if (n > kKeptResultBytes) s.map->release();
+        if (n > kKeptResultBytes) {
+          s.map->release();
+          s.released = true;
+        }
         answered = true;
       } else if (type == 'E') {
         out.status = r.str();
@@ -711,8 +747,10 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
         kill_status = "timeout", kill_message = "the solve passed its time limit and was stopped";
       }
       pollfd p{fd, POLLIN, 0};
-      const int ready = ::poll(&p, 1, 100);
+      const bool awake = finishing && Clock::now() < *finishing + kAwakeAfterWake;
+      const int ready = ::poll(&p, 1, awake ? 0 : 100);
       if (ready < 0 && errno == EINTR) continue;
+      if (ready == 0 && awake) sched_yield();  // (to a thread waiting for this core)
       if (ready <= 0) continue;
       // drain what is there without blocking (at most 64 frames: cancel and the deadline are
       // checked in between), then poll again

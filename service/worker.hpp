@@ -103,6 +103,7 @@ class WorkerPool {
     int fd = -1;
     int memfd = -1;                  ///< the worker's large results (worker_main), or -1
     std::shared_ptr<ResultMap> map;  ///< memfd mapped, or null
+    bool released = false;           ///< its pages released since the worker's last request
   };
   void end(Slot& s, int* status);
   std::string executable_;

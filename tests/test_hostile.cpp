@@ -315,6 +315,23 @@ TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetN
   EXPECT_EQ(bvp_worker.table.data, bvp_here.table.data);
   EXPECT_EQ(bvp_worker.summary.t_start, bvp_here.summary.t_start);
   EXPECT_EQ(pool.started(), 1);
+  // results through the slot's memfd (from kResultByMemfdBytes on; rows in blocks of 64, the
+  // last one partial), as the thread writes them: a megabyte, one whose pages the server gives
+  // back after reading it (above kKeptResultBytes), and a megabyte again in the same worker
+  auto rigid_at = [&](const char* rate) {
+    return request_parts(Field::load_string(kRigidTemsrad + "sample_rate: " + rate + "\n", "<mb>"));
+  };
+  for (const char* rate : {"735.1", "15000", "735.1"}) {
+    const RequestParts mb = rigid_at(rate);
+    const WorkerOutcome thread = solve_in_thread(load_request_parts(mb, "<mb>"), c);
+    const WorkerOutcome worker = pool.solve(0, mb, "<mb>", c);
+    ASSERT_EQ(worker.status, "solved") << worker.message;
+    EXPECT_GE(worker.table.data.size() * sizeof(double), kResultByMemfdBytes);
+    EXPECT_EQ(worker.table.data, thread.table.data) << rate;
+    EXPECT_EQ(worker.table.columns, thread.table.columns);
+  }
+  EXPECT_GT(rigid_at("15000").sample_rate * 10 * 17 * sizeof(double), double(kKeptResultBytes));
+  EXPECT_EQ(pool.started(), 1);
   // the big request with room: solved, and the worker (now large) is replaced after answering
   c.memory_bytes = 0;
   const WorkerOutcome roomy = pool.solve(0, big, "<big>", c);
