@@ -1,5 +1,8 @@
 #include "service/bus.hpp"
 
+#include <fastcdr/Cdr.h>
+#include <fastcdr/FastBuffer.h>
+#include <fastcdr/exceptions/NotEnoughMemoryException.h>
 #include <fastdds/rtps/common/InstanceHandle.h>
 #include <unistd.h>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
@@ -34,6 +37,14 @@ namespace {
 // The Reply's generated serialisation under a bounded type (bus.hpp kSharedReplyType): a reply
 // beyond the bound fails to serialise (the writer then refuses it; fits_shared_reply says so
 // before).
+// A write of this thread whose trajectory numbers are elsewhere (write_shared_reply): the
+// serialisation runs in the writing thread, inside DataWriter::write.
+struct RowsElsewhere {
+  const double* data = nullptr;
+  size_t n = 0;
+};
+thread_local RowsElsewhere t_rows;
+
 class SharedReplyPubSubType : public flexinv_msgs::ReplyPubSubType {
  public:
   SharedReplyPubSubType() {
@@ -41,12 +52,45 @@ class SharedReplyPubSubType : public flexinv_msgs::ReplyPubSubType {
     m_typeSize = kSharedReplyBytes;
   }
   bool is_bounded() const override { return true; }
+  bool serialize(void* data, eprosima::fastrtps::rtps::SerializedPayload_t* payload) override {
+    if (!t_rows.data) return ReplyPubSubType::serialize(data, payload);
+    // The generated Reply::serialize and Matrix::serialize field by field (the IDL's order), the
+    // matrix's numbers from t_rows: tests/test_service.cpp checks the bytes are the same.
+    const flexinv_msgs::Reply& r = *static_cast<const flexinv_msgs::Reply*>(data);
+    namespace cdr = eprosima::fastcdr;
+    cdr::FastBuffer buffer(reinterpret_cast<char*>(payload->data), payload->max_size);
+    cdr::Cdr ser(buffer, cdr::Cdr::DEFAULT_ENDIAN, cdr::Cdr::DDS_CDR);
+    payload->encapsulation = ser.endianness() == cdr::Cdr::BIG_ENDIANNESS ? CDR_BE : CDR_LE;
+    ser.serialize_encapsulation();
+    try {
+      ser << r.request_id().c_str() << r.client_id().c_str() << r.server_id().c_str()
+          << r.trajectory_id().c_str() << r.status().c_str() << r.message().c_str() << r.cache_hit()
+          << r.request_hash().c_str() << r.summary();
+      const flexinv_msgs::Matrix& m = r.trajectory();
+      ser << m.name().c_str() << m.rows() << m.cols() << m.columns() << m.units();
+      ser << static_cast<int32_t>(t_rows.n);
+      ser.serializeArray(t_rows.data, t_rows.n);
+    } catch (const cdr::exception::NotEnoughMemoryException&) {
+      return false;
+    }
+    payload->length = static_cast<uint32_t>(ser.getSerializedDataLength());
+    return true;
+  }
 };
 
 }  // namespace
 
-bool fits_shared_reply(const flexinv_msgs::Reply& r) {
-  return flexinv_msgs::Reply::getCdrSerializedSize(r) + 8 <= kSharedReplyBytes;
+bool fits_shared_reply(const flexinv_msgs::Reply& r, size_t extra_doubles) {
+  return double(flexinv_msgs::Reply::getCdrSerializedSize(r)) + 8.0 * double(extra_doubles) + 8 <=
+         kSharedReplyBytes;
+}
+
+bool write_shared_reply(DataWriter* w, flexinv_msgs::Reply& r, const double* rows, size_t n) {
+  if (!r.trajectory().data().empty()) return false;  // (numbers in two places: not ours)
+  t_rows = {rows, n};
+  const bool ok = w->write(&r);
+  t_rows = {};
+  return ok;
 }
 
 DataWriterQos shared_reply_writer_qos() {

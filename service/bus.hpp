@@ -66,8 +66,14 @@ constexpr int kSharedReplySamples = 3;
 /// A client gets a shared-memory writer (and its pool) once a reply to it is this large; smaller
 /// replies gain little (10 KB: 0.19 → 0.13 ms).
 constexpr size_t kSharedReplyMinBytes = 256 * 1024;
-/// True if `r` fits kSharedReplyBytes.
-bool fits_shared_reply(const flexinv_msgs::Reply& r);
+/// True if `r` fits kSharedReplyBytes, with `extra_doubles` more numbers in its trajectory.
+bool fits_shared_reply(const flexinv_msgs::Reply& r, size_t extra_doubles = 0);
+/// Writes `r` on a data-sharing reply writer (shared_reply_writer_qos) with its trajectory's
+/// numbers read from `rows` (n doubles, row-major, where r.trajectory().data() is empty): the
+/// same CDR as the Reply with those numbers in its matrix (tested), serialised straight from
+/// where they are into the reader's pool — a copy of the megabyte into the message less. The
+/// result of DataWriter::write.
+bool write_shared_reply(dds::DataWriter* w, flexinv_msgs::Reply& r, const double* rows, size_t n);
 /// QoS of a server's shared-memory reply writer and of a client's reader.
 dds::DataWriterQos shared_reply_writer_qos();
 dds::DataReaderQos shared_reply_reader_qos();

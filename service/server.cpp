@@ -483,19 +483,23 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   // By data sharing where the client has a shared-memory writer whose reader (the requesting
   // participant's) has matched and acknowledged everything written before, and the reply fits
   // the bound; else on flexinv/reply.
-  void send_reply(const flexinv_msgs::Request& m, flexinv_msgs::Reply& r,
-                  const std::string& prefix) {
+  // `rows`: the trajectory's numbers where they are (a worker's memfd, WorkerOutcome::rows;
+  // r's matrix has their shape and no data), serialised from there where the reply goes by data
+  // sharing, else copied into r first.
+  void send_reply(const flexinv_msgs::Request& m, flexinv_msgs::Reply& r, const std::string& prefix,
+                  const double* rows = nullptr) {
     ClientWriters* w = acquire_writers(m);
     bool sent = false;
     DataWriter* shared = nullptr;
-    const bool fits = w && bus->shared_reply_topic() && fits_shared_reply(r);
+    const size_t n = rows ? size_t(r.trajectory().rows()) * r.trajectory().cols() : 0;
+    const bool fits = w && bus->shared_reply_topic() && fits_shared_reply(r, n);
     if (fits) {
       std::lock_guard<std::mutex> lk(cw_mu);
       shared = w->shared;
       // A client's pool (12 MiB) only once its replies are large: made by the replier thread,
       // used from a later reply on.
       if (!shared && !w->shared_asked &&
-          r.trajectory().data().size() * sizeof(double) >= kSharedReplyMinBytes) {
+          (r.trajectory().data().size() + n) * sizeof(double) >= kSharedReplyMinBytes) {
         w->shared_asked = true;
         flexinv_msgs::Request ids;
         ids.client_id(m.client_id());
@@ -523,11 +527,12 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           w->greeted = shared->write(&hello);
         } else if (shared->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(0, 0)) ==
                    ReturnCode_t::RETCODE_OK) {
-          sent = shared->write(&r);
+          sent = rows ? write_shared_reply(shared, r, rows, n) : shared->write(&r);
         }
       }
     }
     if (!sent) {
+      if (rows) r.trajectory().data().assign(rows, rows + n);
       DataWriter* writer = w ? w->reply : reply_w;
       wait_reader_of(writer, prefix, m);
       writer->write(&r);
@@ -741,6 +746,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       if (!store) {
         ctl.table_to = &r.trajectory();
         r.trajectory().data().swap(spare_tables[slot]);  // (its pages are warm: see below)
+        // a worker's large result serialised into the reply from its memfd, where only the
+        // requester needs it (send_reply)
+        ctl.rows_in_place = m.trajectory_id().empty();
       }
       // The solve runs in a worker process: nothing it does can end this server.
       WorkerOutcome res = pool ? pool->solve(slot, parts, origin, ctl) : solve_in_thread(*req, ctl);
@@ -773,7 +781,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           store->insert(st);
         }
       }
-      send_reply(m, r, j.client_prefix);
+      send_reply(m, r, j.client_prefix, res.rows);
       // On the trajectory topic only under an id the client chose (a controller subscribes by
       // it): each id stays an instance of the topic for good, and request ids are unique.
       j.large = r.trajectory().data().size() * sizeof(double) > (64u << 20);

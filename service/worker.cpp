@@ -310,7 +310,9 @@ bool result_head(Frame& f, const Summary& summary, const Trajectory& tr, size_t*
   return true;
 }
 
-WorkerOutcome decode_result(std::string_view payload, flexinv_msgs::Matrix* table_to) {
+// `in_place`: the numbers stay in `payload` (WorkerOutcome::rows), table_to's data emptied.
+WorkerOutcome decode_result(std::string_view payload, flexinv_msgs::Matrix* table_to,
+                            bool in_place = false) {
   WorkerOutcome o;
   Reader r(payload);
   o.status = "solved";
@@ -334,10 +336,15 @@ WorkerOutcome decode_result(std::string_view payload, flexinv_msgs::Matrix* tabl
                                               static_cast<Eigen::Index>(cols));
     return o;
   }
-  // Straight into the reply's matrix (to_msg's layout)
+  // Straight into the reply's matrix (to_msg's layout), or left where it is
   std::vector<double>& d = table_to->data();
-  d.resize(static_cast<size_t>(rows * cols));
-  std::memcpy(d.data(), from, bytes);
+  if (in_place) {
+    d.clear();  // (its capacity kept)
+    o.rows = reinterpret_cast<const double*>(from);
+  } else {
+    d.resize(static_cast<size_t>(rows * cols));
+    std::memcpy(d.data(), from, bytes);
+  }
   table_to->rows(static_cast<uint32_t>(rows));
   table_to->cols(static_cast<uint32_t>(cols));
   table_to->columns(std::move(o.table.columns));
@@ -714,7 +721,10 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
         if (!p)
           throw std::runtime_error("a result of " + std::to_string(n) +
                                    " bytes, which the slot's memfd does not hold");
-        out = decode_result(std::string_view(p, n), control.table_to);
+        // (its numbers may stay there while its pages do: up to kKeptResultBytes)
+        const bool in_place = control.rows_in_place && n <= kKeptResultBytes;
+        out = decode_result(std::string_view(p, n), control.table_to, in_place);
+        if (in_place) out.rows_keep = s.map;  // (mapped even if the worker is replaced now)
         // (its pages stay for the next result of this slot, unless this one was large)
         if (n > kKeptResultBytes) {
           s.map->release();

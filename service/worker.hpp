@@ -29,6 +29,8 @@
 
 namespace flexinv::service {
 
+class ResultMap;
+
 struct WorkerOutcome {
   /// "solved" (summary and table are set: the Summary says whether it is usable); a reply
   /// status: "invalid", "infeasible", "timeout", "cancelled", "failed" (message complete); or
@@ -38,6 +40,12 @@ struct WorkerOutcome {
   std::string message;
   Summary summary;
   Table2D table;
+  /// With WorkerControl::table_to and rows_in_place, a result that came through the slot's
+  /// memfd: its numbers still there (row-major, table_to's rows × cols), table_to's data left
+  /// empty; `rows_keep` keeps the mapping. Valid until the slot's next solve. Null: the numbers
+  /// are in table_to (or table).
+  const double* rows = nullptr;
+  std::shared_ptr<const ResultMap> rows_keep;
 };
 
 /// A worker process whose resident memory after a solve (and malloc_trim) is above this exits
@@ -58,6 +66,9 @@ struct WorkerControl {
   /// If set, a solved table goes straight into this message matrix (its name kept), row by row
   /// as to_msg writes it, and the outcome's table stays empty: one copy of the numbers less.
   flexinv_msgs::Matrix* table_to = nullptr;
+  /// With table_to: a result from a worker process's memfd may stay there (WorkerOutcome::rows)
+  /// for the caller to serialise from (write_shared_reply): one copy less.
+  bool rows_in_place = false;
   double memory_bytes = 0;  ///< address space granted beyond the fork's, 0 = unlimited
   /// A worker process whose resident memory after the solve is above this exits after
   /// answering (the next request starts a fresh one); kWorkerRecycleBytes by default.
@@ -68,8 +79,6 @@ struct WorkerControl {
 /// CancelledError → "timeout"/"cancelled", bad_alloc and the rest → "failed"): the one mapping
 /// of errors to reply statuses, for the worker and for the server's own parsing.
 WorkerOutcome outcome_of(std::exception_ptr error, double memory_bytes);
-
-class ResultMap;
 
 /// The server's worker processes, one slot per server thread (a slot is used by one thread at a
 /// time). Thread-safe across slots.

@@ -404,6 +404,74 @@ TEST(Service, MegabyteRepliesGoByDataSharingAndAKilledServersPoolIsRemoved) {
   for (const auto& f : pools_b) EXPECT_FALSE(std::filesystem::exists(f)) << f << " after SIGTERM";
 }
 
+// A reply whose numbers are serialised from where they lie (write_shared_reply: a worker's memfd)
+// arrives by data sharing as the same Reply as one written with them in its matrix — every field,
+// through a real writer and reader on this host; a reply whose matrix already has numbers is not
+// written that way.
+TEST(Service, ARepliesNumbersSerialisedFromElsewhereArriveAsTheSameReply) {
+  Bus bus(116, "", "rows-elsewhere");
+  auto* w = bus.writer(bus.shared_reply_topic(), shared_reply_writer_qos());
+  std::string why;
+  ASSERT_TRUE(prepare_data_sharing_pool(w, &why)) << why;
+  auto* rd = bus.reader(bus.shared_reply_topic(), shared_reply_reader_qos());
+  for (int i = 0; i < 200; ++i) {
+    eprosima::fastdds::dds::SubscriptionMatchedStatus sm;
+    rd->get_subscription_matched_status(sm);
+    if (sm.current_count > 0) {
+      prepare_data_sharing_reader(sm.last_publication_handle);
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  flexinv_msgs::Reply full;
+  full.request_id("q-1");
+  full.client_id("c");
+  full.server_id("s");
+  full.status("ok");
+  full.message("a message of odd length: 5 bytes of padding follow");
+  full.request_hash("0123456789abcdef");
+  full.summary().method("rigid");
+  full.summary().path_error_max(1.5e-9);
+  flexinv_msgs::Matrix& m = full.trajectory();
+  m.name("trajectory");
+  m.columns({"t", "u", "q"});
+  m.units({"s", "N m", "rad"});
+  m.rows(1001);
+  m.cols(3);
+  for (int k = 0; k < 3003; ++k) m.data().push_back(std::sin(0.37 * k) + 1e-3 * k);
+  auto receive = [&] {
+    flexinv_msgs::Reply got;
+    eprosima::fastdds::dds::SampleInfo info;
+    for (int i = 0; i < 100; ++i) {
+      rd->wait_for_unread_message(eprosima::fastrtps::Duration_t(0, 100'000'000));
+      if (rd->take_next_sample(&got, &info) == ReturnCode_t::RETCODE_OK && info.valid_data)
+        return got;
+    }
+    ADD_FAILURE() << "no reply by data sharing";
+    return got;
+  };
+  ASSERT_TRUE(w->write(&full));
+  const flexinv_msgs::Reply plain = receive();
+  EXPECT_TRUE(plain == full);
+  flexinv_msgs::Reply head = full;
+  head.request_id("q-2");
+  head.trajectory().data().clear();
+  ASSERT_TRUE(fits_shared_reply(head, full.trajectory().data().size()));
+  EXPECT_FALSE(fits_shared_reply(head, kSharedReplyBytes / 8));
+  EXPECT_TRUE(w->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(5, 0)) ==
+              ReturnCode_t::RETCODE_OK);
+  ASSERT_TRUE(write_shared_reply(w, head, full.trajectory().data().data(),
+                                 full.trajectory().data().size()));
+  flexinv_msgs::Reply by_rows = receive();
+  EXPECT_EQ(by_rows.request_id(), "q-2");
+  by_rows.request_id("q-1");
+  EXPECT_TRUE(by_rows == full) << "the reply serialised from elsewhere differs";
+  EXPECT_EQ(by_rows.trajectory().data(), full.trajectory().data());
+  EXPECT_EQ(by_rows.message(), full.message());
+  EXPECT_FALSE(write_shared_reply(w, full, full.trajectory().data().data(), 1))
+      << "numbers in two places";
+}
+
 // Fast DDS 2.9 lost data-sharing samples under concurrent writes (docs/service.md, *Replies by
 // data sharing*): 4 clients x 25 requests of 0.33 MB replies at once, each answered exactly once
 // and right, many of them by data sharing.
