@@ -656,6 +656,39 @@ TEST(Service, SixteenClientsEachReceiveOnlyTheirOwnReplies) {
   EXPECT_EQ(legacy.traffic().foreign_replies, 0);  // the per-client replies did not reach it
 }
 
+// `serve --isolation thread` (solves in the server's threads, no worker processes): the same
+// replies as a local solve, small and megabyte-sized (by data sharing), with and without a
+// trajectory id, a bad request answered with its reason, and the server serving on.
+TEST(Service, SolvesInTheServersThreadsGiveTheSameRepliesAndBadRequestsTheirReasons) {
+  const int dom = 117;
+  Process srv =
+      server(dom, tmp("thread", "server.log"), {"--isolation", "thread", "--workers", "2"});
+  ClientOptions co;
+  co.domain = dom;
+  Client cl(co);
+  ASSERT_TRUE(cl.wait_for_servers(1, 30));
+  flexinv_msgs::Request small = small_request(0.3);
+  EXPECT_TRUE(same_as_local(cl.solve(small, 60), small));
+  for (int i = 0; i < 4; ++i) {
+    flexinv_msgs::Request m = temsrad_rows(7352, 0.5 + 0.01 * i);  // 1.0 MB
+    if (i == 3) m.trajectory_id("thread-mode-1mb");
+    flexinv_msgs::Reply r = cl.solve(m, 60);
+    EXPECT_TRUE(same_as_local(r, m)) << r.status() << ": " << r.message();
+  }
+  EXPECT_GE(cl.traffic().shared_memory_replies, 1) << "no megabyte reply came by data sharing";
+  flexinv_msgs::Request bad = small_request(0.2);
+  bad.path_yaml("{type: rest_to_rest, start: [0");
+  flexinv_msgs::Reply r = cl.solve(bad, 60);
+  EXPECT_EQ(r.status(), "invalid");
+  EXPECT_NE(r.message().find("path: YAML syntax error"), std::string::npos) << r.message();
+  flexinv_msgs::Request after = small_request(0.25);
+  r = cl.solve(after, 60);
+  EXPECT_TRUE(same_as_local(r, after)) << r.status() << ": " << r.message();
+  EXPECT_TRUE(srv.alive());
+  srv.kill(SIGTERM);
+  EXPECT_EQ(srv.wait(20), 0) << srv.output();
+}
+
 TEST(Service, ErrorRepliesForBadRequestsAndTheServerKeepsServing) {
   const int dom = 105;
   Process srv = server(dom, tmp("err", "server.log"),
