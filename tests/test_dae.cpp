@@ -221,7 +221,7 @@ TEST(Dae, IdasIterationMatrixIsTheExactJacobianToDifferenceAccuracy) {
     const double t = 0.3 * req.path->duration(), cj = 250.0;
     Eigen::MatrixXd exact, iteration;
     inv.dae_jacobian(t, z, cj, exact);
-    inv.dae_jacobian(t, z, cj, iteration, true);
+    inv.dae_jacobian(t, z, cj, iteration, ServoInverse::ServoRows::differences);
     ASSERT_EQ(exact.rows(), iteration.rows());
     const double tol = inv.linear() ? 1e-10 : 1e-5;
     for (Eigen::Index r = 0; r < exact.rows(); ++r) {

@@ -49,7 +49,8 @@ int dae_jacobian_cb(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector, N_Vect
   try {
     const int nz = c.inv->nz();
     c.z = Eigen::Map<const Vec>(N_VGetArrayPointer(yy), nz);
-    c.inv->dae_jacobian(t, c.z, cj, c.J, true);  // an iteration matrix: differences suffice
+    c.inv->dae_jacobian(t, c.z, cj, c.J,
+                        ServoInverse::ServoRows::differences);  // (an iteration matrix)
     Eigen::Map<Mat>(SUNDenseMatrix_Data(J), nz, nz) = c.J;
     return 0;
   } catch (...) {

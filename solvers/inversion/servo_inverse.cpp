@@ -132,7 +132,7 @@ Mat ServoInverse::internal_jacobian(double t, const Vec& z, Mat* dz, Mat* H) con
   // G_AN x_N + G_AW w = 0.
   const int nz = this->nz(), nN = static_cast<int>(N_.size()), nW = nz - nN;
   Mat G;
-  dae_jacobian(t, z, 0.0, G, false, true);
+  dae_jacobian(t, z, 0.0, G, ServoRows::consistent);
   std::vector<int> W;
   for (int c = 0; c < nz; ++c)
     if (std::find(N_.begin(), N_.end(), c) == N_.end()) W.push_back(c);
@@ -201,8 +201,7 @@ void ServoInverse::dae_residual(double t, const Vec& z, const Vec& zp, Vec& F) c
   servo_->residual(Yd, z.head(nx), z.tail(m), F.tail(servo_->p() + m));
 }
 
-void ServoInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J, bool iteration_matrix,
-                                bool consistent) const {
+void ServoInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J, ServoRows rows) const {
   const Model& M = *model_;
   const int n = M.nq(), m = M.nu(), nx = 2 * n, nN = static_cast<int>(N_.size());
   J.setZero(nz(), nz());
@@ -223,9 +222,10 @@ void ServoInverse::dae_jacobian(double t, const Vec& z, double cj, Mat& J, bool 
     J.block(nN + n, 3 * n, ns, m) = linear_->J.rightCols(m);
     return;
   }
-  if (iteration_matrix && difference_servo_rows(t, z, J.block(nN + n, 0, ns, nz()))) return;
+  if (rows == ServoRows::differences && difference_servo_rows(t, z, J.block(nN + n, 0, ns, nz())))
+    return;
   Mat Js;
-  if (consistent) Js = servo_->jacobian(z.head(nx), a, Rq, Rv, Ra, Ru);
+  if (rows == ServoRows::consistent) Js = servo_->jacobian(z.head(nx), a, Rq, Rv, Ra, Ru);
   if (Js.size() == 0) Js = servo_->jacobian(z.head(nx), u);
   J.block(nN + n, 0, ns, nx) = Js.leftCols(nx);
   J.block(nN + n, 3 * n, ns, m) = Js.rightCols(m);

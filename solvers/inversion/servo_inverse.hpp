@@ -94,16 +94,24 @@ class ServoInverse {
   // The index-1 system for IDAS, z = [x; a; u] (3n + m), rows [ẋ_N; r; φ; ψ].
   int nz() const { return 3 * model_->nq() + model_->nu(); }
   void dae_residual(double t, const Vec& z, const Vec& zp, Vec& F) const;
-  /// ∂F/∂z + cj ∂F/∂ż, exact (dual jets; affine constraints: their constant matrix). With
-  /// `iteration_matrix` the servo rows of a nonlinear model are forward differences of the
-  /// constraints instead — one evaluation per column, a third of a dual pass, accurate to about
-  /// 1e-7 relative: what IDAS's Newton iteration needs (its solution does not depend on it),
-  /// not what the zero dynamics are computed from.
-  /// `consistent`: z is on the constraints' accelerations (a = α_0(x, u), as every point the
-  /// algebraic equations were solved at), which lets the servo rows of an output of relative
-  /// degree 2 follow from the residual's Jacobians by the chain rule (ServoConstraints).
-  void dae_jacobian(double t, const Vec& z, double cj, Mat& J, bool iteration_matrix = false,
-                    bool consistent = false) const;
+  /// How dae_jacobian forms the servo rows of a nonlinear model (affine constraints: always
+  /// their constant matrix).
+  enum class ServoRows {
+    /// Exact, by dual jets.
+    exact,
+    /// Forward differences of the constraints: one evaluation per column, a third of a dual
+    /// pass, accurate to about 1e-7 relative — what IDAS's Newton iteration needs (its solution
+    /// does not depend on it), not what the zero dynamics are computed from.
+    differences,
+    /// Exact, and z is on the constraints' accelerations (a = α_0(x, u), as every point the
+    /// algebraic equations were solved at): the rows of an output of relative degree 2 then
+    /// follow from the residual's Jacobians by the chain rule (ServoConstraints), the others by
+    /// dual jets.
+    consistent,
+  };
+  /// ∂F/∂z + cj ∂F/∂ż.
+  void dae_jacobian(double t, const Vec& z, double cj, Mat& J,
+                    ServoRows rows = ServoRows::exact) const;
   /// ∂ẋ_N/∂x_N of the internal dynamics at (t, z), the algebraic equations eliminated; with
   /// `dz` also ∂z/∂x_N (nz × |N|: the identity in the rows of x_N, the algebraic rest's response
   /// in the others), the tangent along which an algebraic solve at a nearby x_N starts; with
