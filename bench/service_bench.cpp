@@ -13,6 +13,9 @@
 //      (every client receives every reply; the baseline, measured in the same run).
 // Usage: flexinv_service_bench FLEXINV_BINARY [--requests N] [--isolation process|thread]
 //        [--only overhead]   (section 1 alone)
+//        [--baseline OTHER_FLEXINV]   (section 1 also for a server of another build, e.g. the
+//        commit before a change, on its own domain: each timed request goes to both servers in
+//        turn, so the two are measured in the same seconds of this VM's varying speed)
 //        env FLEXINV_BENCH_SIZES=10000,1000000 (section 1's sizes in bytes), FLEXINV_BENCH_REPS=N
 //        (its timed requests per size, 5 by default: the median is reported)
 #include <signal.h>
@@ -31,6 +34,7 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -184,29 +188,37 @@ double memcpy_ms(size_t bytes) {
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: %s FLEXINV_BINARY [--requests N] [--isolation process|thread]\n",
+    std::fprintf(stderr,
+                 "usage: %s FLEXINV_BINARY [--requests N] [--isolation process|thread] [--only "
+                 "overhead] [--baseline OTHER_FLEXINV]\n",
                  argv[0]);
     return 2;
   }
   const std::string bin = argv[1];
+  std::string baseline;  // another build's flexinv, measured beside it in section 1
   long n_rss = 10000;
   bool only_overhead = false;
   for (int i = 2; i + 1 < argc; i += 2) {
     if (std::strcmp(argv[i], "--requests") == 0) n_rss = std::stol(argv[i + 1]);
     if (std::strcmp(argv[i], "--isolation") == 0) g_isolation = argv[i + 1];
+    if (std::strcmp(argv[i], "--baseline") == 0) baseline = argv[i + 1];
     if (std::strcmp(argv[i], "--only") == 0)
       only_overhead = std::strcmp(argv[i + 1], "overhead") == 0;
   }
 
   // 1. overhead vs size
   std::printf("## request -> reply overhead beyond the solve (1 worker, loopback)\n\n");
+  if (!baseline.empty()) std::printf("baseline build: %s (domain 118)\n\n", baseline.c_str());
   std::printf(
       "| trajectory | rows | local solve [ms] | round trip [ms] | server solve [ms] | overhead "
-      "[ms] | bare Fast DDS round trip [ms] | the same by data sharing [ms] | memcpy [ms] "
-      "|\n|---|---|---|---|---|---|---|---|---|\n");
+      "[ms] | bare Fast DDS round trip [ms] | the same by data sharing [ms] | memcpy [ms] |%s"
+      "\n|---|---|---|---|---|---|---|---|---|%s\n",
+      baseline.empty() ? "" : " baseline build's overhead [ms] | overhead / baseline's |",
+      baseline.empty() ? "" : "---|---|");
   {
     pid_t echo = spawn_echo(119);  // (forked before this process has DDS threads)
     pid_t s = spawn_server(bin, 120, 1);
+    const pid_t sb = baseline.empty() ? -1 : spawn_server(baseline, 118, 1);
     Bus echo_bus(119, "", "bench-echo-client");
     auto* echo_w =
         echo_bus.writer(echo_bus.request_topic(), writer_qos(true, 1, Durability::volatile_));
@@ -231,6 +243,13 @@ int main(int argc, char** argv) {
     co.domain = 120;
     Client cl(co);
     cl.wait_for_servers(1, 20);
+    std::unique_ptr<Client> cb;  // the baseline build's server's client
+    if (sb > 0) {
+      ClientOptions cbo;
+      cbo.domain = 118;
+      cb = std::make_unique<Client>(cbo);
+      cb->wait_for_servers(1, 20);
+    }
     const long bytes_per_row = 17 * 8;
     const char* reps_env = std::getenv("FLEXINV_BENCH_REPS");  // timed requests per size
     const int reps = reps_env ? std::max(1, std::atoi(reps_env)) : 5;
@@ -243,7 +262,7 @@ int main(int argc, char** argv) {
     }
     for (long target : sizes) {
       const long rows = target / bytes_per_row;
-      std::vector<double> rt, srv, local, over;
+      std::vector<double> rt, srv, local, over, over_base;
       // Warm-up, untimed: a client's first large reply has the server make its shared-memory
       // pool, the second greets its reader, and the next kSharedReplySamples land in fresh pool
       // samples and take 1-3 ms longer each (docs/service.md).
@@ -251,6 +270,7 @@ int main(int argc, char** argv) {
         flexinv_msgs::Request m;
         to_msg(temsrad(rows, 0.4 + 1e-6 * rep), m);
         cl.solve(m, 60);
+        if (cb) cb->solve(m, 60);
       }
       for (int rep = 0; rep < reps; ++rep) {
         RequestParts p = temsrad(rows, 0.5 + 1e-6 * rep);  // distinct requests
@@ -259,12 +279,19 @@ int main(int argc, char** argv) {
         local.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
         flexinv_msgs::Request m;
         to_msg(p, m);
-        t0 = Clock::now();
-        flexinv_msgs::Reply r = cl.solve(m, 60);
-        const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-        rt.push_back(ms);
-        srv.push_back(1e3 * r.summary().solve_time_s());
-        over.push_back(ms - 1e3 * r.summary().solve_time_s());
+        auto timed = [&](Client& c, bool main) {
+          const auto t = Clock::now();
+          flexinv_msgs::Reply r = c.solve(m, 60);
+          const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+          (main ? over : over_base).push_back(ms - 1e3 * r.summary().solve_time_s());
+          if (!main) return;
+          rt.push_back(ms);
+          srv.push_back(1e3 * r.summary().solve_time_s());
+        };
+        // (with a baseline: both servers in turn, which first alternating)
+        if (cb && rep % 2 == 1) timed(*cb, false);
+        timed(cl, true);
+        if (cb && rep % 2 == 0) timed(*cb, false);
       }
       const size_t doubles = static_cast<size_t>(rows * bytes_per_row / 8);
       const double dds_ms = dds_round_trip(echo_w, echo_r, doubles, echo_n, false);
@@ -273,11 +300,14 @@ int main(int argc, char** argv) {
           doubles <= shared_doubles
               ? std::to_string(dds_round_trip(echo_w, echo_rs, doubles, echo_n, true)).substr(0, 5)
               : "-";
-      std::printf("| %.2f MB | %ld | %.3f | %.3f | %.3f | %.3f | %.3f | %s | %.3f |\n",
+      std::printf("| %.2f MB | %ld | %.3f | %.3f | %.3f | %.3f | %.3f | %s | %.3f |",
                   rows * bytes_per_row / 1e6, rows, median(local), median(rt), median(srv),
                   median(over), dds_ms, ds_ms.c_str(), memcpy_ms(doubles * 8));
+      if (cb) std::printf(" %.3f | %.2f |", median(over_base), median(over) / median(over_base));
+      std::printf("\n");
     }
     stop(s);
+    if (sb > 0) stop(sb);
     {
       flexinv_msgs::Request q;
       q.request_id("stop");
