@@ -509,18 +509,30 @@ void SerialArm::outputs_t(const S* q, const S* v, const S*, S* y) const {
 
 Mat SerialArm::mass_matrix(const Vec& q) const {
   // T is a quadratic form in v, so ∂L/∂v = ∂T/∂v = M(q) v: column j is ∂L/∂v at v = e_j, one
-  // sweep in plain numbers per column.
+  // sweep in plain numbers per column — except a rotor behind an elastic joint, which enters T
+  // only as ½ J_m v_m² (the sweep does not read its coordinate): its column is J_m e_m (half
+  // the sweeps of a flexible-joint arm).
   const int n = nq();
-  Mat M(n, n);
+  Mat M = Mat::Zero(n, n);
+  auto rotor = [&](int j) {
+    for (int i = 0; i < links(); ++i)
+      if (p_.joints[i].elastic && idx_motor_[i] == j) return true;
+    return false;
+  };
+  for (int i = 0; i < links(); ++i)
+    if (p_.joints[i].elastic) M(idx_motor_[i], idx_motor_[i]) = p_.joints[i].motor_inertia;
   with_scratch<double>(3 * n, [&](double* buf) {
     double *V = buf, *GQ = buf + n, *GV = buf + 2 * n;
     for (int j = 0; j < n; ++j) {
+      if (rotor(j)) continue;
       for (int i = 0; i < n; ++i) V[i] = i == j ? 1.0 : 0.0;
       lagrangian_gradient<double>(q.data(), V, GQ, GV);
       for (int i = 0; i < n; ++i) M(i, j) = GV[i];
     }
   });
-  return 0.5 * (M + M.transpose());
+  for (int j = 0; j < n; ++j)  // symmetric to round-off: made exactly so
+    for (int i = 0; i < j; ++i) M(i, j) = M(j, i) = 0.5 * (M(i, j) + M(j, i));
+  return M;
 }
 
 double SerialArm::kinetic_energy(const Vec& q, const Vec& v) const {

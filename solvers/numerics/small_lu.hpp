@@ -31,6 +31,8 @@ class SmallLU {
         for (Eigen::Index j = k + 1; j < n; ++j) lu_(i, j) -= l * lu_(k, j);
       }
     }
+    inv_diag_.resize(n);  // (a solve multiplies: three solves per evaluation, a division each row)
+    for (Eigen::Index k = 0; k < n; ++k) inv_diag_[k] = 1.0 / lu_(k, k);
   }
   /// Overwrites b with A⁻¹ b (non-finite if A was singular).
   template <class V>
@@ -45,7 +47,7 @@ class SmallLU {
     for (Eigen::Index i = n - 1; i >= 0; --i) {
       double s = b[i];
       for (Eigen::Index j = i + 1; j < n; ++j) s -= lu_(i, j) * b[j];
-      b[i] = s / lu_(i, i);
+      b[i] = s * inv_diag_[i];
     }
   }
   Eigen::VectorXd solve(Eigen::VectorXd b) const {
@@ -55,7 +57,8 @@ class SmallLU {
 
  private:
   Eigen::MatrixXd lu_;
-  std::vector<int> perm_;  // row k was swapped with row perm_[k] at step k
+  Eigen::VectorXd inv_diag_;  // 1 / U(k, k)
+  std::vector<int> perm_;     // row k was swapped with row perm_[k] at step k
 };
 
 }  // namespace flexinv
