@@ -17,6 +17,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -52,6 +53,15 @@ class SharedReplyPubSubType : public flexinv_msgs::ReplyPubSubType {
     m_typeSize = kSharedReplyBytes;
   }
   bool is_bounded() const override { return true; }
+  std::function<uint32_t()> getSerializedSizeProvider(void* data) override {
+    // (unused with this type's fixed size and pool; counted right should that change)
+    const size_t extra = t_rows.data ? t_rows.n * sizeof(double) : 0;
+    return [data, extra] {
+      return static_cast<uint32_t>(
+          flexinv_msgs::Reply::getCdrSerializedSize(*static_cast<flexinv_msgs::Reply*>(data)) +
+          extra + 4);
+    };
+  }
   bool serialize(void* data, eprosima::fastrtps::rtps::SerializedPayload_t* payload) override {
     if (!t_rows.data) return ReplyPubSubType::serialize(data, payload);
     // The generated Reply::serialize and Matrix::serialize field by field (the IDL's order), the
@@ -87,10 +97,11 @@ bool fits_shared_reply(const flexinv_msgs::Reply& r, size_t extra_doubles) {
 
 bool write_shared_reply(DataWriter* w, flexinv_msgs::Reply& r, const double* rows, size_t n) {
   if (!r.trajectory().data().empty()) return false;  // (numbers in two places: not ours)
-  t_rows = {rows, n};
-  const bool ok = w->write(&r);
-  t_rows = {};
-  return ok;
+  struct Scope {  // (cleared however write ends: a stale pointer must not reach a later write)
+    Scope(const double* p, size_t k) { t_rows = {p, k}; }
+    ~Scope() { t_rows = {}; }
+  } scope(rows, n);
+  return w->write(&r);
 }
 
 DataWriterQos shared_reply_writer_qos() {

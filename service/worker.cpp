@@ -523,6 +523,7 @@ int worker_main(int fd, int result_fd) {
     res.reset();
     bool recycle = false;
     if (resident_bytes() > std::min(kWorkerTrimBytes, recycle_bytes)) {
+      req.reset();  // (its path may be a large CSV's samples: returned and not counted)
       malloc_trim(0);
       recycle = resident_bytes() > recycle_bytes;
     }
@@ -722,7 +723,7 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
           throw std::runtime_error("a result of " + std::to_string(n) +
                                    " bytes, which the slot's memfd does not hold");
         // (its numbers may stay there while its pages do: up to kKeptResultBytes)
-        const bool in_place = control.rows_in_place && n <= kKeptResultBytes;
+        const bool in_place = control.rows_in_place && control.table_to && n <= kKeptResultBytes;
         out = decode_result(std::string_view(p, n), control.table_to, in_place);
         if (in_place) out.rows_keep = s.map;  // (mapped even if the worker is replaced now)
         // (its pages stay for the next result of this slot, unless this one was large)

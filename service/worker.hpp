@@ -42,8 +42,9 @@ struct WorkerOutcome {
   Table2D table;
   /// With WorkerControl::table_to and rows_in_place, a result that came through the slot's
   /// memfd: its numbers still there (row-major, table_to's rows × cols), table_to's data left
-  /// empty; `rows_keep` keeps the mapping. Valid until the slot's next solve. Null: the numbers
-  /// are in table_to (or table).
+  /// empty. `rows_keep` keeps the memfd mapped (even if the worker is replaced after answering);
+  /// the numbers stay valid only until the slot's next solve, whose worker writes the memfd
+  /// again. Null: the numbers are in table_to (or table).
   const double* rows = nullptr;
   std::shared_ptr<const ResultMap> rows_keep;
 };

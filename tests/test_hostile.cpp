@@ -329,8 +329,9 @@ TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetN
     EXPECT_GE(worker.table.data.size() * sizeof(double), kResultByMemfdBytes);
     EXPECT_EQ(worker.table.data, thread.table.data) << rate;
     EXPECT_EQ(worker.table.columns, thread.table.columns);
+    if (std::string(rate) == "15000")  // (the one the server gives back the pages of)
+      EXPECT_GT(worker.table.data.size() * sizeof(double), kKeptResultBytes);
   }
-  EXPECT_GT(rigid_at("15000").sample_rate * 10 * 17 * sizeof(double), double(kKeptResultBytes));
   EXPECT_EQ(pool.started(), 1);
   // the big request with room: solved, and the worker (now large) is replaced after answering
   c.memory_bytes = 0;
@@ -374,6 +375,34 @@ TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetN
   EXPECT_NE(refused.message.find("above the memory budget of 1 MiB"), std::string::npos)
       << refused.message;
   EXPECT_EQ(pool.solve(0, big, "<big>", c).status, "solved");  // and under the default again
+  // a megabyte left in the memfd for the caller (rows_in_place) stays readable though its
+  // worker exits right after answering (recycled): rows_keep keeps the mapping
+  const RequestParts mb = rigid_at("735.1");
+  const WorkerOutcome table = solve_in_thread(load_request_parts(mb, "<mb>"), c);
+  WorkerControl keep = c;
+  keep.recycle_bytes = 1.0;
+  keep.rows_in_place = true;
+  flexinv_msgs::Matrix matrix;
+  matrix.name("trajectory");
+  keep.table_to = &matrix;
+  const long started = pool.started();
+  const WorkerOutcome left = pool.solve(0, mb, "<mb>", keep);
+  ASSERT_EQ(left.status, "solved") << left.message;
+  ASSERT_NE(left.rows, nullptr);
+  EXPECT_TRUE(matrix.data().empty());
+  ASSERT_EQ(matrix.rows(), table.table.data.rows());
+  ASSERT_EQ(matrix.cols(), table.table.data.cols());
+  for (int i = 0; i < 200 && !children_of(getpid()).empty(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  EXPECT_TRUE(children_of(getpid()).empty()) << "the recycled worker was reaped";
+  double worst = 0;
+  for (Eigen::Index k = 0; k < table.table.data.rows(); ++k)
+    for (Eigen::Index j = 0; j < table.table.data.cols(); ++j)
+      worst = std::max(
+          worst, std::abs(left.rows[k * table.table.data.cols() + j] - table.table.data(k, j)));
+  EXPECT_EQ(worst, 0.0);
+  EXPECT_EQ(pool.solve(0, parts, "<temsrad>", c).table.data, here.table.data);
+  EXPECT_EQ(pool.started(), started + 1);
 }
 
 TEST(Hostile, TheOverflowRequestAndACrashingSolveLeaveTwoServersUp) {

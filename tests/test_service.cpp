@@ -405,9 +405,11 @@ TEST(Service, MegabyteRepliesGoByDataSharingAndAKilledServersPoolIsRemoved) {
 }
 
 // A reply whose numbers are serialised from where they lie (write_shared_reply: a worker's memfd)
-// arrives by data sharing as the same Reply as one written with them in its matrix — every field,
-// through a real writer and reader on this host; a reply whose matrix already has numbers is not
-// written that way.
+// arrives as the same Reply as one written with them in its matrix — every field, through a real
+// data-sharing writer and reader of one participant (which Fast DDS may deliver within the
+// process: the serialisation is what is checked here; server and client processes, where it goes
+// by data sharing, in MegabyteRepliesGoByDataSharing… and the other megabyte tests); a reply
+// whose matrix already has numbers is not written that way.
 TEST(Service, ARepliesNumbersSerialisedFromElsewhereArriveAsTheSameReply) {
   Bus bus(116, "", "rows-elsewhere");
   auto* w = bus.writer(bus.shared_reply_topic(), shared_reply_writer_qos());
