@@ -25,6 +25,7 @@
 #include "service_support.hpp"
 #include "solvers/inversion/invert.hpp"
 #include "solvers/inversion/result.hpp"
+#include "solvers/inversion/summary_json.hpp"
 
 using namespace flexinv;
 using namespace flexinv::service;
@@ -272,8 +273,10 @@ TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetN
   c.memory_bytes = 1024.0 * 1024 * 1024;
   const WorkerOutcome here = solve_in_thread(req, c);
   ASSERT_EQ(here.status, "solved") << here.message;
+  Summary in_worker_last;
   for (int i = 0; i < 5; ++i) {
     const WorkerOutcome in_worker = pool.solve(0, parts, "<temsrad>", c);
+    in_worker_last = in_worker.summary;
     ASSERT_EQ(in_worker.status, "solved") << in_worker.message;
     EXPECT_EQ(in_worker.table.columns, here.table.columns);
     EXPECT_EQ(in_worker.table.data, here.table.data);
@@ -314,6 +317,18 @@ TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetN
   ASSERT_EQ(bvp_worker.status, "solved") << bvp_worker.message;
   EXPECT_EQ(bvp_worker.table.data, bvp_here.table.data);
   EXPECT_EQ(bvp_worker.summary.t_start, bvp_here.summary.t_start);
+  // every field of the summary comes through as it was (its timings aside), the method's extra
+  // numbers (bvp: nodes, iterations, eigenvalues, ...) and exact doubles included
+  auto timeless = [](Summary s) {
+    s.solve_time_s = s.replay_time_s = 0;
+    return summary_to_json(s).dump();
+  };
+  EXPECT_FALSE(bvp_here.summary.extra.empty());
+  EXPECT_EQ(timeless(bvp_worker.summary), timeless(bvp_here.summary));
+  EXPECT_EQ(bvp_worker.summary.extra, bvp_here.summary.extra);
+  EXPECT_EQ(bvp_worker.summary.rms_inputs, bvp_here.summary.rms_inputs);
+  EXPECT_EQ(bvp_worker.summary.replay_error_max, bvp_here.summary.replay_error_max);
+  EXPECT_EQ(timeless(in_worker_last), timeless(here.summary));
   EXPECT_EQ(pool.started(), 1);
   // results through the slot's memfd (from kResultByMemfdBytes on; rows in blocks of 64, the
   // last one partial), as the thread writes them: a megabyte, one whose pages the server gives
