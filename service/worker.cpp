@@ -281,8 +281,9 @@ void request_fields(V& v, Parts& p) {
   v.text(p.method_options_yaml);
 }
 // Every field of a solve's summary, in the order of the 'R' frame (result_head, decode_result):
-// exact numbers (NaN and infinities too), 0.5 us where its JSON took 50 (35-45 of them the
-// server's parse) on this VM. The JSON (summary_json.hpp) stays the store's and the CLI's.
+// exact numbers (NaN and infinities too); as JSON it took 50-80 us a request on this VM (the
+// worker's dump 17-38, the server's parse 35-45). The JSON (summary_json.hpp) stays the store's
+// and the CLI's.
 template <class V, class S>
 void summary_fields(V& v, S& s) {
   v.text(s.method);
