@@ -208,7 +208,7 @@ int main(int argc, char** argv) {
 
   // 1. overhead vs size
   std::printf("## request -> reply overhead beyond the solve (1 worker, loopback)\n\n");
-  if (!baseline.empty()) std::printf("baseline build: %s (domain 118)\n\n", baseline.c_str());
+  if (!baseline.empty()) std::printf("baseline build: %s (domain 128)\n\n", baseline.c_str());
   std::printf(
       "| trajectory | rows | local solve [ms] | round trip [ms] | server solve [ms] | overhead "
       "[ms] | bare Fast DDS round trip [ms] | the same by data sharing [ms] | memcpy [ms] |%s"
@@ -218,7 +218,7 @@ int main(int argc, char** argv) {
   {
     pid_t echo = spawn_echo(119);  // (forked before this process has DDS threads)
     pid_t s = spawn_server(bin, 120, 1);
-    const pid_t sb = baseline.empty() ? -1 : spawn_server(baseline, 118, 1);
+    const pid_t sb = baseline.empty() ? -1 : spawn_server(baseline, 128, 1);
     Bus echo_bus(119, "", "bench-echo-client");
     auto* echo_w =
         echo_bus.writer(echo_bus.request_topic(), writer_qos(true, 1, Durability::volatile_));
@@ -246,7 +246,7 @@ int main(int argc, char** argv) {
     std::unique_ptr<Client> cb;  // the baseline build's server's client
     if (sb > 0) {
       ClientOptions cbo;
-      cbo.domain = 118;
+      cbo.domain = 128;
       cb = std::make_unique<Client>(cbo);
       cb->wait_for_servers(1, 20);
     }

@@ -30,7 +30,8 @@ find_package(HDF5 REQUIRED COMPONENTS C)
 pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET matio)
 
 add_library(flexinv_service STATIC
-  dds_profile.cpp bus.cpp codec.cpp store.cpp export.cpp worker.cpp server.cpp client.cpp)
+  dds_profile.cpp bus.cpp codec.cpp store.cpp export.cpp worker.cpp server.cpp client.cpp
+  trace.cpp)
 target_include_directories(flexinv_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_include_directories(flexinv_service SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(flexinv_service

@@ -1,6 +1,7 @@
 #include "service/client.hpp"
 
 #include "service/dds_profile.hpp"
+#include "service/trace.hpp"
 
 #include <algorithm>
 #include <atomic>
@@ -153,6 +154,7 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
           ++traffic.foreign_replies;
           continue;
         }
+        trace_point("c.reply", m.request_id());
         replies.push_back(std::move(m));
         cv.notify_all();
       }
@@ -233,6 +235,7 @@ bool Client::wait_for_servers(size_t n, double timeout_s) const {
 }
 
 void Client::send(flexinv_msgs::Request& req, const std::string& server_id) {
+  trace_point("c.send", req.request_id());
   req.client_id(impl_->o.client_id);
   req.target_server(server_id);
   req.per_client_reply(!impl_->partition.empty());
@@ -297,7 +300,10 @@ flexinv_msgs::Reply Client::solve(flexinv_msgs::Request req, double timeout_s,
     }
     auto r = next_reply(std::min(0.25, std::max(0.0, left())), on_progress);
     if (r && r->request_id() == req.request_id()) {
-      if (r->status() != "busy" && r->status() != "shutdown") return std::move(*r);
+      if (r->status() != "busy" && r->status() != "shutdown") {
+        trace_point("c.return", r->request_id());
+        return std::move(*r);
+      }
       server.clear();  // try another server (or the same one later)
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
       continue;

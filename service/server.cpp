@@ -26,6 +26,7 @@
 #include "service/bus.hpp"
 #include "service/codec.hpp"
 #include "service/store.hpp"
+#include "service/trace.hpp"
 #include "service/worker.hpp"
 #include "solvers/inversion/invert.hpp"
 #include "solvers/inversion/summary_json.hpp"
@@ -189,6 +190,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           continue;
         }
       }
+      trace_point("s.request", m.request_id());
       auto j = std::make_shared<Job>();
       j->req = m;
       j->client_prefix = prefix_of_writer(info);
@@ -648,6 +650,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         queue.pop_front();
         running.push_back(j);
       }
+      trace_point("s.job", j->req.request_id());
       // its worker process waits awake while this thread prepares the request (WorkerPool::wake)
       if (pool && !j->worker_woken) pool->wake(slot);
       process(*j, slot);
@@ -752,6 +755,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       }
       // The solve runs in a worker process: nothing it does can end this server.
       WorkerOutcome res = pool ? pool->solve(slot, parts, origin, ctl) : solve_in_thread(*req, ctl);
+      trace_point("s.answer", m.request_id());
       if (res.status == "crashed") {
         {
           std::lock_guard<std::mutex> lk(mu);
@@ -781,7 +785,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           store->insert(st);
         }
       }
+      trace_point("s.reply", m.request_id());
       send_reply(m, r, j.client_prefix, res.rows);
+      trace_point("s.sent", m.request_id());
       // On the trajectory topic only under an id the client chose (a controller subscribes by
       // it): each id stays an instance of the topic for good, and request ids are unique.
       j.large = r.trajectory().data().size() * sizeof(double) > (64u << 20);

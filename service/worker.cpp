@@ -26,6 +26,7 @@
 
 #include "problems/errors.hpp"
 #include "problems/limits.hpp"
+#include "service/trace.hpp"
 #include "solvers/inversion/invert.hpp"
 
 namespace flexinv::service {
@@ -519,6 +520,7 @@ int worker_main(int fd, int result_fd) {
     limits.max_batch_jobs = q.f64();
     set_resource_limits(limits);
     if (q.u64() != 0 && map) map->released();
+    trace_point("w.request", origin);
     payload.clear();
     payload.shrink_to_fit();
 
@@ -542,7 +544,9 @@ int worker_main(int fd, int result_fd) {
     WorkerOutcome o;  // an error's status and message
     try {
       req.emplace(load_request_parts(parts, origin, &models));
+      trace_point("w.parsed", origin);
       res = invert(*req, ctl);
+      trace_point("w.solved", origin);
       // A large result takes a while to write: the server is told now, so that it waits for
       // it awake (a sleeping thread's wake-up costs 50-150 us on this kind of VM).
       const Trajectory& tr = res->trajectory;
@@ -580,6 +584,7 @@ int worker_main(int fd, int result_fd) {
       malloc_trim(0);
       recycle = resident_bytes() > recycle_bytes;
     }
+    trace_point("w.written", origin);
     if (recycle) Frame{}.send(fd, 'X');  // before the answer: the server then waits for the exit
     if (to) {
       Frame m;  // 'M': the result is in the memfd, this many bytes from its start
@@ -733,6 +738,7 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
       return ended("failed", "a fresh worker process did not take the request");
     }
   }
+  trace_point("s.to_worker", origin);
   if (control.started) control.started();
   const int fd = s.fd;
   WorkerOutcome out;
@@ -766,6 +772,7 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
         recycle = true;
       } else if (type == 'F') {
         finishing = Clock::now();
+        trace_point("s.finishing", origin);
       } else if (type == 'R') {
         out = decode_result(payload, control.table_to);
         answered = true;

@@ -658,6 +658,66 @@ TEST(Service, SixteenClientsEachReceiveOnlyTheirOwnReplies) {
   EXPECT_EQ(legacy.traffic().foreign_replies, 0);  // the per-client replies did not reach it
 }
 
+// FLEXINV_TRACE=DIR: the client, the server and its worker process each write the request's
+// trace points to DIR/<pid>.trace, in the order the request goes through them (a megabyte's worker
+// announcing its large result, 'F'), and scripts/trace_requests.py lines them up.
+TEST(Service, ATracedRequestShowsItsWayThroughClientServerAndWorkerInOrder) {
+  const int dom = 118;
+  const std::filesystem::path dir = std::filesystem::path(tmp("trace", "x")).parent_path() / "tr";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  ASSERT_EQ(::setenv("FLEXINV_TRACE", dir.c_str(), 1), 0);  // (this test's own process, then
+  Process srv = server(dom, tmp("trace", "server.log"));    //  the server and its worker)
+  ClientOptions co;
+  co.domain = dom;
+  Client cl(co);
+  ASSERT_TRUE(cl.wait_for_servers(1, 30));
+  flexinv_msgs::Request small = small_request(0.3), big = temsrad_rows(7352, 0.5);
+  small.request_id("traced-small");
+  big.request_id("traced-megabyte");
+  ASSERT_EQ(cl.solve(small, 60).status(), "ok");
+  ASSERT_EQ(cl.solve(big, 60).status(), "ok");
+  srv.kill(SIGTERM);
+  EXPECT_EQ(srv.wait(20), 0) << srv.output();
+  ::unsetenv("FLEXINV_TRACE");
+  // request id -> its points in time order, from every process's file
+  std::map<std::string, std::vector<std::pair<long long, std::string>>> points;
+  int files = 0;
+  for (const auto& f : std::filesystem::directory_iterator(dir)) {
+    ++files;
+    std::ifstream in(f.path());
+    long long t;
+    std::string point, id;
+    while (in >> t >> point && std::getline(in, id)) {
+      id = id.substr(id.find_first_not_of(' '));
+      if (id.rfind("request ", 0) == 0) id = id.substr(8);
+      points[id].push_back({t, point});
+    }
+  }
+  EXPECT_EQ(files, 3) << "client, server, worker";
+  const std::vector<std::string> way = {"c.send",    "s.request", "s.job",    "s.to_worker",
+                                        "w.request", "w.parsed",  "w.solved", "w.written",
+                                        "s.answer",  "s.reply",   "c.reply",  "c.return"};
+  for (const std::string id : {"traced-small", "traced-megabyte"}) {
+    auto& p = points[id];
+    std::sort(p.begin(), p.end());
+    std::vector<std::string> order;
+    for (const auto& [t, name] : p)
+      if (std::find(way.begin(), way.end(), name) != way.end()) order.push_back(name);
+    EXPECT_EQ(order, way) << id;
+    const bool announced =
+        std::any_of(p.begin(), p.end(), [](const auto& e) { return e.second == "s.finishing"; });
+    EXPECT_EQ(announced, id == "traced-megabyte") << id << ": 'F' only for a large result";
+  }
+  Process script({"/usr/bin/python3",
+                  std::string(FLEXINV_SOURCE_DIR) + "/scripts/trace_requests.py", dir.string()},
+                 tmp("trace", "script.log"));
+  EXPECT_EQ(script.wait(60), 0) << script.output();
+  EXPECT_NE(script.output().find("2 requests traced from c.send to c.return"), std::string::npos)
+      << script.output();
+  EXPECT_NE(script.output().find("w.parsed -> w.solved"), std::string::npos) << script.output();
+}
+
 // `serve --isolation thread` (solves in the server's threads, no worker processes): the same
 // replies as a local solve, small and megabyte-sized (by data sharing), with and without a
 // trajectory id, a bad request answered with its reason, and the server serving on.
