@@ -17,7 +17,6 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <functional>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -35,9 +34,6 @@ using eprosima::fastrtps::rtps::PREALLOCATED_MEMORY_MODE;
 
 namespace {
 
-// The Reply's generated serialisation under a bounded type (bus.hpp kSharedReplyType): a reply
-// beyond the bound fails to serialise (the writer then refuses it; fits_shared_reply says so
-// before).
 // A write of this thread whose trajectory numbers are elsewhere (write_shared_reply): the
 // serialisation runs in the writing thread, inside DataWriter::write.
 struct RowsElsewhere {
@@ -46,6 +42,10 @@ struct RowsElsewhere {
 };
 thread_local RowsElsewhere t_rows;
 
+// The Reply's generated serialisation under a bounded type (bus.hpp kSharedReplyType): a reply
+// beyond the bound fails to serialise (the writer then refuses it; fits_shared_reply says so
+// before). The writer's pool gives every sample the bound's size, so the size provider is not
+// asked; a write whose numbers are elsewhere (t_rows) is serialised from there.
 class SharedReplyPubSubType : public flexinv_msgs::ReplyPubSubType {
  public:
   SharedReplyPubSubType() {
@@ -53,19 +53,10 @@ class SharedReplyPubSubType : public flexinv_msgs::ReplyPubSubType {
     m_typeSize = kSharedReplyBytes;
   }
   bool is_bounded() const override { return true; }
-  std::function<uint32_t()> getSerializedSizeProvider(void* data) override {
-    // (unused with this type's fixed size and pool; counted right should that change)
-    const size_t extra = t_rows.data ? t_rows.n * sizeof(double) : 0;
-    return [data, extra] {
-      return static_cast<uint32_t>(
-          flexinv_msgs::Reply::getCdrSerializedSize(*static_cast<flexinv_msgs::Reply*>(data)) +
-          extra + 4);
-    };
-  }
   bool serialize(void* data, eprosima::fastrtps::rtps::SerializedPayload_t* payload) override {
     if (!t_rows.data) return ReplyPubSubType::serialize(data, payload);
     // The generated Reply::serialize and Matrix::serialize field by field (the IDL's order), the
-    // matrix's numbers from t_rows: tests/test_service.cpp checks the bytes are the same.
+    // matrix's numbers from t_rows (tests/test_service.cpp: it is read back as the same Reply).
     const flexinv_msgs::Reply& r = *static_cast<const flexinv_msgs::Reply*>(data);
     namespace cdr = eprosima::fastcdr;
     cdr::FastBuffer buffer(reinterpret_cast<char*>(payload->data), payload->max_size);

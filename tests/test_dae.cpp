@@ -309,10 +309,8 @@ TEST(Dae, ServoJacobiansMatchCentralDifferences) {
       {"flexible_2link", {"x_tip", "y_tip"}}};
   for (const auto& [name, sensors] : outputs) {
     const ServoPoint p(name, sensors);
-    const std::shared_ptr<Model>& model = p.model;
-    const Eigen::VectorXd &x = p.x, &u = p.u;
+    const auto& [model, x, u, sc] = p;
     const int n = model->nq(), m = model->nu();
-    const ServoConstraints& sc = p.sc;
     Eigen::MatrixXd J = sc.jacobian(x, u);
     Eigen::MatrixXd Yd = Eigen::MatrixXd::Zero(m, sc.max_relative_degree() + 1);
     const Eigen::VectorXd F0 = sc.residual(Yd, x, u);
@@ -343,10 +341,8 @@ TEST(Dae, ServoJacobianByTheChainRuleIsTheDualOne) {
       {"spong_2link", {"x_tip", "y_tip"}}};
   for (const auto& [name, sensors] : outputs) {
     const ServoPoint p(name, sensors);
-    const std::shared_ptr<Model>& model = p.model;
-    const Eigen::VectorXd &x = p.x, &u = p.u;
+    const auto& [model, x, u, sc] = p;
     const int n = model->nq(), m = model->nu();
-    const ServoConstraints& sc = p.sc;
     const Eigen::VectorXd q = x.head(n), v = x.tail(n);
     const Eigen::VectorXd a = model->accelerations(0.0, q, v, u);  // the consistent point
     Eigen::MatrixXd Rq, Rv, Ra, Ru;
@@ -390,10 +386,8 @@ TEST(Dae, ServoResidualRefinedOnNearbyFactorsIsTheFreshOne) {
       {"flexible_2link", {"x_tip", "y_tip"}}, {"lambda_model1", {"ee_x", "ee_y"}}};
   for (const auto& [name, sensors] : outputs) {
     const ServoPoint p(name, sensors);
-    const std::shared_ptr<Model>& model = p.model;
-    const Eigen::VectorXd &x = p.x, &u = p.u;
+    const auto& [model, x, u, sc] = p;
     const int n = model->nq(), m = model->nu();
-    const ServoConstraints& sc = p.sc;
     const Eigen::MatrixXd Yd = Eigen::MatrixXd::Zero(m, sc.max_relative_degree() + 1);
     ServoConstraints::Instant at;
     sc.residual(Yd, x, u, &at);  // factors at x
