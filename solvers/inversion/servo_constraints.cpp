@@ -40,6 +40,30 @@ double factorial(int k) {
   return f;
 }
 
+// The jets of q(τ), q̇(τ), q̈(τ) from x (seeded along dx if dual) and the acceleration
+// coefficients α_0..α_last (columns of av; dual parts ad), truncated at the jets' degree: what
+// every order and the sensors are evaluated on.
+template <class S, class AV>
+void motion_jets(int n, const Eigen::Ref<const Vec>& x, const Vec* dx, const AV& av, const AV& ad,
+                 int last, S* Q, S* V, S* A) {
+  using T = JetTraits<S>;
+  auto seed = [&](int i) { return dx ? (*dx)[i] : 0.0; };
+  for (int i = 0; i < n; ++i) {
+    Q[i] = V[i] = A[i] = S(0.0);
+    T::add(Q[i], 0, x[i], seed(i));
+    T::add(Q[i], 1, x[n + i], seed(n + i));
+    T::add(V[i], 0, x[n + i], seed(n + i));
+    for (int j = 0; j <= last && j <= T::degree; ++j) {
+      T::add(A[i], j, av(i, j), ad(i, j));
+      if (j + 1 <= T::degree) T::add(V[i], j + 1, av(i, j) / (j + 1), ad(i, j) / (j + 1));
+      if (j + 2 <= T::degree) {
+        const double s = 1.0 / ((j + 1) * (j + 2));
+        T::add(Q[i], j + 2, av(i, j) * s, ad(i, j) * s);
+      }
+    }
+  }
+}
+
 }  // namespace
 
 // Taylor coefficients of the motion from x under constant u (see the header), and the sensors on
@@ -94,25 +118,8 @@ void ServoConstraints::jets(In x, In u, const Vec* dx, const Vec* du, SO* y, Ins
   const bool known = dual && alpha && alpha->rows() == n && alpha->cols() == av.cols();
   if (known) av = *alpha;
   const int passes = dual && !known ? 2 : 1;
-  // The jets of q(τ), q̇(τ), q̈(τ) from x (seeded along dx) and the acceleration coefficients
-  // α_0..α_last (value, dual part), truncated at the jets' degree: what every order and the
-  // sensors are evaluated on.
   auto motion = [&]<class S>(S* Q, S* V, S* A, int last) {
-    using T = JetTraits<S>;
-    for (int i = 0; i < n; ++i) {
-      Q[i] = V[i] = A[i] = S(0.0);
-      T::add(Q[i], 0, x[i], seed_x(i));
-      T::add(Q[i], 1, x[n + i], seed_x(n + i));
-      T::add(V[i], 0, x[n + i], seed_x(n + i));
-      for (int j = 0; j <= last && j <= T::degree; ++j) {
-        T::add(A[i], j, av(i, j), ad(i, j));
-        if (j + 1 <= T::degree) T::add(V[i], j + 1, av(i, j) / (j + 1), ad(i, j) / (j + 1));
-        if (j + 2 <= T::degree) {
-          const double s = 1.0 / ((j + 1) * (j + 2));
-          T::add(Q[i], j + 2, av(i, j) * s, ad(i, j) * s);
-        }
-      }
-    }
+    motion_jets(n, x, dx, av, ad, last, Q, V, A);
   };
   if (depth_ > 0) {
     // M(q_0) by automatic differentiation: a difference r(a = e_j) − r(a = 0) would carry the
@@ -329,34 +336,42 @@ ServoConstraints::ServoConstraints(std::shared_ptr<const Model> model, std::vect
   depth_ = std::max(need - 1, 0);
 }
 
+template <class F>
+void ServoConstraints::with_sensor_degree(F&& f) const {
+  if (second_degree())
+    f(Taylor2{});
+  else if (third_degree())
+    f(Taylor3{});
+  else if (low_degree())
+    f(Taylor4{});
+  else
+    f(Taylor8{});
+}
+
+template <class SO>
+ServoConstraints::Derivatives ServoConstraints::derivatives_of(const SO* Y) const {
+  Derivatives D = Derivatives::Zero(m(), rmax_ + 1);
+  for (int i = 0; i < m(); ++i)
+    for (int k = 0; k <= rel_[i]; ++k) D(i, k) = Y[out_[i]].c[k] * factorial(k);
+  return D;
+}
+
+void ServoConstraints::servo_rows(const Derivatives& D, const Mat& Yd, Eigen::Ref<Vec> r) const {
+  int row = 0;
+  for (int i = 0; i < m(); ++i)
+    for (int k = 0; k < rel_[i]; ++k) r[row++] = D(i, k) - Yd(i, k);
+  for (int i = 0; i < m(); ++i) r[row++] = D(i, rel_[i]) - Yd(i, rel_[i]);
+}
+
 ServoConstraints::Derivatives ServoConstraints::output_derivatives(In x, In u, Instant* at) const {
-  const int m = this->m(), ny = model_->ny();
-  Derivatives D = Derivatives::Zero(m, rmax_ + 1);
-  auto fill = [&](auto& Y) {
-    for (int i = 0; i < m; ++i)
-      for (int k = 0; k <= rel_[i]; ++k) D(i, k) = Y[out_[i]].c[k] * factorial(k);
-  };
-  if (second_degree()) {
-    with_scratch<Taylor2>(ny, [&](Taylor2* Y) {
-      jets<Taylor2, Taylor2>(x, u, nullptr, nullptr, Y, at);
-      fill(Y);
+  Derivatives D;
+  with_sensor_degree([&]<class SO>(SO) {
+    with_scratch<SO>(model_->ny(), [&](SO* Y) {
+      // (the residual's jet type is unused for plain jets: the orders pick their own)
+      jets<Taylor2, SO>(x, u, nullptr, nullptr, Y, at);
+      D = derivatives_of(Y);
     });
-  } else if (third_degree()) {
-    with_scratch<Taylor3>(ny, [&](Taylor3* Y) {
-      jets<Taylor2, Taylor3>(x, u, nullptr, nullptr, Y, at);
-      fill(Y);
-    });
-  } else if (low_degree()) {
-    with_scratch<Taylor4>(ny, [&](Taylor4* Y) {
-      jets<Taylor2, Taylor4>(x, u, nullptr, nullptr, Y, at);
-      fill(Y);
-    });
-  } else {
-    with_scratch<Taylor8>(ny, [&](Taylor8* Y) {
-      jets<Taylor8, Taylor8>(x, u, nullptr, nullptr, Y, at);
-      fill(Y);
-    });
-  }
+  });
   return D;
 }
 
@@ -368,11 +383,56 @@ Vec ServoConstraints::residual(const Mat& Yd, In x, In u, Instant* at) const {
 
 void ServoConstraints::residual(const Mat& Yd, In x, In u, Eigen::Ref<Vec> r, Instant* at) const {
   if (at) at->a.resize(0);
-  const Derivatives D = output_derivatives(x, u, at);
-  int row = 0;
-  for (int i = 0; i < m(); ++i)
-    for (int k = 0; k < rel_[i]; ++k) r[row++] = D(i, k) - Yd(i, k);
-  for (int i = 0; i < m(); ++i) r[row++] = D(i, rel_[i]) - Yd(i, rel_[i]);
+  servo_rows(output_derivatives(x, u, at), Yd, r);
+}
+
+Vec ServoConstraints::motion_coefficients(In x, In u, Instant* at) const {
+  const int n = model_->nq();
+  Alpha alpha;
+  with_sensor_degree([&]<class SO>(SO) {
+    with_scratch<SO>(model_->ny(), [&](SO* Y) {
+      jets<Taylor2, SO>(x, u, nullptr, nullptr, Y, at, nullptr, &alpha);
+    });
+  });
+  Vec a(n * depth_);
+  for (int k = 0; k < depth_; ++k) a.segment(k * n, n) = alpha.col(k);
+  return a;
+}
+
+void ServoConstraints::joint_residual(const Mat& Yd, In x, In u, In alpha,
+                                      Eigen::Ref<Vec> g) const {
+  const Model& M = *model_;
+  const int n = M.nq(), m = M.nu(), d = depth_, r0 = p_ + this->m();
+  const Eigen::Map<const Alpha> av(alpha.data(), n, std::max(d, 1));
+  // r_0..r_{d−1}: the residual along the motion on jets of degree d (coefficients 0..d−1), or
+  // in plain numbers for d = 1.
+  auto along = [&]<class J>(J) {
+    with_scratch<J>(4 * n + m, [&](J* buf) {
+      J *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;
+      motion_jets(n, x, nullptr, av, av, d - 1, Q, V, A);
+      for (int j = 0; j < m; ++j) U[j] = J(u[j]);
+      M.residual_along(0.0, Q, V, A, U, R);
+      for (int k = 0; k < d; ++k)
+        for (int i = 0; i < n; ++i) g[r0 + k * n + i] = R[i].c[k];
+    });
+  };
+  if (d == 1)
+    M.residual(0.0, x.data(), x.data() + n, alpha.data(), u.data(), g.data() + r0);
+  else if (d == 2)
+    along(Taylor2{});
+  else if (d == 3)
+    along(Taylor3{});
+  else if (d > 3)
+    along(Taylor8{});
+  // The sensors on jets of the full degree.
+  with_sensor_degree([&]<class SO>(SO) {
+    with_scratch<SO>(3 * n + M.ny(), [&](SO* buf) {
+      SO *Q = buf, *V = buf + n, *A = buf + 2 * n, *Y = buf + 3 * n;
+      motion_jets(n, x, nullptr, av, av, d - 1, Q, V, A);
+      M.outputs(Q, V, A, Y);
+      servo_rows(derivatives_of(Y), Yd, g.head(r0));
+    });
+  });
 }
 
 template <class SO>

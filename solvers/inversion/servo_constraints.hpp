@@ -82,6 +82,22 @@ class ServoConstraints {
   Mat jacobian(const Vec& x, const Vec& a, const Mat& Rq, const Mat& Rv, const Mat& Ra,
                const Mat& Ru) const;
 
+  // --- the joint form (ServoInverse's samples) -------------------------------------------------
+  // The acceleration coefficients α = [α_0; …; α_{d−1}] (d = depth(), n each, column-stacked) as
+  // unknowns beside x and u, and the motion's residual coefficients r_0..r_{d−1} as equations
+  // beside φ and ψ:
+  //     G(x, u, α) = [φ; ψ; r_0; …; r_{d−1}]   (p + m + n d),
+  // zero exactly where [φ; ψ](x, u) = 0 and α are the motion's coefficients at (x, u). One
+  // evaluation is one pass of the residual along the motion on jets of degree d and one pass of
+  // the sensors: no mass matrix and no pass per order, which residual() needs to eliminate α.
+  /// Acceleration coefficients computed: d (0 if the outputs need no accelerations).
+  int depth() const { return depth_; }
+  /// G into g (p + m + n d entries; no allocation).
+  void joint_residual(const Mat& Yd, In x, In u, In alpha, Eigen::Ref<Vec> g) const;
+  /// The α that residual() eliminates at (x, u) (n d; plain jets), with the factorised mass
+  /// matrix in `at` if given.
+  Vec motion_coefficients(In x, In u, Instant* at = nullptr) const;
+
  private:
   /// The acceleration coefficients α_0..α_{depth−1} of the motion (column k: α_k).
   using Alpha =
@@ -96,6 +112,14 @@ class ServoConstraints {
   /// Column c of the Jacobian of [φ; ψ] from the sensors' dual jets along that column.
   template <class SO>
   void jacobian_column(Mat& J, int c, const SO* Y) const;
+  /// Calls f(S{}) with the plain jet type S of the degree the sensors need here.
+  template <class F>
+  void with_sensor_degree(F&& f) const;
+  /// Output derivatives from the sensors' plain jets Y (D(i, k) = y_i^(k)).
+  template <class SO>
+  Derivatives derivatives_of(const SO* Y) const;
+  /// [φ; ψ] from the output derivatives D (the first p + m entries of r).
+  void servo_rows(const Derivatives& D, const Mat& Yd, Eigen::Ref<Vec> r) const;
   /// Jets of degree 4 suffice for the sensors (and degrees 2, 3 for the equations of motion).
   bool low_degree() const { return depth_ <= 3 && rmax_ <= 4; }
   /// Degree 3 suffices (relative degree 3, position outputs: an elastic-joint arm with joint

@@ -79,6 +79,10 @@ ServoInverse::ServoInverse(std::shared_ptr<const Model> model, std::vector<int> 
   for (int i = 0; i < nx; ++i)
     if (!std::binary_search(S_.begin(), S_.end(), i)) N_.push_back(i);
   setup_linear(t0);
+  // The joint form for flat outputs, whose samples start from an extrapolation of the last
+  // ones, α's included. Not with internal dynamics: the Sawyer's samples, started from IDAS's
+  // algebraic components, took 2.7 evaluations each in the joint form (1.2 eliminating α).
+  joint_ = !linear_ && sv.depth() > 0 && N_.empty();
   if (N_.empty()) return;
   // Zero dynamics, linearised at the rest state.
   const int nz = this->nz();
@@ -304,17 +308,39 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
     }
     // not at round-off (cannot happen for affine constraints): the general solve reports it
   }
+  // The unknowns [x_S; u] — and in the joint form the acceleration coefficients α too.
+  const int n = model_->nq();
+  const bool joint = w.joint && joint_;
+  const int na = joint ? n * servo_->depth() : 0, nF = nS + m + na;
+  if (joint && w.alpha.size() != na) {
+    w.alpha = servo_->motion_coefficients(x, u);
+    ++w.evaluations;
+  }
+  if (w.have && w.H.rows() != nF) w.have = false;
   auto refresh = [&] {
-    Mat J = servo_->jacobian(x, u), A(nS + m, nS + m);
-    for (int c = 0; c < nS; ++c) A.col(c) = J.col(S_[c]);
-    A.rightCols(m) = J.rightCols(m);
+    Mat A(nF, nF);
+    if (joint) {
+      A = joint_jacobian(Yd, x, u, w.alpha);
+    } else {
+      const Mat J = servo_->jacobian(x, u);
+      for (int c = 0; c < nS; ++c) A.col(c) = J.col(S_[c]);
+      A.rightCols(m) = J.rightCols(m);
+    }
     w.H = A.fullPivLu().inverse();
     ++w.jacobians;
     w.have = w.H.allFinite();
   };
   auto apply = [&](const Vec& d) {
     for (int c = 0; c < nS; ++c) x[S_[c]] += d[c];
-    u += d.tail(m);
+    u += d.segment(nS, m);
+    if (joint) w.alpha += d.tail(na);
+  };
+  auto evaluate = [&](Vec& G) {
+    if (joint)
+      servo_->joint_residual(Yd, x, u, w.alpha, G);
+    else
+      servo_->residual(Yd, x, u, G, at);
+    ++w.evaluations;
   };
   // Quasi-Newton (Broyden's update of the inverse Jacobian, carried from sample to sample): the
   // exact Jacobian is computed only when the steps stop contracting. The high derivative rows
@@ -326,10 +352,9 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
   // steps no longer contract at a size below 1e-10 relative (1e-8 with a fresh Jacobian): the
   // residual is at its round-off floor.
   Vec& F = w.Fa;
-  F.resize(nS + m);
-  w.Fb.resize(nS + m);
-  servo_->residual(Yd, x, u, F, at);
-  ++w.evaluations;
+  F.resize(nF);
+  w.Fb.resize(nF);
+  evaluate(F);
   bool fresh = false, converged = false, floor = false;
   double prev = std::numeric_limits<double>::infinity();
   Vec& d = w.d;
@@ -340,13 +365,22 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
     apply(d);
     double size = 0;
     for (int c = 0; c < nS; ++c) size = std::max(size, std::abs(d[c]) / (1 + std::abs(x[S_[c]])));
-    size = std::max(size, d.tail(m).cwiseAbs().maxCoeff() / (1 + u.cwiseAbs().maxCoeff()));
+    size = std::max(size, d.segment(nS, m).cwiseAbs().maxCoeff() / (1 + u.cwiseAbs().maxCoeff()));
+    // The acceleration coefficients, relative to their order's largest: α_0 (the sample's
+    // accelerations) like x and u; the higher ones, the solve's intermediates, at a thousand
+    // times the tolerance: the step just taken corrected x, u and α_0 for their error too, to
+    // within the inverse Jacobian's error times theirs.
+    for (int k = 0; k < na / n; ++k) {
+      const auto ak = w.alpha.segment(k * n, n), dk = d.segment(nS + m + k * n, n);
+      const double rel = dk.cwiseAbs().maxCoeff() / (1 + ak.cwiseAbs().maxCoeff());
+      size = std::max(size, k == 0 ? rel : 1e-3 * rel);
+    }
     if (size <= w.step_tol) {  // see above
       converged = true;
       break;
     }
     if (size > 0.5 * prev) {
-      if (size <= 1e-10 || (fresh && size <= 1e-8)) {  // at the round-off floor
+      if ((size <= 1e-10 && !joint) || (fresh && size <= 1e-8)) {  // at the round-off floor
         floor = true;
         break;
       }
@@ -359,41 +393,65 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
     }
     prev = size;
     Vec& Fn = w.Fb;
-    servo_->residual(Yd, x, u, Fn, at);
-    ++w.evaluations;
-    w.Hy.noalias() = w.H * (Fn - F);
+    evaluate(Fn);
+    F -= Fn;  // −ΔF (F is replaced by Fn next)
+    w.Hy.noalias() = -w.H * F;
     const double den = d.dot(w.Hy);
-    if (std::abs(den) > 1e-300) {
+    if (std::abs(den) > 1e-300) {  // H += (d − Hy) dᵀH / dᵀHy
       w.dH.noalias() = d.transpose() * w.H;
-      w.H.noalias() += ((d - w.Hy) / den) * w.dH;
+      w.Hy = (d - w.Hy) / den;
+      w.H.noalias() += w.Hy * w.dH;
     }
     F.swap(Fn);
     fresh = false;
   }
   // Whatever the iteration did, the result must satisfy the position-level constraint (a path
   // out of reach ends with steps that no longer contract but a residual that does not vanish).
-  if (!converged) servo_->residual(Yd, x, u, F, at), ++w.evaluations;
+  if (!converged) evaluate(F);
+  if (joint && at) at->a.resize(0);  // (no mass matrix: the accelerations are w.alpha's head)
   double pos = 0;
   for (int i = 0, row = 0; i < m; row += servo_->relative_degrees()[i], ++i)
     pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? F[row] : F[nS + i]) /
                             (1 + std::abs(Yd(i, 0))));
   if ((converged || floor) && F.allFinite() && pos <= std::max(1e-9, 100 * w.step_tol)) {
-    if (Fout) *Fout = F;
+    if (Fout) *Fout = F.head(nS + m);
     return;
   }
   w.have = false;
+  if (joint) w.alpha.resize(0);  // the next solve starts from the motion's own coefficients
   std::ostringstream os;
   os.precision(6);
   os << "the servo constraints have no solution near the previous sample at t = " << t
      << " s (the path leaves the workspace, passes a singular configuration, or needs more "
         "than the actuators can deliver there; constraint residual "
-     << F.cwiseAbs().maxCoeff() << ")";
+     << F.head(nS + m).cwiseAbs().maxCoeff() << ")";
   throw InfeasibleError(os.str());
+}
+
+Mat ServoInverse::joint_jacobian(const Mat& Yd, const Vec& x, const Vec& u,
+                                 const Vec& alpha) const {
+  const int nS = servo_->p(), m = servo_->m(), na = static_cast<int>(alpha.size());
+  const int nF = nS + m + na;
+  Vec xc = x, uc = u, ac = alpha, G0(nF), G1(nF);
+  servo_->joint_residual(Yd, xc, uc, ac, G0);
+  Mat A(nF, nF);
+  for (int c = 0; c < nF; ++c) {
+    double& w = c < nS ? xc[S_[c]] : c < nS + m ? uc[c - nS] : ac[c - nS - m];
+    const double w0 = w;
+    w = w0 + 1.5e-8 * std::max(1.0, std::abs(w0));  // √ε relative
+    const double h = w - w0;                        // the step actually taken
+    servo_->joint_residual(Yd, xc, uc, ac, G1);
+    w = w0;
+    A.col(c) = (G1 - G0) / h;
+  }
+  return A;
 }
 
 ServoSampler::ServoSampler(GridDriver& grid, const ServoInverse& inv) : grid_(grid), inv_(inv) {
   dXN.resize(grid.samples(), static_cast<Eigen::Index>(inv.differential().size()));
   servo_max_.assign(inv.servo().max_relative_degree() + 1, 0.0);
+  work_.joint = inv.joint_form();
+  if (work_.joint) alpha_last_.resize(grid.request().model->nq() * inv.servo().depth(), 5);
 }
 
 namespace {
@@ -432,12 +490,36 @@ void ServoSampler::record(Eigen::Index k, double t, Vec& x, Vec& u) {
   const int n = M.nq(), m = M.nu();
   const std::vector<int>& Nd = inv_.differential();
   const ServoConstraints& sv = inv_.servo();
+  if (work_.joint) {
+    // The acceleration coefficients' guess: extrapolated from the last samples like x and u
+    // (none yet, or not the next sample: the motion's own at x, u).
+    if (k != last_k_ + 1) alpha_count_ = 0;
+    const Mat& A = alpha_last_;
+    if (alpha_count_ >= 5)
+      work_.alpha = 5 * A.col(0) - 10 * A.col(1) + 10 * A.col(2) - 5 * A.col(3) + A.col(4);
+    else if (alpha_count_ == 4)
+      work_.alpha = 4 * A.col(0) - 6 * A.col(1) + 4 * A.col(2) - A.col(3);
+    else if (alpha_count_ >= 1)
+      work_.alpha = A.col(0);
+    else
+      work_.alpha.resize(0);
+  }
   inv_.solve_algebraic(t, x, u, work_, &F_, &at_);
   q_ = x.head(n);
   v_ = x.tail(n);
-  // The accelerations at the returned point: one Newton step on r(q, v, a, u) = 0 (linear in a)
-  // from those of the last evaluation (at most a 1e-11 relative step away), with its mass matrix.
-  if (at_.a.size() == n) {
+  if (work_.joint) {
+    for (int j = 4; j > 0; --j) alpha_last_.col(j) = alpha_last_.col(j - 1);
+    alpha_last_.col(0) = work_.alpha;
+    alpha_count_ = std::min(alpha_count_ + 1, 5);
+    last_k_ = k;
+  }
+  // The accelerations at the returned point. The joint form solved for them with the rest (its
+  // last step, below the step tolerance, moved them with x and u); else one Newton step on
+  // r(q, v, a, u) = 0 (linear in a) from those of the last evaluation (at most a 1e-11 relative
+  // step away), with its mass matrix.
+  if (work_.joint) {
+    a_ = work_.alpha.head(n);
+  } else if (at_.a.size() == n) {
     a_ = at_.a;
     r_.resize(n);
     M.residual(t, q_.data(), v_.data(), a_.data(), u.data(), r_.data());

@@ -76,11 +76,21 @@ class ServoInverse {
     Eigen::RowVectorXd dH;  // dᵀ H
     Vec z, F;               // [x; u] and the residual (linear models)
     Vec Fa, Fb;             // residuals of the iteration (nonlinear models)
+    /// Solve in the joint form (ServoConstraints::joint_residual, where joint_form()): the
+    /// acceleration coefficients `alpha` are unknowns beside x_S and u — the guess on entry
+    /// (computed from x and u if it is not of size n·depth) and the solution on return.
+    bool joint = false;
+    Vec alpha;
   };
   /// True if the servo constraints are affine in (x, u, Yd) (a linear model with linear
   /// outputs, checked at construction): each sample is then one solve with a fixed matrix, no
   /// evaluation of the constraints on Taylor jets.
   bool linear() const { return linear_ != nullptr; }
+  /// Whether the samples are solved in the joint form (Work::joint): a flat output of a
+  /// nonlinear model that needs accelerations. Each evaluation is then one residual pass and one
+  /// sensor pass instead of the mass matrix and a pass per order, for n·depth more unknowns in
+  /// the quasi-Newton algebra.
+  bool joint_form() const { return joint_; }
   /// Solves φ = 0, ψ = 0 at t for x_S and u, x_N = x[differential()] fixed; x and u hold the
   /// guess on entry. Throws InfeasibleError (out of reach, singular) with the time. If F is
   /// given it receives the residual [φ; ψ] of the last evaluation (before the last, tiny step),
@@ -136,6 +146,10 @@ class ServoInverse {
     Mat J, P, H;
   };
   std::unique_ptr<const Affine> linear_;
+  bool joint_ = false;
+  /// ∂G/∂[x_S; u; α] of the joint form by forward differences (an iteration matrix: the
+  /// solution does not depend on it).
+  Mat joint_jacobian(const Mat& Yd, const Vec& x, const Vec& u, const Vec& alpha) const;
   void setup_linear(double t0);
   /// The servo rows of dae_jacobian by forward differences (columns of a, zero, untouched);
   /// false if an evaluation was not finite (the caller then takes the exact ones).
@@ -173,8 +187,13 @@ class ServoSampler {
   const ServoInverse& inv_;
   ServoInverse::Work work_;
   ServoConstraints::Instant at_;
-  Vec F_;                          // servo residual of the last sample
-  Vec q_, v_, a_, r_;              // the sample's state, accelerations, equation residual
+  Vec F_;              // servo residual of the last sample
+  Vec q_, v_, a_, r_;  // the sample's state, accelerations, equation residual
+  // The joint form's acceleration coefficients of the last samples (column j: sample k − 1 − j,
+  // valid ones: alpha_count_), the next sample's guess by the same extrapolation as x and u.
+  Mat alpha_last_;
+  int alpha_count_ = 0;
+  Eigen::Index last_k_ = -1;
   std::vector<double> servo_max_;  // per derivative order
 };
 
