@@ -355,6 +355,15 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
   F.resize(nF);
   w.Fb.resize(nF);
   evaluate(F);
+  // The joint form accepts a larger step where the contraction measured lately says its
+  // remaining error is as small: after a step of size s the error is about κ s, and the fixed
+  // acceptance (s ≤ step_tol) assumes κ = 1e-2. κ measured as a sample's second step over its
+  // first is an upper bound (the second is mostly at round-off); with one measured at most 16
+  // samples ago, s ≤ 1e-2 step_tol / κ leaves the same 1e-2 step_tol, up to s = 100 step_tol.
+  // (The Spong arm: κ ≈ 1e-5 to 4e-4; 1.25 → 1.17 evaluations per sample.)
+  double accept = w.step_tol;
+  if (joint && w.contraction > 0 && w.contraction_age++ < 16)
+    accept = std::clamp(1e-2 * w.step_tol / w.contraction, w.step_tol, 100 * w.step_tol);
   bool fresh = false, converged = false, floor = false;
   double prev = std::numeric_limits<double>::infinity();
   Vec& d = w.d;
@@ -375,7 +384,12 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
       const double rel = dk.cwiseAbs().maxCoeff() / (1 + ak.cwiseAbs().maxCoeff());
       size = std::max(size, k == 0 ? rel : 1e-3 * rel);
     }
-    if (size <= w.step_tol) {  // see above
+    // (a step after an evaluation: the contraction of the last, if it was above round-off)
+    if (joint && it > 0 && std::isfinite(prev) && prev >= 1e-13) {
+      w.contraction = size / prev;
+      w.contraction_age = 0;
+    }
+    if (size <= accept) {  // see above
       converged = true;
       break;
     }

@@ -81,6 +81,10 @@ class ServoInverse {
     /// (computed from x and u if it is not of size n·depth) and the solution on return.
     bool joint = false;
     Vec alpha;
+    /// The joint form's measured contraction: the size of a sample's second step over its
+    /// first's (the inverse Jacobian's error along the first), and the solves since.
+    double contraction = 0;
+    long contraction_age = 0;
   };
   /// True if the servo constraints are affine in (x, u, Yd) (a linear model with linear
   /// outputs, checked at construction): each sample is then one solve with a fixed matrix, no
