@@ -83,10 +83,13 @@ void BM_ResidualJacobian(benchmark::State& st, const char* name) {
 
 // One evaluation of the servo constraints of an output (the Spong arm's tip: relative degree 4,
 // the accelerations and their first two time derivatives by Taylor jets, the tip's jets to order
-// 4; the Sawyer's hand: relative degree 3), and their exact Jacobian in [x; u] (dual jets): what
-// the dae inversion spends most of its time on; the plain residual is the baseline.
+// 4; the Sawyer's hand: relative degree 3), their exact Jacobian in [x; u] (dual jets), and the
+// joint form's evaluation that the dae samples of a flat output take instead (the acceleration
+// coefficients given: one residual pass, one sensor pass): what the dae inversion spends most of
+// its time on; the plain residual is the baseline.
+enum class ServoPart { residual, jacobian, joint };
 void BM_ServoConstraints(benchmark::State& st, const char* name, std::vector<std::string> outputs,
-                         bool jacobian) {
+                         ServoPart part) {
   auto m = model(name);
   Point p = point(*m);
   std::vector<int> out;
@@ -97,10 +100,15 @@ void BM_ServoConstraints(benchmark::State& st, const char* name, std::vector<std
   Mat Yd = Mat::Zero(static_cast<Eigen::Index>(out.size()), sv.max_relative_degree() + 1);
   const double res_s = residual_seconds(*m, p);
   auto t1 = std::chrono::steady_clock::now();
+  const Vec alpha = sv.motion_coefficients(x, p.u);
+  Vec G(sv.p() + sv.m() + alpha.size());
   for (auto _ : st) {
-    if (jacobian) {
+    if (part == ServoPart::jacobian) {
       Mat J = sv.jacobian(x, p.u);
       benchmark::DoNotOptimize(J.data());
+    } else if (part == ServoPart::joint) {
+      sv.joint_residual(Yd, x, p.u, alpha, G);
+      benchmark::DoNotOptimize(G.data());
     } else {
       Vec F = sv.residual(Yd, x, p.u);
       benchmark::DoNotOptimize(F.data());
@@ -149,14 +157,27 @@ double seconds_per_solve(const Request& req, int reps) {
 void BM_InvertFlexibleJointArm(benchmark::State& st, const std::string& method) {
   Request req = spong_request(method);
   InversionResult r;
-  auto t0 = std::chrono::steady_clock::now();
+  // Per sample in plain residual evaluations of the same model (#22: dae ≤ 20): each solve is
+  // followed by a timing of the residual, the fastest of each kept (this VM's speed drifts
+  // within minutes: a residual timed in another row is no baseline).
+  const Point p = point(*req.model);
+  double fastest = INFINITY, residual = INFINITY, total = 0;
   for (auto _ : st) {
+    const auto t1 = std::chrono::steady_clock::now();
     r = invert(req);
     benchmark::DoNotOptimize(r.trajectory.u.data());
+    const double solve =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+    total += solve;
+    fastest = std::min(fastest, solve);
+    st.PauseTiming();
+    residual = std::min(residual, residual_seconds(*req.model, p));
+    st.ResumeTiming();
   }
-  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() /
-                   static_cast<double>(st.iterations());
+  const double s = total / static_cast<double>(st.iterations());
   st.counters["samples"] = static_cast<double>(r.trajectory.samples());
+  st.counters["per_sample_residuals"] =
+      fastest / static_cast<double>(r.trajectory.samples()) / residual;
   st.counters["path_error_max"] = r.summary.path_error_max;
   if (method != "rigid") {
     const double rigid_s = seconds_per_solve(spong_request("rigid"), 5);
@@ -231,12 +252,15 @@ BENCHMARK_CAPTURE(BM_EstimatorStep, ekf_lambda_model2, "lambda_model2", Estimato
                   {"drive1", "drive2", "drive1_velocity", "drive2_velocity", "strain_below"})
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_ServoConstraints, residual_spong_tip, "spong_2link", {"x_tip", "y_tip"},
-                  false);
-BENCHMARK_CAPTURE(BM_ServoConstraints, jacobian_spong_tip, "spong_2link", {"x_tip", "y_tip"}, true);
+                  ServoPart::residual);
+BENCHMARK_CAPTURE(BM_ServoConstraints, joint_spong_tip, "spong_2link", {"x_tip", "y_tip"},
+                  ServoPart::joint);
+BENCHMARK_CAPTURE(BM_ServoConstraints, jacobian_spong_tip, "spong_2link", {"x_tip", "y_tip"},
+                  ServoPart::jacobian);
 BENCHMARK_CAPTURE(BM_ServoConstraints, residual_sawyer_hand, "sawyer_3dof_elastic",
-                  {"hand_x", "hand_y", "hand_z"}, false);
+                  {"hand_x", "hand_y", "hand_z"}, ServoPart::residual);
 BENCHMARK_CAPTURE(BM_ServoConstraints, jacobian_sawyer_hand, "sawyer_3dof_elastic",
-                  {"hand_x", "hand_y", "hand_z"}, true);
+                  {"hand_x", "hand_y", "hand_z"}, ServoPart::jacobian);
 BENCHMARK(BM_SimulateSingleLink)->Unit(benchmark::kMillisecond)->Iterations(3);
 BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, rigid, "rigid")
     ->Unit(benchmark::kMillisecond)

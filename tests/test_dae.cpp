@@ -408,6 +408,91 @@ TEST(Dae, ServoResidualRefinedOnNearbyFactorsIsTheFreshOne) {
   }
 }
 
+// The joint form (the acceleration coefficients as unknowns, the motion's residual coefficients
+// as equations) at the motion's own coefficients: its servo rows are the eliminating form's, its
+// residual rows vanish; each residual row block k is affine in α_k with the mass matrix M(q) (the
+// coefficient k of M(q(τ)) q̈(τ) − f), which is how the iteration's Jacobian is shaped. Depths 3
+// (degree-3 jets), 2, 1 (plain numbers) and 5 (degree-8 jets: the chain's far mass).
+TEST(Dae, JointFormVanishesOnTheMotionsOwnCoefficientsAndIsAffineInThemWithTheMassMatrix) {
+  const std::map<std::string, std::vector<std::string>> outputs{
+      {"spong_2link", {"x_tip", "y_tip"}},
+      {"sawyer_3dof_elastic", {"hand_x", "hand_y", "hand_z"}},
+      {"flexible_2link", {"x_tip", "y_tip"}},
+      {"chain3", {"p3"}}};
+  std::map<int, int> depths;
+  for (const auto& [name, sensors] : outputs) {
+    const ServoPoint p(name, sensors);
+    const auto& [model, x, u, sc] = p;
+    const int n = model->nq(), m = model->nu(), d = sc.depth(), r0 = sc.p() + m;
+    ++depths[d];
+    // Desired derivatives off zero, so that the servo rows are not the outputs themselves.
+    Eigen::MatrixXd Yd(m, sc.max_relative_degree() + 1);
+    for (Eigen::Index i = 0; i < Yd.size(); ++i) Yd.data()[i] = 0.1 * std::cos(1.0 + i);
+    const Eigen::VectorXd alpha = sc.motion_coefficients(x, u);
+    ASSERT_EQ(alpha.size(), n * d) << name;
+    Eigen::VectorXd G(r0 + n * d), G0(r0 + n * d);
+    sc.joint_residual(Yd, x, u, alpha, G);
+    const Eigen::VectorXd F = sc.residual(Yd, x, u);
+    EXPECT_LE((G.head(r0) - F).cwiseAbs().maxCoeff(), 1e-10 * (1 + F.cwiseAbs().maxCoeff()))
+        << name;
+    sc.joint_residual(Yd, x, u, Eigen::VectorXd::Zero(n * d), G0);  // the scale of the rows
+    const Eigen::MatrixXd M = model->mass_matrix(x.head(n));
+    for (int k = 0; k < d; ++k) {
+      // The rows' scale: their terms at α = 0 and the mass matrix times α_k (the stiff joints'
+      // k/J_m terms cancel in them: round-off relative to these, not to the vanishing row).
+      const auto rk = G.segment(r0 + k * n, n), rk0 = G0.segment(r0 + k * n, n);
+      const double scale = 1 + rk0.cwiseAbs().maxCoeff() +
+                           M.cwiseAbs().maxCoeff() * alpha.segment(k * n, n).cwiseAbs().sum();
+      EXPECT_LE(rk.cwiseAbs().maxCoeff(), 1e-12 * scale) << name << " order " << k;
+      // A change of α_k alone moves r_k by M(q) δ (exactly: r_k is affine in α_k).
+      for (int j = 0; j < n; ++j) {
+        Eigen::VectorXd moved = alpha, G1(G.size());
+        moved[k * n + j] += 0.5;
+        sc.joint_residual(Yd, x, u, moved, G1);
+        const Eigen::VectorXd dr = (G1 - G).segment(r0 + k * n, n) / 0.5;
+        EXPECT_LE((dr - M.col(j)).cwiseAbs().maxCoeff(), 1e-11 * scale)
+            << name << " order " << k << " column " << j;
+      }
+    }
+  }
+  EXPECT_EQ(depths, (std::map<int, int>{{1, 1}, {2, 1}, {3, 1}, {5, 1}}));
+}
+
+// A sample of the Spong arm solved in the joint form is the one the eliminating form solves, from
+// the same guess (1e-6 off the trajectory's sample), to the step tolerance; its accelerations are
+// the equations of motion's at the solution.
+TEST(Dae, JointFormSolvesTheSameSampleAsTheEliminatingForm) {
+  Request req = load_request_file(test::example("requests/spong_dae.yaml"));
+  req.replay = false;
+  const InversionResult r = invert(req);
+  ASSERT_TRUE(r.summary.usable()) << r.summary.message;
+  const ServoInverse inv(req.model, req.output_index, req.path, req.t_start(), req.origin);
+  ASSERT_TRUE(inv.joint_form());
+  const Model& M = *req.model;
+  const int n = M.nq();
+  for (Eigen::Index k : {300, 1000, 1700}) {
+    const double t = r.trajectory.t[k];
+    Eigen::VectorXd x0(2 * n);
+    x0 << r.trajectory.q.row(k).transpose(), r.trajectory.v.row(k).transpose();
+    const Eigen::VectorXd u0 = r.trajectory.u.row(k).transpose();
+    Eigen::VectorXd guess = x0, ug = u0;
+    for (Eigen::Index i = 0; i < guess.size(); ++i) guess[i] *= 1 + 1e-6 * std::sin(1.0 + i);
+    ug *= 1 - 1e-6;
+    Eigen::VectorXd xe = guess, ue = ug, xj = guess, uj = ug;
+    ServoInverse::Work we, wj;
+    wj.joint = true;
+    inv.solve_algebraic(t, xe, ue, we);
+    inv.solve_algebraic(t, xj, uj, wj);
+    EXPECT_GE(wj.evaluations, 2) << "t " << t;
+    EXPECT_LE((xj - xe).cwiseAbs().maxCoeff(), 1e-10 * (1 + xe.cwiseAbs().maxCoeff())) << t;
+    EXPECT_LE((uj - ue).cwiseAbs().maxCoeff(), 1e-10 * (1 + ue.cwiseAbs().maxCoeff())) << t;
+    EXPECT_LE((xe - x0).cwiseAbs().maxCoeff(), 1e-10 * (1 + x0.cwiseAbs().maxCoeff())) << t;
+    const Eigen::VectorXd a = M.accelerations(t, xj.head(n), xj.tail(n), uj);
+    EXPECT_LE((wj.alpha.head(n) - a).cwiseAbs().maxCoeff(), 1e-9 * (1 + a.cwiseAbs().maxCoeff()))
+        << t;
+  }
+}
+
 // The servo constraints' first-order coefficient: the serial arm's own residual along a motion
 // (its d/dt ∂L/∂v from the jet), the spatial arm's and the flexible link's by one Dual1 pass —
 // both checked above against central differences through the Jacobian and by every replay.
