@@ -98,7 +98,8 @@ class ServoInverse {
   /// Solves φ = 0, ψ = 0 at t for x_S and u, x_N = x[differential()] fixed; x and u hold the
   /// guess on entry. Throws InfeasibleError (out of reach, singular) with the time. If F is
   /// given it receives the residual [φ; ψ] of the last evaluation (before the last, tiny step),
-  /// and `at` that evaluation's accelerations and mass matrix.
+  /// and `at` that evaluation's accelerations and mass matrix (in the joint form: none, `at->a`
+  /// empty; the accelerations are w.alpha's first n).
   void solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* F = nullptr,
                        ServoConstraints::Instant* at = nullptr) const;
   /// The same for given path derivatives Yd(i, k) = y_d,i^(k) (t is used in messages only).
@@ -167,7 +168,8 @@ class ServoSampler {
  public:
   ServoSampler(GridDriver& grid, const ServoInverse& inv);
   /// Completes sample k at time t: x_N = x[differential()] is kept, x_S and u are solved from
-  /// the guess in x, u (both updated); the equations' and servo constraints' residuals there
+  /// the guess in x, u (both updated; in the joint form with the accelerations' coefficients
+  /// extrapolated from the last samples); the equations' and servo constraints' residuals there
   /// and the path error are taken into the summary's maxima.
   void record(Eigen::Index k, double t, Vec& x, Vec& u);
   /// Summary, peaks, and the replay from the state of sample 0.
