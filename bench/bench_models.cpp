@@ -99,9 +99,9 @@ void BM_ServoConstraints(benchmark::State& st, const char* name, std::vector<std
   ServoConstraints sv(m, out, x, p.u);
   Mat Yd = Mat::Zero(static_cast<Eigen::Index>(out.size()), sv.max_relative_degree() + 1);
   const double res_s = residual_seconds(*m, p);
-  auto t1 = std::chrono::steady_clock::now();
   const Vec alpha = sv.motion_coefficients(x, p.u);
   Vec G(sv.p() + sv.m() + alpha.size());
+  auto t1 = std::chrono::steady_clock::now();
   for (auto _ : st) {
     if (part == ServoPart::jacobian) {
       Mat J = sv.jacobian(x, p.u);

@@ -125,6 +125,11 @@ TEST(Dae, FlexibleJointArmReplaysWithinOneMicrometre) {
   EXPECT_LT(r.summary.extra.at("servo_residual_d0"), 1e-8);
   EXPECT_LT(r.summary.extra.at("servo_residual_d1"), 1e-8);
   EXPECT_LT(r.summary.extra.at("servo_residual_d2"), 1e-6);
+  // The joint form's equations of the motion's Taylor coefficients r_0..r_2 [N·m/s^k], one
+  // accepted step before the samples (torques of 17 N·m); r_0 at the samples: residual_max.
+  for (int k = 0; k < 3; ++k)
+    EXPECT_LT(r.summary.extra.at("motion_residual_d" + std::to_string(k)), 1e-6) << k;
+  EXPECT_EQ(r.summary.extra.count("motion_residual_d3"), 0u);
   EXPECT_LT(r.summary.residual_max, 1e-8);
   EXPECT_GE(r.summary.replay_error_max, 0.0);
   EXPECT_LT(r.summary.replay_error_max, 1e-6);
@@ -458,10 +463,15 @@ TEST(Dae, JointFormVanishesOnTheMotionsOwnCoefficientsAndIsAffineInThemWithTheMa
   EXPECT_EQ(depths, (std::map<int, int>{{1, 1}, {2, 1}, {3, 1}, {5, 1}}));
 }
 
-// A sample of the Spong arm solved in the joint form is the one the eliminating form solves, from
-// the same guess (1e-6 off the trajectory's sample), to the step tolerance; its accelerations are
-// the equations of motion's at the solution.
-TEST(Dae, JointFormSolvesTheSameSampleAsTheEliminatingForm) {
+// Samples of the Spong arm solved in the joint form are the ones the eliminating form solves.
+// (1) Single samples from the same guess (1e-6 off the trajectory's), each on a fresh Work: equal
+// to 1e-10, and the solved α_0 are the equations of motion's accelerations there. (2) 200
+// consecutive samples on one Work each, every guess extrapolated from the samples before (as the
+// sampler does): the joint Work then carries its Broyden matrix, the α guess from its last
+// solution and the measured contraction from sample to sample (the acceleration up to 100× the
+// step tolerance), and must still agree to 1e-10; then the same Work solves in the eliminating
+// form (a matrix of the other size: recomputed) and agrees too.
+TEST(Dae, JointFormSolvesTheSamplesOfTheEliminatingForm) {
   Request req = load_request_file(test::example("requests/spong_dae.yaml"));
   req.replay = false;
   const InversionResult r = invert(req);
@@ -469,12 +479,19 @@ TEST(Dae, JointFormSolvesTheSameSampleAsTheEliminatingForm) {
   const ServoInverse inv(req.model, req.output_index, req.path, req.t_start(), req.origin);
   ASSERT_TRUE(inv.joint_form());
   const Model& M = *req.model;
-  const int n = M.nq();
+  const int n = M.nq(), na = n * inv.servo().depth();
+  const Trajectory& tr = r.trajectory;
+  auto state = [&](Eigen::Index k) {
+    Eigen::VectorXd x(2 * n);
+    x << tr.q.row(k).transpose(), tr.v.row(k).transpose();
+    return x;
+  };
+  auto near = [](const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+    return (a - b).cwiseAbs().maxCoeff() / (1 + b.cwiseAbs().maxCoeff());
+  };
   for (Eigen::Index k : {300, 1000, 1700}) {
-    const double t = r.trajectory.t[k];
-    Eigen::VectorXd x0(2 * n);
-    x0 << r.trajectory.q.row(k).transpose(), r.trajectory.v.row(k).transpose();
-    const Eigen::VectorXd u0 = r.trajectory.u.row(k).transpose();
+    const double t = tr.t[k];
+    const Eigen::VectorXd x0 = state(k), u0 = tr.u.row(k).transpose();
     Eigen::VectorXd guess = x0, ug = u0;
     for (Eigen::Index i = 0; i < guess.size(); ++i) guess[i] *= 1 + 1e-6 * std::sin(1.0 + i);
     ug *= 1 - 1e-6;
@@ -483,14 +500,44 @@ TEST(Dae, JointFormSolvesTheSameSampleAsTheEliminatingForm) {
     wj.joint = true;
     inv.solve_algebraic(t, xe, ue, we);
     inv.solve_algebraic(t, xj, uj, wj);
-    EXPECT_GE(wj.evaluations, 2) << "t " << t;
-    EXPECT_LE((xj - xe).cwiseAbs().maxCoeff(), 1e-10 * (1 + xe.cwiseAbs().maxCoeff())) << t;
-    EXPECT_LE((uj - ue).cwiseAbs().maxCoeff(), 1e-10 * (1 + ue.cwiseAbs().maxCoeff())) << t;
-    EXPECT_LE((xe - x0).cwiseAbs().maxCoeff(), 1e-10 * (1 + x0.cwiseAbs().maxCoeff())) << t;
+    ASSERT_EQ(wj.alpha.size(), na) << t;
+    EXPECT_GE(wj.jacobians, 1) << t;  // its own iteration matrix (differences of G)
+    EXPECT_LE(near(xj, xe), 1e-10) << t;
+    EXPECT_LE(near(uj, ue), 1e-10) << t;
+    EXPECT_LE(near(xe, x0), 1e-10) << t;
     const Eigen::VectorXd a = M.accelerations(t, xj.head(n), xj.tail(n), uj);
-    EXPECT_LE((wj.alpha.head(n) - a).cwiseAbs().maxCoeff(), 1e-9 * (1 + a.cwiseAbs().maxCoeff()))
-        << t;
+    EXPECT_LE(near(wj.alpha.head(n), a), 1e-9) << t;
   }
+  ServoInverse::Work we, wj;
+  wj.joint = true;
+  double worst_x = 0, worst_u = 0;
+  for (Eigen::Index k = 600; k < 800; ++k) {
+    Eigen::VectorXd x(2 * n), u(M.nu());
+    for (Eigen::Index i = 0; i < 2 * n; ++i) {  // quartic extrapolation, as ServoSampler's
+      auto c = [&](Eigen::Index j) { return i < n ? tr.q(k - j, i) : tr.v(k - j, i - n); };
+      x[i] = 5 * c(1) - 10 * c(2) + 10 * c(3) - 5 * c(4) + c(5);
+    }
+    for (Eigen::Index i = 0; i < u.size(); ++i)
+      u[i] = 5 * tr.u(k - 1, i) - 10 * tr.u(k - 2, i) + 10 * tr.u(k - 3, i) - 5 * tr.u(k - 4, i) +
+             tr.u(k - 5, i);
+    Eigen::VectorXd xe = x, ue = u;
+    inv.solve_algebraic(tr.t[k], xe, ue, we);
+    inv.solve_algebraic(tr.t[k], x, u, wj);  // α: the last sample's solution as the guess
+    worst_x = std::max(worst_x, near(x, xe));
+    worst_u = std::max(worst_u, near(u, ue));
+  }
+  EXPECT_LE(worst_x, 1e-10);
+  EXPECT_LE(worst_u, 1e-10);
+  EXPECT_GT(wj.contraction, 0.0);  // measured and contracting (the iteration's 0.5): what the
+  EXPECT_LT(wj.contraction, 0.5);  // acceptance used along the way
+  wj.joint = false;
+  const Eigen::Index k = 900;
+  Eigen::VectorXd x = state(k), u = tr.u.row(k).transpose();
+  x *= 1 + 1e-7;
+  const long jacobians = wj.jacobians;
+  inv.solve_algebraic(tr.t[k], x, u, wj);
+  EXPECT_EQ(wj.jacobians, jacobians + 1);
+  EXPECT_LE(near(x, state(k)), 1e-10);
 }
 
 // The servo constraints' first-order coefficient: the serial arm's own residual along a motion

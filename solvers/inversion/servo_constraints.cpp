@@ -4,6 +4,8 @@
 #include <array>
 #include <cmath>
 #include <sstream>
+#include <stdexcept>
+#include <string>
 
 #include "problems/errors.hpp"
 #include "problems/text.hpp"
@@ -403,9 +405,15 @@ void ServoConstraints::joint_residual(const Mat& Yd, In x, In u, In alpha,
                                       Eigen::Ref<Vec> g) const {
   const Model& M = *model_;
   const int n = M.nq(), m = M.nu(), d = depth_, r0 = p_ + this->m();
-  const Eigen::Map<const Alpha> av(alpha.data(), n, std::max(d, 1));
-  // r_0..r_{d−1}: the residual along the motion on jets of degree d (coefficients 0..d−1), or
-  // in plain numbers for d = 1.
+  if (alpha.size() != n * d || g.size() != r0 + n * d)
+    throw std::invalid_argument(
+        "ServoConstraints::joint_residual: " + std::to_string(alpha.size()) + " coefficients and " +
+        std::to_string(g.size()) + " rows where " + std::to_string(n * d) + " and " +
+        std::to_string(r0 + n * d) + " are expected");
+  // (d = 0: no column of α is read, last = −1 below)
+  const Eigen::Map<const Alpha> av(d > 0 ? alpha.data() : nullptr, n, d);
+  // r_0..r_{d−1}: the residual along the motion on jets of degree d (coefficients 0..d−1), in
+  // plain numbers for d = 1, on degree-8 jets beyond 3.
   auto along = [&]<class J>(J) {
     with_scratch<J>(4 * n + m, [&](J* buf) {
       J *Q = buf, *V = buf + n, *A = buf + 2 * n, *R = buf + 3 * n, *U = buf + 4 * n;

@@ -88,11 +88,13 @@ class ServoConstraints {
   // beside φ and ψ:
   //     G(x, u, α) = [φ; ψ; r_0; …; r_{d−1}]   (p + m + n d),
   // zero exactly where [φ; ψ](x, u) = 0 and α are the motion's coefficients at (x, u). One
-  // evaluation is one pass of the residual along the motion on jets of degree d and one pass of
-  // the sensors: no mass matrix and no pass per order, which residual() needs to eliminate α.
+  // evaluation is one pass of the residual along the motion on jets of degree d (plain numbers
+  // for d = 1, degree 8 beyond 3) and one pass of the sensors: no mass matrix and no pass per
+  // order, which residual() needs to eliminate α.
   /// Acceleration coefficients computed: d (0 if the outputs need no accelerations).
   int depth() const { return depth_; }
-  /// G into g (p + m + n d entries; no allocation).
+  /// G into g (p + m + n d entries; no allocation). Throws std::invalid_argument for other sizes
+  /// of alpha (n d) or g.
   void joint_residual(const Mat& Yd, In x, In u, In alpha, Eigen::Ref<Vec> g) const;
   /// The α that residual() eliminates at (x, u) (n d; plain jets), with the factorised mass
   /// matrix in `at` if given.

@@ -350,7 +350,9 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
   // round-off floor, 1e-14 to 1e-13 relative on the flexible-joint arm, or below 1e-2 of this
   // one; a sample then costs a single evaluation when the extrapolated guess is good), or the
   // steps no longer contract at a size below 1e-10 relative (1e-8 with a fresh Jacobian): the
-  // residual is at its round-off floor.
+  // residual is at its round-off floor. (The joint form claims that floor with a fresh Jacobian
+  // only, else it takes one — nF + 1 evaluations, counted in `jacobians`: there a stale Broyden
+  // matrix stalled near 1e-10 with the equations of motion off by 7e-11 N·m on the Spong arm.)
   Vec& F = w.Fa;
   F.resize(nF);
   w.Fb.resize(nF);
@@ -384,7 +386,8 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
       const double rel = dk.cwiseAbs().maxCoeff() / (1 + ak.cwiseAbs().maxCoeff());
       size = std::max(size, k == 0 ? rel : 1e-3 * rel);
     }
-    // (a step after an evaluation: the contraction of the last, if it was above round-off)
+    // (a step after an evaluation: this step over the last, the contraction the acceptance
+    // above uses — the last such pair of any solve — if the last was above round-off)
     if (joint && it > 0 && std::isfinite(prev) && prev >= 1e-13) {
       w.contraction = size / prev;
       w.contraction_age = 0;
@@ -428,7 +431,7 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
     pos = std::max(pos, std::abs(servo_->relative_degrees()[i] > 0 ? F[row] : F[nS + i]) /
                             (1 + std::abs(Yd(i, 0))));
   if ((converged || floor) && F.allFinite() && pos <= std::max(1e-9, 100 * w.step_tol)) {
-    if (Fout) *Fout = F.head(nS + m);
+    if (Fout) *Fout = F;
     return;
   }
   w.have = false;
@@ -469,16 +472,22 @@ ServoSampler::ServoSampler(GridDriver& grid, const ServoInverse& inv) : grid_(gr
 }
 
 namespace {
-// Row k of R predicted from the rows before (see ServoSampler::extrapolate).
+// The next value predicted from the `have` (>= 1) values before, back(j) the j-th most recent
+// (see ServoSampler::extrapolate).
+template <class Back, class Out>
+void extrapolate_from(Eigen::Index have, Back&& back, Out&& out) {
+  if (have >= 5)
+    out = 5 * back(1) - 10 * back(2) + 10 * back(3) - 5 * back(4) + back(5);
+  else if (have >= 4)
+    out = 4 * back(1) - 6 * back(2) + 4 * back(3) - back(4);
+  else
+    out = back(1);
+}
+// Row k of R predicted from the rows before.
 template <class Out>
 void extrapolate_row(const Mat& R, Eigen::Index k, Out&& out) {
-  if (k >= 5)
-    out =
-        5 * R.row(k - 1) - 10 * R.row(k - 2) + 10 * R.row(k - 3) - 5 * R.row(k - 4) + R.row(k - 5);
-  else if (k >= 4)
-    out = 4 * R.row(k - 1) - 6 * R.row(k - 2) + 4 * R.row(k - 3) - R.row(k - 4);
-  else
-    out = R.row(k - 1);
+  extrapolate_from(
+      k, [&](Eigen::Index j) { return R.row(k - j); }, out);
 }
 }  // namespace
 
@@ -508,13 +517,9 @@ void ServoSampler::record(Eigen::Index k, double t, Vec& x, Vec& u) {
     // The acceleration coefficients' guess: extrapolated from the last samples like x and u
     // (none yet, or not the next sample: the motion's own at x, u).
     if (k != last_k_ + 1) alpha_count_ = 0;
-    const Mat& A = alpha_last_;
-    if (alpha_count_ >= 5)
-      work_.alpha = 5 * A.col(0) - 10 * A.col(1) + 10 * A.col(2) - 5 * A.col(3) + A.col(4);
-    else if (alpha_count_ == 4)
-      work_.alpha = 4 * A.col(0) - 6 * A.col(1) + 4 * A.col(2) - A.col(3);
-    else if (alpha_count_ >= 1)
-      work_.alpha = A.col(0);
+    if (alpha_count_ >= 1)
+      extrapolate_from(
+          alpha_count_, [&](Eigen::Index j) { return alpha_last_.col(j - 1); }, work_.alpha);
     else
       work_.alpha.resize(0);
   }
@@ -528,8 +533,8 @@ void ServoSampler::record(Eigen::Index k, double t, Vec& x, Vec& u) {
     last_k_ = k;
   }
   // The accelerations at the returned point. The joint form solved for them with the rest (its
-  // last step, below the step tolerance, moved them with x and u); else one Newton step on
-  // r(q, v, a, u) = 0 (linear in a) from those of the last evaluation (at most a 1e-11 relative
+  // last step, accepted without another evaluation, moved them with x and u); else one Newton step
+  // on r(q, v, a, u) = 0 (linear in a) from those of the last evaluation (at most a 1e-11 relative
   // step away), with its mass matrix.
   if (work_.joint) {
     a_ = work_.alpha.head(n);
@@ -553,6 +558,14 @@ void ServoSampler::record(Eigen::Index k, double t, Vec& x, Vec& u) {
     for (int o = 0; o < r; ++o, ++row) servo_max_[o] = std::max(servo_max_[o], std::abs(F_[row]));
     servo_max_[r] = std::max(servo_max_[r], std::abs(F_[sv.p() + i]));
   }
+  // The joint form's equations of the motion, r_0..r_{d−1} after [φ; ψ] (the accelerations'
+  // coefficients that the servo rows of orders above 2 rest on).
+  if (work_.joint) {
+    motion_max_.resize(static_cast<size_t>(sv.depth()), 0.0);
+    for (int k = 0; k < sv.depth(); ++k)
+      motion_max_[k] =
+          std::max(motion_max_[k], F_.segment(sv.p() + m + k * n, n).cwiseAbs().maxCoeff());
+  }
 }
 
 InversionResult ServoSampler::finish(const SolveControl& control) {
@@ -569,6 +582,8 @@ InversionResult ServoSampler::finish(const SolveControl& control) {
   // Residuals of the servo constraint and its derivatives, per order k in output units / s^k.
   for (size_t o = 0; o < servo_max_.size(); ++o)
     s.extra["servo_residual_d" + std::to_string(o)] = servo_max_[o];
+  for (size_t o = 0; o < motion_max_.size(); ++o)  // (joint form only)
+    s.extra["motion_residual_d" + std::to_string(o)] = motion_max_[o];
   s.extra["relative_degree"] = inv.servo().max_relative_degree();
   // Work of the algebraic solves on the grid (quasi-Newton: evaluations of the servo
   // constraints, exact Jacobians), per sample.

@@ -81,8 +81,9 @@ class ServoInverse {
     /// (computed from x and u if it is not of size n·depth) and the solution on return.
     bool joint = false;
     Vec alpha;
-    /// The joint form's measured contraction: the size of a sample's second step over its
-    /// first's (the inverse Jacobian's error along the first), and the solves since.
+    /// The joint form's measured contraction: the size of the last step taken after an
+    /// evaluation over the step before it (about the inverse Jacobian's error along that one),
+    /// and the solves since.
     double contraction = 0;
     long contraction_age = 0;
   };
@@ -97,7 +98,8 @@ class ServoInverse {
   bool joint_form() const { return joint_; }
   /// Solves φ = 0, ψ = 0 at t for x_S and u, x_N = x[differential()] fixed; x and u hold the
   /// guess on entry. Throws InfeasibleError (out of reach, singular) with the time. If F is
-  /// given it receives the residual [φ; ψ] of the last evaluation (before the last, tiny step),
+  /// given it receives the residual [φ; ψ] of the last evaluation (before the last, tiny step;
+  /// in the joint form followed by the motion's r_0..r_{d−1}),
   /// and `at` that evaluation's accelerations and mass matrix (in the joint form: none, `at->a`
   /// empty; the accelerations are w.alpha's first n).
   void solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* F = nullptr,
@@ -200,7 +202,8 @@ class ServoSampler {
   Mat alpha_last_;
   int alpha_count_ = 0;
   Eigen::Index last_k_ = -1;
-  std::vector<double> servo_max_;  // per derivative order
+  std::vector<double> servo_max_;   // per derivative order
+  std::vector<double> motion_max_;  // the joint form's r_k, per order k
 };
 
 }  // namespace flexinv
