@@ -388,14 +388,19 @@ void ServoConstraints::residual(const Mat& Yd, In x, In u, Eigen::Ref<Vec> r, In
   servo_rows(output_derivatives(x, u, at), Yd, r);
 }
 
-Vec ServoConstraints::motion_coefficients(In x, In u, Instant* at) const {
-  const int n = model_->nq();
+ServoConstraints::Alpha ServoConstraints::coefficients(In x, In u, Instant* at) const {
   Alpha alpha;
   with_sensor_degree([&]<class SO>(SO) {
     with_scratch<SO>(model_->ny(), [&](SO* Y) {
       jets<Taylor2, SO>(x, u, nullptr, nullptr, Y, at, nullptr, &alpha);
     });
   });
+  return alpha;
+}
+
+Vec ServoConstraints::motion_coefficients(In x, In u, Instant* at) const {
+  const int n = model_->nq();
+  const Alpha alpha = coefficients(x, u, at);
   Vec a(n * depth_);
   for (int k = 0; k < depth_; ++k) a.segment(k * n, n) = alpha.col(k);
   return a;
@@ -459,17 +464,7 @@ Mat ServoConstraints::jacobian(const Vec& x, const Vec& u) const {
   // M(q_0) and the values of the acceleration coefficients are the same for every column:
   // computed once, by plain jets (each column then needs one dual pass per order).
   Instant at;
-  Alpha alpha;
-  if (second) {
-    std::vector<Taylor2> Y(model_->ny());
-    jets<Taylor2, Taylor2>(x, u, nullptr, nullptr, Y.data(), &at, nullptr, &alpha);
-  } else if (small) {
-    std::vector<Taylor4> Y(model_->ny());
-    jets<Taylor2, Taylor4>(x, u, nullptr, nullptr, Y.data(), &at, nullptr, &alpha);
-  } else {
-    std::vector<Taylor8> Y(model_->ny());
-    jets<Taylor8, Taylor8>(x, u, nullptr, nullptr, Y.data(), &at, nullptr, &alpha);
-  }
+  Alpha alpha = coefficients(x, u, &at);
   const SmallLU* Mq = depth_ > 0 ? &at.M : nullptr;
   Alpha* values = depth_ > 0 ? &alpha : nullptr;
   std::vector<DTaylor2> Y2(second ? model_->ny() : 0);

@@ -114,6 +114,8 @@ class ServoConstraints {
   /// Column c of the Jacobian of [φ; ψ] from the sensors' dual jets along that column.
   template <class SO>
   void jacobian_column(Mat& J, int c, const SO* Y) const;
+  /// The acceleration coefficients at (x, u) by plain jets (and M(q)'s factors in `at`).
+  Alpha coefficients(In x, In u, Instant* at) const;
   /// Calls f(S{}) with the plain jet type S of the degree the sensors need here.
   template <class F>
   void with_sensor_degree(F&& f) const;

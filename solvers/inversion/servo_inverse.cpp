@@ -26,6 +26,29 @@ std::string eigen_text(const std::complex<double>& z) {
          "i";
 }
 
+// Forward differences of F (eval(F)) in the scalars entry(c), c < cols: store(c, ∂F/∂entry(c))
+// from a √ε-relative step of each (the step actually taken), entry(c) restored. False (and
+// stops) if a value is not finite.
+template <class Entry, class Eval, class Store>
+bool forward_differences(int cols, Entry&& entry, Eval&& eval, Store&& store) {
+  Vec F0, F1;
+  eval(F0);
+  if (!F0.allFinite()) return false;
+  F1.resize(F0.size());
+  for (int c = 0; c < cols; ++c) {
+    double& w = entry(c);
+    const double w0 = w;
+    w = w0 + 1.5e-8 * std::max(1.0, std::abs(w0));  // √ε relative
+    const double h = w - w0;                        // the step actually taken
+    eval(F1);
+    w = w0;
+    if (!F1.allFinite()) return false;
+    F1 = (F1 - F0) / h;
+    store(c, F1);
+  }
+  return true;
+}
+
 std::string output_names(const Model& m, const std::vector<int>& out) {
   std::string s;
   for (size_t i = 0; i < out.size(); ++i) s += (i ? ", " : "") + m.sensors()[out[i]].name;
@@ -240,20 +263,13 @@ bool ServoInverse::difference_servo_rows(double t, const Vec& z, Eigen::Block<Ma
   thread_local Mat Yd;
   path_->eval(t, servo_->max_relative_degree(), Yd);
   Vec x = z.head(nx), u = z.tail(m);
-  const Vec F0 = servo_->residual(Yd, x, u);
-  if (!F0.allFinite()) return false;
-  Vec F1(F0.size());
-  for (int c = 0; c < nx + m; ++c) {
-    double& w = c < nx ? x[c] : u[c - nx];
-    const double w0 = w;
-    w = w0 + 1.5e-8 * std::max(1.0, std::abs(w0));  // √ε relative
-    const double h = w - w0;                        // the step actually taken
-    servo_->residual(Yd, x, u, F1);
-    w = w0;
-    if (!F1.allFinite()) return false;
-    rows.col(c < nx ? c : 3 * n + (c - nx)) = (F1 - F0) / h;
-  }
-  return true;
+  return forward_differences(
+      nx + m, [&](int c) -> double& { return c < nx ? x[c] : u[c - nx]; },
+      [&](Vec& F) {
+        F.resize(servo_->p() + servo_->m());
+        servo_->residual(Yd, x, u, F);
+      },
+      [&](int c, const Vec& dF) { rows.col(c < nx ? c : 3 * n + (c - nx)) = dF; });
 }
 
 void ServoInverse::solve_algebraic(double t, Vec& x, Vec& u, Work& w, Vec* Fout,
@@ -364,8 +380,9 @@ void ServoInverse::solve_algebraic_for(const Mat& Yd, double t, Vec& x, Vec& u, 
   // samples ago, s ≤ 1e-2 step_tol / κ leaves the same 1e-2 step_tol, up to s = 100 step_tol.
   // (The Spong arm: κ ≈ 1e-5 to 4e-4; 1.25 → 1.17 evaluations per sample.)
   double accept = w.step_tol;
-  if (joint && w.contraction > 0 && w.contraction_age++ < 16)
+  if (joint && w.contraction > 0 && w.contraction_age < 16)
     accept = std::clamp(1e-2 * w.step_tol / w.contraction, w.step_tol, 100 * w.step_tol);
+  ++w.contraction_age;
   bool fresh = false, converged = false, floor = false;
   double prev = std::numeric_limits<double>::infinity();
   Vec& d = w.d;
@@ -449,18 +466,20 @@ Mat ServoInverse::joint_jacobian(const Mat& Yd, const Vec& x, const Vec& u,
                                  const Vec& alpha) const {
   const int nS = servo_->p(), m = servo_->m(), na = static_cast<int>(alpha.size());
   const int nF = nS + m + na;
-  Vec xc = x, uc = u, ac = alpha, G0(nF), G1(nF);
-  servo_->joint_residual(Yd, xc, uc, ac, G0);
+  Vec xc = x, uc = u, ac = alpha;
   Mat A(nF, nF);
-  for (int c = 0; c < nF; ++c) {
-    double& w = c < nS ? xc[S_[c]] : c < nS + m ? uc[c - nS] : ac[c - nS - m];
-    const double w0 = w;
-    w = w0 + 1.5e-8 * std::max(1.0, std::abs(w0));  // √ε relative
-    const double h = w - w0;                        // the step actually taken
-    servo_->joint_residual(Yd, xc, uc, ac, G1);
-    w = w0;
-    A.col(c) = (G1 - G0) / h;
-  }
+  // (not finite: the iteration finds its inverse not finite and reports the sample)
+  if (!forward_differences(
+          nF,
+          [&](int c) -> double& {
+            return c < nS ? xc[S_[c]] : c < nS + m ? uc[c - nS] : ac[c - nS - m];
+          },
+          [&](Vec& G) {
+            G.resize(nF);
+            servo_->joint_residual(Yd, xc, uc, ac, G);
+          },
+          [&](int c, const Vec& dG) { A.col(c) = dG; }))
+    A.setConstant(std::numeric_limits<double>::quiet_NaN());
   return A;
 }
 
