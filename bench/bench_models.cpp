@@ -6,9 +6,11 @@
 // (`per_rigid` = dae time / rigid time, both measured here).
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <map>
+#include <vector>
 
 #include "problems/model_io.hpp"
 #include "problems/request.hpp"
@@ -154,14 +156,50 @@ double seconds_per_solve(const Request& req, int reps) {
   for (int i = 0; i < reps; ++i) benchmark::DoNotOptimize(invert(req).trajectory.u.data());
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / reps;
 }
+// Seconds per plain residual evaluation at the states of trajectory `tr` (its samples in turn,
+// accelerations by central differences of its velocities, packed before timing): every call at
+// a new point, as the solve's evaluations are — the sin/cos of each new angle computed (the
+// residual timed at one point repeatedly, residual_seconds, finds them remembered,
+// problems/trig.hpp).
+double residual_seconds_along(const Model& m, const Trajectory& tr) {
+  const int n = m.nq(), nu = m.nu();
+  const Eigen::Index N = tr.samples();
+  const int stride = 3 * n + nu;
+  std::vector<double> packed(static_cast<size_t>(N * stride));
+  for (Eigen::Index k = 0; k < N; ++k) {
+    double* p = packed.data() + k * stride;
+    const Eigen::Index kp = std::min(k + 1, N - 1), km = std::max<Eigen::Index>(k - 1, 0);
+    for (int i = 0; i < n; ++i) {
+      p[i] = tr.q(k, i);
+      p[n + i] = tr.v(k, i);
+      p[2 * n + i] = (tr.v(kp, i) - tr.v(km, i)) / (tr.t[kp] - tr.t[km]);
+    }
+    for (int i = 0; i < nu; ++i) p[3 * n + i] = tr.u(k, i);
+  }
+  Vec r(n);
+  auto t0 = std::chrono::steady_clock::now();
+  for (Eigen::Index k = 0; k < N; ++k) {
+    const double* p = packed.data() + k * stride;
+    m.residual(tr.t[k], p, p + n, p + 2 * n, p + 3 * n, r.data());
+    benchmark::DoNotOptimize(r.data());
+  }
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() /
+         static_cast<double>(N);
+}
+
 void BM_InvertFlexibleJointArm(benchmark::State& st, const std::string& method) {
   Request req = spong_request(method);
   InversionResult r;
   // Per sample in plain residual evaluations of the same model (#22: dae ≤ 20): each solve is
   // followed by a timing of the residual, the fastest of each kept (this VM's speed drifts
-  // within minutes: a residual timed in another row is no baseline).
+  // within minutes: a residual timed in another row is no baseline). Two units: the residual at
+  // one point repeatedly (`per_sample_residuals`, the strict one: its sin/cos remembered), and
+  // the residual at the solve's own samples in turn (`per_sample_new_point_residuals`: each at a
+  // new point, as the solve's are). The median over the solves of each solve's own ratio
+  // (`..._median`) is less sensitive to the VM's drift than the fastest over the fastest.
   const Point p = point(*req.model);
-  double fastest = INFINITY, residual = INFINITY, total = 0;
+  double fastest = INFINITY, residual = INFINITY, along = INFINITY, total = 0;
+  std::vector<double> ratio, ratio_along;
   for (auto _ : st) {
     const auto t1 = std::chrono::steady_clock::now();
     r = invert(req);
@@ -171,13 +209,28 @@ void BM_InvertFlexibleJointArm(benchmark::State& st, const std::string& method) 
     total += solve;
     fastest = std::min(fastest, solve);
     st.PauseTiming();
-    residual = std::min(residual, residual_seconds(*req.model, p));
+    const double per_sample = solve / static_cast<double>(r.trajectory.samples());
+    const double res = residual_seconds(*req.model, p);
+    const double res_along = residual_seconds_along(*req.model, r.trajectory);
+    residual = std::min(residual, res);
+    along = std::min(along, res_along);
+    ratio.push_back(per_sample / res);
+    ratio_along.push_back(per_sample / res_along);
     st.ResumeTiming();
   }
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? NAN : v[v.size() / 2];
+  };
   const double s = total / static_cast<double>(st.iterations());
-  st.counters["samples"] = static_cast<double>(r.trajectory.samples());
-  st.counters["per_sample_residuals"] =
-      fastest / static_cast<double>(r.trajectory.samples()) / residual;
+  const double samples = static_cast<double>(r.trajectory.samples());
+  st.counters["samples"] = samples;
+  st.counters["per_sample_residuals"] = fastest / samples / residual;
+  st.counters["per_sample_residuals_median"] = median(ratio);
+  st.counters["per_sample_new_point_residuals"] = fastest / samples / along;
+  st.counters["per_sample_new_point_residuals_median"] = median(ratio_along);
+  st.counters["residual_ns"] = residual * 1e9;
+  st.counters["new_point_residual_ns"] = along * 1e9;
   st.counters["path_error_max"] = r.summary.path_error_max;
   if (method != "rigid") {
     const double rigid_s = seconds_per_solve(spong_request("rigid"), 5);
@@ -267,6 +320,6 @@ BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, rigid, "rigid")
     ->Iterations(5);
 BENCHMARK_CAPTURE(BM_InvertFlexibleJointArm, dae, "dae")
     ->Unit(benchmark::kMillisecond)
-    ->Iterations(5);
+    ->Iterations(11);
 
 BENCHMARK_MAIN();

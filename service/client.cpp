@@ -142,7 +142,10 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
     } else if (is(r, "flexinv_msgs::Reply") || is(r, kSharedReplyType)) {
       const bool shared = is(r, kSharedReplyType);
       flexinv_msgs::Reply m;
-      while (r->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
+      // (c.available: before the take, which deserialises the reply — the megabyte's copy out
+      // of the data-sharing pool)
+      for (long long at = trace_now(); r->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK;
+           at = trace_now()) {
         if (!info.valid_data || (shared && m.request_id().empty())) continue;  // (a hello)
         std::lock_guard<std::mutex> lk(mu);
         ++traffic.replies;
@@ -154,6 +157,7 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
           ++traffic.foreign_replies;
           continue;
         }
+        trace_point("c.available", m.request_id(), at);
         trace_point("c.reply", m.request_id());
         replies.push_back(std::move(m));
         cv.notify_all();

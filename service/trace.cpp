@@ -29,16 +29,24 @@ TraceFile& trace_file() {
 
 bool tracing() { return trace_file().f != nullptr; }
 
-void trace_point(const char* point, const std::string& request_id) {
-  TraceFile& t = trace_file();
-  if (!t.f) return;
+long long trace_now() {
+  if (!trace_file().f) return 0;
   timespec ts{};
   ::clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<long long>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+void trace_point(const char* point, const std::string& request_id, long long at_ns) {
+  TraceFile& t = trace_file();
+  if (!t.f) return;
   std::lock_guard<std::mutex> lk(t.mu);
   // (flushed at once: a process killed mid-request keeps what it traced)
-  std::fprintf(t.f, "%lld %s %s\n", static_cast<long long>(ts.tv_sec) * 1000000000LL + ts.tv_nsec,
-               point, request_id.c_str());
+  std::fprintf(t.f, "%lld %s %s\n", at_ns, point, request_id.c_str());
   std::fflush(t.f);
+}
+
+void trace_point(const char* point, const std::string& request_id) {
+  if (tracing()) trace_point(point, request_id, trace_now());
 }
 
 }  // namespace flexinv::service

@@ -13,5 +13,9 @@ namespace flexinv::service {
 bool tracing();
 /// Appends one line for `point` of request `request_id` (no-op unless tracing()).
 void trace_point(const char* point, const std::string& request_id);
+/// The same for a point passed earlier, at `at_ns` (trace_now()), before its request was known.
+void trace_point(const char* point, const std::string& request_id, long long at_ns);
+/// CLOCK_MONOTONIC in ns if tracing(), else 0.
+long long trace_now();
 
 }  // namespace flexinv::service

@@ -695,9 +695,9 @@ TEST(Service, ATracedRequestShowsItsWayThroughClientServerAndWorkerInOrder) {
     }
   }
   EXPECT_EQ(files, 3) << "client, server, worker";
-  const std::vector<std::string> way = {"c.send",    "s.request", "s.job",    "s.to_worker",
-                                        "w.request", "w.parsed",  "w.solved", "w.written",
-                                        "s.answer",  "s.reply",   "c.reply",  "c.return"};
+  const std::vector<std::string> way = {
+      "c.send",    "s.request", "s.job",   "s.to_worker", "w.request", "w.parsed", "w.solved",
+      "w.written", "s.answer",  "s.reply", "c.available", "c.reply",   "c.return"};
   for (const std::string id : {"traced-small", "traced-megabyte"}) {
     auto& p = points[id];
     std::sort(p.begin(), p.end());
