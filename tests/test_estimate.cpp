@@ -56,6 +56,8 @@ TipError tip_error(const EstimateResult& r, const Model& model, const Table& h, 
   const int s = model.sensor_index("w_tip");
   TipError e;
   const Vec w = h.data.col(2);
+  EXPECT_EQ(w.size(), r.t.size()) << "the truth's hidden.csv and the estimate differ in samples";
+  if (w.size() != r.t.size()) return e;
   e.amplitude = w.cwiseAbs().maxCoeff();
   long inside = 0, counted = 0;
   for (Eigen::Index k = 0; k < w.size(); ++k) {
