@@ -2,6 +2,7 @@
 
 #include <array>
 #include <stdexcept>
+#include <type_traits>
 
 #include "problems/effects.hpp"
 #include "problems/errors.hpp"
@@ -121,32 +122,32 @@ FLEXINV_AD_INLINE V3<S> zero3() {
   return {S(0.0), S(0.0), S(0.0)};
 }
 
+/// kMaxSpatialJoints + 1 slots of T, not initialised: kinematics() writes every entry it fills (the
+/// base and the arm's bodies, to the level asked) before anything reads it, so an arm of three
+/// joints does not zero sixteen bodies' AD scalars on every call. T is trivially copyable (an
+/// implicit-lifetime type: the storage holds one as soon as it is written).
+template <class T>
+struct Slots {
+  static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>);
+  Slots() {}  // NOLINT: leaves the slots uninitialised on purpose
+  T& operator[](size_t i) { return data[i]; }
+  const T& operator[](size_t i) const { return data[i]; }
+  union {
+    T data[kMaxSpatialJoints + 1];
+  };
+};
+
 }  // namespace spatial_detail
 
 using namespace spatial_detail;
 
-template <class S, int N>
+template <class S>
 struct SpatialArm::Kin {
   // Per body, world frame: orientation, origin, angular velocity and acceleration, the origin's
   // velocity and acceleration (the base accelerating upwards by g: gravity), and the joint axes.
-  std::array<M3<S>, N> R;
-  std::array<V3<S>, N> p, w, al, v, acc, e;
+  Slots<M3<S>> R;
+  Slots<V3<S>> p, w, al, v, acc, e;
 };
-
-namespace {
-// f.template operator()<N>() with N the smallest of 4, 8, kMaxSpatialJoints + 1 that holds the
-// arm's bodies: the kinematics' arrays of AD scalars are zeroed on every call, and a 3-joint arm
-// should not pay for sixteen.
-template <class F>
-void with_bodies(int bodies, F&& f) {
-  if (bodies <= 4)
-    f.template operator()<4>();
-  else if (bodies <= 8)
-    f.template operator()<8>();
-  else
-    f.template operator()<kMaxSpatialJoints + 1>();
-}
-}  // namespace
 
 SpatialArm::SpatialArm(SpatialArmParams p) : p_(std::move(p)) {
   name_ = p_.name;
@@ -195,8 +196,8 @@ SpatialArm::SpatialArm(SpatialArmParams p) : p_(std::move(p)) {
   }
 }
 
-template <class S, int N>
-void SpatialArm::kinematics(const S* q, const S* v, const S* a, int level, Kin<S, N>& k) const {
+template <class S>
+void SpatialArm::kinematics(const S* q, const S* v, const S* a, int level, Kin<S>& k) const {
   const int n = joints();
   for (int i = 0; i < 9; ++i) k.R[0].m[static_cast<size_t>(i)] = S(i % 4 == 0 ? 1.0 : 0.0);
   k.p[0] = k.w[0] = k.al[0] = k.v[0] = zero3<S>();
@@ -241,13 +242,8 @@ void SpatialArm::kinematics(const S* q, const S* v, const S* a, int level, Kin<S
 
 template <class S>
 void SpatialArm::residual_t(double, const S* q, const S* v, const S* a, const S* u, S* r) const {
-  with_bodies(joints() + 1, [&]<int N>() { residual_n<S, N>(q, v, a, u, r); });
-}
-
-template <class S, int N>
-void SpatialArm::residual_n(const S* q, const S* v, const S* a, const S* u, S* r) const {
   const int n = joints();
-  Kin<S, N> k;
+  Kin<S> k;
   kinematics(q, v, a, 2, k);
   // Backward sweep: force f and moment n (about the joint's child origin) each joint transmits.
   V3<S> f = zero3<S>(), m = zero3<S>(), p_child = zero3<S>();
@@ -290,15 +286,15 @@ Mat SpatialArm::mass_matrix(const Vec& q) const {
   using E3 = Eigen::Vector3d;
   const int n = nq(), nj = joints();
   Mat M = Mat::Zero(n, n);
-  with_bodies(nj + 1, [&]<int N>() {
-    Kin<double, N> k;
+  {
+    Kin<double> k;
     kinematics(q.data(), static_cast<const double*>(nullptr), static_cast<const double*>(nullptr),
                0, k);
     auto e3 = [](const V3<double>& v) { return E3(v.x, v.y, v.z); };
     // C_j's mass, first moment Σ m c and inertia about the world origin, from the tip down.
-    std::array<double, N> mass{};
-    std::array<E3, N> first;
-    std::array<Eigen::Matrix3d, N> inertia;
+    std::array<double, kMaxSpatialJoints> mass{};
+    std::array<E3, kMaxSpatialJoints> first;
+    std::array<Eigen::Matrix3d, kMaxSpatialJoints> inertia;
     double mc = 0;
     E3 hc = E3::Zero();
     Eigen::Matrix3d Ic = Eigen::Matrix3d::Zero();
@@ -340,7 +336,7 @@ Mat SpatialArm::mass_matrix(const Vec& q) const {
         M(idx_theta_[i], idx_theta_[j]) = M(idx_theta_[j], idx_theta_[i]) = Mij;
       }
     }
-  });
+  }
   for (int i = 0; i < nj; ++i) {  // the rotors (Spong: their kinetic energy alone)
     const SpatialJoint& J = p_.joints[static_cast<size_t>(i)];
     if (J.elastic)
@@ -353,14 +349,9 @@ Mat SpatialArm::mass_matrix(const Vec& q) const {
 
 template <class S>
 void SpatialArm::outputs_t(const S* q, const S* v, const S* a, S* y) const {
-  with_bodies(joints() + 1, [&]<int N>() { outputs_n<S, N>(q, v, a, y); });
-}
-
-template <class S, int N>
-void SpatialArm::outputs_n(const S* q, const S* v, const S* a, S* y) const {
   int level = 0;
   for (const Sensor& s : sensors_) level = std::max(level, static_cast<int>(s.level));
-  Kin<S, N> k;
+  Kin<S> k;
   kinematics(q, v, a, level, k);
   k.acc[0] = zero3<S>();  // sensors measure the motion, not the gravity trick: redo below
   if (level >= 2) {
@@ -414,7 +405,7 @@ void SpatialArm::outputs_n(const S* q, const S* v, const S* a, S* y) const {
 }
 
 Eigen::Vector3d SpatialArm::point(const Vec& q, int body, const Eigen::Vector3d& at) const {
-  Kin<double, kMaxSpatialJoints + 1> k;
+  Kin<double> k;
   kinematics(q.data(), static_cast<const double*>(nullptr), static_cast<const double*>(nullptr), 0,
              k);
   const V3<double> c = mul(k.R[body], at);
@@ -435,7 +426,7 @@ Eigen::Vector3d SpatialArm::center_of_mass(const Vec& q) const {
 }
 
 double SpatialArm::kinetic_energy(const Vec& q, const Vec& v) const {
-  Kin<double, kMaxSpatialJoints + 1> k;
+  Kin<double> k;
   kinematics(q.data(), v.data(), static_cast<const double*>(nullptr), 1, k);
   double T = 0;
   for (int b = 1; b <= joints(); ++b) {

@@ -126,14 +126,10 @@ class SpatialArm : public ModelT<SpatialArm> {
   Eigen::Vector3d center_of_mass(const Vec& q) const;
 
  private:
-  template <class S, int N>
-  void residual_n(const S* q, const S* v, const S* a, const S* u, S* r) const;
-  template <class S, int N>
-  void outputs_n(const S* q, const S* v, const S* a, S* y) const;
-  template <class S, int N>
-  struct Kin;  // world kinematics of every body (N >= bodies: stack arrays sized to the arm)
-  template <class S, int N>
-  void kinematics(const S* q, const S* v, const S* a, int level, Kin<S, N>& k) const;
+  template <class S>
+  struct Kin;  // world kinematics of every body (stack slots for the most bodies supported)
+  template <class S>
+  void kinematics(const S* q, const S* v, const S* a, int level, Kin<S>& k) const;
   SpatialArmParams p_;
   std::vector<int> idx_theta_, idx_motor_;
 };
