@@ -181,9 +181,16 @@ class FreeCoordinates {
       x(i) = model_.initial_q()(F_[i]);
       x(nf_ + i) = model_.initial_v()(F_[i]);
     }
-    record(0, x);
     const double h = dt / substeps;
     Vec f0(2 * nf_), xn(2 * nf_), G(2 * nf_), dx(2 * nf_);
+    // The record at a sample evaluates the dynamics there (set_driven(0, k), t_k): that is the
+    // first substep's f0, taken from it instead of evaluated again.
+    auto record_f = [&](Eigen::Index k) {
+      record(k, x);
+      f0.head(nf_) = x.tail(nf_);
+      f0.tail(nf_) = af_;
+    };
+    record_f(0);
     long unconverged = 0;
     for (Eigen::Index k = 0; k + 1 < N; ++k) {
       for (int s = 0; s < substeps; ++s) {
@@ -191,7 +198,7 @@ class FreeCoordinates {
                      s1 = static_cast<double>(s + 1) / substeps;
         const double t0 = data_.t(k) + s0 * dt, t1 = data_.t(k) + s1 * dt;
         set_driven(s0, k);
-        f0 = f_of(t0, x);
+        if (s > 0) f0 = f_of(t0, x);
         if (newton_h_ != h) refresh(t0, h);  // else a stale Jacobian, refreshed when slow
         set_driven(s1, k);
         xn = x + h * f0;  // explicit predictor
@@ -206,7 +213,7 @@ class FreeCoordinates {
         if (!converged) ++unconverged;
         x = xn;
       }
-      record(k + 1, x);
+      record_f(k + 1);
     }
     if (std::getenv("FLEXINV_DIAGNOSE_TRACE") && unconverged > 0)
       std::fprintf(stderr, "  validate: %ld substeps without Newton convergence\n", unconverged);
@@ -221,8 +228,10 @@ class FreeCoordinates {
       v_(j) = (1 - s) * cmp_.v(k, j) + s * cmp_.v(k1, j);
       a_(j) = (1 - s) * cmp_.a(k, j) + s * cmp_.a(k1, j);
     }
-    u_ = opt_.input_hold ? Vec(u_applied_.row(k).transpose())  // held over [t_k, t_k+1]
-                         : Vec(((1 - s) * u_applied_.row(k) + s * u_applied_.row(k1)).transpose());
+    if (opt_.input_hold)  // held over [t_k, t_k+1]
+      u_ = u_applied_.row(k).transpose();
+    else
+      u_ = ((1 - s) * u_applied_.row(k) + s * u_applied_.row(k1)).transpose();
   }
   Mat select(const Mat& A) const {
     Mat S(nf_, nf_);
