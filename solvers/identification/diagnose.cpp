@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <limits>
+#include <map>
 #include <nlopt.hpp>
 
 #include "problems/errors.hpp"
@@ -142,7 +143,11 @@ Evaluation fit_candidate(const Context& cx, const Candidate& c, int max_evaluati
   Evaluation best;
   *best_x = scale.physical(z0);
   *evals = 0;
+  // Subplex comes back to points it has evaluated (on a bound, after a step is halved): each is
+  // evaluated once (the comparison is deterministic), and only those count as evaluations.
+  std::map<std::vector<double>, double> seen;
   std::function<double(const std::vector<double>&)> objective = [&](const std::vector<double>& z) {
+    if (const auto at = seen.find(z); at != seen.end()) return at->second;
     ++*evals;
     Evaluation ev = evaluate(cx, c, scale.physical(z));
     if (trace())
@@ -152,7 +157,7 @@ Evaluation fit_candidate(const Context& cx, const Candidate& c, int max_evaluati
       best = ev;
       *best_x = scale.physical(z);
     }
-    return std::isfinite(ev.cost) ? ev.cost : 1e6;
+    return seen[z] = std::isfinite(ev.cost) ? ev.cost : 1e6;
   };
   nlopt::opt o(nlopt::LN_SBPLX, static_cast<unsigned>(n));
   o.set_lower_bounds(std::vector<double>(n, 0.0));
