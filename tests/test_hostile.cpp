@@ -4,12 +4,15 @@
 // stale files; the controller plays only what is sane.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <regex>
+#include <sstream>
 #include <thread>
 
 #include "problems/errors.hpp"
@@ -230,6 +233,22 @@ char state_of(pid_t pid) {
   std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   const auto close = all.rfind(')');
   return close == std::string::npos || close + 2 >= all.size() ? '?' : all[close + 2];
+}
+
+// A process's CPU time (user + system) in clock ticks.
+long cpu_ticks(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto close = all.rfind(')');
+  if (close == std::string::npos) return 0;
+  std::istringstream fields(all.substr(close + 2));
+  std::string f;
+  long utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && fields >> f; ++i) {  // fields 14 and 15 of proc(5)
+    if (i == 14) utime = std::stol(f);
+    if (i == 15) stime = std::stol(f);
+  }
+  return utime + stime;
 }
 
 // The worker processes of a server: its children.
@@ -455,11 +474,19 @@ TEST(Hostile, TheOverflowRequestAndACrashingSolveLeaveTwoServersUp) {
       "end: [1.0, 0.8], duration: 30}\nsample_rate: 4000\n");
   slow.request_id(cl.new_request_id());
   std::string on;
+  // The solving worker: running, and 0.1 s of CPU into this solve. (Running alone does not tell:
+  // a server that queues a request wakes its idle worker, which waits for it awake for up to
+  // kAwakeAfterWake — also the server that then leaves the request to the other.)
+  std::map<pid_t, long> ticks_before;
+  for (Process* p : {&a, &b})
+    for (pid_t c : children_of(p->pid())) ticks_before[c] = cpu_ticks(c);
+  const long tick_hz = ::sysconf(_SC_CLK_TCK);
   std::thread killer([&] {
     for (int i = 0; i < 600 && on.empty(); ++i) {
       for (Process* p : {&a, &b})
         for (pid_t c : children_of(p->pid())) {
           if (state_of(c) != 'R' || !on.empty()) continue;
+          if (cpu_ticks(c) - ticks_before[c] < std::max(1L, tick_hz / 10)) continue;
           ::kill(c, SIGSEGV);
           on = p == &a ? "srv-a" : "srv-b";
         }
