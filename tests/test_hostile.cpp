@@ -810,6 +810,9 @@ class Mutator {
       }
       n["sample_rate"] = 50;  // fast solves: the point is the mix, not the work
       n["options"]["replay"] = false;
+      // A mutated optimal request can take Ipopt's whole default budget of 500 iterations, 2-5 s
+      // each (two thirds of this test's time): a smaller budget still ends some in step_limit.
+      if (n["method"].Scalar() == "optimal") n["options"]["max_iterations"] = 60;
       base_.push_back(n);
     }
   }
