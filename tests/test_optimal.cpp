@@ -546,17 +546,14 @@ std::string derivative_report(const std::string& model_file, const std::vector<s
     start += (i ? ", " : "") + num_text(v, 17);
     end += (i ? ", " : "") + num_text(v + 0.01, 17);
   }
+  // Ipopt's checker looks up each variable's Jacobian and Hessian entries among all of them
+  // (quadratic in the horizon: minutes at 0.16 s): a short horizon with a point before, inside
+  // and after the path window.
   const Request req = test::request_text(
       "model: ../models/" + model_file + "\nmethod: optimal\noutput: [" + names +
       "]\npath: {type: rest_to_rest, start: [" + start + "], end: [" + end +
-      "], duration: 0.1}\npre_actuation: 0.03\npost_actuation: 0.03\nsample_rate: 100\n");
-  // Ipopt's second-order checker compares every Hessian entry per variable: with the dense
-  // per-point blocks of a nonlinear model minutes on this horizon, so it is shorter there.
-  const Request short_req = test::request_text(
-      "model: ../models/" + model_file + "\nmethod: optimal\noutput: [" + names +
-      "]\npath: {type: rest_to_rest, start: [" + start + "], end: [" + end +
       "], duration: 0.04}\npre_actuation: 0.01\npost_actuation: 0.01\nsample_rate: 100\n");
-  HermiteSimpson nlp(model->is_linear() ? req : short_req, settings);
+  HermiteSimpson nlp(req, settings);
   Vec x;
   nlp.start(x);
   Mat rows(nlp.points(), nlp.block());
