@@ -46,6 +46,7 @@ struct DiagnoseArgs {
   double block = 0;  ///< diagnose: fit/score block length [s], 0 = automatic
   double min_explained = 0.3;
   int folds = 5;
+  int threads = 0;  ///< diagnose: threads screening the candidates, 0 = one per core
   double t_from = -1e300, t_to = 1e300;  ///< the part of the recording used [s]
 };
 

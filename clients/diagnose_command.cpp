@@ -323,6 +323,7 @@ int run_diagnose(const DiagnoseArgs& a) {
     o.validate = validate_options(a);
     o.block = a.block;
     o.folds = a.folds;
+    o.threads = a.threads;
     o.min_explained = a.min_explained;
     if (!a.quiet)
       o.progress = [](const std::string& s) { std::fprintf(stderr, "%s\n", s.c_str()); };

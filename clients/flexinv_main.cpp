@@ -140,6 +140,11 @@ int main(int argc, char** argv) {
                   "share of a channel's residual above its noise floor that the verdict needs "
                   "removed, held out")
       ->capture_default_str();
+  dia->add_option("--threads", da.threads,
+                  "threads screening the candidates (the diagnosis does not depend on it); 0: "
+                  "one per core")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 256));
   dia->add_flag("-q,--quiet", da.quiet, "no progress lines on stderr");
 
   EstimateArgs es;

@@ -289,6 +289,37 @@ TEST(Diagnose, ASofterDampedLinkIsFoundSofterAndMoreDamped) {
   EXPECT_GT(fitted_zeta, 0.02);  // damped
 }
 
+// The candidates are screened in parallel (DiagnoseOptions::threads): the diagnosis is the same,
+// to the bit, on one thread and on three — findings in the same order with the same parameters,
+// scores, evaluations and model files (8 s of a recording with hidden Coulomb friction).
+TEST(Diagnose, IsTheSameOnOneThreadAndOnSeveral) {
+  const std::string dir = recording("coulomb_friction");
+  const std::string text = read_text_file(dir + "/model.yaml");
+  auto model = load_model_text(text, dir + "/model.yaml");
+  const Measurement data = time_window(load_measurement(dir + "/data.csv", *model), 0, 8);
+  std::vector<Diagnosis> d;
+  for (int threads : {1, 3}) {
+    DiagnoseOptions o;
+    o.threads = threads;
+    d.push_back(diagnose(text, dir + "/model.yaml", data, o));
+  }
+  EXPECT_EQ(d[0].verdict, d[1].verdict);
+  ASSERT_EQ(d[0].findings.size(), d[1].findings.size());
+  ASSERT_GT(d[0].findings.size(), 5u);
+  for (size_t i = 0; i < d[0].findings.size(); ++i) {
+    const Finding &a = d[0].findings[i], &b = d[1].findings[i];
+    EXPECT_EQ(a.effect + a.target, b.effect + b.target) << i;
+    EXPECT_EQ(a.parameters, b.parameters) << a.effect;
+    EXPECT_EQ(a.score_fit, b.score_fit) << a.effect;
+    EXPECT_EQ(a.score_after, b.score_after) << a.effect;
+    EXPECT_EQ(a.evaluations, b.evaluations) << a.effect;
+    EXPECT_EQ(a.model_yaml, b.model_yaml) << a.effect;
+  }
+  ASSERT_EQ(d[0].after.size(), d[1].after.size());
+  for (size_t i = 0; i < d[0].after.size(); ++i)
+    EXPECT_EQ(d[0].after[i].first, d[1].after[i].first);
+}
+
 TEST(Diagnose, DataErrorsNameTheFileColumnAndRow) {
   auto model = load_model_file(test::example("models/temsrad_arm.yaml"));
   const fs::path dir = fs::path(FLEXINV_TRUTH_DIR) / "bad";

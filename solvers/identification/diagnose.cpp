@@ -3,12 +3,16 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <limits>
 #include <map>
+#include <mutex>
 #include <nlopt.hpp>
+#include <optional>
+#include <thread>
 
 #include "problems/errors.hpp"
 #include "problems/limits.hpp"
@@ -305,13 +309,22 @@ std::vector<std::string> fit_flags(const Model& model, const Candidate& c,
   return flags;
 }
 
-/// The candidate fitted on the whole record; its finding screened (in-sample); false if it
-/// could not be fitted or its model does not validate (said on the progress stream).
-bool screen(Context& cx, const Candidate& c, const DiagnoseOptions& opt, Diagnosis& D) {
+/// One candidate's screening: its finding and its comparison, or nothing (`dropped` says why
+/// when its fitted model does not validate).
+struct Screened {
+  std::optional<Finding> finding;
+  std::pair<std::string, DataComparison> after;
+  std::string dropped;
+};
+
+/// The candidate fitted on the whole record; its finding screened (in-sample). Reads the
+/// context only: the candidates are screened in parallel.
+Screened screen(const Context& cx, const Candidate& c, const DiagnoseOptions& opt) {
+  Screened out;
   std::vector<double> x;
   int evals = 0;
   const Evaluation best = fit_candidate(cx, c, opt.max_evaluations, &x, &evals);
-  if (!std::isfinite(best.cost)) return false;
+  if (!std::isfinite(best.cost)) return out;
   Finding f;
   f.effect = c.effect;
   f.target = c.target;
@@ -334,17 +347,52 @@ bool screen(Context& cx, const Candidate& c, const DiagnoseOptions& opt, Diagnos
     f.score_fit = v.score;  // what validate says of the written file
     f.score_after = f.score_fit;
     f.channels = channel_evidence(cx, sums, opt);
-    D.after.emplace_back(finding_label(f), std::move(v.comparison));
+    out.after = {finding_label(f), std::move(v.comparison)};
   } catch (const std::exception& ex) {
-    if (opt.progress)
-      opt.progress("diagnose: " + f.effect + " dropped: its fitted model does not validate (" +
-                   ex.what() + ")");
-    return false;
+    out.dropped = "diagnose: " + f.effect + " dropped: its fitted model does not validate (" +
+                  ex.what() + ")";
+    return out;
   }
   passes(f, opt, cx.folds);
   if (f.explained < 0.05) f.flags.clear();  // bounds of a candidate that explains nothing
-  D.findings.push_back(std::move(f));
-  return true;
+  out.finding = std::move(f);
+  return out;
+}
+
+/// Every candidate screened, `threads` at a time (0: one per core); the results in the
+/// candidates' order, as one thread gives them. Progress: a line as each is done.
+std::vector<Screened> screen_all(const Context& cx, const std::vector<Candidate>& cands,
+                                 const DiagnoseOptions& opt) {
+  std::vector<Screened> out(cands.size());
+  std::vector<std::exception_ptr> failed(cands.size());
+  std::atomic<size_t> next{0};
+  std::mutex said;
+  size_t done = 0;
+  auto work = [&] {
+    for (size_t i; (i = next++) < cands.size();) {
+      try {
+        out[i] = screen(cx, cands[i], opt);
+      } catch (...) {
+        failed[i] = std::current_exception();
+      }
+      if (!opt.progress) continue;
+      const std::lock_guard<std::mutex> lock(said);
+      const Candidate& c = cands[i];
+      opt.progress("diagnose: fitted " + c.effect +
+                   (c.target.empty() ? "" : " (" + c.target + ")") + " (" + std::to_string(++done) +
+                   "/" + std::to_string(cands.size()) + ")");
+      if (!out[i].dropped.empty()) opt.progress(out[i].dropped);
+    }
+  };
+  const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
+  const size_t n = std::min<size_t>(cands.size(), opt.threads > 0 ? opt.threads : cores);
+  std::vector<std::thread> pool;
+  for (size_t t = 1; t < n; ++t) pool.emplace_back(work);
+  work();
+  for (std::thread& t : pool) t.join();
+  for (const std::exception_ptr& e : failed)
+    if (e) std::rethrow_exception(e);
+  return out;
 }
 
 /// K-fold cross-validation of a screened finding: fold k is predicted by the candidate refitted
@@ -586,11 +634,11 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   const std::vector<Candidate> cands =
       propose_candidates({*cx.model, data, D.baseline, cx.fit, data.rate_hz()});
   cx.candidates = &cands;
-  for (size_t i = 0; i < cands.size(); ++i) {
-    const Candidate& c = cands[i];
-    say("diagnose: fitting " + c.effect + (c.target.empty() ? "" : " (" + c.target + ")") + " (" +
-        std::to_string(i + 1) + "/" + std::to_string(cands.size()) + ")");
-    screen(cx, c, opt, D);
+  say("diagnose: fitting " + std::to_string(cands.size()) + " candidates");
+  for (Screened& r : screen_all(cx, cands, opt)) {
+    if (!r.finding) continue;
+    D.findings.push_back(std::move(*r.finding));
+    D.after.push_back(std::move(r.after));
   }
   // Cross-validate the best screened candidates (by their in-sample explained share).
   std::vector<size_t> order(D.findings.size());

@@ -86,6 +86,9 @@ struct DiagnoseOptions {
   int min_folds = -1;
   double max_harm = 0.1;
   int max_evaluations = 60;  ///< per candidate, for the fit on the whole record
+  /// Threads screening the candidates (each fitted on its own; the diagnosis does not depend on
+  /// the count); 0: one per core.
+  int threads = 0;
   std::function<void(const std::string&)> progress;  ///< one line per step, may be empty
 };
 
