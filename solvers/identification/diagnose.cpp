@@ -12,6 +12,7 @@
 #include <mutex>
 #include <nlopt.hpp>
 #include <optional>
+#include <system_error>
 #include <thread>
 
 #include "problems/errors.hpp"
@@ -387,7 +388,13 @@ std::vector<Screened> screen_all(const Context& cx, const std::vector<Candidate>
   const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
   const size_t n = std::min<size_t>(cands.size(), opt.threads > 0 ? opt.threads : cores);
   std::vector<std::thread> pool;
-  for (size_t t = 1; t < n; ++t) pool.emplace_back(work);
+  for (size_t t = 1; t < n; ++t) {
+    try {
+      pool.emplace_back(work);
+    } catch (const std::system_error&) {
+      break;  // no more threads to be had: those there are (at least this one) do the rest
+    }
+  }
   work();
   for (std::thread& t : pool) t.join();
   for (const std::exception_ptr& e : failed)
