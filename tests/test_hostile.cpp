@@ -227,28 +227,28 @@ std::string temsrad_yaml(const std::string& path, const std::string& extra = "")
          "\nsample_rate: 100\noptions: {replay: false}\n" + extra;
 }
 
-// A process's scheduler state: 'R' running, 'S' sleeping (an idle worker waits in read), …
-char state_of(pid_t pid) {
+// The fields of /proc/PID/stat after the command name, from field 3 (the state) on (proc(5)).
+std::vector<std::string> stat_fields(pid_t pid) {
   std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
   std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   const auto close = all.rfind(')');
-  return close == std::string::npos || close + 2 >= all.size() ? '?' : all[close + 2];
+  std::vector<std::string> out;
+  if (close == std::string::npos) return out;
+  std::istringstream fields(all.substr(close + 1));
+  for (std::string f; fields >> f;) out.push_back(f);
+  return out;
 }
 
-// A process's CPU time (user + system) in clock ticks.
+// A process's scheduler state: 'R' running, 'S' sleeping (an idle worker waits in read), …
+char state_of(pid_t pid) {
+  const std::vector<std::string> f = stat_fields(pid);
+  return f.empty() ? '?' : f[0][0];
+}
+
+// A process's CPU time (user + system: fields 14 and 15) in clock ticks.
 long cpu_ticks(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
-  std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const auto close = all.rfind(')');
-  if (close == std::string::npos) return 0;
-  std::istringstream fields(all.substr(close + 2));
-  std::string f;
-  long utime = 0, stime = 0;
-  for (int i = 3; i <= 15 && fields >> f; ++i) {  // fields 14 and 15 of proc(5)
-    if (i == 14) utime = std::stol(f);
-    if (i == 15) stime = std::stol(f);
-  }
-  return utime + stime;
+  const std::vector<std::string> f = stat_fields(pid);
+  return f.size() < 13 ? 0 : std::stol(f[11]) + std::stol(f[12]);
 }
 
 // The worker processes of a server: its children.

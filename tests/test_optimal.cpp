@@ -546,9 +546,10 @@ std::string derivative_report(const std::string& model_file, const std::vector<s
     start += (i ? ", " : "") + num_text(v, 17);
     end += (i ? ", " : "") + num_text(v + 0.01, 17);
   }
-  // Ipopt's checker looks up each variable's Jacobian and Hessian entries among all of them
-  // (quadratic in the horizon: minutes at 0.16 s): a short horizon with a point before, inside
-  // and after the path window.
+  // Ipopt's second-order checker's own work grows faster than quadratically with the variables
+  // (at this horizon, 260-273 of them: 37 s for flexible_2link, 56 s for the Sawyer inside
+  // CheckDerivatives; minutes at 0.16 s): a short horizon, a point before, five inside and one
+  // after the path window.
   const Request req = test::request_text(
       "model: ../models/" + model_file + "\nmethod: optimal\noutput: [" + names +
       "]\npath: {type: rest_to_rest, start: [" + start + "], end: [" + end +

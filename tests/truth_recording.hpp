@@ -12,10 +12,10 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
-#include <iterator>
 #include <string>
 
 #include "problems/text.hpp"
+#include "problems/yaml_field.hpp"
 
 namespace flexinv::truth {
 
@@ -35,9 +35,8 @@ inline std::string recording(const std::string& scenario, int seed = 1, double n
   const std::string args = "--no-replay --scenario " + scenario + " --seed " +
                            std::to_string(seed) + " --noise-scale " + num_text(noise_scale) +
                            " --duration " + num_text(duration);
-  auto text_of = [](const fs::path& p) {
-    std::ifstream in(p);
-    return std::string(std::istreambuf_iterator<char>(in), {});
+  auto text_of = [](const fs::path& p) {  // "" for a file not (yet) there
+    return fs::exists(p) ? read_text_file(p.string()) : std::string();
   };
   const std::string stamp =
       args + "\nsource " + std::to_string(std::hash<std::string>{}(text_of(simulator))) + "\n";
