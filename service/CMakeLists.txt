@@ -13,9 +13,12 @@ add_custom_command(
   DEPENDS ${FLEXINV_IDL}
   COMMENT "fastddsgen -typeobject idl/flexinv.idl"
   VERBATIM)
-add_library(flexinv_msgs STATIC ${GEN_SRCS})
+add_library(flexinv_msgs STATIC ${GEN_SRCS} type_registration.cpp)
 target_include_directories(flexinv_msgs SYSTEM PUBLIC ${GEN_DIR})
 target_link_libraries(flexinv_msgs PUBLIC fastrtps fastcdr)
+# Every generated constructor registers all the types again: after the first, those calls go to a
+# wrapper that returns at once (type_registration.cpp). registerflexinvTypes(), mangled.
+target_link_options(flexinv_msgs INTERFACE "LINKER:--wrap=_Z20registerflexinvTypesv")
 set_target_properties(flexinv_msgs PROPERTIES POSITION_INDEPENDENT_CODE ON)
 # The generated sources instantiate fastcdr 1.0's Cdr.h templates, whose uint8_t == Endianness
 # comparisons clang rejects in C++20 as ambiguous (rewritten reversed operators); they need

@@ -22,6 +22,9 @@ using namespace eprosima::fastdds::dds;
 using Clock = std::chrono::steady_clock;
 
 namespace {
+// How long a caller waits awake for a reply's take announced on a DDS thread (Impl::taking): a
+// megabyte by data sharing takes 0.2 ms, eight by transport a few.
+constexpr std::chrono::microseconds kAwaitTake{2000};
 std::atomic<int> g_client_counter{0};
 std::string seconds(double s) {
   char b[32];
@@ -54,6 +57,12 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
   std::set<std::string> answered;  // request ids already returned
   ClientTraffic traffic;           // under mu
   std::atomic<long> counter{0};
+  // Takes of replies under way on a DDS thread, announced before each take (own partition only):
+  // a caller waiting in next_reply then wakes while the reply is deserialised and waits for it
+  // awake, instead of being woken after it (a sleeping thread's wake-up costs 50-150 us on a
+  // VM, the take of a megabyte 180-240 us: the two now overlap).
+  std::atomic<int> taking{0};
+  std::atomic<long> pushed{0};  // replies pushed so far: the end of a waited-for take
 
   // The participant goes first: until it is deleted its listener threads call into the members
   // below (a server's lease expiring, a late reply or status), which would otherwise already be
@@ -141,6 +150,20 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
       }
     } else if (is(r, "flexinv_msgs::Reply") || is(r, kSharedReplyType)) {
       const bool shared = is(r, kSharedReplyType);
+      // (in the shared partition most replies are others': no caller is woken for those)
+      const bool announce = !partition.empty();
+      if (announce) {
+        taking.fetch_add(1);
+        { std::lock_guard<std::mutex> lk(mu); }  // (a caller between its check and its wait)
+        cv.notify_all();
+      }
+      struct Done {
+        Impl* self;
+        bool on;
+        ~Done() {
+          if (on) self->taking.fetch_sub(1);
+        }
+      } done{this, announce};
       flexinv_msgs::Reply m;
       // (c.available: before the take, which deserialises the reply — the megabyte's copy out
       // of the data-sharing pool)
@@ -160,6 +183,7 @@ struct Client::Impl : public DataReaderListener, public DataWriterListener {
         trace_point("c.available", m.request_id(), at);
         trace_point("c.reply", m.request_id());
         replies.push_back(std::move(m));
+        pushed.fetch_add(1);
         cv.notify_all();
       }
     } else if (is(r, "flexinv_msgs::Progress")) {
@@ -261,6 +285,7 @@ std::optional<flexinv_msgs::Reply> Client::next_reply(double timeout_s,
   const auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                         std::chrono::duration<double>(timeout_s));
   std::unique_lock<std::mutex> lk(s.mu);
+  bool may_spin = true;  // once per wake-up: a take longer than kAwaitTake is waited for asleep
   for (;;) {
     while (!s.progress.empty()) {
       flexinv_msgs::Progress p = std::move(s.progress.front());
@@ -280,7 +305,18 @@ std::optional<flexinv_msgs::Reply> Client::next_reply(double timeout_s,
       return r;
     }
     if (Clock::now() >= until) return std::nullopt;
+    if (may_spin && s.taking.load() > 0) {  // a reply being taken: waited for awake (Impl::taking)
+      lk.unlock();
+      const auto spin_until = std::min(until, Clock::now() + kAwaitTake);
+      const long before = s.pushed.load();
+      while (s.taking.load() > 0 && s.pushed.load() == before && Clock::now() < spin_until)
+        __builtin_ia32_pause();
+      lk.lock();
+      may_spin = false;
+      continue;
+    }
     s.cv.wait_until(lk, std::min(until, Clock::now() + std::chrono::milliseconds(100)));
+    may_spin = true;
   }
 }
 
