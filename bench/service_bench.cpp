@@ -4,7 +4,9 @@
 //      trip minus the server's own solve time, and the same request solved locally in this run as
 //      the baseline; beside it, in the same run, a memcpy of the trajectory's bytes and a bare
 //      Fast DDS round trip (a small Request out, a Reply of the same size back, from an echo
-//      process on the same loopback profile: what DDS itself costs);
+//      process on the same loopback profile: what DDS itself costs), by transport, by data
+//      sharing, and by data sharing after sleeping as long as the server's solve (as every
+//      process of a request's way has slept when its reply goes: what DDS costs then);
 //   2. sustained requests/s for small single-link requests with 1 and 2 workers (pipelined, two
 //      requests per worker in flight);
 //   3. server RSS before and after 10 000 requests;
@@ -129,8 +131,12 @@ pid_t spawn_echo(int domain) {
 
 // Median round trip [ms] of 5 requests answered by the echo process with `doubles` doubles
 // (after kSharedReplySamples untimed), on flexinv/reply or (`shared`) by data sharing.
+// `idle`: each round trip after that long asleep, as a request's reply comes after its solve
+// (on a VM, code run after a sleep of ~20 ms finds its caches cold: a request's parse took 75 us
+// back to back and 270-300 us after a 20 ms sleep on the developers' VM).
 double dds_round_trip(eprosima::fastdds::dds::DataWriter* w, eprosima::fastdds::dds::DataReader* r,
-                      size_t doubles, int& n, bool shared) {
+                      size_t doubles, int& n, bool shared,
+                      std::chrono::microseconds idle = std::chrono::microseconds(0)) {
   std::vector<double> ms;
   flexinv_msgs::Request q;
   flexinv_msgs::Reply a;
@@ -139,6 +145,7 @@ double dds_round_trip(eprosima::fastdds::dds::DataWriter* w, eprosima::fastdds::
     q.request_id("echo-" + std::to_string(++n));
     q.time_limit_s(static_cast<double>(doubles));
     q.per_client_reply(shared);
+    if (idle.count() > 0) std::this_thread::sleep_for(idle);
     const auto t0 = Clock::now();
     w->write(&q);
     for (bool got = false; !got;) {
@@ -211,8 +218,9 @@ int main(int argc, char** argv) {
   if (!baseline.empty()) std::printf("baseline build: %s (domain 128)\n\n", baseline.c_str());
   std::printf(
       "| trajectory | rows | local solve [ms] | round trip [ms] | server solve [ms] | overhead "
-      "[ms] | bare Fast DDS round trip [ms] | the same by data sharing [ms] | memcpy [ms] |%s"
-      "\n|---|---|---|---|---|---|---|---|---|%s\n",
+      "[ms] | bare Fast DDS round trip [ms] | the same by data sharing [ms] | the same after "
+      "a server solve's time asleep [ms] | memcpy [ms] |%s"
+      "\n|---|---|---|---|---|---|---|---|---|---|%s\n",
       baseline.empty() ? "" : " baseline build's overhead [ms] | overhead / baseline's |",
       baseline.empty() ? "" : "---|---|");
   {
@@ -296,13 +304,19 @@ int main(int argc, char** argv) {
       const size_t doubles = static_cast<size_t>(rows * bytes_per_row / 8);
       const double dds_ms = dds_round_trip(echo_w, echo_r, doubles, echo_n, false);
       const size_t shared_doubles = (kSharedReplyBytes - 4096) / 8;
+      const bool fits = doubles <= shared_doubles;
       const std::string ds_ms =
-          doubles <= shared_doubles
-              ? std::to_string(dds_round_trip(echo_w, echo_rs, doubles, echo_n, true)).substr(0, 5)
-              : "-";
-      std::printf("| %.2f MB | %ld | %.3f | %.3f | %.3f | %.3f | %.3f | %s | %.3f |",
+          fits ? std::to_string(dds_round_trip(echo_w, echo_rs, doubles, echo_n, true)).substr(0, 5)
+               : "-";
+      // (what the service's reply meets: every process asleep for the solve's time before it)
+      const auto idle = std::chrono::microseconds(static_cast<long>(1e3 * median(srv)));
+      const std::string ds_idle_ms =
+          fits ? std::to_string(dds_round_trip(echo_w, echo_rs, doubles, echo_n, true, idle))
+                     .substr(0, 5)
+               : "-";
+      std::printf("| %.2f MB | %ld | %.3f | %.3f | %.3f | %.3f | %.3f | %s | %s | %.3f |",
                   rows * bytes_per_row / 1e6, rows, median(local), median(rt), median(srv),
-                  median(over), dds_ms, ds_ms.c_str(), memcpy_ms(doubles * 8));
+                  median(over), dds_ms, ds_ms.c_str(), ds_idle_ms.c_str(), memcpy_ms(doubles * 8));
       if (cb) std::printf(" %.3f | %.2f |", median(over_base), median(over) / median(over_base));
       std::printf("\n");
     }

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include <fastrtps/types/TypeObjectFactory.h>
 #include "flexinv.h"
 #include "problems/errors.hpp"
 #include "problems/request.hpp"
@@ -410,6 +411,29 @@ TEST(Service, MegabyteRepliesGoByDataSharingAndAKilledServersPoolIsRemoved) {
 // process: the serialisation is what is checked here; server and client processes, where it goes
 // by data sharing, in MegabyteRepliesGoByDataSharing… and the other megabyte tests); a reply
 // whose matrix already has numbers is not written that way.
+// The generated constructors' registration of every type object runs once per process
+// (service/type_registration.cpp): a factory replaced after the first registration stays without
+// flexinv's types however many messages are constructed then — where each constructor registered
+// them again, a Reply's construction put them back. (In a process of its own: the factory of the
+// test process is left alone.)
+TEST(Service, GeneratedTypesRegisterTheirTypeObjectsOncePerProcess) {
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  using eprosima::fastrtps::types::TypeObjectFactory;
+  EXPECT_EXIT(
+      {
+        flexinv_msgs::Reply first;  // the first construction registers, as generated
+        const bool registered = TypeObjectFactory::get_instance()->get_type_identifier(
+                                    "flexinv_msgs::Reply") != nullptr;
+        TypeObjectFactory::delete_instance();
+        flexinv_msgs::Reply second;
+        flexinv_msgs::Request request;
+        const bool again = TypeObjectFactory::get_instance()->get_type_identifier(
+                               "flexinv_msgs::Reply") != nullptr;
+        std::exit(registered && !again ? 0 : 1 + int(registered) + 2 * int(again));
+      },
+      ::testing::ExitedWithCode(0), "");
+}
+
 TEST(Service, ARepliesNumbersSerialisedFromElsewhereArriveAsTheSameReply) {
   Bus bus(116, "", "rows-elsewhere");
   auto* w = bus.writer(bus.shared_reply_topic(), shared_reply_writer_qos());
