@@ -47,6 +47,17 @@ struct Job {
   double fraction = 0;
   bool large = false;         // its reply was large: give the memory back after it
   bool worker_woken = false;  // WorkerPool::wake told a worker of it (under Impl::mu)
+  // What the server makes of the request before a worker gets it (Impl::prepare).
+  struct Prepared {
+    RequestParts parts;
+    std::string model_name;  // a registered model's, else ""
+    std::string hash;
+    Clock::time_point t0;  // its time limit counts from here
+  };
+  // Sent to its slot's worker by the DDS listener itself (Impl::dispatch): the slot's thread
+  // only waits for the answer. Set before the job is handed over (under Impl::mu).
+  std::optional<Prepared> sent;
+  bool dispatching = false;  // (under Impl::mu) being sent: its slot's thread waits
 };
 using JobPtr = std::shared_ptr<Job>;
 
@@ -68,7 +79,8 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   std::condition_variable cv;
   std::deque<JobPtr> queue;
   std::vector<JobPtr> running;
-  std::vector<size_t> idle_slots;                        // of the server threads waiting for a job
+  std::vector<size_t> idle_slots;  // of the server threads waiting for a job
+  std::vector<JobPtr> assigned;  // per slot: a job the listener gave that slot's thread (dispatch)
   std::set<std::pair<std::string, std::string>> active;  // (client, request) queued or running
   // With DDS Security: each trajectory id's owner, the authenticated identity that first asked
   // for it (identity_of).
@@ -99,6 +111,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     if (o.workers < 1) throw InputError("serve: --workers must be >= 1");
     if (o.queue_capacity < 1) throw InputError("serve: --queue must be >= 1");
     spare_tables.resize(static_cast<size_t>(o.workers));
+    assigned.resize(static_cast<size_t>(o.workers));
     if (!o.store_path.empty()) store = std::make_unique<TrajectoryStore>(o.store_path);
     if (o.isolate)
       pool = std::make_unique<WorkerPool>(static_cast<size_t>(o.workers), o.worker_executable);
@@ -202,6 +215,25 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         ids.per_client_reply(true);
         defer([this, ids] { release_writers(acquire_writers(ids)); });
       }
+      // With a server thread idle and nothing queued before it, this thread sends the request
+      // to that thread's worker itself (dispatch): the worker parses and solves while the server
+      // thread wakes up to wait for its answer, which takes a thread's wake-up (50-150 us on a
+      // VM) and the request's preparation out of the request's way. The slot is the job's from
+      // here (not idle, not to be given another job), and the job is running (cancel, shutdown).
+      if (pool && !store && queue.empty() && !idle_slots.empty()) {
+        const size_t slot = idle_slots.front();
+        idle_slots.erase(idle_slots.begin());
+        assigned[slot] = j;
+        j->dispatching = true;
+        running.push_back(j);
+        lk.unlock();
+        dispatch(*j, slot);  // (without it, the slot's thread prepares and sends it as queued)
+        lk.lock();
+        j->dispatching = false;
+        lk.unlock();
+        cv.notify_all();  // (the one thread of that slot among the idle ones)
+        continue;
+      }
       queue.push_back(j);
       // With one server thread idle, the one notify_one wakes: its worker process is told now,
       // so that it is awake by the time the request reaches it (WorkerPool::wake). (An idle slot's
@@ -211,6 +243,28 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         j->worker_woken = true;
       }
       cv.notify_one();
+    }
+  }
+
+  // The request to slot `slot`'s worker, from the DDS listener (take_requests): only what is
+  // quick and cannot block — no samples file to read (admit_files), no worker to start, no
+  // store (its look-up comes first). Whatever it does not do, the slot's thread does as for a
+  // queued job, errors and their replies included.
+  void dispatch(Job& j, size_t slot) {
+    try {
+      if (yaml_may_name(j.req.path_yaml(), "file")) return;
+      // (awake by the time the request is prepared: WorkerPool::wake)
+      pool->wake(slot);
+      Job::Prepared p = prepare(j.req, false);
+      {
+        std::lock_guard<std::mutex> lk(mu);
+        if (poison.count(p.hash)) return;  // (refused by the slot's thread, with the reason)
+      }
+      const std::string origin = "request " + j.req.request_id();
+      WorkerControl ctl;
+      limit(ctl, j.req, time_limit_of(p.parts, origin), p.t0);
+      if (pool->submit(slot, p.parts, origin, ctl, false, nullptr)) j.sent = std::move(p);
+    } catch (const std::exception&) {  // (InputError: the slot's thread replies with it)
     }
   }
 
@@ -643,16 +697,26 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       {
         std::unique_lock<std::mutex> lk(mu);
         idle_slots.push_back(slot);
-        cv.wait(lk, [&] { return stopping || !queue.empty(); });
-        idle_slots.erase(std::find(idle_slots.begin(), idle_slots.end(), slot));
-        if (stopping) return;  // queued jobs are answered by stop()
-        j = queue.front();
-        queue.pop_front();
-        running.push_back(j);
+        // (a job the listener gave this slot, once sent — it is running: answered even when
+        // stopping, which cancels it — else the queue's next)
+        cv.wait(lk, [&] {
+          return assigned[slot] ? !assigned[slot]->dispatching : stopping || !queue.empty();
+        });
+        if (auto it = std::find(idle_slots.begin(), idle_slots.end(), slot); it != idle_slots.end())
+          idle_slots.erase(it);  // (the listener took it out when it gave the slot a job)
+        if (assigned[slot]) {
+          j = std::move(assigned[slot]);
+          assigned[slot] = nullptr;
+        } else {
+          if (stopping) return;  // queued jobs are answered by stop()
+          j = queue.front();
+          queue.pop_front();
+          running.push_back(j);
+        }
       }
-      trace_point("s.job", j->req.request_id());
+      if (!j->sent) trace_point("s.job", j->req.request_id());  // (a dispatched one: s.to_worker)
       // its worker process waits awake while this thread prepares the request (WorkerPool::wake)
-      if (pool && !j->worker_woken) pool->wake(slot);
+      if (pool && !j->worker_woken && !j->sent) pool->wake(slot);
       process(*j, slot);
       // The heap keeps freed memory for the next reply (bus.cpp); after a reply far above the
       // usual sizes, it goes back to the system so that one request does not set the server's
@@ -664,32 +728,58 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     }
   }
 
+  // The request's parts (a registered model's text filled in, with `files` a samples file under
+  // a --data-dir read into them: admit_files) and their hash. Throws InputError.
+  Job::Prepared prepare(const flexinv_msgs::Request& m, bool files) {
+    Job::Prepared p;
+    p.t0 = Clock::now();
+    p.parts = from_msg(m);
+    RequestParts& parts = p.parts;
+    if (parts.model_yaml.empty()) {
+      if (m.model_name().empty())
+        throw InputError("request " + m.request_id() + ": neither model_yaml nor model_name given");
+      auto it = o.models.find(m.model_name());
+      if (it == o.models.end()) {
+        std::string known;
+        for (const auto& [n, t] : o.models) known += (known.empty() ? "" : ", ") + n;
+        throw InputError("request " + m.request_id() + ": model_name = " + m.model_name() +
+                         ": not registered on server " + id +
+                         (known.empty() ? " (it has none)" : " (registered: " + known + ")"));
+      }
+      parts.model_yaml = it->second;
+      parts.model_origin = "model " + m.model_name();
+      p.model_name = m.model_name();
+    }
+    if (files) admit_files(parts, m.request_id());
+    p.hash = request_hash(parts);
+    return p;
+  }
+
+  // The solve's deadline (the request's time limit, else its options', else the server's, from
+  // t0) and memory: what a worker is sent the request with.
+  void limit(WorkerControl& ctl, const flexinv_msgs::Request& m, double asked,
+             Clock::time_point t0) const {
+    // (at most 10^7 s, about 116 days: a larger or infinite limit from any participant would
+    // overflow the deadline's clock)
+    const double limit = std::min(1e7, m.time_limit_s() > 0 ? m.time_limit_s()
+                                       : asked > 0          ? asked
+                                                            : o.default_time_limit_s);
+    ctl.deadline =
+        t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(limit));
+    ctl.memory_bytes = resource_limits().memory_bytes;
+  }
+
   void process(Job& j, size_t slot) {
     const flexinv_msgs::Request& m = j.req;
-    const auto t0 = Clock::now();
     flexinv_msgs::Reply r;
     fill_ids(m, r);
     std::string method = m.method(), model_name;
     try {
-      RequestParts parts = from_msg(m);
-      if (parts.model_yaml.empty()) {
-        if (m.model_name().empty())
-          throw InputError("request " + m.request_id() +
-                           ": neither model_yaml nor model_name given");
-        auto it = o.models.find(m.model_name());
-        if (it == o.models.end()) {
-          std::string known;
-          for (const auto& [n, t] : o.models) known += (known.empty() ? "" : ", ") + n;
-          throw InputError("request " + m.request_id() + ": model_name = " + m.model_name() +
-                           ": not registered on server " + id +
-                           (known.empty() ? " (it has none)" : " (registered: " + known + ")"));
-        }
-        parts.model_yaml = it->second;
-        parts.model_origin = "model " + m.model_name();
-        model_name = m.model_name();
-      }
-      admit_files(parts, m.request_id());
-      const std::string hash = request_hash(parts);
+      // (a job the listener has sent to this slot's worker was prepared there: dispatch)
+      Job::Prepared p = j.sent ? std::move(*j.sent) : prepare(m, true);
+      RequestParts& parts = p.parts;
+      model_name = p.model_name;
+      const std::string& hash = p.hash;
       r.request_hash(hash);
       if (store) {
         if (auto st = store->find_by_hash(hash)) {
@@ -706,30 +796,22 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           return;
         }
       }
-      {
+      if (!j.sent) {
         std::lock_guard<std::mutex> lk(mu);
-        const auto p = poison.find(hash);
-        if (p != poison.end())
+        const auto e = poison.find(hash);
+        if (e != poison.end())
           throw InputError("request " + m.request_id() + ": an identical request (hash " +
                            hash.substr(0, 12) + ") ended a worker of server " + id +
-                           " abnormally before (" + p->second + "); it is refused");
+                           " abnormally before (" + e->second + "); it is refused");
       }
       // A worker process parses and checks the request itself (and reports what is wrong with
       // it): here only the time limit is read. A solve in this thread needs it parsed here.
       const std::string origin = "request " + m.request_id();
       std::optional<Request> req;
       if (!pool) req = load_request_parts(parts, origin, &models);
-      const double asked = req ? req->time_limit : time_limit_of(parts, origin);
-      // (at most 10^7 s, about 116 days: a larger or infinite limit from any participant would
-      // overflow the deadline's clock)
-      const double limit = std::min(1e7, m.time_limit_s() > 0 ? m.time_limit_s()
-                                         : asked > 0          ? asked
-                                                              : o.default_time_limit_s);
       WorkerControl ctl;
+      limit(ctl, m, req ? req->time_limit : time_limit_of(parts, origin), p.t0);
       ctl.cancel = &j.cancel;
-      ctl.deadline =
-          t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(limit));
-      ctl.memory_bytes = resource_limits().memory_bytes;
       ctl.progress = [&j](const std::string& stage, double f) {
         std::lock_guard<std::mutex> lk(j.mu);
         j.stage = stage;
@@ -754,7 +836,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         ctl.rows_in_place = m.trajectory_id().empty();
       }
       // The solve runs in a worker process: nothing it does can end this server.
-      WorkerOutcome res = pool ? pool->solve(slot, parts, origin, ctl) : solve_in_thread(*req, ctl);
+      WorkerOutcome res = !pool    ? solve_in_thread(*req, ctl)
+                          : j.sent ? pool->await(slot, origin, ctl)
+                                   : pool->solve(slot, parts, origin, ctl);
       trace_point("s.answer", m.request_id());
       if (res.status == "crashed") {
         {
@@ -800,7 +884,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         spare_tables[slot].swap(r.trajectory().data());
       ++served;
       log("request " + m.request_id() + " from " + m.client_id() + ": " + r.status() + " (" +
-          std::to_string(std::chrono::duration<double, std::milli>(Clock::now() - t0).count()) +
+          std::to_string(std::chrono::duration<double, std::milli>(Clock::now() - p.t0).count()) +
           " ms)");
     } catch (...) {  // the request's own errors (parsing, checks, the store)
       reply_outcome(m, outcome_of(std::current_exception(), resource_limits().memory_bytes),

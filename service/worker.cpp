@@ -715,6 +715,12 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
   // (a worker that cannot be started is the server's trouble, not the request's: "failed", and
   // the request is not refused later as one that crashed its worker)
   std::string why;
+  if (!submit(slot, parts, origin, control, true, &why)) return ended("failed", why);
+  return await(slot, origin, control);
+}
+
+bool WorkerPool::submit(size_t slot, const RequestParts& parts, const std::string& origin,
+                        const WorkerControl& control, bool may_start, std::string* why) {
   {
     Slot& idle = slots_.at(slot);
     int st = 0;
@@ -723,22 +729,39 @@ WorkerOutcome WorkerPool::solve(size_t slot, const RequestParts& parts, const st
       end(idle, nullptr);
     }
   }
-  if (!ensure(slot, &why)) return ended("failed", why);
+  if (!may_start && slots_[slot].pid <= 0) {
+    if (why) *why = "no worker process running in slot " + std::to_string(slot);
+    return false;
+  }
+  if (!ensure(slot, why)) return false;
   Slot& s = slots_[slot];
   Frame q;
   encode_request(q, parts, origin, control, s.released);
   s.released = false;
+  // (before the send: the worker may parse and solve a small request before this thread runs
+  // again)
+  trace_point("s.to_worker", origin);
   if (!q.send(s.fd, 'Q')) {
     // it ended while idle (killed from outside): once more with a fresh one
     end(s, nullptr);
-    if (!ensure(slot, &why)) return ended("failed", why);
+    if (!may_start) {
+      if (why) *why = "the worker process of slot " + std::to_string(slot) + " has ended";
+      return false;
+    }
+    if (!ensure(slot, why)) return false;
     if (!q.send(s.fd, 'Q')) {
       int st = 0;
       end(s, &st);
-      return ended("failed", "a fresh worker process did not take the request");
+      if (why) *why = "a fresh worker process did not take the request";
+      return false;
     }
   }
-  trace_point("s.to_worker", origin);
+  return true;
+}
+
+WorkerOutcome WorkerPool::await(size_t slot, const std::string& origin,
+                                const WorkerControl& control) {
+  Slot& s = slots_.at(slot);
   if (control.started) control.started();
   const int fd = s.fd;
   WorkerOutcome out;

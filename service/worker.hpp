@@ -97,8 +97,17 @@ class WorkerPool {
   /// first request does not wait for it). False, with the reason in *why, if it cannot.
   bool ensure(size_t slot, std::string* why = nullptr);
   /// Inverts the request in slot `slot`'s process; never throws for anything the worker does.
+  /// submit, then await.
   WorkerOutcome solve(size_t slot, const RequestParts& parts, const std::string& origin,
                       const WorkerControl& control);
+  /// Sends the request to slot `slot`'s worker (its deadline, memory and recycle_bytes from
+  /// `control`); with `may_start`, a worker that has ended is replaced (a process start: not for a
+  /// DDS listener thread), else false for it. False: not sent, the reason in *why.
+  bool submit(size_t slot, const RequestParts& parts, const std::string& origin,
+              const WorkerControl& control, bool may_start, std::string* why);
+  /// The answer to what submit sent, under `control` (cancel, deadline, progress, table_to:
+  /// the deadline and memory must be those it was sent with).
+  WorkerOutcome await(size_t slot, const std::string& origin, const WorkerControl& control);
   /// Worker processes started so far (one per slot unless some ended).
   long started() const;
   /// Tells slot `slot`'s worker that a request is coming: it waits for it awake (polling, at

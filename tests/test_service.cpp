@@ -719,15 +719,18 @@ TEST(Service, ATracedRequestShowsItsWayThroughClientServerAndWorkerInOrder) {
     }
   }
   EXPECT_EQ(files, 3) << "client, server, worker";
-  const std::vector<std::string> way = {
-      "c.send",    "s.request", "s.job",   "s.to_worker", "w.request", "w.parsed", "w.solved",
-      "w.written", "s.answer",  "s.reply", "c.available", "c.reply",   "c.return"};
+  // (the server's one worker idle: its DDS listener sends each request to it, no server thread
+  // takes it from the queue first — no s.job)
+  const std::vector<std::string> way = {"c.send",   "s.request",   "s.to_worker", "w.request",
+                                        "w.parsed", "w.solved",    "w.written",   "s.answer",
+                                        "s.reply",  "c.available", "c.reply",     "c.return"};
   for (const std::string id : {"traced-small", "traced-megabyte"}) {
     auto& p = points[id];
     std::sort(p.begin(), p.end());
     std::vector<std::string> order;
     for (const auto& [t, name] : p)
-      if (std::find(way.begin(), way.end(), name) != way.end()) order.push_back(name);
+      if (std::find(way.begin(), way.end(), name) != way.end() || name == "s.job")
+        order.push_back(name);
     EXPECT_EQ(order, way) << id;
     const bool announced =
         std::any_of(p.begin(), p.end(), [](const auto& e) { return e.second == "s.finishing"; });
