@@ -431,6 +431,28 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   std::map<std::string, ClientWriters> client_writers;  // by partition
   unsigned long long cw_clock = 0;
 
+  // Before the participant goes: the replies written last (the shutdown's answers among them)
+  // acknowledged by their readers, within 2 s in all — deleting a writer drops what its readers
+  // have not acknowledged (a client then waited for its "shutdown" reply for good: 1 in 20 runs of
+  // Service.ShutdownAnswersTheRequestInFlight next to two CPU hogs).
+  void flush_replies() {
+    std::vector<DataWriter*> writers{reply_w};
+    {
+      std::lock_guard<std::mutex> lk(cw_mu);
+      for (const auto& [part, w] : client_writers)
+        for (DataWriter* d : {w.reply, w.shared})
+          if (d) writers.push_back(d);
+    }
+    const auto until = Clock::now() + std::chrono::seconds(2);
+    for (DataWriter* w : writers) {
+      const auto left = std::chrono::duration_cast<std::chrono::nanoseconds>(until - Clock::now());
+      if (left.count() <= 0) break;
+      w->wait_for_acknowledgments(
+          eprosima::fastrtps::Duration_t(static_cast<int32_t>(left.count() / 1'000'000'000),
+                                         static_cast<uint32_t>(left.count() % 1'000'000'000)));
+    }
+  }
+
   /// The writers of m's client (made on first use), marked in use; null if it reads the shared
   /// partition. Release with release_writers.
   ClientWriters* acquire_writers(const flexinv_msgs::Request& m) {
@@ -1011,6 +1033,7 @@ void Server::run() {
   s.ticker.join();
   s.stop_replier();
   s.publish_status(true);
+  s.flush_replies();
   s.log("stopped after serving " + std::to_string(s.served.load()) + " request(s)", true);
 }
 

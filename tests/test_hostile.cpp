@@ -162,6 +162,8 @@ TEST(Hostile, FirstNonFiniteNamesTheColumnAndTimeAndPassesHugeFiniteValues) {
   tr.t = Vec::LinSpaced(50, 0.0, 0.049);
   tr.q.setConstant(1e308);  // finite, but their sum is not
   tr.v.setConstant(-1e308);
+  tr.u.setZero();  // (for_model leaves the numbers as the heap had them)
+  tr.y.setZero();
   EXPECT_EQ(first_non_finite(tr), "");
   const std::vector<std::string> names = tr.columns();
   tr.v(30, 0) = std::nan("");

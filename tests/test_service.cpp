@@ -867,7 +867,7 @@ TEST(Service, ShutdownAnswersTheRequestInFlight) {
       srv.kill(SIGTERM);
     }
   });
-  while (!r && solving) r = cl.next_reply(30);
+  for (int tries = 0; !r && solving && tries < 2; ++tries) r = cl.next_reply(30);  // (not forever)
   ASSERT_TRUE(solving) << "no progress from the server";
   ASSERT_TRUE(r) << "no answer after SIGTERM";
   EXPECT_EQ(r->request_id(), "in-flight");
