@@ -25,6 +25,8 @@ namespace {
 // How long a caller waits awake for a reply's take announced on a DDS thread (Impl::taking): a
 // megabyte by data sharing takes 0.2 ms, eight by transport a few.
 constexpr std::chrono::microseconds kAwaitTake{2000};
+// (on one core a waiting caller would only hold up the take it waits for)
+const bool kSpinCores = std::thread::hardware_concurrency() > 1;
 std::atomic<int> g_client_counter{0};
 std::string seconds(double s) {
   char b[32];
@@ -305,12 +307,14 @@ std::optional<flexinv_msgs::Reply> Client::next_reply(double timeout_s,
       return r;
     }
     if (Clock::now() >= until) return std::nullopt;
-    if (may_spin && s.taking.load() > 0) {  // a reply being taken: waited for awake (Impl::taking)
+    if (may_spin && s.taking.load() > 0 && kSpinCores) {  // a reply being taken: waited for awake
+                                                          // (Impl::taking)
       lk.unlock();
       const auto spin_until = std::min(until, Clock::now() + kAwaitTake);
       const long before = s.pushed.load();
+      // (yielding: on busy cores the thread that takes the reply may need this one's)
       while (s.taking.load() > 0 && s.pushed.load() == before && Clock::now() < spin_until)
-        __builtin_ia32_pause();
+        std::this_thread::yield();
       lk.lock();
       may_spin = false;
       continue;

@@ -46,7 +46,8 @@ struct Job {
   std::string stage = "queued";
   double fraction = 0;
   bool large = false;         // its reply was large: give the memory back after it
-  bool worker_woken = false;  // WorkerPool::wake told a worker of it (under Impl::mu)
+  bool worker_woken = false;  // WorkerPool::wake told a worker of it (under Impl::mu, or by
+                              // the listener's dispatch before it hands the job over)
   // What the server makes of the request before a worker gets it (Impl::prepare).
   struct Prepared {
     RequestParts parts;
@@ -55,7 +56,8 @@ struct Job {
     Clock::time_point t0;  // its time limit counts from here
   };
   // Sent to its slot's worker by the DDS listener itself (Impl::dispatch): the slot's thread
-  // only waits for the answer. Set before the job is handed over (under Impl::mu).
+  // only waits for the answer. Written by the listener before it hands the job over (clearing
+  // `dispatching` under Impl::mu), read by the slot's thread after.
   std::optional<Prepared> sent;
   bool dispatching = false;  // (under Impl::mu) being sent: its slot's thread waits
 };
@@ -247,14 +249,22 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   }
 
   // The request to slot `slot`'s worker, from the DDS listener (take_requests): only what is
-  // quick and cannot block — no samples file to read (admit_files), no worker to start, no
-  // store (its look-up comes first). Whatever it does not do, the slot's thread does as for a
-  // queued job, errors and their replies included.
+  // quick and cannot block — a request of at most kDispatchBytes of text (its hash is quick, and
+  // its frame fits the socket's buffer, so the send cannot wait for the worker), no samples file
+  // to read (admit_files), no worker to start, no store (its look-up comes first). Whatever it
+  // does not do, the slot's thread does as for a queued job, errors and their replies included.
+  static constexpr size_t kDispatchBytes = 64 * 1024;
   void dispatch(Job& j, size_t slot) {
     try {
-      if (yaml_may_name(j.req.path_yaml(), "file")) return;
+      const flexinv_msgs::Request& m = j.req;
+      if (m.model_yaml().size() + m.path_yaml().size() + m.options_yaml().size() +
+              m.method_options_yaml().size() >
+          kDispatchBytes)
+        return;
+      if (yaml_may_name(m.path_yaml(), "file")) return;
       // (awake by the time the request is prepared: WorkerPool::wake)
       pool->wake(slot);
+      j.worker_woken = true;
       Job::Prepared p = prepare(j.req, false);
       {
         std::lock_guard<std::mutex> lk(mu);
@@ -263,8 +273,12 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       const std::string origin = "request " + j.req.request_id();
       WorkerControl ctl;
       limit(ctl, j.req, time_limit_of(p.parts, origin), p.t0);
-      if (pool->submit(slot, p.parts, origin, ctl, false, nullptr)) j.sent = std::move(p);
-    } catch (const std::exception&) {  // (InputError: the slot's thread replies with it)
+      if (j.cancel) return;  // (shutting down meanwhile: answered by the slot's thread)
+      if (!pool->submit(slot, p.parts, origin, ctl, false, nullptr)) return;
+      j.sent = std::move(p);
+      std::lock_guard<std::mutex> lk(j.mu);
+      j.stage = "start";  // (what the ticker's progress says until the slot's thread runs)
+    } catch (...) {  // (InputError: the slot's thread replies with it; nothing leaves the listener)
     }
   }
 
@@ -437,12 +451,23 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   // Service.ShutdownAnswersTheRequestInFlight next to two CPU hogs).
   void flush_replies() {
     std::vector<DataWriter*> writers{reply_w};
+    std::vector<ClientWriters*> held;  // in use meanwhile: not deleted for a newer client's
     {
       std::lock_guard<std::mutex> lk(cw_mu);
-      for (const auto& [part, w] : client_writers)
+      for (auto& [part, w] : client_writers) {
+        ++w.in_use;
+        held.push_back(&w);
         for (DataWriter* d : {w.reply, w.shared})
           if (d) writers.push_back(d);
+      }
     }
+    struct Release {
+      Impl* self;
+      std::vector<ClientWriters*>& held;
+      ~Release() {
+        for (ClientWriters* w : held) self->release_writers(w);
+      }
+    } release{this, held};
     const auto until = Clock::now() + std::chrono::seconds(2);
     for (DataWriter* w : writers) {
       const auto left = std::chrono::duration_cast<std::chrono::nanoseconds>(until - Clock::now());

@@ -649,6 +649,7 @@ void WorkerPool::end(Slot& s, int* status) {
   if (s.memfd >= 0) ::close(s.memfd);
   s.memfd = -1;
   s.released = false;
+  s.owed = false;
   int st = 0;
   if (s.pid > 0)
     while (::waitpid(s.pid, &st, 0) < 0 && errno == EINTR) {
@@ -729,6 +730,10 @@ bool WorkerPool::submit(size_t slot, const RequestParts& parts, const std::strin
       end(idle, nullptr);
     }
   }
+  if (Slot& o = slots_[slot]; o.owed) {  // out of step with this slot (Slot::owed)
+    if (o.pid > 0) ::kill(o.pid, SIGKILL);
+    end(o, nullptr);
+  }
   if (!may_start && slots_[slot].pid <= 0) {
     if (why) *why = "no worker process running in slot " + std::to_string(slot);
     return false;
@@ -756,6 +761,7 @@ bool WorkerPool::submit(size_t slot, const RequestParts& parts, const std::strin
       return false;
     }
   }
+  s.owed = true;
   return true;
 }
 
@@ -890,7 +896,10 @@ WorkerOutcome WorkerPool::await(size_t slot, const std::string& origin,
     end(s, nullptr);
     return ended("failed", std::string("reading the worker's answer: ") + e.what());
   }
-  if (answered && !recycle && !killed) return out;  // the worker waits for the next request
+  if (answered && !recycle && !killed) {  // the worker waits for the next request
+    s.owed = false;
+    return out;
+  }
   int st = 0;
   // (a recycling worker is exiting anyway; one out of step may still be solving)
   if (!eof) ::kill(s.pid, SIGKILL);

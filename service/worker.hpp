@@ -60,9 +60,9 @@ struct WorkerControl {
   const std::atomic<bool>* cancel = nullptr;  ///< the worker is killed when it turns true
   std::chrono::steady_clock::time_point deadline;
   std::function<void(const std::string& stage, double fraction)> progress;
-  /// Called once the solve has started: in WorkerPool::solve right after the request went to the
-  /// worker process (what the caller does here overlaps the worker's parse), in solve_in_thread
-  /// before the solve.
+  /// Called once the solve has started: in WorkerPool::await, which follows the request's going
+  /// to the worker process (what the caller does here overlaps the worker's parse; for a request
+  /// the server's listener sent, it may come later), in solve_in_thread before the solve.
   std::function<void()> started;
   /// If set, a solved table goes straight into this message matrix (its name kept), row by row
   /// as to_msg writes it, and the outcome's table stays empty: one copy of the numbers less.
@@ -123,6 +123,10 @@ class WorkerPool {
     int memfd = -1;                  ///< the worker's large results (worker_main), or -1
     std::shared_ptr<ResultMap> map;  ///< memfd mapped, or null
     bool released = false;           ///< its pages released since the worker's last request
+    /// A request sent (submit) whose answer has not been read (await): were it left so — an
+    /// exception between the two — the worker's answer would be taken for the next request's,
+    /// so the next submit ends that worker first.
+    bool owed = false;
   };
   void end(Slot& s, int* status);
   std::string executable_;

@@ -441,6 +441,35 @@ TEST(Worker, SolvesAsTheThreadDoesReusesItsProcessAndFailsBeyondItsMemoryBudgetN
   EXPECT_EQ(pool.started(), started + 1);
 }
 
+// A request sent to a worker whose answer was never read (an error in the server between
+// WorkerPool::submit and await) does not answer the slot's next request: that worker is ended
+// and the next request solved by a fresh one — its own answer, not the one left in the socket.
+TEST(Worker, AnAnswerNeverReadIsNotTakenForTheNextRequests) {
+  const std::string rigid = "model: " + ex("models/temsrad_arm.yaml") +
+                            "\nmethod: rigid\noutput: theta_tip\npath: {type: rest_to_rest, "
+                            "start: [0], end: [";
+  const RequestParts a = request_parts(Field::load_string(
+      rigid + "0.2], duration: 1}\nsample_rate: 100\noptions: {replay: false}\n", "<a>"));
+  const RequestParts b = request_parts(Field::load_string(
+      rigid + "0.7], duration: 1}\nsample_rate: 200\noptions: {replay: false}\n", "<b>"));
+  WorkerPool pool(1, kBin);
+  WorkerControl c;
+  c.deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  c.memory_bytes = 1024.0 * 1024 * 1024;
+  std::string why;
+  ASSERT_TRUE(pool.submit(0, a, "<a>", c, true, &why)) << why;
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // (a's answer is in the socket)
+  const WorkerOutcome got = pool.solve(0, b, "<b>", c);
+  ASSERT_EQ(got.status, "solved") << got.message;
+  const WorkerOutcome own = solve_in_thread(load_request_parts(b, "<b>"), c);
+  EXPECT_EQ(got.table.data, own.table.data) << "b's trajectory, not a's";
+  EXPECT_EQ(got.summary.samples, 201);
+  EXPECT_EQ(pool.started(), 2) << "the worker out of step replaced";
+  // and a slot in step keeps its worker
+  EXPECT_EQ(pool.solve(0, a, "<a>", c).summary.samples, 101);
+  EXPECT_EQ(pool.started(), 2);
+}
+
 TEST(Hostile, TheOverflowRequestAndACrashingSolveLeaveTwoServersUp) {
   const int dom = 121;
   const std::string dir = std::filesystem::path(tmp("hostile_poison", "x")).parent_path();
