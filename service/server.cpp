@@ -461,21 +461,13 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
           if (d) writers.push_back(d);
       }
     }
-    struct Release {
-      Impl* self;
-      std::vector<ClientWriters*>& held;
-      ~Release() {
-        for (ClientWriters* w : held) self->release_writers(w);
-      }
-    } release{this, held};
     const auto until = Clock::now() + std::chrono::seconds(2);
     for (DataWriter* w : writers) {
-      const auto left = std::chrono::duration_cast<std::chrono::nanoseconds>(until - Clock::now());
-      if (left.count() <= 0) break;
-      w->wait_for_acknowledgments(
-          eprosima::fastrtps::Duration_t(static_cast<int32_t>(left.count() / 1'000'000'000),
-                                         static_cast<uint32_t>(left.count() % 1'000'000'000)));
+      const long double left = std::chrono::duration<long double>(until - Clock::now()).count();
+      if (left <= 0) break;
+      w->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(left));
     }
+    for (ClientWriters* w : held) release_writers(w);
   }
 
   /// The writers of m's client (made on first use), marked in use; null if it reads the shared

@@ -720,8 +720,9 @@ TEST(Service, ATracedRequestShowsItsWayThroughClientServerAndWorkerInOrder) {
   }
   EXPECT_EQ(files, 3) << "client, server, worker";
   // (the server's one worker idle: its DDS listener sends the request to it, no server thread
-  // takes it from the queue first — no s.job —; unless the request came before the server thread
-  // was idle again after the last one: then it was queued, and s.job comes before s.to_worker)
+  // takes it from the queue first — no s.job. The first request must go so; the second may have
+  // come before the server thread was idle again after the first: then it was queued, and s.job
+  // comes before s.to_worker)
   const std::vector<std::string> way = {"c.send",   "s.request",   "s.to_worker", "w.request",
                                         "w.parsed", "w.solved",    "w.written",   "s.answer",
                                         "s.reply",  "c.available", "c.reply",     "c.return"};
@@ -734,7 +735,7 @@ TEST(Service, ATracedRequestShowsItsWayThroughClientServerAndWorkerInOrder) {
     for (const auto& [t, name] : p)
       if (std::find(way.begin(), way.end(), name) != way.end() || name == "s.job")
         order.push_back(name);
-    if (order != queued_way) EXPECT_EQ(order, way) << id;
+    if (id == std::string("traced-small") || order != queued_way) EXPECT_EQ(order, way) << id;
     const bool announced =
         std::any_of(p.begin(), p.end(), [](const auto& e) { return e.second == "s.finishing"; });
     EXPECT_EQ(announced, id == "traced-megabyte") << id << ": 'F' only for a large result";
