@@ -684,28 +684,41 @@ TEST(Service, SixteenClientsEachReceiveOnlyTheirOwnReplies) {
 
 // FLEXINV_TRACE=DIR: the client, the server and its worker process each write the request's
 // trace points to DIR/<pid>.trace, in the order the request goes through them (a megabyte's worker
-// announcing its large result, 'F'), and scripts/trace_requests.py lines them up.
+// announcing its large result, 'F'), and scripts/trace_requests.py lines them up. The clients are
+// `flexinv request` processes: this test process may have read FLEXINV_TRACE (unset) in an
+// earlier test of the same binary, and a process reads it once.
 TEST(Service, ATracedRequestShowsItsWayThroughClientServerAndWorkerInOrder) {
   const int dom = 118;
   const std::filesystem::path dir = std::filesystem::path(tmp("trace", "x")).parent_path() / "tr";
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
-  ASSERT_EQ(::setenv("FLEXINV_TRACE", dir.c_str(), 1), 0);  // (this test's own process, then
-  Process srv = server(dom, tmp("trace", "server.log"));    //  the server and its worker)
-  ClientOptions co;
-  co.domain = dom;
-  Client cl(co);
-  ASSERT_TRUE(cl.wait_for_servers(1, 30));
-  flexinv_msgs::Request small = small_request(0.3), big = temsrad_rows(7352, 0.5);
-  small.request_id("traced-small");
-  big.request_id("traced-megabyte");
-  ASSERT_EQ(cl.solve(small, 60).status(), "ok");
-  ASSERT_EQ(cl.solve(big, 60).status(), "ok");
+  auto request_file = [&](const std::string& name, long rate) {
+    const std::string path = tmp("trace", name + ".yaml");
+    std::ofstream(path) << "model: " << ex("models/temsrad_arm.yaml")
+                        << "\nmethod: rigid\noutput: theta_tip\npath: {type: rest_to_rest, start: "
+                           "[0], end: [0.4], duration: 1.0}\nsample_rate: "
+                        << rate << "\noptions: {replay: false}\n";
+    return path;
+  };
+  const std::string small = request_file("small", 100), big = request_file("megabyte", 7351);
+  ASSERT_EQ(::setenv("FLEXINV_TRACE", dir.c_str(), 1), 0);  // (for the processes started now)
+  Process srv = server(dom, tmp("trace", "server.log"));
+  // client pid -> "traced-small" / "traced-megabyte"
+  std::map<std::string, std::string> client_of;
+  for (const auto& [name, file] : {std::pair{"traced-small", small}, {"traced-megabyte", big}}) {
+    Process cl =
+        run({"request", "--domain", std::to_string(dom), "--quiet", "--timeout", "60", file},
+            tmp("trace", std::string(name) + ".log"));
+    EXPECT_EQ(cl.wait(90), 0) << cl.output();
+    client_of[std::to_string(cl.pid()) + ".trace"] = name;
+  }
   srv.kill(SIGTERM);
   EXPECT_EQ(srv.wait(20), 0) << srv.output();
   ::unsetenv("FLEXINV_TRACE");
-  // request id -> its points in time order, from every process's file
+  // request id -> its points in time order, from every process's file; a client's request id
+  // named after the request it sent
   std::map<std::string, std::vector<std::pair<long long, std::string>>> points;
+  std::map<std::string, std::string> name_of;
   int files = 0;
   for (const auto& f : std::filesystem::directory_iterator(dir)) {
     ++files;
@@ -716,29 +729,28 @@ TEST(Service, ATracedRequestShowsItsWayThroughClientServerAndWorkerInOrder) {
       id = id.substr(id.find_first_not_of(' '));
       if (id.rfind("request ", 0) == 0) id = id.substr(8);
       points[id].push_back({t, point});
+      if (auto c = client_of.find(f.path().filename().string()); c != client_of.end())
+        name_of[id] = c->second;
     }
   }
-  EXPECT_EQ(files, 3) << "client, server, worker";
+  EXPECT_EQ(files, 4) << "two clients, server, worker";
+  ASSERT_EQ(name_of.size(), 2u) << "one request from each client";
   // (the server's one worker idle: its DDS listener sends the request to it, no server thread
-  // takes it from the queue first — no s.job. The first request must go so; the second may have
-  // come before the server thread was idle again after the first: then it was queued, and s.job
-  // comes before s.to_worker)
+  // takes it from the queue first — no s.job; the requests come one after the other)
   const std::vector<std::string> way = {"c.send",   "s.request",   "s.to_worker", "w.request",
                                         "w.parsed", "w.solved",    "w.written",   "s.answer",
                                         "s.reply",  "c.available", "c.reply",     "c.return"};
-  std::vector<std::string> queued_way = way;
-  queued_way.insert(queued_way.begin() + 2, "s.job");
-  for (const std::string id : {"traced-small", "traced-megabyte"}) {
+  for (const auto& [id, name] : name_of) {
     auto& p = points[id];
     std::sort(p.begin(), p.end());
     std::vector<std::string> order;
-    for (const auto& [t, name] : p)
-      if (std::find(way.begin(), way.end(), name) != way.end() || name == "s.job")
-        order.push_back(name);
-    if (id == std::string("traced-small") || order != queued_way) EXPECT_EQ(order, way) << id;
+    for (const auto& [t, point] : p)
+      if (std::find(way.begin(), way.end(), point) != way.end() || point == "s.job")
+        order.push_back(point);
+    EXPECT_EQ(order, way) << name;
     const bool announced =
         std::any_of(p.begin(), p.end(), [](const auto& e) { return e.second == "s.finishing"; });
-    EXPECT_EQ(announced, id == "traced-megabyte") << id << ": 'F' only for a large result";
+    EXPECT_EQ(announced, name == "traced-megabyte") << name << ": 'F' only for a large result";
   }
   Process script({"/usr/bin/python3",
                   std::string(FLEXINV_SOURCE_DIR) + "/scripts/trace_requests.py", dir.string()},
