@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
@@ -38,9 +39,28 @@ int guarded(const std::function<int()>& body) {
   } catch (const UnavailableError& e) {
     std::cerr << "unavailable: " << e.what() << "\n";
     return 1;
+  } catch (const CancelledError& e) {  // (Ctrl-C: the shell's 128 + SIGINT)
+    std::cerr << "cancelled: " << e.what() << "\n";
+    return e.timed_out() ? 1 : 130;
   } catch (const std::exception& e) {
     std::cerr << "internal error: " << e.what() << "\n";
     return 1;
+  }
+}
+
+void check_distinct_files(const std::vector<std::pair<std::string, std::string>>& files) {
+  namespace fs = std::filesystem;
+  std::vector<fs::path> seen;
+  for (size_t i = 0; i < files.size(); ++i) {
+    std::error_code ec;
+    const fs::path p =
+        files[i].second.empty() ? fs::path() : fs::weakly_canonical(files[i].second, ec);
+    seen.push_back(ec ? fs::path(files[i].second).lexically_normal() : p);
+    for (size_t j = 0; !p.empty() && j < i; ++j)
+      if (!seen[j].empty() && seen[j] == seen[i])
+        throw InputError(files[i].first + " " + files[i].second + ": the same file as " +
+                         files[j].first + " " + files[j].second +
+                         " (it would be written over): name another file");
   }
 }
 
@@ -88,8 +108,13 @@ int run_modes(const ModesArgs& a) {
       if (it == c.end())
         throw InputError("--hold " + h + ": the model " + model->name() +
                          " has no such coordinate (its coordinates: " + join(c) + ")");
+      if (std::count(a.hold.begin(), a.hold.end(), h) > 1)
+        throw InputError("--hold " + join(a.hold) + ": " + h + " is listed twice");
       held.push_back(static_cast<int>(it - c.begin()));
     }
+    if (!held.empty() && held.size() == model->coordinates().size())
+      throw InputError("--hold " + join(a.hold) + ": that is every coordinate of " + model->name() +
+                       ": nothing is left to move (hold fewer)");
     auto modes = modal_analysis(*model, model->initial_q(), held);
     for (size_t i = 0; i < modes.size(); ++i) {
       bool finite = std::isfinite(modes[i].freq_hz) && std::isfinite(modes[i].damping_ratio);
@@ -195,6 +220,7 @@ int run_modes(const ModesArgs& a) {
 
 int run_simulate(const SimulateArgs& a) {
   return guarded([&] {
+    check_distinct_files({{"MODEL", a.model}, {"--input", a.input}, {"--output", a.output}});
     auto model = load_model_file(a.model);
     Table in = read_csv(a.input);
     const int tc = in.require("t");
@@ -209,8 +235,8 @@ int run_simulate(const SimulateArgs& a) {
       const std::string where = "simulate: --rate " + num_text(a.rate) + " Hz over the " +
                                 num_text(span) + " s of " + a.input;
       const Eigen::Index N =
-          checked_count(std::floor(span * a.rate + 1e-9) + 1, 1, resource_limits().max_samples,
-                        "output samples", where, "lower --rate");
+          checked_count(std::floor(span * a.rate + 1e-9) + 1, 2, resource_limits().max_samples,
+                        "output samples", where, "change --rate");
       check_memory(
           static_cast<double>(N) * 8.0 * 4 * (1 + model->nu() + 2 * model->nq() + model->ny()),
           "the simulated trajectory", where, "lower --rate");
@@ -241,8 +267,9 @@ int run_simulate(const SimulateArgs& a) {
                 {"output", a.output}};
       std::cout << j.dump(2) << "\n";
     } else {
-      std::printf("simulated %s: %ld samples, %ld steps, %.3f ms -> %s\n", model->name().c_str(),
-                  static_cast<long>(r.t.size()), r.steps, 1e3 * r.wall_time_s, a.output.c_str());
+      std::printf("simulated %s: %s%ld samples, %ld steps, %.3f ms -> %s\n", model->name().c_str(),
+                  r.ok ? "" : "failed after ", static_cast<long>(r.t.size()), r.steps,
+                  1e3 * r.wall_time_s, a.output.c_str());
     }
     if (!r.ok) {
       std::cerr << "simulation failed: " << r.message << " (samples up to there were written)\n";
@@ -254,6 +281,7 @@ int run_simulate(const SimulateArgs& a) {
 
 int run_solve(const SolveArgs& a) {
   return guarded([&] {
+    check_distinct_files({{"REQUEST", a.request}, {"--output", a.output}});
     Request req = load_request_file(a.request);
     SolveControl control;
     if (a.verbose) control.log = [](const std::string& line) { std::cerr << line << "\n"; };

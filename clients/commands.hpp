@@ -92,6 +92,9 @@ struct ExportArgs {
 /// Runs a command body, turning the library's exceptions into messages and exit codes.
 int guarded(const std::function<int()>& body);
 void print_summary(const Summary& s, const std::vector<std::string>& inputs);
+/// InputError if two of the command's files, (option, path) with "" for one not given, are the
+/// same file: an output would be written over an input or over another output.
+void check_distinct_files(const std::vector<std::pair<std::string, std::string>>& files);
 
 int run_modes(const ModesArgs& a);
 int run_serve(const ServeArgs& a);

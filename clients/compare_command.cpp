@@ -72,6 +72,7 @@ void write_comparison_csv(const std::string& file, const Comparison& c) {
 
 int run_compare(const CompareArgs& a) {
   return guarded([&] {
+    check_distinct_files({{"REQUEST", a.request}, {"--plant", a.plant}, {"--csv", a.csv}});
     Request req = load_request_file(a.request);
     CompareOptions opt;
     opt.methods = split_methods(a.methods);

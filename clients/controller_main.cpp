@@ -54,6 +54,7 @@
 
 // The loop thread's allocations are counted (DDS threads allocate on their own).
 #include "clients/allocation_counter.hpp"
+#include "clients/cli_checks.hpp"
 #include "clients/network_options.hpp"
 
 namespace {
@@ -763,35 +764,39 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingDirectory);
   app.add_option("--rate", a.rate, "control rate [Hz]")
       ->capture_default_str()
-      ->check(CLI::Range(10.0, 20000.0));
+      ->check(flexinv::cli::number_in(10.0, 20000.0));
   app.add_option("--bandwidth", a.bandwidth, "PD bandwidth for the default gains [Hz]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
-  app.add_option("--kp", a.kp, "proportional gain (overrides --bandwidth)");
-  app.add_option("--kd", a.kd, "derivative gain (overrides --bandwidth)");
+      ->check(flexinv::cli::positive_number());
+  app.add_option("--kp", a.kp, "proportional gain (overrides --bandwidth)")
+      ->check(flexinv::cli::non_negative_number());
+  app.add_option("--kd", a.kd, "derivative gain (overrides --bandwidth)")
+      ->check(flexinv::cli::non_negative_number());
   app.add_option("--substeps", a.substeps, "RK4 substeps of the plant per tick")
       ->capture_default_str()
       ->check(CLI::Range(1, 100));
-  app.add_option("--wait", a.wait, "wait this long for the trajectory [s]")->capture_default_str();
+  app.add_option("--wait", a.wait, "wait this long for the trajectory [s]")
+      ->capture_default_str()
+      ->check(flexinv::cli::non_negative_number());
   app.add_flag("--json", a.json, "print the report as JSON");
   app.add_option("--expect-rate", a.expect_rate, "the trajectory's sample rate [Hz] (default: any)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(flexinv::cli::non_negative_number());
   app.add_option("--max-duration", a.max_duration, "longest trajectory played [s]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(flexinv::cli::positive_number());
   app.add_option("--max-input", a.max_input,
                  "largest |input| played and commanded (default: the model's actuator_saturation "
                  "limits, where it has them)")
-      ->check(CLI::PositiveNumber);
+      ->check(flexinv::cli::positive_number());
   app.add_option("--max-input-rate", a.max_input_rate, "largest |d input / dt| played [1/s]")
-      ->check(CLI::PositiveNumber);
+      ->check(flexinv::cli::positive_number());
   app.add_option("--max-residual", a.max_residual,
                  "largest equation residual along the trajectory, relative (0: no check)")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(flexinv::cli::non_negative_number());
   app.add_option("--max-tracking-error", a.max_tracking_error,
                  "divergence guard on the collocated coordinates (default: 0.2 x range + 0.01)")
-      ->check(CLI::PositiveNumber);
+      ->check(flexinv::cli::positive_number());
   app.add_option("--observer", a.observer,
                  "estimate the state in the loop: ekf | high_gain (docs/estimate.md)")
       ->check(CLI::IsMember({"ekf", "high_gain"}));
@@ -806,10 +811,10 @@ int main(int argc, char** argv) {
       ->delimiter(',');
   app.add_option("--process-noise", a.process_noise, "the observer's process noise γ [W]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(flexinv::cli::positive_number());
   app.add_option("--decay-rate", a.decay_rate, "high_gain: prescribed error decay rate α [1/s]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(flexinv::cli::positive_number());
   app.add_option("--estimate-subscribers", a.estimate_subscribers,
                  "with --observer: wait (within --wait) for this many readers of flexinv/estimate "
                  "before the first tick, so that they receive every estimate")
@@ -818,7 +823,7 @@ int main(int argc, char** argv) {
   app.add_option("--estimate-rate", a.estimate_rate,
                  "publish the estimate on flexinv/estimate at this rate [Hz]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(flexinv::cli::positive_number());
   app.add_option("--noise-seed", a.noise_seed, "seed of the simulated sensor noise")
       ->capture_default_str();
   try {

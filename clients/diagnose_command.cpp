@@ -225,11 +225,16 @@ void print_validation(const Validation& v, const std::string& scored) {
   std::printf("score (mean NRMSE on %s): %.4f\n", scored.c_str(), v.score);
 }
 
-ValidateOptions validate_options(const DiagnoseArgs& a) {
+// `data`: the part of the recording used (a window beyond it would be cut to it silently).
+ValidateOptions validate_options(const DiagnoseArgs& a, const Measurement& data) {
   ValidateOptions o;
   if (a.window < 5 || a.window % 2 == 0)
     throw InputError("--window " + std::to_string(a.window) +
                      ": expected an odd number of samples >= 5");
+  if (a.window > data.t.size())
+    throw InputError("--window " + std::to_string(a.window) + ": longer than the " +
+                     std::to_string(data.t.size()) + " samples of " + a.data +
+                     " used: expected an odd number of samples >= 5 and at most that");
   o.smoothing_window = a.window;
   return o;
 }
@@ -288,9 +293,10 @@ void write_estimate_report(const std::string& path, const std::string& model_fil
 
 int run_validate(const DiagnoseArgs& a) {
   return guarded([&] {
+    check_distinct_files({{"--model", a.model}, {"--data", a.data}, {"--report", a.report}});
     auto model = load_model_file(a.model);
     const Measurement data = time_window(load_measurement(a.data, *model), a.t_from, a.t_to);
-    ValidateOptions o = validate_options(a);
+    ValidateOptions o = validate_options(a, data);
     Validation v = validate(*model, data, o);
     if (!a.report.empty())
       write_report(a.report,
@@ -316,11 +322,13 @@ int run_validate(const DiagnoseArgs& a) {
 
 int run_diagnose(const DiagnoseArgs& a) {
   return guarded([&] {
+    check_distinct_files(
+        {{"--model", a.model}, {"--data", a.data}, {"--report", a.report}, {"--apply", a.apply}});
     const std::string text = read_text_file(a.model);
     auto model = load_model_text(text, a.model);
     const Measurement data = time_window(load_measurement(a.data, *model), a.t_from, a.t_to);
     DiagnoseOptions o;
-    o.validate = validate_options(a);
+    o.validate = validate_options(a, data);
     o.block = a.block;
     o.folds = a.folds;
     o.threads = a.threads;

@@ -53,6 +53,8 @@ json estimate_summary_json(const Model& model, const EstimateResult& r) {
 
 int run_estimate(const EstimateArgs& a) {
   return guarded([&] {
+    check_distinct_files(
+        {{"--model", a.model}, {"--data", a.data}, {"--output", a.output}, {"--report", a.report}});
     auto model = load_model_file(a.model);
     const Measurement data = time_window(load_measurement(a.data, *model), a.t_from, a.t_to);
     EstimateOptions o;

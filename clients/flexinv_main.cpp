@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <iostream>
 
+#include "clients/cli_checks.hpp"
 #include "clients/commands.hpp"
 #include "clients/network_options.hpp"
 #include "problems/limits.hpp"
@@ -38,7 +39,7 @@ int main(int argc, char** argv) {
   app.add_option("--memory-budget", budget_gib,
                  "memory one solve or command may use [GiB]; larger requests are refused")
       ->capture_default_str()
-      ->check(CLI::Range(1e-4, 1e6));
+      ->check(number_in(1e-4, 1e6));
   app.fallthrough();
 
   ModesArgs ma;
@@ -49,7 +50,7 @@ int main(int argc, char** argv) {
       ->add_option("--accuracy", ma.accuracy,
                    "requested relative accuracy of the modal truncation (quasi-static check)")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(positive_number());
   modes
       ->add_option("--hold", ma.hold,
                    "coordinates held at their initial values (comma-separated, e.g. the drives "
@@ -69,10 +70,10 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::IsMember({"zoh", "linear", "cubic"}));
   sim->add_option("--rate", sa.rate, "output rate [Hz] (default: at the input samples)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(positive_number());
   sim->add_option("--rtol", sa.rtol, "integrator relative tolerance")
       ->capture_default_str()
-      ->check(CLI::Range(1e-14, 1e-2));
+      ->check(number_in(1e-14, 1e-2));
   sim->add_flag("--json", sa.json, "print a JSON summary");
 
   SolveArgs so;
@@ -102,7 +103,7 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   cmp->add_option("--settle", ca.settle, "simulated time after the grid, last input held [s]")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(non_negative_number());
   cmp->add_option("--csv", ca.csv, "write the signals of every method as one CSV");
   cmp->add_flag("--json", ca.json, "print JSON instead of a table");
 
@@ -126,20 +127,23 @@ int main(int argc, char** argv) {
   }
   for (auto [sub, args] : {std::pair{val, &va}, std::pair{dia, &da}}) {
     sub->add_option("--from", args->t_from,
-                    "use the recording from this time on [s] (default: its start)");
-    sub->add_option("--to", args->t_to, "use the recording up to this time [s] (default: its end)");
+                    "use the recording from this time on [s] (default: its start)")
+        ->check(finite_number());
+    sub->add_option("--to", args->t_to, "use the recording up to this time [s] (default: its end)")
+        ->check(finite_number());
   }
   dia->add_option("--apply", da.apply, "write the model with the top finding added");
   dia->add_option("--block", da.block,
                   "length of the cross-validation blocks [s] (default: record/50, >= 0.2 s)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(positive_number());
   dia->add_option("--folds", da.folds, "folds of the cross-validation (block b in fold b mod K)")
       ->capture_default_str()
       ->check(CLI::Range(2, 20));
   dia->add_option("--min-explained", da.min_explained,
                   "share of a channel's residual above its noise floor that the verdict needs "
                   "removed, held out")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(number_in(0, 1, true));
   dia->add_option("--threads", da.threads,
                   "threads screening the candidates (the diagnosis does not depend on it); 0: "
                   "one per core")
@@ -167,14 +171,15 @@ int main(int argc, char** argv) {
                   "measurement noise σ of a used sensor, name=value (default: from the data)")
       ->delimiter(',');
   est->add_option("--process-noise", es.process_noise,
-                  "γ [W] of the generalised-force noise (default: from innovation consistency)");
+                  "γ [W] of the generalised-force noise (default: from innovation consistency)")
+      ->check(positive_number());
   est->add_option("--model-error", es.model_error,
                   "relative force error of the model that sets the floor of the process noise")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(non_negative_number());
   est->add_option("--decay-rate", es.decay_rate, "high_gain: prescribed error decay rate α [1/s]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(positive_number());
   est->add_option("--initial", es.initial,
                   "initial estimate of a coordinate or velocity (name or name_dot)=value "
                   "(default: the model's initial state)")
@@ -188,9 +193,10 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0, 1000));
   est->add_option("--burn-in", es.burn_in, "time left out of the innovation statistics [s]")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
-  est->add_option("--from", es.t_from, "use the recording from this time on [s]");
-  est->add_option("--to", es.t_to, "use the recording up to this time [s]");
+      ->check(non_negative_number());
+  est->add_option("--from", es.t_from, "use the recording from this time on [s]")
+      ->check(finite_number());
+  est->add_option("--to", es.t_to, "use the recording up to this time [s]")->check(finite_number());
   est->add_option("--report", es.report,
                   "write an HTML report: measured, estimated (±σ) and open-loop model signals");
   est->add_flag("--json", es.json, "print the summary as JSON");
@@ -213,7 +219,7 @@ int main(int argc, char** argv) {
   serve->add_option("--id", sv.id, "server id (default: <hostname>-<pid>)");
   serve->add_option("--time-limit", sv.time_limit, "default per-request time limit [s]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(positive_number());
   serve->add_option("--model", sv.models, "register a model: NAME=FILE (repeatable)");
   serve
       ->add_option("--data-dir", sv.data_dirs,
@@ -240,7 +246,9 @@ int main(int argc, char** argv) {
   add_network_options(request, rq.net);
   request->add_option("-o,--output", rq.output, "write the trajectory as CSV (as solve -o)");
   request->add_option("--trajectory-id", rq.trajectory_id, "key on the trajectory topic");
-  request->add_option("--timeout", rq.timeout, "give up after [s]")->capture_default_str();
+  request->add_option("--timeout", rq.timeout, "give up after [s] (the request is cancelled)")
+      ->capture_default_str()
+      ->check(positive_number());
   request->add_flag("--json", rq.json, "print the summary as JSON");
   request->add_flag("--quiet", rq.quiet, "no progress display");
 
@@ -262,7 +270,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 10000));
   batch->add_option("--secure", ba.secure, kSecureHelp)->check(CLI::ExistingDirectory);
   batch->add_option("--timeout", ba.timeout, "give up after [s] (a rerun resumes)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(positive_number());
   batch->add_flag("--json", ba.json, "print the result as JSON");
 
   ExportArgs ea;

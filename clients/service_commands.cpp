@@ -2,6 +2,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <deque>
@@ -34,6 +35,23 @@ using namespace flexinv::service;
 using Clock = std::chrono::steady_clock;
 
 namespace {
+
+// Ctrl-C or SIGTERM while `request` or `batch` waits on servers: what it asked is cancelled at
+// the servers, then it exits 130 (a second one ends it at once: the handler is reset).
+std::atomic<bool> g_interrupted{false};
+extern "C" void on_interrupt(int sig) {
+  g_interrupted = true;
+  ::signal(sig, SIG_DFL);
+}
+void catch_interrupts() {
+  struct sigaction sa {};
+  sa.sa_handler = on_interrupt;
+  sa.sa_flags = SA_RESTART;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+}
+bool interrupted() { return g_interrupted.load(); }
 
 int exit_code_of(const std::string& status) {
   if (status == "ok") return 0;
@@ -92,6 +110,7 @@ int run_serve(const ServeArgs& a) {
 // ------------------------------------------------------------------------------------------------
 int run_request(const RequestArgs& a) {
   return guarded([&] {
+    check_distinct_files({{"REQUEST", a.request}, {"--output", a.output}});
     RequestParts parts = request_parts(Field::load_file(a.request));
     // Validate locally first: a bad request is reported with its file and field, as `solve` does.
     Request local = load_request_parts(parts, a.request);
@@ -105,14 +124,16 @@ int run_request(const RequestArgs& a) {
     m.trajectory_id(a.trajectory_id);
     double last = -1;
     auto t0 = Clock::now();
-    flexinv_msgs::Reply r = client.solve(m, a.timeout, [&](const flexinv_msgs::Progress& p) {
+    catch_interrupts();
+    auto progress = [&](const flexinv_msgs::Progress& p) {
       if (a.quiet) return;
       double el = std::chrono::duration<double>(Clock::now() - t0).count();
       if (el - last < 0.2) return;
       last = el;
       std::fprintf(stderr, "\r[%s] %-8s %5.1f%%", p.server_id().c_str(), p.stage().c_str(),
                    100.0 * p.fraction());
-    });
+    };
+    flexinv_msgs::Reply r = client.solve(m, a.timeout, progress, interrupted);
     if (!a.quiet && last >= 0) std::fprintf(stderr, "\n");
     if (!a.output.empty() && (r.status() == "ok" || r.status() == "failed") &&
         r.trajectory().rows() > 0)
@@ -126,7 +147,8 @@ int run_request(const RequestArgs& a) {
       j["trajectory_id"] = r.trajectory_id();
       j["reply_status"] = r.status();
       std::cout << j.dump(2) << "\n";
-    } else if (r.status() == "ok" || r.status() == "failed") {
+    } else if ((r.status() == "ok" || r.status() == "failed") && !r.summary().method().empty()) {
+      // (a failure before any solve, e.g. a worker killed, has no summary to print)
       print_summary(s, local.model->inputs());
       std::printf("server          %s%s\n", r.server_id().c_str(),
                   r.cache_hit() ? " (from the store)" : "");
@@ -288,11 +310,19 @@ int run_batch(const BatchArgs& a) {
       const bool tty = isatty(2);
       double last_print = -1;
       const size_t total = pending.size();
+      catch_interrupts();
       while (!pending.empty() || !outstanding.empty()) {
-        if (std::chrono::duration<double>(Clock::now() - t0).count() > a.timeout)
-          throw UnavailableError("batch: time limit reached with " +
-                                 std::to_string(pending.size() + outstanding.size()) +
-                                 " jobs left (run again to resume)");
+        // (the jobs in flight are cancelled at their servers: none solves on for nobody)
+        const bool out_of_time =
+            std::chrono::duration<double>(Clock::now() - t0).count() > a.timeout;
+        if (out_of_time || interrupted()) {
+          for (const auto& [rid, o] : outstanding) client.cancel(rid);
+          const std::string left = std::to_string(pending.size() + outstanding.size()) +
+                                   " jobs left, the " + std::to_string(outstanding.size()) +
+                                   " in flight cancelled (run again to resume)";
+          if (out_of_time) throw UnavailableError("batch: time limit reached with " + left);
+          throw CancelledError("batch interrupted with " + left, false);
+        }
         auto servers = client.servers();
         std::set<std::string> live;
         for (const auto& s : servers) live.insert(s.id);
@@ -387,7 +417,9 @@ int run_batch(const BatchArgs& a) {
 int run_export(const ExportArgs& a) {
   return guarded([&] {
     if (!std::filesystem::exists(a.store)) throw InputError(a.store + ": no such trajectory store");
-    TrajectoryStore store(a.store);
+    if (a.list && !a.id.empty())
+      throw InputError("export: --list lists every trajectory; give --id without it to export one");
+    TrajectoryStore store(a.store, TrajectoryStore::Open::existing_for_reading);
     if (a.list) {
       std::printf("%-20s %-10s %-20s %8s %5s  %s\n", "id", "method", "created", "rows", "cols",
                   "request hash");
@@ -402,8 +434,15 @@ int run_export(const ExportArgs& a) {
     if (!t)
       throw InputError(a.store + ": no trajectory with id or request hash '" + a.id +
                        "' (use --list)");
-    std::string out =
-        a.output.empty() ? a.id + "." + (a.format == "hdf5" ? "h5" : a.format) : a.output;
+    // (an id is any text a client chose: as a file name only its last component, no "..")
+    std::string out = a.output;
+    if (out.empty()) {
+      std::string name = std::filesystem::path(a.id).filename().string();
+      if (name.empty() || name == "." || name == "..")
+        throw InputError("export: --id " + a.id + " makes no file name: give -o FILE");
+      out = name + "." + (a.format == "hdf5" ? "h5" : a.format);
+    }
+    check_distinct_files({{"STORE", a.store}, {"--output", out}});
     export_trajectory(*t, a.format, out);
     std::printf("exported %s (%ld x %ld) to %s\n", t->id.c_str(),
                 static_cast<long>(t->table.data.rows()), static_cast<long>(t->table.data.cols()),

@@ -5,6 +5,10 @@
 #include <cmath>
 #include <complex>
 #include <limits>
+#include <stdexcept>
+#include <string>
+
+#include "problems/errors.hpp"
 
 namespace flexinv {
 
@@ -17,7 +21,13 @@ std::vector<ModeInfo> modal_analysis(const Model& model, const Vec& q,
   std::vector<int> free;
   for (int i = 0; i < nfull; ++i)
     if (std::find(held.begin(), held.end(), i) == held.end()) free.push_back(i);
+  for (int h : held)
+    if (h < 0 || h >= nfull)
+      throw std::invalid_argument("modal_analysis: held coordinate " + std::to_string(h) +
+                                  " of a model with " + std::to_string(nfull) + " coordinates");
   const int n = static_cast<int>(free.size());
+  if (n == 0)
+    throw InputError(model.name() + ": every coordinate is held: no motion is left to analyse");
   Mat K(n, n), D(n, n), M(n, n), P = Mat::Zero(nfull, n);  // P: free → all coordinates
   for (int i = 0; i < n; ++i) {
     P(free[i], i) = 1;

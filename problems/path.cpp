@@ -450,6 +450,12 @@ class FigureEight : public ProfiledCurve {
 // `file_field` is the YAML field that named the file: every message starts with it.
 void check_cells(const CsvCells& t, const std::string& shown, const Field& file_field) {
   if (t.header.empty()) file_field.fail(shown + " is empty (expected a header row of names)");
+  if (const std::string hint = separator_hint(t.header); !hint.empty())
+    file_field.fail(shown + " line " + std::to_string(t.header_line) + ": the header" + hint);
+  for (size_t k = 0; k < t.header.size(); ++k)
+    if (std::find(t.header.begin(), t.header.begin() + k, t.header[k]) != t.header.begin() + k)
+      file_field.fail(shown + " line " + std::to_string(t.header_line) + ": the column " +
+                      shown_cell(t.header[k]) + " appears twice in the header");
   for (size_t i = 0; i < t.rows.size(); ++i)
     if (t.rows[i].size() != t.header.size())
       file_field.fail(shown + " line " + std::to_string(t.line[i]) + " has " +
@@ -881,11 +887,12 @@ std::unique_ptr<Path> parse_samples(const Field& f, int dim) {
   // `data:` is the file's content as text (what `flexinv request` sends: a server reads no
   // client's files); `file:` then only names it in messages.
   const bool inline_data = f.has("data");
-  Field file_field = inline_data ? f["data"] : f.required("file");
+  // (messages name the file where the request gives one: "path.file = run.csv: …")
+  Field file_field = inline_data && !f.has("file") ? f["data"] : f.required("file");
   const std::string name = f.has("file") ? f["file"].text() : "the samples in data:";
   CsvCells table;
   if (inline_data) {
-    const std::string& text = file_field.text();
+    const std::string& text = f["data"].text();
     if (static_cast<double>(text.size()) > resource_limits().max_csv_bytes)
       throw InputError(file_field.where() + ": " + format_bytes(static_cast<double>(text.size())) +
                        " of samples, above the limit of " +

@@ -1,7 +1,6 @@
 #include "problems/request.hpp"
 
-#include "problems/urdf_io.hpp"
-
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -41,7 +40,9 @@ std::shared_ptr<const Model> ModelCache::load(const std::string& text, const std
 namespace {
 YAML::Node parse_part(const std::string& text, const std::string& origin, const std::string& what) {
   try {
-    return YAML::Load(text);
+    YAML::Node n = YAML::Load(text);
+    reject_repeated_keys(n, origin + ": " + what);
+    return n;
   } catch (const YAML::ParserException& e) {
     throw InputError(origin + ": " + what + ": YAML syntax error at line " +
                      std::to_string(e.mark.line + 1) + ": " + e.msg);
@@ -91,6 +92,8 @@ Request load_request_core(const Field& root, const std::string& model_text,
       of.fail("'" + name + "' is a " +
               (r.model->sensors()[i].level == Level::velocity ? "velocity" : "acceleration") +
               " sensor; a path prescribes positions");
+    if (std::count(r.output_index.begin(), r.output_index.end(), i) > 0)
+      of.fail("'" + name + "' is listed twice: each output is prescribed once, one per input");
     r.output_index.push_back(i);
   }
   r.path = parse_path(root.required("path"), static_cast<int>(r.outputs.size()));

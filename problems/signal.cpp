@@ -69,6 +69,8 @@ void parse_csv_cells(std::istream& in, CsvCells& out) {
   int lineno = 0;
   while (std::getline(in, line)) {
     ++lineno;
+    if (lineno == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0)
+      line.erase(0, 3);  // (Excel's UTF-8 mark)
     const std::string s = trim_csv_cell(line);
     if (s.empty()) continue;
     if (s[0] == '#') {
@@ -105,7 +107,18 @@ std::string shown_header(const std::vector<std::string>& header) {
     const std::string c = shown_cell(header[k]);
     s += (k ? ", " : "") + (c.front() == '\'' ? header[k] : c);  // plain names unquoted
   }
-  return s;
+  return s + separator_hint(header);
+}
+
+std::string separator_hint(const std::vector<std::string>& header) {
+  // One name holding another separator: a file of another locale or a spreadsheet's export.
+  if (header.size() == 1)
+    for (const char* sep : {";", "\t"})
+      if (header[0].find(sep) != std::string::npos)
+        return std::string(" — a header without commas but with ") +
+               (*sep == ';' ? "semicolons" : "tabs") +
+               ": flexinv reads comma-separated values with decimal points";
+  return "";
 }
 
 Table read_csv(const std::string& path) {
@@ -118,10 +131,16 @@ Table read_csv(const std::string& path) {
   t.columns = cells.header;
   t.commented_header = cells.commented_header;
   t.commented_header_line = cells.commented_header_line;
-  for (const auto& c : t.columns)
-    if (c.empty())
+  if (const std::string hint = separator_hint(t.columns); !hint.empty())
+    throw InputError(path + ": line " + std::to_string(cells.header_line) + ": the header" + hint);
+  for (size_t k = 0; k < t.columns.size(); ++k) {
+    if (t.columns[k].empty())
       throw InputError(path + ": line " + std::to_string(cells.header_line) +
                        ": empty column name in the header");
+    if (std::find(t.columns.begin(), t.columns.begin() + k, t.columns[k]) != t.columns.begin() + k)
+      throw InputError(path + ": line " + std::to_string(cells.header_line) + ": the column " +
+                       shown_cell(t.columns[k]) + " appears twice in the header");
+  }
   t.data.resize(static_cast<Eigen::Index>(cells.rows.size()),
                 static_cast<Eigen::Index>(t.columns.size()));
   for (size_t i = 0; i < cells.rows.size(); ++i) {

@@ -48,6 +48,9 @@ void parse_csv_cells(std::istream& in, CsvCells& out);
 std::string shown_cell(const std::string& cell);
 /// The header's names: the plain ones as they are, the others as shown_cell() shows them.
 std::string shown_header(const std::vector<std::string>& header);
+/// " — a header without commas but with semicolons: …" if the header is one name holding ';' or
+/// a tab (a file of another locale, a spreadsheet's export), else "".
+std::string separator_hint(const std::vector<std::string>& header);
 
 /// A numeric CSV file (every cell a finite number); errors name the file, line and column.
 Table read_csv(const std::string& path);

@@ -3,18 +3,53 @@
 #include "problems/limits.hpp"
 #include "problems/text.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 namespace flexinv {
 
 namespace {
 std::string with_unit(const std::string& unit) { return unit.empty() ? "" : " [" + unit + "]"; }
+
+/// The nodes a document may expand to through its aliases (a 16 MiB file has fewer without).
+constexpr size_t kMaxNodes = size_t(16) << 20;
+
+void reject_repeated_keys_below(const YAML::Node& n, const std::string& origin,
+                                const std::string& path, size_t& visits) {
+  if (++visits > kMaxNodes)
+    throw InputError(origin + ": the document expands to more than " + std::to_string(kMaxNodes) +
+                     " nodes through its aliases (anchors & used again by *): write it out");
+  auto child = [&](const std::string& key) { return path.empty() ? key : path + "." + key; };
+  if (n.IsSequence()) {
+    for (size_t i = 0; i < n.size(); ++i)
+      reject_repeated_keys_below(n[i], origin, path + "[" + std::to_string(i) + "]", visits);
+  } else if (n.IsMap()) {
+    std::map<std::string, int> line_of;  // scalar key -> its line
+    for (auto it = n.begin(); it != n.end(); ++it) {
+      std::string key = it->first.IsScalar() ? it->first.Scalar() : std::string();
+      if (it->first.IsScalar()) {
+        const int line = it->first.Mark().line + 1;
+        if (auto [at, fresh] = line_of.emplace(key, line); !fresh)
+          throw InputError(origin + ": " + child(key) + " is given twice (lines " +
+                           std::to_string(at->second) + " and " + std::to_string(line) +
+                           "): only one may be given");
+      }
+      reject_repeated_keys_below(it->second, origin, child(key.empty() ? "?" : key), visits);
+    }
+  }
+}
 }  // namespace
 
 std::string read_text_file(const std::string& path) {
   return read_bounded_file(path, resource_limits().max_yaml_bytes, "YAML");
+}
+
+void reject_repeated_keys(const YAML::Node& root, const std::string& origin) {
+  size_t visits = 0;
+  reject_repeated_keys_below(root, origin, "", visits);
 }
 
 Field Field::load_file(const std::string& file) { return load_string(read_text_file(file), file); }
@@ -23,6 +58,7 @@ Field Field::load_string(const std::string& text, const std::string& origin) {
   try {
     YAML::Node n = YAML::Load(text);
     if (!n.IsDefined() || n.IsNull()) throw InputError(origin + ": the document is empty");
+    reject_repeated_keys(n, origin);
     return Field(n, origin, "");
   } catch (const YAML::ParserException& e) {
     throw InputError(origin + ": YAML syntax error at line " + std::to_string(e.mark.line + 1) +
@@ -38,7 +74,14 @@ std::string Field::where() const { return path_.empty() ? file_ : file_ + ": " +
 
 std::string Field::value_text() const {
   if (!node_.IsDefined() || node_.IsNull()) return "(missing)";
-  if (node_.IsScalar()) return node_.Scalar();
+  if (node_.IsScalar()) {  // (a long text, e.g. a CSV's samples inline, only described)
+    const std::string& s = node_.Scalar();
+    const auto lines = std::count(s.begin(), s.end(), '\n');
+    if (s.size() <= 80 && lines == 0) return s;
+    return "(a text of " + format_bytes(static_cast<double>(s.size())) +
+           (lines ? ", " + std::to_string(lines + (s.back() != '\n')) + " lines" : "") +
+           ", beginning '" + s.substr(0, std::min(s.find('\n'), size_t(40))) + "')";
+  }
   if (node_.IsSequence()) return "(a list of " + std::to_string(node_.size()) + ")";
   return "(a map)";
 }

@@ -17,6 +17,13 @@ namespace flexinv {
 /// regular file or is larger than the YAML file limit (problems/limits.hpp).
 std::string read_text_file(const std::string& path);
 
+/// Rejects a key given twice in one map of the document: yaml-cpp keeps both and every lookup
+/// finds the first, so a second `method: dae` would be ignored without a word. InputError
+/// "<origin>: method is given twice (lines 2 and 5): only one may be given". Visits every node (an
+/// alias's target once per use), at most 16 Mi of them: a document that expands beyond through
+/// its aliases (an alias bomb) is refused here rather than walked for minutes later.
+void reject_repeated_keys(const YAML::Node& root, const std::string& origin);
+
 class Field {
  public:
   Field(YAML::Node node, std::string file, std::string path = "")

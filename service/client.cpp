@@ -279,6 +279,9 @@ void Client::cancel(const std::string& request_id) {
   c.request_id(request_id);
   c.client_id(impl_->o.client_id);
   impl_->cancel_w->write(&c);
+  // (a client often cancels on its way out: the cancel must have arrived before its participant
+  // goes, or the server would solve on for nobody)
+  impl_->cancel_w->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(1, 0));
 }
 
 std::optional<flexinv_msgs::Reply> Client::next_reply(double timeout_s,
@@ -325,22 +328,39 @@ std::optional<flexinv_msgs::Reply> Client::next_reply(double timeout_s,
 }
 
 flexinv_msgs::Reply Client::solve(flexinv_msgs::Request req, double timeout_s,
-                                  const ProgressFn& on_progress) {
+                                  const ProgressFn& on_progress,
+                                  const std::function<bool()>& interrupted) {
   if (req.request_id().empty()) req.request_id(new_request_id());
   const auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                         std::chrono::duration<double>(timeout_s));
   auto left = [&] { return std::chrono::duration<double>(until - Clock::now()).count(); };
   std::string server;
+  std::string shut_down;  // the last server that answered "shutdown"
+  bool sent = false;
   for (;;) {
+    if (interrupted && interrupted()) {
+      if (sent) cancel(req.request_id());
+      throw CancelledError("request " + req.request_id() + " interrupted" +
+                               (sent ? ": cancelled at the server" : ""),
+                           false);
+    }
     if (server.empty()) {
-      if (!wait_for_servers(1, std::max(0.0, left())))
-        throw UnavailableError("no flexinv server answered on domain " +
-                               std::to_string(impl_->o.domain) + " within " + seconds(timeout_s) +
-                               " (is `flexinv serve` running, with the same --domain?)");
+      if (!wait_for_servers(1, std::max(0.0, std::min(left(), interrupted ? 0.25 : left())))) {
+        if (left() > 0) continue;
+        throw UnavailableError(
+            shut_down.empty()
+                ? "no flexinv server answered on domain " + std::to_string(impl_->o.domain) +
+                      " within " + seconds(timeout_s) +
+                      " (is `flexinv serve` running, with the same --domain?)"
+                : "server " + shut_down + " answered that it is shutting down, and no other " +
+                      "server on domain " + std::to_string(impl_->o.domain) + " answered within " +
+                      seconds(timeout_s));
+      }
       const auto usable = servers();  // may have emptied since the wait (a heartbeat aged out)
       if (usable.empty()) continue;
       server = usable.front().id;
       send(req, server);
+      sent = true;
     }
     auto r = next_reply(std::min(0.25, std::max(0.0, left())), on_progress);
     if (r && r->request_id() == req.request_id()) {
@@ -348,7 +368,9 @@ flexinv_msgs::Reply Client::solve(flexinv_msgs::Request req, double timeout_s,
         trace_point("c.return", r->request_id());
         return std::move(*r);
       }
+      if (r->status() == "shutdown") shut_down = r->server_id();
       server.clear();  // try another server (or the same one later)
+      sent = false;    // (not in progress there)
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
       continue;
     }
@@ -356,9 +378,11 @@ flexinv_msgs::Reply Client::solve(flexinv_msgs::Request req, double timeout_s,
     auto live = servers();
     if (std::none_of(live.begin(), live.end(), [&](const ServerView& v) { return v.id == server; }))
       server.clear();
-    if (left() <= 0)
+    if (left() <= 0) {
+      if (sent) cancel(req.request_id());  // (its server stops solving it)
       throw UnavailableError("request " + req.request_id() + ": no reply within " +
-                             seconds(timeout_s));
+                             seconds(timeout_s) + (sent ? "; cancelled at the server" : ""));
+    }
   }
 }
 

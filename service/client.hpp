@@ -72,14 +72,17 @@ class Client {
   bool wait_for_servers(size_t n, double timeout_s) const;
   /// Sends `req` to `server_id` (fills client_id and target_server).
   void send(flexinv_msgs::Request& req, const std::string& server_id);
+  /// Asks the server to stop solving `request_id` (waits at most 1 s for the server to have it).
   void cancel(const std::string& request_id);
   /// Next reply for this client (duplicates of an already returned request id are skipped).
   std::optional<flexinv_msgs::Reply> next_reply(double timeout_s,
                                                 const ProgressFn& on_progress = {});
-  /// Solves one request with failover; throws std::runtime_error when no server answers within
-  /// `timeout_s`.
+  /// Solves one request with failover; throws UnavailableError when no server answers within
+  /// `timeout_s`, CancelledError when `interrupted` (polled every 0.25 s) says so — in both cases
+  /// after cancelling the request at the server it went to, which then stops solving it.
   flexinv_msgs::Reply solve(flexinv_msgs::Request req, double timeout_s,
-                            const ProgressFn& on_progress = {});
+                            const ProgressFn& on_progress = {},
+                            const std::function<bool()>& interrupted = {});
   /// A fresh request id ("<client id>-<n>").
   std::string new_request_id();
 

@@ -3,6 +3,7 @@
 #include <malloc.h>
 #include <sys/statvfs.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -98,6 +99,11 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   std::condition_variable match_cv;
   // participant prefixes of the reply readers each reply writer has matched
   std::map<const DataWriter*, std::multiset<std::string>> reply_readers;
+  // participants whose reply readers matched and then all went: they have left (the newest
+  // kMaxDeparted)
+  static constexpr size_t kMaxDeparted = 1024;
+  std::set<std::string> departed;
+  std::deque<std::string> departed_order;
   std::mutex stop_mu;
   std::condition_variable stop_cv;
   bool stop_requested = false;
@@ -412,6 +418,19 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
     if (type != "flexinv_msgs::Reply" && type != kSharedReplyType) return;
     std::lock_guard<std::mutex> lk(match_mu);
     track_match(reply_readers[w], s.last_subscription_handle, s.current_count_change);
+    // A participant whose reply reader has gone from every writer has left (ended, killed: its
+    // lease of 3 s expired): its replies are not waited for (wait_reader_of).
+    const std::string p = guid_prefix_of(s.last_subscription_handle);
+    if (s.current_count_change < 0 &&
+        std::none_of(reply_readers.begin(), reply_readers.end(),
+                     [&](const auto& r) { return r.second.count(p) > 0; }) &&
+        departed.insert(p).second) {
+      departed_order.push_back(p);
+      if (departed_order.size() > kMaxDeparted) {
+        departed.erase(departed_order.front());
+        departed_order.pop_front();
+      }
+    }
     match_cv.notify_all();
   }
 
@@ -420,10 +439,14 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   void wait_reader_of(DataWriter* w, const std::string& prefix, const flexinv_msgs::Request& m) {
     if (prefix.empty()) return;
     std::unique_lock<std::mutex> lk(match_mu);
-    if (!match_cv.wait_for(lk, std::chrono::seconds(5),
-                           [&] { return reply_readers[w].count(prefix) > 0; }))
+    if (!match_cv.wait_for(lk, std::chrono::seconds(5), [&] {
+          return reply_readers[w].count(prefix) > 0 || departed.count(prefix) > 0;
+        }))
       log("the reply reader of " + m.client_id() + " did not match within 5 s: the reply to " +
           m.request_id() + " may not reach it");
+    else if (reply_readers[w].count(prefix) == 0)
+      log("client " + m.client_id() + " has left: the reply to " + m.request_id() +
+          " reaches nobody");
   }
 
   // Per-client replies (#22): a client that asks for them (per_client_reply) gets its replies
@@ -902,10 +925,18 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       if (res.summary.usable() && store) {
         StoredTrajectory st = make_stored(parts, hash, m.trajectory_id(), model_name, res.summary,
                                           std::move(res.table));
-        if (!store->insert(st) && !store->contains_hash(hash)) {
-          // the id was taken by another request: keep both, disambiguated by the hash
-          st.id += "-" + hash.substr(0, 8);
-          store->insert(st);
+        // A store that cannot take it (locked beyond its busy timeout, full, read-only) costs
+        // the archive this trajectory, not the client its answer: the reply says so.
+        try {
+          if (!store->insert(st) && !store->contains_hash(hash)) {
+            // the id was taken by another request: keep both, disambiguated by the hash
+            st.id += "-" + hash.substr(0, 8);
+            store->insert(st);
+          }
+        } catch (const std::exception& e) {
+          const std::string why = std::string("not stored in ") + store->path() + ": " + e.what();
+          r.message(r.message().empty() ? why : r.message() + "; " + why);
+          log("request " + m.request_id() + ": " + why);
         }
       }
       trace_point("s.reply", m.request_id());

@@ -66,16 +66,30 @@ StoredTrajectory make_stored(const RequestParts& parts, const std::string& hash,
   return st;
 }
 
-TrajectoryStore::TrajectoryStore(const std::string& path) : path_(path) {
-  if (sqlite3_open_v2(path.c_str(), &db_,
-                      SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
-                      nullptr) != SQLITE_OK) {
+TrajectoryStore::TrajectoryStore(const std::string& path, Open mode) : path_(path) {
+  const int flags = mode == Open::existing_for_reading ? SQLITE_OPEN_READONLY
+                                                       : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE;
+  if (sqlite3_open_v2(path.c_str(), &db_, flags | SQLITE_OPEN_FULLMUTEX, nullptr) != SQLITE_OK) {
     std::string m = db_ ? sqlite3_errmsg(db_) : "out of memory";
     sqlite3_close(db_);
     db_ = nullptr;
     throw InputError(path + ": cannot open the trajectory store (" + m + ")");
   }
-  sqlite3_busy_timeout(db_, 10000);  // several processes may share one store
+  sqlite3_busy_timeout(db_, 10000);          // several processes may share one store
+  if (mode == Open::existing_for_reading) {  // (nothing written, a file of no store refused)
+    bool ok = false;
+    try {
+      Stmt st(db_, "SELECT count(*) FROM sqlite_master WHERE type='table' AND name='trajectories'");
+      ok = sqlite3_step(st.s) == SQLITE_ROW && sqlite3_column_int(st.s, 0) == 1;
+    } catch (const std::exception&) {
+    }
+    if (!ok) {
+      sqlite3_close(db_);
+      db_ = nullptr;
+      throw InputError(path + ": not a flexinv trajectory store (no table of trajectories)");
+    }
+    return;
+  }
   try {
     exec(db_, "PRAGMA journal_mode=WAL");
     exec(db_, "PRAGMA synchronous=FULL");

@@ -48,8 +48,12 @@ struct StoredInfo {  ///< a row without its data
 
 class TrajectoryStore {
  public:
-  /// Opens or creates the file; throws InputError naming it when it is not a usable store.
-  explicit TrajectoryStore(const std::string& path);
+  enum class Open {
+    or_create,            ///< a server's or a batch's store: created if missing
+    existing_for_reading  ///< `export`: nothing written; a file that is no store is refused
+  };
+  /// Opens (or creates) the file; throws InputError naming it when it is not a usable store.
+  explicit TrajectoryStore(const std::string& path, Open mode = Open::or_create);
   ~TrajectoryStore();
   TrajectoryStore(const TrajectoryStore&) = delete;
   TrajectoryStore& operator=(const TrajectoryStore&) = delete;

@@ -5,7 +5,10 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
 
 #include "problems/signal.hpp"
 
@@ -200,4 +203,77 @@ TEST(Cli, MethodsListsTheRegistryWithOptionsAndRefusals) {
   for (const auto& l : j[2]["limits"])
     for (const auto& e : l["effects"]) bvp_refuses_friction |= e == "coulomb_friction";
   EXPECT_TRUE(bvp_refuses_friction);
+}
+
+// Numbers on the command line: NaN and infinities refused everywhere (CLI11's own range checks
+// let NaN through), bounds printed as written; counts derived from them checked before the work.
+TEST(Cli, CommandLineNumbersAreFiniteAndInRangeBeforeAnyWork) {
+  const std::string model = ex("models/temsrad_arm.yaml"), req = ex("requests/temsrad_rigid.yaml");
+  struct Case {
+    std::string args, says;
+  };
+  const std::string in = tmp("tau.csv");
+  std::ofstream(in) << "t,tau\n0,0\n1,0\n";
+  const std::vector<Case> cases = {
+      {"modes " + model + " --accuracy nan", "--accuracy: nan: expected a finite number > 0"},
+      {"--memory-budget nan methods",
+       "--memory-budget: nan: expected a finite number from 0.0001 to 1e+06"},
+      {"simulate " + model + " -i " + in + " -o " + tmp("o.csv") + " --rtol 1e-15",
+       "--rtol: 1e-15: expected a finite number from 1e-14 to 0.01"},
+      {"simulate " + model + " -i " + in + " -o " + tmp("o.csv") + " --rate 1e-9",
+       "gives 1 output samples; at least 2 are needed"},
+      {"compare " + req + " --settle inf", "--settle: inf: expected a finite number >= 0"},
+      {"compare " + req + " --methods rigid --settle 1e9",
+       "compare: --settle = 1e+09 s at 1000 Hz: gives 1e+12 samples on the comparison grid"},
+      {"--memory-budget 0.01 compare " + req + " --methods rigid --settle 1000",
+       "the comparison's plant simulation needs about"},
+      {"modes " + model + " --hold theta,eta1,eta2,eta3",
+       "that is every coordinate of temsrad-arm: nothing is left to move"},
+      {"modes " + model + " --hold theta,theta", "--hold theta, theta: theta is listed twice"},
+      {"diagnose --model " + model + " --data " + in + " --min-explained nan",
+       "--min-explained: nan: expected a finite number above 0 and up to 1"},
+      {"estimate --model " + model + " --data " + in + " --use theta_tip --process-noise -1",
+       "--process-noise: -1: expected a finite number > 0"},
+  };
+  for (const Case& c : cases) {
+    CliRun r = run(c.args);
+    EXPECT_EQ(r.code, 2) << c.args << "\n" << r.out;
+    EXPECT_NE(r.out.find(c.says), std::string::npos) << c.args << "\n" << r.out;
+  }
+}
+
+// An output never goes over an input or another output, and `export` writes nothing into a file
+// that is not a store.
+TEST(Cli, OutputsNeverOverwriteInputsAndExportOnlyReadsAStore) {
+  const std::string req = tmp("r.yaml");
+  // (the example names its model relative to examples/requests)
+  std::string text;
+  {
+    std::ifstream f(ex("requests/temsrad_rigid.yaml"));
+    text.assign(std::istreambuf_iterator<char>(f), {});
+  }
+  const auto at = text.find("../models/");
+  ASSERT_NE(at, std::string::npos);
+  text.replace(at, 10, ex("models/"));
+  std::ofstream(req) << text;
+  CliRun r = run("solve " + req + " -o " + req);
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("the same file as REQUEST"), std::string::npos) << r.out;
+  {
+    std::ifstream f(req);
+    EXPECT_EQ(std::string(std::istreambuf_iterator<char>(f), {}), text) << "the request is kept";
+  }
+  const std::string data = tmp("d.csv");
+  std::ofstream(data) << "t,tau\n0,0\n1,0\n";
+  r = run("estimate --model " + ex("models/temsrad_arm.yaml") + " --data " + data +
+          " --use theta_tip -o " + tmp("e.csv") + " --report " + tmp("./e.csv"));
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("the same file as --output"), std::string::npos) << r.out;
+  // an empty file is no store, and stays empty
+  const std::string db = tmp("empty.db");
+  std::ofstream(db).close();
+  r = run("export " + db + " --list");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("not a flexinv trajectory store"), std::string::npos) << r.out;
+  EXPECT_EQ(std::filesystem::file_size(db), 0u);
 }

@@ -7,8 +7,10 @@
 
 #include "problems/errors.hpp"
 #include "problems/model_io.hpp"
+#include "problems/modes.hpp"
 #include "problems/request.hpp"
 #include "problems/signal.hpp"
+#include "problems/yaml_field.hpp"
 #include "solvers/inversion/invert.hpp"
 
 using namespace flexinv;
@@ -248,4 +250,112 @@ TEST(RequestErrors, MethodOptionsAreCheckedByTheMethod) {
   // A block for another method is not part of this request.
   EXPECT_NE(request_error(dae + "bvp: {tol: 1e-8}\n").find("unknown field 'bvp'"),
             std::string::npos);
+}
+
+// A key given twice: yaml-cpp keeps both and a lookup finds the first, so the second value was
+// ignored without a word (a request with `method: rigid` then `method: dae` solved rigid).
+TEST(RequestErrors, AKeyGivenTwiceIsRefusedWithItsLines) {
+  EXPECT_EQ(request_error(std::string(kReq) + "method: dae\n"),
+            "req.yaml: method is given twice (lines 2 and 6): only one may be given");
+  EXPECT_EQ(model_error(replace(kLink, "modes: 3", "modes: 3\nmodes: 4")),
+            "arm.yaml: modes is given twice (lines 4 and 5): only one may be given");
+  EXPECT_EQ(request_error(replace(kReq, "duration: 1.0}", "duration: 1.0, duration: 2}")),
+            "req.yaml: path.duration is given twice (lines 4 and 4): only one may be given");
+  // the same key in two maps is two keys
+  EXPECT_NO_THROW(Field::load_string("a: {x: 1}\nb: {x: 2}\n", "<t>"));
+}
+
+// An alias bomb (each level ten uses of the one before: 10^8 nodes from 300 bytes) is refused
+// by the node count, not walked.
+TEST(RequestErrors, ADocumentThatExpandsThroughItsAliasesIsRefused) {
+  std::string y = "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n";
+  for (int i = 1; i <= 8; ++i) {
+    y += "a" + std::to_string(i) + ": &a" + std::to_string(i) + " [";
+    for (int k = 0; k < 10; ++k) y += std::string(k ? ", " : "") + "*a" + std::to_string(i - 1);
+    y += "]\n";
+  }
+  try {
+    Field::load_string(y, "bomb.yaml");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("bomb.yaml: the document expands to more than"),
+              std::string::npos)
+        << e.what();
+  }
+  // a few aliases are fine
+  EXPECT_NO_THROW(Field::load_string("a: &a [1, 2]\nb: *a\nc: *a\n", "<t>"));
+}
+
+TEST(RequestErrors, AnOutputListedTwiceIsNamed) {
+  auto dir = std::filesystem::temp_directory_path() / "flexinv_req_twice";
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "spong.yaml")
+      << std::ifstream(std::string(FLEXINV_SOURCE_DIR) + "/examples/models/spong_2link.yaml")
+             .rdbuf();
+  std::ofstream(dir / "req.yaml")
+      << "model: spong.yaml\nmethod: rigid\noutput: [x_tip, x_tip]\npath: {type: rest_to_rest, "
+         "start: [1.5, 1.5], end: [1.0, 1.0], duration: 1}\nsample_rate: 100\n";
+  try {
+    load_request_file((dir / "req.yaml").string());
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("output = (a list of 2): 'x_tip' is listed twice"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
+// A long text in a message is described, not repeated (a samples CSV inline in a request was
+// echoed whole: 1.9 MB of stderr for one bad cell).
+TEST(RequestErrors, ALongTextIsDescribedNotEchoedInAMessage) {
+  std::string csv = "t,y\n";
+  for (int k = 0; k < 2000; ++k) csv += std::to_string(k) + ",0\n";
+  std::string yaml = "data: |\n";
+  for (size_t a = 0, b; (b = csv.find('\n', a)) != std::string::npos; a = b + 1)
+    yaml += "  " + csv.substr(a, b - a + 1);
+  Field f = Field::load_string(yaml, "<t>");
+  try {
+    f["data"].fail("bad");
+    FAIL();
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_LT(m.size(), 200u) << m;
+    EXPECT_NE(m.find("<t>: data = (a text of"), std::string::npos) << m;
+    EXPECT_NE(m.find("beginning 't,y')"), std::string::npos) << m;
+  }
+}
+
+// Spreadsheet exports: a UTF-8 byte-order mark is not part of the first name; a header
+// separated by semicolons is named as such; a name twice in the header is refused.
+TEST(CsvFiles, ByteOrderMarkSemicolonsAndANameTwice) {
+  auto p = std::filesystem::temp_directory_path() / "flexinv_bom.csv";
+  std::ofstream(p) << "\xEF\xBB\xBFt,tau\n0,1\n0.1,2\n";
+  EXPECT_EQ(read_csv(p.string()).columns, (std::vector<std::string>{"t", "tau"}));
+  std::ofstream(p) << "t;tau\n0;1\n";
+  try {
+    read_csv(p.string());
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              p.string() +
+                  ": line 1: the header — a header without commas but with semicolons: "
+                  "flexinv reads comma-separated values with decimal points");
+  }
+  std::ofstream(p) << "t,tau,tau\n0,1,1\n";
+  try {
+    read_csv(p.string());
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              p.string() + ": line 1: the column 'tau' appears twice in the header");
+  }
+}
+
+// Holding every coordinate leaves nothing to linearise (modes --hold of them all ended in a
+// segmentation fault).
+TEST(ModelErrors, ModesWithEveryCoordinateHeldAreRefused) {
+  auto m = load_model_text(kLink, "arm.yaml");
+  EXPECT_THROW(modal_analysis(*m, m->initial_q(), {0, 1, 2, 3}), InputError);
+  EXPECT_THROW(modal_analysis(*m, m->initial_q(), {7}), std::invalid_argument);
+  EXPECT_EQ(modal_analysis(*m, m->initial_q(), {0}).size(), 3u);
 }

@@ -3,7 +3,9 @@
 #include <cmath>
 
 #include "problems/errors.hpp"
+#include "problems/limits.hpp"
 #include "problems/signal.hpp"
+#include "problems/text.hpp"
 #include "solvers/inversion/invert.hpp"
 #include "solvers/inversion/method.hpp"
 #include "solvers/inversion/servo_constraints.hpp"
@@ -125,10 +127,26 @@ Comparison compare(const Request& req, const CompareOptions& opt, const SolveCon
     if (!find_method(m))
       throw InputError("compare: method " + m +
                        " is not available (available: " + method_names_text() + ")");
-  if (!(opt.settle >= 0)) throw InputError("compare: --settle must be >= 0 [s]");
+  if (!(opt.settle >= 0) || !std::isfinite(opt.settle))
+    throw InputError("compare: --settle = " + num_text(opt.settle) +
+                     ": expected a finite time >= 0 [s]");
   const Model& plant = opt.plant ? *opt.plant : *req.model;
   const std::string plant_origin = opt.plant ? opt.plant_origin : req.model_origin;
   const PlantPorts ports = plant_ports(req, plant, plant_origin);
+  // The comparison grid (the request's, plus the settling window) and what each method's plant
+  // run keeps on it, checked before any inversion runs.
+  const std::string where =
+      "compare: --settle = " + num_text(opt.settle) + " s at " + num_text(req.sample_rate) + " Hz";
+  const double grid = static_cast<double>(
+      checked_count(req.sample_count() + std::ceil(opt.settle * req.sample_rate), 1,
+                    resource_limits().max_samples, "samples on the comparison grid", where,
+                    "shorten --settle or the request, or lower its sample_rate"));
+  const double per_method = 2.0 * plant.nq() + plant.ny() + 2.0 * plant.nu() +
+                            2.0 * static_cast<double>(req.outputs.size()) + 3.0;
+  check_memory(grid * sizeof(double) *
+                   (1.0 + static_cast<double>(req.outputs.size()) +
+                    static_cast<double>(opt.methods.size()) * per_method),
+               "the comparison's plant simulation", where, "shorten --settle or compare fewer methods");
 
   Comparison cmp;
   cmp.plant_name = plant.name();
