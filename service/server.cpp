@@ -416,22 +416,48 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   void on_publication_matched(DataWriter* w, const PublicationMatchedStatus& s) override {
     const std::string type = w->get_type().get_type_name();
     if (type != "flexinv_msgs::Reply" && type != kSharedReplyType) return;
-    std::lock_guard<std::mutex> lk(match_mu);
-    track_match(reply_readers[w], s.last_subscription_handle, s.current_count_change);
-    // A participant whose reply reader has gone from every writer has left (ended, killed: its
-    // lease of 3 s expired): its replies are not waited for (wait_reader_of).
     const std::string p = guid_prefix_of(s.last_subscription_handle);
-    if (s.current_count_change < 0 &&
-        std::none_of(reply_readers.begin(), reply_readers.end(),
-                     [&](const auto& r) { return r.second.count(p) > 0; }) &&
-        departed.insert(p).second) {
-      departed_order.push_back(p);
-      if (departed_order.size() > kMaxDeparted) {
-        departed.erase(departed_order.front());
-        departed_order.pop_front();
+    bool left = false;
+    {
+      std::lock_guard<std::mutex> lk(match_mu);
+      track_match(reply_readers[w], s.last_subscription_handle, s.current_count_change);
+      // A participant whose reply reader has gone from every writer has left (ended, killed:
+      // its lease of 3 s expired): its replies are not waited for (wait_reader_of).
+      left = s.current_count_change < 0 &&
+             std::none_of(reply_readers.begin(), reply_readers.end(),
+                          [&](const auto& r) { return r.second.count(p) > 0; }) &&
+             departed.insert(p).second;
+      if (left) {
+        departed_order.push_back(p);
+        if (departed_order.size() > kMaxDeparted) {
+          departed.erase(departed_order.front());
+          departed_order.pop_front();
+        }
+      }
+      match_cv.notify_all();
+    }
+    if (left) drop_jobs_of(p);
+  }
+
+  // Nobody is there for the answers of a participant that has left (killed mid-request): its
+  // queued requests are dropped and its running ones cancelled.
+  void drop_jobs_of(const std::string& prefix) {
+    std::lock_guard<std::mutex> lk(mu);
+    size_t n = 0;
+    for (auto it = queue.begin(); it != queue.end();) {
+      if ((*it)->client_prefix == prefix) {
+        active.erase({(*it)->req.client_id(), (*it)->req.request_id()});
+        it = queue.erase(it);
+        ++n;
+      } else {
+        ++it;
       }
     }
-    match_cv.notify_all();
+    for (auto& j : running)
+      if (j->client_prefix == prefix && !j->cancel.exchange(true)) ++n;
+    if (n > 0)
+      log("participant " + prefix + " has left: " + std::to_string(n) +
+          " of its requests dropped or cancelled");
   }
 
   // A volatile reply reaches only readers the writer has already matched: wait (bounded) until

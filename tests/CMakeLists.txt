@@ -61,6 +61,7 @@ set_tests_properties(Diagnose.SawyerSpringStiffnessFromARecording
 # each test on its own domain id (101..).
 find_package(HDF5 REQUIRED COMPONENTS C)
 pkg_check_modules(MATIO_T REQUIRED IMPORTED_TARGET matio)
+pkg_check_modules(SQLITE3_T REQUIRED IMPORTED_TARGET sqlite3)
 # Another vendor's DDS (issue #18): a Cyclone DDS client and subscriber in C, its types generated
 # from idl/flexinv.idl by Cyclone's idlc (Debian: cyclonedds-dev, cyclonedds-tools).
 find_package(CycloneDDS REQUIRED)
@@ -77,7 +78,7 @@ target_compile_definitions(flexinv_service_tests PRIVATE
   FLEXINV_CYCLONE_CLIENT="$<TARGET_FILE:flexinv_cyclone_client>")
 target_include_directories(flexinv_service_tests SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(flexinv_service_tests PRIVATE flexinv_service GTest::gtest_main
-                      ${HDF5_C_LIBRARIES} PkgConfig::MATIO_T)
+                      ${HDF5_C_LIBRARIES} PkgConfig::MATIO_T PkgConfig::SQLITE3_T)
 add_dependencies(flexinv_service_tests flexinv flexinv-controller flexinv_cyclone_client)
 # One at a time (RESOURCE_LOCK): they start servers, kill processes and time progress messages,
 # and share the 2 cores with each other badly; the unit tests still run alongside.

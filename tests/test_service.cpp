@@ -26,6 +26,7 @@
 
 #include <hdf5.h>
 #include <matio.h>
+#include <sqlite3.h>
 
 using namespace flexinv;
 using namespace flexinv::service;
@@ -1003,6 +1004,19 @@ TEST(Store, ExportRoundTripsCsvHdf5AndMat) {
   Mat_VarFree(v);
   Mat_Close(mat);
   EXPECT_THROW(export_trajectory(*back, "xls", dir + "/t.xls"), InputError);
+  // `flexinv export` without -o names the file after the id's last component only: an id is any
+  // text a client chose ("../escaped" wrote ../escaped.csv, outside the working directory)
+  st.id = "../escaped";
+  st.request_hash = "def";
+  ASSERT_TRUE(store.insert(st));
+  std::filesystem::create_directories(dir + "/work");
+  std::filesystem::remove(dir + "/escaped.csv");
+  Process ex_run(
+      {"/bin/sh", "-c", "cd " + dir + "/work && " + kBin + " export ../lab.db --id ../escaped"},
+      dir + "/export.log");
+  EXPECT_EQ(ex_run.wait(30), 0) << ex_run.output();
+  EXPECT_TRUE(std::filesystem::exists(dir + "/work/escaped.csv")) << ex_run.output();
+  EXPECT_FALSE(std::filesystem::exists(dir + "/escaped.csv"));
 }
 
 TEST(Service, CancelAndTimeLimitAreAnsweredExplicitly) {
@@ -1031,6 +1045,84 @@ TEST(Service, CancelAndTimeLimitAreAnsweredExplicitly) {
   EXPECT_EQ(r->status(), "timeout") << r->message();
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 5.0);
   EXPECT_TRUE(srv.alive());
+}
+
+// A client that gives up — its --timeout, Ctrl-C — cancels its request at the server, which
+// stops solving it (a 7 s solve went on for nobody, and the next request waited behind it).
+TEST(Service, AClientThatGivesUpCancelsItsRequestAtTheServer) {
+  const int dom = 115;
+  const std::string dir = std::filesystem::path(tmp("giveup", "x")).parent_path();
+  Process srv = server(dom, dir + "/server.log", {"--workers", "1"});
+  const std::string file = dir + "/long.yaml";
+  std::ofstream(file) << "model: " << ex("models/spong_2link.yaml")
+                      << "\nmethod: rigid\noutput: [x_tip, y_tip]\npath: {type: rest_to_rest, "
+                         "start: [1.5, 0.2], end: [1.0, 0.8], duration: 30}\nsample_rate: 4000\n";
+  Process timed =
+      run({"request", file, "--domain", std::to_string(dom), "--timeout", "1"}, dir + "/timed.log");
+  EXPECT_EQ(timed.wait(30), 1) << timed.output();
+  EXPECT_NE(timed.output().find("no reply within 1 s; cancelled at the server"), std::string::npos)
+      << timed.output();
+  EXPECT_TRUE(srv.wait_for_output(": cancelled", 10)) << srv.output();
+  // Ctrl-C while it solves: cancelled too, exit 130
+  Process interrupted = run({"request", file, "--domain", std::to_string(dom)}, dir + "/int.log");
+  ASSERT_TRUE(interrupted.wait_for_output("%", 30)) << interrupted.output();
+  interrupted.kill(SIGINT);
+  EXPECT_EQ(interrupted.wait(30), 130) << interrupted.output();
+  EXPECT_NE(interrupted.output().find("interrupted: cancelled at the server"), std::string::npos)
+      << interrupted.output();
+  for (const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+       std::chrono::steady_clock::now() < until;) {
+    const std::string log = srv.output();
+    size_t n = 0;
+    for (size_t at = log.find(": cancelled"); at != std::string::npos;
+         at = log.find(": cancelled", at + 1))
+      ++n;
+    if (n >= 2) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  std::string log = srv.output();
+  EXPECT_NE(log.find(": cancelled", log.find(": cancelled") + 1), std::string::npos) << log;
+  // killed (-9): it cannot say so, but once its participant's lease (3 s) has expired the server
+  // cancels what it asked, and does not wait for its reader to answer nobody
+  Process killed = run({"request", file, "--domain", std::to_string(dom)}, dir + "/killed.log");
+  ASSERT_TRUE(killed.wait_for_output("%", 30)) << killed.output();
+  killed.kill(SIGKILL);
+  EXPECT_TRUE(srv.wait_for_output("has left: 1 of its requests dropped or cancelled", 15))
+      << srv.output();
+  EXPECT_TRUE(srv.wait_for_output("reaches nobody", 15)) << srv.output();
+  log = srv.output();
+  EXPECT_EQ(log.find(": ok ("), std::string::npos) << "none was solved to its end\n" << log;
+  EXPECT_EQ(log.find("did not match within 5 s"), std::string::npos) << log;
+  EXPECT_TRUE(srv.alive());
+}
+
+// A store that cannot take a trajectory (locked beyond its 10 s busy timeout) costs the archive
+// that trajectory, not the client its answer: ok, with the reason it was not stored.
+TEST(Service, AStoreThatCannotTakeTheTrajectoryStillAnswersOk) {
+  const int dom = 119;
+  const std::string dir = std::filesystem::path(tmp("locked", "x")).parent_path();
+  std::filesystem::remove(dir + "/lab.db");
+  Process srv = server(dom, dir + "/server.log", {"--store", dir + "/lab.db"});
+  const std::string file = spong_request(dir + "/small.yaml", 0.5, 100, false);
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open((dir + "/lab.db").c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "BEGIN EXCLUSIVE", nullptr, nullptr, nullptr), SQLITE_OK);
+  Process cl = run({"request", file, "--domain", std::to_string(dom), "-o", dir + "/out.csv"},
+                   dir + "/client.log");
+  EXPECT_EQ(cl.wait(60), 0) << cl.output();
+  EXPECT_NE(cl.output().find("not stored in " + dir + "/lab.db"), std::string::npos) << cl.output();
+  EXPECT_TRUE(std::filesystem::exists(dir + "/out.csv"));
+  sqlite3_exec(db, "ROLLBACK", nullptr, nullptr, nullptr);
+  sqlite3_close(db);
+  // the same request again: solved (it was not stored), and stored now
+  Process again =
+      run({"request", file, "--domain", std::to_string(dom), "--json"}, dir + "/again.log");
+  EXPECT_EQ(again.wait(60), 0) << again.output();
+  EXPECT_NE(again.output().find("\"cache_hit\": false"), std::string::npos) << again.output();
+  srv.kill(SIGTERM);
+  EXPECT_EQ(srv.wait(20), 0) << srv.output();
+  TrajectoryStore store(dir + "/lab.db", TrajectoryStore::Open::existing_for_reading);
+  EXPECT_EQ(store.list().size(), 1u);
 }
 
 TEST(Service, AClientWhoseServerDiesGetsTheAnswerFromAnother) {
