@@ -234,9 +234,11 @@ int run_simulate(const SimulateArgs& a) {
       const double span = tin[tin.size() - 1] - tin[0];
       const std::string where = "simulate: --rate " + num_text(a.rate) + " Hz over the " +
                                 num_text(span) + " s of " + a.input;
+      const double count = std::floor(span * a.rate + 1e-9) + 1;
       const Eigen::Index N =
-          checked_count(std::floor(span * a.rate + 1e-9) + 1, 2, resource_limits().max_samples,
-                        "output samples", where, "change --rate");
+          count < 2 ? checked_count(count, 2, 2, "output samples", where, "raise --rate")
+                    : checked_count(count, 2, resource_limits().max_samples, "output samples",
+                                    where, "lower --rate");
       check_memory(
           static_cast<double>(N) * 8.0 * 4 * (1 + model->nu() + 2 * model->nq() + model->ny()),
           "the simulated trajectory", where, "lower --rate");

@@ -833,10 +833,6 @@ int main(int argc, char** argv) {
     if (code != 0) std::cerr << "hint: run 'flexinv-controller --help'\n";
     return code ? 2 : 0;
   }
-  if (!std::isfinite(a.kp) || !std::isfinite(a.kd)) {
-    std::cerr << "error: --kp and --kd must be finite\n";
-    return 2;
-  }
   try {
     return run(a);
   } catch (const Refused& e) {

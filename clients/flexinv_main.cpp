@@ -69,8 +69,8 @@ int main(int argc, char** argv) {
   sim->add_option("--interp", sa.interp, "input interpolation between samples")
       ->capture_default_str()
       ->check(CLI::IsMember({"zoh", "linear", "cubic"}));
-  sim->add_option("--rate", sa.rate, "output rate [Hz] (default: at the input samples)")
-      ->check(positive_number());
+  sim->add_option("--rate", sa.rate, "output rate [Hz] (default 0: at the input samples)")
+      ->check(non_negative_number());
   sim->add_option("--rtol", sa.rtol, "integrator relative tolerance")
       ->capture_default_str()
       ->check(number_in(1e-14, 1e-2));

@@ -452,10 +452,6 @@ void check_cells(const CsvCells& t, const std::string& shown, const Field& file_
   if (t.header.empty()) file_field.fail(shown + " is empty (expected a header row of names)");
   if (const std::string hint = separator_hint(t.header); !hint.empty())
     file_field.fail(shown + " line " + std::to_string(t.header_line) + ": the header" + hint);
-  for (size_t k = 0; k < t.header.size(); ++k)
-    if (std::find(t.header.begin(), t.header.begin() + k, t.header[k]) != t.header.begin() + k)
-      file_field.fail(shown + " line " + std::to_string(t.header_line) + ": the column " +
-                      shown_cell(t.header[k]) + " appears twice in the header");
   for (size_t i = 0; i < t.rows.size(); ++i)
     if (t.rows[i].size() != t.header.size())
       file_field.fail(shown + " line " + std::to_string(t.line[i]) + " has " +
@@ -910,6 +906,10 @@ std::unique_ptr<Path> parse_samples(const Field& f, int dim) {
 
   auto column_index = [&](const std::string& col) -> int {
     auto it = std::find(table.header.begin(), table.header.end(), col);
+    if (it != table.header.end() &&
+        std::find(it + 1, table.header.end(), col) != table.header.end())
+      file_field.fail(name + " line " + std::to_string(table.header_line) + ": the column " +
+                      shown_cell(col) + " appears twice in the header");
     return it == table.header.end() ? -1 : static_cast<int>(it - table.header.begin());
   };
   std::string time_name = "t";

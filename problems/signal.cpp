@@ -32,9 +32,13 @@ std::vector<std::string> split_csv_line(const std::string& line) {
 }
 
 int Table::find(const std::string& name) const {
-  for (size_t i = 0; i < columns.size(); ++i)
-    if (columns[i] == name) return static_cast<int>(i);
-  return -1;
+  const auto it = std::find(columns.begin(), columns.end(), name);
+  if (it == columns.end()) return -1;
+  // (which of two columns of one name is meant cannot be known)
+  if (std::find(it + 1, columns.end(), name) != columns.end())
+    throw InputError(origin + ": line " + std::to_string(header_line) + ": the column " +
+                     shown_cell(name) + " appears twice in the header");
+  return static_cast<int>(it - columns.begin());
 }
 
 int Table::require(const std::string& name) const {
@@ -133,14 +137,11 @@ Table read_csv(const std::string& path) {
   t.commented_header_line = cells.commented_header_line;
   if (const std::string hint = separator_hint(t.columns); !hint.empty())
     throw InputError(path + ": line " + std::to_string(cells.header_line) + ": the header" + hint);
-  for (size_t k = 0; k < t.columns.size(); ++k) {
-    if (t.columns[k].empty())
+  t.header_line = cells.header_line;
+  for (const auto& c : t.columns)
+    if (c.empty())
       throw InputError(path + ": line " + std::to_string(cells.header_line) +
                        ": empty column name in the header");
-    if (std::find(t.columns.begin(), t.columns.begin() + k, t.columns[k]) != t.columns.begin() + k)
-      throw InputError(path + ": line " + std::to_string(cells.header_line) + ": the column " +
-                       shown_cell(t.columns[k]) + " appears twice in the header");
-  }
   t.data.resize(static_cast<Eigen::Index>(cells.rows.size()),
                 static_cast<Eigen::Index>(t.columns.size()));
   for (size_t i = 0; i < cells.rows.size(); ++i) {

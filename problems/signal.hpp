@@ -16,7 +16,8 @@ struct Table {
   std::string origin;                ///< file name, for messages
   std::vector<std::string> columns;  ///< header
   Eigen::MatrixXd data;              ///< rows × columns
-  /// Column index by name, −1 if absent.
+  int header_line = 0;               ///< of the header, for messages
+  /// Column index by name, −1 if absent; InputError if the header names it twice.
   int find(const std::string& name) const;
   /// Column index by name; throws InputError listing the present columns.
   int require(const std::string& name) const;

@@ -103,6 +103,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   // kMaxDeparted)
   static constexpr size_t kMaxDeparted = 1024;
   std::set<std::string> departed;
+  std::set<std::string> twins;  // participants of other servers with this id (take_statuses)
   std::deque<std::string> departed_order;
   std::mutex stop_mu;
   std::condition_variable stop_cv;
@@ -137,6 +138,11 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       progress_w = bus->writer(bus->progress_topic(), writer_qos(false, 64, Durability::volatile_));
       status_w =
           bus->writer(bus->status_topic(), writer_qos(false, 1, Durability::transient_local));
+      // An id given on the command line may be given twice: both servers would then take every
+      // request sent to it (each a request others sent to "their" server). Watched here, so that
+      // each says so (the lab's permissions let a secure server publish status, not read it).
+      if (!o.server_id.empty() && o.secure_dir.empty())
+        bus->reader(bus->status_topic(), keyed_reader_qos(Durability::transient_local), this);
       // One sample per trajectory id; the server empties all but the newest
       // max_published_trajectories (publish_trajectory). A bound on the instances here made every
       // write beyond it fail once the bound was reached.
@@ -164,6 +170,25 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       take_requests(r);
     else if (type == "flexinv_msgs::Cancel")
       take_cancels(r);
+    else if (type == "flexinv_msgs::ServerStatus")
+      take_statuses(r);
+  }
+
+  void take_statuses(DataReader* reader) {
+    flexinv_msgs::ServerStatus st;
+    SampleInfo info;
+    while (reader->take_next_sample(&st, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data || st.server_id() != id || st.shutting_down() ||
+          st.participant_guid() == bus->guid_prefix() ||
+          !twins.insert(st.participant_guid()).second)
+        continue;
+      log("WARNING: another server on domain " + std::to_string(o.domain) + " has the id " + id +
+              " (participant " + st.participant_guid() + "): both take every request sent to " +
+              id +
+              " and solve it twice; give each "
+              "server its own --id",
+          true);
+    }
   }
 
   void take_requests(DataReader* reader) {

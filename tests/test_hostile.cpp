@@ -815,7 +815,8 @@ TEST(Controller, RefusesEachKindOfBadTrajectoryAndTheGuardStopsADivergingOne) {
   EXPECT_LT(j["ticks"].get<long>(), static_cast<long>(rows));
   Process inf = controller(dom, "good", dir + "/inf.log", {"--kp", "inf"});
   EXPECT_EQ(inf.wait(60), 2) << inf.output();
-  EXPECT_NE(inf.output().find("--kp and --kd must be finite"), std::string::npos);
+  EXPECT_NE(inf.output().find("--kp: inf: expected a finite number >= 0"), std::string::npos)
+      << inf.output();
 }
 
 namespace {

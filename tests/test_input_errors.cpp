@@ -343,7 +343,7 @@ TEST(CsvFiles, ByteOrderMarkSemicolonsAndANameTwice) {
   }
   std::ofstream(p) << "t,tau,tau\n0,1,1\n";
   try {
-    read_csv(p.string());
+    read_csv(p.string()).require("tau");
     FAIL();
   } catch (const InputError& e) {
     EXPECT_EQ(std::string(e.what()),

@@ -1125,6 +1125,20 @@ TEST(Service, AStoreThatCannotTakeTheTrajectoryStillAnswersOk) {
   EXPECT_EQ(store.list().size(), 1u);
 }
 
+// Two servers given one --id both take every request sent to it: each says so, in its log.
+TEST(Service, TwoServersWithOneIdEachSaySo) {
+  const int dom = 135;
+  const std::string dir = std::filesystem::path(tmp("twins", "x")).parent_path();
+  Process a = server(dom, dir + "/a.log", {"--id", "twin", "--quiet"});
+  Process b = server(dom, dir + "/b.log", {"--id", "twin", "--quiet"});
+  for (Process* p : {&a, &b})
+    EXPECT_TRUE(p->wait_for_output("WARNING: another server on domain 135 has the id twin", 20))
+        << p->output();
+  Process c = server(dom, dir + "/c.log", {"--id", "single", "--quiet"});
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  EXPECT_EQ(c.output().find("WARNING"), std::string::npos) << c.output();
+}
+
 TEST(Service, AClientWhoseServerDiesGetsTheAnswerFromAnother) {
   const int dom = 111;
   const std::string dir = std::filesystem::path(tmp("failover", "x")).parent_path();
