@@ -304,22 +304,29 @@ int run(const Args& a) {
   eprosima::fastdds::dds::SampleInfo info;
   const auto wait_until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                              std::chrono::duration<double>(a.wait));
-  bool got = false;
+  bool got = false, emptied = false;
   while (!got && Clock::now() < wait_until) {
     const double left = std::chrono::duration<double>(wait_until - Clock::now()).count();
     const double slice = std::clamp(left, 0.0, 0.2);
     if (!reader->wait_for_unread_message(eprosima::fastrtps::Duration_t(slice))) continue;
-    while (reader->take_next_sample(&sample, &info) == ReturnCode_t::RETCODE_OK)
-      // (an empty trajectory is one the server no longer keeps on the bus)
-      if (info.valid_data && sample.trajectory_id() == a.trajectory_id &&
-          sample.data().rows() > 0) {
+    while (reader->take_next_sample(&sample, &info) == ReturnCode_t::RETCODE_OK) {
+      if (!info.valid_data || sample.trajectory_id() != a.trajectory_id) continue;
+      // (an empty trajectory is one the server no longer keeps on the bus: it may come again)
+      emptied = sample.data().rows() == 0;
+      if (!emptied) {
         msg = std::move(sample);
         got = true;
       }
+    }
   }
   if (!got) {
     std::cerr << "error: no trajectory '" << a.trajectory_id << "' on domain " << a.domain
-              << " within " << a.wait << " s\n";
+              << " within " << a.wait << " s"
+              << (emptied ? ": it was published, but its data is no longer on the bus (a "
+                            "server keeps the newest 32 trajectories there): request it again, "
+                            "or export it from the store"
+                          : "")
+              << "\n";
     return 1;
   }
   // The estimate is volatile: a reader that must see it from tick 0 (a logger) is waited for.

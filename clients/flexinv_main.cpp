@@ -284,6 +284,20 @@ int main(int argc, char** argv) {
   exp->add_option("-o,--output", ea.output, "output file (default: ID.csv/.h5/.mat)");
   exp->add_flag("--list", ea.list, "list the stored trajectories");
 
+  // A first word that is no command (CLI11 would say only "A subcommand is required").
+  if (argc >= 2 && argv[1][0] != '-') {
+    bool known = false;
+    std::string names;
+    for (const CLI::App* c : app.get_subcommands([](const CLI::App*) { return true; })) {
+      known |= c->get_name() == argv[1];
+      names += (names.empty() ? "" : ", ") + c->get_name();
+    }
+    if (!known) {
+      std::cerr << "error: unknown command '" << argv[1] << "' (commands: " << names << ")\n"
+                << "hint: run 'flexinv --help' or 'flexinv <command> --help'\n";
+      return 2;
+    }
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

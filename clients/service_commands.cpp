@@ -18,6 +18,7 @@
 #include "clients/commands.hpp"
 #include "problems/errors.hpp"
 #include "problems/limits.hpp"
+#include "problems/model_io.hpp"
 #include "problems/signal.hpp"
 #include "problems/text.hpp"
 #include "service/client.hpp"
@@ -86,7 +87,10 @@ int run_serve(const ServeArgs& a) {
       auto eq = nm.find('=');
       if (eq == std::string::npos || eq == 0)
         throw InputError("--model " + nm + ": expected NAME=FILE");
-      o.models[nm.substr(0, eq)] = read_text_file(nm.substr(eq + 1));
+      // (checked now: a request naming it would otherwise fail only when it comes)
+      const std::string file = nm.substr(eq + 1), text = read_text_file(file);
+      load_model_text(text, file);
+      o.models[nm.substr(0, eq)] = text;
     }
     // SIGINT/SIGTERM are taken by one thread (sigwait), so DDS threads never see them.
     sigset_t set;

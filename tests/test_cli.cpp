@@ -62,6 +62,14 @@ TEST(Cli, UnknownOptionAndMissingFileAreErrorsWithAHint) {
   EXPECT_NE(r.out.find("/nonexistent/arm.yaml"), std::string::npos) << r.out;
   r = run("frobnicate");
   EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("error: unknown command 'frobnicate' (commands: modes, simulate, solve,"),
+            std::string::npos)
+      << r.out;
+  // a model registered with a server is checked when it starts, not when a request names it
+  r = run("serve --domain 198 --model arm=" + ex("requests/temsrad_rigid.yaml"));
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("temsrad_rigid.yaml: missing required field 'type'"), std::string::npos)
+      << r.out;
 }
 
 TEST(Cli, ModesJsonGivesTheFrequencies) {

@@ -726,12 +726,18 @@ TEST(Controller, ReceivesTheNewestOfFiftyTrajectoriesJoiningLateAndWaitingEarly)
     ASSERT_EQ(cl.solve(m, 60).status(), "ok");
   }
   Process late = controller(dom, "traj-49", dir + "/late.log");
+  // the server keeps the newest 32 on the bus: the first one's data is gone, and it says so
+  Process oldest = controller(dom, "traj-0", dir + "/oldest.log", {}, "3");
   for (Process* p : {&early, &late}) {
     ASSERT_EQ(p->wait(120), 0) << p->output();
     auto j = report(p->output());
     EXPECT_EQ(j["trajectory_id"], "traj-49");
     EXPECT_EQ(j["ticks"].get<long>(), 501);  // 0.5 s at 1 kHz
   }
+  EXPECT_EQ(oldest.wait(60), 1) << oldest.output();
+  EXPECT_NE(oldest.output().find("it was published, but its data is no longer on the bus"),
+            std::string::npos)
+      << oldest.output();
 }
 
 TEST(Controller, RefusesEachKindOfBadTrajectoryAndTheGuardStopsADivergingOne) {
