@@ -147,6 +147,7 @@ std::vector<TruncationEntry> FlexibleLink::truncation() const {
     } else if (S.kind == "strain") {
       k = 2;
       x = S.x;
+      scale = 0.5 * p_.h;  // the strain (h/2) w'', as the sensor reads it
     } else {
       continue;
     }

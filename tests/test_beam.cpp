@@ -181,6 +181,13 @@ TEST(FlexibleLink, TooFewModesAreReportedByTheTruncationCheck) {
   EXPECT_LT(e6[1].rel_error, e1[1].rel_error / 5);
   EXPECT_LT(e6[0].rel_error, 1e-3);
   EXPECT_NEAR(e1[0].full, e6[0].full, 1e-15);  // the full-FE reference is independent of modes
+  // The full-FE reference is the static response to a unit hub acceleration, the strain as the
+  // sensor reads it, (h/2) w'' (it was w'' alone): the beam loaded by −ρ s along it and −m_tip L
+  // at its tip bends by M(x) = −[ρ (L³/3 − x L²/2 + x³/6) + m_tip L (L − x)] at x.
+  const double L = p.beam.L, x = 0.01;
+  const double M = -(p.beam.rho * (L * L * L / 3 - x * L * L / 2 + x * x * x / 6) +
+                     p.m_tip * L * (L - x));
+  EXPECT_NEAR(e6[1].full, 0.5 * p.h * M / (p.beam.E * p.beam.I), 2e-3 * std::abs(e6[1].full));
 }
 
 namespace {

@@ -569,3 +569,50 @@ TEST(Model, PublicWrappersCheckTheirArgumentSizes) {
   expect_contains(error_of<std::invalid_argument>([&] { m->accelerations(0, q, q, q); }),
                   {"Model::accelerations", "u has 4 entries", "expects 1"});
 }
+
+// The motor's circuit and its mechanics exchange power without making any: with k_t = k_e the
+// back-EMF takes from the circuit k_e ω_M i, the torque gives the mechanics k_t i ω_M, ω_M the
+// motor's speed. So ∫ V i dt = ΔT (link, rotor, ½ L i²) + ∫ R i² dt. Behind a gear (N = 10 here)
+// the motor turns N times the joint: with the back-EMF from the joint's speed the motor gave the
+// arm N times what the circuit paid (61.8 J out of nowhere in 1.5 s); for an elastic joint the
+// motor coordinate itself.
+TEST(Effects, AMotorsCircuitAndItsMechanicsExchangePowerWithoutMakingAny) {
+  const std::string head = "type: serial_arm\ngravity: 0\nlinks:\n  - {length: 1.0, mass: 1.0}\n";
+  const std::string rigid =
+      "name: geared-rigid\n" + head +
+      "joints:\n  - {type: rigid, motor_inertia: 1.0e-4, gear_ratio: 10}\ninputs: [V]\n"
+      "effects:\n  - {type: motor_electrical, input: V, R: 2.0, L: 0.05, k_t: 0.6, k_e: 0.6}\n";
+  const std::string elastic =
+      "name: geared-elastic\n" + head +
+      "joints:\n  - {type: elastic, stiffness: 500, motor_inertia: 2.0e-4, gear_ratio: 10}\n"
+      "inputs: [V]\neffects:\n  - {type: motor_electrical, input: V, R: 1.6, L: 1e-3, k_t: "
+      "0.26, k_e: 0.26}\n";
+  for (const auto& [yaml, R] : {std::pair{rigid, 2.0}, std::pair{elastic, 1.6}}) {
+    auto m = load_model_text(yaml, "<motor>");
+    const int charge = m->nq() - 1;
+    const Vec t = Vec::LinSpaced(3001, 0.0, 1.5);
+    SimulationOptions so;
+    so.rtol = 1e-11;
+    so.atol = 1e-13;
+    auto volts = [](double s) { return s < 0.8 ? 12.0 : -4.0; };
+    auto r = simulate(
+        *m, [&](double s, double* u) { u[0] = volts(s); }, m->initial_q(), m->initial_v(), t, so);
+    ASSERT_TRUE(r.ok) << m->name() << ": " << r.message;
+    // (the voltage steps at 0.8 s, a sample time: the trapezoid on either side of it)
+    double paid = 0, lost = 0;
+    for (Eigen::Index k = 0; k + 1 < t.size(); ++k) {
+      const double h = t[k + 1] - t[k], i0 = r.v(k, charge), i1 = r.v(k + 1, charge);
+      paid += h * volts(0.5 * (t[k] + t[k + 1])) * 0.5 * (i0 + i1);
+      lost += h * R * 0.5 * (i0 * i0 + i1 * i1);
+    }
+    auto energy = [&](Eigen::Index k) {
+      const Vec q = r.q.row(k).transpose(), v = r.v.row(k).transpose();
+      return m->kinetic_energy(q, v) + m->potential_energy(q);
+    };
+    const double gained = energy(t.size() - 1) - energy(0);
+    EXPECT_GT(paid, 1.0) << m->name();
+    EXPECT_NEAR(gained + lost, paid, 2e-3 * paid)
+        << m->name() << ": gained " << gained << " J, lost " << lost << " J in R, paid " << paid
+        << " J";
+  }
+}

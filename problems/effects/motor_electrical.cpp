@@ -1,6 +1,9 @@
 // motor_electrical: the input becomes the armature voltage V; one coordinate more, the charge q_c,
-// whose rate is the current i:  L di/dt + R i + k_e ω = V, and the base model's input is the
-// motor torque k_t i (R, L, k_t, k_e at the joint side, gear included).
+// whose rate is the current i:  L di/dt + R i + k_e ω_M = V, and the base model's input — the
+// torque on the motor — is k_t i. ω_M = bᵀv is the motor's speed, the velocity the input's torque
+// does its work on (b the input's column of B: the motor coordinate of an elastic joint, N θ of a
+// geared rigid one, the hub of a flexible link), so that with k_t = k_e the back-EMF takes from
+// the circuit exactly the power the torque gives the mechanics (a datasheet's motor constants).
 #include "problems/effects/effect.hpp"
 
 namespace flexinv {
@@ -17,7 +20,11 @@ class Electric : public EffectT<Electric> {
         L_(e.get("L")),
         k_t_(e.get("k_t")),
         k_e_(e.get("k_e")),
-        name_(e.input) {}
+        name_(e.input) {
+    const Vec b = input_column(base, input_);
+    for (int j = 0; j < base.nq(); ++j)
+      if (b[j] != 0) b_.emplace_back(j, b[j]);
+  }
   std::vector<Coordinate> coordinates() const override { return {{"charge_" + name_, "C"}}; }
   void input_units(std::vector<std::string>& units) const override { units[input_] = "V"; }
   template <class S>
@@ -26,7 +33,9 @@ class Electric : public EffectT<Electric> {
   }
   template <class S>
   void residual_t(const S*, const S* v, const S* a, const S* u, const S*, S* r) const {
-    r[charge_] = L_ * a[charge_] + R_ * v[charge_] + k_e_ * v[coord_] - u[input_];
+    S omega = S(0.0);  // the motor's speed
+    for (const auto& [j, b] : b_) omega = omega + b * v[j];
+    r[charge_] = L_ * a[charge_] + R_ * v[charge_] + k_e_ * omega - u[input_];
   }
   void add_mass(Mat& M) const override { M(charge_, charge_) = L_; }
   double kinetic_energy(const Vec&, const Vec& v) const override {
@@ -37,9 +46,10 @@ class Electric : public EffectT<Electric> {
   }
 
  private:
-  int input_, coord_, charge_;
+  int input_, coord_, charge_;  // (coord_: the coordinate it drives, for the diagnosis)
   double R_, L_, k_t_, k_e_;
   std::string name_;
+  std::vector<std::pair<int, double>> b_;  // the motor speed's coefficients
 };
 
 class ElectricType final : public EffectType {
