@@ -133,8 +133,9 @@ int main(int argc, char** argv) {
         ->check(finite_number());
   }
   dia->add_option("--apply", da.apply, "write the model with the top finding added");
-  dia->add_option("--block", da.block,
-                  "length of the cross-validation blocks [s] (default: record/50, >= 0.2 s)")
+  dia->add_option(
+         "--block", da.block,
+         "length of the cross-validation blocks [s], >= 8 samples (default: record/50, >= 0.2 s)")
       ->check(positive_number());
   dia->add_option("--folds", da.folds, "folds of the cross-validation (block b in fold b mod K)")
       ->capture_default_str()

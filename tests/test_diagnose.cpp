@@ -328,8 +328,11 @@ TEST(Diagnose, DataErrorsNameTheFileColumnAndRow) {
     std::ofstream((dir / name).string()) << text;
     return (dir / name).string();
   };
-  std::string rows;
-  for (int i = 0; i < 100; ++i) rows += std::to_string(0.001 * i) + ",0,0\n";
+  std::string rows, dead;
+  for (int i = 0; i < 100; ++i) {
+    rows += std::to_string(0.001 * i) + ",0," + std::to_string(1e-3 * std::sin(0.1 * i)) + "\n";
+    dead += std::to_string(0.001 * i) + ",0,0.25\n";
+  }
   test::expect_contains(
       test::error_of(
           [&] { load_measurement(write("no_t.csv", "time,tau,theta_hub\n" + rows), *model); }),
@@ -355,6 +358,21 @@ TEST(Diagnose, DataErrorsNameTheFileColumnAndRow) {
                         {"ok.csv", "the window 0.05 .. 0.09 s holds 41 samples", "at least 64"});
   test::expect_contains(test::error_of([&] { time_window(whole, 0.09, 0.01); }),
                         {"--from 0.09 s must be before --to 0.01 s"});
+  // A sensor that never changes (dead, disconnected) is refused, not "explained" by an effect.
+  test::expect_contains(test::error_of([&] {
+                          load_measurement(write("dead.csv", "t,tau,theta_hub\n" + dead), *model);
+                        }),
+                        {"dead.csv", "column 'theta_hub' is constant (0.25 in all 100 rows)",
+                         "dead or disconnected"});
+  // A column named as a sensor but for its case is meant for it: said so, not left out.
+  test::expect_contains(
+      test::error_of(
+          [&] { load_measurement(write("case.csv", "t,tau,Theta_Hub\n" + rows), *model); }),
+      {"case.csv", "column 'Theta_Hub' differs from the model's 'theta_hub' only in case"});
+  test::expect_contains(
+      test::error_of([&] { load_measurement(write("none.csv", "t,tau,angle\n" + rows), *model); }),
+      {"none.csv", "none of the model's sensors (theta_hub, dtheta_hub,",
+       "columns present: t, tau, angle"});
   // A recording without a sensor that measures the hub cannot drive the comparison.
   std::string strain_only = "t,tau,eps_base\n" + rows;
   Measurement m = load_measurement(write("strain.csv", strain_only), *model);

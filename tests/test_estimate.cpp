@@ -421,4 +421,20 @@ TEST(Estimate, CommandWritesTheEstimateAndItsSummary) {
   std::ifstream b(work / "bad.txt");
   const std::string msg((std::istreambuf_iterator<char>(b)), {});
   EXPECT_NE(msg.find("'abc' is not a number"), std::string::npos) << msg;
+  // An armature charge (motor_electrical) enters only through its rate: no filter has a steady
+  // state with it, and the message names it (it sent the user to "measure more").
+  std::string text = estimator_model_text(dir);
+  text += text.find("effects:") == std::string::npos ? "effects:\n" : "";
+  text += "  - {type: motor_electrical, R: 2.6, L: 0.18e-3, k_t: 0.6, k_e: 0.6}\n";
+  std::ofstream(work / "electric.yaml") << text;
+  const std::string el = bin + " estimate --model " + (work / "electric.yaml").string() +
+                         " --data " + dir + "/data.csv --use theta_hub,eps_base --sigma " +
+                         "theta_hub=1e-4,eps_base=1e-6 --process-noise 1e-6 > " +
+                         (work / "el.txt").string() + " 2>&1";
+  EXPECT_EQ(WEXITSTATUS(std::system(el.c_str())), 2);
+  std::ifstream e(work / "el.txt");
+  const std::string emsg((std::istreambuf_iterator<char>(e)), {});
+  EXPECT_NE(emsg.find("the coordinate(s) charge_tau enter the model only through their rates"),
+            std::string::npos)
+      << emsg;
 }

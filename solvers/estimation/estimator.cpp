@@ -177,7 +177,27 @@ Estimator::Estimator(std::shared_ptr<const Model> model, const EstimatorConfig& 
   std::string names;
   for (int s : cfg_.use) names += (names.empty() ? "" : ", ") + md.sensors()[s].name;
   const std::string what = "estimator on " + md.name() + " measuring " + names;
-  const Mat X = solve_filter_dare(F, H0, Qd, R_, what);
+  // A coordinate that enters nothing but through its rate (motor_electrical's charge, whose rate
+  // is the current) is a pure integrator no sensor can see: no steady-state filter exists. Said
+  // so by name, rather than sending the user to measure more.
+  std::string ignorable;
+  for (int j = 0; j < nq_; ++j) {
+    Vec e = Vec::Zero(N);
+    e(j) = 1;
+    if ((F.col(j) - e).cwiseAbs().maxCoeff() <= 1e-12 && H0.col(j).cwiseAbs().maxCoeff() == 0)
+      ignorable += (ignorable.empty() ? "" : ", ") + md.coordinates()[static_cast<size_t>(j)];
+  }
+  Mat X;
+  try {
+    X = solve_filter_dare(F, H0, Qd, R_, what);
+  } catch (const InputError& e) {
+    if (ignorable.empty()) throw;
+    throw InputError(what + ": the coordinate(s) " + ignorable +
+                     " enter the model only through their rates (an armature charge, whose rate "
+                     "is the current): no sensor can see their values, and the filter has no "
+                     "steady state; estimate on the model without that effect (motor_electrical: "
+                     "its current's torque then counts as process noise)");
+  }
   P0_ = cfg_.initial_sigma_scale * cfg_.initial_sigma_scale * X;
   if (cfg_.initial_sigma.size() != 0 && cfg_.initial_sigma.size() != N)
     throw InputError("estimator: " + std::to_string(cfg_.initial_sigma.size()) + " initial σ for " +

@@ -30,6 +30,8 @@ namespace {
 // More blocks than this are shorter than any effect the fits can see (and each costs a
 // comparison per candidate).
 constexpr double kMaxBlocks = 1000;
+/// The fewest samples of a cross-validation block (a shorter one holds no dynamics to fit).
+constexpr int kMinBlockSamples = 8;
 
 double mean_nrmse(const DataComparison& c, const std::vector<char>& mask) {
   double s = 0;
@@ -608,11 +610,19 @@ Diagnosis diagnose(const std::string& model_yaml, const std::string& origin,
   cx.model = load_model(root);
   const Eigen::Index N = data.t.size();
   const double t0 = data.t(0), t_end = data.t(N - 1), span = t_end - t0;
-  const double block = opt.block > 0 ? opt.block : std::max(0.2, span / 50);
-  checked_count(span / block, 2.0 * opt.folds, kMaxBlocks, "blocks",
+  // A block holds at least kMinBlockSamples samples; by default record/50, at least 0.2 s, and
+  // short enough for two blocks per fold on a record shorter than 2 s.
+  const double dt = span / static_cast<double>(N - 1);
+  const double shortest = kMinBlockSamples * dt;
+  const double block =
+      opt.block > 0
+          ? opt.block
+          : std::max(shortest, std::min(std::max(0.2, span / 50), span / (2.0 * opt.folds)));
+  checked_count(span / block, 2.0 * opt.folds, std::min(kMaxBlocks, span / shortest), "blocks",
                 "diagnose: --block " + num_text(block) + " s on a record of " + num_text(span) +
                     " s with " + std::to_string(opt.folds) + " folds",
-                "choose a --block between " + num_text(span / kMaxBlocks) + " and " +
+                "choose a --block between " + num_text(std::max(span / kMaxBlocks, shortest)) +
+                    " s (" + std::to_string(kMinBlockSamples) + " samples) and " +
                     num_text(span / (2.0 * opt.folds)) + " s");
   Diagnosis D;
   D.folds = cx.folds = opt.folds;

@@ -1,6 +1,7 @@
 #include "solvers/identification/measurement.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 
 #include "problems/errors.hpp"
@@ -13,8 +14,24 @@ namespace {
 constexpr double kMaxMeasuredMagnitude = 1e100;
 }  // namespace
 
+namespace {
+std::string lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+}  // namespace
+
 Measurement load_measurement(const std::string& csv_path, const Model& model) {
   Table tab = read_csv(csv_path);
+  // A column named as an input or a sensor but for its case is meant for it: it would be left
+  // out without a word (names are case-sensitive).
+  std::vector<std::string> names = model.inputs();
+  for (const Sensor& s : model.sensors()) names.push_back(s.name);
+  for (const std::string& col : tab.columns)
+    for (const std::string& name : names)
+      if (col != name && lower(col) == lower(name) && tab.find(name) < 0)
+        throw InputError(csv_path + ": column '" + col + "' differs from the model's '" + name +
+                         "' only in case: names are case-sensitive (rename the column)");
   Measurement m;
   m.origin = csv_path;
   const int tc = tab.require("t");
@@ -43,14 +60,29 @@ Measurement load_measurement(const std::string& csv_path, const Model& model) {
   }
   for (int s = 0; s < model.ny(); ++s)
     if (tab.find(model.sensors()[s].name) >= 0) m.sensor_index.push_back(s);
-  if (m.sensor_index.empty())
-    throw InputError(csv_path + ": none of the model's sensors is a column of the data");
+  if (m.sensor_index.empty()) {
+    std::vector<std::string> sensors;
+    for (const Sensor& s : model.sensors()) sensors.push_back(s.name);
+    throw InputError(csv_path + ": none of the model's sensors (" + join(sensors) +
+                     ") is a column of the data (columns present: " + shown_header(tab.columns) +
+                     ")");
+  }
   m.y.resize(n, static_cast<Eigen::Index>(m.sensor_index.size()));
   for (size_t j = 0; j < m.sensor_index.size(); ++j)
     m.y.col(static_cast<Eigen::Index>(j)) =
         tab.data.col(tab.find(model.sensors()[m.sensor_index[j]].name));
   if (!m.y.allFinite() || !m.u.allFinite())
     throw InputError(csv_path + ": the data holds non-finite values");
+  // A sensor that never changes (dead, disconnected, a column filled in) shows nothing to
+  // compare, and any effect would be "found" to explain the model's motion it does not show.
+  for (size_t j = 0; j < m.sensor_index.size(); ++j) {
+    const auto c = m.y.col(static_cast<Eigen::Index>(j));
+    if (c.maxCoeff() == c.minCoeff())
+      throw InputError(csv_path + ": column '" + model.sensors()[m.sensor_index[j]].name +
+                       "' is constant (" + num_text(c(0)) + " in all " + std::to_string(n) +
+                       " rows): a dead or disconnected sensor shows nothing to compare; fix the "
+                       "recording, or remove the column (its sensor is then not compared)");
+  }
   // Squares and sums of larger values overflow: no measurement is that large in SI units.
   for (const Mat* x : {&m.u, &m.y}) {
     Eigen::Index i = 0, j = 0;
