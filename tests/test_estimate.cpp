@@ -434,7 +434,8 @@ TEST(Estimate, CommandWritesTheEstimateAndItsSummary) {
   EXPECT_EQ(WEXITSTATUS(std::system(el.c_str())), 2);
   std::ifstream e(work / "el.txt");
   const std::string emsg((std::istreambuf_iterator<char>(e)), {});
-  EXPECT_NE(emsg.find("the coordinate(s) charge_tau enter the model only through their rates"),
+  EXPECT_NE(emsg.find("charge_tau, the armature charge of motor_electrical, enters the model "
+                      "only through its rate"),
             std::string::npos)
       << emsg;
 }

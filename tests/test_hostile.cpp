@@ -185,7 +185,7 @@ TEST(Hostile, DiagnoseBlocksAndDegenerateGridsAndNonFiniteResultsAreErrors) {
   std::string csv = "t,tau,theta_hub\n";
   for (int k = 0; k < 2000; ++k)
     csv += std::to_string(k * 1e-3) + "," + std::to_string(0.01 * std::sin(k * 1e-2)) + "," +
-           std::to_string(0.0) + "\n";
+           std::to_string(1e-3 * std::sin(k * 1.3e-2)) + "\n";
   const std::string data = write(dir + "/rec.csv", csv);
   std::string huge = csv;
   const size_t row2 = huge.find('\n', huge.find('\n') + 1) + 1;  // the second data row
@@ -204,7 +204,7 @@ TEST(Hostile, DiagnoseBlocksAndDegenerateGridsAndNonFiniteResultsAreErrors) {
        {"diagnose", "-q", "--model", ex("models/temsrad_arm.yaml"), "--data", data, "--block",
         "1e-9"},
        {"--block 1e-09 s on a record of 1.999 s with 5 folds: gives 1.999e+09 blocks",
-        "at most 1000", "choose a --block between 0.001999 and 0.1999 s"}},
+        "at most 249.875", "choose a --block between 0.008 s (8 samples) and 0.1999 s"}},
       {"measurement_1e308",
        {"validate", "--model", ex("models/temsrad_arm.yaml"), "--data",
         write(dir + "/huge.csv", huge)},

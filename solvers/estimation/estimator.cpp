@@ -5,6 +5,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "problems/effects.hpp"
 #include "problems/errors.hpp"
 #include "problems/text.hpp"
 
@@ -181,22 +182,24 @@ Estimator::Estimator(std::shared_ptr<const Model> model, const EstimatorConfig& 
   // is the current) is a pure integrator no sensor can see: no steady-state filter exists. Said
   // so by name, rather than sending the user to measure more.
   std::string ignorable;
-  for (int j = 0; j < nq_; ++j) {
+  for (const ActuatorState& s : actuator_states(md)) {
+    if (s.kind != ActuatorState::charge) continue;
     Vec e = Vec::Zero(N);
-    e(j) = 1;
-    if ((F.col(j) - e).cwiseAbs().maxCoeff() <= 1e-12 && H0.col(j).cwiseAbs().maxCoeff() == 0)
-      ignorable += (ignorable.empty() ? "" : ", ") + md.coordinates()[static_cast<size_t>(j)];
+    e(s.coord) = 1;
+    if ((F.col(s.coord) - e).cwiseAbs().maxCoeff() <= 1e-12 &&
+        H0.col(s.coord).cwiseAbs().maxCoeff() == 0)
+      ignorable += (ignorable.empty() ? "" : ", ") + md.coordinates()[static_cast<size_t>(s.coord)];
   }
   Mat X;
   try {
     X = solve_filter_dare(F, H0, Qd, R_, what);
   } catch (const InputError& e) {
     if (ignorable.empty()) throw;
-    throw InputError(what + ": the coordinate(s) " + ignorable +
-                     " enter the model only through their rates (an armature charge, whose rate "
-                     "is the current): no sensor can see their values, and the filter has no "
-                     "steady state; estimate on the model without that effect (motor_electrical: "
-                     "its current's torque then counts as process noise)");
+    throw InputError(what + ": " + ignorable +
+                     ", the armature charge of motor_electrical, enters the model only through "
+                     "its rate (the current): no sensor can see its value, and the filter has no "
+                     "steady state; estimate on the model without that effect (its current's "
+                     "torque then counts as process noise)");
   }
   P0_ = cfg_.initial_sigma_scale * cfg_.initial_sigma_scale * X;
   if (cfg_.initial_sigma.size() != 0 && cfg_.initial_sigma.size() != N)
