@@ -364,6 +364,14 @@ TEST(Diagnose, DataErrorsNameTheFileColumnAndRow) {
                         }),
                         {"dead.csv", "column 'theta_hub' is constant (0.25 in all 100 rows)",
                          "dead or disconnected"});
+  // A logger's time in milliseconds: 1 Hz against the model's 4.9 Hz first mode.
+  std::string ms;
+  for (int i = 0; i < 100; ++i)
+    ms += std::to_string(i) + ",0," + std::to_string(1e-3 * std::sin(0.1 * i)) + "\n";
+  test::expect_contains(
+      test::error_of([&] { load_measurement(write("ms.csv", "t,tau,theta_hub\n" + ms), *model); }),
+      {"ms.csv: sampled at 1 Hz (a step of 1 s), below twice the model's lowest mode",
+       "is column t in seconds?"});
   // A column named as a sensor but for its case is meant for it: said so, not left out.
   test::expect_contains(
       test::error_of(

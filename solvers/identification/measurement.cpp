@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <limits>
 
 #include "problems/errors.hpp"
+#include "problems/modes.hpp"
 #include "problems/signal.hpp"
 #include "problems/text.hpp"
 
@@ -83,6 +85,20 @@ Measurement load_measurement(const std::string& csv_path, const Model& model) {
                        " rows): a dead or disconnected sensor shows nothing to compare; fix the "
                        "recording, or remove the column (its sensor is then not compared)");
   }
+  // Sampled below twice the model's lowest mode, the data cannot show it: a logger's time in
+  // milliseconds reads as a recording 1000 times slower (0.5 Hz for 500 Hz).
+  const double rate = 1.0 / dt;
+  double lowest = std::numeric_limits<double>::infinity();
+  for (const ModeInfo& mode : modal_analysis(model, model.initial_q()))
+    if (!mode.rigid && !mode.unstable && !mode.overdamped && std::isfinite(mode.freq_hz) &&
+        mode.freq_hz > 0)
+      lowest = std::min(lowest, mode.freq_hz);
+  if (rate < 2 * lowest)
+    throw InputError(csv_path + ": sampled at " + num_text(rate, 4) + " Hz (a step of " +
+                     num_text(dt) + " s), below twice the model's lowest mode (" +
+                     num_text(lowest, 4) +
+                     " Hz): the data cannot show it; is column t in "
+                     "seconds? (a time in milliseconds reads as 1000 times slower)");
   // Squares and sums of larger values overflow: no measurement is that large in SI units.
   for (const Mat* x : {&m.u, &m.y}) {
     Eigen::Index i = 0, j = 0;
