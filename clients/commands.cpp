@@ -56,7 +56,7 @@ void check_distinct_files(const std::vector<std::pair<std::string, std::string>>
     const fs::path p =
         files[i].second.empty() ? fs::path() : fs::weakly_canonical(files[i].second, ec);
     seen.push_back(ec ? fs::path(files[i].second).lexically_normal() : p);
-    for (size_t j = 0; !p.empty() && j < i; ++j)
+    for (size_t j = 0; !seen[i].empty() && j < i; ++j)
       if (!seen[j].empty() && seen[j] == seen[i])
         throw InputError(files[i].first + " " + files[i].second + ": the same file as " +
                          files[j].first + " " + files[j].second +
@@ -235,10 +235,10 @@ int run_simulate(const SimulateArgs& a) {
       const std::string where = "simulate: --rate " + num_text(a.rate) + " Hz over the " +
                                 num_text(span) + " s of " + a.input;
       const double count = std::floor(span * a.rate + 1e-9) + 1;
-      const Eigen::Index N =
-          count < 2 ? checked_count(count, 2, 2, "output samples", where, "raise --rate")
-                    : checked_count(count, 2, resource_limits().max_samples, "output samples",
-                                    where, "lower --rate");
+      if (count < 2)
+        throw InputError(where + ": gives 1 output sample; at least 2 are needed (raise --rate)");
+      const Eigen::Index N = checked_count(count, 2, resource_limits().max_samples,
+                                           "output samples", where, "lower --rate");
       check_memory(
           static_cast<double>(N) * 8.0 * 4 * (1 + model->nu() + 2 * model->nq() + model->ny()),
           "the simulated trajectory", where, "lower --rate");

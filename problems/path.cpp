@@ -905,12 +905,11 @@ std::unique_ptr<Path> parse_samples(const Field& f, int dim) {
   }
 
   auto column_index = [&](const std::string& col) -> int {
-    auto it = std::find(table.header.begin(), table.header.end(), col);
-    if (it != table.header.end() &&
-        std::find(it + 1, table.header.end(), col) != table.header.end())
+    const int i = header_index(table.header, col);
+    if (i == -2)
       file_field.fail(name + " line " + std::to_string(table.header_line) + ": the column " +
                       shown_cell(col) + " appears twice in the header");
-    return it == table.header.end() ? -1 : static_cast<int>(it - table.header.begin());
+    return i;
   };
   std::string time_name = "t";
   if (f.has("time_column")) time_name = f["time_column"].text();

@@ -31,14 +31,19 @@ std::vector<std::string> split_csv_line(const std::string& line) {
   return out;
 }
 
+int header_index(const std::vector<std::string>& header, const std::string& name) {
+  const auto it = std::find(header.begin(), header.end(), name);
+  if (it == header.end()) return -1;
+  if (std::find(it + 1, header.end(), name) != header.end()) return -2;
+  return static_cast<int>(it - header.begin());
+}
+
 int Table::find(const std::string& name) const {
-  const auto it = std::find(columns.begin(), columns.end(), name);
-  if (it == columns.end()) return -1;
-  // (which of two columns of one name is meant cannot be known)
-  if (std::find(it + 1, columns.end(), name) != columns.end())
+  const int i = header_index(columns, name);
+  if (i == -2)
     throw InputError(origin + ": line " + std::to_string(header_line) + ": the column " +
                      shown_cell(name) + " appears twice in the header");
-  return static_cast<int>(it - columns.begin());
+  return i;
 }
 
 int Table::require(const std::string& name) const {
@@ -111,7 +116,7 @@ std::string shown_header(const std::vector<std::string>& header) {
     const std::string c = shown_cell(header[k]);
     s += (k ? ", " : "") + (c.front() == '\'' ? header[k] : c);  // plain names unquoted
   }
-  return s + separator_hint(header);
+  return s;
 }
 
 std::string separator_hint(const std::vector<std::string>& header) {

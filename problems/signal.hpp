@@ -49,6 +49,9 @@ void parse_csv_cells(std::istream& in, CsvCells& out);
 std::string shown_cell(const std::string& cell);
 /// The header's names: the plain ones as they are, the others as shown_cell() shows them.
 std::string shown_header(const std::vector<std::string>& header);
+/// The index of `name` in `header`: −1 if absent, −2 if it is there twice (which one is meant
+/// cannot be known).
+int header_index(const std::vector<std::string>& header, const std::string& name);
 /// " — a header without commas but with semicolons: …" if the header is one name holding ';' or
 /// a tab (a file of another locale, a spreadsheet's export), else "".
 std::string separator_hint(const std::vector<std::string>& header);

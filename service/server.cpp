@@ -184,9 +184,7 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
         continue;
       log("WARNING: another server on domain " + std::to_string(o.domain) + " has the id " + id +
               " (participant " + st.participant_guid() + "): both take every request sent to " +
-              id +
-              " and solve it twice; give each "
-              "server its own --id",
+              id + " and solve it twice; give each server its own --id",
           true);
     }
   }
@@ -321,32 +319,38 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
       // Only the participant that sent a request may cancel it: a cancel naming another's
       // client and request id is ignored (with DDS Security the GUID prefix is authenticated).
       const std::string sender = prefix_of_writer(info);
-      JobPtr dropped;
-      {
-        std::lock_guard<std::mutex> lk(mu);
-        auto mine = [&](const JobPtr& j) {
-          const bool match =
-              j->req.request_id() == c.request_id() && j->req.client_id() == c.client_id();
-          if (match && j->client_prefix != sender)
-            log("ignored a cancel of " + c.request_id() + " from " + sender +
-                ", not its requester " + j->client_prefix);
-          return match && j->client_prefix == sender;
-        };
-        for (auto it = queue.begin(); it != queue.end(); ++it) {
-          if (mine(*it)) {
-            dropped = *it;
-            queue.erase(it);
-            active.erase({c.client_id(), c.request_id()});
-            break;
-          }
-        }
-        for (auto& j : running)
-          if (mine(j)) j->cancel = true;
-      }
-      if (dropped)
-        defer_error(dropped->req, "cancelled", "cancelled before it started",
-                    dropped->client_prefix);
+      const std::vector<JobPtr> dropped =
+          withdraw([&](const Job& j) {
+            const bool match =
+                j.req.request_id() == c.request_id() && j.req.client_id() == c.client_id();
+            if (match && j.client_prefix != sender)
+              log("ignored a cancel of " + c.request_id() + " from " + sender +
+                  ", not its requester " + j.client_prefix);
+            return match && j.client_prefix == sender;
+          }).first;
+      for (const JobPtr& d : dropped)
+        defer_error(d->req, "cancelled", "cancelled before it started", d->client_prefix);
     }
+  }
+
+  // The queued jobs `which` picks leave the queue (returned: not started, not answered), its
+  // running ones are told to stop (their slot's thread answers them); how many were stopped.
+  std::pair<std::vector<JobPtr>, size_t> withdraw(const std::function<bool(const Job&)>& which) {
+    std::lock_guard<std::mutex> lk(mu);
+    std::vector<JobPtr> dropped;
+    for (auto it = queue.begin(); it != queue.end();) {
+      if (which(**it)) {
+        active.erase({(*it)->req.client_id(), (*it)->req.request_id()});
+        dropped.push_back(*it);
+        it = queue.erase(it);
+      } else {
+        ++it;
+      }
+    }
+    size_t stopped = 0;
+    for (auto& j : running)
+      if (which(*j) && !j->cancel.exchange(true)) ++stopped;
+    return {std::move(dropped), stopped};
   }
 
   // --- work the listener hands off ---------------------------------------------------------
@@ -467,19 +471,9 @@ struct Server::Impl : public DataReaderListener, public DataWriterListener {
   // Nobody is there for the answers of a participant that has left (killed mid-request): its
   // queued requests are dropped and its running ones cancelled.
   void drop_jobs_of(const std::string& prefix) {
-    std::lock_guard<std::mutex> lk(mu);
-    size_t n = 0;
-    for (auto it = queue.begin(); it != queue.end();) {
-      if ((*it)->client_prefix == prefix) {
-        active.erase({(*it)->req.client_id(), (*it)->req.request_id()});
-        it = queue.erase(it);
-        ++n;
-      } else {
-        ++it;
-      }
-    }
-    for (auto& j : running)
-      if (j->client_prefix == prefix && !j->cancel.exchange(true)) ++n;
+    const auto [dropped, stopped] =
+        withdraw([&](const Job& j) { return j.client_prefix == prefix; });
+    const size_t n = dropped.size() + stopped;
     if (n > 0)
       log("participant " + prefix + " has left: " + std::to_string(n) +
           " of its requests dropped or cancelled");

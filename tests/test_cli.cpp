@@ -229,7 +229,7 @@ TEST(Cli, CommandLineNumbersAreFiniteAndInRangeBeforeAnyWork) {
       {"simulate " + model + " -i " + in + " -o " + tmp("o.csv") + " --rtol 1e-15",
        "--rtol: 1e-15: expected a finite number from 1e-14 to 0.01"},
       {"simulate " + model + " -i " + in + " -o " + tmp("o.csv") + " --rate 1e-9",
-       "gives 1 output samples; at least 2 are needed"},
+       "gives 1 output sample; at least 2 are needed (raise --rate)"},
       {"compare " + req + " --settle inf", "--settle: inf: expected a finite number >= 0"},
       {"compare " + req + " --methods rigid --settle 1e9",
        "compare: --settle = 1e+09 s at 1000 Hz: gives 1e+12 samples on the comparison grid"},

@@ -178,22 +178,23 @@ Estimator::Estimator(std::shared_ptr<const Model> model, const EstimatorConfig& 
   std::string names;
   for (int s : cfg_.use) names += (names.empty() ? "" : ", ") + md.sensors()[s].name;
   const std::string what = "estimator on " + md.name() + " measuring " + names;
-  // A coordinate that enters nothing but through its rate (motor_electrical's charge, whose rate
-  // is the current) is a pure integrator no sensor can see: no steady-state filter exists. Said
-  // so by name, rather than sending the user to measure more.
-  std::string ignorable;
-  for (const ActuatorState& s : actuator_states(md)) {
-    if (s.kind != ActuatorState::charge) continue;
-    Vec e = Vec::Zero(N);
-    e(s.coord) = 1;
-    if ((F.col(s.coord) - e).cwiseAbs().maxCoeff() <= 1e-12 &&
-        H0.col(s.coord).cwiseAbs().maxCoeff() == 0)
-      ignorable += (ignorable.empty() ? "" : ", ") + md.coordinates()[static_cast<size_t>(s.coord)];
-  }
   Mat X;
   try {
     X = solve_filter_dare(F, H0, Qd, R_, what);
-  } catch (const InputError& e) {
+  } catch (const InputError&) {
+    // A coordinate that enters nothing but through its rate (motor_electrical's charge, whose
+    // rate is the current) is a pure integrator no sensor can see: no steady-state filter
+    // exists. Said so by name, rather than sending the user to measure more.
+    std::string ignorable;
+    for (const ActuatorState& s : actuator_states(md)) {
+      if (s.kind != ActuatorState::charge) continue;
+      Vec e = Vec::Zero(N);
+      e(s.coord) = 1;
+      if ((F.col(s.coord) - e).cwiseAbs().maxCoeff() <= 1e-12 &&
+          H0.col(s.coord).cwiseAbs().maxCoeff() == 0)
+        ignorable +=
+            (ignorable.empty() ? "" : ", ") + md.coordinates()[static_cast<size_t>(s.coord)];
+    }
     if (ignorable.empty()) throw;
     throw InputError(what + ": " + ignorable +
                      ", the armature charge of motor_electrical, enters the model only through "
